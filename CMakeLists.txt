@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(drumsim VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(DRUM_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
+option(DRUM_NATIVE "Tune the engine for this CPU (-march=native)" ON)
+option(DRUM_BUILD_TESTS "Build the GoogleTest suites" ON)
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+
+# Warnings for our own targets (not for generated code).
+function(drum_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -pedantic)
+  if(DRUM_WARNINGS_AS_ERRORS)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# The build version stamped into run summaries.
+execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} describe --always --dirty
+                OUTPUT_VARIABLE DRUM_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT DRUM_GIT_DESCRIBE)
+  set(DRUM_GIT_DESCRIBE "unknown")
+endif()
+set(DRUM_BUILD_VERSION "${PROJECT_VERSION}+${DRUM_GIT_DESCRIBE}")
+
+# Dependencies point one way: engine <- storage <- server; client needs proto.
+foreach(module engine proto storage server client bench)
+  if(EXISTS ${CMAKE_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
+if(DRUM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,17 @@
+// The registration functions of drumsim's subcommand groups. Each registers
+// its subcommands on `app`; a subcommand's callback stores the process exit
+// code in *exit_code (0 success; see docs/cli.md for the codes).
+#ifndef DRUM_CLIENT_COMMANDS_H_
+#define DRUM_CLIENT_COMMANDS_H_
+
+#include <CLI/CLI.hpp>
+
+namespace drum::client {
+
+void AddRunCommands(CLI::App& app, int* exit_code);       // run, scene, bench
+void AddAnalysisCommands(CLI::App& app, int* exit_code);  // model, fit, plot
+void AddServiceCommands(CLI::App& app, int* exit_code);   // submit, watch, get, ...
+
+}  // namespace drum::client
+
+#endif  // DRUM_CLIENT_COMMANDS_H_

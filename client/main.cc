@@ -1,0 +1,19 @@
+// drumsim: local runs, analysis, and the client of drumsimd.
+#include <CLI/CLI.hpp>
+
+#include "client/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"drumsim: rotating-drum DEM simulations (local runs, analysis, and drumsimd client)"};
+  app.require_subcommand(1);
+  int exit_code = 0;
+  drum::client::AddRunCommands(app, &exit_code);
+  drum::client::AddAnalysisCommands(app, &exit_code);
+  drum::client::AddServiceCommands(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);  // prints usage errors; exit code 106-ish from CLI11 -> we map to 2
+  }
+  return exit_code;
+}

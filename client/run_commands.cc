@@ -1,0 +1,207 @@
+// drumsim run | scene defaults: the local, daemon-less path through the engine.
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "client/commands.h"
+#include "client/scene_input.h"
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+
+namespace drum::client {
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+void OnSigint(int) { g_interrupted.store(true); }
+
+std::string DefaultBedCache() {
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/drumsim/beds";
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/drumsim/beds";
+  return "/tmp/drumsim-beds";
+}
+
+struct RunArgs {
+  std::string scene_file;
+  std::vector<std::string> overrides;
+  std::string out_dir = "drumsim-out";
+  std::string bed_cache = DefaultBedCache();
+  bool no_cache = false;
+};
+
+Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(args.out_dir, ec);
+  if (ec) return Status::Unavailable("--out " + args.out_dir + ": " + ec.message());
+  {
+    std::ofstream f(args.out_dir + "/samples.csv");
+    f.precision(10);
+    f << "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
+         "com_x,com_y,com_z,surface_angle\n";
+    for (const auto& s : out.samples) {
+      f << s.index << ',' << s.time << ',' << s.step << ',' << s.kinetic_translational << ','
+        << s.kinetic_rotational << ',' << s.kinetic_rigid << ',' << s.potential << ',' << s.com_x << ','
+        << s.com_y << ',' << s.com_z << ',' << s.surface_angle << '\n';
+    }
+    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/samples.csv");
+  }
+  {
+    std::ofstream f(args.out_dir + "/particles.csv");
+    f.precision(12);
+    f << "id,x,y,z,vx,vy,vz,wx,wy,wz\n";
+    for (size_t i = 0; i < out.final_state.size(); ++i) {
+      const auto& p = out.final_state[i];
+      f << i << ',' << p.position.x << ',' << p.position.y << ',' << p.position.z << ',' << p.velocity.x
+        << ',' << p.velocity.y << ',' << p.velocity.z << ',' << p.angular_velocity.x << ','
+        << p.angular_velocity.y << ',' << p.angular_velocity.z << '\n';
+    }
+    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
+  }
+  const auto& sm = out.summary;
+  nlohmann::json j;
+  j["status"] = out.status.ok() ? "SUCCEEDED" : StatusCodeName(out.status.code());
+  if (!out.status.ok()) j["failure_reason"] = out.status.message();
+  j["scene"] = engine::SceneToJson(scene);
+  j["seed"] = scene.seed;
+  j["build_version"] = engine::BuildVersion();
+  j["particles"] = scene.ParticleCount();
+  j["steps"] = sm.steps;
+  j["settle_steps"] = sm.settle_steps;
+  j["wall_seconds"] = sm.wall_seconds;
+  j["settle_wall_seconds"] = sm.settle_wall_seconds;
+  j["particle_steps_per_second"] = sm.particle_steps_per_second;
+  j["delta_k_min"] = sm.delta_k_min_valid ? nlohmann::json(sm.delta_k_min) : nlohmann::json(nullptr);
+  if (sm.analysis.valid) {
+    j["regime"] = analysis::RegimeName(sm.analysis.regime);
+    j["avalanche_count"] = sm.analysis.avalanche_count;
+    j["mean_avalanche_period"] = std::isfinite(sm.analysis.mean_avalanche_period)
+                                     ? nlohmann::json(sm.analysis.mean_avalanche_period) : nlohmann::json(nullptr);
+  }
+  j["bed_from_cache"] = sm.bed_from_cache;
+  j["dt_over_critical"] = sm.dt_over_critical;
+  j["warnings"] = sm.warnings;
+  const double steps = std::max<double>(1, sm.profile.steps);
+  const double n = static_cast<double>(scene.ParticleCount());
+  j["profile_ns_per_particle_step"] = {
+      {"neighbor_search", 1e9 * sm.profile.neighbor_search / steps / n},
+      {"pair_forces", 1e9 * sm.profile.pair_forces / steps / n},
+      {"wall_forces", 1e9 * sm.profile.wall_forces / steps / n},
+      {"integration", 1e9 * sm.profile.integration / steps / n},
+      {"sampling", 1e9 * sm.profile.sampling / steps / n},
+  };
+  j["neighbor_rebuilds"] = sm.profile.rebuilds;
+  std::ofstream f(args.out_dir + "/summary.json");
+  f << j.dump(2) << '\n';
+  if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/summary.json");
+  return Status::Ok();
+}
+
+int RunLocal(const RunArgs& args) {
+  StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
+  if (!sj.ok()) {
+    std::cerr << "drumsim run: " << sj.status().message() << '\n';
+    return 2;
+  }
+  StatusOr<engine::Scene> scene = engine::SceneFromJson(*sj);
+  if (!scene.ok()) {
+    std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
+    return 2;
+  }
+  const bool tty = isatty(STDERR_FILENO);
+  engine::RunOptions opts;
+  opts.bed_cache_dir = args.no_cache ? "" : args.bed_cache;
+  opts.snapshot_dir = args.out_dir + "/snapshots";
+  opts.progress_interval = tty ? 0.25 : 2.0;
+  engine::RunCallbacks cb;
+  cb.cancel = &g_interrupted;
+  std::signal(SIGINT, OnSigint);
+  std::signal(SIGTERM, OnSigint);
+  double last_k = 0, last_krigid = 0;
+  cb.on_sample = [&](const engine::Sample& s) {
+    last_k = s.kinetic_translational;
+    last_krigid = s.kinetic_rigid;
+    if (!tty) {
+      std::fprintf(stderr, "sample %lld t=%.3f s K=%.4e J K_rigid=%.4e J K_rot=%.4e J\n",
+                   static_cast<long long>(s.index), s.time, s.kinetic_translational, s.kinetic_rigid,
+                   s.kinetic_rotational);
+    }
+  };
+  cb.on_progress = [&](const engine::Progress& p) {
+    if (tty) {
+      std::fprintf(stderr, "\r\033[K%-8s t=%7.3f/%.3f s  %8.0f steps/s  ETA %6.0f s  K=%.3e J  K_rigid=%.3e J",
+                   p.phase, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds, last_k, last_krigid);
+    } else {
+      std::fprintf(stderr, "progress %s t=%.3f/%.3f s steps/s=%.0f eta=%.0f s\n", p.phase, p.sim_time,
+                   p.end_time, p.steps_per_second, p.eta_seconds);
+    }
+  };
+  std::fprintf(stderr, "drumsim run: %lld particles, Omega = %.3g rpm, A = %.3g um, f = %g Hz, dt = %g s, %.3g s\n",
+               static_cast<long long>(scene->ParticleCount()), scene->OmegaRpm(),
+               scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt, scene->RunDuration());
+  engine::RunOutcome out = engine::RunScene(*scene, opts, cb);
+  if (tty) std::fprintf(stderr, "\n");
+  for (const auto& w : out.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  if (out.status.code() == StatusCode::kInvalidArgument) {
+    std::cerr << "drumsim run: invalid scene: " << out.status.message() << '\n';
+    return 2;
+  }
+  Status written = WriteOutputs(args, *scene, out);
+  if (!written.ok()) {
+    std::cerr << "drumsim run: " << written.message() << '\n';
+    return 1;
+  }
+  if (!out.status.ok()) {
+    std::cerr << "drumsim run: run " << (out.status.code() == StatusCode::kCancelled ? "CANCELLED" : "FAILED")
+              << ": " << out.status.message() << '\n';
+    return out.status.code() == StatusCode::kCancelled ? 4 : 3;
+  }
+  std::fprintf(stderr, "drumsim run: SUCCEEDED: %lld steps in %.2f s (%.3g particle-steps/s), Delta K_min = %s J; outputs in %s\n",
+               static_cast<long long>(out.summary.steps), out.summary.wall_seconds,
+               out.summary.particle_steps_per_second,
+               out.summary.delta_k_min_valid ? std::to_string(out.summary.delta_k_min).c_str() : "n/a",
+               args.out_dir.c_str());
+  return 0;
+}
+
+}  // namespace
+
+void AddRunCommands(CLI::App& app, int* exit_code) {
+  auto args = std::make_shared<RunArgs>();
+  CLI::App* run = app.add_subcommand("run", "Run a scene locally, without a daemon (no --scene: the paper's scene)");
+  run->add_option("--scene", args->scene_file, "Scene JSON file (docs/scene.md); missing keys take the paper's defaults");
+  run->add_option("--set", args->overrides, "Override a scene key: key.path=value (SI units; drum.omega_rpm in rpm)")
+      ->take_all()->allow_extra_args(false);
+  run->add_option("--out", args->out_dir, "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
+  run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
+  run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
+  run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
+
+  CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
+  scene->require_subcommand(1);
+  CLI::App* defaults = scene->add_subcommand("defaults", "Print the paper's scene as JSON");
+  defaults->callback([exit_code] {
+    std::cout << engine::SceneToJson(engine::PaperScene()).dump(2) << '\n';
+    *exit_code = 0;
+  });
+  auto check_args = std::make_shared<RunArgs>();
+  CLI::App* check = scene->add_subcommand("check", "Validate a scene and print it fully resolved");
+  check->add_option("--scene", check_args->scene_file, "Scene JSON file");
+  check->add_option("--set", check_args->overrides, "Override: key.path=value")->take_all();
+  check->callback([check_args, exit_code] {
+    StatusOr<nlohmann::json> sj = LoadSceneJson(check_args->scene_file, check_args->overrides);
+    if (!sj.ok()) { std::cerr << "drumsim scene check: " << sj.status().message() << '\n'; *exit_code = 2; return; }
+    StatusOr<engine::Scene> s = engine::SceneFromJson(*sj);
+    if (!s.ok()) { std::cerr << "drumsim scene check: invalid scene: " << s.status().message() << '\n'; *exit_code = 2; return; }
+    std::cout << engine::SceneToJson(*s).dump(2) << '\n';
+    *exit_code = 0;
+  });
+}
+
+}  // namespace drum::client

@@ -1,0 +1,23 @@
+# drum_engine: the DEM engine (Eigen only in analysis; no gRPC, SQLite or logging here).
+add_subdirectory(analysis)
+
+add_library(drum_engine STATIC
+  scene.cc
+  contact_params.cc
+  neighbor_list.cc
+  drum_walls.cc
+  simulation.cc
+  filling.cc
+  run_driver.cc
+  vtk_writer.cc
+)
+target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analysis
+                      PRIVATE Threads::Threads)
+target_compile_definitions(drum_engine PRIVATE DRUM_BUILD_VERSION="${DRUM_BUILD_VERSION}")
+# -fno-math-errno lets GCC vectorise loops with sqrt (peers/README.md).
+target_compile_options(drum_engine PRIVATE -fno-math-errno)
+if(DRUM_NATIVE)
+  target_compile_options(drum_engine PRIVATE -march=native)
+endif()
+drum_warnings(drum_engine)

@@ -1,0 +1,213 @@
+#include "engine/analysis/model_fit.h"
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace drum::analysis {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// G(A; k, eps): the upper Hopf root in g (continued past the fold), independent of r1
+// and r2: Omega_c = G / r1 - r2.
+double HopfG(double amplitude_um, double k, double eps) {
+  SelkovParams unit;
+  unit.eps = eps;
+  unit.r1 = 1.0;
+  unit.r2 = 0.0;
+  unit.k = k;
+  StatusOr<double> g = UpperCriticalOmegaExtended(amplitude_um, unit);
+  return g.ok() ? *g : kNaN;
+}
+
+struct Problem {
+  std::vector<double> a, y, w;  // amplitude, measured, weight 1/sigma
+  double eps = 0.01;
+};
+
+// Weighted residuals and (optionally) their Jacobian at theta = (r1, r2, k).
+bool Evaluate(const Problem& pb, const Eigen::Vector3d& th, Eigen::VectorXd* r,
+              Eigen::MatrixXd* jac) {
+  const int n = static_cast<int>(pb.a.size());
+  r->resize(n);
+  if (jac) jac->resize(n, 3);
+  for (int i = 0; i < n; ++i) {
+    const double g = HopfG(pb.a[i], th(2), pb.eps);
+    if (!std::isfinite(g)) return false;
+    (*r)(i) = pb.w[i] * (g / th(0) - th(1) - pb.y[i]);
+    if (jac) {
+      (*jac)(i, 0) = pb.w[i] * (-g / (th(0) * th(0)));
+      (*jac)(i, 1) = -pb.w[i];
+      double dk = 0.0;
+      if (pb.a[i] > 0) {
+        const double h = 1e-5 * std::max(1.0, std::abs(th(2)));
+        const double gp = HopfG(pb.a[i], th(2) + h, pb.eps);
+        const double gm = HopfG(pb.a[i], std::max(1e-12, th(2) - h), pb.eps);
+        const double span = th(2) + h - std::max(1e-12, th(2) - h);
+        if (!std::isfinite(gp) || !std::isfinite(gm)) return false;
+        dk = (gp - gm) / span / th(0);
+      }
+      (*jac)(i, 2) = pb.w[i] * dk;
+    }
+  }
+  return true;
+}
+
+struct LmRun {
+  Eigen::Vector3d theta;
+  double chi2 = std::numeric_limits<double>::infinity();
+  bool converged = false;
+  int iterations = 0;
+};
+
+LmRun RunLm(const Problem& pb, Eigen::Vector3d theta, int max_iterations) {
+  LmRun run;
+  Eigen::VectorXd r;
+  Eigen::MatrixXd jac;
+  if (!Evaluate(pb, theta, &r, &jac)) return run;
+  double chi2 = r.squaredNorm();
+  double lambda = 1e-3;
+  for (int it = 0; it < max_iterations; ++it) {
+    run.iterations = it + 1;
+    const Eigen::Matrix3d jtj = jac.transpose() * jac;
+    const Eigen::Vector3d grad = jac.transpose() * r;
+    bool accepted = false;
+    Eigen::Vector3d step = Eigen::Vector3d::Zero();
+    double new_chi2 = chi2;
+    Eigen::VectorXd new_r;
+    for (int tries = 0; tries < 40; ++tries) {
+      Eigen::Matrix3d a = jtj;
+      for (int d = 0; d < 3; ++d) a(d, d) += lambda * std::max(jtj(d, d), 1e-12);
+      step = a.ldlt().solve(-grad);
+      const Eigen::Vector3d trial = theta + step;
+      if (step.allFinite() && trial(0) > 0 && trial(2) > 0 &&
+          Evaluate(pb, trial, &new_r, nullptr)) {
+        new_chi2 = new_r.squaredNorm();
+        if (new_chi2 < chi2) {
+          accepted = true;
+          break;
+        }
+      }
+      lambda *= 4.0;
+    }
+    if (!accepted) {
+      run.converged = true;  // no descent direction left at any damping: a minimum
+      break;
+    }
+    const double rel_change = (chi2 - new_chi2) / std::max(chi2, 1e-300);
+    const double rel_step = step.norm() / std::max(theta.norm(), 1e-300);
+    theta += step;
+    chi2 = new_chi2;
+    lambda = std::max(lambda / 8.0, 1e-12);
+    if (!Evaluate(pb, theta, &r, &jac)) return run;
+    if (rel_change < 1e-12 || rel_step < 1e-10 || chi2 == 0) {
+      run.converged = true;
+      break;
+    }
+  }
+  run.theta = theta;
+  run.chi2 = chi2;
+  return run;
+}
+
+}  // namespace
+
+StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,
+                                        const ModelFitOptions& options) {
+  DRUM_RETURN_IF_ERROR(ValidateSelkovParams(options.initial));
+  if (points.size() < 3) {
+    return Status::InvalidArgument("model fit needs at least 3 (A, Omega_c) points, got " +
+                                   std::to_string(points.size()));
+  }
+  if (options.max_iterations < 1) {
+    return Status::InvalidArgument("model fit: max_iterations must be >= 1");
+  }
+  Problem pb;
+  pb.eps = options.initial.eps;
+  int with_sigma = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const CriticalPoint& p = points[i];
+    if (!std::isfinite(p.amplitude_um) || p.amplitude_um < 0) {
+      std::ostringstream os;
+      os << "point " << i << ": amplitude " << p.amplitude_um
+         << " um is invalid (allowed: finite, >= 0)";
+      return Status::InvalidArgument(os.str());
+    }
+    if (!std::isfinite(p.omega_c_rpm)) {
+      return Status::InvalidArgument("point " + std::to_string(i) + ": omega_c is not finite");
+    }
+    if (std::isfinite(p.sigma_rpm) && p.sigma_rpm > 0) ++with_sigma;
+  }
+  if (with_sigma != 0 && with_sigma != static_cast<int>(points.size())) {
+    return Status::InvalidArgument(
+        "model fit: sigma must be given (> 0) for every point or for none");
+  }
+  const bool weighted = with_sigma > 0;
+  for (const CriticalPoint& p : points) {
+    pb.a.push_back(p.amplitude_um);
+    pb.y.push_back(p.omega_c_rpm);
+    pb.w.push_back(weighted ? 1.0 / p.sigma_rpm : 1.0);
+  }
+
+  const SelkovParams& ini = options.initial;
+  std::vector<Eigen::Vector3d> starts = {{ini.r1, ini.r2, ini.k}};
+  if (options.restarts) {
+    for (double fr1 : {0.5, 2.0}) {
+      for (double dr2 : {-2.0, 2.0}) {
+        for (double fk : {0.5, 2.0}) starts.push_back({ini.r1 * fr1, ini.r2 + dr2, ini.k * fk});
+      }
+    }
+  }
+  LmRun best;
+  for (const Eigen::Vector3d& s : starts) {
+    LmRun run = RunLm(pb, s, options.max_iterations);
+    if (run.chi2 < best.chi2) best = run;
+  }
+  if (!std::isfinite(best.chi2)) {
+    return Status::Internal("model fit: no start gave a finite objective");
+  }
+
+  ModelFitResult out;
+  out.weighted = weighted;
+  out.params = ini;
+  out.params.r1 = best.theta(0);
+  out.params.r2 = best.theta(1);
+  out.params.k = best.theta(2);
+  out.chi2 = best.chi2;
+  out.converged = best.converged;
+  out.iterations = best.iterations;
+  Eigen::VectorXd r;
+  Eigen::MatrixXd jac;
+  Evaluate(pb, best.theta, &r, &jac);
+  double sum_sq = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const double res = r(static_cast<int>(i)) / pb.w[i];
+    out.residuals_rpm.push_back(res);
+    sum_sq += res * res;
+  }
+  out.rms_residual_rpm = std::sqrt(sum_sq / points.size());
+  out.std_errors = {kNaN, kNaN, kNaN};
+  const int dof = static_cast<int>(points.size()) - 3;
+  // Columns scaled to unit norm before inverting (r1, r2, k differ in scale).
+  const Eigen::Vector3d norms = jac.colwise().norm().transpose();
+  const Eigen::Vector3d inv_norms =
+      (norms.array() > 0).select(norms.cwiseInverse(), Eigen::Vector3d::Zero());
+  const Eigen::MatrixXd scaled = jac * inv_norms.asDiagonal();
+  const Eigen::Matrix3d jtj = scaled.transpose() * scaled;
+  Eigen::FullPivLU<Eigen::Matrix3d> lu(jtj);
+  if ((norms.array() > 0).all() && lu.isInvertible() && (weighted || dof > 0)) {
+    const Eigen::Matrix3d cov = inv_norms.asDiagonal() * lu.inverse() * inv_norms.asDiagonal() *
+                                (weighted ? 1.0 : best.chi2 / dof);
+    bool ok = true;
+    for (int d = 0; d < 3; ++d) {
+      ok = ok && cov(d, d) >= 0;
+      out.std_errors[d] = cov(d, d) >= 0 ? std::sqrt(cov(d, d)) : kNaN;
+    }
+    out.std_errors_valid = ok;
+  }
+  return out;
+}
+
+}  // namespace drum::analysis

@@ -1,0 +1,63 @@
+// Fitting the self-oscillation model's critical curve to measured critical speeds
+// (the last step of SCIENCE.md section 6): find (r1, r2, k), eps fixed, minimising
+//
+//   chi^2 = sum_i ((Omega_c,model(A_i; r1, r2, k) - Omega_c,i) / sigma_i)^2
+//
+// with Omega_c,model the upper Hopf branch continued past A_max
+// (UpperCriticalOmegaExtended: G(A^k)/r1 - r2, where G is the Hopf root in g, so the
+// objective stays smooth when a trial parameter set puts a point beyond A_max).
+//
+// Method: Levenberg-Marquardt (Marquardt's diagonal scaling) on (r1, r2, k) with the
+// Jacobian d/dr1 = -G/r1^2, d/dr2 = -1 analytic and d/dk by central differences of G;
+// steps leaving r1 > 0, k > 0 are rejected (lambda raised). Restarts from the given
+// initial guess and from a grid of 8 further starts (r1 x {0.5, 2}, r2 +- 2, k x {0.5,
+// 2}); the lowest chi^2 wins. converged: the best run stopped on a relative chi^2
+// change < 1e-12 or a relative step < 1e-10 (not on the iteration cap).
+// Standard errors: sqrt(diag((J^T W J)^-1)), scaled by chi^2/(n-3) when no sigmas are
+// given (NaN for n = 3 then); with sigmas they are taken as absolute.
+//
+// Pure, thread-safe.
+#ifndef DRUM_ENGINE_ANALYSIS_MODEL_FIT_H_
+#define DRUM_ENGINE_ANALYSIS_MODEL_FIT_H_
+
+#include <array>
+#include <vector>
+
+#include "engine/analysis/selkov_model.h"
+#include "engine/status.h"
+
+namespace drum::analysis {
+
+struct CriticalPoint {
+  double amplitude_um = 0;  // A, um, >= 0
+  double omega_c_rpm = 0;   // measured Omega_c, rpm
+  double sigma_rpm = 0;     // its standard uncertainty, rpm; <= 0 or NaN: not given
+};
+
+struct ModelFitOptions {
+  SelkovParams initial;     // eps is held fixed at initial.eps
+  int max_iterations = 200;  // per start
+  bool restarts = true;      // also try the 8 perturbed starts
+};
+
+struct ModelFitResult {
+  SelkovParams params;             // best fit (eps as given)
+  double chi2 = 0;                 // weighted SSE at the optimum (rpm^2 if unweighted)
+  double rms_residual_rpm = 0;     // sqrt(mean of squared unweighted residuals)
+  std::vector<double> residuals_rpm;  // model - measured, per point, rpm
+  std::array<double, 3> std_errors{};  // r1, r2, k; NaN if unavailable
+  bool std_errors_valid = false;
+  bool converged = false;
+  int iterations = 0;  // of the winning start
+  bool weighted = false;
+};
+
+// InvalidArgument if fewer than 3 points, a non-finite or negative amplitude, a
+// non-finite Omega_c, sigmas given for some points but not others, or bad initial
+// parameters. Internal if no start produced a finite objective.
+StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,
+                                        const ModelFitOptions& options = ModelFitOptions());
+
+}  // namespace drum::analysis
+
+#endif  // DRUM_ENGINE_ANALYSIS_MODEL_FIT_H_

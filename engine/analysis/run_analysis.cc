@@ -1,0 +1,159 @@
+#include "engine/analysis/run_analysis.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace drum::analysis {
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+}  // namespace
+
+const char* RegimeName(Regime r) {
+  return r == Regime::kDiscrete ? "discrete" : "continuous";
+}
+
+StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
+                                 double window_start, double window_end, double energy_scale_j,
+                                 const RegimeCriteria& criteria) {
+  if (!std::isfinite(window_start) || !std::isfinite(window_end) || window_start < 0 ||
+      window_end > 1 || window_start >= window_end) {
+    std::ostringstream os;
+    os << "steady window [" << window_start << ", " << window_end
+       << "] is invalid (allowed: fractions of the run with 0 <= start < end <= 1)";
+    return Status::InvalidArgument(os.str());
+  }
+  if (!std::isfinite(energy_scale_j) || energy_scale_j <= 0) {
+    std::ostringstream os;
+    os << "energy scale " << energy_scale_j << " J is invalid (allowed: finite, > 0)";
+    return Status::InvalidArgument(os.str());
+  }
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const engine::Sample& s = samples[i];
+    if (!std::isfinite(s.time) || !std::isfinite(s.kinetic_translational) ||
+        !std::isfinite(s.kinetic_rigid)) {
+      return Status::InvalidArgument("sample " + std::to_string(i) +
+                                     " has a non-finite time or kinetic energy");
+    }
+    if (i > 0 && s.time < samples[i - 1].time) {
+      return Status::InvalidArgument("sample " + std::to_string(i) +
+                                     " has a time earlier than the previous sample");
+    }
+  }
+
+  RunAnalysis out;
+  out.delta_k_min = out.delta_k_min_time = out.excess_max = kNaN;
+  out.mean_avalanche_period = out.surface_angle_before = out.surface_angle_after = kNaN;
+  if (samples.empty()) return out;
+  const double duration = samples.back().time;
+  out.window_start_s = window_start * duration;
+  out.window_end_s = window_end * duration;
+  const double tol = 1e-12 * std::max(1.0, std::abs(duration));
+  std::vector<size_t> idx;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    if (samples[i].time >= out.window_start_s - tol && samples[i].time <= out.window_end_s + tol) {
+      idx.push_back(i);
+    }
+  }
+  out.window_samples = static_cast<int>(idx.size());
+  if (idx.empty()) return out;
+  out.valid = true;
+
+  const size_t m = idx.size();
+  std::vector<double> e(m);
+  size_t j_min = 0, j_max = 0;
+  for (size_t j = 0; j < m; ++j) {
+    const engine::Sample& s = samples[idx[j]];
+    e[j] = s.kinetic_translational - s.kinetic_rigid;
+    if (e[j] < e[j_min]) j_min = j;
+    if (e[j] > e[j_max]) j_max = j;
+  }
+  const double e_min = e[j_min], e_max = e[j_max];
+  out.delta_k_min = e_min;
+  out.delta_k_min_time = samples[idx[j_min]].time;
+  out.excess_max = e_max;
+  const double range = e_max - e_min;
+  if (!(range >= criteria.min_excursion * energy_scale_j) || range <= 0) return out;
+
+  // Excursions with hysteresis; remember each one's peak.
+  const double enter = e_min + criteria.peak_level * range;
+  const double leave = e_min + criteria.exit_level * range;
+  const double base = e_min + criteria.base_level * range;
+  std::vector<size_t> peaks;
+  bool inside = false;
+  for (size_t j = 0; j < m; ++j) {
+    if (!inside) {
+      if (e[j] > enter) {
+        inside = true;
+        peaks.push_back(j);
+      }
+    } else {
+      if (e[j] > e[peaks.back()]) peaks.back() = j;
+      if (e[j] < leave) inside = false;
+    }
+  }
+  out.avalanche_count = static_cast<int>(peaks.size());
+  if (peaks.size() >= 2) {
+    out.mean_avalanche_period =
+        (samples[idx[peaks.back()]].time - samples[idx[peaks.front()]].time) /
+        static_cast<double>(peaks.size() - 1);
+  }
+
+  // Return test on every gap between consecutive peaks.
+  const double return_level =
+      std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * e_max);
+  for (size_t p = 0; p + 1 < peaks.size(); ++p) {
+    double gap_min = std::numeric_limits<double>::infinity();
+    for (size_t j = peaks[p] + 1; j < peaks[p + 1]; ++j) gap_min = std::min(gap_min, e[j]);
+    ++out.gaps;
+    if (gap_min <= return_level) ++out.gaps_returned;
+  }
+  const bool discrete =
+      peaks.size() >= 2 && out.gaps > 0 &&
+      out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12;
+  out.regime = discrete ? Regime::kDiscrete : Regime::kContinuous;
+
+  // Onsets, ends and the surface angles around each avalanche.
+  double sum_before = 0, sum_after = 0;
+  int n_angles = 0;
+  for (size_t peak : peaks) {
+    Avalanche av;
+    av.peak_time = samples[idx[peak]].time;
+    av.peak_excess = e[peak];
+    av.onset_time = av.end_time = kNaN;
+    long onset = -1, end = -1;
+    for (long j = static_cast<long>(peak) - 1; j >= 0; --j) {
+      if (e[j] <= base) {
+        onset = j;
+        break;
+      }
+    }
+    for (size_t j = peak + 1; j < m; ++j) {
+      if (e[j] <= base) {
+        end = static_cast<long>(j);
+        break;
+      }
+    }
+    if (onset >= 0) av.onset_time = samples[idx[onset]].time;
+    if (end >= 0) av.end_time = samples[idx[end]].time;
+    if (onset >= 0 && end >= 0) {
+      const double before = samples[idx[onset]].surface_angle;
+      const double after = samples[idx[end]].surface_angle;
+      if (std::isfinite(before) && std::isfinite(after)) {
+        sum_before += before;
+        sum_after += after;
+        ++n_angles;
+      }
+    }
+    out.avalanches.push_back(av);
+  }
+  if (discrete && n_angles > 0) {
+    out.angles_valid = true;
+    out.surface_angle_before = sum_before / n_angles;
+    out.surface_angle_after = sum_after / n_angles;
+  }
+  return out;
+}
+
+}  // namespace drum::analysis

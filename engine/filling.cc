@@ -1,0 +1,220 @@
+#include "engine/filling.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <unordered_map>
+
+#include "engine/simulation.h"
+
+namespace drum::engine {
+
+namespace {
+
+constexpr double kInsertionPacking = 0.2;
+constexpr uint64_t kBedMagic = 0x3142444d55524400ULL;  // "\0DRUMDB1"
+
+// Area of the disk of radius rho below the chord at height h (|h| <= rho).
+double SegmentArea(double rho, double h) {
+  h = std::clamp(h, -rho, rho);
+  return rho * rho * std::acos(-h / rho) + h * std::sqrt(rho * rho - h * h);
+}
+
+}  // namespace
+
+StatusOr<std::vector<ParticleState>> RandomFilling(const Scene& s) {
+  const int64_t n = s.particle_count;
+  const double d = s.particle_diameter, r = s.ParticleRadius();
+  const double rho = 0.5 * s.drum_diameter - r;  // centres stay inside this disk
+  const double half_x = 0.5 * s.drum_length - r;
+  if (rho <= 0 || half_x < 0) return Status::InvalidArgument("drum.diameter: too small for one particle");
+  // "Up" in the y-z plane (opposite to gravity's projection); none: fill all.
+  const double gy = s.gravity.y, gz = s.gravity.z, gn = std::hypot(gy, gz);
+  const double uy = gn > 0 ? -gy / gn : 0, uz = gn > 0 ? -gz / gn : 1;
+  const double particle_volume = std::numbers::pi * d * d * d / 6.0;
+  const double needed_area = n * particle_volume / (kInsertionPacking * 2 * std::max(half_x, 1e-300));
+  double h_top = rho;
+  if (gn > 0) {
+    double lo = -rho, hi = rho;
+    for (int it = 0; it < 60; ++it) {
+      double mid = 0.5 * (lo + hi);
+      (SegmentArea(rho, mid) < needed_area ? lo : hi) = mid;
+    }
+    h_top = hi;
+  }
+  std::mt19937_64 rng(s.seed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  // Hash grid with cells of size d: a new sphere can only overlap neighbours.
+  auto cell_key = [d](double v) { return static_cast<int64_t>(std::floor(v / d)); };
+  auto key3 = [](int64_t a, int64_t b, int64_t c) {
+    return (a * 73856093) ^ (b * 19349663) ^ (c * 83492791);
+  };
+  std::unordered_multimap<int64_t, int32_t> grid;
+  grid.reserve(n * 2);
+  std::vector<ParticleState> out;
+  out.reserve(n);
+  int64_t attempts = 0;
+  const int64_t attempts_per_widening = 2000 * n + 10000;
+  while (static_cast<int64_t>(out.size()) < n) {
+    if (++attempts > attempts_per_widening) {
+      if (h_top >= rho) {
+        return Status::InvalidArgument("particles.count: could only insert " + std::to_string(out.size()) +
+                                       " of " + std::to_string(n) + " particles without overlap");
+      }
+      h_top = std::min(rho, h_top + d);
+      attempts = 0;
+    }
+    const double y = (2 * unit(rng) - 1) * rho, z = (2 * unit(rng) - 1) * rho;
+    const double x = (2 * unit(rng) - 1) * half_x;
+    if (y * y + z * z > rho * rho) continue;
+    if (y * uy + z * uz > h_top) continue;
+    const Vec3 p{x, y, z};
+    const int64_t cx = cell_key(x), cy = cell_key(y), cz = cell_key(z);
+    bool overlap = false;
+    for (int64_t a = cx - 1; a <= cx + 1 && !overlap; ++a)
+      for (int64_t b = cy - 1; b <= cy + 1 && !overlap; ++b)
+        for (int64_t c = cz - 1; c <= cz + 1 && !overlap; ++c) {
+          auto range = grid.equal_range(key3(a, b, c));
+          for (auto it = range.first; it != range.second; ++it) {
+            if (Norm2(out[it->second].position - p) < d * d) { overlap = true; break; }
+          }
+        }
+    if (overlap) continue;
+    grid.emplace(key3(cx, cy, cz), static_cast<int32_t>(out.size()));
+    out.push_back({p, Vec3{}, Vec3{}});
+  }
+  return out;
+}
+
+StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleState>& initial,
+                              const RunOptions& options, const RunCallbacks& callbacks) {
+  Scene still = scene;
+  still.omega = 0;
+  still.vibration_amplitude = 0;
+  Simulation sim(still);
+  sim.SetState(initial);
+  sim.SortByCell();
+  const double g = Norm(scene.gravity);
+  const double threshold = scene.settle_kinetic_per_particle * scene.ParticleMass() * g *
+                           scene.particle_diameter * static_cast<double>(initial.size());
+  const int64_t check_every = std::max<int64_t>(1, std::llround(0.01 / scene.dt));
+  const int64_t min_steps = std::llround(0.05 / scene.dt);
+  const int64_t max_steps = std::llround(scene.settle_max_time / scene.dt);
+  SettleResult result;
+  auto start = std::chrono::steady_clock::now();
+  auto last_progress = start;
+  if (g > 0) {
+    for (int64_t step = 1; step <= max_steps; ++step) {
+      Status st = sim.Step();
+      if (!st.ok()) return Status::Diverged("while settling: " + st.message());
+      if (callbacks.cancel && callbacks.cancel->load(std::memory_order_relaxed)) {
+        return Status::Cancelled("cancelled while settling");
+      }
+      if (step % check_every == 0) {
+        Energies e = sim.ComputeEnergies();
+        result.final_kinetic = e.kinetic_translational + e.kinetic_rotational;
+        if (!std::isfinite(result.final_kinetic)) {
+          return Status::Diverged("while settling: non-finite kinetic energy at t = " + std::to_string(sim.time()) + " s");
+        }
+        if (step >= min_steps && result.final_kinetic < threshold) {
+          result.at_rest = true;
+          break;
+        }
+        auto now = std::chrono::steady_clock::now();
+        if (callbacks.on_progress &&
+            std::chrono::duration<double>(now - last_progress).count() >= options.progress_interval) {
+          last_progress = now;
+          Progress p;
+          p.phase = "settling";
+          p.sim_time = sim.time();
+          p.end_time = scene.settle_max_time;
+          p.step = step;
+          double el = std::chrono::duration<double>(now - start).count();
+          p.steps_per_second = step / std::max(el, 1e-9);
+          callbacks.on_progress(p);
+        }
+      }
+    }
+  } else {
+    result.at_rest = true;
+  }
+  result.steps = sim.step_count();
+  result.simulated_seconds = sim.time();
+  result.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  // The settled bed is stored in cell order and exactly at rest (the residual
+  // velocities are below the settling threshold): a run starts from exactly
+  // what the cache holds, whichever path produced it.
+  std::vector<ParticleState> state = sim.State();
+  for (ParticleState& p : state) p.velocity = p.angular_velocity = Vec3{};
+  Simulation sorter(still);
+  sorter.SetState(state);
+  sorter.SortByCell();
+  result.bed = sorter.State();
+  return result;
+}
+
+std::string BedCacheKey(const Scene& s) {
+  nlohmann::json full = SceneToJson(s);
+  nlohmann::json key;
+  key["particles"] = full["particles"];
+  key["drum_diameter"] = s.drum_diameter;
+  key["drum_length"] = s.drum_length;
+  key["contact"] = full["contact"];
+  key["gravity"] = full["gravity"];
+  key["dt"] = s.dt;
+  key["filling"] = full["filling"];
+  key["filling"].erase("reuse");
+  key["skin"] = s.skin_fraction;
+  key["format"] = 1;
+  const std::string text = key.dump();
+  uint64_t h = 1469598103934665603ULL;  // FNV-1a 64
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ULL;
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {
+  std::error_code ec;
+  std::filesystem::path p(path);
+  if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path(), ec);
+  const std::string tmp = path + ".tmp" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count());
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) return Status::Unavailable("cannot write bed cache file " + tmp);
+    const uint64_t n = bed.size();
+    out.write(reinterpret_cast<const char*>(&kBedMagic), sizeof kBedMagic);
+    out.write(reinterpret_cast<const char*>(&n), sizeof n);
+    out.write(reinterpret_cast<const char*>(bed.data()), static_cast<std::streamsize>(n * sizeof(ParticleState)));
+    if (!out) return Status::Unavailable("short write to bed cache file " + tmp);
+  }
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) return Status::Unavailable("cannot rename bed cache file to " + path + ": " + ec.message());
+  return Status::Ok();
+}
+
+StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::NotFound("no bed cache file " + path);
+  uint64_t magic = 0, n = 0;
+  in.read(reinterpret_cast<char*>(&magic), sizeof magic);
+  in.read(reinterpret_cast<char*>(&n), sizeof n);
+  if (!in || magic != kBedMagic || static_cast<int64_t>(n) != expected_count) {
+    return Status::DataLoss("bed cache file " + path + " is not a bed of " + std::to_string(expected_count) + " particles");
+  }
+  std::vector<ParticleState> bed(n);
+  in.read(reinterpret_cast<char*>(bed.data()), static_cast<std::streamsize>(n * sizeof(ParticleState)));
+  if (!in) return Status::DataLoss("bed cache file " + path + " is truncated");
+  return bed;
+}
+
+}  // namespace drum::engine

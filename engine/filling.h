@@ -1,0 +1,46 @@
+// Filling: the initial bed of a run. Seeded random insertion without
+// overlaps, settling under gravity in a still drum, and the cache of settled
+// beds (runs that share a filling settle once).
+#ifndef DRUM_ENGINE_FILLING_H_
+#define DRUM_ENGINE_FILLING_H_
+
+#include <string>
+#include <vector>
+
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+#include "engine/status.h"
+
+namespace drum::engine {
+
+// particles.count spheres placed uniformly at random (seed particles.seed) in
+// the lower part of the drum (packing about 0.2 there), none overlapping.
+StatusOr<std::vector<ParticleState>> RandomFilling(const Scene& scene);
+
+struct SettleResult {
+  std::vector<ParticleState> bed;  // in cell order
+  int64_t steps = 0;
+  double wall_seconds = 0;
+  double simulated_seconds = 0;
+  bool at_rest = false;       // false: filling.settle_max_time ran out first
+  double final_kinetic = 0;   // J, translational + rotational at the end
+};
+
+// Runs the filling with the drum still (Omega = 0, A = 0) until the kinetic
+// energy per particle falls below filling.settle_kinetic_per_particle x m g d
+// (checked every 10 ms after 50 ms), or filling.settle_max_time.
+StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleState>& initial,
+                              const RunOptions& options, const RunCallbacks& callbacks);
+
+// A hex key of everything that determines the settled bed (particles, drum
+// size, contact law, gravity, dt, settling criteria; not Omega or vibration).
+std::string BedCacheKey(const Scene& scene);
+
+// Binary bed files: written to a temporary name and renamed (atomic), so
+// concurrent workers never read a partial file.
+Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed);
+StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count);
+
+}  // namespace drum::engine
+
+#endif  // DRUM_ENGINE_FILLING_H_

@@ -1,0 +1,81 @@
+// RunScene: the whole life of one run: fill (or load a cached settled bed, or
+// place explicit particles), settle, then the rotating phase with sampling.
+//
+// Thread safety: RunScene is reentrant; each call owns its Simulation. The
+// callbacks run on the calling thread, synchronously, between steps: keep them
+// short (the service copies the sample into a queue and returns).
+#ifndef DRUM_ENGINE_RUN_DRIVER_H_
+#define DRUM_ENGINE_RUN_DRIVER_H_
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "engine/analysis/run_analysis.h"
+#include "engine/sample.h"
+#include "engine/scene.h"
+#include "engine/status.h"
+#include "engine/step_profile.h"
+#include "engine/vec3.h"
+
+namespace drum::engine {
+
+struct Progress {
+  const char* phase = "";    // "settling" or "running"
+  double sim_time = 0;       // s into the phase
+  double end_time = 0;       // s, the phase's planned length (settling: its maximum)
+  int64_t step = 0;          // steps into the phase
+  double steps_per_second = 0;
+  double eta_seconds = 0;    // wall seconds left in the run (running phase)
+};
+
+struct RunOptions {
+  std::string bed_cache_dir;      // where settled beds are kept; empty: no cache
+  std::string snapshot_dir;       // ParaView .vtp/.pvd output; empty: none
+  double progress_interval = 0.5; // wall seconds between on_progress calls
+  bool keep_samples = true;       // collect samples into RunOutcome::samples
+};
+
+struct RunCallbacks {
+  std::function<void(const Sample&)> on_sample;      // each finished sample
+  std::function<void(const Progress&)> on_progress;  // throttled by progress_interval
+  const std::atomic<bool>* cancel = nullptr;          // set true to stop within one step
+};
+
+struct ParticleState {
+  Vec3 position, velocity, angular_velocity;  // m, m/s, rad/s
+};
+
+struct RunSummary {
+  int64_t settle_steps = 0;
+  int64_t steps = 0;                  // rotating-phase steps
+  double settle_wall_seconds = 0;
+  double wall_seconds = 0;            // rotating phase
+  double particle_steps_per_second = 0;  // rotating phase
+  double delta_k_min = 0;             // J, min over the steady window of K - K_rigid
+  bool delta_k_min_valid = false;     // false when the window holds no sample
+  analysis::RunAnalysis analysis;     // regime, avalanches, angles (valid: analysis.valid)
+  bool bed_from_cache = false;
+  std::string bed_cache_file;
+  double dt_over_critical = 0;        // dt / dt_crit for the stiffest contact
+  std::vector<std::string> warnings;  // e.g. dt near the stability limit
+  StepProfile profile;                // rotating phase
+};
+
+struct RunOutcome {
+  Status status;  // OK, CANCELLED, DIVERGED (reason in the message), INVALID_ARGUMENT
+  RunSummary summary;
+  std::vector<Sample> samples;          // when RunOptions::keep_samples
+  std::vector<ParticleState> final_state;
+};
+
+RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks);
+
+// The build version string stamped into summaries ("0.1.0+<git describe>").
+const char* BuildVersion();
+
+}  // namespace drum::engine
+
+#endif  // DRUM_ENGINE_RUN_DRIVER_H_

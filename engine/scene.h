@@ -1,0 +1,117 @@
+// Scene: everything that defines one drum simulation, in SI units.
+//
+// The JSON form (docs/scene.md) is the contract shared by the CLI, the service
+// and users; its key paths ("drum.omega_rpm", "contact.restitution", ...) name
+// the fields below. A missing key takes the paper's default (SCIENCE.md s.1).
+// The only non-SI key is drum.omega_rpm; Scene stores rad/s.
+#ifndef DRUM_ENGINE_SCENE_H_
+#define DRUM_ENGINE_SCENE_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "engine/status.h"
+#include "engine/vec3.h"
+
+namespace drum::engine {
+
+struct ExplicitParticle {
+  Vec3 position;          // m
+  Vec3 velocity;          // m/s
+  Vec3 angular_velocity;  // rad/s
+};
+
+// How particle-wall contacts are calibrated from (t_c, e).
+enum class WallCalibration {
+  kPerContact,       // wall contacts get their own k_n, eta_n (m_eff = m): t_c, e exact
+  kSingleStiffness,  // MercuryDPM habit: pair k_n, eta_n for walls too (t_c 7.05e-4, e 0.778)
+};
+
+struct Scene {
+  // particles.*
+  int64_t particle_count = 4500;
+  double particle_diameter = 1e-3;  // m
+  double particle_density = 2500;   // kg/m^3
+  uint64_t seed = 1;
+  std::vector<ExplicitParticle> explicit_particles;  // non-empty: replaces the filling
+
+  // drum.* (axis = x, centred at the origin)
+  double drum_diameter = 50e-3;  // m
+  double drum_length = 10e-3;    // m
+  double omega = 0;              // rad/s (JSON: drum.omega_rpm); default 10 rpm set in ctor
+
+  // vibration.* : every wall moves along x as A sin(2 pi f t)
+  double vibration_amplitude = 0.8e-6;  // m
+  double vibration_frequency = 120;     // Hz
+
+  // contact.*
+  double collision_time = 5e-4;  // s
+  double restitution = 0.7;      // 1
+  double sliding_friction_particle = 0.74;
+  double sliding_friction_wall = 0.40;
+  double rolling_friction_particle = 0.15;
+  double rolling_friction_wall = 0.01;
+  double tangential_stiffness_ratio = 2.0 / 7.0;  // k_t/k_n = eta_t/eta_n
+  double rolling_stiffness_ratio = 2.0 / 7.0;     // k_r/k_n = eta_r/eta_n
+  WallCalibration wall_calibration = WallCalibration::kPerContact;
+  bool clip_normal_force = false;  // false: MercuryDPM's unclipped F_n (default)
+
+  Vec3 gravity{0, 0, -9.81};  // m/s^2
+
+  // time.*
+  double dt = 1e-5;               // s
+  double turns = 2;               // drum turns after settling
+  double duration = 0;            // s; > 0 replaces turns
+  double sample_interval = 0.01;  // s
+
+  // filling.*
+  double settle_max_time = 3.0;      // s of simulated settling before giving up
+  double settle_kinetic_per_particle = 1e-4;  // settled when K/N < this * m g d
+  bool settle_reuse = true;          // reuse a cached settled bed if one exists
+
+  // analysis.*: steady window as fractions of the rotating phase
+  double steady_window_start = 0.5;
+  double steady_window_end = 1.0;
+
+  // numerics.*
+  double skin_fraction = 0.1;        // Verlet skin / d
+  double max_energy_factor = 100;    // runaway when K exceeds this x the energy scale
+
+  // output.*
+  double snapshot_interval = 0;  // s; 0 = no ParaView snapshots
+
+  Scene();
+
+  // Derived quantities.
+  double ParticleRadius() const { return 0.5 * particle_diameter; }
+  double ParticleMass() const;           // kg
+  double ParticleInertia() const;        // kg m^2, 2/5 m r^2
+  int64_t ParticleCount() const;         // explicit list size when given
+  double RunDuration() const;            // s of the rotating phase
+  double OmegaRpm() const;
+};
+
+// The paper's scene (SCIENCE.md section 1).
+Scene PaperScene();
+
+// Parses a scene from JSON. Missing keys take defaults; unknown keys and bad
+// values are INVALID_ARGUMENT naming the key path, value and allowed range.
+StatusOr<Scene> SceneFromJson(const nlohmann::json& j);
+StatusOr<Scene> SceneFromJsonText(const std::string& text);
+
+// The fully resolved scene as JSON (every key present).
+nlohmann::json SceneToJson(const Scene& scene);
+
+// Applies "key.path=value" to a JSON scene object (value parsed as JSON, else
+// taken as a string). INVALID_ARGUMENT for malformed assignments.
+Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json);
+
+// Checks every value against its range; returns the first violation.
+Status ValidateScene(const Scene& scene);
+
+}  // namespace drum::engine
+
+#endif  // DRUM_ENGINE_SCENE_H_

@@ -1,0 +1,329 @@
+#include "engine/simulation.h"
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <string>
+
+#include "engine/contact_law.h"
+
+namespace drum::engine {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+std::string FormatVec(Vec3 v) {
+  return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ", " + std::to_string(v.z) + ")";
+}
+
+}  // namespace
+
+Simulation::Simulation(const Scene& scene)
+    : dt_(scene.dt),
+      radius_(scene.ParticleRadius()),
+      mass_(scene.ParticleMass()),
+      inv_mass_(1.0 / scene.ParticleMass()),
+      inv_inertia_(1.0 / scene.ParticleInertia()),
+      skin_(scene.skin_fraction * scene.particle_diameter),
+      gravity_(scene.gravity),
+      params_(DeriveContactParams(scene)),
+      walls_(DrumWalls::FromScene(scene)) {
+  const double margin = walls_.radius + 2 * radius_ + skin_;
+  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
+  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin},
+                       2 * radius_ + skin_);
+  SelectKernels(scene);
+  wall_offset_ = walls_.AxialOffset(0);
+}
+
+void Simulation::SelectKernels(const Scene& s) {
+  // Terms that are off cost nothing: each combination is its own instantiation.
+  const bool slide_p = s.sliding_friction_particle > 0, roll_p = s.rolling_friction_particle > 0;
+  const bool slide_w = s.sliding_friction_wall > 0, roll_w = s.rolling_friction_wall > 0;
+  const bool clip = s.clip_normal_force;
+#define DRUM_PICK(kernel, member, slide, roll)                                            \
+  if (clip) {                                                                             \
+    if (slide && roll) member = &Simulation::kernel<true, true, true>;                     \
+    else if (slide) member = &Simulation::kernel<true, false, true>;                      \
+    else if (roll) member = &Simulation::kernel<false, true, true>;                       \
+    else member = &Simulation::kernel<false, false, true>;                                \
+  } else {                                                                                \
+    if (slide && roll) member = &Simulation::kernel<true, true, false>;                    \
+    else if (slide) member = &Simulation::kernel<true, false, false>;                     \
+    else if (roll) member = &Simulation::kernel<false, true, false>;                      \
+    else member = &Simulation::kernel<false, false, false>;                               \
+  }
+  DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p)
+  DRUM_PICK(WallForces, wall_kernel_, slide_w, roll_w)
+#undef DRUM_PICK
+}
+
+void Simulation::SetState(const std::vector<ParticleState>& state) {
+  const size_t n = state.size();
+  pos_.resize(n);
+  vel_.resize(n);
+  omega_.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    pos_[i] = state[i].position;
+    vel_[i] = state[i].velocity;
+    omega_[i] = state[i].angular_velocity;
+  }
+  force_.assign(n, Vec3{});
+  torque_.assign(n, Vec3{});
+  pos_at_build_ = pos_;
+  wall_sliding_.assign(n * kWallCount, Vec3{});
+  wall_rolling_.assign(n * kWallCount, Vec3{});
+  wall_touching_.assign(n * kWallCount, 0);
+  neighbors_ = NeighborList();
+  const double margin = walls_.radius + 2 * radius_ + skin_;
+  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
+  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin},
+                       2 * radius_ + skin_);
+  needs_build_ = true;
+}
+
+std::vector<ParticleState> Simulation::State() const {
+  std::vector<ParticleState> out(pos_.size());
+  for (size_t i = 0; i < pos_.size(); ++i) out[i] = {pos_[i], vel_[i], omega_[i]};
+  return out;
+}
+
+void Simulation::SortByCell() {
+  std::vector<int32_t> order = neighbors_.CellOrder(pos_);
+  std::vector<ParticleState> state = State(), sorted(state.size());
+  for (size_t k = 0; k < order.size(); ++k) sorted[k] = state[order[k]];
+  SetState(sorted);
+}
+
+Status Simulation::Rebuild() {
+  for (size_t i = 0; i < pos_.size(); ++i) {
+    const Vec3 p = pos_[i];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) ||
+        !std::isfinite(vel_[i].x) || !std::isfinite(vel_[i].y) || !std::isfinite(vel_[i].z)) {
+      return Status::Diverged("particle " + std::to_string(i) + " has a non-finite state at t = " +
+                              std::to_string(time_) + " s (position " + FormatVec(p) + ")");
+    }
+    if (walls_.Escaped(p, time_)) {
+      return Status::Diverged("particle " + std::to_string(i) + " escaped the drum at t = " +
+                              std::to_string(time_) + " s (position " + FormatVec(p) + " m)");
+    }
+  }
+  neighbors_.Rebuild(pos_);
+  walls_.ListCandidates(pos_, radius_, skin_, time_, wall_candidates_);
+  pos_at_build_ = pos_;
+  needs_build_ = false;
+  ++profile_.rebuilds;
+  return Status::Ok();
+}
+
+Status Simulation::RebuildIfNeeded() {
+  if (!needs_build_) {
+    const double limit2 = 0.25 * skin_ * skin_;
+    for (size_t i = 0; i < pos_.size(); ++i) {
+      // Negated so that a NaN displacement forces a rebuild (which reports it).
+      if (!(Norm2(pos_[i] - pos_at_build_[i]) <= limit2)) {
+        needs_build_ = true;
+        break;
+      }
+    }
+  }
+  if (!needs_build_) return Status::Ok();
+  return Rebuild();
+}
+
+template <bool kSliding, bool kRolling, bool kClip>
+void Simulation::PairForces() {
+  const ContactCoefficients& c = params_.pair;
+  const double d = 2 * radius_, d2 = d * d;
+  const int n = static_cast<int>(pos_.size());
+  const int32_t* row = neighbors_.row_start_.data();
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  uint8_t* touching = neighbors_.touching_.data();
+  Vec3* spring_t = neighbors_.sliding_spring_.data();
+  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  for (int i = 0; i < n; ++i) {
+    const Vec3 xi = pos_[i], vi = vel_[i], wi = omega_[i];
+    Vec3 fi{}, ti{};
+    for (int k = row[i]; k < row[i + 1]; ++k) {
+      const int j = nbr[k];
+      const Vec3 dx = xi - pos_[j];
+      const double r2 = Norm2(dx);
+      if (r2 >= d2) {
+        if (touching[k]) {  // the contact opened: its springs die with it
+          touching[k] = 0;
+          spring_t[k] = Vec3{};
+          spring_r[k] = Vec3{};
+        }
+        continue;
+      }
+      touching[k] = 1;
+      const double dist = std::sqrt(r2);
+      const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
+      const double delta = d - dist;
+      const double lever = radius_ - 0.5 * delta;
+      const Vec3 wj = omega_[j];
+      // u_i(c) - u_j(c) with c in the middle of the overlap.
+      const Vec3 v_rel = vi - vel_[j] - lever * Cross(wi + wj, nrm);
+      const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+          c, dt_, nrm, delta, v_rel, wi - wj, lever, lever, &spring_t[k], &spring_r[k]);
+      fi += f.force;
+      force_[j] -= f.force;
+      if constexpr (kSliding || kRolling) {
+        ti += f.torque_p;
+        torque_[j] += f.torque_i;
+      }
+    }
+    force_[i] += fi;
+    if constexpr (kSliding || kRolling) torque_[i] += ti;
+  }
+}
+
+template <bool kSliding, bool kRolling, bool kClip>
+void Simulation::WallForces() {
+  const ContactCoefficients& c = params_.wall;
+  const Vec3 w_wall{walls_.omega, 0, 0};
+  const double r = radius_;
+  auto contact = [&](int i, int wall, Vec3 nrm, double delta) {
+    const int slot = i * kWallCount + wall;
+    if (delta <= 0) {
+      if (wall_touching_[slot]) {
+        wall_touching_[slot] = 0;
+        wall_sliding_[slot] = Vec3{};
+        wall_rolling_[slot] = Vec3{};
+      }
+      return;
+    }
+    wall_touching_[slot] = 1;
+    const double lever = r - 0.5 * delta;
+    const Vec3 cpt = pos_[i] - lever * nrm;
+    const Vec3 u_wall = walls_.VelocityAt(cpt, wall_velocity_);
+    const Vec3 v_rel = vel_[i] - lever * Cross(omega_[i], nrm) - u_wall;
+    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+        c, dt_, nrm, delta, v_rel, omega_[i] - w_wall, lever, 0.0, &wall_sliding_[slot],
+        &wall_rolling_[slot]);
+    force_[i] += f.force;
+    if constexpr (kSliding || kRolling) torque_[i] += f.torque_p;
+  };
+  const double R = walls_.radius;
+  const double inner2 = (R - r) * (R - r);
+  for (int32_t i : wall_candidates_[kCylinder]) {
+    const Vec3 p = pos_[i];
+    const double rho2 = p.y * p.y + p.z * p.z;
+    if (rho2 <= inner2) {
+      contact(i, kCylinder, Vec3{}, 0.0);
+      continue;
+    }
+    const double rho = std::sqrt(rho2);
+    contact(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
+  }
+  const double left = wall_offset_ - walls_.half_length;
+  for (int32_t i : wall_candidates_[kLeftCap]) {
+    contact(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
+  }
+  const double right = wall_offset_ + walls_.half_length;
+  for (int32_t i : wall_candidates_[kRightCap]) {
+    contact(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
+  }
+}
+
+Status Simulation::Step() {
+  const size_t n = pos_.size();
+  const double half_dt = 0.5 * dt_;
+  if (needs_build_) {
+    // First step: forces at the initial positions for the opening half kick.
+    DRUM_RETURN_IF_ERROR(Rebuild());
+    wall_velocity_ = walls_.AxialVelocity(time_);
+    for (size_t i = 0; i < n; ++i) {
+      force_[i] = mass_ * gravity_;
+      torque_[i] = Vec3{};
+    }
+    (this->*pair_kernel_)();
+    (this->*wall_kernel_)();
+  }
+  auto t0 = Clock::now();
+  for (size_t i = 0; i < n; ++i) {
+    vel_[i] += (half_dt * inv_mass_) * force_[i];
+    omega_[i] += (half_dt * inv_inertia_) * torque_[i];
+    pos_[i] += dt_ * vel_[i];
+  }
+  const double t_half = time_ + half_dt;
+  ++step_count_;
+  time_ = step_count_ * dt_;  // no accumulated round-off in the wall phase
+  wall_offset_ = walls_.AxialOffset(time_);
+  wall_velocity_ = walls_.AxialVelocity(t_half);
+  auto t1 = Clock::now();
+  DRUM_RETURN_IF_ERROR(RebuildIfNeeded());
+  auto t2 = Clock::now();
+  const Vec3 weight = mass_ * gravity_;
+  for (size_t i = 0; i < n; ++i) {
+    force_[i] = weight;
+    torque_[i] = Vec3{};
+  }
+  (this->*pair_kernel_)();
+  auto t3 = Clock::now();
+  (this->*wall_kernel_)();
+  auto t4 = Clock::now();
+  for (size_t i = 0; i < n; ++i) {
+    vel_[i] += (half_dt * inv_mass_) * force_[i];
+    omega_[i] += (half_dt * inv_inertia_) * torque_[i];
+  }
+  auto t5 = Clock::now();
+  profile_.integration += Seconds(t0, t1) + Seconds(t4, t5);
+  profile_.neighbor_search += Seconds(t1, t2);
+  profile_.pair_forces += Seconds(t2, t3);
+  profile_.wall_forces += Seconds(t3, t4);
+  ++profile_.steps;
+  return Status::Ok();
+}
+
+Energies Simulation::ComputeEnergies() const {
+  double kt = 0, kr = 0, rperp2 = 0, gx = 0;
+  Vec3 sum{};
+  for (size_t i = 0; i < pos_.size(); ++i) {
+    kt += Norm2(vel_[i]);
+    kr += Norm2(omega_[i]);
+    rperp2 += pos_[i].y * pos_[i].y + pos_[i].z * pos_[i].z;
+    gx += Dot(gravity_, pos_[i]);
+    sum += pos_[i];
+  }
+  Energies e;
+  e.kinetic_translational = 0.5 * mass_ * kt;
+  e.kinetic_rotational = 0.5 * kr / inv_inertia_;
+  e.kinetic_rigid = 0.5 * walls_.omega * walls_.omega * mass_ * rperp2;
+  e.potential = -mass_ * gx;
+  if (!pos_.empty()) e.center_of_mass = (1.0 / pos_.size()) * sum;
+  return e;
+}
+
+double Simulation::SurfaceAngle() const {
+  // "Horizontal" in the y-z plane: perpendicular to gravity's y-z projection.
+  const double gy = gravity_.y, gz = gravity_.z;
+  const double gn = std::hypot(gy, gz);
+  if (gn == 0 || pos_.size() < 3) return 0;
+  const double hy = -gz / gn, hz = gy / gn;  // horizontal unit vector
+  const double uy = -gy / gn, uz = -gz / gn;  // up
+  double mh = 0, mu = 0;
+  for (const Vec3& p : pos_) {
+    mh += p.y * hy + p.z * hz;
+    mu += p.y * uy + p.z * uz;
+  }
+  mh /= pos_.size();
+  mu /= pos_.size();
+  double shh = 0, suu = 0, shu = 0;
+  for (const Vec3& p : pos_) {
+    const double h = p.y * hy + p.z * hz - mh, u = p.y * uy + p.z * uz - mu;
+    shh += h * h;
+    suu += u * u;
+    shu += h * u;
+  }
+  // Major principal axis of the cross-section: along the free surface's chord.
+  const double angle = 0.5 * std::atan2(2 * shu, shh - suu);
+  return angle * 180.0 / std::numbers::pi;
+}
+
+}  // namespace drum::engine

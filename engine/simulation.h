@@ -1,0 +1,109 @@
+// Simulation: the DEM state of one drum and its fixed, timed step pipeline.
+//
+// Step() is velocity Verlet as in MercuryDPM (SCIENCE.md s.3):
+//   1. integration:     v += F/m dt/2, w += T/I dt/2, x += v dt, t += dt
+//   2. neighbor search: rebuild the Verlet list when any particle moved more
+//                       than skin/2 since the last build (checks NaN/escape)
+//   3. pair forces:     gravity, then particle-particle contacts (half list)
+//   4. wall forces:     cylinder and caps, candidates listed at rebuild
+//   5. integration:     v += F/m dt/2, w += T/I dt/2
+// Velocity-dependent forces see the half-step velocities; the walls are at
+// their t+dt position and move with their t+dt/2 velocity. Each stage's wall
+// time accumulates in profile() (box2d's b2Profile).
+//
+// Data layout: one contiguous array per quantity (positions, velocities, ...)
+// of Vec3; the monodisperse mass, radius and inertia are scalars. At N = 4500
+// all of it fits in L2; particles are put in cell order once by SortByCell().
+//
+// Not thread-safe: one Simulation is driven by one thread.
+#ifndef DRUM_ENGINE_SIMULATION_H_
+#define DRUM_ENGINE_SIMULATION_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "engine/contact_params.h"
+#include "engine/drum_walls.h"
+#include "engine/neighbor_list.h"
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+#include "engine/status.h"
+#include "engine/step_profile.h"
+
+namespace drum::engine {
+
+// Instantaneous observables of the whole bed.
+struct Energies {
+  double kinetic_translational = 0;  // J
+  double kinetic_rotational = 0;     // J
+  double kinetic_rigid = 0;          // J, 1/2 Omega^2 sum m r_perp^2
+  double potential = 0;              // J, -sum m g.x
+  Vec3 center_of_mass;               // m
+};
+
+class Simulation {
+ public:
+  // Copies what it needs from the scene; particles come from SetState().
+  explicit Simulation(const Scene& scene);
+
+  void SetState(const std::vector<ParticleState>& state);
+  std::vector<ParticleState> State() const;
+  // Reorders particles along the cell grid (memory locality). Call before
+  // contacts exist (it drops the contact history).
+  void SortByCell();
+
+  // Advances one step. DIVERGED when a particle is non-finite or outside the drum.
+  Status Step();
+
+  Energies ComputeEnergies() const;
+  // Tilt (degrees) of the bed's cross-section principal axis from the horizontal.
+  double SurfaceAngle() const;
+
+  double time() const { return time_; }
+  int64_t step_count() const { return step_count_; }
+  int64_t particle_count() const { return static_cast<int64_t>(pos_.size()); }
+  const StepProfile& profile() const { return profile_; }
+  void ResetProfile() { profile_ = StepProfile(); }
+  const ContactParams& contact_params() const { return params_; }
+  const DrumWalls& walls() const { return walls_; }
+  const std::vector<Vec3>& positions() const { return pos_; }
+
+ private:
+  Status RebuildIfNeeded();
+  Status Rebuild();
+  template <bool kSliding, bool kRolling, bool kClip>
+  void PairForces();
+  template <bool kSliding, bool kRolling, bool kClip>
+  void WallForces();
+  void SelectKernels(const Scene& scene);
+
+  // Constants (SI).
+  double dt_, radius_, mass_, inv_mass_, inv_inertia_, skin_;
+  Vec3 gravity_;
+  ContactParams params_;
+  DrumWalls walls_;
+
+  // Hot state, one entry per particle.
+  std::vector<Vec3> pos_, vel_, omega_, force_, torque_;
+  std::vector<Vec3> pos_at_build_;  // positions at the last rebuild
+
+  NeighborList neighbors_;
+  std::vector<int32_t> wall_candidates_[kWallCount];
+  // Wall contact history: fixed slots [particle * kWallCount + wall].
+  std::vector<Vec3> wall_sliding_, wall_rolling_;
+  std::vector<uint8_t> wall_touching_;
+
+  double time_ = 0;           // s
+  double wall_velocity_ = 0;  // m/s, axial wall velocity at the current half step
+  double wall_offset_ = 0;    // m, axial wall position at the current time
+  int64_t step_count_ = 0;
+  bool needs_build_ = true;
+  StepProfile profile_;
+
+  void (Simulation::*pair_kernel_)() = nullptr;
+  void (Simulation::*wall_kernel_)() = nullptr;
+};
+
+}  // namespace drum::engine
+
+#endif  // DRUM_ENGINE_SIMULATION_H_

@@ -1,0 +1,13 @@
+add_executable(engine_tests
+  test_scenes.cc
+  contact_test.cc
+  friction_test.cc
+  wall_motion_test.cc
+  bed_test.cc
+  scene_test.cc
+  neighbor_list_test.cc
+)
+target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(engine_tests PRIVATE drum_engine GTest::gtest_main)
+drum_warnings(engine_tests)
+gtest_discover_tests(engine_tests DISCOVERY_TIMEOUT 60)

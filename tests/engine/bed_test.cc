@@ -1,0 +1,201 @@
+// Beds of many particles through RunScene: co-rotation (K = K_rigid), a bed at
+// rest for seconds (no creep), dense beds at the stability limit, the fastest
+// drum, divergence reporting, determinism and the settled-bed cache.
+#include <cmath>
+#include <filesystem>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+#include "engine/contact_params.h"
+#include "engine/filling.h"
+#include "tests/engine/test_scenes.h"
+
+namespace drum::engine {
+namespace {
+
+// 300 paper grains in a 20 x 5 mm drum (about 12% fill, like the paper).
+Scene SmallDrum() {
+  Scene s;
+  s.particle_count = 300;
+  s.drum_diameter = 20e-3;
+  s.drum_length = 5e-3;
+  s.omega = 2 * std::numbers::pi * 2.0 / 60.0;
+  s.vibration_amplitude = 0;
+  s.duration = 0.3;
+  s.sample_interval = 0.01;
+  s.settle_kinetic_per_particle = 1e-5;
+  return s;
+}
+
+std::string TempDir(const std::string& name) {
+  auto p = std::filesystem::temp_directory_path() / ("drumsim-test-" + name + "-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(p);
+  return p.string();
+}
+
+TEST(BedTest, SettledBedCoRotatesWithDrum) {
+  Scene s = SmallDrum();
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.ToString();
+  ASSERT_EQ(out.samples.size(), 30u);
+  // After 0.1 s of spin-up the bed turns as a solid body: K within 5% of K_rigid.
+  for (const Sample& smp : out.samples) {
+    if (smp.time < 0.1) continue;
+    EXPECT_NEAR(smp.kinetic_translational / smp.kinetic_rigid, 1.0, 0.05) << "t = " << smp.time;
+  }
+}
+
+TEST(BedTest, BedAtRestForSecondsHasNoEnergyCreep) {
+  Scene s = SmallDrum();
+  s.omega = 0;
+  s.duration = 2.0;
+  s.sample_interval = 0.1;
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.ToString();
+  const double mgd = s.ParticleMass() * 9.81 * s.particle_diameter;
+  const double u0 = out.samples.front().potential;
+  // The bed restarts with its contact springs unloaded and re-settles within
+  // 0.3 s; after that K only decays (no creep) and stays below 1e-6 m g d per
+  // particle, and the potential energy stays put to 1e-4 m g d per particle.
+  double k_settled = 0;
+  for (const Sample& smp : out.samples) {
+    const double k = smp.kinetic_translational + smp.kinetic_rotational;
+    EXPECT_NEAR(smp.potential, u0, 1e-4 * mgd * s.particle_count) << smp.time;
+    if (smp.time < 0.3 - 1e-9) continue;
+    if (k_settled == 0) k_settled = k;
+    EXPECT_LT(k, 1e-6 * mgd * s.particle_count) << smp.time;
+    EXPECT_LE(k, k_settled * 1.01) << "energy creep at t = " << smp.time;
+  }
+  const auto& last = out.samples.back();
+  EXPECT_LT(last.kinetic_translational + last.kinetic_rotational, 0.5 * k_settled);
+}
+
+// Just under the dense-bed stability limit (ContactParams::dt_critical, here
+// set by the wall rolling spring) a settled bed in a turning drum stays
+// bounded: K below 10 x K_rigid. Just over it the scene is refused.
+TEST(BedTest, DenseBedJustUnderStabilityLimitStaysBounded) {
+  Scene s = SmallDrum();
+  s.duration = 0.2;
+  const double limit = DeriveContactParams(s).dt_critical;
+  RunOutcome settled = RunScene(s, {}, {});
+  ASSERT_TRUE(settled.status.ok());
+  Scene fast = s;
+  fast.dt = 0.95 * limit;
+  fast.sample_interval = 100 * fast.dt;
+  fast.explicit_particles.clear();
+  for (const auto& p : settled.final_state) fast.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+  RunOutcome out = RunScene(fast, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.ToString();
+  const double bound = 10 * settled.samples.back().kinetic_rigid;
+  for (const Sample& smp : out.samples) EXPECT_LT(smp.kinetic_translational, bound) << smp.time;
+  Scene over = fast;
+  over.dt = 1.05 * limit;
+  Status st = ValidateScene(over);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("time.dt"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("stability"), std::string::npos) << st.message();
+}
+
+TEST(BedTest, DtNearLimitWarns) {
+  Scene s = SmallDrum();
+  s.particle_count = 20;
+  s.duration = 0.01;
+  s.dt = 0.6 * DeriveContactParams(s).dt_critical;
+  s.sample_interval = s.dt * 10;
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_FALSE(out.summary.warnings.empty());
+  EXPECT_NE(out.summary.warnings.front().find("stability"), std::string::npos);
+}
+
+TEST(BedTest, FastestDrumStaysInside) {
+  Scene s = SmallDrum();
+  s.omega = 2 * std::numbers::pi * 120.0 / 60.0;  // the scene format's maximum
+  s.vibration_amplitude = 1.7e-6;
+  s.duration = 0.3;
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.ToString();
+  const double R = 0.5 * s.drum_diameter;
+  for (const auto& p : out.final_state) {
+    EXPECT_LT(std::hypot(p.position.y, p.position.z), R);
+    EXPECT_LT(std::abs(p.position.x), 0.5 * s.drum_length + 2e-6);
+  }
+  for (const Sample& smp : out.samples) EXPECT_TRUE(std::isfinite(smp.kinetic_translational));
+}
+
+TEST(BedTest, BlowUpEndsWithReasonNotNumbers) {
+  // A particle launched at 1000 m/s into the wall with a soft contact passes
+  // through it: the run must fail with a reason and keep no samples.
+  Scene s = testing::EmptyLab();
+  s.collision_time = 5e-3;
+  s.dt = 1e-4;
+  s.duration = 0.01;
+  s.sample_interval = 1e-3;
+  s.explicit_particles = {{{0, 0.02, 0}, {0, 1000, 0}, {}}};
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_EQ(out.status.code(), StatusCode::kDiverged) << out.status.ToString();
+  EXPECT_NE(out.status.message().find("escaped"), std::string::npos) << out.status.message();
+  EXPECT_TRUE(out.samples.empty());
+}
+
+TEST(BedTest, SameSceneAndSeedGiveIdenticalSamples) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.vibration_amplitude = 0.8e-6;
+  s.duration = 0.1;
+  RunOutcome a = RunScene(s, {}, {});
+  RunOutcome b = RunScene(s, {}, {});
+  ASSERT_TRUE(a.status.ok() && b.status.ok());
+  ASSERT_EQ(a.samples.size(), b.samples.size());
+  for (size_t i = 0; i < a.samples.size(); ++i) {
+    EXPECT_EQ(a.samples[i].kinetic_translational, b.samples[i].kinetic_translational);
+    EXPECT_EQ(a.samples[i].potential, b.samples[i].potential);
+  }
+  s.seed = 2;
+  RunOutcome c = RunScene(s, {}, {});
+  ASSERT_TRUE(c.status.ok());
+  EXPECT_NE(a.samples.back().potential, c.samples.back().potential);
+}
+
+TEST(BedTest, CachedBedGivesTheSameRun) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.duration = 0.05;
+  RunOptions opts;
+  opts.bed_cache_dir = TempDir("cache");
+  RunOutcome first = RunScene(s, opts, {});
+  ASSERT_TRUE(first.status.ok());
+  EXPECT_FALSE(first.summary.bed_from_cache);
+  EXPECT_GT(first.summary.settle_steps, 0);
+  s.omega *= 2;  // Omega is not part of the filling: the bed is shared
+  RunOutcome second = RunScene(s, opts, {});
+  ASSERT_TRUE(second.status.ok());
+  EXPECT_TRUE(second.summary.bed_from_cache);
+  EXPECT_EQ(second.summary.settle_steps, 0);
+  s.omega /= 2;
+  RunOutcome third = RunScene(s, opts, {});
+  ASSERT_EQ(first.samples.size(), third.samples.size());
+  for (size_t i = 0; i < first.samples.size(); ++i) {
+    EXPECT_EQ(first.samples[i].kinetic_translational, third.samples[i].kinetic_translational);
+  }
+  std::filesystem::remove_all(opts.bed_cache_dir);
+}
+
+TEST(BedTest, CancelStopsWithinAStep) {
+  Scene s = SmallDrum();
+  s.particle_count = 50;
+  s.duration = 100;
+  std::atomic<bool> cancel{false};
+  RunCallbacks cb;
+  cb.cancel = &cancel;
+  int seen = 0;
+  cb.on_sample = [&](const Sample&) {
+    if (++seen == 3) cancel = true;
+  };
+  RunOutcome out = RunScene(s, {}, cb);
+  EXPECT_EQ(out.status.code(), StatusCode::kCancelled);
+  EXPECT_EQ(seen, 3);
+}
+
+}  // namespace
+}  // namespace drum::engine

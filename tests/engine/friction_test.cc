@@ -1,0 +1,122 @@
+// Tangential and rolling friction against the closed forms of the 2/7 model.
+//
+// A sphere (radius r, I = 2/5 m r^2) hits the left end cap (normal +x) with
+// normal speed v_n and contact-point tangential speed u_t. With the Coulomb
+// limit mu F_n reached throughout (gross slip), the tangential impulse is mu
+// times the normal one, J_t = mu m (1 + e) v_n, so v_t drops by mu (1+e) v_n
+// and w changes by (5/2) J_t/(m r); the contact point's speed drops by
+// (7/2) mu (1+e) v_n. Gross slip therefore needs u_t > (7/2) mu (1+e) v_n.
+// Well below that threshold the contact sticks: with k_t/k_n = eta_t/eta_n =
+// 2/7 the tangential oscillator of effective mass (2/7) m has the normal
+// one's period and damping, so the contact point's tangential velocity comes
+// back reversed and scaled by e: u_t' = -e u_t.
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "tests/engine/test_scenes.h"
+
+namespace drum::engine {
+namespace {
+
+struct Impact {
+  Vec3 v, w;  // after
+  double e;
+};
+
+Impact CapImpact(Scene s, double v_n, double v_t, Vec3 spin) {
+  const double r = s.ParticleRadius(), half_l = 0.5 * s.drum_length;
+  Simulation sim(s);
+  sim.SetState({{{-half_l + r + 3.3 * v_n * s.dt, 0, 0}, {-v_n, v_t, 0}, spin}});
+  auto c = testing::FollowCollision(&sim, -1, {1, 0, 0}, [r, half_l](const std::vector<ParticleState>& st) {
+    return r - (st[0].position.x + half_l);
+  });
+  EXPECT_TRUE(c.completed);
+  return {c.velocity_after, c.angular_velocity_after, c.restitution};
+}
+
+Scene FrictionLab() {
+  Scene s = testing::EmptyLab();
+  s.sliding_friction_wall = 0.4;
+  s.clip_normal_force = true;  // F_n >= 0: the Coulomb impulse is exactly mu J_n
+  return s;
+}
+
+TEST(FrictionTest, ObliqueImpactGrossSlip) {
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.1, r = s.ParticleRadius();
+  const double v_t = 2.0 * 3.5 * mu * 1.7 * v_n;  // twice the slip threshold
+  Impact out = CapImpact(s, v_n, v_t, {});
+  const double jn = (1 + out.e) * v_n;  // normal impulse / m, as measured
+  EXPECT_NEAR(out.v.y, v_t - mu * jn, 0.01 * mu * jn);
+  // Spin from the friction torque -(r - delta/2) n x F_t: w_z = +(5/2) mu jn / r,
+  // within 2% (the lever arm r - delta/2 is up to 3% short of r at this speed).
+  EXPECT_NEAR(out.w.z, 2.5 * mu * jn / r, 0.02 * 2.5 * mu * jn / r);
+}
+
+TEST(FrictionTest, ObliqueImpactSticks) {
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.1, r = s.ParticleRadius();
+  const double v_t = 0.15 * 3.5 * mu * 1.7 * v_n;  // far below the slip threshold
+  Impact out = CapImpact(s, v_n, v_t, {});
+  // Contact point tangential velocity (y): v_y + (w x (-r n))_y = v_y - r w_z.
+  const double u_after = out.v.y - r * out.w.z;
+  EXPECT_NEAR(u_after / v_t, -out.e, 0.05);
+  // Angular momentum about the contact point, m r v_y + I w_z, is conserved.
+  // (1%: the torque's lever arm is r - delta/2, not r.)
+  EXPECT_NEAR(out.v.y + 0.4 * r * out.w.z, v_t, 1e-2 * v_t);
+}
+
+TEST(FrictionTest, ThresholdSeparatesStickAndSlip) {
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.1, r = s.ParticleRadius();
+  const double threshold = 3.5 * mu * 1.7 * v_n;
+  // Above the threshold the contact point keeps sliding forward; below it
+  // comes back reversed.
+  Impact above = CapImpact(s, v_n, 1.2 * threshold, {});
+  Impact below = CapImpact(s, v_n, 0.5 * threshold, {});
+  EXPECT_GT(above.v.y - r * above.w.z, 0);
+  EXPECT_LT(below.v.y - r * below.w.z, 0);
+}
+
+TEST(FrictionTest, SpinningSphereRebound) {
+  // No translation along the wall, spin w_z: contact-point speed u_t = -r w_z
+  // (along -y). Gross slip: friction pushes the sphere to +y.
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.05, r = s.ParticleRadius();
+  const double w0 = 3.0 * 3.5 * mu * 1.7 * v_n / r;
+  Impact out = CapImpact(s, v_n, 0, {0, 0, w0});
+  const double jn = (1 + out.e) * v_n;
+  EXPECT_NEAR(out.v.y, mu * jn, 0.01 * mu * jn);
+  EXPECT_NEAR(out.w.z, w0 - 2.5 * mu * jn / r, 0.02 * 2.5 * mu * jn / r);
+}
+
+// Rolling friction: a sphere rolling on the left cap (gravity -x makes it a
+// floor). At saturation the rolling torque is mu_r F_n d on a wall, so
+// (m + I/r^2) a = -mu_r m g d / r: a = -(10/7) mu_r g while it rolls.
+TEST(FrictionTest, RollingFrictionDeceleratesRollingSphere) {
+  Scene s = testing::EmptyLab();
+  s.gravity = {-9.81, 0, 0};
+  s.sliding_friction_wall = 0.4;
+  s.rolling_friction_wall = 0.01;
+  const double r = s.ParticleRadius(), half_l = 0.5 * s.drum_length, m = s.ParticleMass();
+  const double k = DeriveContactParams(s).wall.k_n;
+  const double v0 = 0.02;
+  // Resting overlap m g / k; rolling without slip: the contact point's
+  // velocity v + w x (-r x_hat) = (0, v_y - r w_z, v_z + r w_y) is zero.
+  Simulation sim(s);
+  sim.SetState({{{-half_l + r - m * 9.81 / k, 0, 0}, {0, v0, 0}, {0, 0, v0 / r}}});
+  const double expected_a = -(10.0 / 7.0) * 0.01 * 9.81;
+  // Let the contact settle for 20 ms, then measure the mean deceleration.
+  for (int n = 0; n < 2000; ++n) ASSERT_TRUE(sim.Step().ok());
+  const double t1 = sim.time(), v1 = sim.State()[0].velocity.y;
+  for (int n = 0; n < 5000; ++n) ASSERT_TRUE(sim.Step().ok());
+  const double t2 = sim.time(), v2 = sim.State()[0].velocity.y;
+  EXPECT_NEAR((v2 - v1) / (t2 - t1), expected_a, 0.03 * std::abs(expected_a));
+  // And it keeps rolling without slip meanwhile.
+  auto st = sim.State()[0];
+  EXPECT_NEAR(st.velocity.y - r * st.angular_velocity.z, 0, 1e-3 * v0);
+}
+
+}  // namespace
+}  // namespace drum::engine

@@ -1,0 +1,117 @@
+// The scene format: defaults, overrides and every validation error (key path,
+// value and allowed range in the message).
+#include <gtest/gtest.h>
+
+#include "engine/scene.h"
+
+namespace drum::engine {
+namespace {
+
+TEST(SceneTest, DefaultsAreThePapers) {
+  Scene s = PaperScene();
+  EXPECT_EQ(s.ParticleCount(), 4500);
+  EXPECT_DOUBLE_EQ(s.particle_diameter, 1e-3);
+  EXPECT_NEAR(s.ParticleMass(), 1.308997e-6, 1e-12);
+  EXPECT_NEAR(s.OmegaRpm(), 10.0, 1e-12);
+  EXPECT_NEAR(s.RunDuration(), 12.0, 1e-9);  // two turns at 10 rpm
+  EXPECT_TRUE(ValidateScene(s).ok());
+}
+
+TEST(SceneTest, JsonRoundTripAndOverrides) {
+  nlohmann::json j = nlohmann::json::object();
+  ASSERT_TRUE(ApplySceneOverride("drum.omega_rpm=3", &j).ok());
+  ASSERT_TRUE(ApplySceneOverride("vibration.amplitude=1.2e-6", &j).ok());
+  ASSERT_TRUE(ApplySceneOverride("contact.wall_calibration=single_stiffness", &j).ok());
+  auto s = SceneFromJson(j);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_NEAR(s->OmegaRpm(), 3.0, 1e-12);
+  EXPECT_DOUBLE_EQ(s->vibration_amplitude, 1.2e-6);
+  EXPECT_EQ(s->wall_calibration, WallCalibration::kSingleStiffness);
+  auto back = SceneFromJson(SceneToJson(*s));
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(SceneToJson(*back), SceneToJson(*s));
+  EXPECT_EQ(ApplySceneOverride("novalue", &j).code(), StatusCode::kInvalidArgument);
+}
+
+struct BadCase {
+  const char* assignment;
+  const char* must_mention;
+};
+
+class SceneValidationTest : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(SceneValidationTest, NamesKeyValueAndRange) {
+  nlohmann::json j = nlohmann::json::object();
+  ASSERT_TRUE(ApplySceneOverride(GetParam().assignment, &j).ok());
+  auto s = SceneFromJson(j);
+  ASSERT_FALSE(s.ok()) << GetParam().assignment;
+  EXPECT_EQ(s.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.status().message().find(GetParam().must_mention), std::string::npos)
+      << s.status().message();
+  std::string key(GetParam().assignment);
+  key = key.substr(0, key.find('='));
+  EXPECT_NE(s.status().message().find(key), std::string::npos) << s.status().message();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryKey, SceneValidationTest,
+    ::testing::Values(
+        BadCase{"particles.count=0", "[1, 2000000]"}, BadCase{"particles.count=2.5", "integer"},
+        BadCase{"particles.count=100000", "fill fraction"}, BadCase{"particles.diameter=-1", "allowed"},
+        BadCase{"particles.density=0", "allowed"}, BadCase{"particles.seed=-3", "non-negative"},
+        BadCase{"drum.diameter=0.0015", "> 2 particles.diameter"}, BadCase{"drum.length=0", "allowed"},
+        BadCase{"drum.omega_rpm=500", "[0, 120] rpm"}, BadCase{"drum.omega_rpm=-1", "rpm"},
+        BadCase{"vibration.amplitude=0.01", "allowed"}, BadCase{"vibration.frequency=-5", "allowed"},
+        BadCase{"vibration.frequency=9000", "20 steps per vibration period"},
+        BadCase{"contact.collision_time=0", "allowed"}, BadCase{"contact.restitution=1.5", "(0, 1]"},
+        BadCase{"contact.sliding_friction_particle=-0.1", "allowed"},
+        BadCase{"contact.sliding_friction_wall=11", "allowed"},
+        BadCase{"contact.rolling_friction_particle=-1", "allowed"},
+        BadCase{"contact.rolling_friction_wall=\"x\"", "expected a number"},
+        BadCase{"contact.wall_calibration=sometimes", "per_contact"},
+        BadCase{"contact.clip_normal_force=3", "true or false"},
+        BadCase{"gravity=[0,0]", "3 numbers"}, BadCase{"gravity=[0,0,-5000]", "[-1000, 1000]"},
+        BadCase{"time.dt=0", "allowed"}, BadCase{"time.dt=0.001", "stability limit"},
+        BadCase{"time.turns=0", "allowed"}, BadCase{"time.duration=-1", "allowed"},
+        BadCase{"time.sample_interval=1e-6", "time.dt"}, BadCase{"filling.reuse=2", "true or false"},
+        BadCase{"analysis.steady_window_start=1.2", "allowed"},
+        BadCase{"numerics.skin_fraction=5", "allowed"}, BadCase{"drum.colour=3", "unknown scene key"},
+        BadCase{"particles.explicit=5", "list"}));
+
+TEST(SceneTest, StillDrumNeedsDuration) {
+  nlohmann::json j = {{"drum", {{"omega_rpm", 0}}}};
+  auto s = SceneFromJson(j);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("time.duration"), std::string::npos);
+}
+
+TEST(SceneTest, ExplicitParticlesOverlapIsRefusedWithThePair) {
+  nlohmann::json j = nlohmann::json::parse(R"({
+    "time": {"duration": 0.01},
+    "particles": {"explicit": [
+      {"position": [0, 0, 0]}, {"position": [0, 0.003, 0]}, {"position": [0, 0.0035, 0]}]}})");
+  auto s = SceneFromJson(j);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("particles.explicit[1] and particles.explicit[2] overlap"),
+            std::string::npos)
+      << s.status().message();
+}
+
+TEST(SceneTest, ExplicitParticleOutsideDrumIsRefused) {
+  nlohmann::json j = nlohmann::json::parse(R"({
+    "time": {"duration": 0.01}, "particles": {"explicit": [{"position": [0, 0.03, 0]}]}})");
+  auto s = SceneFromJson(j);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("particles.explicit[0].position"), std::string::npos);
+}
+
+TEST(SceneTest, ExplicitParticleUnknownKey) {
+  nlohmann::json j = nlohmann::json::parse(R"({
+    "time": {"duration": 0.01}, "particles": {"explicit": [{"position": [0, 0, 0], "spin": [1,2,3]}]}})");
+  auto s = SceneFromJson(j);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("particles.explicit[0].spin"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace drum::engine

@@ -1,0 +1,76 @@
+#include "tests/engine/test_scenes.h"
+
+#include <cmath>
+#include <numbers>
+
+namespace drum::engine::testing {
+
+Scene EmptyLab() {
+  Scene s;
+  s.gravity = {0, 0, 0};
+  s.omega = 0;
+  s.vibration_amplitude = 0;
+  s.sliding_friction_particle = s.sliding_friction_wall = 0;
+  s.rolling_friction_particle = s.rolling_friction_wall = 0;
+  s.duration = 0.01;
+  return s;
+}
+
+Collision FollowCollision(Simulation* sim, int partner, Vec3 normal, const OverlapFn& overlap,
+                          int max_steps) {
+  Collision c;
+  auto normal_speed = [&](const std::vector<ParticleState>& st) {
+    Vec3 v = st[0].velocity;
+    if (partner >= 0) v -= st[partner].velocity;
+    return Dot(v, normal);
+  };
+  const double approach = normal_speed(sim->State());
+  bool touched = false;
+  int steps_in_contact = 0;
+  for (int step = 0; step < max_steps; ++step) {
+    if (!sim->Step().ok()) break;
+    auto st = sim->State();
+    if (overlap(st) > 0) {
+      touched = true;
+      ++steps_in_contact;
+    } else if (touched) {
+      c.completed = true;
+      c.restitution = -normal_speed(st) / approach;
+      c.velocity_after = st[0].velocity;
+      c.angular_velocity_after = st[0].angular_velocity;
+      break;
+    }
+  }
+  c.duration = steps_in_contact * sim->time() / std::max<int64_t>(1, sim->step_count());
+  return c;
+}
+
+double VerletRestitutionBias(double e, double dt_over_tc) {
+  return std::log(e) * (1 - e * e) / (2 * e) * dt_over_tc;
+}
+
+ClosedForm SpringDashpot(double k, double eta, double m, bool clipped) {
+  // delta(t) = (v0/wd) e^{-g t} sin(wd t), g = eta/(2m), wd = sqrt(k/m - g^2), v0 = 1.
+  const double g = eta / (2 * m), wd = std::sqrt(k / m - g * g);
+  auto delta = [&](double t) { return std::exp(-g * t) * std::sin(wd * t) / wd; };
+  auto rate = [&](double t) { return std::exp(-g * t) * (std::cos(wd * t) - g / wd * std::sin(wd * t)); };
+  if (!clipped) {
+    const double tc = std::numbers::pi / wd;
+    return {tc, -rate(tc)};
+  }
+  // Clipped: F = k delta + eta rate reaches zero before delta does; the
+  // particles then separate at that speed. Bisection on (pi/(2wd), pi/wd).
+  auto force = [&](double t) { return k * delta(t) + eta * rate(t); };
+  double lo = 0.5 * std::numbers::pi / wd, hi = std::numbers::pi / wd;
+  for (int i = 0; i < 200; ++i) {
+    double mid = 0.5 * (lo + hi);
+    (force(mid) > 0 ? lo : hi) = mid;
+  }
+  const double t_release = lo;
+  const double speed = -rate(t_release);
+  // Free flight until the overlap closes.
+  const double t_end = t_release + delta(t_release) / speed;
+  return {t_end, speed};
+}
+
+}  // namespace drum::engine::testing

@@ -1,0 +1,53 @@
+// Small hand-built scenes and probes for the engine's closed-form tests.
+#ifndef DRUM_TESTS_ENGINE_TEST_SCENES_H_
+#define DRUM_TESTS_ENGINE_TEST_SCENES_H_
+
+#include <functional>
+#include <vector>
+
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+#include "engine/simulation.h"
+
+namespace drum::engine::testing {
+
+// A still, gravity-free, vibration-free, frictionless drum of the paper's
+// size; the test adds explicit particles.
+Scene EmptyLab();
+
+// The overlap (m) of the contact under test, from the current state.
+using OverlapFn = std::function<double(const std::vector<ParticleState>&)>;
+
+struct Collision {
+  bool completed = false;
+  double restitution = 0;       // rebound / approach speed along `normal`
+  double duration = 0;          // s: steps whose positions overlapped x dt
+  Vec3 velocity_after;          // m/s, particle 0
+  Vec3 angular_velocity_after;  // rad/s, particle 0
+};
+
+// Steps `sim` through one collision of particle 0 with `partner` (-1: a wall)
+// and measures it. `normal` points from the partner to particle 0.
+Collision FollowCollision(Simulation* sim, int partner, Vec3 normal, const OverlapFn& overlap,
+                          int max_steps = 200000);
+
+// Closed form of the linear spring-dashpot: contact duration and restitution
+// of mass m_eff on (k, eta); clipped = F_n clipped at zero (contact ends when
+// F_n reaches zero). Solved from the damped oscillator's exact solution.
+struct ClosedForm {
+  double duration;
+  double restitution;
+};
+ClosedForm SpringDashpot(double k, double eta, double m_eff, bool clipped);
+
+// The velocity-Verlet restitution bias: the dashpot sees the half-step
+// velocity, lagging v by dt/2, which adds eta dt/4 (v_0^2 - v_e^2) of
+// dissipation per contact; to first order
+//   e_measured - e = ln(e) (1 - e^2) / (2 e) * dt / t_c  (= -0.130 dt/t_c at e = 0.7).
+// (SCIENCE.md s.3 quotes -0.064; LIGGGHTS' two-body check, e = 0.6975 at
+// t_c/50, agrees with this derivation: -0.0026.)
+double VerletRestitutionBias(double e, double dt_over_tc);
+
+}  // namespace drum::engine::testing
+
+#endif  // DRUM_TESTS_ENGINE_TEST_SCENES_H_
