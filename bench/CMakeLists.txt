@@ -1,0 +1,1 @@
+# Benchmarks are scripts (bench/run-bench.sh) over drumsim's bench subcommands.

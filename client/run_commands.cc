@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -75,6 +76,9 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
   j["steps"] = sm.steps;
   j["settle_steps"] = sm.settle_steps;
   j["wall_seconds"] = sm.wall_seconds;
+  j["cpu_seconds"] = sm.cpu_seconds;
+  j["particle_steps_per_cpu_second"] =
+      sm.cpu_seconds > 0 ? scene.ParticleCount() * static_cast<double>(sm.steps) / sm.cpu_seconds : 0.0;
   j["settle_wall_seconds"] = sm.settle_wall_seconds;
   j["particle_steps_per_second"] = sm.particle_steps_per_second;
   j["delta_k_min"] = sm.delta_k_min_valid ? nlohmann::json(sm.delta_k_min) : nlohmann::json(nullptr);
@@ -170,6 +174,70 @@ int RunLocal(const RunArgs& args) {
   return 0;
 }
 
+// The paper's scene, or a larger drum of the same shape and fill.
+engine::Scene BenchScene(int64_t particles) {
+  engine::Scene s = engine::PaperScene();
+  const double scale = std::cbrt(static_cast<double>(particles) / s.particle_count);
+  s.particle_count = particles;
+  s.drum_diameter *= scale;
+  s.drum_length *= scale;
+  return s;
+}
+
+struct BenchArgs {
+  std::vector<int64_t> particles{4500};
+  int64_t steps = 20000;
+  std::string bed_cache = DefaultBedCache();
+  std::string json_out;
+};
+
+// Throughput of the rotating phase (settled bed, 10 rpm, A = 0.8 um, 120 Hz,
+// dt = 1e-5 s): particle-steps per second and the time per step by stage.
+int BenchThroughput(const BenchArgs& args) {
+  nlohmann::json all = nlohmann::json::array();
+  std::printf("%9s %8s %14s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step)\n", "particles",
+              "steps", "p-steps/s", "p-steps/cpu-s", "ns/p-step", "neighbor", "pairs", "walls",
+              "integr.", "sampling");
+  for (int64_t n : args.particles) {
+    engine::Scene s = BenchScene(n);
+    s.duration = args.steps * s.dt;
+    s.sample_interval = 0.01;
+    engine::RunOptions opts;
+    opts.bed_cache_dir = args.bed_cache;
+    engine::RunOutcome out = engine::RunScene(s, opts, {});
+    if (!out.status.ok()) {
+      std::fprintf(stderr, "drumsim bench: %s\n", out.status.ToString().c_str());
+      return 3;
+    }
+    const auto& sm = out.summary;
+    const double ps = static_cast<double>(n) * sm.steps;
+    auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+    std::printf("%9lld %8lld %14.4g %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f\n",
+                static_cast<long long>(n), static_cast<long long>(sm.steps), ps / sm.wall_seconds,
+                ps / sm.cpu_seconds, ns(sm.wall_seconds), ns(sm.profile.neighbor_search),
+                ns(sm.profile.pair_forces), ns(sm.profile.wall_forces), ns(sm.profile.integration),
+                ns(sm.profile.sampling));
+    std::fflush(stdout);
+    all.push_back({{"particles", n},
+                   {"steps", sm.steps},
+                   {"particle_steps_per_second", ps / sm.wall_seconds},
+                   {"particle_steps_per_cpu_second", ps / sm.cpu_seconds},
+                   {"ns_per_particle_step", ns(sm.wall_seconds)},
+                   {"stages_ns", {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                                  {"pair_forces", ns(sm.profile.pair_forces)},
+                                  {"wall_forces", ns(sm.profile.wall_forces)},
+                                  {"integration", ns(sm.profile.integration)},
+                                  {"sampling", ns(sm.profile.sampling)}}},
+                   {"rebuilds", sm.profile.rebuilds},
+                   {"bed_from_cache", sm.bed_from_cache}});
+  }
+  if (!args.json_out.empty()) {
+    std::ofstream f(args.json_out);
+    f << all.dump(2) << '\n';
+  }
+  return 0;
+}
+
 }  // namespace
 
 void AddRunCommands(CLI::App& app, int* exit_code) {
@@ -182,6 +250,18 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
+
+  auto bench_args = std::make_shared<BenchArgs>();
+  CLI::App* bench = app.add_subcommand("bench", "Engine benchmarks (print figures; never pass or fail)");
+  bench->require_subcommand(1);
+  CLI::App* throughput = bench->add_subcommand(
+      "throughput", "Paper scene (settled, 10 rpm, A = 0.8 um, 120 Hz, dt = 1e-5 s): particle-steps/s by stage");
+  throughput->add_option("--particles", bench_args->particles,
+                         "Particle counts (drums of the paper's shape and fill); default 4500")->take_all();
+  throughput->add_option("--steps", bench_args->steps, "Timed steps per size (default 20000)");
+  throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
+  throughput->add_option("--json", bench_args->json_out, "Also write the figures as JSON to this file");
+  throughput->callback([bench_args, exit_code] { *exit_code = BenchThroughput(*bench_args); });
 
   CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
   scene->require_subcommand(1);

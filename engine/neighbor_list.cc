@@ -105,6 +105,10 @@ void NeighborList::Rebuild(const std::vector<Vec3>& pos) {
       }
     }
   }
+  owner_.resize(m);
+  for (int i = 0; i < n; ++i) {
+    for (int k = new_row_start_[i]; k < new_row_start_[i + 1]; ++k) owner_[k] = i;
+  }
   row_start_.swap(new_row_start_);
   neighbors_.swap(new_neighbors_);
   sliding_spring_.swap(new_sliding_);

@@ -35,6 +35,7 @@ class NeighborList {
   // CSR rows and parallel per-pair history (read-write for the force kernel).
   std::vector<int32_t> row_start_;
   std::vector<int32_t> neighbors_;
+  std::vector<int32_t> owner_;        // owner_[k] = i of pair k (for flat loops)
   std::vector<Vec3> sliding_spring_;  // m, Cundall-Strack spring xi
   std::vector<Vec3> rolling_spring_;  // m, rolling spring xi_r
   std::vector<uint8_t> touching_;     // 1 while the pair overlaps (springs live)

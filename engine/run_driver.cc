@@ -1,5 +1,7 @@
 #include "engine/run_driver.h"
 
+#include <time.h>
+
 #include <chrono>
 #include <memory>
 #include <cmath>
@@ -20,6 +22,12 @@ namespace drum::engine {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 // dt above this fraction of the dense-bed stability limit draws a warning.
 constexpr double kDtWarnFraction = 0.5;
@@ -138,6 +146,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   int64_t sample_index = 0;
   double sampling_seconds = 0;
   const auto start = Clock::now();
+  const double cpu_start = ThreadCpuSeconds();
   auto last_progress = start;
   for (int64_t step = 1; step <= total_steps; ++step) {
     Status st = sim.Step();
@@ -201,6 +210,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     }
   }
   summary.wall_seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  summary.cpu_seconds = ThreadCpuSeconds() - cpu_start;
   summary.steps = sim.step_count();
   summary.profile = sim.profile();
   summary.profile.sampling = sampling_seconds;

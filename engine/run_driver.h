@@ -53,6 +53,7 @@ struct RunSummary {
   int64_t steps = 0;                  // rotating-phase steps
   double settle_wall_seconds = 0;
   double wall_seconds = 0;            // rotating phase
+  double cpu_seconds = 0;             // rotating phase, this thread's CPU time
   double particle_steps_per_second = 0;  // rotating phase
   double delta_k_min = 0;             // J, min over the steady window of K - K_rigid
   bool delta_k_min_valid = false;     // false when the window holds no sample

@@ -136,50 +136,54 @@ Status Simulation::RebuildIfNeeded() {
   return Rebuild();
 }
 
+// Two passes (peers/README.md: 24% faster than one): a branch-light sweep of
+// the Verlet list collects the pairs in contact and clears the history of
+// pairs that just separated; the force pass then runs only over contacts.
 template <bool kSliding, bool kRolling, bool kClip>
 void Simulation::PairForces() {
   const ContactCoefficients& c = params_.pair;
   const double d = 2 * radius_, d2 = d * d;
-  const int n = static_cast<int>(pos_.size());
-  const int32_t* row = neighbors_.row_start_.data();
+  const int64_t m = neighbors_.pair_count();
+  const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
   uint8_t* touching = neighbors_.touching_.data();
   Vec3* spring_t = neighbors_.sliding_spring_.data();
   Vec3* spring_r = neighbors_.rolling_spring_.data();
-  for (int i = 0; i < n; ++i) {
-    const Vec3 xi = pos_[i], vi = vel_[i], wi = omega_[i];
-    Vec3 fi{}, ti{};
-    for (int k = row[i]; k < row[i + 1]; ++k) {
-      const int j = nbr[k];
-      const Vec3 dx = xi - pos_[j];
-      const double r2 = Norm2(dx);
-      if (r2 >= d2) {
-        if (touching[k]) {  // the contact opened: its springs die with it
-          touching[k] = 0;
-          spring_t[k] = Vec3{};
-          spring_r[k] = Vec3{};
-        }
-        continue;
-      }
-      touching[k] = 1;
-      const double dist = std::sqrt(r2);
-      const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
-      const double delta = d - dist;
-      const double lever = radius_ - 0.5 * delta;
-      const Vec3 wj = omega_[j];
-      // u_i(c) - u_j(c) with c in the middle of the overlap.
-      const Vec3 v_rel = vi - vel_[j] - lever * Cross(wi + wj, nrm);
-      const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
-          c, dt_, nrm, delta, v_rel, wi - wj, lever, lever, &spring_t[k], &spring_r[k]);
-      fi += f.force;
-      force_[j] -= f.force;
-      if constexpr (kSliding || kRolling) {
-        ti += f.torque_p;
-        torque_[j] += f.torque_i;
-      }
+  const Vec3* pos = pos_.data();
+  contacts_.resize(m);
+  int32_t* contact = contacts_.data();
+  int64_t count = 0;
+  for (int64_t k = 0; k < m; ++k) {
+    const Vec3 dx = pos[owner[k]] - pos[nbr[k]];
+    const bool in_contact = Norm2(dx) < d2;
+    contact[count] = static_cast<int32_t>(k);
+    count += in_contact;
+    if (!in_contact && touching[k]) {  // the contact opened: its springs die with it
+      touching[k] = 0;
+      spring_t[k] = Vec3{};
+      spring_r[k] = Vec3{};
     }
-    force_[i] += fi;
-    if constexpr (kSliding || kRolling) torque_[i] += ti;
+  }
+  for (int64_t q = 0; q < count; ++q) {
+    const int k = contact[q];
+    const int i = owner[k], j = nbr[k];
+    touching[k] = 1;
+    const Vec3 dx = pos[i] - pos[j];
+    const double dist = std::sqrt(Norm2(dx));
+    const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
+    const double delta = d - dist;
+    const double lever = radius_ - 0.5 * delta;
+    const Vec3 wi = omega_[i], wj = omega_[j];
+    // u_i(c) - u_j(c) with c in the middle of the overlap.
+    const Vec3 v_rel = vel_[i] - vel_[j] - lever * Cross(wi + wj, nrm);
+    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+        c, dt_, nrm, delta, v_rel, wi - wj, lever, lever, &spring_t[k], &spring_r[k]);
+    force_[i] += f.force;
+    force_[j] -= f.force;
+    if constexpr (kSliding || kRolling) {
+      torque_[i] += f.torque_p;
+      torque_[j] += f.torque_i;
+    }
   }
 }
 

@@ -89,6 +89,7 @@ class Simulation {
 
   NeighborList neighbors_;
   std::vector<int32_t> wall_candidates_[kWallCount];
+  std::vector<int32_t> contacts_;  // scratch: list slots k of the pairs in contact
   // Wall contact history: fixed slots [particle * kWallCount + wall].
   std::vector<Vec3> wall_sliding_, wall_rolling_;
   std::vector<uint8_t> wall_touching_;

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# drumsim's benchmark: the paper's scene single-threaded on vCPU 0, the same
+# scene in LIGGGHTS (../shared/peers/liggghts, Debian package) in the same run,
+# the ratio, what the second vCPU adds (two engines at once, one per vCPU, as
+# the daemon's worker pool runs them), and the cost per step at N = 4500,
+# 20000 and 80000. Prints figures; never passes or fails on time.
+#   SKIP_LIGGGHTS=1  skip the peer     SIZES="4500 20000 80000"   STEPS=20000
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD_DIR=${BUILD_DIR:-build}
+STEPS=${STEPS:-20000}
+SIZES=${SIZES:-"4500 20000 80000"}
+PEER=${PEER:-$(cd .. && pwd)/shared/peers/liggghts}
+./deploy/install-deps.sh
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$BUILD_DIR" -j2 --target drumsim >/dev/null
+DRUMSIM="$BUILD_DIR/client/drumsim"
+OUT=${OUT:-bench-out}
+mkdir -p "$OUT"
+echo "== machine: $(nproc) vCPU, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); load: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "== drumsim $(git describe --always --dirty 2>/dev/null), paper scene, 1 thread pinned to vCPU 0"
+taskset -c 0 "$DRUMSIM" bench throughput --particles 4500 --steps "$STEPS" --json "$OUT/drumsim_4500.json" | tee "$OUT/drumsim_4500.txt"
+ours=$(python3 -c "import json;print(json.load(open('$OUT/drumsim_4500.json'))[0]['particle_steps_per_second'])")
+
+if [ "${SKIP_LIGGGHTS:-0}" != 1 ] && [ -x "$PEER/run.sh" ]; then
+  echo "== LIGGGHTS 3.8.0, same scene (mesh drum), 1 rank pinned to vCPU 0, $STEPS steps"
+  export LIGGGHTS_WORK=${LIGGGHTS_WORK:-$PWD/$OUT/liggghts-work}
+  PIN1=0 NSTEPS=$STEPS "$PEER/run.sh" > "$OUT/liggghts.txt" 2>&1 || true
+  grep -E "bench_np[12]:" "$OUT/liggghts.txt" || tail -5 "$OUT/liggghts.txt"
+  theirs=$(grep -E "bench_np1:" "$OUT/liggghts.txt" | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1)
+  if [ -n "$theirs" ]; then
+    python3 -c "o=$ours;t=$theirs;print(f'== ratio drumsim / LIGGGHTS (1 thread each, vCPU 0): {o:.4g} / {t:.4g} = {o/t:.2f}x  ({1e9/o:.0f} vs {1e9/t:.0f} ns per particle-step)')"
+  fi
+fi
+
+echo "== second vCPU: two paper-scene engines at once (vCPU 0 and vCPU 1)"
+taskset -c 0 "$DRUMSIM" bench throughput --particles 4500 --steps "$STEPS" --json "$OUT/core0.json" > "$OUT/core0.txt" &
+p0=$!
+taskset -c 1 "$DRUMSIM" bench throughput --particles 4500 --steps "$STEPS" --json "$OUT/core1.json" > "$OUT/core1.txt" &
+p1=$!
+wait $p0 $p1
+python3 - "$OUT" "$ours" <<'PY'
+import json, sys
+out, single = sys.argv[1], float(sys.argv[2])
+a = json.load(open(f"{out}/core0.json"))[0]["particle_steps_per_second"]
+b = json.load(open(f"{out}/core1.json"))[0]["particle_steps_per_second"]
+print(f"   vCPU 0: {a:.4g}, vCPU 1: {b:.4g}, together {a+b:.4g} particle-steps/s = {(a+b)/single:.2f}x one engine alone")
+PY
+
+echo "== O(N): cost per step for drums of the paper's shape and fill (vCPU 0)"
+taskset -c 0 "$DRUMSIM" bench throughput --particles $SIZES --steps "${SCALING_STEPS:-5000}" --json "$OUT/scaling.json"

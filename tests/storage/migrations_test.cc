@@ -1,0 +1,286 @@
+#include "storage/migrations.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <set>
+#include <string>
+#include <vector>
+
+#include "storage/database.h"
+#include "storage/run_store.h"
+#include "tests/storage/temp_dir.h"
+
+namespace drum::storage {
+namespace {
+
+using testing::TempDir;
+
+// The schema of version 1 exactly as released, frozen here as a fixture: the test
+// must keep passing against this text even if migrations.cc is edited.
+constexpr const char kFrozenV1[] = R"sql(
+CREATE TABLE runs (
+  id TEXT PRIMARY KEY NOT NULL,
+  request_id TEXT UNIQUE,
+  state TEXT NOT NULL
+    CHECK (state IN ('QUEUED', 'RUNNING', 'SUCCEEDED', 'FAILED', 'CANCELLED')),
+  scene_json TEXT NOT NULL,
+  created_at REAL NOT NULL,
+  started_at REAL,
+  finished_at REAL,
+  queue_seq INTEGER NOT NULL UNIQUE,
+  failure_reason TEXT,
+  worker TEXT,
+  attempts INTEGER NOT NULL DEFAULT 0,
+  cancel_requested INTEGER NOT NULL DEFAULT 0 CHECK (cancel_requested IN (0, 1)),
+  progress_sim_time REAL,
+  progress_end_time REAL,
+  progress_steps_per_second REAL,
+  progress_eta_seconds REAL,
+  progress_phase TEXT,
+  summary_json TEXT
+) STRICT;
+CREATE INDEX runs_by_state ON runs (state, queue_seq);
+CREATE TABLE samples (
+  run_id TEXT NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+  idx INTEGER NOT NULL,
+  time REAL,
+  step INTEGER NOT NULL,
+  kinetic_translational REAL,
+  kinetic_rotational REAL,
+  kinetic_rigid REAL,
+  potential REAL,
+  com_x REAL,
+  com_y REAL,
+  com_z REAL,
+  surface_angle REAL,
+  PRIMARY KEY (run_id, idx)
+) STRICT, WITHOUT ROWID;
+INSERT INTO runs (id, request_id, state, scene_json, created_at, started_at, finished_at,
+                  queue_seq, worker, attempts, summary_json)
+  VALUES ('run-00000000000a', 'req-a', 'SUCCEEDED', '{"n":1}', 100.0, 101.0, 102.0, 1,
+          'w0', 1, '{"regime":"rolling"}');
+INSERT INTO runs (id, state, scene_json, created_at, queue_seq)
+  VALUES ('run-00000000000b', 'QUEUED', '{"n":2}', 103.0, 2);
+INSERT INTO samples VALUES ('run-00000000000a', 0, 0.01, 100, 1e-6, 2e-7, 3e-7, -4e-3,
+                            0.0, 0.001, 0.002, 35.5);
+INSERT INTO samples VALUES ('run-00000000000a', 1, 0.02, 200, 1.1e-6, 2e-7, 3e-7, -4e-3,
+                            0.0, 0.001, 0.002, 36.0);
+PRAGMA user_version = 1;
+)sql";
+
+// Writes `sql` with the plain C API (default rollback journal), as an old build would.
+void WriteRawFile(const std::string& path, const char* sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  int rc = sqlite3_exec(db, sql, nullptr, nullptr, &error);
+  std::string message = error != nullptr ? error : "";
+  sqlite3_free(error);
+  sqlite3_close(db);
+  ASSERT_EQ(rc, SQLITE_OK) << message;
+}
+
+std::vector<std::string> Columns(Database& db, const std::string& table) {
+  std::vector<std::string> names;
+  StatusOr<ScopedStatement> s = db.Prepare("SELECT name FROM pragma_table_info(?1) ORDER BY cid");
+  EXPECT_TRUE(s.ok());
+  (*s)->BindText(1, table);
+  while (*(*s)->Step()) names.push_back((*s)->ColumnText(0));
+  return names;
+}
+
+// (strict, without_rowid) from PRAGMA table_list (SQLite >= 3.37).
+std::pair<bool, bool> TableFlags(Database& db, const std::string& table) {
+  StatusOr<ScopedStatement> s =
+      db.Prepare("SELECT strict, wr FROM pragma_table_list WHERE schema = 'main' AND name = ?1");
+  EXPECT_TRUE(s.ok());
+  (*s)->BindText(1, table);
+  EXPECT_TRUE(*(*s)->Step()) << "no table " << table;
+  return {(*s)->ColumnInt64(0) != 0, (*s)->ColumnInt64(1) != 0};
+}
+
+std::set<std::string> Tables(Database& db) {
+  std::set<std::string> names;
+  StatusOr<ScopedStatement> s = db.Prepare(
+      "SELECT name FROM sqlite_schema WHERE type = 'table' AND name NOT LIKE 'sqlite_%'");
+  EXPECT_TRUE(s.ok());
+  while (*(*s)->Step()) names.insert((*s)->ColumnText(0));
+  return names;
+}
+
+void ExpectCurrentSchema(Database& db) {
+  EXPECT_EQ(*ReadSchemaVersion(db), kSchemaVersion);
+  EXPECT_EQ(*db.QueryText("PRAGMA journal_mode"), "wal");
+  EXPECT_EQ(Tables(db), (std::set<std::string>{"runs", "samples", "sweeps", "fits"}));
+  EXPECT_EQ(Columns(db, "runs"), (std::vector<std::string>{"id",
+                                                           "request_id",
+                                                           "state",
+                                                           "scene_json",
+                                                           "created_at",
+                                                           "started_at",
+                                                           "finished_at",
+                                                           "queue_seq",
+                                                           "failure_reason",
+                                                           "worker",
+                                                           "attempts",
+                                                           "cancel_requested",
+                                                           "progress_sim_time",
+                                                           "progress_end_time",
+                                                           "progress_steps_per_second",
+                                                           "progress_eta_seconds",
+                                                           "progress_phase",
+                                                           "summary_json",
+                                                           "sweep_id",
+                                                           "sweep_point"}));
+  EXPECT_EQ(Columns(db, "samples"),
+            (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
+                                      "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
+                                      "com_y", "com_z", "surface_angle"}));
+  EXPECT_EQ(Columns(db, "sweeps"),
+            (std::vector<std::string>{"id", "request_id", "seq", "spec_json", "state", "created_at",
+                                      "finished_at", "failure_reason"}));
+  EXPECT_EQ(Columns(db, "fits"),
+            (std::vector<std::string>{"id", "sweep_id", "kind", "forcing_key", "result_json",
+                                      "created_at", "updated_at"}));
+  for (const char* table : {"runs", "sweeps", "fits"}) {
+    EXPECT_EQ(TableFlags(db, table), std::make_pair(true, false)) << table;
+  }
+  EXPECT_EQ(TableFlags(db, "samples"), std::make_pair(true, true));
+  EXPECT_EQ(*db.QueryText("PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(*db.QueryInt64("SELECT count(*) FROM pragma_foreign_key_check"), 0);
+}
+
+TEST(MigrationsTest, FromEmptyFile) {
+  TempDir dir;
+  StatusOr<Database> db = Database::Open(dir.File("new.db"));
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(*ReadSchemaVersion(*db), 0);
+  ASSERT_TRUE(Migrate(*db).ok());
+  ExpectCurrentSchema(*db);
+  // Migrating again is a no-op.
+  ASSERT_TRUE(Migrate(*db).ok());
+  ExpectCurrentSchema(*db);
+}
+
+TEST(MigrationsTest, RunStoreOpenCreatesParentDirsAndMigrates) {
+  TempDir dir;
+  std::string path = dir.path() + "/a/b/store.db";
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  store->reset();
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+}
+
+TEST(MigrationsTest, FromV1Fixture) {
+  TempDir dir;
+  std::string path = dir.File("v1.db");
+  WriteRawFile(path, kFrozenV1);
+  {
+    StatusOr<Database> db = Database::Open(path);
+    ASSERT_TRUE(db.ok());
+    EXPECT_EQ(*ReadSchemaVersion(*db), 1);
+  }
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  // Old data survive and read through the new schema.
+  StatusOr<RunRecord> a = (*store)->GetRun("run-00000000000a");
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  EXPECT_EQ(a->request_id, "req-a");
+  EXPECT_EQ(a->state, RunState::kSucceeded);
+  EXPECT_EQ(a->summary_json, R"({"regime":"rolling"})");
+  EXPECT_EQ(a->sweep_id, "");
+  EXPECT_EQ(a->sweep_point, -1);
+  EXPECT_EQ(a->finished_at, 102.0);
+  EXPECT_EQ((*store)->SampleCount("run-00000000000a"), 2);
+  StatusOr<std::vector<drum::engine::Sample>> samples =
+      (*store)->ReadSamples("run-00000000000a", 1, 0);
+  ASSERT_TRUE(samples.ok());
+  ASSERT_EQ(samples->size(), 1u);
+  EXPECT_EQ((*samples)[0].step, 200);
+  EXPECT_EQ((*samples)[0].surface_angle, 36.0);
+  // The queue continues after the old runs: the queued v1 run is claimed first.
+  StatusOr<RunRecord> c = (*store)->CreateRun("{}", "", "", -1, nullptr);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->queue_seq, 3);
+  StatusOr<std::optional<RunRecord>> claimed = (*store)->ClaimNextQueued("w1");
+  ASSERT_TRUE(claimed.ok() && claimed->has_value());
+  EXPECT_EQ((*claimed)->id, "run-00000000000b");
+  // New tables work.
+  StatusOr<SweepRecord> sweep = (*store)->CreateSweep("{}", "", {"{}"}, nullptr);
+  ASSERT_TRUE(sweep.ok()) << sweep.status().ToString();
+  store->reset();
+
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+}
+
+TEST(MigrationsTest, CodeV1MatchesFrozenFixture) {
+  TempDir dir;
+  WriteRawFile(dir.File("fixture.db"), kFrozenV1);
+  StatusOr<Database> fixture = Database::Open(dir.File("fixture.db"));
+  StatusOr<Database> fresh = Database::Open(dir.File("fresh.db"));
+  ASSERT_TRUE(fixture.ok() && fresh.ok());
+  ASSERT_TRUE(MigrateTo(*fresh, 1).ok());
+  EXPECT_EQ(*ReadSchemaVersion(*fresh), 1);
+  EXPECT_EQ(Tables(*fresh), Tables(*fixture));
+  for (const char* table : {"runs", "samples"}) {
+    EXPECT_EQ(Columns(*fresh, table), Columns(*fixture, table)) << table;
+  }
+}
+
+TEST(MigrationsTest, RefusesNewerVersion) {
+  TempDir dir;
+  std::string path = dir.File("future.db");
+  WriteRawFile(path, (std::string(kFrozenV1) +
+                      "PRAGMA user_version = " + std::to_string(kSchemaVersion + 1) + ";")
+                         .c_str());
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(store.status().message().find("newer"), std::string::npos) << store.status().message();
+  // The file is left as it was.
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(*ReadSchemaVersion(*db), kSchemaVersion + 1);
+  EXPECT_EQ(Tables(*db), (std::set<std::string>{"runs", "samples"}));
+}
+
+TEST(MigrationsTest, NegativeVersionIsDataLoss) {
+  TempDir dir;
+  WriteRawFile(dir.File("odd.db"), "PRAGMA user_version = -3;");
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(dir.File("odd.db"));
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), StatusCode::kDataLoss);
+}
+
+TEST(MigrationsTest, FailedStepRollsBackWhole) {
+  TempDir dir;
+  std::string path = dir.File("clash.db");
+  // A v1 file that happens to hold a table named like one v2 creates, so step 2
+  // fails after its first statements would have run.
+  WriteRawFile(path, (std::string(kFrozenV1) + "CREATE TABLE fits (x INTEGER);").c_str());
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_FALSE(store.ok());
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(*ReadSchemaVersion(*db), 1);
+  EXPECT_EQ(Tables(*db), (std::set<std::string>{"runs", "samples", "fits"}));  // no sweeps
+  EXPECT_EQ(Columns(*db, "runs").size(), 18u);  // no sweep columns added
+}
+
+TEST(MigrationsTest, MigrateToRejectsBadTargetsAndDowngrade) {
+  TempDir dir;
+  StatusOr<Database> db = Database::Open(dir.File("a.db"));
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(MigrateTo(*db, 0).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(MigrateTo(*db, kSchemaVersion + 1).code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(Migrate(*db).ok());
+  EXPECT_EQ(MigrateTo(*db, 1).code(), StatusCode::kFailedPrecondition);
+}
+
+}  // namespace
+}  // namespace drum::storage
