@@ -14,6 +14,7 @@
 #include "client/scene_input.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
+#include "engine/simulation.h"
 
 namespace drum::client {
 
@@ -34,6 +35,7 @@ struct RunArgs {
   std::string out_dir = "drumsim-out";
   std::string bed_cache = DefaultBedCache();
   bool no_cache = false;
+  bool dt_study = false;
 };
 
 Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
@@ -107,6 +109,8 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
   return Status::Ok();
 }
 
+int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache);
+
 int RunLocal(const RunArgs& args) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
   if (!sj.ok()) {
@@ -118,6 +122,7 @@ int RunLocal(const RunArgs& args) {
     std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
     return 2;
   }
+  if (args.dt_study) return RunDtStudy(*scene, args.bed_cache);
   const bool tty = isatty(STDERR_FILENO);
   engine::RunOptions opts;
   opts.bed_cache_dir = args.no_cache ? "" : args.bed_cache;
@@ -238,6 +243,130 @@ int BenchThroughput(const BenchArgs& args) {
   return 0;
 }
 
+// Mean restitution of a head-on pair collision at dt, over 16 contact phases
+// (the engine's own Simulation; speed 0.1 m/s each).
+double MeasuredRestitution(const engine::Scene& base, double dt) {
+  engine::Scene s = base;
+  s.dt = dt;
+  s.gravity = {0, 0, 0};
+  s.omega = 0;
+  s.vibration_amplitude = 0;
+  const double d = s.particle_diameter, speed = 0.1;
+  double sum = 0;
+  const int phases = 16;
+  for (int k = 0; k < phases; ++k) {
+    const double gap = speed * dt * (3 + (k + 0.5) / phases);
+    engine::Simulation sim(s);
+    sim.SetState({{{0, 0.5 * (d + gap), 0}, {0, -speed, 0}, {}}, {{0, -0.5 * (d + gap), 0}, {0, speed, 0}, {}}});
+    bool touched = false;
+    for (int step = 0; step < 10000000; ++step) {
+      if (!sim.Step().ok()) break;
+      auto st = sim.State();
+      const bool overlap = engine::Norm(st[0].position - st[1].position) < d;
+      if (overlap) touched = true;
+      if (touched && !overlap) {
+        sum += (st[0].velocity.y - st[1].velocity.y) / (2 * speed);
+        break;
+      }
+    }
+  }
+  return sum / phases;
+}
+
+struct AccuracyArgs {
+  std::string scene_file;
+  std::vector<std::string> overrides;
+  std::vector<double> ratios{20, 50, 100};
+  double finest_ratio = 200;
+  std::string bed_cache = DefaultBedCache();
+};
+
+// Speed against error: the same settled bed run at dt = t_c/ratio; wall time,
+// restitution error and Delta K_min error against the finest dt.
+int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
+  // One bed for every dt: settled once at the scene's dt, then started from
+  // explicit particles, so only the time step differs between the runs.
+  engine::Scene bed_scene = scene;
+  bed_scene.duration = bed_scene.dt;
+  bed_scene.sample_interval = bed_scene.dt;
+  engine::RunOptions opts;
+  opts.bed_cache_dir = args.bed_cache;
+  engine::RunOutcome bed = engine::RunScene(bed_scene, opts, {});
+  if (!bed.status.ok()) {
+    std::fprintf(stderr, "drumsim: settling failed: %s\n", bed.status.ToString().c_str());
+    return 3;
+  }
+  std::vector<double> ratios = args.ratios;
+  ratios.push_back(args.finest_ratio);
+  struct Row { double ratio, dt, wall, e, dkm; bool ok; std::string error; };
+  std::vector<Row> rows;
+  std::fprintf(stderr, "dt study: %lld particles, Omega %.3g rpm, A %.3g um, %.3g s of rotation per dt\n",
+               static_cast<long long>(scene.ParticleCount()), scene.OmegaRpm(), scene.vibration_amplitude * 1e6,
+               scene.RunDuration());
+  for (double ratio : ratios) {
+    engine::Scene s = scene;
+    s.dt = s.collision_time / ratio;
+    s.explicit_particles.clear();
+    for (const auto& p : bed.final_state) s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+    s.duration = scene.RunDuration();
+    Row row{ratio, s.dt, 0, 0, 0, false, ""};
+    Status valid = engine::ValidateScene(s);
+    if (!valid.ok()) {
+      row.error = valid.message();
+      rows.push_back(row);
+      continue;
+    }
+    row.e = MeasuredRestitution(s, s.dt);
+    engine::RunOutcome out = engine::RunScene(s, {}, {});
+    row.wall = out.summary.wall_seconds;
+    row.ok = out.status.ok() && out.summary.delta_k_min_valid;
+    row.dkm = out.summary.delta_k_min;
+    if (!out.status.ok()) row.error = out.status.ToString();
+    std::fprintf(stderr, "  dt = t_c/%g done in %.1f s\n", ratio, row.wall);
+    rows.push_back(row);
+  }
+  const Row& ref = rows.back();
+  const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
+  std::printf("| dt | dt (s) | wall time (s) | speed vs finest | restitution (exact %.3f) | error vs finest | Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
+              scene.restitution);
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  // (m g d = one grain falling one diameter: the natural scale of Delta K_min.)
+  for (const Row& r : rows) {
+    if (!r.error.empty() && !r.ok) {
+      std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt, r.error.c_str());
+      continue;
+    }
+    std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n", r.ratio,
+                &r == &ref ? " (finest)" : "", r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e,
+                r.dkm, r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
+  }
+  return 0;
+}
+
+int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache) {
+  AccuracyArgs acc;
+  acc.bed_cache = bed_cache;
+  return DtStudy(scene, acc);
+}
+
+int RunAccuracy(const AccuracyArgs& args) {
+  StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
+  if (!sj.ok()) {
+    std::cerr << "drumsim bench accuracy: " << sj.status().message() << '\n';
+    return 2;
+  }
+  // Default: a 1000-grain drum of the paper's shape and fill, 2 s at 10 rpm.
+  nlohmann::json base = engine::SceneToJson(BenchScene(1000));
+  base["time"]["duration"] = 2.0;
+  base.merge_patch(*sj);
+  StatusOr<engine::Scene> scene = engine::SceneFromJson(base);
+  if (!scene.ok()) {
+    std::cerr << "drumsim bench accuracy: invalid scene: " << scene.status().message() << '\n';
+    return 2;
+  }
+  return DtStudy(*scene, args);
+}
+
 }  // namespace
 
 void AddRunCommands(CLI::App& app, int* exit_code) {
@@ -249,6 +378,8 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--out", args->out_dir, "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
+  run->add_flag("--dt-study", args->dt_study,
+                 "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
 
   auto bench_args = std::make_shared<BenchArgs>();
@@ -262,6 +393,15 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
   throughput->add_option("--json", bench_args->json_out, "Also write the figures as JSON to this file");
   throughput->callback([bench_args, exit_code] { *exit_code = BenchThroughput(*bench_args); });
+
+  auto acc_args = std::make_shared<AccuracyArgs>();
+  CLI::App* accuracy = bench->add_subcommand(
+      "accuracy", "Speed against error: wall time, restitution and Delta K_min at dt = t_c/20, /50, /100 vs t_c/200");
+  accuracy->add_option("--scene", acc_args->scene_file, "Scene JSON (default: 1000 grains, paper shape, 2 s at 10 rpm)");
+  accuracy->add_option("--set", acc_args->overrides, "Override: key.path=value");
+  accuracy->add_option("--ratios", acc_args->ratios, "t_c/dt values to compare (default 20 50 100)")->take_all();
+  accuracy->add_option("--finest", acc_args->finest_ratio, "t_c/dt of the reference run (default 200)");
+  accuracy->callback([acc_args, exit_code] { *exit_code = RunAccuracy(*acc_args); });
 
   CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
   scene->require_subcommand(1);

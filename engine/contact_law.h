@@ -42,10 +42,12 @@ inline ContactForces EvaluateContact(const ContactCoefficients& c, double dt, Ve
     Vec3 f_t = -c.k_t * xi - c.eta_t * v_t;
     const double limit = c.mu_s * f_n_pos;
     const double f_t2 = Norm2(f_t);
-    if (f_t2 > limit * limit) {
-      f_t *= limit / std::sqrt(f_t2);
-      xi = (-1.0 / c.k_t) * (f_t + c.eta_t * v_t);
-    }
+    // Branch-free Coulomb limit and spring reset (the pair loop is vectorised).
+    const bool slide = f_t2 > limit * limit;
+    const double scale = slide ? limit / std::sqrt(f_t2) : 1.0;
+    f_t *= scale;
+    const Vec3 reset = (-1.0 / c.k_t) * (f_t + c.eta_t * v_t);
+    xi = {slide ? reset.x : xi.x, slide ? reset.y : xi.y, slide ? reset.z : xi.z};
     *spring_t = xi;
     out.force += f_t;
     const Vec3 nxf = Cross(n, f_t);
@@ -61,10 +63,11 @@ inline ContactForces EvaluateContact(const ContactCoefficients& c, double dt, Ve
     Vec3 f_r = -c.k_r * xr - c.eta_r * v_r;
     const double limit = c.mu_r * f_n_pos;
     const double f_r2 = Norm2(f_r);
-    if (f_r2 > limit * limit) {
-      f_r *= limit / std::sqrt(f_r2);
-      xr = (-1.0 / c.k_r) * (f_r + c.eta_r * v_r);
-    }
+    const bool slide = f_r2 > limit * limit;
+    const double scale = slide ? limit / std::sqrt(f_r2) : 1.0;
+    f_r *= scale;
+    const Vec3 reset = (-1.0 / c.k_r) * (f_r + c.eta_r * v_r);
+    xr = {slide ? reset.x : xr.x, slide ? reset.y : xr.y, slide ? reset.z : xr.z};
     *spring_r = xr;
     const Vec3 t = a * Cross(n, f_r);
     out.torque_p += t;

@@ -137,8 +137,9 @@ Status Simulation::RebuildIfNeeded() {
 }
 
 // Two passes (peers/README.md: 24% faster than one): a branch-light sweep of
-// the Verlet list collects the pairs in contact and clears the history of
-// pairs that just separated; the force pass then runs only over contacts.
+// the Verlet list collects the pairs in contact and clears the history of pairs that just separated; the force
+// pass then runs only over contacts: gather (scalar), contact law over SoA
+// scratch (vectorised), scatter (scalar).
 template <bool kSliding, bool kRolling, bool kClip>
 void Simulation::PairForces() {
   const ContactCoefficients& c = params_.pair;
@@ -156,7 +157,7 @@ void Simulation::PairForces() {
   for (int64_t k = 0; k < m; ++k) {
     const Vec3 dx = pos[owner[k]] - pos[nbr[k]];
     const bool in_contact = Norm2(dx) < d2;
-    contact[count] = static_cast<int32_t>(k);
+    contact[count] = static_cast<int32_t>(k);  // branch-free append
     count += in_contact;
     if (!in_contact && touching[k]) {  // the contact opened: its springs die with it
       touching[k] = 0;
@@ -164,26 +165,100 @@ void Simulation::PairForces() {
       spring_r[k] = Vec3{};
     }
   }
+  // Pass 2a: gather the contacts' inputs into SoA scratch (scalar).
+  ContactScratch& o = scratch_;
+  o.Resize(count);
+  const Vec3* vel = vel_.data();
+  double* __restrict dxs = o.dx.data();
+  double* __restrict dys = o.dy.data();
+  double* __restrict dzs = o.dz.data();
+  const Vec3* omega = omega_.data();
+  double* __restrict dvx = o.dvx.data();
+  double* __restrict dvy = o.dvy.data();
+  double* __restrict dvz = o.dvz.data();
+  double* __restrict wix = o.wix.data();
+  double* __restrict wiy = o.wiy.data();
+  double* __restrict wiz = o.wiz.data();
+  double* __restrict wjx = o.wjx.data();
+  double* __restrict wjy = o.wjy.data();
+  double* __restrict wjz = o.wjz.data();
+  double* __restrict fx = o.fx.data();
+  double* __restrict fy = o.fy.data();
+  double* __restrict fz = o.fz.data();
+  double* __restrict tix = o.tix.data();
+  double* __restrict tiy = o.tiy.data();
+  double* __restrict tiz = o.tiz.data();
+  double* __restrict tjx = o.tjx.data();
+  double* __restrict tjy = o.tjy.data();
+  double* __restrict tjz = o.tjz.data();
+  double* __restrict stx = o.stx.data();
+  double* __restrict sty = o.sty.data();
+  double* __restrict stz = o.stz.data();
+  double* __restrict srx = o.srx.data();
+  double* __restrict sry = o.sry.data();
+  double* __restrict srz = o.srz.data();
+  for (int64_t q = 0; q < count; ++q) {
+    const int k = contact[q];
+    const int i = owner[k], j = nbr[k];
+    const Vec3 dx = pos[i] - pos[j], dv = vel[i] - vel[j], wi = omega[i], wj = omega[j];
+    dxs[q] = dx.x; dys[q] = dx.y; dzs[q] = dx.z;
+    dvx[q] = dv.x; dvy[q] = dv.y; dvz[q] = dv.z;
+    if constexpr (kSliding || kRolling) {
+      wix[q] = wi.x; wiy[q] = wi.y; wiz[q] = wi.z;
+      wjx[q] = wj.x; wjy[q] = wj.y; wjz[q] = wj.z;
+    }
+    if constexpr (kSliding) { stx[q] = spring_t[k].x; sty[q] = spring_t[k].y; stz[q] = spring_t[k].z; }
+    if constexpr (kRolling) { srx[q] = spring_r[k].x; sry[q] = spring_r[k].y; srz[q] = spring_r[k].z; }
+  }
+  // Pass 2b: the contact law over contiguous SoA data (vectorised).
+  const double radius = radius_, dt = dt_;
+  const ContactCoefficients cc = c;  // a local copy: no aliasing with the outputs
+  // (GCC 12 trusts the __restrict locals only with ivdep.)
+#pragma GCC ivdep
+  for (int64_t q = 0; q < count; ++q) {
+    const Vec3 dx{dxs[q], dys[q], dzs[q]};
+    const double dist = std::sqrt(Norm2(dx));
+    const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
+    const double delta = d - dist;
+    const double lever = radius - 0.5 * delta;
+    const Vec3 wi{wix[q], wiy[q], wiz[q]}, wj{wjx[q], wjy[q], wjz[q]};
+    // u_i(c) - u_j(c) with c in the middle of the overlap.
+    Vec3 v_rel{dvx[q], dvy[q], dvz[q]};
+    if constexpr (kSliding || kRolling) v_rel -= lever * Cross(wi + wj, nrm);
+    Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
+    const ContactForces f =
+        EvaluateContact<kSliding, kRolling, kClip>(cc, dt, nrm, delta, v_rel, wi - wj, lever, lever, &st, &sr);
+    fx[q] = f.force.x; fy[q] = f.force.y; fz[q] = f.force.z;
+    if constexpr (kSliding || kRolling) {
+      tix[q] = f.torque_p.x; tiy[q] = f.torque_p.y; tiz[q] = f.torque_p.z;
+      tjx[q] = f.torque_i.x; tjy[q] = f.torque_i.y; tjz[q] = f.torque_i.z;
+    }
+    if constexpr (kSliding) { stx[q] = st.x; sty[q] = st.y; stz[q] = st.z; }
+    if constexpr (kRolling) { srx[q] = sr.x; sry[q] = sr.y; srz[q] = sr.z; }
+  }
+  // Pass 2c: scalar scatter of forces, torques and springs.
   for (int64_t q = 0; q < count; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
     touching[k] = 1;
-    const Vec3 dx = pos[i] - pos[j];
-    const double dist = std::sqrt(Norm2(dx));
-    const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
-    const double delta = d - dist;
-    const double lever = radius_ - 0.5 * delta;
-    const Vec3 wi = omega_[i], wj = omega_[j];
-    // u_i(c) - u_j(c) with c in the middle of the overlap.
-    const Vec3 v_rel = vel_[i] - vel_[j] - lever * Cross(wi + wj, nrm);
-    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
-        c, dt_, nrm, delta, v_rel, wi - wj, lever, lever, &spring_t[k], &spring_r[k]);
-    force_[i] += f.force;
-    force_[j] -= f.force;
+    const Vec3 f{o.fx[q], o.fy[q], o.fz[q]};
+    force_[i] += f;
+    force_[j] -= f;
     if constexpr (kSliding || kRolling) {
-      torque_[i] += f.torque_p;
-      torque_[j] += f.torque_i;
+      torque_[i] += Vec3{o.tix[q], o.tiy[q], o.tiz[q]};
+      torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
     }
+    if constexpr (kSliding) spring_t[k] = {o.stx[q], o.sty[q], o.stz[q]};
+    if constexpr (kRolling) spring_r[k] = {o.srx[q], o.sry[q], o.srz[q]};
+  }
+}
+
+void Simulation::ContactScratch::Resize(size_t n) {
+  if (fx.size() >= n) return;
+  n = n + n / 2 + 64;
+  for (auto* v : {&dx, &dy, &dz, &dvx, &dvy, &dvz, &wix, &wiy, &wiz, &wjx, &wjy, &wjz, &fx, &fy, &fz,
+                  &tix, &tiy, &tiz, &tjx, &tjy, &tjz, &stx, &sty, &stz, &srx, &sry, &srz}) {
+    v->resize(n);
   }
 }
 

@@ -90,6 +90,15 @@ class Simulation {
   NeighborList neighbors_;
   std::vector<int32_t> wall_candidates_[kWallCount];
   std::vector<int32_t> contacts_;  // scratch: list slots k of the pairs in contact
+  // Scratch, one entry per contact (SoA so the force pass vectorises): force on
+  // i, torques on i and j, updated sliding and rolling springs.
+  struct ContactScratch {
+    // gathered inputs: x_i - x_j, v_i - v_j, w_i, w_j
+    std::vector<double> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
+    std::vector<double> fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
+    std::vector<double> stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
+    void Resize(size_t n);
+  } scratch_;
   // Wall contact history: fixed slots [particle * kWallCount + wall].
   std::vector<Vec3> wall_sliding_, wall_rolling_;
   std::vector<uint8_t> wall_touching_;
