@@ -257,56 +257,109 @@ void Simulation::ContactScratch::Resize(size_t n) {
   if (fx.size() >= n) return;
   n = n + n / 2 + 64;
   for (auto* v : {&dx, &dy, &dz, &dvx, &dvy, &dvz, &wix, &wiy, &wiz, &wjx, &wjy, &wjz, &fx, &fy, &fz,
-                  &tix, &tiy, &tiz, &tjx, &tjy, &tjz, &stx, &sty, &stz, &srx, &sry, &srz}) {
+                  &tix, &tiy, &tiz, &tjx, &tjy, &tjz, &stx, &sty, &stz, &srx, &sry, &srz, &delta}) {
     v->resize(n);
   }
 }
 
+// Same shape as the pair loop: a scalar pass over the wall candidates finds
+// the contacts and gathers their inputs (normal, overlap, relative velocity
+// at the contact point, relative spin, springs) into SoA scratch, the
+// contact law runs vectorised over it, and a scalar pass scatters.
 template <bool kSliding, bool kRolling, bool kClip>
 void Simulation::WallForces() {
-  const ContactCoefficients& c = params_.wall;
-  const Vec3 w_wall{walls_.omega, 0, 0};
   const double r = radius_;
-  auto contact = [&](int i, int wall, Vec3 nrm, double delta) {
+  const double R = walls_.radius;
+  const double inner2 = (R - r) * (R - r);
+  const double left = wall_offset_ - walls_.half_length;
+  const double right = wall_offset_ + walls_.half_length;
+  size_t candidates = 0;
+  for (const auto& list : wall_candidates_) candidates += list.size();
+  ContactScratch& o = wall_scratch_;
+  o.Resize(candidates);
+  wall_contact_slot_.resize(candidates);
+  int64_t count = 0;
+  auto gather = [&](int i, int wall, Vec3 nrm, double delta) {
     const int slot = i * kWallCount + wall;
     if (delta <= 0) {
-      if (wall_touching_[slot]) {
+      if (wall_touching_[slot]) {  // the contact opened: its springs die with it
         wall_touching_[slot] = 0;
         wall_sliding_[slot] = Vec3{};
         wall_rolling_[slot] = Vec3{};
       }
       return;
     }
-    wall_touching_[slot] = 1;
     const double lever = r - 0.5 * delta;
     const Vec3 cpt = pos_[i] - lever * nrm;
     const Vec3 u_wall = walls_.VelocityAt(cpt, wall_velocity_);
     const Vec3 v_rel = vel_[i] - lever * Cross(omega_[i], nrm) - u_wall;
-    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
-        c, dt_, nrm, delta, v_rel, omega_[i] - w_wall, lever, 0.0, &wall_sliding_[slot],
-        &wall_rolling_[slot]);
-    force_[i] += f.force;
-    if constexpr (kSliding || kRolling) torque_[i] += f.torque_p;
+    const Vec3 w_rel = omega_[i] - Vec3{walls_.omega, 0, 0};
+    const int64_t q = count++;
+    wall_contact_slot_[q] = slot;
+    o.dx[q] = nrm.x; o.dy[q] = nrm.y; o.dz[q] = nrm.z;
+    o.delta[q] = delta;
+    o.dvx[q] = v_rel.x; o.dvy[q] = v_rel.y; o.dvz[q] = v_rel.z;
+    o.wix[q] = w_rel.x; o.wiy[q] = w_rel.y; o.wiz[q] = w_rel.z;
+    if constexpr (kSliding) { o.stx[q] = wall_sliding_[slot].x; o.sty[q] = wall_sliding_[slot].y; o.stz[q] = wall_sliding_[slot].z; }
+    if constexpr (kRolling) { o.srx[q] = wall_rolling_[slot].x; o.sry[q] = wall_rolling_[slot].y; o.srz[q] = wall_rolling_[slot].z; }
   };
-  const double R = walls_.radius;
-  const double inner2 = (R - r) * (R - r);
   for (int32_t i : wall_candidates_[kCylinder]) {
     const Vec3 p = pos_[i];
     const double rho2 = p.y * p.y + p.z * p.z;
     if (rho2 <= inner2) {
-      contact(i, kCylinder, Vec3{}, 0.0);
+      gather(i, kCylinder, Vec3{}, 0.0);
       continue;
     }
     const double rho = std::sqrt(rho2);
-    contact(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
+    gather(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
   }
-  const double left = wall_offset_ - walls_.half_length;
-  for (int32_t i : wall_candidates_[kLeftCap]) {
-    contact(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
+  for (int32_t i : wall_candidates_[kLeftCap]) gather(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
+  for (int32_t i : wall_candidates_[kRightCap]) gather(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
+
+  const ContactCoefficients cc = params_.wall;
+  const double dt = dt_;
+  double* __restrict nx = o.dx.data();
+  double* __restrict ny = o.dy.data();
+  double* __restrict nz = o.dz.data();
+  double* __restrict dl = o.delta.data();
+  double* __restrict vx = o.dvx.data();
+  double* __restrict vy = o.dvy.data();
+  double* __restrict vz = o.dvz.data();
+  double* __restrict wx = o.wix.data();
+  double* __restrict wy = o.wiy.data();
+  double* __restrict wz = o.wiz.data();
+  double* __restrict fx = o.fx.data();
+  double* __restrict fy = o.fy.data();
+  double* __restrict fz = o.fz.data();
+  double* __restrict tx = o.tix.data();
+  double* __restrict ty = o.tiy.data();
+  double* __restrict tz = o.tiz.data();
+  double* __restrict stx = o.stx.data();
+  double* __restrict sty = o.sty.data();
+  double* __restrict stz = o.stz.data();
+  double* __restrict srx = o.srx.data();
+  double* __restrict sry = o.sry.data();
+  double* __restrict srz = o.srz.data();
+#pragma GCC ivdep
+  for (int64_t q = 0; q < count; ++q) {
+    const Vec3 nrm{nx[q], ny[q], nz[q]};
+    const double delta = dl[q];
+    Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
+    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+        cc, dt, nrm, delta, Vec3{vx[q], vy[q], vz[q]}, Vec3{wx[q], wy[q], wz[q]}, r - 0.5 * delta, 0.0, &st, &sr);
+    fx[q] = f.force.x; fy[q] = f.force.y; fz[q] = f.force.z;
+    tx[q] = f.torque_p.x; ty[q] = f.torque_p.y; tz[q] = f.torque_p.z;
+    if constexpr (kSliding) { stx[q] = st.x; sty[q] = st.y; stz[q] = st.z; }
+    if constexpr (kRolling) { srx[q] = sr.x; sry[q] = sr.y; srz[q] = sr.z; }
   }
-  const double right = wall_offset_ + walls_.half_length;
-  for (int32_t i : wall_candidates_[kRightCap]) {
-    contact(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
+  for (int64_t q = 0; q < count; ++q) {
+    const int slot = wall_contact_slot_[q];
+    const int i = slot / kWallCount;
+    wall_touching_[slot] = 1;
+    force_[i] += Vec3{fx[q], fy[q], fz[q]};
+    if constexpr (kSliding || kRolling) torque_[i] += Vec3{tx[q], ty[q], tz[q]};
+    if constexpr (kSliding) wall_sliding_[slot] = {stx[q], sty[q], stz[q]};
+    if constexpr (kRolling) wall_rolling_[slot] = {srx[q], sry[q], srz[q]};
   }
 }
 
