@@ -1,5 +1,528 @@
-// Registration point of the service client commands; empty in this commit.
+// drumsim's client subcommands of drumsimd: submit, watch, get, list, cancel,
+// export (docs/service.md, "Client").
+//
+// Exit codes: 0 success (for watch/submit --watch/--wait: the run SUCCEEDED),
+// 1 the daemon is unreachable / unavailable / internal error, 2 usage error or
+// INVALID_ARGUMENT, 3 the run FAILED, 4 the run was CANCELLED, 5 NOT_FOUND,
+// 6 refused (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS).
+#include <google/protobuf/util/json_util.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
 #include "client/commands.h"
+#include "client/drum_client.h"
+#include "client/scene_input.h"
+
 namespace drum::client {
-void AddServiceCommands(CLI::App&, int*) {}
+
+namespace {
+
+constexpr int kExitOk = 0;
+constexpr int kExitConnection = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitRunFailed = 3;
+constexpr int kExitRunCancelled = 4;
+constexpr int kExitNotFound = 5;
+constexpr int kExitRefused = 6;
+
+int ExitCodeFor(const Status& s) {
+  switch (s.code()) {
+    case StatusCode::kOk:
+      return kExitOk;
+    case StatusCode::kInvalidArgument:
+      return kExitUsage;
+    case StatusCode::kNotFound:
+      return kExitNotFound;
+    case StatusCode::kFailedPrecondition:
+    case StatusCode::kResourceExhausted:
+    case StatusCode::kAlreadyExists:
+      return kExitRefused;
+    case StatusCode::kDiverged:
+      return kExitRunFailed;
+    case StatusCode::kCancelled:
+      return kExitRunCancelled;
+    default:
+      return kExitConnection;
+  }
+}
+
+int ExitCodeForRun(drum::v1::RunState state) {
+  switch (state) {
+    case drum::v1::RUN_STATE_SUCCEEDED:
+      return kExitOk;
+    case drum::v1::RUN_STATE_FAILED:
+      return kExitRunFailed;
+    case drum::v1::RUN_STATE_CANCELLED:
+      return kExitRunCancelled;
+    default:
+      return kExitConnection;
+  }
+}
+
+int Fail(const Status& s) {
+  std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
+  return ExitCodeFor(s);
+}
+
+// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
+std::string StateName(drum::v1::RunState state) {
+  std::string name = drum::v1::RunState_Name(state);
+  const std::string prefix = "RUN_STATE_";
+  return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
+}
+
+StatusOr<drum::v1::RunState> ParseStateName(std::string name) {
+  for (char& c : name) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  drum::v1::RunState state;
+  if (drum::v1::RunState_Parse("RUN_STATE_" + name, &state) &&
+      state != drum::v1::RUN_STATE_UNSPECIFIED) {
+    return state;
+  }
+  return Status::InvalidArgument("--state " + name +
+                                 ": expected QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
+}
+
+// The run as JSON: proto field names, the state by its short name, the resolved
+// scene as an object.
+nlohmann::json RunToJson(const drum::v1::Run& run) {
+  std::string text;
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(run, &text, options);
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) j = nlohmann::json::object();
+  j["state"] = StateName(run.state());
+  j.erase("scene_json");
+  nlohmann::json scene = nlohmann::json::parse(run.scene_json(), nullptr, false);
+  j["scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
+  return j;
+}
+
+std::string FormatDuration(double seconds) {
+  if (!(seconds >= 0) || !std::isfinite(seconds)) return "?";
+  char buf[32];
+  const long s = std::lround(seconds);
+  if (s >= 3600) {
+    std::snprintf(buf, sizeof(buf), "%ldh%02ldm", s / 3600, (s / 60) % 60);
+  } else if (s >= 60) {
+    std::snprintf(buf, sizeof(buf), "%ldm%02lds", s / 60, s % 60);
+  } else {
+    std::snprintf(buf, sizeof(buf), "%lds", s);
+  }
+  return buf;
+}
+
+void PrintRunText(const drum::v1::Run& run) {
+  std::printf("id:        %s\n", run.id().c_str());
+  std::printf(
+      "state:     %s%s\n", StateName(run.state()).c_str(),
+      run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
+  if (!run.failure_reason().empty()) std::printf("reason:    %s\n", run.failure_reason().c_str());
+  if (!run.worker().empty())
+    std::printf("worker:    %s (attempt %d)\n", run.worker().c_str(), run.attempts());
+  std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
+  if (run.has_progress()) {
+    const auto& p = run.progress();
+    std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s\n", p.phase().c_str(),
+                p.sim_time(), p.end_time(), p.steps_per_second(),
+                FormatDuration(p.eta_seconds()).c_str());
+  }
+  if (run.has_summary()) {
+    const auto& s = run.summary();
+    if (s.has_delta_k_min()) std::printf("delta_k_min: %.6g J\n", s.delta_k_min());
+    if (!s.regime().empty()) std::printf("regime:    %s\n", s.regime().c_str());
+    std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
+                s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
+  }
+}
+
+// The rotating phase's length from a resolved scene: time.duration if > 0, else
+// time.turns at drum.omega_rpm; 0 if unknown.
+double PlannedDuration(const std::string& scene_json) {
+  nlohmann::json j = nlohmann::json::parse(scene_json, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return 0;
+  const double duration = j.value("/time/duration"_json_pointer, 0.0);
+  if (duration > 0) return duration;
+  const double turns = j.value("/time/turns"_json_pointer, 0.0);
+  const double rpm = j.value("/drum/omega_rpm"_json_pointer, 0.0);
+  return rpm > 0 ? turns * 60.0 / rpm : 0.0;
+}
+
+// Draws `drumsim watch` on a terminal: three lines redrawn in place.
+class TerminalView {
+ public:
+  // `planned_end` (s of the rotating phase, from the scene) drives the bar until
+  // the first progress report arrives.
+  TerminalView(std::string run_id, double planned_end)
+      : run_id_(std::move(run_id)), planned_end_(planned_end) {}
+
+  void OnSample(const drum::v1::Sample& s) {
+    last_ = s;
+    have_sample_ = true;
+    k_.push_back(s.kinetic_translational());
+    MaybeDraw(false);
+  }
+  void OnProgress(const drum::v1::RunProgress& p) {
+    progress_ = p;
+    have_progress_ = true;
+    MaybeDraw(false);
+  }
+  void Finish() { MaybeDraw(true); }
+
+ private:
+  void MaybeDraw(bool force) {
+    const auto now = std::chrono::steady_clock::now();
+    if (!force && drawn_ && now - last_draw_ < std::chrono::milliseconds(100)) return;
+    last_draw_ = now;
+    if (drawn_) std::fputs("\x1b[3F", stdout);  // back to the first of our 3 lines
+    drawn_ = true;
+
+    std::string line = run_id_ + "  ";
+    // Samples are newer than the (throttled) progress reports in the rotating phase.
+    const bool rotating = !have_progress_ || progress_.phase() != "settling";
+    double t = have_progress_ ? progress_.sim_time() : 0;
+    double end = have_progress_ && progress_.end_time() > 0 ? progress_.end_time() : planned_end_;
+    if (rotating && have_sample_) t = std::max(t, last_.time());
+    if (!have_progress_ && !have_sample_) {
+      line += "waiting for the run to start...";
+    } else {
+      const double f = end > 0 ? std::clamp(t / end, 0.0, 1.0) : 0.0;
+      const int width = 30, filled = static_cast<int>(std::lround(f * width));
+      char buf[200];
+      std::snprintf(buf, sizeof(buf), "%-8s [%s%s] %5.1f%%  t=%.3g/%.3g s",
+                    rotating ? "running" : "settling", std::string(filled, '#').c_str(),
+                    std::string(width - filled, '.').c_str(), 100 * f, t, end);
+      line += buf;
+      if (have_progress_) {
+        std::snprintf(buf, sizeof(buf), "  %.3g steps/s  ETA %s", progress_.steps_per_second(),
+                      FormatDuration(progress_.eta_seconds()).c_str());
+        line += buf;
+      }
+    }
+    std::printf("\x1b[2K%s\n", line.c_str());
+    if (have_sample_) {
+      std::printf("\x1b[2Ksample %lld  t=%.4g s  K=%.4e J  Krot=%.4e J  Krigid=%.4e J  U=%.4e J\n",
+                  static_cast<long long>(last_.index()), last_.time(),
+                  last_.kinetic_translational(), last_.kinetic_rotational(), last_.kinetic_rigid(),
+                  last_.potential());
+    } else {
+      std::printf("\x1b[2K(no samples yet)\n");
+    }
+    std::printf("\x1b[2KK(t) %s\n", Sparkline(60).c_str());
+    std::fflush(stdout);
+  }
+
+  std::string Sparkline(size_t width) const {
+    static const char* const kBars[] = {"\u2581", "\u2582", "\u2583", "\u2584",
+                                        "\u2585", "\u2586", "\u2587", "\u2588"};
+    if (k_.empty()) return "";
+    const size_t n = std::min(width, k_.size());
+    std::vector<double> bins(n, 0.0);
+    for (size_t b = 0; b < n; ++b) {
+      const size_t lo = b * k_.size() / n, hi = std::max(lo + 1, (b + 1) * k_.size() / n);
+      double sum = 0;
+      for (size_t i = lo; i < hi; ++i) sum += k_[i];
+      bins[b] = sum / static_cast<double>(hi - lo);
+    }
+    const auto [mn, mx] = std::minmax_element(bins.begin(), bins.end());
+    std::string out;
+    for (double v : bins) {
+      int level = *mx > *mn ? static_cast<int>((v - *mn) / (*mx - *mn) * 7.999) : 0;
+      out += kBars[std::clamp(level, 0, 7)];
+    }
+    return out;
+  }
+
+  const std::string run_id_;
+  const double planned_end_;
+  drum::v1::Sample last_;
+  drum::v1::RunProgress progress_;
+  bool have_sample_ = false;
+  bool have_progress_ = false;
+  std::vector<double> k_;
+  bool drawn_ = false;
+  std::chrono::steady_clock::time_point last_draw_;
+};
+
+// Follows a run; `quiet` prints nothing per event (submit --wait). Returns the
+// exit code.
+int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index, bool quiet) {
+  drum::v1::WatchRunRequest request;
+  request.set_run_id(run_id);
+  request.set_from_index(from_index);
+  const bool tty = !quiet && isatty(STDOUT_FILENO) == 1;
+  double planned_end = 0;
+  if (tty) {
+    StatusOr<drum::v1::Run> run = client.GetRun(run_id);
+    if (run.ok()) planned_end = PlannedDuration(run->scene_json());
+  }
+  TerminalView view(run_id, planned_end);
+  int64_t next = from_index;
+  StatusOr<drum::v1::Run> final_run =
+      client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
+        if (e.has_sample()) {
+          next = e.sample().index() + 1;
+          if (tty) {
+            view.OnSample(e.sample());
+          } else if (!quiet) {
+            const auto& s = e.sample();
+            std::printf("%lld %.9g %lld %.9e %.9e %.9e %.9e\n", static_cast<long long>(s.index()),
+                        s.time(), static_cast<long long>(s.step()), s.kinetic_translational(),
+                        s.kinetic_rotational(), s.kinetic_rigid(), s.potential());
+          }
+        } else if (e.has_progress() && tty) {
+          view.OnProgress(e.progress());
+        }
+        return true;
+      });
+  if (tty) view.Finish();
+  std::fflush(stdout);
+  if (!final_run.ok()) {
+    std::fprintf(stderr, "drumsim: %s\n", final_run.status().ToString().c_str());
+    std::fprintf(stderr, "drumsim: resume with: drumsim watch %s --from %lld\n", run_id.c_str(),
+                 static_cast<long long>(next));
+    return ExitCodeFor(final_run.status());
+  }
+  const drum::v1::Run& run = *final_run;
+  std::fprintf(quiet ? stdout : stderr, "run %s %s%s%s\n", run.id().c_str(),
+               StateName(run.state()).c_str(), run.failure_reason().empty() ? "" : ": ",
+               run.failure_reason().c_str());
+  return ExitCodeForRun(run.state());
+}
+
+struct Common {
+  std::string server;
+  double timeout = 10;
+  DrumClient::Options ClientOptions() const {
+    DrumClient::Options o;
+    o.server = server.empty() ? DefaultServerAddress() : server;
+    o.timeout_seconds = timeout;
+    return o;
+  }
+};
+
+void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
+  sub->add_option("--server", c->server,
+                  "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
+  sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
+      ->check(CLI::PositiveNumber);
+}
+
+}  // namespace
+
+void AddServiceCommands(CLI::App& app, int* exit_code) {
+  // submit
+  {
+    auto* sub =
+        app.add_subcommand("submit", "queue a run on drumsimd; prints its id on the first line");
+    auto common = std::make_shared<Common>();
+    struct Args {
+      std::string scene_file, request_id;
+      std::vector<std::string> sets;
+      bool watch = false, wait = false;
+    };
+    auto args = std::make_shared<Args>();
+    AddCommon(sub, common);
+    sub->add_option("--scene", args->scene_file, "scene JSON file (docs/scene.md)");
+    sub->add_option("--set", args->sets, "override a scene key: key.path=value (repeatable)");
+    sub->add_option("--request-id", args->request_id,
+                    "idempotency key: a retry returns the same run");
+    auto* watch = sub->add_flag("--watch", args->watch, "follow the run live until it ends");
+    sub->add_flag("--wait", args->wait, "wait silently until the run ends")->excludes(watch);
+    sub->callback([common, args, exit_code] {
+      StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
+      if (!scene.ok()) {
+        *exit_code = Fail(scene.status());
+        return;
+      }
+      drum::v1::CreateRunRequest request;
+      request.set_scene_json(scene->dump());
+      request.set_request_id(args->request_id);
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Run> run = client.CreateRun(request);
+      if (!run.ok()) {
+        *exit_code = Fail(run.status());
+        return;
+      }
+      std::printf("%s\n", run->id().c_str());
+      std::fflush(stdout);
+      *exit_code =
+          (args->watch || args->wait) ? FollowRun(client, run->id(), 0, args->wait) : kExitOk;
+    });
+  }
+  // watch
+  {
+    auto* sub = app.add_subcommand(
+        "watch", "follow a run live; exit 0 if it SUCCEEDED (3 failed, 4 cancelled)");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    auto from = std::make_shared<int64_t>(0);
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "run id")->required();
+    sub->add_option("--from", *from, "first sample index (default 0)")
+        ->check(CLI::NonNegativeNumber);
+    sub->callback([common, id, from, exit_code] {
+      DrumClient client(common->ClientOptions());
+      *exit_code = FollowRun(client, *id, *from, /*quiet=*/false);
+    });
+  }
+  // get
+  {
+    auto* sub = app.add_subcommand("get", "show a run");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    auto output = std::make_shared<std::string>("text");
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "run id")->required();
+    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    sub->callback([common, id, output, exit_code] {
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Run> run = client.GetRun(*id);
+      if (!run.ok()) {
+        *exit_code = Fail(run.status());
+        return;
+      }
+      if (*output == "json") {
+        std::printf("%s\n", RunToJson(*run).dump(2).c_str());
+      } else {
+        PrintRunText(*run);
+      }
+      *exit_code = kExitOk;
+    });
+  }
+  // list
+  {
+    auto* sub = app.add_subcommand("list", "list runs, newest first");
+    auto common = std::make_shared<Common>();
+    auto state = std::make_shared<std::string>();
+    auto limit = std::make_shared<int>(20);
+    auto output = std::make_shared<std::string>("text");
+    AddCommon(sub, common);
+    sub->add_option("--state", *state,
+                    "only runs in this state (QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)");
+    sub->add_option("--limit", *limit, "at most this many runs (default 20)")
+        ->check(CLI::PositiveNumber);
+    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    sub->callback([common, state, limit, output, exit_code] {
+      drum::v1::ListRunsRequest request;
+      if (!state->empty()) {
+        StatusOr<drum::v1::RunState> s = ParseStateName(*state);
+        if (!s.ok()) {
+          *exit_code = Fail(s.status());
+          return;
+        }
+        request.set_state(*s);
+      }
+      DrumClient client(common->ClientOptions());
+      std::vector<drum::v1::Run> runs;
+      while (static_cast<int>(runs.size()) < *limit) {
+        request.set_page_size(std::min(*limit - static_cast<int>(runs.size()), 1000));
+        StatusOr<drum::v1::ListRunsResponse> page = client.ListRuns(request);
+        if (!page.ok()) {
+          *exit_code = Fail(page.status());
+          return;
+        }
+        for (const auto& r : page->runs()) runs.push_back(r);
+        if (page->next_page_token().empty()) break;
+        request.set_page_token(page->next_page_token());
+      }
+      if (*output == "json") {
+        nlohmann::json list = nlohmann::json::array();
+        for (const auto& r : runs) list.push_back(RunToJson(r));
+        std::printf("%s\n", list.dump(2).c_str());
+      } else {
+        std::printf("%-18s %-10s %8s  %-20s %s\n", "ID", "STATE", "SAMPLES", "CREATED", "DETAIL");
+        for (const auto& r : runs) {
+          char created[32] = "";
+          const time_t t = static_cast<time_t>(r.create_time().seconds());
+          struct tm tm_utc;
+          if (gmtime_r(&t, &tm_utc) != nullptr)
+            std::strftime(created, sizeof(created), "%Y-%m-%dT%H:%M:%SZ", &tm_utc);
+          std::string detail = r.failure_reason();
+          if (r.state() == drum::v1::RUN_STATE_RUNNING && r.has_progress() &&
+              r.progress().end_time() > 0) {
+            char buf[64];
+            std::snprintf(buf, sizeof(buf), "%s %.0f%%", r.progress().phase().c_str(),
+                          100 * r.progress().sim_time() / r.progress().end_time());
+            detail = buf;
+          }
+          std::printf("%-18s %-10s %8lld  %-20s %s\n", r.id().c_str(), StateName(r.state()).c_str(),
+                      static_cast<long long>(r.sample_count()), created, detail.c_str());
+        }
+      }
+      *exit_code = kExitOk;
+    });
+  }
+  // cancel
+  {
+    auto* sub = app.add_subcommand("cancel", "cancel a queued or running run (idempotent)");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "run id")->required();
+    sub->callback([common, id, exit_code] {
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Run> run = client.CancelRun(*id);
+      if (!run.ok()) {
+        *exit_code = Fail(run.status());
+        return;
+      }
+      std::printf("%s %s\n", run->id().c_str(),
+                  run->state() == drum::v1::RUN_STATE_RUNNING ? "CANCELLING"
+                                                              : StateName(run->state()).c_str());
+      *exit_code = kExitOk;
+    });
+  }
+  // export
+  {
+    auto* sub = app.add_subcommand("export", "print a run's stored samples as CSV");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "run id")->required();
+    sub->callback([common, id, exit_code] {
+      DrumClient client(common->ClientOptions());
+      drum::v1::WatchRunRequest request;
+      request.set_run_id(*id);
+      request.set_stored_only(true);
+      bool header = false;
+      auto print_header = [&header] {
+        if (header) return;
+        header = true;
+        std::printf(
+            "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
+            "com_x,com_y,com_z,surface_angle\n");
+      };
+      StatusOr<drum::v1::Run> run =
+          client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
+            if (!e.has_sample()) return true;
+            print_header();
+            const auto& s = e.sample();
+            std::printf("%lld,%.17g,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+                        static_cast<long long>(s.index()), s.time(),
+                        static_cast<long long>(s.step()), s.kinetic_translational(),
+                        s.kinetic_rotational(), s.kinetic_rigid(), s.potential(), s.com_x(),
+                        s.com_y(), s.com_z(), s.surface_angle());
+            return true;
+          });
+      if (!run.ok()) {
+        *exit_code = Fail(run.status());
+        return;
+      }
+      print_header();
+      std::fflush(stdout);
+      *exit_code = kExitOk;
+    });
+  }
+}
+
 }  // namespace drum::client

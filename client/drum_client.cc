@@ -1,0 +1,165 @@
+#include "client/drum_client.h"
+
+#include <chrono>
+#include <cstdlib>
+
+namespace drum::client {
+
+std::string DefaultServerAddress() {
+  const char* env = std::getenv("DRUMSIM_SERVER");
+  if (env != nullptr && *env != '\0') return env;
+  return "127.0.0.1:50051";
+}
+
+Status FromGrpcStatus(const grpc::Status& s) {
+  const std::string& m = s.error_message();
+  switch (s.error_code()) {
+    case grpc::StatusCode::OK:
+      return Status::Ok();
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return Status::InvalidArgument(m);
+    case grpc::StatusCode::NOT_FOUND:
+      return Status::NotFound(m);
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return Status::FailedPrecondition(m);
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return Status::AlreadyExists(m);
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return Status::ResourceExhausted(m);
+    case grpc::StatusCode::CANCELLED:
+      return Status::Cancelled(m);
+    case grpc::StatusCode::ABORTED:
+      return Status::Diverged(m);
+    case grpc::StatusCode::UNAVAILABLE:
+      return Status::Unavailable(m);
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return Status::Unavailable("deadline exceeded: " + m);
+    case grpc::StatusCode::DATA_LOSS:
+      return Status::DataLoss(m);
+    default:
+      return Status::Internal(m);
+  }
+}
+
+DrumClient::DrumClient(Options options)
+    : options_(std::move(options)),
+      channel_(grpc::CreateChannel(options_.server, grpc::InsecureChannelCredentials())),
+      stub_(drum::v1::DrumService::NewStub(channel_)),
+      health_(grpc::health::v1::Health::NewStub(channel_)) {}
+
+void DrumClient::SetDeadline(grpc::ClientContext* context, double seconds) const {
+  if (seconds <= 0) return;
+  context->set_deadline(std::chrono::system_clock::now() +
+                        std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
+}
+
+StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::Run run;
+  grpc::Status s = stub_->CreateRun(&context, request, &run);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return run;
+}
+
+StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::GetRunRequest request;
+  request.set_run_id(run_id);
+  drum::v1::Run run;
+  grpc::Status s = stub_->GetRun(&context, request, &run);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return run;
+}
+
+StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
+    const drum::v1::ListRunsRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::ListRunsResponse response;
+  grpc::Status s = stub_->ListRuns(&context, request, &response);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return response;
+}
+
+StatusOr<drum::v1::Run> DrumClient::CancelRun(const std::string& run_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::CancelRunRequest request;
+  request.set_run_id(run_id);
+  drum::v1::Run run;
+  grpc::Status s = stub_->CancelRun(&context, request, &run);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return run;
+}
+
+StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& request,
+                                             const WatchHandler& handler, double deadline_seconds) {
+  grpc::ClientContext context;
+  SetDeadline(&context, deadline_seconds);
+  std::unique_ptr<grpc::ClientReader<drum::v1::WatchRunResponse>> reader =
+      stub_->WatchRun(&context, request);
+  drum::v1::WatchRunResponse event;
+  std::optional<drum::v1::Run> final_run;
+  bool stopped = false;
+  while (reader->Read(&event)) {
+    if (event.has_run()) final_run = event.run();
+    if (!handler(event)) {
+      stopped = true;
+      context.TryCancel();
+      break;
+    }
+  }
+  if (stopped) {
+    // Drain what is in flight, then collect the status (CANCELLED).
+    while (reader->Read(&event)) {
+    }
+  }
+  grpc::Status s = reader->Finish();
+  if (final_run) return *final_run;
+  if (stopped) return Status::Cancelled("watch stopped by the client");
+  if (s.ok()) return Status::Internal("the stream ended without the run's final record");
+  return FromGrpcStatus(s);
+}
+
+StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> DrumClient::CheckHealth(
+    const std::string& service) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  grpc::health::v1::HealthCheckRequest request;
+  request.set_service(service);
+  grpc::health::v1::HealthCheckResponse response;
+  grpc::Status s = health_->Check(&context, request, &response);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return response.status();
+}
+
+Status DrumClient::WatchHealth(
+    const std::function<bool(grpc::health::v1::HealthCheckResponse::ServingStatus)>& handler,
+    double deadline_seconds) {
+  grpc::ClientContext context;
+  SetDeadline(&context, deadline_seconds);
+  grpc::health::v1::HealthCheckRequest request;
+  std::unique_ptr<grpc::ClientReader<grpc::health::v1::HealthCheckResponse>> reader =
+      health_->Watch(&context, request);
+  grpc::health::v1::HealthCheckResponse response;
+  while (reader->Read(&response)) {
+    if (!handler(response.status())) {
+      context.TryCancel();
+      while (reader->Read(&response)) {
+      }
+      reader->Finish();
+      return Status::Ok();
+    }
+  }
+  return FromGrpcStatus(reader->Finish());
+}
+
+bool DrumClient::WaitForConnected(double seconds) {
+  return channel_->WaitForConnected(std::chrono::system_clock::now() +
+                                    std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
+}
+
+}  // namespace drum::client

@@ -1,0 +1,84 @@
+// DrumClient: a blocking client of drumsimd (drum.v1.DrumService plus the
+// standard health service), used by the drumsim CLI and the server tests.
+//
+// Every unary call carries a deadline of Options::timeout_seconds. Errors come
+// back as drum::Status (FromGrpcStatus): the application codes keep their
+// meaning; UNAVAILABLE and DEADLINE_EXCEEDED (the daemon is unreachable, starting
+// or draining) become kUnavailable with the gRPC message.
+//
+// Thread-safety: a DrumClient may be used from several threads at once (gRPC
+// stubs and channels are thread-safe).
+#ifndef DRUM_CLIENT_DRUM_CLIENT_H_
+#define DRUM_CLIENT_DRUM_CLIENT_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "drum/v1/drum_service.grpc.pb.h"
+#include "engine/status.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace drum::client {
+
+// The server address: $DRUMSIM_SERVER if set and non-empty, else 127.0.0.1:50051.
+std::string DefaultServerAddress();
+
+// gRPC status -> drum::Status (see the header comment).
+Status FromGrpcStatus(const grpc::Status& status);
+
+class DrumClient {
+ public:
+  struct Options {
+    std::string server = "127.0.0.1:50051";
+    double timeout_seconds = 10;  // deadline of every unary call
+  };
+
+  explicit DrumClient(Options options);
+
+  StatusOr<drum::v1::Run> CreateRun(const drum::v1::CreateRunRequest& request);
+  StatusOr<drum::v1::Run> GetRun(const std::string& run_id);
+  StatusOr<drum::v1::ListRunsResponse> ListRuns(const drum::v1::ListRunsRequest& request);
+  StatusOr<drum::v1::Run> CancelRun(const std::string& run_id);
+
+  // Receives one WatchRun event; return false to stop watching (the call is
+  // cancelled; the run is not affected).
+  using WatchHandler = std::function<bool(const drum::v1::WatchRunResponse&)>;
+
+  // Streams WatchRun until the stream ends or `handler` returns false. No
+  // deadline unless `deadline_seconds` > 0. Returns the run's final record when the
+  // stream delivered one (also for a FAILED run, whose stream ends ABORTED);
+  // kCancelled if the handler stopped the watch; otherwise the stream's error
+  // (e.g. kUnavailable when the daemon drains: watch again from the next index).
+  StatusOr<drum::v1::Run> WatchRun(const drum::v1::WatchRunRequest& request,
+                                   const WatchHandler& handler, double deadline_seconds = 0);
+
+  // grpc.health.v1.Health/Check of `service` ("" = the whole server).
+  StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> CheckHealth(
+      const std::string& service = "");
+
+  // Opens a grpc.health.v1.Health/Watch stream; `handler` gets each status until it
+  // returns false or the stream ends. Returns the stream's end status.
+  Status WatchHealth(
+      const std::function<bool(grpc::health::v1::HealthCheckResponse::ServingStatus)>& handler,
+      double deadline_seconds);
+
+  // Waits up to `seconds` for the channel to connect.
+  bool WaitForConnected(double seconds);
+
+  const Options& options() const { return options_; }
+
+ private:
+  void SetDeadline(grpc::ClientContext* context, double seconds) const;
+
+  const Options options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<drum::v1::DrumService::Stub> stub_;
+  std::unique_ptr<grpc::health::v1::Health::Stub> health_;
+};
+
+}  // namespace drum::client
+
+#endif  // DRUM_CLIENT_DRUM_CLIENT_H_

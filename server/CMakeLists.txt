@@ -1,0 +1,22 @@
+# drum_server: the service library (everything of drumsimd but main), and drumsimd.
+add_library(drum_server STATIC
+  daemon.cc
+  daemon_config.cc
+  grpc_status.cc
+  run_conversion.cc
+  run_hub.cc
+  scene_conversion.cc
+  simulation_service.cc
+  watch_reactor.cc
+  worker_pool.cc
+)
+target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(drum_server
+  PUBLIC drum_proto drum_storage drum_engine gRPC::grpc++ nlohmann_json::nlohmann_json
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
+drum_warnings(drum_server)
+
+add_executable(drumsimd main.cc)
+target_link_libraries(drumsimd PRIVATE drum_server)
+drum_warnings(drumsimd)
+install(TARGETS drumsimd RUNTIME DESTINATION bin)

@@ -1,0 +1,172 @@
+#include "server/daemon.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/impl/server_builder_plugin.h>
+#include <pthread.h>
+#include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <system_error>
+#include <thread>
+#include <vector>
+
+#include "server/run_hub.h"
+#include "server/simulation_service.h"
+#include "server/worker_pool.h"
+#include "storage/run_store.h"
+
+namespace drum::server {
+
+namespace {
+
+sigset_t DrainSignals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  return set;
+}
+
+// Linking grpc++_reflection registers its plugin with every ServerBuilder (a
+// static initializer), so without --reflection the daemon removes it again.
+class WithoutReflection final : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments* /*args*/) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
+    std::erase_if(*plugins, [](const std::unique_ptr<grpc::ServerBuilderPlugin>& p) {
+      return p->name() == "proto_server_reflection";
+    });
+  }
+};
+
+std::string HostName() {
+  char buf[256] = {0};
+  if (gethostname(buf, sizeof(buf) - 1) != 0 || buf[0] == '\0') return "localhost";
+  return buf;
+}
+
+}  // namespace
+
+int RunDaemon(const DaemonConfig& config) {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("drumsimd"));
+  spdlog::set_level(spdlog::level::from_str(config.log_level));
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+
+  grpc::EnableDefaultHealthCheckService(true);
+  if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+
+  SimulationService::Options service_options;
+  service_options.queue_limit = config.queue_limit;
+  SimulationService service(service_options);
+
+  grpc::ServerBuilder builder;
+  if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
+  // A second daemon on the same port must fail, not silently share the traffic.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  int port = 0;
+  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    spdlog::critical("cannot listen on {}", config.listen);
+    return 1;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  health->SetServingStatus(false);
+  const std::string host = config.listen.substr(0, config.listen.rfind(':'));
+  if (!config.port_file.empty()) {
+    // Written to a temporary name and renamed, so a reader never sees half a number.
+    const std::string tmp = config.port_file + ".tmp";
+    std::FILE* f = std::fopen(tmp.c_str(), "w");
+    if (f == nullptr || std::fprintf(f, "%d\n", port) < 0 || std::fclose(f) != 0 ||
+        std::rename(tmp.c_str(), config.port_file.c_str()) != 0) {
+      spdlog::critical("cannot write the port file {}", config.port_file);
+      server->Shutdown();
+      return 1;
+    }
+  }
+  spdlog::info("drumsimd {} listening on {}:{} (NOT_SERVING until the store is recovered)",
+               engine::BuildVersion(), host, port);
+
+  if (config.startup_delay_ms > 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(config.startup_delay_ms));
+  }
+  StatusOr<std::unique_ptr<storage::RunStore>> opened = storage::RunStore::Open(config.store);
+  if (!opened.ok()) {
+    spdlog::critical("cannot open the store {}: {}", config.store, opened.status().ToString());
+    server->Shutdown();
+    return 1;
+  }
+  std::unique_ptr<storage::RunStore> store = std::move(*opened);
+  StatusOr<std::vector<std::string>> requeued = store->RequeueInterrupted();
+  if (!requeued.ok()) {
+    spdlog::critical("cannot requeue interrupted runs in {}: {}", config.store,
+                     requeued.status().ToString());
+    server->Shutdown();
+    return 1;
+  }
+  for (const std::string& id : *requeued) {
+    spdlog::info("run {} QUEUED (requeued after an interruption; restarts from the beginning)", id);
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(config.bed_cache, ec);
+  if (ec) spdlog::warn("cannot create the bed cache {}: {}", config.bed_cache, ec.message());
+
+  RunHub hub(store.get());
+  WorkerPool::Options pool_options;
+  pool_options.workers = config.workers;
+  pool_options.bed_cache_dir = ec ? std::string() : config.bed_cache;
+  pool_options.name_prefix = HostName() + "/worker";
+  WorkerPool pool(store.get(), &hub, pool_options);
+  service.Attach(store.get(), &hub, &pool);
+  pool.Start();
+  health->SetServingStatus(true);
+  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}", config.store,
+               config.workers, config.queue_limit, pool_options.bed_cache_dir);
+
+  const sigset_t signals = DrainSignals();
+  int sig = 0;
+  while (sigwait(&signals, &sig) != 0) {
+  }
+  spdlog::info("{} received: draining (NOT_SERVING)", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  health->SetServingStatus(false);
+  service.StopAccepting();
+  hub.Shutdown();
+  pool.Drain();
+  server->Shutdown(std::chrono::system_clock::now() +
+                   std::chrono::milliseconds(static_cast<int64_t>(config.drain_timeout * 1000)));
+  server->Wait();
+  server.reset();
+  spdlog::info("drained; exiting");
+  return 0;
+}
+
+int DaemonMain(int argc, char** argv) {
+  // Block the drain signals before any thread exists, so every thread inherits
+  // the mask and RunDaemon's sigwait receives them.
+  const sigset_t signals = DrainSignals();
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  DaemonArgs args = ParseDaemonArgs(std::vector<std::string>(argv, argv + argc));
+  if (args.exit_now) {
+    std::fputs(args.message.c_str(), args.exit_code == 0 ? stdout : stderr);
+    return args.exit_code;
+  }
+  if (args.print_config) {
+    std::printf("%s\n", ConfigToJson(args.config).dump(2).c_str());
+    return 0;
+  }
+  return RunDaemon(args.config);
+}
+
+}  // namespace drum::server

@@ -1,0 +1,198 @@
+#include "server/daemon_config.h"
+
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+namespace drum::server {
+
+namespace {
+
+const char* const kLogLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+
+Status KeyError(const std::string& key, const char* expected, const nlohmann::json& v) {
+  return Status::InvalidArgument("config key \"" + key + "\": expected " + expected + ", got " +
+                                 v.dump());
+}
+
+}  // namespace
+
+std::string DefaultStorePath() {
+  std::filesystem::path base;
+  const char* xdg = std::getenv("XDG_DATA_HOME");
+  if (xdg != nullptr && *xdg != '\0') {
+    base = xdg;
+  } else {
+    const char* home = std::getenv("HOME");
+    base =
+        std::filesystem::path(home != nullptr && *home != '\0' ? home : ".") / ".local" / "share";
+  }
+  return (base / "drumsim" / "drumsim.db").string();
+}
+
+void ResolveDefaults(DaemonConfig* c) {
+  if (c->store.empty()) c->store = DefaultStorePath();
+  if (c->workers == 0) {
+    const unsigned n = std::thread::hardware_concurrency();
+    c->workers = n == 0 ? 1 : static_cast<int>(n);
+  }
+  if (c->bed_cache.empty()) {
+    c->bed_cache = (std::filesystem::path(c->store).parent_path() / "beds").string();
+  }
+}
+
+Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
+  if (!j.is_object()) return Status::InvalidArgument("config: expected a JSON object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string& k = it.key();
+    const nlohmann::json& v = it.value();
+    auto string_key = [&](std::string* out) {
+      if (!v.is_string()) return KeyError(k, "a string", v);
+      *out = v.get<std::string>();
+      return Status::Ok();
+    };
+    if (k == "listen") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->listen));
+    } else if (k == "store") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->store));
+    } else if (k == "bed_cache") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->bed_cache));
+    } else if (k == "port_file") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->port_file));
+    } else if (k == "log_level") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->log_level));
+    } else if (k == "workers") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->workers = v.get<int>();
+    } else if (k == "queue_limit") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->queue_limit = v.get<int64_t>();
+    } else if (k == "startup_delay_ms") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->startup_delay_ms = v.get<int64_t>();
+    } else if (k == "drain_timeout") {
+      if (!v.is_number()) return KeyError(k, "a number of seconds", v);
+      c->drain_timeout = v.get<double>();
+    } else if (k == "reflection") {
+      if (!v.is_boolean()) return KeyError(k, "true or false", v);
+      c->reflection = v.get<bool>();
+    } else {
+      return Status::InvalidArgument("config key \"" + k + "\": unknown");
+    }
+  }
+  return Status::Ok();
+}
+
+nlohmann::json ConfigToJson(const DaemonConfig& c) {
+  return {{"listen", c.listen},
+          {"store", c.store},
+          {"workers", c.workers},
+          {"queue_limit", c.queue_limit},
+          {"bed_cache", c.bed_cache},
+          {"reflection", c.reflection},
+          {"log_level", c.log_level},
+          {"drain_timeout", c.drain_timeout},
+          {"startup_delay_ms", c.startup_delay_ms},
+          {"port_file", c.port_file}};
+}
+
+Status ValidateConfig(const DaemonConfig& c) {
+  if (c.listen.empty()) return Status::InvalidArgument("listen: must not be empty");
+  if (c.workers < 0) return Status::InvalidArgument("workers: must be >= 0 (0 = one per core)");
+  if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
+  if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
+  if (c.startup_delay_ms < 0) return Status::InvalidArgument("startup_delay_ms: must be >= 0");
+  for (const char* level : kLogLevels) {
+    if (c.log_level == level) return Status::Ok();
+  }
+  return Status::InvalidArgument("log_level: \"" + c.log_level +
+                                 "\" is not one of trace, debug, info, warn, error, critical, off");
+}
+
+DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
+  DaemonArgs out;
+  CLI::App app{"drumsimd: the drumsim simulation service (docs/service.md)", "drumsimd"};
+  DaemonConfig flags;
+  std::string config_file;
+  app.add_option("--config", config_file, "JSON config file (flags given here win over it)");
+  auto* listen =
+      app.add_option("--listen", flags.listen, "address to listen on (default 127.0.0.1:50051)");
+  auto* store = app.add_option(
+      "--store", flags.store,
+      "SQLite store (default ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db)");
+  auto* workers =
+      app.add_option("--workers", flags.workers, "worker threads (default: one per core)");
+  auto* queue_limit = app.add_option(
+      "--queue-limit", flags.queue_limit,
+      "queued runs at most; CreateRun beyond: RESOURCE_EXHAUSTED (default 1000, 0 = none)");
+  auto* bed_cache =
+      app.add_option("--bed-cache", flags.bed_cache,
+                     "settled-bed cache directory (default: beds/ next to the store)");
+  auto* reflection = app.add_flag("--reflection", flags.reflection, "serve gRPC server reflection");
+  auto* log_level =
+      app.add_option("--log-level", flags.log_level,
+                     "trace, debug, info, warn, error, critical or off (default info)");
+  auto* drain_timeout = app.add_option("--drain-timeout", flags.drain_timeout,
+                                       "seconds in-flight calls get at shutdown (default 5)");
+  auto* startup_delay =
+      app.add_option("--startup-delay-ms", flags.startup_delay_ms,
+                     "wait this long before opening the store (for testing health checks)");
+  auto* port_file =
+      app.add_option("--port-file", flags.port_file,
+                     "write the bound port to this file once listening (with --listen HOST:0)");
+  app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
+
+  std::vector<const char*> argv;
+  for (const auto& a : args) argv.push_back(a.c_str());
+  try {
+    app.parse(static_cast<int>(argv.size()), argv.data());
+  } catch (const CLI::ParseError& e) {
+    std::ostringstream os;
+    out.exit_code = app.exit(e, os, os) == 0 ? 0 : 2;
+    out.exit_now = true;
+    out.message = os.str();
+    return out;
+  }
+
+  DaemonConfig config;
+  auto fail = [&out](const Status& s) {
+    out.exit_now = true;
+    out.exit_code = 2;
+    out.message = "drumsimd: " + s.message() + "\n";
+    return out;
+  };
+  if (!config_file.empty()) {
+    std::ifstream in(config_file);
+    if (!in)
+      return fail(Status::InvalidArgument("--config " + config_file + ": cannot read the file"));
+    std::stringstream text;
+    text << in.rdbuf();
+    nlohmann::json j = nlohmann::json::parse(text.str(), nullptr, /*allow_exceptions=*/false);
+    if (j.is_discarded()) {
+      return fail(Status::InvalidArgument("--config " + config_file + ": not valid JSON"));
+    }
+    Status s = ApplyConfigJson(j, &config);
+    if (!s.ok())
+      return fail(Status::InvalidArgument("--config " + config_file + ": " + s.message()));
+  }
+  if (listen->count() > 0) config.listen = flags.listen;
+  if (store->count() > 0) config.store = flags.store;
+  if (workers->count() > 0) config.workers = flags.workers;
+  if (queue_limit->count() > 0) config.queue_limit = flags.queue_limit;
+  if (bed_cache->count() > 0) config.bed_cache = flags.bed_cache;
+  if (reflection->count() > 0) config.reflection = flags.reflection;
+  if (log_level->count() > 0) config.log_level = flags.log_level;
+  if (drain_timeout->count() > 0) config.drain_timeout = flags.drain_timeout;
+  if (startup_delay->count() > 0) config.startup_delay_ms = flags.startup_delay_ms;
+  if (port_file->count() > 0) config.port_file = flags.port_file;
+  Status s = ValidateConfig(config);
+  if (!s.ok()) return fail(s);
+  ResolveDefaults(&config);
+  out.config = config;
+  return out;
+}
+
+}  // namespace drum::server

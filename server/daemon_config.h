@@ -1,0 +1,67 @@
+// DaemonConfig: drumsimd's settings, from a JSON config file (--config) and
+// command-line flags; flags win over the file, the file over the defaults.
+//
+// JSON keys (all optional) = flag names with '_' for '-':
+//   {"listen": "127.0.0.1:50051", "store": "/var/lib/drumsim/drumsim.db",
+//    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
+//    "reflection": false, "log_level": "info", "drain_timeout": 5,
+//    "startup_delay_ms": 0, "port_file": ""}
+#ifndef DRUM_SERVER_DAEMON_CONFIG_H_
+#define DRUM_SERVER_DAEMON_CONFIG_H_
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "engine/status.h"
+
+namespace drum::server {
+
+struct DaemonConfig {
+  std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free one
+  std::string store;                       // SQLite file; "" = DefaultStorePath()
+  int workers = 0;                         // 0 = one per core (std::thread::hardware_concurrency)
+  int64_t queue_limit =
+      1000;                 // queued runs at most (CreateRun beyond: RESOURCE_EXHAUSTED); 0 = none
+  std::string bed_cache;    // settled-bed cache directory; "" = "beds" next to the store
+  bool reflection = false;  // serve grpc.reflection.v1alpha
+  std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
+  double drain_timeout = 5;        // s: in-flight calls get this long on shutdown
+  int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)
+  std::string port_file;           // if set, the bound port is written there once listening
+};
+
+// ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
+std::string DefaultStorePath();
+
+// Fills the "" / 0 defaults (store, workers, bed_cache) in place.
+void ResolveDefaults(DaemonConfig* config);
+
+// Applies the keys present in `json` to *config. INVALID_ARGUMENT naming the key
+// for unknown keys and wrong types or values.
+Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
+
+// The config as JSON (the form --print-config prints and --config reads).
+nlohmann::json ConfigToJson(const DaemonConfig& config);
+
+// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0, non-empty
+// listen, a known log_level.
+Status ValidateConfig(const DaemonConfig& config);
+
+// The outcome of parsing drumsimd's command line.
+struct DaemonArgs {
+  DaemonConfig config;        // resolved (defaults filled) when status is OK
+  bool print_config = false;  // --print-config
+  bool exit_now = false;      // --help (or a parse error): exit with exit_code
+  int exit_code = 0;
+  std::string message;  // text to print when exit_now (help or error)
+};
+
+// Parses `args` (args[0] is the program name): defaults, then --config FILE, then
+// the other flags. A bad flag or config gives exit_now with exit_code 2.
+DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args);
+
+}  // namespace drum::server
+
+#endif  // DRUM_SERVER_DAEMON_CONFIG_H_

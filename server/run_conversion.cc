@@ -1,0 +1,158 @@
+#include "server/run_conversion.h"
+
+#include <cmath>
+
+namespace drum::server {
+
+namespace {
+
+void SetTimestamp(double unix_seconds, google::protobuf::Timestamp* ts) {
+  double whole = std::floor(unix_seconds);
+  ts->set_seconds(static_cast<int64_t>(whole));
+  int nanos = static_cast<int>(std::lround((unix_seconds - whole) * 1e9));
+  if (nanos >= 1000000000) {
+    ts->set_seconds(ts->seconds() + 1);
+    nanos -= 1000000000;
+  }
+  ts->set_nanos(nanos);
+}
+
+void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return;
+  auto number = [&j](const char* key) {
+    auto it = j.find(key);
+    return it != j.end() && it->is_number() ? it->get<double>() : 0.0;
+  };
+  if (auto it = j.find("delta_k_min"); it != j.end() && it->is_number()) {
+    out->set_delta_k_min(it->get<double>());
+  }
+  out->set_particle_steps_per_second(number("particle_steps_per_second"));
+  out->set_steps(static_cast<int64_t>(number("steps")));
+  out->set_wall_seconds(number("wall_seconds"));
+  out->set_settle_steps(static_cast<int64_t>(number("settle_steps")));
+  out->set_settle_wall_seconds(number("settle_wall_seconds"));
+  out->set_dt_over_critical(number("dt_over_critical"));
+  if (auto it = j.find("bed_from_cache"); it != j.end() && it->is_boolean()) {
+    out->set_bed_from_cache(it->get<bool>());
+  }
+  if (auto it = j.find("regime"); it != j.end() && it->is_string()) {
+    out->set_regime(it->get<std::string>());
+  }
+  if (auto it = j.find("build_version"); it != j.end() && it->is_string()) {
+    out->set_build_version(it->get<std::string>());
+  }
+  if (auto it = j.find("warnings"); it != j.end() && it->is_array()) {
+    for (const auto& w : *it) {
+      if (w.is_string()) out->add_warnings(w.get<std::string>());
+    }
+  }
+}
+
+}  // namespace
+
+drum::v1::RunState RunStateToProto(storage::RunState state) {
+  switch (state) {
+    case storage::RunState::kQueued:
+      return drum::v1::RUN_STATE_QUEUED;
+    case storage::RunState::kRunning:
+      return drum::v1::RUN_STATE_RUNNING;
+    case storage::RunState::kSucceeded:
+      return drum::v1::RUN_STATE_SUCCEEDED;
+    case storage::RunState::kFailed:
+      return drum::v1::RUN_STATE_FAILED;
+    case storage::RunState::kCancelled:
+      return drum::v1::RUN_STATE_CANCELLED;
+  }
+  return drum::v1::RUN_STATE_UNSPECIFIED;
+}
+
+std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state) {
+  switch (state) {
+    case drum::v1::RUN_STATE_QUEUED:
+      return storage::RunState::kQueued;
+    case drum::v1::RUN_STATE_RUNNING:
+      return storage::RunState::kRunning;
+    case drum::v1::RUN_STATE_SUCCEEDED:
+      return storage::RunState::kSucceeded;
+    case drum::v1::RUN_STATE_FAILED:
+      return storage::RunState::kFailed;
+    case drum::v1::RUN_STATE_CANCELLED:
+      return storage::RunState::kCancelled;
+    default:
+      return std::nullopt;
+  }
+}
+
+drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count) {
+  drum::v1::Run run;
+  run.set_id(r.id);
+  run.set_state(RunStateToProto(r.state));
+  run.set_failure_reason(r.failure_reason);
+  if (r.created_at > 0) SetTimestamp(r.created_at, run.mutable_create_time());
+  if (r.started_at > 0) SetTimestamp(r.started_at, run.mutable_start_time());
+  if (r.finished_at > 0) SetTimestamp(r.finished_at, run.mutable_finish_time());
+  if (r.state == storage::RunState::kRunning) {
+    drum::v1::RunProgress* p = run.mutable_progress();
+    p->set_phase(r.progress_phase);
+    p->set_sim_time(r.progress_sim_time);
+    p->set_end_time(r.progress_end_time);
+    p->set_steps_per_second(r.progress_steps_per_second);
+    p->set_eta_seconds(r.progress_eta_seconds);
+  }
+  run.set_worker(r.worker);
+  if (!r.summary_json.empty()) SummaryFromJson(r.summary_json, run.mutable_summary());
+  run.set_scene_json(r.scene_json);
+  run.set_request_id(r.request_id);
+  run.set_attempts(r.attempts);
+  run.set_cancel_requested(r.cancel_requested);
+  run.set_sample_count(sample_count < 0 ? 0 : sample_count);
+  return run;
+}
+
+drum::v1::Sample SampleToProto(const engine::Sample& s) {
+  drum::v1::Sample out;
+  out.set_index(s.index);
+  out.set_time(s.time);
+  out.set_step(s.step);
+  out.set_kinetic_translational(s.kinetic_translational);
+  out.set_kinetic_rotational(s.kinetic_rotational);
+  out.set_kinetic_rigid(s.kinetic_rigid);
+  out.set_potential(s.potential);
+  out.set_com_x(s.com_x);
+  out.set_com_y(s.com_y);
+  out.set_com_z(s.com_z);
+  out.set_surface_angle(s.surface_angle);
+  return out;
+}
+
+drum::v1::RunProgress ProgressToProto(const engine::Progress& p) {
+  drum::v1::RunProgress out;
+  out.set_phase(p.phase != nullptr ? p.phase : "");
+  out.set_sim_time(p.sim_time);
+  out.set_end_time(p.end_time);
+  out.set_step(p.step);
+  out.set_steps_per_second(p.steps_per_second);
+  out.set_eta_seconds(p.eta_seconds);
+  return out;
+}
+
+nlohmann::json SummaryToJson(const engine::RunSummary& s, const std::string& regime) {
+  nlohmann::json j;
+  j["delta_k_min"] = s.delta_k_min_valid && std::isfinite(s.delta_k_min)
+                         ? nlohmann::json(s.delta_k_min)
+                         : nlohmann::json(nullptr);
+  j["particle_steps_per_second"] = s.particle_steps_per_second;
+  j["steps"] = s.steps;
+  j["wall_seconds"] = s.wall_seconds;
+  j["settle_steps"] = s.settle_steps;
+  j["settle_wall_seconds"] = s.settle_wall_seconds;
+  j["bed_from_cache"] = s.bed_from_cache;
+  j["dt_over_critical"] = s.dt_over_critical;
+  j["warnings"] = s.warnings;
+  j["build_version"] = engine::BuildVersion();
+  if (!regime.empty()) j["regime"] = regime;
+  return j;
+}
+
+}  // namespace drum::server

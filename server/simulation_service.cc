@@ -1,0 +1,227 @@
+#include "server/simulation_service.h"
+
+#include <spdlog/spdlog.h>
+
+#include <utility>
+
+#include "server/grpc_status.h"
+#include "server/run_conversion.h"
+#include "server/scene_conversion.h"
+#include "server/watch_reactor.h"
+
+namespace drum::server {
+
+namespace {
+
+constexpr size_t kMaxRequestIdBytes = 200;
+
+// A stream that ends at once with `status` (for requests refused up front).
+class FinishedWriter final : public grpc::ServerWriteReactor<drum::v1::WatchRunResponse> {
+ public:
+  explicit FinishedWriter(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, const Status& status) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(ToGrpcStatus(status));
+  return reactor;
+}
+
+Status CheckRunId(const std::string& run_id) {
+  if (run_id.empty()) return Status::InvalidArgument("run_id: required");
+  return Status::Ok();
+}
+
+}  // namespace
+
+void SimulationService::Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool) {
+  store_ = store;
+  hub_ = hub;
+  pool_ = pool;
+  attached_.store(true, std::memory_order_release);
+}
+
+Status SimulationService::CheckAttached() const {
+  if (!attached_.load(std::memory_order_acquire)) {
+    return Status::Unavailable("drumsimd is starting up; retry shortly");
+  }
+  return Status::Ok();
+}
+
+StatusOr<std::optional<storage::RunRecord>> SimulationService::FindByRequestId(
+    const std::string& request_id) {
+  std::string token;
+  do {
+    std::string next;
+    StatusOr<std::vector<storage::RunRecord>> page =
+        store_->ListRuns(std::nullopt, 1000, token, &next);
+    if (!page.ok()) return page.status();
+    for (auto& r : *page) {
+      if (r.request_id == request_id) return std::optional<storage::RunRecord>(std::move(r));
+    }
+    token = std::move(next);
+  } while (!token.empty());
+  return std::optional<storage::RunRecord>();
+}
+
+Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
+                                      drum::v1::Run* response) {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  if (!accepting_.load(std::memory_order_acquire)) {
+    return Status::Unavailable("drumsimd is draining; not accepting runs");
+  }
+  if (request.request_id().size() > kMaxRequestIdBytes) {
+    return Status::InvalidArgument("request_id: longer than 200 bytes");
+  }
+  StatusOr<nlohmann::json> resolved = ResolveRequestScene(request);
+  if (!resolved.ok()) return resolved.status();
+  const std::string scene_json = resolved->dump();
+
+  auto check_same_scene = [&](const storage::RunRecord& existing) {
+    if (existing.scene_json != scene_json) {
+      return Status::AlreadyExists("request_id " + request.request_id() + " was used for run " +
+                                   existing.id + " with a different scene");
+    }
+    return Status::Ok();
+  };
+
+  std::lock_guard<std::mutex> lock(create_mu_);
+  if (options_.queue_limit > 0) {
+    const int64_t queued = store_->CountRuns(storage::RunState::kQueued);
+    if (queued < 0) return Status::Unavailable("cannot read the store");
+    if (queued >= options_.queue_limit) {
+      if (!request.request_id().empty()) {
+        StatusOr<std::optional<storage::RunRecord>> existing =
+            FindByRequestId(request.request_id());
+        if (!existing.ok()) return existing.status();
+        if (existing->has_value()) {
+          DRUM_RETURN_IF_ERROR(check_same_scene(**existing));
+          *response = RunToProto(**existing, store_->SampleCount((*existing)->id));
+          return Status::Ok();
+        }
+      }
+      return Status::ResourceExhausted("the queue is full: " + std::to_string(queued) +
+                                       " runs queued (limit " +
+                                       std::to_string(options_.queue_limit) + ")");
+    }
+  }
+  bool created = false;
+  StatusOr<storage::RunRecord> record =
+      store_->CreateRun(scene_json, request.request_id(), "", -1, &created);
+  if (!record.ok()) return record.status();
+  if (!created) {
+    DRUM_RETURN_IF_ERROR(check_same_scene(*record));
+    *response = RunToProto(*record, store_->SampleCount(record->id));
+    return Status::Ok();
+  }
+  spdlog::info("run {} QUEUED{}", record->id,
+               request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
+  pool_->Notify();
+  *response = RunToProto(*record, 0);
+  return Status::Ok();
+}
+
+Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
+                                   drum::v1::Run* response) {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
+  StatusOr<storage::RunRecord> record = store_->GetRun(request.run_id());
+  if (!record.ok()) return record.status();
+  *response = RunToProto(*record, store_->SampleCount(record->id));
+  return Status::Ok();
+}
+
+Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
+                                     drum::v1::ListRunsResponse* response) {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  if (request.page_size() < 0) return Status::InvalidArgument("page_size: must be >= 0");
+  std::optional<storage::RunState> state;
+  if (request.state() != drum::v1::RUN_STATE_UNSPECIFIED) {
+    state = RunStateFromProto(request.state());
+    if (!state) {
+      return Status::InvalidArgument("state: unknown value " + std::to_string(request.state()));
+    }
+  }
+  std::string next;
+  StatusOr<std::vector<storage::RunRecord>> runs =
+      store_->ListRuns(state, request.page_size(), request.page_token(), &next);
+  if (!runs.ok()) return runs.status();
+  for (const auto& r : *runs) *response->add_runs() = RunToProto(r, store_->SampleCount(r.id));
+  response->set_next_page_token(next);
+  return Status::Ok();
+}
+
+Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
+                                      drum::v1::Run* response) {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
+  const std::string& id = request.run_id();
+  StatusOr<storage::RunRecord> record = store_->RequestCancel(id);
+  if (!record.ok()) {
+    if (record.status().code() != StatusCode::kFailedPrecondition) return record.status();
+    // Terminal: a repeated cancel of a cancelled run is fine (idempotent).
+    StatusOr<storage::RunRecord> current = store_->GetRun(id);
+    if (!current.ok()) return current.status();
+    if (current->state != storage::RunState::kCancelled) {
+      return Status::FailedPrecondition("run " + id + " already " +
+                                        storage::RunStateName(current->state) +
+                                        "; only queued or running runs can be cancelled");
+    }
+    *response = RunToProto(*current, store_->SampleCount(id));
+    return Status::Ok();
+  }
+  if (record->state == storage::RunState::kRunning) {
+    // If the worker has not registered the run yet, it sees the store's flag.
+    pool_->Cancel(id);
+    spdlog::info("run {} cancel requested (running)", id);
+  } else if (record->state == storage::RunState::kCancelled) {
+    spdlog::info("run {} CANCELLED (was queued)", id);
+    hub_->Poke(id);
+  }
+  *response = RunToProto(*record, store_->SampleCount(id));
+  return Status::Ok();
+}
+
+grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerContext* context,
+                                                       const drum::v1::CreateRunRequest* request,
+                                                       drum::v1::Run* response) {
+  return FinishUnary(context, DoCreateRun(*request, response));
+}
+
+grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
+                                                    const drum::v1::GetRunRequest* request,
+                                                    drum::v1::Run* response) {
+  return FinishUnary(context, DoGetRun(*request, response));
+}
+
+grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
+                                                      const drum::v1::ListRunsRequest* request,
+                                                      drum::v1::ListRunsResponse* response) {
+  return FinishUnary(context, DoListRuns(*request, response));
+}
+
+grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
+                                                       const drum::v1::CancelRunRequest* request,
+                                                       drum::v1::Run* response) {
+  return FinishUnary(context, DoCancelRun(*request, response));
+}
+
+grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
+    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchRunRequest* request) {
+  Status s = CheckAttached();
+  if (s.ok()) s = CheckRunId(request->run_id());
+  if (s.ok() && request->from_index() < 0) {
+    s = Status::InvalidArgument("from_index: must be >= 0, got " +
+                                std::to_string(request->from_index()));
+  }
+  if (!s.ok()) return new FinishedWriter(ToGrpcStatus(s));
+  WatchSession::Options options;
+  options.run_id = request->run_id();
+  options.from_index = request->from_index();
+  options.stored_only = request->stored_only();
+  options.buffer_capacity = options_.watch_buffer;
+  return WatchReactor::Create(hub_, std::move(options));
+}
+
+}  // namespace drum::server

@@ -1,0 +1,82 @@
+// SimulationService: the drum.v1.DrumService implementation (callback API).
+//
+// Unary methods validate, make one or two short store calls, and finish at once;
+// they never wait for an engine (runs execute on WorkerPool threads). WatchRun
+// returns a WatchReactor fed by the RunHub.
+//
+// The service is registered before the store is open, so the daemon can answer
+// health checks during start-up; until Attach() every method answers UNAVAILABLE.
+// After StopAccepting() (draining) CreateRun answers UNAVAILABLE.
+//
+// Thread-safety: all methods may be called concurrently (gRPC does).
+#ifndef DRUM_SERVER_SIMULATION_SERVICE_H_
+#define DRUM_SERVER_SIMULATION_SERVICE_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <string>
+
+#include "drum/v1/drum_service.grpc.pb.h"
+#include "server/run_hub.h"
+#include "server/worker_pool.h"
+#include "storage/run_store.h"
+
+namespace drum::server {
+
+class SimulationService final : public drum::v1::DrumService::CallbackService {
+ public:
+  struct Options {
+    int64_t queue_limit = 1000;  // queued runs at most; <= 0: unlimited
+    size_t watch_buffer = 256;   // messages buffered per WatchRun stream
+  };
+
+  explicit SimulationService(Options options) : options_(options) {}
+
+  // Makes the service usable. The pointers must outlive the service's calls
+  // (the daemon shuts the gRPC server down before destroying them).
+  void Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool);
+  // Draining: CreateRun answers UNAVAILABLE from now on.
+  void StopAccepting() { accepting_.store(false, std::memory_order_release); }
+
+  grpc::ServerUnaryReactor* CreateRun(grpc::CallbackServerContext* context,
+                                      const drum::v1::CreateRunRequest* request,
+                                      drum::v1::Run* response) override;
+  grpc::ServerUnaryReactor* GetRun(grpc::CallbackServerContext* context,
+                                   const drum::v1::GetRunRequest* request,
+                                   drum::v1::Run* response) override;
+  grpc::ServerUnaryReactor* ListRuns(grpc::CallbackServerContext* context,
+                                     const drum::v1::ListRunsRequest* request,
+                                     drum::v1::ListRunsResponse* response) override;
+  grpc::ServerUnaryReactor* CancelRun(grpc::CallbackServerContext* context,
+                                      const drum::v1::CancelRunRequest* request,
+                                      drum::v1::Run* response) override;
+  grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* WatchRun(
+      grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) override;
+
+  // The statuses behind the unary methods (also used by the in-process tests).
+  Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response);
+  Status DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response);
+  Status DoListRuns(const drum::v1::ListRunsRequest& request, drum::v1::ListRunsResponse* response);
+  Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response);
+
+ private:
+  Status CheckAttached() const;
+  // The run created with `request_id`, if any (a scan of the store's runs; used
+  // only when the queue is full, where CreateRun cannot be tried).
+  StatusOr<std::optional<storage::RunRecord>> FindByRequestId(const std::string& request_id);
+
+  const Options options_;
+  std::atomic<bool> attached_{false};
+  std::atomic<bool> accepting_{true};
+  storage::RunStore* store_ = nullptr;  // set once by Attach, before attached_
+  RunHub* hub_ = nullptr;
+  WorkerPool* pool_ = nullptr;
+  std::mutex create_mu_;  // makes "count queued, then insert" atomic among creates
+};
+
+}  // namespace drum::server
+
+#endif  // DRUM_SERVER_SIMULATION_SERVICE_H_

@@ -1,0 +1,246 @@
+#include "server/worker_pool.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <exception>
+#include <utility>
+
+#include "engine/analysis/run_analysis.h"
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+#include "server/run_conversion.h"
+
+namespace drum::server {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// The analysis's regime name for a finished run, "" when it cannot classify it.
+std::string ClassifyRegime(const engine::Scene& scene, const std::vector<engine::Sample>& samples) {
+  const double energy_scale =
+      scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
+  if (samples.empty() || !(energy_scale > 0)) return "";
+  StatusOr<analysis::RunAnalysis> a = analysis::AnalyzeRun(samples, scene.steady_window_start,
+                                                           scene.steady_window_end, energy_scale);
+  if (!a.ok() || !a->valid) return "";
+  return analysis::RegimeName(a->regime);
+}
+
+}  // namespace
+
+WorkerPool::WorkerPool(storage::RunStore* store, RunHub* hub, Options options)
+    : store_(store), hub_(hub), options_(std::move(options)) {}
+
+WorkerPool::~WorkerPool() { Drain(); }
+
+void WorkerPool::Start() {
+  const int n = options_.workers < 1 ? 1 : options_.workers;
+  for (int i = 0; i < n; ++i) threads_.emplace_back([this, i] { WorkerLoop(i); });
+}
+
+void WorkerPool::Notify() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++wake_seq_;
+  }
+  cv_.notify_all();
+}
+
+void WorkerPool::CancelLocked(ActiveRun* run, bool user) {
+  if (user) {
+    run->user_cancel = true;
+  } else {
+    run->drain = true;
+  }
+  run->cancel.store(true, std::memory_order_relaxed);
+}
+
+bool WorkerPool::Cancel(const std::string& run_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = active_.find(run_id);
+  if (it == active_.end()) return false;
+  CancelLocked(it->second.get(), /*user=*/true);
+  return true;
+}
+
+void WorkerPool::Drain() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    draining_ = true;
+    for (auto& [id, run] : active_) CancelLocked(run.get(), /*user=*/false);
+  }
+  cv_.notify_all();
+  for (auto& t : threads_) {
+    if (t.joinable()) t.join();
+  }
+  threads_.clear();
+}
+
+int WorkerPool::ActiveCount() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int>(active_.size());
+}
+
+void WorkerPool::WorkerLoop(int index) {
+  const std::string worker = options_.name_prefix + "-" + std::to_string(index);
+  const auto idle = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.idle_poll_seconds));
+  while (true) {
+    uint64_t seen;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (draining_) return;
+      seen = wake_seq_;
+    }
+    StatusOr<std::optional<storage::RunRecord>> claim = store_->ClaimNextQueued(worker);
+    if (claim.ok() && claim->has_value()) {
+      Execute(worker, **claim);
+      continue;
+    }
+    if (!claim.ok()) {
+      spdlog::warn("{}: cannot claim a run: {}", worker, claim.status().ToString());
+    }
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait_for(lock, idle, [&] { return draining_ || (claim.ok() && wake_seq_ != seen); });
+  }
+}
+
+void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& run) {
+  const std::string& id = run.id;
+  auto active = std::make_shared<ActiveRun>();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    active_[id] = active;
+    if (draining_) CancelLocked(active.get(), /*user=*/false);
+  }
+  hub_->Activate(id);
+  spdlog::info("run {} RUNNING on {} (attempt {})", id, worker, run.attempts);
+
+  // A CancelRun between the claim and the registration above reached only the
+  // store: look once more.
+  bool cancel_requested = run.cancel_requested;
+  if (!cancel_requested) {
+    StatusOr<storage::RunRecord> fresh = store_->GetRun(id);
+    cancel_requested = fresh.ok() && fresh->cancel_requested;
+  }
+  if (cancel_requested) {
+    std::lock_guard<std::mutex> lock(mu_);
+    CancelLocked(active.get(), /*user=*/true);
+  }
+
+  StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
+  engine::RunOutcome outcome;
+  Status storage_error;
+  std::vector<engine::Sample> batch;
+  if (!scene.ok()) {
+    outcome.status = scene.status();
+  } else {
+    engine::RunOptions run_options;
+    run_options.bed_cache_dir = options_.bed_cache_dir;
+    run_options.progress_interval = options_.progress_interval;
+    run_options.keep_samples = true;  // for the regime analysis at the end
+
+    Clock::time_point last_flush = Clock::now();
+    auto flush = [&] {
+      last_flush = Clock::now();
+      if (batch.empty() || !storage_error.ok()) return;
+      Status s = store_->AppendSamples(id, batch);
+      if (!s.ok()) {
+        storage_error = s;
+        active->cancel.store(true, std::memory_order_relaxed);
+        spdlog::error("run {}: cannot store samples: {}", id, s.ToString());
+      } else {
+        hub_->SetPersisted(id, batch.back().index + 1);
+      }
+      batch.clear();
+    };
+    engine::RunCallbacks callbacks;
+    callbacks.cancel = &active->cancel;
+    callbacks.on_sample = [&](const engine::Sample& sample) {
+      hub_->Publish(id, sample);
+      batch.push_back(sample);
+      if (batch.size() >= options_.batch_samples ||
+          SecondsSince(last_flush) >= options_.batch_seconds) {
+        flush();
+      }
+    };
+    callbacks.on_progress = [&](const engine::Progress& p) {
+      hub_->PublishProgress(id, p);
+      if (SecondsSince(last_flush) >= options_.batch_seconds) flush();
+      bool requested = false;
+      Status s =
+          store_->UpdateProgress(id, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds,
+                                 p.phase != nullptr ? p.phase : "", &requested);
+      if (!s.ok()) spdlog::warn("run {}: cannot record progress: {}", id, s.ToString());
+      if (requested) {
+        std::lock_guard<std::mutex> lock(mu_);
+        CancelLocked(active.get(), /*user=*/true);
+      }
+    };
+    try {
+      outcome = engine::RunScene(*scene, run_options, callbacks);
+    } catch (const std::exception& e) {
+      outcome.status = Status::Internal(std::string("engine exception: ") + e.what());
+    }
+    flush();
+  }
+
+  bool user_cancel, drain;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    user_cancel = active->user_cancel;
+    drain = active->drain;
+  }
+  std::string summary;
+  if (scene.ok() && (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged)) {
+    const std::string regime =
+        outcome.status.ok() ? ClassifyRegime(*scene, outcome.samples) : std::string();
+    summary = SummaryToJson(outcome.summary, regime).dump();
+  }
+
+  storage::RunState final_state = storage::RunState::kFailed;
+  std::string reason;
+  bool leave_running = false;
+  if (!storage_error.ok()) {
+    reason = "storage: " + storage_error.ToString();
+  } else if (outcome.status.ok()) {
+    final_state = storage::RunState::kSucceeded;
+  } else if (outcome.status.code() == StatusCode::kCancelled) {
+    if (user_cancel || !drain) {
+      final_state = storage::RunState::kCancelled;
+      reason = "cancelled by request";
+    } else {
+      leave_running = true;
+    }
+  } else {
+    reason = outcome.status.ToString();
+  }
+
+  if (leave_running) {
+    spdlog::info(
+        "run {} interrupted by shutdown on {}; it restarts from the beginning at the next start",
+        id, worker);
+  } else {
+    Status s = store_->FinishRun(id, final_state, reason, summary);
+    if (!s.ok()) {
+      spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),
+                    s.ToString());
+    } else if (final_state == storage::RunState::kSucceeded) {
+      spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker,
+                   outcome.summary.steps, outcome.summary.wall_seconds);
+    } else {
+      spdlog::info("run {} {} on {}: {}", id, storage::RunStateName(final_state), worker, reason);
+    }
+  }
+  hub_->Deactivate(id);
+  std::lock_guard<std::mutex> lock(mu_);
+  active_.erase(id);
+}
+
+}  // namespace drum::server

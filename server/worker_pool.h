@@ -1,0 +1,90 @@
+// WorkerPool: the threads that run simulations. Each worker claims the oldest
+// queued run from the store (the queue is persistent: it is the store's QUEUED
+// runs), runs it with engine::RunScene on its own thread, streams its samples to
+// the RunHub and persists them in batches, and records progress and the outcome.
+// Runs are independent: a slow, failing or throwing run occupies only its worker.
+//
+// Cancellation: Cancel() sets the flag the engine polls every step. Drain() stops
+// claiming and cancels every running engine; such runs are left RUNNING in the
+// store (their samples so far are persisted) and the next start-up requeues them
+// with RunStore::RequeueInterrupted, exactly as after a crash: a requeued run
+// restarts from the beginning (docs/service.md, "Restart policy").
+//
+// Thread-safety: all public methods are safe to call from any thread.
+#ifndef DRUM_SERVER_WORKER_POOL_H_
+#define DRUM_SERVER_WORKER_POOL_H_
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "server/run_hub.h"
+#include "storage/run_store.h"
+
+namespace drum::server {
+
+class WorkerPool {
+ public:
+  struct Options {
+    int workers = 1;                     // threads, >= 1
+    std::string bed_cache_dir;           // engine RunOptions::bed_cache_dir ("" = no cache)
+    std::string name_prefix = "worker";  // worker i is "<name_prefix>-<i>"
+    size_t batch_samples = 64;           // persist after this many samples...
+    double batch_seconds = 0.5;          // ...or this many wall seconds, whichever first
+    double idle_poll_seconds = 1.0;      // look at the queue at least this often
+    double progress_interval = 0.5;      // wall s between progress reports
+  };
+
+  // `store` and `hub` must outlive the pool.
+  WorkerPool(storage::RunStore* store, RunHub* hub, Options options);
+  // Drains (if still running).
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  // Starts the worker threads. Call once, after RequeueInterrupted.
+  void Start();
+  // New work was queued: idle workers look at the queue now.
+  void Notify();
+  // Stops the run's engine (within one step) if a worker here runs it; the worker
+  // then records it CANCELLED. Returns whether the run was running here.
+  bool Cancel(const std::string& run_id);
+  // Stops claiming, stops running engines (their runs stay RUNNING in the store,
+  // to be requeued at the next start) and joins the workers. Idempotent.
+  void Drain();
+  // Runs currently executing.
+  int ActiveCount() const;
+
+ private:
+  struct ActiveRun {
+    std::atomic<bool> cancel{false};
+    bool user_cancel = false;  // GUARDED_BY(mu_)
+    bool drain = false;        // GUARDED_BY(mu_)
+  };
+
+  void WorkerLoop(int index);
+  void Execute(const std::string& worker, const storage::RunRecord& run);
+  // Requires mu_.
+  void CancelLocked(ActiveRun* run, bool user);
+
+  storage::RunStore* const store_;
+  RunHub* const hub_;
+  const Options options_;
+
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  bool draining_ = false;                                     // GUARDED_BY(mu_)
+  uint64_t wake_seq_ = 0;                                     // GUARDED_BY(mu_)
+  std::map<std::string, std::shared_ptr<ActiveRun>> active_;  // GUARDED_BY(mu_)
+  std::vector<std::thread> threads_;
+};
+
+}  // namespace drum::server
+
+#endif  // DRUM_SERVER_WORKER_POOL_H_

@@ -1,0 +1,19 @@
+# server_tests: unit tests of the service pieces (in-process) and integration
+# tests against the real drumsimd binary (DRUMSIMD_PATH) and drumsim (DRUMSIM_PATH).
+add_executable(server_tests
+  daemon_config_test.cc
+  daemon_integration_test.cc
+  grpc_status_test.cc
+  run_hub_test.cc
+  worker_pool_test.cc
+  scene_conversion_test.cc
+  test_util.cc
+)
+target_include_directories(server_tests PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(server_tests PRIVATE drum_server drum_client GTest::gtest_main Threads::Threads)
+target_compile_definitions(server_tests PRIVATE
+  DRUMSIMD_PATH="$<TARGET_FILE:drumsimd>"
+  DRUMSIM_PATH="$<TARGET_FILE:drumsim>")
+add_dependencies(server_tests drumsimd drumsim)
+drum_warnings(server_tests)
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)

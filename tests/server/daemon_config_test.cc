@@ -1,0 +1,78 @@
+#include "server/daemon_config.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+
+#include "tests/server/test_util.h"
+
+namespace drum::server {
+namespace {
+
+TEST(DaemonConfigTest, DefaultsFollowXdgDataHome) {
+  const char* old = std::getenv("XDG_DATA_HOME");
+  std::string saved = old != nullptr ? old : "";
+  setenv("XDG_DATA_HOME", "/srv/data", 1);
+  EXPECT_EQ(DefaultStorePath(), "/srv/data/drumsim/drumsim.db");
+  unsetenv("XDG_DATA_HOME");
+  setenv("HOME", std::getenv("HOME") != nullptr ? std::getenv("HOME") : "/root", 1);
+  EXPECT_EQ(DefaultStorePath(),
+            std::string(std::getenv("HOME")) + "/.local/share/drumsim/drumsim.db");
+  if (old != nullptr) setenv("XDG_DATA_HOME", saved.c_str(), 1);
+
+  DaemonArgs args = ParseDaemonArgs({"drumsimd", "--store", "/var/lib/drumsim/x.db"});
+  ASSERT_FALSE(args.exit_now) << args.message;
+  EXPECT_EQ(args.config.listen, "127.0.0.1:50051");
+  EXPECT_GE(args.config.workers, 1);
+  EXPECT_EQ(args.config.bed_cache, "/var/lib/drumsim/beds");
+  EXPECT_EQ(args.config.queue_limit, 1000);
+  EXPECT_FALSE(args.config.reflection);
+}
+
+TEST(DaemonConfigTest, FlagsWinOverTheConfigFile) {
+  server_test::TempDir dir;
+  std::ofstream(dir.File("c.json"))
+      << R"({"listen": "0.0.0.0:6000", "workers": 3, "queue_limit": 5, "reflection": true,
+            "store": "/data/a.db", "log_level": "debug"})";
+  DaemonArgs args = ParseDaemonArgs(
+      {"drumsimd", "--config", dir.File("c.json"), "--workers", "7", "--bed-cache", "/tmp/beds"});
+  ASSERT_FALSE(args.exit_now) << args.message;
+  EXPECT_EQ(args.config.listen, "0.0.0.0:6000");
+  EXPECT_EQ(args.config.workers, 7);
+  EXPECT_EQ(args.config.queue_limit, 5);
+  EXPECT_TRUE(args.config.reflection);
+  EXPECT_EQ(args.config.store, "/data/a.db");
+  EXPECT_EQ(args.config.bed_cache, "/tmp/beds");
+  EXPECT_EQ(args.config.log_level, "debug");
+
+  // --print-config's JSON reads back as the same config.
+  DaemonConfig round;
+  ASSERT_TRUE(ApplyConfigJson(ConfigToJson(args.config), &round).ok());
+  EXPECT_EQ(ConfigToJson(round), ConfigToJson(args.config));
+}
+
+TEST(DaemonConfigTest, BadInputExitsWithUsageCode) {
+  server_test::TempDir dir;
+  std::ofstream(dir.File("bad.json")) << R"({"wrokers": 2})";
+  DaemonArgs unknown = ParseDaemonArgs({"drumsimd", "--config", dir.File("bad.json")});
+  EXPECT_TRUE(unknown.exit_now);
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.message.find("wrokers"), std::string::npos);
+
+  DaemonArgs negative = ParseDaemonArgs({"drumsimd", "--workers", "-1"});
+  EXPECT_TRUE(negative.exit_now);
+  EXPECT_EQ(negative.exit_code, 2);
+
+  DaemonArgs flag = ParseDaemonArgs({"drumsimd", "--no-such-flag"});
+  EXPECT_TRUE(flag.exit_now);
+  EXPECT_EQ(flag.exit_code, 2);
+
+  DaemonArgs help = ParseDaemonArgs({"drumsimd", "--help"});
+  EXPECT_TRUE(help.exit_now);
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.message.find("--queue-limit"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace drum::server

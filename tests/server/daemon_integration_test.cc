@@ -1,0 +1,657 @@
+// Integration tests: the real drumsimd process (DRUMSIMD_PATH) on a free loopback
+// port with a real SQLite store in a temp dir, driven through drum_client.
+// Scenes are tiny (three particles), so each run takes at most a few seconds.
+#include <grpcpp/generic/generic_stub.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <future>
+#include <memory>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/drum_client.h"
+#include "tests/server/test_util.h"
+
+namespace drum::server_test {
+namespace {
+
+using client::DrumClient;
+using RunMsg = drum::v1::Run;
+using drum::v1::RunState;
+using drum::v1::Sample;
+using HealthStatus = grpc::health::v1::HealthCheckResponse;
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+struct WatchResult {
+  std::vector<Sample> samples;
+  int progress = 0;
+  StatusOr<RunMsg> final_run = Status::Internal("not watched");
+};
+
+class DaemonTest : public ::testing::Test {
+ protected:
+  void StartDaemon(std::vector<std::string> extra_args = {"--workers", "2"}) {
+    daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::move(extra_args));
+    daemon_->Start();
+    ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  }
+  void TearDown() override {
+    if (HasFailure() && daemon_)
+      std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
+  }
+
+  DrumClient Client(double timeout = 10) {
+    DrumClient::Options o;
+    o.server = daemon_->address();
+    o.timeout_seconds = timeout;
+    return DrumClient(o);
+  }
+
+  RunMsg Create(const nlohmann::json& scene, const std::string& request_id = "") {
+    drum::v1::CreateRunRequest request;
+    request.set_scene_json(scene.dump());
+    request.set_request_id(request_id);
+    StatusOr<RunMsg> run = Client().CreateRun(request);
+    EXPECT_TRUE(run.ok()) << run.status().ToString();
+    return run.ok() ? *run : RunMsg();
+  }
+
+  WatchResult Watch(const std::string& id, int64_t from = 0,
+                    std::function<bool(const Sample&)> keep_going = nullptr) {
+    WatchResult r;
+    drum::v1::WatchRunRequest request;
+    request.set_run_id(id);
+    request.set_from_index(from);
+    r.final_run = Client().WatchRun(
+        request,
+        [&](const drum::v1::WatchRunResponse& e) {
+          if (e.has_sample()) {
+            r.samples.push_back(e.sample());
+            if (keep_going && !keep_going(e.sample())) return false;
+          }
+          if (e.has_progress()) ++r.progress;
+          return true;
+        },
+        /*deadline_seconds=*/60);
+    return r;
+  }
+
+  // Polls GetRun until `pred` holds; the last record (check pred on it).
+  RunMsg WaitFor(const std::string& id, const std::function<bool(const RunMsg&)>& pred,
+                 double seconds = 30) {
+    const auto start = std::chrono::steady_clock::now();
+    RunMsg last;
+    while (SecondsSince(start) < seconds) {
+      StatusOr<RunMsg> r = Client().GetRun(id);
+      if (r.ok()) {
+        last = *r;
+        if (pred(last)) return last;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return last;
+  }
+
+  static void ExpectConsecutive(const std::vector<Sample>& samples, int64_t from, int64_t count) {
+    ASSERT_EQ(static_cast<int64_t>(samples.size()), count);
+    for (int64_t k = 0; k < count; ++k) ASSERT_EQ(samples[k].index(), from + k) << "position " << k;
+  }
+
+  static bool SameSample(const Sample& a, const Sample& b) {
+    return a.SerializeAsString() == b.SerializeAsString();
+  }
+
+  TempDir dir_;
+  std::unique_ptr<DaemonProcess> daemon_;
+};
+
+TEST_F(DaemonTest, CreateRunReturnsQueuedAndWatchStreamsEverySample) {
+  StartDaemon();
+  RunMsg created = Create(TinyScene(0.2, 0.001));
+  EXPECT_EQ(created.state(), drum::v1::RUN_STATE_QUEUED);
+  EXPECT_EQ(created.id().rfind("run-", 0), 0u);
+  EXPECT_NE(created.scene_json().find("omega_rpm"), std::string::npos) << "scene is resolved";
+
+  WatchResult w = Watch(created.id());
+  ASSERT_TRUE(w.final_run.ok()) << w.final_run.status().ToString();
+  EXPECT_EQ(w.final_run->state(), drum::v1::RUN_STATE_SUCCEEDED);
+  ExpectConsecutive(w.samples, 0, 200);
+  EXPECT_NEAR(w.samples.back().time(), 0.2, 1e-9);
+  EXPECT_GT(w.samples.back().kinetic_rigid(), 0);
+
+  StatusOr<RunMsg> got = Client().GetRun(created.id());
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(got->sample_count(), 200);
+  EXPECT_EQ(got->attempts(), 1);
+  EXPECT_GT(got->summary().steps(), 0);
+  EXPECT_GT(got->summary().particle_steps_per_second(), 0);
+  EXPECT_TRUE(got->has_finish_time());
+
+  // From the middle of a finished run, and beyond its end.
+  WatchResult middle = Watch(created.id(), 150);
+  ASSERT_TRUE(middle.final_run.ok());
+  ExpectConsecutive(middle.samples, 150, 50);
+  for (size_t k = 0; k < middle.samples.size(); ++k) {
+    EXPECT_TRUE(SameSample(middle.samples[k], w.samples[150 + k]));
+  }
+  WatchResult beyond = Watch(created.id(), 1000);
+  ASSERT_TRUE(beyond.final_run.ok());
+  EXPECT_TRUE(beyond.samples.empty());
+}
+
+TEST_F(DaemonTest, WatcherThatReconnectsFromItsIndexMissesNothing) {
+  StartDaemon();
+  RunMsg run = Create(TinyScene(12, 0.01));  // 1200 samples, about a second of work
+  // Watch live until index 300 (or whatever comes first), then disconnect.
+  WatchResult first = Watch(run.id(), 0, [](const Sample& s) { return s.index() < 300; });
+  ASSERT_FALSE(first.samples.empty());
+  EXPECT_EQ(first.final_run.status().code(), StatusCode::kCancelled);
+  const int64_t next = first.samples.back().index() + 1;
+  WatchResult second = Watch(run.id(), next);
+  ASSERT_TRUE(second.final_run.ok()) << second.final_run.status().ToString();
+  EXPECT_EQ(second.final_run->state(), drum::v1::RUN_STATE_SUCCEEDED);
+  std::vector<Sample> joined = first.samples;
+  joined.insert(joined.end(), second.samples.begin(), second.samples.end());
+  ExpectConsecutive(joined, 0, 1200);
+  // Identical to one uninterrupted read of the stored run.
+  WatchResult whole = Watch(run.id());
+  ASSERT_EQ(whole.samples.size(), joined.size());
+  for (size_t k = 0; k < joined.size(); ++k)
+    ASSERT_TRUE(SameSample(joined[k], whole.samples[k])) << k;
+  // Ending those watches did not touch the run.
+  EXPECT_EQ(Client().GetRun(run.id())->attempts(), 1);
+}
+
+TEST_F(DaemonTest, TenWatchersAtOnceReceiveIdenticalSequences) {
+  StartDaemon();
+  RunMsg run = Create(TinyScene(10, 0.005));  // 2000 samples
+  std::vector<WatchResult> results(10);
+  std::vector<std::jthread> threads;
+  for (int i = 0; i < 10; ++i) {
+    threads.emplace_back([&, i] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(30 * i));  // join at different times
+      results[i] = Watch(run.id());
+    });
+  }
+  for (auto& t : threads) t.join();
+  for (int i = 0; i < 10; ++i) {
+    ASSERT_TRUE(results[i].final_run.ok()) << i << ": " << results[i].final_run.status().ToString();
+    EXPECT_EQ(results[i].final_run->state(), drum::v1::RUN_STATE_SUCCEEDED);
+    ExpectConsecutive(results[i].samples, 0, 2000);
+    for (size_t k = 0; k < results[i].samples.size(); ++k) {
+      ASSERT_TRUE(SameSample(results[i].samples[k], results[0].samples[k]))
+          << "watcher " << i << " index " << k;
+    }
+  }
+}
+
+TEST_F(DaemonTest, CancelStopsARunningEngineWithinASecond) {
+  StartDaemon();
+  RunMsg run = Create(TinyScene(1000, 0.01));  // would take minutes
+  RunMsg running = WaitFor(run.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 10;
+  });
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING);
+
+  const auto start = std::chrono::steady_clock::now();
+  StatusOr<RunMsg> cancel = Client().CancelRun(run.id());
+  ASSERT_TRUE(cancel.ok()) << cancel.status().ToString();
+  RunMsg cancelled = WaitFor(
+      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_CANCELLED; }, 5);
+  const double elapsed = SecondsSince(start);
+  EXPECT_EQ(cancelled.state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_LT(elapsed, 1.0);
+
+  // Idempotent; the stream of a cancelled run ends with its final record.
+  StatusOr<RunMsg> again = Client().CancelRun(run.id());
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->state(), drum::v1::RUN_STATE_CANCELLED);
+  WatchResult w = Watch(run.id());
+  ASSERT_TRUE(w.final_run.ok());
+  EXPECT_EQ(w.final_run->state(), drum::v1::RUN_STATE_CANCELLED);
+  ExpectConsecutive(w.samples, 0, cancelled.sample_count());
+
+  // A finished run cannot be cancelled; an unknown one is not found.
+  RunMsg done = Create(TinyScene(0.05, 0.01));
+  ASSERT_TRUE(Watch(done.id()).final_run.ok());
+  EXPECT_EQ(Client().CancelRun(done.id()).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(Client().CancelRun("run-000000000000").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(Client().GetRun("run-000000000000").status().code(), StatusCode::kNotFound);
+}
+
+TEST_F(DaemonTest, CancelOfAQueuedRunEndsItsWatchers) {
+  StartDaemon({"--workers", "1"});
+  RunMsg busy = Create(TinyScene(1000, 0.01));
+  WaitFor(busy.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+  RunMsg queued = Create(TinyScene(0.1, 0.01));
+  WatchResult w;
+  std::jthread watcher([&] { w = Watch(queued.id()); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  StatusOr<RunMsg> c = Client().CancelRun(queued.id());
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->state(), drum::v1::RUN_STATE_CANCELLED);
+  watcher.join();
+  ASSERT_TRUE(w.final_run.ok()) << w.final_run.status().ToString();
+  EXPECT_EQ(w.final_run->state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_TRUE(w.samples.empty());
+  ASSERT_TRUE(Client().CancelRun(busy.id()).ok());
+}
+
+TEST_F(DaemonTest, FailingRunIsRecordedAndDoesNotStallOthers) {
+  StartDaemon({"--workers", "2"});
+  // One particle shot at the wall at 2 km/s leaves the drum in the first step.
+  nlohmann::json bad = TinyScene(0.5, 0.001);
+  bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
+  RunMsg failing = Create(bad);
+  RunMsg good = Create(TinyScene(0.3, 0.001));
+  WatchResult w = Watch(failing.id());
+  ASSERT_TRUE(w.final_run.ok()) << w.final_run.status().ToString();
+  EXPECT_EQ(w.final_run->state(), drum::v1::RUN_STATE_FAILED);
+  EXPECT_NE(w.final_run->failure_reason().find("escaped"), std::string::npos)
+      << w.final_run->failure_reason();
+  RunMsg ok = WaitFor(good.id(),
+                      [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  EXPECT_EQ(ok.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(ok.sample_count(), 300);
+  // GetRun of a failed run is OK and carries the reason.
+  StatusOr<RunMsg> got = Client().GetRun(failing.id());
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->state(), drum::v1::RUN_STATE_FAILED);
+  EXPECT_EQ(got->failure_reason(), w.final_run->failure_reason());
+}
+
+TEST_F(DaemonTest, RetriedCreateWithRequestIdReturnsTheSameRun) {
+  StartDaemon();
+  RunMsg a = Create(TinyScene(0.05, 0.01), "req-42");
+  RunMsg b = Create(TinyScene(0.05, 0.01), "req-42");
+  EXPECT_EQ(a.id(), b.id());
+  EXPECT_EQ(b.request_id(), "req-42");
+  drum::v1::CreateRunRequest other;
+  other.set_scene_json(TinyScene(0.07, 0.01).dump());
+  other.set_request_id("req-42");
+  EXPECT_EQ(Client().CreateRun(other).status().code(), StatusCode::kAlreadyExists);
+  StatusOr<drum::v1::ListRunsResponse> list = Client().ListRuns(drum::v1::ListRunsRequest());
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->runs_size(), 1);
+}
+
+TEST_F(DaemonTest, EveryValidationErrorIsInvalidArgumentNamingTheKeyPath) {
+  StartDaemon();
+  const struct {
+    std::function<void(drum::v1::CreateRunRequest*)> set;
+    std::string path;
+    bool range;  // the message states the allowed range
+  } cases[] = {
+      {[](auto* r) { r->mutable_scene()->mutable_drum()->set_omega_rpm(500); }, "drum.omega_rpm",
+       true},
+      {[](auto* r) { r->mutable_scene()->mutable_drum()->set_diameter(-1); }, "drum.diameter",
+       true},
+      {[](auto* r) { r->mutable_scene()->mutable_contact()->set_restitution(1.5); },
+       "contact.restitution", true},
+      {[](auto* r) { r->mutable_scene()->mutable_contact()->set_collision_time(0); },
+       "contact.collision_time", true},
+      {[](auto* r) { r->mutable_scene()->mutable_particles()->set_count(0); }, "particles.count",
+       true},
+      {[](auto* r) { r->mutable_scene()->mutable_particles()->set_diameter(5); },
+       "particles.diameter", true},
+      {[](auto* r) { r->mutable_scene()->mutable_time()->set_dt(0.5); }, "time.dt", true},
+      {[](auto* r) { r->mutable_scene()->mutable_time()->set_sample_interval(-1); },
+       "time.sample_interval", true},
+      {[](auto* r) { r->mutable_scene()->mutable_vibration()->set_amplitude(1); },
+       "vibration.amplitude", true},
+      {[](auto* r) {
+         auto* g = r->mutable_scene()->mutable_gravity();
+         g->set_z(-5000);
+       },
+       "gravity", true},
+      {[](auto* r) {
+         auto* p = r->mutable_scene()->mutable_particles()->add_explicit_();
+         p->mutable_position()->set_z(1.0);
+       },
+       "particles.explicit[0].position", true},
+      {[](auto* r) {
+         r->mutable_scene()->mutable_contact()->set_wall_calibration(
+             drum::v1::WALL_CALIBRATION_UNSPECIFIED);
+       },
+       "contact.wall_calibration", true},
+      {[](auto* r) { r->set_scene_json(R"({"drum": {"omega_rpm": "fast"}})"); }, "drum.omega_rpm",
+       false},
+      {[](auto* r) { r->set_scene_json(R"({"drum": {"colour": "red"}})"); }, "drum.colour", false},
+      {[](auto* r) { r->set_scene_json("[1, 2"); }, "scene_json", false},
+      {[](auto* r) { r->set_request_id(std::string(300, 'x')); }, "request_id", false},
+  };
+  for (const auto& c : cases) {
+    drum::v1::CreateRunRequest request;
+    c.set(&request);
+    StatusOr<RunMsg> run = Client().CreateRun(request);
+    ASSERT_FALSE(run.ok()) << c.path;
+    EXPECT_EQ(run.status().code(), StatusCode::kInvalidArgument)
+        << c.path << ": " << run.status().ToString();
+    EXPECT_NE(run.status().message().find(c.path), std::string::npos)
+        << "expected \"" << c.path << "\" in: " << run.status().message();
+    if (c.range) {
+      EXPECT_NE(run.status().message().find("allowed"), std::string::npos)
+          << run.status().message();
+    }
+  }
+  // Nothing was stored; other requests are checked too.
+  StatusOr<drum::v1::ListRunsResponse> list = Client().ListRuns(drum::v1::ListRunsRequest());
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->runs_size(), 0);
+  EXPECT_EQ(Client().GetRun("").status().code(), StatusCode::kInvalidArgument);
+  drum::v1::WatchRunRequest negative;
+  negative.set_run_id("run-000000000000");
+  negative.set_from_index(-1);
+  EXPECT_EQ(Client().WatchRun(negative, [](const auto&) { return true; }).status().code(),
+            StatusCode::kInvalidArgument);
+  drum::v1::ListRunsRequest bad_page;
+  bad_page.set_page_token("not-a-token");
+  EXPECT_EQ(Client().ListRuns(bad_page).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST_F(DaemonTest, FullQueueIsResourceExhausted) {
+  StartDaemon({"--workers", "1", "--queue-limit", "2"});
+  RunMsg busy = Create(TinyScene(1000, 0.01));
+  WaitFor(busy.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+  RunMsg q1 = Create(TinyScene(0.05, 0.01), "q1");
+  RunMsg q2 = Create(TinyScene(0.05, 0.01));
+  EXPECT_EQ(q1.state(), drum::v1::RUN_STATE_QUEUED);
+  EXPECT_EQ(q2.state(), drum::v1::RUN_STATE_QUEUED);
+  drum::v1::CreateRunRequest third;
+  third.set_scene_json(TinyScene(0.05, 0.01).dump());
+  StatusOr<RunMsg> refused = Client().CreateRun(third);
+  EXPECT_EQ(refused.status().code(), StatusCode::kResourceExhausted) << refused.status().ToString();
+  // A retry of an accepted request still gets its run.
+  third.set_request_id("q1");
+  StatusOr<RunMsg> retry = Client().CreateRun(third);
+  ASSERT_TRUE(retry.ok()) << retry.status().ToString();
+  EXPECT_EQ(retry->id(), q1.id());
+  // Room again once the queue moves.
+  ASSERT_TRUE(Client().CancelRun(busy.id()).ok());
+  WaitFor(q2.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  third.set_request_id("");
+  EXPECT_TRUE(Client().CreateRun(third).ok());
+}
+
+TEST_F(DaemonTest, ListRunsIsNewestFirstPagedAndFiltered) {
+  StartDaemon({"--workers", "1"});
+  RunMsg busy = Create(TinyScene(1000, 0.01));
+  WaitFor(busy.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+  std::vector<std::string> ids = {busy.id()};
+  for (int i = 0; i < 4; ++i) ids.push_back(Create(TinyScene(0.05, 0.01)).id());
+  ASSERT_TRUE(Client().CancelRun(ids[1]).ok());
+  ASSERT_TRUE(Client().CancelRun(ids[3]).ok());
+
+  std::vector<std::string> listed;
+  drum::v1::ListRunsRequest request;
+  request.set_page_size(2);
+  int pages = 0;
+  do {
+    StatusOr<drum::v1::ListRunsResponse> page = Client().ListRuns(request);
+    ASSERT_TRUE(page.ok()) << page.status().ToString();
+    EXPECT_LE(page->runs_size(), 2);
+    for (const auto& r : page->runs()) listed.push_back(r.id());
+    request.set_page_token(page->next_page_token());
+    ++pages;
+  } while (!request.page_token().empty() && pages < 10);
+  EXPECT_EQ(pages, 3);
+  EXPECT_EQ(listed, std::vector<std::string>(ids.rbegin(), ids.rend()));
+
+  auto count = [&](RunState state) {
+    drum::v1::ListRunsRequest r;
+    r.set_state(state);
+    StatusOr<drum::v1::ListRunsResponse> page = Client().ListRuns(r);
+    EXPECT_TRUE(page.ok());
+    for (const auto& run : page->runs()) EXPECT_EQ(run.state(), state);
+    return page.ok() ? page->runs_size() : -1;
+  };
+  EXPECT_EQ(count(drum::v1::RUN_STATE_RUNNING), 1);
+  EXPECT_EQ(count(drum::v1::RUN_STATE_QUEUED), 2);
+  EXPECT_EQ(count(drum::v1::RUN_STATE_CANCELLED), 2);
+  ASSERT_TRUE(Client().CancelRun(busy.id()).ok());
+}
+
+TEST_F(DaemonTest, KillNineMidRunThenRestartLosesNothingAndFinishesTheRun) {
+  StartDaemon({"--workers", "1"});
+  RunMsg done = Create(TinyScene(0.2, 0.001));
+  ASSERT_EQ(
+      WaitFor(done.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; })
+          .state(),
+      drum::v1::RUN_STATE_SUCCEEDED);
+  RunMsg victim = Create(TinyScene(15, 0.01));  // 1500 samples
+  WatchResult before = Watch(victim.id(), 0, [](const Sample& s) { return s.index() < 99; });
+  ASSERT_GE(before.samples.size(), 100u);
+  RunMsg running = WaitFor(victim.id(), [](const RunMsg& r) { return r.sample_count() >= 100; });
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING);
+
+  daemon_->Signal(SIGKILL);
+  EXPECT_EQ(daemon_->Wait(10), 128 + SIGKILL);
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+
+  RunMsg finished = WaitFor(
+      victim.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  ASSERT_EQ(finished.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(finished.attempts(), 2);
+  EXPECT_EQ(finished.sample_count(), 1500);
+  WatchResult after = Watch(victim.id());
+  ASSERT_TRUE(after.final_run.ok());
+  ExpectConsecutive(after.samples, 0, 1500);
+  // The restart reproduced the samples stored before the crash exactly.
+  for (size_t k = 0; k < before.samples.size(); ++k) {
+    ASSERT_TRUE(SameSample(before.samples[k], after.samples[k])) << k;
+  }
+  // The run finished before the crash is intact.
+  StatusOr<RunMsg> first = Client().GetRun(done.id());
+  ASSERT_TRUE(first.ok());
+  EXPECT_EQ(first->state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(first->sample_count(), 200);
+  EXPECT_EQ(first->attempts(), 1);
+  EXPECT_NE(daemon_->Log().find("requeued"), std::string::npos);
+}
+
+TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
+  daemon_ = std::make_unique<DaemonProcess>(
+      dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500"});
+  daemon_->Start();
+  bool saw_not_serving = false, saw_serving = false;
+  const auto start = std::chrono::steady_clock::now();
+  while (!saw_serving && SecondsSince(start) < 20) {
+    DrumClient client = Client(1);  // fresh channel: no reconnect backoff
+    auto s = client.CheckHealth();
+    if (s.ok() && *s == HealthStatus::NOT_SERVING) {
+      saw_not_serving = true;
+      // The API refuses work until the store is recovered.
+      drum::v1::CreateRunRequest r;
+      auto refused = client.CreateRun(r);
+      if (!refused.ok()) {
+        EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable);
+      }
+    }
+    if (s.ok() && *s == HealthStatus::SERVING) saw_serving = true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(saw_not_serving) << "health must be NOT_SERVING before the store is open";
+  ASSERT_TRUE(saw_serving) << daemon_->Log();
+
+  RunMsg run = Create(TinyScene(1000, 0.01));
+  WaitFor(run.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+  });
+  std::vector<HealthStatus::ServingStatus> seen;
+  std::jthread health_watch([&] {
+    Client().WatchHealth(
+        [&](HealthStatus::ServingStatus s) {
+          seen.push_back(s);
+          return s != HealthStatus::NOT_SERVING;
+        },
+        20);
+  });
+  WatchResult w;
+  std::jthread run_watch([&] { w = Watch(run.id()); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+
+  daemon_->Signal(SIGTERM);
+  EXPECT_EQ(daemon_->Wait(15), 0) << "drumsimd exits 0 after draining";
+  health_watch.join();
+  run_watch.join();
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front(), HealthStatus::SERVING);
+  EXPECT_EQ(seen.back(), HealthStatus::NOT_SERVING);
+  EXPECT_FALSE(w.final_run.ok());
+  EXPECT_EQ(w.final_run.status().code(), StatusCode::kUnavailable)
+      << w.final_run.status().ToString();
+  EXPECT_FALSE(w.samples.empty());
+
+  // The drained run restarts from the beginning at the next start.
+  daemon_->Start();
+  RunMsg again = WaitFor(
+      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 30);
+  EXPECT_EQ(again.state(), drum::v1::RUN_STATE_RUNNING);
+  EXPECT_EQ(again.attempts(), 2);
+  ASSERT_TRUE(Client().CancelRun(run.id()).ok());
+}
+
+// grpc.reflection.v1alpha list_services through a generic call (no reflection
+// client library is installed): the status and the raw response bytes.
+std::pair<grpc::Status, std::string> ListServicesByReflection(const std::string& address) {
+  auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+  grpc::GenericStub stub(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  const std::string request("\x3a\x00", 2);  // ServerReflectionRequest{list_services: ""}
+  grpc::Slice slice(request);
+  grpc::ByteBuffer in(&slice, 1), out;
+  std::promise<grpc::Status> done;
+  stub.UnaryCall(&context, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
+                 grpc::StubOptions(), &in, &out, [&done](grpc::Status s) { done.set_value(s); });
+  grpc::Status status = done.get_future().get();
+  std::vector<grpc::Slice> slices;
+  std::string bytes;
+  if (status.ok() && out.Dump(&slices).ok()) {
+    for (const auto& sl : slices)
+      bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
+  }
+  return {status, bytes};
+}
+
+TEST_F(DaemonTest, ReflectionIsServedOnlyWithTheFlag) {
+  StartDaemon({"--workers", "1", "--reflection"});
+  auto [status, bytes] = ListServicesByReflection(daemon_->address());
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_NE(bytes.find("drum.v1.DrumService"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
+
+  TempDir other_dir;
+  DaemonProcess plain(other_dir.path(), {"--workers", "1"});
+  plain.Start();
+  ASSERT_TRUE(plain.WaitServing(20)) << plain.Log();
+  EXPECT_EQ(ListServicesByReflection(plain.address()).first.error_code(),
+            grpc::StatusCode::UNIMPLEMENTED);
+}
+
+TEST_F(DaemonTest, PrintConfigShowsTheEffectiveConfig) {
+  std::ofstream(dir_.File("c.json")) << R"({"workers": 3, "queue_limit": 9})";
+  const std::string cmd = std::string(DRUMSIMD_PATH) + " --config " + dir_.File("c.json") +
+                          " --queue-limit 4 --print-config";
+  FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string out;
+  char buf[512];
+  while (fgets(buf, sizeof(buf), p) != nullptr) out += buf;
+  EXPECT_EQ(pclose(p), 0);
+  nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << out;
+  EXPECT_EQ(j["workers"], 3);
+  EXPECT_EQ(j["queue_limit"], 4);
+  EXPECT_EQ(j["listen"], "127.0.0.1:50051");
+}
+
+// The drumsim client commands against the daemon.
+class CliTest : public DaemonTest {
+ protected:
+  // Runs drumsim with DRUMSIM_SERVER pointing at the daemon; stdout into *out.
+  int Drumsim(const std::string& args, std::string* out, const std::string& server = "") {
+    const std::string cmd = "DRUMSIM_SERVER=" + (server.empty() ? daemon_->address() : server) +
+                            " " + DRUMSIM_PATH + " " + args + " 2>" + dir_.File("cli.err");
+    FILE* p = popen(cmd.c_str(), "r");
+    if (p == nullptr) return -1;
+    out->clear();
+    char buf[4096];
+    while (fgets(buf, sizeof(buf), p) != nullptr) *out += buf;
+    int status = pclose(p);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+};
+
+TEST_F(CliTest, SubmitWatchGetListExportCancel) {
+  StartDaemon();
+  std::ofstream(dir_.File("tiny.json")) << TinyScene(0.1, 0.001).dump();
+  std::string out;
+  ASSERT_EQ(
+      Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out),
+      0)
+      << out;
+  const std::string id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(id.rfind("run-", 0), 0u) << out;
+
+  ASSERT_EQ(Drumsim("get " + id + " -o json", &out), 0);
+  nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << out;
+  EXPECT_EQ(j["state"], "SUCCEEDED");
+  EXPECT_DOUBLE_EQ(j["scene"]["drum"]["omega_rpm"].get<double>(), 20.0);
+
+  ASSERT_EQ(Drumsim("export " + id, &out), 0);
+  EXPECT_EQ(
+      out.rfind("index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential",
+                0),
+      0u);
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 101);
+
+  ASSERT_EQ(Drumsim("watch " + id + " --from 95", &out), 0);  // not a terminal: one line per sample
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 5);
+  EXPECT_EQ(out.rfind("95 ", 0), 0u) << out;
+
+  ASSERT_EQ(Drumsim("list -o json --state succeeded", &out), 0);
+  nlohmann::json list = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_TRUE(list.is_array());
+  EXPECT_EQ(list.size(), 1u);
+
+  // Exit codes: refused (6), not found (5), invalid argument (2), cancelled (4), no server (1).
+  EXPECT_EQ(Drumsim("cancel " + id, &out), 6);
+  EXPECT_EQ(Drumsim("get run-000000000000", &out), 5);
+  EXPECT_EQ(Drumsim("submit --set drum.omega_rpm=500", &out), 2);
+  nlohmann::json bad = TinyScene(0.1, 0.001);
+  bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
+  std::ofstream(dir_.File("bad.json")) << bad.dump();
+  EXPECT_EQ(Drumsim("submit --scene " + dir_.File("bad.json") + " --watch", &out), 3);
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("tiny.json") + " --set time.duration=1000", &out),
+            0);
+  const std::string long_id = out.substr(0, out.find('\n'));
+  std::jthread canceller([&] {
+    WaitFor(long_id, [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+    std::string ignored;
+    Client().CancelRun(long_id);
+  });
+  EXPECT_EQ(Drumsim("watch " + long_id, &out), 4);
+  canceller.join();
+  EXPECT_EQ(Drumsim("get " + id + " --timeout 1", &out, "127.0.0.1:" + std::to_string(FreePort())),
+            1);
+}
+
+}  // namespace
+}  // namespace drum::server_test

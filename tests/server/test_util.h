@@ -1,0 +1,72 @@
+// Helpers shared by the server tests: temp directories, tiny scenes, and a
+// drumsimd child process.
+#ifndef DRUM_TESTS_SERVER_TEST_UTIL_H_
+#define DRUM_TESTS_SERVER_TEST_UTIL_H_
+
+#include <sys/types.h>
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace drum::server_test {
+
+// A fresh directory under $TMPDIR (or /tmp), removed with its contents on
+// destruction.
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+  std::string File(const std::string& name) const { return path_ + "/" + name; }
+
+ private:
+  std::string path_;
+};
+
+// Three particles resting at the bottom of the paper's drum: a run of
+// `duration` s of simulated time, one sample per `sample_interval` s. Fast:
+// about a million steps per wall second.
+nlohmann::json TinyScene(double duration, double sample_interval);
+
+// A free TCP port on 127.0.0.1 (bound and released; a tiny race is accepted).
+int FreePort();
+
+// A drumsimd child process (the real binary, DRUMSIMD_PATH). Its stderr log is
+// appended to <dir>/drumsimd.log.
+class DaemonProcess {
+ public:
+  DaemonProcess(std::string dir, std::vector<std::string> extra_args);
+  ~DaemonProcess();  // SIGKILLs the child if it still runs
+
+  // Starts the child (again, after it exited) on the same store; the first start
+  // listens on a port the kernel picks (read from --port-file), restarts reuse it.
+  // Returns once the daemon listens (or after 20 s).
+  void Start();
+  // Polls the health service until SERVING; false after `seconds`.
+  bool WaitServing(double seconds);
+  // Sends `sig` to the child.
+  void Signal(int sig);
+  // Waits up to `seconds` for the child to exit; returns its exit code, 128+signal
+  // if killed, or -1 on timeout.
+  int Wait(double seconds);
+  bool running() const { return pid_ > 0; }
+
+  const std::string& address() const { return address_; }
+  const std::string& store() const { return store_; }
+  // The daemon's log so far (for failure messages).
+  std::string Log() const;
+
+ private:
+  const std::string dir_;
+  const std::vector<std::string> extra_args_;
+  std::string address_;
+  std::string store_;
+  pid_t pid_ = -1;
+};
+
+}  // namespace drum::server_test
+
+#endif  // DRUM_TESTS_SERVER_TEST_UTIL_H_

@@ -1,0 +1,134 @@
+// In-process tests of the persistent queue's consumer: WorkerPool with the real
+// engine and a real RunStore in a temp file.
+#include "server/worker_pool.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <memory>
+#include <thread>
+
+#include "engine/scene.h"
+#include "server/run_hub.h"
+#include "storage/run_store.h"
+#include "tests/server/test_util.h"
+
+namespace drum::server {
+namespace {
+
+using namespace std::chrono_literals;
+
+std::string Resolved(const nlohmann::json& scene) {
+  auto s = engine::SceneFromJson(scene);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  return engine::SceneToJson(*s).dump();
+}
+
+class WorkerPoolTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto store = storage::RunStore::Open(dir_.File("store.db"));
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    store_ = std::move(*store);
+    hub_ = std::make_unique<RunHub>(store_.get());
+  }
+  void TearDown() override {
+    if (pool_) pool_->Drain();
+    hub_->Shutdown();
+  }
+  void StartPool(int workers) {
+    WorkerPool::Options o;
+    o.workers = workers;
+    o.bed_cache_dir = dir_.File("beds");
+    o.idle_poll_seconds = 0.05;
+    pool_ = std::make_unique<WorkerPool>(store_.get(), hub_.get(), o);
+    pool_->Start();
+  }
+  std::string Queue(const nlohmann::json& scene) {
+    auto r = store_->CreateRun(Resolved(scene), "", "", -1, nullptr);
+    EXPECT_TRUE(r.ok());
+    if (pool_) pool_->Notify();
+    return r->id;
+  }
+  storage::RunRecord WaitState(const std::string& id, storage::RunState state,
+                               std::chrono::milliseconds timeout = 20s) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    storage::RunRecord last;
+    while (std::chrono::steady_clock::now() < end) {
+      auto r = store_->GetRun(id);
+      if (r.ok()) {
+        last = *r;
+        if (last.state == state) break;
+      }
+      std::this_thread::sleep_for(5ms);
+    }
+    return last;
+  }
+
+  server_test::TempDir dir_;
+  std::unique_ptr<storage::RunStore> store_;
+  std::unique_ptr<RunHub> hub_;
+  std::unique_ptr<WorkerPool> pool_;
+};
+
+TEST_F(WorkerPoolTest, RunsTheQueueOldestFirstAndStoresEverySample) {
+  std::vector<std::string> ids;
+  for (int i = 0; i < 3; ++i) ids.push_back(Queue(server_test::TinyScene(0.1, 0.001)));
+  StartPool(1);
+  double previous_start = 0;
+  for (const auto& id : ids) {
+    storage::RunRecord r = WaitState(id, storage::RunState::kSucceeded);
+    ASSERT_EQ(r.state, storage::RunState::kSucceeded) << r.failure_reason;
+    EXPECT_GE(r.started_at, previous_start) << "FIFO";
+    previous_start = r.started_at;
+    EXPECT_EQ(store_->SampleCount(id), 100);
+    EXPECT_NE(r.summary_json.find("particle_steps_per_second"), std::string::npos);
+  }
+}
+
+TEST_F(WorkerPoolTest, CancelStopsTheEngineQuickly) {
+  StartPool(1);
+  const std::string id = Queue(server_test::TinyScene(1000, 0.01));
+  ASSERT_EQ(WaitState(id, storage::RunState::kRunning).state, storage::RunState::kRunning);
+  std::this_thread::sleep_for(100ms);
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_TRUE(store_->RequestCancel(id).ok());
+  EXPECT_TRUE(pool_->Cancel(id));
+  storage::RunRecord r = WaitState(id, storage::RunState::kCancelled, 5s);
+  EXPECT_EQ(r.state, storage::RunState::kCancelled);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
+  EXPECT_FALSE(pool_->Cancel(id)) << "no longer running";
+}
+
+TEST_F(WorkerPoolTest, DrainStopsEnginesAndLeavesTheirRunsForRequeue) {
+  StartPool(2);
+  const std::string a = Queue(server_test::TinyScene(1000, 0.01));
+  const std::string b = Queue(server_test::TinyScene(1000, 0.01));
+  ASSERT_EQ(WaitState(a, storage::RunState::kRunning).state, storage::RunState::kRunning);
+  ASSERT_EQ(WaitState(b, storage::RunState::kRunning).state, storage::RunState::kRunning);
+  std::this_thread::sleep_for(700ms);  // a batch or two is persisted
+  const auto start = std::chrono::steady_clock::now();
+  pool_->Drain();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
+  EXPECT_EQ(pool_->ActiveCount(), 0);
+  EXPECT_EQ(store_->GetRun(a)->state, storage::RunState::kRunning);
+  EXPECT_GT(store_->SampleCount(a), 0);
+  auto requeued = store_->RequeueInterrupted();
+  ASSERT_TRUE(requeued.ok());
+  EXPECT_EQ(*requeued, (std::vector<std::string>{a, b}));
+}
+
+TEST_F(WorkerPoolTest, FailingRunDoesNotStallTheQueue) {
+  nlohmann::json bad = server_test::TinyScene(0.5, 0.001);
+  bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
+  const std::string failing = Queue(bad);
+  const std::string good = Queue(server_test::TinyScene(0.1, 0.001));
+  StartPool(1);
+  storage::RunRecord f = WaitState(failing, storage::RunState::kFailed);
+  EXPECT_EQ(f.state, storage::RunState::kFailed);
+  EXPECT_NE(f.failure_reason.find("DIVERGED"), std::string::npos) << f.failure_reason;
+  EXPECT_EQ(WaitState(good, storage::RunState::kSucceeded).state, storage::RunState::kSucceeded);
+}
+
+}  // namespace
+}  // namespace drum::server
