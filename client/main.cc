@@ -13,7 +13,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);  // prints usage errors; exit code 106-ish from CLI11 -> we map to 2
+    // --help / --version exit 0; every usage error exits 2 (docs: exit codes).
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
   }
   return exit_code;
 }

@@ -1,12 +1,42 @@
 #!/usr/bin/env bash
-# The main job: install, build, and run the paper's scene locally with K(t)
-# shown live (DEMO_DURATION seconds of drum rotation after settling; default 1).
+# The main job: installs the Debian packages, builds drumsim, starts drumsimd
+# on its embedded SQLite store (./drumsim-data/drumsim.db, kept between
+# invocations), submits the paper's scene and streams K(t) live, then prints
+# the run's summary and stops the daemon (SIGTERM drain).
+#
+# Demo length: DEMO_DURATION seconds of drum rotation after settling (default
+# 2 s: the bed's solid-body lift and first avalanche at 10 rpm; 200,000 steps
+# of 4500 grains, about a minute and a half here; the first invocation also
+# settles the bed, ~10 s, later ones reuse it from ./drumsim-data/beds).
+# A full paper run is two turns: DEMO_DURATION=12 (10 rpm).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
 BUILD_DIR=${BUILD_DIR:-build}
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$BUILD_DIR" -j2 --target drumsim
-OUT=${OUT:-drumsim-out/paper-demo}
-"$BUILD_DIR"/client/drumsim run --set time.duration="${DEMO_DURATION:-1}" --out "$OUT"
-echo "summary: $OUT/summary.json"
+cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
+DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
+mkdir -p "$DATA"
+rm -f "$DATA/drumsimd.port"
+"$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$DATA/drumsimd.port" \
+  --store "$DATA/drumsim.db" --bed-cache "$DATA/beds" --workers "${WORKERS:-2}" \
+  >>"$DATA/drumsimd.log" 2>&1 &
+daemon=$!
+trap 'kill -TERM $daemon 2>/dev/null; wait $daemon 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do
+  [ -s "$DATA/drumsimd.port" ] && break
+  kill -0 $daemon 2>/dev/null || { echo "drumsimd failed to start; see $DATA/drumsimd.log" >&2; exit 1; }
+  sleep 0.1
+done
+export DRUMSIM_SERVER=127.0.0.1:$(cat "$DATA/drumsimd.port")
+DRUMSIM="$BUILD_DIR/client/drumsim"
+until "$DRUMSIM" list --limit 1 >/dev/null 2>&1; do sleep 0.2; done
+echo "drumsimd serving on $DRUMSIM_SERVER (store $DATA/drumsim.db, log $DATA/drumsimd.log)"
+id=$("$DRUMSIM" submit --set time.duration="${DEMO_DURATION:-2}" | head -n 1)
+echo "submitted the paper's scene (10 rpm, A = 0.8 um, 120 Hz, ${DEMO_DURATION:-2} s of rotation) as run $id"
+status=0
+"$DRUMSIM" watch "$id" || status=$?
+"$DRUMSIM" get "$id"
+echo "runs in the store:"
+"$DRUMSIM" list --limit 5
+exit $status

@@ -6,6 +6,9 @@
 #include <memory>
 #include <cmath>
 #include <filesystem>
+#include <map>
+#include <mutex>
+#include <thread>
 
 #include "engine/analysis/run_analysis.h"
 #include "engine/contact_params.h"
@@ -63,6 +66,18 @@ std::vector<ParticleState> ExplicitState(const Scene& s) {
   return out;
 }
 
+// One lock per bed cache file, process-wide: concurrent runs that share a
+// filling (the points of a sweep on a worker pool) settle it once; the others
+// wait and then load it from the cache.
+std::shared_ptr<std::timed_mutex> BedLock(const std::string& cache_file) {
+  static std::mutex mu;
+  static std::map<std::string, std::shared_ptr<std::timed_mutex>> locks;
+  std::lock_guard<std::mutex> guard(mu);
+  auto& lock = locks[cache_file];
+  if (!lock) lock = std::make_shared<std::timed_mutex>();
+  return lock;
+}
+
 // The bed a run starts from: explicit particles, a cached settled bed, or a
 // fresh filling settled now (and cached).
 Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks,
@@ -72,9 +87,17 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
     return Status::Ok();
   }
   std::string cache_file;
+  std::unique_lock<std::timed_mutex> bed_guard;
   if (!options.bed_cache_dir.empty()) {
     cache_file = options.bed_cache_dir + "/bed-" + BedCacheKey(scene) + ".bin";
     summary->bed_cache_file = cache_file;
+    std::shared_ptr<std::timed_mutex> lock = BedLock(cache_file);
+    bed_guard = std::unique_lock<std::timed_mutex>(*lock, std::defer_lock);
+    while (!bed_guard.try_lock_for(std::chrono::milliseconds(100))) {
+      if (callbacks.cancel && callbacks.cancel->load(std::memory_order_relaxed)) {
+        return Status::Cancelled("cancelled while waiting for the shared bed to settle");
+      }
+    }
     if (scene.settle_reuse) {
       StatusOr<std::vector<ParticleState>> cached = LoadBed(cache_file, scene.ParticleCount());
       if (cached.ok()) {

@@ -1,6 +1,7 @@
 #include "engine/simulation.h"
 
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <numbers>
 #include <string>
@@ -18,7 +19,9 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
 }
 
 std::string FormatVec(Vec3 v) {
-  return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ", " + std::to_string(v.z) + ")";
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "(%.6g, %.6g, %.6g)", v.x, v.y, v.z);
+  return buf;
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <numbers>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -195,6 +196,31 @@ TEST(BedTest, CancelStopsWithinAStep) {
   RunOutcome out = RunScene(s, {}, cb);
   EXPECT_EQ(out.status.code(), StatusCode::kCancelled);
   EXPECT_EQ(seen, 3);
+}
+
+}  // namespace
+}  // namespace drum::engine
+
+namespace drum::engine {
+namespace {
+
+TEST(BedTest, ConcurrentRunsSharingAFillingSettleOnce) {
+  Scene s = SmallDrum();
+  s.particle_count = 120;
+  s.duration = 0.02;
+  RunOptions opts;
+  opts.bed_cache_dir = TempDir("concurrent");
+  RunOutcome a, b;
+  Scene s2 = s;
+  s2.omega *= 3;  // a different sweep point, same filling
+  std::thread ta([&] { a = RunScene(s, opts, {}); });
+  std::thread tb([&] { b = RunScene(s2, opts, {}); });
+  ta.join();
+  tb.join();
+  ASSERT_TRUE(a.status.ok() && b.status.ok());
+  EXPECT_EQ(a.summary.bed_from_cache + b.summary.bed_from_cache, 1);
+  EXPECT_EQ((a.summary.settle_steps > 0) + (b.summary.settle_steps > 0), 1);
+  std::filesystem::remove_all(opts.bed_cache_dir);
 }
 
 }  // namespace
