@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "client/commands.h"
+#include "client/fit_plots.h"
 #include "client/gnuplot_plot.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/model_fit.h"
@@ -44,14 +45,6 @@ int Fail(int code, const std::string& message) {
 
 int FailStatus(const Status& s) {
   return Fail(s.code() == StatusCode::kInvalidArgument ? 2 : 1, s.message());
-}
-
-std::string Num(double v, int digits = 6) {
-  if (!std::isfinite(v)) return "nan";
-  std::ostringstream os;
-  os.precision(digits);
-  os << v;
-  return os.str();
 }
 
 nlohmann::json JsonNum(double v) {
@@ -210,14 +203,6 @@ Status CheckOutputsSpareInput(const std::string& prefix, const std::vector<std::
                                      " (choose another prefix)");
     }
   }
-  return Status::Ok();
-}
-
-Status WriteTextFile(const std::string& path, const std::string& text) {
-  std::ofstream out(path);
-  if (!out) return Status::DataLoss("cannot write " + path);
-  out << text;
-  if (!out) return Status::DataLoss("cannot write " + path);
   return Status::Ok();
 }
 
@@ -452,40 +437,6 @@ nlohmann::json HingeJson(const analysis::HingeFit& f) {
   return j;
 }
 
-std::string HingeText(const analysis::HingeFit& f) {
-  std::ostringstream os;
-  os << "outcome: " << analysis::HingeOutcomeName(f.outcome) << " (" << f.n << " points, Omega "
-     << Num(f.x_min) << " to " << Num(f.x_max) << " rpm)\n";
-  switch (f.outcome) {
-    case analysis::HingeOutcome::kInsufficientData:
-      os << "  the hinge fit needs at least 3 points with 3 distinct Omega values\n";
-      return os.str();
-    case analysis::HingeOutcome::kContinuousEverywhere:
-      os << "  no transition in range: Delta K_min rises linearly over the whole range, "
-            "Omega_c <= "
-         << Num(f.x_min) << " rpm\n";
-      break;
-    case analysis::HingeOutcome::kDiscreteEverywhere:
-      os << "  no transition in range: Delta K_min is flat over the whole range, Omega_c >= "
-         << Num(f.x_max) << " rpm\n";
-      break;
-    case analysis::HingeOutcome::kTransition: {
-      os << "  Omega_c = " << Num(f.omega_c) << " rpm";
-      if (std::isfinite(f.interval_low)) {
-        os << "   95% profile interval [" << (f.interval_low_bounded ? "" : "<=")
-           << Num(f.interval_low) << ", " << (f.interval_high_bounded ? "" : ">=")
-           << Num(f.interval_high) << "] rpm";
-      }
-      if (std::isfinite(f.omega_c_stderr)) os << "   standard error " << Num(f.omega_c_stderr, 3) << " rpm";
-      os << "\n";
-      break;
-    }
-  }
-  os << "  c = " << Num(f.c) << " J   a = " << Num(f.a) << " J/rpm   SSE = " << Num(f.sse)
-     << " J^2\n";
-  return os.str();
-}
-
 struct HingeArgs {
   std::string csv;
   std::string output = "text";
@@ -633,68 +584,20 @@ int RunPlotHinge(const PlotHingeArgs& a) {
     groups[f].push_back(r);
   }
   if (order.empty()) return Fail(2, a.csv + ": no data rows");
-  GnuplotScript gp;
-  std::ostringstream csv, fits;
-  csv << "forcing,omega,delta_k_min,fitted\n";
-  fits << "forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,omega_c_stderr\n";
-  std::string plot = "plot ";
-  int arrow = 1;
-  for (size_t g = 0; g < order.size(); ++g) {
-    const std::string& name = order[g];
-    std::vector<double> x, y;
+  std::vector<HingeSeries> series;
+  for (const std::string& name : order) {
+    HingeSeries hs;
+    hs.name = name;
     for (size_t r : groups[name]) {
-      x.push_back((*rows)[r][0]);
-      y.push_back((*rows)[r][1]);
+      hs.omega.push_back((*rows)[r][0]);
+      hs.delta_k_min.push_back((*rows)[r][1]);
     }
-    StatusOr<analysis::HingeFit> fit = analysis::FitHinge(x, y);
+    StatusOr<analysis::HingeFit> fit = analysis::FitHinge(hs.omega, hs.delta_k_min);
     if (!fit.ok()) return FailStatus(fit.status());
-    std::cout << "forcing " << name << ": " << HingeText(*fit);
-    fits << name << "," << analysis::HingeOutcomeName(fit->outcome) << "," << Num(fit->omega_c, 10)
-         << "," << Num(fit->c, 10) << "," << Num(fit->a, 10) << "," << Num(fit->sse, 10) << ","
-         << Num(fit->interval_low, 10) << "," << Num(fit->interval_high, 10) << ","
-         << Num(fit->omega_c_stderr, 10) << "\n";
-    std::vector<std::vector<double>> pts, line;
-    const bool has_fit = fit->outcome != analysis::HingeOutcome::kInsufficientData;
-    auto model = [&](double xv) {
-      return std::max(fit->c, fit->c + fit->a * (xv - fit->omega_c));
-    };
-    for (size_t i = 0; i < x.size(); ++i) {
-      pts.push_back({x[i], y[i]});
-      csv << name << "," << Num(x[i], 10) << "," << Num(y[i], 10) << ","
-          << (has_fit ? Num(model(x[i]), 10) : "nan") << "\n";
-    }
-    const std::string lc = " lc " + std::to_string(g + 1);
-    const std::string block = "p" + std::to_string(g);
-    gp.AddDataBlock(block, pts);
-    std::string label = "forcing " + name;
-    if (has_fit) {
-      for (double xv : {fit->x_min, std::clamp(fit->omega_c, fit->x_min, fit->x_max), fit->x_max}) {
-        line.push_back({xv, model(xv)});
-      }
-      gp.AddDataBlock("h" + std::to_string(g), line);
-      if (fit->outcome == analysis::HingeOutcome::kTransition) {
-        label += " ({/Symbol W}_c = " + Num(fit->omega_c, 3) + " rpm)";
-        gp.AddLine("set arrow " + std::to_string(arrow++) + " from " + Num(fit->omega_c, 10) +
-                   ", graph 0 to " + Num(fit->omega_c, 10) + ", graph 1 nohead dt 3" + lc);
-      } else {
-        label += std::string(" (") + analysis::HingeOutcomeName(fit->outcome) + ")";
-      }
-    }
-    if (g) plot += ", ";
-    plot += "$" + block + " using 1:2 with points pt " + std::to_string(5 + 2 * (g % 4)) +
-            " ps 1.2" + lc + " title " + GnuplotQuote(label);
-    if (has_fit) plot += ", $h" + std::to_string(g) + " using 1:2 with lines lw 2" + lc + " notitle";
+    hs.fit = *fit;
+    series.push_back(std::move(hs));
   }
-  if (Status s = WriteTextFile(a.out + ".csv", csv.str()); !s.ok()) return FailStatus(s);
-  if (Status s = WriteTextFile(a.out + "_fits.csv", fits.str()); !s.ok()) return FailStatus(s);
-  gp.AddLine("set title '{/Symbol D}K_{min}({/Symbol W}) with hinge fits max(c, c + a({/Symbol W} - {/Symbol W}_c)); dotted: {/Symbol W}_c'");
-  gp.AddLine("set xlabel 'drum speed {/Symbol W} (rpm)'");
-  gp.AddLine("set ylabel '{/Symbol D}K_{min} = min(K - K_{rigid}) (J)'");
-  gp.AddLine("set grid");
-  gp.AddLine("set key top left opaque box");
-  gp.AddLine("set format y '%.1e'");
-  gp.AddLine(plot);
-  if (Status s = RenderSvgAndPng(gp, a.out); !s.ok()) return FailStatus(s);
+  if (Status s = WriteHingePlot(series, a.out, std::cout); !s.ok()) return FailStatus(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv, " << a.out
             << "_fits.csv, " << a.out << ".gp\n";
   return 0;
@@ -707,26 +610,6 @@ struct PlotCriticalArgs {
   std::string csv, out;
   bool fit = false;
 };
-
-// The model's upper and lower branches from A = 0 to just past A_max.
-StatusOr<std::vector<std::vector<double>>> HopfCurve(const SelkovParams& p, double a_hi) {
-  std::vector<std::vector<double>> rows;
-  const int n = 400;
-  std::vector<double> amps;
-  for (int i = 0; i <= n; ++i) amps.push_back(a_hi * i / n);
-  // The branches fold steeply just below A_max: resolve that end geometrically.
-  StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);
-  if (!amax.ok()) return amax.status();
-  for (int j = 2; j <= 40; ++j) amps.push_back(*amax * (1.0 - std::pow(10.0, -0.2 * j)));
-  amps.push_back(*amax * (1.0 - 1e-9));
-  std::sort(amps.begin(), amps.end());
-  for (double amp : amps) {
-    StatusOr<analysis::HopfCrossings> h = analysis::FindHopfCrossings(amp, p);
-    if (!h.ok()) return h.status();
-    rows.push_back({amp, h->omega_c_upper_rpm.value_or(kNaN), h->omega_c_lower_rpm.value_or(kNaN)});
-  }
-  return rows;
-}
 
 int RunPlotCritical(const PlotCriticalArgs& a) {
   if (a.csv.empty()) {
@@ -741,13 +624,11 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
   StatusOr<std::vector<std::vector<double>>> rows =
       ReadColumns(*t, {"amplitude", "omega_c", "omega_c_low", "omega_c_high"});
   if (!rows.ok()) return FailStatus(rows.status());
-  double a_top = 0;
   for (size_t r = 0; r < rows->size(); ++r) {
     const auto& v = (*rows)[r];
     if (v[0] < 0) return FailStatus(RowError(*t, r, "amplitude", v[0], ">= 0 um"));
     if (v[2] > v[1]) return FailStatus(RowError(*t, r, "omega_c_low", v[2], "<= omega_c"));
     if (v[3] < v[1]) return FailStatus(RowError(*t, r, "omega_c_high", v[3], ">= omega_c"));
-    a_top = std::max(a_top, v[0]);
   }
   std::vector<std::pair<std::string, SelkovParams>> models = {{"model (given parameters)", a.params}};
   if (a.fit) {
@@ -769,44 +650,14 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
               << " rpm" << (fit->converged ? "" : ", NOT converged") << ")\n";
     models.push_back({"model fitted to these points", fit->params});
   }
-  GnuplotScript gp;
-  gp.AddDataBlock("pts", *rows);
-  std::ostringstream csv;
-  csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";
-  std::string plot =
-      "plot $pts using 1:2:3:4 with yerrorbars pt 7 ps 1.3 lc rgb 'black' title 'DEM {/Symbol W}_c "
-      "(95% interval)'";
-  const char* colors[] = {"#1f77b4", "#d62728"};
+  std::vector<CriticalPlotPoint> points;
+  for (const auto& v : *rows) points.push_back({"", v[0], v[1], v[2], v[3]});
+  std::vector<ModelCurve> curves;
   for (size_t m = 0; m < models.size(); ++m) {
-    const SelkovParams& p = models[m].second;
-    StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);
-    if (!amax.ok()) return FailStatus(amax.status());
-    StatusOr<std::vector<std::vector<double>>> curve =
-        HopfCurve(p, std::max(a_top, *amax) * 1.05 + 1e-9);
-    if (!curve.ok()) return FailStatus(curve.status());
-    for (const auto& v : *curve) {
-      csv << (m == 0 ? "given" : "fitted") << "," << p.eps << "," << p.r1 << "," << p.r2 << ","
-          << p.k << "," << Num(v[0], 10) << "," << Num(v[1], 10) << "," << Num(v[2], 10) << "\n";
-    }
-    const std::string block = "m" + std::to_string(m);
-    gp.AddDataBlock(block, *curve);
-    const std::string lc = std::string(" lc rgb '") + colors[m] + "'";
-    std::ostringstream label;
-    label << models[m].first << ": r_1=" << Num(p.r1, 4) << ", r_2=" << Num(p.r2, 4)
-          << ", k=" << Num(p.k, 4) << ", A_{max}=" << Num(*amax, 4) << " {/Symbol m}m";
-    plot += ", $" + block + " using 1:2 with lines lw 2" + lc + " title " +
-            GnuplotQuote(label.str());
-    plot += ", $" + block + " using 1:3 with lines lw 2 dt 2" + lc + " title 'lower branch'";
+    curves.push_back({models[m].first, m == 0 ? "given" : "fitted", models[m].second});
   }
-  if (Status s = WriteTextFile(a.out + ".csv", csv.str()); !s.ok()) return FailStatus(s);
-  gp.AddLine("set title 'Critical drum speed {/Symbol W}_c(A): discrete avalanches below, continuous flow above'");
-  gp.AddLine("set xlabel 'vibration amplitude A ({/Symbol m}m)'");
-  gp.AddLine("set ylabel 'critical speed {/Symbol W}_c (rpm)'");
-  gp.AddLine("set grid");
-  gp.AddLine("set yrange [0:*]");
-  gp.AddLine("set key bottom left opaque box");
-  gp.AddLine(plot);
-  if (Status s = RenderSvgAndPng(gp, a.out); !s.ok()) return FailStatus(s);
+  if (Status s = WriteCriticalPlot(points, curves, a.out, /*points_csv=*/false); !s.ok())
+    return FailStatus(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv (model curve), "
             << a.out << ".gp\n";
   return 0;

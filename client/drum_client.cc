@@ -124,6 +124,67 @@ StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& re
   return FromGrpcStatus(s);
 }
 
+StatusOr<drum::v1::Sweep> DrumClient::CreateSweep(const drum::v1::CreateSweepRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::Sweep sweep;
+  grpc::Status s = stub_->CreateSweep(&context, request, &sweep);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return sweep;
+}
+
+StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::GetSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  drum::v1::Sweep sweep;
+  grpc::Status s = stub_->GetSweep(&context, request, &sweep);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return sweep;
+}
+
+StatusOr<drum::v1::ListSweepsResponse> DrumClient::ListSweeps(
+    const drum::v1::ListSweepsRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::ListSweepsResponse response;
+  grpc::Status s = stub_->ListSweeps(&context, request, &response);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return response;
+}
+
+StatusOr<drum::v1::Sweep> DrumClient::WatchSweep(const std::string& sweep_id,
+                                                 const SweepWatchHandler& handler,
+                                                 double deadline_seconds) {
+  grpc::ClientContext context;
+  SetDeadline(&context, deadline_seconds);
+  drum::v1::WatchSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  std::unique_ptr<grpc::ClientReader<drum::v1::WatchSweepResponse>> reader =
+      stub_->WatchSweep(&context, request);
+  drum::v1::WatchSweepResponse event;
+  std::optional<drum::v1::Sweep> final_sweep;
+  bool stopped = false;
+  while (reader->Read(&event)) {
+    if (event.has_sweep()) final_sweep = event.sweep();
+    if (!handler(event)) {
+      stopped = true;
+      context.TryCancel();
+      break;
+    }
+  }
+  if (stopped) {
+    while (reader->Read(&event)) {
+    }
+  }
+  grpc::Status s = reader->Finish();
+  if (final_sweep) return *final_sweep;
+  if (stopped) return Status::Cancelled("watch stopped by the client");
+  if (s.ok()) return Status::Internal("the stream ended without the sweep's final record");
+  return FromGrpcStatus(s);
+}
+
 StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> DrumClient::CheckHealth(
     const std::string& service) {
   grpc::ClientContext context;

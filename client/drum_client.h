@@ -55,6 +55,19 @@ class DrumClient {
   StatusOr<drum::v1::Run> WatchRun(const drum::v1::WatchRunRequest& request,
                                    const WatchHandler& handler, double deadline_seconds = 0);
 
+  StatusOr<drum::v1::Sweep> CreateSweep(const drum::v1::CreateSweepRequest& request);
+  StatusOr<drum::v1::Sweep> GetSweep(const std::string& sweep_id);
+  StatusOr<drum::v1::ListSweepsResponse> ListSweeps(const drum::v1::ListSweepsRequest& request);
+
+  // Receives one WatchSweep event; return false to stop watching.
+  using SweepWatchHandler = std::function<bool(const drum::v1::WatchSweepResponse&)>;
+  // Streams WatchSweep like WatchRun: returns the final Sweep when the stream
+  // delivered it (also for a FAILED sweep, whose stream ends ABORTED), kCancelled
+  // if the handler stopped, else the stream's error.
+  StatusOr<drum::v1::Sweep> WatchSweep(const std::string& sweep_id,
+                                       const SweepWatchHandler& handler,
+                                       double deadline_seconds = 0);
+
   // grpc.health.v1.Health/Check of `service` ("" = the whole server).
   StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> CheckHealth(
       const std::string& service = "");

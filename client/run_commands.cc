@@ -318,16 +318,32 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
     }
     row.e = MeasuredRestitution(s, s.dt);
     engine::RunOutcome out = engine::RunScene(s, {}, {});
-    row.wall = out.summary.wall_seconds;
+    row.wall = out.summary.cpu_seconds;
     row.ok = out.status.ok() && out.summary.delta_k_min_valid;
     row.dkm = out.summary.delta_k_min;
     if (!out.status.ok()) row.error = out.status.ToString();
-    std::fprintf(stderr, "  dt = t_c/%g done in %.1f s\n", ratio, row.wall);
+    std::fprintf(stderr, "  dt = t_c/%g done in %.1f CPU s\n", ratio, row.wall);
     rows.push_back(row);
+  }
+  // The chaotic noise floor: the paper's dt again with one grain moved by
+  // 1e-9 d. A flowing bed amplifies that; Delta K_min differences below this
+  // row's are not a time-step effect.
+  {
+    engine::Scene s = scene;
+    s.dt = s.collision_time / 50;
+    s.explicit_particles.clear();
+    for (const auto& p : bed.final_state) s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+    s.explicit_particles[0].position.x += 1e-9 * s.particle_diameter;
+    s.duration = scene.RunDuration();
+    engine::RunOutcome out = engine::RunScene(s, {}, {});
+    Row row{50, s.dt, out.summary.cpu_seconds, MeasuredRestitution(s, s.dt), out.summary.delta_k_min,
+            out.status.ok() && out.summary.delta_k_min_valid, out.status.ok() ? "" : out.status.ToString()};
+    rows.insert(rows.end() - 1, row);
+    std::fprintf(stderr, "  noise floor (t_c/50, one grain moved by 1e-9 d) done in %.1f s\n", row.wall);
   }
   const Row& ref = rows.back();
   const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
-  std::printf("| dt | dt (s) | wall time (s) | speed vs finest | restitution (exact %.3f) | error vs finest | Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
+  std::printf("| dt | dt (s) | CPU time (s) | speed vs finest | restitution (exact %.3f) | error vs finest | Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
               scene.restitution);
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   // (m g d = one grain falling one diameter: the natural scale of Delta K_min.)
@@ -336,8 +352,9 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
       std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt, r.error.c_str());
       continue;
     }
+    const bool floor_row = &r == &rows[rows.size() - 2];
     std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n", r.ratio,
-                &r == &ref ? " (finest)" : "", r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e,
+                &r == &ref ? " (finest)" : floor_row ? ", one grain moved 1e-9 d (chaos floor)" : "", r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e,
                 r.dkm, r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
   }
   return 0;

@@ -20,64 +20,11 @@
 #include "client/commands.h"
 #include "client/drum_client.h"
 #include "client/scene_input.h"
+#include "client/service_cli.h"
 
 namespace drum::client {
 
 namespace {
-
-constexpr int kExitOk = 0;
-constexpr int kExitConnection = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitRunFailed = 3;
-constexpr int kExitRunCancelled = 4;
-constexpr int kExitNotFound = 5;
-constexpr int kExitRefused = 6;
-
-int ExitCodeFor(const Status& s) {
-  switch (s.code()) {
-    case StatusCode::kOk:
-      return kExitOk;
-    case StatusCode::kInvalidArgument:
-      return kExitUsage;
-    case StatusCode::kNotFound:
-      return kExitNotFound;
-    case StatusCode::kFailedPrecondition:
-    case StatusCode::kResourceExhausted:
-    case StatusCode::kAlreadyExists:
-      return kExitRefused;
-    case StatusCode::kDiverged:
-      return kExitRunFailed;
-    case StatusCode::kCancelled:
-      return kExitRunCancelled;
-    default:
-      return kExitConnection;
-  }
-}
-
-int ExitCodeForRun(drum::v1::RunState state) {
-  switch (state) {
-    case drum::v1::RUN_STATE_SUCCEEDED:
-      return kExitOk;
-    case drum::v1::RUN_STATE_FAILED:
-      return kExitRunFailed;
-    case drum::v1::RUN_STATE_CANCELLED:
-      return kExitRunCancelled;
-    default:
-      return kExitConnection;
-  }
-}
-
-int Fail(const Status& s) {
-  std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
-  return ExitCodeFor(s);
-}
-
-// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
-std::string StateName(drum::v1::RunState state) {
-  std::string name = drum::v1::RunState_Name(state);
-  const std::string prefix = "RUN_STATE_";
-  return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
-}
 
 StatusOr<drum::v1::RunState> ParseStateName(std::string name) {
   for (char& c : name) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -299,27 +246,10 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
   return ExitCodeForRun(run.state());
 }
 
-struct Common {
-  std::string server;
-  double timeout = 10;
-  DrumClient::Options ClientOptions() const {
-    DrumClient::Options o;
-    o.server = server.empty() ? DefaultServerAddress() : server;
-    o.timeout_seconds = timeout;
-    return o;
-  }
-};
-
-void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
-  sub->add_option("--server", c->server,
-                  "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
-  sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
-      ->check(CLI::PositiveNumber);
-}
-
 }  // namespace
 
 void AddServiceCommands(CLI::App& app, int* exit_code) {
+  AddSweepCommands(app, exit_code);  // sweep ..., plot sweep (client/sweep_commands.cc)
   // submit
   {
     auto* sub =

@@ -91,7 +91,9 @@ class Simulation {
   std::vector<int32_t> wall_candidates_[kWallCount];
   std::vector<int32_t> contacts_;  // scratch: list slots k of the pairs in contact
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
-  // i, torques on i and j, updated sliding and rolling springs.
+  // i, torques on i and j, updated sliding and rolling springs. For wall
+  // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the
+  // contact point, wi the spin relative to the wall, delta the overlap.
   struct ContactScratch {
     // gathered inputs: x_i - x_j, v_i - v_j, w_i, w_j
     std::vector<double> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;

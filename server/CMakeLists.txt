@@ -7,12 +7,17 @@ add_library(drum_server STATIC
   run_hub.cc
   scene_conversion.cc
   simulation_service.cc
+  sweep_conversion.cc
+  sweep_coordinator.cc
+  sweep_fits.cc
+  sweep_spec.cc
+  sweep_watch.cc
   watch_reactor.cc
   worker_pool.cc
 )
 target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_server
-  PUBLIC drum_proto drum_storage drum_engine gRPC::grpc++ nlohmann_json::nlohmann_json
+  PUBLIC drum_proto drum_storage drum_engine drum_analysis gRPC::grpc++ nlohmann_json::nlohmann_json
   PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
 drum_warnings(drum_server)
 

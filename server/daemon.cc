@@ -22,6 +22,8 @@
 
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
+#include "server/sweep_coordinator.h"
+#include "server/sweep_watch.h"
 #include "server/worker_pool.h"
 #include "storage/run_store.h"
 
@@ -123,12 +125,24 @@ int RunDaemon(const DaemonConfig& config) {
   if (ec) spdlog::warn("cannot create the bed cache {}: {}", config.bed_cache, ec.message());
 
   RunHub hub(store.get());
+  SweepWatchHub sweep_watch(store.get());
+  // Fits and sweep states are made on the coordinator's thread; its first pass
+  // re-checks every unfinished sweep (forcings that finished while we were down).
+  SweepCoordinator sweeps(store.get(), SweepCoordinator::Options(),
+                          [&sweep_watch](const std::string& id) { sweep_watch.Poke(id); });
   WorkerPool::Options pool_options;
   pool_options.workers = config.workers;
+  // Every run, sweep points included, shares the one bed cache: the points of a
+  // sweep with the same filling settle one bed (the engine's cache key excludes
+  // Omega and the vibration).
   pool_options.bed_cache_dir = ec ? std::string() : config.bed_cache;
   pool_options.name_prefix = HostName() + "/worker";
+  pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
+    sweeps.NotifyRunChanged(run.sweep_id);
+  };
   WorkerPool pool(store.get(), &hub, pool_options);
-  service.Attach(store.get(), &hub, &pool);
+  service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
+  sweeps.Start();
   pool.Start();
   health->SetServingStatus(true);
   spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}", config.store,
@@ -142,7 +156,9 @@ int RunDaemon(const DaemonConfig& config) {
   health->SetServingStatus(false);
   service.StopAccepting();
   hub.Shutdown();
+  sweep_watch.Shutdown();
   pool.Drain();
+  sweeps.Stop();
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(config.drain_timeout * 1000)));
   server->Wait();

@@ -51,6 +51,10 @@ void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
 
 }  // namespace
 
+void UnixToTimestamp(double unix_seconds, google::protobuf::Timestamp* ts) {
+  SetTimestamp(unix_seconds, ts);
+}
+
 drum::v1::RunState RunStateToProto(storage::RunState state) {
   switch (state) {
     case storage::RunState::kQueued:
@@ -107,6 +111,8 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count) {
   run.set_attempts(r.attempts);
   run.set_cancel_requested(r.cancel_requested);
   run.set_sample_count(sample_count < 0 ? 0 : sample_count);
+  run.set_sweep_id(r.sweep_id);
+  run.set_sweep_point(static_cast<int32_t>(r.sweep_point));
   return run;
 }
 

@@ -14,6 +14,9 @@
 
 namespace drum::server {
 
+// Unix seconds (UTC) -> Timestamp.
+void UnixToTimestamp(double unix_seconds, google::protobuf::Timestamp* ts);
+
 drum::v1::RunState RunStateToProto(storage::RunState state);
 // nullopt for RUN_STATE_UNSPECIFIED (and any unknown number).
 std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);

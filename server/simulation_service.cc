@@ -7,6 +7,8 @@
 #include "server/grpc_status.h"
 #include "server/run_conversion.h"
 #include "server/scene_conversion.h"
+#include "server/sweep_conversion.h"
+#include "server/sweep_spec.h"
 #include "server/watch_reactor.h"
 
 namespace drum::server {
@@ -16,9 +18,10 @@ namespace {
 constexpr size_t kMaxRequestIdBytes = 200;
 
 // A stream that ends at once with `status` (for requests refused up front).
-class FinishedWriter final : public grpc::ServerWriteReactor<drum::v1::WatchRunResponse> {
+template <typename Response>
+class FinishedWriter final : public grpc::ServerWriteReactor<Response> {
  public:
-  explicit FinishedWriter(const grpc::Status& status) { Finish(status); }
+  explicit FinishedWriter(const grpc::Status& status) { this->Finish(status); }
   void OnDone() override { delete this; }
 };
 
@@ -35,10 +38,13 @@ Status CheckRunId(const std::string& run_id) {
 
 }  // namespace
 
-void SimulationService::Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool) {
+void SimulationService::Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool,
+                               SweepCoordinator* sweeps, SweepWatchHub* sweep_watch) {
   store_ = store;
   hub_ = hub;
   pool_ = pool;
+  sweeps_ = sweeps;
+  sweep_watch_ = sweep_watch;
   attached_.store(true, std::memory_order_release);
 }
 
@@ -49,20 +55,12 @@ Status SimulationService::CheckAttached() const {
   return Status::Ok();
 }
 
-StatusOr<std::optional<storage::RunRecord>> SimulationService::FindByRequestId(
-    const std::string& request_id) {
-  std::string token;
-  do {
-    std::string next;
-    StatusOr<std::vector<storage::RunRecord>> page =
-        store_->ListRuns(std::nullopt, 1000, token, &next);
-    if (!page.ok()) return page.status();
-    for (auto& r : *page) {
-      if (r.request_id == request_id) return std::optional<storage::RunRecord>(std::move(r));
-    }
-    token = std::move(next);
-  } while (!token.empty());
-  return std::optional<storage::RunRecord>();
+Status SimulationService::CheckSweepsAttached() const {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  if (sweeps_ == nullptr || sweep_watch_ == nullptr) {
+    return Status::Unavailable("this server does not run sweeps");
+  }
+  return Status::Ok();
 }
 
 Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
@@ -93,7 +91,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     if (queued >= options_.queue_limit) {
       if (!request.request_id().empty()) {
         StatusOr<std::optional<storage::RunRecord>> existing =
-            FindByRequestId(request.request_id());
+            store_->FindRunByRequestId(request.request_id());
         if (!existing.ok()) return existing.status();
         if (existing->has_value()) {
           DRUM_RETURN_IF_ERROR(check_same_scene(**existing));
@@ -178,6 +176,9 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
   } else if (record->state == storage::RunState::kCancelled) {
     spdlog::info("run {} CANCELLED (was queued)", id);
     hub_->Poke(id);
+    // A queued sweep point finished without a worker: the coordinator re-checks
+    // the sweep (an enqueue; it never blocks here).
+    if (sweeps_ != nullptr) sweeps_->NotifyRunChanged(record->sweep_id);
   }
   *response = RunToProto(*record, store_->SampleCount(id));
   return Status::Ok();
@@ -215,13 +216,125 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
     s = Status::InvalidArgument("from_index: must be >= 0, got " +
                                 std::to_string(request->from_index()));
   }
-  if (!s.ok()) return new FinishedWriter(ToGrpcStatus(s));
+  if (!s.ok()) return new FinishedWriter<drum::v1::WatchRunResponse>(ToGrpcStatus(s));
   WatchSession::Options options;
   options.run_id = request->run_id();
   options.from_index = request->from_index();
   options.stored_only = request->stored_only();
   options.buffer_capacity = options_.watch_buffer;
   return WatchReactor::Create(hub_, std::move(options));
+}
+
+Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
+                                        drum::v1::Sweep* response) {
+  DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
+  if (!accepting_.load(std::memory_order_acquire)) {
+    return Status::Unavailable("drumsimd is draining; not accepting sweeps");
+  }
+  if (request.request_id().size() > kMaxRequestIdBytes) {
+    return Status::InvalidArgument("request_id: longer than 200 bytes");
+  }
+  std::vector<std::string> point_scenes;
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(request, &point_scenes);
+  if (!spec.ok()) return spec.status();
+  const std::string spec_json = SweepSpecToJson(*spec).dump();
+
+  auto existing_sweep = [&](const storage::SweepRecord& existing) -> Status {
+    if (existing.spec_json != spec_json) {
+      return Status::AlreadyExists("request_id " + request.request_id() + " was used for sweep " +
+                                   existing.id + " with a different request");
+    }
+    StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, existing.id);
+    if (!sweep.ok()) return sweep.status();
+    *response = std::move(*sweep);
+    return Status::Ok();
+  };
+
+  std::lock_guard<std::mutex> lock(create_mu_);
+  if (!request.request_id().empty()) {
+    StatusOr<std::optional<storage::SweepRecord>> existing =
+        store_->FindSweepByRequestId(request.request_id());
+    if (!existing.ok()) return existing.status();
+    if (existing->has_value()) return existing_sweep(**existing);
+  }
+  if (options_.queue_limit > 0) {
+    const int64_t queued = store_->CountRuns(storage::RunState::kQueued);
+    if (queued < 0) return Status::Unavailable("cannot read the store");
+    const int64_t points = static_cast<int64_t>(point_scenes.size());
+    if (queued + points > options_.queue_limit) {
+      return Status::ResourceExhausted(
+          "the queue cannot take the sweep's " + std::to_string(points) + " runs: " +
+          std::to_string(queued) + " runs queued (limit " + std::to_string(options_.queue_limit) +
+          ")");
+    }
+  }
+  bool created = false;
+  StatusOr<storage::SweepRecord> record =
+      store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created);
+  if (!record.ok()) return record.status();
+  if (!created) return existing_sweep(*record);
+  spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}", record->id,
+               spec->forcings.size(), spec->omega_rpm.size(), point_scenes.size(),
+               request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
+  pool_->Notify();
+  StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, record->id);
+  if (!sweep.ok()) return sweep.status();
+  *response = std::move(*sweep);
+  return Status::Ok();
+}
+
+Status SimulationService::DoGetSweep(const drum::v1::GetSweepRequest& request,
+                                     drum::v1::Sweep* response) {
+  DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
+  if (request.sweep_id().empty()) return Status::InvalidArgument("sweep_id: required");
+  StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, request.sweep_id());
+  if (!sweep.ok()) return sweep.status();
+  *response = std::move(*sweep);
+  return Status::Ok();
+}
+
+Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& request,
+                                       drum::v1::ListSweepsResponse* response) {
+  DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
+  if (request.page_size() < 0) return Status::InvalidArgument("page_size: must be >= 0");
+  std::string next;
+  StatusOr<std::vector<storage::SweepRecord>> sweeps =
+      store_->ListSweeps(request.page_size(), request.page_token(), &next);
+  if (!sweeps.ok()) return sweeps.status();
+  for (const storage::SweepRecord& r : *sweeps) {
+    StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, r.id);
+    if (!sweep.ok()) return sweep.status();
+    *response->add_sweeps() = std::move(*sweep);
+  }
+  response->set_next_page_token(next);
+  return Status::Ok();
+}
+
+grpc::ServerUnaryReactor* SimulationService::CreateSweep(
+    grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
+    drum::v1::Sweep* response) {
+  return FinishUnary(context, DoCreateSweep(*request, response));
+}
+
+grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContext* context,
+                                                      const drum::v1::GetSweepRequest* request,
+                                                      drum::v1::Sweep* response) {
+  return FinishUnary(context, DoGetSweep(*request, response));
+}
+
+grpc::ServerUnaryReactor* SimulationService::ListSweeps(
+    grpc::CallbackServerContext* context, const drum::v1::ListSweepsRequest* request,
+    drum::v1::ListSweepsResponse* response) {
+  return FinishUnary(context, DoListSweeps(*request, response));
+}
+
+grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
+    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchSweepRequest* request) {
+  Status s = CheckSweepsAttached();
+  if (s.ok() && request->sweep_id().empty()) s = Status::InvalidArgument("sweep_id: required");
+  if (!s.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(s));
+  // The first poll (on the hub's thread) answers NOT_FOUND for an unknown sweep.
+  return sweep_watch_->Watch(request->sweep_id());
 }
 
 }  // namespace drum::server

@@ -21,6 +21,8 @@
 
 #include "drum/v1/drum_service.grpc.pb.h"
 #include "server/run_hub.h"
+#include "server/sweep_coordinator.h"
+#include "server/sweep_watch.h"
 #include "server/worker_pool.h"
 #include "storage/run_store.h"
 
@@ -37,8 +39,11 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
 
   // Makes the service usable. The pointers must outlive the service's calls
   // (the daemon shuts the gRPC server down before destroying them).
-  void Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool);
-  // Draining: CreateRun answers UNAVAILABLE from now on.
+  // `sweeps` and `sweep_watch` may be null (in-process tests without sweeps): the
+  // sweep RPCs then answer UNAVAILABLE.
+  void Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool,
+              SweepCoordinator* sweeps = nullptr, SweepWatchHub* sweep_watch = nullptr);
+  // Draining: CreateRun and CreateSweep answer UNAVAILABLE from now on.
   void StopAccepting() { accepting_.store(false, std::memory_order_release); }
 
   grpc::ServerUnaryReactor* CreateRun(grpc::CallbackServerContext* context,
@@ -55,18 +60,34 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
                                       drum::v1::Run* response) override;
   grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* WatchRun(
       grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) override;
+  grpc::ServerUnaryReactor* CreateSweep(grpc::CallbackServerContext* context,
+                                        const drum::v1::CreateSweepRequest* request,
+                                        drum::v1::Sweep* response) override;
+  grpc::ServerUnaryReactor* GetSweep(grpc::CallbackServerContext* context,
+                                     const drum::v1::GetSweepRequest* request,
+                                     drum::v1::Sweep* response) override;
+  grpc::ServerUnaryReactor* ListSweeps(grpc::CallbackServerContext* context,
+                                       const drum::v1::ListSweepsRequest* request,
+                                       drum::v1::ListSweepsResponse* response) override;
+  grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* WatchSweep(
+      grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) override;
 
   // The statuses behind the unary methods (also used by the in-process tests).
   Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response);
   Status DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response);
   Status DoListRuns(const drum::v1::ListRunsRequest& request, drum::v1::ListRunsResponse* response);
   Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response);
+  // CreateSweep validates every point's scene with the engine (tens of
+  // microseconds each; at most kMaxSweepPoints) and stores the sweep with all its
+  // runs in one transaction.
+  Status DoCreateSweep(const drum::v1::CreateSweepRequest& request, drum::v1::Sweep* response);
+  Status DoGetSweep(const drum::v1::GetSweepRequest& request, drum::v1::Sweep* response);
+  Status DoListSweeps(const drum::v1::ListSweepsRequest& request,
+                      drum::v1::ListSweepsResponse* response);
 
  private:
   Status CheckAttached() const;
-  // The run created with `request_id`, if any (a scan of the store's runs; used
-  // only when the queue is full, where CreateRun cannot be tried).
-  StatusOr<std::optional<storage::RunRecord>> FindByRequestId(const std::string& request_id);
+  Status CheckSweepsAttached() const;
 
   const Options options_;
   std::atomic<bool> attached_{false};
@@ -74,6 +95,8 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   storage::RunStore* store_ = nullptr;  // set once by Attach, before attached_
   RunHub* hub_ = nullptr;
   WorkerPool* pool_ = nullptr;
+  SweepCoordinator* sweeps_ = nullptr;
+  SweepWatchHub* sweep_watch_ = nullptr;
   std::mutex create_mu_;  // makes "count queued, then insert" atomic among creates
 };
 

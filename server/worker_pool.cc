@@ -121,6 +121,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   }
   hub_->Activate(id);
   spdlog::info("run {} RUNNING on {} (attempt {})", id, worker, run.attempts);
+  if (options_.on_run_changed) options_.on_run_changed(run);
 
   // A CancelRun between the claim and the registration above reached only the
   // store: look once more.
@@ -239,6 +240,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     }
   }
   hub_->Deactivate(id);
+  if (!leave_running && options_.on_run_changed) options_.on_run_changed(run);
   std::lock_guard<std::mutex> lock(mu_);
   active_.erase(id);
 }

@@ -17,6 +17,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -39,6 +40,11 @@ class WorkerPool {
     double batch_seconds = 0.5;          // ...or this many wall seconds, whichever first
     double idle_poll_seconds = 1.0;      // look at the queue at least this often
     double progress_interval = 0.5;      // wall s between progress reports
+    // Called on the worker's thread when a run starts (after the store marked it
+    // RUNNING) and when it ends (after its terminal state is written; not for a
+    // run left RUNNING by a drain), with the run's record as claimed. Must not
+    // block (the daemon enqueues the run's sweep for the SweepCoordinator).
+    std::function<void(const storage::RunRecord&)> on_run_changed;
   };
 
   // `store` and `hub` must outlive the pool.

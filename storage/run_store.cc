@@ -447,6 +447,19 @@ StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> stat
   return runs;
 }
 
+StatusOr<std::optional<RunRecord>> RunStore::FindRunByRequestId(const std::string& request_id) {
+  if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<std::string> id =
+      FindByRequestId(reader->db(), "SELECT id FROM runs WHERE request_id = ?1", request_id);
+  if (!id.ok()) return id.status();
+  if (id->empty()) return std::optional<RunRecord>();
+  StatusOr<RunRecord> run = GetRunOn(reader->db(), *id);
+  if (!run.ok()) return run.status();
+  return std::optional<RunRecord>(std::move(*run));
+}
+
 StatusOr<std::vector<RunRecord>> RunStore::ListSweepRuns(const std::string& sweep_id) {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
@@ -760,6 +773,39 @@ StatusOr<SweepRecord> RunStore::GetSweep(const std::string& id) {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
   return GetSweepOn(reader->db(), id);
+}
+
+StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(
+    const std::string& request_id) {
+  if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<std::string> id =
+      FindByRequestId(reader->db(), "SELECT id FROM sweeps WHERE request_id = ?1", request_id);
+  if (!id.ok()) return id.status();
+  if (id->empty()) return std::optional<SweepRecord>();
+  StatusOr<SweepRecord> sweep = GetSweepOn(reader->db(), *id);
+  if (!sweep.ok()) return sweep.status();
+  return std::optional<SweepRecord>(std::move(*sweep));
+}
+
+StatusOr<std::vector<SweepRecord>> RunStore::ListUnfinishedSweeps() {
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<ScopedStatement> s = reader->db().Prepare(
+      Sql("SELECT ", kSweepColumns,
+          " FROM sweeps WHERE state IN ('QUEUED', 'RUNNING') ORDER BY seq"));
+  if (!s.ok()) return s.status();
+  std::vector<SweepRecord> sweeps;
+  while (true) {
+    StatusOr<bool> row = (*s)->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) break;
+    StatusOr<SweepRecord> sweep = ReadSweep(**s);
+    if (!sweep.ok()) return sweep.status();
+    sweeps.push_back(std::move(*sweep));
+  }
+  return sweeps;
 }
 
 StatusOr<std::vector<SweepRecord>> RunStore::ListSweeps(int page_size,

@@ -135,6 +135,10 @@ class RunStore {
                                             std::string* next_page_token,
                                             const std::string& sweep_id = "");
 
+  // The run created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
+  // empty request_id). One indexed read (request_id is UNIQUE).
+  StatusOr<std::optional<RunRecord>> FindRunByRequestId(const std::string& request_id);
+
   // All runs of a sweep, ordered by sweep_point (unpaged; sweeps are small).
   StatusOr<std::vector<RunRecord>> ListSweepRuns(const std::string& sweep_id);
 
@@ -199,6 +203,14 @@ class RunStore {
 
   // NOT_FOUND if unknown.
   StatusOr<SweepRecord> GetSweep(const std::string& id);
+
+  // The sweep created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
+  // empty request_id).
+  StatusOr<std::optional<SweepRecord>> FindSweepByRequestId(const std::string& request_id);
+
+  // Every sweep not in a terminal state (QUEUED or RUNNING), oldest first; for the
+  // daemon's start-up re-check (unpaged: unfinished sweeps are few).
+  StatusOr<std::vector<SweepRecord>> ListUnfinishedSweeps();
 
   // Newest first; paging as ListRuns.
   StatusOr<std::vector<SweepRecord>> ListSweeps(int page_size, const std::string& page_token,

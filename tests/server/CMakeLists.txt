@@ -7,6 +7,8 @@ add_executable(server_tests
   run_hub_test.cc
   worker_pool_test.cc
   scene_conversion_test.cc
+  sweep_coordinator_test.cc
+  sweep_integration_test.cc
   test_util.cc
 )
 target_include_directories(server_tests PRIVATE ${CMAKE_SOURCE_DIR})

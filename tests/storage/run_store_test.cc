@@ -450,6 +450,37 @@ TEST_F(RunStoreTest, SweepsWithRunsAndIdempotency) {
   EXPECT_EQ(store_->GetSweep("sweep-000000000000").status().code(), StatusCode::kNotFound);
 }
 
+TEST_F(RunStoreTest, FindByRequestIdAndListUnfinishedSweeps) {
+  RunRecord run = Create("{}", "run-req");
+  Create("{}", "");
+  StatusOr<std::optional<RunRecord>> found = store_->FindRunByRequestId("run-req");
+  ASSERT_TRUE(found.ok()) << found.status().ToString();
+  ASSERT_TRUE(found->has_value());
+  EXPECT_EQ((*found)->id, run.id);
+  EXPECT_FALSE(store_->FindRunByRequestId("other")->has_value());
+  EXPECT_EQ(store_->FindRunByRequestId("").status().code(), StatusCode::kInvalidArgument);
+
+  StatusOr<SweepRecord> a = store_->CreateSweep("{\"a\":1}", "sweep-a", {"{}"}, nullptr);
+  StatusOr<SweepRecord> b = store_->CreateSweep("{}", "", {"{}"}, nullptr);
+  StatusOr<SweepRecord> c = store_->CreateSweep("{}", "", {}, nullptr);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  StatusOr<std::optional<SweepRecord>> sweep = store_->FindSweepByRequestId("sweep-a");
+  ASSERT_TRUE(sweep.ok() && sweep->has_value());
+  EXPECT_EQ((*sweep)->id, a->id);
+  EXPECT_EQ((*sweep)->spec_json, "{\"a\":1}");
+  EXPECT_FALSE(store_->FindSweepByRequestId("nope")->has_value());
+  EXPECT_EQ(store_->FindSweepByRequestId("").status().code(), StatusCode::kInvalidArgument);
+
+  ASSERT_TRUE(store_->UpdateSweepState(b->id, RunState::kRunning, "").ok());
+  ASSERT_TRUE(store_->UpdateSweepState(c->id, RunState::kSucceeded, "").ok());
+  StatusOr<std::vector<SweepRecord>> open = store_->ListUnfinishedSweeps();
+  ASSERT_TRUE(open.ok()) << open.status().ToString();
+  ASSERT_EQ(open->size(), 2u);
+  EXPECT_EQ((*open)[0].id, a->id);  // oldest first
+  EXPECT_EQ((*open)[1].id, b->id);
+  EXPECT_EQ((*open)[1].state, RunState::kRunning);
+}
+
 TEST_F(RunStoreTest, ListSweepsPaginates) {
   std::vector<std::string> ids;
   for (int i = 0; i < 5; ++i) ids.push_back(store_->CreateSweep("{}", "", {}, nullptr)->id);

@@ -1,0 +1,225 @@
+#include "client/fit_plots.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "client/gnuplot_plot.h"
+
+namespace drum::client {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The model's upper and lower branches from A = 0 to a_hi (um).
+StatusOr<std::vector<std::vector<double>>> HopfCurve(const analysis::SelkovParams& p,
+                                                      double a_hi) {
+  std::vector<std::vector<double>> rows;
+  const int n = 400;
+  std::vector<double> amps;
+  for (int i = 0; i <= n; ++i) amps.push_back(a_hi * i / n);
+  // The branches fold steeply just below A_max: resolve that end geometrically.
+  StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);
+  if (!amax.ok()) return amax.status();
+  for (int j = 2; j <= 40; ++j) amps.push_back(*amax * (1.0 - std::pow(10.0, -0.2 * j)));
+  amps.push_back(*amax * (1.0 - 1e-9));
+  std::sort(amps.begin(), amps.end());
+  for (double amp : amps) {
+    StatusOr<analysis::HopfCrossings> h = analysis::FindHopfCrossings(amp, p);
+    if (!h.ok()) return h.status();
+    rows.push_back({amp, h->omega_c_upper_rpm.value_or(kNaN), h->omega_c_lower_rpm.value_or(kNaN)});
+  }
+  return rows;
+}
+
+}  // namespace
+
+std::string Num(double v, int digits) {
+  if (!std::isfinite(v)) return "nan";
+  std::ostringstream os;
+  os.precision(digits);
+  os << v;
+  return os.str();
+}
+
+Status WriteTextFile(const std::string& path, const std::string& text) {
+  std::ofstream out(path);
+  if (!out) return Status::DataLoss("cannot write " + path);
+  out << text;
+  if (!out) return Status::DataLoss("cannot write " + path);
+  return Status::Ok();
+}
+
+std::string HingeText(const analysis::HingeFit& f) {
+  std::ostringstream os;
+  os << "outcome: " << analysis::HingeOutcomeName(f.outcome) << " (" << f.n << " points, Omega "
+     << Num(f.x_min) << " to " << Num(f.x_max) << " rpm)\n";
+  switch (f.outcome) {
+    case analysis::HingeOutcome::kInsufficientData:
+      os << "  the hinge fit needs at least 3 points with 3 distinct Omega values\n";
+      return os.str();
+    case analysis::HingeOutcome::kContinuousEverywhere:
+      os << "  no transition in range: Delta K_min rises linearly over the whole range, "
+            "Omega_c <= "
+         << Num(f.x_min) << " rpm\n";
+      break;
+    case analysis::HingeOutcome::kDiscreteEverywhere:
+      os << "  no transition in range: Delta K_min is flat over the whole range, Omega_c >= "
+         << Num(f.x_max) << " rpm\n";
+      break;
+    case analysis::HingeOutcome::kTransition: {
+      os << "  Omega_c = " << Num(f.omega_c) << " rpm";
+      if (std::isfinite(f.interval_low)) {
+        os << "   95% profile interval [" << (f.interval_low_bounded ? "" : "<=")
+           << Num(f.interval_low) << ", " << (f.interval_high_bounded ? "" : ">=")
+           << Num(f.interval_high) << "] rpm";
+      }
+      if (std::isfinite(f.omega_c_stderr)) {
+        os << "   standard error " << Num(f.omega_c_stderr, 3) << " rpm";
+      }
+      os << "\n";
+      break;
+    }
+  }
+  os << "  c = " << Num(f.c) << " J   a = " << Num(f.a) << " J/rpm   SSE = " << Num(f.sse)
+     << " J^2\n";
+  return os.str();
+}
+
+Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string& prefix,
+                      std::ostream& log) {
+  GnuplotScript gp;
+  std::ostringstream csv, fits;
+  csv << "forcing,omega,delta_k_min,fitted\n";
+  fits << "forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,omega_c_stderr\n";
+  std::string plot = "plot ";
+  int arrow = 1;
+  size_t drawn = 0;
+  for (size_t g = 0; g < series.size(); ++g) {
+    const HingeSeries& s = series[g];
+    const std::string& name = s.name;
+    const bool has_fit =
+        s.fit.has_value() && s.fit->outcome != analysis::HingeOutcome::kInsufficientData;
+    if (s.fit) {
+      const analysis::HingeFit& fit = *s.fit;
+      log << "forcing " << name << ": " << HingeText(fit);
+      fits << name << "," << analysis::HingeOutcomeName(fit.outcome) << "," << Num(fit.omega_c, 10)
+           << "," << Num(fit.c, 10) << "," << Num(fit.a, 10) << "," << Num(fit.sse, 10) << ","
+           << Num(fit.interval_low, 10) << "," << Num(fit.interval_high, 10) << ","
+           << Num(fit.omega_c_stderr, 10) << "\n";
+    }
+    auto model = [&](double xv) {
+      return std::max(s.fit->c, s.fit->c + s.fit->a * (xv - s.fit->omega_c));
+    };
+    std::vector<std::vector<double>> pts, line;
+    for (size_t i = 0; i < s.omega.size(); ++i) {
+      pts.push_back({s.omega[i], s.delta_k_min[i]});
+      csv << name << "," << Num(s.omega[i], 10) << "," << Num(s.delta_k_min[i], 10) << ","
+          << (has_fit ? Num(model(s.omega[i]), 10) : "nan") << "\n";
+    }
+    if (pts.empty()) continue;  // nothing to draw (e.g. every point failed)
+    const std::string lc = " lc " + std::to_string(g + 1);
+    const std::string block = "p" + std::to_string(g);
+    gp.AddDataBlock(block, pts);
+    std::string label = "forcing " + name;
+    if (has_fit) {
+      const analysis::HingeFit& fit = *s.fit;
+      for (double xv : {fit.x_min, std::clamp(fit.omega_c, fit.x_min, fit.x_max), fit.x_max}) {
+        line.push_back({xv, model(xv)});
+      }
+      gp.AddDataBlock("h" + std::to_string(g), line);
+      if (fit.outcome == analysis::HingeOutcome::kTransition) {
+        label += " ({/Symbol W}_c = " + Num(fit.omega_c, 3) + " rpm)";
+        gp.AddLine("set arrow " + std::to_string(arrow++) + " from " + Num(fit.omega_c, 10) +
+                   ", graph 0 to " + Num(fit.omega_c, 10) + ", graph 1 nohead dt 3" + lc);
+      } else {
+        // "discrete_everywhere" -> "discrete everywhere" ('_' is a subscript in enhanced text).
+        std::string outcome = analysis::HingeOutcomeName(fit.outcome);
+        std::replace(outcome.begin(), outcome.end(), '_', ' ');
+        label += " (" + outcome + ")";
+      }
+    }
+    if (drawn++) plot += ", ";
+    plot += "$" + block + " using 1:2 with points pt " + std::to_string(5 + 2 * (g % 4)) +
+            " ps 1.2" + lc + " title " + GnuplotQuote(label);
+    if (has_fit) plot += ", $h" + std::to_string(g) + " using 1:2 with lines lw 2" + lc + " notitle";
+  }
+  if (drawn == 0) return Status::InvalidArgument("no points to plot");
+  DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + ".csv", csv.str()));
+  DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + "_fits.csv", fits.str()));
+  gp.AddLine(
+      "set title '{/Symbol D}K_{min}({/Symbol W}) with hinge fits max(c, c + a({/Symbol W} - "
+      "{/Symbol W}_c)); dotted: {/Symbol W}_c'");
+  gp.AddLine("set xlabel 'drum speed {/Symbol W} (rpm)'");
+  gp.AddLine("set ylabel '{/Symbol D}K_{min} = min(K - K_{rigid}) (J)'");
+  gp.AddLine("set grid");
+  gp.AddLine("set key top left opaque box");
+  gp.AddLine("set format y '%.1e'");
+  gp.AddLine(plot);
+  return RenderSvgAndPng(gp, prefix);
+}
+
+Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
+                         const std::vector<ModelCurve>& models, const std::string& prefix,
+                         bool points_csv) {
+  double a_top = 0;
+  std::vector<std::vector<double>> rows;
+  std::ostringstream pcsv;
+  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high\n";
+  for (const CriticalPlotPoint& p : points) {
+    a_top = std::max(a_top, p.amplitude_um);
+    rows.push_back({p.amplitude_um, p.omega_c, p.omega_c_low, p.omega_c_high});
+    pcsv << p.name << "," << Num(p.amplitude_um, 10) << "," << Num(p.omega_c, 10) << ","
+         << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << "\n";
+  }
+  GnuplotScript gp;
+  std::string plot;
+  if (!rows.empty()) {
+    gp.AddDataBlock("pts", rows);
+    plot =
+        "plot $pts using 1:2:3:4 with yerrorbars pt 7 ps 1.3 lc rgb 'black' title 'DEM "
+        "{/Symbol W}_c (95% interval)'";
+  }
+  std::ostringstream csv;
+  csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";
+  const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c"};
+  for (size_t m = 0; m < models.size(); ++m) {
+    const analysis::SelkovParams& p = models[m].params;
+    StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);
+    if (!amax.ok()) return amax.status();
+    StatusOr<std::vector<std::vector<double>>> curve =
+        HopfCurve(p, std::max(a_top, *amax) * 1.05 + 1e-9);
+    if (!curve.ok()) return curve.status();
+    for (const auto& v : *curve) {
+      csv << models[m].tag << "," << p.eps << "," << p.r1 << "," << p.r2 << "," << p.k << ","
+          << Num(v[0], 10) << "," << Num(v[1], 10) << "," << Num(v[2], 10) << "\n";
+    }
+    const std::string block = "m" + std::to_string(m);
+    gp.AddDataBlock(block, *curve);
+    const std::string lc = std::string(" lc rgb '") + colors[m % 3] + "'";
+    std::ostringstream label;
+    label << models[m].label << ": r_1=" << Num(p.r1, 4) << ", r_2=" << Num(p.r2, 4)
+          << ", k=" << Num(p.k, 4) << ", A_{max}=" << Num(*amax, 4) << " {/Symbol m}m";
+    plot += plot.empty() ? "plot " : ", ";
+    plot += "$" + block + " using 1:2 with lines lw 2" + lc + " title " + GnuplotQuote(label.str());
+    plot += ", $" + block + " using 1:3 with lines lw 2 dt 2" + lc + " title 'lower branch'";
+  }
+  if (plot.empty()) return Status::InvalidArgument("nothing to plot");
+  DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + ".csv", csv.str()));
+  if (points_csv) DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + "_points.csv", pcsv.str()));
+  gp.AddLine(
+      "set title 'Critical drum speed {/Symbol W}_c(A): discrete avalanches below, continuous "
+      "flow above'");
+  gp.AddLine("set xlabel 'vibration amplitude A ({/Symbol m}m)'");
+  gp.AddLine("set ylabel 'critical speed {/Symbol W}_c (rpm)'");
+  gp.AddLine("set grid");
+  gp.AddLine("set yrange [0:*]");
+  gp.AddLine("set key bottom left opaque box");
+  gp.AddLine(plot);
+  return RenderSvgAndPng(gp, prefix);
+}
+
+}  // namespace drum::client

@@ -1,0 +1,78 @@
+// The two fit plots shared by `drumsim plot hinge|critical` (data from CSV files)
+// and `drumsim plot sweep` (data from a drumsimd sweep): Delta K_min(Omega) per
+// forcing with its hinge fit and Omega_c marked, and Omega_c(A) with error bars and
+// the model's Hopf curve(s). Each writes PREFIX.svg, PREFIX.png, PREFIX.gp (via
+// client/gnuplot_plot.h) and the CSVs behind the plot (documented per function and
+// in docs/analysis.md).
+//
+// Units: Omega in rpm, Delta K_min in J, A in um. Not thread-safe with respect to
+// the files written (callers pick distinct prefixes).
+#ifndef DRUM_CLIENT_FIT_PLOTS_H_
+#define DRUM_CLIENT_FIT_PLOTS_H_
+
+#include <optional>
+#include <ostream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "engine/analysis/hinge_fit.h"
+#include "engine/analysis/selkov_model.h"
+#include "engine/status.h"
+
+namespace drum::client {
+
+// `v` with `digits` significant digits; "nan" for non-finite values.
+std::string Num(double v, int digits = 6);
+
+// The hinge fit as the text `drumsim fit` prints (outcome, Omega_c with its
+// interval and standard error, c, a, SSE).
+std::string HingeText(const analysis::HingeFit& fit);
+
+// One forcing's points and (if made) its fit.
+struct HingeSeries {
+  std::string name;                      // legend / CSV "forcing" column
+  std::vector<double> omega;             // rpm
+  std::vector<double> delta_k_min;       // J
+  std::optional<analysis::HingeFit> fit;  // none: points only
+};
+
+// Writes the Delta K_min(Omega) plot: one colour per series, its hinge (solid) and
+// a dotted line at Omega_c for a transition. CSVs: PREFIX.csv
+// (forcing,omega,delta_k_min,fitted) and PREFIX_fits.csv
+// (forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,omega_c_stderr).
+// Prints each fit's text to `log`.
+Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string& prefix,
+                      std::ostream& log);
+
+// One DEM critical speed with its uncertainty: rpm, A in um.
+struct CriticalPlotPoint {
+  std::string name;  // e.g. the forcing; "" for CSV input
+  double amplitude_um = 0;
+  double omega_c = 0;
+  double omega_c_low = 0;   // lower end of the error bar
+  double omega_c_high = 0;  // upper end
+};
+
+// A model curve to draw: legend prefix, CSV tag ("given", "fitted", "study"), params.
+struct ModelCurve {
+  std::string label;
+  std::string tag;
+  analysis::SelkovParams params;
+};
+
+// Writes the Omega_c(A) plot: the points with error bars and, per model, the upper
+// (solid) and lower (dashed) Hopf branches up to past A_max. CSV PREFIX.csv: the
+// curves (model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower); with
+// `points_csv`, also PREFIX_points.csv (name,amplitude_um,omega_c,omega_c_low,
+// omega_c_high).
+Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
+                         const std::vector<ModelCurve>& models, const std::string& prefix,
+                         bool points_csv);
+
+// Writes `text` to `path`; DataLoss if it cannot.
+Status WriteTextFile(const std::string& path, const std::string& text);
+
+}  // namespace drum::client
+
+#endif  // DRUM_CLIENT_FIT_PLOTS_H_

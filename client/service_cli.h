@@ -1,0 +1,101 @@
+// Helpers shared by drumsim's drumsimd client commands (service_commands.cc,
+// sweep_commands.cc): exit codes, error printing, state names, the common
+// --server/--timeout options.
+//
+// Exit codes: 0 success (for watch/submit --watch/--wait: the run or sweep
+// SUCCEEDED), 1 the daemon is unreachable / unavailable / internal error, 2 usage
+// error or INVALID_ARGUMENT, 3 FAILED, 4 CANCELLED, 5 NOT_FOUND, 6 refused
+// (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS).
+#ifndef DRUM_CLIENT_SERVICE_CLI_H_
+#define DRUM_CLIENT_SERVICE_CLI_H_
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "client/drum_client.h"
+#include "drum/v1/drum_service.pb.h"
+#include "engine/status.h"
+
+namespace drum::client {
+
+// Registers `sweep submit|get|list|watch` and `plot sweep` (the `plot` group must
+// exist already: AddAnalysisCommands runs first).
+void AddSweepCommands(CLI::App& app, int* exit_code);
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitConnection = 1;
+inline constexpr int kExitUsage = 2;
+inline constexpr int kExitRunFailed = 3;
+inline constexpr int kExitRunCancelled = 4;
+inline constexpr int kExitNotFound = 5;
+inline constexpr int kExitRefused = 6;
+
+inline int ExitCodeFor(const Status& s) {
+  switch (s.code()) {
+    case StatusCode::kOk:
+      return kExitOk;
+    case StatusCode::kInvalidArgument:
+      return kExitUsage;
+    case StatusCode::kNotFound:
+      return kExitNotFound;
+    case StatusCode::kFailedPrecondition:
+    case StatusCode::kResourceExhausted:
+    case StatusCode::kAlreadyExists:
+      return kExitRefused;
+    case StatusCode::kDiverged:
+      return kExitRunFailed;
+    case StatusCode::kCancelled:
+      return kExitRunCancelled;
+    default:
+      return kExitConnection;
+  }
+}
+
+inline int ExitCodeForRun(drum::v1::RunState state) {
+  switch (state) {
+    case drum::v1::RUN_STATE_SUCCEEDED:
+      return kExitOk;
+    case drum::v1::RUN_STATE_FAILED:
+      return kExitRunFailed;
+    case drum::v1::RUN_STATE_CANCELLED:
+      return kExitRunCancelled;
+    default:
+      return kExitConnection;
+  }
+}
+
+inline int Fail(const Status& s) {
+  std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
+  return ExitCodeFor(s);
+}
+
+// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
+inline std::string StateName(drum::v1::RunState state) {
+  std::string name = drum::v1::RunState_Name(state);
+  const std::string prefix = "RUN_STATE_";
+  return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
+}
+
+struct Common {
+  std::string server;
+  double timeout = 10;
+  DrumClient::Options ClientOptions() const {
+    DrumClient::Options o;
+    o.server = server.empty() ? DefaultServerAddress() : server;
+    o.timeout_seconds = timeout;
+    return o;
+  }
+};
+
+inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
+  sub->add_option("--server", c->server,
+                  "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
+  sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
+      ->check(CLI::PositiveNumber);
+}
+
+}  // namespace drum::client
+
+#endif  // DRUM_CLIENT_SERVICE_CLI_H_

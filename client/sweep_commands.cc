@@ -1,0 +1,539 @@
+// drumsim's sweep commands against drumsimd (docs/service.md, "Sweeps"):
+//   sweep submit | get | list | watch, and plot sweep (the Delta K_min(Omega) and
+//   Omega_c(A) plots of a sweep, drawn with client/fit_plots.h).
+//
+// Units on the command line: A in um, f in Hz, Omega in rpm (the API takes A in m).
+// Exit codes: client/service_cli.h (0 = the sweep SUCCEEDED for watch).
+#include <google/protobuf/util/json_util.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "client/drum_client.h"
+#include "client/fit_plots.h"
+#include "client/scene_input.h"
+#include "client/service_cli.h"
+#include "engine/analysis/hinge_fit.h"
+#include "engine/analysis/selkov_model.h"
+
+namespace drum::client {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// "A_um:f_Hz[:label]" -> Forcing (A in m). INVALID_ARGUMENT naming the flag.
+StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
+  const std::string flag = "--forcing " + text;
+  std::vector<std::string> parts;
+  size_t start = 0;
+  while (true) {
+    const size_t colon = text.find(':', start);
+    parts.push_back(text.substr(start, colon == std::string::npos ? std::string::npos : colon - start));
+    if (colon == std::string::npos) break;
+    start = colon + 1;
+    if (parts.size() == 2) {  // the label may contain ':'
+      parts.push_back(text.substr(start));
+      break;
+    }
+  }
+  if (parts.size() < 2) {
+    return Status::InvalidArgument(flag + ": expected A_um:f_Hz[:label], e.g. 0.833:120:h");
+  }
+  double a_um = 0, f_hz = 0;
+  try {
+    size_t used = 0;
+    a_um = std::stod(parts[0], &used);
+    if (used != parts[0].size()) throw std::invalid_argument("trailing");
+    f_hz = std::stod(parts[1], &used);
+    if (used != parts[1].size()) throw std::invalid_argument("trailing");
+  } catch (const std::exception&) {
+    return Status::InvalidArgument(flag + ": A (um) and f (Hz) must be numbers");
+  }
+  drum::v1::Forcing f;
+  f.set_amplitude(a_um * 1e-6);
+  f.set_frequency(f_hz);
+  if (parts.size() > 2) f.set_label(parts[2]);
+  return f;
+}
+
+std::string ForcingName(const drum::v1::Sweep& s, int index) {
+  if (index >= 0 && index < s.forcings_size() && !s.forcings(index).label().empty()) {
+    return s.forcings(index).label();
+  }
+  return "#" + std::to_string(index);
+}
+
+double AmplitudeUm(const drum::v1::Sweep& s, int index) {
+  return index >= 0 && index < s.forcings_size() ? s.forcings(index).amplitude() * 1e6 : kNaN;
+}
+
+std::string OutcomeName(drum::v1::HingeOutcome o) {
+  switch (o) {
+    case drum::v1::HINGE_OUTCOME_TRANSITION:
+      return "transition";
+    case drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE:
+      return "continuous_everywhere";
+    case drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE:
+      return "discrete_everywhere";
+    case drum::v1::HINGE_OUTCOME_INSUFFICIENT_DATA:
+      return "insufficient_data";
+    default:
+      return "unspecified";
+  }
+}
+
+// The stored fit as the analysis struct (for HingeText and the plot).
+analysis::HingeFit ToHingeFit(const drum::v1::OmegaCFit& f) {
+  analysis::HingeFit h;
+  switch (f.outcome()) {
+    case drum::v1::HINGE_OUTCOME_TRANSITION:
+      h.outcome = analysis::HingeOutcome::kTransition;
+      break;
+    case drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE:
+      h.outcome = analysis::HingeOutcome::kContinuousEverywhere;
+      break;
+    case drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE:
+      h.outcome = analysis::HingeOutcome::kDiscreteEverywhere;
+      break;
+    default:
+      h.outcome = analysis::HingeOutcome::kInsufficientData;
+  }
+  h.n = f.n_points();
+  h.omega_c = f.omega_c();
+  h.c = f.c();
+  h.a = f.a();
+  h.sse = f.sse();
+  h.omega_c_stderr = f.omega_c_stderr();
+  h.interval_low = f.interval_low();
+  h.interval_high = f.interval_high();
+  h.interval_low_bounded = f.interval_low_bounded();
+  h.interval_high_bounded = f.interval_high_bounded();
+  h.x_min = f.omega_min();
+  h.x_max = f.omega_max();
+  return h;
+}
+
+nlohmann::json SweepToJson(const drum::v1::Sweep& sweep) {
+  std::string text;
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(sweep, &text, options);
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) j = nlohmann::json::object();
+  j["state"] = StateName(sweep.state());
+  for (auto& p : j["points"]) {
+    if (p.contains("run_state")) {
+      drum::v1::RunState st;
+      if (drum::v1::RunState_Parse(p["run_state"].get<std::string>(), &st)) {
+        p["run_state"] = StateName(st);
+      }
+    }
+  }
+  j.erase("base_scene_json");
+  nlohmann::json scene = nlohmann::json::parse(sweep.base_scene_json(), nullptr, false);
+  j["base_scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
+  return j;
+}
+
+std::string IntervalText(const drum::v1::OmegaCFit& f) {
+  if (!std::isfinite(f.interval_low()) || !std::isfinite(f.interval_high())) return "-";
+  return "[" + std::string(f.interval_low_bounded() ? "" : "<=") + Num(f.interval_low(), 4) +
+         ", " + (f.interval_high_bounded() ? "" : ">=") + Num(f.interval_high(), 4) + "]";
+}
+
+void PrintOmegaCTable(const drum::v1::Sweep& s) {
+  std::printf("\nOmega_c per forcing (hinge fit of Delta K_min(Omega) on the SUCCEEDED points):\n");
+  std::printf("%-8s %8s %6s  %-22s %9s  %-20s %8s %3s  %s\n", "FORCING", "A_um", "f_Hz", "OUTCOME",
+              "OMEGA_C", "95% INTERVAL (rpm)", "STDERR", "N", "EXCLUDED");
+  for (int i = 0; i < s.forcings_size(); ++i) {
+    const drum::v1::OmegaCFit* fit = nullptr;
+    for (const auto& f : s.omega_c_fits()) {
+      if (f.forcing_index() == i) fit = &f;
+    }
+    if (fit == nullptr) {
+      std::printf("%-8s %8.4g %6.4g  %-22s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                  s.forcings(i).frequency(), "(not all points done)");
+      continue;
+    }
+    std::string omega = Num(fit->omega_c(), 4);
+    if (fit->outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE) omega = "<=" + omega;
+    if (fit->outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) omega = ">=" + omega;
+    if (fit->outcome() == drum::v1::HINGE_OUTCOME_INSUFFICIENT_DATA) omega = "-";
+    std::string excluded;
+    for (const auto& e : fit->excluded_points()) {
+      if (!excluded.empty()) excluded += "; ";
+      excluded += "point " + std::to_string(e.point_index()) + " (" + Num(e.omega_rpm(), 4) +
+                  " rpm): " + e.reason();
+    }
+    std::printf("%-8s %8.4g %6.4g  %-22s %9s  %-20s %8s %3d  %s\n", ForcingName(s, i).c_str(),
+                AmplitudeUm(s, i), s.forcings(i).frequency(), OutcomeName(fit->outcome()).c_str(),
+                omega.c_str(), IntervalText(*fit).c_str(), Num(fit->omega_c_stderr(), 3).c_str(),
+                fit->n_points(), excluded.empty() ? "-" : excluded.c_str());
+  }
+  std::printf("\nModel fit (r1, r2, k; eps fixed at %g): ", s.model_eps());
+  if (!s.has_model_fit()) {
+    std::printf("not made (needs >= 3 forcings with a transition)\n");
+    return;
+  }
+  const drum::v1::ModelFit& m = s.model_fit();
+  if (!m.error().empty()) {
+    std::printf("failed: %s\n", m.error().c_str());
+    return;
+  }
+  std::printf("%d forcings, %s, %s\n", m.points_size(), m.weighted() ? "weighted by 1/sigma^2" : "unweighted",
+              m.converged() ? "converged" : "NOT converged");
+  std::printf("  r1 = %s +- %s 1/rpm, r2 = %s +- %s rpm, k = %s +- %s\n", Num(m.r1()).c_str(),
+              Num(m.r1_stderr(), 3).c_str(), Num(m.r2()).c_str(), Num(m.r2_stderr(), 3).c_str(),
+              Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
+  std::printf("  chi2 = %s, rms residual = %s rpm\n", Num(m.chi2()).c_str(),
+              Num(m.rms_residual_rpm(), 3).c_str());
+}
+
+void PrintSweepText(const drum::v1::Sweep& s) {
+  int counts[6] = {0, 0, 0, 0, 0, 0};
+  for (const auto& p : s.points()) {
+    if (p.run_state() >= 0 && p.run_state() < 6) ++counts[p.run_state()];
+  }
+  std::printf("id:        %s\n", s.id().c_str());
+  std::printf("state:     %s%s%s\n", StateName(s.state()).c_str(),
+              s.failure_reason().empty() ? "" : ": ", s.failure_reason().c_str());
+  if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
+  std::printf(
+      "points:    %d = %d forcings x %d speeds (%d succeeded, %d failed, %d cancelled, %d "
+      "running, %d queued)\n\n",
+      s.points_size(), s.forcings_size(), s.omega_rpm_size(), counts[drum::v1::RUN_STATE_SUCCEEDED],
+      counts[drum::v1::RUN_STATE_FAILED], counts[drum::v1::RUN_STATE_CANCELLED],
+      counts[drum::v1::RUN_STATE_RUNNING], counts[drum::v1::RUN_STATE_QUEUED]);
+  std::printf("%5s %-8s %8s %6s %7s  %-10s %13s  %-10s %s\n", "POINT", "FORCING", "A_um", "f_Hz",
+              "OMEGA", "STATE", "DELTA_K_MIN_J", "REGIME", "RUN");
+  for (const auto& p : s.points()) {
+    std::string state = StateName(p.run_state());
+    if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress() &&
+        p.progress().end_time() > 0) {
+      state += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
+    }
+    std::printf("%5d %-8s %8.4g %6.4g %7.4g  %-10s %13s  %-10s %s%s%s\n", p.index(),
+                ForcingName(s, p.forcing_index()).c_str(), AmplitudeUm(s, p.forcing_index()),
+                p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
+                                                      : kNaN,
+                p.omega_rpm(), state.c_str(),
+                p.has_delta_k_min() ? Num(p.delta_k_min(), 4).c_str() : "-",
+                p.regime().empty() ? "-" : p.regime().c_str(), p.run_id().c_str(),
+                p.failure_reason().empty() ? "" : "  ", p.failure_reason().c_str());
+  }
+  PrintOmegaCTable(s);
+}
+
+// Follows a sweep, one line per point state change (and per 25% of a running
+// point), per fit, and the end. Returns the exit code.
+int FollowSweep(DrumClient& client, const std::string& id) {
+  std::map<int, std::pair<int, int>> seen;  // point -> (state, progress quarter)
+  drum::v1::Sweep names;  // forcing names for the lines, from the first GetSweep
+  if (StatusOr<drum::v1::Sweep> s = client.GetSweep(id); s.ok()) names = *s;
+  StatusOr<drum::v1::Sweep> final_sweep =
+      client.WatchSweep(id, [&](const drum::v1::WatchSweepResponse& e) {
+        if (e.has_point()) {
+          const auto& p = e.point();
+          int quarter = 0;
+          if (p.has_progress() && p.progress().end_time() > 0 && p.progress().phase() != "settling") {
+            quarter = static_cast<int>(4 * p.progress().sim_time() / p.progress().end_time());
+          }
+          auto it = seen.find(p.index());
+          if (it != seen.end() && it->second == std::make_pair(static_cast<int>(p.run_state()), quarter)) {
+            return true;
+          }
+          seen[p.index()] = {static_cast<int>(p.run_state()), quarter};
+          std::string detail;
+          if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress()) {
+            detail = p.progress().phase();
+            if (p.progress().end_time() > 0) {
+              detail += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
+            }
+          }
+          auto add = [&detail](const std::string& part) {
+            detail += (detail.empty() ? "" : " ") + part;
+          };
+          if (p.has_delta_k_min()) add("Delta K_min = " + Num(p.delta_k_min(), 4) + " J");
+          if (!p.regime().empty()) add("(" + p.regime() + ")");
+          if (!p.failure_reason().empty()) add(p.failure_reason());
+          std::printf("point %d  forcing %s  Omega %g rpm  %s  %s\n", p.index(),
+                      ForcingName(names, p.forcing_index()).c_str(), p.omega_rpm(),
+                      StateName(p.run_state()).c_str(), detail.c_str());
+        } else if (e.has_omega_c_fit()) {
+          const auto& f = e.omega_c_fit();
+          std::printf("fit    forcing %s: %s", ForcingName(names, f.forcing_index()).c_str(),
+                      HingeText(ToHingeFit(f)).c_str());
+          for (const auto& x : f.excluded_points()) {
+            std::printf("  excluded point %d (%g rpm): %s\n", x.point_index(), x.omega_rpm(),
+                        x.reason().c_str());
+          }
+        } else if (e.has_model_fit()) {
+          const auto& m = e.model_fit();
+          std::printf("model  fit over %d forcings: r1 = %s, r2 = %s, k = %s (rms %s rpm)%s\n",
+                      m.points_size(), Num(m.r1()).c_str(), Num(m.r2()).c_str(), Num(m.k()).c_str(),
+                      Num(m.rms_residual_rpm(), 3).c_str(),
+                      m.error().empty() ? "" : (" error: " + m.error()).c_str());
+        }
+        std::fflush(stdout);
+        return true;
+      });
+  if (!final_sweep.ok()) {
+    std::fprintf(stderr, "drumsim: %s\n", final_sweep.status().ToString().c_str());
+    std::fprintf(stderr, "drumsim: watch again with: drumsim sweep watch %s\n", id.c_str());
+    return ExitCodeFor(final_sweep.status());
+  }
+  std::fprintf(stderr, "sweep %s %s%s%s\n", id.c_str(), StateName(final_sweep->state()).c_str(),
+               final_sweep->failure_reason().empty() ? "" : ": ",
+               final_sweep->failure_reason().c_str());
+  return ExitCodeForRun(final_sweep->state());
+}
+
+// `plot sweep`: PREFIX_hinge.* and PREFIX_critical.* from the sweep's points and fits.
+int PlotSweep(DrumClient& client, const std::string& id, const std::string& out) {
+  if (out.empty()) return Fail(Status::InvalidArgument("--out PREFIX is required"));
+  StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
+  if (!sweep.ok()) return Fail(sweep.status());
+  const drum::v1::Sweep& s = *sweep;
+  std::vector<HingeSeries> series;
+  for (int i = 0; i < s.forcings_size(); ++i) {
+    HingeSeries hs;
+    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) + " um, f=" +
+              Num(s.forcings(i).frequency(), 4) + " Hz)";
+    for (const auto& p : s.points()) {
+      if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED ||
+          !p.has_delta_k_min()) {
+        continue;
+      }
+      hs.omega.push_back(p.omega_rpm());
+      hs.delta_k_min.push_back(p.delta_k_min());
+    }
+    for (const auto& f : s.omega_c_fits()) {
+      if (f.forcing_index() == i) hs.fit = ToHingeFit(f);
+    }
+    series.push_back(std::move(hs));
+  }
+  const std::string hinge_prefix = out + "_hinge";
+  if (Status st = WriteHingePlot(series, hinge_prefix, std::cout); !st.ok()) return Fail(st);
+
+  std::vector<CriticalPlotPoint> points;
+  for (const auto& f : s.omega_c_fits()) {
+    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
+    CriticalPlotPoint p;
+    p.name = ForcingName(s, f.forcing_index());
+    p.amplitude_um = AmplitudeUm(s, f.forcing_index());
+    p.omega_c = f.omega_c();
+    const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
+    p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
+    p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
+    points.push_back(p);
+  }
+  std::vector<ModelCurve> curves;
+  analysis::SelkovParams study;
+  study.eps = s.model_eps() > 0 ? s.model_eps() : study.eps;
+  if (s.has_model_fit() && s.model_fit().error().empty() && s.model_fit().r1() > 0 &&
+      s.model_fit().k() > 0) {
+    analysis::SelkovParams fitted;
+    fitted.eps = s.model_fit().eps();
+    fitted.r1 = s.model_fit().r1();
+    fitted.r2 = s.model_fit().r2();
+    fitted.k = s.model_fit().k();
+    curves.push_back({"model fitted to this sweep", "fitted", fitted});
+  } else {
+    curves.push_back({"model, the study's parameters (no fit yet)", "study", study});
+  }
+  const std::string critical_prefix = out + "_critical";
+  if (Status st = WriteCriticalPlot(points, curves, critical_prefix, /*points_csv=*/true); !st.ok())
+    return Fail(st);
+  std::cout << "wrote " << hinge_prefix << ".{svg,png,gp,csv}, " << hinge_prefix << "_fits.csv, "
+            << critical_prefix << ".{svg,png,gp,csv}, " << critical_prefix << "_points.csv\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+void AddSweepCommands(CLI::App& app, int* exit_code) {
+  CLI::App* sweep = app.add_subcommand(
+      "sweep", "parameter sweeps on drumsimd: forcings (A, f) x drum speeds Omega over one scene");
+  sweep->require_subcommand(1);
+  // submit
+  {
+    auto* sub = sweep->add_subcommand(
+        "submit",
+        "queue a sweep; prints its id on the first line. Units: A in um, f in Hz, Omega in rpm");
+    auto common = std::make_shared<Common>();
+    struct Args {
+      std::string scene_file, request_id, preset;
+      std::vector<std::string> sets, forcings;
+      std::vector<double> omegas;
+      bool paper = false, watch = false;
+      double eps = 0;
+    };
+    auto args = std::make_shared<Args>();
+    AddCommon(sub, common);
+    sub->add_option("--preset", args->preset,
+                    "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
+                    "--forcing/--omega replace those lists")
+        ->check(CLI::IsMember({"paper"}));
+    sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
+    sub->add_option("--set", args->sets,
+                    "override a base scene key: key.path=value (repeatable)");
+    sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
+    sub->add_option("--forcing", args->forcings,
+                    "a forcing A_um:f_Hz[:label]: amplitude in um (micrometres), frequency in Hz, "
+                    "e.g. 0.833:120:h (repeatable)");
+    sub->add_option("--model-eps", args->eps, "eps held fixed in the model fit (default 0.01)");
+    sub->add_option("--request-id", args->request_id,
+                    "idempotency key: a retry returns the same sweep");
+    sub->add_flag("--watch", args->watch, "follow the sweep until it ends (like sweep watch)");
+    sub->callback([common, args, exit_code] {
+      drum::v1::CreateSweepRequest request;
+      if (!args->scene_file.empty() || !args->sets.empty()) {
+        StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
+        if (!scene.ok()) {
+          *exit_code = Fail(scene.status());
+          return;
+        }
+        request.set_scene_json(scene->dump());
+      }
+      for (const std::string& text : args->forcings) {
+        StatusOr<drum::v1::Forcing> f = ParseForcing(text);
+        if (!f.ok()) {
+          *exit_code = Fail(f.status());
+          return;
+        }
+        *request.add_forcings() = *f;
+      }
+      for (double w : args->omegas) request.add_omega_rpm(w);
+      request.set_preset(args->preset);
+      if (args->eps != 0) request.set_model_eps(args->eps);
+      request.set_request_id(args->request_id);
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
+      if (!created.ok()) {
+        *exit_code = Fail(created.status());
+        return;
+      }
+      std::printf("%s\n", created->id().c_str());
+      std::fflush(stdout);
+      *exit_code = args->watch ? FollowSweep(client, created->id()) : kExitOk;
+    });
+  }
+  // get
+  {
+    auto* sub = sweep->add_subcommand(
+        "get", "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
+               "forcing and the model fit");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    auto output = std::make_shared<std::string>("text");
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "sweep id")->required();
+    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    sub->callback([common, id, output, exit_code] {
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Sweep> s = client.GetSweep(*id);
+      if (!s.ok()) {
+        *exit_code = Fail(s.status());
+        return;
+      }
+      if (*output == "json") {
+        std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
+      } else {
+        PrintSweepText(*s);
+      }
+      *exit_code = kExitOk;
+    });
+  }
+  // list
+  {
+    auto* sub = sweep->add_subcommand("list", "list sweeps, newest first");
+    auto common = std::make_shared<Common>();
+    auto limit = std::make_shared<int>(20);
+    auto output = std::make_shared<std::string>("text");
+    AddCommon(sub, common);
+    sub->add_option("--limit", *limit, "at most this many sweeps (default 20)")
+        ->check(CLI::PositiveNumber);
+    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    sub->callback([common, limit, output, exit_code] {
+      DrumClient client(common->ClientOptions());
+      drum::v1::ListSweepsRequest request;
+      std::vector<drum::v1::Sweep> sweeps;
+      while (static_cast<int>(sweeps.size()) < *limit) {
+        request.set_page_size(std::min(*limit - static_cast<int>(sweeps.size()), 1000));
+        StatusOr<drum::v1::ListSweepsResponse> page = client.ListSweeps(request);
+        if (!page.ok()) {
+          *exit_code = Fail(page.status());
+          return;
+        }
+        for (const auto& s : page->sweeps()) sweeps.push_back(s);
+        if (page->next_page_token().empty()) break;
+        request.set_page_token(page->next_page_token());
+      }
+      if (*output == "json") {
+        nlohmann::json list = nlohmann::json::array();
+        for (const auto& s : sweeps) list.push_back(SweepToJson(s));
+        std::printf("%s\n", list.dump(2).c_str());
+      } else {
+        std::printf("%-20s %-10s %8s %8s %6s  %s\n", "ID", "STATE", "FORCINGS", "SPEEDS", "DONE",
+                    "FITS");
+        for (const auto& s : sweeps) {
+          int done = 0;
+          for (const auto& p : s.points()) {
+            done += p.run_state() == drum::v1::RUN_STATE_SUCCEEDED ||
+                    p.run_state() == drum::v1::RUN_STATE_FAILED ||
+                    p.run_state() == drum::v1::RUN_STATE_CANCELLED;
+          }
+          std::printf("%-20s %-10s %8d %8d %6s  %d omega_c%s\n", s.id().c_str(),
+                      StateName(s.state()).c_str(), s.forcings_size(), s.omega_rpm_size(),
+                      (std::to_string(done) + "/" + std::to_string(s.points_size())).c_str(),
+                      s.omega_c_fits_size(), s.has_model_fit() ? ", model" : "");
+        }
+      }
+      *exit_code = kExitOk;
+    });
+  }
+  // watch
+  {
+    auto* sub = sweep->add_subcommand(
+        "watch", "follow a sweep: progress per point and the fits as they are made; exit 0 if it "
+                 "SUCCEEDED (3 failed, 4 cancelled)");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "sweep id")->required();
+    sub->callback([common, id, exit_code] {
+      DrumClient client(common->ClientOptions());
+      *exit_code = FollowSweep(client, *id);
+    });
+  }
+  // plot sweep
+  if (CLI::App* plot = app.get_subcommand("plot"); plot != nullptr) {
+    auto* sub = plot->add_subcommand(
+        "sweep",
+        "a drumsimd sweep's plots: PREFIX_hinge (Delta K_min vs Omega with the hinge fits, "
+        "Omega_c marked) and PREFIX_critical (Omega_c vs A in um with the model's Hopf curve), "
+        "each .svg/.png/.gp/.csv");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    auto out = std::make_shared<std::string>();
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "sweep id")->required();
+    sub->add_option("--out", *out, "output prefix")->required();
+    sub->callback([common, id, out, exit_code] {
+      DrumClient client(common->ClientOptions());
+      *exit_code = PlotSweep(client, *id, *out);
+    });
+  }
+}
+
+}  // namespace drum::client

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# The sweep demo: installs the Debian packages, builds drumsim, starts drumsimd on
+# its store (./drumsim-data/drumsim.db, a free port), submits a SMALL sweep, watches
+# it, prints `drumsim sweep get` (the points, Omega_c per forcing, the model fit),
+# writes the plots with `drumsim plot sweep` into ./drumsim-out/sweep-demo/, and
+# stops the daemon (SIGTERM drain).
+#
+# The sweep: a reduced drum (300 grains of 1 mm in a 20 mm x 5 mm drum, ~10% fill,
+# SWEEP_DURATION s of rotation per point, default 3 s; the steady window is its
+# second half) under 3 of the study's forcings (sets a, f, h: A = 0, 0.555,
+# 0.833 um at 120 Hz) at Omega = 1, 2, 4, 6, 8, 10 rpm: 18 runs sharing one settled
+# bed (the bed cache), a few minutes on 2 workers. Override the lists with
+# SWEEP_FORCINGS ("A_um:f_Hz:label ...") and SWEEP_OMEGAS ("1 2 ..."), and the base
+# scene with SWEEP_SCENE_ARGS (e.g. "--set time.duration=2" for the paper's drum).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./deploy/install-deps.sh
+BUILD_DIR=${BUILD_DIR:-build}
+# The project defaults to a Release build; an existing build dir keeps its type.
+cmake -S . -B "$BUILD_DIR" >/dev/null
+cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
+DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
+OUT=${DRUMSIM_OUT:-$PWD/drumsim-out/sweep-demo}
+mkdir -p "$DATA" "$OUT"
+rm -f "$DATA/drumsimd.port"
+"$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$DATA/drumsimd.port" \
+  --store "$DATA/drumsim.db" --bed-cache "$DATA/beds" --workers "${WORKERS:-2}" \
+  >>"$DATA/drumsimd.log" 2>&1 &
+daemon=$!
+trap 'kill -TERM $daemon 2>/dev/null; wait $daemon 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do
+  [ -s "$DATA/drumsimd.port" ] && break
+  kill -0 $daemon 2>/dev/null || { echo "drumsimd failed to start; see $DATA/drumsimd.log" >&2; exit 1; }
+  sleep 0.1
+done
+export DRUMSIM_SERVER=127.0.0.1:$(cat "$DATA/drumsimd.port")
+DRUMSIM="$BUILD_DIR/client/drumsim"
+until "$DRUMSIM" sweep list --limit 1 >/dev/null 2>&1; do sleep 0.2; done
+echo "drumsimd serving on $DRUMSIM_SERVER (store $DATA/drumsim.db, log $DATA/drumsimd.log)"
+
+if [ -n "${SWEEP_SCENE_ARGS:-}" ]; then
+  read -r -a args <<<"$SWEEP_SCENE_ARGS"
+else
+  args=(--set particles.count=300 --set drum.diameter=0.02 --set drum.length=0.005
+        --set time.duration="${SWEEP_DURATION:-3}")
+fi
+for f in ${SWEEP_FORCINGS:-0:120:a 0.555:120:f 0.833:120:h}; do args+=(--forcing "$f"); done
+for w in ${SWEEP_OMEGAS:-1 2 4 6 8 10}; do args+=(--omega "$w"); done
+start=$(date +%s)
+id=$("$DRUMSIM" sweep submit "${args[@]}" | head -n 1)
+echo "submitted sweep $id: drumsim sweep submit ${args[*]}"
+status=0
+"$DRUMSIM" sweep watch "$id" || status=$?
+echo "sweep wall time: $(( $(date +%s) - start )) s"
+"$DRUMSIM" sweep get "$id"
+"$DRUMSIM" plot sweep "$id" --out "$OUT/$id"
+echo "plots: $OUT/$id""_hinge.png, $OUT/$id""_critical.png (and .svg, .gp, .csv)"
+exit $status

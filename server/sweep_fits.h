@@ -1,0 +1,66 @@
+// The service-side fits of a sweep (docs/analysis.md, "Service-side fits"):
+//
+//  - per forcing, once all of its points are terminal: the Omega_c hinge fit
+//    (analysis::FitHinge) on (omega_rpm, delta_k_min) of its SUCCEEDED points with
+//    a Delta K_min; every other point is listed in "excluded_points" with its reason;
+//  - once at least three forcings have outcome "transition": the model fit
+//    (analysis::FitSelkovModel, eps fixed at the spec's model_eps) to (A in um,
+//    Omega_c in rpm, sigma), sigma = (interval_high - interval_low)/3.92 when both
+//    ends are bounded, else the standard error; unweighted unless every point has
+//    a sigma > 0.
+//
+// The results are JSON (the fits table's result_json; keys below). They are
+// deterministic functions of the points, so recomputing an unchanged forcing gives
+// the identical text and the coordinator can skip the write.
+//
+// Pure functions, thread-safe.
+#ifndef DRUM_SERVER_SWEEP_FITS_H_
+#define DRUM_SERVER_SWEEP_FITS_H_
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server/sweep_spec.h"
+#include "storage/run_store.h"
+
+namespace drum::server {
+
+// What a sweep point's run contributes: its state and, from its summary, Delta K_min.
+struct PointResult {
+  storage::RunState state = storage::RunState::kQueued;
+  std::optional<double> delta_k_min;  // J; set for a SUCCEEDED run with a steady window
+  std::string regime;                 // "" if not classified
+  std::string failure_reason;
+};
+PointResult PointResultOf(const storage::RunRecord& run);
+
+// The Omega_c fit of forcing `forcing` from `points` (all points of the sweep, in
+// point order, points.size() == spec.PointCount()). Keys: forcing_index,
+// forcing_key, label, amplitude (m), frequency (Hz), outcome (HingeOutcomeName),
+// n, omega_c, c, a, sse, sse_line, sse_constant, omega_c_stderr, interval {low,
+// high, low_bounded, high_bounded}, omega_min, omega_max, used_points [index],
+// excluded_points [{point, omega_rpm, state, reason}]; NaN as null.
+nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
+                             const std::vector<PointResult>& points);
+
+// True when every point of `forcing` is terminal.
+bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<PointResult>& points);
+
+// The model fit from the Omega_c fits made so far (`omega_c_fits`: the JSON above,
+// any order), or nullopt when fewer than three have outcome "transition". Keys:
+// eps, r1, r2, k, std_errors [r1, r2, k], std_errors_valid, chi2,
+// rms_residual_rpm, converged, weighted, iterations, points [{forcing_index,
+// forcing_key, amplitude_um, omega_c_rpm, sigma_rpm, residual_rpm}], and "error"
+// (instead of the parameters) when the fit itself failed.
+std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
+                                           const std::vector<nlohmann::json>& omega_c_fits);
+
+// The fit kinds in the store.
+inline constexpr char kOmegaCFitKind[] = "omega_c";
+inline constexpr char kModelFitKind[] = "model";
+
+}  // namespace drum::server
+
+#endif  // DRUM_SERVER_SWEEP_FITS_H_

@@ -1,0 +1,231 @@
+#include "server/sweep_spec.h"
+
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include "engine/scene.h"
+#include "server/scene_conversion.h"
+
+namespace drum::server {
+
+namespace {
+
+constexpr double kMaxAmplitudeM = 1e-3;   // the engine's vibration.amplitude range
+constexpr double kMaxFrequencyHz = 1e4;   // the engine's vibration.frequency range
+constexpr double kMaxOmegaRpm = 120;      // the engine's drum.omega_rpm range
+constexpr size_t kMaxLabelBytes = 64;
+
+std::string Number(double v) {
+  std::ostringstream os;
+  os.precision(12);
+  os << v;
+  return os.str();
+}
+
+Status OutOfRange(const std::string& field, double v, const std::string& allowed) {
+  return Status::InvalidArgument(field + ": value " + Number(v) + " is out of range; allowed " +
+                                 allowed);
+}
+
+// The base scene's JSON as given (unresolved), like CreateRun's scene source.
+StatusOr<nlohmann::json> RawBaseScene(const drum::v1::CreateSweepRequest& request) {
+  switch (request.scene_source_case()) {
+    case drum::v1::CreateSweepRequest::kScene:
+      return SceneProtoToJson(request.scene());
+    case drum::v1::CreateSweepRequest::kSceneJson: {
+      nlohmann::json j =
+          nlohmann::json::parse(request.scene_json(), nullptr, /*allow_exceptions=*/false);
+      if (j.is_discarded() || !j.is_object()) {
+        return Status::InvalidArgument("scene_json: not a JSON object");
+      }
+      return j;
+    }
+    case drum::v1::CreateSweepRequest::SCENE_SOURCE_NOT_SET:
+      break;
+  }
+  return nlohmann::json::object();
+}
+
+}  // namespace
+
+const std::vector<double>& PaperOmegasRpm() {
+  static const std::vector<double> omegas = {1, 2, 3, 4, 5, 6, 8, 10};
+  return omegas;
+}
+
+const std::vector<SweepForcing>& PaperForcings() {
+  static const std::vector<SweepForcing> forcings = [] {
+    // SCIENCE.md section 1, Table 2: set, f (Hz), A (um).
+    const struct {
+      const char* label;
+      double f_hz;
+      double a_um;
+    } table[] = {{"a", 120, 0},     {"b", 240, 0.208}, {"c", 120, 0.277}, {"d", 120, 0.333},
+                 {"e", 240, 0.416}, {"f", 120, 0.555}, {"g", 120, 0.714}, {"h", 120, 0.833},
+                 {"i", 120, 1.166}, {"j", 120, 1.416}, {"k", 120, 1.666}};
+    std::vector<SweepForcing> out;
+    for (const auto& row : table) {
+      SweepForcing f;
+      f.amplitude = row.a_um * 1e-6;
+      f.frequency = row.f_hz;
+      f.label = row.label;
+      f.key = ForcingKey(f.amplitude, f.frequency);
+      out.push_back(std::move(f));
+    }
+    return out;
+  }();
+  return forcings;
+}
+
+std::string ForcingKey(double amplitude_m, double frequency_hz) {
+  char buf[96];
+  std::snprintf(buf, sizeof(buf), "A=%.9g,f=%.9g", amplitude_m, frequency_hz);
+  return buf;
+}
+
+StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
+                                        std::vector<std::string>* point_scenes) {
+  point_scenes->clear();
+  SweepSpec spec;
+  if (!request.preset().empty() && request.preset() != "paper") {
+    return Status::InvalidArgument("preset: unknown value \"" + request.preset() +
+                                   "\"; allowed \"\" (none) or \"paper\"");
+  }
+  spec.preset = request.preset();
+  const bool paper = spec.preset == "paper";
+
+  if (request.forcings_size() > 0) {
+    if (static_cast<size_t>(request.forcings_size()) > kMaxSweepForcings) {
+      return Status::InvalidArgument("forcings: " + std::to_string(request.forcings_size()) +
+                                     " given; at most " + std::to_string(kMaxSweepForcings));
+    }
+    for (int i = 0; i < request.forcings_size(); ++i) {
+      const drum::v1::Forcing& in = request.forcings(i);
+      const std::string field = "forcings[" + std::to_string(i) + "]";
+      if (!(in.amplitude() >= 0 && in.amplitude() <= kMaxAmplitudeM)) {
+        return OutOfRange(field + ".amplitude", in.amplitude(), "[0, 0.001] m");
+      }
+      if (!(in.frequency() >= 0 && in.frequency() <= kMaxFrequencyHz)) {
+        return OutOfRange(field + ".frequency", in.frequency(), "[0, 10000] Hz");
+      }
+      if (in.label().size() > kMaxLabelBytes) {
+        return Status::InvalidArgument(field + ".label: longer than 64 bytes");
+      }
+      SweepForcing f;
+      f.amplitude = in.amplitude();
+      f.frequency = in.frequency();
+      f.label = in.label();
+      f.key = ForcingKey(f.amplitude, f.frequency);
+      for (size_t j = 0; j < spec.forcings.size(); ++j) {
+        if (spec.forcings[j].key == f.key) {
+          return Status::InvalidArgument(field + ": the same (amplitude, frequency) as forcings[" +
+                                         std::to_string(j) + "] (" + f.key + ")");
+        }
+      }
+      spec.forcings.push_back(std::move(f));
+    }
+  } else if (paper) {
+    spec.forcings = PaperForcings();
+  } else {
+    return Status::InvalidArgument("forcings: at least one forcing is required (or preset \"paper\")");
+  }
+
+  if (request.omega_rpm_size() > 0) {
+    if (static_cast<size_t>(request.omega_rpm_size()) > kMaxSweepOmegas) {
+      return Status::InvalidArgument("omega_rpm: " + std::to_string(request.omega_rpm_size()) +
+                                     " given; at most " + std::to_string(kMaxSweepOmegas));
+    }
+    std::set<double> seen;
+    for (int i = 0; i < request.omega_rpm_size(); ++i) {
+      const double w = request.omega_rpm(i);
+      const std::string field = "omega_rpm[" + std::to_string(i) + "]";
+      if (!(w >= 0 && w <= kMaxOmegaRpm)) return OutOfRange(field, w, "[0, 120] rpm");
+      if (!seen.insert(w).second) {
+        return Status::InvalidArgument(field + ": value " + Number(w) + " is given twice");
+      }
+      spec.omega_rpm.push_back(w);
+    }
+  } else if (paper) {
+    spec.omega_rpm = PaperOmegasRpm();
+  } else {
+    return Status::InvalidArgument(
+        "omega_rpm: at least one drum speed is required (or preset \"paper\")");
+  }
+  if (spec.PointCount() > kMaxSweepPoints) {
+    return Status::InvalidArgument(
+        "forcings x omega_rpm: " + std::to_string(spec.PointCount()) + " points; at most " +
+        std::to_string(kMaxSweepPoints));
+  }
+
+  if (request.has_model_eps()) {
+    const double eps = request.model_eps();
+    if (!(eps > 0 && eps <= 10)) return OutOfRange("model_eps", eps, "(0, 10]");
+    spec.model_eps = eps;
+  }
+
+  StatusOr<nlohmann::json> raw = RawBaseScene(request);
+  if (!raw.ok()) return raw.status();
+  {
+    StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
+    if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
+    spec.base_scene = engine::SceneToJson(*base);
+  }
+  for (size_t p = 0; p < spec.PointCount(); ++p) {
+    const SweepForcing& f = spec.forcings[spec.ForcingOf(p)];
+    nlohmann::json scene = *raw;
+    scene["vibration"]["amplitude"] = f.amplitude;
+    scene["vibration"]["frequency"] = f.frequency;
+    scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
+    StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
+    if (!resolved.ok()) {
+      return Status::InvalidArgument(
+          "point " + std::to_string(p) + " (forcings[" + std::to_string(spec.ForcingOf(p)) +
+          "] x omega_rpm[" + std::to_string(p % spec.omega_rpm.size()) +
+          "]): " + resolved.status().message());
+    }
+    point_scenes->push_back(engine::SceneToJson(*resolved).dump());
+  }
+  return spec;
+}
+
+nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
+  nlohmann::json forcings = nlohmann::json::array();
+  for (const SweepForcing& f : spec.forcings) {
+    forcings.push_back(
+        {{"amplitude", f.amplitude}, {"frequency", f.frequency}, {"label", f.label}, {"key", f.key}});
+  }
+  return {{"version", 1},          {"base_scene", spec.base_scene}, {"forcings", forcings},
+          {"omega_rpm", spec.omega_rpm}, {"preset", spec.preset}, {"model_eps", spec.model_eps}};
+}
+
+StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  auto bad = [](const std::string& what) {
+    return Status::DataLoss("stored sweep spec is malformed: " + what);
+  };
+  if (!j.is_object()) return bad("not a JSON object");
+  SweepSpec spec;
+  try {
+    spec.base_scene = j.at("base_scene");
+    for (const auto& f : j.at("forcings")) {
+      SweepForcing out;
+      out.amplitude = f.at("amplitude").get<double>();
+      out.frequency = f.at("frequency").get<double>();
+      out.label = f.value("label", "");
+      out.key = f.value("key", ForcingKey(out.amplitude, out.frequency));
+      spec.forcings.push_back(std::move(out));
+    }
+    spec.omega_rpm = j.at("omega_rpm").get<std::vector<double>>();
+    spec.preset = j.value("preset", "");
+    spec.model_eps = j.value("model_eps", 0.01);
+  } catch (const nlohmann::json::exception& e) {
+    return bad(e.what());
+  }
+  if (spec.omega_rpm.empty() || spec.forcings.empty()) return bad("no forcings or no speeds");
+  return spec;
+}
+
+}  // namespace drum::server

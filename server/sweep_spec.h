@@ -1,0 +1,74 @@
+// SweepSpec: what a sweep is (a grid of forcings (A, f) x drum speeds Omega over
+// one base scene), how a CreateSweepRequest becomes one (validation naming the
+// request field, the "paper" preset, the point scenes validated by the engine),
+// and its JSON form, stored as the sweep's spec_json (docs/service.md, "Sweeps").
+//
+// Point i is forcing i / omega_rpm.size() at omega_rpm[i % omega_rpm.size()]
+// (forcing-major), and its run has sweep_point = i.
+//
+// Units: amplitude in m and frequency in Hz (SI, as the scene), Omega in rpm.
+// Pure functions, thread-safe.
+#ifndef DRUM_SERVER_SWEEP_SPEC_H_
+#define DRUM_SERVER_SWEEP_SPEC_H_
+
+#include <cstddef>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "drum/v1/drum_service.pb.h"
+#include "engine/status.h"
+
+namespace drum::server {
+
+struct SweepForcing {
+  double amplitude = 0;  // m
+  double frequency = 0;  // Hz
+  std::string label;     // e.g. "a"; "" if none
+  std::string key;       // ForcingKey(amplitude, frequency): the fit's forcing_key
+};
+
+struct SweepSpec {
+  nlohmann::json base_scene;  // the resolved base scene (every key present)
+  std::vector<SweepForcing> forcings;
+  std::vector<double> omega_rpm;  // rpm
+  std::string preset;             // "" or "paper"
+  double model_eps = 0.01;        // eps held fixed in the model fit
+
+  size_t PointCount() const { return forcings.size() * omega_rpm.size(); }
+  size_t ForcingOf(size_t point) const { return point / omega_rpm.size(); }
+  double OmegaOf(size_t point) const { return omega_rpm[point % omega_rpm.size()]; }
+};
+
+// Limits of a sweep request.
+inline constexpr size_t kMaxSweepForcings = 100;
+inline constexpr size_t kMaxSweepOmegas = 200;
+inline constexpr size_t kMaxSweepPoints = 5000;
+
+// The default Omega list of preset "paper" (rpm): 1, 2, 3, 4, 5, 6, 8, 10, the
+// study's range ("typically 1 to 10 rpm"), denser where Omega_c lies (2.6-4.2 rpm
+// in the model for A <= 1 um).
+const std::vector<double>& PaperOmegasRpm();
+// The study's Table 2 forcings, sets a-k (SCIENCE.md section 1), A in m.
+const std::vector<SweepForcing>& PaperForcings();
+
+// "A=<amplitude m>,f=<frequency Hz>" with up to 9 significant digits, e.g.
+// "A=8e-07,f=120": the forcing's key in the store's fits table.
+std::string ForcingKey(double amplitude_m, double frequency_hz);
+
+// Validates `request`, applies its preset, and resolves the base scene and every
+// point scene through the engine (SceneFromJson). On success *point_scenes holds
+// the resolved JSON text of each point, in point order. INVALID_ARGUMENT naming
+// the field, e.g. "forcings[2].amplitude: value -1 is out of range; allowed [0,
+// 0.001] m", "omega_rpm[0]: ...", "preset: ...", "scene: <engine message>", or
+// "point 5 (forcings[1] x omega_rpm[2]): <engine message>".
+StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
+                                        std::vector<std::string>* point_scenes);
+
+// The stored form. SweepSpecFromJson: DATA_LOSS for a malformed stored spec.
+nlohmann::json SweepSpecToJson(const SweepSpec& spec);
+StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text);
+
+}  // namespace drum::server
+
+#endif  // DRUM_SERVER_SWEEP_SPEC_H_

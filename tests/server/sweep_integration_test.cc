@@ -1,0 +1,354 @@
+// Integration tests of sweeps against the real drumsimd (DRUMSIMD_PATH) and drumsim
+// (DRUMSIM_PATH): a tiny sweep (three explicit particles, fractions of a simulated
+// second per point) runs every point, stores a fit per forcing and ends SUCCEEDED;
+// validation, idempotency, cancelled and failing points, kill -9 mid-sweep, the
+// WatchSweep stream and the CLI. Each sweep finishes in a few seconds.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/drum_client.h"
+#include "tests/server/test_util.h"
+
+namespace drum::server_test {
+namespace {
+
+using client::DrumClient;
+using drum::v1::Sweep;
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+class SweepDaemonTest : public ::testing::Test {
+ protected:
+  void StartDaemon(std::vector<std::string> extra_args = {"--workers", "2"}) {
+    daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::move(extra_args));
+    daemon_->Start();
+    ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  }
+  void TearDown() override {
+    if (HasFailure() && daemon_)
+      std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
+  }
+  DrumClient Client() {
+    DrumClient::Options o;
+    o.server = daemon_->address();
+    o.timeout_seconds = 10;
+    return DrumClient(o);
+  }
+
+  // Forcings A (um) at 120 Hz x `omegas` over TinyScene(duration, 0.01).
+  static drum::v1::CreateSweepRequest Request(const std::vector<double>& amplitudes_um,
+                                              const std::vector<double>& omegas,
+                                              double duration = 0.2) {
+    drum::v1::CreateSweepRequest r;
+    r.set_scene_json(TinyScene(duration, 0.01).dump());
+    for (size_t i = 0; i < amplitudes_um.size(); ++i) {
+      drum::v1::Forcing* f = r.add_forcings();
+      f->set_amplitude(amplitudes_um[i] * 1e-6);
+      f->set_frequency(120);
+      f->set_label(std::string(1, static_cast<char>('a' + i)));
+    }
+    for (double w : omegas) r.add_omega_rpm(w);
+    return r;
+  }
+
+  Sweep WaitSweep(const std::string& id, const std::function<bool(const Sweep&)>& pred,
+                  double seconds = 40) {
+    const auto start = std::chrono::steady_clock::now();
+    Sweep last;
+    while (SecondsSince(start) < seconds) {
+      StatusOr<Sweep> s = Client().GetSweep(id);
+      if (s.ok()) {
+        last = *s;
+        if (pred(last)) return last;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return last;
+  }
+  static bool Terminal(const Sweep& s) {
+    return s.state() == drum::v1::RUN_STATE_SUCCEEDED || s.state() == drum::v1::RUN_STATE_FAILED ||
+           s.state() == drum::v1::RUN_STATE_CANCELLED;
+  }
+
+  TempDir dir_;
+  std::unique_ptr<DaemonProcess> daemon_;
+};
+
+TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTheSweep) {
+  StartDaemon();
+  // Long enough per point (about 2 s wall here, several of WatchSweep's 0.5 s
+  // polls) for progress reports while running.
+  StatusOr<Sweep> created = Client().CreateSweep(Request({0.0, 0.8}, {2, 5, 10}, 25.0));
+  ASSERT_TRUE(created.ok()) << created.status().ToString();
+  EXPECT_EQ(created->id().rfind("sweep-", 0), 0u);
+  EXPECT_EQ(created->state(), drum::v1::RUN_STATE_QUEUED);
+  ASSERT_EQ(created->points_size(), 6);
+  std::set<std::string> run_ids;
+  for (const auto& p : created->points()) {
+    // A worker may have claimed the first points already.
+    EXPECT_TRUE(p.run_state() == drum::v1::RUN_STATE_QUEUED ||
+                p.run_state() == drum::v1::RUN_STATE_RUNNING);
+    run_ids.insert(p.run_id());
+  }
+  EXPECT_EQ(run_ids.size(), 6u);
+  // Each point is an ordinary run that knows its sweep, with the point's scene.
+  StatusOr<drum::v1::Run> run = Client().GetRun(created->points(4).run_id());
+  ASSERT_TRUE(run.ok());
+  EXPECT_EQ(run->sweep_id(), created->id());
+  EXPECT_EQ(run->sweep_point(), 4);
+  nlohmann::json scene = nlohmann::json::parse(run->scene_json());
+  EXPECT_DOUBLE_EQ(scene["drum"]["omega_rpm"].get<double>(), 5);
+  EXPECT_DOUBLE_EQ(scene["vibration"]["amplitude"].get<double>(), 0.8e-6);
+  EXPECT_EQ(Client().GetRun(created->points(0).run_id())->sweep_point(), 0);
+
+  // WatchSweep: every point at the start, progress of running points, the fits,
+  // then the final sweep as the last message.
+  std::vector<drum::v1::WatchSweepResponse> events;
+  StatusOr<Sweep> final_sweep = Client().WatchSweep(
+      created->id(),
+      [&](const drum::v1::WatchSweepResponse& e) {
+        events.push_back(e);
+        return true;
+      },
+      60);
+  ASSERT_TRUE(final_sweep.ok()) << final_sweep.status().ToString();
+  ASSERT_FALSE(events.empty());
+  ASSERT_TRUE(events.back().has_sweep());
+  for (int p = 0; p < 6; ++p) {
+    ASSERT_TRUE(events[p].has_point()) << p;
+    EXPECT_EQ(events[p].point().index(), p);
+  }
+  int running_progress = 0, succeeded = 0, fits = 0;
+  for (const auto& e : events) {
+    if (e.has_point() && e.point().run_state() == drum::v1::RUN_STATE_RUNNING &&
+        e.point().has_progress() && e.point().progress().end_time() > 0) {
+      ++running_progress;
+    }
+    if (e.has_point() && e.point().run_state() == drum::v1::RUN_STATE_SUCCEEDED) ++succeeded;
+    if (e.has_omega_c_fit()) ++fits;
+  }
+  EXPECT_GT(running_progress, 0);
+  EXPECT_EQ(succeeded, 6) << "each point's end once";
+  EXPECT_EQ(fits, 2);
+
+  const Sweep& s = *final_sweep;
+  EXPECT_EQ(s.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_TRUE(s.has_finish_time());
+  ASSERT_EQ(s.omega_c_fits_size(), 2);
+  for (int f = 0; f < 2; ++f) {
+    const auto& fit = s.omega_c_fits(f);
+    EXPECT_EQ(fit.forcing_index(), f);
+    EXPECT_NE(fit.outcome(), drum::v1::HINGE_OUTCOME_UNSPECIFIED);
+    EXPECT_EQ(fit.n_points(), 3);
+    EXPECT_EQ(fit.used_points_size(), 3);
+    EXPECT_EQ(fit.excluded_points_size(), 0);
+  }
+  EXPECT_EQ(s.omega_c_fits(1).forcing_key(), "A=8e-07,f=120");
+  for (const auto& p : s.points()) {
+    EXPECT_EQ(p.run_state(), drum::v1::RUN_STATE_SUCCEEDED);
+    EXPECT_TRUE(p.has_delta_k_min());
+  }
+  // GetSweep agrees, and ListSweeps lists it.
+  StatusOr<Sweep> got = Client().GetSweep(s.id());
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->omega_c_fits_size(), 2);
+  drum::v1::ListSweepsRequest list;
+  StatusOr<drum::v1::ListSweepsResponse> page = Client().ListSweeps(list);
+  ASSERT_TRUE(page.ok());
+  ASSERT_EQ(page->sweeps_size(), 1);
+  EXPECT_EQ(page->sweeps(0).id(), s.id());
+  EXPECT_EQ(Client().GetSweep("sweep-000000000000").status().code(), StatusCode::kNotFound);
+  // Watching a finished sweep: the points, the fit(s), the final sweep at once.
+  std::vector<drum::v1::WatchSweepResponse> again;
+  StatusOr<Sweep> replay = Client().WatchSweep(s.id(), [&](const auto& e) {
+    again.push_back(e);
+    return true;
+  });
+  ASSERT_TRUE(replay.ok());
+  EXPECT_EQ(again.size(), 6u + 2u + 1u);
+  EXPECT_EQ(Client().WatchSweep("sweep-000000000000", [](const auto&) { return true; })
+                .status()
+                .code(),
+            StatusCode::kNotFound);
+}
+
+TEST_F(SweepDaemonTest, ValidationNamesTheFieldAndRequestIdIsIdempotent) {
+  StartDaemon({"--workers", "1", "--queue-limit", "10"});
+  drum::v1::CreateSweepRequest bad = Request({0.0, 0.8, -1e6}, {2, 5});
+  StatusOr<Sweep> r = Client().CreateSweep(bad);
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().message(),
+            "forcings[2].amplitude: value -1 is out of range; allowed [0, 0.001] m");
+  bad = Request({0.0}, {500});
+  EXPECT_EQ(Client().CreateSweep(bad).status().message(),
+            "omega_rpm[0]: value 500 is out of range; allowed [0, 120] rpm");
+  bad = Request({0.0}, {2});
+  bad.set_scene_json(R"({"drum": {"diameter": -1}})");
+  r = Client().CreateSweep(bad);
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().message().rfind("scene: drum.diameter: value -1", 0), 0u)
+      << r.status().message();
+  bad = Request({700.0}, {2});  // A = 0.7 mm > d/2: refused by the engine for the point
+  r = Client().CreateSweep(bad);
+  EXPECT_EQ(r.status().message().rfind("point 0 (forcings[0] x omega_rpm[0]): vibration.amplitude",
+                                       0),
+            0u)
+      << r.status().message();
+  drum::v1::ListSweepsRequest list;
+  EXPECT_EQ(Client().ListSweeps(list)->sweeps_size(), 0) << "nothing stored";
+  EXPECT_EQ(Client().ListRuns(drum::v1::ListRunsRequest())->runs_size(), 0);
+
+  // The queue limit counts the sweep's points.
+  EXPECT_EQ(Client().CreateSweep(Request({0.0, 0.5, 1.0, 1.5}, {2, 4, 6})).status().code(),
+            StatusCode::kResourceExhausted);
+
+  drum::v1::CreateSweepRequest good = Request({0.0}, {2, 4, 6}, 0.05);
+  good.set_request_id("sweep-req-1");
+  StatusOr<Sweep> a = Client().CreateSweep(good);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  StatusOr<Sweep> b = Client().CreateSweep(good);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  EXPECT_EQ(a->id(), b->id());
+  EXPECT_EQ(a->points(0).run_id(), b->points(0).run_id());
+  EXPECT_EQ(Client().ListRuns(drum::v1::ListRunsRequest())->runs_size(), 3) << "runs made once";
+  good.add_omega_rpm(8);
+  EXPECT_EQ(Client().CreateSweep(good).status().code(), StatusCode::kAlreadyExists);
+  Sweep done = WaitSweep(a->id(), Terminal);
+  EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED);
+}
+
+TEST_F(SweepDaemonTest, CancelledAndFailedPointsAreReportedInTheFitNotDropped) {
+  StartDaemon({"--workers", "1"});
+  // The first point runs long, so the others are still queued when we cancel one.
+  drum::v1::CreateSweepRequest req = Request({0.0}, {2, 4, 6, 8, 10}, 3.0);
+  StatusOr<Sweep> s = Client().CreateSweep(req);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  ASSERT_TRUE(Client().CancelRun(s->points(2).run_id()).ok());
+  Sweep done = WaitSweep(s->id(), Terminal);
+  ASSERT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  ASSERT_EQ(done.omega_c_fits_size(), 1);
+  const auto& fit = done.omega_c_fits(0);
+  EXPECT_EQ(fit.n_points(), 4);
+  ASSERT_EQ(fit.excluded_points_size(), 1);
+  EXPECT_EQ(fit.excluded_points(0).point_index(), 2);
+  EXPECT_DOUBLE_EQ(fit.excluded_points(0).omega_rpm(), 6);
+  EXPECT_EQ(fit.excluded_points(0).run_state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_EQ(fit.excluded_points(0).reason().rfind("CANCELLED", 0), 0u);
+  EXPECT_EQ(done.points(2).run_state(), drum::v1::RUN_STATE_CANCELLED);
+
+  // Every point diverges (a particle shot out of the drum): the sweep FAILED, each
+  // point listed with the engine's reason, and the watch ends ABORTED with the sweep.
+  drum::v1::CreateSweepRequest failing = Request({0.0, 0.5}, {2, 4}, 0.1);
+  nlohmann::json bad = TinyScene(0.1, 0.01);
+  bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
+  failing.set_scene_json(bad.dump());
+  StatusOr<Sweep> f = Client().CreateSweep(failing);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  StatusOr<Sweep> watched = Client().WatchSweep(f->id(), [](const auto&) { return true; }, 60);
+  ASSERT_TRUE(watched.ok()) << watched.status().ToString();
+  EXPECT_EQ(watched->state(), drum::v1::RUN_STATE_FAILED);
+  EXPECT_EQ(watched->failure_reason(), "every point failed");
+  ASSERT_EQ(watched->omega_c_fits_size(), 2);
+  for (const auto& ff : watched->omega_c_fits()) {
+    EXPECT_EQ(ff.outcome(), drum::v1::HINGE_OUTCOME_INSUFFICIENT_DATA);
+    ASSERT_EQ(ff.excluded_points_size(), 2);
+    EXPECT_NE(ff.excluded_points(0).reason().find("escaped"), std::string::npos)
+        << ff.excluded_points(0).reason();
+  }
+}
+
+TEST_F(SweepDaemonTest, KillNineMidSweepThenRestartCompletesItWithItsFits) {
+  StartDaemon({"--workers", "1"});
+  // 2 forcings x 3 speeds, about 0.5 s of work per point: killed after the first.
+  StatusOr<Sweep> s = Client().CreateSweep(Request({0.0, 0.8}, {2, 5, 10}, 4.0));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  Sweep mid = WaitSweep(s->id(), [](const Sweep& x) {
+    int done = 0;
+    for (const auto& p : x.points()) done += p.run_state() == drum::v1::RUN_STATE_SUCCEEDED;
+    return done >= 1;
+  });
+  ASSERT_EQ(mid.state(), drum::v1::RUN_STATE_RUNNING);
+  daemon_->Signal(SIGKILL);
+  EXPECT_EQ(daemon_->Wait(10), 128 + SIGKILL);
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  Sweep done = WaitSweep(s->id(), Terminal, 60);
+  ASSERT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.DebugString();
+  EXPECT_EQ(done.omega_c_fits_size(), 2);
+  for (const auto& p : done.points()) EXPECT_EQ(p.run_state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_NE(daemon_->Log().find("requeued"), std::string::npos);
+}
+
+// The drumsim sweep commands and plot sweep against the daemon.
+TEST_F(SweepDaemonTest, CliSubmitWatchGetListAndPlot) {
+  StartDaemon();
+  std::ofstream(dir_.File("tiny.json")) << TinyScene(0.2, 0.01).dump();
+  auto drumsim = [&](const std::string& args, std::string* out) {
+    const std::string cmd = "DRUMSIM_SERVER=" + daemon_->address() + " " + DRUMSIM_PATH + " " +
+                            args + " 2>" + dir_.File("cli.err");
+    FILE* p = popen(cmd.c_str(), "r");
+    if (p == nullptr) return -1;
+    out->clear();
+    char buf[4096];
+    while (fgets(buf, sizeof(buf), p) != nullptr) *out += buf;
+    const int status = pclose(p);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  };
+  std::string out;
+  ASSERT_EQ(drumsim("sweep submit --scene " + dir_.File("tiny.json") +
+                        " --set time.sample_interval=0.005 --forcing 0:120:a --forcing "
+                        "0.833:120:h --omega 2 --omega 4 --omega 6 --request-id cli-1 --watch",
+                    &out),
+            0)
+      << out;
+  const std::string id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(id.rfind("sweep-", 0), 0u) << out;
+  EXPECT_NE(out.find("fit    forcing h"), std::string::npos) << out;
+
+  ASSERT_EQ(drumsim("sweep get " + id, &out), 0);
+  EXPECT_NE(out.find("state:     SUCCEEDED"), std::string::npos) << out;
+  EXPECT_NE(out.find("Omega_c per forcing"), std::string::npos) << out;
+  EXPECT_NE(out.find("0.833"), std::string::npos) << "A in um" << out;
+  ASSERT_EQ(drumsim("sweep get " + id + " -o json", &out), 0);
+  nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << out;
+  EXPECT_EQ(j["state"], "SUCCEEDED");
+  EXPECT_EQ(j["points"].size(), 6u);
+  EXPECT_EQ(j["points"][0]["run_state"], "SUCCEEDED");
+  EXPECT_DOUBLE_EQ(j["base_scene"]["time"]["sample_interval"].get<double>(), 0.005);
+  ASSERT_EQ(drumsim("sweep list -o json", &out), 0);
+  EXPECT_EQ(nlohmann::json::parse(out).size(), 1u);
+  ASSERT_EQ(drumsim("sweep watch " + id, &out), 0) << "a finished sweep: exits at once";
+  EXPECT_EQ(drumsim("sweep get sweep-000000000000", &out), 5);
+  EXPECT_EQ(drumsim("sweep submit --forcing 1:120 --omega 500", &out), 2);
+  EXPECT_EQ(drumsim("sweep submit --forcing nope --omega 5", &out), 2);
+
+  const std::string prefix = dir_.File("plots/sw");
+  std::filesystem::create_directories(dir_.File("plots"));
+  ASSERT_EQ(drumsim("plot sweep " + id + " --out " + prefix, &out), 0) << out;
+  for (const char* suffix : {"_hinge.png", "_hinge.svg", "_hinge.csv", "_hinge_fits.csv",
+                             "_critical.png", "_critical.csv", "_critical_points.csv"}) {
+    EXPECT_GT(std::filesystem::file_size(prefix + suffix), 0u) << suffix;
+  }
+  std::ifstream hinge(prefix + "_hinge.csv");
+  std::string header;
+  std::getline(hinge, header);
+  EXPECT_EQ(header, "forcing,omega,delta_k_min,fitted");
+}
+
+}  // namespace
+}  // namespace drum::server_test
