@@ -36,12 +36,16 @@ Simulation::Simulation(const Scene& scene)
       gravity_(scene.gravity),
       params_(DeriveContactParams(scene)),
       walls_(DrumWalls::FromScene(scene)) {
-  const double margin = walls_.radius + 2 * radius_ + skin_;
-  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
-  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin},
-                       2 * radius_ + skin_);
+  ConfigureGrid();
   SelectKernels(scene);
   wall_offset_ = walls_.AxialOffset(0);
+}
+
+void Simulation::ConfigureGrid() {
+  // The drum's bounding box, with a particle and a skin of margin.
+  const double margin = walls_.radius + 2 * radius_ + skin_;
+  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
+  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin}, 2 * radius_ + skin_);
 }
 
 void Simulation::SelectKernels(const Scene& s) {
@@ -83,10 +87,7 @@ void Simulation::SetState(const std::vector<ParticleState>& state) {
   wall_rolling_.assign(n * kWallCount, Vec3{});
   wall_touching_.assign(n * kWallCount, 0);
   neighbors_ = NeighborList();
-  const double margin = walls_.radius + 2 * radius_ + skin_;
-  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
-  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin},
-                       2 * radius_ + skin_);
+  ConfigureGrid();
   needs_build_ = true;
 }
 

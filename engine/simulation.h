@@ -76,6 +76,7 @@ class Simulation {
   template <bool kSliding, bool kRolling, bool kClip>
   void WallForces();
   void SelectKernels(const Scene& scene);
+  void ConfigureGrid();
 
   // Constants (SI).
   double dt_, radius_, mass_, inv_mass_, inv_inertia_, skin_;
