@@ -68,31 +68,14 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
     if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
   }
   const auto& sm = out.summary;
-  nlohmann::json j;
+  nlohmann::json j = engine::RunSummaryToJson(sm);
   j["status"] = out.status.ok() ? "SUCCEEDED" : StatusCodeName(out.status.code());
   if (!out.status.ok()) j["failure_reason"] = out.status.message();
   j["scene"] = engine::SceneToJson(scene);
   j["seed"] = scene.seed;
-  j["build_version"] = engine::BuildVersion();
   j["particles"] = scene.ParticleCount();
-  j["steps"] = sm.steps;
-  j["settle_steps"] = sm.settle_steps;
-  j["wall_seconds"] = sm.wall_seconds;
-  j["cpu_seconds"] = sm.cpu_seconds;
   j["particle_steps_per_cpu_second"] =
       sm.cpu_seconds > 0 ? scene.ParticleCount() * static_cast<double>(sm.steps) / sm.cpu_seconds : 0.0;
-  j["settle_wall_seconds"] = sm.settle_wall_seconds;
-  j["particle_steps_per_second"] = sm.particle_steps_per_second;
-  j["delta_k_min"] = sm.delta_k_min_valid ? nlohmann::json(sm.delta_k_min) : nlohmann::json(nullptr);
-  if (sm.analysis.valid) {
-    j["regime"] = analysis::RegimeName(sm.analysis.regime);
-    j["avalanche_count"] = sm.analysis.avalanche_count;
-    j["mean_avalanche_period"] = std::isfinite(sm.analysis.mean_avalanche_period)
-                                     ? nlohmann::json(sm.analysis.mean_avalanche_period) : nlohmann::json(nullptr);
-  }
-  j["bed_from_cache"] = sm.bed_from_cache;
-  j["dt_over_critical"] = sm.dt_over_critical;
-  j["warnings"] = sm.warnings;
   const double steps = std::max<double>(1, sm.profile.steps);
   const double n = static_cast<double>(scene.ParticleCount());
   j["profile_ns_per_particle_step"] = {

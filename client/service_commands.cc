@@ -86,7 +86,16 @@ void PrintRunText(const drum::v1::Run& run) {
   if (run.has_summary()) {
     const auto& s = run.summary();
     if (s.has_delta_k_min()) std::printf("delta_k_min: %.6g J\n", s.delta_k_min());
-    if (!s.regime().empty()) std::printf("regime:    %s\n", s.regime().c_str());
+    if (!s.regime().empty()) {
+      std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
+                  static_cast<long long>(s.avalanche_count()));
+      if (s.has_mean_avalanche_period()) std::printf(", mean period %.3g s", s.mean_avalanche_period());
+      std::printf(")\n");
+    }
+    if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
+      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n", s.surface_angle_before(),
+                  s.surface_angle_after());
+    }
     std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
                 s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
   }

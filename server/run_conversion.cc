@@ -39,6 +39,14 @@ void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
   if (auto it = j.find("regime"); it != j.end() && it->is_string()) {
     out->set_regime(it->get<std::string>());
   }
+  if (auto it = j.find("avalanche_count"); it != j.end() && it->is_number()) {
+    out->set_avalanche_count(it->get<int64_t>());
+  }
+  for (auto [key, setter] : {std::pair{"mean_avalanche_period", &drum::v1::RunSummary::set_mean_avalanche_period},
+                             std::pair{"surface_angle_before", &drum::v1::RunSummary::set_surface_angle_before},
+                             std::pair{"surface_angle_after", &drum::v1::RunSummary::set_surface_angle_after}}) {
+    if (auto it = j.find(key); it != j.end() && it->is_number()) (out->*setter)(it->get<double>());
+  }
   if (auto it = j.find("build_version"); it != j.end() && it->is_string()) {
     out->set_build_version(it->get<std::string>());
   }
@@ -141,24 +149,6 @@ drum::v1::RunProgress ProgressToProto(const engine::Progress& p) {
   out.set_steps_per_second(p.steps_per_second);
   out.set_eta_seconds(p.eta_seconds);
   return out;
-}
-
-nlohmann::json SummaryToJson(const engine::RunSummary& s, const std::string& regime) {
-  nlohmann::json j;
-  j["delta_k_min"] = s.delta_k_min_valid && std::isfinite(s.delta_k_min)
-                         ? nlohmann::json(s.delta_k_min)
-                         : nlohmann::json(nullptr);
-  j["particle_steps_per_second"] = s.particle_steps_per_second;
-  j["steps"] = s.steps;
-  j["wall_seconds"] = s.wall_seconds;
-  j["settle_steps"] = s.settle_steps;
-  j["settle_wall_seconds"] = s.settle_wall_seconds;
-  j["bed_from_cache"] = s.bed_from_cache;
-  j["dt_over_critical"] = s.dt_over_critical;
-  j["warnings"] = s.warnings;
-  j["build_version"] = engine::BuildVersion();
-  if (!regime.empty()) j["regime"] = regime;
-  return j;
 }
 
 }  // namespace drum::server

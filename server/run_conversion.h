@@ -34,7 +34,6 @@ drum::v1::RunProgress ProgressToProto(const engine::Progress& progress);
 // particle_steps_per_second, steps, wall_seconds, settle_steps,
 // settle_wall_seconds, bed_from_cache, dt_over_critical, warnings, build_version,
 // regime.
-nlohmann::json SummaryToJson(const engine::RunSummary& summary, const std::string& regime);
 
 }  // namespace drum::server
 

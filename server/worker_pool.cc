@@ -21,17 +21,6 @@ double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// The analysis's regime name for a finished run, "" when it cannot classify it.
-std::string ClassifyRegime(const engine::Scene& scene, const std::vector<engine::Sample>& samples) {
-  const double energy_scale =
-      scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
-  if (samples.empty() || !(energy_scale > 0)) return "";
-  StatusOr<analysis::RunAnalysis> a = analysis::AnalyzeRun(samples, scene.steady_window_start,
-                                                           scene.steady_window_end, energy_scale);
-  if (!a.ok() || !a->valid) return "";
-  return analysis::RegimeName(a->regime);
-}
-
 }  // namespace
 
 WorkerPool::WorkerPool(storage::RunStore* store, RunHub* hub, Options options)
@@ -145,7 +134,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     engine::RunOptions run_options;
     run_options.bed_cache_dir = options_.bed_cache_dir;
     run_options.progress_interval = options_.progress_interval;
-    run_options.keep_samples = true;  // for the regime analysis at the end
+    run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
 
     Clock::time_point last_flush = Clock::now();
     auto flush = [&] {
@@ -200,9 +189,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   }
   std::string summary;
   if (scene.ok() && (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged)) {
-    const std::string regime =
-        outcome.status.ok() ? ClassifyRegime(*scene, outcome.samples) : std::string();
-    summary = SummaryToJson(outcome.summary, regime).dump();
+    summary = engine::RunSummaryToJson(outcome.summary).dump();
   }
 
   storage::RunState final_state = storage::RunState::kFailed;

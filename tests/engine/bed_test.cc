@@ -45,6 +45,16 @@ TEST(BedTest, SettledBedCoRotatesWithDrum) {
     if (smp.time < 0.1) continue;
     EXPECT_NEAR(smp.kinetic_translational / smp.kinetic_rigid, 1.0, 0.05) << "t = " << smp.time;
   }
+  // The stored summary carries the analysis: Delta K_min near zero on the
+  // m g d scale (the bed co-rotates), no avalanche, so no period or angles.
+  nlohmann::json j = RunSummaryToJson(out.summary);
+  const double mgd = s.ParticleMass() * 9.81 * s.particle_diameter;
+  ASSERT_TRUE(j["delta_k_min"].is_number());
+  EXPECT_LT(std::abs(j["delta_k_min"].get<double>()), mgd);
+  EXPECT_EQ(j["avalanche_count"], 0);
+  EXPECT_TRUE(j["mean_avalanche_period"].is_null());
+  EXPECT_TRUE(j["surface_angle_before"].is_null());
+  EXPECT_TRUE(j["regime"].is_string());
 }
 
 TEST(BedTest, BedAtRestForSecondsHasNoEnergyCreep) {
