@@ -54,61 +54,33 @@ void DrumClient::SetDeadline(grpc::ClientContext* context, double seconds) const
                         std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
 }
 
-StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& request) {
-  grpc::ClientContext context;
-  SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::Run run;
-  grpc::Status s = stub_->CreateRun(&context, request, &run);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return run;
-}
+namespace {
 
-StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
-  grpc::ClientContext context;
-  SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::GetRunRequest request;
-  request.set_run_id(run_id);
-  drum::v1::Run run;
-  grpc::Status s = stub_->GetRun(&context, request, &run);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return run;
-}
-
-StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
-    const drum::v1::ListRunsRequest& request) {
-  grpc::ClientContext context;
-  SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::ListRunsResponse response;
-  grpc::Status s = stub_->ListRuns(&context, request, &response);
+// One unary call: `call(context, request, response)` under `context`.
+template <typename Response, typename Call>
+StatusOr<Response> Unary(grpc::ClientContext* context, const Call& call) {
+  Response response;
+  grpc::Status s = call(context, &response);
   if (!s.ok()) return FromGrpcStatus(s);
   return response;
 }
 
-StatusOr<drum::v1::Run> DrumClient::CancelRun(const std::string& run_id) {
-  grpc::ClientContext context;
-  SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::CancelRunRequest request;
-  request.set_run_id(run_id);
-  drum::v1::Run run;
-  grpc::Status s = stub_->CancelRun(&context, request, &run);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return run;
-}
-
-StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& request,
-                                             const WatchHandler& handler, double deadline_seconds) {
-  grpc::ClientContext context;
-  SetDeadline(&context, deadline_seconds);
-  std::unique_ptr<grpc::ClientReader<drum::v1::WatchRunResponse>> reader =
-      stub_->WatchRun(&context, request);
-  drum::v1::WatchRunResponse event;
-  std::optional<drum::v1::Run> final_run;
+// Reads a server stream until it ends or `handler` returns false; returns the
+// final record that `final_of` extracts from an event (WatchRun's Run,
+// WatchSweep's Sweep), kCancelled if the handler stopped, else the stream's
+// error. `what` names the record in the error for a stream that ended without it.
+template <typename Event, typename Final, typename Handler, typename FinalOf>
+StatusOr<Final> ReadUntilFinal(grpc::ClientContext* context, grpc::ClientReader<Event>* reader,
+                               const Handler& handler, const FinalOf& final_of,
+                               const char* what) {
+  Event event;
+  std::optional<Final> final_record;
   bool stopped = false;
   while (reader->Read(&event)) {
-    if (event.has_run()) final_run = event.run();
+    if (const Final* f = final_of(event)) final_record = *f;
     if (!handler(event)) {
       stopped = true;
-      context.TryCancel();
+      context->TryCancel();
       break;
     }
   }
@@ -118,19 +90,69 @@ StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& re
     }
   }
   grpc::Status s = reader->Finish();
-  if (final_run) return *final_run;
+  if (final_record) return *final_record;
   if (stopped) return Status::Cancelled("watch stopped by the client");
-  if (s.ok()) return Status::Internal("the stream ended without the run's final record");
+  if (s.ok()) return Status::Internal(std::string("the stream ended without the ") + what);
   return FromGrpcStatus(s);
+}
+
+}  // namespace
+
+StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  return Unary<drum::v1::Run>(&context, [&](grpc::ClientContext* c, drum::v1::Run* r) {
+    return stub_->CreateRun(c, request, r);
+  });
+}
+
+StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::GetRunRequest request;
+  request.set_run_id(run_id);
+  return Unary<drum::v1::Run>(&context, [&](grpc::ClientContext* c, drum::v1::Run* r) {
+    return stub_->GetRun(c, request, r);
+  });
+}
+
+StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
+    const drum::v1::ListRunsRequest& request) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  return Unary<drum::v1::ListRunsResponse>(
+      &context, [&](grpc::ClientContext* c, drum::v1::ListRunsResponse* r) {
+        return stub_->ListRuns(c, request, r);
+      });
+}
+
+StatusOr<drum::v1::Run> DrumClient::CancelRun(const std::string& run_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::CancelRunRequest request;
+  request.set_run_id(run_id);
+  return Unary<drum::v1::Run>(&context, [&](grpc::ClientContext* c, drum::v1::Run* r) {
+    return stub_->CancelRun(c, request, r);
+  });
+}
+
+StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& request,
+                                             const WatchHandler& handler, double deadline_seconds) {
+  grpc::ClientContext context;
+  SetDeadline(&context, deadline_seconds);
+  auto reader = stub_->WatchRun(&context, request);
+  return ReadUntilFinal<drum::v1::WatchRunResponse, drum::v1::Run>(
+      &context, reader.get(), handler,
+      [](const drum::v1::WatchRunResponse& e) { return e.has_run() ? &e.run() : nullptr; },
+      "run's final record");
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::CreateSweep(const drum::v1::CreateSweepRequest& request) {
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::Sweep sweep;
-  grpc::Status s = stub_->CreateSweep(&context, request, &sweep);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return sweep;
+  return Unary<drum::v1::Sweep>(&context, [&](grpc::ClientContext* c, drum::v1::Sweep* r) {
+    return stub_->CreateSweep(c, request, r);
+  });
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
@@ -138,20 +160,19 @@ StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::GetSweepRequest request;
   request.set_sweep_id(sweep_id);
-  drum::v1::Sweep sweep;
-  grpc::Status s = stub_->GetSweep(&context, request, &sweep);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return sweep;
+  return Unary<drum::v1::Sweep>(&context, [&](grpc::ClientContext* c, drum::v1::Sweep* r) {
+    return stub_->GetSweep(c, request, r);
+  });
 }
 
 StatusOr<drum::v1::ListSweepsResponse> DrumClient::ListSweeps(
     const drum::v1::ListSweepsRequest& request) {
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
-  drum::v1::ListSweepsResponse response;
-  grpc::Status s = stub_->ListSweeps(&context, request, &response);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return response;
+  return Unary<drum::v1::ListSweepsResponse>(
+      &context, [&](grpc::ClientContext* c, drum::v1::ListSweepsResponse* r) {
+        return stub_->ListSweeps(c, request, r);
+      });
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::WatchSweep(const std::string& sweep_id,
@@ -161,28 +182,11 @@ StatusOr<drum::v1::Sweep> DrumClient::WatchSweep(const std::string& sweep_id,
   SetDeadline(&context, deadline_seconds);
   drum::v1::WatchSweepRequest request;
   request.set_sweep_id(sweep_id);
-  std::unique_ptr<grpc::ClientReader<drum::v1::WatchSweepResponse>> reader =
-      stub_->WatchSweep(&context, request);
-  drum::v1::WatchSweepResponse event;
-  std::optional<drum::v1::Sweep> final_sweep;
-  bool stopped = false;
-  while (reader->Read(&event)) {
-    if (event.has_sweep()) final_sweep = event.sweep();
-    if (!handler(event)) {
-      stopped = true;
-      context.TryCancel();
-      break;
-    }
-  }
-  if (stopped) {
-    while (reader->Read(&event)) {
-    }
-  }
-  grpc::Status s = reader->Finish();
-  if (final_sweep) return *final_sweep;
-  if (stopped) return Status::Cancelled("watch stopped by the client");
-  if (s.ok()) return Status::Internal("the stream ended without the sweep's final record");
-  return FromGrpcStatus(s);
+  auto reader = stub_->WatchSweep(&context, request);
+  return ReadUntilFinal<drum::v1::WatchSweepResponse, drum::v1::Sweep>(
+      &context, reader.get(), handler,
+      [](const drum::v1::WatchSweepResponse& e) { return e.has_sweep() ? &e.sweep() : nullptr; },
+      "sweep's final record");
 }
 
 StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> DrumClient::CheckHealth(

@@ -16,22 +16,9 @@ BUILD_DIR=${BUILD_DIR:-build}
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
 DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
-mkdir -p "$DATA"
-rm -f "$DATA/drumsimd.port"
-"$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$DATA/drumsimd.port" \
-  --store "$DATA/drumsim.db" --bed-cache "$DATA/beds" --workers "${WORKERS:-2}" \
-  >>"$DATA/drumsimd.log" 2>&1 &
-daemon=$!
-trap 'kill -TERM $daemon 2>/dev/null; wait $daemon 2>/dev/null || true' EXIT
-for _ in $(seq 1 100); do
-  [ -s "$DATA/drumsimd.port" ] && break
-  kill -0 $daemon 2>/dev/null || { echo "drumsimd failed to start; see $DATA/drumsimd.log" >&2; exit 1; }
-  sleep 0.1
-done
-export DRUMSIM_SERVER=127.0.0.1:$(cat "$DATA/drumsimd.port")
+. ./deploy/daemon-lib.sh
+start_drumsimd "$BUILD_DIR" "$DATA"
 DRUMSIM="$BUILD_DIR/client/drumsim"
-until "$DRUMSIM" list --limit 1 >/dev/null 2>&1; do sleep 0.2; done
-echo "drumsimd serving on $DRUMSIM_SERVER (store $DATA/drumsim.db, log $DATA/drumsimd.log)"
 id=$("$DRUMSIM" submit --set time.duration="${DEMO_DURATION:-2}" | head -n 1)
 echo "submitted the paper's scene (10 rpm, A = 0.8 um, 120 Hz, ${DEMO_DURATION:-2} s of rotation) as run $id"
 status=0

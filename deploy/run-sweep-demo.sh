@@ -21,22 +21,10 @@ cmake -S . -B "$BUILD_DIR" >/dev/null
 cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
 DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
 OUT=${DRUMSIM_OUT:-$PWD/drumsim-out/sweep-demo}
-mkdir -p "$DATA" "$OUT"
-rm -f "$DATA/drumsimd.port"
-"$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$DATA/drumsimd.port" \
-  --store "$DATA/drumsim.db" --bed-cache "$DATA/beds" --workers "${WORKERS:-2}" \
-  >>"$DATA/drumsimd.log" 2>&1 &
-daemon=$!
-trap 'kill -TERM $daemon 2>/dev/null; wait $daemon 2>/dev/null || true' EXIT
-for _ in $(seq 1 100); do
-  [ -s "$DATA/drumsimd.port" ] && break
-  kill -0 $daemon 2>/dev/null || { echo "drumsimd failed to start; see $DATA/drumsimd.log" >&2; exit 1; }
-  sleep 0.1
-done
-export DRUMSIM_SERVER=127.0.0.1:$(cat "$DATA/drumsimd.port")
+mkdir -p "$OUT"
+. ./deploy/daemon-lib.sh
+start_drumsimd "$BUILD_DIR" "$DATA"
 DRUMSIM="$BUILD_DIR/client/drumsim"
-until "$DRUMSIM" sweep list --limit 1 >/dev/null 2>&1; do sleep 0.2; done
-echo "drumsimd serving on $DRUMSIM_SERVER (store $DATA/drumsim.db, log $DATA/drumsimd.log)"
 
 if [ -n "${SWEEP_SCENE_ARGS:-}" ]; then
   read -r -a args <<<"$SWEEP_SCENE_ARGS"

@@ -95,7 +95,10 @@ TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTh
   StatusOr<Sweep> created = Client().CreateSweep(Request({0.0, 0.8}, {2, 5, 10}, 25.0));
   ASSERT_TRUE(created.ok()) << created.status().ToString();
   EXPECT_EQ(created->id().rfind("sweep-", 0), 0u);
-  EXPECT_EQ(created->state(), drum::v1::RUN_STATE_QUEUED);
+  // QUEUED, or RUNNING if a worker claimed the first point before the reply.
+  EXPECT_TRUE(created->state() == drum::v1::RUN_STATE_QUEUED ||
+              created->state() == drum::v1::RUN_STATE_RUNNING)
+      << created->state();
   ASSERT_EQ(created->points_size(), 6);
   std::set<std::string> run_ids;
   for (const auto& p : created->points()) {
