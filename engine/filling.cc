@@ -159,6 +159,20 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
   return result;
 }
 
+void RotateBedAboutAxis(double angle_rad, std::vector<ParticleState>* bed) {
+  const double c = std::cos(angle_rad), sn = std::sin(angle_rad);
+  auto turn = [c, sn](Vec3* v) {
+    const double y = v->y, z = v->z;
+    v->y = c * y - sn * z;
+    v->z = sn * y + c * z;
+  };
+  for (ParticleState& p : *bed) {
+    turn(&p.position);
+    turn(&p.velocity);
+    turn(&p.angular_velocity);
+  }
+}
+
 std::string BedCacheKey(const Scene& s) {
   nlohmann::json full = SceneToJson(s);
   nlohmann::json key;
@@ -170,6 +184,7 @@ std::string BedCacheKey(const Scene& s) {
   key["dt"] = s.dt;
   key["filling"] = full["filling"];
   key["filling"].erase("reuse");
+  key["filling"].erase("pre_rotation_deg");  // applied after the bed is settled
   key["skin"] = s.skin_fraction;
   key["format"] = 1;
   const std::string text = key.dump();

@@ -32,6 +32,11 @@ struct SettleResult {
 StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleState>& initial,
                               const RunOptions& options, const RunCallbacks& callbacks);
 
+// Turns every particle's position, velocity and angular velocity rigidly by
+// angle_rad about the drum axis (+x, right-handed: the sense of a positive Omega).
+// Distances to the axis are kept, so a bed inside the drum stays inside.
+void RotateBedAboutAxis(double angle_rad, std::vector<ParticleState>* bed);
+
 // A hex key of everything that determines the settled bed (particles, drum
 // size, contact law, gravity, dt, settling criteria; not Omega or vibration).
 std::string BedCacheKey(const Scene& scene);

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <memory>
 #include <cmath>
+#include <numbers>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -174,6 +175,9 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   std::vector<ParticleState> bed;
   outcome.status = PrepareBed(scene, options, callbacks, &bed, &summary);
   if (!outcome.status.ok()) return outcome;
+  if (scene.explicit_particles.empty() && scene.pre_rotation_deg > 0) {
+    RotateBedAboutAxis(scene.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
+  }
 
   Simulation sim(scene);
   sim.SetState(bed);

@@ -56,6 +56,7 @@ const std::vector<NumberKey>& NumberKeys() {
       {"time.sample_interval", "s", 0.0, 1e4, true, [](Scene& s) -> double& { return s.sample_interval; }},
       {"filling.settle_max_time", "s", 0.0, 1e3, false, [](Scene& s) -> double& { return s.settle_max_time; }},
       {"filling.settle_kinetic_per_particle", "m g d", 0.0, 1.0, true, [](Scene& s) -> double& { return s.settle_kinetic_per_particle; }},
+      {"filling.pre_rotation_deg", "deg", 0.0, 90.0, false, [](Scene& s) -> double& { return s.pre_rotation_deg; }},
       {"analysis.steady_window_start", "fraction of the run", 0.0, 1.0, false, [](Scene& s) -> double& { return s.steady_window_start; }},
       {"analysis.steady_window_end", "fraction of the run", 0.0, 1.0, true, [](Scene& s) -> double& { return s.steady_window_end; }},
       {"numerics.skin_fraction", "d", 0.01, 1.0, false, [](Scene& s) -> double& { return s.skin_fraction; }},

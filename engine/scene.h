@@ -71,6 +71,13 @@ struct Scene {
   double settle_max_time = 3.0;      // s of simulated settling before giving up
   double settle_kinetic_per_particle = 1e-4;  // settled when K/N < this * m g d
   bool settle_reuse = true;          // reuse a cached settled bed if one exists
+  // Degrees (like drum.omega_rpm, a non-SI unit named in the key): the settled bed is
+  // turned rigidly by this angle about +x (the drum's sense of rotation) before the
+  // rotating phase, as if the drum had carried it that far without an avalanche. It
+  // skips the first build-up from a flat surface, which costs angle/Omega of run time.
+  // Filled beds only (explicit particles are used as given); not part of the bed cache
+  // key, so runs with different pre-rotations share one settled bed.
+  double pre_rotation_deg = 0;
 
   // analysis.*: steady window as fractions of the rotating phase
   double steady_window_start = 0.5;

@@ -74,6 +74,11 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   out.delta_k_min_time = samples[idx[j_min]].time;
   out.excess_max = e_max;
   const double range = e_max - e_min;
+  // A window with fewer than two excursions is judged by whether the bed co-rotates
+  // anywhere in it (a build-up longer than the window, or one avalanche and its build-up).
+  const double flat_return_level =
+      std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * std::max(e_max, 0.0));
+  out.regime = e_min <= flat_return_level ? Regime::kDiscrete : Regime::kContinuous;
   if (!(range >= criteria.min_excursion * energy_scale_j) || range <= 0) return out;
 
   // Excursions with hysteresis; remember each one's peak.
@@ -110,8 +115,9 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     if (gap_min <= return_level) ++out.gaps_returned;
   }
   const bool discrete =
-      peaks.size() >= 2 && out.gaps > 0 &&
-      out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12;
+      peaks.size() >= 2
+          ? out.gaps > 0 && out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12
+          : e_min <= return_level;
   out.regime = discrete ? Regime::kDiscrete : Regime::kContinuous;
 
   // Onsets, ends and the surface angles around each avalanche.

@@ -21,8 +21,11 @@
 //    min e over the gap <= return_level = max(return_abs x energy_scale, return_rel x
 //    e_max): K came back close to the rigid-body energy on the natural scale m g d or
 //    relative to the peak height.
-//  - Regime: kDiscrete iff avalanche_count >= 2 and at least min_return_fraction of
-//    the gaps return; otherwise kContinuous (flow never stops, or no separated peaks).
+//  - Regime: with avalanche_count >= 2, kDiscrete iff at least min_return_fraction of
+//    the gaps return. With fewer than two excursions (a build-up longer than the
+//    window, or one avalanche and its build-up), kDiscrete iff the bed co-rotates
+//    somewhere in the window: e_min <= return_level. Otherwise kContinuous (the flow
+//    never stops).
 //  - Onset and end of an excursion: the last sample before its peak, and the first
 //    after it, with e <= e_min + base_level P. surface_angle_before is the mean of
 //    Sample::surface_angle at the onsets, surface_angle_after at the ends, over

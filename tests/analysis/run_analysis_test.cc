@@ -145,5 +145,45 @@ TEST(RunAnalysisTest, RejectsBadArguments) {
   EXPECT_EQ(AnalyzeRun(unsorted, 0.5, 1.0, kMgd).status().code(), StatusCode::kInvalidArgument);
 }
 
+// A build-up longer than the window: the bed co-rotates (K within 0.1 m g d of K_rigid)
+// the whole time, no avalanche at all. That is stick, not flow: discrete.
+TEST(RunAnalysisTest, CoRotatingWindowIsDiscrete) {
+  std::vector<Sample> s;
+  for (int i = 1; i <= 100; ++i) {
+    Sample x;
+    x.time = i * 0.1;
+    x.kinetic_rigid = kRigid;
+    x.kinetic_translational = kRigid + 0.1 * kMgd * (i % 2);
+    s.push_back(x);
+  }
+  const auto r = AnalyzeRun(s, 0.5, 1.0, kMgd);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->avalanche_count, 0);
+  EXPECT_EQ(r->regime, Regime::kDiscrete);
+  EXPECT_NEAR(r->delta_k_min, 0.0, 1e-12);
+}
+
+// One avalanche in the window after a long build-up (a slow drum): discrete, and its
+// period is not measured. The same pulse on a flowing base (60 m g d, above the return
+// level of 0.1 x the peak) is continuous.
+TEST(RunAnalysisTest, OneAvalancheIsJudgedByTheBase) {
+  for (double base : {0.2 * kMgd, 60 * kMgd}) {
+    std::vector<Sample> s;
+    for (int i = 1; i <= 400; ++i) {
+      Sample x;
+      x.time = i * 0.01;
+      x.kinetic_rigid = kRigid;
+      const double ds = x.time - 3.2;
+      x.kinetic_translational = kRigid + base + 5e-6 * std::exp(-0.5 * ds * ds / 0.01);
+      s.push_back(x);
+    }
+    const auto r = AnalyzeRun(s, 0.5, 1.0, kMgd);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->avalanche_count, 1) << base;
+    EXPECT_TRUE(std::isnan(r->mean_avalanche_period));
+    EXPECT_EQ(r->regime, base < kMgd ? Regime::kDiscrete : Regime::kContinuous) << base;
+  }
+}
+
 }  // namespace
 }  // namespace drum::analysis

@@ -192,6 +192,44 @@ TEST(BedTest, CachedBedGivesTheSameRun) {
   std::filesystem::remove_all(opts.bed_cache_dir);
 }
 
+TEST(BedTest, RotateBedAboutAxisTurnsLikeTheDrum) {
+  std::vector<ParticleState> bed(1);
+  bed[0].position = {0.3, 1.0, 0.0};
+  bed[0].velocity = {0.0, 0.0, -2.0};
+  bed[0].angular_velocity = {5.0, 0.0, 1.0};
+  RotateBedAboutAxis(std::numbers::pi / 2, &bed);  // +90 deg about +x: y -> z, z -> -y
+  EXPECT_NEAR(bed[0].position.x, 0.3, 1e-15);
+  EXPECT_NEAR(bed[0].position.y, 0.0, 1e-15);
+  EXPECT_NEAR(bed[0].position.z, 1.0, 1e-15);
+  EXPECT_NEAR(bed[0].velocity.y, 2.0, 1e-15);
+  EXPECT_NEAR(bed[0].velocity.z, 0.0, 1e-15);
+  EXPECT_NEAR(bed[0].angular_velocity.x, 5.0, 1e-15);
+  EXPECT_NEAR(bed[0].angular_velocity.y, -1.0, 1e-15);
+}
+
+// filling.pre_rotation_deg turns the settled bed before the rotating phase: the free
+// surface starts at that angle (measured by the sampled surface angle, within 3 deg at
+// 30 deg, below the angle of repose so the bed holds), and the turned run reuses the
+// untilted run's cached bed.
+TEST(BedTest, PreRotationTiltsTheSurfaceAndSharesTheBed) {
+  Scene s = SmallDrum();
+  s.duration = 0.03;
+  RunOptions opts;
+  opts.bed_cache_dir = TempDir("prerot");
+  RunOutcome flat = RunScene(s, opts, {});
+  ASSERT_TRUE(flat.status.ok()) << flat.status.ToString();
+  s.pre_rotation_deg = 30;
+  RunOutcome tilted = RunScene(s, opts, {});
+  ASSERT_TRUE(tilted.status.ok()) << tilted.status.ToString();
+  EXPECT_TRUE(tilted.summary.bed_from_cache);
+  ASSERT_FALSE(flat.samples.empty());
+  ASSERT_FALSE(tilted.samples.empty());
+  EXPECT_NEAR(flat.samples.front().surface_angle, 0.0, 3.0);
+  EXPECT_NEAR(tilted.samples.front().surface_angle - flat.samples.front().surface_angle, 30.0, 3.0);
+  EXPECT_NEAR(tilted.samples.back().surface_angle - flat.samples.back().surface_angle, 30.0, 3.0);
+  std::filesystem::remove_all(opts.bed_cache_dir);
+}
+
 TEST(BedTest, CancelStopsWithinAStep) {
   Scene s = SmallDrum();
   s.particle_count = 50;
