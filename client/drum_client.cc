@@ -165,6 +165,16 @@ StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
   });
 }
 
+StatusOr<drum::v1::Sweep> DrumClient::CancelSweep(const std::string& sweep_id) {
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::CancelSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  return Unary<drum::v1::Sweep>(&context, [&](grpc::ClientContext* c, drum::v1::Sweep* r) {
+    return stub_->CancelSweep(c, request, r);
+  });
+}
+
 StatusOr<drum::v1::ListSweepsResponse> DrumClient::ListSweeps(
     const drum::v1::ListSweepsRequest& request) {
   grpc::ClientContext context;

@@ -58,6 +58,7 @@ class DrumClient {
   StatusOr<drum::v1::Sweep> CreateSweep(const drum::v1::CreateSweepRequest& request);
   StatusOr<drum::v1::Sweep> GetSweep(const std::string& sweep_id);
   StatusOr<drum::v1::ListSweepsResponse> ListSweeps(const drum::v1::ListSweepsRequest& request);
+  StatusOr<drum::v1::Sweep> CancelSweep(const std::string& sweep_id);
 
   // Receives one WatchSweep event; return false to stop watching.
   using SweepWatchHandler = std::function<bool(const drum::v1::WatchSweepResponse&)>;

@@ -20,7 +20,7 @@
 
 namespace drum::client {
 
-// Registers `sweep submit|get|list|watch` and `plot sweep` (the `plot` group must
+// Registers `sweep submit|get|list|watch|cancel` and `plot sweep` (the `plot` group must
 // exist already: AddAnalysisCommands runs first).
 void AddSweepCommands(CLI::App& app, int* exit_code);
 

@@ -502,6 +502,36 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       *exit_code = kExitOk;
     });
   }
+  // cancel
+  {
+    auto* sub = sweep->add_subcommand(
+        "cancel", "cancel a sweep's queued and running points (idempotent; finished points keep "
+                  "their results)");
+    auto common = std::make_shared<Common>();
+    auto id = std::make_shared<std::string>();
+    AddCommon(sub, common);
+    sub->add_option("id", *id, "sweep id")->required();
+    sub->callback([common, id, exit_code] {
+      DrumClient client(common->ClientOptions());
+      StatusOr<drum::v1::Sweep> s = client.CancelSweep(*id);
+      if (!s.ok()) {
+        *exit_code = Fail(s.status());
+        return;
+      }
+      int open_points = 0;
+      for (const auto& p : s->points()) {
+        open_points += p.run_state() == drum::v1::RUN_STATE_QUEUED ||
+                       p.run_state() == drum::v1::RUN_STATE_RUNNING;
+      }
+      const bool terminal = s->state() == drum::v1::RUN_STATE_SUCCEEDED ||
+                            s->state() == drum::v1::RUN_STATE_FAILED ||
+                            s->state() == drum::v1::RUN_STATE_CANCELLED;
+      std::printf("%s %s\n", s->id().c_str(),
+                  terminal ? StateName(s->state()).c_str()
+                           : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
+      *exit_code = kExitOk;
+    });
+  }
   // watch
   {
     auto* sub = sweep->add_subcommand(

@@ -310,6 +310,46 @@ Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& reques
   return Status::Ok();
 }
 
+Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& request,
+                                        drum::v1::Sweep* response) {
+  DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
+  const std::string& id = request.sweep_id();
+  if (id.empty()) return Status::InvalidArgument("sweep_id: required");
+  StatusOr<storage::SweepRecord> sweep = store_->GetSweep(id);
+  if (!sweep.ok()) return sweep.status();
+  if (storage::IsTerminal(sweep->state) && sweep->state != storage::RunState::kCancelled) {
+    return Status::FailedPrecondition("sweep " + id + " already " +
+                                      storage::RunStateName(sweep->state) +
+                                      "; only queued or running sweeps can be cancelled");
+  }
+  StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSweepRuns(id);
+  if (!runs.ok()) return runs.status();
+  int requested = 0;
+  for (const storage::RunRecord& r : *runs) {
+    if (storage::IsTerminal(r.state)) continue;
+    drum::v1::CancelRunRequest cancel;
+    cancel.set_run_id(r.id);
+    drum::v1::Run ignored;
+    Status st = DoCancelRun(cancel, &ignored);
+    // A point that finished between the listing and the cancel keeps its result.
+    if (!st.ok() && st.code() != StatusCode::kFailedPrecondition) return st;
+    ++requested;
+  }
+  spdlog::info("sweep {} cancel requested ({} of {} points were queued or running)", id,
+               requested, runs->size());
+  sweeps_->NotifyRunChanged(id);
+  StatusOr<drum::v1::Sweep> loaded = LoadSweep(store_, id);
+  if (!loaded.ok()) return loaded.status();
+  *response = std::move(*loaded);
+  return Status::Ok();
+}
+
+grpc::ServerUnaryReactor* SimulationService::CancelSweep(
+    grpc::CallbackServerContext* context, const drum::v1::CancelSweepRequest* request,
+    drum::v1::Sweep* response) {
+  return FinishUnary(context, DoCancelSweep(*request, response));
+}
+
 grpc::ServerUnaryReactor* SimulationService::CreateSweep(
     grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
     drum::v1::Sweep* response) {

@@ -69,6 +69,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   grpc::ServerUnaryReactor* ListSweeps(grpc::CallbackServerContext* context,
                                        const drum::v1::ListSweepsRequest* request,
                                        drum::v1::ListSweepsResponse* response) override;
+  grpc::ServerUnaryReactor* CancelSweep(grpc::CallbackServerContext* context,
+                                        const drum::v1::CancelSweepRequest* request,
+                                        drum::v1::Sweep* response) override;
   grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* WatchSweep(
       grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) override;
 
@@ -84,6 +87,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   Status DoGetSweep(const drum::v1::GetSweepRequest& request, drum::v1::Sweep* response);
   Status DoListSweeps(const drum::v1::ListSweepsRequest& request,
                       drum::v1::ListSweepsResponse* response);
+  // Cancels every QUEUED or RUNNING point through DoCancelRun, then pokes the
+  // sweep coordinator (which moves the sweep to its terminal state).
+  Status DoCancelSweep(const drum::v1::CancelSweepRequest& request, drum::v1::Sweep* response);
 
  private:
   Status CheckAttached() const;

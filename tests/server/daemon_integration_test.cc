@@ -14,6 +14,7 @@
 #include <functional>
 #include <future>
 #include <memory>
+#include <mutex>
 #include <set>
 #include <string>
 #include <thread>
@@ -492,18 +493,35 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   WaitFor(run.id(), [](const RunMsg& r) {
     return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
   });
-  std::vector<HealthStatus::ServingStatus> seen;
+  // Both streams must be open (each has delivered something) before the drain
+  // starts; a fixed sleep was not enough on a loaded machine.
+  std::mutex seen_mu;
+  std::vector<HealthStatus::ServingStatus> seen;  // GUARDED_BY(seen_mu)
+  std::atomic<bool> health_open{false}, run_watch_open{false};
   std::jthread health_watch([&] {
     Client().WatchHealth(
         [&](HealthStatus::ServingStatus s) {
-          seen.push_back(s);
+          {
+            std::lock_guard<std::mutex> lock(seen_mu);
+            seen.push_back(s);
+          }
+          health_open = true;
           return s != HealthStatus::NOT_SERVING;
         },
         20);
   });
   WatchResult w;
-  std::jthread run_watch([&] { w = Watch(run.id()); });
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  std::jthread run_watch([&] {
+    w = Watch(run.id(), 0, [&](const Sample&) {
+      run_watch_open = true;
+      return true;
+    });
+  });
+  const auto opened = std::chrono::steady_clock::now();
+  while (!(health_open && run_watch_open) && SecondsSince(opened) < 10) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(health_open && run_watch_open) << "the watches did not open within 10 s";
 
   daemon_->Signal(SIGTERM);
   EXPECT_EQ(daemon_->Wait(15), 0) << "drumsimd exits 0 after draining";

@@ -274,6 +274,54 @@ TEST_F(SweepDaemonTest, CancelledAndFailedPointsAreReportedInTheFitNotDropped) {
   }
 }
 
+// CancelSweep: the running point stops within a fraction of a second, the queued
+// ones become CANCELLED, the sweep ends CANCELLED; a repeat is OK; a finished
+// sweep answers FAILED_PRECONDITION; an unknown id NOT_FOUND; the CLI too.
+TEST_F(SweepDaemonTest, CancelSweepStopsItsPointsAndIsIdempotent) {
+  StartDaemon({"--workers", "1"});
+  // Each point runs for tens of seconds: none can finish before the cancel.
+  StatusOr<Sweep> s = Client().CreateSweep(Request({0.0, 0.8}, {2, 4, 6}, 60.0));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  Sweep running = WaitSweep(s->id(), [](const Sweep& x) {
+    for (const auto& p : x.points())
+      if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.progress().sim_time() > 0) return true;
+    return false;
+  });
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING) << running.DebugString();
+  const auto cancel_time = std::chrono::steady_clock::now();
+  StatusOr<Sweep> c = Client().CancelSweep(s->id());
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  for (const auto& p : c->points()) EXPECT_NE(p.run_state(), drum::v1::RUN_STATE_QUEUED);
+  Sweep done = WaitSweep(s->id(), Terminal, 20);
+  EXPECT_LT(SecondsSince(cancel_time), 5.0);
+  ASSERT_EQ(done.state(), drum::v1::RUN_STATE_CANCELLED) << done.DebugString();
+  EXPECT_EQ(done.failure_reason(), "every point was cancelled");
+  for (const auto& p : done.points()) EXPECT_EQ(p.run_state(), drum::v1::RUN_STATE_CANCELLED);
+  // Every forcing is finished (all cancelled): fits with no usable point, reported.
+  EXPECT_EQ(done.omega_c_fits_size(), 2);
+  for (const auto& f : done.omega_c_fits()) EXPECT_EQ(f.excluded_points_size(), 3);
+
+  StatusOr<Sweep> again = Client().CancelSweep(s->id());
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(again->state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_EQ(Client().CancelSweep("sweep-000000000000").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(Client().CancelSweep("").status().code(), StatusCode::kInvalidArgument);
+
+  StatusOr<Sweep> quick = Client().CreateSweep(Request({0.0}, {2, 4, 6}, 0.05));
+  ASSERT_TRUE(quick.ok()) << quick.status().ToString();
+  Sweep quick_done = WaitSweep(quick->id(), Terminal);
+  ASSERT_EQ(quick_done.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  StatusOr<Sweep> late = Client().CancelSweep(quick->id());
+  EXPECT_EQ(late.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(late.status().message().find("already SUCCEEDED"), std::string::npos)
+      << late.status().message();
+
+  // The CLI: exit 0 on a cancelled sweep; a finished one is refused (exit code 6).
+  const std::string base = "DRUMSIM_SERVER=" + daemon_->address() + " " + DRUMSIM_PATH;
+  EXPECT_EQ(WEXITSTATUS(std::system((base + " sweep cancel " + s->id() + " >/dev/null").c_str())), 0);
+  EXPECT_EQ(WEXITSTATUS(std::system((base + " sweep cancel " + quick->id() + " 2>/dev/null").c_str())), 6);
+}
+
 TEST_F(SweepDaemonTest, KillNineMidSweepThenRestartCompletesItWithItsFits) {
   StartDaemon({"--workers", "1"});
   // 2 forcings x 3 speeds, about 0.5 s of work per point: killed after the first.
