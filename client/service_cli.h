@@ -66,6 +66,12 @@ inline int ExitCodeForRun(drum::v1::RunState state) {
   }
 }
 
+// SUCCEEDED, FAILED or CANCELLED: the run (or sweep) will not change again.
+inline bool IsTerminalState(drum::v1::RunState state) {
+  return state == drum::v1::RUN_STATE_SUCCEEDED || state == drum::v1::RUN_STATE_FAILED ||
+         state == drum::v1::RUN_STATE_CANCELLED;
+}
+
 inline int Fail(const Status& s) {
   std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
   return ExitCodeFor(s);

@@ -488,11 +488,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
                     "FITS");
         for (const auto& s : sweeps) {
           int done = 0;
-          for (const auto& p : s.points()) {
-            done += p.run_state() == drum::v1::RUN_STATE_SUCCEEDED ||
-                    p.run_state() == drum::v1::RUN_STATE_FAILED ||
-                    p.run_state() == drum::v1::RUN_STATE_CANCELLED;
-          }
+          for (const auto& p : s.points()) done += IsTerminalState(p.run_state());
           std::printf("%-20s %-10s %8d %8d %6s  %d omega_c%s\n", s.id().c_str(),
                       StateName(s.state()).c_str(), s.forcings_size(), s.omega_rpm_size(),
                       (std::to_string(done) + "/" + std::to_string(s.points_size())).c_str(),
@@ -519,16 +515,11 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         return;
       }
       int open_points = 0;
-      for (const auto& p : s->points()) {
-        open_points += p.run_state() == drum::v1::RUN_STATE_QUEUED ||
-                       p.run_state() == drum::v1::RUN_STATE_RUNNING;
-      }
-      const bool terminal = s->state() == drum::v1::RUN_STATE_SUCCEEDED ||
-                            s->state() == drum::v1::RUN_STATE_FAILED ||
-                            s->state() == drum::v1::RUN_STATE_CANCELLED;
+      for (const auto& p : s->points()) open_points += !IsTerminalState(p.run_state());
       std::printf("%s %s\n", s->id().c_str(),
-                  terminal ? StateName(s->state()).c_str()
-                           : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
+                  IsTerminalState(s->state())
+                      ? StateName(s->state()).c_str()
+                      : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
       *exit_code = kExitOk;
     });
   }
