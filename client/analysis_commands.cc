@@ -338,7 +338,10 @@ struct ModelFitArgs {
 };
 
 // Reads (A, Omega_c, sigma) points: columns amplitude, omega_c, and either sigma or
-// omega_c_low/omega_c_high (a 95% interval: sigma = (high - low) / 3.92) or neither.
+// omega_c_low/omega_c_high (a 95% interval: sigma = (high - low) / 3.92) or neither;
+// optionally a column bound: "" or "measured" (omega_c is the measured value),
+// "upper" (Omega_c <= omega_c: continuous at every speed tried) or "lower"
+// (Omega_c >= omega_c: discrete at every speed tried).
 StatusOr<std::vector<analysis::CriticalPoint>> ReadCriticalPoints(const std::string& path,
                                                                   const std::string& flag) {
   StatusOr<CsvTable> t = ReadCsv(path, flag);
@@ -355,10 +358,23 @@ StatusOr<std::vector<analysis::CriticalPoint>> ReadCriticalPoints(const std::str
     if (!e.ok()) return e.status();
     extra = *e;
   }
+  const int bound_col = ColumnIndex(*t, "bound");
   std::vector<analysis::CriticalPoint> pts;
   for (size_t r = 0; r < cols->size(); ++r) {
     analysis::CriticalPoint p{(*cols)[r][0], (*cols)[r][1], 0.0};
     if (p.amplitude_um < 0) return RowError(*t, r, "amplitude", p.amplitude_um, ">= 0 um");
+    if (bound_col >= 0 && static_cast<size_t>(bound_col) < t->rows[r].size()) {
+      const std::string b = Trim(t->rows[r][bound_col]);
+      if (b == "upper") {
+        p.bound = analysis::CriticalBound::kUpper;
+      } else if (b == "lower") {
+        p.bound = analysis::CriticalBound::kLower;
+      } else if (!b.empty() && b != "measured") {
+        return Status::InvalidArgument(t->path + " line " + std::to_string(t->line_numbers[r]) +
+                                       ": column 'bound' value '" + b +
+                                       "' is invalid (allowed: measured, upper, lower or empty)");
+      }
+    }
     if (has_sigma) {
       p.sigma_rpm = extra[r][0];
       if (p.sigma_rpm <= 0) return RowError(*t, r, "sigma", p.sigma_rpm, "> 0 rpm");
@@ -374,7 +390,7 @@ StatusOr<std::vector<analysis::CriticalPoint>> ReadCriticalPoints(const std::str
 }
 
 int RunModelFit(const ModelFitArgs& a) {
-  if (a.csv.empty()) return Fail(2, "--csv FILE is required (columns amplitude,omega_c[,sigma])");
+  if (a.csv.empty()) return Fail(2, "--csv FILE is required (columns amplitude,omega_c[,sigma][,bound])");
   if (a.output != "text" && a.output != "json") {
     return Fail(2, "-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
   }
@@ -398,6 +414,8 @@ int RunModelFit(const ModelFitArgs& a) {
     j["weighted"] = fit->weighted;
     j["converged"] = fit->converged;
     j["n"] = pts->size();
+    j["bounds_violated"] = fit->bounds_violated;
+    j["residuals_rpm"] = fit->residuals_rpm;
     std::cout << j.dump(2) << "\n";
   } else {
     std::cout << "model fit (eps fixed at " << fit->params.eps << ", " << pts->size()
@@ -411,6 +429,15 @@ int RunModelFit(const ModelFitArgs& a) {
     }
     std::cout << "  chi2 = " << Num(fit->chi2) << ", rms residual = "
               << Num(fit->rms_residual_rpm) << " rpm\n";
+    for (size_t i = 0; i < pts->size(); ++i) {
+      const analysis::CriticalPoint& p = (*pts)[i];
+      const char* kind = p.bound == analysis::CriticalBound::kUpper   ? "Omega_c <="
+                         : p.bound == analysis::CriticalBound::kLower ? "Omega_c >="
+                                                                      : "Omega_c =";
+      std::cout << "  A = " << Num(p.amplitude_um, 4) << " um: " << kind << " "
+                << Num(p.omega_c_rpm, 4) << " rpm, model - data = "
+                << Num(fit->residuals_rpm[i], 3) << " rpm\n";
+    }
   }
   return 0;
 }
@@ -651,7 +678,7 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
     models.push_back({"model fitted to these points", fit->params});
   }
   std::vector<CriticalPlotPoint> points;
-  for (const auto& v : *rows) points.push_back({"", v[0], v[1], v[2], v[3]});
+  for (const auto& v : *rows) points.push_back({"", v[0], v[1], v[2], v[3], ""});
   std::vector<ModelCurve> curves;
   for (size_t m = 0; m < models.size(); ++m) {
     curves.push_back({models[m].first, m == 0 ? "given" : "fitted", models[m].second});
@@ -788,7 +815,9 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   CLI::App* model_fit = model->add_subcommand(
       "fit",
       "fit r1, r2, k (eps fixed) to measured critical speeds: CSV columns amplitude (um), "
-      "omega_c (rpm), and optionally sigma (rpm) or omega_c_low,omega_c_high (95% interval)");
+      "omega_c (rpm), and optionally sigma (rpm) or omega_c_low,omega_c_high (95% interval), "
+      "and bound (upper: Omega_c <= omega_c, continuous at every speed tried; lower: "
+      "Omega_c >= omega_c; empty or measured: a measured Omega_c)");
   model_fit->add_option("--csv", mfit->csv, "input CSV file");
   model_fit->add_option("-o,--output", mfit->output, "text or json")->capture_default_str();
   AddModelParamOptions(model_fit, &mfit->params);

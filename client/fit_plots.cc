@@ -166,14 +166,16 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
                          const std::vector<ModelCurve>& models, const std::string& prefix,
                          bool points_csv) {
   double a_top = 0;
-  std::vector<std::vector<double>> rows;
+  std::vector<std::vector<double>> rows, upper_rows, lower_rows;
   std::ostringstream pcsv;
-  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high\n";
+  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high,bound\n";
   for (const CriticalPlotPoint& p : points) {
     a_top = std::max(a_top, p.amplitude_um);
-    rows.push_back({p.amplitude_um, p.omega_c, p.omega_c_low, p.omega_c_high});
+    auto& target = p.bound == "upper" ? upper_rows : p.bound == "lower" ? lower_rows : rows;
+    target.push_back({p.amplitude_um, p.omega_c, p.omega_c_low, p.omega_c_high});
     pcsv << p.name << "," << Num(p.amplitude_um, 10) << "," << Num(p.omega_c, 10) << ","
-         << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << "\n";
+         << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << ","
+         << (p.bound.empty() ? "measured" : p.bound) << "\n";
   }
   GnuplotScript gp;
   std::string plot;
@@ -182,6 +184,18 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
     plot =
         "plot $pts using 1:2:3:4 with yerrorbars pt 7 ps 1.3 lc rgb 'black' title 'DEM "
         "{/Symbol W}_c (95% interval)'";
+  }
+  if (!upper_rows.empty()) {
+    gp.AddDataBlock("upper", upper_rows);
+    plot += plot.empty() ? "plot " : ", ";
+    plot += "$upper using 1:2 with points pt 11 ps 1.8 lc rgb 'black' title 'no transition in "
+            "range: {/Symbol W}_c <= smallest {/Symbol W}'";
+  }
+  if (!lower_rows.empty()) {
+    gp.AddDataBlock("lower", lower_rows);
+    plot += plot.empty() ? "plot " : ", ";
+    plot += "$lower using 1:2 with points pt 9 ps 1.8 lc rgb 'black' title 'discrete everywhere: "
+            "{/Symbol W}_c >= largest {/Symbol W}'";
   }
   std::ostringstream csv;
   csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";

@@ -52,6 +52,9 @@ struct CriticalPlotPoint {
   double omega_c = 0;
   double omega_c_low = 0;   // lower end of the error bar
   double omega_c_high = 0;  // upper end
+  // "" (a measured Omega_c), "upper" (Omega_c <= omega_c: continuous at every Omega of
+  // the sweep) or "lower" (Omega_c >= omega_c): drawn as down / up triangles.
+  std::string bound;
 };
 
 // A model curve to draw: legend prefix, CSV tag ("given", "fitted", "study"), params.

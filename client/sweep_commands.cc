@@ -190,13 +190,23 @@ void PrintOmegaCTable(const drum::v1::Sweep& s) {
     std::printf("failed: %s\n", m.error().c_str());
     return;
   }
-  std::printf("%d forcings, %s, %s\n", m.points_size(), m.weighted() ? "weighted by 1/sigma^2" : "unweighted",
+  int bounds = 0;
+  for (const auto& p : m.points()) bounds += !p.bound().empty() && p.bound() != "measured";
+  std::printf("%d forcings (%d with a transition, %d bounds), %s, %s\n", m.points_size(),
+              m.points_size() - bounds, bounds,
+              m.weighted() ? "weighted by 1/sigma^2" : "unweighted",
               m.converged() ? "converged" : "NOT converged");
   std::printf("  r1 = %s +- %s 1/rpm, r2 = %s +- %s rpm, k = %s +- %s\n", Num(m.r1()).c_str(),
               Num(m.r1_stderr(), 3).c_str(), Num(m.r2()).c_str(), Num(m.r2_stderr(), 3).c_str(),
               Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
-  std::printf("  chi2 = %s, rms residual = %s rpm\n", Num(m.chi2()).c_str(),
-              Num(m.rms_residual_rpm(), 3).c_str());
+  std::printf("  chi2 = %s, rms residual = %s rpm, bounds violated: %d\n", Num(m.chi2()).c_str(),
+              Num(m.rms_residual_rpm(), 3).c_str(), m.bounds_violated());
+  for (const auto& p : m.points()) {
+    const char* rel = p.bound() == "upper" ? "<=" : p.bound() == "lower" ? ">=" : "=";
+    std::printf("  forcing %-6s A = %-6s um  Omega_c %s %-7s rpm  model - data = %s rpm\n",
+                ForcingName(s, p.forcing_index()).c_str(), Num(p.amplitude_um(), 4).c_str(), rel,
+                Num(p.omega_c_rpm(), 4).c_str(), Num(p.residual_rpm(), 3).c_str());
+  }
 }
 
 void PrintSweepText(const drum::v1::Sweep& s) {
@@ -327,11 +337,18 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
 
   std::vector<CriticalPlotPoint> points;
   for (const auto& f : s.omega_c_fits()) {
-    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
     CriticalPlotPoint p;
     p.name = ForcingName(s, f.forcing_index());
     p.amplitude_um = AmplitudeUm(s, f.forcing_index());
     p.omega_c = f.omega_c();
+    if (f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ||
+        f.outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) {
+      p.bound = f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ? "upper" : "lower";
+      p.omega_c_low = p.omega_c_high = p.omega_c;
+      points.push_back(p);
+      continue;
+    }
+    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
     const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
     p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
     p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
@@ -348,6 +365,7 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
     fitted.r2 = s.model_fit().r2();
     fitted.k = s.model_fit().k();
     curves.push_back({"model fitted to this sweep", "fitted", fitted});
+    curves.push_back({"the study's parameters", "study", study});
   } else {
     curves.push_back({"model, the study's parameters (no fit yet)", "study", study});
   }

@@ -118,7 +118,9 @@ drum::v1::ModelFit ModelFitToProto(const nlohmann::json& j, double updated_at) {
     out->set_omega_c_rpm(NumOr0(p, "omega_c_rpm"));
     out->set_sigma_rpm(NumOr0(p, "sigma_rpm"));
     out->set_residual_rpm(Num(p, "residual_rpm"));
+    out->set_bound(p.value("bound", "measured"));
   }
+  m.set_bounds_violated(j.value("bounds_violated", 0));
   m.set_error(j.value("error", ""));
   if (updated_at > 0) UnixToTimestamp(updated_at, m.mutable_update_time());
   return m;

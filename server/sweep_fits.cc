@@ -115,39 +115,83 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
 std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
                                            const std::vector<nlohmann::json>& omega_c_fits) {
   const std::string transition = analysis::HingeOutcomeName(analysis::HingeOutcome::kTransition);
+  const std::string continuous =
+      analysis::HingeOutcomeName(analysis::HingeOutcome::kContinuousEverywhere);
+  const std::string discrete =
+      analysis::HingeOutcomeName(analysis::HingeOutcome::kDiscreteEverywhere);
+  // Measured Omega_c from forcings with a transition; bounds from forcings with none
+  // in range (continuous everywhere: Omega_c <= the smallest Omega; discrete
+  // everywhere: Omega_c >= the largest).
   std::vector<nlohmann::json> fits;
+  std::vector<analysis::CriticalBound> kinds;
+  size_t measured = 0;
   for (const nlohmann::json& f : omega_c_fits) {
-    if (f.value("outcome", "") == transition && f.contains("omega_c") && f["omega_c"].is_number()) {
-      fits.push_back(f);
+    const std::string outcome = f.value("outcome", "");
+    if (!f.contains("omega_c") || !f["omega_c"].is_number()) continue;
+    if (outcome == transition) {
+      kinds.push_back(analysis::CriticalBound::kMeasured);
+      ++measured;
+    } else if (outcome == continuous) {
+      kinds.push_back(analysis::CriticalBound::kUpper);
+    } else if (outcome == discrete) {
+      kinds.push_back(analysis::CriticalBound::kLower);
+    } else {
+      continue;
     }
+    fits.push_back(f);
   }
-  if (fits.size() < 3) return std::nullopt;
-  std::sort(fits.begin(), fits.end(), [](const nlohmann::json& a, const nlohmann::json& b) {
-    return a.value("forcing_index", 0) < b.value("forcing_index", 0);
+  if (measured < 3) return std::nullopt;
+  std::vector<size_t> order(fits.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return fits[a].value("forcing_index", 0) < fits[b].value("forcing_index", 0);
   });
   std::vector<analysis::CriticalPoint> points;
+  std::vector<nlohmann::json> sorted;
+  std::vector<double> measured_sigmas;
   bool all_sigma = true;
-  for (const nlohmann::json& f : fits) {
+  for (size_t idx : order) {
+    const nlohmann::json& f = fits[idx];
     analysis::CriticalPoint cp;
     cp.amplitude_um = NumOr(f, "amplitude", 0) * 1e6;
     cp.omega_c_rpm = f["omega_c"].get<double>();
-    double sigma = 0;
-    const nlohmann::json& in = f.contains("interval") ? f["interval"] : nlohmann::json::object();
-    const double lo = NumOr(in, "low", NAN), hi = NumOr(in, "high", NAN);
-    if (in.value("low_bounded", false) && in.value("high_bounded", false) && std::isfinite(lo) &&
-        std::isfinite(hi) && hi > lo) {
-      sigma = (hi - lo) / 3.92;
-    } else {
-      const double se = NumOr(f, "omega_c_stderr", NAN);
-      if (std::isfinite(se) && se > 0) sigma = se;
+    cp.bound = kinds[idx];
+    if (cp.bound == analysis::CriticalBound::kMeasured) {
+      double sigma = 0;
+      const nlohmann::json& in =
+          f.contains("interval") ? f["interval"] : nlohmann::json::object();
+      const double lo = NumOr(in, "low", NAN), hi = NumOr(in, "high", NAN);
+      if (in.value("low_bounded", false) && in.value("high_bounded", false) &&
+          std::isfinite(lo) && std::isfinite(hi) && hi > lo) {
+        sigma = (hi - lo) / 3.92;
+      } else {
+        const double se = NumOr(f, "omega_c_stderr", NAN);
+        if (std::isfinite(se) && se > 0) sigma = se;
+      }
+      all_sigma = all_sigma && sigma > 0;
+      cp.sigma_rpm = sigma;
+      if (sigma > 0) measured_sigmas.push_back(sigma);
     }
-    all_sigma = all_sigma && sigma > 0;
-    cp.sigma_rpm = sigma;
     points.push_back(cp);
+    sorted.push_back(f);
   }
-  if (!all_sigma) {
-    for (auto& p : points) p.sigma_rpm = 0;
+  // A bound carries the median uncertainty of the measured points (the scale on which
+  // a violation is judged); unweighted when any measured point lacks a sigma.
+  double bound_sigma = 0;
+  if (all_sigma && !measured_sigmas.empty()) {
+    std::sort(measured_sigmas.begin(), measured_sigmas.end());
+    const size_t m = measured_sigmas.size();
+    bound_sigma = m % 2 ? measured_sigmas[m / 2]
+                        : 0.5 * (measured_sigmas[m / 2 - 1] + measured_sigmas[m / 2]);
   }
+  for (auto& p : points) {
+    if (!all_sigma) {
+      p.sigma_rpm = 0;
+    } else if (p.bound != analysis::CriticalBound::kMeasured) {
+      p.sigma_rpm = bound_sigma;
+    }
+  }
+  fits = std::move(sorted);
   analysis::ModelFitOptions options;
   options.initial.eps = spec.model_eps;
   nlohmann::json j;
@@ -160,7 +204,8 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
                         {"forcing_key", fits[i].value("forcing_key", "")},
                         {"amplitude_um", points[i].amplitude_um},
                         {"omega_c_rpm", points[i].omega_c_rpm},
-                        {"sigma_rpm", points[i].sigma_rpm}};
+                        {"sigma_rpm", points[i].sigma_rpm},
+                        {"bound", CriticalBoundName(points[i].bound)}};
     p["residual_rpm"] = fit.ok() && i < fit->residuals_rpm.size()
                             ? JsonNum(fit->residuals_rpm[i])
                             : nlohmann::json(nullptr);
@@ -182,6 +227,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
   j["rms_residual_rpm"] = JsonNum(fit->rms_residual_rpm);
   j["converged"] = fit->converged;
   j["iterations"] = fit->iterations;
+  j["bounds_violated"] = fit->bounds_violated;
   return j;
 }
 

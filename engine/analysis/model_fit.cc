@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 namespace drum::analysis {
@@ -22,10 +23,37 @@ double HopfG(double amplitude_um, double k, double eps) {
   return g.ok() ? *g : kNaN;
 }
 
+// G for an upper bound: empty past the fold (no discrete regime at this A at all),
+// NaN on error.
+std::optional<double> HopfGIfAny(double amplitude_um, double k, double eps) {
+  SelkovParams unit;
+  unit.eps = eps;
+  unit.r1 = 1.0;
+  unit.r2 = 0.0;
+  unit.k = k;
+  StatusOr<std::optional<double>> g = UpperCriticalOmegaIfAny(amplitude_um, unit);
+  return g.ok() ? *g : std::optional<double>(kNaN);
+}
+
 struct Problem {
   std::vector<double> a, y, w;  // amplitude, measured, weight 1/sigma
+  std::vector<CriticalBound> bound;
   double eps = 0.01;
 };
+
+// True when point i's residual is live at model value `model`: always for a measured
+// point, only when violated for a bound.
+bool Active(const Problem& pb, int i, double model) {
+  switch (pb.bound[i]) {
+    case CriticalBound::kUpper:
+      return model > pb.y[i];
+    case CriticalBound::kLower:
+      return model < pb.y[i];
+    case CriticalBound::kMeasured:
+      break;
+  }
+  return true;
+}
 
 // Weighted residuals and (optionally) their Jacobian at theta = (r1, r2, k).
 bool Evaluate(const Problem& pb, const Eigen::Vector3d& th, Eigen::VectorXd* r,
@@ -34,20 +62,37 @@ bool Evaluate(const Problem& pb, const Eigen::Vector3d& th, Eigen::VectorXd* r,
   r->resize(n);
   if (jac) jac->resize(n, 3);
   for (int i = 0; i < n; ++i) {
-    const double g = HopfG(pb.a[i], th(2), pb.eps);
-    if (!std::isfinite(g)) return false;
-    (*r)(i) = pb.w[i] * (g / th(0) - th(1) - pb.y[i]);
-    if (jac) {
-      (*jac)(i, 0) = pb.w[i] * (-g / (th(0) * th(0)));
+    // An upper bound compares with the upper Hopf branch itself: past the fold the model
+    // has no discrete regime at this A, which respects any upper bound.
+    const bool upper = pb.bound[i] == CriticalBound::kUpper;
+    auto g_at = [&](double k) -> std::optional<double> {
+      return upper ? HopfGIfAny(pb.a[i], k, pb.eps)
+                   : std::optional<double>(HopfG(pb.a[i], k, pb.eps));
+    };
+    const std::optional<double> g = g_at(th(2));
+    if (g && !std::isfinite(*g)) return false;
+    const double model = g ? *g / th(0) - th(1) : -std::numeric_limits<double>::infinity();
+    const bool active = g.has_value() && Active(pb, i, model);
+    (*r)(i) = active ? pb.w[i] * (model - pb.y[i]) : 0.0;
+    if (jac && !active) jac->row(i).setZero();
+    if (jac && active) {
+      (*jac)(i, 0) = pb.w[i] * (-*g / (th(0) * th(0)));
       (*jac)(i, 1) = -pb.w[i];
       double dk = 0.0;
       if (pb.a[i] > 0) {
+        // Central difference; one-sided where a bound's branch ends within the step.
         const double h = 1e-5 * std::max(1.0, std::abs(th(2)));
-        const double gp = HopfG(pb.a[i], th(2) + h, pb.eps);
-        const double gm = HopfG(pb.a[i], std::max(1e-12, th(2) - h), pb.eps);
-        const double span = th(2) + h - std::max(1e-12, th(2) - h);
-        if (!std::isfinite(gp) || !std::isfinite(gm)) return false;
-        dk = (gp - gm) / span / th(0);
+        const double k_hi = th(2) + h, k_lo = std::max(1e-12, th(2) - h);
+        const std::optional<double> gp = g_at(k_hi), gm = g_at(k_lo);
+        if ((gp && !std::isfinite(*gp)) || (gm && !std::isfinite(*gm))) return false;
+        if (gp && gm) {
+          dk = (*gp - *gm) / (k_hi - k_lo);
+        } else if (gp) {
+          dk = (*gp - *g) / (k_hi - th(2));
+        } else if (gm) {
+          dk = (*g - *gm) / (th(2) - k_lo);
+        }
+        dk /= th(0);
       }
       (*jac)(i, 2) = pb.w[i] * dk;
     }
@@ -114,6 +159,18 @@ LmRun RunLm(const Problem& pb, Eigen::Vector3d theta, int max_iterations) {
 
 }  // namespace
 
+const char* CriticalBoundName(CriticalBound b) {
+  switch (b) {
+    case CriticalBound::kUpper:
+      return "upper";
+    case CriticalBound::kLower:
+      return "lower";
+    case CriticalBound::kMeasured:
+      break;
+  }
+  return "measured";
+}
+
 StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,
                                         const ModelFitOptions& options) {
   DRUM_RETURN_IF_ERROR(ValidateSelkovParams(options.initial));
@@ -126,8 +183,9 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   }
   Problem pb;
   pb.eps = options.initial.eps;
-  int with_sigma = 0;
+  int with_sigma = 0, measured = 0;
   for (size_t i = 0; i < points.size(); ++i) {
+    if (points[i].bound == CriticalBound::kMeasured) ++measured;
     const CriticalPoint& p = points[i];
     if (!std::isfinite(p.amplitude_um) || p.amplitude_um < 0) {
       std::ostringstream os;
@@ -140,6 +198,11 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
     }
     if (std::isfinite(p.sigma_rpm) && p.sigma_rpm > 0) ++with_sigma;
   }
+  if (measured < 3) {
+    return Status::InvalidArgument("model fit needs at least 3 measured (A, Omega_c) points, got " +
+                                   std::to_string(measured) + " (and " +
+                                   std::to_string(points.size() - measured) + " bounds)");
+  }
   if (with_sigma != 0 && with_sigma != static_cast<int>(points.size())) {
     return Status::InvalidArgument(
         "model fit: sigma must be given (> 0) for every point or for none");
@@ -149,6 +212,7 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
     pb.a.push_back(p.amplitude_um);
     pb.y.push_back(p.omega_c_rpm);
     pb.w.push_back(weighted ? 1.0 / p.sigma_rpm : 1.0);
+    pb.bound.push_back(p.bound);
   }
 
   const SelkovParams& ini = options.initial;
@@ -182,14 +246,20 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   Eigen::MatrixXd jac;
   Evaluate(pb, best.theta, &r, &jac);
   double sum_sq = 0;
+  int live = 0;  // measured points and violated bounds
   for (size_t i = 0; i < points.size(); ++i) {
     const double res = r(static_cast<int>(i)) / pb.w[i];
     out.residuals_rpm.push_back(res);
-    sum_sq += res * res;
+    const bool is_bound = points[i].bound != CriticalBound::kMeasured;
+    if (is_bound && res != 0) ++out.bounds_violated;
+    if (!is_bound || res != 0) {
+      sum_sq += res * res;
+      ++live;
+    }
   }
-  out.rms_residual_rpm = std::sqrt(sum_sq / points.size());
+  out.rms_residual_rpm = std::sqrt(sum_sq / live);
   out.std_errors = {kNaN, kNaN, kNaN};
-  const int dof = static_cast<int>(points.size()) - 3;
+  const int dof = live - 3;
   // Columns scaled to unit norm before inverting (r1, r2, k differ in scale).
   const Eigen::Vector3d norms = jac.colwise().norm().transpose();
   const Eigen::Vector3d inv_norms =

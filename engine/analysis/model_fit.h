@@ -7,14 +7,21 @@
 // (UpperCriticalOmegaExtended: G(A^k)/r1 - r2, where G is the Hopf root in g, so the
 // objective stays smooth when a trial parameter set puts a point beyond A_max).
 //
+// A bound point (a forcing with no transition in the sweep's range) is censored data:
+// its residual is max(0, model - bound) for an upper bound and max(0, bound - model)
+// for a lower one, so it costs nothing while the model respects it and pulls like a
+// measured point when it does not. Beyond A_max the extended branch is far below any
+// positive upper bound, so "no discrete regime at this A" is respected there.
+//
 // Method: Levenberg-Marquardt (Marquardt's diagonal scaling) on (r1, r2, k) with the
 // Jacobian d/dr1 = -G/r1^2, d/dr2 = -1 analytic and d/dk by central differences of G;
 // steps leaving r1 > 0, k > 0 are rejected (lambda raised). Restarts from the given
 // initial guess and from a grid of 8 further starts (r1 x {0.5, 2}, r2 +- 2, k x {0.5,
 // 2}); the lowest chi^2 wins. converged: the best run stopped on a relative chi^2
 // change < 1e-12 or a relative step < 1e-10 (not on the iteration cap).
-// Standard errors: sqrt(diag((J^T W J)^-1)), scaled by chi^2/(n-3) when no sigmas are
-// given (NaN for n = 3 then); with sigmas they are taken as absolute.
+// Standard errors: sqrt(diag((J^T W J)^-1)) over the measured points and the active
+// (violated) bounds, scaled by chi^2/(n-3) when no sigmas are given (n: those points;
+// NaN for n = 3 then); with sigmas they are taken as absolute.
 //
 // Pure, thread-safe.
 #ifndef DRUM_ENGINE_ANALYSIS_MODEL_FIT_H_
@@ -28,10 +35,21 @@
 
 namespace drum::analysis {
 
+// What a point says about Omega_c at its amplitude.
+enum class CriticalBound {
+  kMeasured,  // Omega_c = omega_c_rpm (a hinge fit with a transition in range)
+  kUpper,     // Omega_c <= omega_c_rpm (continuous at every Omega of the sweep)
+  kLower,     // Omega_c >= omega_c_rpm (discrete at every Omega of the sweep)
+};
+
+// "measured", "upper", "lower".
+const char* CriticalBoundName(CriticalBound b);
+
 struct CriticalPoint {
   double amplitude_um = 0;  // A, um, >= 0
-  double omega_c_rpm = 0;   // measured Omega_c, rpm
+  double omega_c_rpm = 0;   // measured Omega_c (or the bound), rpm
   double sigma_rpm = 0;     // its standard uncertainty, rpm; <= 0 or NaN: not given
+  CriticalBound bound = CriticalBound::kMeasured;
 };
 
 struct ModelFitOptions {
@@ -43,8 +61,11 @@ struct ModelFitOptions {
 struct ModelFitResult {
   SelkovParams params;             // best fit (eps as given)
   double chi2 = 0;                 // weighted SSE at the optimum (rpm^2 if unweighted)
-  double rms_residual_rpm = 0;     // sqrt(mean of squared unweighted residuals)
-  std::vector<double> residuals_rpm;  // model - measured, per point, rpm
+  double rms_residual_rpm = 0;     // sqrt(mean of squared unweighted residuals over the
+                                   // measured points and the violated bounds)
+  std::vector<double> residuals_rpm;  // model - measured, per point, rpm (a bound: its
+                                      // violation, 0 when respected)
+  int bounds_violated = 0;             // bound points the optimum does not respect
   std::array<double, 3> std_errors{};  // r1, r2, k; NaN if unavailable
   bool std_errors_valid = false;
   bool converged = false;
@@ -52,7 +73,7 @@ struct ModelFitResult {
   bool weighted = false;
 };
 
-// InvalidArgument if fewer than 3 points, a non-finite or negative amplitude, a
+// InvalidArgument if fewer than 3 measured points, a non-finite or negative amplitude, a
 // non-finite Omega_c, sigmas given for some points but not others, or bad initial
 // parameters. Internal if no start produced a finite objective.
 StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,

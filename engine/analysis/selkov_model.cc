@@ -281,7 +281,11 @@ StatusOr<double> MaxDiscreteAmplitude(const SelkovParams& p) {
   return 0.5 * (lo + hi);
 }
 
-StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovParams& p) {
+namespace {
+
+// The upper branch's Omega, or (past_fold) the continuous extension g_star/r1 - r2.
+StatusOr<double> UpperCriticalOmegaImpl(double amplitude_um, const SelkovParams& p,
+                                        bool* past_fold) {
   DRUM_RETURN_IF_ERROR(ValidateSelkovParams(p));
   if (!std::isfinite(amplitude_um) || amplitude_um < 0) {
     return Status::InvalidArgument("amplitude A must be finite and >= 0 um");
@@ -290,6 +294,7 @@ StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovPar
   const double g_hi = 1.0 / std::sqrt(p.eps);
   auto h = [&](double g) { return HopfFunction(f, g, p.eps); };
   const auto [g_star, h_max] = MaxHopfOnRange(f, p.eps, 0.0, g_hi);
+  *past_fold = h_max <= 0;
   if (h_max <= 0) return g_star / p.r1 - p.r2;  // past the fold: continuous extension
   // The largest root lies in (g_star, g_hi): scan downwards from g_hi for the first
   // point with H > 0 (at worst g_star itself) and bisect the bracket above it.
@@ -302,6 +307,22 @@ StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovPar
     if (g <= g_star) break;
   }
   return Bisect(h, g_star, above) / p.r1 - p.r2;
+}
+
+}  // namespace
+
+StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovParams& p) {
+  bool past_fold = false;
+  return UpperCriticalOmegaImpl(amplitude_um, p, &past_fold);
+}
+
+StatusOr<std::optional<double>> UpperCriticalOmegaIfAny(double amplitude_um,
+                                                        const SelkovParams& p) {
+  bool past_fold = false;
+  StatusOr<double> w = UpperCriticalOmegaImpl(amplitude_um, p, &past_fold);
+  if (!w.ok()) return w.status();
+  if (past_fold) return std::optional<double>();
+  return std::optional<double>(*w);
 }
 
 }  // namespace drum::analysis

@@ -143,6 +143,12 @@ StatusOr<double> MaxDiscreteAmplitude(const SelkovParams& p);
 // where that exists. InvalidArgument for A < 0 or bad parameters.
 StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovParams& p);
 
+// The same without the extension: empty past the fold, where H(f, g) < 0 for every
+// g > 0 (no Hopf point, no discrete regime at any Omega). Used for upper bounds in
+// the model fit, which such a model always respects.
+StatusOr<std::optional<double>> UpperCriticalOmegaIfAny(double amplitude_um,
+                                                        const SelkovParams& p);
+
 }  // namespace drum::analysis
 
 #endif  // DRUM_ENGINE_ANALYSIS_SELKOV_MODEL_H_

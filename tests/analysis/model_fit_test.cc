@@ -68,5 +68,68 @@ TEST(ModelFitTest, RejectsBadInput) {
             StatusCode::kInvalidArgument);
 }
 
+// A respected bound costs nothing: the truth's points plus an upper bound above A_max
+// (no discrete regime there) give the same fit as the points alone.
+TEST(ModelFitTest, RespectedBoundChangesNothing) {
+  SelkovParams truth;
+  truth.r1 = 1.2;
+  truth.r2 = 3.1;
+  truth.k = 4.5;
+  auto pts = Generate(truth, 0.0, 1);
+  const auto plain = FitSelkovModel(pts);
+  ASSERT_TRUE(plain.ok());
+  pts.push_back({1.6, 1.5, 0.0, CriticalBound::kUpper});
+  const auto bounded = FitSelkovModel(pts);
+  ASSERT_TRUE(bounded.ok()) << bounded.status().ToString();
+  EXPECT_EQ(bounded->bounds_violated, 0);
+  EXPECT_NEAR(bounded->params.r1, plain->params.r1, 1e-6);
+  EXPECT_NEAR(bounded->params.k, plain->params.k, 1e-5);
+  EXPECT_EQ(bounded->residuals_rpm.back(), 0.0);
+}
+
+// Plateau points alone leave A_max free; an upper bound ("continuous at every Omega
+// >= 1.5 rpm at A = 1.2 um") pulls the fitted curve below it there, and a lower
+// bound is honoured the same way from the other side.
+TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
+  std::vector<CriticalPoint> pts = {
+      {0.0, 5.0, 0.1}, {0.5, 4.98, 0.1}, {0.8, 4.9, 0.1}, {1.0, 4.7, 0.1}};
+  const auto plain = FitSelkovModel(pts);
+  ASSERT_TRUE(plain.ok()) << plain.status().ToString();
+  auto model_at = [](const SelkovParams& p, double a) {
+    StatusOr<double> w = UpperCriticalOmegaExtended(a, p);
+    return w.ok() ? *w : std::nan("");
+  };
+  ASSERT_GT(model_at(plain->params, 1.2), 1.5) << "the bound must bind for this test";
+  pts.push_back({1.2, 1.5, 0.1, CriticalBound::kUpper});
+  const auto bounded = FitSelkovModel(pts);
+  ASSERT_TRUE(bounded.ok()) << bounded.status().ToString();
+  EXPECT_TRUE(bounded->converged);
+  // Respected: no discrete regime left at 1.2 um, or the upper branch below the bound.
+  StatusOr<std::optional<double>> at_bound = UpperCriticalOmegaIfAny(1.2, bounded->params);
+  ASSERT_TRUE(at_bound.ok());
+  if (at_bound->has_value()) {
+    EXPECT_LT(**at_bound, 1.5 + 0.05);
+  }
+  EXPECT_EQ(bounded->bounds_violated, at_bound->has_value() && **at_bound > 1.5 ? 1 : 0);
+  for (int i = 0; i < 4; ++i) EXPECT_LT(std::abs(bounded->residuals_rpm[i]), 0.3) << i;
+
+  std::vector<CriticalPoint> low = {{0.0, 5.0, 0.1}, {0.4, 4.98, 0.1}, {0.7, 4.6, 0.1}};
+  const auto free_fit = FitSelkovModel(low);
+  ASSERT_TRUE(free_fit.ok()) << free_fit.status().ToString();
+  ASSERT_LT(model_at(free_fit->params, 0.9), 3.8) << "the bound must bind for this test";
+  low.push_back({0.9, 3.8, 0.1, CriticalBound::kLower});
+  const auto lower = FitSelkovModel(low);
+  ASSERT_TRUE(lower.ok()) << lower.status().ToString();
+  EXPECT_GT(model_at(lower->params, 0.9), 3.8 - 0.05);
+}
+
+TEST(ModelFitTest, BoundsAloneAreNotEnough) {
+  const auto fit = FitSelkovModel({{0.0, 5.0, 0}, {0.5, 4.9, 0},
+                                   {1.2, 1.5, 0, CriticalBound::kUpper},
+                                   {1.4, 1.5, 0, CriticalBound::kUpper}});
+  EXPECT_EQ(fit.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(fit.status().message().find("3 measured"), std::string::npos) << fit.status().message();
+}
+
 }  // namespace
 }  // namespace drum::analysis

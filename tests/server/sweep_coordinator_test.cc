@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <memory>
@@ -348,6 +349,46 @@ TEST_F(SweepCoordinatorTest, NoTransitionInRangeAndTooFewPointsAreStoredAnswers)
   EXPECT_EQ(s.omega_c_fits(2).excluded_points_size(), 2);
   EXPECT_FALSE(s.has_model_fit());
   EXPECT_EQ(s.state(), drum::v1::RUN_STATE_SUCCEEDED);
+}
+
+// A forcing that is continuous at every speed enters the model fit as an upper bound
+// (Omega_c <= the smallest Omega), weighted by the median sigma of the measured points;
+// the study's model (A_max = 1.107 um) respects it at 1.6 um.
+TEST_F(SweepCoordinatorTest, NoTransitionForcingsEnterTheModelFitAsBounds) {
+  const std::vector<double> amps = {0.6, 1.6, 0.8, 1.0};
+  const std::vector<double> omegas = {1, 1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5, 6, 7, 8};
+  const std::string id = CreateSweep(amps, omegas);
+  analysis::SelkovParams study;
+  for (size_t f = 0; f < amps.size(); ++f) {
+    for (size_t k = 0; k < omegas.size(); ++k) {
+      const size_t p = f * omegas.size() + k;
+      const double dk =
+          f == 1 ? 1e-9 + 4e-9 * omegas[k] + 2e-11 * std::sin(1.3 * omegas[k])  // a line
+                 : Hinge(omegas[k], *analysis::FindHopfCrossings(amps[f], study)->omega_c_upper_rpm,
+                         f);
+      Finish(p, RunState::kSucceeded, dk);
+    }
+  }
+  ASSERT_TRUE(coordinator_->Update(id).ok());
+  drum::v1::Sweep s = Load(id);
+  ASSERT_EQ(s.omega_c_fits_size(), 4);
+  EXPECT_EQ(s.omega_c_fits(1).outcome(), drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE);
+  ASSERT_TRUE(s.has_model_fit());
+  const drum::v1::ModelFit& m = s.model_fit();
+  ASSERT_EQ(m.points_size(), 4);
+  EXPECT_EQ(m.points(0).bound(), "measured");
+  EXPECT_EQ(m.points(1).bound(), "upper");
+  EXPECT_EQ(m.points(1).forcing_index(), 1);
+  EXPECT_DOUBLE_EQ(m.points(1).omega_c_rpm(), 1.0);
+  EXPECT_DOUBLE_EQ(m.points(1).residual_rpm(), 0.0);
+  EXPECT_EQ(m.bounds_violated(), 0);
+  EXPECT_TRUE(m.weighted());
+  std::vector<double> sig = {m.points(0).sigma_rpm(), m.points(2).sigma_rpm(),
+                             m.points(3).sigma_rpm()};
+  std::sort(sig.begin(), sig.end());
+  EXPECT_DOUBLE_EQ(m.points(1).sigma_rpm(), sig[1]) << "the median of the measured sigmas";
+  EXPECT_TRUE(m.error().empty()) << m.error();
+  EXPECT_LT(m.rms_residual_rpm(), 0.1);
 }
 
 TEST_F(SweepCoordinatorTest, SweepStateFollowsItsPoints) {
