@@ -136,6 +136,7 @@ int RunDaemon(const DaemonConfig& config) {
   // sweep with the same filling settle one bed (the engine's cache key excludes
   // Omega and the vibration).
   pool_options.bed_cache_dir = ec ? std::string() : config.bed_cache;
+  pool_options.snapshot_root = config.snapshots;
   pool_options.name_prefix = HostName() + "/worker";
   pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
     sweeps.NotifyRunChanged(run.sweep_id);
@@ -145,8 +146,9 @@ int RunDaemon(const DaemonConfig& config) {
   sweeps.Start();
   pool.Start();
   health->SetServingStatus(true);
-  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}", config.store,
-               config.workers, config.queue_limit, pool_options.bed_cache_dir);
+  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}, snapshots {}",
+               config.store, config.workers, config.queue_limit, pool_options.bed_cache_dir,
+               config.snapshots);
 
   const sigset_t signals = DrainSignals();
   int sig = 0;

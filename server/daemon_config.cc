@@ -42,6 +42,9 @@ void ResolveDefaults(DaemonConfig* c) {
   if (c->bed_cache.empty()) {
     c->bed_cache = (std::filesystem::path(c->store).parent_path() / "beds").string();
   }
+  if (c->snapshots.empty()) {
+    c->snapshots = (std::filesystem::path(c->store).parent_path() / "snapshots").string();
+  }
 }
 
 Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
@@ -60,6 +63,8 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
       DRUM_RETURN_IF_ERROR(string_key(&c->store));
     } else if (k == "bed_cache") {
       DRUM_RETURN_IF_ERROR(string_key(&c->bed_cache));
+    } else if (k == "snapshots") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->snapshots));
     } else if (k == "port_file") {
       DRUM_RETURN_IF_ERROR(string_key(&c->port_file));
     } else if (k == "log_level") {
@@ -92,6 +97,7 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"workers", c.workers},
           {"queue_limit", c.queue_limit},
           {"bed_cache", c.bed_cache},
+          {"snapshots", c.snapshots},
           {"reflection", c.reflection},
           {"log_level", c.log_level},
           {"drain_timeout", c.drain_timeout},
@@ -131,6 +137,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* bed_cache =
       app.add_option("--bed-cache", flags.bed_cache,
                      "settled-bed cache directory (default: beds/ next to the store)");
+  auto* snapshots = app.add_option(
+      "--snapshots", flags.snapshots,
+      "ParaView snapshots of runs with output.snapshot_interval > 0, in DIR/<run id>/ "
+      "(default: snapshots/ next to the store)");
   auto* reflection = app.add_flag("--reflection", flags.reflection, "serve gRPC server reflection");
   auto* log_level =
       app.add_option("--log-level", flags.log_level,
@@ -183,6 +193,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (workers->count() > 0) config.workers = flags.workers;
   if (queue_limit->count() > 0) config.queue_limit = flags.queue_limit;
   if (bed_cache->count() > 0) config.bed_cache = flags.bed_cache;
+  if (snapshots->count() > 0) config.snapshots = flags.snapshots;
   if (reflection->count() > 0) config.reflection = flags.reflection;
   if (log_level->count() > 0) config.log_level = flags.log_level;
   if (drain_timeout->count() > 0) config.drain_timeout = flags.drain_timeout;

@@ -4,6 +4,7 @@
 // JSON keys (all optional) = flag names with '_' for '-':
 //   {"listen": "127.0.0.1:50051", "store": "/var/lib/drumsim/drumsim.db",
 //    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
+//    "snapshots": "/var/lib/drumsim/snapshots",
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
 //    "startup_delay_ms": 0, "port_file": ""}
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
@@ -25,6 +26,9 @@ struct DaemonConfig {
   int64_t queue_limit =
       1000;                 // queued runs at most (CreateRun beyond: RESOURCE_EXHAUSTED); 0 = none
   std::string bed_cache;    // settled-bed cache directory; "" = "beds" next to the store
+  std::string snapshots;    // ParaView snapshots of runs that ask for them
+                            // (output.snapshot_interval > 0), one folder per run id;
+                            // "" = "snapshots" next to the store
   bool reflection = false;  // serve grpc.reflection.v1alpha
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   double drain_timeout = 5;        // s: in-flight calls get this long on shutdown
@@ -35,7 +39,7 @@ struct DaemonConfig {
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
 std::string DefaultStorePath();
 
-// Fills the "" / 0 defaults (store, workers, bed_cache) in place.
+// Fills the "" / 0 defaults (store, workers, bed_cache, snapshots) in place.
 void ResolveDefaults(DaemonConfig* config);
 
 // Applies the keys present in `json` to *config. INVALID_ARGUMENT naming the key

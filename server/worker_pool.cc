@@ -133,6 +133,9 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   } else {
     engine::RunOptions run_options;
     run_options.bed_cache_dir = options_.bed_cache_dir;
+    if (scene->snapshot_interval > 0 && !options_.snapshot_root.empty()) {
+      run_options.snapshot_dir = options_.snapshot_root + "/" + id;
+    }
     run_options.progress_interval = options_.progress_interval;
     run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
 

@@ -35,6 +35,8 @@ class WorkerPool {
   struct Options {
     int workers = 1;                     // threads, >= 1
     std::string bed_cache_dir;           // engine RunOptions::bed_cache_dir ("" = no cache)
+    std::string snapshot_root;           // runs with output.snapshot_interval > 0 write
+                                         // ParaView snapshots to <root>/<run id> ("" = none)
     std::string name_prefix = "worker";  // worker i is "<name_prefix>-<i>"
     size_t batch_samples = 64;           // persist after this many samples...
     double batch_seconds = 0.5;          // ...or this many wall seconds, whichever first

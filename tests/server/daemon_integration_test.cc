@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <future>
@@ -152,6 +153,29 @@ TEST_F(DaemonTest, CreateRunReturnsQueuedAndWatchStreamsEverySample) {
   WatchResult beyond = Watch(created.id(), 1000);
   ASSERT_TRUE(beyond.final_run.ok());
   EXPECT_TRUE(beyond.samples.empty());
+}
+
+// output.snapshot_interval: the daemon writes the run's ParaView series to
+// <snapshots>/<run id>/ (default snapshots/ next to the store).
+TEST_F(DaemonTest, RunWithSnapshotIntervalWritesAParaViewSeries) {
+  StartDaemon();
+  nlohmann::json scene = TinyScene(0.05, 0.01);
+  scene["output"]["snapshot_interval"] = 0.01;
+  RunMsg created = Create(scene);
+  RunMsg done = WaitFor(created.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_SUCCEEDED || r.state() == drum::v1::RUN_STATE_FAILED;
+  });
+  ASSERT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
+  const std::filesystem::path dir =
+      std::filesystem::path(daemon_->store()).parent_path() / "snapshots" / created.id();
+  ASSERT_TRUE(std::filesystem::exists(dir / "snapshots.pvd")) << dir;
+  int vtp = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) vtp += e.path().extension() == ".vtp";
+  EXPECT_EQ(vtp, 6) << "t = 0 and every 0.01 s of 0.05 s";
+  // A run without the key writes nothing.
+  RunMsg plain = Create(TinyScene(0.02, 0.01));
+  WaitFor(plain.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  EXPECT_FALSE(std::filesystem::exists(dir.parent_path() / plain.id()));
 }
 
 TEST_F(DaemonTest, WatcherThatReconnectsFromItsIndexMissesNothing) {
