@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <iostream>
 #include <limits>
+#include <functional>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -379,6 +380,23 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
 
 }  // namespace
 
+// `sweep NAME ID`: the common client flags and a required sweep id; `body` gets a
+// client and the id and returns the exit code. Returns the subcommand for more options.
+CLI::App* AddSweepIdCommand(CLI::App* sweep, const std::string& name, const std::string& help,
+                            int* exit_code,
+                            std::function<int(DrumClient&, const std::string&)> body) {
+  auto* sub = sweep->add_subcommand(name, help);
+  auto common = std::make_shared<Common>();
+  auto id = std::make_shared<std::string>();
+  AddCommon(sub, common);
+  sub->add_option("id", *id, "sweep id")->required();
+  sub->callback([common, id, exit_code, body = std::move(body)] {
+    DrumClient client(common->ClientOptions());
+    *exit_code = body(client, *id);
+  });
+  return sub;
+}
+
 void AddSweepCommands(CLI::App& app, int* exit_code) {
   CLI::App* sweep = app.add_subcommand(
       "sweep", "parameter sweeps on drumsimd: forcings (A, f) x drum speeds Omega over one scene");
@@ -448,29 +466,22 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
   }
   // get
   {
-    auto* sub = sweep->add_subcommand(
-        "get", "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
-               "forcing and the model fit");
-    auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
     auto output = std::make_shared<std::string>("text");
-    AddCommon(sub, common);
-    sub->add_option("id", *id, "sweep id")->required();
+    CLI::App* sub = AddSweepIdCommand(
+        sweep, "get",
+        "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
+        "forcing and the model fit",
+        exit_code, [output](DrumClient& client, const std::string& id) {
+          StatusOr<drum::v1::Sweep> s = client.GetSweep(id);
+          if (!s.ok()) return Fail(s.status());
+          if (*output == "json") {
+            std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
+          } else {
+            PrintSweepText(*s);
+          }
+          return kExitOk;
+        });
     sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
-    sub->callback([common, id, output, exit_code] {
-      DrumClient client(common->ClientOptions());
-      StatusOr<drum::v1::Sweep> s = client.GetSweep(*id);
-      if (!s.ok()) {
-        *exit_code = Fail(s.status());
-        return;
-      }
-      if (*output == "json") {
-        std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
-      } else {
-        PrintSweepText(*s);
-      }
-      *exit_code = kExitOk;
-    });
   }
   // list
   {
@@ -517,44 +528,29 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     });
   }
   // cancel
-  {
-    auto* sub = sweep->add_subcommand(
-        "cancel", "cancel a sweep's queued and running points (idempotent; finished points keep "
-                  "their results)");
-    auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
-    AddCommon(sub, common);
-    sub->add_option("id", *id, "sweep id")->required();
-    sub->callback([common, id, exit_code] {
-      DrumClient client(common->ClientOptions());
-      StatusOr<drum::v1::Sweep> s = client.CancelSweep(*id);
-      if (!s.ok()) {
-        *exit_code = Fail(s.status());
-        return;
-      }
-      int open_points = 0;
-      for (const auto& p : s->points()) open_points += !IsTerminalState(p.run_state());
-      std::printf("%s %s\n", s->id().c_str(),
-                  IsTerminalState(s->state())
-                      ? StateName(s->state()).c_str()
-                      : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
-      *exit_code = kExitOk;
-    });
-  }
+  AddSweepIdCommand(
+      sweep, "cancel",
+      "cancel a sweep's queued and running points (idempotent; finished points keep their "
+      "results)",
+      exit_code, [](DrumClient& client, const std::string& id) {
+        StatusOr<drum::v1::Sweep> s = client.CancelSweep(id);
+        if (!s.ok()) return Fail(s.status());
+        int open_points = 0;
+        for (const auto& p : s->points()) open_points += !IsTerminalState(p.run_state());
+        std::printf("%s %s\n", s->id().c_str(),
+                    IsTerminalState(s->state())
+                        ? StateName(s->state()).c_str()
+                        : ("CANCELLING (" + std::to_string(open_points) + " points stopping)")
+                              .c_str());
+        return kExitOk;
+      });
   // watch
-  {
-    auto* sub = sweep->add_subcommand(
-        "watch", "follow a sweep: progress per point and the fits as they are made; exit 0 if it "
-                 "SUCCEEDED (3 failed, 4 cancelled)");
-    auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
-    AddCommon(sub, common);
-    sub->add_option("id", *id, "sweep id")->required();
-    sub->callback([common, id, exit_code] {
-      DrumClient client(common->ClientOptions());
-      *exit_code = FollowSweep(client, *id);
-    });
-  }
+  AddSweepIdCommand(sweep, "watch",
+                    "follow a sweep: progress per point and the fits as they are made; exit 0 "
+                    "if it SUCCEEDED (3 failed, 4 cancelled)",
+                    exit_code, [](DrumClient& client, const std::string& id) {
+                      return FollowSweep(client, id);
+                    });
   // plot sweep
   if (CLI::App* plot = app.get_subcommand("plot"); plot != nullptr) {
     auto* sub = plot->add_subcommand(
