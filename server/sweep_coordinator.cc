@@ -41,6 +41,24 @@ void SweepCoordinator::NotifyRunChanged(const std::string& sweep_id) {
   cv_.notify_one();
 }
 
+Status SweepCoordinator::RefitAll() {
+  Status first;
+  std::string token;
+  do {
+    std::string next;
+    StatusOr<std::vector<storage::SweepRecord>> page = store_->ListSweeps(1000, token, &next);
+    if (!page.ok()) return page.status();
+    for (const storage::SweepRecord& s : *page) {
+      bool changed = false;
+      Status st = Update(s.id, &changed, /*refit_finished=*/true);
+      if (!st.ok() && first.ok()) first = st;
+      if (changed && on_updated_) on_updated_(s.id);
+    }
+    token = next;
+  } while (!token.empty());
+  return first;
+}
+
 Status SweepCoordinator::UpdateAllUnfinished() {
   StatusOr<std::vector<storage::SweepRecord>> open = store_->ListUnfinishedSweeps();
   if (!open.ok()) return open.status();
@@ -57,7 +75,9 @@ Status SweepCoordinator::UpdateAllUnfinished() {
 void SweepCoordinator::Loop() {
   const auto recheck = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(options_.recheck_seconds));
-  auto next_recheck = std::chrono::steady_clock::now();  // at once: the start-up re-check
+  // Start-up: every sweep, finished ones refitted with this daemon's analysis.
+  if (Status s = RefitAll(); !s.ok()) spdlog::warn("sweeps: start-up refit failed: {}", s.ToString());
+  auto next_recheck = std::chrono::steady_clock::now() + recheck;
   while (true) {
     std::string id;
     bool all = false;
@@ -86,11 +106,13 @@ void SweepCoordinator::Loop() {
   }
 }
 
-Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed) {
+Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed,
+                                bool refit_finished) {
   if (changed != nullptr) *changed = false;
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(sweep_id);
   if (!sweep.ok()) return sweep.status();
-  if (storage::IsTerminal(sweep->state)) return Status::Ok();
+  const bool finished = storage::IsTerminal(sweep->state);
+  if (finished && !refit_finished) return Status::Ok();
   StatusOr<SweepSpec> spec = SweepSpecFromJson(sweep->spec_json);
   if (!spec.ok()) return spec.status();
   StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSweepRuns(sweep_id);
@@ -143,7 +165,8 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed) {
     }
   }
 
-  // 3. The sweep's state.
+  // 3. The sweep's state (a finished sweep keeps its own).
+  if (finished) return Status::Ok();
   size_t terminal = 0, succeeded = 0, failed = 0, started = 0;
   for (const PointResult& p : points) {
     if (p.state != storage::RunState::kQueued) ++started;

@@ -16,7 +16,10 @@
 // all its fits. Every step is idempotent, so re-checking a sweep is always safe: the
 // daemon re-checks every unfinished sweep at start-up (fits for forcings that
 // finished while it was down), and the coordinator re-checks them every
-// recheck_seconds as a safety net (e.g. after a store error).
+// recheck_seconds as a safety net (e.g. after a store error). At start-up it also
+// refits every finished sweep (steps 1-2 only; its state stays), so stored fits follow
+// the daemon's analysis code: a fit is rewritten only if the new code answers
+// differently, and its update_time says when.
 //
 // No gRPC reaction and no worker ever waits for it. Thread-safety: all public
 // methods are safe from any thread.
@@ -63,7 +66,12 @@ class SweepCoordinator {
 
   // Brings one sweep up to date now, on the calling thread (the thread's work;
   // also used by tests). Sets *changed (may be null) when it wrote a fit or the state.
-  Status Update(const std::string& sweep_id, bool* changed = nullptr);
+  // A finished sweep is left alone unless refit_finished: then its fits are
+  // recomputed (and rewritten where they differ), its state is not touched.
+  Status Update(const std::string& sweep_id, bool* changed = nullptr,
+                bool refit_finished = false);
+  // Update(id, _, /*refit_finished=*/true) for every sweep in the store (start-up).
+  Status RefitAll();
   // Update() for every unfinished sweep; returns the first error.
   Status UpdateAllUnfinished();
 

@@ -85,7 +85,20 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
   j["frequency"] = f.frequency;
   j["used_points"] = used;
   j["excluded_points"] = excluded;
-  StatusOr<analysis::HingeFit> fit = analysis::FitHinge(x, y);
+  // The runs' own regimes at the ends of the range rule out a contradicting
+  // "no transition" answer (analysis::HingeOptions).
+  analysis::HingeOptions hinge_options;
+  if (!x.empty()) {
+    const size_t lo = std::min_element(x.begin(), x.end()) - x.begin();
+    const size_t hi = std::max_element(x.begin(), x.end()) - x.begin();
+    hinge_options.allow_continuous_everywhere =
+        points[used[lo].get<size_t>()].regime != "discrete";
+    hinge_options.allow_discrete_everywhere =
+        points[used[hi].get<size_t>()].regime != "continuous";
+  }
+  j["continuous_everywhere_allowed"] = hinge_options.allow_continuous_everywhere;
+  j["discrete_everywhere_allowed"] = hinge_options.allow_discrete_everywhere;
+  StatusOr<analysis::HingeFit> fit = analysis::FitHinge(x, y, hinge_options);
   if (!fit.ok()) {
     // Only non-finite inputs make FitHinge refuse; they were excluded above, so
     // this is a defensive answer rather than an expected one.

@@ -113,7 +113,8 @@ double HingeSseAt(const std::vector<double>& x, const std::vector<double>& y, do
   return sse;
 }
 
-StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y) {
+StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y,
+                            const HingeOptions& options) {
   if (x.size() != y.size()) {
     return Status::InvalidArgument("hinge fit: x and y have different lengths");
   }
@@ -219,7 +220,12 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
   }
   fit.sse_hinge = best.sse;
 
-  // Model selection (see the header).
+  // Model selection (see the header), among the allowed limits.
+  // With both limits ruled out, any interior hinge is the answer; only a degenerate
+  // one falls back to the default choice between the limits.
+  const bool both_off = !options.allow_continuous_everywhere && !options.allow_discrete_everywhere;
+  const bool use_line = options.allow_continuous_everywhere;
+  const bool use_const = options.allow_discrete_everywhere;
   const double dof = n - 3;
   bool keep_hinge = best.a > 0 && best.x_c > fit.x_min && best.x_c < fit.x_max;
   if (keep_hinge && dof > 0) {
@@ -227,13 +233,14 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
     if (s2 > 0) {
       const double f_line = (line.sse - best.sse) / s2;
       const double f_const = 0.5 * (constant.sse - best.sse) / s2;
-      keep_hinge = f_line > FQuantile(0.95, 1, dof) && f_const > FQuantile(0.95, 2, dof);
+      keep_hinge = (!use_line || f_line > FQuantile(0.95, 1, dof)) &&
+                   (!use_const || f_const > FQuantile(0.95, 2, dof));
     } else {
-      // A perfect hinge fit: keep it only if neither limit is also perfect.
-      keep_hinge = line.sse > 0 && constant.sse > 0;
+      // A perfect hinge fit: keep it only if no allowed limit is also perfect.
+      keep_hinge = (!use_line || line.sse > 0) && (!use_const || constant.sse > 0);
     }
   } else if (keep_hinge) {
-    keep_hinge = best.sse < line.sse && best.sse < constant.sse;
+    keep_hinge = (!use_line || best.sse < line.sse) && (!use_const || best.sse < constant.sse);
   }
   if (!keep_hinge) {
     // Line against constant: the slope must be significant, F test with F(1, n-2).
@@ -241,6 +248,8 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
     if (line_wins && line.sse > 0) {
       line_wins = (constant.sse - line.sse) / (line.sse / (n - 2)) > FQuantile(0.95, 1, n - 2);
     }
+    if (!both_off && !use_line) line_wins = false;
+    if (!both_off && !use_const && line.a > 0) line_wins = true;
     if (line_wins) {
       fit.outcome = HingeOutcome::kContinuousEverywhere;
       fit.omega_c = fit.x_min;

@@ -77,9 +77,24 @@ struct HingeFit {
 double HingeSseAt(const std::vector<double>& x, const std::vector<double>& y, double x_c,
                   double* c, double* a);
 
+// Which "no transition in range" answers the data allow. The sweep service clears
+// allow_continuous_everywhere when the run at the smallest Omega is itself discrete
+// (stick-slip there contradicts "continuous at every Omega"), and
+// allow_discrete_everywhere when the run at the largest Omega is continuous. A
+// disallowed limit is dropped from the model selection: the hinge then only has to
+// beat the allowed one, and if it does not, the allowed limit is the answer. With both
+// disallowed (discrete at the slowest, continuous at the fastest: a transition lies in
+// range) any interior hinge with a > 0 is kept; only a degenerate one falls back to
+// the default rules.
+struct HingeOptions {
+  bool allow_continuous_everywhere = true;
+  bool allow_discrete_everywhere = true;
+};
+
 // Fits the hinge. InvalidArgument if x and y differ in length or hold non-finite
 // values; otherwise OK, with kInsufficientData as a valid outcome.
-StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y);
+StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y,
+                            const HingeOptions& options = HingeOptions());
 
 // The upper 1-alpha quantile of Fisher's F(d1, d2) distribution (d1, d2 > 0), e.g.
 // FQuantile(0.95, 1, 5) = 6.6079. Computed by bisection on the regularised incomplete

@@ -153,5 +153,31 @@ TEST(HingeFitTest, ThreePointsGiveAPointEstimateWithoutInterval) {
   EXPECT_TRUE(std::isnan(fit->omega_c_stderr));
 }
 
+// HingeOptions: a disallowed limit drops out of the model selection.
+TEST(HingeFitTest, DisallowedLimitsDropOutOfTheSelection) {
+  // A clean line (continuous everywhere) with a little noise.
+  std::vector<double> x = {1, 2, 3, 4, 5, 6, 7, 8}, y;
+  for (double v : x) y.push_back(1.0 + 2.0 * v + 0.05 * std::sin(3.0 * v));
+  const auto free_fit = FitHinge(x, y);
+  ASSERT_TRUE(free_fit.ok());
+  EXPECT_EQ(free_fit->outcome, HingeOutcome::kContinuousEverywhere);
+  HingeOptions no_line;
+  no_line.allow_continuous_everywhere = false;
+  const auto forced = FitHinge(x, y, no_line);
+  ASSERT_TRUE(forced.ok());
+  EXPECT_NE(forced->outcome, HingeOutcome::kContinuousEverywhere);
+  // A flat series (discrete everywhere) with the constant disallowed: a line or hinge.
+  std::vector<double> flat;
+  for (double v : x) flat.push_back(1.0 + 0.005 * v + 0.05 * std::sin(3.0 * v));
+  EXPECT_EQ(FitHinge(x, flat)->outcome, HingeOutcome::kDiscreteEverywhere);
+  HingeOptions no_const;
+  no_const.allow_discrete_everywhere = false;
+  EXPECT_NE(FitHinge(x, flat, no_const)->outcome, HingeOutcome::kDiscreteEverywhere);
+  // Both disallowed: a transition lies in range, the best interior hinge is kept.
+  HingeOptions none;
+  none.allow_continuous_everywhere = none.allow_discrete_everywhere = false;
+  EXPECT_EQ(FitHinge(x, y, none)->outcome, HingeOutcome::kTransition);
+}
+
 }  // namespace
 }  // namespace drum::analysis

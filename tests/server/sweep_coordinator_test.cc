@@ -195,9 +195,11 @@ class SweepCoordinatorTest : public ::testing::Test {
   }
 
   // Finishes point `p` (QUEUED -> terminal, as FinishRun allows).
-  void Finish(size_t p, RunState state, double delta_k_min, const std::string& reason = "") {
+  void Finish(size_t p, RunState state, double delta_k_min, const std::string& reason = "",
+              const std::string& regime = "") {
     const std::string& id = runs_[p].id;
-    nlohmann::json summary = {{"delta_k_min", delta_k_min}, {"regime", "continuous"}};
+    nlohmann::json summary = {{"delta_k_min", delta_k_min}};
+    if (!regime.empty()) summary["regime"] = regime;
     ASSERT_TRUE(store_->FinishRun(id, state, reason, summary.dump()).ok());
   }
 
@@ -389,6 +391,52 @@ TEST_F(SweepCoordinatorTest, NoTransitionForcingsEnterTheModelFitAsBounds) {
   EXPECT_DOUBLE_EQ(m.points(1).sigma_rpm(), sig[1]) << "the median of the measured sigmas";
   EXPECT_TRUE(m.error().empty()) << m.error();
   EXPECT_LT(m.rms_residual_rpm(), 0.1);
+}
+
+// Noisy data where a line is not significantly worse than the hinge: without regimes
+// the answer is "continuous everywhere"; when the slowest run is itself discrete
+// (stick-slip), that answer is ruled out and the hinge's transition stands.
+TEST_F(SweepCoordinatorTest, RunRegimesRuleOutAContradictingNoTransitionAnswer) {
+  const std::vector<double> omegas = {1.5, 3, 4, 4.5, 5, 5.5, 6, 7};
+  const std::vector<double> mgd = {-0.1, -1.0, -1.0, 2.5, 13.7, 0.6, 76.7, 74.1};  // sweep data
+  const std::string id = CreateSweep({0.0, 0.5}, omegas);
+  for (size_t k = 0; k < omegas.size(); ++k) {
+    const double dk = mgd[k] * 1.2841e-8;
+    Finish(k, RunState::kSucceeded, dk);  // forcing 0: no regimes
+    Finish(omegas.size() + k, RunState::kSucceeded, dk, "", omegas[k] < 5.8 ? "discrete" : "continuous");
+  }
+  ASSERT_TRUE(coordinator_->Update(id).ok());
+  drum::v1::Sweep s = Load(id);
+  ASSERT_EQ(s.omega_c_fits_size(), 2);
+  EXPECT_EQ(s.omega_c_fits(0).outcome(), drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE);
+  EXPECT_EQ(s.omega_c_fits(1).outcome(), drum::v1::HINGE_OUTCOME_TRANSITION);
+  EXPECT_GT(s.omega_c_fits(1).omega_c(), 4.5);
+  EXPECT_LT(s.omega_c_fits(1).omega_c(), 6.0);
+}
+
+// RefitAll (the daemon's start-up pass) recomputes the fits of finished sweeps with
+// the running code and rewrites only those that differ; the state stays.
+TEST_F(SweepCoordinatorTest, StartUpRefitsFinishedSweepsWithTheCurrentAnalysis) {
+  const std::vector<double> omegas = {1, 2, 3, 4, 5, 6};
+  const std::string id = CreateSweep({0.0}, omegas);
+  for (size_t k = 0; k < omegas.size(); ++k) {
+    Finish(k, RunState::kSucceeded, Hinge(omegas[k], 3.5, 0));
+  }
+  ASSERT_TRUE(coordinator_->Update(id).ok());
+  ASSERT_EQ(store_->GetSweep(id)->state, RunState::kSucceeded);
+  const std::string good = store_->ListFits(id)->at(0).result_json;
+  // A fit as an older daemon might have stored it.
+  ASSERT_TRUE(store_->UpsertFit(id, "omega_c", store_->ListFits(id)->at(0).forcing_key,
+                                R"({"outcome":"discrete_everywhere"})")
+                  .ok());
+  bool changed = true;
+  ASSERT_TRUE(coordinator_->Update(id, &changed).ok());
+  EXPECT_FALSE(changed) << "a plain update leaves a finished sweep alone";
+  ASSERT_TRUE(coordinator_->RefitAll().ok());
+  EXPECT_EQ(store_->ListFits(id)->at(0).result_json, good);
+  EXPECT_EQ(store_->GetSweep(id)->state, RunState::kSucceeded);
+  ASSERT_TRUE(coordinator_->Update(id, &changed, /*refit_finished=*/true).ok());
+  EXPECT_FALSE(changed) << "nothing differs any more";
 }
 
 TEST_F(SweepCoordinatorTest, SweepStateFollowsItsPoints) {
