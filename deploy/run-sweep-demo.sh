@@ -9,9 +9,12 @@
 # SWEEP_DURATION s of rotation per point, default 3 s; the steady window is its
 # second half) under 3 of the study's forcings (sets a, f, h: A = 0, 0.555,
 # 0.833 um at 120 Hz) at Omega = 1, 2, 4, 6, 8, 10 rpm: 18 runs sharing one settled
-# bed (the bed cache), a few minutes on 2 workers. Override the lists with
-# SWEEP_FORCINGS ("A_um:f_Hz:label ...") and SWEEP_OMEGAS ("1 2 ..."), and the base
-# scene with SWEEP_SCENE_ARGS (e.g. "--set time.duration=2" for the paper's drum).
+# bed (the bed cache), a few minutes on 2 workers; that drum is too thin to show
+# the transition. Override the lists with SWEEP_FORCINGS ("A_um:f_Hz:label ...") and
+# SWEEP_OMEGAS ("1 2 ..."), and the base scene with SWEEP_SCENE_ARGS, e.g.
+# "--scene docs/examples/sweep_short_runs.json" for the paper's drum with the README's
+# short-run protocol (3 s per point from a pre-rotated bed; about 40 minutes for the
+# README's 6 forcings x 9 speeds on 2 workers).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
