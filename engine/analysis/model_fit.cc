@@ -11,28 +11,27 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// G(A; k, eps): the upper Hopf root in g (continued past the fold), independent of r1
-// and r2: Omega_c = G / r1 - r2.
-double HopfG(double amplitude_um, double k, double eps) {
+// The model's Omega_c at A is g / r1 - r2 + fall, with (g, fall) from
+// FindUpperHopfRoot, independent of r1 and r2. For an upper bound the fold matters:
+// past it the model has no discrete regime at this A (empty result).
+struct RootAt {
+  double g = kNaN;
+  double fall = 0;
+  bool past_fold = false;
+};
+RootAt HopfRootAt(double amplitude_um, double k, double eps) {
   SelkovParams unit;
   unit.eps = eps;
   unit.r1 = 1.0;
   unit.r2 = 0.0;
   unit.k = k;
-  StatusOr<double> g = UpperCriticalOmegaExtended(amplitude_um, unit);
-  return g.ok() ? *g : kNaN;
-}
-
-// G for an upper bound: empty past the fold (no discrete regime at this A at all),
-// NaN on error.
-std::optional<double> HopfGIfAny(double amplitude_um, double k, double eps) {
-  SelkovParams unit;
-  unit.eps = eps;
-  unit.r1 = 1.0;
-  unit.r2 = 0.0;
-  unit.k = k;
-  StatusOr<std::optional<double>> g = UpperCriticalOmegaIfAny(amplitude_um, unit);
-  return g.ok() ? *g : std::optional<double>(kNaN);
+  StatusOr<UpperHopfRoot> r = FindUpperHopfRoot(amplitude_um, unit);
+  RootAt out;
+  if (!r.ok()) return out;
+  out.g = r->g;
+  out.fall = r->fall_rpm;
+  out.past_fold = r->past_fold;
+  return out;
 }
 
 struct Problem {
@@ -65,34 +64,34 @@ bool Evaluate(const Problem& pb, const Eigen::Vector3d& th, Eigen::VectorXd* r,
     // An upper bound compares with the upper Hopf branch itself: past the fold the model
     // has no discrete regime at this A, which respects any upper bound.
     const bool upper = pb.bound[i] == CriticalBound::kUpper;
-    auto g_at = [&](double k) -> std::optional<double> {
-      return upper ? HopfGIfAny(pb.a[i], k, pb.eps)
-                   : std::optional<double>(HopfG(pb.a[i], k, pb.eps));
-    };
-    const std::optional<double> g = g_at(th(2));
-    if (g && !std::isfinite(*g)) return false;
-    const double model = g ? *g / th(0) - th(1) : -std::numeric_limits<double>::infinity();
-    const bool active = g.has_value() && Active(pb, i, model);
+    const RootAt root = HopfRootAt(pb.a[i], th(2), pb.eps);
+    if (!std::isfinite(root.g)) return false;
+    const bool gone = upper && root.past_fold;
+    const double model = root.g / th(0) - th(1) + root.fall;
+    const bool active = !gone && Active(pb, i, model);
     (*r)(i) = active ? pb.w[i] * (model - pb.y[i]) : 0.0;
     if (jac && !active) jac->row(i).setZero();
     if (jac && active) {
-      (*jac)(i, 0) = pb.w[i] * (-*g / (th(0) * th(0)));
+      (*jac)(i, 0) = pb.w[i] * (-root.g / (th(0) * th(0)));
       (*jac)(i, 1) = -pb.w[i];
       double dk = 0.0;
       if (pb.a[i] > 0) {
-        // Central difference; one-sided where a bound's branch ends within the step.
+        // d/dk of g / r1 + fall by central differences; one-sided where an upper
+        // bound's branch ends within the step.
         const double h = 1e-5 * std::max(1.0, std::abs(th(2)));
         const double k_hi = th(2) + h, k_lo = std::max(1e-12, th(2) - h);
-        const std::optional<double> gp = g_at(k_hi), gm = g_at(k_lo);
-        if ((gp && !std::isfinite(*gp)) || (gm && !std::isfinite(*gm))) return false;
-        if (gp && gm) {
-          dk = (*gp - *gm) / (k_hi - k_lo);
-        } else if (gp) {
-          dk = (*gp - *g) / (k_hi - th(2));
-        } else if (gm) {
-          dk = (*g - *gm) / (th(2) - k_lo);
+        const RootAt rp = HopfRootAt(pb.a[i], k_hi, pb.eps);
+        const RootAt rm = HopfRootAt(pb.a[i], k_lo, pb.eps);
+        if (!std::isfinite(rp.g) || !std::isfinite(rm.g)) return false;
+        auto value = [&](const RootAt& x) { return x.g / th(0) + x.fall; };
+        const bool ok_p = !(upper && rp.past_fold), ok_m = !(upper && rm.past_fold);
+        if (ok_p && ok_m) {
+          dk = (value(rp) - value(rm)) / (k_hi - k_lo);
+        } else if (ok_p) {
+          dk = (value(rp) - value(root)) / (k_hi - th(2));
+        } else if (ok_m) {
+          dk = (value(root) - value(rm)) / (th(2) - k_lo);
         }
-        dk /= th(0);
       }
       (*jac)(i, 2) = pb.w[i] * dk;
     }

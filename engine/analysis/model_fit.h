@@ -3,9 +3,11 @@
 //
 //   chi^2 = sum_i ((Omega_c,model(A_i; r1, r2, k) - Omega_c,i) / sigma_i)^2
 //
-// with Omega_c,model the upper Hopf branch continued past A_max
-// (UpperCriticalOmegaExtended: G(A^k)/r1 - r2, where G is the Hopf root in g, so the
-// objective stays smooth when a trial parameter set puts a point beyond A_max).
+// with Omega_c,model the upper Hopf branch continued past its fold
+// (UpperCriticalOmegaExtended: G(A^k)/r1 - r2 on the branch, G the Hopf root in g;
+// beyond the fold it keeps falling, so the objective stays continuous when a trial
+// parameter set puts a point beyond A_max, and a measured transition there costs more
+// the further past the fold it lies).
 //
 // A bound point (a forcing with no transition in the sweep's range) is censored data:
 // its residual is max(0, model - bound) for an upper bound and max(0, bound - model)

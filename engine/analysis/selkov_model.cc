@@ -281,11 +281,7 @@ StatusOr<double> MaxDiscreteAmplitude(const SelkovParams& p) {
   return 0.5 * (lo + hi);
 }
 
-namespace {
-
-// The upper branch's Omega, or (past_fold) the continuous extension g_star/r1 - r2.
-StatusOr<double> UpperCriticalOmegaImpl(double amplitude_um, const SelkovParams& p,
-                                        bool* past_fold) {
+StatusOr<UpperHopfRoot> FindUpperHopfRoot(double amplitude_um, const SelkovParams& p) {
   DRUM_RETURN_IF_ERROR(ValidateSelkovParams(p));
   if (!std::isfinite(amplitude_um) || amplitude_um < 0) {
     return Status::InvalidArgument("amplitude A must be finite and >= 0 um");
@@ -294,35 +290,42 @@ StatusOr<double> UpperCriticalOmegaImpl(double amplitude_um, const SelkovParams&
   const double g_hi = 1.0 / std::sqrt(p.eps);
   auto h = [&](double g) { return HopfFunction(f, g, p.eps); };
   const auto [g_star, h_max] = MaxHopfOnRange(f, p.eps, 0.0, g_hi);
-  *past_fold = h_max <= 0;
-  if (h_max <= 0) return g_star / p.r1 - p.r2;  // past the fold: continuous extension
+  UpperHopfRoot root;
+  if (h_max <= 0) {
+    root.g = g_star;
+    root.fall_rpm = h_max;
+    root.past_fold = true;
+    return root;
+  }
   // The largest root lies in (g_star, g_hi): scan downwards from g_hi for the first
   // point with H > 0 (at worst g_star itself) and bisect the bracket above it.
   const double step = g_hi / kScanIntervals;
   double above = g_hi;
   for (int i = kScanIntervals - 1; i >= 0; --i) {
     const double g = std::max(g_star, i * step);
-    if (h(g) > 0) return Bisect(h, g, above) / p.r1 - p.r2;
+    if (h(g) > 0) {
+      root.g = Bisect(h, g, above);
+      return root;
+    }
     above = g;
     if (g <= g_star) break;
   }
-  return Bisect(h, g_star, above) / p.r1 - p.r2;
+  root.g = Bisect(h, g_star, above);
+  return root;
 }
 
-}  // namespace
-
 StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovParams& p) {
-  bool past_fold = false;
-  return UpperCriticalOmegaImpl(amplitude_um, p, &past_fold);
+  StatusOr<UpperHopfRoot> root = FindUpperHopfRoot(amplitude_um, p);
+  if (!root.ok()) return root.status();
+  return root->g / p.r1 - p.r2 + root->fall_rpm;
 }
 
 StatusOr<std::optional<double>> UpperCriticalOmegaIfAny(double amplitude_um,
                                                         const SelkovParams& p) {
-  bool past_fold = false;
-  StatusOr<double> w = UpperCriticalOmegaImpl(amplitude_um, p, &past_fold);
-  if (!w.ok()) return w.status();
-  if (past_fold) return std::optional<double>();
-  return std::optional<double>(*w);
+  StatusOr<UpperHopfRoot> root = FindUpperHopfRoot(amplitude_um, p);
+  if (!root.ok()) return root.status();
+  if (root->past_fold) return std::optional<double>();
+  return std::optional<double>(root->g / p.r1 - p.r2);
 }
 
 }  // namespace drum::analysis

@@ -138,10 +138,22 @@ StatusOr<double> MaxDiscreteAmplitude(const SelkovParams& p);
 
 // The critical speed on the upper branch continued beyond A_max, for fitting:
 // G(f)/r1 - r2 where G(f) is the largest root g > 0 of H(f, g) = 0 (or, past the
-// fold where the roots vanish, the g maximising H, which keeps it continuous). May
-// be negative (= no discrete regime at any Omega >= 0). Equals omega_c_upper_rpm
-// where that exists. InvalidArgument for A < 0 or bad parameters.
+// fold where the roots vanish, g* / r1 - r2 + H(f, g*) with g* the g maximising H:
+// continuous at the fold and falling beyond it, by 1 rpm per unit of the negative
+// H maximum, so a measured Omega_c beyond the model's fold costs more the further
+// past it lies). May be negative (= no discrete regime at any Omega >= 0). Equals
+// omega_c_upper_rpm where that exists. InvalidArgument for A < 0 or bad parameters.
 StatusOr<double> UpperCriticalOmegaExtended(double amplitude_um, const SelkovParams& p);
+
+// The pieces of UpperCriticalOmegaExtended = g / r1 - r2 + fall_rpm, for fitting (g and
+// fall_rpm depend on A, k and eps only): g the upper Hopf root in g (past the fold,
+// the g maximising H), fall_rpm 0 on the branch and H's (negative) maximum past it.
+struct UpperHopfRoot {
+  double g = 0;
+  double fall_rpm = 0;
+  bool past_fold = false;
+};
+StatusOr<UpperHopfRoot> FindUpperHopfRoot(double amplitude_um, const SelkovParams& p);
 
 // The same without the extension: empty past the fold, where H(f, g) < 0 for every
 // g > 0 (no Hopf point, no discrete regime at any Omega). Used for upper bounds in

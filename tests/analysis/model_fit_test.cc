@@ -88,7 +88,7 @@ TEST(ModelFitTest, RespectedBoundChangesNothing) {
 }
 
 // Plateau points alone leave A_max free; an upper bound ("continuous at every Omega
-// >= 1.5 rpm at A = 1.2 um") pulls the fitted curve below it there, and a lower
+// >= 1.5 rpm at A = 1.02 um") pulls the fitted curve below it there, and a lower
 // bound is honoured the same way from the other side.
 TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
   std::vector<CriticalPoint> pts = {
@@ -99,19 +99,23 @@ TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
     StatusOr<double> w = UpperCriticalOmegaExtended(a, p);
     return w.ok() ? *w : std::nan("");
   };
-  ASSERT_GT(model_at(plain->params, 1.2), 1.5) << "the bound must bind for this test";
-  pts.push_back({1.2, 1.5, 0.1, CriticalBound::kUpper});
+  StatusOr<std::optional<double>> free_at = UpperCriticalOmegaIfAny(1.02, plain->params);
+  ASSERT_TRUE(free_at.ok() && free_at->has_value() && **free_at > 1.5)
+      << "the bound must bind for this test";
+  pts.push_back({1.02, 1.5, 0.1, CriticalBound::kUpper});
   const auto bounded = FitSelkovModel(pts);
   ASSERT_TRUE(bounded.ok()) << bounded.status().ToString();
   EXPECT_TRUE(bounded->converged);
   // Respected: no discrete regime left at 1.2 um, or the upper branch below the bound.
-  StatusOr<std::optional<double>> at_bound = UpperCriticalOmegaIfAny(1.2, bounded->params);
+  StatusOr<std::optional<double>> at_bound = UpperCriticalOmegaIfAny(1.02, bounded->params);
   ASSERT_TRUE(at_bound.ok());
   if (at_bound->has_value()) {
     EXPECT_LT(**at_bound, 1.5 + 0.05);
   }
   EXPECT_EQ(bounded->bounds_violated, at_bound->has_value() && **at_bound > 1.5 ? 1 : 0);
-  for (int i = 0; i < 4; ++i) EXPECT_LT(std::abs(bounded->residuals_rpm[i]), 0.3) << i;
+  // The measured points stay close; the one just below the cliff gives a little.
+  for (int i = 0; i < 3; ++i) EXPECT_LT(std::abs(bounded->residuals_rpm[i]), 0.3) << i;
+  EXPECT_LT(std::abs(bounded->residuals_rpm[3]), 0.6);
 
   std::vector<CriticalPoint> low = {{0.0, 5.0, 0.1}, {0.4, 4.98, 0.1}, {0.7, 4.6, 0.1}};
   const auto free_fit = FitSelkovModel(low);
