@@ -41,6 +41,18 @@ void SweepCoordinator::NotifyRunChanged(const std::string& sweep_id) {
   cv_.notify_one();
 }
 
+Status SweepCoordinator::UpdateEach(const std::vector<storage::SweepRecord>& sweeps,
+                                    bool refit_finished) {
+  Status first;
+  for (const storage::SweepRecord& s : sweeps) {
+    bool changed = false;
+    Status st = Update(s.id, &changed, refit_finished);
+    if (!st.ok() && first.ok()) first = st;
+    if (changed && on_updated_) on_updated_(s.id);
+  }
+  return first;
+}
+
 Status SweepCoordinator::RefitAll() {
   Status first;
   std::string token;
@@ -48,12 +60,8 @@ Status SweepCoordinator::RefitAll() {
     std::string next;
     StatusOr<std::vector<storage::SweepRecord>> page = store_->ListSweeps(1000, token, &next);
     if (!page.ok()) return page.status();
-    for (const storage::SweepRecord& s : *page) {
-      bool changed = false;
-      Status st = Update(s.id, &changed, /*refit_finished=*/true);
-      if (!st.ok() && first.ok()) first = st;
-      if (changed && on_updated_) on_updated_(s.id);
-    }
+    Status st = UpdateEach(*page, /*refit_finished=*/true);
+    if (!st.ok() && first.ok()) first = st;
     token = next;
   } while (!token.empty());
   return first;
@@ -62,14 +70,7 @@ Status SweepCoordinator::RefitAll() {
 Status SweepCoordinator::UpdateAllUnfinished() {
   StatusOr<std::vector<storage::SweepRecord>> open = store_->ListUnfinishedSweeps();
   if (!open.ok()) return open.status();
-  Status first;
-  for (const storage::SweepRecord& s : *open) {
-    bool changed = false;
-    Status st = Update(s.id, &changed);
-    if (!st.ok() && first.ok()) first = st;
-    if (changed && on_updated_) on_updated_(s.id);
-  }
-  return first;
+  return UpdateEach(*open, /*refit_finished=*/false);
 }
 
 void SweepCoordinator::Loop() {

@@ -33,6 +33,7 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "engine/status.h"
 #include "storage/run_store.h"
@@ -77,6 +78,9 @@ class SweepCoordinator {
 
  private:
   void Loop();
+  // Update() each sweep in turn, poking on_updated_ for those that changed; returns
+  // the first error.
+  Status UpdateEach(const std::vector<storage::SweepRecord>& sweeps, bool refit_finished);
 
   storage::RunStore* const store_;
   const Options options_;

@@ -135,40 +135,38 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
   // Measured Omega_c from forcings with a transition; bounds from forcings with none
   // in range (continuous everywhere: Omega_c <= the smallest Omega; discrete
   // everywhere: Omega_c >= the largest).
-  std::vector<nlohmann::json> fits;
-  std::vector<analysis::CriticalBound> kinds;
+  struct Entry {
+    nlohmann::json fit;
+    analysis::CriticalBound kind;
+  };
+  std::vector<Entry> entries;
   size_t measured = 0;
   for (const nlohmann::json& f : omega_c_fits) {
     const std::string outcome = f.value("outcome", "");
     if (!f.contains("omega_c") || !f["omega_c"].is_number()) continue;
     if (outcome == transition) {
-      kinds.push_back(analysis::CriticalBound::kMeasured);
+      entries.push_back({f, analysis::CriticalBound::kMeasured});
       ++measured;
     } else if (outcome == continuous) {
-      kinds.push_back(analysis::CriticalBound::kUpper);
+      entries.push_back({f, analysis::CriticalBound::kUpper});
     } else if (outcome == discrete) {
-      kinds.push_back(analysis::CriticalBound::kLower);
-    } else {
-      continue;
+      entries.push_back({f, analysis::CriticalBound::kLower});
     }
-    fits.push_back(f);
   }
   if (measured < 3) return std::nullopt;
-  std::vector<size_t> order(fits.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return fits[a].value("forcing_index", 0) < fits[b].value("forcing_index", 0);
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
+    return a.fit.value("forcing_index", 0) < b.fit.value("forcing_index", 0);
   });
+  std::vector<nlohmann::json> fits;
   std::vector<analysis::CriticalPoint> points;
-  std::vector<nlohmann::json> sorted;
   std::vector<double> measured_sigmas;
   bool all_sigma = true;
-  for (size_t idx : order) {
-    const nlohmann::json& f = fits[idx];
+  for (const Entry& e : entries) {
+    const nlohmann::json& f = e.fit;
     analysis::CriticalPoint cp;
     cp.amplitude_um = NumOr(f, "amplitude", 0) * 1e6;
     cp.omega_c_rpm = f["omega_c"].get<double>();
-    cp.bound = kinds[idx];
+    cp.bound = e.kind;
     if (cp.bound == analysis::CriticalBound::kMeasured) {
       double sigma = 0;
       const nlohmann::json& in =
@@ -186,7 +184,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
       if (sigma > 0) measured_sigmas.push_back(sigma);
     }
     points.push_back(cp);
-    sorted.push_back(f);
+    fits.push_back(f);
   }
   // A bound carries the median uncertainty of the measured points (the scale on which
   // a violation is judged); unweighted when any measured point lacks a sigma.
@@ -204,7 +202,6 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
       p.sigma_rpm = bound_sigma;
     }
   }
-  fits = std::move(sorted);
   analysis::ModelFitOptions options;
   options.initial.eps = spec.model_eps;
   nlohmann::json j;

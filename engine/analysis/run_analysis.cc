@@ -74,11 +74,12 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   out.delta_k_min_time = samples[idx[j_min]].time;
   out.excess_max = e_max;
   const double range = e_max - e_min;
-  // A window with fewer than two excursions is judged by whether the bed co-rotates
-  // anywhere in it (a build-up longer than the window, or one avalanche and its build-up).
-  const double flat_return_level =
-      std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * std::max(e_max, 0.0));
-  out.regime = e_min <= flat_return_level ? Regime::kDiscrete : Regime::kContinuous;
+  // "Back to K_rigid": the level a gap between avalanches must reach. A window with
+  // fewer than two excursions is judged by whether the bed co-rotates anywhere in it
+  // (a build-up longer than the window, or one avalanche and its build-up).
+  const double return_level =
+      std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * e_max);
+  out.regime = e_min <= return_level ? Regime::kDiscrete : Regime::kContinuous;
   if (!(range >= criteria.min_excursion * energy_scale_j) || range <= 0) return out;
 
   // Excursions with hysteresis; remember each one's peak.
@@ -106,19 +107,17 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   }
 
   // Return test on every gap between consecutive peaks.
-  const double return_level =
-      std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * e_max);
   for (size_t p = 0; p + 1 < peaks.size(); ++p) {
     double gap_min = std::numeric_limits<double>::infinity();
     for (size_t j = peaks[p] + 1; j < peaks[p + 1]; ++j) gap_min = std::min(gap_min, e[j]);
     ++out.gaps;
     if (gap_min <= return_level) ++out.gaps_returned;
   }
-  const bool discrete =
-      peaks.size() >= 2
-          ? out.gaps > 0 && out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12
-          : e_min <= return_level;
-  out.regime = discrete ? Regime::kDiscrete : Regime::kContinuous;
+  if (peaks.size() >= 2) {
+    const bool discrete =
+        out.gaps > 0 && out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12;
+    out.regime = discrete ? Regime::kDiscrete : Regime::kContinuous;
+  }
 
   // Onsets, ends and the surface angles around each avalanche.
   double sum_before = 0, sum_after = 0;
@@ -154,7 +153,7 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     }
     out.avalanches.push_back(av);
   }
-  if (discrete && n_angles > 0) {
+  if (out.regime == Regime::kDiscrete && n_angles > 0) {
     out.angles_valid = true;
     out.surface_angle_before = sum_before / n_angles;
     out.surface_angle_after = sum_after / n_angles;
