@@ -3,8 +3,9 @@
 # scene in LIGGGHTS (../shared/peers/liggghts, Debian package) in the same run,
 # the ratio, what the second vCPU adds (two engines at once, one per vCPU, as
 # the daemon's worker pool runs them), and the cost per step at N = 4500,
-# 20000 and 80000. Prints figures; never passes or fails on time.
+# 20000 and 80000, and the speed-against-error table. Prints figures; never passes or fails on time.
 #   SKIP_LIGGGHTS=1  skip the peer     SIZES="4500 20000 80000"   STEPS=20000
+#   SKIP_ACCURACY=1  skip the speed-against-error table (about 2.5 CPU minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
@@ -49,3 +50,8 @@ PY
 
 echo "== O(N): cost per step for drums of the paper's shape and fill (vCPU 0)"
 taskset -c 0 "$DRUMSIM" bench throughput --particles $SIZES --steps "${SCALING_STEPS:-5000}" --json "$OUT/scaling.json"
+
+if [ "${SKIP_ACCURACY:-0}" != 1 ]; then
+  echo "== speed against error: dt = t_c/20, t_c/50, t_c/100 against t_c/200 (1000 grains, vCPU 0; SKIP_ACCURACY=1 skips)"
+  taskset -c 0 "$DRUMSIM" bench accuracy | tee "$OUT/accuracy.md"
+fi

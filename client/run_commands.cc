@@ -12,6 +12,7 @@
 
 #include "client/commands.h"
 #include "client/scene_input.h"
+#include "engine/contact_probe.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
@@ -157,7 +158,7 @@ int RunLocal(const RunArgs& args) {
   std::fprintf(stderr, "drumsim run: SUCCEEDED: %lld steps in %.2f s (%.3g particle-steps/s), Delta K_min = %s J; outputs in %s\n",
                static_cast<long long>(out.summary.steps), out.summary.wall_seconds,
                out.summary.particle_steps_per_second,
-               out.summary.delta_k_min_valid ? std::to_string(out.summary.delta_k_min).c_str() : "n/a",
+               out.summary.delta_k_min_valid ? engine::FormatNumber(out.summary.delta_k_min).c_str() : "n/a",
                args.out_dir.c_str());
   return 0;
 }
@@ -226,34 +227,12 @@ int BenchThroughput(const BenchArgs& args) {
   return 0;
 }
 
-// Mean restitution of a head-on pair collision at dt, over 16 contact phases
-// (the engine's own Simulation; speed 0.1 m/s each).
+// Mean restitution of a head-on pair collision at dt over 16 uniform contact
+// phases (engine/contact_probe.h; speed 0.1 m/s each).
 double MeasuredRestitution(const engine::Scene& base, double dt) {
   engine::Scene s = base;
   s.dt = dt;
-  s.gravity = {0, 0, 0};
-  s.omega = 0;
-  s.vibration_amplitude = 0;
-  const double d = s.particle_diameter, speed = 0.1;
-  double sum = 0;
-  const int phases = 16;
-  for (int k = 0; k < phases; ++k) {
-    const double gap = speed * dt * (3 + (k + 0.5) / phases);
-    engine::Simulation sim(s);
-    sim.SetState({{{0, 0.5 * (d + gap), 0}, {0, -speed, 0}, {}}, {{0, -0.5 * (d + gap), 0}, {0, speed, 0}, {}}});
-    bool touched = false;
-    for (int step = 0; step < 10000000; ++step) {
-      if (!sim.Step().ok()) break;
-      auto st = sim.State();
-      const bool overlap = engine::Norm(st[0].position - st[1].position) < d;
-      if (overlap) touched = true;
-      if (touched && !overlap) {
-        sum += (st[0].velocity.y - st[1].velocity.y) / (2 * speed);
-        break;
-      }
-    }
-  }
-  return sum / phases;
+  return engine::MeasurePhaseAveragedRestitution(s, 0.1, 16).mean;
 }
 
 struct AccuracyArgs {

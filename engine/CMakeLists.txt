@@ -4,6 +4,7 @@ add_subdirectory(analysis)
 add_library(drum_engine STATIC
   scene.cc
   contact_params.cc
+  contact_probe.cc
   neighbor_list.cc
   drum_walls.cc
   simulation.cc

@@ -52,13 +52,20 @@ struct SampleAccumulator {
 };
 
 // The kinetic energy a sane bed cannot exceed: a fall through the whole drum,
-// the wall speed at the rim and the vibration's peak speed, plus the start.
-double EnergyScale(const Scene& s, double initial_kinetic) {
+// the wall speed at the rim and the vibration's peak speed, plus the start,
+// plus the elastic energy that accepted start-up overlaps (up to
+// kMaxExplicitOverlapFraction d per contact, a few contacts per particle)
+// can release.
+double EnergyScale(const Scene& s, const ContactParams& params, double initial_kinetic) {
   const double total_mass = s.ParticleMass() * s.ParticleCount();
+  const double max_overlap = kMaxExplicitOverlapFraction * s.particle_diameter;
+  const double preload = s.explicit_particles.empty()
+                             ? 0
+                             : s.ParticleCount() * std::max(params.pair.k_n, params.wall.k_n) * max_overlap * max_overlap;
   const double rim_speed = s.omega * 0.5 * s.drum_diameter;
   const double vib_speed = 2 * 3.141592653589793 * s.vibration_frequency * s.vibration_amplitude;
   return total_mass * (Norm(s.gravity) * s.drum_diameter + rim_speed * rim_speed + vib_speed * vib_speed) +
-         initial_kinetic;
+         initial_kinetic + preload;
 }
 
 std::vector<ParticleState> ExplicitState(const Scene& s) {
@@ -117,7 +124,7 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
   if (!settled->at_rest) {
     summary->warnings.push_back("the bed was not at rest after filling.settle_max_time = " +
                                 std::to_string(scene.settle_max_time) + " s (kinetic energy " +
-                                std::to_string(settled->final_kinetic) + " J); the run continued");
+                                FormatNumber(settled->final_kinetic) + " J); the run continued");
   }
   *bed = std::move(settled->bed);
   if (!cache_file.empty()) {
@@ -184,7 +191,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   const double mgd = scene.ParticleMass() * Norm(scene.gravity) * scene.particle_diameter;
   const Energies initial = sim.ComputeEnergies();
   const double energy_limit =
-      scene.max_energy_factor * EnergyScale(scene, initial.kinetic_translational + initial.kinetic_rotational);
+      scene.max_energy_factor * EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
   const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
   const int64_t sample_steps = std::max<int64_t>(1, std::llround(scene.sample_interval / scene.dt));
   const int64_t snapshot_steps =
@@ -236,8 +243,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       }
       if (k > energy_limit) {
         outcome.status = Status::Diverged(
-            "runaway kinetic energy " + std::to_string(k) + " J at t = " + std::to_string(s.time) +
-            " s exceeds numerics.max_energy_factor x the bed's energy scale = " + std::to_string(energy_limit) + " J");
+            "runaway kinetic energy " + FormatNumber(k) + " J at t = " + FormatNumber(s.time) +
+            " s exceeds numerics.max_energy_factor x the bed's energy scale = " + FormatNumber(energy_limit) + " J");
         break;
       }
       if (options.keep_samples) outcome.samples.push_back(s);

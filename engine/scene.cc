@@ -17,13 +17,6 @@ namespace {
 constexpr double kRpmToRadPerSecond = 2.0 * std::numbers::pi / 60.0;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-std::string FormatNumber(double v) {
-  std::ostringstream os;
-  os.precision(12);
-  os << v;
-  return os.str();
-}
-
 // One numeric scene key: where it lives, its unit and its allowed range.
 struct NumberKey {
   const char* path;
@@ -70,7 +63,6 @@ constexpr double kMaxOmegaRpm = 120.0;
 constexpr int64_t kMaxParticles = 2'000'000;
 // Random sequential insertion stalls near 38% packing; refuse fills it cannot make.
 constexpr double kMaxFillFraction = 0.30;
-constexpr double kExplicitOverlapTolerance = 0.05;
 
 Status RangeError(const std::string& path, const std::string& value, const std::string& range) {
   return Status::InvalidArgument(path + ": value " + value + " is out of range; allowed " + range);
@@ -156,6 +148,13 @@ Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
 }
 
 }  // namespace
+
+std::string FormatNumber(double v) {
+  std::ostringstream os;
+  os.precision(12);
+  os << v;
+  return os.str();
+}
 
 Scene::Scene() { omega = 10.0 * kRpmToRadPerSecond; }
 
@@ -390,7 +389,7 @@ Status ValidateScene(const Scene& s) {
   const auto& ps = s.explicit_particles;
   // Overlaps up to 5% of d are accepted as pre-loaded contacts (a settled or
   // flowing bed from particles.csv has up to about 2%); larger are refused.
-  const double tolerance = kExplicitOverlapTolerance * d;
+  const double tolerance = kMaxExplicitOverlapFraction * d;
   for (size_t i = 0; i < ps.size(); ++i) {
     const Vec3 p = ps[i].position;
     const double rho = std::sqrt(p.y * p.y + p.z * p.z);

@@ -30,6 +30,15 @@ enum class WallCalibration {
   kSingleStiffness,  // MercuryDPM habit: pair k_n, eta_n for walls too (t_c 7.05e-4, e 0.778)
 };
 
+// Explicit particles may overlap by at most this fraction of d at the start
+// (accepted as pre-loaded contacts, so a particles.csv restart works); more is
+// refused with the pair named.
+inline constexpr double kMaxExplicitOverlapFraction = 0.05;
+
+// v as text for messages: up to 12 significant digits, exponent form when
+// small or large (1.2e-08, not 0.000000).
+std::string FormatNumber(double v);
+
 struct Scene {
   // particles.*
   int64_t particle_count = 4500;

@@ -149,6 +149,30 @@ TEST(BedTest, BlowUpEndsWithReasonNotNumbers) {
   EXPECT_TRUE(out.samples.empty());
 }
 
+// The accepted branch of the start-up overlap rule: a pair overlapping by 4%
+// of d (under kMaxExplicitOverlapFraction) in a still, gravity-free drum is a
+// pre-loaded contact. It pushes apart without tripping the runaway-energy
+// check, and the kinetic energy it ends with is at most the spring's stored
+// 1/2 k delta^2 (the dashpot takes the rest: at e = 0.7 between e^2 and 1 of it).
+TEST(BedTest, AcceptedStartupOverlapSeparatesCleanly) {
+  Scene s = testing::EmptyLab();
+  const double d = s.particle_diameter, overlap = 0.04 * d;
+  s.duration = 0.01;
+  s.sample_interval = 1e-3;
+  s.explicit_particles = {{{0, 0.5 * (d - overlap), 0}, {}, {}}, {{0, -0.5 * (d - overlap), 0}, {}, {}}};
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.ToString();
+  ASSERT_EQ(out.final_state.size(), 2u);
+  const double gap = Norm(out.final_state[0].position - out.final_state[1].position) - d;
+  EXPECT_GT(gap, 0) << "the pair must have separated";
+  const double m = s.ParticleMass();
+  const double k_final = 0.5 * m * (Dot(out.final_state[0].velocity, out.final_state[0].velocity) +
+                                    Dot(out.final_state[1].velocity, out.final_state[1].velocity));
+  const double stored = 0.5 * DeriveContactParams(s).pair.k_n * overlap * overlap;
+  EXPECT_LT(k_final, stored);
+  EXPECT_GT(k_final, 0.3 * stored);
+}
+
 TEST(BedTest, SameSceneAndSeedGiveIdenticalSamples) {
   Scene s = SmallDrum();
   s.particle_count = 150;

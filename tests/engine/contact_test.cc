@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/contact_params.h"
+#include "engine/contact_probe.h"
 #include "tests/engine/test_scenes.h"
 
 namespace drum::engine {
@@ -17,20 +18,17 @@ using testing::EmptyLab;
 using testing::FollowCollision;
 using testing::SpringDashpot;
 
-// Two particles approaching head-on along y; the contact starts `phase`
-// (fraction of a step) after a step boundary.
-testing::Collision PairCollision(const Scene& base, double speed, double phase) {
-  Scene s = base;
-  const double d = s.particle_diameter;
-  const double gap = speed * s.dt * (3 + phase);  // both move: closing speed 2*speed
-  s.explicit_particles = {{{0, 0.5 * (d + gap), 0}, {0, -speed, 0}, {}},
-                          {{0, -0.5 * (d + gap), 0}, {0, speed, 0}, {}}};
-  Simulation sim(s);
-  sim.SetState({{s.explicit_particles[0].position, s.explicit_particles[0].velocity, {}},
-                {s.explicit_particles[1].position, s.explicit_particles[1].velocity, {}}});
-  return FollowCollision(&sim, 1, {0, 1, 0}, [d](const std::vector<ParticleState>& st) {
-    return d - Norm(st[0].position - st[1].position);
-  });
+// Two particles approaching head-on along y (the engine's own probe); the
+// contact starts `phase` (fraction of a step) after a step boundary.
+PairImpact PairCollision(const Scene& s, double speed, double phase) {
+  return MeasureHeadOnPairImpact(s, speed, phase);
+}
+
+// The same pair contact in the 1-D reference model of the scheme.
+testing::ReferenceContact PairReference(const Scene& s, double speed, double phase) {
+  const ContactParams p = DeriveContactParams(s);
+  return testing::VerletContactReference(p.pair.k_n, p.pair.eta_n, 0.5 * s.ParticleMass(), 2 * speed,
+                                         2 * speed * s.dt * (3 + phase), s.dt, s.clip_normal_force);
 }
 
 // One particle moving radially (+y) into the cylinder wall.
@@ -45,6 +43,19 @@ testing::Collision WallCollision(const Scene& base, double speed, double phase) 
   });
 }
 
+testing::ReferenceContact WallReference(const Scene& s, double speed, double phase) {
+  const ContactParams p = DeriveContactParams(s);
+  return testing::VerletContactReference(p.wall.k_n, p.wall.eta_n, s.ParticleMass(), speed,
+                                         speed * s.dt * (3 + phase), s.dt, s.clip_normal_force);
+}
+
+// Tolerances of the restitution checks (t_c/50, the paper's dt):
+//  - against the 1-D reference scheme, per contact phase: 1e-9 (round-off);
+//  - against the closed form: 1e-2, the scheme's per-phase scatter at t_c/50
+//    (measured -0.0029 .. +0.0076); the phase-averaged bias is tested below.
+constexpr double kSchemeTolerance = 1e-9;
+constexpr double kClosedFormTolerance = 1e-2;
+
 TEST(NormalContactTest, CalibrationMatchesScience) {
   ContactParams p = DeriveContactParams(EmptyLab());
   EXPECT_NEAR(p.pair.k_n, 26.1716, 1e-3);
@@ -55,9 +66,6 @@ TEST(NormalContactTest, CalibrationMatchesScience) {
   EXPECT_NEAR(p.pair.eta_t / p.pair.eta_n, 2.0 / 7.0, 1e-12);
 }
 
-// Expected e: the closed form plus the integrator's first-order bias
-// (VerletRestitutionBias, -2.6e-3 at t_c/50); tolerance 1e-3 on e (the
-// contact-phase scatter) and 2 dt on the duration.
 TEST(NormalContactTest, PairRestitutionAndDurationUnclipped) {
   Scene s = EmptyLab();
   ClosedForm exact = SpringDashpot(DeriveContactParams(s).pair.k_n, DeriveContactParams(s).pair.eta_n,
@@ -65,10 +73,14 @@ TEST(NormalContactTest, PairRestitutionAndDurationUnclipped) {
   EXPECT_NEAR(exact.duration, 5e-4, 1e-12);
   EXPECT_NEAR(exact.restitution, 0.7, 1e-12);
   for (double speed : {0.01, 0.1, 0.5, 2.0}) {
-    auto c = PairCollision(s, speed, 0.37);
-    ASSERT_TRUE(c.completed) << speed;
-    EXPECT_NEAR(c.restitution, 0.7 + testing::VerletRestitutionBias(0.7, 0.02), 1e-3) << "speed " << speed;
-    EXPECT_NEAR(c.duration, 5e-4, 2 * s.dt) << "speed " << speed;
+    for (double phase : {0.13, 0.37, 0.91}) {
+      PairImpact c = PairCollision(s, speed, phase);
+      ASSERT_TRUE(c.completed) << speed;
+      EXPECT_NEAR(c.restitution, PairReference(s, speed, phase).restitution, kSchemeTolerance)
+          << "speed " << speed << " phase " << phase;
+      EXPECT_NEAR(c.restitution, exact.restitution, kClosedFormTolerance) << "speed " << speed;
+      EXPECT_NEAR(c.duration, 5e-4, 2 * s.dt) << "speed " << speed;
+    }
   }
 }
 
@@ -79,23 +91,26 @@ TEST(NormalContactTest, PairRestitutionClipped) {
   ClosedForm exact = SpringDashpot(p.pair.k_n, p.pair.eta_n, 0.5 * s.ParticleMass(), true);
   EXPECT_NEAR(exact.restitution, 0.718, 1e-3);  // SCIENCE.md s.2
   for (double speed : {0.05, 0.5}) {
-    auto c = PairCollision(s, speed, 0.61);
-    ASSERT_TRUE(c.completed);
-    // Clipping changes the end of the contact; the dashpot lag stays: the
-    // bias is the unclipped one within the 2e-3 tolerance.
-    EXPECT_NEAR(c.restitution, exact.restitution + testing::VerletRestitutionBias(0.7, 0.02), 2e-3)
-        << "speed " << speed;
-    EXPECT_NEAR(c.duration, exact.duration, 2 * s.dt) << "speed " << speed;
+    for (double phase : {0.23, 0.61}) {
+      PairImpact c = PairCollision(s, speed, phase);
+      ASSERT_TRUE(c.completed);
+      EXPECT_NEAR(c.restitution, PairReference(s, speed, phase).restitution, kSchemeTolerance);
+      EXPECT_NEAR(c.restitution, exact.restitution, kClosedFormTolerance) << "speed " << speed;
+      EXPECT_NEAR(c.duration, exact.duration, 2 * s.dt) << "speed " << speed;
+    }
   }
 }
 
 TEST(NormalContactTest, WallRestitutionPerContactCalibration) {
   Scene s = EmptyLab();
   for (double speed : {0.01, 0.2, 1.0}) {
-    auto c = WallCollision(s, speed, 0.2);
-    ASSERT_TRUE(c.completed);
-    EXPECT_NEAR(c.restitution, 0.7 + testing::VerletRestitutionBias(0.7, 0.02), 1e-3) << "speed " << speed;
-    EXPECT_NEAR(c.duration, 5e-4, 2 * s.dt) << "speed " << speed;
+    for (double phase : {0.2, 0.7}) {
+      auto c = WallCollision(s, speed, phase);
+      ASSERT_TRUE(c.completed);
+      EXPECT_NEAR(c.restitution, WallReference(s, speed, phase).restitution, kSchemeTolerance);
+      EXPECT_NEAR(c.restitution, 0.7, kClosedFormTolerance) << "speed " << speed;
+      EXPECT_NEAR(c.duration, 5e-4, 2 * s.dt) << "speed " << speed;
+    }
   }
 }
 
@@ -106,39 +121,55 @@ TEST(NormalContactTest, WallRestitutionSingleStiffness) {
   ClosedForm exact = SpringDashpot(p.wall.k_n, p.wall.eta_n, s.ParticleMass(), false);
   EXPECT_NEAR(exact.duration, 7.05e-4, 0.01e-4);  // SCIENCE.md s.2
   EXPECT_NEAR(exact.restitution, 0.778, 1e-3);
-  // Mean over 8 contact phases (one phase alone scatters by about 2e-3).
-  double e_sum = 0;
   for (int k = 0; k < 8; ++k) {
-    auto c = WallCollision(s, 0.3, (k + 0.5) / 8);
+    const double phase = (k + 0.5) / 8;
+    auto c = WallCollision(s, 0.3, phase);
     ASSERT_TRUE(c.completed);
-    e_sum += c.restitution;
+    EXPECT_NEAR(c.restitution, WallReference(s, 0.3, phase).restitution, kSchemeTolerance);
+    EXPECT_NEAR(c.restitution, exact.restitution, kClosedFormTolerance);
     EXPECT_NEAR(c.duration, exact.duration, 2 * s.dt);
   }
-  EXPECT_NEAR(e_sum / 8,
-              exact.restitution + testing::VerletRestitutionBias(exact.restitution, s.dt / exact.duration), 1e-3);
 }
 
-// Restitution error against dt, averaged over 16 contact phases, follows the
-// derived first-order bias (VerletRestitutionBias) within 10% (plus 2e-4) at
-// t_c/10, /20 and /50, and shrinks as dt does.
+// The integrator's known behaviour (SCIENCE.md s.3): the restitution error
+// averaged over 32 uniform contact phases is first order in dt (the
+// coefficient at t_c/50 and t_c/100 agree within 10%), negative, and matches
+// the reference scheme; it vanishes at fine dt (within 1e-4 of e at t_c/1000);
+// a contact that starts on a step boundary loses the full dashpot lag
+// (OnStepDashpotLagBias, within 5% at t_c/50 and t_c/100).
 TEST(NormalContactTest, RestitutionErrorScalesWithDt) {
   double previous = 1;
-  for (double ratio : {10.0, 20.0, 50.0}) {
+  double coefficient[2] = {0, 0};
+  int c_index = 0;
+  for (double ratio : {10.0, 20.0, 50.0, 100.0, 1000.0}) {
     Scene s = EmptyLab();
     s.dt = s.collision_time / ratio;
-    double sum = 0;
-    const int phases = 16;
+    const int phases = 32;
+    double sum = 0, reference_sum = 0;
     for (int k = 0; k < phases; ++k) {
-      auto c = PairCollision(s, 0.1, (k + 0.5) / phases);
+      const double phase = (k + 0.5) / phases;
+      PairImpact c = PairCollision(s, 0.1, phase);
       ASSERT_TRUE(c.completed);
       sum += c.restitution - 0.7;
+      reference_sum += PairReference(s, 0.1, phase).restitution - 0.7;
     }
     const double mean_error = sum / phases;
-    const double expected = testing::VerletRestitutionBias(0.7, 1.0 / ratio);
-    EXPECT_NEAR(mean_error, expected, 0.10 * std::abs(expected) + 2e-4) << "dt = t_c/" << ratio;
-    EXPECT_LT(std::abs(mean_error), previous);
+    EXPECT_NEAR(mean_error, reference_sum / phases, kSchemeTolerance) << "dt = t_c/" << ratio;
+    EXPECT_LT(mean_error, 0) << "dt = t_c/" << ratio;
+    EXPECT_LT(std::abs(mean_error), previous) << "dt = t_c/" << ratio;
     previous = std::abs(mean_error);
+    if (ratio == 50.0 || ratio == 100.0) {
+      coefficient[c_index++] = mean_error * ratio;
+      const double on_step = PairCollision(s, 0.1, 0.999).restitution - 0.7;
+      EXPECT_NEAR(on_step, testing::OnStepDashpotLagBias(0.7, 1.0 / ratio),
+                  0.05 * std::abs(testing::OnStepDashpotLagBias(0.7, 1.0 / ratio)))
+          << "dt = t_c/" << ratio;
+    }
+    if (ratio == 1000.0) {
+      EXPECT_LT(std::abs(mean_error), 1e-4);
+    }
   }
+  EXPECT_NEAR(coefficient[0], coefficient[1], 0.1 * std::abs(coefficient[1]));
 }
 
 // A restitution of 1 without friction: energy bounded over many collisions.

@@ -1,5 +1,6 @@
 #include "tests/engine/test_scenes.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -45,8 +46,29 @@ Collision FollowCollision(Simulation* sim, int partner, Vec3 normal, const Overl
   return c;
 }
 
-double VerletRestitutionBias(double e, double dt_over_tc) {
+double OnStepDashpotLagBias(double e, double dt_over_tc) {
   return std::log(e) * (1 - e * e) / (2 * e) * dt_over_tc;
+}
+
+ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed, double gap, double dt,
+                                        bool clipped) {
+  double closing = speed, overlap = -gap, force = 0;  // force: repulsive normal force (N)
+  bool touched = false;
+  int steps_in_contact = 0;
+  for (int step = 0; step < 10000000; ++step) {
+    closing -= force / m_eff * 0.5 * dt;
+    overlap += closing * dt;
+    force = overlap > 0 ? k * overlap + eta * closing : 0;
+    if (clipped) force = std::max(force, 0.0);
+    closing -= force / m_eff * 0.5 * dt;
+    if (overlap > 0) {
+      touched = true;
+      ++steps_in_contact;
+    } else if (touched) {
+      return {-closing / speed, steps_in_contact * dt};
+    }
+  }
+  return {0, 0};
 }
 
 ClosedForm SpringDashpot(double k, double eta, double m, bool clipped) {

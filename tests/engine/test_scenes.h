@@ -40,13 +40,25 @@ struct ClosedForm {
 };
 ClosedForm SpringDashpot(double k, double eta, double m_eff, bool clipped);
 
-// The velocity-Verlet restitution bias: the dashpot sees the half-step
-// velocity, lagging v by dt/2, which adds eta dt/4 (v_0^2 - v_e^2) of
-// dissipation per contact; to first order
+// The velocity-Verlet dashpot lag for a contact that starts on a step
+// boundary: the dashpot sees the half-step velocity, lagging v by dt/2, which
+// adds eta dt/4 (v_0^2 - v_e^2) of dissipation per contact; to first order
 //   e_measured - e = ln(e) (1 - e^2) / (2 e) * dt / t_c  (= -0.130 dt/t_c at e = 0.7).
-// (SCIENCE.md s.3 quotes -0.064; LIGGGHTS' two-body check, e = 0.6975 at
-// t_c/50, agrees with this derivation: -0.0026.)
-double VerletRestitutionBias(double e, double dt_over_tc);
+// Contacts that start later in a step lose less; averaged over uniform phases
+// the error is about a third of this (VerletContactReference measures it).
+double OnStepDashpotLagBias(double e, double dt_over_tc);
+
+// An independent 1-D model of the engine's scheme for one normal contact:
+// mass m_eff closing at `speed` from `gap` (m) on the spring-dashpot (k, eta),
+// half kick / drift / force (dashpot on the half-step velocity) / half kick,
+// F clipped at zero when `clipped`. Restitution and duration as
+// FollowCollision measures them; the engine must agree per contact phase.
+struct ReferenceContact {
+  double restitution;
+  double duration;  // s
+};
+ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed, double gap, double dt,
+                                        bool clipped);
 
 }  // namespace drum::engine::testing
 
