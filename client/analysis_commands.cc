@@ -176,7 +176,7 @@ void AddModelParamOptions(CLI::App* cmd, SelkovParams* p) {
   cmd->add_option("--eps", p->eps, "model time-scale ratio eps (> 0)")->capture_default_str();
   cmd->add_option("--r1", p->r1, "g(Omega) = r1 (Omega + r2): slope r1, 1/rpm (> 0)")
       ->capture_default_str();
-  cmd->add_option("--r2", p->r2, "g(Omega) offset r2, rpm")->capture_default_str();
+  cmd->add_option("--r2", p->r2, "g(Omega) offset r2, rpm (>= 0: g(Omega) >= 0 for Omega >= 0)")->capture_default_str();
   cmd->add_option("--k", p->k, "f(A) = A^k exponent (> 0)")->capture_default_str();
 }
 
@@ -413,6 +413,7 @@ int RunModelFit(const ModelFitArgs& a) {
     j["rms_residual_rpm"] = fit->rms_residual_rpm;
     j["weighted"] = fit->weighted;
     j["converged"] = fit->converged;
+    j["r2_at_bound"] = fit->r2_at_bound;
     j["n"] = pts->size();
     j["bounds_violated"] = fit->bounds_violated;
     j["residuals_rpm"] = fit->residuals_rpm;
@@ -424,8 +425,12 @@ int RunModelFit(const ModelFitArgs& a) {
     const char* names[] = {"r1", "r2", "k"};
     const double vals[] = {fit->params.r1, fit->params.r2, fit->params.k};
     for (int i = 0; i < 3; ++i) {
-      std::cout << "  " << names[i] << " = " << Num(vals[i]) << " +- " << Num(fit->std_errors[i], 3)
-                << "\n";
+      std::cout << "  " << names[i] << " = " << Num(vals[i]);
+      if (i == 1 && fit->r2_at_bound) {
+        std::cout << " (on its bound: the fit keeps r2 >= 0, g(Omega) >= 0)\n";
+      } else {
+        std::cout << " +- " << Num(fit->std_errors[i], 3) << "\n";
+      }
     }
     std::cout << "  chi2 = " << Num(fit->chi2) << ", rms residual = "
               << Num(fit->rms_residual_rpm) << " rpm\n";

@@ -197,8 +197,9 @@ void PrintOmegaCTable(const drum::v1::Sweep& s) {
               m.points_size() - bounds, bounds,
               m.weighted() ? "weighted by 1/sigma^2" : "unweighted",
               m.converged() ? "converged" : "NOT converged");
-  std::printf("  r1 = %s +- %s 1/rpm, r2 = %s +- %s rpm, k = %s +- %s\n", Num(m.r1()).c_str(),
-              Num(m.r1_stderr(), 3).c_str(), Num(m.r2()).c_str(), Num(m.r2_stderr(), 3).c_str(),
+  std::printf("  r1 = %s +- %s 1/rpm, r2 = %s %s rpm, k = %s +- %s\n", Num(m.r1()).c_str(),
+              Num(m.r1_stderr(), 3).c_str(), Num(m.r2()).c_str(),
+              m.r2_at_bound() ? "(on its bound r2 >= 0)" : ("+- " + Num(m.r2_stderr(), 3)).c_str(),
               Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
   std::printf("  chi2 = %s, rms residual = %s rpm, bounds violated: %d\n", Num(m.chi2()).c_str(),
               Num(m.rms_residual_rpm(), 3).c_str(), m.bounds_violated());

@@ -17,6 +17,13 @@ start_drumsimd() {
     sleep 0.1
   done
   export DRUMSIM_SERVER=127.0.0.1:$(cat "$data/drumsimd.port")
-  until "$build_dir"/client/drumsim list --limit 1 >/dev/null 2>&1; do sleep 0.2; done
+  # Wait until the store has recovered (health SERVING answers list); give up
+  # if the daemon exits or after STARTUP_TIMEOUT seconds (default 120).
+  local deadline=$((SECONDS + ${STARTUP_TIMEOUT:-120}))
+  until "$build_dir"/client/drumsim list --limit 1 >/dev/null 2>&1; do
+    kill -0 $DRUMSIMD_PID 2>/dev/null || { echo "drumsimd exited during start-up; see $data/drumsimd.log" >&2; exit 1; }
+    [ $SECONDS -lt $deadline ] || { echo "drumsimd did not answer within ${STARTUP_TIMEOUT:-120} s; see $data/drumsimd.log" >&2; exit 1; }
+    sleep 0.2
+  done
   echo "drumsimd serving on $DRUMSIM_SERVER (store $data/drumsim.db, log $data/drumsimd.log)"
 }

@@ -121,6 +121,7 @@ drum::v1::ModelFit ModelFitToProto(const nlohmann::json& j, double updated_at) {
     out->set_bound(p.value("bound", "measured"));
   }
   m.set_bounds_violated(j.value("bounds_violated", 0));
+  m.set_r2_at_bound(j.value("r2_at_bound", false));
   m.set_error(j.value("error", ""));
   if (updated_at > 0) UnixToTimestamp(updated_at, m.mutable_update_time());
   return m;

@@ -236,6 +236,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
   j["chi2"] = JsonNum(fit->chi2);
   j["rms_residual_rpm"] = JsonNum(fit->rms_residual_rpm);
   j["converged"] = fit->converged;
+  j["r2_at_bound"] = fit->r2_at_bound;
   j["iterations"] = fit->iterations;
   j["bounds_violated"] = fit->bounds_violated;
   return j;

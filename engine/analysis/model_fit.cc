@@ -124,8 +124,20 @@ LmRun RunLm(const Problem& pb, Eigen::Vector3d theta, int max_iterations) {
     for (int tries = 0; tries < 40; ++tries) {
       Eigen::Matrix3d a = jtj;
       for (int d = 0; d < 3; ++d) a(d, d) += lambda * std::max(jtj(d, d), 1e-12);
-      step = a.ldlt().solve(-grad);
-      const Eigen::Vector3d trial = theta + step;
+      // Active set for r2 >= 0 (g(Omega) >= 0 for Omega >= 0): on the bound
+      // with the descent direction pointing below it, r2 is held and the step
+      // solves for r1 and k alone; any other step is projected onto the bound.
+      Eigen::Vector3d rhs = -grad;
+      if (theta(1) <= 0 && grad(1) > 0) {
+        a.row(1).setZero();
+        a.col(1).setZero();
+        a(1, 1) = 1;
+        rhs(1) = 0;
+      }
+      step = a.ldlt().solve(rhs);
+      Eigen::Vector3d trial = theta + step;
+      trial(1) = std::max(trial(1), 0.0);
+      step = trial - theta;
       if (step.allFinite() && trial(0) > 0 && trial(2) > 0 &&
           Evaluate(pb, trial, &new_r, nullptr)) {
         new_chi2 = new_r.squaredNorm();
@@ -219,7 +231,7 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   if (options.restarts) {
     for (double fr1 : {0.5, 2.0}) {
       for (double dr2 : {-2.0, 2.0}) {
-        for (double fk : {0.5, 2.0}) starts.push_back({ini.r1 * fr1, ini.r2 + dr2, ini.k * fk});
+        for (double fk : {0.5, 2.0}) starts.push_back({ini.r1 * fr1, std::max(0.0, ini.r2 + dr2), ini.k * fk});
       }
     }
   }
@@ -241,6 +253,7 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   out.chi2 = best.chi2;
   out.converged = best.converged;
   out.iterations = best.iterations;
+  out.r2_at_bound = best.theta(1) == 0.0;
   Eigen::VectorXd r;
   Eigen::MatrixXd jac;
   Evaluate(pb, best.theta, &r, &jac);

@@ -17,7 +17,9 @@
 //
 // Method: Levenberg-Marquardt (Marquardt's diagonal scaling) on (r1, r2, k) with the
 // Jacobian d/dr1 = -G/r1^2, d/dr2 = -1 analytic and d/dk by central differences of G;
-// steps leaving r1 > 0, k > 0 are rejected (lambda raised). Restarts from the given
+// steps leaving r1 > 0, k > 0 are rejected (lambda raised); steps are projected onto
+// r2 >= 0 (g(Omega) = r1 (Omega + r2) >= 0 for Omega >= 0: a negative g would make the
+// potential-energy stand-in u* negative at slow drums). Restarts from the given
 // initial guess and from a grid of 8 further starts (r1 x {0.5, 2}, r2 +- 2, k x {0.5,
 // 2}); the lowest chi^2 wins. converged: the best run stopped on a relative chi^2
 // change < 1e-12 or a relative step < 1e-10 (not on the iteration cap).
@@ -71,6 +73,7 @@ struct ModelFitResult {
   std::array<double, 3> std_errors{};  // r1, r2, k; NaN if unavailable
   bool std_errors_valid = false;
   bool converged = false;
+  bool r2_at_bound = false;  // the optimum sits on r2 = 0 (the constraint is active)
   int iterations = 0;  // of the winning start
   bool weighted = false;
 };

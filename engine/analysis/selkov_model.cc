@@ -88,7 +88,9 @@ Status ValidateSelkovParams(const SelkovParams& p) {
   };
   if (!std::isfinite(p.eps) || p.eps <= 0) return bad("eps", p.eps, "finite, > 0");
   if (!std::isfinite(p.r1) || p.r1 <= 0) return bad("r1", p.r1, "finite, > 0");
-  if (!std::isfinite(p.r2)) return bad("r2", p.r2, "finite");
+  // g(Omega) = r1 (Omega + r2) drives u, the stand-in for the potential
+  // energy (u* = g / (1 + v*^2)): it must not be negative for Omega >= 0.
+  if (!std::isfinite(p.r2) || p.r2 < 0) return bad("r2", p.r2, "finite, >= 0 rpm, so that g(Omega) >= 0 for Omega >= 0");
   if (!std::isfinite(p.k) || p.k <= 0) return bad("k", p.k, "finite, > 0");
   return Status::Ok();
 }

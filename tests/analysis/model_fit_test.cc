@@ -59,6 +59,26 @@ TEST(ModelFitTest, NoisyPointsGiveHonestErrors) {
   EXPECT_LT(fit->chi2 / (pts.size() - 3), 4.0);
 }
 
+// The fit keeps g(Omega) = r1 (Omega + r2) >= 0 for Omega >= 0: a flat
+// Omega_c(A) up to A > 1 um (the short DEM sweeps' plateau near 5.4 rpm),
+// which an unconstrained fit explains with r2 < 0 (a large r1 makes Omega_c
+// insensitive to A), ends on the bound r2 = 0, reported as such, with every
+// parameter valid for `drumsim model critical`. With g >= 0 the model cannot
+// hold Omega_c flat once f = A^k passes 1: the misfit shows in the residuals.
+TEST(ModelFitTest, FlatPointsStopAtTheR2Bound) {
+  const std::vector<CriticalPoint> pts = {{0.0, 5.4, 0}, {0.555, 5.5, 0}, {0.833, 5.3, 0},
+                                          {1.0, 5.6, 0}, {1.166, 5.4, 0}};
+  const auto fit = FitSelkovModel(pts);
+  ASSERT_TRUE(fit.ok()) << fit.status().ToString();
+  EXPECT_GE(fit->params.r2, 0.0);
+  EXPECT_TRUE(fit->r2_at_bound) << "r2 = " << fit->params.r2;
+  EXPECT_TRUE(ValidateSelkovParams(fit->params).ok());
+  const auto h = FindHopfCrossings(0.0, fit->params);
+  ASSERT_TRUE(h.ok() && h->omega_c_upper_rpm);
+  EXPECT_GT(fit->rms_residual_rpm, 0.3);
+  EXPECT_LT(fit->rms_residual_rpm, 2.0);
+}
+
 TEST(ModelFitTest, RejectsBadInput) {
   EXPECT_EQ(FitSelkovModel({{0.1, 4.0, 0}, {0.5, 3.9, 0}}).status().code(),
             StatusCode::kInvalidArgument);
@@ -66,6 +86,12 @@ TEST(ModelFitTest, RejectsBadInput) {
             StatusCode::kInvalidArgument);
   EXPECT_EQ(FitSelkovModel({{-0.1, 4.0, 0}, {0.5, 3.9, 0}, {0.8, 3.7, 0}}).status().code(),
             StatusCode::kInvalidArgument);
+  ModelFitOptions negative_r2;
+  negative_r2.initial.r2 = -1.0;
+  const auto bad = FitSelkovModel({{0.1, 4.0, 0}, {0.5, 3.9, 0}, {0.8, 3.7, 0}}, negative_r2);
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("r2 = -1"), std::string::npos) << bad.status().message();
+  EXPECT_NE(bad.status().message().find(">= 0"), std::string::npos) << bad.status().message();
 }
 
 // A respected bound costs nothing: the truth's points plus an upper bound above A_max
@@ -113,9 +139,10 @@ TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
     EXPECT_LT(**at_bound, 1.5 + 0.05);
   }
   EXPECT_EQ(bounded->bounds_violated, at_bound->has_value() && **at_bound > 1.5 ? 1 : 0);
-  // The measured points stay close; the one just below the cliff gives a little.
+  // The measured points stay close; the one just below the cliff gives more
+  // (0.75 rpm with r2 >= 0 enforced).
   for (int i = 0; i < 3; ++i) EXPECT_LT(std::abs(bounded->residuals_rpm[i]), 0.3) << i;
-  EXPECT_LT(std::abs(bounded->residuals_rpm[3]), 0.6);
+  EXPECT_LT(std::abs(bounded->residuals_rpm[3]), 0.85);
 
   std::vector<CriticalPoint> low = {{0.0, 5.0, 0.1}, {0.4, 4.98, 0.1}, {0.7, 4.6, 0.1}};
   const auto free_fit = FitSelkovModel(low);
