@@ -5,6 +5,7 @@ add_library(drum_engine STATIC
   scene.cc
   contact_params.cc
   contact_probe.cc
+  checkpoint.cc
   neighbor_list.cc
   drum_walls.cc
   simulation.cc

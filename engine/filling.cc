@@ -187,15 +187,7 @@ std::string BedCacheKey(const Scene& s) {
   key["filling"].erase("pre_rotation_deg");  // applied after the bed is settled
   key["skin"] = s.skin_fraction;
   key["format"] = 1;
-  const std::string text = key.dump();
-  uint64_t h = 1469598103934665603ULL;  // FNV-1a 64
-  for (unsigned char c : text) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-  return buf;
+  return HashHex(key.dump());
 }
 
 Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {

@@ -6,12 +6,14 @@
 #include <memory>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <filesystem>
 #include <map>
 #include <mutex>
 #include <thread>
 
 #include "engine/analysis/run_analysis.h"
+#include "engine/checkpoint.h"
 #include "engine/contact_params.h"
 #include "engine/filling.h"
 #include "engine/simulation.h"
@@ -134,6 +136,28 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
   return Status::Ok();
 }
 
+// The checkpoint this run continues from, loaded into `sim`, or nothing (no
+// path, no file, or one that does not fit: a warning says why and the run
+// starts from the beginning).
+std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOptions& options, Simulation* sim,
+                                             RunSummary* summary) {
+  if (options.checkpoint_path.empty()) return std::nullopt;
+  StatusOr<RunCheckpoint> c = ReadCheckpoint(options.checkpoint_path, scene);
+  if (!c.ok()) {
+    if (c.status().code() != StatusCode::kNotFound) {
+      summary->warnings.push_back(c.status().message() + "; the run started from the beginning");
+    }
+    return std::nullopt;
+  }
+  Status loaded = sim->LoadState(c->simulation_state, scene.ParticleCount());
+  if (!loaded.ok()) {
+    summary->warnings.push_back(loaded.message() + "; the run started from the beginning");
+    return std::nullopt;
+  }
+  c->simulation_state.clear();
+  return std::move(*c);
+}
+
 }  // namespace
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
@@ -153,6 +177,7 @@ nlohmann::json RunSummaryToJson(const RunSummary& s) {
   j["bed_from_cache"] = s.bed_from_cache;
   j["dt_over_critical"] = s.dt_over_critical;
   j["warnings"] = s.warnings;
+  if (s.resumed_from_step > 0) j["resumed_from_step"] = s.resumed_from_step;
   j["build_version"] = BuildVersion();
   const analysis::RunAnalysis& a = s.analysis;
   if (a.valid) {
@@ -173,25 +198,35 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   const ContactParams params = DeriveContactParams(scene);
   summary.dt_over_critical = scene.dt / params.dt_critical;
   if (summary.dt_over_critical > kDtWarnFraction) {
-    summary.warnings.push_back("time.dt = " + std::to_string(scene.dt) + " s is " +
-                               std::to_string(summary.dt_over_critical) +
+    summary.warnings.push_back("time.dt = " + FormatNumber(scene.dt) + " s is " +
+                               FormatNumber(summary.dt_over_critical) +
                                " of the dense-bed stability limit (" + params.limiting_mode +
                                " contact); results lose accuracy near the limit");
   }
 
-  std::vector<ParticleState> bed;
-  outcome.status = PrepareBed(scene, options, callbacks, &bed, &summary);
-  if (!outcome.status.ok()) return outcome;
-  if (scene.explicit_particles.empty() && scene.pre_rotation_deg > 0) {
-    RotateBedAboutAxis(scene.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
-  }
-
   Simulation sim(scene);
-  sim.SetState(bed);
+  std::optional<RunCheckpoint> resume = LoadResumePoint(scene, options, &sim, &summary);
+  double energy_limit = 0;
+  if (resume) {
+    summary.settle_steps = resume->settle_steps;
+    summary.settle_wall_seconds = resume->settle_wall_seconds;
+    summary.bed_from_cache = resume->bed_from_cache;
+    summary.warnings = resume->warnings;  // the first attempt's, which include the dt check's
+    summary.resumed_from_step = resume->step;
+    energy_limit = resume->energy_limit;
+  } else {
+    std::vector<ParticleState> bed;
+    outcome.status = PrepareBed(scene, options, callbacks, &bed, &summary);
+    if (!outcome.status.ok()) return outcome;
+    if (scene.explicit_particles.empty() && scene.pre_rotation_deg > 0) {
+      RotateBedAboutAxis(scene.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
+    }
+    sim.SetState(bed);
+    const Energies initial = sim.ComputeEnergies();
+    energy_limit = scene.max_energy_factor *
+                   EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
+  }
   const double mgd = scene.ParticleMass() * Norm(scene.gravity) * scene.particle_diameter;
-  const Energies initial = sim.ComputeEnergies();
-  const double energy_limit =
-      scene.max_energy_factor * EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
   const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
   const int64_t sample_steps = std::max<int64_t>(1, std::llround(scene.sample_interval / scene.dt));
   const int64_t snapshot_steps =
@@ -199,25 +234,86 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   std::unique_ptr<VtkSeriesWriter> vtk;
   if (snapshot_steps > 0 && !options.snapshot_dir.empty()) {
     vtk = std::make_unique<VtkSeriesWriter>(options.snapshot_dir);
-    Status st = vtk->Write(0.0, scene.ParticleRadius(), sim.State());
-    if (!st.ok()) summary.warnings.push_back(st.message());
+    if (resume) {
+      vtk->Resume(resume->snapshots);
+    } else {
+      Status st = vtk->Write(0.0, scene.ParticleRadius(), sim.State());
+      if (!st.ok()) summary.warnings.push_back(st.message());
+    }
   }
 
   SampleAccumulator acc;
   int64_t sample_index = 0;
-  double sampling_seconds = 0;
+  int64_t first_step = 1;
+  double sampling_seconds = 0, prior_wall = 0, prior_cpu = 0;
+  if (resume) {
+    acc.kt = resume->acc_kt;
+    acc.kr = resume->acc_kr;
+    acc.krigid = resume->acc_krigid;
+    acc.pot = resume->acc_pot;
+    acc.com = {resume->acc_com_x, resume->acc_com_y, resume->acc_com_z};
+    acc.count = static_cast<int>(resume->acc_count);
+    sample_index = resume->sample_index;
+    first_step = resume->step + 1;
+    sampling_seconds = resume->sampling_seconds;
+    prior_wall = resume->wall_seconds;
+    prior_cpu = resume->cpu_seconds;
+    if (options.keep_samples) outcome.samples = std::move(resume->samples);
+  }
   const auto start = Clock::now();
   const double cpu_start = ThreadCpuSeconds();
   auto last_progress = start;
-  for (int64_t step = 1; step <= total_steps; ++step) {
+  auto last_checkpoint = start;
+  // Everything needed to continue after `step` (its sample emitted), as of now.
+  auto write_checkpoint = [&](int64_t step) {
+    if (callbacks.before_checkpoint && !callbacks.before_checkpoint()) return false;
+    RunCheckpoint c;
+    c.scene_fingerprint = SceneFingerprint(scene);
+    c.step = step;
+    c.sample_index = sample_index;
+    c.acc_kt = acc.kt;
+    c.acc_kr = acc.kr;
+    c.acc_krigid = acc.krigid;
+    c.acc_pot = acc.pot;
+    c.acc_com_x = acc.com.x;
+    c.acc_com_y = acc.com.y;
+    c.acc_com_z = acc.com.z;
+    c.acc_count = acc.count;
+    c.energy_limit = energy_limit;
+    c.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
+    c.cpu_seconds = prior_cpu + ThreadCpuSeconds() - cpu_start;
+    c.sampling_seconds = sampling_seconds;
+    c.settle_steps = summary.settle_steps;
+    c.settle_wall_seconds = summary.settle_wall_seconds;
+    c.bed_from_cache = summary.bed_from_cache;
+    c.warnings = summary.warnings;
+    if (options.keep_samples) c.samples = outcome.samples;
+    if (vtk) c.snapshots = vtk->entries();
+    c.simulation_state = sim.SaveState();
+    Status st = WriteCheckpoint(options.checkpoint_path, c);
+    if (!st.ok()) {
+      if (summary.warnings.size() < 10) summary.warnings.push_back(st.message());
+      return false;
+    }
+    ++summary.checkpoints_written;
+    return true;
+  };
+  const bool checkpointing = !options.checkpoint_path.empty();
+  bool stop_with_checkpoint = false;
+  for (int64_t step = first_step; step <= total_steps; ++step) {
     Status st = sim.Step();
     if (!st.ok()) {
       outcome.status = st;
       break;
     }
-    if (callbacks.cancel && callbacks.cancel->load(std::memory_order_relaxed)) {
-      outcome.status = Status::Cancelled("cancelled at t = " + std::to_string(sim.time()) + " s");
-      break;
+    if (callbacks.cancel && callbacks.cancel->load(std::memory_order_acquire)) {
+      if (checkpointing && callbacks.checkpoint_and_stop &&
+          callbacks.checkpoint_and_stop->load(std::memory_order_relaxed)) {
+        stop_with_checkpoint = true;  // after this step's sampling, below
+      } else {
+        outcome.status = Status::Cancelled("cancelled at t = " + FormatNumber(sim.time()) + " s");
+        break;
+      }
     }
     const auto s0 = Clock::now();
     acc.Add(sim.ComputeEnergies());
@@ -238,7 +334,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       acc = SampleAccumulator();
       const double k = s.kinetic_translational + s.kinetic_rotational;
       if (!std::isfinite(k) || !std::isfinite(s.potential)) {
-        outcome.status = Status::Diverged("non-finite energy at t = " + std::to_string(s.time) + " s");
+        outcome.status = Status::Diverged("non-finite energy at t = " + FormatNumber(s.time) + " s");
         break;
       }
       if (k > energy_limit) {
@@ -256,22 +352,35 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     }
     const auto s1 = Clock::now();
     sampling_seconds += std::chrono::duration<double>(s1 - s0).count();
-    if (callbacks.on_progress && (step & 255) == 0 &&
-        std::chrono::duration<double>(s1 - last_progress).count() >= options.progress_interval) {
-      last_progress = s1;
-      const double elapsed = std::chrono::duration<double>(s1 - start).count();
-      Progress p;
-      p.phase = "running";
-      p.sim_time = sim.time();
-      p.end_time = total_steps * scene.dt;
-      p.step = step;
-      p.steps_per_second = step / std::max(elapsed, 1e-9);
-      p.eta_seconds = (total_steps - step) / std::max(p.steps_per_second, 1e-9);
-      callbacks.on_progress(p);
+    if (stop_with_checkpoint && step < total_steps) {  // at the last step: just finish
+      summary.checkpointed_at_stop = write_checkpoint(step);
+      outcome.status = Status::Cancelled("interrupted at t = " + FormatNumber(sim.time()) + " s" +
+                                         (summary.checkpointed_at_stop ? " (checkpointed)" : ""));
+      break;
+    }
+    if ((step & 255) == 0) {
+      if (checkpointing && options.checkpoint_interval > 0 &&
+          std::chrono::duration<double>(s1 - last_checkpoint).count() >= options.checkpoint_interval) {
+        write_checkpoint(step);
+        last_checkpoint = Clock::now();
+      }
+      if (callbacks.on_progress &&
+          std::chrono::duration<double>(s1 - last_progress).count() >= options.progress_interval) {
+        last_progress = s1;
+        const double elapsed = std::chrono::duration<double>(s1 - start).count();
+        Progress p;
+        p.phase = "running";
+        p.sim_time = sim.time();
+        p.end_time = total_steps * scene.dt;
+        p.step = step;
+        p.steps_per_second = (step - first_step + 1) / std::max(elapsed, 1e-9);
+        p.eta_seconds = (total_steps - step) / std::max(p.steps_per_second, 1e-9);
+        callbacks.on_progress(p);
+      }
     }
   }
-  summary.wall_seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  summary.cpu_seconds = ThreadCpuSeconds() - cpu_start;
+  summary.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
+  summary.cpu_seconds = prior_cpu + ThreadCpuSeconds() - cpu_start;
   summary.steps = sim.step_count();
   summary.profile = sim.profile();
   summary.profile.sampling = sampling_seconds;

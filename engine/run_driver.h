@@ -36,12 +36,29 @@ struct RunOptions {
   std::string snapshot_dir;       // ParaView .vtp/.pvd output; empty: none
   double progress_interval = 0.5; // wall seconds between on_progress calls
   bool keep_samples = true;       // collect samples into RunOutcome::samples
+  // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the
+  // file when it holds a valid checkpoint of this scene and build (else starts
+  // from the beginning, with a warning unless there was no file), writes a
+  // checkpoint every checkpoint_interval wall seconds of the rotating phase
+  // (0: none) and one when RunCallbacks::checkpoint_and_stop asks for it. The
+  // file is left in place at the end: the caller removes it.
+  std::string checkpoint_path;
+  double checkpoint_interval = 0;  // wall s
 };
 
 struct RunCallbacks {
   std::function<void(const Sample&)> on_sample;      // each finished sample
   std::function<void(const Progress&)> on_progress;  // throttled by progress_interval
   const std::atomic<bool>* cancel = nullptr;          // set true to stop within one step
+  // Set before `cancel` (cancel stored with memory_order_release): in the
+  // rotating phase the stop then writes a checkpoint first (summary
+  // checkpointed_at_stop); while settling there is nothing to checkpoint and
+  // the run just stops. The outcome is CANCELLED either way.
+  const std::atomic<bool>* checkpoint_and_stop = nullptr;
+  // Called on the run's thread just before a checkpoint is written, so the
+  // caller can make every sample emitted so far durable (the service flushes
+  // its sample batch); returning false skips this checkpoint.
+  std::function<bool()> before_checkpoint;
 };
 
 struct ParticleState {
@@ -60,6 +77,9 @@ struct RunSummary {
   analysis::RunAnalysis analysis;     // regime, avalanches, angles (valid: analysis.valid)
   bool bed_from_cache = false;
   std::string bed_cache_file;
+  int64_t resumed_from_step = 0;      // > 0: this attempt continued a checkpoint at that step
+  int checkpoints_written = 0;        // by this attempt
+  bool checkpointed_at_stop = false;  // checkpoint_and_stop was honoured with a checkpoint
   double dt_over_critical = 0;        // dt / dt_crit for the stiffest contact
   std::vector<std::string> warnings;  // e.g. dt near the stability limit
   StepProfile profile;                // rotating phase
@@ -77,7 +97,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
 // runs.summary_json): delta_k_min (J, null when the window held no sample),
 // particle_steps_per_second, steps, wall/CPU seconds, settling, bed cache,
-// dt_over_critical, warnings, build_version, and from the per-run analysis
+// dt_over_critical, warnings, build_version, resumed_from_step (when > 0),
+// and from the per-run analysis
 // regime ("discrete"/"continuous"), avalanche_count, mean_avalanche_period (s)
 // and surface_angle_before/after (deg) where measurable.
 nlohmann::json RunSummaryToJson(const RunSummary& summary);

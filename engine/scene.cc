@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <limits>
 #include <numbers>
@@ -154,6 +155,17 @@ std::string FormatNumber(double v) {
   os.precision(12);
   os << v;
   return os.str();
+}
+
+std::string HashHex(const std::string& text) {
+  uint64_t h = 1469598103934665603ULL;  // FNV-1a 64
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ULL;
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
 }
 
 Scene::Scene() { omega = 10.0 * kRpmToRadPerSecond; }

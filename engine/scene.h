@@ -39,6 +39,10 @@ inline constexpr double kMaxExplicitOverlapFraction = 0.05;
 // small or large (1.2e-08, not 0.000000).
 std::string FormatNumber(double v);
 
+// FNV-1a 64 of `text` as 16 hex digits: the stable key of bed cache files and
+// checkpoint fingerprints (not a cryptographic hash).
+std::string HashHex(const std::string& text);
+
 struct Scene {
   // particles.*
   int64_t particle_count = 4500;

@@ -6,6 +6,7 @@
 #include <numbers>
 #include <string>
 
+#include "engine/checkpoint.h"
 #include "engine/contact_law.h"
 
 namespace drum::engine {
@@ -102,6 +103,95 @@ void Simulation::SortByCell() {
   std::vector<ParticleState> state = State(), sorted(state.size());
   for (size_t k = 0; k < order.size(); ++k) sorted[k] = state[order[k]];
   SetState(sorted);
+}
+
+std::string Simulation::SaveState() const {
+  ByteWriter w;
+  w.Put<uint64_t>(pos_.size());
+  for (const std::vector<Vec3>* v : {&pos_, &vel_, &omega_, &force_, &torque_, &pos_at_build_}) w.PutVector(*v);
+  w.PutVector(neighbors_.row_start_);
+  w.PutVector(neighbors_.neighbors_);
+  w.PutVector(neighbors_.owner_);
+  w.PutVector(neighbors_.sliding_spring_);
+  w.PutVector(neighbors_.rolling_spring_);
+  w.PutVector(neighbors_.touching_);
+  for (const auto& candidates : wall_candidates_) w.PutVector(candidates);
+  w.PutVector(wall_sliding_);
+  w.PutVector(wall_rolling_);
+  w.PutVector(wall_touching_);
+  w.Put(time_);
+  w.Put(wall_velocity_);
+  w.Put(wall_offset_);
+  w.Put(step_count_);
+  w.Put<uint8_t>(needs_build_ ? 1 : 0);
+  return w.bytes();
+}
+
+Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
+  ByteReader r(bytes);
+  uint64_t n = 0;
+  if (!r.Get(&n) || static_cast<int64_t>(n) != particle_count) {
+    return Status::DataLoss("checkpoint holds " + std::to_string(n) + " particles, the scene has " +
+                            std::to_string(particle_count));
+  }
+  const uint64_t max_pairs = n * 64 + 64;
+  std::vector<Vec3> pos, vel, omega, force, torque, at_build;
+  for (std::vector<Vec3>* v : {&pos, &vel, &omega, &force, &torque, &at_build}) r.GetVector(v, n);
+  NeighborList list = neighbors_;
+  r.GetVector(&list.row_start_, n + 1);
+  r.GetVector(&list.neighbors_, max_pairs);
+  r.GetVector(&list.owner_, max_pairs);
+  r.GetVector(&list.sliding_spring_, max_pairs);
+  r.GetVector(&list.rolling_spring_, max_pairs);
+  r.GetVector(&list.touching_, max_pairs);
+  std::vector<int32_t> candidates[kWallCount];
+  for (auto& c : candidates) r.GetVector(&c, n);
+  std::vector<Vec3> wall_sliding, wall_rolling;
+  std::vector<uint8_t> wall_touching;
+  r.GetVector(&wall_sliding, n * kWallCount);
+  r.GetVector(&wall_rolling, n * kWallCount);
+  r.GetVector(&wall_touching, n * kWallCount);
+  double time = 0, wall_velocity = 0, wall_offset = 0;
+  int64_t step_count = 0;
+  uint8_t needs_build = 0;
+  r.Get(&time);
+  r.Get(&wall_velocity);
+  r.Get(&wall_offset);
+  r.Get(&step_count);
+  r.Get(&needs_build);
+  const size_t pairs = list.neighbors_.size();
+  bool consistent = r.ok() && r.at_end();
+  for (const std::vector<Vec3>* v : {&pos, &vel, &omega, &force, &torque, &at_build}) consistent &= v->size() == n;
+  consistent &= list.row_start_.empty()
+                    ? pairs == 0
+                    : list.row_start_.size() == n + 1 && list.row_start_.front() == 0 &&
+                          static_cast<size_t>(list.row_start_.back()) == pairs;
+  consistent &= list.owner_.size() == pairs && list.sliding_spring_.size() == pairs &&
+                list.rolling_spring_.size() == pairs && list.touching_.size() == pairs;
+  consistent &= wall_sliding.size() == n * kWallCount && wall_rolling.size() == n * kWallCount &&
+                wall_touching.size() == n * kWallCount;
+  for (int32_t j : list.neighbors_) consistent &= j >= 0 && static_cast<uint64_t>(j) < n;
+  for (const auto& c : candidates) {
+    for (int32_t i : c) consistent &= i >= 0 && static_cast<uint64_t>(i) < n;
+  }
+  if (!consistent) return Status::DataLoss("checkpoint simulation state is malformed");
+  pos_ = std::move(pos);
+  vel_ = std::move(vel);
+  omega_ = std::move(omega);
+  force_ = std::move(force);
+  torque_ = std::move(torque);
+  pos_at_build_ = std::move(at_build);
+  neighbors_ = std::move(list);
+  for (int w = 0; w < kWallCount; ++w) wall_candidates_[w] = std::move(candidates[w]);
+  wall_sliding_ = std::move(wall_sliding);
+  wall_rolling_ = std::move(wall_rolling);
+  wall_touching_ = std::move(wall_touching);
+  time_ = time;
+  wall_velocity_ = wall_velocity;
+  wall_offset_ = wall_offset;
+  step_count_ = step_count;
+  needs_build_ = needs_build != 0;
+  return Status::Ok();
 }
 
 Status Simulation::Rebuild() {

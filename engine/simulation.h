@@ -48,6 +48,14 @@ class Simulation {
 
   void SetState(const std::vector<ParticleState>& state);
   std::vector<ParticleState> State() const;
+  // The complete dynamic state (particles, last forces, Verlet list and contact
+  // history, wall contact history, time and step) as opaque bytes for a
+  // checkpoint, and back: a Simulation of the same scene that loads them steps
+  // on bit-identically (no SetState needed before). LoadState refuses bytes of
+  // another particle count or that do not parse (DataLoss) and then leaves the
+  // Simulation unchanged.
+  std::string SaveState() const;
+  Status LoadState(const std::string& bytes, int64_t particle_count);
   // Reorders particles along the cell grid (memory locality). Call before
   // contacts exist (it drops the contact history).
   void SortByCell();

@@ -1,5 +1,7 @@
 // VTK XML PolyData (.vtp) snapshots and the .pvd index ParaView opens, written
-// as ASCII without linking VTK. Not thread-safe; one writer per run.
+// as ASCII without linking VTK. Each particle is a point and a vertex cell (so
+// ParaView's Surface view shows it; Glyph or Point Gaussian with the `radius`
+// array draws spheres). Not thread-safe; one writer per run.
 #ifndef DRUM_ENGINE_VTK_WRITER_H_
 #define DRUM_ENGINE_VTK_WRITER_H_
 
@@ -20,6 +22,10 @@ class VtkSeriesWriter {
   // Writes one snapshot (radius in m, time in s) and rewrites the index.
   Status Write(double time, double radius, const std::vector<ParticleState>& particles);
   int count() const { return static_cast<int>(entries_.size()); }
+  // The series so far (time s, file name), for a checkpoint; Resume continues
+  // a series that a checkpointed run had started (no file is rewritten).
+  const std::vector<std::pair<double, std::string>>& entries() const { return entries_; }
+  void Resume(std::vector<std::pair<double, std::string>> entries) { entries_ = std::move(entries); }
 
  private:
   std::string dir_;
