@@ -22,7 +22,12 @@ namespace drum::client {
 namespace {
 
 std::atomic<bool> g_interrupted{false};
-void OnSigint(int) { g_interrupted.store(true); }
+std::atomic<bool> g_checkpoint_and_stop{false};
+bool g_checkpointing = false;  // set before the handler is installed
+void OnSigint(int) {
+  if (g_checkpointing) g_checkpoint_and_stop.store(true, std::memory_order_relaxed);
+  g_interrupted.store(true, std::memory_order_release);
+}
 
 std::string DefaultBedCache() {
   if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/drumsim/beds";
@@ -37,6 +42,8 @@ struct RunArgs {
   std::string bed_cache = DefaultBedCache();
   bool no_cache = false;
   bool dt_study = false;
+  std::string checkpoint;            // resume from / write checkpoints to this file
+  double checkpoint_interval = 60;   // wall s between periodic checkpoints
 };
 
 Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
@@ -112,8 +119,12 @@ int RunLocal(const RunArgs& args) {
   opts.bed_cache_dir = args.no_cache ? "" : args.bed_cache;
   opts.snapshot_dir = args.out_dir + "/snapshots";
   opts.progress_interval = tty ? 0.25 : 2.0;
+  opts.checkpoint_path = args.checkpoint;
+  opts.checkpoint_interval = args.checkpoint_interval;
   engine::RunCallbacks cb;
   cb.cancel = &g_interrupted;
+  g_checkpointing = !args.checkpoint.empty();
+  cb.checkpoint_and_stop = &g_checkpoint_and_stop;
   std::signal(SIGINT, OnSigint);
   std::signal(SIGTERM, OnSigint);
   double last_k = 0, last_krigid = 0;
@@ -140,6 +151,10 @@ int RunLocal(const RunArgs& args) {
                scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt, scene->RunDuration());
   engine::RunOutcome out = engine::RunScene(*scene, opts, cb);
   if (tty) std::fprintf(stderr, "\n");
+  if (out.summary.resumed_from_step > 0) {
+    std::fprintf(stderr, "drumsim run: resumed from checkpoint %s at step %lld\n", args.checkpoint.c_str(),
+                 static_cast<long long>(out.summary.resumed_from_step));
+  }
   for (const auto& w : out.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (out.status.code() == StatusCode::kInvalidArgument) {
     std::cerr << "drumsim run: invalid scene: " << out.status.message() << '\n';
@@ -153,7 +168,15 @@ int RunLocal(const RunArgs& args) {
   if (!out.status.ok()) {
     std::cerr << "drumsim run: run " << (out.status.code() == StatusCode::kCancelled ? "CANCELLED" : "FAILED")
               << ": " << out.status.message() << '\n';
+    if (out.summary.checkpointed_at_stop) {
+      std::cerr << "drumsim run: checkpoint written to " << args.checkpoint
+                << "; the same command continues the run from there\n";
+    }
     return out.status.code() == StatusCode::kCancelled ? 4 : 3;
+  }
+  if (!args.checkpoint.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(args.checkpoint, ec);  // the run is complete
   }
   std::fprintf(stderr, "drumsim run: SUCCEEDED: %lld steps in %.2f s (%.3g particle-steps/s), Delta K_min = %s J; outputs in %s\n",
                static_cast<long long>(out.summary.steps), out.summary.wall_seconds,
@@ -357,6 +380,12 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--out", args->out_dir, "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
+  run->add_option("--checkpoint", args->checkpoint,
+                  "Checkpoint file: resume from it when it holds this scene's checkpoint (same binary), "
+                  "write one every --checkpoint-interval and on Ctrl-C/SIGTERM; removed when the run succeeds");
+  run->add_option("--checkpoint-interval", args->checkpoint_interval,
+                  "Wall seconds between periodic checkpoints (default 60; 0: only on Ctrl-C/SIGTERM)")
+      ->check(CLI::NonNegativeNumber);
   run->add_flag("--dt-study", args->dt_study,
                  "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });

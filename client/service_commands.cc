@@ -74,8 +74,12 @@ void PrintRunText(const drum::v1::Run& run) {
       "state:     %s%s\n", StateName(run.state()).c_str(),
       run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
   if (!run.failure_reason().empty()) std::printf("reason:    %s\n", run.failure_reason().c_str());
-  if (!run.worker().empty())
-    std::printf("worker:    %s (attempt %d)\n", run.worker().c_str(), run.attempts());
+  if (!run.worker().empty()) {
+    std::printf("worker:    %s (attempt %d%s)\n", run.worker().c_str(), run.attempts(),
+                run.interruptions() > 0
+                    ? (", " + std::to_string(run.interruptions()) + " daemon crash(es) while running").c_str()
+                    : "");
+  }
   std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
   if (run.has_progress()) {
     const auto& p = run.progress();
@@ -98,6 +102,9 @@ void PrintRunText(const drum::v1::Run& run) {
     }
     std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
                 s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
+    if (s.resumed_from_step() > 0) {
+      std::printf("resumed:   from its checkpoint at step %lld\n", static_cast<long long>(s.resumed_from_step()));
+    }
   }
 }
 

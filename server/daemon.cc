@@ -57,6 +57,22 @@ std::string HostName() {
   return buf;
 }
 
+// Checkpoints of runs that will not run again (finished, cancelled or failed
+// while the daemon was down, or deleted) are removed; a QUEUED run keeps its own.
+void RemoveStaleCheckpoints(storage::RunStore* store, const std::string& dir) {
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
+    const std::filesystem::path& p = entry.path();
+    if (p.extension() != ".ckpt" && p.extension() != ".tmp") continue;
+    const std::string id = p.stem().extension() == ".ckpt" ? p.stem().stem().string() : p.stem().string();
+    StatusOr<storage::RunRecord> run = store->GetRun(id);
+    if (p.extension() == ".ckpt" && run.ok() && run->state == storage::RunState::kQueued) continue;
+    std::error_code rm;
+    std::filesystem::remove(p, rm);
+    spdlog::info("removed stale checkpoint {}", p.string());
+  }
+}
+
 }  // namespace
 
 int RunDaemon(const DaemonConfig& config) {
@@ -110,16 +126,25 @@ int RunDaemon(const DaemonConfig& config) {
     return 1;
   }
   std::unique_ptr<storage::RunStore> store = std::move(*opened);
-  StatusOr<std::vector<std::string>> requeued = store->RequeueInterrupted();
+  StatusOr<storage::RequeueReport> requeued = store->RequeueInterrupted(config.max_interruptions);
   if (!requeued.ok()) {
     spdlog::critical("cannot requeue interrupted runs in {}: {}", config.store,
                      requeued.status().ToString());
     server->Shutdown();
     return 1;
   }
-  for (const std::string& id : *requeued) {
-    spdlog::info("run {} QUEUED (requeued after an interruption; restarts from the beginning)", id);
+  for (const std::string& id : requeued->requeued) {
+    spdlog::info("run {} QUEUED (requeued: the daemon stopped while it ran; it continues from its last "
+                 "checkpoint, if any, else from the beginning)", id);
   }
+  for (const std::string& id : requeued->cancelled) {
+    spdlog::info("run {} CANCELLED (its cancel was requested before the daemon stopped)", id);
+  }
+  for (const std::string& id : requeued->failed) {
+    spdlog::warn("run {} FAILED: the daemon stopped {} times while it ran (--max-interruptions)", id,
+                 config.max_interruptions);
+  }
+  RemoveStaleCheckpoints(store.get(), config.checkpoints);
   std::error_code ec;
   std::filesystem::create_directories(config.bed_cache, ec);
   if (ec) spdlog::warn("cannot create the bed cache {}: {}", config.bed_cache, ec.message());
@@ -137,6 +162,8 @@ int RunDaemon(const DaemonConfig& config) {
   // Omega and the vibration).
   pool_options.bed_cache_dir = ec ? std::string() : config.bed_cache;
   pool_options.snapshot_root = config.snapshots;
+  pool_options.checkpoint_dir = config.checkpoints;
+  pool_options.checkpoint_interval = config.checkpoint_interval;
   pool_options.name_prefix = HostName() + "/worker";
   pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
     sweeps.NotifyRunChanged(run.sweep_id);
@@ -146,9 +173,10 @@ int RunDaemon(const DaemonConfig& config) {
   sweeps.Start();
   pool.Start();
   health->SetServingStatus(true);
-  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}, snapshots {}",
+  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}, snapshots {}, "
+               "checkpoints {} (every {} s)",
                config.store, config.workers, config.queue_limit, pool_options.bed_cache_dir,
-               config.snapshots);
+               config.snapshots, config.checkpoints, config.checkpoint_interval);
 
   const sigset_t signals = DrainSignals();
   int sig = 0;

@@ -45,6 +45,9 @@ void ResolveDefaults(DaemonConfig* c) {
   if (c->snapshots.empty()) {
     c->snapshots = (std::filesystem::path(c->store).parent_path() / "snapshots").string();
   }
+  if (c->checkpoints.empty()) {
+    c->checkpoints = (std::filesystem::path(c->store).parent_path() / "checkpoints").string();
+  }
 }
 
 Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
@@ -65,6 +68,14 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
       DRUM_RETURN_IF_ERROR(string_key(&c->bed_cache));
     } else if (k == "snapshots") {
       DRUM_RETURN_IF_ERROR(string_key(&c->snapshots));
+    } else if (k == "checkpoints") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->checkpoints));
+    } else if (k == "checkpoint_interval") {
+      if (!v.is_number()) return KeyError(k, "a number of seconds", v);
+      c->checkpoint_interval = v.get<double>();
+    } else if (k == "max_interruptions") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->max_interruptions = v.get<int>();
     } else if (k == "port_file") {
       DRUM_RETURN_IF_ERROR(string_key(&c->port_file));
     } else if (k == "log_level") {
@@ -98,6 +109,9 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"queue_limit", c.queue_limit},
           {"bed_cache", c.bed_cache},
           {"snapshots", c.snapshots},
+          {"checkpoints", c.checkpoints},
+          {"checkpoint_interval", c.checkpoint_interval},
+          {"max_interruptions", c.max_interruptions},
           {"reflection", c.reflection},
           {"log_level", c.log_level},
           {"drain_timeout", c.drain_timeout},
@@ -111,6 +125,14 @@ Status ValidateConfig(const DaemonConfig& c) {
   if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
   if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
   if (c.startup_delay_ms < 0) return Status::InvalidArgument("startup_delay_ms: must be >= 0");
+  if (!(c.checkpoint_interval >= 0)) {
+    return Status::InvalidArgument("checkpoint_interval: " + std::to_string(c.checkpoint_interval) +
+                                   " s is out of range; allowed >= 0 (0 = checkpoint only at a drain)");
+  }
+  if (c.max_interruptions < 0) {
+    return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
+                                   " is out of range; allowed >= 0 (0 = no limit)");
+  }
   for (const char* level : kLogLevels) {
     if (c.log_level == level) return Status::Ok();
   }
@@ -141,6 +163,17 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       "--snapshots", flags.snapshots,
       "ParaView snapshots of runs with output.snapshot_interval > 0, in DIR/<run id>/ "
       "(default: snapshots/ next to the store)");
+  auto* checkpoints = app.add_option(
+      "--checkpoints", flags.checkpoints,
+      "engine checkpoints of running runs, DIR/<run id>.ckpt: a drained or crashed run resumes "
+      "from its last one (default: checkpoints/ next to the store)");
+  auto* checkpoint_interval = app.add_option(
+      "--checkpoint-interval", flags.checkpoint_interval,
+      "wall seconds between a run's periodic checkpoints (default 60; 0 = only at a drain)");
+  auto* max_interruptions = app.add_option(
+      "--max-interruptions", flags.max_interruptions,
+      "a run RUNNING at this many daemon stops without a drain (crashes) is FAILED instead of "
+      "requeued (default 3; 0 = no limit)");
   auto* reflection = app.add_flag("--reflection", flags.reflection, "serve gRPC server reflection");
   auto* log_level =
       app.add_option("--log-level", flags.log_level,
@@ -194,6 +227,9 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (queue_limit->count() > 0) config.queue_limit = flags.queue_limit;
   if (bed_cache->count() > 0) config.bed_cache = flags.bed_cache;
   if (snapshots->count() > 0) config.snapshots = flags.snapshots;
+  if (checkpoints->count() > 0) config.checkpoints = flags.checkpoints;
+  if (checkpoint_interval->count() > 0) config.checkpoint_interval = flags.checkpoint_interval;
+  if (max_interruptions->count() > 0) config.max_interruptions = flags.max_interruptions;
   if (reflection->count() > 0) config.reflection = flags.reflection;
   if (log_level->count() > 0) config.log_level = flags.log_level;
   if (drain_timeout->count() > 0) config.drain_timeout = flags.drain_timeout;

@@ -5,6 +5,8 @@
 //   {"listen": "127.0.0.1:50051", "store": "/var/lib/drumsim/drumsim.db",
 //    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
 //    "snapshots": "/var/lib/drumsim/snapshots",
+//    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
+//    "max_interruptions": 3,
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
 //    "startup_delay_ms": 0, "port_file": ""}
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
@@ -29,6 +31,10 @@ struct DaemonConfig {
   std::string snapshots;    // ParaView snapshots of runs that ask for them
                             // (output.snapshot_interval > 0), one folder per run id;
                             // "" = "snapshots" next to the store
+  std::string checkpoints;  // engine checkpoints of running runs, <dir>/<run id>.ckpt;
+                            // "" = "checkpoints" next to the store
+  double checkpoint_interval = 60;  // wall s between a run's periodic checkpoints; 0 = only at drain
+  int max_interruptions = 3;  // a run RUNNING at this many daemon crashes is FAILED; 0 = no limit
   bool reflection = false;  // serve grpc.reflection.v1alpha
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   double drain_timeout = 5;        // s: in-flight calls get this long on shutdown
@@ -39,7 +45,7 @@ struct DaemonConfig {
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
 std::string DefaultStorePath();
 
-// Fills the "" / 0 defaults (store, workers, bed_cache, snapshots) in place.
+// Fills the "" / 0 defaults (store, workers, bed_cache, snapshots, checkpoints) in place.
 void ResolveDefaults(DaemonConfig* config);
 
 // Applies the keys present in `json` to *config. INVALID_ARGUMENT naming the key
@@ -49,8 +55,8 @@ Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
 // The config as JSON (the form --print-config prints and --config reads).
 nlohmann::json ConfigToJson(const DaemonConfig& config);
 
-// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0, non-empty
-// listen, a known log_level.
+// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0,
+// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level.
 Status ValidateConfig(const DaemonConfig& config);
 
 // The outcome of parsing drumsimd's command line.

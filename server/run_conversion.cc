@@ -42,6 +42,9 @@ void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
   if (auto it = j.find("avalanche_count"); it != j.end() && it->is_number()) {
     out->set_avalanche_count(it->get<int64_t>());
   }
+  if (auto it = j.find("resumed_from_step"); it != j.end() && it->is_number_integer()) {
+    out->set_resumed_from_step(it->get<int64_t>());
+  }
   for (auto [key, setter] : {std::pair{"mean_avalanche_period", &drum::v1::RunSummary::set_mean_avalanche_period},
                              std::pair{"surface_angle_before", &drum::v1::RunSummary::set_surface_angle_before},
                              std::pair{"surface_angle_after", &drum::v1::RunSummary::set_surface_angle_after}}) {
@@ -117,6 +120,7 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count) {
   run.set_scene_json(r.scene_json);
   run.set_request_id(r.request_id);
   run.set_attempts(r.attempts);
+  run.set_interruptions(r.interruptions);
   run.set_cancel_requested(r.cancel_requested);
   run.set_sample_count(sample_count < 0 ? 0 : sample_count);
   run.set_sweep_id(r.sweep_id);

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <exception>
+#include <filesystem>
 #include <utility>
 
 #include "engine/analysis/run_analysis.h"
@@ -46,8 +47,14 @@ void WorkerPool::CancelLocked(ActiveRun* run, bool user) {
     run->user_cancel = true;
   } else {
     run->drain = true;
+    run->checkpoint_and_stop.store(true, std::memory_order_relaxed);
   }
-  run->cancel.store(true, std::memory_order_relaxed);
+  // Release: an engine that sees cancel also sees checkpoint_and_stop.
+  run->cancel.store(true, std::memory_order_release);
+}
+
+std::string WorkerPool::CheckpointPath(const std::string& run_id) const {
+  return options_.checkpoint_dir.empty() ? std::string() : options_.checkpoint_dir + "/" + run_id + ".ckpt";
 }
 
 bool WorkerPool::Cancel(const std::string& run_id) {
@@ -125,6 +132,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   }
 
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
+  const std::string checkpoint_path = CheckpointPath(id);
   engine::RunOutcome outcome;
   Status storage_error;
   std::vector<engine::Sample> batch;
@@ -138,6 +146,8 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     }
     run_options.progress_interval = options_.progress_interval;
     run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
+    run_options.checkpoint_path = checkpoint_path;
+    run_options.checkpoint_interval = options_.checkpoint_interval;
 
     Clock::time_point last_flush = Clock::now();
     auto flush = [&] {
@@ -155,6 +165,12 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     };
     engine::RunCallbacks callbacks;
     callbacks.cancel = &active->cancel;
+    callbacks.checkpoint_and_stop = &active->checkpoint_and_stop;
+    // A checkpoint may only cover samples that are durable in the store.
+    callbacks.before_checkpoint = [&] {
+      flush();
+      return storage_error.ok();
+    };
     callbacks.on_sample = [&](const engine::Sample& sample) {
       hub_->Publish(id, sample);
       batch.push_back(sample);
@@ -213,11 +229,25 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     reason = outcome.status.ToString();
   }
 
+  if (outcome.summary.resumed_from_step > 0) {
+    spdlog::info("run {} continued from its checkpoint at step {} on {}", id,
+                 outcome.summary.resumed_from_step, worker);
+  }
   if (leave_running) {
-    spdlog::info(
-        "run {} interrupted by shutdown on {}; it restarts from the beginning at the next start",
-        id, worker);
+    Status s = store_->RequeueDrained(id);
+    if (!s.ok()) {
+      spdlog::error("run {}: cannot requeue after the drain: {} (the next start requeues it)", id,
+                    s.ToString());
+    } else if (outcome.summary.checkpointed_at_stop) {
+      spdlog::info("run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)",
+                   id, worker, outcome.status.message());
+    } else {
+      spdlog::info("run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)",
+                   id, worker);
+    }
   } else {
+    std::error_code ec;
+    if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
     Status s = store_->FinishRun(id, final_state, reason, summary);
     if (!s.ok()) {
       spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),

@@ -5,10 +5,14 @@
 // Runs are independent: a slow, failing or throwing run occupies only its worker.
 //
 // Cancellation: Cancel() sets the flag the engine polls every step. Drain() stops
-// claiming and cancels every running engine; such runs are left RUNNING in the
-// store (their samples so far are persisted) and the next start-up requeues them
-// with RunStore::RequeueInterrupted, exactly as after a crash: a requeued run
-// restarts from the beginning (docs/service.md, "Restart policy").
+// claiming and asks every running engine to checkpoint and stop: the engine
+// writes <checkpoint_dir>/<run id>.ckpt (after the worker has persisted every
+// sample so far) and the run goes back to QUEUED (RunStore::RequeueDrained), so
+// the next start continues it from there, bit-identically. A run still settling
+// has nothing to checkpoint and restarts from the beginning. Engines also write
+// a checkpoint every checkpoint_interval seconds, so a run interrupted by a crash
+// (requeued by RunStore::RequeueInterrupted) resumes from its last one. A run's
+// checkpoint is removed when the run ends (docs/service.md, "Restart policy").
 //
 // Thread-safety: all public methods are safe to call from any thread.
 #ifndef DRUM_SERVER_WORKER_POOL_H_
@@ -42,6 +46,8 @@ class WorkerPool {
     double batch_seconds = 0.5;          // ...or this many wall seconds, whichever first
     double idle_poll_seconds = 1.0;      // look at the queue at least this often
     double progress_interval = 0.5;      // wall s between progress reports
+    std::string checkpoint_dir;          // <dir>/<run id>.ckpt ("" = no checkpoints)
+    double checkpoint_interval = 60;     // wall s between periodic checkpoints (0 = drain only)
     // Called on the worker's thread when a run starts (after the store marked it
     // RUNNING) and when it ends (after its terminal state is written; not for a
     // run left RUNNING by a drain), with the run's record as claimed. Must not
@@ -63,8 +69,8 @@ class WorkerPool {
   // Stops the run's engine (within one step) if a worker here runs it; the worker
   // then records it CANCELLED. Returns whether the run was running here.
   bool Cancel(const std::string& run_id);
-  // Stops claiming, stops running engines (their runs stay RUNNING in the store,
-  // to be requeued at the next start) and joins the workers. Idempotent.
+  // Stops claiming, stops running engines (checkpointed where they can be; their
+  // runs go back to QUEUED) and joins the workers. Idempotent.
   void Drain();
   // Runs currently executing.
   int ActiveCount() const;
@@ -72,12 +78,14 @@ class WorkerPool {
  private:
   struct ActiveRun {
     std::atomic<bool> cancel{false};
+    std::atomic<bool> checkpoint_and_stop{false};  // set before cancel by a drain
     bool user_cancel = false;  // GUARDED_BY(mu_)
     bool drain = false;        // GUARDED_BY(mu_)
   };
 
   void WorkerLoop(int index);
   void Execute(const std::string& worker, const storage::RunRecord& run);
+  std::string CheckpointPath(const std::string& run_id) const;
   // Requires mu_.
   void CancelLocked(ActiveRun* run, bool user);
 

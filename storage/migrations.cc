@@ -81,6 +81,13 @@ ALTER TABLE runs ADD COLUMN sweep_point INTEGER;
 CREATE INDEX runs_by_sweep ON runs (sweep_id, sweep_point) WHERE sweep_id IS NOT NULL;
 )sql";
 
+// Version 3: how many times the daemon stopped without a drain (crash, kill -9,
+// OOM) while a run was RUNNING; RequeueInterrupted fails a run that reaches the
+// limit instead of requeueing it forever.
+constexpr const char kSchemaV3[] = R"sql(
+ALTER TABLE runs ADD COLUMN interruptions INTEGER NOT NULL DEFAULT 0;
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -135,6 +142,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 1:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 2, kSchemaV2));
+      if (target_version == 2) return Status::Ok();
+      [[fallthrough]];
+    case 2:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 3, kSchemaV3));
       [[fallthrough]];
     case kSchemaVersion:
       break;

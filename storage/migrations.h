@@ -18,7 +18,7 @@
 namespace drum::storage {
 
 // The schema version this build writes and the newest it can read.
-inline constexpr int kSchemaVersion = 2;
+inline constexpr int kSchemaVersion = 3;
 
 // PRAGMA user_version of the open file.
 StatusOr<int> ReadSchemaVersion(Database& db);

@@ -27,7 +27,7 @@ constexpr const char kRunColumns[] =
     "id, request_id, sweep_id, sweep_point, state, scene_json, created_at, started_at, "
     "finished_at, failure_reason, worker, attempts, cancel_requested, progress_sim_time, "
     "progress_end_time, progress_steps_per_second, progress_eta_seconds, progress_phase, "
-    "summary_json, queue_seq";
+    "summary_json, queue_seq, interruptions";
 
 // Column order read by ReadSweep().
 constexpr const char kSweepColumns[] =
@@ -79,6 +79,7 @@ StatusOr<RunRecord> ReadRun(const Statement& s) {
   r.progress_phase = s.ColumnText(17);
   r.summary_json = s.ColumnText(18);
   r.queue_seq = s.ColumnInt64(19);
+  r.interruptions = static_cast<int>(s.ColumnInt64(20));
   return r;
 }
 
@@ -598,40 +599,72 @@ StatusOr<RunRecord> RunStore::RequestCancel(const std::string& id) {
   return run;
 }
 
-StatusOr<std::vector<std::string>> RunStore::RequeueInterrupted() {
+StatusOr<RequeueReport> RunStore::RequeueInterrupted(int max_interruptions) {
   std::lock_guard<std::mutex> lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
+  RequeueReport report;
+  auto collect = [](Statement& st, std::vector<std::string>* ids) -> Status {
+    std::vector<std::pair<int64_t, std::string>> rows;
+    while (true) {
+      StatusOr<bool> row = st.Step();
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      rows.emplace_back(st.ColumnInt64(0), st.ColumnText(1));
+    }
+    std::sort(rows.begin(), rows.end());
+    for (auto& [seq, id] : rows) ids->push_back(std::move(id));
+    return Status::Ok();
+  };
   {
     StatusOr<ScopedStatement> s = writer_->Prepare(
         "UPDATE runs SET state = 'CANCELLED', finished_at = ?1, "
         "failure_reason = 'cancelled (the daemon stopped before the run ended)' "
-        "WHERE state = 'RUNNING' AND cancel_requested = 1");
+        "WHERE state = 'RUNNING' AND cancel_requested = 1 RETURNING queue_seq, id");
     if (!s.ok()) return s.status();
     (*s)->BindDouble(1, Now());
-    DRUM_RETURN_IF_ERROR((*s)->Run());
+    DRUM_RETURN_IF_ERROR(collect(**s, &report.cancelled));
   }
-  std::vector<std::pair<int64_t, std::string>> requeued;
+  if (max_interruptions > 0) {
+    StatusOr<ScopedStatement> s = writer_->Prepare(
+        "UPDATE runs SET state = 'FAILED', finished_at = ?1, interruptions = interruptions + 1, "
+        "failure_reason = 'daemon restart: the daemon stopped ' || (interruptions + 1) || "
+        "' times without a drain while this run was RUNNING (limit ' || ?2 || "
+        "', drumsimd --max-interruptions); not requeued again' "
+        "WHERE state = 'RUNNING' AND interruptions + 1 >= ?2 RETURNING queue_seq, id");
+    if (!s.ok()) return s.status();
+    (*s)->BindDouble(1, Now());
+    (*s)->BindInt64(2, max_interruptions);
+    DRUM_RETURN_IF_ERROR(collect(**s, &report.failed));
+  }
   {
     StatusOr<ScopedStatement> s = writer_->Prepare(
         "UPDATE runs SET state = 'QUEUED', worker = NULL, started_at = NULL, "
+        "interruptions = interruptions + 1, "
         "progress_sim_time = NULL, progress_end_time = NULL, progress_steps_per_second = NULL, "
         "progress_eta_seconds = NULL, progress_phase = NULL "
         "WHERE state = 'RUNNING' RETURNING queue_seq, id");
     if (!s.ok()) return s.status();
-    while (true) {
-      StatusOr<bool> row = (*s)->Step();
-      if (!row.ok()) return row.status();
-      if (!*row) break;
-      requeued.emplace_back((*s)->ColumnInt64(0), (*s)->ColumnText(1));
-    }
+    DRUM_RETURN_IF_ERROR(collect(**s, &report.requeued));
   }
   DRUM_RETURN_IF_ERROR(txn.Commit());
-  std::sort(requeued.begin(), requeued.end());
-  std::vector<std::string> ids;
-  ids.reserve(requeued.size());
-  for (auto& [seq, id] : requeued) ids.push_back(std::move(id));
-  return ids;
+  return report;
+}
+
+Status RunStore::RequeueDrained(const std::string& id) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare(
+      "UPDATE runs SET state = 'QUEUED', worker = NULL, started_at = NULL, "
+      "progress_sim_time = NULL, progress_end_time = NULL, progress_steps_per_second = NULL, "
+      "progress_eta_seconds = NULL, progress_phase = NULL "
+      "WHERE id = ?1 AND state = 'RUNNING' RETURNING id");
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, id);
+  StatusOr<bool> row = (*s)->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return Status::FailedPrecondition("run " + id + " is not RUNNING");
+  StatusOr<bool> done = (*s)->Step();
+  return done.ok() ? Status::Ok() : done.status();
 }
 
 int64_t RunStore::CountRuns(std::optional<RunState> state) {

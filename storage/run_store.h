@@ -36,7 +36,8 @@ class Database;
 
 // The lifecycle of a run (and of a sweep, which uses the same names):
 //   QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED, and QUEUED -> CANCELLED.
-//   RUNNING -> QUEUED only through RequeueInterrupted() at daemon start-up.
+//   RUNNING -> QUEUED only through RequeueInterrupted() at daemon start-up and
+//   RequeueDrained() when a drain stops the run.
 enum class RunState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };
 
 // "QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED" (the values stored in the file).
@@ -67,6 +68,14 @@ struct RunRecord {
   std::string progress_phase;            // e.g. "settling", "rotating"
   std::string summary_json;  // engine summary (delta_k_min, regime, ...); "" until finished
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
+  int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
+};
+
+// What RequeueInterrupted did, each list in queue order.
+struct RequeueReport {
+  std::vector<std::string> requeued;   // RUNNING -> QUEUED
+  std::vector<std::string> cancelled;  // RUNNING with a cancel request -> CANCELLED
+  std::vector<std::string> failed;     // RUNNING at the interruption limit -> FAILED
 };
 
 struct SweepRecord {
@@ -165,13 +174,22 @@ class RunStore {
   // FAILED_PRECONDITION. Repeating it on a RUNNING run is OK. Returns the record after.
   StatusOr<RunRecord> RequestCancel(const std::string& id);
 
-  // For daemon start-up, before any worker claims: every RUNNING run goes back to
-  // QUEUED keeping its queue_seq (so it runs before newer work), worker and progress
-  // cleared; returns their ids in queue order. Policy: a requeued run restarts from
-  // the beginning; the engine is deterministic, so samples already stored are
-  // identical, kept, and re-appends are ignored (INSERT OR IGNORE). A RUNNING run
-  // whose cancel was requested is CANCELLED instead (and not returned).
-  StatusOr<std::vector<std::string>> RequeueInterrupted();
+  // For daemon start-up, before any worker claims: every RUNNING run (the daemon
+  // stopped without draining it: crash, kill -9, OOM) goes back to QUEUED keeping
+  // its queue_seq (so it runs before newer work), worker and progress cleared, its
+  // interruptions count raised. Policy: a requeued run continues from its last
+  // checkpoint if the worker wrote one, else restarts from the beginning; the
+  // engine is deterministic, so samples already stored are identical, kept, and
+  // re-appends are ignored (INSERT OR IGNORE). A RUNNING run whose cancel was
+  // requested is CANCELLED instead; one whose interruptions would reach
+  // `max_interruptions` (> 0; 0: no limit) is FAILED with the reason "daemon
+  // restart: ...", so a run that crashes the daemon cannot stall the queue forever.
+  StatusOr<RequeueReport> RequeueInterrupted(int max_interruptions = 0);
+
+  // A drain stopped the run (checkpointed or not): RUNNING -> QUEUED keeping its
+  // queue_seq, without counting an interruption. FAILED_PRECONDITION if the run
+  // is not RUNNING.
+  Status RequeueDrained(const std::string& id);
 
   // Number of runs (in `state`, if given). -1 if the store cannot be read.
   int64_t CountRuns(std::optional<RunState> state);

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "client/drum_client.h"
+#include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {
@@ -489,6 +490,97 @@ TEST_F(DaemonTest, KillNineMidRunThenRestartLosesNothingAndFinishesTheRun) {
   EXPECT_NE(daemon_->Log().find("requeued"), std::string::npos);
 }
 
+// The samples of a run, compared with those of a fresh run of the same scene
+// (in the same daemon build): bit-identical, index by index.
+void ExpectSameSeries(const std::vector<Sample>& got, const std::vector<Sample>& want) {
+  ASSERT_EQ(got.size(), want.size());
+  for (size_t k = 0; k < got.size(); ++k) {
+    ASSERT_EQ(got[k].SerializeAsString(), want[k].SerializeAsString()) << "sample " << k;
+  }
+}
+
+// SIGTERM mid-run: the engine checkpoints (after the worker persisted every
+// sample so far), the run goes back to QUEUED, and the next start continues it
+// from the checkpoint: the same 3000 samples as an uninterrupted run, and the
+// checkpoint is gone once the run SUCCEEDED.
+TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
+  StartDaemon({"--workers", "1", "--checkpoint-interval", "0"});
+  const nlohmann::json scene = TinyScene(30, 0.01);
+  RunMsg victim = Create(scene);
+  WaitFor(victim.id(), [](const RunMsg& r) { return r.sample_count() >= 100; });
+  daemon_->Signal(SIGTERM);
+  ASSERT_EQ(daemon_->Wait(15), 0) << daemon_->Log();
+  const std::string checkpoint = dir_.path() + "/checkpoints/" + victim.id() + ".ckpt";
+  EXPECT_TRUE(std::filesystem::exists(checkpoint)) << daemon_->Log();
+  EXPECT_NE(daemon_->Log().find("continues from its checkpoint at the next start"), std::string::npos)
+      << daemon_->Log();
+
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  RunMsg finished = WaitFor(
+      victim.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  ASSERT_EQ(finished.state(), drum::v1::RUN_STATE_SUCCEEDED) << daemon_->Log();
+  EXPECT_EQ(finished.attempts(), 2);
+  EXPECT_EQ(finished.interruptions(), 0) << "a drain is not a crash";
+  EXPECT_GT(finished.summary().resumed_from_step(), 100 * 1000);
+  EXPECT_FALSE(std::filesystem::exists(checkpoint));
+  EXPECT_NE(daemon_->Log().find("continued from its checkpoint at step"), std::string::npos);
+
+  RunMsg reference = Create(scene);
+  WaitFor(reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  WatchResult resumed = Watch(victim.id()), fresh = Watch(reference.id());
+  ExpectConsecutive(resumed.samples, 0, 3000);
+  ExpectSameSeries(resumed.samples, fresh.samples);
+  ASSERT_TRUE(resumed.final_run.ok() && fresh.final_run.ok());
+  EXPECT_EQ(resumed.final_run->summary().delta_k_min(), fresh.final_run->summary().delta_k_min());
+}
+
+// kill -9 with periodic checkpoints: the restart continues from the last one
+// (not from the beginning) and still reproduces the uninterrupted series; a
+// run that is RUNNING at --max-interruptions crashes is FAILED, not requeued.
+TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
+  StartDaemon({"--workers", "1", "--checkpoint-interval", "0.1", "--max-interruptions", "2"});
+  const nlohmann::json scene = TinyScene(30, 0.01);
+  RunMsg victim = Create(scene);
+  const std::string checkpoint = dir_.path() + "/checkpoints/" + victim.id() + ".ckpt";
+  WaitFor(victim.id(), [&](const RunMsg& r) {
+    return r.sample_count() >= 200 && std::filesystem::exists(checkpoint);
+  });
+  daemon_->Signal(SIGKILL);
+  EXPECT_EQ(daemon_->Wait(10), 128 + SIGKILL);
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  RunMsg finished = WaitFor(
+      victim.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  ASSERT_EQ(finished.state(), drum::v1::RUN_STATE_SUCCEEDED) << daemon_->Log();
+  EXPECT_EQ(finished.interruptions(), 1);
+  EXPECT_GT(finished.summary().resumed_from_step(), 0);
+  RunMsg reference = Create(scene);
+  WaitFor(reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  ExpectSameSeries(Watch(victim.id()).samples, Watch(reference.id()).samples);
+
+  // A run the daemon keeps dying under: requeued after the first crash, FAILED at the second.
+  RunMsg crasher = Create(TinyScene(1000, 0.01));
+  RunMsg behind = Create(TinyScene(0.05, 0.01));
+  for (int crash = 1; crash <= 2; ++crash) {
+    WaitFor(crasher.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+    daemon_->Signal(SIGKILL);
+    EXPECT_EQ(daemon_->Wait(10), 128 + SIGKILL);
+    daemon_->Start();
+    ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  }
+  StatusOr<RunMsg> failed = Client().GetRun(crasher.id());
+  ASSERT_TRUE(failed.ok());
+  EXPECT_EQ(failed->state(), drum::v1::RUN_STATE_FAILED);
+  EXPECT_NE(failed->failure_reason().find("daemon restart"), std::string::npos) << failed->failure_reason();
+  EXPECT_EQ(failed->interruptions(), 2);
+  EXPECT_EQ(WaitFor(behind.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; })
+                .state(),
+            drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_FALSE(std::filesystem::exists(dir_.path() + "/checkpoints/" + crasher.id() + ".ckpt"))
+      << "a failed run's checkpoint is removed at start-up";
+}
+
 TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   daemon_ = std::make_unique<DaemonProcess>(
       dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500"});
@@ -559,7 +651,13 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
       << w.final_run.status().ToString();
   EXPECT_FALSE(w.samples.empty());
 
-  // The drained run restarts from the beginning at the next start.
+  // The drained run is QUEUED again and runs at the next start (from its
+  // checkpoint; DrainCheckpointsAndTheRestartContinuesBitIdentically checks that).
+  {
+    StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(daemon_->store());
+    ASSERT_TRUE(store.ok());
+    EXPECT_EQ((*store)->GetRun(run.id())->state, storage::RunState::kQueued);
+  }
   daemon_->Start();
   RunMsg again = WaitFor(
       run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 30);

@@ -100,7 +100,7 @@ TEST_F(WorkerPoolTest, CancelStopsTheEngineQuickly) {
   EXPECT_FALSE(pool_->Cancel(id)) << "no longer running";
 }
 
-TEST_F(WorkerPoolTest, DrainStopsEnginesAndLeavesTheirRunsForRequeue) {
+TEST_F(WorkerPoolTest, DrainStopsEnginesAndRequeuesTheirRuns) {
   StartPool(2);
   const std::string a = Queue(server_test::TinyScene(1000, 0.01));
   const std::string b = Queue(server_test::TinyScene(1000, 0.01));
@@ -111,11 +111,14 @@ TEST_F(WorkerPoolTest, DrainStopsEnginesAndLeavesTheirRunsForRequeue) {
   pool_->Drain();
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
   EXPECT_EQ(pool_->ActiveCount(), 0);
-  EXPECT_EQ(store_->GetRun(a)->state, storage::RunState::kRunning);
+  // Back in the queue, ahead of newer work, without an interruption counted.
+  EXPECT_EQ(store_->GetRun(a)->state, storage::RunState::kQueued);
+  EXPECT_EQ(store_->GetRun(b)->state, storage::RunState::kQueued);
+  EXPECT_EQ(store_->GetRun(a)->interruptions, 0);
   EXPECT_GT(store_->SampleCount(a), 0);
   auto requeued = store_->RequeueInterrupted();
   ASSERT_TRUE(requeued.ok());
-  EXPECT_EQ(*requeued, (std::vector<std::string>{a, b}));
+  EXPECT_TRUE(requeued->requeued.empty());
 }
 
 TEST_F(WorkerPoolTest, FailingRunDoesNotStallTheQueue) {

@@ -151,9 +151,9 @@ TEST_P(CrashTest, KillNineLosesNothingCommitted) {
   ASSERT_TRUE(progress.ok());
   EXPECT_GE(progress->progress_sim_time, static_cast<double>(last));
   // And the run the child held is requeued on "restart".
-  StatusOr<std::vector<std::string>> requeued = (*store)->RequeueInterrupted();
+  StatusOr<RequeueReport> requeued = (*store)->RequeueInterrupted();
   ASSERT_TRUE(requeued.ok());
-  EXPECT_EQ(*requeued, std::vector<std::string>{run_id});
+  EXPECT_EQ(requeued->requeued, std::vector<std::string>{run_id});
 }
 
 INSTANTIATE_TEST_SUITE_P(RandomKillMoments, CrashTest, ::testing::Range(0, 6));

@@ -132,7 +132,8 @@ void ExpectCurrentSchema(Database& db) {
                                                            "progress_phase",
                                                            "summary_json",
                                                            "sweep_id",
-                                                           "sweep_point"}));
+                                                           "sweep_point",
+                                                           "interruptions"}));
   EXPECT_EQ(Columns(db, "samples"),
             (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
                                       "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
@@ -193,6 +194,7 @@ TEST(MigrationsTest, FromV1Fixture) {
   EXPECT_EQ(a->summary_json, R"({"regime":"rolling"})");
   EXPECT_EQ(a->sweep_id, "");
   EXPECT_EQ(a->sweep_point, -1);
+  EXPECT_EQ(a->interruptions, 0);  // v3's column, defaulted for old rows
   EXPECT_EQ(a->finished_at, 102.0);
   EXPECT_EQ((*store)->SampleCount("run-00000000000a"), 2);
   StatusOr<std::vector<drum::engine::Sample>> samples =

@@ -365,9 +365,11 @@ TEST_F(RunStoreTest, RequeueInterruptedKeepsQueuePosition) {
   ASSERT_TRUE(reopened.ok());
   store_ = std::move(*reopened);
 
-  StatusOr<std::vector<std::string>> requeued = store_->RequeueInterrupted();
+  StatusOr<RequeueReport> requeued = store_->RequeueInterrupted();
   ASSERT_TRUE(requeued.ok());
-  EXPECT_EQ(*requeued, (std::vector<std::string>{a.id, b.id}));
+  EXPECT_EQ(requeued->requeued, (std::vector<std::string>{a.id, b.id}));
+  EXPECT_EQ(requeued->cancelled, (std::vector<std::string>{c.id}));
+  EXPECT_TRUE(requeued->failed.empty());
   StatusOr<RunRecord> ra = store_->GetRun(a.id);
   ASSERT_TRUE(ra.ok());
   EXPECT_EQ(ra->state, RunState::kQueued);
@@ -377,6 +379,7 @@ TEST_F(RunStoreTest, RequeueInterruptedKeepsQueuePosition) {
   EXPECT_EQ(ra->progress_phase, "");
   EXPECT_EQ(ra->queue_seq, a.queue_seq);
   EXPECT_EQ(ra->attempts, 1);
+  EXPECT_EQ(ra->interruptions, 1);
   EXPECT_EQ(store_->GetRun(c.id)->state, RunState::kCancelled);
 
   // Requeued runs come before newer ones; attempts counts the second claim.
@@ -390,12 +393,46 @@ TEST_F(RunStoreTest, RequeueInterruptedKeepsQueuePosition) {
   store_.reset();
   reopened = RunStore::Open(dir_.File("runs.db"));
   ASSERT_TRUE(reopened.ok());
-  StatusOr<std::vector<std::string>> second = (*reopened)->RequeueInterrupted();
+  StatusOr<RequeueReport> second = (*reopened)->RequeueInterrupted();
   ASSERT_TRUE(second.ok());
-  EXPECT_EQ(second->size(), 4u);
-  StatusOr<std::vector<std::string>> third = (*reopened)->RequeueInterrupted();
+  EXPECT_EQ(second->requeued.size(), 4u);
+  StatusOr<RequeueReport> third = (*reopened)->RequeueInterrupted();
   ASSERT_TRUE(third.ok());
-  EXPECT_TRUE(third->empty());
+  EXPECT_TRUE(third->requeued.empty());
+}
+
+// A run that keeps crashing the daemon: requeued until its interruptions reach
+// the limit, then FAILED with the reason, so the runs behind it get their turn.
+// A drain (RequeueDrained) puts a run back without counting an interruption.
+TEST_F(RunStoreTest, RequeueInterruptedFailsARunAtTheInterruptionLimit) {
+  RunRecord crasher = Create("{}");
+  RunRecord behind = Create("{}");
+  for (int crash = 1; crash <= 2; ++crash) {
+    EXPECT_EQ(Claim("w").id, crasher.id);
+    StatusOr<RequeueReport> r = store_->RequeueInterrupted(3);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->requeued, std::vector<std::string>{crasher.id}) << "crash " << crash;
+    EXPECT_EQ(store_->GetRun(crasher.id)->interruptions, crash);
+  }
+  // Drains do not count.
+  EXPECT_EQ(Claim("w").id, crasher.id);
+  ASSERT_TRUE(store_->RequeueDrained(crasher.id).ok());
+  EXPECT_EQ(store_->GetRun(crasher.id)->state, RunState::kQueued);
+  EXPECT_EQ(store_->GetRun(crasher.id)->interruptions, 2);
+  EXPECT_EQ(store_->RequeueDrained(crasher.id).code(), StatusCode::kFailedPrecondition);
+  // The third crash reaches the limit.
+  EXPECT_EQ(Claim("w").id, crasher.id);
+  StatusOr<RequeueReport> r = store_->RequeueInterrupted(3);
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->requeued.empty());
+  EXPECT_EQ(r->failed, std::vector<std::string>{crasher.id});
+  StatusOr<RunRecord> failed = store_->GetRun(crasher.id);
+  EXPECT_EQ(failed->state, RunState::kFailed);
+  EXPECT_EQ(failed->interruptions, 3);
+  EXPECT_NE(failed->failure_reason.find("daemon restart: the daemon stopped 3 times"), std::string::npos)
+      << failed->failure_reason;
+  EXPECT_GT(failed->finished_at, 0.0);
+  EXPECT_EQ(Claim("w").id, behind.id);
 }
 
 TEST_F(RunStoreTest, SweepsWithRunsAndIdempotency) {
