@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <numbers>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -447,6 +448,24 @@ int RunModelFit(const ModelFitArgs& a) {
   return 0;
 }
 
+// The optional `regime` column (discrete, continuous, or empty) of a hinge CSV:
+// the runs' own regimes, which veto a contradicting "no transition" answer as
+// the service's fits do (analysis::HingeOptionsFromRegimes). Empty when absent.
+StatusOr<std::vector<std::string>> ReadRegimes(const CsvTable& t, const std::vector<size_t>& rows) {
+  std::vector<std::string> regimes;
+  const int col = ColumnIndex(t, "regime");
+  if (col < 0) return regimes;
+  for (size_t r : rows) {
+    const std::string& v = t.rows[r][col];
+    if (v != "" && v != "discrete" && v != "continuous") {
+      return Status::InvalidArgument(t.path + " line " + std::to_string(t.line_numbers[r]) + ": regime = '" + v +
+                                     "' is invalid (allowed: discrete, continuous, or empty)");
+    }
+    regimes.push_back(v);
+  }
+  return regimes;
+}
+
 // ---- fit (hinge) --------------------------------------------------------------------
 
 nlohmann::json HingeJson(const analysis::HingeFit& f) {
@@ -484,12 +503,17 @@ int RunHingeFit(const HingeArgs& a) {
   StatusOr<std::vector<std::vector<double>>> rows = ReadColumns(*t, {"omega", "delta_k_min"});
   if (!rows.ok()) return FailStatus(rows.status());
   std::vector<double> x, y;
+  std::vector<size_t> all_rows;
   for (size_t r = 0; r < rows->size(); ++r) {
     if ((*rows)[r][0] < 0) return FailStatus(RowError(*t, r, "omega", (*rows)[r][0], ">= 0 rpm"));
     x.push_back((*rows)[r][0]);
     y.push_back((*rows)[r][1]);
+    all_rows.push_back(r);
   }
-  StatusOr<analysis::HingeFit> fit = analysis::FitHinge(x, y);
+  StatusOr<std::vector<std::string>> regimes = ReadRegimes(*t, all_rows);
+  if (!regimes.ok()) return FailStatus(regimes.status());
+  StatusOr<analysis::HingeFit> fit =
+      analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, *regimes));
   if (!fit.ok()) return FailStatus(fit.status());
   if (a.output == "json") {
     std::cout << HingeJson(*fit).dump(2) << "\n";
@@ -507,9 +531,37 @@ struct PlotKtArgs {
   double window_end = analysis::kDefaultWindowEnd;
   double energy_scale = kDefaultEnergyScale;
   bool linear = false;
+  bool window_given = false, energy_scale_given = false;  // flags on the command line
 };
 
-int RunPlotKt(const PlotKtArgs& a) {
+// `drumsim run` writes summary.json next to samples.csv, with the resolved
+// scene: its steady window and m g d are the run's own, so a plot of that run
+// shows the window its Delta K_min was taken over (flags still win).
+void TakeWindowFromSummary(PlotKtArgs* a) {
+  const std::filesystem::path summary = std::filesystem::path(a->samples).parent_path() / "summary.json";
+  std::ifstream in(summary);
+  if (!in) return;
+  nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object() || !j.contains("scene") || !j["scene"].is_object()) return;
+  const nlohmann::json& scene = j["scene"];
+  if (!a->window_given && scene.contains("analysis")) {
+    a->window_start = scene["analysis"].value("steady_window_start", a->window_start);
+    a->window_end = scene["analysis"].value("steady_window_end", a->window_end);
+    std::cerr << "steady window " << a->window_start << "-" << a->window_end << " of the run, from "
+              << summary.string() << "\n";
+  }
+  if (!a->energy_scale_given && scene.contains("particles") && scene.contains("gravity") &&
+      scene["gravity"].is_array() && scene["gravity"].size() == 3) {
+    const double d = scene["particles"].value("diameter", 0.0);
+    const double rho = scene["particles"].value("density", 0.0);
+    double g2 = 0;
+    for (const auto& c : scene["gravity"]) g2 += c.is_number() ? c.get<double>() * c.get<double>() : 0;
+    const double mgd = rho * std::numbers::pi / 6 * d * d * d * std::sqrt(g2) * d;
+    if (mgd > 0) a->energy_scale = mgd;
+  }
+}
+
+int RunPlotKt(PlotKtArgs a) {
   if (a.samples.empty()) return Fail(2, "--samples FILE is required");
   if (a.out.empty()) return Fail(2, "--out PREFIX is required");
   if (Status s = CheckOutputsSpareInput(a.out, {".csv", ".svg", ".png", ".gp"}, a.samples);
@@ -517,6 +569,7 @@ int RunPlotKt(const PlotKtArgs& a) {
     return FailStatus(s);
   StatusOr<CsvTable> t = ReadCsv(a.samples, "--samples");
   if (!t.ok()) return FailStatus(t.status());
+  TakeWindowFromSummary(&a);
   StatusOr<std::vector<std::vector<double>>> rows =
       ReadColumns(*t, {"time", "kinetic_translational", "kinetic_rigid"});
   if (!rows.ok()) return FailStatus(rows.status());
@@ -624,7 +677,10 @@ int RunPlotHinge(const PlotHingeArgs& a) {
       hs.omega.push_back((*rows)[r][0]);
       hs.delta_k_min.push_back((*rows)[r][1]);
     }
-    StatusOr<analysis::HingeFit> fit = analysis::FitHinge(hs.omega, hs.delta_k_min);
+    StatusOr<std::vector<std::string>> regimes = ReadRegimes(*t, groups[name]);
+    if (!regimes.ok()) return FailStatus(regimes.status());
+    StatusOr<analysis::HingeFit> fit =
+        analysis::FitHinge(hs.omega, hs.delta_k_min, analysis::HingeOptionsFromRegimes(hs.omega, *regimes));
     if (!fit.ok()) return FailStatus(fit.status());
     hs.fit = *fit;
     series.push_back(std::move(hs));
@@ -833,7 +889,9 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   CLI::App* fit = app.add_subcommand(
       "fit",
       "hinge fit Delta K_min = max(c, c + a (Omega - Omega_c)) to a CSV with columns "
-      "omega (rpm), delta_k_min (J)");
+      "omega (rpm), delta_k_min (J), and optionally regime (discrete/continuous: the runs' own "
+      "regimes, which veto a contradicting 'no transition' answer exactly as drumsimd's sweep "
+      "fits do)");
   fit->add_option("--csv", hfit->csv, "input CSV file (header row)");
   fit->add_option("-o,--output", hfit->output, "text or json")->capture_default_str();
   fit->callback([hfit, exit_code] { *exit_code = RunHingeFit(*hfit); });
@@ -848,16 +906,22 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
       "kt", "K(t) and K_rigid(t) of a run (samples CSV with columns time (s), "
             "kinetic_translational (J), kinetic_rigid (J)) with the steady window shaded");
   plot_kt->add_option("--samples", kt->samples, "samples CSV file");
-  plot_kt->add_option("--window-start", kt->window_start, "steady window start (fraction of run)")
-      ->capture_default_str();
-  plot_kt->add_option("--window-end", kt->window_end, "steady window end (fraction of run)")
-      ->capture_default_str();
-  plot_kt->add_option("--energy-scale", kt->energy_scale,
-                      "natural energy scale m g d (J) for the regime test")
-      ->capture_default_str();
+  CLI::Option* kt_start =
+      plot_kt->add_option("--window-start", kt->window_start,
+                          "steady window start (fraction of run; default: the run's own from "
+                          "summary.json beside the samples, else 0.5)");
+  CLI::Option* kt_end = plot_kt->add_option(
+      "--window-end", kt->window_end, "steady window end (fraction of run; default: the run's own, else 1)");
+  CLI::Option* kt_scale = plot_kt->add_option(
+      "--energy-scale", kt->energy_scale,
+      "natural energy scale m g d (J) for the regime test (default: the run's grains, else 1.284e-8)");
   plot_kt->add_flag("--linear-y", kt->linear, "linear instead of logarithmic energy axis");
   plot_kt->add_option("--out", kt->out, "output prefix");
-  plot_kt->callback([kt, exit_code] { *exit_code = RunPlotKt(*kt); });
+  plot_kt->callback([kt, kt_start, kt_end, kt_scale, exit_code] {
+    kt->window_given = kt_start->count() > 0 || kt_end->count() > 0;
+    kt->energy_scale_given = kt_scale->count() > 0;
+    *exit_code = RunPlotKt(*kt);
+  });
 
   auto ph = std::make_shared<PlotHingeArgs>();
   CLI::App* plot_hinge = plot->add_subcommand(

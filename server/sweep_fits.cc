@@ -87,15 +87,9 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
   j["excluded_points"] = excluded;
   // The runs' own regimes at the ends of the range rule out a contradicting
   // "no transition" answer (analysis::HingeOptions).
-  analysis::HingeOptions hinge_options;
-  if (!x.empty()) {
-    const size_t lo = std::min_element(x.begin(), x.end()) - x.begin();
-    const size_t hi = std::max_element(x.begin(), x.end()) - x.begin();
-    hinge_options.allow_continuous_everywhere =
-        points[used[lo].get<size_t>()].regime != "discrete";
-    hinge_options.allow_discrete_everywhere =
-        points[used[hi].get<size_t>()].regime != "continuous";
-  }
+  std::vector<std::string> regimes;
+  for (const nlohmann::json& u : used) regimes.push_back(points[u.get<size_t>()].regime);
+  const analysis::HingeOptions hinge_options = analysis::HingeOptionsFromRegimes(x, regimes);
   j["continuous_everywhere_allowed"] = hinge_options.allow_continuous_everywhere;
   j["discrete_everywhere_allowed"] = hinge_options.allow_discrete_everywhere;
   StatusOr<analysis::HingeFit> fit = analysis::FitHinge(x, y, hinge_options);

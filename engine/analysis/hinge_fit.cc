@@ -334,4 +334,14 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
   return fit;
 }
 
+HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x, const std::vector<std::string>& regimes) {
+  HingeOptions options;
+  if (x.empty() || regimes.size() != x.size()) return options;
+  const size_t lo = std::min_element(x.begin(), x.end()) - x.begin();
+  const size_t hi = std::max_element(x.begin(), x.end()) - x.begin();
+  options.allow_continuous_everywhere = regimes[lo] != "discrete";
+  options.allow_discrete_everywhere = regimes[hi] != "continuous";
+  return options;
+}
+
 }  // namespace drum::analysis

@@ -41,6 +41,7 @@
 #ifndef DRUM_ENGINE_ANALYSIS_HINGE_FIT_H_
 #define DRUM_ENGINE_ANALYSIS_HINGE_FIT_H_
 
+#include <string>
 #include <vector>
 
 #include "engine/status.h"
@@ -90,6 +91,15 @@ struct HingeOptions {
   bool allow_continuous_everywhere = true;
   bool allow_discrete_everywhere = true;
 };
+
+// The runs' own regimes at the ends of the Omega range veto a contradicting "no
+// transition" answer (docs/analysis.md section 5): a discrete run at the
+// smallest Omega rules out "continuous everywhere", a continuous run at the
+// largest rules out "discrete everywhere". regimes[i] belongs to x[i] and is
+// "discrete", "continuous" or "" (unknown: no veto); an empty `regimes` gives
+// the default options. The service's per-forcing fits and `drumsim fit --csv`
+// (optional `regime` column) both decide this way.
+HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x, const std::vector<std::string>& regimes);
 
 // Fits the hinge. InvalidArgument if x and y differ in length or hold non-finite
 // values; otherwise OK, with kInsufficientData as a valid outcome.

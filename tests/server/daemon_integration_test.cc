@@ -749,6 +749,11 @@ TEST_F(CliTest, SubmitWatchGetListExportCancel) {
   const std::string id = out.substr(0, out.find('\n'));
   ASSERT_EQ(id.rfind("run-", 0), 0u) << out;
 
+  // The text view shows the per-run analysis stored with the run.
+  ASSERT_EQ(Drumsim("get " + id, &out), 0);
+  EXPECT_NE(out.find("state:     SUCCEEDED"), std::string::npos) << out;
+  EXPECT_NE(out.find("delta_k_min: "), std::string::npos) << out;
+  EXPECT_NE(out.find("regime:    "), std::string::npos) << out;
   ASSERT_EQ(Drumsim("get " + id + " -o json", &out), 0);
   nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
   ASSERT_FALSE(j.is_discarded()) << out;

@@ -1,0 +1,159 @@
+// The analysis commands of the `drumsim` binary, end to end (no daemon): the
+// model's RK4 solution and Hopf curve, the hinge fit of a CSV (with the
+// service's regime veto), the per-run K(t) plot with the run's own steady
+// window, and every plot's SVG/PNG/CSV/script outputs. Exit codes as
+// documented (0 ok, 2 invalid input naming the field).
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+class AnalysisCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("drumsim-cli-" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "-" +
+            std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // Runs `drumsim ARGS`; stdout into out_, stderr into err_; returns the exit code.
+  int Drumsim(const std::string& args) {
+    const std::string err_file = (dir_ / "stderr.txt").string();
+    const std::string cmd = std::string(DRUMSIM_PATH) + " " + args + " 2>" + err_file;
+    FILE* p = popen(cmd.c_str(), "r");
+    if (p == nullptr) return -1;
+    out_.clear();
+    char buf[4096];
+    while (fgets(buf, sizeof buf, p) != nullptr) out_ += buf;
+    const int status = pclose(p);
+    std::ifstream e(err_file);
+    std::stringstream ss;
+    ss << e.rdbuf();
+    err_ = ss.str();
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  std::string File(const std::string& name) const { return (dir_ / name).string(); }
+  void Write(const std::string& name, const std::string& text) const { std::ofstream(File(name)) << text; }
+  // PREFIX.svg, PREFIX.png (PNG magic), PREFIX.gp and PREFIX.csv exist and are not empty.
+  void ExpectPlotFiles(const std::string& prefix) const {
+    for (const char* ext : {".svg", ".png", ".gp", ".csv"}) {
+      const fs::path p = prefix + ext;
+      ASSERT_TRUE(fs::exists(p)) << p;
+      EXPECT_GT(fs::file_size(p), 100u) << p;
+    }
+    std::ifstream png(prefix + ".png", std::ios::binary);
+    char magic[8] = {};
+    png.read(magic, 8);
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+    std::ifstream svg(prefix + ".svg");
+    std::stringstream ss;
+    ss << svg.rdbuf();
+    EXPECT_NE(ss.str().find("<svg"), std::string::npos);
+  }
+
+  fs::path dir_;
+  std::string out_, err_;
+};
+
+TEST_F(AnalysisCliTest, ModelSimulatePrintsRk4CsvWithItsErrorEstimate) {
+  ASSERT_EQ(Drumsim("model simulate --amplitude 0.8 --omega 2 --t-end 20 --dt 0.01 --every 100"), 0) << err_;
+  EXPECT_EQ(out_.rfind("t,u,v\n", 0), 0u) << out_;
+  int rows = 0;
+  for (char c : out_) rows += c == '\n';
+  EXPECT_EQ(rows, 1 + 21) << out_;  // header + t = 0, 1, ..., 20
+  EXPECT_NE(err_.find("error_estimate="), std::string::npos) << err_;
+  EXPECT_EQ(Drumsim("model simulate --amplitude -1 --omega 2"), 2);
+  EXPECT_NE(err_.find("amplitude"), std::string::npos) << err_;
+}
+
+TEST_F(AnalysisCliTest, ModelCriticalGivesTheStudysCurveAndSaysWhenNoDiscreteRegimeExists) {
+  ASSERT_EQ(Drumsim("model critical --amplitude 0.8"), 0) << err_;
+  EXPECT_NE(out_.find("3.78315"), std::string::npos) << out_;  // SCIENCE.md s.6 parameters
+  EXPECT_NE(out_.find("A_max = 1.10705 um"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("model critical --amplitude 1.2"), 0);
+  EXPECT_NE(out_.find("no discrete regime for any Omega >= 0"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("model critical --amplitude-min 0 --amplitude-max 1.2 --points 4 --csv"), 0);
+  EXPECT_EQ(out_.rfind("amplitude,omega_c_upper,omega_c_lower,discrete\n", 0), 0u) << out_;
+  EXPECT_NE(out_.find("0,4.20234"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("1.2,nan,nan,0"), std::string::npos) << out_;
+  EXPECT_EQ(Drumsim("model critical --amplitude 0.8 --r2 -1"), 2);
+  EXPECT_NE(err_.find("r2 = -1"), std::string::npos) << err_;
+}
+
+TEST_F(AnalysisCliTest, FitCsvFindsTheBreakAndHonoursTheRunsRegimes) {
+  // A hinge at 4.3 rpm: flat 1e-9 J below, slope 2e-8 J/rpm above.
+  std::ostringstream hinge;
+  hinge << "omega,delta_k_min\n";
+  for (double w = 1; w <= 8; w += 1) hinge << w << "," << (w < 4.3 ? 1e-9 : 1e-9 + 2e-8 * (w - 4.3)) << "\n";
+  Write("hinge.csv", hinge.str());
+  ASSERT_EQ(Drumsim("fit --csv " + File("hinge.csv")), 0) << err_;
+  EXPECT_NE(out_.find("outcome: transition"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("Omega_c = 4.3"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("fit --csv " + File("hinge.csv") + " -o json"), 0);
+  EXPECT_NE(out_.find("\"omega_c\": 4.3"), std::string::npos) << out_;
+
+  // Rising from the slowest speed on: "continuous everywhere", unless the
+  // slowest run was itself discrete (its regime column), as in the service.
+  std::ostringstream rising;
+  rising << "omega,delta_k_min,regime\n";
+  const double y[] = {0.2e-8, 1.1e-8, 1.9e-8, 3.2e-8, 4.0e-8, 5.1e-8};
+  for (int i = 0; i < 6; ++i) rising << 1.5 + i << "," << y[i] << "," << (i == 0 ? "discrete" : "continuous") << "\n";
+  Write("rising.csv", rising.str());
+  std::string no_regime = rising.str();
+  for (const char* r : {",discrete", ",continuous", ",regime"}) {
+    for (size_t at; (at = no_regime.find(r)) != std::string::npos;) no_regime.erase(at, std::string(r).size());
+  }
+  Write("rising_plain.csv", no_regime);
+  ASSERT_EQ(Drumsim("fit --csv " + File("rising_plain.csv")), 0) << err_;
+  EXPECT_NE(out_.find("outcome: continuous_everywhere"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("fit --csv " + File("rising.csv")), 0) << err_;
+  EXPECT_NE(out_.find("outcome: transition"), std::string::npos) << out_;
+
+  Write("bad.csv", "omega,dk\n1,2\n");
+  EXPECT_EQ(Drumsim("fit --csv " + File("bad.csv")), 2);
+  EXPECT_NE(err_.find("delta_k_min"), std::string::npos) << err_;
+  Write("bad_regime.csv", "omega,delta_k_min,regime\n1,0,stuck\n2,0,\n3,1,\n");
+  EXPECT_EQ(Drumsim("fit --csv " + File("bad_regime.csv")), 2);
+  EXPECT_NE(err_.find("regime = 'stuck'"), std::string::npos) << err_;
+}
+
+TEST_F(AnalysisCliTest, PlotsWriteSvgPngScriptAndCsv) {
+  // K(t) of a local run: the plot takes the run's own steady window from summary.json.
+  Write("pair.json", R"({"particles": {"explicit": [{"position": [0, 0.001, -0.02]}, {"position": [0, -0.001, -0.02]}]},
+                         "time": {"duration": 0.05, "sample_interval": 0.001},
+                         "analysis": {"steady_window_start": 0.2, "steady_window_end": 0.6}})");
+  ASSERT_EQ(Drumsim("run --scene " + File("pair.json") + " --no-bed-cache --out " + File("run")), 0) << err_;
+  ASSERT_EQ(Drumsim("plot kt --samples " + File("run/samples.csv") + " --out " + File("kt")), 0) << err_;
+  EXPECT_NE(err_.find("steady window 0.2-0.6 of the run"), std::string::npos) << err_;
+  ExpectPlotFiles(File("kt"));
+  std::ifstream kt_csv(File("kt.csv"));
+  std::string header;
+  std::getline(kt_csv, header);
+  EXPECT_EQ(header, "time,kinetic_translational,kinetic_rigid,excess,in_window");
+
+  Write("sweep.csv", "forcing,omega,delta_k_min\na,1,1e-9\na,3,1e-9\na,5,4e-8\na,7,8e-8\nb,1,2e-9\nb,3,3e-8\nb,5,7e-8\nb,7,1.1e-7\n");
+  ASSERT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("hinge")), 0) << err_;
+  ExpectPlotFiles(File("hinge"));
+  Write("crit.csv", "amplitude,omega_c,omega_c_low,omega_c_high\n0,4.2,3.9,4.5\n0.6,4.1,3.8,4.4\n0.8,3.8,3.4,4.1\n1.0,2.6,2.0,3.1\n");
+  ASSERT_EQ(Drumsim("plot critical --csv " + File("crit.csv") + " --out " + File("critical")), 0) << err_;
+  ExpectPlotFiles(File("critical"));
+  ASSERT_EQ(Drumsim("plot model --amplitude 0.8 --omega 2 --omega 10 --t-end 60 --out " + File("model")), 0) << err_;
+  ExpectPlotFiles(File("model"));
+  // A prefix that would overwrite the input is refused.
+  EXPECT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("sweep")), 2);
+}
+
+}  // namespace
