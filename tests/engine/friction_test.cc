@@ -91,6 +91,77 @@ TEST(FrictionTest, SpinningSphereRebound) {
   EXPECT_NEAR(out.w.z, w0 - 2.5 * mu * jn / r, 0.02 * 2.5 * mu * jn / r);
 }
 
+// Particle-particle: two equal spheres meet head-on along y (normal speed
+// v_n each, relative V_n = 2 v_n) with opposite tangential speeds along x
+// (relative contact-point speed u_t). Sphere 0 (at +y) receives the normal
+// impulse J_n = m (1 + e) v_n and, in gross slip, J_t = mu J_n against the
+// slip, in x; each sphere spins by -(5/2) J_t/(m r) about z, so the relative
+// contact-point speed drops by 7 mu (1 + e) v_n = (7/2) mu (1 + e) V_n: the wall
+// formula with the relative normal speed. Sticking, the relative tangential
+// oscillator has mass m/7 = (2/7) m_eff and k_t = (2/7) k_n, the normal period
+// again: u_t' = -e u_t. Throughout, each sphere's angular momentum about the
+// contact point, -m r v_x + I w_z for sphere 0, is conserved (the force acts there).
+// Unlike a flat wall, the spheres slide past each other during the contact,
+// which turns the normal by about u_t t_c / d: at the paper's t_c the gross-slip
+// impulse comes out 25% short of mu J_n for that reason alone. A contact 50x
+// shorter (t_c = 1e-5 s, dt = t_c/50) keeps the turn near 0.5% and the head-on
+// closed form holds to 1% (at t_c = 2e-5 s: 1.3%, halving as t_c does).
+struct PairImpactOut {
+  ParticleState a, b;  // spheres 0 (+y) and 1 (-y) after
+  double e;
+};
+
+PairImpactOut ObliquePair(Scene s, double v_n, double u_t) {
+  s.sliding_friction_particle = 0.4;
+  s.collision_time = 1e-5;
+  s.dt = s.collision_time / 50;
+  const double d = s.particle_diameter, gap = 2 * v_n * s.dt * 3.3;
+  Simulation sim(s);
+  sim.SetState({{{0, 0.5 * (d + gap), 0}, {0.5 * u_t, -v_n, 0}, {}}, {{0, -0.5 * (d + gap), 0}, {-0.5 * u_t, v_n, 0}, {}}});
+  auto c = testing::FollowCollision(&sim, 1, {0, 1, 0}, [d](const std::vector<ParticleState>& st) {
+    return d - Norm(st[0].position - st[1].position);
+  });
+  EXPECT_TRUE(c.completed);
+  std::vector<ParticleState> st = sim.State();
+  return {st[0], st[1], c.restitution};
+}
+
+// Relative contact-point velocity along x: (v0 + w0 x (-r y)) - (v1 + w1 x (r y)).
+double RelativeContactSpeed(const PairImpactOut& o, double r) {
+  return o.a.velocity.x + r * o.a.angular_velocity.z - o.b.velocity.x + r * o.b.angular_velocity.z;
+}
+
+TEST(FrictionTest, PairObliqueImpactGrossSlip) {
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.05, r = s.ParticleRadius();
+  const double threshold = 7 * mu * 1.7 * v_n;
+  const double u_t = 2 * threshold;
+  PairImpactOut out = ObliquePair(s, v_n, u_t);
+  const double jn = (1 + out.e) * v_n;  // normal impulse on sphere 0 / m, as measured
+  EXPECT_NEAR(out.a.velocity.y, jn - v_n, 1e-9);
+  EXPECT_NEAR(out.a.velocity.x, 0.5 * u_t - mu * jn, 0.01 * mu * jn);
+  EXPECT_NEAR(out.b.velocity.x, -0.5 * u_t + mu * jn, 0.01 * mu * jn);
+  // Both spins -(5/2) mu jn / r, within 2% (lever arm r - delta/2).
+  EXPECT_NEAR(out.a.angular_velocity.z, -2.5 * mu * jn / r, 0.02 * 2.5 * mu * jn / r);
+  EXPECT_NEAR(out.b.angular_velocity.z, -2.5 * mu * jn / r, 0.02 * 2.5 * mu * jn / r);
+  EXPECT_NEAR(RelativeContactSpeed(out, r), u_t - 7 * mu * jn, 0.02 * 7 * mu * jn);
+  EXPECT_NEAR(-out.a.velocity.x + 0.4 * r * out.a.angular_velocity.z, -0.5 * u_t, 1e-2 * 0.5 * u_t);
+}
+
+TEST(FrictionTest, PairObliqueImpactSticksAndTheThresholdSeparates) {
+  Scene s = FrictionLab();
+  const double mu = 0.4, v_n = 0.05, r = s.ParticleRadius();
+  const double threshold = 7 * mu * 1.7 * v_n;
+  PairImpactOut stick = ObliquePair(s, v_n, 0.15 * threshold);
+  EXPECT_NEAR(RelativeContactSpeed(stick, r) / (0.15 * threshold), -stick.e, 0.05);
+  EXPECT_NEAR(-stick.a.velocity.x + 0.4 * r * stick.a.angular_velocity.z, -0.5 * 0.15 * threshold,
+              1e-2 * 0.5 * 0.15 * threshold);
+  // Momentum is exchanged symmetrically: the pair's total stays zero.
+  EXPECT_NEAR(stick.a.velocity.x + stick.b.velocity.x, 0, 1e-12);
+  EXPECT_GT(RelativeContactSpeed(ObliquePair(s, v_n, 1.2 * threshold), r), 0);
+  EXPECT_LT(RelativeContactSpeed(ObliquePair(s, v_n, 0.5 * threshold), r), 0);
+}
+
 // Rolling friction: a sphere rolling on the left cap (gravity -x makes it a
 // floor). At saturation the rolling torque is mu_r F_n d on a wall, so
 // (m + I/r^2) a = -mu_r m g d / r: a = -(10/7) mu_r g while it rolls.
