@@ -83,8 +83,8 @@ void PrintRunText(const drum::v1::Run& run) {
   std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
   if (run.has_progress()) {
     const auto& p = run.progress();
-    std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s\n", p.phase().c_str(),
-                p.sim_time(), p.end_time(), p.steps_per_second(),
+    std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s%s\n", p.phase().c_str(),
+                p.sim_time(), p.end_time(), p.steps_per_second(), p.phase() == "settling" ? "<= " : "",
                 FormatDuration(p.eta_seconds()).c_str());
   }
   if (run.has_summary()) {
@@ -166,8 +166,8 @@ class TerminalView {
                     std::string(width - filled, '.').c_str(), 100 * f, t, end);
       line += buf;
       if (have_progress_) {
-        std::snprintf(buf, sizeof(buf), "  %.3g steps/s  ETA %s", progress_.steps_per_second(),
-                      FormatDuration(progress_.eta_seconds()).c_str());
+        std::snprintf(buf, sizeof(buf), "  %.3g steps/s  ETA %s%s", progress_.steps_per_second(),
+                      rotating ? "" : "<= ", FormatDuration(progress_.eta_seconds()).c_str());
         line += buf;
       }
     }

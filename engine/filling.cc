@@ -137,6 +137,10 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
           p.step = step;
           double el = std::chrono::duration<double>(now - start).count();
           p.steps_per_second = step / std::max(el, 1e-9);
+          // An upper bound: settling to its limit, then the whole rotating phase
+          // (settling usually ends earlier, once the bed is at rest).
+          const int64_t rotating_steps = std::llround(scene.RunDuration() / scene.dt);
+          p.eta_seconds = (max_steps - step + rotating_steps) / std::max(p.steps_per_second, 1e-9);
           callbacks.on_progress(p);
         }
       }

@@ -28,7 +28,8 @@ struct Progress {
   double end_time = 0;       // s, the phase's planned length (settling: its maximum)
   int64_t step = 0;          // steps into the phase
   double steps_per_second = 0;
-  double eta_seconds = 0;    // wall seconds left in the run (running phase)
+  double eta_seconds = 0;    // wall seconds left in the run; while settling an upper
+                             // bound (settling to its limit, then the rotating phase)
 };
 
 struct RunOptions {
