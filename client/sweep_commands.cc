@@ -203,6 +203,7 @@ void PrintOmegaCTable(const drum::v1::Sweep& s) {
               Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
   std::printf("  chi2 = %s, rms residual = %s rpm, bounds violated: %d\n", Num(m.chi2()).c_str(),
               Num(m.rms_residual_rpm(), 3).c_str(), m.bounds_violated());
+  for (const std::string& e : m.excluded_forcings()) std::printf("  not in the fit: forcing %s\n", e.c_str());
   for (const auto& p : m.points()) {
     const char* rel = p.bound() == "upper" ? "<=" : p.bound() == "lower" ? ">=" : "=";
     std::printf("  forcing %-6s A = %-6s um  Omega_c %s %-7s rpm  model - data = %s rpm\n",

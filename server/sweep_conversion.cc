@@ -122,6 +122,11 @@ drum::v1::ModelFit ModelFitToProto(const nlohmann::json& j, double updated_at) {
   }
   m.set_bounds_violated(j.value("bounds_violated", 0));
   m.set_r2_at_bound(j.value("r2_at_bound", false));
+  if (auto it = j.find("excluded_forcings"); it != j.end() && it->is_array()) {
+    for (const auto& e : *it) {
+      if (e.is_object()) m.add_excluded_forcings(e.value("label", "") + ": " + e.value("outcome", ""));
+    }
+  }
   m.set_error(j.value("error", ""));
   if (updated_at > 0) UnixToTimestamp(updated_at, m.mutable_update_time());
   return m;

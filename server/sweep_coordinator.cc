@@ -164,6 +164,13 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed,
       spdlog::info("sweep {}: model fit over {} forcings{}", sweep_id, (*model)["points"].size(),
                    model->contains("error") ? ": " + (*model)["error"].get<std::string>() : "");
     }
+  } else if (existing.count({kModelFitKind, ""}) > 0) {
+    // A refit left fewer than three transitions: the stored model fit no longer
+    // has the data it needs, so it goes rather than stay stale.
+    Status s = store_->DeleteFit(sweep_id, kModelFitKind, "");
+    if (!s.ok() && s.code() != StatusCode::kNotFound) return s;
+    if (changed != nullptr) *changed = true;
+    spdlog::info("sweep {}: model fit removed (fewer than 3 forcings with a transition now)", sweep_id);
   }
 
   // 3. The sweep's state (a finished sweep keeps its own).

@@ -135,9 +135,16 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
   };
   std::vector<Entry> entries;
   size_t measured = 0;
+  nlohmann::json excluded = nlohmann::json::array();  // forcings the fit cannot use, and why
   for (const nlohmann::json& f : omega_c_fits) {
     const std::string outcome = f.value("outcome", "");
-    if (!f.contains("omega_c") || !f["omega_c"].is_number()) continue;
+    if (!f.contains("omega_c") || !f["omega_c"].is_number()) {
+      excluded.push_back({{"forcing_index", f.value("forcing_index", 0)},
+                          {"forcing_key", f.value("forcing_key", "")},
+                          {"label", f.value("label", "")},
+                          {"outcome", outcome.empty() ? "no fit" : outcome}});
+      continue;
+    }
     if (outcome == transition) {
       entries.push_back({f, analysis::CriticalBound::kMeasured});
       ++measured;
@@ -216,6 +223,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
     pts.push_back(std::move(p));
   }
   j["points"] = pts;
+  j["excluded_forcings"] = excluded;
   if (!fit.ok()) {
     j["error"] = fit.status().message();
     j["converged"] = false;

@@ -49,7 +49,10 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
 bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<PointResult>& points);
 
 // The model fit from the Omega_c fits made so far (`omega_c_fits`: the JSON above,
-// any order), or nullopt when fewer than three have outcome "transition". Keys:
+// any order), or nullopt when fewer than three have outcome "transition" (the
+// coordinator then removes a stored model fit). excluded_forcings lists the
+// forcings without an Omega_c or bound (e.g. insufficient_data), with their
+// outcome, so none silently drops out of the fit. Keys:
 // eps, r1, r2, k, std_errors [r1, r2, k], std_errors_valid, chi2,
 // rms_residual_rpm, converged, weighted, iterations, points [{forcing_index,
 // forcing_key, amplitude_um, omega_c_rpm, sigma_rpm, residual_rpm}], and "error"

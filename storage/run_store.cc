@@ -947,6 +947,21 @@ StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::
   return fit;
 }
 
+Status RunStore::DeleteFit(const std::string& sweep_id, const std::string& kind,
+                          const std::string& forcing_key) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare(
+      "DELETE FROM fits WHERE sweep_id = ?1 AND kind = ?2 AND ifnull(forcing_key, '') = ?3 RETURNING id");
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, sweep_id);
+  (*s)->BindText(2, kind);
+  (*s)->BindText(3, forcing_key);
+  StatusOr<bool> row = (*s)->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return Status::NotFound("no " + kind + " fit of sweep " + sweep_id);
+  return (*s)->Run();
+}
+
 StatusOr<FitRecord> RunStore::GetFit(const std::string& sweep_id, const std::string& kind,
                                      const std::string& forcing_key) {
   StatusOr<ReaderLease> reader = AcquireReader();

@@ -247,6 +247,9 @@ class RunStore {
   StatusOr<FitRecord> UpsertFit(const std::string& sweep_id, const std::string& kind,
                                 const std::string& forcing_key, const std::string& result_json);
 
+  // Removes the fit (a model fit whose inputs no longer support it). NOT_FOUND if none.
+  Status DeleteFit(const std::string& sweep_id, const std::string& kind, const std::string& forcing_key);
+
   // NOT_FOUND if no such fit.
   StatusOr<FitRecord> GetFit(const std::string& sweep_id, const std::string& kind,
                              const std::string& forcing_key);

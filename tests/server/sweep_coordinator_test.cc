@@ -439,6 +439,47 @@ TEST_F(SweepCoordinatorTest, StartUpRefitsFinishedSweepsWithTheCurrentAnalysis) 
   EXPECT_FALSE(changed) << "nothing differs any more";
 }
 
+// A model fit whose inputs no longer hold three transitions (a refit under the
+// current analysis changed a forcing's outcome) is removed, not left stale;
+// forcings with no Omega_c and no bound are listed as not in the fit.
+TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed) {
+  const std::vector<double> omegas = {1, 2, 3, 4, 5, 6};
+  const std::string id = CreateSweep({0.0, 0.5, 0.8}, omegas);
+  for (size_t k = 0; k < omegas.size(); ++k) Finish(k, RunState::kSucceeded, Hinge(omegas[k], 3.5, 0));
+  for (size_t k = 0; k < omegas.size(); ++k) Finish(6 + k, RunState::kSucceeded, Hinge(omegas[k], 3.4, 1));
+  // The third forcing: only two points succeed, too few for a hinge.
+  for (size_t k = 0; k < omegas.size(); ++k) {
+    Finish(12 + k, k < 2 ? RunState::kSucceeded : RunState::kFailed, Hinge(omegas[k], 3.0, 2), "boom");
+  }
+  ASSERT_TRUE(coordinator_->Update(id).ok());
+  drum::v1::Sweep s = Load(id);
+  EXPECT_FALSE(s.has_model_fit()) << "two transitions";
+  // A model fit as an older daemon might have stored it from other outcomes.
+  ASSERT_TRUE(store_->UpsertFit(id, "model", "", R"({"eps":0.01,"r1":1,"r2":1,"k":1,"points":[]})").ok());
+  ASSERT_TRUE(Load(id).has_model_fit());
+  bool changed = false;
+  ASSERT_TRUE(coordinator_->Update(id, &changed, /*refit_finished=*/true).ok());
+  EXPECT_TRUE(changed);
+  EXPECT_FALSE(Load(id).has_model_fit()) << "the stale model fit must go";
+  EXPECT_EQ(store_->DeleteFit(id, "model", "").code(), StatusCode::kNotFound);
+
+  // With a third transition the model fit lists the unusable forcing.
+  const std::string id2 = CreateSweep({0.0, 0.5, 0.8, 1.0}, omegas);
+  for (size_t f = 0; f < 3; ++f) {
+    for (size_t k = 0; k < omegas.size(); ++k) {
+      Finish(f * 6 + k, RunState::kSucceeded, Hinge(omegas[k], 4.2 - 0.2 * static_cast<double>(f), f));
+    }
+  }
+  for (size_t k = 0; k < omegas.size(); ++k) Finish(18 + k, RunState::kFailed, 0, "boom");
+  ASSERT_TRUE(coordinator_->Update(id2).ok());
+  drum::v1::Sweep s2 = Load(id2);
+  ASSERT_TRUE(s2.has_model_fit());
+  EXPECT_EQ(s2.model_fit().points_size(), 3);
+  ASSERT_EQ(s2.model_fit().excluded_forcings_size(), 1);
+  EXPECT_NE(s2.model_fit().excluded_forcings(0).find("insufficient_data"), std::string::npos)
+      << s2.model_fit().excluded_forcings(0);
+}
+
 TEST_F(SweepCoordinatorTest, SweepStateFollowsItsPoints) {
   const std::string failed = CreateSweep({0.0}, {2, 4});
   Finish(0, RunState::kFailed, 0, "boom");
