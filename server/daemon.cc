@@ -100,7 +100,14 @@ int RunDaemon(const DaemonConfig& config) {
     return 1;
   }
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
-  health->SetServingStatus(false);
+  // The whole server ("") and the API by name: NOT_SERVING until the store has
+  // recovered. (gRPC's default health service answers SERVING for the moment
+  // between BuildAndStart and this call; no port file or log line exists yet then.)
+  auto set_health = [health](bool serving) {
+    health->SetServingStatus(serving);
+    health->SetServingStatus(drum::v1::DrumService::service_full_name(), serving);
+  };
+  set_health(false);
   const std::string host = config.listen.substr(0, config.listen.rfind(':'));
   if (!config.port_file.empty()) {
     // Written to a temporary name and renamed, so a reader never sees half a number.
@@ -172,7 +179,7 @@ int RunDaemon(const DaemonConfig& config) {
   service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
   sweeps.Start();
   pool.Start();
-  health->SetServingStatus(true);
+  set_health(true);
   spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}, snapshots {}, "
                "checkpoints {} (every {} s)",
                config.store, config.workers, config.queue_limit, pool_options.bed_cache_dir,
@@ -183,8 +190,14 @@ int RunDaemon(const DaemonConfig& config) {
   while (sigwait(&signals, &sig) != 0) {
   }
   spdlog::info("{} received: draining (NOT_SERVING)", sig == SIGTERM ? "SIGTERM" : "SIGINT");
-  health->SetServingStatus(false);
+  set_health(false);
   service.StopAccepting();
+  if (config.drain_grace_ms > 0) {
+    // Load balancers and health watchers see NOT_SERVING (new runs are already
+    // refused) while the engines still run; then they checkpoint and stop.
+    spdlog::info("draining: NOT_SERVING for {} ms before stopping the engines", config.drain_grace_ms);
+    std::this_thread::sleep_for(std::chrono::milliseconds(config.drain_grace_ms));
+  }
   hub.Shutdown();
   sweep_watch.Shutdown();
   pool.Drain();

@@ -89,6 +89,9 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "startup_delay_ms") {
       if (!v.is_number_integer()) return KeyError(k, "an integer", v);
       c->startup_delay_ms = v.get<int64_t>();
+    } else if (k == "drain_grace_ms") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->drain_grace_ms = v.get<int64_t>();
     } else if (k == "drain_timeout") {
       if (!v.is_number()) return KeyError(k, "a number of seconds", v);
       c->drain_timeout = v.get<double>();
@@ -116,6 +119,7 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"log_level", c.log_level},
           {"drain_timeout", c.drain_timeout},
           {"startup_delay_ms", c.startup_delay_ms},
+          {"drain_grace_ms", c.drain_grace_ms},
           {"port_file", c.port_file}};
 }
 
@@ -125,6 +129,10 @@ Status ValidateConfig(const DaemonConfig& c) {
   if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
   if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
   if (c.startup_delay_ms < 0) return Status::InvalidArgument("startup_delay_ms: must be >= 0");
+  if (c.drain_grace_ms < 0) {
+    return Status::InvalidArgument("drain_grace_ms: " + std::to_string(c.drain_grace_ms) +
+                                   " is out of range; allowed >= 0");
+  }
   if (!(c.checkpoint_interval >= 0)) {
     return Status::InvalidArgument("checkpoint_interval: " + std::to_string(c.checkpoint_interval) +
                                    " s is out of range; allowed >= 0 (0 = checkpoint only at a drain)");
@@ -183,6 +191,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* startup_delay =
       app.add_option("--startup-delay-ms", flags.startup_delay_ms,
                      "wait this long before opening the store (for testing health checks)");
+  auto* drain_grace = app.add_option(
+      "--drain-grace-ms", flags.drain_grace_ms,
+      "at SIGTERM, report NOT_SERVING (and refuse new runs) this long before stopping the "
+      "engines, so load balancers move away first (default 0)");
   auto* port_file =
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
@@ -234,6 +246,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (log_level->count() > 0) config.log_level = flags.log_level;
   if (drain_timeout->count() > 0) config.drain_timeout = flags.drain_timeout;
   if (startup_delay->count() > 0) config.startup_delay_ms = flags.startup_delay_ms;
+  if (drain_grace->count() > 0) config.drain_grace_ms = flags.drain_grace_ms;
   if (port_file->count() > 0) config.port_file = flags.port_file;
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);

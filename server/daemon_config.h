@@ -8,7 +8,7 @@
 //    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
 //    "max_interruptions": 3,
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
-//    "startup_delay_ms": 0, "port_file": ""}
+//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": ""}
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
 #define DRUM_SERVER_DAEMON_CONFIG_H_
 
@@ -39,6 +39,7 @@ struct DaemonConfig {
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   double drain_timeout = 5;        // s: in-flight calls get this long on shutdown
   int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)
+  int64_t drain_grace_ms = 0;      // at a drain: NOT_SERVING this long before the engines stop
   std::string port_file;           // if set, the bound port is written there once listening
 };
 

@@ -583,7 +583,8 @@ TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
 
 TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   daemon_ = std::make_unique<DaemonProcess>(
-      dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500"});
+      dir_.path(),
+      std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500", "--drain-grace-ms", "1500"});
   daemon_->Start();
   bool saw_not_serving = false, saw_serving = false;
   const auto start = std::chrono::steady_clock::now();
@@ -604,6 +605,9 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   }
   EXPECT_TRUE(saw_not_serving) << "health must be NOT_SERVING before the store is open";
   ASSERT_TRUE(saw_serving) << daemon_->Log();
+  // The API answers by its own name too; an unknown name is NOT_FOUND.
+  EXPECT_EQ(*Client().CheckHealth("drum.v1.DrumService"), HealthStatus::SERVING);
+  EXPECT_EQ(Client().CheckHealth("no.such.Service").status().code(), StatusCode::kNotFound);
 
   RunMsg run = Create(TinyScene(1000, 0.01));
   WaitFor(run.id(), [](const RunMsg& r) {
@@ -640,6 +644,23 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   ASSERT_TRUE(health_open && run_watch_open) << "the watches did not open within 10 s";
 
   daemon_->Signal(SIGTERM);
+  // During the drain's grace period the process still runs, reports
+  // NOT_SERVING for the server and the API, and refuses new runs.
+  bool saw_draining = false;
+  const auto drain_start = std::chrono::steady_clock::now();
+  while (!saw_draining && SecondsSince(drain_start) < 1.2) {
+    DrumClient client = Client(1);
+    auto whole = client.CheckHealth(), api = client.CheckHealth("drum.v1.DrumService");
+    if (whole.ok() && *whole == HealthStatus::NOT_SERVING && api.ok() && *api == HealthStatus::NOT_SERVING) {
+      drum::v1::CreateRunRequest r;
+      r.set_scene_json(TinyScene(0.05, 0.01).dump());
+      auto refused = client.CreateRun(r);
+      EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable) << refused.status().ToString();
+      saw_draining = true;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(saw_draining) << "NOT_SERVING and UNAVAILABLE while the drain waits";
   EXPECT_EQ(daemon_->Wait(15), 0) << "drumsimd exits 0 after draining";
   health_watch.join();
   run_watch.join();
