@@ -71,7 +71,8 @@ Status RangeError(const std::string& path, const std::string& value, const std::
 
 std::string RangeText(double min, double max, bool min_exclusive, const char* unit) {
   std::string s = min_exclusive ? "(" : "[";
-  s += FormatNumber(min) + ", " + FormatNumber(max) + "] " + unit;
+  s += FormatNumber(min) + ", " + FormatNumber(max) + "]";
+  if (std::string(unit) != "1") s += std::string(" ") + unit;  // dimensionless: no unit
   return s;
 }
 
@@ -150,6 +151,15 @@ Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
 
 }  // namespace
 
+std::vector<NumericSceneKey> NumericSceneKeys() {
+  std::vector<NumericSceneKey> out;
+  for (const auto& k : NumberKeys()) {
+    out.push_back({k.path, k.unit, k.min, k.max, k.min_exclusive,
+                   RangeText(k.min, k.max, k.min_exclusive, k.unit)});
+  }
+  return out;
+}
+
 std::string FormatNumber(double v) {
   std::ostringstream os;
   os.precision(12);
@@ -196,6 +206,11 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
   Scene s;
   for (const auto& key : NumberKeys()) {
     if (const auto* v = Find(j, key.path)) {
+      if (!v->is_number()) {
+        return Status::InvalidArgument(std::string(key.path) + ": expected a number in " +
+                                       RangeText(key.min, key.max, key.min_exclusive, key.unit) + ", got " +
+                                       v->dump());
+      }
       DRUM_RETURN_IF_ERROR(ReadNumber(*v, key.path, &key.ref(s)));
     }
   }

@@ -35,6 +35,17 @@ enum class WallCalibration {
 // refused with the pair named.
 inline constexpr double kMaxExplicitOverlapFraction = 0.05;
 
+// The numeric scene keys with their unit and allowed range (docs/scene.md):
+// [min, max] or (min, max] when min_exclusive; `range` is the text the
+// validation messages quote. For tests and documentation.
+struct NumericSceneKey {
+  std::string path, unit;
+  double min, max;
+  bool min_exclusive;
+  std::string range;
+};
+std::vector<NumericSceneKey> NumericSceneKeys();
+
 // v as text for messages: up to 12 significant digits, exponent form when
 // small or large (1.2e-08, not 0.000000).
 std::string FormatNumber(double v);

@@ -67,7 +67,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"contact.sliding_friction_particle=-0.1", "allowed"},
         BadCase{"contact.sliding_friction_wall=11", "allowed"},
         BadCase{"contact.rolling_friction_particle=-1", "allowed"},
-        BadCase{"contact.rolling_friction_wall=\"x\"", "expected a number"},
+        BadCase{"contact.rolling_friction_wall=\"x\"", "expected a number in [0, 10], got"},
         BadCase{"contact.wall_calibration=sometimes", "per_contact"},
         BadCase{"contact.clip_normal_force=3", "true or false"},
         BadCase{"gravity=[0,0]", "3 numbers"}, BadCase{"gravity=[0,0,-5000]", "[-1000, 1000]"},
@@ -76,7 +76,41 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"time.sample_interval=1e-6", "time.dt"}, BadCase{"filling.reuse=2", "true or false"},
         BadCase{"analysis.steady_window_start=1.2", "allowed"},
         BadCase{"numerics.skin_fraction=5", "allowed"}, BadCase{"drum.colour=3", "unknown scene key"},
+        BadCase{"vibration.amplitude=0.0006", "value 0.0006 is out of range; allowed [0, particles.diameter/2 = 0.0005] m"},
+        BadCase{"analysis.steady_window_end=0.4", "value 0.4 is out of range; allowed (analysis.steady_window_start = 0.5, 1]"},
+        BadCase{"filling.pre_rotation_deg=91", "value 91 is out of range; allowed [0, 90] deg"},
+        BadCase{"numerics.max_energy_factor=0.5", "value 0.5 is out of range; allowed [1, 1e+12]"},
+        BadCase{"output.snapshot_interval=-1", "value -1 is out of range; allowed [0, 1000000] s"},
+        BadCase{"contact.tangential_stiffness_ratio=0", "value 0 is out of range; allowed (0, 10]"},
+        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"velocity\":[1,2]}]", "particles.explicit[0].velocity: expected an array of 3 numbers"},
+        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"angular_velocity\":\"spin\"}]", "particles.explicit[0].angular_velocity"},
         BadCase{"particles.explicit=5", "list"}));
+
+// Every numeric key, just outside each end of its documented range and with a
+// wrong type: the message names the key path, the value (or what it got) and
+// the allowed range text.
+TEST(SceneTest, EveryNumericKeyOutOfRangeNamesKeyValueAndRange) {
+  const std::vector<NumericSceneKey> keys = NumericSceneKeys();
+  ASSERT_GE(keys.size(), 26u);
+  for (const NumericSceneKey& k : keys) {
+    std::vector<double> bad = {k.max * 10 + 1};
+    bad.push_back(k.min_exclusive ? k.min : k.min - (std::abs(k.min) + 1));
+    for (double v : bad) {
+      nlohmann::json j = nlohmann::json::object();
+      ASSERT_TRUE(ApplySceneOverride(k.path + "=" + FormatNumber(v), &j).ok()) << k.path;
+      auto s = SceneFromJson(j);
+      ASSERT_FALSE(s.ok()) << k.path << " = " << v;
+      const std::string& m = s.status().message();
+      EXPECT_EQ(m.rfind(k.path + ": value " + FormatNumber(v) + " is out of range; allowed " + k.range, 0), 0u)
+          << m;
+    }
+    nlohmann::json j = nlohmann::json::object();
+    ASSERT_TRUE(ApplySceneOverride(k.path + "=\"x\"", &j).ok());
+    auto typed = SceneFromJson(j);
+    ASSERT_FALSE(typed.ok());
+    EXPECT_EQ(typed.status().message(), k.path + ": expected a number in " + k.range + ", got \"x\"");
+  }
+}
 
 TEST(SceneTest, StillDrumNeedsDuration) {
   nlohmann::json j = {{"drum", {{"omega_rpm", 0}}}};
