@@ -259,6 +259,38 @@ TEST_F(DaemonTest, CancelStopsARunningEngineWithinASecond) {
   EXPECT_EQ(Client().GetRun("run-000000000000").status().code(), StatusCode::kNotFound);
 }
 
+// The paper's scale: 4500 one-millimetre grains in the paper's drum (placed
+// on a lattice as explicit particles, so the rotating phase starts at once at
+// the paper's cost per step), 10 rpm, A = 0.8 um. A cancel stops the engine
+// and records CANCELLED within half a second.
+TEST_F(DaemonTest, CancelStopsAPaperScaleRunWithinHalfASecond) {
+  StartDaemon({"--workers", "1"});
+  nlohmann::json particles = nlohmann::json::array();
+  const double spacing = 1.05e-3, radius = 0.025 - 0.6e-3;
+  for (double z = -radius; z <= radius && particles.size() < 4500; z += spacing) {
+    for (double y = -radius; y <= radius && particles.size() < 4500; y += spacing) {
+      if (y * y + z * z > radius * radius) continue;
+      for (int i = -4; i <= 4 && particles.size() < 4500; ++i) particles.push_back({{"position", {i * spacing, y, z}}});
+    }
+  }
+  ASSERT_EQ(particles.size(), 4500u);
+  nlohmann::json scene = {{"particles", {{"explicit", particles}}},
+                          {"time", {{"duration", 600}, {"sample_interval", 0.01}}}};
+  RunMsg run = Create(scene);
+  RunMsg running = WaitFor(
+      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0; },
+      60);
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING) << daemon_->Log();
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_TRUE(Client().CancelRun(run.id()).ok());
+  RunMsg cancelled = WaitFor(
+      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_CANCELLED; }, 5);
+  const double elapsed = SecondsSince(start);
+  EXPECT_EQ(cancelled.state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_LT(elapsed, 0.5);
+  std::fprintf(stderr, "paper-scale cancel: %.3f s from CancelRun to CANCELLED in the store\n", elapsed);
+}
+
 TEST_F(DaemonTest, CancelOfAQueuedRunEndsItsWatchers) {
   StartDaemon({"--workers", "1"});
   RunMsg busy = Create(TinyScene(1000, 0.01));
