@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
     }
     const auto start = Clock::now();
     std::vector<int64_t> counts(watchers, 0);
+    std::vector<uint64_t> hashes(watchers, 1469598103934665603ULL);  // FNV-1a over the samples' bytes
     std::vector<std::thread> threads;
     for (int w = 0; w < watchers; ++w) {
       threads.emplace_back([&, w] {
@@ -79,7 +80,13 @@ int main(int argc, char** argv) {
         drum::v1::WatchRunRequest wr;
         wr.set_run_id(run->id());
         own.WatchRun(wr, [&](const drum::v1::WatchRunResponse& ev) {
-          if (ev.has_sample()) ++counts[w];
+          if (ev.has_sample()) {
+            ++counts[w];
+            for (unsigned char c : ev.sample().SerializeAsString()) {
+              hashes[w] ^= c;
+              hashes[w] *= 1099511628211ULL;
+            }
+          }
           return true;
         });
       });
@@ -104,12 +111,13 @@ int main(int argc, char** argv) {
       res.samples_per_watcher_min = std::min(res.samples_per_watcher_min, c);
       res.identical = res.identical && c == counts[0];
     }
+    for (uint64_t h : hashes) res.identical = res.identical && h == hashes[0];
     results.push_back(res);
     std::fprintf(stderr, "  %d watchers done (%s)\n", watchers,
                  drum::v1::RunState_Name(final_run.state()).c_str());
   }
   const double base = results.empty() ? 0 : results[0].engine_particle_steps_per_second;
-  std::printf("| watchers | engine particle-steps/s | worker slowdown vs first row | samples delivered (all watchers) | samples/s delivered | every watcher complete |\n");
+  std::printf("| watchers | engine particle-steps/s | worker slowdown vs first row | samples delivered (all watchers) | samples/s delivered | every watcher got the identical sequence |\n");
   std::printf("|---|---|---|---|---|---|\n");
   for (const Result& r : results) {
     std::printf("| %d | %.4g | %+.1f%% | %lld | %.4g | %s |\n", r.watchers, r.engine_particle_steps_per_second,

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <cmath>
 #include <exception>
 #include <filesystem>
 #include <utility>
@@ -136,6 +137,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   engine::RunOutcome outcome;
   Status storage_error;
   std::vector<engine::Sample> batch;
+  std::string replay_warning;  // set when a restart did not reproduce the stored samples
   if (!scene.ok()) {
     outcome.status = scene.status();
   } else {
@@ -149,6 +151,24 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     run_options.checkpoint_path = checkpoint_path;
     run_options.checkpoint_interval = options_.checkpoint_interval;
 
+    // A restarted run reproduces the samples stored by its earlier attempt
+    // (deterministic engine) and the store keeps those (INSERT OR IGNORE). Check
+    // that it really does: at the first sample that differs (another build, or
+    // a changed bed cache), the stored series from there on is replaced, so the
+    // store never holds a mix of two trajectories.
+    std::vector<engine::Sample> earlier;
+    if (run.attempts > 1) {
+      StatusOr<std::vector<engine::Sample>> stored = store_->ReadSamples(id, 0, 0);
+      if (stored.ok()) earlier = std::move(*stored);
+    }
+    bool replay_checked = earlier.empty();
+    auto same = [](const engine::Sample& a, const engine::Sample& b) {
+      auto eq = [](double x, double y) { return x == y || (std::isnan(x) && std::isnan(y)); };
+      return a.step == b.step && eq(a.time, b.time) && eq(a.kinetic_translational, b.kinetic_translational) &&
+             eq(a.kinetic_rotational, b.kinetic_rotational) && eq(a.kinetic_rigid, b.kinetic_rigid) &&
+             eq(a.potential, b.potential) && eq(a.com_x, b.com_x) && eq(a.com_y, b.com_y) &&
+             eq(a.com_z, b.com_z) && eq(a.surface_angle, b.surface_angle);
+    };
     Clock::time_point last_flush = Clock::now();
     auto flush = [&] {
       last_flush = Clock::now();
@@ -172,6 +192,21 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
       return storage_error.ok();
     };
     callbacks.on_sample = [&](const engine::Sample& sample) {
+      if (!replay_checked) {
+        const size_t k = static_cast<size_t>(sample.index);
+        if (k >= earlier.size()) {
+          replay_checked = true;
+        } else if (!same(sample, earlier[k])) {
+          replay_checked = true;
+          Status d = store_->DeleteSamplesFrom(id, sample.index);
+          replay_warning = "the restarted run's sample " + std::to_string(sample.index) +
+                           " differs from the one stored by its earlier attempt (another build?); the stored "
+                           "samples from index " + std::to_string(sample.index) + " on were replaced" +
+                           (d.ok() ? "" : " (failed: " + d.ToString() + ")");
+          spdlog::warn("run {}: {}", id, replay_warning);
+          earlier.clear();
+        }
+      }
       hub_->Publish(id, sample);
       batch.push_back(sample);
       if (batch.size() >= options_.batch_samples ||
@@ -208,7 +243,9 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   }
   std::string summary;
   if (scene.ok() && (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged)) {
-    summary = engine::RunSummaryToJson(outcome.summary).dump();
+    nlohmann::json j = engine::RunSummaryToJson(outcome.summary);
+    if (!replay_warning.empty()) j["warnings"].push_back(replay_warning);
+    summary = j.dump();
   }
 
   storage::RunState final_state = storage::RunState::kFailed;
@@ -241,6 +278,9 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     } else if (outcome.summary.checkpointed_at_stop) {
       spdlog::info("run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)",
                    id, worker, outcome.status.message());
+    } else if (checkpoint_path.empty()) {
+      spdlog::info("run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
+                   worker);
     } else {
       spdlog::info("run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)",
                    id, worker);

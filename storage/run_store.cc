@@ -714,6 +714,15 @@ Status RunStore::AppendSamples(const std::string& run_id,
   return txn.Commit();
 }
 
+Status RunStore::DeleteSamplesFrom(const std::string& run_id, int64_t from_index) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare("DELETE FROM samples WHERE run_id = ?1 AND idx >= ?2");
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, run_id);
+  (*s)->BindInt64(2, from_index);
+  return (*s)->Run();
+}
+
 StatusOr<std::vector<drum::engine::Sample>> RunStore::ReadSamples(const std::string& run_id,
                                                                   int64_t from_index,
                                                                   int64_t limit) {

@@ -201,6 +201,10 @@ class RunStore {
   // An empty batch is OK and writes nothing.
   Status AppendSamples(const std::string& run_id, const std::vector<drum::engine::Sample>& batch);
 
+  // Removes the run's samples with index >= from_index (a restarted run whose
+  // engine no longer reproduces them, e.g. after an upgrade). OK if none.
+  Status DeleteSamplesFrom(const std::string& run_id, int64_t from_index);
+
   // Samples with index >= from_index in index order, at most `limit` (<= 0: no limit).
   // NOT_FOUND if the run is unknown (an existing run with no samples gives {}).
   StatusOr<std::vector<drum::engine::Sample>> ReadSamples(const std::string& run_id,

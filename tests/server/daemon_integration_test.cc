@@ -181,18 +181,24 @@ TEST_F(DaemonTest, RunWithSnapshotIntervalWritesAParaViewSeries) {
 
 TEST_F(DaemonTest, WatcherThatReconnectsFromItsIndexMissesNothing) {
   StartDaemon();
-  RunMsg run = Create(TinyScene(12, 0.01));  // 1200 samples, about a second of work
-  // Watch live until index 300 (or whatever comes first), then disconnect.
+  RunMsg run = Create(TinyScene(40, 0.01));  // 4000 samples, a few seconds of work
+  // Watch live until index 300, then disconnect while the run goes on.
   WatchResult first = Watch(run.id(), 0, [](const Sample& s) { return s.index() < 300; });
   ASSERT_FALSE(first.samples.empty());
   EXPECT_EQ(first.final_run.status().code(), StatusCode::kCancelled);
   const int64_t next = first.samples.back().index() + 1;
+  // Ending the watch did not touch the run: still RUNNING, so the reconnect
+  // below joins a live run from the middle (stored part, then live samples).
+  StatusOr<RunMsg> meanwhile = Client().GetRun(run.id());
+  ASSERT_TRUE(meanwhile.ok());
+  EXPECT_EQ(meanwhile->state(), drum::v1::RUN_STATE_RUNNING);
+  EXPECT_LT(meanwhile->sample_count(), 4000);
   WatchResult second = Watch(run.id(), next);
   ASSERT_TRUE(second.final_run.ok()) << second.final_run.status().ToString();
   EXPECT_EQ(second.final_run->state(), drum::v1::RUN_STATE_SUCCEEDED);
   std::vector<Sample> joined = first.samples;
   joined.insert(joined.end(), second.samples.begin(), second.samples.end());
-  ExpectConsecutive(joined, 0, 1200);
+  ExpectConsecutive(joined, 0, 4000);
   // Identical to one uninterrupted read of the stored run.
   WatchResult whole = Watch(run.id());
   ASSERT_EQ(whole.samples.size(), joined.size());

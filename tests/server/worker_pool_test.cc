@@ -121,6 +121,35 @@ TEST_F(WorkerPoolTest, DrainStopsEnginesAndRequeuesTheirRuns) {
   EXPECT_TRUE(requeued->requeued.empty());
 }
 
+// A restarted run must reproduce the samples its earlier attempt stored; when
+// it does not (here: samples planted as if another build had written them),
+// the stored series is replaced from the first difference on, and the run's
+// summary says so, so the store never mixes two trajectories.
+TEST_F(WorkerPoolTest, RestartThatDoesNotReproduceStoredSamplesReplacesThem) {
+  const std::string id = Queue(server_test::TinyScene(0.1, 0.01));  // 10 samples
+  auto claimed = store_->ClaimNextQueued("old-daemon");
+  ASSERT_TRUE(claimed.ok() && claimed->has_value());
+  std::vector<engine::Sample> planted(4);
+  for (int k = 0; k < 4; ++k) {
+    planted[k].index = k;
+    planted[k].step = (k + 1) * 1000;
+    planted[k].time = (k + 1) * 0.01;
+    planted[k].kinetic_translational = 123.0;  // not what this engine computes
+  }
+  ASSERT_TRUE(store_->AppendSamples(id, planted).ok());
+  ASSERT_TRUE(store_->RequeueInterrupted().ok());
+  StartPool(1);
+  storage::RunRecord done = WaitState(id, storage::RunState::kSucceeded);
+  ASSERT_EQ(done.state, storage::RunState::kSucceeded);
+  EXPECT_EQ(done.attempts, 2);
+  auto samples = store_->ReadSamples(id, 0, 0);
+  ASSERT_TRUE(samples.ok());
+  ASSERT_EQ(samples->size(), 10u);
+  for (const auto& s : *samples) EXPECT_NE(s.kinetic_translational, 123.0) << s.index;
+  EXPECT_NE(done.summary_json.find("differs from the one stored by its earlier attempt"), std::string::npos)
+      << done.summary_json;
+}
+
 TEST_F(WorkerPoolTest, FailingRunDoesNotStallTheQueue) {
   nlohmann::json bad = server_test::TinyScene(0.5, 0.001);
   bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
