@@ -26,6 +26,8 @@ StatusOr<std::vector<std::vector<double>>> HopfCurve(const analysis::SelkovParam
   if (!amax.ok()) return amax.status();
   for (int j = 2; j <= 40; ++j) amps.push_back(*amax * (1.0 - std::pow(10.0, -0.2 * j)));
   amps.push_back(*amax * (1.0 - 1e-9));
+  // A small k makes f = A^k rise steeply from A = 0: resolve that end too.
+  for (int j = 1; j <= 40; ++j) amps.push_back(a_hi * std::pow(10.0, -0.1 * j));
   std::sort(amps.begin(), amps.end());
   for (double amp : amps) {
     StatusOr<analysis::HopfCrossings> h = analysis::FindHopfCrossings(amp, p);
@@ -200,12 +202,25 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   std::ostringstream csv;
   csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";
   const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c"};
+  // The view: the data with room to spare, and every model's A_max unless a
+  // model's curve runs far beyond the data (a fit with a small k can reach
+  // A_max = 20 um; its curve is then clipped rather than squeezing the points).
+  double min_amax = std::numeric_limits<double>::infinity(), max_amax = 0;
+  for (const auto& m : models) {
+    StatusOr<double> amax = analysis::MaxDiscreteAmplitude(m.params);
+    if (!amax.ok()) return amax.status();
+    min_amax = std::min(min_amax, *amax);
+    max_amax = std::max(max_amax, *amax);
+  }
+  double x_max = a_top > 0 ? 1.6 * a_top : 1.1 * max_amax;
+  if (a_top > 0 && std::isfinite(min_amax)) x_max = std::max(x_max, 1.1 * min_amax);
+  if (a_top > 0 && max_amax > 0 && max_amax * 1.1 < 3 * a_top) x_max = std::max(x_max, 1.1 * max_amax);
   for (size_t m = 0; m < models.size(); ++m) {
     const analysis::SelkovParams& p = models[m].params;
     StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);
     if (!amax.ok()) return amax.status();
     StatusOr<std::vector<std::vector<double>>> curve =
-        HopfCurve(p, std::max(a_top, *amax) * 1.05 + 1e-9);
+        HopfCurve(p, std::min(std::max(a_top, *amax) * 1.05, 1.05 * x_max) + 1e-9);
     if (!curve.ok()) return curve.status();
     for (const auto& v : *curve) {
       csv << models[m].tag << "," << p.eps << "," << p.r1 << "," << p.r2 << "," << p.k << ","
@@ -231,7 +246,10 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   gp.AddLine("set ylabel 'critical speed {/Symbol W}_c (rpm)'");
   gp.AddLine("set grid");
   gp.AddLine("set yrange [0:*]");
-  gp.AddLine("set key bottom left opaque box");
+  if (x_max > 0) gp.AddLine("set xrange [0:" + Num(x_max, 6) + "]");
+  // Headroom above the data for the key, so it never hides a point.
+  gp.AddLine("set offsets 0, 0, graph 0.45, 0");
+  gp.AddLine("set key top right opaque box");
   gp.AddLine(plot);
   return RenderSvgAndPng(gp, prefix);
 }

@@ -5,16 +5,17 @@
 # writes the plots with `drumsim plot sweep` into ./drumsim-out/sweep-demo/, and
 # stops the daemon (SIGTERM drain).
 #
-# The sweep: a reduced drum (300 grains of 1 mm in a 20 mm x 5 mm drum, ~10% fill,
-# SWEEP_DURATION s of rotation per point, default 3 s; the steady window is its
-# second half) under 3 of the study's forcings (sets a, f, h: A = 0, 0.555,
-# 0.833 um at 120 Hz) at Omega = 1, 2, 4, 6, 8, 10 rpm: 18 runs sharing one settled
-# bed (the bed cache), a few minutes on 2 workers; that drum is too thin to show
-# the transition. Override the lists with SWEEP_FORCINGS ("A_um:f_Hz:label ...") and
+# The sweep: a reduced drum (docs/examples/sweep_medium_drum.json: 1500 grains of
+# 1 mm in a 34.7 x 6.9 mm drum, the paper's drum scaled to a third of its grains,
+# 3 s of rotation per point from the settled bed turned by 34 deg, dt = t_c/20,
+# steady window 1-3 s) under 3 of the study's forcings (sets a, h, j: A = 0,
+# 0.833, 1.416 um at 120 Hz) at Omega = 2..8 rpm: 21 runs sharing one settled bed,
+# about 4 minutes on 2 workers; it shows a transition for each forcing, so the
+# service fits Omega_c per forcing and the model (README, "A sweep in four
+# minutes"). Override the lists with SWEEP_FORCINGS ("A_um:f_Hz:label ...") and
 # SWEEP_OMEGAS ("1 2 ..."), and the base scene with SWEEP_SCENE_ARGS, e.g.
 # "--scene docs/examples/sweep_short_runs.json" for the paper's drum with the README's
-# short-run protocol (3 s per point from a pre-rotated bed; about 40 minutes for the
-# README's 6 forcings x 9 speeds on 2 workers).
+# short-run protocol (about 40 minutes for 6 forcings x 9 speeds on 2 workers).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
@@ -32,11 +33,10 @@ DRUMSIM="$BUILD_DIR/client/drumsim"
 if [ -n "${SWEEP_SCENE_ARGS:-}" ]; then
   read -r -a args <<<"$SWEEP_SCENE_ARGS"
 else
-  args=(--set particles.count=300 --set drum.diameter=0.02 --set drum.length=0.005
-        --set time.duration="${SWEEP_DURATION:-3}")
+  args=(--scene docs/examples/sweep_medium_drum.json)
 fi
-for f in ${SWEEP_FORCINGS:-0:120:a 0.555:120:f 0.833:120:h}; do args+=(--forcing "$f"); done
-for w in ${SWEEP_OMEGAS:-1 2 4 6 8 10}; do args+=(--omega "$w"); done
+for f in ${SWEEP_FORCINGS:-0:120:a 0.833:120:h 1.416:120:j}; do args+=(--forcing "$f"); done
+for w in ${SWEEP_OMEGAS:-2 3 4 5 6 7 8}; do args+=(--omega "$w"); done
 start=$(date +%s)
 id=$("$DRUMSIM" sweep submit "${args[@]}" | head -n 1)
 echo "submitted sweep $id: drumsim sweep submit ${args[*]}"
