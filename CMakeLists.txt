@@ -30,14 +30,16 @@ function(drum_warnings target)
   endif()
 endfunction()
 
-# The build version stamped into run summaries.
-execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} describe --always --dirty
-                OUTPUT_VARIABLE DRUM_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE
-                ERROR_QUIET)
-if(NOT DRUM_GIT_DESCRIBE)
-  set(DRUM_GIT_DESCRIBE "unknown")
-endif()
-set(DRUM_BUILD_VERSION "${PROJECT_VERSION}+${DRUM_GIT_DESCRIBE}")
+# The build version stamped into run summaries: generated/drum_build_version.h,
+# refreshed on every build (cmake/write_version.cmake), so an incremental build
+# never carries a stale commit.
+set(DRUM_VERSION_HEADER ${CMAKE_BINARY_DIR}/generated/drum_build_version.h)
+set(DRUM_VERSION_ARGS -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${DRUM_VERSION_HEADER}
+    -DPROJECT_VERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/cmake/write_version.cmake)
+execute_process(COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS})
+add_custom_target(drum_version COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS}
+                  BYPRODUCTS ${DRUM_VERSION_HEADER}
+                  COMMENT "build version" VERBATIM)
 
 # Dependencies point one way: engine <- storage <- server; client needs proto.
 foreach(module engine proto storage server client bench)

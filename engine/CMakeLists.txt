@@ -16,8 +16,9 @@ add_library(drum_engine STATIC
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analysis
                       PRIVATE Threads::Threads)
-# Only run_driver.cc carries the version, so a new commit recompiles one file.
-set_source_files_properties(run_driver.cc PROPERTIES COMPILE_DEFINITIONS DRUM_BUILD_VERSION="${DRUM_BUILD_VERSION}")
+# Only run_driver.cc includes the version header, so a new commit recompiles one file.
+add_dependencies(drum_engine drum_version)
+target_include_directories(drum_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 # -fno-math-errno lets GCC vectorise loops with sqrt (peers/README.md).
 target_compile_options(drum_engine PRIVATE -fno-math-errno)
 if(DRUM_NATIVE)

@@ -19,9 +19,7 @@
 #include "engine/simulation.h"
 #include "engine/vtk_writer.h"
 
-#ifndef DRUM_BUILD_VERSION
-#define DRUM_BUILD_VERSION "unknown"
-#endif
+#include "drum_build_version.h"  // generated: DRUM_BUILD_VERSION
 
 namespace drum::engine {
 
