@@ -644,6 +644,7 @@ int RunPlotKt(PlotKtArgs a) {
 
 // ---- plot hinge ---------------------------------------------------------------------
 
+
 struct PlotHingeArgs {
   std::string csv, out;
 };
@@ -833,6 +834,13 @@ int RunPlotModel(const PlotModelArgs& a) {
 }
 
 }  // namespace
+
+int PlotKtOfSamples(const std::string& samples_csv, const std::string& out_prefix) {
+  PlotKtArgs a;
+  a.samples = samples_csv;
+  a.out = out_prefix;
+  return RunPlotKt(a);
+}
 
 void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   // ---- model ----

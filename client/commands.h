@@ -12,6 +12,10 @@ void AddRunCommands(CLI::App& app, int* exit_code);       // run, scene, bench
 void AddAnalysisCommands(CLI::App& app, int* exit_code);  // model, fit, plot
 void AddServiceCommands(CLI::App& app, int* exit_code);   // submit, watch, get, ...
 
+// `plot kt` on a samples CSV with the defaults (a summary.json beside it sets the
+// steady window and m g d): PREFIX.svg/.png/.gp/.csv. Returns the exit code.
+int PlotKtOfSamples(const std::string& samples_csv, const std::string& out_prefix);
+
 }  // namespace drum::client
 
 #endif  // DRUM_CLIENT_COMMANDS_H_

@@ -20,9 +20,13 @@
 
 namespace drum::client {
 
-// Registers `sweep submit|get|list|watch|cancel` and `plot sweep` (the `plot` group must
-// exist already: AddAnalysisCommands runs first).
+// Registers `sweep submit|get|list|watch|cancel`, `plot sweep` and `plot run` (the
+// `plot` group must exist already: AddAnalysisCommands runs first).
 void AddSweepCommands(CLI::App& app, int* exit_code);
+
+// A run's stored samples as the CSV `drumsim export` prints (header row, every
+// sample in index order) to `out`; returns the run's final record.
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id, std::FILE* out);
 
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitConnection = 1;

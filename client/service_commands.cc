@@ -264,6 +264,26 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
 
 }  // namespace
 
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id, std::FILE* out) {
+  drum::v1::WatchRunRequest request;
+  request.set_run_id(id);
+  request.set_stored_only(true);
+  std::fprintf(out,
+               "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
+               "com_x,com_y,com_z,surface_angle\n");
+  StatusOr<drum::v1::Run> run = client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
+    if (!e.has_sample()) return true;
+    const auto& s = e.sample();
+    std::fprintf(out, "%lld,%.17g,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+                 static_cast<long long>(s.index()), s.time(), static_cast<long long>(s.step()),
+                 s.kinetic_translational(), s.kinetic_rotational(), s.kinetic_rigid(), s.potential(), s.com_x(),
+                 s.com_y(), s.com_z(), s.surface_angle());
+    return true;
+  });
+  std::fflush(out);
+  return run;
+}
+
 void AddServiceCommands(CLI::App& app, int* exit_code) {
   AddSweepCommands(app, exit_code);  // sweep ..., plot sweep (client/sweep_commands.cc)
   // submit
@@ -437,36 +457,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     sub->add_option("id", *id, "run id")->required();
     sub->callback([common, id, exit_code] {
       DrumClient client(common->ClientOptions());
-      drum::v1::WatchRunRequest request;
-      request.set_run_id(*id);
-      request.set_stored_only(true);
-      bool header = false;
-      auto print_header = [&header] {
-        if (header) return;
-        header = true;
-        std::printf(
-            "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
-            "com_x,com_y,com_z,surface_angle\n");
-      };
-      StatusOr<drum::v1::Run> run =
-          client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
-            if (!e.has_sample()) return true;
-            print_header();
-            const auto& s = e.sample();
-            std::printf("%lld,%.17g,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
-                        static_cast<long long>(s.index()), s.time(),
-                        static_cast<long long>(s.step()), s.kinetic_translational(),
-                        s.kinetic_rotational(), s.kinetic_rigid(), s.potential(), s.com_x(),
-                        s.com_y(), s.com_z(), s.surface_angle());
-            return true;
-          });
-      if (!run.ok()) {
-        *exit_code = Fail(run.status());
-        return;
-      }
-      print_header();
-      std::fflush(stdout);
-      *exit_code = kExitOk;
+      StatusOr<drum::v1::Run> run = WriteStoredSamplesCsv(client, *id, stdout);
+      *exit_code = run.ok() ? kExitOk : Fail(run.status());
     });
   }
 }

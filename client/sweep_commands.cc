@@ -8,6 +8,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <functional>
@@ -18,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "client/commands.h"
 #include "client/drum_client.h"
 #include "client/fit_plots.h"
 #include "client/scene_input.h"
@@ -311,6 +315,34 @@ int FollowSweep(DrumClient& client, const std::string& id) {
   return ExitCodeForRun(final_sweep->state());
 }
 
+// `plot run`: the run's stored samples and resolved scene go to a scratch folder
+// as samples.csv + summary.json (the layout `drumsim run` writes), and `plot kt`
+// draws them with the scene's steady window and grains.
+int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
+  std::error_code ec;
+  char pattern[] = "/tmp/drumsim-plot-run.XXXXXX";
+  if (mkdtemp(pattern) == nullptr) return Fail(Status::Unavailable("cannot create a scratch folder in /tmp"));
+  const std::filesystem::path dir(pattern);
+  int code = kExitOk;
+  {
+    std::FILE* f = std::fopen((dir / "samples.csv").c_str(), "w");
+    StatusOr<drum::v1::Run> run = f ? WriteStoredSamplesCsv(client, id, f)
+                                    : StatusOr<drum::v1::Run>(Status::Unavailable("cannot write in /tmp"));
+    if (f) std::fclose(f);
+    if (!run.ok()) {
+      code = Fail(run.status());
+    } else if (run->sample_count() == 0) {
+      code = Fail(Status::FailedPrecondition("run " + id + " has no samples yet"));
+    } else {
+      nlohmann::json summary = {{"scene", nlohmann::json::parse(run->scene_json(), nullptr, false)}};
+      std::ofstream(dir / "summary.json") << summary.dump();
+      code = PlotKtOfSamples((dir / "samples.csv").string(), out);
+    }
+  }
+  std::filesystem::remove_all(dir, ec);
+  return code;
+}
+
 // `plot sweep`: PREFIX_hinge.* and PREFIX_critical.* from the sweep's points and fits.
 int PlotSweep(DrumClient& client, const std::string& id, const std::string& out) {
   if (out.empty()) return Fail(Status::InvalidArgument("--out PREFIX is required"));
@@ -569,6 +601,22 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     sub->callback([common, id, out, exit_code] {
       DrumClient client(common->ClientOptions());
       *exit_code = PlotSweep(client, *id, *out);
+    });
+
+    // plot run: K(t) of a stored run with its own steady window.
+    auto* run_sub = plot->add_subcommand(
+        "run",
+        "K(t) and K_rigid(t) of a drumsimd run with the steady window of its scene shaded and its "
+        "Delta K_min and regime in the title: PREFIX.svg/.png/.gp/.csv (as plot kt)");
+    auto run_common = std::make_shared<Common>();
+    auto run_id = std::make_shared<std::string>();
+    auto run_out = std::make_shared<std::string>();
+    AddCommon(run_sub, run_common);
+    run_sub->add_option("id", *run_id, "run id")->required();
+    run_sub->add_option("--out", *run_out, "output prefix")->required();
+    run_sub->callback([run_common, run_id, run_out, exit_code] {
+      DrumClient client(run_common->ClientOptions());
+      *exit_code = PlotRun(client, *run_id, *run_out);
     });
   }
 }

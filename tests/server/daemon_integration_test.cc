@@ -808,6 +808,12 @@ TEST_F(CliTest, SubmitWatchGetListExportCancel) {
   const std::string id = out.substr(0, out.find('\n'));
   ASSERT_EQ(id.rfind("run-", 0), 0u) << out;
 
+  // K(t) of the stored run, with its scene's steady window.
+  ASSERT_EQ(Drumsim("plot run " + id + " --out " + dir_.File("kt"), &out), 0);
+  for (const char* ext : {".svg", ".png", ".gp", ".csv"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir_.File(std::string("kt") + ext))) << ext;
+  }
+  EXPECT_EQ(Drumsim("plot run run-000000000000 --out " + dir_.File("none"), &out), 5);
   // The text view shows the per-run analysis stored with the run.
   ASSERT_EQ(Drumsim("get " + id, &out), 0);
   EXPECT_NE(out.find("state:     SUCCEEDED"), std::string::npos) << out;
