@@ -23,7 +23,7 @@ for i in $(seq 1 "$REPEAT"); do
   standalone="$standalone $(python3 -c "import json;print(json.load(open('$WORK/standalone$i/summary.json'))['particle_steps_per_second'])")"
 done
 echo "   standalone:$standalone particle-steps/s"
-taskset -c 0 "$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$WORK/port" --store "$WORK/bench.db" \
+taskset -c 0 "$BUILD_DIR"/server/drumsimd --listen 127.0.0.1:0 --port-file "$WORK/port" --store "$WORK/bench.db" --no-reuse-results \
   --bed-cache "$BEDS" --workers 1 >"$WORK/drumsimd.log" 2>&1 &
 daemon=$!
 for _ in $(seq 1 100); do [ -s "$WORK/port" ] && break; sleep 0.1; done

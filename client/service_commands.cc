@@ -102,6 +102,10 @@ void PrintRunText(const drum::v1::Run& run) {
     }
     std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
                 s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
+    if (!s.reused_from_run().empty()) {
+      std::printf("reused:    identical to run %s (same scene and build): its samples and summary, not recomputed\n",
+                  s.reused_from_run().c_str());
+    }
     if (s.resumed_from_step() > 0) {
       std::printf("resumed:   from its checkpoint at step %lld\n", static_cast<long long>(s.resumed_from_step()));
     }

@@ -1,13 +1,13 @@
 # Sourced by the deploy scripts: start_drumsimd BUILD_DIR DATA starts drumsimd
 # on DATA/drumsim.db (bed cache DATA/beds, log DATA/drumsimd.log, WORKERS
 # workers, default 2) on a free loopback port, stops it (SIGTERM drain) on exit,
-# and exports DRUMSIM_SERVER once it answers.
+# and exports DRUMSIM_SERVER once it answers. DRUMSIMD_ARGS adds flags.
 start_drumsimd() {
   local build_dir=$1 data=$2
   mkdir -p "$data"
   rm -f "$data/drumsimd.port"
   "$build_dir"/server/drumsimd --listen 127.0.0.1:0 --port-file "$data/drumsimd.port" \
-    --store "$data/drumsim.db" --bed-cache "$data/beds" --workers "${WORKERS:-2}" \
+    --store "$data/drumsim.db" --bed-cache "$data/beds" --workers "${WORKERS:-2}" ${DRUMSIMD_ARGS:-} \
     >>"$data/drumsimd.log" 2>&1 &
   DRUMSIMD_PID=$!
   trap 'kill -TERM $DRUMSIMD_PID 2>/dev/null; wait $DRUMSIMD_PID 2>/dev/null || true' EXIT

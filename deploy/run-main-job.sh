@@ -17,7 +17,9 @@ cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
 DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
 . ./deploy/daemon-lib.sh
-start_drumsimd "$BUILD_DIR" "$DATA"
+# Every invocation computes its run live (an identical earlier run would
+# otherwise be reused: drumsimd's result reuse, docs/service.md).
+DRUMSIMD_ARGS="--no-reuse-results ${DRUMSIMD_ARGS:-}" start_drumsimd "$BUILD_DIR" "$DATA"
 DRUMSIM="$BUILD_DIR/client/drumsim"
 id=$("$DRUMSIM" submit --set time.duration="${DEMO_DURATION:-2}" | head -n 1)
 echo "submitted the paper's scene (10 rpm, A = 0.8 um, 120 Hz, ${DEMO_DURATION:-2} s of rotation) as run $id"

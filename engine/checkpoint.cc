@@ -28,19 +28,6 @@ uint64_t Fnv1a(const std::string& bytes) {
   return h;
 }
 
-// The writer's identity: the version string plus a hash of the executable
-// itself, so a rebuilt binary (even one with the same version string, as
-// incremental dev builds have) never resumes another binary's checkpoint.
-const std::string& BuildIdentity() {
-  static const std::string identity = [] {
-    std::ifstream exe("/proc/self/exe", std::ios::binary);
-    std::ostringstream bytes;
-    bytes << exe.rdbuf();
-    return std::string(BuildVersion()) + "/" + HashHex(bytes.str());
-  }();
-  return identity;
-}
-
 std::string Payload(const RunCheckpoint& c) {
   ByteWriter w;
   w.PutString(c.scene_fingerprint);
@@ -100,6 +87,16 @@ bool ParsePayload(const std::string& bytes, RunCheckpoint* c) {
 }
 
 }  // namespace
+
+const std::string& BuildIdentity() {
+  static const std::string identity = [] {
+    std::ifstream exe("/proc/self/exe", std::ios::binary);
+    std::ostringstream bytes;
+    bytes << exe.rdbuf();
+    return std::string(BuildVersion()) + "/" + HashHex(bytes.str());
+  }();
+  return identity;
+}
 
 std::string SceneFingerprint(const Scene& scene) { return HashHex(SceneToJson(scene).dump()); }
 

@@ -119,6 +119,11 @@ struct RunCheckpoint {
   std::string simulation_state;   // Simulation::SaveState bytes
 };
 
+// This binary's identity: BuildVersion() + "/" + a hash of the executable. Two
+// processes with the same identity run the same code, so the same scene gives
+// the same result bit for bit (checkpoints and reused results rely on it).
+const std::string& BuildIdentity();
+
 // A stable hash (FNV-1a 64, hex) of the resolved scene: a checkpoint resumes
 // only the scene it was written for.
 std::string SceneFingerprint(const Scene& scene);

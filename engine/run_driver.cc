@@ -177,6 +177,7 @@ nlohmann::json RunSummaryToJson(const RunSummary& s) {
   j["warnings"] = s.warnings;
   if (s.resumed_from_step > 0) j["resumed_from_step"] = s.resumed_from_step;
   j["build_version"] = BuildVersion();
+  j["build_id"] = BuildIdentity();  // version + executable hash: equal ids give equal results
   const analysis::RunAnalysis& a = s.analysis;
   if (a.valid) {
     j["regime"] = analysis::RegimeName(a.regime);

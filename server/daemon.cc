@@ -171,6 +171,7 @@ int RunDaemon(const DaemonConfig& config) {
   pool_options.snapshot_root = config.snapshots;
   pool_options.checkpoint_dir = config.checkpoints;
   pool_options.checkpoint_interval = config.checkpoint_interval;
+  pool_options.reuse_results = config.reuse_results;
   pool_options.name_prefix = HostName() + "/worker";
   pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
     sweeps.NotifyRunChanged(run.sweep_id);

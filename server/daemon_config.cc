@@ -95,6 +95,9 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "drain_timeout") {
       if (!v.is_number()) return KeyError(k, "a number of seconds", v);
       c->drain_timeout = v.get<double>();
+    } else if (k == "reuse_results") {
+      if (!v.is_boolean()) return KeyError(k, "true or false", v);
+      c->reuse_results = v.get<bool>();
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
@@ -115,6 +118,7 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"checkpoints", c.checkpoints},
           {"checkpoint_interval", c.checkpoint_interval},
           {"max_interruptions", c.max_interruptions},
+          {"reuse_results", c.reuse_results},
           {"reflection", c.reflection},
           {"log_level", c.log_level},
           {"drain_timeout", c.drain_timeout},
@@ -182,6 +186,11 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       "--max-interruptions", flags.max_interruptions,
       "a run RUNNING at this many daemon stops without a drain (crashes) is FAILED instead of "
       "requeued (default 3; 0 = no limit)");
+  bool no_reuse = false;
+  auto* no_reuse_flag = app.add_flag(
+      "--no-reuse-results", no_reuse,
+      "compute every run, even one whose resolved scene equals a run this binary already "
+      "computed (by default such a run takes that run's samples and summary)");
   auto* reflection = app.add_flag("--reflection", flags.reflection, "serve gRPC server reflection");
   auto* log_level =
       app.add_option("--log-level", flags.log_level,
@@ -242,6 +251,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (checkpoints->count() > 0) config.checkpoints = flags.checkpoints;
   if (checkpoint_interval->count() > 0) config.checkpoint_interval = flags.checkpoint_interval;
   if (max_interruptions->count() > 0) config.max_interruptions = flags.max_interruptions;
+  if (no_reuse_flag->count() > 0) config.reuse_results = !no_reuse;
   if (reflection->count() > 0) config.reflection = flags.reflection;
   if (log_level->count() > 0) config.log_level = flags.log_level;
   if (drain_timeout->count() > 0) config.drain_timeout = flags.drain_timeout;

@@ -6,7 +6,7 @@
 //    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
 //    "snapshots": "/var/lib/drumsim/snapshots",
 //    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
-//    "max_interruptions": 3,
+//    "max_interruptions": 3, "reuse_results": true,
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
 //    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": ""}
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
@@ -35,6 +35,7 @@ struct DaemonConfig {
                             // "" = "checkpoints" next to the store
   double checkpoint_interval = 60;  // wall s between a run's periodic checkpoints; 0 = only at drain
   int max_interruptions = 3;  // a run RUNNING at this many daemon crashes is FAILED; 0 = no limit
+  bool reuse_results = true;  // a run identical to a computed SUCCEEDED one takes its result
   bool reflection = false;  // serve grpc.reflection.v1alpha
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   double drain_timeout = 5;        // s: in-flight calls get this long on shutdown

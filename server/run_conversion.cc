@@ -53,6 +53,10 @@ void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
   if (auto it = j.find("build_version"); it != j.end() && it->is_string()) {
     out->set_build_version(it->get<std::string>());
   }
+  if (auto it = j.find("build_id"); it != j.end() && it->is_string()) out->set_build_id(it->get<std::string>());
+  if (auto it = j.find("reused_from_run"); it != j.end() && it->is_string()) {
+    out->set_reused_from_run(it->get<std::string>());
+  }
   if (auto it = j.find("warnings"); it != j.end() && it->is_array()) {
     for (const auto& w : *it) {
       if (w.is_string()) out->add_warnings(w.get<std::string>());

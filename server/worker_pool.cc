@@ -1,5 +1,6 @@
 #include "server/worker_pool.h"
 
+#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -9,6 +10,7 @@
 #include <utility>
 
 #include "engine/analysis/run_analysis.h"
+#include "engine/checkpoint.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "server/run_conversion.h"
@@ -52,6 +54,31 @@ void WorkerPool::CancelLocked(ActiveRun* run, bool user) {
   }
   // Release: an engine that sees cancel also sees checkpoint_and_stop.
   run->cancel.store(true, std::memory_order_release);
+}
+
+bool WorkerPool::FinishFromTwin(const std::string& worker, const storage::RunRecord& run) {
+  if (store_->SampleCount(run.id) != 0) return false;
+  StatusOr<std::optional<storage::RunRecord>> twin =
+      store_->FindSucceededTwin(run.id, run.scene_json, engine::BuildIdentity());
+  if (!twin.ok() || !twin->has_value()) return false;
+  const storage::RunRecord& from = **twin;
+  nlohmann::json summary = nlohmann::json::parse(from.summary_json, nullptr, /*allow_exceptions=*/false);
+  if (!summary.is_object()) return false;
+  summary["reused_from_run"] = from.id;
+  Status copied = store_->CopySamples(from.id, run.id);
+  if (!copied.ok()) {
+    spdlog::warn("run {}: cannot reuse run {}'s samples ({}); computing it", run.id, from.id, copied.ToString());
+    store_->DeleteSamplesFrom(run.id, 0);
+    return false;
+  }
+  Status s = store_->FinishRun(run.id, storage::RunState::kSucceeded, "", summary.dump());
+  if (!s.ok()) {
+    spdlog::error("run {}: cannot record SUCCEEDED: {}", run.id, s.ToString());
+    return false;
+  }
+  spdlog::info("run {} SUCCEEDED on {} (identical to run {}: same scene and build; its samples and "
+               "summary reused, nothing recomputed)", run.id, worker, from.id);
+  return true;
 }
 
 std::string WorkerPool::CheckpointPath(const std::string& run_id) const {
@@ -133,6 +160,14 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   }
 
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
+  if (!cancel_requested && options_.reuse_results && scene.ok() && scene->snapshot_interval <= 0 &&
+      FinishFromTwin(worker, run)) {
+    hub_->Deactivate(id);
+    if (options_.on_run_changed) options_.on_run_changed(run);
+    std::lock_guard<std::mutex> lock(mu_);
+    active_.erase(id);
+    return;
+  }
   const std::string checkpoint_path = CheckpointPath(id);
   engine::RunOutcome outcome;
   Status storage_error;

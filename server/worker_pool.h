@@ -48,6 +48,11 @@ class WorkerPool {
     double progress_interval = 0.5;      // wall s between progress reports
     std::string checkpoint_dir;          // <dir>/<run id>.ckpt ("" = no checkpoints)
     double checkpoint_interval = 60;     // wall s between periodic checkpoints (0 = drain only)
+    // A run whose resolved scene equals that of a run this binary computed and
+    // that SUCCEEDED takes that run's samples and summary (summary
+    // reused_from_run) instead of recomputing them: the engine is deterministic.
+    // Not for runs that write snapshots or already hold samples.
+    bool reuse_results = true;
     // Called on the worker's thread when a run starts (after the store marked it
     // RUNNING) and when it ends (after its terminal state is written; not for a
     // run left RUNNING by a drain), with the run's record as claimed. Must not
@@ -85,6 +90,8 @@ class WorkerPool {
 
   void WorkerLoop(int index);
   void Execute(const std::string& worker, const storage::RunRecord& run);
+  // The reuse path of Execute: true if the run was finished from a twin.
+  bool FinishFromTwin(const std::string& worker, const storage::RunRecord& run);
   std::string CheckpointPath(const std::string& run_id) const;
   // Requires mu_.
   void CancelLocked(ActiveRun* run, bool user);

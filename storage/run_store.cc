@@ -714,6 +714,40 @@ Status RunStore::AppendSamples(const std::string& run_id,
   return txn.Commit();
 }
 
+StatusOr<std::optional<RunRecord>> RunStore::FindSucceededTwin(const std::string& run_id,
+                                                                const std::string& scene_json,
+                                                                const std::string& build_id) {
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<ScopedStatement> s = reader->db().Prepare(
+      Sql("SELECT ", kRunColumns,
+          " FROM runs WHERE state = 'SUCCEEDED' AND id != ?1 AND scene_json = ?2 "
+          "AND json_extract(summary_json, '$.build_id') = ?3 "
+          "AND json_extract(summary_json, '$.reused_from_run') IS NULL "
+          "ORDER BY queue_seq LIMIT 1"));
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, run_id);
+  (*s)->BindText(2, scene_json);
+  (*s)->BindText(3, build_id);
+  StatusOr<bool> row = (*s)->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return std::optional<RunRecord>();
+  StatusOr<RunRecord> twin = ReadRun(**s);
+  if (!twin.ok()) return twin.status();
+  return std::optional<RunRecord>(std::move(*twin));
+}
+
+Status RunStore::CopySamples(const std::string& from_run, const std::string& to_run) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare(
+      Sql("INSERT OR IGNORE INTO samples (run_id, ", kSampleColumns, ") SELECT ?2, " +
+          std::string(kSampleColumns) + " FROM samples WHERE run_id = ?1"));
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, from_run);
+  (*s)->BindText(2, to_run);
+  return (*s)->Run();
+}
+
 Status RunStore::DeleteSamplesFrom(const std::string& run_id, int64_t from_index) {
   std::lock_guard<std::mutex> lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare("DELETE FROM samples WHERE run_id = ?1 AND idx >= ?2");

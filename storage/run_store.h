@@ -201,6 +201,16 @@ class RunStore {
   // An empty batch is OK and writes nothing.
   Status AppendSamples(const std::string& run_id, const std::vector<drum::engine::Sample>& batch);
 
+  // The oldest SUCCEEDED run other than `run_id` with exactly this resolved scene
+  // whose summary names `build_id` (the engine's BuildIdentity) and that was
+  // itself computed (not reused): its result is this run's, bit for bit. None if
+  // there is no such run.
+  StatusOr<std::optional<RunRecord>> FindSucceededTwin(const std::string& run_id, const std::string& scene_json,
+                                                       const std::string& build_id);
+  // Copies every sample of `from_run` to `to_run` (indices kept; indices already
+  // stored for `to_run` are left as they are), in one statement.
+  Status CopySamples(const std::string& from_run, const std::string& to_run);
+
   // Removes the run's samples with index >= from_index (a restarted run whose
   // engine no longer reproduces them, e.g. after an upgrade). OK if none.
   Status DeleteSamplesFrom(const std::string& run_id, int64_t from_index);

@@ -537,12 +537,52 @@ void ExpectSameSeries(const std::vector<Sample>& got, const std::vector<Sample>&
   }
 }
 
+// A run whose resolved scene equals one this binary already computed takes
+// that run's samples and summary (summary.reused_from_run) instead of running;
+// with --no-reuse-results it is computed, and comes out identical.
+TEST_F(DaemonTest, IdenticalRunReusesTheComputedResultUnlessTurnedOff) {
+  StartDaemon({"--workers", "1"});
+  const nlohmann::json scene = TinyScene(2, 0.01);
+  RunMsg first = Create(scene);
+  RunMsg a = WaitFor(first.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  ASSERT_EQ(a.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_TRUE(a.summary().reused_from_run().empty());
+  EXPECT_FALSE(a.summary().build_id().empty());
+
+  RunMsg second = Create(scene);
+  RunMsg b = WaitFor(second.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  ASSERT_EQ(b.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(b.summary().reused_from_run(), first.id());
+  EXPECT_EQ(b.sample_count(), a.sample_count());
+  EXPECT_EQ(b.summary().delta_k_min(), a.summary().delta_k_min());
+  ExpectSameSeries(Watch(second.id()).samples, Watch(first.id()).samples);
+  EXPECT_NE(daemon_->Log().find("identical to run " + first.id()), std::string::npos);
+
+  nlohmann::json other = scene;
+  other["drum"]["omega_rpm"] = 20;
+  RunMsg third = Create(other);
+  RunMsg c = WaitFor(third.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  EXPECT_TRUE(c.summary().reused_from_run().empty()) << "a different scene is computed";
+
+  daemon_->Signal(SIGTERM);
+  ASSERT_EQ(daemon_->Wait(15), 0);
+  daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  RunMsg fourth = Create(scene);
+  RunMsg d = WaitFor(fourth.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  ASSERT_EQ(d.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_TRUE(d.summary().reused_from_run().empty());
+  ExpectSameSeries(Watch(fourth.id()).samples, Watch(first.id()).samples);  // determinism, recomputed
+}
+
 // SIGTERM mid-run: the engine checkpoints (after the worker persisted every
 // sample so far), the run goes back to QUEUED, and the next start continues it
 // from the checkpoint: the same 3000 samples as an uninterrupted run, and the
 // checkpoint is gone once the run SUCCEEDED.
 TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
-  StartDaemon({"--workers", "1", "--checkpoint-interval", "0"});
+  // --no-reuse-results: the reference run below must be computed, not copied.
+  StartDaemon({"--workers", "1", "--checkpoint-interval", "0", "--no-reuse-results"});
   const nlohmann::json scene = TinyScene(30, 0.01);
   RunMsg victim = Create(scene);
   WaitFor(victim.id(), [](const RunMsg& r) { return r.sample_count() >= 100; });
@@ -577,7 +617,7 @@ TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
 // (not from the beginning) and still reproduces the uninterrupted series; a
 // run that is RUNNING at --max-interruptions crashes is FAILED, not requeued.
 TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
-  StartDaemon({"--workers", "1", "--checkpoint-interval", "0.1", "--max-interruptions", "2"});
+  StartDaemon({"--workers", "1", "--checkpoint-interval", "0.1", "--max-interruptions", "2", "--no-reuse-results"});
   const nlohmann::json scene = TinyScene(30, 0.01);
   RunMsg victim = Create(scene);
   const std::string checkpoint = dir_.path() + "/checkpoints/" + victim.id() + ".ckpt";
