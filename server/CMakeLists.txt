@@ -3,6 +3,7 @@ add_library(drum_server STATIC
   daemon.cc
   daemon_config.cc
   grpc_status.cc
+  health_service.cc
   run_conversion.cc
   run_hub.cc
   scene_conversion.cc

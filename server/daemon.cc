@@ -2,7 +2,6 @@
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/impl/server_builder_option.h>
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <pthread.h>
@@ -20,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "server/health_service.h"
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
 #include "server/sweep_coordinator.h"
@@ -80,7 +80,10 @@ int RunDaemon(const DaemonConfig& config) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
 
-  grpc::EnableDefaultHealthCheckService(true);
+  // Our grpc.health.v1.Health (server/health_service.h) instead of gRPC's
+  // default, which would report SERVING before the store has recovered.
+  grpc::EnableDefaultHealthCheckService(false);
+  HealthService health_service({drum::v1::DrumService::service_full_name()});
   if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
   SimulationService::Options service_options;
@@ -94,20 +97,14 @@ int RunDaemon(const DaemonConfig& config) {
   int port = 0;
   builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
   builder.RegisterService(&service);
+  builder.RegisterService(&health_service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
     spdlog::critical("cannot listen on {}", config.listen);
     return 1;
   }
-  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
-  // The whole server ("") and the API by name: NOT_SERVING until the store has
-  // recovered. (gRPC's default health service answers SERVING for the moment
-  // between BuildAndStart and this call; no port file or log line exists yet then.)
-  auto set_health = [health](bool serving) {
-    health->SetServingStatus(serving);
-    health->SetServingStatus(drum::v1::DrumService::service_full_name(), serving);
-  };
-  set_health(false);
+  // NOT_SERVING (the service's initial state) until the store has recovered.
+  auto set_health = [&health_service](bool serving) { health_service.SetServing(serving); };
   const std::string host = config.listen.substr(0, config.listen.rfind(':'));
   if (!config.port_file.empty()) {
     // Written to a temporary name and renamed, so a reader never sees half a number.
@@ -116,6 +113,7 @@ int RunDaemon(const DaemonConfig& config) {
     if (f == nullptr || std::fprintf(f, "%d\n", port) < 0 || std::fclose(f) != 0 ||
         std::rename(tmp.c_str(), config.port_file.c_str()) != 0) {
       spdlog::critical("cannot write the port file {}", config.port_file);
+      health_service.Shutdown();
       server->Shutdown();
       return 1;
     }
@@ -129,6 +127,7 @@ int RunDaemon(const DaemonConfig& config) {
   StatusOr<std::unique_ptr<storage::RunStore>> opened = storage::RunStore::Open(config.store);
   if (!opened.ok()) {
     spdlog::critical("cannot open the store {}: {}", config.store, opened.status().ToString());
+    health_service.Shutdown();
     server->Shutdown();
     return 1;
   }
@@ -137,6 +136,7 @@ int RunDaemon(const DaemonConfig& config) {
   if (!requeued.ok()) {
     spdlog::critical("cannot requeue interrupted runs in {}: {}", config.store,
                      requeued.status().ToString());
+    health_service.Shutdown();
     server->Shutdown();
     return 1;
   }
@@ -203,6 +203,7 @@ int RunDaemon(const DaemonConfig& config) {
   sweep_watch.Shutdown();
   pool.Drain();
   sweeps.Stop();
+  health_service.Shutdown();  // ends open health watches
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(config.drain_timeout * 1000)));
   server->Wait();
