@@ -10,7 +10,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <numbers>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -28,6 +27,7 @@
 #include "engine/analysis/run_analysis.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/sample.h"
+#include "engine/scene.h"
 #include "engine/status.h"
 
 namespace drum::client {
@@ -542,23 +542,17 @@ void TakeWindowFromSummary(PlotKtArgs* a) {
   std::ifstream in(summary);
   if (!in) return;
   nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object() || !j.contains("scene") || !j["scene"].is_object()) return;
-  const nlohmann::json& scene = j["scene"];
-  if (!a->window_given && scene.contains("analysis")) {
-    a->window_start = scene["analysis"].value("steady_window_start", a->window_start);
-    a->window_end = scene["analysis"].value("steady_window_end", a->window_end);
+  if (!j.is_object() || !j.contains("scene")) return;
+  StatusOr<engine::Scene> scene = engine::SceneFromJson(j["scene"]);
+  if (!scene.ok()) return;
+  if (!a->window_given) {
+    a->window_start = scene->steady_window_start;
+    a->window_end = scene->steady_window_end;
     std::cerr << "steady window " << a->window_start << "-" << a->window_end << " of the run, from "
               << summary.string() << "\n";
   }
-  if (!a->energy_scale_given && scene.contains("particles") && scene.contains("gravity") &&
-      scene["gravity"].is_array() && scene["gravity"].size() == 3) {
-    const double d = scene["particles"].value("diameter", 0.0);
-    const double rho = scene["particles"].value("density", 0.0);
-    double g2 = 0;
-    for (const auto& c : scene["gravity"]) g2 += c.is_number() ? c.get<double>() * c.get<double>() : 0;
-    const double mgd = rho * std::numbers::pi / 6 * d * d * d * std::sqrt(g2) * d;
-    if (mgd > 0) a->energy_scale = mgd;
-  }
+  const double mgd = scene->ParticleMass() * engine::Norm(scene->gravity) * scene->particle_diameter;
+  if (!a->energy_scale_given && mgd > 0) a->energy_scale = mgd;
 }
 
 int RunPlotKt(PlotKtArgs a) {

@@ -19,15 +19,6 @@ constexpr uint64_t kMagic = 0x31504b434d555244ULL;  // "DRUMCKP1"
 constexpr uint32_t kFormat = 1;
 constexpr uint64_t kMaxItems = uint64_t{1} << 32;
 
-uint64_t Fnv1a(const std::string& bytes) {
-  uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : bytes) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  return h;
-}
-
 std::string Payload(const RunCheckpoint& c) {
   ByteWriter w;
   w.PutString(c.scene_fingerprint);
@@ -106,7 +97,7 @@ Status WriteCheckpoint(const std::string& path, const RunCheckpoint& checkpoint)
   header.Put(kMagic);
   header.Put(kFormat);
   header.Put<uint64_t>(payload.size());
-  header.Put(Fnv1a(payload));
+  header.Put(Fnv1a64(payload));
   std::error_code ec;
   const std::filesystem::path p(path);
   if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path(), ec);
@@ -166,7 +157,7 @@ StatusOr<RunCheckpoint> ReadCheckpoint(const std::string& path, const Scene& sce
                             " of " + std::to_string(size) + " payload bytes)");
   }
   const std::string payload = bytes.substr(kHeader);
-  if (Fnv1a(payload) != hash) return Status::DataLoss("checkpoint " + path + " fails its checksum");
+  if (Fnv1a64(payload) != hash) return Status::DataLoss("checkpoint " + path + " fails its checksum");
   RunCheckpoint c;
   if (!ParsePayload(payload, &c)) return Status::DataLoss("checkpoint " + path + " is malformed");
   if (c.build_version != BuildIdentity()) {

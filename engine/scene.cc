@@ -167,14 +167,18 @@ std::string FormatNumber(double v) {
   return os.str();
 }
 
-std::string HashHex(const std::string& text) {
-  uint64_t h = 1469598103934665603ULL;  // FNV-1a 64
+uint64_t Fnv1a64(const std::string& text) {
+  uint64_t h = 1469598103934665603ULL;
   for (unsigned char c : text) {
     h ^= c;
     h *= 1099511628211ULL;
   }
+  return h;
+}
+
+std::string HashHex(const std::string& text) {
   char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(Fnv1a64(text)));
   return buf;
 }
 

@@ -50,8 +50,9 @@ std::vector<NumericSceneKey> NumericSceneKeys();
 // small or large (1.2e-08, not 0.000000).
 std::string FormatNumber(double v);
 
-// FNV-1a 64 of `text` as 16 hex digits: the stable key of bed cache files and
-// checkpoint fingerprints (not a cryptographic hash).
+// FNV-1a 64 of `text`, and the same as 16 hex digits: the stable key of bed
+// cache files, checkpoint fingerprints and checksums (not a cryptographic hash).
+uint64_t Fnv1a64(const std::string& text);
 std::string HashHex(const std::string& text);
 
 struct Scene {
