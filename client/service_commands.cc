@@ -315,6 +315,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         return;
       }
       drum::v1::CreateRunRequest request;
+      request.set_view(drum::v1::RUN_VIEW_BASIC);  // the reply need not repeat the scene
       request.set_scene_json(scene->dump());
       request.set_request_id(args->request_id);
       DrumClient client(common->ClientOptions());

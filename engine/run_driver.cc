@@ -12,6 +12,12 @@
 #include <mutex>
 #include <thread>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+#include <cerrno>
+#include <thread>
+
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
 #include "engine/contact_params.h"
@@ -74,17 +80,35 @@ std::vector<ParticleState> ExplicitState(const Scene& s) {
   return out;
 }
 
-// One lock per bed cache file, process-wide: concurrent runs that share a
-// filling (the points of a sweep on a worker pool) settle it once; the others
-// wait and then load it from the cache.
-std::shared_ptr<std::timed_mutex> BedLock(const std::string& cache_file) {
-  static std::mutex mu;
-  static std::map<std::string, std::shared_ptr<std::timed_mutex>> locks;
-  std::lock_guard<std::mutex> guard(mu);
-  auto& lock = locks[cache_file];
-  if (!lock) lock = std::make_shared<std::timed_mutex>();
-  return lock;
-}
+// One lock per bed cache file, across threads and processes (the daemon's
+// worker processes, jobs sharing a bed directory): concurrent runs that share
+// a filling (the points of a sweep) settle it once; the others wait and then
+// load it from the cache. An flock on "<bed file>.lock", held for the life of
+// the object; a lock file that cannot be made means no lock (the run settles
+// its own bed, as without a cache).
+class BedLock {
+ public:
+  explicit BedLock(const std::string& cache_file)
+      : fd_(::open((cache_file + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0600)) {}
+  ~BedLock() {
+    if (fd_ >= 0) ::close(fd_);  // releases the flock
+  }
+  BedLock(const BedLock&) = delete;
+  BedLock& operator=(const BedLock&) = delete;
+  // Waits for the lock, polling `cancel` every 100 ms; false if cancelled.
+  bool Acquire(const std::atomic<bool>* cancel) {
+    if (fd_ < 0) return true;
+    while (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      if (errno != EWOULDBLOCK && errno != EINTR) return true;  // no locking here (e.g. a file system without it)
+      if (cancel && cancel->load(std::memory_order_relaxed)) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return true;
+  }
+
+ private:
+  int fd_;
+};
 
 // The bed a run starts from: explicit particles, a cached settled bed, or a
 // fresh filling settled now (and cached).
@@ -95,16 +119,13 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
     return Status::Ok();
   }
   std::string cache_file;
-  std::unique_lock<std::timed_mutex> bed_guard;
+  std::unique_ptr<BedLock> bed_lock;
   if (!options.bed_cache_dir.empty()) {
     cache_file = options.bed_cache_dir + "/bed-" + BedCacheKey(scene) + ".bin";
     summary->bed_cache_file = cache_file;
-    std::shared_ptr<std::timed_mutex> lock = BedLock(cache_file);
-    bed_guard = std::unique_lock<std::timed_mutex>(*lock, std::defer_lock);
-    while (!bed_guard.try_lock_for(std::chrono::milliseconds(100))) {
-      if (callbacks.cancel && callbacks.cancel->load(std::memory_order_relaxed)) {
-        return Status::Cancelled("cancelled while waiting for the shared bed to settle");
-      }
+    bed_lock = std::make_unique<BedLock>(cache_file);
+    if (!bed_lock->Acquire(callbacks.cancel)) {
+      return Status::Cancelled("cancelled while waiting for the shared bed to settle");
     }
     if (scene.settle_reuse) {
       StatusOr<std::vector<ParticleState>> cached = LoadBed(cache_file, scene.ParticleCount());

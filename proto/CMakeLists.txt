@@ -7,6 +7,7 @@ file(MAKE_DIRECTORY ${DRUM_PROTO_GEN_DIR})
 
 set(DRUM_PROTO_FILES
   drum/v1/drum_service.proto
+  drum/v1/worker_service.proto
   grpc/health/v1/health.proto
 )
 

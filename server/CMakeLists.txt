@@ -8,13 +8,19 @@ add_library(drum_server STATIC
   run_hub.cc
   scene_conversion.cc
   simulation_service.cc
+  stream_quota.cc
   sweep_conversion.cc
   sweep_coordinator.cc
   sweep_fits.cc
   sweep_spec.cc
   sweep_watch.cc
   watch_reactor.cc
+  run_attempt.cc
+  worker_main.cc
   worker_pool.cc
+  worker_process.cc
+  worker_service.cc
+  worker_session.cc
 )
 target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_server

@@ -24,7 +24,10 @@
 #include "server/simulation_service.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
+#include "server/worker_main.h"
 #include "server/worker_pool.h"
+#include "server/worker_service.h"
+#include "server/worker_session.h"
 #include "storage/run_store.h"
 
 namespace drum::server {
@@ -73,6 +76,32 @@ void RemoveStaleCheckpoints(storage::RunStore* store, const std::string& dir) {
   }
 }
 
+// A private directory for the daemon's worker socket (mode 0700: only the
+// daemon's user can reach the socket; a worker also needs its attempt's
+// secret). Removed, with the socket, when the daemon exits.
+class PrivateDir {
+ public:
+  PrivateDir() {
+    std::string tmpl = (std::filesystem::temp_directory_path() / "drumsimd-XXXXXX").string();
+    if (mkdtemp(tmpl.data()) != nullptr) path_ = tmpl;
+  }
+  ~PrivateDir() {
+    std::error_code ec;
+    if (!path_.empty()) std::filesystem::remove_all(path_, ec);
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// This executable (the worker processes are `<it> worker ...`).
+std::string SelfExecutable() {
+  std::error_code ec;
+  std::filesystem::path p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : p.string();
+}
+
 }  // namespace
 
 int RunDaemon(const DaemonConfig& config) {
@@ -83,12 +112,32 @@ int RunDaemon(const DaemonConfig& config) {
   // Our grpc.health.v1.Health (server/health_service.h) instead of gRPC's
   // default, which would report SERVING before the store has recovered.
   grpc::EnableDefaultHealthCheckService(false);
-  HealthService health_service({drum::v1::DrumService::service_full_name()});
+  StreamQuota stream_quota(config.max_streams_per_client, "--max-streams-per-client");
+  HealthService::Options health_options;
+  health_options.quota = &stream_quota;
+  HealthService health_service({drum::v1::DrumService::service_full_name()}, health_options);
   if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
   SimulationService::Options service_options;
   service_options.queue_limit = config.queue_limit;
+  service_options.stream_quota = &stream_quota;
   SimulationService service(service_options);
+
+  // Engines run in worker processes that reach the daemon on a private unix
+  // socket (server/worker_main.h); a crash of one ends only its run.
+  WorkerSessions worker_sessions;
+  WorkerPool* pool_for_workers = nullptr;  // set once the pool exists, before any worker starts
+  WorkerService worker_service(&worker_sessions, [&pool_for_workers](const std::string& id) {
+    if (pool_for_workers != nullptr) pool_for_workers->Cancel(id);
+  });
+  PrivateDir private_dir;
+  const std::string worker_binary = SelfExecutable();
+  if (private_dir.path().empty() || worker_binary.empty()) {
+    spdlog::critical("cannot prepare the worker processes (a private directory under {}, /proc/self/exe)",
+                     std::filesystem::temp_directory_path().string());
+    return 1;
+  }
+  const std::string worker_address = "unix:" + private_dir.path() + "/worker.sock";
 
   grpc::ServerBuilder builder;
   if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
@@ -96,8 +145,10 @@ int RunDaemon(const DaemonConfig& config) {
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   int port = 0;
   builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(worker_address, grpc::InsecureServerCredentials());
   builder.RegisterService(&service);
   builder.RegisterService(&health_service);
+  builder.RegisterService(&worker_service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
     spdlog::critical("cannot listen on {}", config.listen);
@@ -176,7 +227,11 @@ int RunDaemon(const DaemonConfig& config) {
   pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
     sweeps.NotifyRunChanged(run.sweep_id);
   };
+  pool_options.worker_command = worker_binary;
+  pool_options.worker_address = worker_address;
+  pool_options.sessions = &worker_sessions;
   WorkerPool pool(store.get(), &hub, pool_options);
+  pool_for_workers = &pool;
   service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
   sweeps.Start();
   pool.Start();
@@ -213,6 +268,10 @@ int RunDaemon(const DaemonConfig& config) {
 }
 
 int DaemonMain(int argc, char** argv) {
+  // `drumsimd worker ...`: one engine process for the daemon's executor.
+  if (argc > 1 && std::string(argv[1]) == "worker") {
+    return WorkerMain(std::vector<std::string>(argv + 2, argv + argc));
+  }
   // Block the drain signals before any thread exists, so every thread inherits
   // the mask and RunDaemon's sigwait receives them.
   const sigset_t signals = DrainSignals();

@@ -92,6 +92,9 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "drain_grace_ms") {
       if (!v.is_number_integer()) return KeyError(k, "an integer", v);
       c->drain_grace_ms = v.get<int64_t>();
+    } else if (k == "max_streams_per_client") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->max_streams_per_client = v.get<int64_t>();
     } else if (k == "drain_timeout") {
       if (!v.is_number()) return KeyError(k, "a number of seconds", v);
       c->drain_timeout = v.get<double>();
@@ -124,6 +127,7 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"drain_timeout", c.drain_timeout},
           {"startup_delay_ms", c.startup_delay_ms},
           {"drain_grace_ms", c.drain_grace_ms},
+          {"max_streams_per_client", c.max_streams_per_client},
           {"port_file", c.port_file}};
 }
 
@@ -136,6 +140,10 @@ Status ValidateConfig(const DaemonConfig& c) {
   if (c.drain_grace_ms < 0) {
     return Status::InvalidArgument("drain_grace_ms: " + std::to_string(c.drain_grace_ms) +
                                    " is out of range; allowed >= 0");
+  }
+  if (c.max_streams_per_client < 0 || c.max_streams_per_client > 100000) {
+    return Status::InvalidArgument("max_streams_per_client: " + std::to_string(c.max_streams_per_client) +
+                                   " is out of range; allowed [0, 100000] (0 = no limit)");
   }
   if (!(c.checkpoint_interval >= 0)) {
     return Status::InvalidArgument("checkpoint_interval: " + std::to_string(c.checkpoint_interval) +
@@ -204,6 +212,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       "--drain-grace-ms", flags.drain_grace_ms,
       "at SIGTERM, report NOT_SERVING (and refuse new runs) this long before stopping the "
       "engines, so load balancers move away first (default 0)");
+  auto* max_streams = app.add_option(
+      "--max-streams-per-client", flags.max_streams_per_client,
+      "open WatchRun, WatchSweep and health Watch streams one client (user, or host) may hold at once; "
+      "0 = no limit (default 256)");
   auto* port_file =
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
@@ -258,6 +270,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (startup_delay->count() > 0) config.startup_delay_ms = flags.startup_delay_ms;
   if (drain_grace->count() > 0) config.drain_grace_ms = flags.drain_grace_ms;
   if (port_file->count() > 0) config.port_file = flags.port_file;
+  if (max_streams->count() > 0) config.max_streams_per_client = flags.max_streams_per_client;
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);

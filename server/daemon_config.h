@@ -42,6 +42,7 @@ struct DaemonConfig {
   int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)
   int64_t drain_grace_ms = 0;      // at a drain: NOT_SERVING this long before the engines stop
   std::string port_file;           // if set, the bound port is written there once listening
+  int64_t max_streams_per_client = 256;  // open Watch streams per client (user or host); 0 = none
 };
 
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.

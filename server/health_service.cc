@@ -1,79 +1,175 @@
 #include "server/health_service.h"
 
-#include <chrono>
+#include <memory>
+#include <optional>
+#include <utility>
 
 namespace drum::server {
 
 using grpc::health::v1::HealthCheckRequest;
 using grpc::health::v1::HealthCheckResponse;
 
-HealthService::HealthService(const std::vector<std::string>& services) {
+// One open Watch. Owned by gRPC until OnDone, which unregisters and deletes it.
+// Lock order: HealthService::mu_ before Watcher::mu_.
+class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheckResponse> {
+ public:
+  Watcher(HealthService* service, std::string name, StreamQuota::Ticket ticket)
+      : service_(service), name_(std::move(name)), ticket_(std::move(ticket)) {}
+
+  const std::string& name() const { return name_; }
+
+  // The status is now `status`; after sending it, end the stream if `last`.
+  void Notify(ServingStatus status, bool last) {
+    std::lock_guard<std::mutex> lock(mu_);
+    pending_ = status;
+    if (last) finish_requested_ = true;
+    PumpLocked();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    writing_ = false;
+    if (!ok) {
+      FinishLocked(grpc::Status::CANCELLED);  // the client went away
+      return;
+    }
+    PumpLocked();
+  }
+  void OnCancel() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    finish_requested_ = true;
+    pending_.reset();
+    PumpLocked();
+  }
+  void OnDone() override {
+    service_->Unregister(this);
+    delete this;
+  }
+
+ private:
+  // Requires mu_: starts the next write, or finishes when asked and idle.
+  void PumpLocked() {
+    if (writing_ || finished_) return;
+    if (pending_.has_value() && (!sent_any_ || *pending_ != last_sent_)) {
+      response_.set_status(*pending_);
+      last_sent_ = *pending_;
+      sent_any_ = true;
+      pending_.reset();
+      writing_ = true;
+      StartWrite(&response_);
+      return;
+    }
+    pending_.reset();
+    if (finish_requested_) FinishLocked(grpc::Status::OK);
+  }
+  void FinishLocked(const grpc::Status& status) {
+    if (finished_) return;
+    finished_ = true;
+    Finish(status);
+  }
+
+  HealthService* const service_;
+  const std::string name_;
+  StreamQuota::Ticket ticket_;  // released with the watcher
+  std::mutex mu_;
+  HealthCheckResponse response_;         // GUARDED_BY(mu_): the write in flight
+  std::optional<ServingStatus> pending_;  // GUARDED_BY(mu_)
+  ServingStatus last_sent_ = HealthCheckResponse::UNKNOWN;  // GUARDED_BY(mu_)
+  bool sent_any_ = false;           // GUARDED_BY(mu_)
+  bool writing_ = false;            // GUARDED_BY(mu_)
+  bool finish_requested_ = false;   // GUARDED_BY(mu_)
+  bool finished_ = false;           // GUARDED_BY(mu_)
+};
+
+namespace {
+
+// A stream that ends at once with `status`.
+class RefusedWatch final : public grpc::ServerWriteReactor<HealthCheckResponse> {
+ public:
+  explicit RefusedWatch(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+HealthService::HealthService(const std::vector<std::string>& services, Options options) : options_(options) {
   status_[""] = HealthCheckResponse::NOT_SERVING;
   for (const std::string& s : services) status_[s] = HealthCheckResponse::NOT_SERVING;
 }
 
+HealthService::~HealthService() = default;
+
+HealthService::ServingStatus HealthService::StatusOfLocked(const std::string& service) const {
+  auto it = status_.find(service);
+  return it == status_.end() ? HealthCheckResponse::SERVICE_UNKNOWN : it->second;
+}
+
+void HealthService::NotifyAllLocked() {
+  for (Watcher* w : watchers_) w->Notify(StatusOfLocked(w->name()), shutdown_);
+}
+
 void HealthService::SetServing(bool serving) {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (shutdown_) return;
-    for (auto& [name, status] : status_) {
-      status = serving ? HealthCheckResponse::SERVING : HealthCheckResponse::NOT_SERVING;
-    }
-    ++version_;
+  std::lock_guard<std::mutex> lock(mu_);
+  if (shutdown_) return;
+  for (auto& [name, status] : status_) {
+    status = serving ? HealthCheckResponse::SERVING : HealthCheckResponse::NOT_SERVING;
   }
-  changed_.notify_all();
+  NotifyAllLocked();
 }
 
 void HealthService::Shutdown() {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (shutdown_) return;
-    shutdown_ = true;
-    for (auto& [name, status] : status_) status = HealthCheckResponse::NOT_SERVING;
-    ++version_;
-  }
-  changed_.notify_all();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (shutdown_) return;
+  shutdown_ = true;
+  for (auto& [name, status] : status_) status = HealthCheckResponse::NOT_SERVING;
+  NotifyAllLocked();
 }
 
-grpc::Status HealthService::Check(grpc::ServerContext* /*context*/, const HealthCheckRequest* request,
-                                  HealthCheckResponse* response) {
+int64_t HealthService::OpenWatches() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(watchers_.size());
+}
+
+void HealthService::Unregister(Watcher* watcher) {
+  std::lock_guard<std::mutex> lock(mu_);
+  watchers_.erase(watcher);
+}
+
+grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* context,
+                                               const HealthCheckRequest* request, HealthCheckResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   std::lock_guard<std::mutex> lock(mu_);
   auto it = status_.find(request->service());
   if (it == status_.end()) {
-    return grpc::Status(grpc::StatusCode::NOT_FOUND, "unknown service \"" + request->service() + "\"");
+    reactor->Finish(grpc::Status(grpc::StatusCode::NOT_FOUND,
+                                 "unknown service \"" + request->service().substr(0, 200) + "\""));
+    return reactor;
   }
   response->set_status(it->second);
-  return grpc::Status::OK;
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
 }
 
-grpc::Status HealthService::Watch(grpc::ServerContext* context, const HealthCheckRequest* request,
-                                  grpc::ServerWriter<HealthCheckResponse>* writer) {
-  bool first = true;
-  ServingStatus last = HealthCheckResponse::UNKNOWN;
-  uint64_t seen = 0;
-  while (true) {
-    ServingStatus now;
-    bool done;
-    {
-      std::unique_lock<std::mutex> lock(mu_);
-      // Wake on a change, at shutdown, or every 200 ms to notice a client that left.
-      changed_.wait_for(lock, std::chrono::milliseconds(first ? 0 : 200),
-                        [&] { return version_ != seen || shutdown_; });
-      seen = version_;
-      auto it = status_.find(request->service());
-      now = it == status_.end() ? HealthCheckResponse::SERVICE_UNKNOWN : it->second;
-      done = shutdown_;
+grpc::ServerWriteReactor<HealthCheckResponse>* HealthService::Watch(grpc::CallbackServerContext* context,
+                                                                    const HealthCheckRequest* request) {
+  StreamQuota::Ticket ticket;
+  if (options_.quota != nullptr) {
+    StatusOr<StreamQuota::Ticket> got = options_.quota->Acquire(StreamQuota::ClientOf(*context));
+    if (!got.ok()) {
+      return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, got.status().message()));
     }
-    if (context->IsCancelled()) return grpc::Status::CANCELLED;
-    if (first || now != last) {
-      HealthCheckResponse response;
-      response.set_status(now);
-      if (!writer->Write(response)) return grpc::Status::CANCELLED;  // the client went away
-      last = now;
-      first = false;
-    }
-    if (done) return grpc::Status::OK;
+    ticket = std::move(*got);
   }
+  std::lock_guard<std::mutex> lock(mu_);
+  if (static_cast<int64_t>(watchers_.size()) >= options_.max_watches) {
+    return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                         "too many open health watches (" + std::to_string(watchers_.size()) +
+                                             ", limit " + std::to_string(options_.max_watches) + ")"));
+  }
+  auto* watcher = new Watcher(this, request->service(), std::move(ticket));
+  watchers_.insert(watcher);
+  watcher->Notify(StatusOfLocked(request->service()), shutdown_);
+  return watcher;
 }
 
 }  // namespace drum::server

@@ -5,10 +5,12 @@
 // ("") and for each registered service name ("drum.v1.DrumService"); other names
 // are NOT_FOUND (Check) or SERVICE_UNKNOWN (Watch), as the protocol says.
 //
-// Watch is a synchronous handler: one gRPC sync thread per open watch, which
-// sends the current status, then every change, and ends when the client goes
-// away or at Shutdown. Health watchers are few (load balancers, probes), and a
-// blocking loop keeps the code free of reactor lifetimes.
+// Callback API: an open Watch is a reactor, not a thread. It sends the current
+// status, then every change (at most one write in flight; a change that comes
+// while a write is in flight replaces any older unsent one, so a slow watcher
+// sees the latest status, never a backlog), and ends when the client goes
+// away or at Shutdown. Open watches are capped (Options::max_watches, and per
+// client by the StreamQuota the daemon passes); beyond: RESOURCE_EXHAUSTED.
 //
 // Thread-safety: all public methods are safe from any thread. Call Shutdown()
 // before Server::Shutdown so open watches end (after sending NOT_SERVING).
@@ -17,39 +19,56 @@
 
 #include <grpcpp/grpcpp.h>
 
-#include <condition_variable>
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "server/stream_quota.h"
 
 namespace drum::server {
 
-class HealthService final : public grpc::health::v1::Health::Service {
+class HealthService final : public grpc::health::v1::Health::CallbackService {
  public:
   using ServingStatus = grpc::health::v1::HealthCheckResponse::ServingStatus;
 
+  struct Options {
+    int64_t max_watches = 10000;     // open Watch streams in all
+    StreamQuota* quota = nullptr;    // per-client stream cap (may be null: none)
+  };
+
   // `services`: the names answered besides "" (every name starts NOT_SERVING).
-  explicit HealthService(const std::vector<std::string>& services);
+  explicit HealthService(const std::vector<std::string>& services) : HealthService(services, Options()) {}
+  HealthService(const std::vector<std::string>& services, Options options);
+  ~HealthService() override;
 
   // Sets every name to SERVING or NOT_SERVING; open watches send the change.
   void SetServing(bool serving);
   // NOT_SERVING for good; open and later watches end after sending it.
   void Shutdown();
+  // Watch streams open now.
+  int64_t OpenWatches() const;
 
-  grpc::Status Check(grpc::ServerContext* context, const grpc::health::v1::HealthCheckRequest* request,
-                     grpc::health::v1::HealthCheckResponse* response) override;
-  grpc::Status Watch(grpc::ServerContext* context, const grpc::health::v1::HealthCheckRequest* request,
-                     grpc::ServerWriter<grpc::health::v1::HealthCheckResponse>* writer) override;
+  grpc::ServerUnaryReactor* Check(grpc::CallbackServerContext* context,
+                                  const grpc::health::v1::HealthCheckRequest* request,
+                                  grpc::health::v1::HealthCheckResponse* response) override;
+  grpc::ServerWriteReactor<grpc::health::v1::HealthCheckResponse>* Watch(
+      grpc::CallbackServerContext* context, const grpc::health::v1::HealthCheckRequest* request) override;
 
  private:
-  std::mutex mu_;
-  std::condition_variable changed_;
+  class Watcher;
+  void Unregister(Watcher* watcher);
+  // Requires mu_.
+  ServingStatus StatusOfLocked(const std::string& service) const;
+  void NotifyAllLocked();
+
+  const Options options_;
+  mutable std::mutex mu_;
   std::map<std::string, ServingStatus> status_;  // GUARDED_BY(mu_)
-  uint64_t version_ = 0;                         // GUARDED_BY(mu_): bumped on every change
+  std::set<Watcher*> watchers_;                  // GUARDED_BY(mu_)
   bool shutdown_ = false;                        // GUARDED_BY(mu_)
 };
 

@@ -103,7 +103,7 @@ std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state) {
   }
 }
 
-drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count) {
+drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count, bool with_scene) {
   drum::v1::Run run;
   run.set_id(r.id);
   run.set_state(RunStateToProto(r.state));
@@ -121,7 +121,7 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count) {
   }
   run.set_worker(r.worker);
   if (!r.summary_json.empty()) SummaryFromJson(r.summary_json, run.mutable_summary());
-  run.set_scene_json(r.scene_json);
+  if (with_scene) run.set_scene_json(r.scene_json);
   run.set_request_id(r.request_id);
   run.set_attempts(r.attempts);
   run.set_interruptions(r.interruptions);
@@ -157,6 +157,33 @@ drum::v1::RunProgress ProgressToProto(const engine::Progress& p) {
   out.set_steps_per_second(p.steps_per_second);
   out.set_eta_seconds(p.eta_seconds);
   return out;
+}
+
+engine::Sample SampleFromProto(const drum::v1::Sample& m) {
+  engine::Sample s;
+  s.index = m.index();
+  s.time = m.time();
+  s.step = m.step();
+  s.kinetic_translational = m.kinetic_translational();
+  s.kinetic_rotational = m.kinetic_rotational();
+  s.kinetic_rigid = m.kinetic_rigid();
+  s.potential = m.potential();
+  s.com_x = m.com_x();
+  s.com_y = m.com_y();
+  s.com_z = m.com_z();
+  s.surface_angle = m.surface_angle();
+  return s;
+}
+
+engine::Progress ProgressFromProto(const drum::v1::RunProgress& m) {
+  engine::Progress p;
+  p.phase = m.phase() == "settling" ? "settling" : m.phase() == "running" ? "running" : "";
+  p.sim_time = m.sim_time();
+  p.end_time = m.end_time();
+  p.step = m.step();
+  p.steps_per_second = m.steps_per_second();
+  p.eta_seconds = m.eta_seconds();
+  return p;
 }
 
 }  // namespace drum::server

@@ -24,10 +24,16 @@ std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);
 // The proto Run for a stored record. `sample_count` fills Run.sample_count.
 // summary_json (written by SummaryToJson) fills Run.summary; progress is set only
 // while the run is RUNNING.
-drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count);
+// `with_scene` false gives the basic view (RUN_VIEW_BASIC: no scene_json).
+drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count, bool with_scene = true);
 
 drum::v1::Sample SampleToProto(const engine::Sample& sample);
 drum::v1::RunProgress ProgressToProto(const engine::Progress& progress);
+// The inverses (a worker process's samples and progress reach the daemon as
+// messages). Progress::phase points at a static string: "settling",
+// "running", or "" for anything else.
+engine::Sample SampleFromProto(const drum::v1::Sample& sample);
+engine::Progress ProgressFromProto(const drum::v1::RunProgress& progress);
 
 // The JSON stored as RunRecord::summary_json: the engine summary plus, when the
 // analysis classified the run, "regime". Keys: delta_k_min (null when not valid),

@@ -63,6 +63,7 @@ class WatchSession : public std::enable_shared_from_this<WatchSession> {
     std::string run_id;
     int64_t from_index = 0;
     bool stored_only = false;      // WatchRunRequest.stored_only
+    bool full_view = false;        // the final record carries scene_json (RUN_VIEW_FULL)
     size_t buffer_capacity = 256;  // messages buffered for this watcher (>= 2)
   };
 

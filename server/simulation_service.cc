@@ -95,7 +95,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
         if (!existing.ok()) return existing.status();
         if (existing->has_value()) {
           DRUM_RETURN_IF_ERROR(check_same_scene(**existing));
-          *response = RunToProto(**existing, store_->SampleCount((*existing)->id));
+          *response = RunToProto(**existing, store_->SampleCount((*existing)->id), request.view() != drum::v1::RUN_VIEW_BASIC);
           return Status::Ok();
         }
       }
@@ -110,13 +110,13 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
-    *response = RunToProto(*record, store_->SampleCount(record->id));
+    *response = RunToProto(*record, store_->SampleCount(record->id), request.view() != drum::v1::RUN_VIEW_BASIC);
     return Status::Ok();
   }
   spdlog::info("run {} QUEUED{}", record->id,
                request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
   pool_->Notify();
-  *response = RunToProto(*record, 0);
+  *response = RunToProto(*record, 0, request.view() != drum::v1::RUN_VIEW_BASIC);
   return Status::Ok();
 }
 
@@ -126,7 +126,7 @@ Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   StatusOr<storage::RunRecord> record = store_->GetRun(request.run_id());
   if (!record.ok()) return record.status();
-  *response = RunToProto(*record, store_->SampleCount(record->id));
+  *response = RunToProto(*record, store_->SampleCount(record->id), request.view() != drum::v1::RUN_VIEW_BASIC);
   return Status::Ok();
 }
 
@@ -145,7 +145,8 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
   StatusOr<std::vector<storage::RunRecord>> runs =
       store_->ListRuns(state, request.page_size(), request.page_token(), &next);
   if (!runs.ok()) return runs.status();
-  for (const auto& r : *runs) *response->add_runs() = RunToProto(r, store_->SampleCount(r.id));
+  const bool full = request.view() == drum::v1::RUN_VIEW_FULL;
+  for (const auto& r : *runs) *response->add_runs() = RunToProto(r, store_->SampleCount(r.id), full);
   response->set_next_page_token(next);
   return Status::Ok();
 }
@@ -166,7 +167,7 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
                                         storage::RunStateName(current->state) +
                                         "; only queued or running runs can be cancelled");
     }
-    *response = RunToProto(*current, store_->SampleCount(id));
+    *response = RunToProto(*current, store_->SampleCount(id), false);
     return Status::Ok();
   }
   if (record->state == storage::RunState::kRunning) {
@@ -180,7 +181,7 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
     // the sweep (an enqueue; it never blocks here).
     if (sweeps_ != nullptr) sweeps_->NotifyRunChanged(record->sweep_id);
   }
-  *response = RunToProto(*record, store_->SampleCount(id));
+  *response = RunToProto(*record, store_->SampleCount(id), false);
   return Status::Ok();
 }
 
@@ -208,9 +209,19 @@ grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerConte
   return FinishUnary(context, DoCancelRun(*request, response));
 }
 
+Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context, StreamQuota::Ticket* ticket) {
+  if (options_.stream_quota == nullptr) return Status::Ok();
+  StatusOr<StreamQuota::Ticket> got = options_.stream_quota->Acquire(StreamQuota::ClientOf(context));
+  if (!got.ok()) return got.status();
+  *ticket = std::move(*got);
+  return Status::Ok();
+}
+
 grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
-    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchRunRequest* request) {
-  Status s = CheckAttached();
+    grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) {
+  StreamQuota::Ticket ticket;
+  Status s = AcquireStream(*context, &ticket);
+  if (s.ok()) s = CheckAttached();
   if (s.ok()) s = CheckRunId(request->run_id());
   if (s.ok() && request->from_index() < 0) {
     s = Status::InvalidArgument("from_index: must be >= 0, got " +
@@ -221,8 +232,9 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
   options.run_id = request->run_id();
   options.from_index = request->from_index();
   options.stored_only = request->stored_only();
+  options.full_view = request->view() == drum::v1::RUN_VIEW_FULL;
   options.buffer_capacity = options_.watch_buffer;
-  return WatchReactor::Create(hub_, std::move(options));
+  return WatchReactor::Create(hub_, std::move(options), std::move(ticket));
 }
 
 Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
@@ -369,12 +381,14 @@ grpc::ServerUnaryReactor* SimulationService::ListSweeps(
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
-    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchSweepRequest* request) {
-  Status s = CheckSweepsAttached();
+    grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) {
+  StreamQuota::Ticket ticket;
+  Status s = AcquireStream(*context, &ticket);
+  if (s.ok()) s = CheckSweepsAttached();
   if (s.ok() && request->sweep_id().empty()) s = Status::InvalidArgument("sweep_id: required");
   if (!s.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(s));
   // The first poll (on the hub's thread) answers NOT_FOUND for an unknown sweep.
-  return sweep_watch_->Watch(request->sweep_id());
+  return sweep_watch_->Watch(request->sweep_id(), std::move(ticket));
 }
 
 }  // namespace drum::server

@@ -21,6 +21,7 @@
 
 #include "drum/v1/drum_service.grpc.pb.h"
 #include "server/run_hub.h"
+#include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
 #include "server/worker_pool.h"
@@ -33,6 +34,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   struct Options {
     int64_t queue_limit = 1000;  // queued runs at most; <= 0: unlimited
     size_t watch_buffer = 256;   // messages buffered per WatchRun stream
+    StreamQuota* stream_quota = nullptr;  // per-client cap on open Watch streams (null: none)
   };
 
   explicit SimulationService(Options options) : options_(options) {}
@@ -92,6 +94,8 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   Status DoCancelSweep(const drum::v1::CancelSweepRequest& request, drum::v1::Sweep* response);
 
  private:
+  // Takes the caller's slot for one more open stream (RESOURCE_EXHAUSTED beyond the cap).
+  Status AcquireStream(const grpc::CallbackServerContext& context, StreamQuota::Ticket* ticket);
   Status CheckAttached() const;
   Status CheckSweepsAttached() const;
 

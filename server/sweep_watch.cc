@@ -29,8 +29,8 @@ class SweepWatchReactor final : public grpc::ServerWriteReactor<drum::v1::WatchS
     SweepWatchReactor* const reactor_;
   };
 
-  explicit SweepWatchReactor(const std::string& sweep_id)
-      : session_(std::make_shared<Session>(this, sweep_id)) {}
+  SweepWatchReactor(const std::string& sweep_id, StreamQuota::Ticket ticket)
+      : session_(std::make_shared<Session>(this, sweep_id)), ticket_(std::move(ticket)) {}
 
   const std::shared_ptr<Session>& session() const { return session_; }
 
@@ -40,6 +40,7 @@ class SweepWatchReactor final : public grpc::ServerWriteReactor<drum::v1::WatchS
 
  private:
   std::shared_ptr<Session> session_;
+  StreamQuota::Ticket ticket_;  // the client's stream slot, released with the reactor
 };
 
 grpc::Status EndStatusFor(const drum::v1::Sweep& sweep) {
@@ -178,8 +179,8 @@ SweepWatchHub::~SweepWatchHub() {
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SweepWatchHub::Watch(
-    const std::string& sweep_id) {
-  auto* reactor = new SweepWatchReactor(sweep_id);
+    const std::string& sweep_id, StreamQuota::Ticket ticket) {
+  auto* reactor = new SweepWatchReactor(sweep_id, std::move(ticket));
   Add(reactor->session());
   return reactor;
 }

@@ -27,6 +27,7 @@
 #include <string>
 #include <thread>
 
+#include "server/stream_quota.h"
 #include "drum/v1/drum_service.pb.h"
 #include "storage/run_store.h"
 
@@ -93,7 +94,9 @@ class SweepWatchHub {
   SweepWatchHub& operator=(const SweepWatchHub&) = delete;
 
   // A new WatchSweep stream (gRPC owns the reactor; it deletes itself in OnDone).
-  grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* Watch(const std::string& sweep_id);
+  // `ticket`: the caller's StreamQuota slot, held until the stream ends.
+  grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* Watch(const std::string& sweep_id,
+                                                                StreamQuota::Ticket ticket = {});
   // Registers a session (Watch does; tests with a fake transport too) and polls it
   // at once. After Shutdown the session ends UNAVAILABLE.
   void Add(const std::shared_ptr<SweepWatchSession>& session);

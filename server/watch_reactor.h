@@ -11,6 +11,7 @@
 
 #include "drum/v1/drum_service.pb.h"
 #include "server/run_hub.h"
+#include "server/stream_quota.h"
 
 namespace drum::server {
 
@@ -18,7 +19,8 @@ class WatchReactor final : public grpc::ServerWriteReactor<drum::v1::WatchRunRes
  public:
   // Creates the reactor and starts streaming. gRPC owns the result: it is deleted
   // in OnDone. Return it from the WatchRun handler.
-  static WatchReactor* Create(RunHub* hub, WatchSession::Options options);
+  // `ticket`: the caller's StreamQuota slot, held until the stream ends.
+  static WatchReactor* Create(RunHub* hub, WatchSession::Options options, StreamQuota::Ticket ticket = {});
 
   void OnWriteDone(bool ok) override;
   void OnCancel() override;
@@ -29,6 +31,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<drum::v1::WatchRunRes
   WatchReactor() = default;
 
   std::shared_ptr<Session> session_;
+  StreamQuota::Ticket ticket_;
 };
 
 }  // namespace drum::server

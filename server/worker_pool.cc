@@ -7,13 +7,22 @@
 #include <cmath>
 #include <exception>
 #include <filesystem>
+#include <thread>
 #include <utility>
+
+#include <signal.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "server/run_conversion.h"
+#include "server/worker_process.h"
 
 namespace drum::server {
 
@@ -23,6 +32,28 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Makes <snapshots>/<run id> without following a link: in a folder that other
+// users can write to, someone may have planted a symlink there to make the
+// daemon write elsewhere. An existing real directory owned by the daemon's user
+// (a resumed run's) is kept; anything else is refused.
+Status MakeRunDirectory(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(dir).parent_path(), ec);
+  if (::mkdir(dir.c_str(), 0700) == 0) return Status::Ok();
+  const int err = errno;
+  struct stat st;
+  if (err == EEXIST && ::lstat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode) && !S_ISLNK(st.st_mode) &&
+      st.st_uid == ::geteuid()) {
+    return Status::Ok();
+  }
+  if (err == EEXIST) {
+    return Status::FailedPrecondition("the run's snapshot folder " + dir +
+                                      " already exists and is not a directory of the daemon's user (a symbolic "
+                                      "link?); refusing to write snapshots there");
+  }
+  return Status::Internal("cannot create the run's snapshot folder " + dir + ": " + std::strerror(err));
 }
 
 }  // namespace
@@ -54,6 +85,8 @@ void WorkerPool::CancelLocked(ActiveRun* run, bool user) {
   }
   // Release: an engine that sees cancel also sees checkpoint_and_stop.
   run->cancel.store(true, std::memory_order_release);
+  // A worker process hears it through its session (a cancel wins over a drain).
+  if (run->session) run->session->RequestStop(!run->user_cancel);
 }
 
 bool WorkerPool::FinishFromTwin(const std::string& worker, const storage::RunRecord& run) {
@@ -168,176 +201,162 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     active_.erase(id);
     return;
   }
-  const std::string checkpoint_path = CheckpointPath(id);
-  engine::RunOutcome outcome;
-  Status storage_error;
-  std::vector<engine::Sample> batch;
-  std::string replay_warning;  // set when a restart did not reproduce the stored samples
+  RunAttempt::Options attempt_options;
+  attempt_options.batch_samples = options_.batch_samples;
+  attempt_options.batch_seconds = options_.batch_seconds;
+  RunAttempt attempt(store_, hub_, run, attempt_options);
+  const std::string snapshot_dir = scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
+                                       ? options_.snapshot_root + "/" + id
+                                       : std::string();
+  AttemptOutcome outcome;
   if (!scene.ok()) {
     outcome.status = scene.status();
+  } else if (Status made = snapshot_dir.empty() ? Status::Ok() : MakeRunDirectory(snapshot_dir); !made.ok()) {
+    outcome.status = made;
+  } else if (options_.worker_command.empty()) {
+    outcome = RunInThread(*scene, snapshot_dir, &attempt, active);
   } else {
-    engine::RunOptions run_options;
-    run_options.bed_cache_dir = options_.bed_cache_dir;
-    if (scene->snapshot_interval > 0 && !options_.snapshot_root.empty()) {
-      run_options.snapshot_dir = options_.snapshot_root + "/" + id;
-    }
-    run_options.progress_interval = options_.progress_interval;
-    run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
-    run_options.checkpoint_path = checkpoint_path;
-    run_options.checkpoint_interval = options_.checkpoint_interval;
-
-    // A restarted run reproduces the samples stored by its earlier attempt
-    // (deterministic engine) and the store keeps those (INSERT OR IGNORE). Check
-    // that it really does: at the first sample that differs (another build, or
-    // a changed bed cache), the stored series from there on is replaced, so the
-    // store never holds a mix of two trajectories.
-    std::vector<engine::Sample> earlier;
-    if (run.attempts > 1) {
-      StatusOr<std::vector<engine::Sample>> stored = store_->ReadSamples(id, 0, 0);
-      if (stored.ok()) earlier = std::move(*stored);
-    }
-    bool replay_checked = earlier.empty();
-    auto same = [](const engine::Sample& a, const engine::Sample& b) {
-      auto eq = [](double x, double y) { return x == y || (std::isnan(x) && std::isnan(y)); };
-      return a.step == b.step && eq(a.time, b.time) && eq(a.kinetic_translational, b.kinetic_translational) &&
-             eq(a.kinetic_rotational, b.kinetic_rotational) && eq(a.kinetic_rigid, b.kinetic_rigid) &&
-             eq(a.potential, b.potential) && eq(a.com_x, b.com_x) && eq(a.com_y, b.com_y) &&
-             eq(a.com_z, b.com_z) && eq(a.surface_angle, b.surface_angle);
-    };
-    Clock::time_point last_flush = Clock::now();
-    auto flush = [&] {
-      last_flush = Clock::now();
-      if (batch.empty() || !storage_error.ok()) return;
-      Status s = store_->AppendSamples(id, batch);
-      if (!s.ok()) {
-        storage_error = s;
-        active->cancel.store(true, std::memory_order_relaxed);
-        spdlog::error("run {}: cannot store samples: {}", id, s.ToString());
-      } else {
-        hub_->SetPersisted(id, batch.back().index + 1);
-      }
-      batch.clear();
-    };
-    engine::RunCallbacks callbacks;
-    callbacks.cancel = &active->cancel;
-    callbacks.checkpoint_and_stop = &active->checkpoint_and_stop;
-    // A checkpoint may only cover samples that are durable in the store.
-    callbacks.before_checkpoint = [&] {
-      flush();
-      return storage_error.ok();
-    };
-    callbacks.on_sample = [&](const engine::Sample& sample) {
-      if (!replay_checked) {
-        const size_t k = static_cast<size_t>(sample.index);
-        if (k >= earlier.size()) {
-          replay_checked = true;
-        } else if (!same(sample, earlier[k])) {
-          replay_checked = true;
-          Status d = store_->DeleteSamplesFrom(id, sample.index);
-          replay_warning = "the restarted run's sample " + std::to_string(sample.index) +
-                           " differs from the one stored by its earlier attempt (another build?); the stored "
-                           "samples from index " + std::to_string(sample.index) + " on were replaced" +
-                           (d.ok() ? "" : " (failed: " + d.ToString() + ")");
-          spdlog::warn("run {}: {}", id, replay_warning);
-          earlier.clear();
-        }
-      }
-      hub_->Publish(id, sample);
-      batch.push_back(sample);
-      if (batch.size() >= options_.batch_samples ||
-          SecondsSince(last_flush) >= options_.batch_seconds) {
-        flush();
-      }
-    };
-    callbacks.on_progress = [&](const engine::Progress& p) {
-      hub_->PublishProgress(id, p);
-      if (SecondsSince(last_flush) >= options_.batch_seconds) flush();
-      bool requested = false;
-      Status s =
-          store_->UpdateProgress(id, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds,
-                                 p.phase != nullptr ? p.phase : "", &requested);
-      if (!s.ok()) spdlog::warn("run {}: cannot record progress: {}", id, s.ToString());
-      if (requested) {
-        std::lock_guard<std::mutex> lock(mu_);
-        CancelLocked(active.get(), /*user=*/true);
-      }
-    };
-    try {
-      outcome = engine::RunScene(*scene, run_options, callbacks);
-    } catch (const std::exception& e) {
-      outcome.status = Status::Internal(std::string("engine exception: ") + e.what());
-    }
-    flush();
+    outcome = RunInProcess(worker, snapshot_dir, &attempt, active);
   }
+  StopReasons stop;
+  {
+    // The engine has stopped: from here a cancel is too late (the run is no
+    // longer running here when its final state becomes visible).
+    std::lock_guard<std::mutex> lock(mu_);
+    stop.user_cancel = active->user_cancel;
+    stop.drain = active->drain;
+    active_.erase(id);
+  }
+  const bool terminal = attempt.Conclude(outcome, stop, CheckpointPath(id), worker);
+  hub_->Deactivate(id);
+  if (terminal && options_.on_run_changed) options_.on_run_changed(run);
+}
 
-  bool user_cancel, drain;
+AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::string& snapshot_dir,
+                                       RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active) {
+  engine::RunOptions run_options;
+  run_options.bed_cache_dir = options_.bed_cache_dir;
+  run_options.snapshot_dir = snapshot_dir;
+  run_options.progress_interval = options_.progress_interval;
+  run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
+  run_options.checkpoint_path = CheckpointPath(attempt->run().id);
+  run_options.checkpoint_interval = options_.checkpoint_interval;
+  engine::RunCallbacks callbacks;
+  callbacks.cancel = &active->cancel;
+  callbacks.checkpoint_and_stop = &active->checkpoint_and_stop;
+  // A checkpoint may only cover samples that are durable in the store.
+  callbacks.before_checkpoint = [&] { return attempt->Flush(); };
+  callbacks.on_sample = [&](const engine::Sample& sample) {
+    attempt->OnSample(sample);
+    if (!attempt->storage_ok()) active->cancel.store(true, std::memory_order_relaxed);
+  };
+  callbacks.on_progress = [&](const engine::Progress& p) {
+    if (attempt->OnProgress(p)) {
+      std::lock_guard<std::mutex> lock(mu_);
+      CancelLocked(active.get(), /*user=*/true);
+    }
+    if (!attempt->storage_ok()) active->cancel.store(true, std::memory_order_relaxed);
+  };
+  engine::RunOutcome run;
+  try {
+    run = engine::RunScene(scene, run_options, callbacks);
+  } catch (const std::exception& e) {
+    run.status = Status::Internal(std::string("engine exception: ") + e.what());
+  }
+  AttemptOutcome outcome;
+  outcome.status = run.status;
+  if (run.status.ok() || run.status.code() == StatusCode::kDiverged) {
+    outcome.summary_json = engine::RunSummaryToJson(run.summary).dump();
+  }
+  outcome.checkpointed_at_stop = run.summary.checkpointed_at_stop;
+  outcome.resumed_from_step = run.summary.resumed_from_step;
+  return outcome;
+}
+
+AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::string& snapshot_dir,
+                                        RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active) {
+  const std::string& id = attempt->run().id;
+  drum::v1::WorkAssignment assignment;
+  assignment.set_scene_json(attempt->run().scene_json);
+  assignment.set_bed_cache_dir(options_.bed_cache_dir);
+  assignment.set_snapshot_dir(snapshot_dir);
+  assignment.set_checkpoint_path(CheckpointPath(id));
+  assignment.set_checkpoint_interval(options_.checkpoint_interval);
+  assignment.set_progress_interval(options_.progress_interval);
+  assignment.set_batch_samples(1);  // live: each sample reaches the watchers at once
+  const std::string secret = NewWorkerSecret();
+  auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
+  options_.sessions->Add(session);
   {
     std::lock_guard<std::mutex> lock(mu_);
-    user_cancel = active->user_cancel;
+    active->session = session;
+    if (active->cancel.load(std::memory_order_relaxed)) session->RequestStop(!active->user_cancel);
+  }
+
+  AttemptOutcome outcome;
+  WorkerProcess process;
+  Status started = process.Start(
+      {options_.worker_command, "worker", "--server", options_.worker_address, "--run", id, "--name", worker},
+      {"DRUMSIM_WORKER_SECRET=" + secret, "DRUMSIM_WORKER_PARENT_PID=" + std::to_string(getpid())});
+  std::optional<ChildExit> exit;
+  pid_t pid = -1;
+  if (!started.ok()) {
+    outcome.status = started;
+  } else {
+    pid = process.pid();
+    spdlog::debug("run {}: worker process {} started", id, pid);
+    // The child is reaped here; a worker asked to stop gets kill_grace_seconds
+    // before it is killed (it polls its stop flag every step).
+    std::optional<Clock::time_point> stop_seen;
+    bool killed = false;
+    while (!(exit = process.Poll()).has_value()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      if (!active->cancel.load(std::memory_order_relaxed) || killed) continue;
+      if (!stop_seen) stop_seen = Clock::now();
+      if (SecondsSince(*stop_seen) > options_.kill_grace_seconds) {
+        spdlog::warn("run {}: the worker (pid {}) did not stop within {} s of the request; killing it", id,
+                     process.pid(), options_.kill_grace_seconds);
+        process.Kill(SIGKILL);
+        killed = true;
+      }
+    }
+  }
+  // The worker's stream ends with the process; wait for its last messages.
+  std::optional<drum::v1::WorkerResult> result = session->Close(10.0);
+  session->Abandon();
+  options_.sessions->Remove(id);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    active->session.reset();
+  }
+  if (!started.ok()) return outcome;
+  if (result.has_value()) {
+    outcome.status = Status(static_cast<StatusCode>(result->status_code()), result->status_message());
+    outcome.summary_json = result->summary_json();
+    outcome.checkpointed_at_stop = result->checkpointed_at_stop();
+    outcome.resumed_from_step = result->resumed_from_step();
+    outcome.stopped_by_signal = result->stopped_by_signal();
+    if (!exit->signalled && exit->code == 0) return outcome;
+    spdlog::warn("run {}: the worker reported, then {}", id, DescribeExit(*exit));
+    return outcome;
+  }
+  bool drain, user_cancel;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
     drain = active->drain;
+    user_cancel = active->user_cancel;
   }
-  std::string summary;
-  if (scene.ok() && (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged)) {
-    nlohmann::json j = engine::RunSummaryToJson(outcome.summary);
-    if (!replay_warning.empty()) j["warnings"].push_back(replay_warning);
-    summary = j.dump();
-  }
-
-  storage::RunState final_state = storage::RunState::kFailed;
-  std::string reason;
-  bool leave_running = false;
-  if (!storage_error.ok()) {
-    reason = "storage: " + storage_error.ToString();
-  } else if (outcome.status.ok()) {
-    final_state = storage::RunState::kSucceeded;
-  } else if (outcome.status.code() == StatusCode::kCancelled) {
-    if (user_cancel || !drain) {
-      final_state = storage::RunState::kCancelled;
-      reason = "cancelled by request";
-    } else {
-      leave_running = true;
-    }
+  const std::string death =
+      "the worker process (pid " + std::to_string(pid) + ") " + DescribeExit(*exit) + " before it reported an outcome";
+  if (user_cancel) {
+    outcome.status = Status::Cancelled(death);
+  } else if (drain) {
+    outcome.status = Status::Cancelled(death + " (drained: the run continues from its last checkpoint)");
   } else {
-    reason = outcome.status.ToString();
+    outcome.status = Status::Internal(death);
   }
-
-  if (outcome.summary.resumed_from_step > 0) {
-    spdlog::info("run {} continued from its checkpoint at step {} on {}", id,
-                 outcome.summary.resumed_from_step, worker);
-  }
-  if (leave_running) {
-    Status s = store_->RequeueDrained(id);
-    if (!s.ok()) {
-      spdlog::error("run {}: cannot requeue after the drain: {} (the next start requeues it)", id,
-                    s.ToString());
-    } else if (outcome.summary.checkpointed_at_stop) {
-      spdlog::info("run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)",
-                   id, worker, outcome.status.message());
-    } else if (checkpoint_path.empty()) {
-      spdlog::info("run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
-                   worker);
-    } else {
-      spdlog::info("run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)",
-                   id, worker);
-    }
-  } else {
-    std::error_code ec;
-    if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
-    Status s = store_->FinishRun(id, final_state, reason, summary);
-    if (!s.ok()) {
-      spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),
-                    s.ToString());
-    } else if (final_state == storage::RunState::kSucceeded) {
-      spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker,
-                   outcome.summary.steps, outcome.summary.wall_seconds);
-    } else {
-      spdlog::info("run {} {} on {}: {}", id, storage::RunStateName(final_state), worker, reason);
-    }
-  }
-  hub_->Deactivate(id);
-  if (!leave_running && options_.on_run_changed) options_.on_run_changed(run);
-  std::lock_guard<std::mutex> lock(mu_);
-  active_.erase(id);
+  spdlog::warn("run {}: {}", id, death);
+  return outcome;
 }
 
 }  // namespace drum::server

@@ -1,8 +1,14 @@
-// WorkerPool: the threads that run simulations. Each worker claims the oldest
-// queued run from the store (the queue is persistent: it is the store's QUEUED
-// runs), runs it with engine::RunScene on its own thread, streams its samples to
-// the RunHub and persists them in batches, and records progress and the outcome.
-// Runs are independent: a slow, failing or throwing run occupies only its worker.
+// WorkerPool: the local executor. Each of its threads claims the oldest queued
+// run from the store (the queue is persistent: it is the store's QUEUED runs)
+// and executes one attempt of it: in the daemon, as a worker process
+// (`drumsimd worker`, server/worker_main.h) that fetches its scene and streams
+// its samples back over WorkerService, so a crash of an engine (a signal, an
+// allocation failure) ends only that run, FAILED with the signal named, and
+// the daemon and every other run go on; in-process tests may run the engine on
+// the pool's thread instead (worker_command ""). Either way the attempt's
+// samples go through one RunAttempt (replay check, batches into the store,
+// live fan-out through the RunHub) and it ends in RunAttempt::Conclude.
+// Runs are independent: a slow, failing or crashing run occupies only its worker.
 //
 // Cancellation: Cancel() sets the flag the engine polls every step. Drain() stops
 // claiming and asks every running engine to checkpoint and stop: the engine
@@ -29,7 +35,9 @@
 #include <thread>
 #include <vector>
 
+#include "server/run_attempt.h"
 #include "server/run_hub.h"
+#include "server/worker_session.h"
 #include "storage/run_store.h"
 
 namespace drum::server {
@@ -58,6 +66,15 @@ class WorkerPool {
     // run left RUNNING by a drain), with the run's record as claimed. Must not
     // block (the daemon enqueues the run's sweep for the SweepCoordinator).
     std::function<void(const storage::RunRecord&)> on_run_changed;
+    // Worker processes: the drumsimd binary to start as `<command> worker
+    // --server <worker_address> --run ID` ("" = run engines on the pool's
+    // threads), the daemon's address for them (a private unix: socket), and
+    // the sessions table the daemon's WorkerService looks them up in.
+    std::string worker_command;
+    std::string worker_address;
+    WorkerSessions* sessions = nullptr;
+    // Wall s a worker asked to stop may take before it is killed (SIGKILL).
+    double kill_grace_seconds = 30;
   };
 
   // `store` and `hub` must outlive the pool.
@@ -86,12 +103,18 @@ class WorkerPool {
     std::atomic<bool> checkpoint_and_stop{false};  // set before cancel by a drain
     bool user_cancel = false;  // GUARDED_BY(mu_)
     bool drain = false;        // GUARDED_BY(mu_)
+    std::shared_ptr<WorkerSession> session;  // GUARDED_BY(mu_): its worker process's link
   };
 
   void WorkerLoop(int index);
   void Execute(const std::string& worker, const storage::RunRecord& run);
   // The reuse path of Execute: true if the run was finished from a twin.
   bool FinishFromTwin(const std::string& worker, const storage::RunRecord& run);
+  // One attempt's engine, on this thread or in a worker process.
+  AttemptOutcome RunInThread(const engine::Scene& scene, const std::string& snapshot_dir, RunAttempt* attempt,
+                             const std::shared_ptr<ActiveRun>& active);
+  AttemptOutcome RunInProcess(const std::string& worker, const std::string& snapshot_dir, RunAttempt* attempt,
+                              const std::shared_ptr<ActiveRun>& active);
   std::string CheckpointPath(const std::string& run_id) const;
   // Requires mu_.
   void CancelLocked(ActiveRun* run, bool user);

@@ -8,8 +8,10 @@ add_executable(server_tests
   worker_pool_test.cc
   scene_conversion_test.cc
   sweep_coordinator_test.cc
+  stream_limits_test.cc
   sweep_integration_test.cc
   test_util.cc
+  worker_isolation_test.cc
 )
 target_include_directories(server_tests PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(server_tests PRIVATE drum_server drum_client GTest::gtest_main Threads::Threads)

@@ -53,6 +53,7 @@ class DaemonProcess {
   // if killed, or -1 on timeout.
   int Wait(double seconds);
   bool running() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
 
   const std::string& address() const { return address_; }
   const std::string& store() const { return store_; }

@@ -1,0 +1,158 @@
+#include "server/run_attempt.h"
+
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <filesystem>
+#include <system_error>
+#include <utility>
+
+namespace drum::server {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+bool SameSample(const engine::Sample& a, const engine::Sample& b) {
+  auto eq = [](double x, double y) { return x == y || (std::isnan(x) && std::isnan(y)); };
+  return a.step == b.step && eq(a.time, b.time) && eq(a.kinetic_translational, b.kinetic_translational) &&
+         eq(a.kinetic_rotational, b.kinetic_rotational) && eq(a.kinetic_rigid, b.kinetic_rigid) &&
+         eq(a.potential, b.potential) && eq(a.com_x, b.com_x) && eq(a.com_y, b.com_y) &&
+         eq(a.com_z, b.com_z) && eq(a.surface_angle, b.surface_angle);
+}
+
+}  // namespace
+
+RunAttempt::RunAttempt(storage::RunStore* store, RunHub* hub, storage::RunRecord run, Options options)
+    : store_(store), hub_(hub), run_(std::move(run)), options_(options), last_flush_(Clock::now()) {
+  if (run_.attempts > 1) {
+    StatusOr<std::vector<engine::Sample>> stored = store_->ReadSamples(run_.id, 0, 0);
+    if (stored.ok()) earlier_ = std::move(*stored);
+  }
+  replay_checked_ = earlier_.empty();
+}
+
+void RunAttempt::OnSample(const engine::Sample& sample) {
+  if (!replay_checked_) {
+    const size_t k = static_cast<size_t>(sample.index);
+    if (sample.index < 0 || k >= earlier_.size()) {
+      replay_checked_ = true;
+    } else if (!SameSample(sample, earlier_[k])) {
+      replay_checked_ = true;
+      Status d = store_->DeleteSamplesFrom(run_.id, sample.index);
+      replay_warning_ = "the restarted run's sample " + std::to_string(sample.index) +
+                        " differs from the one stored by its earlier attempt (another build?); the stored "
+                        "samples from index " +
+                        std::to_string(sample.index) + " on were replaced" +
+                        (d.ok() ? "" : " (failed: " + d.ToString() + ")");
+      spdlog::warn("run {}: {}", run_.id, replay_warning_);
+      earlier_.clear();
+    }
+  }
+  hub_->Publish(run_.id, sample);
+  batch_.push_back(sample);
+  if (batch_.size() >= options_.batch_samples ||
+      std::chrono::duration<double>(Clock::now() - last_flush_).count() >= options_.batch_seconds) {
+    Flush();
+  }
+}
+
+bool RunAttempt::OnProgress(const engine::Progress& p) {
+  hub_->PublishProgress(run_.id, p);
+  if (std::chrono::duration<double>(Clock::now() - last_flush_).count() >= options_.batch_seconds) Flush();
+  bool requested = false;
+  Status s = store_->UpdateProgress(run_.id, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds,
+                                    p.phase != nullptr ? p.phase : "", &requested);
+  if (!s.ok()) spdlog::warn("run {}: cannot record progress: {}", run_.id, s.ToString());
+  return requested;
+}
+
+bool RunAttempt::Flush() {
+  last_flush_ = Clock::now();
+  if (batch_.empty() || !storage_error_.ok()) return storage_error_.ok();
+  Status s = store_->AppendSamples(run_.id, batch_);
+  if (!s.ok()) {
+    storage_error_ = s;
+    spdlog::error("run {}: cannot store samples: {}", run_.id, s.ToString());
+  } else {
+    hub_->SetPersisted(run_.id, batch_.back().index + 1);
+  }
+  batch_.clear();
+  return storage_error_.ok();
+}
+
+bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop,
+                          const std::string& checkpoint_path, const std::string& worker) {
+  Flush();
+  const std::string& id = run_.id;
+  const Status& status = outcome.status;
+  std::string summary;
+  nlohmann::json j;
+  if (!outcome.summary_json.empty() && (status.ok() || status.code() == StatusCode::kDiverged)) {
+    j = nlohmann::json::parse(outcome.summary_json, nullptr, /*allow_exceptions=*/false);
+    if (j.is_object()) {
+      if (!replay_warning_.empty()) j["warnings"].push_back(replay_warning_);
+      summary = j.dump();
+    }
+  }
+
+  storage::RunState final_state = storage::RunState::kFailed;
+  std::string reason;
+  bool requeue = false;
+  if (!storage_error_.ok()) {
+    reason = "storage: " + storage_error_.ToString();
+  } else if (status.ok()) {
+    final_state = storage::RunState::kSucceeded;
+  } else if (status.code() == StatusCode::kCancelled) {
+    // A drain stops the engine to continue it later; so does a worker that
+    // checkpointed on its own (a job about to reach its time limit). A user's
+    // cancel always ends the run.
+    if (!stop.user_cancel && (stop.drain || outcome.checkpointed_at_stop || outcome.stopped_by_signal)) {
+      requeue = true;
+    } else {
+      final_state = storage::RunState::kCancelled;
+      reason = "cancelled by request";
+    }
+  } else {
+    reason = status.ToString();
+  }
+
+  if (outcome.resumed_from_step > 0) {
+    spdlog::info("run {} continued from its checkpoint at step {} on {}", id, outcome.resumed_from_step, worker);
+  }
+  if (requeue) {
+    Status s = store_->RequeueDrained(id);
+    if (!s.ok()) {
+      spdlog::error("run {}: cannot requeue after the stop: {} (the next start requeues it)", id, s.ToString());
+    } else if (outcome.checkpointed_at_stop && stop.drain) {
+      spdlog::info("run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)", id,
+                   worker, status.message());
+    } else if (!stop.drain) {
+      spdlog::info("run {} QUEUED (a signal to its worker on {} stopped it: {}; it continues{})", id, worker,
+                   status.message(), outcome.checkpointed_at_stop ? " from its checkpoint" : " from the beginning");
+    } else if (checkpoint_path.empty()) {
+      spdlog::info("run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
+                   worker);
+    } else {
+      spdlog::info("run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)", id,
+                   worker);
+    }
+    return false;
+  }
+  std::error_code ec;
+  if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
+  Status s = store_->FinishRun(id, final_state, reason, summary);
+  if (!s.ok()) {
+    spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state), s.ToString());
+  } else if (final_state == storage::RunState::kSucceeded) {
+    const bool has = j.is_object();
+    spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker,
+                 has ? j.value("steps", int64_t{0}) : 0, has ? j.value("wall_seconds", 0.0) : 0.0);
+  } else {
+    spdlog::info("run {} {} on {}: {}", id, storage::RunStateName(final_state), worker, reason);
+  }
+  return true;
+}
+
+}  // namespace drum::server
