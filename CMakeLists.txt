@@ -10,7 +10,15 @@ endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(DRUM_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
-option(DRUM_NATIVE "Tune the engine for this CPU (-march=native)" ON)
+# The engine's instruction-set level. The same binary gives the same bits on
+# every CPU that can run it, so results (and reused runs, and checkpoints)
+# agree between machines; -march=native would make them depend on the CPU of
+# the machine that built it. x86-64-v3 (AVX2 + FMA, 2015 on) is the default;
+# x86-64-v4 (AVX-512) and native are options for a lab whose nodes are alike,
+# x86-64 the portable baseline. The level is part of the build version that
+# summaries record.
+set(DRUM_ISA "x86-64-v3" CACHE STRING "engine -march level: x86-64, x86-64-v2, x86-64-v3, x86-64-v4 or native")
+set_property(CACHE DRUM_ISA PROPERTY STRINGS x86-64 x86-64-v2 x86-64-v3 x86-64-v4 native)
 option(DRUM_BUILD_TESTS "Build the GoogleTest suites" ON)
 
 find_package(Threads REQUIRED)
@@ -35,7 +43,7 @@ endfunction()
 # never carries a stale commit.
 set(DRUM_VERSION_HEADER ${CMAKE_BINARY_DIR}/generated/drum_build_version.h)
 set(DRUM_VERSION_ARGS -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${DRUM_VERSION_HEADER}
-    -DPROJECT_VERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/cmake/write_version.cmake)
+    -DPROJECT_VERSION=${PROJECT_VERSION} -DISA=${DRUM_ISA} -P ${CMAKE_SOURCE_DIR}/cmake/write_version.cmake)
 execute_process(COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS})
 add_custom_target(drum_version COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS}
                   BYPRODUCTS ${DRUM_VERSION_HEADER}

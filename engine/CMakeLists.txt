@@ -21,7 +21,8 @@ add_dependencies(drum_engine drum_version)
 target_include_directories(drum_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 # -fno-math-errno lets GCC vectorise loops with sqrt (peers/README.md).
 target_compile_options(drum_engine PRIVATE -fno-math-errno)
-if(DRUM_NATIVE)
-  target_compile_options(drum_engine PRIVATE -march=native)
-endif()
+# The level is fixed at build time (no runtime dispatch in our code), so one
+# binary computes the same bits on every CPU that runs it; different levels
+# (FMA contraction, vector widths) give different, equally valid trajectories.
+target_compile_options(drum_engine PRIVATE -march=${DRUM_ISA})
 drum_warnings(drum_engine)
