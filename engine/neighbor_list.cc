@@ -2,43 +2,82 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace drum::engine {
+
+namespace {
+
+constexpr int64_t kInt64Max = std::numeric_limits<int64_t>::max();
+
+// a * b, or INT64_MAX when it overflows (a, b >= 0).
+int64_t SaturatingMul(int64_t a, int64_t b) {
+  int64_t out = 0;
+  if (__builtin_mul_overflow(a, b, &out)) return kInt64Max;
+  return out;
+}
+
+}  // namespace
+
+GridShape NeighborList::Shape(Vec3 box_lo, Vec3 box_hi, double cutoff) {
+  GridShape g;
+  // Cells per axis, clamped to [1, 2^62] (also for NaN and infinite extents).
+  auto cells = [&](double extent) -> int64_t {
+    const double n = std::floor(extent / cutoff);
+    if (!(n >= 1)) return 1;
+    if (!(n < 4.6e18)) return int64_t{1} << 62;
+    return static_cast<int64_t>(n);
+  };
+  g.nx = cells(box_hi.x - box_lo.x);
+  g.ny = cells(box_hi.y - box_lo.y);
+  g.nz = cells(box_hi.z - box_lo.z);
+  g.cells = SaturatingMul(SaturatingMul(g.nx, g.ny), g.nz);
+  // Stretch cells to cover the box exactly (each still >= cutoff).
+  g.cell_size = std::max({(box_hi.x - box_lo.x) / static_cast<double>(g.nx),
+                          (box_hi.y - box_lo.y) / static_cast<double>(g.ny),
+                          (box_hi.z - box_lo.z) / static_cast<double>(g.nz), cutoff});
+  return g;
+}
+
+int64_t NeighborList::GridBytes(const GridShape& shape) {
+  if (shape.cells == kInt64Max) return kInt64Max;
+  return SaturatingMul(shape.cells + 1, static_cast<int64_t>(sizeof(int32_t)));
+}
 
 void NeighborList::Configure(Vec3 box_lo, Vec3 box_hi, double cutoff) {
   box_lo_ = box_lo;
   cutoff_ = cutoff;
-  cell_size_ = cutoff;
-  auto cells = [&](double extent) { return std::max(1, static_cast<int>(std::floor(extent / cell_size_))); };
-  nx_ = cells(box_hi.x - box_lo.x);
-  ny_ = cells(box_hi.y - box_lo.y);
-  nz_ = cells(box_hi.z - box_lo.z);
-  // Stretch cells to cover the box exactly (each still >= cutoff).
-  cell_size_ = std::max({(box_hi.x - box_lo.x) / nx_, (box_hi.y - box_lo.y) / ny_,
-                         (box_hi.z - box_lo.z) / nz_, cutoff});
+  const GridShape g = Shape(box_lo, box_hi, cutoff);
+  nx_ = g.nx;
+  ny_ = g.ny;
+  nz_ = g.nz;
+  cell_size_ = g.cell_size;
 }
 
-int NeighborList::CellCoord(double v, double lo, int n) const {
+int64_t NeighborList::CellCoord(double v, double lo, int64_t n) const {
   double c = std::floor((v - lo) / cell_size_);
   if (!(c >= 0)) return 0;  // also catches NaN
-  return c >= n ? n - 1 : static_cast<int>(c);
+  return c >= static_cast<double>(n) ? n - 1 : static_cast<int64_t>(c);
 }
 
 void NeighborList::BinParticles(const std::vector<Vec3>& pos) {
   const int n = static_cast<int>(pos.size());
-  const int ncell = nx_ * ny_ * nz_;
+  const int64_t ncell = nx_ * ny_ * nz_;  // fits: Configure's caller checked GridBytes
   cell_of_.resize(n);
-  cell_start_.assign(ncell + 1, 0);
+  // Counting sort without a second per-cell array: count into cell_start_[c],
+  // prefix-sum to the end of each cell, then place particles from the back, which
+  // leaves cell_start_[c] at the start of cell c and each cell in ascending order.
+  cell_start_.assign(static_cast<size_t>(ncell) + 1, 0);
   for (int i = 0; i < n; ++i) {
-    int c = (CellCoord(pos[i].z, box_lo_.z, nz_) * ny_ + CellCoord(pos[i].y, box_lo_.y, ny_)) * nx_ +
-            CellCoord(pos[i].x, box_lo_.x, nx_);
+    const int64_t c = (CellCoord(pos[i].z, box_lo_.z, nz_) * ny_ + CellCoord(pos[i].y, box_lo_.y, ny_)) * nx_ +
+                      CellCoord(pos[i].x, box_lo_.x, nx_);
     cell_of_[i] = c;
-    ++cell_start_[c + 1];
+    ++cell_start_[c];
   }
-  for (int c = 0; c < ncell; ++c) cell_start_[c + 1] += cell_start_[c];
+  for (int64_t c = 1; c < ncell; ++c) cell_start_[c] += cell_start_[c - 1];
+  cell_start_[ncell] = n;
   cell_particles_.resize(n);
-  std::vector<int32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
-  for (int i = 0; i < n; ++i) cell_particles_[fill[cell_of_[i]]++] = i;
+  for (int i = n - 1; i >= 0; --i) cell_particles_[--cell_start_[cell_of_[i]]] = i;
 }
 
 std::vector<int32_t> NeighborList::CellOrder(const std::vector<Vec3>& positions) {
@@ -53,19 +92,19 @@ void NeighborList::Rebuild(const std::vector<Vec3>& pos) {
   new_row_start_.assign(n + 1, 0);
   new_neighbors_.clear();
   for (int i = 0; i < n; ++i) {
-    const int c = cell_of_[i];
-    const int cx = c % nx_, cy = (c / nx_) % ny_, cz = c / (nx_ * ny_);
+    const int64_t c = cell_of_[i];
+    const int64_t cx = c % nx_, cy = (c / nx_) % ny_, cz = c / (nx_ * ny_);
     const size_t row_begin = new_neighbors_.size();
     for (int dz = -1; dz <= 1; ++dz) {
-      const int z = cz + dz;
+      const int64_t z = cz + dz;
       if (z < 0 || z >= nz_) continue;
       for (int dy = -1; dy <= 1; ++dy) {
-        const int y = cy + dy;
+        const int64_t y = cy + dy;
         if (y < 0 || y >= ny_) continue;
         for (int dx = -1; dx <= 1; ++dx) {
-          const int x = cx + dx;
+          const int64_t x = cx + dx;
           if (x < 0 || x >= nx_) continue;
-          const int cell = (z * ny_ + y) * nx_ + x;
+          const int64_t cell = (z * ny_ + y) * nx_ + x;
           for (int k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
             const int j = cell_particles_[k];
             if (j <= i) continue;

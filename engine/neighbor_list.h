@@ -18,10 +18,29 @@
 
 namespace drum::engine {
 
+// The uniform cell grid over a box: cells per axis (each >= 1) and in total.
+// Counts are 64-bit; `cells` saturates at INT64_MAX when nx ny nz overflows
+// (a 29.43 m drum with 1 mm grains has 4.3e9 cells: more than an int holds).
+struct GridShape {
+  int64_t nx = 1, ny = 1, nz = 1;
+  int64_t cells = 1;
+  double cell_size = 0;  // m, >= cutoff
+};
+
 class NeighborList {
  public:
+  // The grid Configure() would build for this box and cutoff (m), without
+  // allocating anything.
+  static GridShape Shape(Vec3 box_lo, Vec3 box_hi, double cutoff);
+  // Bytes of the per-cell arrays a rebuild allocates for `shape` (the CSR cell
+  // starts, one int32 per cell + 1); INT64_MAX when that overflows. Per-particle
+  // and per-pair arrays are not included (they are bounded by the particle count).
+  static int64_t GridBytes(const GridShape& shape);
+
   // The box the cell grid covers (particles outside are clamped to its edge
-  // cells, which stays correct) and the list cutoff (m, = d + skin).
+  // cells, which stays correct) and the list cutoff (m, = d + skin). The caller
+  // must have checked GridBytes() against what fits (engine/cost_limits.h):
+  // Rebuild allocates it.
   void Configure(Vec3 box_lo, Vec3 box_hi, double cutoff);
 
   // Rebuilds the list for `positions` and migrates the contact history.
@@ -42,14 +61,14 @@ class NeighborList {
 
  private:
   void BinParticles(const std::vector<Vec3>& positions);
-  int CellCoord(double v, double lo, int n) const;
+  int64_t CellCoord(double v, double lo, int64_t n) const;
 
   Vec3 box_lo_;
   double cell_size_ = 0;
   double cutoff_ = 0;
-  int nx_ = 1, ny_ = 1, nz_ = 1;
-  std::vector<int32_t> cell_of_;        // particle -> cell
-  std::vector<int32_t> cell_start_;     // CSR over cells
+  int64_t nx_ = 1, ny_ = 1, nz_ = 1;
+  std::vector<int64_t> cell_of_;        // particle -> cell (64-bit: cells may exceed 2^31)
+  std::vector<int32_t> cell_start_;     // CSR over cells (values are particle indices)
   std::vector<int32_t> cell_particles_;
   // Scratch for the rebuild (kept to avoid reallocations).
   std::vector<int32_t> new_row_start_, new_neighbors_;

@@ -25,7 +25,25 @@ std::string FormatVec(Vec3 v) {
   return buf;
 }
 
+// The box the neighbour grid covers and its cutoff (m): the drum's bounding box
+// with a particle and a skin of margin. Shared by ConfigureGrid and NeighborGridBytes.
+struct GridBox {
+  Vec3 lo, hi;
+  double cutoff;
+};
+GridBox GridBoxFor(const DrumWalls& walls, double radius, double skin) {
+  const double margin = walls.radius + 2 * radius + skin;
+  const double half_x = walls.half_length + walls.amplitude + 2 * radius + skin;
+  return {{-half_x, -margin, -margin}, {half_x, margin, margin}, 2 * radius + skin};
+}
+
 }  // namespace
+
+int64_t NeighborGridBytes(const Scene& scene) {
+  const GridBox box = GridBoxFor(DrumWalls::FromScene(scene), scene.ParticleRadius(),
+                                 scene.skin_fraction * scene.particle_diameter);
+  return NeighborList::GridBytes(NeighborList::Shape(box.lo, box.hi, box.cutoff));
+}
 
 Simulation::Simulation(const Scene& scene)
     : dt_(scene.dt),
@@ -43,10 +61,8 @@ Simulation::Simulation(const Scene& scene)
 }
 
 void Simulation::ConfigureGrid() {
-  // The drum's bounding box, with a particle and a skin of margin.
-  const double margin = walls_.radius + 2 * radius_ + skin_;
-  const double half_x = walls_.half_length + walls_.amplitude + 2 * radius_ + skin_;
-  neighbors_.Configure({-half_x, -margin, -margin}, {half_x, margin, margin}, 2 * radius_ + skin_);
+  const GridBox box = GridBoxFor(walls_, radius_, skin_);
+  neighbors_.Configure(box.lo, box.hi, box.cutoff);
 }
 
 void Simulation::SelectKernels(const Scene& s) {

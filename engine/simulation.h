@@ -41,6 +41,13 @@ struct Energies {
   Vec3 center_of_mass;               // m
 };
 
+// Bytes of the neighbour grid a Simulation of `scene` allocates at its first
+// rebuild (NeighborList::GridBytes of the box ConfigureGrid covers: the drum with
+// its vibration amplitude, a particle and a skin of margin), computed without
+// allocating. INT64_MAX when it overflows. Callers refuse scenes above what fits
+// (engine/cost_limits.h, CostLimits::max_grid_bytes) before constructing one.
+int64_t NeighborGridBytes(const Scene& scene);
+
 class Simulation {
  public:
   // Copies what it needs from the scene; particles come from SetState().
