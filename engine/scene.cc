@@ -8,7 +8,9 @@
 #include <numbers>
 #include <set>
 #include <sstream>
+#include <unordered_map>
 
+#include "engine/bounded_json.h"
 #include "engine/contact_params.h"
 
 namespace drum::engine {
@@ -78,7 +80,7 @@ std::string RangeText(double min, double max, bool min_exclusive, const char* un
 
 Status ReadNumber(const nlohmann::json& v, const std::string& path, double* out) {
   if (!v.is_number()) {
-    return Status::InvalidArgument(path + ": expected a number, got " + v.dump());
+    return Status::InvalidArgument(path + ": expected a number, got " + EchoJson(v));
   }
   *out = v.get<double>();
   if (!std::isfinite(*out)) return Status::InvalidArgument(path + ": value is not finite");
@@ -87,7 +89,7 @@ Status ReadNumber(const nlohmann::json& v, const std::string& path, double* out)
 
 Status ReadVec3(const nlohmann::json& v, const std::string& path, Vec3* out) {
   if (!v.is_array() || v.size() != 3) {
-    return Status::InvalidArgument(path + ": expected an array of 3 numbers, got " + v.dump());
+    return Status::InvalidArgument(path + ": expected an array of 3 numbers, got " + EchoJson(v));
   }
   double c[3];
   for (int i = 0; i < 3; ++i) {
@@ -133,7 +135,7 @@ const std::set<std::string>& KnownLeafPaths() {
 Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
   if (!node.is_object()) {
     return Status::InvalidArgument((prefix.empty() ? std::string("scene") : prefix) +
-                                   ": expected a JSON object, got " + node.dump());
+                                   ": expected a JSON object, got " + EchoJson(node));
   }
   const auto& known = KnownLeafPaths();
   for (auto it = node.begin(); it != node.end(); ++it) {
@@ -143,7 +145,7 @@ Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
     for (const auto& k : known) {
       if (k.rfind(path + ".", 0) == 0) { is_section = true; break; }
     }
-    if (!is_section) return Status::InvalidArgument(path + ": unknown scene key");
+    if (!is_section) return Status::InvalidArgument(EchoText(path) + ": unknown scene key");
     DRUM_RETURN_IF_ERROR(CheckUnknownKeys(it.value(), path));
   }
   return Status::Ok();
@@ -213,24 +215,24 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
       if (!v->is_number()) {
         return Status::InvalidArgument(std::string(key.path) + ": expected a number in " +
                                        RangeText(key.min, key.max, key.min_exclusive, key.unit) + ", got " +
-                                       v->dump());
+                                       EchoJson(*v));
       }
       DRUM_RETURN_IF_ERROR(ReadNumber(*v, key.path, &key.ref(s)));
     }
   }
   if (const auto* v = Find(j, "particles.count")) {
     if (!v->is_number_integer() && !(v->is_number() && std::floor(v->get<double>()) == v->get<double>())) {
-      return Status::InvalidArgument("particles.count: expected an integer, got " + v->dump());
+      return Status::InvalidArgument("particles.count: expected an integer, got " + EchoJson(*v));
     }
     double c = v->get<double>();
     if (c < 1 || c > kMaxParticles) {
-      return RangeError("particles.count", v->dump(), "[1, " + std::to_string(kMaxParticles) + "]");
+      return RangeError("particles.count", EchoJson(*v), "[1, " + std::to_string(kMaxParticles) + "]");
     }
     s.particle_count = static_cast<int64_t>(c);
   }
   if (const auto* v = Find(j, "particles.seed")) {
     if (!v->is_number_integer() || (v->is_number_integer() && !v->is_number_unsigned() && v->get<int64_t>() < 0)) {
-      return Status::InvalidArgument("particles.seed: expected a non-negative integer, got " + v->dump());
+      return Status::InvalidArgument("particles.seed: expected a non-negative integer, got " + EchoJson(*v));
     }
     s.seed = v->get<uint64_t>();
   }
@@ -246,15 +248,15 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
   if (const auto* v = Find(j, "contact.wall_calibration")) {
     if (*v == "per_contact") s.wall_calibration = WallCalibration::kPerContact;
     else if (*v == "single_stiffness") s.wall_calibration = WallCalibration::kSingleStiffness;
-    else return Status::InvalidArgument("contact.wall_calibration: value " + v->dump() +
+    else return Status::InvalidArgument("contact.wall_calibration: value " + EchoJson(*v) +
                                         " is not allowed; allowed \"per_contact\" or \"single_stiffness\"");
   }
   if (const auto* v = Find(j, "contact.clip_normal_force")) {
-    if (!v->is_boolean()) return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " + v->dump());
+    if (!v->is_boolean()) return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " + EchoJson(*v));
     s.clip_normal_force = v->get<bool>();
   }
   if (const auto* v = Find(j, "filling.reuse")) {
-    if (!v->is_boolean()) return Status::InvalidArgument("filling.reuse: expected true or false, got " + v->dump());
+    if (!v->is_boolean()) return Status::InvalidArgument("filling.reuse: expected true or false, got " + EchoJson(*v));
     s.settle_reuse = v->get<bool>();
   }
   if (const auto* v = Find(j, "particles.explicit")) {
@@ -267,7 +269,7 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
       for (auto it = p.begin(); it != p.end(); ++it) {
         const std::string& k = it.key();
         if (k != "position" && k != "velocity" && k != "angular_velocity") {
-          return Status::InvalidArgument(base + "." + k + ": unknown key; allowed position, velocity, angular_velocity");
+          return Status::InvalidArgument(base + "." + EchoText(k) + ": unknown key; allowed position, velocity, angular_velocity");
         }
       }
       if (!p.contains("position")) return Status::InvalidArgument(base + ".position: missing");
@@ -287,10 +289,10 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
   return s;
 }
 
-StatusOr<Scene> SceneFromJsonText(const std::string& text) {
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return Status::InvalidArgument("scene: not valid JSON");
-  return SceneFromJson(j);
+StatusOr<Scene> SceneFromJsonText(const std::string& text, int max_json_depth) {
+  StatusOr<nlohmann::json> j = ParseJsonBounded(text, max_json_depth, "scene");
+  if (!j.ok()) return j.status();
+  return SceneFromJson(*j);
 }
 
 nlohmann::json SceneToJson(const Scene& s) {
@@ -322,10 +324,13 @@ nlohmann::json SceneToJson(const Scene& s) {
 Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json) {
   size_t eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0) {
-    return Status::InvalidArgument("--set " + assignment + ": expected key.path=value");
+    return Status::InvalidArgument("--set " + EchoText(assignment) + ": expected key.path=value");
   }
   std::string path = assignment.substr(0, eq);
   std::string text = assignment.substr(eq + 1);
+  // Depth-limited like every user JSON (engine/bounded_json.h); too deep is an
+  // error, not a string.
+  DRUM_RETURN_IF_ERROR(CheckJsonDepth(text, kDefaultMaxJsonDepth, "--set " + EchoText(path)));
   nlohmann::json value = nlohmann::json::parse(text, nullptr, false);
   if (value.is_discarded()) value = text;  // a bare word is a string
   if (!scene_json->is_object()) *scene_json = nlohmann::json::object();
@@ -334,7 +339,7 @@ Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_j
   while (true) {
     size_t dot = path.find('.', start);
     std::string part = path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
-    if (part.empty()) return Status::InvalidArgument("--set " + assignment + ": empty key in path");
+    if (part.empty()) return Status::InvalidArgument("--set " + EchoText(assignment) + ": empty key in path");
     if (dot == std::string::npos) {
       (*node)[part] = value;
       return Status::Ok();
@@ -364,11 +369,11 @@ Status ValidateScene(const Scene& s) {
     return RangeError("drum.length", FormatNumber(s.drum_length),
                       "> particles.diameter = " + FormatNumber(d) + " m");
   }
-  if (s.vibration_amplitude > 0.5 * d) {
+  if (!(s.vibration_amplitude <= 0.5 * d)) {
     return RangeError("vibration.amplitude", FormatNumber(s.vibration_amplitude),
                       "[0, particles.diameter/2 = " + FormatNumber(0.5 * d) + "] m");
   }
-  if (s.omega < 0 || s.OmegaRpm() > kMaxOmegaRpm + 1e-9) {
+  if (!(s.omega >= 0 && s.OmegaRpm() <= kMaxOmegaRpm + 1e-9)) {
     return RangeError("drum.omega_rpm", FormatNumber(s.OmegaRpm()), "[0, 120] rpm");
   }
   for (double g : {s.gravity.x, s.gravity.y, s.gravity.z}) {
@@ -377,28 +382,87 @@ Status ValidateScene(const Scene& s) {
                         ", " + FormatNumber(s.gravity.z) + "]", "components in [-1000, 1000] m/s^2");
     }
   }
-  if (s.duration <= 0 && s.omega <= 0) {
+  if (!(s.duration > 0) && !(s.omega > 0)) {
     return Status::InvalidArgument(
         "time.duration: value 0 is not allowed when drum.omega_rpm is 0 (time.turns needs "
         "rotation); allowed (0, 1e6] s");
   }
-  if (s.sample_interval < s.dt) {
+  // The rotating phase derived from time.turns must be as bounded as time.duration
+  // (a tiny Omega would otherwise give a run of thousands of years).
+  constexpr double kMaxRunDuration = 1e6;  // s, the top of time.duration's range
+  if (!(s.duration > 0) && !(s.RunDuration() <= kMaxRunDuration)) {
+    return RangeError("drum.omega_rpm", FormatNumber(s.OmegaRpm()),
+                      "0 or [time.turns x 60 s / 1e6 s = " + FormatNumber(s.turns * 60.0 / kMaxRunDuration) +
+                      ", 120] rpm for time.turns = " + FormatNumber(s.turns) + ": the rotating phase would last " +
+                      FormatNumber(s.RunDuration()) + " s, allowed at most 1e6 s (or set time.duration)");
+  }
+  if (!(s.sample_interval >= s.dt)) {
     return RangeError("time.sample_interval", FormatNumber(s.sample_interval),
                       "[time.dt = " + FormatNumber(s.dt) + ", 1e4] s");
   }
-  if (s.steady_window_end <= s.steady_window_start) {
+  if (!(s.steady_window_end > s.steady_window_start)) {
     return RangeError("analysis.steady_window_end", FormatNumber(s.steady_window_end),
                       "(analysis.steady_window_start = " + FormatNumber(s.steady_window_start) + ", 1]");
   }
-  // Stability of the explicit integrator (SCIENCE.md s.3).
+  // Stability of the explicit integrator (SCIENCE.md s.3). The coefficients are
+  // derived quantities: a tiny t_c overflows k_n = m_eff (pi^2 + ln^2 e)/t_c^2, and
+  // an infinite k_n would make dt_critical NaN, which must not pass.
   ContactParams cp = DeriveContactParams(s);
-  if (s.dt > cp.dt_critical) {
+  for (const ContactCoefficients* c : {&cp.pair, &cp.wall}) {
+    const char* kind = c == &cp.pair ? "particle-particle" : "particle-wall";
+    for (double v : {c->k_n, c->eta_n, c->k_t, c->eta_t, c->k_r, c->eta_r}) {
+      if (!std::isfinite(v)) {
+        return RangeError("contact.collision_time", FormatNumber(s.collision_time),
+                          "(0, 1] s with finite contact coefficients; it gives the " + std::string(kind) +
+                          " k_n = " + FormatNumber(c->k_n) + " N/m, eta_n = " + FormatNumber(c->eta_n) +
+                          " N s/m (k_n = m_eff (pi^2 + ln^2 e)/t_c^2)");
+      }
+    }
+  }
+  if (!(cp.dt_critical > 0 && std::isfinite(cp.dt_critical))) {
+    return RangeError("contact.collision_time", FormatNumber(s.collision_time),
+                      "(0, 1] s with a finite positive stability limit; it gives dt_critical = " +
+                      FormatNumber(cp.dt_critical) + " s");
+  }
+  if (!(s.dt <= cp.dt_critical)) {
     return RangeError("time.dt", FormatNumber(s.dt),
                       "(0, " + FormatNumber(cp.dt_critical) + "] s: the stability limit of a dense bed, set by the " +
                       cp.limiting_mode + " contact (dt/t_c = " + FormatNumber(s.dt / s.collision_time) +
                       ", limit " + FormatNumber(cp.dt_critical / s.collision_time) + " t_c)");
   }
-  if (s.vibration_amplitude > 0 && s.vibration_frequency * s.dt > 0.05) {
+  // Step counts: each interval / dt must be a finite count the engine can hold
+  // (a denormal dt made duration/dt infinite and llround gave 1 step).
+  const double run_steps = s.RunDuration() / s.dt;
+  if (!(run_steps <= kMaxStepCount)) {
+    return RangeError("time.dt", FormatNumber(s.dt),
+                      "[rotating phase / 1e15 = " + FormatNumber(s.RunDuration() / kMaxStepCount) + ", " +
+                      FormatNumber(std::min(cp.dt_critical, 1e-2)) + "] s: the rotating phase of " +
+                      FormatNumber(s.RunDuration()) + " s would take " + FormatNumber(run_steps) +
+                      " steps (at most 1e15)");
+  }
+  if (!(s.sample_interval / s.dt <= kMaxStepCount)) {
+    return RangeError("time.sample_interval", FormatNumber(s.sample_interval),
+                      "[time.dt = " + FormatNumber(s.dt) + ", min(1e4, 1e15 time.dt = " +
+                      FormatNumber(kMaxStepCount * s.dt) + ")] s");
+  }
+  if (s.snapshot_interval != 0 &&
+      !(s.snapshot_interval >= s.dt && s.snapshot_interval / s.dt <= kMaxStepCount)) {
+    return RangeError("output.snapshot_interval", FormatNumber(s.snapshot_interval),
+                      "0 or [time.dt = " + FormatNumber(s.dt) + ", min(1e6, 1e15 time.dt = " +
+                      FormatNumber(kMaxStepCount * s.dt) + ")] s");
+  }
+  if (s.explicit_particles.empty()) {
+    // Settling steps, its energy checks every 0.01 s and from 0.05 s (engine/filling.cc).
+    const double settle_steps = std::max(s.settle_max_time, 0.05) / s.dt;
+    if (!(settle_steps <= kMaxStepCount)) {
+      return RangeError("time.dt", FormatNumber(s.dt),
+                        "[max(filling.settle_max_time, 0.05 s) / 1e15 = " +
+                        FormatNumber(std::max(s.settle_max_time, 0.05) / kMaxStepCount) +
+                        ", 0.01] s for a filled bed: settling would take " + FormatNumber(settle_steps) +
+                        " steps (at most 1e15)");
+    }
+  }
+  if (s.vibration_amplitude > 0 && !(s.vibration_frequency * s.dt <= 0.05)) {
     return RangeError("vibration.frequency", FormatNumber(s.vibration_frequency),
                       "[0, 0.05/time.dt = " + FormatNumber(0.05 / s.dt) +
                       "] Hz (at least 20 steps per vibration period)");
@@ -407,7 +471,7 @@ Status ValidateScene(const Scene& s) {
   const double particle_volume = std::numbers::pi * d * d * d / 6.0;
   if (s.explicit_particles.empty()) {
     const double fill = s.particle_count * particle_volume / drum_volume;
-    if (fill > kMaxFillFraction) {
+    if (!(fill <= kMaxFillFraction)) {
       return RangeError("particles.count", std::to_string(s.particle_count),
                         "[1, " + std::to_string(static_cast<int64_t>(kMaxFillFraction * drum_volume / particle_volume)) +
                         "] for this drum (fill fraction " + FormatNumber(fill) + " > " +
@@ -424,31 +488,99 @@ Status ValidateScene(const Scene& s) {
   for (size_t i = 0; i < ps.size(); ++i) {
     const Vec3 p = ps[i].position;
     const double rho = std::sqrt(p.y * p.y + p.z * p.z);
-    if (rho + r > R + tolerance || std::abs(p.x) + r > half_l + tolerance) {
+    if (!(rho + r <= R + tolerance && std::abs(p.x) + r <= half_l + tolerance)) {
       return Status::InvalidArgument(
           "particles.explicit[" + std::to_string(i) + "].position: [" + FormatNumber(p.x) + ", " +
           FormatNumber(p.y) + ", " + FormatNumber(p.z) + "] m puts the particle outside the drum; allowed "
           "sqrt(y^2+z^2) <= drum.diameter/2 - r and |x| <= drum.length/2 - r (to within 5% of d)");
     }
   }
-  // Sort-and-sweep on x: O(N log N + overlaps).
-  std::vector<size_t> order(ps.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ps[a].position.x < ps[b].position.x; });
-  for (size_t a = 0; a < order.size(); ++a) {
-    for (size_t b = a + 1; b < order.size(); ++b) {
-      const Vec3 pa = ps[order[a]].position, pb = ps[order[b]].position;
-      if (pb.x - pa.x >= d) break;
-      const double gap = Norm(pa - pb) - d;
-      if (gap < -tolerance) {
-        size_t i = std::min(order[a], order[b]), k = std::max(order[a], order[b]);
-        return Status::InvalidArgument(
-            "particles.explicit[" + std::to_string(i) + "] and particles.explicit[" + std::to_string(k) +
-            "] overlap by " + FormatNumber(-gap) + " m; allowed at most " +
-            FormatNumber(tolerance) + " m (5% of particles.diameter) at the start");
+  return CheckExplicitOverlaps(s);
+}
+
+namespace {
+
+// Integer coordinates of a cell of the overlap hash.
+struct CellKey {
+  int64_t x, y, z;
+  bool operator==(const CellKey&) const = default;
+};
+struct CellKeyHash {
+  size_t operator()(const CellKey& k) const {
+    // splitmix64 finaliser over a combination of the three coordinates.
+    uint64_t h = static_cast<uint64_t>(k.x) * 0x9E3779B97F4A7C15ULL ^
+                 static_cast<uint64_t>(k.y) * 0xC2B2AE3D27D4EB4FULL ^
+                 static_cast<uint64_t>(k.z) * 0x165667B19E3779F9ULL;
+    h ^= h >> 30;
+    h *= 0xBF58476D1CE4E5B9ULL;
+    h ^= h >> 27;
+    h *= 0x94D049BB133111EBULL;
+    h ^= h >> 31;
+    return static_cast<size_t>(h);
+  }
+};
+
+}  // namespace
+
+Status CheckExplicitOverlaps(const Scene& s, int64_t* comparisons) {
+  // Cells of one diameter: a pair closer than d lies in the same or adjacent
+  // cells. Particles are inserted in index order and each new particle k is
+  // tested against those already in its 27 cells; until the first overlap all
+  // inserted particles are pairwise >= 0.95 d apart, so a cell holds at most a
+  // few of them and the work is O(N) expected for any placement (the former
+  // sort-and-sweep on x was O(N^2) for grains in one plane x = const).
+  // Reports the overlapping pair with the smallest k, then the smallest i.
+  const auto& ps = s.explicit_particles;
+  const double d = s.particle_diameter;
+  const double tolerance = kMaxExplicitOverlapFraction * d;
+  int64_t tests = 0;
+  std::unordered_map<CellKey, int32_t, CellKeyHash> head;  // cell -> last particle inserted
+  head.reserve(ps.size());
+  std::vector<int32_t> next(ps.size(), -1);  // particle -> previous particle in its cell
+  auto coord = [d](double v) {
+    // Inside the drum (<= 100 m, d >= 1e-6 m) |v/d| <= ~1e8; clamp anything else
+    // (and NaN) so the conversion is defined: clamped cells only cost extra tests.
+    const double c = std::floor(v / d);
+    if (!(c > -1e15)) return int64_t{-1'000'000'000'000'000};
+    if (!(c < 1e15)) return int64_t{1'000'000'000'000'000};
+    return static_cast<int64_t>(c);
+  };
+  auto cell_of = [&coord](const Vec3& p) { return CellKey{coord(p.x), coord(p.y), coord(p.z)}; };
+  for (size_t k = 0; k < ps.size(); ++k) {
+    const Vec3 pk = ps[k].position;
+    const CellKey c = cell_of(pk);
+    size_t worst = ps.size();
+    double worst_gap = 0;
+    for (int64_t dz = -1; dz <= 1; ++dz) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        for (int64_t dx = -1; dx <= 1; ++dx) {
+          auto it = head.find(CellKey{c.x + dx, c.y + dy, c.z + dz});
+          if (it == head.end()) continue;
+          for (int32_t i = it->second; i >= 0; i = next[i]) {
+            ++tests;
+            const double gap = Norm(ps[i].position - pk) - d;
+            if (gap < -tolerance && static_cast<size_t>(i) < worst) {
+              worst = static_cast<size_t>(i);
+              worst_gap = gap;
+            }
+          }
+        }
       }
     }
+    if (worst < ps.size()) {
+      if (comparisons != nullptr) *comparisons = tests;
+      return Status::InvalidArgument(
+          "particles.explicit[" + std::to_string(worst) + "] and particles.explicit[" + std::to_string(k) +
+          "] overlap by " + FormatNumber(-worst_gap) + " m; allowed at most " +
+          FormatNumber(tolerance) + " m (5% of particles.diameter) at the start");
+    }
+    auto [it, inserted] = head.try_emplace(c, static_cast<int32_t>(k));
+    if (!inserted) {
+      next[k] = it->second;
+      it->second = static_cast<int32_t>(k);
+    }
   }
+  if (comparisons != nullptr) *comparisons = tests;
   return Status::Ok();
 }
 

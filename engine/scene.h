@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/bounded_json.h"
 #include "engine/status.h"
 #include "engine/vec3.h"
 
@@ -131,8 +132,10 @@ Scene PaperScene();
 
 // Parses a scene from JSON. Missing keys take defaults; unknown keys and bad
 // values are INVALID_ARGUMENT naming the key path, value and allowed range.
+// Values quoted in messages are cut to ~200 bytes (engine/bounded_json.h).
 StatusOr<Scene> SceneFromJson(const nlohmann::json& j);
-StatusOr<Scene> SceneFromJsonText(const std::string& text);
+// Text form: parsed with a nesting-depth limit (engine/bounded_json.h) first.
+StatusOr<Scene> SceneFromJsonText(const std::string& text, int max_json_depth = kDefaultMaxJsonDepth);
 
 // The fully resolved scene as JSON (every key present).
 nlohmann::json SceneToJson(const Scene& scene);
@@ -141,8 +144,23 @@ nlohmann::json SceneToJson(const Scene& scene);
 // taken as a string). INVALID_ARGUMENT for malformed assignments.
 Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json);
 
-// Checks every value against its range; returns the first violation.
+// Checks every value against its range; returns the first violation. Every
+// check holds for extreme doubles (NaN fails every check; denormals, 1e308, inf)
+// and for the derived quantities: k_n and eta_n finite, dt <= dt_critical,
+// every step count (rotating phase, samples, snapshots, settling) at most
+// kMaxStepCount, the rotating phase from time.turns at most 1e6 s.
 Status ValidateScene(const Scene& scene);
+
+// The largest step count of any phase or interval a scene may derive
+// (duration/dt, sample_interval/dt, ...): 1e15 keeps step numbers and
+// step x dt exact in doubles (< 2^53) and llround defined.
+inline constexpr double kMaxStepCount = 1e15;
+
+// The explicit-particle overlap rule alone (part of ValidateScene): an O(N)
+// expected cell hash (cells of one diameter) over particles already checked to
+// be inside the drum. *comparisons, when given, receives the number of pair
+// distance tests made (for tests: it stays O(N) for any placement).
+Status CheckExplicitOverlaps(const Scene& scene, int64_t* comparisons = nullptr);
 
 }  // namespace drum::engine
 
