@@ -4,6 +4,7 @@ add_subdirectory(analysis)
 add_library(drum_engine STATIC
   scene.cc
   bounded_json.cc
+  cost_limits.cc
   contact_params.cc
   contact_probe.cc
   checkpoint.cc

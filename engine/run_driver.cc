@@ -194,6 +194,10 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   RunSummary& summary = outcome.summary;
   outcome.status = ValidateScene(scene);
   if (!outcome.status.ok()) return outcome;
+  if (options.cost_limits) {
+    outcome.status = CheckSceneCost(scene, *options.cost_limits);
+    if (!outcome.status.ok()) return outcome;
+  }
   const ContactParams params = DeriveContactParams(scene);
   summary.dt_over_critical = scene.dt / params.dt_critical;
   if (summary.dt_over_critical > kDtWarnFraction) {

@@ -10,10 +10,12 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "engine/analysis/run_analysis.h"
+#include "engine/cost_limits.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
 #include "engine/status.h"
@@ -45,6 +47,11 @@ struct RunOptions {
   // file is left in place at the end: the caller removes it.
   std::string checkpoint_path;
   double checkpoint_interval = 0;  // wall s
+  // When set, RunScene refuses (RESOURCE_EXHAUSTED, CheckSceneCost) a scene over
+  // these limits before allocating anything: the last line of defence for a
+  // scene that reached a worker without the service's check (e.g. stored before
+  // the limits existed, and requeued at every start).
+  std::optional<CostLimits> cost_limits;
 };
 
 struct RunCallbacks {
