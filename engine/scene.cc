@@ -392,7 +392,7 @@ Status ValidateScene(const Scene& s) {
   constexpr double kMaxRunDuration = 1e6;  // s, the top of time.duration's range
   if (!(s.duration > 0) && !(s.RunDuration() <= kMaxRunDuration)) {
     return RangeError("drum.omega_rpm", FormatNumber(s.OmegaRpm()),
-                      "0 or [time.turns x 60 s / 1e6 s = " + FormatNumber(s.turns * 60.0 / kMaxRunDuration) +
+                      "0 or [60 time.turns / 1e6 s = " + FormatNumber(s.turns * 60.0 / kMaxRunDuration) +
                       ", 120] rpm for time.turns = " + FormatNumber(s.turns) + ": the rotating phase would last " +
                       FormatNumber(s.RunDuration()) + " s, allowed at most 1e6 s (or set time.duration)");
   }
