@@ -2,6 +2,7 @@
 add_library(drum_server STATIC
   daemon.cc
   daemon_config.cc
+  daemon_limits.cc
   grpc_status.cc
   health_service.cc
   run_conversion.cc

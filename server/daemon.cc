@@ -88,12 +88,15 @@ int RunDaemon(const DaemonConfig& config) {
 
   SimulationService::Options service_options;
   service_options.queue_limit = config.queue_limit;
+  service_options.cost_limits = config.limits.cost;  // engine::CheckSceneCost per request
   SimulationService service(service_options);
 
   grpc::ServerBuilder builder;
   if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   // A second daemon on the same port must fail, not silently share the traffic.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // --max-request-bytes: larger messages get RESOURCE_EXHAUSTED before any handler.
+  builder.SetMaxReceiveMessageSize(static_cast<int>(config.limits.max_request_bytes));
   int port = 0;
   builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
   builder.RegisterService(&service);
@@ -172,6 +175,7 @@ int RunDaemon(const DaemonConfig& config) {
   pool_options.checkpoint_dir = config.checkpoints;
   pool_options.checkpoint_interval = config.checkpoint_interval;
   pool_options.reuse_results = config.reuse_results;
+  pool_options.cost_limits = config.limits.cost;  // also refused at CreateRun
   pool_options.name_prefix = HostName() + "/worker";
   pool_options.on_run_changed = [&sweeps](const storage::RunRecord& run) {
     sweeps.NotifyRunChanged(run.sweep_id);

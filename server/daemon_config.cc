@@ -101,6 +101,8 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
+    } else if (Status limit; ApplyLimitConfigKey(k, v, &c->limits, &limit)) {
+      DRUM_RETURN_IF_ERROR(limit);  // max_* keys: server/daemon_limits.h
     } else {
       return Status::InvalidArgument("config key \"" + k + "\": unknown");
     }
@@ -109,7 +111,7 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
 }
 
 nlohmann::json ConfigToJson(const DaemonConfig& c) {
-  return {{"listen", c.listen},
+  nlohmann::json j = {{"listen", c.listen},
           {"store", c.store},
           {"workers", c.workers},
           {"queue_limit", c.queue_limit},
@@ -125,10 +127,14 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"startup_delay_ms", c.startup_delay_ms},
           {"drain_grace_ms", c.drain_grace_ms},
           {"port_file", c.port_file}};
+  AddLimitsToJson(c.limits, &j);
+  return j;
 }
 
 Status ValidateConfig(const DaemonConfig& c) {
   if (c.listen.empty()) return Status::InvalidArgument("listen: must not be empty");
+  DRUM_RETURN_IF_ERROR(ValidateListenAndWorkers(c.listen, c.workers));
+  DRUM_RETURN_IF_ERROR(ValidateLimits(c.limits));
   if (c.workers < 0) return Status::InvalidArgument("workers: must be >= 0 (0 = one per core)");
   if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
   if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
@@ -208,6 +214,8 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
   app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
+  LimitFlags limit_flags;  // --max-* (server/daemon_limits.h)
+  limit_flags.Add(&app);
 
   std::vector<const char*> argv;
   for (const auto& a : args) argv.push_back(a.c_str());
@@ -258,6 +266,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (startup_delay->count() > 0) config.startup_delay_ms = flags.startup_delay_ms;
   if (drain_grace->count() > 0) config.drain_grace_ms = flags.drain_grace_ms;
   if (port_file->count() > 0) config.port_file = flags.port_file;
+  limit_flags.ApplyGiven(&config.limits);
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);

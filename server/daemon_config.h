@@ -8,7 +8,11 @@
 //    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
 //    "max_interruptions": 3, "reuse_results": true,
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
-//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": ""}
+//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": "",
+//    "max_particle_steps": 10000000000000, "max_samples": 1000000,
+//    "max_snapshots": 10000, "max_grid_bytes": 268435456,
+//    "max_explicit_particles": 1000000, "max_json_depth": 64,
+//    "max_request_bytes": 16777216}
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
 #define DRUM_SERVER_DAEMON_CONFIG_H_
 
@@ -18,6 +22,7 @@
 #include <vector>
 
 #include "engine/status.h"
+#include "server/daemon_limits.h"
 
 namespace drum::server {
 
@@ -42,6 +47,10 @@ struct DaemonConfig {
   int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)
   int64_t drain_grace_ms = 0;      // at a drain: NOT_SERVING this long before the engines stop
   std::string port_file;           // if set, the bound port is written there once listening
+
+  // Cost bounds of one request (server/daemon_limits.h, docs/service.md "Limits"):
+  // flags --max-particle-steps ... --max-request-bytes, keys max_particle_steps ...
+  DaemonLimits limits;
 };
 
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
@@ -57,7 +66,8 @@ Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
 // The config as JSON (the form --print-config prints and --config reads).
 nlohmann::json ConfigToJson(const DaemonConfig& config);
 
-// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0,
+// Checks ranges: workers in [0, 256], a listen port in [0, 65535], the limits
+// (ValidateLimits), queue_limit >= 0, drain_timeout >= 0,
 // checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level.
 Status ValidateConfig(const DaemonConfig& config);
 

@@ -5,7 +5,9 @@
 
 #include <cctype>
 #include <string>
+#include <utility>
 
+#include "engine/bounded_json.h"
 #include "engine/scene.h"
 
 namespace drum::server {
@@ -130,7 +132,7 @@ nlohmann::json MessageToJson(const Message& m) {
 }
 
 Status TypeError(const std::string& path, const char* expected, const nlohmann::json& v) {
-  return Status::InvalidArgument(path + ": expected " + expected + ", got " + v.dump());
+  return Status::InvalidArgument(path + ": expected " + expected + ", got " + engine::EchoJson(v));
 }
 
 Status JsonToMessage(const nlohmann::json& j, const std::string& prefix, Message* m);
@@ -238,21 +240,27 @@ Status SceneJsonToProto(const nlohmann::json& json, drum::v1::Scene* scene) {
   return JsonToMessage(json, "", scene);
 }
 
-StatusOr<nlohmann::json> ResolveRequestScene(const drum::v1::CreateRunRequest& request) {
+StatusOr<nlohmann::json> ResolveRequestScene(const drum::v1::CreateRunRequest& request,
+                                             const engine::CostLimits& limits) {
   nlohmann::json json = nlohmann::json::object();
   switch (request.scene_source_case()) {
     case drum::v1::CreateRunRequest::kScene:
       json = SceneProtoToJson(request.scene());
       break;
-    case drum::v1::CreateRunRequest::kSceneJson:
-      json = nlohmann::json::parse(request.scene_json(), nullptr, /*allow_exceptions=*/false);
-      if (json.is_discarded()) return Status::InvalidArgument("scene_json: not valid JSON");
+    case drum::v1::CreateRunRequest::kSceneJson: {
+      StatusOr<nlohmann::json> parsed =
+          engine::ParseJsonBounded(request.scene_json(), limits.max_json_depth, "scene_json");
+      if (!parsed.ok()) return parsed.status();
+      json = std::move(*parsed);
       break;
+    }
     case drum::v1::CreateRunRequest::SCENE_SOURCE_NOT_SET:
       break;
   }
+  DRUM_RETURN_IF_ERROR(engine::CheckExplicitCountJson(json, limits));
   StatusOr<engine::Scene> scene = engine::SceneFromJson(json);
   if (!scene.ok()) return scene.status();
+  DRUM_RETURN_IF_ERROR(engine::CheckSceneCost(*scene, limits));
   return engine::SceneToJson(*scene);
 }
 

@@ -15,6 +15,7 @@
 #include <string>
 
 #include "drum/v1/drum_service.pb.h"
+#include "engine/cost_limits.h"
 #include "engine/status.h"
 
 namespace drum::server {
@@ -31,8 +32,11 @@ Status SceneJsonToProto(const nlohmann::json& json, drum::v1::Scene* scene);
 // Resolves the scene of a CreateRun request: the structured scene, or scene_json,
 // or (neither) the paper's scene. Validates it and returns the fully resolved JSON
 // (engine SceneToJson, every key present). INVALID_ARGUMENT names the key path,
-// the value and the allowed range.
-StatusOr<nlohmann::json> ResolveRequestScene(const drum::v1::CreateRunRequest& request);
+// the value and the allowed range. scene_json is parsed with limits.max_json_depth
+// (engine/bounded_json.h); the resolved scene must pass engine::CheckSceneCost
+// (RESOURCE_EXHAUSTED naming the limit and its drumsimd flag).
+StatusOr<nlohmann::json> ResolveRequestScene(const drum::v1::CreateRunRequest& request,
+                                             const engine::CostLimits& limits = {});
 
 }  // namespace drum::server
 

@@ -72,7 +72,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   if (request.request_id().size() > kMaxRequestIdBytes) {
     return Status::InvalidArgument("request_id: longer than 200 bytes");
   }
-  StatusOr<nlohmann::json> resolved = ResolveRequestScene(request);
+  // Validation, JSON depth and cost bounds (CheckSceneCost) before anything is stored.
+  StatusOr<nlohmann::json> resolved = ResolveRequestScene(request, options_.cost_limits);
   if (!resolved.ok()) return resolved.status();
   const std::string scene_json = resolved->dump();
 
@@ -235,7 +236,8 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
     return Status::InvalidArgument("request_id: longer than 200 bytes");
   }
   std::vector<std::string> point_scenes;
-  StatusOr<SweepSpec> spec = ResolveSweepRequest(request, &point_scenes);
+  // Every point passes CheckSceneCost before anything is stored.
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(request, &point_scenes, options_.cost_limits);
   if (!spec.ok()) return spec.status();
   const std::string spec_json = SweepSpecToJson(*spec).dump();
 

@@ -20,6 +20,7 @@
 #include <string>
 
 #include "drum/v1/drum_service.grpc.pb.h"
+#include "engine/cost_limits.h"
 #include "server/run_hub.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
@@ -33,6 +34,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   struct Options {
     int64_t queue_limit = 1000;  // queued runs at most; <= 0: unlimited
     size_t watch_buffer = 256;   // messages buffered per WatchRun stream
+    // Cost bounds of one run (engine/cost_limits.h): CreateRun and every point of
+    // CreateSweep are refused (RESOURCE_EXHAUSTED) before anything is stored.
+    engine::CostLimits cost_limits;
   };
 
   explicit SimulationService(Options options) : options_(options) {}

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <utility>
 
+#include "engine/bounded_json.h"
 #include "engine/scene.h"
 #include "server/scene_conversion.h"
 
@@ -31,14 +32,16 @@ Status OutOfRange(const std::string& field, double v, const std::string& allowed
 }
 
 // The base scene's JSON as given (unresolved), like CreateRun's scene source.
-StatusOr<nlohmann::json> RawBaseScene(const drum::v1::CreateSweepRequest& request) {
+StatusOr<nlohmann::json> RawBaseScene(const drum::v1::CreateSweepRequest& request,
+                                      const engine::CostLimits& limits) {
   switch (request.scene_source_case()) {
     case drum::v1::CreateSweepRequest::kScene:
       return SceneProtoToJson(request.scene());
     case drum::v1::CreateSweepRequest::kSceneJson: {
-      nlohmann::json j =
-          nlohmann::json::parse(request.scene_json(), nullptr, /*allow_exceptions=*/false);
-      if (j.is_discarded() || !j.is_object()) {
+      StatusOr<nlohmann::json> j =
+          engine::ParseJsonBounded(request.scene_json(), limits.max_json_depth, "scene_json");
+      if (!j.ok() && j.status().message().find("nesting depth") != std::string::npos) return j.status();
+      if (!j.ok() || !j->is_object()) {
         return Status::InvalidArgument("scene_json: not a JSON object");
       }
       return j;
@@ -87,7 +90,8 @@ std::string ForcingKey(double amplitude_m, double frequency_hz) {
 }
 
 StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
-                                        std::vector<std::string>* point_scenes) {
+                                        std::vector<std::string>* point_scenes,
+                                        const engine::CostLimits& limits) {
   point_scenes->clear();
   SweepSpec spec;
   if (!request.preset().empty() && request.preset() != "paper") {
@@ -166,9 +170,12 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     spec.model_eps = eps;
   }
 
-  StatusOr<nlohmann::json> raw = RawBaseScene(request);
+  StatusOr<nlohmann::json> raw = RawBaseScene(request, limits);
   if (!raw.ok()) return raw.status();
   {
+    if (Status st = engine::CheckExplicitCountJson(*raw, limits); !st.ok()) {
+      return Status(st.code(), "scene: " + st.message());
+    }
     StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
     if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
     spec.base_scene = engine::SceneToJson(*base);
@@ -180,11 +187,13 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     scene["vibration"]["frequency"] = f.frequency;
     scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
     StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
-    if (!resolved.ok()) {
-      return Status::InvalidArgument(
-          "point " + std::to_string(p) + " (forcings[" + std::to_string(spec.ForcingOf(p)) +
-          "] x omega_rpm[" + std::to_string(p % spec.omega_rpm.size()) +
-          "]): " + resolved.status().message());
+    const std::string point = "point " + std::to_string(p) + " (forcings[" +
+                              std::to_string(spec.ForcingOf(p)) + "] x omega_rpm[" +
+                              std::to_string(p % spec.omega_rpm.size()) + "]): ";
+    if (!resolved.ok()) return Status::InvalidArgument(point + resolved.status().message());
+    // Cost bounds per point (Omega changes the run's length, the vibration its grid).
+    if (Status st = engine::CheckSceneCost(*resolved, limits); !st.ok()) {
+      return Status(st.code(), point + st.message());
     }
     point_scenes->push_back(engine::SceneToJson(*resolved).dump());
   }

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "drum/v1/drum_service.pb.h"
+#include "engine/cost_limits.h"
 #include "engine/status.h"
 
 namespace drum::server {
@@ -61,9 +62,12 @@ std::string ForcingKey(double amplitude_m, double frequency_hz);
 // the resolved JSON text of each point, in point order. INVALID_ARGUMENT naming
 // the field, e.g. "forcings[2].amplitude: value -1 is out of range; allowed [0,
 // 0.001] m", "omega_rpm[0]: ...", "preset: ...", "scene: <engine message>", or
-// "point 5 (forcings[1] x omega_rpm[2]): <engine message>".
+// "point 5 (forcings[1] x omega_rpm[2]): <engine message>". scene_json is parsed
+// with limits.max_json_depth, and the base scene and every point scene must pass
+// engine::CheckSceneCost (RESOURCE_EXHAUSTED "scene: ..." / "point 5 (...): ...").
 StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
-                                        std::vector<std::string>* point_scenes);
+                                        std::vector<std::string>* point_scenes,
+                                        const engine::CostLimits& limits = {});
 
 // The stored form. SweepSpecFromJson: DATA_LOSS for a malformed stored spec.
 nlohmann::json SweepSpecToJson(const SweepSpec& spec);

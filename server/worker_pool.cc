@@ -185,6 +185,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
     run_options.checkpoint_path = checkpoint_path;
     run_options.checkpoint_interval = options_.checkpoint_interval;
+    run_options.cost_limits = options_.cost_limits;
 
     // A restarted run reproduces the samples stored by its earlier attempt
     // (deterministic engine) and the store keeps those (INSERT OR IGNORE). Check

@@ -25,10 +25,12 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "engine/cost_limits.h"
 #include "server/run_hub.h"
 #include "storage/run_store.h"
 
@@ -53,6 +55,9 @@ class WorkerPool {
     // reused_from_run) instead of recomputing them: the engine is deterministic.
     // Not for runs that write snapshots or already hold samples.
     bool reuse_results = true;
+    // Engine RunOptions::cost_limits: a run over them is FAILED before its engine
+    // allocates anything (the service refuses such scenes at CreateRun already).
+    std::optional<engine::CostLimits> cost_limits;
     // Called on the worker's thread when a run starts (after the store marked it
     // RUNNING) and when it ends (after its terminal state is written; not for a
     // run left RUNNING by a drain), with the run's record as claimed. Must not
