@@ -1,5 +1,6 @@
 #include "client/drum_client.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 
@@ -49,7 +50,8 @@ DrumClient::DrumClient(Options options)
       health_(grpc::health::v1::Health::NewStub(channel_)) {}
 
 void DrumClient::SetDeadline(grpc::ClientContext* context, double seconds) const {
-  if (seconds <= 0) return;
+  if (!(seconds > 0)) return;  // 0 or NaN: no deadline
+  seconds = std::min(seconds, 1e6);  // an infinite or huge value must not overflow the clock
   context->set_deadline(std::chrono::system_clock::now() +
                         std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
 }

@@ -13,6 +13,7 @@
 #include "client/commands.h"
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
+#include "engine/cost_limits.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
@@ -44,6 +45,8 @@ struct RunArgs {
   bool dt_study = false;
   std::string checkpoint;            // resume from / write checkpoints to this file
   double checkpoint_interval = 60;   // wall s between periodic checkpoints
+  // drumsimd's defaults (engine/cost_limits.h); --max-* flags raise them.
+  engine::CostLimits limits;
 };
 
 Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
@@ -112,6 +115,10 @@ int RunLocal(const RunArgs& args) {
   if (!scene.ok()) {
     std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
     return 2;
+  }
+  if (Status cost = engine::CheckSceneCost(*scene, args.limits, "drumsim run"); !cost.ok()) {
+    std::cerr << "drumsim run: refused: " << cost.message() << '\n';
+    return 6;  // RESOURCE_EXHAUSTED (docs/service.md, exit codes)
   }
   if (args.dt_study) return RunDtStudy(*scene, args.bed_cache);
   const bool tty = isatty(STDERR_FILENO);
@@ -388,6 +395,21 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
       ->check(CLI::NonNegativeNumber);
   run->add_flag("--dt-study", args->dt_study,
                  "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
+  // The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
+  run->add_option("--max-particle-steps", args->limits.max_particle_steps,
+                  "Refuse runs of more particles x steps, settling included (default 1e13)")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--max-samples", args->limits.max_samples, "Refuse runs of more samples (default 1000000)")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--max-snapshots", args->limits.max_snapshots,
+                  "Refuse runs of more ParaView snapshots (default 10000)")
+      ->check(CLI::NonNegativeNumber);
+  run->add_option("--max-grid-bytes", args->limits.max_grid_bytes,
+                  "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--max-explicit-particles", args->limits.max_explicit_particles,
+                  "Refuse scenes with more particles.explicit entries (default 1000000)")
+      ->check(CLI::PositiveNumber);
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
 
   auto bench_args = std::make_shared<BenchArgs>();

@@ -1,8 +1,9 @@
 #include "client/scene_input.h"
 
 #include <fstream>
-#include <sstream>
+#include <utility>
 
+#include "engine/bounded_json.h"
 #include "engine/scene.h"
 
 namespace drum::client {
@@ -11,14 +12,30 @@ StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
                                        const std::vector<std::string>& overrides) {
   nlohmann::json j = nlohmann::json::object();
   if (!scene_file.empty()) {
-    std::ifstream in(scene_file);
+    std::ifstream in(scene_file, std::ios::binary);
     if (!in) return Status::InvalidArgument("--scene " + scene_file + ": cannot open the file");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    j = nlohmann::json::parse(ss.str(), nullptr, false);
-    if (j.is_discarded() || !j.is_object()) {
+    // Read at most the cap + 1 bytes: a larger file (or /dev/zero) is refused.
+    std::string text;
+    char buf[1 << 16];
+    while (in && text.size() <= kMaxSceneFileBytes) {
+      in.read(buf, sizeof buf);
+      text.append(buf, static_cast<size_t>(in.gcount()));
+    }
+    if (text.size() > kMaxSceneFileBytes) {
+      return Status::InvalidArgument("--scene " + scene_file + ": the file is larger than " +
+                                     std::to_string(kMaxSceneFileBytes >> 20) +
+                                     " MiB; allowed at most " + std::to_string(kMaxSceneFileBytes) +
+                                     " bytes");
+    }
+    StatusOr<nlohmann::json> parsed =
+        engine::ParseJsonBounded(text, engine::kDefaultMaxJsonDepth, "--scene " + scene_file);
+    if (!parsed.ok() && parsed.status().message().find("nesting depth") != std::string::npos) {
+      return parsed.status();
+    }
+    if (!parsed.ok() || !parsed->is_object()) {
       return Status::InvalidArgument("--scene " + scene_file + ": not a JSON object");
     }
+    j = std::move(*parsed);
   }
   for (const std::string& o : overrides) {
     DRUM_RETURN_IF_ERROR(engine::ApplySceneOverride(o, &j));

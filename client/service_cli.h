@@ -12,6 +12,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 #include "client/drum_client.h"
@@ -88,6 +89,26 @@ inline std::string StateName(drum::v1::RunState state) {
   return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
 }
 
+// --timeout: finite seconds in (0, 1e6] (nan, inf or 1e300 used to end every
+// call at once); a violation is a usage error (exit 2) naming the value and range.
+inline CLI::Validator TimeoutSeconds() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        double v = 0;
+        size_t used = 0;
+        try {
+          v = std::stod(text, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used != text.size() || !(v > 0 && v <= 1e6)) {
+          return "value " + text.substr(0, 64) + " is out of range; allowed (0, 1e6] s";
+        }
+        return std::string();
+      },
+      "SECONDS in (0, 1e6]");
+}
+
 struct Common {
   std::string server;
   double timeout = 10;
@@ -103,7 +124,7 @@ inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
   sub->add_option("--server", c->server,
                   "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
   sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
-      ->check(CLI::PositiveNumber);
+      ->check(TimeoutSeconds());
 }
 
 }  // namespace drum::client
