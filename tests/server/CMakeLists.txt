@@ -9,6 +9,7 @@ add_executable(server_tests
   scene_conversion_test.cc
   sweep_coordinator_test.cc
   sweep_integration_test.cc
+  limits_integration_test.cc
   test_util.cc
 )
 target_include_directories(server_tests PRIVATE ${CMAKE_SOURCE_DIR})
