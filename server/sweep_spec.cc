@@ -179,6 +179,17 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
     if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
     spec.base_scene = engine::SceneToJson(*base);
+    // Every point stores and validates its own copy of the explicit list: bound the
+    // sweep's total (points x explicit particles) by the same limit as one scene.
+    const double total = static_cast<double>(spec.PointCount()) *
+                         static_cast<double>(base->explicit_particles.size());
+    if (total > static_cast<double>(limits.max_explicit_particles)) {
+      return Status::ResourceExhausted(
+          "scene: explicit particles of the sweep " + engine::FormatNumber(total) + " (" +
+          std::to_string(spec.PointCount()) + " points x " +
+          std::to_string(base->explicit_particles.size()) + " particles.explicit) exceed the limit " +
+          std::to_string(limits.max_explicit_particles) + " (drumsimd --max-explicit-particles)");
+    }
   }
   for (size_t p = 0; p < spec.PointCount(); ++p) {
     const SweepForcing& f = spec.forcings[spec.ForcingOf(p)];

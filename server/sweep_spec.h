@@ -64,7 +64,9 @@ std::string ForcingKey(double amplitude_m, double frequency_hz);
 // 0.001] m", "omega_rpm[0]: ...", "preset: ...", "scene: <engine message>", or
 // "point 5 (forcings[1] x omega_rpm[2]): <engine message>". scene_json is parsed
 // with limits.max_json_depth, and the base scene and every point scene must pass
-// engine::CheckSceneCost (RESOURCE_EXHAUSTED "scene: ..." / "point 5 (...): ...").
+// engine::CheckSceneCost (RESOURCE_EXHAUSTED "scene: ..." / "point 5 (...): ...");
+// points x explicit particles is bounded by limits.max_explicit_particles too
+// (each point stores and validates its own copy of the list).
 StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
                                         std::vector<std::string>* point_scenes,
                                         const engine::CostLimits& limits = {});

@@ -18,6 +18,7 @@
 
 #include "client/drum_client.h"
 #include "server/daemon_config.h"
+#include "server/sweep_spec.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {
@@ -171,6 +172,29 @@ TEST_F(LimitsDaemonTest, PoisonousScenesAreRefusedAndAnInnocentRunBesideThemSucc
   EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
   EXPECT_EQ(done.sample_count(), 200);
   EXPECT_TRUE(daemon_->running());
+}
+
+TEST(SweepLimitsTest, PointsTimesExplicitParticlesAreBounded) {
+  // 3 explicit grains x 4 points = 12 > a limit of 10: refused before any point is
+  // validated; 3 points (9) pass.
+  drum::v1::CreateSweepRequest sweep;
+  sweep.set_scene_json(TinyScene(0.01, 0.001).dump());
+  auto* f = sweep.add_forcings();
+  f->set_amplitude(0);
+  f->set_frequency(120);
+  for (double w : {1.0, 2.0, 3.0, 4.0}) sweep.add_omega_rpm(w);
+  engine::CostLimits limits;
+  limits.max_explicit_particles = 10;
+  std::vector<std::string> points;
+  StatusOr<server::SweepSpec> spec = server::ResolveSweepRequest(sweep, &points, limits);
+  ASSERT_FALSE(spec.ok());
+  EXPECT_EQ(spec.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(spec.status().message(),
+            "scene: explicit particles of the sweep 12 (4 points x 3 particles.explicit) exceed the limit 10 "
+            "(drumsimd --max-explicit-particles)");
+  sweep.mutable_omega_rpm()->RemoveLast();
+  EXPECT_TRUE(server::ResolveSweepRequest(sweep, &points, limits).ok());
+  EXPECT_EQ(points.size(), 3u);
 }
 
 // --- daemon flags (in-process parse) ---------------------------------------------
