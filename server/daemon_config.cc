@@ -110,8 +110,11 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
   return Status::Ok();
 }
 
-nlohmann::json ConfigToJson(const DaemonConfig& c) {
-  nlohmann::json j = {{"listen", c.listen},
+namespace {
+
+// The settings other than the limits (server/daemon_limits.h adds those).
+nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
+  return {{"listen", c.listen},
           {"store", c.store},
           {"workers", c.workers},
           {"queue_limit", c.queue_limit},
@@ -127,14 +130,18 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"startup_delay_ms", c.startup_delay_ms},
           {"drain_grace_ms", c.drain_grace_ms},
           {"port_file", c.port_file}};
+}
+
+}  // namespace
+
+nlohmann::json ConfigToJson(const DaemonConfig& c) {
+  nlohmann::json j = ConfigToJsonWithoutLimits(c);
   AddLimitsToJson(c.limits, &j);
   return j;
 }
 
 Status ValidateConfig(const DaemonConfig& c) {
   if (c.listen.empty()) return Status::InvalidArgument("listen: must not be empty");
-  DRUM_RETURN_IF_ERROR(ValidateListenAndWorkers(c.listen, c.workers));
-  DRUM_RETURN_IF_ERROR(ValidateLimits(c.limits));
   if (c.workers < 0) return Status::InvalidArgument("workers: must be >= 0 (0 = one per core)");
   if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
   if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
@@ -151,6 +158,9 @@ Status ValidateConfig(const DaemonConfig& c) {
     return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
                                    " is out of range; allowed >= 0 (0 = no limit)");
   }
+  // The port and worker ranges and the max_* limits (server/daemon_limits.h).
+  DRUM_RETURN_IF_ERROR(ValidateListenAndWorkers(c.listen, c.workers));
+  DRUM_RETURN_IF_ERROR(ValidateLimits(c.limits));
   for (const char* level : kLogLevels) {
     if (c.log_level == level) return Status::Ok();
   }
