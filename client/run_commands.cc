@@ -396,20 +396,27 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_flag("--dt-study", args->dt_study,
                  "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
   // The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
-  run->add_option("--max-particle-steps", args->limits.max_particle_steps,
-                  "Refuse runs of more particles x steps, settling included (default 1e13)")
-      ->check(CLI::PositiveNumber);
-  run->add_option("--max-samples", args->limits.max_samples, "Refuse runs of more samples (default 1000000)")
-      ->check(CLI::PositiveNumber);
-  run->add_option("--max-snapshots", args->limits.max_snapshots,
-                  "Refuse runs of more ParaView snapshots (default 10000)")
-      ->check(CLI::NonNegativeNumber);
-  run->add_option("--max-grid-bytes", args->limits.max_grid_bytes,
-                  "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)")
-      ->check(CLI::PositiveNumber);
-  run->add_option("--max-explicit-particles", args->limits.max_explicit_particles,
-                  "Refuse scenes with more particles.explicit entries (default 1000000)")
-      ->check(CLI::PositiveNumber);
+  // Integers, also written as 1e13 (parsed as a double, which must be integral).
+  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min, const std::string& help) {
+    run->add_option_function<double>(
+        flag,
+        [flag, target, min](const double& v) {
+          if (!(v >= static_cast<double>(min) && v <= 9.2e18) || v != std::floor(v)) {
+            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) + " is out of range; allowed integers in [" +
+                                                 std::to_string(min) + ", 9.2e18]");
+          }
+          *target = static_cast<int64_t>(v);
+        },
+        help);
+  };
+  add_limit("--max-particle-steps", &args->limits.max_particle_steps, 1,
+            "Refuse runs of more particles x steps, settling included (default 1e13)");
+  add_limit("--max-samples", &args->limits.max_samples, 1, "Refuse runs of more samples (default 1e6)");
+  add_limit("--max-snapshots", &args->limits.max_snapshots, 0, "Refuse runs of more ParaView snapshots (default 10000)");
+  add_limit("--max-grid-bytes", &args->limits.max_grid_bytes, 1,
+            "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)");
+  add_limit("--max-explicit-particles", &args->limits.max_explicit_particles, 1,
+            "Refuse scenes with more particles.explicit entries (default 1e6)");
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
 
   auto bench_args = std::make_shared<BenchArgs>();

@@ -298,6 +298,15 @@ TEST(CliLimitsTest, LocalRunAppliesTheDaemonsCostLimits) {
   EXPECT_EQ(Drumsim(dir, "run --no-bed-cache --out " + dir.File("out") + " --scene " + dir.File("huge.json"), &err), 6)
       << err;
   EXPECT_NE(err.find("(drumsim run --max-grid-bytes)"), std::string::npos) << err;
+  // The flags set the limits (integers, 1e3 accepted; 1.5 is a usage error).
+  std::ofstream(dir.File("tiny.json")) << TinyScene(0.01, 0.001).dump();
+  EXPECT_EQ(Drumsim(dir, "run --no-bed-cache --out " + dir.File("out") + " --scene " + dir.File("tiny.json") +
+                             " --max-particle-steps 1e3",
+                    &err),
+            6)
+      << err;
+  EXPECT_NE(err.find("exceed the limit 1000 (drumsim run --max-particle-steps)"), std::string::npos) << err;
+  EXPECT_EQ(Drumsim(dir, "run --max-grid-bytes 1.5", &err), 2) << err;
 }
 
 }  // namespace
