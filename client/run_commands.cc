@@ -13,6 +13,7 @@
 #include "client/commands.h"
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
+#include "engine/cost_limits.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
@@ -44,6 +45,8 @@ struct RunArgs {
   bool dt_study = false;
   std::string checkpoint;            // resume from / write checkpoints to this file
   double checkpoint_interval = 60;   // wall s between periodic checkpoints
+  // drumsimd's defaults (engine/cost_limits.h); --max-* flags raise them.
+  engine::CostLimits limits;
 };
 
 Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
@@ -112,6 +115,10 @@ int RunLocal(const RunArgs& args) {
   if (!scene.ok()) {
     std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
     return 2;
+  }
+  if (Status cost = engine::CheckSceneCost(*scene, args.limits, "drumsim run"); !cost.ok()) {
+    std::cerr << "drumsim run: refused: " << cost.message() << '\n';
+    return 6;  // RESOURCE_EXHAUSTED (docs/service.md, exit codes)
   }
   if (args.dt_study) return RunDtStudy(*scene, args.bed_cache);
   const bool tty = isatty(STDERR_FILENO);
@@ -388,6 +395,28 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
       ->check(CLI::NonNegativeNumber);
   run->add_flag("--dt-study", args->dt_study,
                  "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
+  // The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
+  // Integers, also written as 1e13 (parsed as a double, which must be integral).
+  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min, const std::string& help) {
+    run->add_option_function<double>(
+        flag,
+        [flag, target, min](const double& v) {
+          if (!(v >= static_cast<double>(min) && v <= 9.2e18) || v != std::floor(v)) {
+            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) + " is out of range; allowed integers in [" +
+                                                 std::to_string(min) + ", 9.2e18]");
+          }
+          *target = static_cast<int64_t>(v);
+        },
+        help);
+  };
+  add_limit("--max-particle-steps", &args->limits.max_particle_steps, 1,
+            "Refuse runs of more particles x steps, settling included (default 1e13)");
+  add_limit("--max-samples", &args->limits.max_samples, 1, "Refuse runs of more samples (default 1e6)");
+  add_limit("--max-snapshots", &args->limits.max_snapshots, 0, "Refuse runs of more ParaView snapshots (default 10000)");
+  add_limit("--max-grid-bytes", &args->limits.max_grid_bytes, 1,
+            "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)");
+  add_limit("--max-explicit-particles", &args->limits.max_explicit_particles, 1,
+            "Refuse scenes with more particles.explicit entries (default 1e6)");
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
 
   auto bench_args = std::make_shared<BenchArgs>();

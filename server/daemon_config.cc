@@ -104,6 +104,8 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
+    } else if (Status limit; ApplyLimitConfigKey(k, v, &c->limits, &limit)) {
+      DRUM_RETURN_IF_ERROR(limit);  // max_* keys: server/daemon_limits.h
     } else {
       return Status::InvalidArgument("config key \"" + k + "\": unknown");
     }
@@ -111,7 +113,10 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
   return Status::Ok();
 }
 
-nlohmann::json ConfigToJson(const DaemonConfig& c) {
+namespace {
+
+// The settings other than the limits (server/daemon_limits.h adds those).
+nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
   return {{"listen", c.listen},
           {"store", c.store},
           {"workers", c.workers},
@@ -129,6 +134,14 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"drain_grace_ms", c.drain_grace_ms},
           {"max_streams_per_client", c.max_streams_per_client},
           {"port_file", c.port_file}};
+}
+
+}  // namespace
+
+nlohmann::json ConfigToJson(const DaemonConfig& c) {
+  nlohmann::json j = ConfigToJsonWithoutLimits(c);
+  AddLimitsToJson(c.limits, &j);
+  return j;
 }
 
 Status ValidateConfig(const DaemonConfig& c) {
@@ -153,6 +166,9 @@ Status ValidateConfig(const DaemonConfig& c) {
     return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
                                    " is out of range; allowed >= 0 (0 = no limit)");
   }
+  // The port and worker ranges and the max_* limits (server/daemon_limits.h).
+  DRUM_RETURN_IF_ERROR(ValidateListenAndWorkers(c.listen, c.workers));
+  DRUM_RETURN_IF_ERROR(ValidateLimits(c.limits));
   for (const char* level : kLogLevels) {
     if (c.log_level == level) return Status::Ok();
   }
@@ -220,6 +236,8 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
   app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
+  LimitFlags limit_flags;  // --max-* (server/daemon_limits.h)
+  limit_flags.Add(&app);
 
   std::vector<const char*> argv;
   for (const auto& a : args) argv.push_back(a.c_str());
@@ -271,6 +289,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (drain_grace->count() > 0) config.drain_grace_ms = flags.drain_grace_ms;
   if (port_file->count() > 0) config.port_file = flags.port_file;
   if (max_streams->count() > 0) config.max_streams_per_client = flags.max_streams_per_client;
+  limit_flags.ApplyGiven(&config.limits);
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);

@@ -20,6 +20,7 @@
 #include <string>
 
 #include "drum/v1/drum_service.grpc.pb.h"
+#include "engine/cost_limits.h"
 #include "server/run_hub.h"
 #include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
@@ -35,6 +36,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
     int64_t queue_limit = 1000;  // queued runs at most; <= 0: unlimited
     size_t watch_buffer = 256;   // messages buffered per WatchRun stream
     StreamQuota* stream_quota = nullptr;  // per-client cap on open Watch streams (null: none)
+    // Cost bounds of one run (engine/cost_limits.h): CreateRun and every point of
+    // CreateSweep are refused (RESOURCE_EXHAUSTED) before anything is stored.
+    engine::CostLimits cost_limits;
   };
 
   explicit SimulationService(Options options) : options_(options) {}

@@ -189,6 +189,17 @@ int RunWorker(const WorkerArgs& args) {
   stream.StartReader();
 
   drum::v1::WorkerResult result;
+  std::optional<engine::CostLimits> limits;
+  if (assignment.has_cost_limits()) {
+    const drum::v1::CostLimits& m = assignment.cost_limits();
+    limits.emplace();
+    limits->max_particle_steps = m.max_particle_steps();
+    limits->max_samples = m.max_samples();
+    limits->max_snapshots = m.max_snapshots();
+    limits->max_grid_bytes = m.max_grid_bytes();
+    limits->max_explicit_particles = m.max_explicit_particles();
+    limits->max_json_depth = m.max_json_depth();
+  }
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(assignment.scene_json());
   if (!scene.ok()) {
     result.set_status_code(static_cast<int32_t>(scene.status().code()));
@@ -201,6 +212,7 @@ int RunWorker(const WorkerArgs& args) {
     options.keep_samples = true;  // the end-of-run analysis needs them
     options.checkpoint_path = assignment.checkpoint_path();
     options.checkpoint_interval = assignment.checkpoint_interval();
+    options.cost_limits = limits;
     const size_t batch = assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
 
     drum::v1::WorkerMessage pending;  // samples not yet sent

@@ -241,6 +241,7 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   run_options.keep_samples = true;  // RunScene's end-of-run analysis needs them
   run_options.checkpoint_path = CheckpointPath(attempt->run().id);
   run_options.checkpoint_interval = options_.checkpoint_interval;
+  run_options.cost_limits = options_.cost_limits;
   engine::RunCallbacks callbacks;
   callbacks.cancel = &active->cancel;
   callbacks.checkpoint_and_stop = &active->checkpoint_and_stop;
@@ -284,6 +285,16 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   assignment.set_checkpoint_interval(options_.checkpoint_interval);
   assignment.set_progress_interval(options_.progress_interval);
   assignment.set_batch_samples(1);  // live: each sample reaches the watchers at once
+  if (options_.cost_limits) {
+    const engine::CostLimits& c = *options_.cost_limits;
+    drum::v1::CostLimits* m = assignment.mutable_cost_limits();
+    m->set_max_particle_steps(c.max_particle_steps);
+    m->set_max_samples(c.max_samples);
+    m->set_max_snapshots(c.max_snapshots);
+    m->set_max_grid_bytes(c.max_grid_bytes);
+    m->set_max_explicit_particles(c.max_explicit_particles);
+    m->set_max_json_depth(c.max_json_depth);
+  }
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);

@@ -10,6 +10,7 @@ add_executable(server_tests
   sweep_coordinator_test.cc
   stream_limits_test.cc
   sweep_integration_test.cc
+  limits_integration_test.cc
   test_util.cc
   worker_isolation_test.cc
 )
