@@ -102,7 +102,8 @@ Status WriteCheckpoint(const std::string& path, const RunCheckpoint& checkpoint)
   const std::filesystem::path p(path);
   if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path(), ec);
   const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  // 0600: a checkpoint holds a user's whole run state; only the daemon's user reads it.
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
   if (fd < 0) return Status::Unavailable("cannot write checkpoint " + tmp + ": " + std::strerror(errno));
   bool ok = true;
   for (const std::string* part : {&header.bytes(), &payload}) {

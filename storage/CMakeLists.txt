@@ -3,6 +3,7 @@ add_library(drum_storage STATIC
   database.cc
   migrations.cc
   run_store.cc
+  store_lock.cc
   statement.cc
 )
 target_include_directories(drum_storage PUBLIC ${CMAKE_SOURCE_DIR})

@@ -88,6 +88,14 @@ constexpr const char kSchemaV3[] = R"sql(
 ALTER TABLE runs ADD COLUMN interruptions INTEGER NOT NULL DEFAULT 0;
 )sql";
 
+// Version 4: who created each run and sweep (drumsimd --tokens: the token's user
+// name; "" without tokens and for rows written before v4). Sweep points carry
+// their sweep's owner. CancelRun / CancelSweep compare it with the caller.
+constexpr const char kSchemaV4[] = R"sql(
+ALTER TABLE runs ADD COLUMN owner TEXT NOT NULL DEFAULT '';
+ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -146,6 +154,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 2:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 3, kSchemaV3));
+      if (target_version == 3) return Status::Ok();
+      [[fallthrough]];
+    case 3:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 4, kSchemaV4));
       [[fallthrough]];
     case kSchemaVersion:
       break;

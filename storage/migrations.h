@@ -4,6 +4,8 @@
 //   0  empty file
 //   1  runs (also the job queue), samples
 //   2  sweeps, fits; runs.sweep_id / runs.sweep_point
+//   3  runs.interruptions
+//   4  runs.owner, sweeps.owner ('' for older rows)
 // Each step runs in its own BEGIN IMMEDIATE transaction ending with
 // PRAGMA user_version = N, so a crash mid-migration leaves the previous version
 // intact, and two processes migrating the same file at once do each step once.
@@ -18,7 +20,7 @@
 namespace drum::storage {
 
 // The schema version this build writes and the newest it can read.
-inline constexpr int kSchemaVersion = 3;
+inline constexpr int kSchemaVersion = 4;
 
 // PRAGMA user_version of the open file.
 StatusOr<int> ReadSchemaVersion(Database& db);

@@ -1,11 +1,16 @@
 #include "storage/run_store.h"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <system_error>
@@ -27,11 +32,11 @@ constexpr const char kRunColumns[] =
     "id, request_id, sweep_id, sweep_point, state, scene_json, created_at, started_at, "
     "finished_at, failure_reason, worker, attempts, cancel_requested, progress_sim_time, "
     "progress_end_time, progress_steps_per_second, progress_eta_seconds, progress_phase, "
-    "summary_json, queue_seq, interruptions";
+    "summary_json, queue_seq, interruptions, owner";
 
 // Column order read by ReadSweep().
 constexpr const char kSweepColumns[] =
-    "id, request_id, spec_json, state, created_at, finished_at, failure_reason";
+    "id, request_id, spec_json, state, created_at, finished_at, failure_reason, owner";
 
 // Column order read by ReadFit().
 constexpr const char kFitColumns[] =
@@ -80,6 +85,7 @@ StatusOr<RunRecord> ReadRun(const Statement& s) {
   r.summary_json = s.ColumnText(18);
   r.queue_seq = s.ColumnInt64(19);
   r.interruptions = static_cast<int>(s.ColumnInt64(20));
+  r.owner = s.ColumnText(21);
   return r;
 }
 
@@ -95,6 +101,7 @@ StatusOr<SweepRecord> ReadSweep(const Statement& s, int first = 0) {
   r.created_at = s.ColumnDouble(first + 4);
   r.finished_at = s.ColumnDouble(first + 5);
   r.failure_reason = s.ColumnText(first + 6);
+  r.owner = s.ColumnText(first + 7);
   return r;
 }
 
@@ -205,13 +212,20 @@ StatusOr<std::unique_ptr<RunStore>> RunStore::Open(const std::string& path) {
 StatusOr<std::unique_ptr<RunStore>> RunStore::Open(const std::string& path, Options options) {
   std::filesystem::path parent = std::filesystem::path(path).parent_path();
   if (!parent.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(parent, ec);
-    if (ec) {
-      return Status::Unavailable("cannot create directory " + parent.string() + ": " +
-                                 ec.message());
+    // Directories we create are the owner's only (0700); existing ones are left alone.
+    std::filesystem::path partial;
+    for (const std::filesystem::path& part : parent) {
+      partial /= part;
+      if (::mkdir(partial.c_str(), 0700) != 0 && errno != EEXIST) {
+        return Status::Unavailable("cannot create directory " + partial.string() + ": " +
+                                   std::strerror(errno));
+      }
     }
   }
+  // The store holds every user's scenes and results: a new file is created 0600
+  // before SQLite opens it (its -wal and -shm files copy the file's mode).
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd >= 0) ::close(fd);
   options.max_readers = std::max(options.max_readers, 1);
   Database::Options db_options;
   db_options.sync_full = options.sync_full;
@@ -343,7 +357,7 @@ StatusOr<std::string> FindByRequestId(Database& db, std::string_view sql,
 StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
                                                 const std::string& request_id,
                                                 const std::string& sweep_id, int64_t sweep_point,
-                                                double now) {
+                                                double now, const std::string& owner) {
   // 48 random bits: a clash is astronomically rare, but the check is cheap and we hold
   // the write lock, so it is definitive.
   std::string id;
@@ -356,8 +370,8 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
   }
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "INSERT INTO runs (id, request_id, sweep_id, sweep_point, state, scene_json, created_at, "
-      "queue_seq) VALUES (?1, ?2, ?3, ?4, 'QUEUED', ?5, ?6, "
-      "(SELECT ifnull(max(queue_seq), 0) + 1 FROM runs))");
+      "queue_seq, owner) VALUES (?1, ?2, ?3, ?4, 'QUEUED', ?5, ?6, "
+      "(SELECT ifnull(max(queue_seq), 0) + 1 FROM runs), ?7)");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, id);
   (*s)->BindTextOrNull(2, request_id);
@@ -369,13 +383,15 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
   }
   (*s)->BindText(5, scene_json);
   (*s)->BindDouble(6, now);
+  (*s)->BindText(7, owner);
   DRUM_RETURN_IF_ERROR((*s)->Run());
   return id;
 }
 
 StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
-                                        int64_t sweep_point, bool* created) {
+                                        int64_t sweep_point, bool* created,
+                                        const std::string& owner) {
   if (created != nullptr) *created = false;
   std::lock_guard<std::mutex> lock(writer_mu_);
   Transaction txn(*writer_);
@@ -391,7 +407,7 @@ StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
     if (!known.ok()) return known.status();
     if (!*known) return Status::NotFound("no sweep " + sweep_id);
   }
-  StatusOr<std::string> id = InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now());
+  StatusOr<std::string> id = InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now(), owner);
   if (!id.ok()) return id.status();
   StatusOr<RunRecord> record = GetRunOn(*writer_, *id);
   if (!record.ok()) return record.status();
@@ -802,7 +818,7 @@ int64_t RunStore::SampleCount(const std::string& run_id) {
 StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
                                             const std::string& request_id,
                                             const std::vector<std::string>& point_scene_jsons,
-                                            bool* created) {
+                                            bool* created, const std::string& owner) {
   if (created != nullptr) *created = false;
   std::lock_guard<std::mutex> lock(writer_mu_);
   Transaction txn(*writer_);
@@ -824,18 +840,19 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
   const double now = Now();
   {
     StatusOr<ScopedStatement> s = writer_->Prepare(
-        "INSERT INTO sweeps (id, request_id, seq, spec_json, state, created_at) "
-        "VALUES (?1, ?2, (SELECT ifnull(max(seq), 0) + 1 FROM sweeps), ?3, 'QUEUED', ?4)");
+        "INSERT INTO sweeps (id, request_id, seq, spec_json, state, created_at, owner) "
+        "VALUES (?1, ?2, (SELECT ifnull(max(seq), 0) + 1 FROM sweeps), ?3, 'QUEUED', ?4, ?5)");
     if (!s.ok()) return s.status();
     (*s)->BindText(1, id);
     (*s)->BindTextOrNull(2, request_id);
     (*s)->BindText(3, spec_json);
     (*s)->BindDouble(4, now);
+    (*s)->BindText(5, owner);
     DRUM_RETURN_IF_ERROR((*s)->Run());
   }
   for (size_t i = 0; i < point_scene_jsons.size(); ++i) {
     StatusOr<std::string> run =
-        InsertRunLocked(point_scene_jsons[i], "", id, static_cast<int64_t>(i), now);
+        InsertRunLocked(point_scene_jsons[i], "", id, static_cast<int64_t>(i), now, owner);
     if (!run.ok()) return run.status();
   }
   StatusOr<SweepRecord> sweep = GetSweepOn(*writer_, id);

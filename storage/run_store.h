@@ -69,6 +69,7 @@ struct RunRecord {
   std::string summary_json;  // engine summary (delta_k_min, regime, ...); "" until finished
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
+  std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens
 };
 
 // What RequeueInterrupted did, each list in queue order.
@@ -86,6 +87,7 @@ struct SweepRecord {
   double created_at = 0;   // unix s
   double finished_at = 0;  // unix s; 0 unless terminal
   std::string failure_reason;
+  std::string owner;  // user who created it; "" if unknown / no tokens (its points share it)
 };
 
 struct FitRecord {
@@ -128,8 +130,10 @@ class RunStore {
   // run with it already exists, returns that run unchanged and sets *created=false
   // (scene is not compared). `sweep_id` "" for none (else it must name an existing
   // sweep: NOT_FOUND otherwise); `sweep_point` -1 for none. `created` may be null.
+  // `owner`: the creating user ("" = unknown).
   StatusOr<RunRecord> CreateRun(const std::string& scene_json, const std::string& request_id,
-                                const std::string& sweep_id, int64_t sweep_point, bool* created);
+                                const std::string& sweep_id, int64_t sweep_point, bool* created,
+                                const std::string& owner = "");
 
   // NOT_FOUND if unknown.
   StatusOr<RunRecord> GetRun(const std::string& id);
@@ -228,10 +232,11 @@ class RunStore {
   // Creates a QUEUED sweep and, in the same transaction, one QUEUED run per entry of
   // `point_scene_jsons` (sweep_point = its index, no request_id), so a crash never
   // leaves a sweep with half its runs. Idempotent on a non-empty `request_id` like
-  // CreateRun (*created=false, nothing added). `created` may be null.
+  // CreateRun (*created=false, nothing added). `created` may be null. `owner`
+  // is recorded on the sweep and on each of its point runs.
   StatusOr<SweepRecord> CreateSweep(const std::string& spec_json, const std::string& request_id,
                                     const std::vector<std::string>& point_scene_jsons,
-                                    bool* created);
+                                    bool* created, const std::string& owner = "");
 
   // NOT_FOUND if unknown.
   StatusOr<SweepRecord> GetSweep(const std::string& id);
@@ -290,7 +295,8 @@ class RunStore {
   // Inserts a QUEUED run inside the caller's transaction; requires writer_mu_.
   StatusOr<std::string> InsertRunLocked(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
-                                        int64_t sweep_point, double now);
+                                        int64_t sweep_point, double now,
+                                        const std::string& owner);
 
   const std::string path_;
   const Options options_;

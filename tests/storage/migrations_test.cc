@@ -133,14 +133,15 @@ void ExpectCurrentSchema(Database& db) {
                                                            "summary_json",
                                                            "sweep_id",
                                                            "sweep_point",
-                                                           "interruptions"}));
+                                                           "interruptions",
+                                                           "owner"}));
   EXPECT_EQ(Columns(db, "samples"),
             (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
                                       "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
                                       "com_y", "com_z", "surface_angle"}));
   EXPECT_EQ(Columns(db, "sweeps"),
             (std::vector<std::string>{"id", "request_id", "seq", "spec_json", "state", "created_at",
-                                      "finished_at", "failure_reason"}));
+                                      "finished_at", "failure_reason", "owner"}));
   EXPECT_EQ(Columns(db, "fits"),
             (std::vector<std::string>{"id", "sweep_id", "kind", "forcing_key", "result_json",
                                       "created_at", "updated_at"}));
@@ -195,6 +196,7 @@ TEST(MigrationsTest, FromV1Fixture) {
   EXPECT_EQ(a->sweep_id, "");
   EXPECT_EQ(a->sweep_point, -1);
   EXPECT_EQ(a->interruptions, 0);  // v3's column, defaulted for old rows
+  EXPECT_EQ(a->owner, "");         // v4's column, defaulted for old rows
   EXPECT_EQ(a->finished_at, 102.0);
   EXPECT_EQ((*store)->SampleCount("run-00000000000a"), 2);
   StatusOr<std::vector<drum::engine::Sample>> samples =
@@ -215,6 +217,38 @@ TEST(MigrationsTest, FromV1Fixture) {
   ASSERT_TRUE(sweep.ok()) << sweep.status().ToString();
   store->reset();
 
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+}
+
+// A v3 store (before owners) with a run and a sweep: v4 gives both owner ''.
+TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
+  TempDir dir;
+  const std::string path = dir.File("v3.db");
+  {
+    StatusOr<Database> db = Database::Open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(MigrateTo(*db, 3).ok());
+    ASSERT_EQ(*ReadSchemaVersion(*db), 3);
+    ASSERT_TRUE(db->Execute("INSERT INTO sweeps (id, seq, spec_json, state, created_at) "
+                            "VALUES ('sweep-00000000000a', 1, '{}', 'QUEUED', 1)").ok());
+    ASSERT_TRUE(db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq, sweep_id, "
+                            "sweep_point) VALUES ('run-00000000000a', 'QUEUED', '{}', 1, 1, "
+                            "'sweep-00000000000a', 0)").ok());
+  }
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  StatusOr<RunRecord> run = (*store)->GetRun("run-00000000000a");
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  EXPECT_EQ(run->owner, "");
+  StatusOr<SweepRecord> sweep = (*store)->GetSweep("sweep-00000000000a");
+  ASSERT_TRUE(sweep.ok());
+  EXPECT_EQ(sweep->owner, "");
+  StatusOr<RunRecord> owned = (*store)->CreateRun("{}", "", "", -1, nullptr, "alice");
+  ASSERT_TRUE(owned.ok());
+  EXPECT_EQ(owned->owner, "alice");
+  store->reset();
   StatusOr<Database> db = Database::Open(path);
   ASSERT_TRUE(db.ok());
   ExpectCurrentSchema(*db);

@@ -12,6 +12,10 @@
 #include <thread>
 #include <vector>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "storage/store_lock.h"
 #include "tests/storage/temp_dir.h"
 
 namespace drum::storage {
@@ -84,6 +88,58 @@ TEST_F(RunStoreTest, CreateAndGet) {
   EXPECT_EQ(got->scene_json, R"({"rpm":10})");
   EXPECT_EQ(got->queue_seq, run->queue_seq);
   EXPECT_EQ(store_->GetRun("run-000000000000").status().code(), StatusCode::kNotFound);
+}
+
+TEST_F(RunStoreTest, OwnersAreRecordedForRunsSweepsAndTheirPoints) {
+  StatusOr<RunRecord> mine = store_->CreateRun("{}", "", "", -1, nullptr, "alice");
+  ASSERT_TRUE(mine.ok());
+  EXPECT_EQ(mine->owner, "alice");
+  EXPECT_EQ(store_->GetRun(mine->id)->owner, "alice");
+  EXPECT_EQ(Create("{}").owner, "");  // no owner: ""
+  StatusOr<SweepRecord> sweep = store_->CreateSweep("{}", "", {"{}", "{}"}, nullptr, "bob");
+  ASSERT_TRUE(sweep.ok());
+  EXPECT_EQ(sweep->owner, "bob");
+  EXPECT_EQ(store_->GetSweep(sweep->id)->owner, "bob");
+  StatusOr<std::vector<RunRecord>> points = store_->ListSweepRuns(sweep->id);
+  ASSERT_TRUE(points.ok());
+  ASSERT_EQ(points->size(), 2u);
+  for (const RunRecord& p : *points) EXPECT_EQ(p.owner, "bob");
+  StatusOr<std::vector<RunRecord>> listed = store_->ListRuns(std::nullopt, 0, "", nullptr);
+  ASSERT_TRUE(listed.ok());
+  EXPECT_EQ(listed->back().owner, "alice");  // oldest last
+}
+
+TEST(RunStoreFilesTest, NewStoreIsTheOwnersOnly) {
+  TempDir dir;
+  const std::string path = dir.path() + "/a/b/store.db";
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  ASSERT_TRUE((*store)->CreateRun("{}", "", "", -1, nullptr).ok());
+  auto mode = [](const std::string& p) {
+    struct stat st {};
+    EXPECT_EQ(::stat(p.c_str(), &st), 0) << p;
+    return st.st_mode & 0777;
+  };
+  EXPECT_EQ(mode(path), 0600u);
+  EXPECT_EQ(mode(path + "-wal"), 0600u);
+  EXPECT_EQ(mode(path + "-shm"), 0600u);
+  EXPECT_EQ(mode(dir.path() + "/a"), 0700u);
+  EXPECT_EQ(mode(dir.path() + "/a/b"), 0700u);
+}
+
+TEST(StoreLockTest, OneHolderNamedByPidAndReleasedOnDestruction) {
+  TempDir dir;
+  const std::string store = dir.path() + "/new/drumsim.db";
+  StatusOr<std::unique_ptr<StoreLock>> first = StoreLock::Acquire(store);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  StatusOr<std::unique_ptr<StoreLock>> second = StoreLock::Acquire(store);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(second.status().message().find("in use by another drumsimd (pid " + std::to_string(::getpid()) + ","),
+            std::string::npos)
+      << second.status().message();
+  first->reset();
+  EXPECT_TRUE(StoreLock::Acquire(store).ok());
 }
 
 TEST_F(RunStoreTest, IdsAreDistinct) {
