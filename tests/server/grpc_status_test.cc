@@ -20,6 +20,8 @@ TEST(GrpcStatusTest, MapsEveryCodeAndKeepsTheMessage) {
       {Status::Unavailable("busy"), grpc::StatusCode::UNAVAILABLE},
       {Status::DataLoss("corrupt"), grpc::StatusCode::DATA_LOSS},
       {Status::Internal("bug"), grpc::StatusCode::INTERNAL},
+      {Status::Unauthenticated("no token"), grpc::StatusCode::UNAUTHENTICATED},
+      {Status::PermissionDenied("not yours"), grpc::StatusCode::PERMISSION_DENIED},
   };
   for (const auto& c : cases) {
     grpc::Status g = ToGrpcStatus(c.in);
