@@ -21,6 +21,7 @@ find_package(spdlog REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/auth.cc, drumsim token create)
 
 # Warnings for our own targets (not for generated code).
 function(drum_warnings target)

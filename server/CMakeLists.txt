@@ -1,6 +1,7 @@
 # drum_server: the service library (everything of drumsimd but main), and drumsimd.
 add_library(drum_server STATIC
   daemon.cc
+  auth.cc
   daemon_config.cc
   grpc_status.cc
   health_service.cc
@@ -19,7 +20,7 @@ add_library(drum_server STATIC
 target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_server
   PUBLIC drum_proto drum_storage drum_engine drum_analysis gRPC::grpc++ nlohmann_json::nlohmann_json
-  PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads OpenSSL::Crypto)
 drum_warnings(drum_server)
 
 add_executable(drumsimd main.cc)

@@ -2,6 +2,8 @@
 
 #include <chrono>
 
+#include "server/grpc_status.h"
+
 namespace drum::server {
 
 using grpc::health::v1::HealthCheckRequest;
@@ -35,8 +37,10 @@ void HealthService::Shutdown() {
   changed_.notify_all();
 }
 
-grpc::Status HealthService::Check(grpc::ServerContext* /*context*/, const HealthCheckRequest* request,
+grpc::Status HealthService::Check(grpc::ServerContext* context, const HealthCheckRequest* request,
                                   HealthCheckResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Check");
+  if (!caller.ok()) return ToGrpcStatus(caller.status());
   std::lock_guard<std::mutex> lock(mu_);
   auto it = status_.find(request->service());
   if (it == status_.end()) {
@@ -48,6 +52,8 @@ grpc::Status HealthService::Check(grpc::ServerContext* /*context*/, const Health
 
 grpc::Status HealthService::Watch(grpc::ServerContext* context, const HealthCheckRequest* request,
                                   grpc::ServerWriter<HealthCheckResponse>* writer) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Watch");
+  if (!caller.ok()) return ToGrpcStatus(caller.status());
   bool first = true;
   ServingStatus last = HealthCheckResponse::UNKNOWN;
   uint64_t seen = 0;

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "server/auth.h"
 
 namespace drum::server {
 
@@ -39,6 +40,9 @@ class HealthService final : public grpc::health::v1::Health::Service {
   void SetServing(bool serving);
   // NOT_SERVING for good; open and later watches end after sending it.
   void Shutdown();
+  // With drumsimd --tokens, Check and Watch need role reader (server/auth.h);
+  // null (the default) = open. Set before serving; must outlive the server.
+  void SetAuthorizer(const Authorizer* auth) { auth_ = auth; }
 
   grpc::Status Check(grpc::ServerContext* context, const grpc::health::v1::HealthCheckRequest* request,
                      grpc::health::v1::HealthCheckResponse* response) override;
@@ -51,6 +55,7 @@ class HealthService final : public grpc::health::v1::Health::Service {
   std::map<std::string, ServingStatus> status_;  // GUARDED_BY(mu_)
   uint64_t version_ = 0;                         // GUARDED_BY(mu_): bumped on every change
   bool shutdown_ = false;                        // GUARDED_BY(mu_)
+  const Authorizer* auth_ = nullptr;             // set before serving; read-only after
 };
 
 }  // namespace drum::server

@@ -64,7 +64,7 @@ Status SimulationService::CheckSweepsAttached() const {
 }
 
 Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
-                                      drum::v1::Run* response) {
+                                      drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting runs");
@@ -106,7 +106,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   }
   bool created = false;
   StatusOr<storage::RunRecord> record =
-      store_->CreateRun(scene_json, request.request_id(), "", -1, &created);
+      store_->CreateRun(scene_json, request.request_id(), "", -1, &created,
+                        caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
@@ -151,10 +152,15 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
 }
 
 Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
-                                      drum::v1::Run* response) {
+                                      drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   const std::string& id = request.run_id();
+  if (caller != nullptr && caller->role != Role::kAdmin) {  // ownership (server/auth.h)
+    StatusOr<storage::RunRecord> owned = store_->GetRun(id);
+    if (!owned.ok()) return owned.status();
+    DRUM_RETURN_IF_ERROR(CheckOwner(*caller, owned->owner, "run " + id));
+  }
   StatusOr<storage::RunRecord> record = store_->RequestCancel(id);
   if (!record.ok()) {
     if (record.status().code() != StatusCode::kFailedPrecondition) return record.status();
@@ -187,29 +193,39 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
 grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CreateRunRequest* request,
                                                        drum::v1::Run* response) {
-  return FinishUnary(context, DoCreateRun(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCreateRun(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
                                                     const drum::v1::GetRunRequest* request,
                                                     drum::v1::Run* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetRun");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetRun(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
                                                       const drum::v1::ListRunsRequest* request,
                                                       drum::v1::ListRunsResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRuns");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListRuns(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CancelRunRequest* request,
                                                        drum::v1::Run* response) {
-  return FinishUnary(context, DoCancelRun(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
-    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchRunRequest* request) {
+    grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchRun");  // server/auth.h
+  if (!caller.ok()) return new FinishedWriter<drum::v1::WatchRunResponse>(ToGrpcStatus(caller.status()));
   Status s = CheckAttached();
   if (s.ok()) s = CheckRunId(request->run_id());
   if (s.ok() && request->from_index() < 0) {
@@ -226,7 +242,7 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
 }
 
 Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
-                                        drum::v1::Sweep* response) {
+                                        drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting sweeps");
@@ -270,7 +286,8 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   }
   bool created = false;
   StatusOr<storage::SweepRecord> record =
-      store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created);
+      store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created,
+                          caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) return existing_sweep(*record);
   spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}", record->id,
@@ -311,12 +328,13 @@ Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& reques
 }
 
 Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& request,
-                                        drum::v1::Sweep* response) {
+                                        drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   const std::string& id = request.sweep_id();
   if (id.empty()) return Status::InvalidArgument("sweep_id: required");
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(id);
   if (!sweep.ok()) return sweep.status();
+  if (caller != nullptr) DRUM_RETURN_IF_ERROR(CheckOwner(*caller, sweep->owner, "sweep " + id));  // auth.h
   if (storage::IsTerminal(sweep->state) && sweep->state != storage::RunState::kCancelled) {
     return Status::FailedPrecondition("sweep " + id + " already " +
                                       storage::RunStateName(sweep->state) +
@@ -347,29 +365,39 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
 grpc::ServerUnaryReactor* SimulationService::CancelSweep(
     grpc::CallbackServerContext* context, const drum::v1::CancelSweepRequest* request,
     drum::v1::Sweep* response) {
-  return FinishUnary(context, DoCancelSweep(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCancelSweep(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::CreateSweep(
     grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
     drum::v1::Sweep* response) {
-  return FinishUnary(context, DoCreateSweep(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCreateSweep(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContext* context,
                                                       const drum::v1::GetSweepRequest* request,
                                                       drum::v1::Sweep* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetSweep");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetSweep(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListSweeps(
     grpc::CallbackServerContext* context, const drum::v1::ListSweepsRequest* request,
     drum::v1::ListSweepsResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");  // server/auth.h
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListSweeps(*request, response));
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
-    grpc::CallbackServerContext* /*context*/, const drum::v1::WatchSweepRequest* request) {
+    grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchSweep");  // server/auth.h
+  if (!caller.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(caller.status()));
   Status s = CheckSweepsAttached();
   if (s.ok() && request->sweep_id().empty()) s = Status::InvalidArgument("sweep_id: required");
   if (!s.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(s));

@@ -8,6 +8,11 @@
 // health checks during start-up; until Attach() every method answers UNAVAILABLE.
 // After StopAccepting() (draining) CreateRun answers UNAVAILABLE.
 //
+// Callers (server/auth.h): each RPC first asks the Authorizer set by
+// SetAuthorizer (none: every caller is an admin) for the caller and its
+// permission; created runs and sweeps record the caller as owner, and cancels
+// check it.
+//
 // Thread-safety: all methods may be called concurrently (gRPC does).
 #ifndef DRUM_SERVER_SIMULATION_SERVICE_H_
 #define DRUM_SERVER_SIMULATION_SERVICE_H_
@@ -20,6 +25,7 @@
 #include <string>
 
 #include "drum/v1/drum_service.grpc.pb.h"
+#include "server/auth.h"
 #include "server/run_hub.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
@@ -43,6 +49,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   // sweep RPCs then answer UNAVAILABLE.
   void Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool,
               SweepCoordinator* sweeps = nullptr, SweepWatchHub* sweep_watch = nullptr);
+  // Authentication and roles (server/auth.h); null (the default) = no tokens,
+  // every caller is an admin. Set before the server starts; must outlive it.
+  void SetAuthorizer(const Authorizer* auth) { auth_ = auth; }
   // Draining: CreateRun and CreateSweep answer UNAVAILABLE from now on.
   void StopAccepting() { accepting_.store(false, std::memory_order_release); }
 
@@ -76,20 +85,26 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
       grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) override;
 
   // The statuses behind the unary methods (also used by the in-process tests).
-  Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response);
+  // `caller` (null = trusted, an admin named ""): the owner of what is created,
+  // and whose ownership a cancel checks (server/auth.h, CheckOwner).
+  Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response,
+                     const Caller* caller = nullptr);
   Status DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response);
   Status DoListRuns(const drum::v1::ListRunsRequest& request, drum::v1::ListRunsResponse* response);
-  Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response);
+  Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response,
+                     const Caller* caller = nullptr);
   // CreateSweep validates every point's scene with the engine (tens of
   // microseconds each; at most kMaxSweepPoints) and stores the sweep with all its
   // runs in one transaction.
-  Status DoCreateSweep(const drum::v1::CreateSweepRequest& request, drum::v1::Sweep* response);
+  Status DoCreateSweep(const drum::v1::CreateSweepRequest& request, drum::v1::Sweep* response,
+                       const Caller* caller = nullptr);
   Status DoGetSweep(const drum::v1::GetSweepRequest& request, drum::v1::Sweep* response);
   Status DoListSweeps(const drum::v1::ListSweepsRequest& request,
                       drum::v1::ListSweepsResponse* response);
   // Cancels every QUEUED or RUNNING point through DoCancelRun, then pokes the
   // sweep coordinator (which moves the sweep to its terminal state).
-  Status DoCancelSweep(const drum::v1::CancelSweepRequest& request, drum::v1::Sweep* response);
+  Status DoCancelSweep(const drum::v1::CancelSweepRequest& request, drum::v1::Sweep* response,
+                       const Caller* caller = nullptr);
 
  private:
   Status CheckAttached() const;
@@ -104,6 +119,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
   std::mutex create_mu_;  // makes "count queued, then insert" atomic among creates
+  const Authorizer* auth_ = nullptr;  // set before serving (SetAuthorizer); null = no tokens
 };
 
 }  // namespace drum::server
