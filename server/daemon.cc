@@ -6,6 +6,7 @@
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <pthread.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -13,12 +14,15 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <memory>
 #include <string>
 #include <system_error>
 #include <thread>
 #include <vector>
 
+#include "server/auth.h"
 #include "server/health_service.h"
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
@@ -26,6 +30,7 @@
 #include "server/sweep_watch.h"
 #include "server/worker_pool.h"
 #include "storage/run_store.h"
+#include "storage/store_lock.h"
 
 namespace drum::server {
 
@@ -73,12 +78,91 @@ void RemoveStaleCheckpoints(storage::RunStore* store, const std::string& dir) {
   }
 }
 
+// The whole of a PEM file; false if it cannot be read or is empty.
+bool ReadPem(const std::string& path, std::string* out) {
+  std::ifstream in(path);
+  if (!in) return false;
+  std::stringstream text;
+  text << in.rdbuf();
+  *out = text.str();
+  return !out->empty();
+}
+
+// Who may call (docs/security.md): the listener's credentials (TLS, local
+// credentials for a unix: socket, else insecure) and the token table. Returns
+// the exit code 2 with a message naming the flag if a file is unusable, else 0.
+int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredentials>* credentials,
+                 std::unique_ptr<Authorizer>* auth) {
+  if (!config.tokens.empty()) {
+    StatusOr<TokenTable> tokens = TokenTable::Load(config.tokens);
+    if (!tokens.ok()) {
+      spdlog::critical("{}", tokens.status().message());
+      return 2;
+    }
+    spdlog::info("bearer tokens required: {} users from {}", tokens->entries().size(), config.tokens);
+    *auth = std::make_unique<Authorizer>(std::move(*tokens));
+  }
+  if (IsUnixAddress(config.listen)) {
+    *credentials = grpc::experimental::LocalServerCredentials(UDS);
+  } else if (!config.tls_cert.empty()) {
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    if (!ReadPem(config.tls_key, &pair.private_key)) {
+      spdlog::critical("--tls-key {}: cannot read the file", config.tls_key);
+      return 2;
+    }
+    if (!ReadPem(config.tls_cert, &pair.cert_chain)) {
+      spdlog::critical("--tls-cert {}: cannot read the file", config.tls_cert);
+      return 2;
+    }
+    grpc::SslServerCredentialsOptions options(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+    if (!config.tls_client_ca.empty()) {
+      if (!ReadPem(config.tls_client_ca, &options.pem_root_certs)) {
+        spdlog::critical("--tls-client-ca {}: cannot read the file", config.tls_client_ca);
+        return 2;
+      }
+      options.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    options.pem_key_cert_pairs.push_back(std::move(pair));
+    *credentials = grpc::SslServerCredentials(options);
+    spdlog::info("TLS with {}{}", config.tls_cert,
+                 config.tls_client_ca.empty() ? "" : ", client certificates required (" + config.tls_client_ca + ")");
+  } else {
+    *credentials = grpc::InsecureServerCredentials();
+  }
+  if (config.insecure && !IsLoopbackAddress(config.listen) &&
+      (config.tls_cert.empty() || config.tokens.empty())) {
+    spdlog::warn("--insecure: listening on {} without {}: anyone who can reach this address can "
+                 "submit, read and cancel runs (docs/security.md)", config.listen,
+                 config.tls_cert.empty() && config.tokens.empty() ? "TLS or tokens"
+                 : config.tls_cert.empty() ? "TLS (tokens cross the network in the clear)" : "tokens");
+  }
+  return 0;
+}
+
 }  // namespace
 
 int RunDaemon(const DaemonConfig& config) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("drumsimd"));
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  // Everything the daemon creates (store, WAL, checkpoints, beds, snapshots,
+  // the socket) is its user's only unless made otherwise explicitly.
+  ::umask(077);
+  // One daemon per store, before anything else touches it (storage/store_lock.h).
+  StatusOr<std::unique_ptr<storage::StoreLock>> store_lock = storage::StoreLock::Acquire(config.store);
+  if (!store_lock.ok()) {
+    spdlog::critical("cannot start: {}", store_lock.status().message());
+    return 1;
+  }
+  for (const std::string& f : {config.store, config.store + "-wal", config.store + "-shm"}) {
+    struct stat st {};
+    if (::stat(f.c_str(), &st) == 0 && (st.st_mode & 077) != 0 && ::chmod(f.c_str(), 0600) == 0) {
+      spdlog::warn("{} was readable by others (mode {:o}); now 0600", f, st.st_mode & 0777);
+    }
+  }
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  std::unique_ptr<Authorizer> auth;  // null: no --tokens; outlives the server below
+  if (const int code = SetUpCallers(config, &credentials, &auth); code != 0) return code;
 
   // Our grpc.health.v1.Health (server/health_service.h) instead of gRPC's
   // default, which would report SERVING before the store has recovered.
@@ -89,19 +173,32 @@ int RunDaemon(const DaemonConfig& config) {
   SimulationService::Options service_options;
   service_options.queue_limit = config.queue_limit;
   SimulationService service(service_options);
+  service.SetAuthorizer(auth.get());
+  health_service.SetAuthorizer(auth.get());
 
   grpc::ServerBuilder builder;
   if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   // A second daemon on the same port must fail, not silently share the traffic.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   int port = 0;
-  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(config.listen, credentials, &port);
   builder.RegisterService(&service);
   builder.RegisterService(&health_service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || port == 0) {
+  const bool unix_socket = IsUnixAddress(config.listen);
+  if (!server || (port == 0 && !unix_socket)) {
     spdlog::critical("cannot listen on {}", config.listen);
     return 1;
+  }
+  if (unix_socket) {
+    // Created 0600 under the umask; the group (e.g. the lab's) may connect.
+    const std::string socket_path = config.listen.substr(5);
+    if (::chmod(socket_path.c_str(), 0660) != 0) {
+      spdlog::critical("cannot chmod 0660 the socket {}", socket_path);
+      server->Shutdown();
+      return 1;
+    }
+    port = 0;  // the port file gets 0: there is no port
   }
   // NOT_SERVING (the service's initial state) until the store has recovered.
   auto set_health = [&health_service](bool serving) { health_service.SetServing(serving); };
@@ -118,8 +215,13 @@ int RunDaemon(const DaemonConfig& config) {
       return 1;
     }
   }
-  spdlog::info("drumsimd {} listening on {}:{} (NOT_SERVING until the store is recovered)",
-               engine::BuildVersion(), host, port);
+  if (unix_socket) {
+    spdlog::info("drumsimd {} listening on {} (mode 0660; NOT_SERVING until the store is recovered)",
+                 engine::BuildVersion(), config.listen);
+  } else {
+    spdlog::info("drumsimd {} listening on {}:{} (NOT_SERVING until the store is recovered)",
+                 engine::BuildVersion(), host, port);
+  }
 
   if (config.startup_delay_ms > 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(config.startup_delay_ms));

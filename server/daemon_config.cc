@@ -1,6 +1,10 @@
 #include "server/daemon_config.h"
 
 #include <CLI/CLI.hpp>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+
+#include <cstring>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -18,7 +22,61 @@ Status KeyError(const std::string& key, const char* expected, const nlohmann::js
                                  v.dump());
 }
 
+// The listen flags that decide who may call (docs/security.md).
+Status ValidateSecurity(const DaemonConfig& c) {
+  const bool unix_socket = IsUnixAddress(c.listen);
+  if (unix_socket && c.listen.size() == 5) {
+    return Status::InvalidArgument("listen: \"unix:\" needs a socket path, e.g. unix:/run/drumsim/drumsimd.sock");
+  }
+  if (c.tls_cert.empty() != c.tls_key.empty()) {
+    return Status::InvalidArgument("tls_cert / tls_key: give both (--tls-cert FILE --tls-key FILE) or neither");
+  }
+  const bool tls = !c.tls_cert.empty();
+  if (!c.tls_client_ca.empty() && !tls) {
+    return Status::InvalidArgument("tls_client_ca: needs --tls-cert and --tls-key (mutual TLS is TLS)");
+  }
+  if (tls && unix_socket) {
+    return Status::InvalidArgument("tls_cert: TLS is for TCP listeners; listen " + c.listen +
+                                   " is a unix socket, which uses local credentials (its file mode "
+                                   "0660 decides who connects)");
+  }
+  if (!c.tokens.empty() && !tls && !unix_socket) {
+    return Status::InvalidArgument(
+        "tokens: gRPC sends bearer tokens only over TLS or a unix socket; listen " + c.listen +
+        " is plain TCP: add --tls-cert/--tls-key or listen on unix:PATH");
+  }
+  if (!IsLoopbackAddress(c.listen) && !(tls && !c.tokens.empty()) && !c.insecure) {
+    return Status::InvalidArgument(
+        "listen " + c.listen + ": not a loopback address (127.0.0.0/8, ::1, localhost, unix:); "
+        "anyone on the network could call it: serving beyond this host needs both TLS "
+        "(--tls-cert, --tls-key) and --tokens, or --insecure to accept that risk");
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+bool IsUnixAddress(const std::string& listen) { return listen.rfind("unix:", 0) == 0; }
+
+bool IsLoopbackAddress(const std::string& listen) {
+  if (IsUnixAddress(listen)) return true;
+  std::string host = listen;
+  for (const char* scheme : {"ipv4:", "ipv6:", "dns:"}) {
+    if (host.rfind(scheme, 0) == 0) host = host.substr(std::strlen(scheme));
+  }
+  const size_t colon = host.rfind(':');
+  if (host.empty() || host.front() != '[') {
+    if (colon != std::string::npos) host = host.substr(0, colon);
+  } else {
+    const size_t close = host.find(']');
+    if (close == std::string::npos) return false;
+    host = host.substr(1, close - 1);
+  }
+  if (host == "localhost" || host == "::1") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  return false;
+}
 
 std::string DefaultStorePath() {
   std::filesystem::path base;
@@ -98,6 +156,17 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "reuse_results") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reuse_results = v.get<bool>();
+    } else if (k == "tls_cert") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->tls_cert));
+    } else if (k == "tls_key") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->tls_key));
+    } else if (k == "tls_client_ca") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->tls_client_ca));
+    } else if (k == "tokens") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->tokens));
+    } else if (k == "insecure") {
+      if (!v.is_boolean()) return KeyError(k, "true or false", v);
+      c->insecure = v.get<bool>();
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
@@ -124,7 +193,12 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
           {"drain_timeout", c.drain_timeout},
           {"startup_delay_ms", c.startup_delay_ms},
           {"drain_grace_ms", c.drain_grace_ms},
-          {"port_file", c.port_file}};
+          {"port_file", c.port_file},
+          {"tls_cert", c.tls_cert},
+          {"tls_key", c.tls_key},
+          {"tls_client_ca", c.tls_client_ca},
+          {"tokens", c.tokens},
+          {"insecure", c.insecure}};
 }
 
 Status ValidateConfig(const DaemonConfig& c) {
@@ -145,6 +219,7 @@ Status ValidateConfig(const DaemonConfig& c) {
     return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
                                    " is out of range; allowed >= 0 (0 = no limit)");
   }
+  DRUM_RETURN_IF_ERROR(ValidateSecurity(c));
   for (const char* level : kLogLevels) {
     if (c.log_level == level) return Status::Ok();
   }
@@ -207,6 +282,19 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* port_file =
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
+  auto* tls_cert = app.add_option("--tls-cert", flags.tls_cert,
+                                  "PEM server certificate (chain): serve TLS (docs/security.md)");
+  auto* tls_key = app.add_option("--tls-key", flags.tls_key, "PEM private key of --tls-cert");
+  auto* tls_client_ca =
+      app.add_option("--tls-client-ca", flags.tls_client_ca,
+                     "PEM CA: require and verify client certificates it signed (mutual TLS)");
+  auto* tokens = app.add_option(
+      "--tokens", flags.tokens,
+      "bearer-token file, lines `name role sha256hex` (drumsim token create); every call then "
+      "needs a valid token (needs TLS or a unix: listener)");
+  auto* insecure = app.add_flag(
+      "--insecure", flags.insecure,
+      "allow listening on a non-loopback TCP address without TLS and tokens (logs a warning)");
   app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
 
   std::vector<const char*> argv;
@@ -258,6 +346,11 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (startup_delay->count() > 0) config.startup_delay_ms = flags.startup_delay_ms;
   if (drain_grace->count() > 0) config.drain_grace_ms = flags.drain_grace_ms;
   if (port_file->count() > 0) config.port_file = flags.port_file;
+  if (tls_cert->count() > 0) config.tls_cert = flags.tls_cert;
+  if (tls_key->count() > 0) config.tls_key = flags.tls_key;
+  if (tls_client_ca->count() > 0) config.tls_client_ca = flags.tls_client_ca;
+  if (tokens->count() > 0) config.tokens = flags.tokens;
+  if (insecure->count() > 0) config.insecure = flags.insecure;
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);

@@ -8,7 +8,9 @@
 //    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
 //    "max_interruptions": 3, "reuse_results": true,
 //    "reflection": false, "log_level": "info", "drain_timeout": 5,
-//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": ""}
+//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": "",
+//    "tls_cert": "", "tls_key": "", "tls_client_ca": "", "tokens": "", "insecure": false}
+// (docs/security.md: TLS, the unix: listener, tokens and --insecure.)
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
 #define DRUM_SERVER_DAEMON_CONFIG_H_
 
@@ -42,7 +44,18 @@ struct DaemonConfig {
   int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)
   int64_t drain_grace_ms = 0;      // at a drain: NOT_SERVING this long before the engines stop
   std::string port_file;           // if set, the bound port is written there once listening
+  // Callers (docs/security.md, server/auth.h):
+  std::string tls_cert;       // PEM server certificate (chain); with tls_key: serve TLS
+  std::string tls_key;        // PEM private key of tls_cert
+  std::string tls_client_ca;  // PEM CA(s): clients must present a certificate it signed (mTLS)
+  std::string tokens;         // bearer-token file (`name role sha256hex` lines); "" = no tokens
+  bool insecure = false;      // allow a non-loopback TCP listener without TLS + tokens
 };
+
+// True for "unix:PATH" listen addresses.
+bool IsUnixAddress(const std::string& listen);
+// True for a TCP address on 127.0.0.0/8, ::1 or localhost (and for unix:).
+bool IsLoopbackAddress(const std::string& listen);
 
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
 std::string DefaultStorePath();
@@ -58,7 +71,10 @@ Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
 nlohmann::json ConfigToJson(const DaemonConfig& config);
 
 // Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0,
-// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level.
+// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level;
+// tls_cert and tls_key together, tls_client_ca only with them, no TLS on a unix:
+// listener, tokens only over TLS or unix:, and a non-loopback TCP listen only
+// with TLS and tokens or with insecure.
 Status ValidateConfig(const DaemonConfig& config);
 
 // The outcome of parsing drumsimd's command line.

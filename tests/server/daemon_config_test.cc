@@ -34,7 +34,7 @@ TEST(DaemonConfigTest, FlagsWinOverTheConfigFile) {
   server_test::TempDir dir;
   std::ofstream(dir.File("c.json"))
       << R"({"listen": "0.0.0.0:6000", "workers": 3, "queue_limit": 5, "reflection": true,
-            "store": "/data/a.db", "log_level": "debug"})";
+            "store": "/data/a.db", "log_level": "debug", "insecure": true})";
   DaemonArgs args = ParseDaemonArgs(
       {"drumsimd", "--config", dir.File("c.json"), "--workers", "7", "--bed-cache", "/tmp/beds"});
   ASSERT_FALSE(args.exit_now) << args.message;
