@@ -1,7 +1,12 @@
 #include "client/drum_client.h"
 
+#include <sys/stat.h>
+
 #include <chrono>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 
 namespace drum::client {
 
@@ -9,6 +14,32 @@ std::string DefaultServerAddress() {
   const char* env = std::getenv("DRUMSIM_SERVER");
   if (env != nullptr && *env != '\0') return env;
   return "127.0.0.1:50051";
+}
+
+std::string DefaultTokenFilePath() {
+  std::filesystem::path base;
+  const char* xdg = std::getenv("XDG_CONFIG_HOME");
+  if (xdg != nullptr && *xdg != '\0') {
+    base = xdg;
+  } else {
+    const char* home = std::getenv("HOME");
+    base = std::filesystem::path(home != nullptr && *home != '\0' ? home : ".") / ".config";
+  }
+  return (base / "drumsim" / "token").string();
+}
+
+std::string ReadTokenFile(const std::string& path, std::string* warning) {
+  std::ifstream in(path);
+  std::string line;
+  if (!in || !std::getline(in, line)) return "";
+  const size_t b = line.find_first_not_of(" \t\r");
+  const size_t e = line.find_last_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  struct stat st {};
+  if (warning != nullptr && ::stat(path.c_str(), &st) == 0 && (st.st_mode & 077) != 0) {
+    *warning = "the token file " + path + " is readable by others; chmod 600 it";
+  }
+  return line.substr(b, e - b + 1);
 }
 
 Status FromGrpcStatus(const grpc::Status& s) {
@@ -37,16 +68,78 @@ Status FromGrpcStatus(const grpc::Status& s) {
       return Status::Unavailable("deadline exceeded: " + m);
     case grpc::StatusCode::DATA_LOSS:
       return Status::DataLoss(m);
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return Status::Unauthenticated(m);
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return Status::PermissionDenied(m);
     default:
       return Status::Internal(m);
   }
 }
 
-DrumClient::DrumClient(Options options)
-    : options_(std::move(options)),
-      channel_(grpc::CreateChannel(options_.server, grpc::InsecureChannelCredentials())),
-      stub_(drum::v1::DrumService::NewStub(channel_)),
-      health_(grpc::health::v1::Health::NewStub(channel_)) {}
+namespace {
+
+bool ReadWholeFile(const std::string& path, std::string* out) {
+  std::ifstream in(path);
+  if (!in) return false;
+  std::stringstream text;
+  text << in.rdbuf();
+  *out = text.str();
+  return !out->empty();
+}
+
+// The channel credentials for `o` (see the header comment), or why not.
+StatusOr<std::shared_ptr<grpc::ChannelCredentials>> Credentials(const DrumClient::Options& o) {
+  const bool unix_socket = o.server.rfind("unix:", 0) == 0;
+  std::shared_ptr<grpc::ChannelCredentials> channel;
+  if (unix_socket) {
+    channel = grpc::experimental::LocalCredentials(UDS);
+  } else if (!o.ca_file.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    if (!ReadWholeFile(o.ca_file, &ssl.pem_root_certs)) {
+      return Status::InvalidArgument("--ca " + o.ca_file + ": cannot read the file");
+    }
+    if (o.cert_file.empty() != o.key_file.empty()) {
+      return Status::InvalidArgument("--cert and --key go together (mutual TLS)");
+    }
+    if (!o.cert_file.empty()) {
+      if (!ReadWholeFile(o.cert_file, &ssl.pem_cert_chain)) {
+        return Status::InvalidArgument("--cert " + o.cert_file + ": cannot read the file");
+      }
+      if (!ReadWholeFile(o.key_file, &ssl.pem_private_key)) {
+        return Status::InvalidArgument("--key " + o.key_file + ": cannot read the file");
+      }
+    }
+    channel = grpc::SslCredentials(ssl);
+  } else {
+    if (!o.cert_file.empty()) {
+      return Status::InvalidArgument("--cert: a client certificate needs TLS: give --ca FILE");
+    }
+    if (!o.token.empty()) {
+      return Status::InvalidArgument(
+          "refusing to use the token with " + o.server +
+          ": tokens need TLS (--ca FILE or DRUMSIM_CA) or a unix: socket (--server unix:PATH); "
+          "gRPC does not send them over plain TCP");
+    }
+    return grpc::InsecureChannelCredentials();
+  }
+  if (o.token.empty()) return channel;
+  return grpc::CompositeChannelCredentials(channel, grpc::AccessTokenCredentials(o.token));
+}
+
+}  // namespace
+
+DrumClient::DrumClient(Options options) : options_(std::move(options)) {
+  StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = Credentials(options_);
+  if (!credentials.ok()) {
+    // Never connects: every call returns status_ first.
+    status_ = credentials.status();
+    credentials = grpc::InsecureChannelCredentials();
+  }
+  channel_ = grpc::CreateChannel(options_.server, *credentials);
+  stub_ = drum::v1::DrumService::NewStub(channel_);
+  health_ = grpc::health::v1::Health::NewStub(channel_);
+}
 
 void DrumClient::SetDeadline(grpc::ClientContext* context, double seconds) const {
   if (seconds <= 0) return;
@@ -99,6 +192,7 @@ StatusOr<Final> ReadUntilFinal(grpc::ClientContext* context, grpc::ClientReader<
 }  // namespace
 
 StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& request) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   return Unary<drum::v1::Run>(&context, [&](grpc::ClientContext* c, drum::v1::Run* r) {
@@ -107,6 +201,7 @@ StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& 
 }
 
 StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::GetRunRequest request;
@@ -118,6 +213,7 @@ StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
 
 StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
     const drum::v1::ListRunsRequest& request) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   return Unary<drum::v1::ListRunsResponse>(
@@ -127,6 +223,7 @@ StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
 }
 
 StatusOr<drum::v1::Run> DrumClient::CancelRun(const std::string& run_id) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::CancelRunRequest request;
@@ -138,6 +235,7 @@ StatusOr<drum::v1::Run> DrumClient::CancelRun(const std::string& run_id) {
 
 StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& request,
                                              const WatchHandler& handler, double deadline_seconds) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, deadline_seconds);
   auto reader = stub_->WatchRun(&context, request);
@@ -148,6 +246,7 @@ StatusOr<drum::v1::Run> DrumClient::WatchRun(const drum::v1::WatchRunRequest& re
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::CreateSweep(const drum::v1::CreateSweepRequest& request) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   return Unary<drum::v1::Sweep>(&context, [&](grpc::ClientContext* c, drum::v1::Sweep* r) {
@@ -156,6 +255,7 @@ StatusOr<drum::v1::Sweep> DrumClient::CreateSweep(const drum::v1::CreateSweepReq
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::GetSweepRequest request;
@@ -166,6 +266,7 @@ StatusOr<drum::v1::Sweep> DrumClient::GetSweep(const std::string& sweep_id) {
 }
 
 StatusOr<drum::v1::Sweep> DrumClient::CancelSweep(const std::string& sweep_id) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::CancelSweepRequest request;
@@ -177,6 +278,7 @@ StatusOr<drum::v1::Sweep> DrumClient::CancelSweep(const std::string& sweep_id) {
 
 StatusOr<drum::v1::ListSweepsResponse> DrumClient::ListSweeps(
     const drum::v1::ListSweepsRequest& request) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   return Unary<drum::v1::ListSweepsResponse>(
@@ -188,6 +290,7 @@ StatusOr<drum::v1::ListSweepsResponse> DrumClient::ListSweeps(
 StatusOr<drum::v1::Sweep> DrumClient::WatchSweep(const std::string& sweep_id,
                                                  const SweepWatchHandler& handler,
                                                  double deadline_seconds) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, deadline_seconds);
   drum::v1::WatchSweepRequest request;
@@ -201,6 +304,7 @@ StatusOr<drum::v1::Sweep> DrumClient::WatchSweep(const std::string& sweep_id,
 
 StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> DrumClient::CheckHealth(
     const std::string& service) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   grpc::health::v1::HealthCheckRequest request;
@@ -214,6 +318,7 @@ StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> DrumClient::Check
 Status DrumClient::WatchHealth(
     const std::function<bool(grpc::health::v1::HealthCheckResponse::ServingStatus)>& handler,
     double deadline_seconds) {
+  if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, deadline_seconds);
   grpc::health::v1::HealthCheckRequest request;
@@ -233,6 +338,7 @@ Status DrumClient::WatchHealth(
 }
 
 bool DrumClient::WaitForConnected(double seconds) {
+  if (!status_.ok()) return false;
   return channel_->WaitForConnected(std::chrono::system_clock::now() +
                                     std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
 }

@@ -6,6 +6,13 @@
 // meaning; UNAVAILABLE and DEADLINE_EXCEEDED (the daemon is unreachable, starting
 // or draining) become kUnavailable with the gRPC message.
 //
+// Transport (docs/security.md): "unix:PATH" servers are reached with local
+// credentials; with Options::ca_file the channel is TLS (and mutual TLS with
+// cert_file + key_file); otherwise plain TCP. Options::token is sent as
+// `authorization: Bearer <token>` on every call; gRPC sends call credentials
+// only over TLS or local connections, so a token with a plain TCP server is
+// refused up front: every call then returns that INVALID_ARGUMENT (status()).
+//
 // Thread-safety: a DrumClient may be used from several threads at once (gRPC
 // stubs and channels are thread-safe).
 #ifndef DRUM_CLIENT_DRUM_CLIENT_H_
@@ -26,6 +33,13 @@ namespace drum::client {
 // The server address: $DRUMSIM_SERVER if set and non-empty, else 127.0.0.1:50051.
 std::string DefaultServerAddress();
 
+// ${XDG_CONFIG_HOME:-$HOME/.config}/drumsim/token.
+std::string DefaultTokenFilePath();
+
+// The token stored in `path` (first line, blanks trimmed); "" if there is none.
+// `warning` (may be null) receives a note if the file is readable by others.
+std::string ReadTokenFile(const std::string& path, std::string* warning);
+
 // gRPC status -> drum::Status (see the header comment).
 Status FromGrpcStatus(const grpc::Status& status);
 
@@ -34,6 +48,10 @@ class DrumClient {
   struct Options {
     std::string server = "127.0.0.1:50051";
     double timeout_seconds = 10;  // deadline of every unary call
+    std::string ca_file;    // PEM CA(s): use TLS and verify the server's certificate against it
+    std::string cert_file;  // PEM client certificate (mutual TLS; needs ca_file and key_file)
+    std::string key_file;   // PEM private key of cert_file
+    std::string token;      // bearer token ("" = none); needs TLS (ca_file) or a unix: server
   };
 
   explicit DrumClient(Options options);
@@ -83,11 +101,15 @@ class DrumClient {
   bool WaitForConnected(double seconds);
 
   const Options& options() const { return options_; }
+  // OK, or why the channel could not be set up (unreadable CA, certificate or
+  // key file; a token over plain TCP). Every call returns it when not OK.
+  const Status& status() const { return status_; }
 
  private:
   void SetDeadline(grpc::ClientContext* context, double seconds) const;
 
   const Options options_;
+  Status status_;  // set once by the constructor
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<drum::v1::DrumService::Stub> stub_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;

@@ -5,12 +5,14 @@
 // Exit codes: 0 success (for watch/submit --watch/--wait: the run or sweep
 // SUCCEEDED), 1 the daemon is unreachable / unavailable / internal error, 2 usage
 // error or INVALID_ARGUMENT, 3 FAILED, 4 CANCELLED, 5 NOT_FOUND, 6 refused
-// (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS).
+// (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS), 7 not allowed
+// (UNAUTHENTICATED, PERMISSION_DENIED).
 #ifndef DRUM_CLIENT_SERVICE_CLI_H_
 #define DRUM_CLIENT_SERVICE_CLI_H_
 
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <string>
 
@@ -24,6 +26,9 @@ namespace drum::client {
 // `plot` group must exist already: AddAnalysisCommands runs first).
 void AddSweepCommands(CLI::App& app, int* exit_code);
 
+// Registers `token create` (client/token_commands.cc).
+void AddTokenCommands(CLI::App& app, int* exit_code);
+
 // A run's stored samples as the CSV `drumsim export` prints (header row, every
 // sample in index order) to `out`; returns the run's final record.
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id, std::FILE* out);
@@ -35,6 +40,7 @@ inline constexpr int kExitRunFailed = 3;
 inline constexpr int kExitRunCancelled = 4;
 inline constexpr int kExitNotFound = 5;
 inline constexpr int kExitRefused = 6;
+inline constexpr int kExitDenied = 7;
 
 inline int ExitCodeFor(const Status& s) {
   switch (s.code()) {
@@ -52,6 +58,9 @@ inline int ExitCodeFor(const Status& s) {
       return kExitRunFailed;
     case StatusCode::kCancelled:
       return kExitRunCancelled;
+    case StatusCode::kUnauthenticated:
+    case StatusCode::kPermissionDenied:
+      return kExitDenied;
     default:
       return kExitConnection;
   }
@@ -88,13 +97,34 @@ inline std::string StateName(drum::v1::RunState state) {
   return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
 }
 
+// $NAME if set and non-empty, else "".
+inline std::string EnvOr(const char* name) {
+  const char* v = std::getenv(name);
+  return v != nullptr ? v : "";
+}
+
+// The options every client subcommand takes; flags win over the environment.
+// The token is --token, else $DRUMSIM_TOKEN, else the token file
+// (DefaultTokenFilePath()), which is read only when the connection can carry
+// it (TLS or unix:), so a token file never breaks plain loopback use; an
+// explicit token over plain TCP is refused by DrumClient with a clear error.
 struct Common {
   std::string server;
   double timeout = 10;
+  std::string ca, cert, key, token;
   DrumClient::Options ClientOptions() const {
     DrumClient::Options o;
     o.server = server.empty() ? DefaultServerAddress() : server;
     o.timeout_seconds = timeout;
+    o.ca_file = ca.empty() ? EnvOr("DRUMSIM_CA") : ca;
+    o.cert_file = cert.empty() ? EnvOr("DRUMSIM_CERT") : cert;
+    o.key_file = key.empty() ? EnvOr("DRUMSIM_KEY") : key;
+    o.token = token.empty() ? EnvOr("DRUMSIM_TOKEN") : token;
+    if (o.token.empty() && (!o.ca_file.empty() || o.server.rfind("unix:", 0) == 0)) {
+      std::string warning;
+      o.token = ReadTokenFile(DefaultTokenFilePath(), &warning);
+      if (!warning.empty()) std::fprintf(stderr, "drumsim: warning: %s\n", warning.c_str());
+    }
     return o;
   }
 };
@@ -104,6 +134,12 @@ inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
                   "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
   sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
       ->check(CLI::PositiveNumber);
+  sub->add_option("--ca", c->ca, "PEM CA file: connect with TLS, verifying drumsimd (default: $DRUMSIM_CA)");
+  sub->add_option("--cert", c->cert, "PEM client certificate for mutual TLS (default: $DRUMSIM_CERT)");
+  sub->add_option("--key", c->key, "PEM private key of --cert (default: $DRUMSIM_KEY)");
+  sub->add_option("--token", c->token,
+                  "bearer token (default: $DRUMSIM_TOKEN, else ${XDG_CONFIG_HOME:-~/.config}/drumsim/token "
+                  "over TLS or unix:); needs --ca or a unix: --server");
 }
 
 }  // namespace drum::client

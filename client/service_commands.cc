@@ -74,6 +74,7 @@ void PrintRunText(const drum::v1::Run& run) {
       "state:     %s%s\n", StateName(run.state()).c_str(),
       run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
   if (!run.failure_reason().empty()) std::printf("reason:    %s\n", run.failure_reason().c_str());
+  std::printf("owner:     %s\n", run.owner().empty() ? "-" : run.owner().c_str());
   if (!run.worker().empty()) {
     std::printf("worker:    %s (attempt %d%s)\n", run.worker().c_str(), run.attempts(),
                 run.interruptions() > 0
@@ -290,6 +291,7 @@ StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::str
 
 void AddServiceCommands(CLI::App& app, int* exit_code) {
   AddSweepCommands(app, exit_code);  // sweep ..., plot sweep (client/sweep_commands.cc)
+  AddTokenCommands(app, exit_code);  // token create (client/token_commands.cc)
   // submit
   {
     auto* sub =
@@ -410,7 +412,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         for (const auto& r : runs) list.push_back(RunToJson(r));
         std::printf("%s\n", list.dump(2).c_str());
       } else {
-        std::printf("%-18s %-10s %8s  %-20s %s\n", "ID", "STATE", "SAMPLES", "CREATED", "DETAIL");
+        std::printf("%-18s %-10s %-12s %8s  %-20s %s\n", "ID", "STATE", "OWNER", "SAMPLES", "CREATED",
+                    "DETAIL");
         for (const auto& r : runs) {
           char created[32] = "";
           const time_t t = static_cast<time_t>(r.create_time().seconds());
@@ -425,7 +428,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
                           100 * r.progress().sim_time() / r.progress().end_time());
             detail = buf;
           }
-          std::printf("%-18s %-10s %8lld  %-20s %s\n", r.id().c_str(), StateName(r.state()).c_str(),
+          std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(), StateName(r.state()).c_str(),
+                      r.owner().empty() ? "-" : r.owner().c_str(),
                       static_cast<long long>(r.sample_count()), created, detail.c_str());
         }
       }

@@ -224,6 +224,7 @@ void PrintSweepText(const drum::v1::Sweep& s) {
   std::printf("id:        %s\n", s.id().c_str());
   std::printf("state:     %s%s%s\n", StateName(s.state()).c_str(),
               s.failure_reason().empty() ? "" : ": ", s.failure_reason().c_str());
+  std::printf("owner:     %s\n", s.owner().empty() ? "-" : s.owner().c_str());
   if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
   std::printf(
       "points:    %d = %d forcings x %d speeds (%d succeeded, %d failed, %d cancelled, %d "
