@@ -1,6 +1,7 @@
 # server_tests: unit tests of the service pieces (in-process) and integration
 # tests against the real drumsimd binary (DRUMSIMD_PATH) and drumsim (DRUMSIM_PATH).
 add_executable(server_tests
+  auth_test.cc
   daemon_config_test.cc
   daemon_integration_test.cc
   grpc_status_test.cc

@@ -78,7 +78,9 @@ void DaemonProcess::Start() {
   // tests); restarts reuse it.
   const std::string port_file = dir_ + "/drumsimd.port";
   std::filesystem::remove(port_file);
-  const std::string listen = address_.empty() ? "127.0.0.1:0" : address_;
+  const bool unix_socket = listen_.rfind("unix:", 0) == 0;
+  std::string listen = address_.empty() ? "127.0.0.1:0" : address_;
+  if (!listen_.empty() && (address_.empty() || unix_socket)) listen = listen_;
   std::vector<std::string> args = {DRUMSIMD_PATH, "--listen",    listen,
                                    "--port-file", port_file,     "--store",
                                    store_,        "--bed-cache", dir_ + "/beds"};
@@ -101,8 +103,8 @@ void DaemonProcess::Start() {
   while (std::chrono::steady_clock::now() < end) {
     std::ifstream in(port_file);
     int port = 0;
-    if (in >> port && port > 0) {
-      address_ = "127.0.0.1:" + std::to_string(port);
+    if (in >> port && (port > 0 || unix_socket)) {
+      address_ = unix_socket ? listen_ : "127.0.0.1:" + std::to_string(port);
       return;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -110,7 +112,7 @@ void DaemonProcess::Start() {
 }
 
 bool DaemonProcess::WaitServing(double seconds) {
-  client::DrumClient::Options options;
+  client::DrumClient::Options options = client_options_;
   options.server = address_;
   options.timeout_seconds = 1;
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);

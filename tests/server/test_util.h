@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "client/drum_client.h"
+
 namespace drum::server_test {
 
 // A fresh directory under $TMPDIR (or /tmp), removed with its contents on
@@ -47,12 +49,20 @@ class DaemonProcess {
   void Start();
   // Polls the health service until SERVING; false after `seconds`.
   bool WaitServing(double seconds);
+
+  // Before Start(): listen on `listen` instead of 127.0.0.1:0 (e.g. "unix:PATH",
+  // "0.0.0.0:0"); address() is then the unix address or 127.0.0.1:<bound port>.
+  void set_listen(std::string listen) { listen_ = std::move(listen); }
+  // The TLS / token options WaitServing's probes use (server and timeout are
+  // set by WaitServing); needed when the daemon runs with TLS or --tokens.
+  void set_client_options(client::DrumClient::Options options) { client_options_ = std::move(options); }
   // Sends `sig` to the child.
   void Signal(int sig);
   // Waits up to `seconds` for the child to exit; returns its exit code, 128+signal
   // if killed, or -1 on timeout.
   int Wait(double seconds);
   bool running() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
 
   const std::string& address() const { return address_; }
   const std::string& store() const { return store_; }
@@ -64,6 +74,8 @@ class DaemonProcess {
   const std::vector<std::string> extra_args_;
   std::string address_;
   std::string store_;
+  std::string listen_;
+  client::DrumClient::Options client_options_;
   pid_t pid_ = -1;
 };
 
