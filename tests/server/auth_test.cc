@@ -399,9 +399,18 @@ TEST_F(AuthTest, NoTokenOrAWrongTokenIsUnauthenticated) {
   ASSERT_EQ(r.status().code(), StatusCode::kUnauthenticated);
   EXPECT_NE(r.status().message().find("requires a bearer token and the call carried none"), std::string::npos)
       << r.status().message();
+  // Every RPC, even for ids that do not exist (authentication comes first).
+  EXPECT_EQ(none.GetRun("run-000000000000").status().code(), StatusCode::kUnauthenticated);
   EXPECT_EQ(none.ListRuns({}).status().code(), StatusCode::kUnauthenticated);
-  EXPECT_EQ(none.CheckHealth().status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.CancelRun("run-000000000000").status().code(), StatusCode::kUnauthenticated);
   EXPECT_EQ(Export(none, "run-000000000000").code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.CreateSweep(SweepRequest()).status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.GetSweep("sweep-000000000000").status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.ListSweeps({}).status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.CancelSweep("sweep-000000000000").status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(WatchSweepBriefly(none, "sweep-000000000000").code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.CheckHealth().status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none.WatchHealth([](auto) { return false; }, 5).code(), StatusCode::kUnauthenticated);
 
   DrumClient::Options wrong = As("");
   wrong.token = "dst_" + std::string(43, 'x');
@@ -425,6 +434,21 @@ TEST_F(AuthTest, NoTokenOrAWrongTokenIsUnauthenticated) {
   CommandResult with_file = RunCommand(env + DRUMSIM_PATH + " list --server " + daemon_->address());
   EXPECT_EQ(with_file.code, 0) << with_file.output;
   EXPECT_EQ(with_file.output.find("warning"), std::string::npos) << with_file.output;
+}
+
+TEST_F(AuthTest, ABadTokensFileStopsTheDaemonWithTheLine) {
+  std::ofstream(dir_.File("tokens")) << "alice user " << Hex64('a') << "\nalice admin " << Hex64('b') << "\n";
+  CommandResult r = RunCommand(std::string(DRUMSIMD_PATH) + " --listen unix:" + dir_.File("d.sock") +
+                               " --store " + dir_.File("x.db") + " --tokens " + dir_.File("tokens"));
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--tokens " + dir_.File("tokens") + ":2: user alice already has a token on line 1"),
+            std::string::npos)
+      << r.output;
+  CommandResult tcp = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 127.0.0.1:0 --store " + dir_.File("x.db") +
+                                 " --tokens " + dir_.File("tokens"));
+  EXPECT_EQ(tcp.code, 2) << tcp.output;
+  EXPECT_NE(tcp.output.find("gRPC sends bearer tokens only over TLS or a unix socket"), std::string::npos)
+      << tcp.output;
 }
 
 TEST_F(AuthTest, TheClientRefusesATokenOverPlainTcp) {
