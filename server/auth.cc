@@ -2,6 +2,7 @@
 
 #include <openssl/crypto.h>
 #include <openssl/sha.h>
+#include <spdlog/spdlog.h>
 
 #include <cctype>
 #include <fstream>
@@ -225,7 +226,10 @@ StatusOr<Caller> Authorizer::Authorize(const grpc::ServerContextBase& context, P
 StatusOr<Caller> AuthorizeCall(const Authorizer* auth, const grpc::ServerContextBase& context,
                                Permission needed, const char* rpc) {
   if (auth == nullptr) return Caller{};
-  return auth->Authorize(context, needed, rpc);
+  StatusOr<Caller> caller = auth->Authorize(context, needed, rpc);
+  // The log names the peer, never the token.
+  if (!caller.ok()) spdlog::warn("{} refused for {}: {}", rpc, context.peer(), caller.status().ToString());
+  return caller;
 }
 
 Status CheckOwner(const Caller& caller, const std::string& owner, const std::string& what) {
@@ -233,10 +237,12 @@ Status CheckOwner(const Caller& caller, const std::string& owner, const std::str
   if (caller.role == Role::kUser && !caller.name.empty() && caller.name == owner) {
     return Status::Ok();
   }
-  return Status::PermissionDenied(
+  Status denied = Status::PermissionDenied(
       what + " is owned by " + (owner.empty() ? std::string("nobody (created without tokens)") : owner) +
       "; " + caller.name + " (role " + RoleName(caller.role) +
       ") may cancel only its own runs and sweeps (an admin may cancel any)");
+  spdlog::warn("cancel refused: {}", denied.message());
+  return denied;
 }
 
 }  // namespace drum::server
