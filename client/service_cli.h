@@ -134,12 +134,15 @@ inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
                   "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
   sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
       ->check(CLI::PositiveNumber);
-  sub->add_option("--ca", c->ca, "PEM CA file: connect with TLS, verifying drumsimd (default: $DRUMSIM_CA)");
-  sub->add_option("--cert", c->cert, "PEM client certificate for mutual TLS (default: $DRUMSIM_CERT)");
+  sub->add_option("--ca", c->ca,
+                  "PEM CA file: connect with TLS, verifying drumsimd (default: $DRUMSIM_CA)");
+  sub->add_option("--cert", c->cert,
+                  "PEM client certificate for mutual TLS (default: $DRUMSIM_CERT)");
   sub->add_option("--key", c->key, "PEM private key of --cert (default: $DRUMSIM_KEY)");
-  sub->add_option("--token", c->token,
-                  "bearer token (default: $DRUMSIM_TOKEN, else ${XDG_CONFIG_HOME:-~/.config}/drumsim/token "
-                  "over TLS or unix:); needs --ca or a unix: --server");
+  sub->add_option(
+      "--token", c->token,
+      "bearer token (default: $DRUMSIM_TOKEN, else ${XDG_CONFIG_HOME:-~/.config}/drumsim/token "
+      "over TLS or unix:); needs --ca or a unix: --server");
 }
 
 }  // namespace drum::client

@@ -412,8 +412,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         for (const auto& r : runs) list.push_back(RunToJson(r));
         std::printf("%s\n", list.dump(2).c_str());
       } else {
-        std::printf("%-18s %-10s %-12s %8s  %-20s %s\n", "ID", "STATE", "OWNER", "SAMPLES", "CREATED",
-                    "DETAIL");
+        std::printf("%-18s %-10s %-12s %8s  %-20s %s\n", "ID", "STATE", "OWNER", "SAMPLES",
+                    "CREATED", "DETAIL");
         for (const auto& r : runs) {
           char created[32] = "";
           const time_t t = static_cast<time_t>(r.create_time().seconds());
@@ -428,8 +428,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
                           100 * r.progress().sim_time() / r.progress().end_time());
             detail = buf;
           }
-          std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(), StateName(r.state()).c_str(),
-                      r.owner().empty() ? "-" : r.owner().c_str(),
+          std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(),
+                      StateName(r.state()).c_str(), r.owner().empty() ? "-" : r.owner().c_str(),
                       static_cast<long long>(r.sample_count()), created, detail.c_str());
         }
       }

@@ -87,8 +87,8 @@ void AddTokenCommands(CLI::App& app, int* exit_code) {
       ->check(CLI::IsMember({"reader", "user", "admin"}));
   create->callback([args, exit_code] {
     if (!ValidName(args->user)) {
-      *exit_code = Fail(Status::InvalidArgument("--user " + args->user +
-                                                ": must be 1-64 characters of A-Z a-z 0-9 . _ @ -"));
+      *exit_code = Fail(Status::InvalidArgument(
+          "--user " + args->user + ": must be 1-64 characters of A-Z a-z 0-9 . _ @ -"));
       return;
     }
     StatusOr<std::string> t = NewToken();

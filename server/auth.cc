@@ -111,7 +111,8 @@ StatusOr<TokenTable> TokenTable::Parse(std::string_view text, const std::string&
     std::string_view line = text.substr(pos, end - pos);
     pos = end + 1;
     ++line_no;
-    if (const size_t hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
+    if (const size_t hash = line.find('#'); hash != std::string_view::npos)
+      line = line.substr(0, hash);
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     const std::vector<std::string_view> f = Fields(line);
     if (f.empty()) continue;
@@ -134,8 +135,10 @@ StatusOr<TokenTable> TokenTable::Parse(std::string_view text, const std::string&
     bool ok = hex.size() == 64;
     for (size_t i = 0; ok && i < 32; ++i) {
       const int hi = HexValue(hex[2 * i]), lo = HexValue(hex[2 * i + 1]);
-      if (hi < 0 || lo < 0) ok = false;
-      else entry.sha256[i] = static_cast<unsigned char>(hi << 4 | lo);
+      if (hi < 0 || lo < 0)
+        ok = false;
+      else
+        entry.sha256[i] = static_cast<unsigned char>(hi << 4 | lo);
     }
     if (!ok) {
       // Never echo the field: it might be a token pasted by mistake.
@@ -146,8 +149,9 @@ StatusOr<TokenTable> TokenTable::Parse(std::string_view text, const std::string&
           "line");
     }
     if (auto it = name_line.find(entry.name); it != name_line.end()) {
-      return Status::InvalidArgument(where + "user " + entry.name + " already has a token on line " +
-                                     std::to_string(it->second) + "; one line per user");
+      return Status::InvalidArgument(where + "user " + entry.name +
+                                     " already has a token on line " + std::to_string(it->second) +
+                                     "; one line per user");
     }
     for (const TokenEntry& other : table.entries_) {
       if (other.sha256 == entry.sha256) {
@@ -159,8 +163,9 @@ StatusOr<TokenTable> TokenTable::Parse(std::string_view text, const std::string&
     table.entries_.push_back(std::move(entry));
   }
   if (table.entries_.empty()) {
-    return Status::InvalidArgument(source + ": no tokens (every call would be refused); add lines "
-                                            "from `drumsim token create`");
+    return Status::InvalidArgument(source +
+                                   ": no tokens (every call would be refused); add lines "
+                                   "from `drumsim token create`");
   }
   return table;
 }
@@ -217,8 +222,8 @@ StatusOr<Caller> Authorizer::Authorize(const grpc::ServerContextBase& context, P
   StatusOr<Caller> caller = Authenticate(context);
   if (!caller.ok()) return caller;
   if (!RoleAllows(caller->role, needed)) {
-    return Status::PermissionDenied(std::string(rpc) + " needs role " + NeededRoles(needed) +
-                                    "; " + caller->name + " has role " + RoleName(caller->role));
+    return Status::PermissionDenied(std::string(rpc) + " needs role " + NeededRoles(needed) + "; " +
+                                    caller->name + " has role " + RoleName(caller->role));
   }
   return caller;
 }
@@ -228,7 +233,8 @@ StatusOr<Caller> AuthorizeCall(const Authorizer* auth, const grpc::ServerContext
   if (auth == nullptr) return Caller{};
   StatusOr<Caller> caller = auth->Authorize(context, needed, rpc);
   // The log names the peer, never the token.
-  if (!caller.ok()) spdlog::warn("{} refused for {}: {}", rpc, context.peer(), caller.status().ToString());
+  if (!caller.ok())
+    spdlog::warn("{} refused for {}: {}", rpc, context.peer(), caller.status().ToString());
   return caller;
 }
 
@@ -238,8 +244,9 @@ Status CheckOwner(const Caller& caller, const std::string& owner, const std::str
     return Status::Ok();
   }
   Status denied = Status::PermissionDenied(
-      what + " is owned by " + (owner.empty() ? std::string("nobody (created without tokens)") : owner) +
-      "; " + caller.name + " (role " + RoleName(caller.role) +
+      what + " is owned by " +
+      (owner.empty() ? std::string("nobody (created without tokens)") : owner) + "; " +
+      caller.name + " (role " + RoleName(caller.role) +
       ") may cancel only its own runs and sweeps (an admin may cancel any)");
   spdlog::warn("cancel refused: {}", denied.message());
   return denied;

@@ -6,17 +6,17 @@
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <pthread.h>
 #include <signal.h>
-#include <sys/stat.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <system_error>
 #include <thread>
@@ -99,7 +99,8 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
       spdlog::critical("{}", tokens.status().message());
       return 2;
     }
-    spdlog::info("bearer tokens required: {} users from {}", tokens->entries().size(), config.tokens);
+    spdlog::info("bearer tokens required: {} users from {}", tokens->entries().size(),
+                 config.tokens);
     *auth = std::make_unique<Authorizer>(std::move(*tokens));
   }
   if (IsUnixAddress(config.listen)) {
@@ -120,21 +121,27 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
         spdlog::critical("--tls-client-ca {}: cannot read the file", config.tls_client_ca);
         return 2;
       }
-      options.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+      options.client_certificate_request =
+          GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
     }
     options.pem_key_cert_pairs.push_back(std::move(pair));
     *credentials = grpc::SslServerCredentials(options);
     spdlog::info("TLS with {}{}", config.tls_cert,
-                 config.tls_client_ca.empty() ? "" : ", client certificates required (" + config.tls_client_ca + ")");
+                 config.tls_client_ca.empty()
+                     ? ""
+                     : ", client certificates required (" + config.tls_client_ca + ")");
   } else {
     *credentials = grpc::InsecureServerCredentials();
   }
   if (config.insecure && !IsLoopbackAddress(config.listen) &&
       (config.tls_cert.empty() || config.tokens.empty())) {
-    spdlog::warn("--insecure: listening on {} without {}: anyone who can reach this address can "
-                 "submit, read and cancel runs (docs/security.md)", config.listen,
-                 config.tls_cert.empty() && config.tokens.empty() ? "TLS or tokens"
-                 : config.tls_cert.empty() ? "TLS (tokens cross the network in the clear)" : "tokens");
+    spdlog::warn(
+        "--insecure: listening on {} without {}: anyone who can reach this address can "
+        "submit, read and cancel runs (docs/security.md)",
+        config.listen,
+        config.tls_cert.empty() && config.tokens.empty() ? "TLS or tokens"
+        : config.tls_cert.empty() ? "TLS (tokens cross the network in the clear)"
+                                  : "tokens");
   }
   return 0;
 }
@@ -149,7 +156,8 @@ int RunDaemon(const DaemonConfig& config) {
   // the socket) is its user's only unless made otherwise explicitly.
   ::umask(077);
   // One daemon per store, before anything else touches it (storage/store_lock.h).
-  StatusOr<std::unique_ptr<storage::StoreLock>> store_lock = storage::StoreLock::Acquire(config.store);
+  StatusOr<std::unique_ptr<storage::StoreLock>> store_lock =
+      storage::StoreLock::Acquire(config.store);
   if (!store_lock.ok()) {
     spdlog::critical("cannot start: {}", store_lock.status().message());
     return 1;
@@ -216,8 +224,9 @@ int RunDaemon(const DaemonConfig& config) {
     }
   }
   if (unix_socket) {
-    spdlog::info("drumsimd {} listening on {} (mode 0660; NOT_SERVING until the store is recovered)",
-                 engine::BuildVersion(), config.listen);
+    spdlog::info(
+        "drumsimd {} listening on {} (mode 0660; NOT_SERVING until the store is recovered)",
+        engine::BuildVersion(), config.listen);
   } else {
     spdlog::info("drumsimd {} listening on {}:{} (NOT_SERVING until the store is recovered)",
                  engine::BuildVersion(), host, port);

@@ -11,8 +11,9 @@ namespace drum::server {
 
 // Runs the daemon until SIGTERM or SIGINT. Returns the process exit code: 0 after
 // a drain, 1 if it cannot listen or open the store or another daemon holds the
-// store's lock, 2 if the --tokens file or a TLS file is unreadable or malformed. SIGTERM and SIGINT must be
-// blocked in every thread (see DaemonMain) so that this thread receives them.
+// store's lock, 2 if the --tokens file or a TLS file is unreadable or malformed.
+// SIGTERM and SIGINT must be blocked in every thread (see DaemonMain) so that this
+// thread receives them.
 int RunDaemon(const DaemonConfig& config);
 
 // main() of drumsimd: blocks SIGTERM/SIGINT, parses the command line

@@ -1,11 +1,11 @@
 #include "server/daemon_config.h"
 
-#include <CLI/CLI.hpp>
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
-#include <cstring>
+#include <CLI/CLI.hpp>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -26,14 +26,17 @@ Status KeyError(const std::string& key, const char* expected, const nlohmann::js
 Status ValidateSecurity(const DaemonConfig& c) {
   const bool unix_socket = IsUnixAddress(c.listen);
   if (unix_socket && c.listen.size() == 5) {
-    return Status::InvalidArgument("listen: \"unix:\" needs a socket path, e.g. unix:/run/drumsim/drumsimd.sock");
+    return Status::InvalidArgument(
+        "listen: \"unix:\" needs a socket path, e.g. unix:/run/drumsim/drumsimd.sock");
   }
   if (c.tls_cert.empty() != c.tls_key.empty()) {
-    return Status::InvalidArgument("tls_cert / tls_key: give both (--tls-cert FILE --tls-key FILE) or neither");
+    return Status::InvalidArgument(
+        "tls_cert / tls_key: give both (--tls-cert FILE --tls-key FILE) or neither");
   }
   const bool tls = !c.tls_cert.empty();
   if (!c.tls_client_ca.empty() && !tls) {
-    return Status::InvalidArgument("tls_client_ca: needs --tls-cert and --tls-key (mutual TLS is TLS)");
+    return Status::InvalidArgument(
+        "tls_client_ca: needs --tls-cert and --tls-key (mutual TLS is TLS)");
   }
   if (tls && unix_socket) {
     return Status::InvalidArgument("tls_cert: TLS is for TCP listeners; listen " + c.listen +
@@ -47,7 +50,8 @@ Status ValidateSecurity(const DaemonConfig& c) {
   }
   if (!IsLoopbackAddress(c.listen) && !(tls && !c.tokens.empty()) && !c.insecure) {
     return Status::InvalidArgument(
-        "listen " + c.listen + ": not a loopback address (127.0.0.0/8, ::1, localhost, unix:); "
+        "listen " + c.listen +
+        ": not a loopback address (127.0.0.0/8, ::1, localhost, unix:); "
         "anyone on the network could call it: serving beyond this host needs both TLS "
         "(--tls-cert, --tls-key) and --tokens, or --insecure to accept that risk");
   }

@@ -105,9 +105,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     }
   }
   bool created = false;
-  StatusOr<storage::RunRecord> record =
-      store_->CreateRun(scene_json, request.request_id(), "", -1, &created,
-                        caller != nullptr ? caller->name : "");
+  StatusOr<storage::RunRecord> record = store_->CreateRun(
+      scene_json, request.request_id(), "", -1, &created, caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
@@ -193,7 +192,7 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
 grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CreateRunRequest* request,
                                                        drum::v1::Run* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoCreateRun(*request, response, &*caller));
 }
@@ -201,7 +200,7 @@ grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
                                                     const drum::v1::GetRunRequest* request,
                                                     drum::v1::Run* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetRun");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetRun(*request, response));
 }
@@ -209,7 +208,7 @@ grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
                                                       const drum::v1::ListRunsRequest* request,
                                                       drum::v1::ListRunsResponse* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRuns");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRuns");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListRuns(*request, response));
 }
@@ -217,15 +216,16 @@ grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContex
 grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CancelRunRequest* request,
                                                        drum::v1::Run* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
     grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchRun");  // server/auth.h
-  if (!caller.ok()) return new FinishedWriter<drum::v1::WatchRunResponse>(ToGrpcStatus(caller.status()));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchRun");
+  if (!caller.ok())
+    return new FinishedWriter<drum::v1::WatchRunResponse>(ToGrpcStatus(caller.status()));
   Status s = CheckAttached();
   if (s.ok()) s = CheckRunId(request->run_id());
   if (s.ok() && request->from_index() < 0) {
@@ -334,7 +334,7 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
   if (id.empty()) return Status::InvalidArgument("sweep_id: required");
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(id);
   if (!sweep.ok()) return sweep.status();
-  if (caller != nullptr) DRUM_RETURN_IF_ERROR(CheckOwner(*caller, sweep->owner, "sweep " + id));  // auth.h
+  if (caller != nullptr) DRUM_RETURN_IF_ERROR(CheckOwner(*caller, sweep->owner, "sweep " + id));
   if (storage::IsTerminal(sweep->state) && sweep->state != storage::RunState::kCancelled) {
     return Status::FailedPrecondition("sweep " + id + " already " +
                                       storage::RunStateName(sweep->state) +
@@ -365,7 +365,7 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
 grpc::ServerUnaryReactor* SimulationService::CancelSweep(
     grpc::CallbackServerContext* context, const drum::v1::CancelSweepRequest* request,
     drum::v1::Sweep* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoCancelSweep(*request, response, &*caller));
 }
@@ -373,7 +373,7 @@ grpc::ServerUnaryReactor* SimulationService::CancelSweep(
 grpc::ServerUnaryReactor* SimulationService::CreateSweep(
     grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
     drum::v1::Sweep* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoCreateSweep(*request, response, &*caller));
 }
@@ -381,7 +381,7 @@ grpc::ServerUnaryReactor* SimulationService::CreateSweep(
 grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContext* context,
                                                       const drum::v1::GetSweepRequest* request,
                                                       drum::v1::Sweep* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetSweep");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetSweep(*request, response));
 }
@@ -389,15 +389,16 @@ grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContex
 grpc::ServerUnaryReactor* SimulationService::ListSweeps(
     grpc::CallbackServerContext* context, const drum::v1::ListSweepsRequest* request,
     drum::v1::ListSweepsResponse* response) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");  // server/auth.h
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListSweeps(*request, response));
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
     grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) {
-  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchSweep");  // server/auth.h
-  if (!caller.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(caller.status()));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchSweep");
+  if (!caller.ok())
+    return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(caller.status()));
   Status s = CheckSweepsAttached();
   if (s.ok() && request->sweep_id().empty()) s = Status::InvalidArgument("sweep_id: required");
   if (!s.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(s));

@@ -6,9 +6,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <chrono>
-#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -407,7 +407,8 @@ StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
     if (!known.ok()) return known.status();
     if (!*known) return Status::NotFound("no sweep " + sweep_id);
   }
-  StatusOr<std::string> id = InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now(), owner);
+  StatusOr<std::string> id =
+      InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now(), owner);
   if (!id.ok()) return id.status();
   StatusOr<RunRecord> record = GetRunOn(*writer_, *id);
   if (!record.ok()) return record.status();

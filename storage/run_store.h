@@ -295,8 +295,7 @@ class RunStore {
   // Inserts a QUEUED run inside the caller's transaction; requires writer_mu_.
   StatusOr<std::string> InsertRunLocked(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
-                                        int64_t sweep_point, double now,
-                                        const std::string& owner);
+                                        int64_t sweep_point, double now, const std::string& owner);
 
   const std::string path_;
   const Options options_;

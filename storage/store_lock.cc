@@ -25,7 +25,8 @@ StatusOr<std::unique_ptr<StoreLock>> StoreLock::Acquire(const std::string& store
   }
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
   if (fd < 0) {
-    return Status::Unavailable("cannot create the store lock " + path + ": " + std::strerror(errno));
+    return Status::Unavailable("cannot create the store lock " + path + ": " +
+                               std::strerror(errno));
   }
   if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
@@ -35,16 +36,16 @@ StatusOr<std::unique_ptr<StoreLock>> StoreLock::Acquire(const std::string& store
     for (ssize_t i = 0; i < n && buf[i] >= '0' && buf[i] <= '9'; ++i) holder += buf[i];
     ::close(fd);
     if (err == EWOULDBLOCK) {
-      return Status::FailedPrecondition(
-          "the store " + store_path + " is in use by another drumsimd (pid " +
-          (holder.empty() ? std::string("unknown") : holder) + ", lock " + path +
-          "); one daemon per store");
+      return Status::FailedPrecondition("the store " + store_path +
+                                        " is in use by another drumsimd (pid " +
+                                        (holder.empty() ? std::string("unknown") : holder) +
+                                        ", lock " + path + "); one daemon per store");
     }
     return Status::Unavailable("cannot lock " + path + ": " + std::strerror(err));
   }
   const std::string pid = std::to_string(::getpid()) + "\n";
-  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) !=
-                                     static_cast<ssize_t>(pid.size())) {
+  if (::ftruncate(fd, 0) != 0 ||
+      ::pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
     const int err = errno;
     ::close(fd);
     return Status::Unavailable("cannot write the pid into " + path + ": " + std::strerror(err));

@@ -4,6 +4,8 @@
 // certificates made by the openssl command line at test time, the socket's
 // mode, the store / WAL / checkpoint file modes, one daemon per store, and the
 // refusal of a non-loopback listener without TLS and tokens.
+#include "server/auth.h"
+
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -23,7 +25,6 @@
 #include <vector>
 
 #include "client/drum_client.h"
-#include "server/auth.h"
 #include "server/daemon_config.h"
 #include "tests/server/test_util.h"
 
@@ -97,18 +98,24 @@ TEST(AuthTokenTableTest, BadLinesNameTheFileAndLine) {
   EXPECT_EQ(error("# x\nalice superuser " + Hex64('a') + "\n"),
             "/etc/drumsim/tokens:2: role \"superuser\" is not one of reader, user, admin");
   const std::string bad_hash = error("alice user 1234\n");
-  EXPECT_EQ(bad_hash.rfind("/etc/drumsim/tokens:1: the third field must be the token's SHA-256 as 64 hex digits (got 4 characters)", 0), 0u)
+  EXPECT_EQ(bad_hash.rfind("/etc/drumsim/tokens:1: the third field must be the token's SHA-256 as "
+                           "64 hex digits (got 4 characters)",
+                           0),
+            0u)
       << bad_hash;
-  EXPECT_NE(error("alice user " + std::string(63, 'a') + "g\n").find(":1: the third field"), std::string::npos);
+  EXPECT_NE(error("alice user " + std::string(63, 'a') + "g\n").find(":1: the third field"),
+            std::string::npos);
   const std::string pasted = error("alice user dst_secretsecretsecret\n");
-  EXPECT_EQ(pasted.find("dst_secret"), std::string::npos) << "a pasted token must not be echoed: " << pasted;
+  EXPECT_EQ(pasted.find("dst_secret"), std::string::npos)
+      << "a pasted token must not be echoed: " << pasted;
   EXPECT_EQ(error("alice user " + Hex64('a') + "\n\nalice admin " + Hex64('b') + "\n"),
             "/etc/drumsim/tokens:3: user alice already has a token on line 1; one line per user");
   EXPECT_EQ(error("alice user " + Hex64('a') + "\nbob user " + Hex64('A') + "\n"),
             "/etc/drumsim/tokens:2: the same token hash as line 1 (user alice)");
   EXPECT_EQ(error("alice user\n"),
             "/etc/drumsim/tokens:1: expected 3 fields \"name role sha256hex\", got 2");
-  EXPECT_NE(error("al/ice user " + Hex64('a') + "\n").find(":1: user name \"al/ice\""), std::string::npos);
+  EXPECT_NE(error("al/ice user " + Hex64('a') + "\n").find(":1: user name \"al/ice\""),
+            std::string::npos);
   EXPECT_NE(error("# only comments\n\n").find("no tokens"), std::string::npos);
   StatusOr<TokenTable> missing = TokenTable::Load("/nonexistent/tokens");
   ASSERT_FALSE(missing.ok());
@@ -116,7 +123,8 @@ TEST(AuthTokenTableTest, BadLinesNameTheFileAndLine) {
 }
 
 TEST(AuthTokenTableTest, OwnershipRules) {
-  const server::Caller alice{"alice", Role::kUser}, ada{"ada", Role::kAdmin}, rita{"rita", Role::kReader};
+  const server::Caller alice{"alice", Role::kUser}, ada{"ada", Role::kAdmin},
+      rita{"rita", Role::kReader};
   EXPECT_TRUE(server::CheckOwner(alice, "alice", "run r").ok());
   EXPECT_TRUE(server::CheckOwner(ada, "bob", "run r").ok());
   const Status other = server::CheckOwner(alice, "bob", "run run-1");
@@ -130,7 +138,8 @@ TEST(AuthTokenTableTest, OwnershipRules) {
 // ---- Listen rules and config keys (server/daemon_config.h) ----
 
 TEST(AuthConfigTest, LoopbackAddresses) {
-  for (const char* a : {"127.0.0.1:50051", "127.1.2.3:0", "localhost:1", "[::1]:50051", "unix:/tmp/x.sock"}) {
+  for (const char* a :
+       {"127.0.0.1:50051", "127.1.2.3:0", "localhost:1", "[::1]:50051", "unix:/tmp/x.sock"}) {
     EXPECT_TRUE(server::IsLoopbackAddress(a)) << a;
   }
   for (const char* a : {"0.0.0.0:50051", "[::]:50051", ":50051", "10.0.0.1:50051", "drum.lab:50051",
@@ -144,8 +153,8 @@ TEST(AuthConfigTest, FlagsAndKeysAndTheirRules) {
     args.insert(args.begin(), "drumsimd");
     return server::ParseDaemonArgs(args);
   };
-  server::DaemonArgs ok = parse({"--listen", "0.0.0.0:50051", "--tls-cert", "c.pem", "--tls-key", "k.pem",
-                                 "--tls-client-ca", "ca.pem", "--tokens", "t"});
+  server::DaemonArgs ok = parse({"--listen", "0.0.0.0:50051", "--tls-cert", "c.pem", "--tls-key",
+                                 "k.pem", "--tls-client-ca", "ca.pem", "--tokens", "t"});
   ASSERT_FALSE(ok.exit_now) << ok.message;
   const nlohmann::json j = server::ConfigToJson(ok.config);
   EXPECT_EQ(j["tls_cert"], "c.pem");
@@ -164,17 +173,22 @@ TEST(AuthConfigTest, FlagsAndKeysAndTheirRules) {
     EXPECT_EQ(a.exit_code, 2);
     return a.message;
   };
-  EXPECT_NE(refused({"--listen", "0.0.0.0:50051"}).find("listen 0.0.0.0:50051: not a loopback address"),
-            std::string::npos);
-  EXPECT_NE(refused({"--listen", "0.0.0.0:50051", "--tls-cert", "c", "--tls-key", "k"}).find("not a loopback"),
+  EXPECT_NE(
+      refused({"--listen", "0.0.0.0:50051"}).find("listen 0.0.0.0:50051: not a loopback address"),
+      std::string::npos);
+  EXPECT_NE(refused({"--listen", "0.0.0.0:50051", "--tls-cert", "c", "--tls-key", "k"})
+                .find("not a loopback"),
             std::string::npos);
   EXPECT_FALSE(parse({"--listen", "0.0.0.0:50051", "--insecure"}).exit_now);
-  EXPECT_NE(refused({"--tokens", "t"}).find("tokens: gRPC sends bearer tokens only over TLS or a unix socket"),
+  EXPECT_NE(refused({"--tokens", "t"})
+                .find("tokens: gRPC sends bearer tokens only over TLS or a unix socket"),
             std::string::npos);
   EXPECT_FALSE(parse({"--listen", "unix:/tmp/d.sock", "--tokens", "t"}).exit_now);
   EXPECT_NE(refused({"--tls-cert", "c"}).find("give both"), std::string::npos);
-  EXPECT_NE(refused({"--tls-client-ca", "ca"}).find("tls_client_ca: needs --tls-cert"), std::string::npos);
-  EXPECT_NE(refused({"--listen", "unix:/tmp/d.sock", "--tls-cert", "c", "--tls-key", "k"}).find("unix socket"),
+  EXPECT_NE(refused({"--tls-client-ca", "ca"}).find("tls_client_ca: needs --tls-cert"),
+            std::string::npos);
+  EXPECT_NE(refused({"--listen", "unix:/tmp/d.sock", "--tls-cert", "c", "--tls-key", "k"})
+                .find("unix socket"),
             std::string::npos);
   EXPECT_NE(refused({"--listen", "unix:"}).find("needs a socket path"), std::string::npos);
   server::DaemonConfig c;
@@ -199,27 +213,32 @@ Certs MakeCerts(const TempDir& dir) {
     std::ofstream(d + "/client.ext") << "extendedKeyUsage=clientAuth\n";
   }
   const std::vector<std::string> cmds = {
-      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d + "/ca.crt -days 2 -subj /CN=test-ca",
-      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d + "/other.crt -days 2 -subj /CN=other-ca",
-      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d + "/server.csr -subj /CN=localhost",
-      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d + "/ca.key -CAcreateserial -out " +
-          d + "/server.crt -days 2 -extfile " + d + "/server.ext",
-      "openssl req " + ec + " -keyout " + d + "/client.key -out " + d + "/client.csr -subj /CN=alice",
-      "openssl x509 -req -in " + d + "/client.csr -CA " + d + "/ca.crt -CAkey " + d + "/ca.key -CAcreateserial -out " +
-          d + "/client.crt -days 2 -extfile " + d + "/client.ext",
+      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d +
+          "/ca.crt -days 2 -subj /CN=test-ca",
+      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d +
+          "/other.crt -days 2 -subj /CN=other-ca",
+      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d +
+          "/server.csr -subj /CN=localhost",
+      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d +
+          "/ca.key -CAcreateserial -out " + d + "/server.crt -days 2 -extfile " + d + "/server.ext",
+      "openssl req " + ec + " -keyout " + d + "/client.key -out " + d +
+          "/client.csr -subj /CN=alice",
+      "openssl x509 -req -in " + d + "/client.csr -CA " + d + "/ca.crt -CAkey " + d +
+          "/ca.key -CAcreateserial -out " + d + "/client.crt -days 2 -extfile " + d + "/client.ext",
   };
   for (const std::string& c : cmds) {
     CommandResult r = RunCommand(c);
     EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
   }
-  return {d + "/ca.crt", d + "/server.crt", d + "/server.key", d + "/client.crt", d + "/client.key",
-          d + "/other.crt"};
+  return {d + "/ca.crt",     d + "/server.crt", d + "/server.key",
+          d + "/client.crt", d + "/client.key", d + "/other.crt"};
 }
 
 class AuthTest : public ::testing::Test {
  protected:
   void TearDown() override {
-    if (HasFailure() && daemon_) std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
+    if (HasFailure() && daemon_)
+      std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
   }
 
   // `drumsim token create` for each user (the CLI makes the tokens and lines);
@@ -227,7 +246,8 @@ class AuthTest : public ::testing::Test {
   std::string MakeTokens(const std::map<std::string, std::string>& roles) {
     std::string file;
     for (const auto& [user, role] : roles) {
-      CommandResult r = RunCommand(std::string(DRUMSIM_PATH) + " token create --user " + user + " --role " + role);
+      CommandResult r = RunCommand(std::string(DRUMSIM_PATH) + " token create --user " + user +
+                                   " --role " + role);
       EXPECT_EQ(r.code, 0) << r.output;
       std::istringstream lines(r.output);
       std::string token, line;
@@ -244,7 +264,8 @@ class AuthTest : public ::testing::Test {
     return path;
   }
 
-  void StartDaemon(std::vector<std::string> args, const std::string& listen, DrumClient::Options probe) {
+  void StartDaemon(std::vector<std::string> args, const std::string& listen,
+                   DrumClient::Options probe) {
     daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::move(args));
     if (!listen.empty()) daemon_->set_listen(listen);
     daemon_->set_client_options(probe);
@@ -281,11 +302,14 @@ class AuthTest : public ::testing::Test {
     drum::v1::WatchRunRequest w;
     w.set_run_id(id);
     w.set_stored_only(true);
-    return c.WatchRun(w, [](const drum::v1::WatchRunResponse&) { return true; }, 10).status();
+    return c
+        .WatchRun(
+            w, [](const drum::v1::WatchRunResponse&) { return true; }, 10)
+        .status();
   }
   static Status WatchSweepBriefly(DrumClient& c, const std::string& id) {
-    StatusOr<drum::v1::Sweep> s =
-        c.WatchSweep(id, [](const drum::v1::WatchSweepResponse&) { return false; }, 10);
+    StatusOr<drum::v1::Sweep> s = c.WatchSweep(
+        id, [](const drum::v1::WatchSweepResponse&) { return false; }, 10);
     // Stopped by the handler after the first message: kCancelled means it was served.
     return s.ok() || s.status().code() == StatusCode::kCancelled ? Status::Ok() : s.status();
   }
@@ -350,8 +374,9 @@ TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
   // user: cancels its own, not another's.
   StatusOr<drum::v1::Run> not_hers = alice.CancelRun(b1->id());
   ASSERT_EQ(not_hers.status().code(), StatusCode::kPermissionDenied);
-  EXPECT_NE(not_hers.status().message().find("run " + b1->id() + " is owned by bob; alice (role user)"),
-            std::string::npos)
+  EXPECT_NE(
+      not_hers.status().message().find("run " + b1->id() + " is owned by bob; alice (role user)"),
+      std::string::npos)
       << not_hers.status().message();
   EXPECT_EQ(alice.CancelSweep(bs->id()).status().code(), StatusCode::kPermissionDenied);
   EXPECT_EQ(alice.CancelRun(bs->points(0).run_id()).status().code(), StatusCode::kPermissionDenied);
@@ -372,10 +397,12 @@ TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
 
   // The CLI shows owners: `get` and the OWNER column of `list`.
   const std::string cli = std::string(DRUMSIM_PATH);
-  CommandResult get = RunCommand(cli + " get " + a1->id() + " --server unix:" + sock + " --token " + tokens_["rita"]);
+  CommandResult get = RunCommand(cli + " get " + a1->id() + " --server unix:" + sock + " --token " +
+                                 tokens_["rita"]);
   EXPECT_EQ(get.code, 0) << get.output;
   EXPECT_NE(get.output.find("owner:     alice"), std::string::npos) << get.output;
-  CommandResult list = RunCommand("DRUMSIM_TOKEN=" + tokens_["rita"] + " " + cli + " list --server unix:" + sock);
+  CommandResult list =
+      RunCommand("DRUMSIM_TOKEN=" + tokens_["rita"] + " " + cli + " list --server unix:" + sock);
   EXPECT_EQ(list.code, 0) << list.output;
   EXPECT_NE(list.output.find("OWNER"), std::string::npos) << list.output;
   const size_t row = list.output.find(b1->id());
@@ -397,7 +424,8 @@ TEST_F(AuthTest, NoTokenOrAWrongTokenIsUnauthenticated) {
   DrumClient none(As(""));
   StatusOr<drum::v1::Run> r = none.CreateRun(RunRequest(0.01));
   ASSERT_EQ(r.status().code(), StatusCode::kUnauthenticated);
-  EXPECT_NE(r.status().message().find("requires a bearer token and the call carried none"), std::string::npos)
+  EXPECT_NE(r.status().message().find("requires a bearer token and the call carried none"),
+            std::string::npos)
       << r.status().message();
   // Every RPC, even for ids that do not exist (authentication comes first).
   EXPECT_EQ(none.GetRun("run-000000000000").status().code(), StatusCode::kUnauthenticated);
@@ -418,7 +446,8 @@ TEST_F(AuthTest, NoTokenOrAWrongTokenIsUnauthenticated) {
   StatusOr<drum::v1::ListRunsResponse> l = bad.ListRuns({});
   ASSERT_EQ(l.status().code(), StatusCode::kUnauthenticated);
   EXPECT_NE(l.status().message().find("not valid"), std::string::npos);
-  EXPECT_EQ(l.status().message().find(wrong.token), std::string::npos) << "the token must not be echoed";
+  EXPECT_EQ(l.status().message().find(wrong.token), std::string::npos)
+      << "the token must not be echoed";
   EXPECT_EQ(bad.CreateSweep(SweepRequest()).status().code(), StatusCode::kUnauthenticated);
   EXPECT_TRUE(DrumClient(As("alice")).ListRuns({}).ok());
 
@@ -437,17 +466,21 @@ TEST_F(AuthTest, NoTokenOrAWrongTokenIsUnauthenticated) {
 }
 
 TEST_F(AuthTest, ABadTokensFileStopsTheDaemonWithTheLine) {
-  std::ofstream(dir_.File("tokens")) << "alice user " << Hex64('a') << "\nalice admin " << Hex64('b') << "\n";
-  CommandResult r = RunCommand(std::string(DRUMSIMD_PATH) + " --listen unix:" + dir_.File("d.sock") +
-                               " --store " + dir_.File("x.db") + " --tokens " + dir_.File("tokens"));
+  std::ofstream(dir_.File("tokens"))
+      << "alice user " << Hex64('a') << "\nalice admin " << Hex64('b') << "\n";
+  CommandResult r =
+      RunCommand(std::string(DRUMSIMD_PATH) + " --listen unix:" + dir_.File("d.sock") +
+                 " --store " + dir_.File("x.db") + " --tokens " + dir_.File("tokens"));
   EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_NE(r.output.find("--tokens " + dir_.File("tokens") + ":2: user alice already has a token on line 1"),
+  EXPECT_NE(r.output.find("--tokens " + dir_.File("tokens") +
+                          ":2: user alice already has a token on line 1"),
             std::string::npos)
       << r.output;
-  CommandResult tcp = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 127.0.0.1:0 --store " + dir_.File("x.db") +
-                                 " --tokens " + dir_.File("tokens"));
+  CommandResult tcp = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 127.0.0.1:0 --store " +
+                                 dir_.File("x.db") + " --tokens " + dir_.File("tokens"));
   EXPECT_EQ(tcp.code, 2) << tcp.output;
-  EXPECT_NE(tcp.output.find("gRPC sends bearer tokens only over TLS or a unix socket"), std::string::npos)
+  EXPECT_NE(tcp.output.find("gRPC sends bearer tokens only over TLS or a unix socket"),
+            std::string::npos)
       << tcp.output;
 }
 
@@ -457,12 +490,14 @@ TEST_F(AuthTest, TheClientRefusesATokenOverPlainTcp) {
   o.token = "dst_abc";
   DrumClient c(o);
   ASSERT_EQ(c.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(c.status().message().find("tokens need TLS (--ca FILE or DRUMSIM_CA) or a unix: socket"),
-            std::string::npos)
+  EXPECT_NE(
+      c.status().message().find("tokens need TLS (--ca FILE or DRUMSIM_CA) or a unix: socket"),
+      std::string::npos)
       << c.status().message();
   EXPECT_EQ(c.ListRuns({}).status().message(), c.status().message());
   EXPECT_FALSE(c.WaitForConnected(0.1));
-  CommandResult cli = RunCommand(std::string(DRUMSIM_PATH) + " list --server " + o.server + " --token dst_abc");
+  CommandResult cli =
+      RunCommand(std::string(DRUMSIM_PATH) + " list --server " + o.server + " --token dst_abc");
   EXPECT_EQ(cli.code, 2) << cli.output;
   EXPECT_NE(cli.output.find("tokens need TLS"), std::string::npos) << cli.output;
 }
@@ -473,7 +508,8 @@ TEST_F(AuthTest, TlsWithTokensAndAWrongCa) {
   DrumClient::Options probe;
   probe.ca_file = pki.ca;
   probe.token = tokens_.at("alice");
-  StartDaemon({"--workers", "1", "--tokens", tokens, "--tls-cert", pki.server_cert, "--tls-key", pki.server_key},
+  StartDaemon({"--workers", "1", "--tokens", tokens, "--tls-cert", pki.server_cert, "--tls-key",
+               pki.server_key},
               "", probe);
   DrumClient::Options o = As("alice");
   o.ca_file = pki.ca;
@@ -492,8 +528,9 @@ TEST_F(AuthTest, TlsWithTokensAndAWrongCa) {
   EXPECT_FALSE(DrumClient(plain).ListRuns({}).ok());
 
   // The CLI over TLS: --ca and DRUMSIM_TOKEN.
-  CommandResult cli = RunCommand("DRUMSIM_TOKEN=" + tokens_["alice"] + " " + DRUMSIM_PATH + " get " + run->id() +
-                                 " --server " + daemon_->address() + " --ca " + pki.ca);
+  CommandResult cli =
+      RunCommand("DRUMSIM_TOKEN=" + tokens_["alice"] + " " + DRUMSIM_PATH + " get " + run->id() +
+                 " --server " + daemon_->address() + " --ca " + pki.ca);
   EXPECT_EQ(cli.code, 0) << cli.output;
   EXPECT_NE(cli.output.find("owner:     alice"), std::string::npos) << cli.output;
 }
@@ -504,8 +541,8 @@ TEST_F(AuthTest, MutualTlsNeedsAClientCertificate) {
   probe.ca_file = pki.ca;
   probe.cert_file = pki.client_cert;
   probe.key_file = pki.client_key;
-  StartDaemon({"--workers", "1", "--tls-cert", pki.server_cert, "--tls-key", pki.server_key, "--tls-client-ca",
-               pki.ca},
+  StartDaemon({"--workers", "1", "--tls-cert", pki.server_cert, "--tls-key", pki.server_key,
+               "--tls-client-ca", pki.ca},
               "", probe);
   DrumClient::Options o = probe;
   o.server = daemon_->address();
@@ -541,7 +578,8 @@ TEST_F(AuthTest, StoreWalAndCheckpointFilesAreTheDaemonUsersOnly) {
   }
   ASSERT_TRUE(std::filesystem::exists(checkpoint));
   const std::string store = daemon_->store();
-  for (const std::string& f : {store, store + "-wal", store + "-shm", store + ".lock", checkpoint}) {
+  for (const std::string& f :
+       {store, store + "-wal", store + "-shm", store + ".lock", checkpoint}) {
     EXPECT_EQ(ModeOf(f) & 0777, 0600u) << f << " has mode " << std::oct << (ModeOf(f) & 0777);
   }
   for (const std::string& d : {dir_.path() + "/checkpoints", dir_.path() + "/beds"}) {
@@ -562,8 +600,9 @@ TEST_F(AuthTest, ASecondDaemonOnTheSameStoreExits1NamingThePid) {
   CommandResult second = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 127.0.0.1:0 --store " +
                                     daemon_->store() + " --workers 1");
   EXPECT_EQ(second.code, 1) << second.output;
-  EXPECT_NE(second.output.find("in use by another drumsimd (pid " + std::to_string(daemon_->pid()) + ","),
-            std::string::npos)
+  EXPECT_NE(
+      second.output.find("in use by another drumsimd (pid " + std::to_string(daemon_->pid()) + ","),
+      std::string::npos)
       << second.output;
   // The first daemon's run was not requeued: still RUNNING on its first attempt.
   StatusOr<drum::v1::Run> still = DrumClient(As("")).GetRun(run->id());
@@ -579,15 +618,17 @@ TEST_F(AuthTest, ASecondDaemonOnTheSameStoreExits1NamingThePid) {
 }
 
 TEST_F(AuthTest, NonLoopbackListenNeedsTlsAndTokensOrInsecure) {
-  CommandResult refused = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 0.0.0.0:0 --store " +
-                                     dir_.File("x.db"));
+  CommandResult refused =
+      RunCommand(std::string(DRUMSIMD_PATH) + " --listen 0.0.0.0:0 --store " + dir_.File("x.db"));
   EXPECT_EQ(refused.code, 2) << refused.output;
-  EXPECT_NE(refused.output.find("listen 0.0.0.0:0: not a loopback address"), std::string::npos) << refused.output;
+  EXPECT_NE(refused.output.find("listen 0.0.0.0:0: not a loopback address"), std::string::npos)
+      << refused.output;
   EXPECT_FALSE(std::filesystem::exists(dir_.File("x.db")));
 
   StartDaemon({"--workers", "1", "--insecure"}, "0.0.0.0:0", {});
   EXPECT_TRUE(DrumClient(As("")).ListRuns({}).ok());
-  EXPECT_NE(daemon_->Log().find("--insecure: listening on 0.0.0.0:0 without TLS or tokens"), std::string::npos)
+  EXPECT_NE(daemon_->Log().find("--insecure: listening on 0.0.0.0:0 without TLS or tokens"),
+            std::string::npos)
       << daemon_->Log();
 }
 

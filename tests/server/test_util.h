@@ -55,7 +55,9 @@ class DaemonProcess {
   void set_listen(std::string listen) { listen_ = std::move(listen); }
   // The TLS / token options WaitServing's probes use (server and timeout are
   // set by WaitServing); needed when the daemon runs with TLS or --tokens.
-  void set_client_options(client::DrumClient::Options options) { client_options_ = std::move(options); }
+  void set_client_options(client::DrumClient::Options options) {
+    client_options_ = std::move(options);
+  }
   // Sends `sig` to the child.
   void Signal(int sig);
   // Waits up to `seconds` for the child to exit; returns its exit code, 128+signal

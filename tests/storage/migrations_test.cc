@@ -232,10 +232,13 @@ TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
     ASSERT_TRUE(MigrateTo(*db, 3).ok());
     ASSERT_EQ(*ReadSchemaVersion(*db), 3);
     ASSERT_TRUE(db->Execute("INSERT INTO sweeps (id, seq, spec_json, state, created_at) "
-                            "VALUES ('sweep-00000000000a', 1, '{}', 'QUEUED', 1)").ok());
-    ASSERT_TRUE(db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq, sweep_id, "
-                            "sweep_point) VALUES ('run-00000000000a', 'QUEUED', '{}', 1, 1, "
-                            "'sweep-00000000000a', 0)").ok());
+                            "VALUES ('sweep-00000000000a', 1, '{}', 'QUEUED', 1)")
+                    .ok());
+    ASSERT_TRUE(
+        db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq, sweep_id, "
+                    "sweep_point) VALUES ('run-00000000000a', 'QUEUED', '{}', 1, 1, "
+                    "'sweep-00000000000a', 0)")
+            .ok());
   }
   StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status().ToString();

@@ -1,6 +1,8 @@
 #include "storage/run_store.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -11,9 +13,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include "storage/store_lock.h"
 #include "tests/storage/temp_dir.h"
@@ -135,7 +134,8 @@ TEST(StoreLockTest, OneHolderNamedByPidAndReleasedOnDestruction) {
   StatusOr<std::unique_ptr<StoreLock>> second = StoreLock::Acquire(store);
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_NE(second.status().message().find("in use by another drumsimd (pid " + std::to_string(::getpid()) + ","),
+  EXPECT_NE(second.status().message().find("in use by another drumsimd (pid " +
+                                           std::to_string(::getpid()) + ","),
             std::string::npos)
       << second.status().message();
   first->reset();
