@@ -12,7 +12,9 @@
 //    "max_particle_steps": 10000000000000, "max_samples": 1000000,
 //    "max_snapshots": 10000, "max_grid_bytes": 268435456,
 //    "max_explicit_particles": 1000000, "max_json_depth": 64,
-//    "max_request_bytes": 16777216}
+//    "max_request_bytes": 16777216,
+//    "tls_cert": "", "tls_key": "", "tls_client_ca": "", "tokens": "", "insecure": false}
+// (docs/security.md: TLS, the unix: listener, tokens and --insecure.)
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
 #define DRUM_SERVER_DAEMON_CONFIG_H_
 
@@ -52,7 +54,18 @@ struct DaemonConfig {
   // Cost bounds of one request (server/daemon_limits.h, docs/service.md "Limits"):
   // flags --max-particle-steps ... --max-request-bytes, keys max_particle_steps ...
   DaemonLimits limits;
+  // Callers (docs/security.md, server/auth.h):
+  std::string tls_cert;       // PEM server certificate (chain); with tls_key: serve TLS
+  std::string tls_key;        // PEM private key of tls_cert
+  std::string tls_client_ca;  // PEM CA(s): clients must present a certificate it signed (mTLS)
+  std::string tokens;         // bearer-token file (`name role sha256hex` lines); "" = no tokens
+  bool insecure = false;      // allow a non-loopback TCP listener without TLS + tokens
 };
+
+// True for "unix:PATH" listen addresses.
+bool IsUnixAddress(const std::string& listen);
+// True for a TCP address on 127.0.0.0/8, ::1 or localhost (and for unix:).
+bool IsLoopbackAddress(const std::string& listen);
 
 // ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db.
 std::string DefaultStorePath();
@@ -67,9 +80,12 @@ Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
 // The config as JSON (the form --print-config prints and --config reads).
 nlohmann::json ConfigToJson(const DaemonConfig& config);
 
-// Checks ranges: workers in [0, 256], a listen port in [0, 65535], the limits
-// (ValidateLimits), queue_limit >= 0, drain_timeout >= 0,
-// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level.
+// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0,
+// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level;
+// tls_cert and tls_key together, tls_client_ca only with them, no TLS on a unix:
+// listener, tokens only over TLS or unix:, and a non-loopback TCP listen only
+// with TLS and tokens or with insecure; a listen port in [0, 65535],
+// workers in [0, 256] and the limits (ValidateLimits).
 Status ValidateConfig(const DaemonConfig& config);
 
 // The outcome of parsing drumsimd's command line.

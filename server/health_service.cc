@@ -4,6 +4,8 @@
 #include <optional>
 #include <utility>
 
+#include "server/grpc_status.h"
+
 namespace drum::server {
 
 using grpc::health::v1::HealthCheckRequest;
@@ -138,6 +140,11 @@ void HealthService::Unregister(Watcher* watcher) {
 grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* context,
                                                const HealthCheckRequest* request, HealthCheckResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Check");
+  if (!caller.ok()) {
+    reactor->Finish(ToGrpcStatus(caller.status()));
+    return reactor;
+  }
   std::lock_guard<std::mutex> lock(mu_);
   auto it = status_.find(request->service());
   if (it == status_.end()) {
@@ -152,9 +159,11 @@ grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* cont
 
 grpc::ServerWriteReactor<HealthCheckResponse>* HealthService::Watch(grpc::CallbackServerContext* context,
                                                                     const HealthCheckRequest* request) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Watch");
+  if (!caller.ok()) return new RefusedWatch(ToGrpcStatus(caller.status()));
   StreamQuota::Ticket ticket;
   if (options_.quota != nullptr) {
-    StatusOr<StreamQuota::Ticket> got = options_.quota->Acquire(StreamQuota::ClientOf(*context));
+    StatusOr<StreamQuota::Ticket> got = options_.quota->Acquire(StreamQuota::ClientOf(*context, caller->name));
     if (!got.ok()) {
       return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, got.status().message()));
     }

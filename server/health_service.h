@@ -28,6 +28,7 @@
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "server/stream_quota.h"
+#include "server/auth.h"
 
 namespace drum::server {
 
@@ -51,6 +52,9 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
   void Shutdown();
   // Watch streams open now.
   int64_t OpenWatches() const;
+  // With drumsimd --tokens, Check and Watch need role reader (server/auth.h);
+  // null (the default) = open. Set before serving; must outlive the server.
+  void SetAuthorizer(const Authorizer* auth) { auth_ = auth; }
 
   grpc::ServerUnaryReactor* Check(grpc::CallbackServerContext* context,
                                   const grpc::health::v1::HealthCheckRequest* request,
@@ -70,6 +74,7 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
   std::map<std::string, ServingStatus> status_;  // GUARDED_BY(mu_)
   std::set<Watcher*> watchers_;                  // GUARDED_BY(mu_)
   bool shutdown_ = false;                        // GUARDED_BY(mu_)
+  const Authorizer* auth_ = nullptr;             // set before serving; read-only after
 };
 
 }  // namespace drum::server

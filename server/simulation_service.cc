@@ -64,7 +64,7 @@ Status SimulationService::CheckSweepsAttached() const {
 }
 
 Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
-                                      drum::v1::Run* response) {
+                                      drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting runs");
@@ -106,8 +106,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     }
   }
   bool created = false;
-  StatusOr<storage::RunRecord> record =
-      store_->CreateRun(scene_json, request.request_id(), "", -1, &created);
+  StatusOr<storage::RunRecord> record = store_->CreateRun(
+      scene_json, request.request_id(), "", -1, &created, caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
@@ -153,10 +153,15 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
 }
 
 Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
-                                      drum::v1::Run* response) {
+                                      drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   const std::string& id = request.run_id();
+  if (caller != nullptr && caller->role != Role::kAdmin) {  // ownership (server/auth.h)
+    StatusOr<storage::RunRecord> owned = store_->GetRun(id);
+    if (!owned.ok()) return owned.status();
+    DRUM_RETURN_IF_ERROR(CheckOwner(*caller, owned->owner, "run " + id));
+  }
   StatusOr<storage::RunRecord> record = store_->RequestCancel(id);
   if (!record.ok()) {
     if (record.status().code() != StatusCode::kFailedPrecondition) return record.status();
@@ -189,30 +194,39 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
 grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CreateRunRequest* request,
                                                        drum::v1::Run* response) {
-  return FinishUnary(context, DoCreateRun(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCreateRun(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
                                                     const drum::v1::GetRunRequest* request,
                                                     drum::v1::Run* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetRun");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetRun(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
                                                       const drum::v1::ListRunsRequest* request,
                                                       drum::v1::ListRunsResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRuns");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListRuns(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
                                                        const drum::v1::CancelRunRequest* request,
                                                        drum::v1::Run* response) {
-  return FinishUnary(context, DoCancelRun(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
-Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context, StreamQuota::Ticket* ticket) {
+Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context, const std::string& user,
+                                        StreamQuota::Ticket* ticket) {
   if (options_.stream_quota == nullptr) return Status::Ok();
-  StatusOr<StreamQuota::Ticket> got = options_.stream_quota->Acquire(StreamQuota::ClientOf(context));
+  StatusOr<StreamQuota::Ticket> got = options_.stream_quota->Acquire(StreamQuota::ClientOf(context, user));
   if (!got.ok()) return got.status();
   *ticket = std::move(*got);
   return Status::Ok();
@@ -220,8 +234,11 @@ Status SimulationService::AcquireStream(const grpc::CallbackServerContext& conte
 
 grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
     grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchRun");
+  if (!caller.ok())
+    return new FinishedWriter<drum::v1::WatchRunResponse>(ToGrpcStatus(caller.status()));
   StreamQuota::Ticket ticket;
-  Status s = AcquireStream(*context, &ticket);
+  Status s = AcquireStream(*context, caller->name, &ticket);
   if (s.ok()) s = CheckAttached();
   if (s.ok()) s = CheckRunId(request->run_id());
   if (s.ok() && request->from_index() < 0) {
@@ -239,7 +256,7 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
 }
 
 Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
-                                        drum::v1::Sweep* response) {
+                                        drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting sweeps");
@@ -284,7 +301,8 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   }
   bool created = false;
   StatusOr<storage::SweepRecord> record =
-      store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created);
+      store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created,
+                          caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) return existing_sweep(*record);
   spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}", record->id,
@@ -325,12 +343,13 @@ Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& reques
 }
 
 Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& request,
-                                        drum::v1::Sweep* response) {
+                                        drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   const std::string& id = request.sweep_id();
   if (id.empty()) return Status::InvalidArgument("sweep_id: required");
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(id);
   if (!sweep.ok()) return sweep.status();
+  if (caller != nullptr) DRUM_RETURN_IF_ERROR(CheckOwner(*caller, sweep->owner, "sweep " + id));
   if (storage::IsTerminal(sweep->state) && sweep->state != storage::RunState::kCancelled) {
     return Status::FailedPrecondition("sweep " + id + " already " +
                                       storage::RunStateName(sweep->state) +
@@ -361,31 +380,42 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
 grpc::ServerUnaryReactor* SimulationService::CancelSweep(
     grpc::CallbackServerContext* context, const drum::v1::CancelSweepRequest* request,
     drum::v1::Sweep* response) {
-  return FinishUnary(context, DoCancelSweep(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCancelSweep(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::CreateSweep(
     grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
     drum::v1::Sweep* response) {
-  return FinishUnary(context, DoCreateSweep(*request, response));
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  return FinishUnary(context, DoCreateSweep(*request, response, &*caller));
 }
 
 grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContext* context,
                                                       const drum::v1::GetSweepRequest* request,
                                                       drum::v1::Sweep* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetSweep");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetSweep(*request, response));
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListSweeps(
     grpc::CallbackServerContext* context, const drum::v1::ListSweepsRequest* request,
     drum::v1::ListSweepsResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListSweeps(*request, response));
 }
 
 grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
     grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchSweep");
+  if (!caller.ok())
+    return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(caller.status()));
   StreamQuota::Ticket ticket;
-  Status s = AcquireStream(*context, &ticket);
+  Status s = AcquireStream(*context, caller->name, &ticket);
   if (s.ok()) s = CheckSweepsAttached();
   if (s.ok() && request->sweep_id().empty()) s = Status::InvalidArgument("sweep_id: required");
   if (!s.ok()) return new FinishedWriter<drum::v1::WatchSweepResponse>(ToGrpcStatus(s));
