@@ -137,7 +137,11 @@ DrumClient::DrumClient(Options options) : options_(std::move(options)) {
     status_ = credentials.status();
     credentials = grpc::InsecureChannelCredentials();
   }
-  channel_ = grpc::CreateChannel(options_.server, *credentials);
+  // A run's resolved scene can be megabytes (explicit particles): a FULL view
+  // of one (GetRun) must fit. 64 MiB is 4x the daemon's request limit.
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  channel_ = grpc::CreateCustomChannel(options_.server, *credentials, args);
   stub_ = drum::v1::DrumService::NewStub(channel_);
   health_ = grpc::health::v1::Health::NewStub(channel_);
 }

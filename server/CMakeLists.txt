@@ -17,6 +17,7 @@ add_library(drum_server STATIC
   sweep_spec.cc
   sweep_watch.cc
   watch_reactor.cc
+  request_status_interceptor.cc
   run_attempt.cc
   worker_main.cc
   worker_pool.cc

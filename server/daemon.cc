@@ -24,6 +24,7 @@
 
 #include "server/auth.h"
 #include "server/health_service.h"
+#include "server/request_status_interceptor.h"
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
 #include "server/sweep_coordinator.h"
@@ -246,6 +247,8 @@ int RunDaemon(const DaemonConfig& config) {
   builder.RegisterService(&service);
   builder.RegisterService(&health_service);
   builder.RegisterService(&worker_service);
+  // Malformed requests: INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
+  builder.experimental().SetInterceptorCreators(RequestInterceptors());
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   const bool unix_socket = IsUnixAddress(config.listen);
   if (!server || (port == 0 && !unix_socket)) {

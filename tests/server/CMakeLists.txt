@@ -5,6 +5,7 @@ add_executable(server_tests
   daemon_config_test.cc
   daemon_integration_test.cc
   grpc_status_test.cc
+  malformed_request_test.cc
   run_hub_test.cc
   worker_pool_test.cc
   scene_conversion_test.cc
