@@ -11,13 +11,31 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(DRUM_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
 # The engine's instruction-set level. The same binary gives the same bits on
-# every CPU that can run it, so results (and reused runs, and checkpoints)
-# agree between machines; -march=native would make them depend on the CPU of
-# the machine that built it. x86-64-v3 (AVX2 + FMA, 2015 on) is the default;
-# x86-64-v4 (AVX-512) and native are options for a lab whose nodes are alike,
-# x86-64 the portable baseline. The level is part of the build version that
-# summaries record.
-set(DRUM_ISA "x86-64-v3" CACHE STRING "engine -march level: x86-64, x86-64-v2, x86-64-v3, x86-64-v4 or native")
+# every CPU that can run it (no runtime dispatch), so results, reused runs and
+# checkpoints agree between machines running one build; -march=native would
+# make them depend on the CPU of the machine that built it. The default is a
+# fixed, named level: x86-64-v4 (AVX-512 F/BW/CD/DQ/VL) when the build machine
+# has it, else x86-64-v3 (AVX2 + FMA). The pair kernel needs AVX-512's masked
+# gathers to vectorise well: on this project's machines v4 runs the paper's
+# scene at 117 ns per particle-step, v3 at 213, the x86-64 baseline at 255
+# (README, Performance). For a cluster of mixed nodes build with
+# -DDRUM_ISA=x86-64-v3 once and run that binary everywhere. The level is part
+# of the build version that summaries record.
+set(DRUM_ISA_DEFAULT x86-64-v3)
+if(EXISTS /proc/cpuinfo)
+  file(STRINGS /proc/cpuinfo DRUM_CPU_FLAGS REGEX "^flags" LIMIT_COUNT 1)
+  set(DRUM_HAS_V4 TRUE)
+  foreach(flag avx512f avx512bw avx512cd avx512dq avx512vl)
+    if(NOT DRUM_CPU_FLAGS MATCHES " ${flag}( |$)")
+      set(DRUM_HAS_V4 FALSE)
+    endif()
+  endforeach()
+  if(DRUM_HAS_V4)
+    set(DRUM_ISA_DEFAULT x86-64-v4)
+  endif()
+endif()
+set(DRUM_ISA "${DRUM_ISA_DEFAULT}" CACHE STRING "engine -march level: x86-64, x86-64-v2, x86-64-v3, x86-64-v4 or native")
+message(STATUS "drumsim engine instruction-set level: ${DRUM_ISA}")
 set_property(CACHE DRUM_ISA PROPERTY STRINGS x86-64 x86-64-v2 x86-64-v3 x86-64-v4 native)
 option(DRUM_BUILD_TESTS "Build the GoogleTest suites" ON)
 
