@@ -206,12 +206,13 @@ StatusOr<drum::v1::Run> DrumClient::CreateRun(const drum::v1::CreateRunRequest& 
   });
 }
 
-StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id) {
+StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id, drum::v1::RunView view) {
   if (!status_.ok()) return status_;
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout_seconds);
   drum::v1::GetRunRequest request;
   request.set_run_id(run_id);
+  request.set_view(view);
   return Unary<drum::v1::Run>(&context, [&](grpc::ClientContext* c, drum::v1::Run* r) {
     return stub_->GetRun(c, request, r);
   });

@@ -2,10 +2,12 @@
 #include <CLI/CLI.hpp>
 
 #include "client/commands.h"
+#include "engine/run_driver.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"drumsim: rotating-drum DEM simulations (local runs, analysis, and drumsimd client)"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("drumsim ") + drum::engine::BuildVersion());
   int exit_code = 0;
   drum::client::AddRunCommands(app, &exit_code);
   drum::client::AddAnalysisCommands(app, &exit_code);

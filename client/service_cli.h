@@ -150,11 +150,14 @@ struct Common {
   }
 };
 
-inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c) {
+// `request_timeout` false: the command defines its own --timeout (`wait`).
+inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c, bool request_timeout = true) {
   sub->add_option("--server", c->server,
                   "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
-  sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
-      ->check(TimeoutSeconds());
+  if (request_timeout) {
+    sub->add_option("--timeout", c->timeout, "deadline of each request in seconds (default 10)")
+        ->check(TimeoutSeconds());
+  }
   sub->add_option("--ca", c->ca,
                   "PEM CA file: connect with TLS, verifying drumsimd (default: $DRUMSIM_CA)");
   sub->add_option("--cert", c->cert,

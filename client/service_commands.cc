@@ -15,6 +15,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "client/commands.h"
@@ -439,22 +440,68 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
   }
   // cancel
   {
-    auto* sub = app.add_subcommand("cancel", "cancel a queued or running run (idempotent)");
+    auto* sub = app.add_subcommand(
+        "cancel", "cancel queued or running runs (idempotent); exit 0 if every cancel was accepted, else the "
+                  "highest exit code of the failed ones");
     auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
+    auto ids = std::make_shared<std::vector<std::string>>();
     AddCommon(sub, common);
-    sub->add_option("id", *id, "run id")->required();
-    sub->callback([common, id, exit_code] {
+    sub->add_option("id", *ids, "run ids")->required();
+    sub->callback([common, ids, exit_code] {
       DrumClient client(common->ClientOptions());
-      StatusOr<drum::v1::Run> run = client.CancelRun(*id);
-      if (!run.ok()) {
-        *exit_code = Fail(run.status());
-        return;
+      int worst = kExitOk;
+      for (const std::string& id : *ids) {
+        StatusOr<drum::v1::Run> run = client.CancelRun(id);
+        if (!run.ok()) {
+          worst = std::max(worst, Fail(run.status()));
+          continue;
+        }
+        std::printf("%s %s\n", run->id().c_str(),
+                    run->state() == drum::v1::RUN_STATE_RUNNING ? "CANCELLING" : StateName(run->state()).c_str());
       }
-      std::printf("%s %s\n", run->id().c_str(),
-                  run->state() == drum::v1::RUN_STATE_RUNNING ? "CANCELLING"
-                                                              : StateName(run->state()).c_str());
-      *exit_code = kExitOk;
+      *exit_code = worst;
+    });
+  }
+  // wait
+  {
+    auto* sub = app.add_subcommand(
+        "wait", "block until each run is terminal (kubectl wait); exit with the worst run's code "
+                "(0 all SUCCEEDED, 3 one FAILED, 4 one CANCELLED; 1 on --timeout)");
+    auto common = std::make_shared<Common>();
+    auto ids = std::make_shared<std::vector<std::string>>();
+    auto timeout = std::make_shared<double>(0);
+    AddCommon(sub, common, /*request_timeout=*/false);
+    sub->add_option("id", *ids, "run ids")->required();
+    sub->add_option("--timeout", *timeout, "give up after this many seconds (default: wait as long as it takes)")
+        ->check(TimeoutSeconds());
+    sub->callback([common, ids, timeout, exit_code] {
+      DrumClient client(common->ClientOptions());
+      const auto start = std::chrono::steady_clock::now();
+      int worst = kExitOk;
+      for (const std::string& id : *ids) {
+        while (true) {
+          StatusOr<drum::v1::Run> run = client.GetRun(id, drum::v1::RUN_VIEW_BASIC);
+          if (!run.ok()) {
+            worst = std::max(worst, Fail(run.status()));
+            break;
+          }
+          if (IsTerminalState(run->state())) {
+            std::printf("%s %s\n", id.c_str(), StateName(run->state()).c_str());
+            std::fflush(stdout);
+            worst = std::max(worst, ExitCodeForRun(run->state()));
+            break;
+          }
+          const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+          if (*timeout > 0 && waited >= *timeout) {
+            std::fprintf(stderr, "drumsim: wait: run %s is still %s after --timeout %g s\n", id.c_str(),
+                         StateName(run->state()).c_str(), *timeout);
+            *exit_code = std::max(worst, kExitConnection);
+            return;
+          }
+          std::this_thread::sleep_for(std::chrono::milliseconds(200));
+        }
+      }
+      *exit_code = worst;
     });
   }
   // export

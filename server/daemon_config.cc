@@ -1,5 +1,7 @@
 #include "server/daemon_config.h"
 
+#include "engine/run_driver.h"
+
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
@@ -258,6 +260,7 @@ Status ValidateConfig(const DaemonConfig& c) {
 DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   DaemonArgs out;
   CLI::App app{"drumsimd: the drumsim simulation service (docs/service.md)", "drumsimd"};
+  app.set_version_flag("--version", std::string("drumsimd ") + engine::BuildVersion());
   DaemonConfig flags;
   std::string config_file;
   app.add_option("--config", config_file, "JSON config file (flags given here win over it)");

@@ -903,5 +903,40 @@ TEST_F(CliTest, SubmitWatchGetListExportCancel) {
             1);
 }
 
+// kubectl/scancel habits: `wait ID...` blocks until each run is terminal and
+// exits with the worst code (1 at --timeout), `cancel ID...` takes several
+// ids, and both binaries answer --version with the build version.
+TEST_F(CliTest, WaitAndCancelTakeSeveralRunsAndBothBinariesHaveVersion) {
+  StartDaemon();
+  std::string out;
+  ASSERT_EQ(Drumsim("--version", &out), 0);
+  EXPECT_NE(out.find("drumsim 0.1.0+"), std::string::npos) << out;
+  FILE* p = popen((std::string(DRUMSIMD_PATH) + " --version").c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  char buf[256] = {0};
+  const std::string daemon_version = fgets(buf, sizeof(buf), p) != nullptr ? buf : "";
+  EXPECT_EQ(pclose(p), 0);
+  EXPECT_NE(daemon_version.find("drumsimd 0.1.0+"), std::string::npos) << daemon_version;
+
+  std::ofstream(dir_.File("short.json")) << TinyScene(0.05, 0.01).dump();
+  std::ofstream(dir_.File("long.json")) << TinyScene(600.0, 0.1).dump();
+  std::string a, b, slow;
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("short.json"), &a), 0);
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("short.json") + " --set drum.omega_rpm=3", &b), 0);
+  a = a.substr(0, a.find('\n'));
+  b = b.substr(0, b.find('\n'));
+  ASSERT_EQ(Drumsim("wait " + a + " " + b, &out), 0) << out;
+  EXPECT_NE(out.find(a + " SUCCEEDED"), std::string::npos) << out;
+  EXPECT_NE(out.find(b + " SUCCEEDED"), std::string::npos) << out;
+
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("long.json"), &slow), 0);
+  slow = slow.substr(0, slow.find('\n'));
+  EXPECT_EQ(Drumsim("wait " + slow + " --timeout 0.5", &out), 1) << "still running at the timeout";
+  EXPECT_EQ(Drumsim("cancel " + slow + " run-000000000000", &out), 5) << "the worst: one id is unknown";
+  EXPECT_NE(out.find(slow), std::string::npos) << out;
+  EXPECT_EQ(Drumsim("wait " + a + " " + slow, &out), 4) << "the worst of SUCCEEDED and CANCELLED";
+  EXPECT_EQ(Drumsim("wait " + a + " --timeout nan", &out), 2) << "a usage error";
+}
+
 }  // namespace
 }  // namespace drum::server_test
