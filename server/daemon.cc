@@ -248,7 +248,9 @@ int RunDaemon(const DaemonConfig& config) {
   builder.RegisterService(&health_service);
   builder.RegisterService(&worker_service);
   // Malformed requests: INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
-  builder.experimental().SetInterceptorCreators(RequestInterceptors());
+  builder.experimental().SetInterceptorCreators(
+      RequestInterceptors({drum::v1::DrumService::service_full_name(), drum::v1::WorkerService::service_full_name(),
+                           grpc::health::v1::Health::service_full_name()}));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   const bool unix_socket = IsUnixAddress(config.listen);
   if (!server || (port == 0 && !unix_socket)) {

@@ -14,17 +14,25 @@
 #include <grpcpp/support/server_interceptor.h>
 
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace drum::server {
 
 class RequestStatusInterceptorFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
  public:
+  // `services`: the full names of the services this server implements (a
+  // method of any other service stays UNIMPLEMENTED).
+  explicit RequestStatusInterceptorFactory(std::vector<std::string> services) : services_(std::move(services)) {}
   grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override;
+
+ private:
+  const std::vector<std::string> services_;
 };
 
 // The interceptor creators for grpc::ServerBuilder::experimental().SetInterceptorCreators.
-std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> RequestInterceptors();
+std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> RequestInterceptors(
+    std::vector<std::string> services);
 
 }  // namespace drum::server
 

@@ -102,6 +102,12 @@ TEST_P(CrashTest, KillNineLosesNothingCommitted) {
     ChildLoop(path, run_id, fds[1]);
   }
   close(fds[1]);
+  // The kill comes delay_ms after the child's first commit (not after the
+  // fork), so a loaded machine that is slow to start the child still tests a
+  // kill in the middle of its writes.
+  std::vector<int64_t> reported;
+  int64_t first = 0;
+  if (read(fds[0], &first, sizeof(first)) == static_cast<ssize_t>(sizeof(first))) reported.push_back(first);
   std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
   ASSERT_EQ(kill(pid, SIGKILL), 0);
   int wstatus = 0;
@@ -110,7 +116,6 @@ TEST_P(CrashTest, KillNineLosesNothingCommitted) {
   ASSERT_EQ(WTERMSIG(wstatus), SIGKILL);
 
   // Every complete report; a torn last write (killed mid-write) is dropped.
-  std::vector<int64_t> reported;
   int64_t k = 0;
   while (read(fds[0], &k, sizeof(k)) == static_cast<ssize_t>(sizeof(k))) reported.push_back(k);
   close(fds[0]);
