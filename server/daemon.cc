@@ -60,12 +60,6 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
   }
 };
 
-std::string HostName() {
-  char buf[256] = {0};
-  if (gethostname(buf, sizeof(buf) - 1) != 0 || buf[0] == '\0') return "localhost";
-  return buf;
-}
-
 // Checkpoints of runs that will not run again (finished, cancelled or failed
 // while the daemon was down, or deleted) are removed; a QUEUED run keeps its own.
 void RemoveStaleCheckpoints(storage::RunStore* store, const std::string& dir) {

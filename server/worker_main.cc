@@ -37,11 +37,15 @@ void OnStopSignal(int /*sig*/) {
   g_stop.store(true, std::memory_order_release);
 }
 
+}  // namespace
+
 std::string HostName() {
   char buf[256] = {0};
   if (gethostname(buf, sizeof(buf) - 1) != 0 || buf[0] == '\0') return "localhost";
   return buf;
 }
+
+namespace {
 
 std::shared_ptr<grpc::ChannelCredentials> Credentials(const WorkerArgs& args, std::string* error) {
   if (args.ca_file.empty()) return grpc::InsecureChannelCredentials();

@@ -29,6 +29,9 @@ struct WorkerArgs {
   std::string ca_file;      // PEM roots for a TLS channel; "" = plaintext (unix: or loopback)
 };
 
+// gethostname(), or "localhost": the first part of worker names.
+std::string HostName();
+
 // Runs one attempt; returns the process exit code.
 int RunWorker(const WorkerArgs& args);
 
