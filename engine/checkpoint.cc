@@ -16,7 +16,9 @@ namespace drum::engine {
 namespace {
 
 constexpr uint64_t kMagic = 0x31504b434d555244ULL;  // "DRUMCKP1"
-constexpr uint32_t kFormat = 1;
+// 2: Sample gained elastic_energy and the coordination numbers (acc_sum and
+// the samples are raw Sample bytes).
+constexpr uint32_t kFormat = 2;
 constexpr uint64_t kMaxItems = uint64_t{1} << 32;
 
 std::string Payload(const RunCheckpoint& c) {
@@ -25,7 +27,7 @@ std::string Payload(const RunCheckpoint& c) {
   w.PutString(BuildIdentity());  // stamped here, whatever c.build_version says
   w.Put(c.step);
   w.Put(c.sample_index);
-  for (double v : {c.acc_kt, c.acc_kr, c.acc_krigid, c.acc_pot, c.acc_com_x, c.acc_com_y, c.acc_com_z}) w.Put(v);
+  w.Put(c.acc_sum);
   w.Put(c.acc_count);
   for (double v : {c.energy_limit, c.wall_seconds, c.cpu_seconds, c.sampling_seconds}) w.Put(v);
   w.Put(c.settle_steps);
@@ -49,10 +51,7 @@ bool ParsePayload(const std::string& bytes, RunCheckpoint* c) {
   r.GetString(&c->build_version);
   r.Get(&c->step);
   r.Get(&c->sample_index);
-  for (double* v : {&c->acc_kt, &c->acc_kr, &c->acc_krigid, &c->acc_pot, &c->acc_com_x, &c->acc_com_y,
-                    &c->acc_com_z}) {
-    r.Get(v);
-  }
+  r.Get(&c->acc_sum);
   r.Get(&c->acc_count);
   for (double* v : {&c->energy_limit, &c->wall_seconds, &c->cpu_seconds, &c->sampling_seconds}) r.Get(v);
   r.Get(&c->settle_steps);

@@ -103,8 +103,9 @@ struct RunCheckpoint {
   std::string build_version;      // set by WriteCheckpoint: BuildVersion() + a hash of the executable
   int64_t step = 0;               // rotating-phase steps done
   int64_t sample_index = 0;       // index of the next sample
-  // Sums of the open sample interval (SampleAccumulator in run_driver.cc).
-  double acc_kt = 0, acc_kr = 0, acc_krigid = 0, acc_pot = 0, acc_com_x = 0, acc_com_y = 0, acc_com_z = 0;
+  // The open sample interval (SampleAccumulator in run_driver.cc): the sums of
+  // the kMean fields of kSampleFields (its other fields unused) over acc_count steps.
+  Sample acc_sum;
   int64_t acc_count = 0;
   double energy_limit = 0;        // J, fixed at the run's start
   double wall_seconds = 0;        // rotating-phase wall time spent before this checkpoint

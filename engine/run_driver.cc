@@ -42,18 +42,55 @@ double ThreadCpuSeconds() {
 // dt above this fraction of the dense-bed stability limit draws a warning.
 constexpr double kDtWarnFraction = 0.5;
 
-// Running sums of the observables over one sample interval.
+// The bed's observables now, as a Sample: the kMean fields of kSampleFields
+// (the others are left as they are).
+Sample MeanFieldsNow(const Energies& e) {
+  Sample s;
+  s.kinetic_translational = e.kinetic_translational;
+  s.kinetic_rotational = e.kinetic_rotational;
+  s.kinetic_rigid = e.kinetic_rigid;
+  s.potential = e.potential;
+  s.com_x = e.center_of_mass.x;
+  s.com_y = e.center_of_mass.y;
+  s.com_z = e.center_of_mass.z;
+  return s;
+}
+
+// The kEnd fields of kSampleFields, computed once per sample at the
+// interval's end (not in the step loop).
+void SetEndFields(const Simulation& sim, Sample* s) {
+  s->surface_angle = sim.SurfaceAngle();
+  const ContactObservables c = sim.ComputeContactObservables();
+  const double n = static_cast<double>(sim.particle_count());
+  s->elastic_energy = c.elastic_energy;
+  s->contacts_per_particle = n > 0 ? 2.0 * static_cast<double>(c.pair_contacts) / n : 0.0;
+  s->wall_contacts_per_particle = n > 0 ? static_cast<double>(c.wall_contacts) / n : 0.0;
+}
+
+// Running sums of the kMean fields over one sample interval (the fields of
+// `sum` that are not kMean are unused).
 struct SampleAccumulator {
-  double kt = 0, kr = 0, krigid = 0, pot = 0;
-  Vec3 com;
-  int count = 0;
-  void Add(const Energies& e) {
-    kt += e.kinetic_translational;
-    kr += e.kinetic_rotational;
-    krigid += e.kinetic_rigid;
-    pot += e.potential;
-    com += e.center_of_mass;
+  Sample sum = Zeroed();
+  int64_t count = 0;
+  static Sample Zeroed() {
+    Sample s;
+    for (const SampleField& f : kSampleFields) {
+      if (f.kind == SampleKind::kMean) s.*f.double_member = 0;
+    }
+    return s;
+  }
+  void Add(const Sample& now) {
+    for (const SampleField& f : kSampleFields) {
+      if (f.kind == SampleKind::kMean) sum.*f.double_member += now.*f.double_member;
+    }
     ++count;
+  }
+  // Sets the kMean fields of `s` to the interval's means.
+  void MeansInto(Sample* s) const {
+    const double inv = 1.0 / static_cast<double>(count);
+    for (const SampleField& f : kSampleFields) {
+      if (f.kind == SampleKind::kMean) s->*f.double_member = sum.*f.double_member * inv;
+    }
   }
 };
 
@@ -271,12 +308,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   int64_t first_step = 1;
   double sampling_seconds = 0, prior_wall = 0, prior_cpu = 0;
   if (resume) {
-    acc.kt = resume->acc_kt;
-    acc.kr = resume->acc_kr;
-    acc.krigid = resume->acc_krigid;
-    acc.pot = resume->acc_pot;
-    acc.com = {resume->acc_com_x, resume->acc_com_y, resume->acc_com_z};
-    acc.count = static_cast<int>(resume->acc_count);
+    acc.sum = resume->acc_sum;
+    acc.count = resume->acc_count;
     sample_index = resume->sample_index;
     first_step = resume->step + 1;
     sampling_seconds = resume->sampling_seconds;
@@ -295,13 +328,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     c.scene_fingerprint = SceneFingerprint(scene);
     c.step = step;
     c.sample_index = sample_index;
-    c.acc_kt = acc.kt;
-    c.acc_kr = acc.kr;
-    c.acc_krigid = acc.krigid;
-    c.acc_pot = acc.pot;
-    c.acc_com_x = acc.com.x;
-    c.acc_com_y = acc.com.y;
-    c.acc_com_z = acc.com.z;
+    c.acc_sum = acc.sum;
     c.acc_count = acc.count;
     c.energy_limit = energy_limit;
     c.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
@@ -340,21 +367,14 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       }
     }
     const auto s0 = Clock::now();
-    acc.Add(sim.ComputeEnergies());
+    acc.Add(MeanFieldsNow(sim.ComputeEnergies()));
     if (step % sample_steps == 0) {
-      const double inv = 1.0 / acc.count;
       Sample s;
       s.index = sample_index++;
       s.time = sim.time();
       s.step = step;
-      s.kinetic_translational = acc.kt * inv;
-      s.kinetic_rotational = acc.kr * inv;
-      s.kinetic_rigid = acc.krigid * inv;
-      s.potential = acc.pot * inv;
-      s.com_x = acc.com.x * inv;
-      s.com_y = acc.com.y * inv;
-      s.com_z = acc.com.z * inv;
-      s.surface_angle = sim.SurfaceAngle();
+      acc.MeansInto(&s);
+      SetEndFields(sim, &s);
       acc = SampleAccumulator();
       const double k = s.kinetic_translational + s.kinetic_rotational;
       if (!std::isfinite(k) || !std::isfinite(s.potential)) {

@@ -542,6 +542,43 @@ Energies Simulation::ComputeEnergies() const {
   return e;
 }
 
+ContactObservables Simulation::ComputeContactObservables() const {
+  ContactObservables out;
+  // Pairs: the same overlap test as the first pass of PairForces.
+  const ContactCoefficients& c = params_.pair;
+  const double d = 2 * radius_, d2 = d * d;
+  const int64_t m = neighbors_.pair_count();
+  for (int64_t k = 0; k < m; ++k) {
+    const double dist2 = Norm2(pos_[neighbors_.owner_[k]] - pos_[neighbors_.neighbors_[k]]);
+    if (!(dist2 < d2)) continue;
+    const double delta = d - std::sqrt(dist2);
+    out.elastic_energy += 0.5 * c.k_n * delta * delta + 0.5 * c.k_t * Norm2(neighbors_.sliding_spring_[k]) +
+                          0.5 * c.k_r * Norm2(neighbors_.rolling_spring_[k]);
+    ++out.pair_contacts;
+  }
+  // Walls: the same overlaps as WallForces, at the walls' current position.
+  const ContactCoefficients& w = params_.wall;
+  const double r = radius_, R = walls_.radius;
+  const double inner2 = (R - r) * (R - r);
+  const double left = wall_offset_ - walls_.half_length;
+  const double right = wall_offset_ + walls_.half_length;
+  auto add = [&](int32_t i, int wall, double delta) {
+    if (!(delta > 0)) return;
+    const size_t slot = static_cast<size_t>(i) * kWallCount + wall;
+    out.elastic_energy += 0.5 * w.k_n * delta * delta + 0.5 * w.k_t * Norm2(wall_sliding_[slot]) +
+                          0.5 * w.k_r * Norm2(wall_rolling_[slot]);
+    ++out.wall_contacts;
+  };
+  for (int32_t i : wall_candidates_[kCylinder]) {
+    const Vec3 p = pos_[i];
+    const double rho2 = p.y * p.y + p.z * p.z;
+    if (rho2 > inner2) add(i, kCylinder, r + std::sqrt(rho2) - R);
+  }
+  for (int32_t i : wall_candidates_[kLeftCap]) add(i, kLeftCap, r - (pos_[i].x - left));
+  for (int32_t i : wall_candidates_[kRightCap]) add(i, kRightCap, r - (right - pos_[i].x));
+  return out;
+}
+
 double Simulation::SurfaceAngle() const {
   // "Horizontal" in the y-z plane: perpendicular to gravity's y-z projection.
   const double gy = gravity_.y, gz = gravity_.z;

@@ -41,6 +41,16 @@ struct Energies {
   Vec3 center_of_mass;               // m
 };
 
+// The contact network at the current positions: after a Step(), exactly the
+// contacts (and the springs) its force passes used; empty before the first.
+struct ContactObservables {
+  // J: normal 1/2 k_n delta^2 + sliding 1/2 k_t |xi|^2 + rolling 1/2 k_r |xi_r|^2,
+  // summed over pair and wall contacts (MercuryDPM's elastic energy).
+  double elastic_energy = 0;
+  int64_t pair_contacts = 0;  // overlapping pairs, each counted once
+  int64_t wall_contacts = 0;  // overlaps with the cylinder or a cap
+};
+
 // Bytes of the neighbour grid a Simulation of `scene` allocates at its first
 // rebuild (NeighborList::GridBytes of the box ConfigureGrid covers: the drum with
 // its vibration amplitude, a particle and a skin of margin), computed without
@@ -71,6 +81,8 @@ class Simulation {
   Status Step();
 
   Energies ComputeEnergies() const;
+  // O(Verlet pairs + wall candidates): for sampling, never in the step loop.
+  ContactObservables ComputeContactObservables() const;
   // Tilt (degrees) of the bed's cross-section principal axis from the horizontal.
   double SurfaceAngle() const;
 

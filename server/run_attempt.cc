@@ -14,14 +14,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-bool SameSample(const engine::Sample& a, const engine::Sample& b) {
-  auto eq = [](double x, double y) { return x == y || (std::isnan(x) && std::isnan(y)); };
-  return a.step == b.step && eq(a.time, b.time) && eq(a.kinetic_translational, b.kinetic_translational) &&
-         eq(a.kinetic_rotational, b.kinetic_rotational) && eq(a.kinetic_rigid, b.kinetic_rigid) &&
-         eq(a.potential, b.potential) && eq(a.com_x, b.com_x) && eq(a.com_y, b.com_y) &&
-         eq(a.com_z, b.com_z) && eq(a.surface_angle, b.surface_angle);
-}
-
 }  // namespace
 
 RunAttempt::RunAttempt(storage::RunStore* store, RunHub* hub, storage::RunRecord run, Options options)
@@ -38,7 +30,7 @@ void RunAttempt::OnSample(const engine::Sample& sample) {
     const size_t k = static_cast<size_t>(sample.index);
     if (sample.index < 0 || k >= earlier_.size()) {
       replay_checked_ = true;
-    } else if (!SameSample(sample, earlier_[k])) {
+    } else if (!engine::SameSample(sample, earlier_[k])) {
       replay_checked_ = true;
       Status d = store_->DeleteSamplesFrom(run_.id, sample.index);
       replay_warning_ = "the restarted run's sample " + std::to_string(sample.index) +

@@ -96,6 +96,15 @@ ALTER TABLE runs ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 )sql";
 
+// Version 5: the samples' contact observables (engine::Sample, kSampleFields):
+// elastic_energy (J), contacts_per_particle and wall_contacts_per_particle (1).
+// Rows from before have NULL there: absent, read as NaN.
+constexpr const char kSchemaV5[] = R"sql(
+ALTER TABLE samples ADD COLUMN elastic_energy REAL;
+ALTER TABLE samples ADD COLUMN contacts_per_particle REAL;
+ALTER TABLE samples ADD COLUMN wall_contacts_per_particle REAL;
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -158,6 +167,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 3:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 4, kSchemaV4));
+      if (target_version == 4) return Status::Ok();
+      [[fallthrough]];
+    case 4:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 5, kSchemaV5));
       [[fallthrough]];
     case kSchemaVersion:
       break;

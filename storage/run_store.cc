@@ -13,6 +13,8 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <string>
+#include <string_view>
 #include <system_error>
 #include <utility>
 
@@ -42,10 +44,36 @@ constexpr const char kSweepColumns[] =
 constexpr const char kFitColumns[] =
     "id, sweep_id, kind, forcing_key, result_json, created_at, updated_at";
 
-// Column order read by ReadSample().
-constexpr const char kSampleColumns[] =
-    "idx, time, step, kinetic_translational, kinetic_rotational, kinetic_rigid, potential, "
-    "com_x, com_y, com_z, surface_angle";
+// The samples table's value columns, one per engine::kSampleFields entry in its
+// order (the key field is the column `idx`): the one list ReadSample, the
+// insert binds and CopySamples use.
+std::string_view SampleColumn(const drum::engine::SampleField& f) {
+  return f.kind == drum::engine::SampleKind::kKey ? std::string_view("idx") : f.name;
+}
+
+const std::string& SampleColumns() {
+  static const std::string columns = [] {
+    std::string out;
+    for (const drum::engine::SampleField& f : drum::engine::kSampleFields) {
+      if (!out.empty()) out += ", ";
+      out += SampleColumn(f);
+    }
+    return out;
+  }();
+  return columns;
+}
+
+// "?2, ?3, ...": the placeholders of SampleColumns() after ?1 (the run id).
+const std::string& SamplePlaceholders() {
+  static const std::string placeholders = [] {
+    std::string out;
+    for (size_t i = 0; i < drum::engine::kSampleFields.size(); ++i) {
+      out += (i == 0 ? "?" : ", ?") + std::to_string(i + 2);
+    }
+    return out;
+  }();
+  return placeholders;
+}
 
 std::string Sql(std::string_view head, std::string_view columns, std::string_view tail) {
   std::string sql(head);
@@ -122,19 +150,18 @@ double SampleValue(const Statement& s, int column) {
   return s.ColumnIsNull(column) ? std::numeric_limits<double>::quiet_NaN() : s.ColumnDouble(column);
 }
 
+// Reads a row of SampleColumns(); NULL (an absent field: a row from before its
+// column existed, or a NaN) reads as NaN.
 drum::engine::Sample ReadSample(const Statement& s) {
   drum::engine::Sample x;
-  x.index = s.ColumnInt64(0);
-  x.time = SampleValue(s, 1);
-  x.step = s.ColumnInt64(2);
-  x.kinetic_translational = SampleValue(s, 3);
-  x.kinetic_rotational = SampleValue(s, 4);
-  x.kinetic_rigid = SampleValue(s, 5);
-  x.potential = SampleValue(s, 6);
-  x.com_x = SampleValue(s, 7);
-  x.com_y = SampleValue(s, 8);
-  x.com_z = SampleValue(s, 9);
-  x.surface_angle = SampleValue(s, 10);
+  int column = 0;
+  for (const drum::engine::SampleField& f : drum::engine::kSampleFields) {
+    if (f.is_integer()) {
+      x.*f.int_member = s.ColumnInt64(column++);
+    } else {
+      x.*f.double_member = SampleValue(s, column++);
+    }
+  }
   return x;
 }
 
@@ -708,23 +735,20 @@ Status RunStore::AppendSamples(const std::string& run_id,
   if (batch.empty()) return Status::Ok();  // nothing written; the rollback is harmless
   {
     StatusOr<ScopedStatement> s =
-        writer_->Prepare(Sql("INSERT OR IGNORE INTO samples (run_id, ", kSampleColumns,
-                             ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
+        writer_->Prepare(Sql("INSERT OR IGNORE INTO samples (run_id, ", SampleColumns(),
+                             ") VALUES (?1, " + SamplePlaceholders() + ")"));
     if (!s.ok()) return s.status();
     for (const drum::engine::Sample& x : batch) {
       (*s)->Reset();
       (*s)->BindText(1, run_id);
-      (*s)->BindInt64(2, x.index);
-      (*s)->BindDouble(3, x.time);
-      (*s)->BindInt64(4, x.step);
-      (*s)->BindDouble(5, x.kinetic_translational);
-      (*s)->BindDouble(6, x.kinetic_rotational);
-      (*s)->BindDouble(7, x.kinetic_rigid);
-      (*s)->BindDouble(8, x.potential);
-      (*s)->BindDouble(9, x.com_x);
-      (*s)->BindDouble(10, x.com_y);
-      (*s)->BindDouble(11, x.com_z);
-      (*s)->BindDouble(12, x.surface_angle);
+      int param = 2;
+      for (const drum::engine::SampleField& f : drum::engine::kSampleFields) {
+        if (f.is_integer()) {
+          (*s)->BindInt64(param++, x.*f.int_member);
+        } else {
+          (*s)->BindDouble(param++, x.*f.double_member);  // NaN (absent) is stored as NULL
+        }
+      }
       DRUM_RETURN_IF_ERROR((*s)->Run());
     }
   }
@@ -757,8 +781,8 @@ StatusOr<std::optional<RunRecord>> RunStore::FindSucceededTwin(const std::string
 Status RunStore::CopySamples(const std::string& from_run, const std::string& to_run) {
   std::lock_guard<std::mutex> lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
-      Sql("INSERT OR IGNORE INTO samples (run_id, ", kSampleColumns, ") SELECT ?2, " +
-          std::string(kSampleColumns) + " FROM samples WHERE run_id = ?1"));
+      Sql("INSERT OR IGNORE INTO samples (run_id, ", SampleColumns(),
+          ") SELECT ?2, " + SampleColumns() + " FROM samples WHERE run_id = ?1"));
   if (!s.ok()) return s.status();
   (*s)->BindText(1, from_run);
   (*s)->BindText(2, to_run);
@@ -782,7 +806,7 @@ StatusOr<std::vector<drum::engine::Sample>> RunStore::ReadSamples(const std::str
   std::vector<drum::engine::Sample> samples;
   {
     StatusOr<ScopedStatement> s = reader->db().Prepare(
-        Sql("SELECT ", kSampleColumns,
+        Sql("SELECT ", SampleColumns(),
             " FROM samples WHERE run_id = ?1 AND idx >= ?2 ORDER BY idx LIMIT ?3"));
     if (!s.ok()) return s.status();
     (*s)->BindText(1, run_id);

@@ -7,6 +7,7 @@ add_executable(engine_tests
   scene_test.cc
   neighbor_list_test.cc
   checkpoint_test.cc
+  observables_test.cc
   scene_limits_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})

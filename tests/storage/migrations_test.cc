@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <cmath>
 #include <set>
 #include <string>
 #include <vector>
 
+#include "engine/sample.h"
 #include "storage/database.h"
 #include "storage/run_store.h"
 #include "tests/storage/temp_dir.h"
@@ -138,7 +140,8 @@ void ExpectCurrentSchema(Database& db) {
   EXPECT_EQ(Columns(db, "samples"),
             (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
                                       "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
-                                      "com_y", "com_z", "surface_angle"}));
+                                      "com_y", "com_z", "surface_angle", "elastic_energy",
+                                      "contacts_per_particle", "wall_contacts_per_particle"}));
   EXPECT_EQ(Columns(db, "sweeps"),
             (std::vector<std::string>{"id", "request_id", "seq", "spec_json", "state", "created_at",
                                       "finished_at", "failure_reason", "owner"}));
@@ -255,6 +258,61 @@ TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
   StatusOr<Database> db = Database::Open(path);
   ASSERT_TRUE(db.ok());
   ExpectCurrentSchema(*db);
+}
+
+// A v4 store (before the contact observables) with a sample: v5 adds the
+// columns; the old sample reads them as absent (NaN), new samples keep them.
+TEST(MigrationsTest, FromV4OldSamplesHaveTheContactObservablesAbsent) {
+  TempDir dir;
+  const std::string path = dir.File("v4.db");
+  {
+    StatusOr<Database> db = Database::Open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(MigrateTo(*db, 4).ok());
+    ASSERT_EQ(*ReadSchemaVersion(*db), 4);
+    ASSERT_TRUE(db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq) "
+                            "VALUES ('run-00000000000a', 'RUNNING', '{}', 1, 1)")
+                    .ok());
+    ASSERT_TRUE(db->Execute("INSERT INTO samples VALUES ('run-00000000000a', 0, 0.01, 100, 1e-6, "
+                            "2e-7, 3e-7, -4e-3, 0.0, 0.001, 0.002, 35.5)")
+                    .ok());
+  }
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  drum::engine::Sample next;
+  next.index = 1;
+  next.step = 200;
+  next.elastic_energy = 2.5e-9;
+  next.contacts_per_particle = 4.25;
+  next.wall_contacts_per_particle = 0.125;
+  ASSERT_TRUE((*store)->AppendSamples("run-00000000000a", {next}).ok());
+  StatusOr<std::vector<drum::engine::Sample>> samples = (*store)->ReadSamples("run-00000000000a", 0, 0);
+  ASSERT_TRUE(samples.ok());
+  ASSERT_EQ(samples->size(), 2u);
+  EXPECT_EQ((*samples)[0].surface_angle, 35.5);
+  EXPECT_TRUE(std::isnan((*samples)[0].elastic_energy));
+  EXPECT_TRUE(std::isnan((*samples)[0].contacts_per_particle));
+  EXPECT_TRUE(std::isnan((*samples)[0].wall_contacts_per_particle));
+  EXPECT_TRUE(drum::engine::SameSample((*samples)[1], next));
+  store->reset();
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+  EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM samples WHERE elastic_energy IS NULL"), 1);
+}
+
+// The samples table has one column per engine::kSampleFields entry, in order
+// (the key field is `idx`).
+TEST(MigrationsTest, SampleColumnsFollowTheFieldTable) {
+  TempDir dir;
+  StatusOr<Database> db = Database::Open(dir.File("new.db"));
+  ASSERT_TRUE(db.ok());
+  ASSERT_TRUE(Migrate(*db).ok());
+  std::vector<std::string> expected = {"run_id"};
+  for (const drum::engine::SampleField& f : drum::engine::kSampleFields) {
+    expected.push_back(f.kind == drum::engine::SampleKind::kKey ? "idx" : std::string(f.name));
+  }
+  EXPECT_EQ(Columns(*db, "samples"), expected);
 }
 
 TEST(MigrationsTest, CodeV1MatchesFrozenFixture) {

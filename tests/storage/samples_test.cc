@@ -34,6 +34,9 @@ Sample MakeSample(int64_t index, double scale = 1.0) {
   s.com_y = -2e-3;
   s.com_z = 3e-3;
   s.surface_angle = 35.0 + 0.01 * static_cast<double>(index);
+  s.elastic_energy = scale * 3e-9;
+  s.contacts_per_particle = 4.5;
+  s.wall_contacts_per_particle = 0.25;
   return s;
 }
 
@@ -55,6 +58,7 @@ void ExpectSameSample(const Sample& a, const Sample& b) {
   EXPECT_EQ(a.com_y, b.com_y);
   EXPECT_EQ(a.com_z, b.com_z);
   EXPECT_EQ(a.surface_angle, b.surface_angle);
+  EXPECT_TRUE(drum::engine::SameSample(a, b));  // every field of the table
 }
 
 class SamplesTest : public ::testing::Test {
