@@ -11,6 +11,7 @@
 #include <iostream>
 
 #include "client/commands.h"
+#include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
 #include "engine/cost_limits.h"
@@ -56,14 +57,8 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
   if (ec) return Status::Unavailable("--out " + args.out_dir + ": " + ec.message());
   {
     std::ofstream f(args.out_dir + "/samples.csv");
-    f.precision(10);
-    f << "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
-         "com_x,com_y,com_z,surface_angle\n";
-    for (const auto& s : out.samples) {
-      f << s.index << ',' << s.time << ',' << s.step << ',' << s.kinetic_translational << ','
-        << s.kinetic_rotational << ',' << s.kinetic_rigid << ',' << s.potential << ',' << s.com_x << ','
-        << s.com_y << ',' << s.com_z << ',' << s.surface_angle << '\n';
-    }
+    f << SampleCsvHeader() << '\n';
+    for (const auto& s : out.samples) f << SampleRow(s) << '\n';
     if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/samples.csv");
   }
   {

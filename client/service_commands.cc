@@ -19,8 +19,10 @@
 
 #include "client/commands.h"
 #include "client/drum_client.h"
+#include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
+#include "proto/sample_conversion.h"
 
 namespace drum::client {
 
@@ -242,10 +244,7 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
           if (tty) {
             view.OnSample(e.sample());
           } else if (!quiet) {
-            const auto& s = e.sample();
-            std::printf("%lld %.9g %lld %.9e %.9e %.9e %.9e\n", static_cast<long long>(s.index()),
-                        s.time(), static_cast<long long>(s.step()), s.kinetic_translational(),
-                        s.kinetic_rotational(), s.kinetic_rigid(), s.potential());
+            std::printf("%s\n", SampleRow(SampleFromProto(e.sample()), kWatchLine).c_str());
           }
         } else if (e.has_progress() && tty) {
           view.OnProgress(e.progress());
@@ -273,16 +272,10 @@ StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::str
   drum::v1::WatchRunRequest request;
   request.set_run_id(id);
   request.set_stored_only(true);
-  std::fprintf(out,
-               "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,"
-               "com_x,com_y,com_z,surface_angle\n");
+  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
   StatusOr<drum::v1::Run> run = client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
     if (!e.has_sample()) return true;
-    const auto& s = e.sample();
-    std::fprintf(out, "%lld,%.17g,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
-                 static_cast<long long>(s.index()), s.time(), static_cast<long long>(s.step()),
-                 s.kinetic_translational(), s.kinetic_rotational(), s.kinetic_rigid(), s.potential(), s.com_x(),
-                 s.com_y(), s.com_z(), s.surface_angle());
+    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(e.sample())).c_str());
     return true;
   });
   std::fflush(out);

@@ -39,3 +39,10 @@ add_library(drum_proto STATIC ${DRUM_PROTO_GENERATED})
 target_include_directories(drum_proto PUBLIC ${DRUM_PROTO_GEN_DIR})
 target_link_libraries(drum_proto PUBLIC gRPC::grpc++ protobuf::libprotobuf)
 set_target_properties(drum_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# engine::Sample <-> drum.v1.Sample by field name (proto/sample_conversion.h);
+# needs only the engine's headers.
+add_library(drum_sample_conversion STATIC sample_conversion.cc)
+target_include_directories(drum_sample_conversion PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(drum_sample_conversion PUBLIC drum_proto)
+drum_warnings(drum_sample_conversion)

@@ -133,22 +133,6 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count, bool
   return run;
 }
 
-drum::v1::Sample SampleToProto(const engine::Sample& s) {
-  drum::v1::Sample out;
-  out.set_index(s.index);
-  out.set_time(s.time);
-  out.set_step(s.step);
-  out.set_kinetic_translational(s.kinetic_translational);
-  out.set_kinetic_rotational(s.kinetic_rotational);
-  out.set_kinetic_rigid(s.kinetic_rigid);
-  out.set_potential(s.potential);
-  out.set_com_x(s.com_x);
-  out.set_com_y(s.com_y);
-  out.set_com_z(s.com_z);
-  out.set_surface_angle(s.surface_angle);
-  return out;
-}
-
 drum::v1::RunProgress ProgressToProto(const engine::Progress& p) {
   drum::v1::RunProgress out;
   out.set_phase(p.phase != nullptr ? p.phase : "");
@@ -158,22 +142,6 @@ drum::v1::RunProgress ProgressToProto(const engine::Progress& p) {
   out.set_steps_per_second(p.steps_per_second);
   out.set_eta_seconds(p.eta_seconds);
   return out;
-}
-
-engine::Sample SampleFromProto(const drum::v1::Sample& m) {
-  engine::Sample s;
-  s.index = m.index();
-  s.time = m.time();
-  s.step = m.step();
-  s.kinetic_translational = m.kinetic_translational();
-  s.kinetic_rotational = m.kinetic_rotational();
-  s.kinetic_rigid = m.kinetic_rigid();
-  s.potential = m.potential();
-  s.com_x = m.com_x();
-  s.com_y = m.com_y();
-  s.com_z = m.com_z();
-  s.surface_angle = m.surface_angle();
-  return s;
 }
 
 engine::Progress ProgressFromProto(const drum::v1::RunProgress& m) {

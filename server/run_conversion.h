@@ -10,6 +10,7 @@
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
 #include "engine/sample.h"
+#include "proto/sample_conversion.h"
 #include "storage/run_store.h"
 
 namespace drum::server {
@@ -27,12 +28,11 @@ std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);
 // `with_scene` false gives the basic view (RUN_VIEW_BASIC: no scene_json).
 drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count, bool with_scene = true);
 
-drum::v1::Sample SampleToProto(const engine::Sample& sample);
+// Samples: drum::SampleToProto / SampleFromProto (proto/sample_conversion.h).
 drum::v1::RunProgress ProgressToProto(const engine::Progress& progress);
-// The inverses (a worker process's samples and progress reach the daemon as
-// messages). Progress::phase points at a static string: "settling",
-// "running", or "" for anything else.
-engine::Sample SampleFromProto(const drum::v1::Sample& sample);
+// The inverse (a worker process's progress reaches the daemon as a message).
+// Progress::phase points at a static string: "settling", "running", or "" for
+// anything else.
 engine::Progress ProgressFromProto(const drum::v1::RunProgress& progress);
 
 // The JSON stored as RunRecord::summary_json: the engine summary plus, when the

@@ -7,6 +7,7 @@ add_executable(server_tests
   grpc_status_test.cc
   run_hub_test.cc
   worker_pool_test.cc
+  sample_conversion_test.cc
   scene_conversion_test.cc
   sweep_coordinator_test.cc
   stream_limits_test.cc

@@ -14,6 +14,7 @@
 #include <fstream>
 #include <functional>
 #include <future>
+#include <iterator>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -836,6 +837,43 @@ class CliTest : public DaemonTest {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
 };
+
+// samples.csv of a local `drumsim run`, `drumsim export` of the same scene run
+// by the daemon and the lines of a piped `drumsim watch` are one format (the
+// engine's field table, client/sample_csv.h): the same header and the same
+// bytes (explicit particles, so the runs are identical), the watch lines
+// space-separated. The contact observables are in all three.
+TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
+  StartDaemon();
+  std::ofstream(dir_.File("tiny.json")) << TinyScene(0.05, 0.001).dump();
+  std::string out;
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out), 0)
+      << out;
+  const std::string id = out.substr(0, out.find('\n'));
+  std::string exported;
+  ASSERT_EQ(Drumsim("export " + id, &exported), 0);
+  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --no-bed-cache --out " +
+                        dir_.File("local"),
+                    &out),
+            0);
+  std::ifstream local_file(dir_.File("local/samples.csv"));
+  const std::string local((std::istreambuf_iterator<char>(local_file)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(local, exported);
+  const std::string header = exported.substr(0, exported.find('\n'));
+  EXPECT_EQ(header,
+            "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,com_x,com_y,"
+            "com_z,surface_angle,elastic_energy,contacts_per_particle,wall_contacts_per_particle");
+  std::string watched;
+  ASSERT_EQ(Drumsim("watch " + id, &watched), 0);
+  std::string rows = exported.substr(header.size() + 1);
+  std::replace(rows.begin(), rows.end(), ',', ' ');
+  EXPECT_EQ(watched, rows);
+  // A new run has every field: 14 columns, no empty cell.
+  const std::string last = rows.substr(rows.rfind('\n', rows.size() - 2) + 1);
+  EXPECT_EQ(std::count(last.begin(), last.end(), ' '), 13) << last;
+  EXPECT_EQ(exported.find(",,"), std::string::npos);
+  EXPECT_EQ(exported.find(",\n"), std::string::npos);
+}
 
 TEST_F(CliTest, SubmitWatchGetListExportCancel) {
   StartDaemon();
