@@ -8,6 +8,7 @@ add_executable(engine_tests
   neighbor_list_test.cc
   checkpoint_test.cc
   observables_test.cc
+  determinism_test.cc
   scene_limits_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
