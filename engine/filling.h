@@ -7,11 +7,14 @@
 #include <string>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/particle_state.h"
 #include "engine/scene.h"
 #include "engine/status.h"
 
 namespace drum::engine {
+
+struct RunOptions;    // engine/run_driver.h
+struct RunCallbacks;  // engine/run_driver.h
 
 // particles.count spheres placed uniformly at random (seed particles.seed) in
 // the lower part of the drum (packing about 0.2 there), none overlapping.

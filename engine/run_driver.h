@@ -16,6 +16,7 @@
 
 #include "engine/analysis/run_analysis.h"
 #include "engine/cost_limits.h"
+#include "engine/particle_state.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
 #include "engine/status.h"
@@ -67,10 +68,6 @@ struct RunCallbacks {
   // caller can make every sample emitted so far durable (the service flushes
   // its sample batch); returning false skips this checkpoint.
   std::function<bool()> before_checkpoint;
-};
-
-struct ParticleState {
-  Vec3 position, velocity, angular_velocity;  // m, m/s, rad/s
 };
 
 struct RunSummary {

@@ -25,7 +25,7 @@
 #include "engine/contact_params.h"
 #include "engine/drum_walls.h"
 #include "engine/neighbor_list.h"
-#include "engine/run_driver.h"
+#include "engine/particle_state.h"
 #include "engine/scene.h"
 #include "engine/status.h"
 #include "engine/step_profile.h"

@@ -9,7 +9,7 @@
 #include <utility>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/particle_state.h"
 #include "engine/status.h"
 
 namespace drum::engine {
