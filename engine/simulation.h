@@ -25,7 +25,7 @@
 #include "engine/contact_params.h"
 #include "engine/drum_walls.h"
 #include "engine/neighbor_list.h"
-#include "engine/run_driver.h"
+#include "engine/particle_state.h"
 #include "engine/scene.h"
 #include "engine/status.h"
 #include "engine/step_profile.h"
@@ -39,6 +39,16 @@ struct Energies {
   double kinetic_rigid = 0;          // J, 1/2 Omega^2 sum m r_perp^2
   double potential = 0;              // J, -sum m g.x
   Vec3 center_of_mass;               // m
+};
+
+// The contact network at the current positions: after a Step(), exactly the
+// contacts (and the springs) its force passes used; empty before the first.
+struct ContactObservables {
+  // J: normal 1/2 k_n delta^2 + sliding 1/2 k_t |xi|^2 + rolling 1/2 k_r |xi_r|^2,
+  // summed over pair and wall contacts (MercuryDPM's elastic energy).
+  double elastic_energy = 0;
+  int64_t pair_contacts = 0;  // overlapping pairs, each counted once
+  int64_t wall_contacts = 0;  // overlaps with the cylinder or a cap
 };
 
 // Bytes of the neighbour grid a Simulation of `scene` allocates at its first
@@ -71,6 +81,8 @@ class Simulation {
   Status Step();
 
   Energies ComputeEnergies() const;
+  // O(Verlet pairs + wall candidates): for sampling, never in the step loop.
+  ContactObservables ComputeContactObservables() const;
   // Tilt (degrees) of the bed's cross-section principal axis from the horizontal.
   double SurfaceAngle() const;
 
