@@ -13,5 +13,7 @@ add_executable(engine_tests
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(engine_tests PRIVATE drum_engine GTest::gtest_main)
+# The determinism hash is recorded per instruction-set level.
+target_compile_definitions(engine_tests PRIVATE DRUM_ENGINE_ISA="${DRUM_ISA}")
 drum_warnings(engine_tests)
 gtest_discover_tests(engine_tests DISCOVERY_TIMEOUT 60)
