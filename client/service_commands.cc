@@ -81,6 +81,10 @@ void PrintRunText(const drum::v1::Run& run) {
                     ? (", " + std::to_string(run.interruptions()) + " daemon crash(es) while running").c_str()
                     : "");
   }
+  if (!run.slurm_job_id().empty()) {
+    std::printf("slurm job: %s%s\n", run.slurm_job_id().c_str(),
+                run.state() == drum::v1::RUN_STATE_QUEUED ? " (pending in Slurm)" : "");
+  }
   std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
   if (run.has_progress()) {
     const auto& p = run.progress();
@@ -428,6 +432,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
             std::snprintf(buf, sizeof(buf), "%s %.0f%%", r.progress().phase().c_str(),
                           100 * r.progress().sim_time() / r.progress().end_time());
             detail = buf;
+          }
+          if (!r.slurm_job_id().empty()) {
+            detail = "slurm job " + r.slurm_job_id() + (detail.empty() ? "" : ", " + detail);
           }
           std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(),
                       StateName(r.state()).c_str(), r.owner().empty() ? "-" : r.owner().c_str(),

@@ -96,6 +96,13 @@ ALTER TABLE runs ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 )sql";
 
+// Version 5: the Slurm job (drumsimd --executor slurm) that holds or last held
+// the run; '' for runs of the local executor. A QUEUED run with a job id is
+// pending in Slurm and is not claimed again (RunStore::ClaimNextQueued).
+constexpr const char kSchemaV5[] = R"sql(
+ALTER TABLE runs ADD COLUMN slurm_job_id TEXT NOT NULL DEFAULT '';
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -158,6 +165,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 3:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 4, kSchemaV4));
+      if (target_version == 4) return Status::Ok();
+      [[fallthrough]];
+    case 4:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 5, kSchemaV5));
       [[fallthrough]];
     case kSchemaVersion:
       break;

@@ -20,7 +20,7 @@
 namespace drum::storage {
 
 // The schema version this build writes and the newest it can read.
-inline constexpr int kSchemaVersion = 4;
+inline constexpr int kSchemaVersion = 5;
 
 // PRAGMA user_version of the open file.
 StatusOr<int> ReadSchemaVersion(Database& db);

@@ -32,7 +32,7 @@ constexpr const char kRunColumns[] =
     "id, request_id, sweep_id, sweep_point, state, scene_json, created_at, started_at, "
     "finished_at, failure_reason, worker, attempts, cancel_requested, progress_sim_time, "
     "progress_end_time, progress_steps_per_second, progress_eta_seconds, progress_phase, "
-    "summary_json, queue_seq, interruptions, owner";
+    "summary_json, queue_seq, interruptions, owner, slurm_job_id";
 
 // Column order read by ReadSweep().
 constexpr const char kSweepColumns[] =
@@ -86,6 +86,7 @@ StatusOr<RunRecord> ReadRun(const Statement& s) {
   r.queue_seq = s.ColumnInt64(19);
   r.interruptions = static_cast<int>(s.ColumnInt64(20));
   r.owner = s.ColumnText(21);
+  r.slurm_job_id = s.ColumnText(22);
   return r;
 }
 
@@ -508,7 +509,8 @@ StatusOr<std::optional<RunRecord>> RunStore::ClaimNextQueued(const std::string& 
             "attempts = attempts + 1, progress_sim_time = NULL, progress_end_time = NULL, "
             "progress_steps_per_second = NULL, progress_eta_seconds = NULL, "
             "progress_phase = NULL "
-            "WHERE id = (SELECT id FROM runs WHERE state = 'QUEUED' ORDER BY queue_seq LIMIT 1) "
+            "WHERE id = (SELECT id FROM runs WHERE state = 'QUEUED' AND slurm_job_id = '' "
+            "ORDER BY queue_seq LIMIT 1) "
             "RETURNING ",
             kRunColumns, ""));
     if (!s.ok()) return s.status();
@@ -673,7 +675,7 @@ Status RunStore::RequeueDrained(const std::string& id) {
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET state = 'QUEUED', worker = NULL, started_at = NULL, "
       "progress_sim_time = NULL, progress_end_time = NULL, progress_steps_per_second = NULL, "
-      "progress_eta_seconds = NULL, progress_phase = NULL "
+      "progress_eta_seconds = NULL, progress_phase = NULL, slurm_job_id = '' "
       "WHERE id = ?1 AND state = 'RUNNING' RETURNING id");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, id);
@@ -682,6 +684,100 @@ Status RunStore::RequeueDrained(const std::string& id) {
   if (!*row) return Status::FailedPrecondition("run " + id + " is not RUNNING");
   StatusOr<bool> done = (*s)->Step();
   return done.ok() ? Status::Ok() : done.status();
+}
+
+Status RunStore::SetSlurmJob(const std::string& id, const std::string& job_id) {
+  if (job_id.empty()) return Status::InvalidArgument("SetSlurmJob needs a job id");
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare(
+      "UPDATE runs SET state = 'QUEUED', slurm_job_id = ?2, worker = NULL, started_at = NULL "
+      "WHERE id = ?1 AND state = 'RUNNING' AND slurm_job_id = ''");
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, id);
+  (*s)->BindText(2, job_id);
+  DRUM_RETURN_IF_ERROR((*s)->Run());
+  if (writer_->Changes() == 0) return ExplainRunRefusal(*writer_, id, "record a Slurm job for");
+  return Status::Ok();
+}
+
+Status RunStore::StartSlurmRun(const std::string& id, const std::string& worker) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  StatusOr<ScopedStatement> s = writer_->Prepare(
+      "UPDATE runs SET state = 'RUNNING', worker = ?2, started_at = ?3 "
+      "WHERE id = ?1 AND state = 'QUEUED' AND slurm_job_id != '' AND cancel_requested = 0");
+  if (!s.ok()) return s.status();
+  (*s)->BindText(1, id);
+  (*s)->BindTextOrNull(2, worker);
+  (*s)->BindDouble(3, Now());
+  DRUM_RETURN_IF_ERROR((*s)->Run());
+  if (writer_->Changes() == 0) return ExplainRunRefusal(*writer_, id, "start the Slurm job of");
+  return Status::Ok();
+}
+
+StatusOr<RunState> RunStore::EndSlurmJob(const std::string& id, bool interruption,
+                                         const std::string& reason, int max_interruptions) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  Transaction txn(*writer_);
+  DRUM_RETURN_IF_ERROR(txn.Begin());
+  StatusOr<RunRecord> run = GetRunOn(*writer_, id);
+  if (!run.ok()) return run.status();
+  if (IsTerminal(run->state)) {
+    return Status::FailedPrecondition("cannot end the Slurm job of run " + id + ": it is " +
+                                      RunStateName(run->state));
+  }
+  const int interruptions = run->interruptions + (interruption ? 1 : 0);
+  RunState next = RunState::kQueued;
+  std::string why;
+  if (run->cancel_requested) {
+    next = RunState::kCancelled;
+    why = "cancelled by request";
+  } else if (interruption && max_interruptions > 0 && interruptions >= max_interruptions) {
+    next = RunState::kFailed;
+    why = reason + " (interruption " + std::to_string(interruptions) + " of at most " +
+          std::to_string(max_interruptions) + ", drumsimd --max-interruptions; not requeued again)";
+  }
+  {
+    StatusOr<ScopedStatement> s =
+        next == RunState::kQueued
+            ? writer_->Prepare(
+                  "UPDATE runs SET state = 'QUEUED', slurm_job_id = '', worker = NULL, started_at = NULL, "
+                  "interruptions = ?2, progress_sim_time = NULL, progress_end_time = NULL, "
+                  "progress_steps_per_second = NULL, progress_eta_seconds = NULL, progress_phase = NULL "
+                  "WHERE id = ?1")
+            : writer_->Prepare(
+                  "UPDATE runs SET state = ?3, interruptions = ?2, finished_at = ?4, failure_reason = ?5 "
+                  "WHERE id = ?1");
+    if (!s.ok()) return s.status();
+    (*s)->BindText(1, id);
+    (*s)->BindInt64(2, interruptions);
+    if (next != RunState::kQueued) {
+      (*s)->BindText(3, RunStateName(next));
+      (*s)->BindDouble(4, Now());
+      (*s)->BindText(5, why);
+    }
+    DRUM_RETURN_IF_ERROR((*s)->Run());
+  }
+  DRUM_RETURN_IF_ERROR(txn.Commit());
+  return next;
+}
+
+StatusOr<std::vector<RunRecord>> RunStore::ListSlurmRuns() {
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<ScopedStatement> s = reader->db().Prepare(
+      Sql("SELECT ", kRunColumns,
+          " FROM runs WHERE state IN ('QUEUED', 'RUNNING') AND slurm_job_id != '' ORDER BY queue_seq"));
+  if (!s.ok()) return s.status();
+  std::vector<RunRecord> out;
+  while (true) {
+    StatusOr<bool> row = (*s)->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) break;
+    StatusOr<RunRecord> run = ReadRun(**s);
+    if (!run.ok()) return run.status();
+    out.push_back(std::move(*run));
+  }
+  return out;
 }
 
 int64_t RunStore::CountRuns(std::optional<RunState> state) {

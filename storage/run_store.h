@@ -37,7 +37,8 @@ class Database;
 // The lifecycle of a run (and of a sweep, which uses the same names):
 //   QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED, and QUEUED -> CANCELLED.
 //   RUNNING -> QUEUED only through RequeueInterrupted() at daemon start-up and
-//   RequeueDrained() when a drain stops the run.
+//   RequeueDrained() when a drain stops the run, and for runs in Slurm through
+//   SetSlurmJob() (the job is pending) and EndSlurmJob().
 enum class RunState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };
 
 // "QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED" (the values stored in the file).
@@ -70,6 +71,7 @@ struct RunRecord {
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
   std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens
+  std::string slurm_job_id;  // Slurm job holding / last holding it (--executor slurm); "" if none
 };
 
 // What RequeueInterrupted did, each list in queue order.
@@ -194,6 +196,28 @@ class RunStore {
   // queue_seq, without counting an interruption. FAILED_PRECONDITION if the run
   // is not RUNNING.
   Status RequeueDrained(const std::string& id);
+
+  // ---- Runs in Slurm (drumsimd --executor slurm, server/slurm_executor.h) ----
+  // A run claimed with ClaimNextQueued and submitted as Slurm job `job_id`:
+  // RUNNING -> QUEUED with the job id (the job is PENDING); such a run is not
+  // claimed again until its job ends. FAILED_PRECONDITION if the run is not
+  // RUNNING or already has a job.
+  Status SetSlurmJob(const std::string& id, const std::string& job_id);
+  // The run's job started (its worker said hello): QUEUED with a job -> RUNNING
+  // with `worker`. FAILED_PRECONDITION if it is not a pending Slurm run or its
+  // cancel was requested.
+  Status StartSlurmRun(const std::string& id, const std::string& worker);
+  // The run's job ended without a final result (vanished, TIMEOUT, NODE_FAIL,
+  // ...; `interruption` counts one) or was given up by the daemon: QUEUED or
+  // RUNNING -> CANCELLED if its cancel was requested, else FAILED with
+  // `reason` when the interruptions reach `max_interruptions` (> 0), else
+  // QUEUED without a job (claimable again, continuing from its checkpoint).
+  // Returns the new state; FAILED_PRECONDITION if the run is terminal.
+  StatusOr<RunState> EndSlurmJob(const std::string& id, bool interruption, const std::string& reason,
+                                 int max_interruptions);
+  // QUEUED and RUNNING runs with a Slurm job, in queue order (for a restart's
+  // reconciliation).
+  StatusOr<std::vector<RunRecord>> ListSlurmRuns();
 
   // Number of runs (in `state`, if given). -1 if the store cannot be read.
   int64_t CountRuns(std::optional<RunState> state);

@@ -134,7 +134,8 @@ void ExpectCurrentSchema(Database& db) {
                                                            "sweep_id",
                                                            "sweep_point",
                                                            "interruptions",
-                                                           "owner"}));
+                                                           "owner",
+                                                           "slurm_job_id"}));
   EXPECT_EQ(Columns(db, "samples"),
             (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
                                       "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
@@ -251,6 +252,7 @@ TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
   StatusOr<RunRecord> owned = (*store)->CreateRun("{}", "", "", -1, nullptr, "alice");
   ASSERT_TRUE(owned.ok());
   EXPECT_EQ(owned->owner, "alice");
+  EXPECT_EQ(run->slurm_job_id, "") << "version 5: old rows have no Slurm job";
   store->reset();
   StatusOr<Database> db = Database::Open(path);
   ASSERT_TRUE(db.ok());

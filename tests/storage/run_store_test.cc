@@ -491,6 +491,69 @@ TEST_F(RunStoreTest, RequeueInterruptedFailsARunAtTheInterruptionLimit) {
   EXPECT_EQ(Claim("w").id, behind.id);
 }
 
+// drumsimd --executor slurm: a submitted run is QUEUED with its job id (PENDING
+// in Slurm) and not claimed again; its job starting makes it RUNNING; a job that
+// ends without a result requeues it (counting an interruption) up to the limit.
+TEST_F(RunStoreTest, SlurmJobLifecycle) {
+  RunRecord a = Create("{}");
+  RunRecord b = Create("{}");
+  EXPECT_EQ(Claim("slurm").id, a.id);
+  EXPECT_EQ(store_->StartSlurmRun(a.id, "x").code(), StatusCode::kFailedPrecondition);  // no job yet
+  ASSERT_TRUE(store_->SetSlurmJob(a.id, "101").ok());
+  EXPECT_EQ(store_->SetSlurmJob(a.id, "102").code(), StatusCode::kFailedPrecondition);
+  StatusOr<RunRecord> pending = store_->GetRun(a.id);
+  EXPECT_EQ(pending->state, RunState::kQueued);
+  EXPECT_EQ(pending->slurm_job_id, "101");
+  EXPECT_EQ(pending->attempts, 1);
+  EXPECT_EQ(Claim("w").id, b.id);  // a, pending in Slurm, is skipped
+  StatusOr<std::optional<RunRecord>> none = store_->ClaimNextQueued("w");
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+  StatusOr<std::vector<RunRecord>> listed = store_->ListSlurmRuns();
+  ASSERT_TRUE(listed.ok());
+  ASSERT_EQ(listed->size(), 1u);
+  EXPECT_EQ((*listed)[0].id, a.id);
+
+  ASSERT_TRUE(store_->StartSlurmRun(a.id, "node1/slurm-101").ok());
+  EXPECT_EQ(store_->GetRun(a.id)->state, RunState::kRunning);
+  EXPECT_EQ(store_->GetRun(a.id)->worker, "node1/slurm-101");
+  // The job vanished: requeued, one interruption, claimable again.
+  StatusOr<RunState> next = store_->EndSlurmJob(a.id, true, "job 101 NODE_FAIL", 2);
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(*next, RunState::kQueued);
+  EXPECT_EQ(store_->GetRun(a.id)->interruptions, 1);
+  EXPECT_EQ(store_->GetRun(a.id)->slurm_job_id, "");
+  EXPECT_EQ(Claim("slurm").id, a.id);
+  ASSERT_TRUE(store_->SetSlurmJob(a.id, "103").ok());
+  // The second interruption reaches the limit 2: FAILED with the reason.
+  next = store_->EndSlurmJob(a.id, true, "job 103 TIMEOUT", 2);
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(*next, RunState::kFailed);
+  StatusOr<RunRecord> failed = store_->GetRun(a.id);
+  EXPECT_EQ(failed->state, RunState::kFailed);
+  EXPECT_EQ(failed->slurm_job_id, "103");
+  EXPECT_NE(failed->failure_reason.find("job 103 TIMEOUT"), std::string::npos) << failed->failure_reason;
+  EXPECT_EQ(store_->EndSlurmJob(a.id, true, "again", 2).status().code(), StatusCode::kFailedPrecondition);
+
+  // A cancelled run ends CANCELLED; a cancel makes StartSlurmRun refuse.
+  RunRecord c = Create("{}");
+  EXPECT_EQ(Claim("slurm").id, c.id);
+  ASSERT_TRUE(store_->SetSlurmJob(c.id, "104").ok());
+  ASSERT_TRUE(store_->StartSlurmRun(c.id, "n").ok());
+  ASSERT_TRUE(store_->RequestCancel(c.id).ok());
+  next = store_->EndSlurmJob(c.id, false, "", 0);
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(*next, RunState::kCancelled);
+  // A drain's requeue forgets the job.
+  RunRecord d = Create("{}");
+  EXPECT_EQ(Claim("slurm").id, d.id);
+  ASSERT_TRUE(store_->SetSlurmJob(d.id, "105").ok());
+  ASSERT_TRUE(store_->StartSlurmRun(d.id, "n").ok());
+  ASSERT_TRUE(store_->RequeueDrained(d.id).ok());
+  EXPECT_EQ(store_->GetRun(d.id)->slurm_job_id, "");
+  EXPECT_EQ(Claim("w").id, d.id);
+}
+
 TEST_F(RunStoreTest, SweepsWithRunsAndIdempotency) {
   bool created = false;
   StatusOr<SweepRecord> sweep = store_->CreateSweep(R"({"amplitudes":[1,2,3]})", "sweep-req",
