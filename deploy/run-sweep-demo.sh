@@ -16,6 +16,11 @@
 # SWEEP_OMEGAS ("1 2 ..."), and the base scene with SWEEP_SCENE_ARGS, e.g.
 # "--scene docs/examples/sweep_short_runs.json" for the paper's drum with the README's
 # short-run protocol (about 40 minutes for 6 forcings x 9 speeds on 2 workers).
+# EXECUTOR=slurm runs every point as a Slurm job instead (drumsimd --executor
+# slurm, docs/service.md "Running on a Slurm cluster"; the Slurm tools must be on
+# PATH, e.g. `bash ci/slurm-single-node.sh up`): the shared directory is
+# DATA/shared and the jobs call back on the daemon's loopback port, so this is
+# for a one-node cluster; SLURM_ARGS adds --slurm-* flags.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
@@ -26,6 +31,14 @@ cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
 DATA=${DRUMSIM_DATA:-$PWD/drumsim-data}
 OUT=${DRUMSIM_OUT:-$PWD/drumsim-out/sweep-demo}
 mkdir -p "$OUT"
+if [ "${EXECUTOR:-local}" = slurm ]; then
+  command -v sbatch >/dev/null || { echo "EXECUTOR=slurm: sbatch is not on PATH (bash ci/slurm-single-node.sh up)" >&2; exit 2; }
+  DRUMSIMD_ARGS="${DRUMSIMD_ARGS:-} --executor slurm --shared-dir $DATA/shared ${SLURM_ARGS:-}"
+  export DRUMSIMD_ARGS
+elif [ "${EXECUTOR:-local}" != local ]; then
+  echo "EXECUTOR=${EXECUTOR}: expected local or slurm" >&2
+  exit 2
+fi
 . ./deploy/daemon-lib.sh
 start_drumsimd "$BUILD_DIR" "$DATA"
 DRUMSIM="$BUILD_DIR/client/drumsim"

@@ -15,6 +15,8 @@ add_library(drum_server STATIC
   sweep_coordinator.cc
   sweep_fits.cc
   sweep_spec.cc
+  slurm_cli.cc
+  slurm_executor.cc
   sweep_watch.cc
   watch_reactor.cc
   run_attempt.cc

@@ -26,6 +26,7 @@
 #include "server/health_service.h"
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
+#include "server/slurm_executor.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
 #include "server/worker_main.h"
@@ -221,7 +222,7 @@ int RunDaemon(const DaemonConfig& config) {
   // Engines run in worker processes that reach the daemon on a private unix
   // socket (server/worker_main.h); a crash of one ends only its run.
   WorkerSessions worker_sessions;
-  WorkerPool* pool_for_workers = nullptr;  // set once the pool exists, before any worker starts
+  RunExecutor* pool_for_workers = nullptr;  // set once the executor exists, before any worker starts
   WorkerService worker_service(&worker_sessions, [&pool_for_workers](const std::string& id) {
     if (pool_for_workers != nullptr) pool_for_workers->Cancel(id);
   });
@@ -345,16 +346,58 @@ int RunDaemon(const DaemonConfig& config) {
   pool_options.worker_command = worker_binary;
   pool_options.worker_address = worker_address;
   pool_options.sessions = &worker_sessions;
+  const bool slurm = config.executor == "slurm";
+  if (slurm) pool_options.workers = 0;  // no local executor threads at all
   WorkerPool pool(store.get(), &hub, pool_options);
-  pool_for_workers = &pool;
-  service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
-  sweeps.Start();
-  pool.Start();
+  std::unique_ptr<SlurmExecutor> slurm_executor;
+  if (slurm) {
+    // --executor slurm (server/slurm_executor.h): one batch job per run, whose
+    // worker calls back on the advertised address (the main listener).
+    SlurmExecutor::Options so;
+    so.worker_command = worker_binary;
+    so.advertise = config.advertise.empty() ? host + ":" + std::to_string(port) : config.advertise;
+    so.shared_dir = config.shared_dir;
+    so.bed_cache_dir = pool_options.bed_cache_dir;
+    so.snapshot_root = config.snapshots;
+    so.checkpoint_dir = config.checkpoints;
+    so.checkpoint_interval = config.checkpoint_interval;
+    so.cost_limits = config.limits.cost;
+    so.partition = config.slurm_partition;
+    so.account = config.slurm_account;
+    std::istringstream extra(config.slurm_extra_args);
+    for (std::string word; extra >> word;) so.extra_args.push_back(word);
+    so.time_minutes = config.slurm_time_minutes;
+    so.max_concurrent = config.slurm_max_concurrent;
+    so.max_interruptions = config.max_interruptions;
+    so.poll_interval = config.slurm_poll_interval;
+    so.on_run_changed = pool_options.on_run_changed;
+    so.sessions = &worker_sessions;
+    slurm_executor = std::make_unique<SlurmExecutor>(store.get(), &hub, so);
+    pool_for_workers = slurm_executor.get();
+    service.Attach(store.get(), &hub, slurm_executor.get(), &sweeps, &sweep_watch);
+    sweeps.Start();
+    slurm_executor->Start();
+    spdlog::info("executor slurm: jobs call back on {}, shared directory {}", so.advertise, so.shared_dir);
+  } else {
+    // Runs a Slurm daemon left pending on this store have no job any more.
+    StatusOr<std::vector<storage::RunRecord>> in_slurm = store->ListSlurmRuns();
+    for (const storage::RunRecord& r : in_slurm.ok() ? *in_slurm : std::vector<storage::RunRecord>()) {
+      if (store->EndSlurmJob(r.id, false, "", 0).ok()) {
+        spdlog::warn("run {}: forgot its Slurm job {} (executor local; the job is not cancelled here)", r.id,
+                     r.slurm_job_id);
+      }
+    }
+    pool_for_workers = &pool;
+    service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
+    sweeps.Start();
+    pool.Start();
+  }
   set_health(true);
-  spdlog::info("SERVING: store {}, {} workers, queue limit {}, bed cache {}, snapshots {}, "
+  spdlog::info("SERVING: store {}, {} {}, queue limit {}, bed cache {}, snapshots {}, "
                "checkpoints {} (every {} s)",
-               config.store, config.workers, config.queue_limit, pool_options.bed_cache_dir,
-               config.snapshots, config.checkpoints, config.checkpoint_interval);
+               config.store, slurm ? "executor" : std::to_string(config.workers), slurm ? "slurm" : "workers",
+               config.queue_limit, pool_options.bed_cache_dir, config.snapshots, config.checkpoints,
+               config.checkpoint_interval);
 
   const sigset_t signals = DrainSignals();
   int sig = 0;
@@ -371,6 +414,7 @@ int RunDaemon(const DaemonConfig& config) {
   }
   hub.Shutdown();
   sweep_watch.Shutdown();
+  if (slurm_executor) slurm_executor->Drain();
   pool.Drain();
   sweeps.Stop();
   health_service.Shutdown();  // ends open health watches

@@ -101,15 +101,14 @@ void ResolveDefaults(DaemonConfig* c) {
     const unsigned n = std::thread::hardware_concurrency();
     c->workers = n == 0 ? 1 : static_cast<int>(n);
   }
-  if (c->bed_cache.empty()) {
-    c->bed_cache = (std::filesystem::path(c->store).parent_path() / "beds").string();
-  }
-  if (c->snapshots.empty()) {
-    c->snapshots = (std::filesystem::path(c->store).parent_path() / "snapshots").string();
-  }
-  if (c->checkpoints.empty()) {
-    c->checkpoints = (std::filesystem::path(c->store).parent_path() / "checkpoints").string();
-  }
+  // With Slurm the jobs read and write beds, checkpoints and snapshots, so by
+  // default they live in the shared directory.
+  const std::filesystem::path base = c->executor == "slurm" && !c->shared_dir.empty()
+                                         ? std::filesystem::path(c->shared_dir)
+                                         : std::filesystem::path(c->store).parent_path();
+  if (c->bed_cache.empty()) c->bed_cache = (base / "beds").string();
+  if (c->snapshots.empty()) c->snapshots = (base / "snapshots").string();
+  if (c->checkpoints.empty()) c->checkpoints = (base / "checkpoints").string();
 }
 
 Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
@@ -177,6 +176,27 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
+    } else if (k == "executor") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->executor));
+    } else if (k == "advertise") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->advertise));
+    } else if (k == "shared_dir") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->shared_dir));
+    } else if (k == "slurm_partition") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->slurm_partition));
+    } else if (k == "slurm_account") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->slurm_account));
+    } else if (k == "slurm_extra_args") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->slurm_extra_args));
+    } else if (k == "slurm_max_concurrent") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->slurm_max_concurrent = v.get<int>();
+    } else if (k == "slurm_time") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer number of minutes", v);
+      c->slurm_time_minutes = v.get<int64_t>();
+    } else if (k == "slurm_poll_interval") {
+      if (!v.is_number()) return KeyError(k, "a number of seconds", v);
+      c->slurm_poll_interval = v.get<double>();
     } else if (Status limit; ApplyLimitConfigKey(k, v, &c->limits, &limit)) {
       DRUM_RETURN_IF_ERROR(limit);  // max_* keys: server/daemon_limits.h
     } else {
@@ -211,7 +231,16 @@ nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
           {"tls_key", c.tls_key},
           {"tls_client_ca", c.tls_client_ca},
           {"tokens", c.tokens},
-          {"insecure", c.insecure}};
+          {"insecure", c.insecure},
+          {"executor", c.executor},
+          {"advertise", c.advertise},
+          {"shared_dir", c.shared_dir},
+          {"slurm_partition", c.slurm_partition},
+          {"slurm_account", c.slurm_account},
+          {"slurm_max_concurrent", c.slurm_max_concurrent},
+          {"slurm_extra_args", c.slurm_extra_args},
+          {"slurm_time", c.slurm_time_minutes},
+          {"slurm_poll_interval", c.slurm_poll_interval}};
 }
 
 }  // namespace
@@ -243,6 +272,34 @@ Status ValidateConfig(const DaemonConfig& c) {
   if (c.max_interruptions < 0) {
     return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
                                    " is out of range; allowed >= 0 (0 = no limit)");
+  }
+  if (c.executor != "local" && c.executor != "slurm") {
+    return Status::InvalidArgument("executor: \"" + c.executor.substr(0, 200) +
+                                   "\" is not one of local, slurm");
+  }
+  if (c.executor == "slurm") {
+    if (c.shared_dir.empty()) {
+      return Status::InvalidArgument(
+          "shared_dir: required with executor slurm (--shared-dir DIR: a directory the compute nodes "
+          "see at the same path, for beds, checkpoints and the jobs' secrets)");
+    }
+    if (c.advertise.empty() && !IsLoopbackAddress(c.listen)) {
+      return Status::InvalidArgument("advertise: required with executor slurm when listen (" + c.listen +
+                                     ") is not a loopback address (--advertise HOST:PORT: the address "
+                                     "the jobs call back on)");
+    }
+  }
+  if (c.slurm_max_concurrent < 0 || c.slurm_max_concurrent > 1000000) {
+    return Status::InvalidArgument("slurm_max_concurrent: " + std::to_string(c.slurm_max_concurrent) +
+                                   " is out of range; allowed [0, 1000000] (0 = no limit)");
+  }
+  if (c.slurm_time_minutes < 0 || c.slurm_time_minutes > 525600) {
+    return Status::InvalidArgument("slurm_time: " + std::to_string(c.slurm_time_minutes) +
+                                   " minutes is out of range; allowed [0, 525600] (0 = from the run's cost)");
+  }
+  if (!(c.slurm_poll_interval >= 0.1 && c.slurm_poll_interval <= 3600)) {
+    return Status::InvalidArgument("slurm_poll_interval: " + std::to_string(c.slurm_poll_interval) +
+                                   " s is out of range; allowed [0.1, 3600]");
   }
   // The port and worker ranges and the max_* limits (server/daemon_limits.h).
   DRUM_RETURN_IF_ERROR(ValidateListenAndWorkers(c.listen, c.workers));
@@ -327,6 +384,27 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* insecure = app.add_flag(
       "--insecure", flags.insecure,
       "allow listening on a non-loopback TCP address without TLS and tokens (logs a warning)");
+  auto* executor = app.add_option("--executor", flags.executor,
+                                  "where runs execute: local (worker processes here, default) or slurm "
+                                  "(one sbatch job per run)");
+  auto* advertise = app.add_option("--advertise", flags.advertise,
+                                   "with --executor slurm: HOST:PORT the jobs call back on (default: --listen, "
+                                   "only if loopback)");
+  auto* shared_dir = app.add_option("--shared-dir", flags.shared_dir,
+                                    "with --executor slurm: directory shared with the compute nodes (beds, "
+                                    "checkpoints, snapshots, secrets, job logs)");
+  auto* slurm_partition = app.add_option("--slurm-partition", flags.slurm_partition, "sbatch --partition");
+  auto* slurm_account = app.add_option("--slurm-account", flags.slurm_account, "sbatch --account");
+  auto* slurm_max_concurrent = app.add_option(
+      "--slurm-max-concurrent", flags.slurm_max_concurrent,
+      "runs in Slurm (pending or running) at once (default 0 = no limit)");
+  auto* slurm_extra_args = app.add_option("--slurm-extra-args", flags.slurm_extra_args,
+                                          "more sbatch arguments, split on whitespace");
+  auto* slurm_time = app.add_option("--slurm-time", flags.slurm_time_minutes,
+                                    "sbatch --time in minutes (default 0: 3 x the run's particle-steps at "
+                                    "1e7 per second, at least 5)");
+  auto* slurm_poll = app.add_option("--slurm-poll-interval", flags.slurm_poll_interval,
+                                    "seconds between squeue calls (default 5)");
   app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
   LimitFlags limit_flags;  // --max-* (server/daemon_limits.h)
   limit_flags.Add(&app);
@@ -387,6 +465,15 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (tls_client_ca->count() > 0) config.tls_client_ca = flags.tls_client_ca;
   if (tokens->count() > 0) config.tokens = flags.tokens;
   if (insecure->count() > 0) config.insecure = flags.insecure;
+  if (executor->count() > 0) config.executor = flags.executor;
+  if (advertise->count() > 0) config.advertise = flags.advertise;
+  if (shared_dir->count() > 0) config.shared_dir = flags.shared_dir;
+  if (slurm_partition->count() > 0) config.slurm_partition = flags.slurm_partition;
+  if (slurm_account->count() > 0) config.slurm_account = flags.slurm_account;
+  if (slurm_max_concurrent->count() > 0) config.slurm_max_concurrent = flags.slurm_max_concurrent;
+  if (slurm_extra_args->count() > 0) config.slurm_extra_args = flags.slurm_extra_args;
+  if (slurm_time->count() > 0) config.slurm_time_minutes = flags.slurm_time_minutes;
+  if (slurm_poll->count() > 0) config.slurm_poll_interval = flags.slurm_poll_interval;
   Status s = ValidateConfig(config);
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);

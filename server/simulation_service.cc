@@ -38,7 +38,7 @@ Status CheckRunId(const std::string& run_id) {
 
 }  // namespace
 
-void SimulationService::Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool,
+void SimulationService::Attach(storage::RunStore* store, RunHub* hub, RunExecutor* pool,
                                SweepCoordinator* sweeps, SweepWatchHub* sweep_watch) {
   store_ = store;
   hub_ = hub;
@@ -182,6 +182,8 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
     spdlog::info("run {} cancel requested (running)", id);
   } else if (record->state == storage::RunState::kCancelled) {
     spdlog::info("run {} CANCELLED (was queued)", id);
+    // A run pending in Slurm is QUEUED in the store: its job is cancelled too.
+    if (!record->slurm_job_id.empty()) pool_->Cancel(id);
     hub_->Poke(id);
     // A queued sweep point finished without a worker: the coordinator re-checks
     // the sweep (an enqueue; it never blocks here).

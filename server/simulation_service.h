@@ -31,6 +31,7 @@
 #include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
+#include "server/run_executor.h"
 #include "server/worker_pool.h"
 #include "storage/run_store.h"
 
@@ -53,7 +54,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   // (the daemon shuts the gRPC server down before destroying them).
   // `sweeps` and `sweep_watch` may be null (in-process tests without sweeps): the
   // sweep RPCs then answer UNAVAILABLE.
-  void Attach(storage::RunStore* store, RunHub* hub, WorkerPool* pool,
+  void Attach(storage::RunStore* store, RunHub* hub, RunExecutor* pool,
               SweepCoordinator* sweeps = nullptr, SweepWatchHub* sweep_watch = nullptr);
   // Authentication and roles (server/auth.h); null (the default) = no tokens,
   // every caller is an admin. Set before the server starts; must outlive it.
@@ -125,7 +126,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   std::atomic<bool> accepting_{true};
   storage::RunStore* store_ = nullptr;  // set once by Attach, before attached_
   RunHub* hub_ = nullptr;
-  WorkerPool* pool_ = nullptr;
+  RunExecutor* pool_ = nullptr;
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
   std::mutex create_mu_;  // makes "count queued, then insert" atomic among creates

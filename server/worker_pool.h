@@ -37,6 +37,7 @@
 #include <vector>
 
 #include "server/run_attempt.h"
+#include "server/run_executor.h"
 #include "engine/cost_limits.h"
 #include "server/run_hub.h"
 #include "server/worker_session.h"
@@ -44,7 +45,7 @@
 
 namespace drum::server {
 
-class WorkerPool {
+class WorkerPool : public RunExecutor {
  public:
   struct Options {
     int workers = 1;                     // threads, >= 1
@@ -85,17 +86,17 @@ class WorkerPool {
   // `store` and `hub` must outlive the pool.
   WorkerPool(storage::RunStore* store, RunHub* hub, Options options);
   // Drains (if still running).
-  ~WorkerPool();
+  ~WorkerPool() override;
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
   // Starts the worker threads. Call once, after RequeueInterrupted.
   void Start();
   // New work was queued: idle workers look at the queue now.
-  void Notify();
+  void Notify() override;
   // Stops the run's engine (within one step) if a worker here runs it; the worker
   // then records it CANCELLED. Returns whether the run was running here.
-  bool Cancel(const std::string& run_id);
+  bool Cancel(const std::string& run_id) override;
   // Stops claiming, stops running engines (checkpointed where they can be; their
   // runs go back to QUEUED) and joins the workers. Idempotent.
   void Drain();

@@ -39,6 +39,7 @@ bool WorkerSession::SecretMatches(const std::string& secret) const {
 bool WorkerSession::Attach(Writer writer) {
   std::lock_guard<std::mutex> lock(mu_);
   if (attached_ever_ || closed_) return false;
+  if (on_attach_ && !on_attach_().ok()) return false;
   attached_ever_ = true;
   writer_ = std::move(writer);
   drum::v1::DaemonMessage m;
@@ -104,6 +105,16 @@ std::optional<drum::v1::WorkerResult> WorkerSession::Close(double timeout_second
 bool WorkerSession::ever_attached() const {
   std::lock_guard<std::mutex> lock(mu_);
   return attached_ever_;
+}
+
+bool WorkerSession::finished() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return attached_ever_ && !writer_;
+}
+
+bool WorkerSession::has_result() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return result_.has_value();
 }
 
 void WorkerSessions::Add(const std::shared_ptr<WorkerSession>& session) {

@@ -40,6 +40,11 @@ class WorkerSession {
   WorkerSession(std::string secret, RunAttempt* attempt, drum::v1::WorkAssignment assignment);
 
   const std::string& run_id() const { return attempt_->run().id; }
+  // Called by Attach before the assignment is sent (with the session's lock
+  // held; it must not call back into the session); a non-OK status refuses the
+  // worker. The Slurm executor marks the run RUNNING here (its job started).
+  // Set before the session is registered.
+  void SetOnAttach(std::function<Status()> on_attach) { on_attach_ = std::move(on_attach); }
   // Constant-time comparison with the session's secret.
   bool SecretMatches(const std::string& secret) const;
 
@@ -68,11 +73,16 @@ class WorkerSession {
   // still feeding it is cut off).
   void Abandon();
   bool ever_attached() const;
+  // A worker attached and its stream has ended (its result, if any, is in).
+  bool finished() const;
+  // The worker sent its result.
+  bool has_result() const;
 
  private:
   const std::string secret_;
   RunAttempt* const attempt_;
   const drum::v1::WorkAssignment assignment_;
+  std::function<Status()> on_attach_;
 
   std::mutex feed_mu_;  // held while the handler feeds the attempt
   bool abandoned_ = false;  // GUARDED_BY(feed_mu_)

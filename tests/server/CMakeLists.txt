@@ -8,6 +8,7 @@ add_executable(server_tests
   run_hub_test.cc
   worker_pool_test.cc
   scene_conversion_test.cc
+  slurm_executor_test.cc
   sweep_coordinator_test.cc
   stream_limits_test.cc
   sweep_integration_test.cc
@@ -23,3 +24,15 @@ target_compile_definitions(server_tests PRIVATE
 add_dependencies(server_tests drumsimd drumsim)
 drum_warnings(server_tests)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+
+# slurm_tests: drumsimd --executor slurm against a real Slurm (the tools on
+# PATH; ci/slurm-single-node.sh up). They skip without sbatch. Label: slurm.
+add_executable(slurm_tests slurm_integration_test.cc test_util.cc)
+target_include_directories(slurm_tests PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(slurm_tests PRIVATE drum_server drum_client GTest::gtest_main Threads::Threads)
+target_compile_definitions(slurm_tests PRIVATE
+  DRUMSIMD_PATH="$<TARGET_FILE:drumsimd>"
+  DRUMSIM_PATH="$<TARGET_FILE:drumsim>")
+add_dependencies(slurm_tests drumsimd drumsim)
+drum_warnings(slurm_tests)
+gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS slurm)

@@ -1,0 +1,245 @@
+// Integration tests of `drumsimd --executor slurm` on a real Slurm cluster:
+// the ordinary client tools (sbatch, squeue, scancel, scontrol) on PATH, e.g.
+// the one-node cluster of ci/slurm-single-node.sh (`bash ci/slurm-single-node.sh
+// up`). Without sbatch on PATH every test skips with a message. CTest label
+// `slurm` (.ci/run fails if they were skipped there).
+//
+// The daemon, its store and its shared directory are in a temp dir of this
+// machine; on the one-node cluster the jobs run here too, as the same user, so
+// the worker binary (DRUMSIMD_PATH) and the shared directory are reachable at
+// the same paths, and 127.0.0.1 is the advertised address.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/drum_client.h"
+#include "server/slurm_cli.h"
+#include "tests/server/test_util.h"
+
+namespace drum::server_test {
+namespace {
+
+using client::DrumClient;
+using RunMsg = drum::v1::Run;
+using drum::v1::Sample;
+
+bool HaveSlurm() {
+  StatusOr<server::CommandResult> r = server::RunCommand({"sh", "-c", "command -v sbatch"}, 10);
+  return r.ok() && r->exit_code == 0;
+}
+
+// squeue's state of a job ("" if Slurm no longer shows it).
+std::string JobState(const std::string& job) {
+  server::SlurmCli cli{server::SlurmCli::Options()};
+  StatusOr<std::map<std::string, server::SlurmJobInfo>> q = cli.Queue({job});
+  if (!q.ok() || q->count(job) == 0) return "";
+  return q->at(job).state;
+}
+
+class SlurmIntegrationTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!HaveSlurm()) GTEST_SKIP() << "sbatch is not on PATH: no Slurm here (bash ci/slurm-single-node.sh up)";
+  }
+  void TearDown() override {
+    for (auto* d : {&local_, &slurm_}) {
+      if (HasFailure() && *d) std::fprintf(stderr, "--- drumsimd log ---\n%s\n", (*d)->Log().c_str());
+    }
+  }
+
+  void StartSlurmDaemon(std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {"--executor", "slurm", "--shared-dir", slurm_dir_.File("shared"),
+                                     "--slurm-poll-interval", "1", "--no-reuse-results",
+                                     "--checkpoint-interval", "1"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    slurm_ = std::make_unique<DaemonProcess>(slurm_dir_.path(), args);
+    slurm_->Start();
+    ASSERT_TRUE(slurm_->WaitServing(20)) << slurm_->Log();
+  }
+  void StartLocalDaemon() {
+    local_ = std::make_unique<DaemonProcess>(local_dir_.path(),
+                                             std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
+    local_->Start();
+    ASSERT_TRUE(local_->WaitServing(20)) << local_->Log();
+  }
+
+  static DrumClient Client(const DaemonProcess& d) {
+    DrumClient::Options o;
+    o.server = d.address();
+    o.timeout_seconds = 10;
+    return DrumClient(o);
+  }
+  static RunMsg Create(const DaemonProcess& d, const nlohmann::json& scene) {
+    drum::v1::CreateRunRequest request;
+    request.set_scene_json(scene.dump());
+    StatusOr<RunMsg> run = Client(d).CreateRun(request);
+    EXPECT_TRUE(run.ok()) << run.status().ToString();
+    return run.ok() ? *run : RunMsg();
+  }
+  static RunMsg WaitFor(const DaemonProcess& d, const std::string& id, const std::function<bool(const RunMsg&)>& pred,
+                        double seconds = 60) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    RunMsg last;
+    while (std::chrono::steady_clock::now() < end) {
+      StatusOr<RunMsg> r = Client(d).GetRun(id);
+      if (r.ok()) {
+        last = *r;
+        if (pred(last)) return last;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return last;
+  }
+  // Watches the run to its end; `on_sample` sees each sample as it arrives
+  // (with the run's state from GetRun at that moment, for live checks).
+  static std::vector<Sample> Watch(const DaemonProcess& d, const std::string& id, StatusOr<RunMsg>* final_run,
+                                   const std::function<bool(const Sample&)>& on_sample = nullptr) {
+    std::vector<Sample> samples;
+    drum::v1::WatchRunRequest request;
+    request.set_run_id(id);
+    *final_run = Client(d).WatchRun(
+        request,
+        [&](const drum::v1::WatchRunResponse& e) {
+          if (e.has_sample()) {
+            samples.push_back(e.sample());
+            if (on_sample && !on_sample(e.sample())) return false;
+          }
+          return true;
+        },
+        /*deadline_seconds=*/180);
+    return samples;
+  }
+
+  TempDir local_dir_, slurm_dir_;
+  std::unique_ptr<DaemonProcess> local_, slurm_;
+};
+
+// The engine is deterministic: the same scene through Slurm and through the
+// local pool stores the same samples, bit for bit; the run records its job.
+TEST_F(SlurmIntegrationTest, ARunThroughSlurmSucceedsWithTheSamplesOfTheLocalExecutor) {
+  const nlohmann::json scene = TinyScene(0.2, 0.002);
+  StartLocalDaemon();
+  RunMsg local_run = Create(*local_, scene);
+  StatusOr<RunMsg> local_final = Status::Internal("");
+  std::vector<Sample> local_samples = Watch(*local_, local_run.id(), &local_final);
+  ASSERT_TRUE(local_final.ok()) << local_final.status().ToString();
+  ASSERT_EQ(local_final->state(), drum::v1::RUN_STATE_SUCCEEDED);
+  ASSERT_EQ(local_samples.size(), 100u);
+
+  StartSlurmDaemon();
+  RunMsg run = Create(*slurm_, scene);
+  StatusOr<RunMsg> final_run = Status::Internal("");
+  std::vector<Sample> samples = Watch(*slurm_, run.id(), &final_run);
+  ASSERT_TRUE(final_run.ok()) << final_run.status().ToString();
+  EXPECT_EQ(final_run->state(), drum::v1::RUN_STATE_SUCCEEDED) << final_run->failure_reason();
+  StatusOr<RunMsg> got = Client(*slurm_).GetRun(run.id());
+  ASSERT_TRUE(got.ok());
+  EXPECT_FALSE(got->slurm_job_id().empty());
+  EXPECT_EQ(got->worker(), "slurm job " + got->slurm_job_id());
+  ASSERT_EQ(samples.size(), local_samples.size());
+  for (size_t k = 0; k < samples.size(); ++k) {
+    ASSERT_EQ(samples[k].SerializeAsString(), local_samples[k].SerializeAsString()) << "sample " << k;
+  }
+  // And what the store kept (a second watch of the finished run reads it).
+  StatusOr<RunMsg> again = Status::Internal("");
+  std::vector<Sample> stored = Watch(*slurm_, run.id(), &again);
+  ASSERT_EQ(stored.size(), local_samples.size());
+  for (size_t k = 0; k < stored.size(); ++k) {
+    ASSERT_EQ(stored[k].SerializeAsString(), local_samples[k].SerializeAsString()) << "stored sample " << k;
+  }
+}
+
+// WatchRun of a run executing in a Slurm job streams its samples live; a
+// cancel stops the worker and ends the job.
+TEST_F(SlurmIntegrationTest, WatchStreamsARunExecutingInSlurmLiveAndCancelEndsItsJob) {
+  StartSlurmDaemon();
+  RunMsg run = Create(*slurm_, TinyScene(1000, 0.01));  // would take minutes
+  int live = 0;
+  std::string job;
+  StatusOr<RunMsg> final_run = Status::Internal("");
+  std::thread canceller;
+  std::vector<Sample> samples = Watch(*slurm_, run.id(), &final_run, [&](const Sample&) {
+    if (live < 5) {
+      StatusOr<RunMsg> now = Client(*slurm_).GetRun(run.id());
+      if (now.ok() && now->state() == drum::v1::RUN_STATE_RUNNING) {
+        job = now->slurm_job_id();
+        ++live;
+        if (live == 5) {
+          canceller = std::thread([&] { EXPECT_TRUE(Client(*slurm_).CancelRun(run.id()).ok()); });
+        }
+      }
+    }
+    return true;
+  });
+  if (canceller.joinable()) canceller.join();
+  EXPECT_EQ(live, 5) << "samples arrived while the run was RUNNING in Slurm";
+  ASSERT_FALSE(job.empty());
+  ASSERT_TRUE(final_run.ok()) << final_run.status().ToString();
+  EXPECT_EQ(final_run->state(), drum::v1::RUN_STATE_CANCELLED);
+  EXPECT_GE(samples.size(), 5u);
+  // The job ends (the worker stopped, or scancel).
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  std::string state;
+  while (std::chrono::steady_clock::now() < end) {
+    state = JobState(job);
+    if (state.empty() || server::IsFinishedSlurmState(state)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  EXPECT_TRUE(state.empty() || server::IsFinishedSlurmState(state)) << "job " << job << " is " << state;
+}
+
+// A job held pending (--begin in an hour) is QUEUED with its job id; its
+// cancel scancels it.
+TEST_F(SlurmIntegrationTest, CancelOfAPendingJobScancelsIt) {
+  StartSlurmDaemon({"--slurm-extra-args", "--begin=now+3600"});
+  RunMsg run = Create(*slurm_, TinyScene(0.05, 0.01));
+  RunMsg pending = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return !r.slurm_job_id().empty(); }, 30);
+  ASSERT_FALSE(pending.slurm_job_id().empty());
+  EXPECT_EQ(pending.state(), drum::v1::RUN_STATE_QUEUED);
+  EXPECT_EQ(JobState(pending.slurm_job_id()), "PENDING");
+  StatusOr<RunMsg> cancelled = Client(*slurm_).CancelRun(run.id());
+  ASSERT_TRUE(cancelled.ok()) << cancelled.status().ToString();
+  EXPECT_EQ(cancelled->state(), drum::v1::RUN_STATE_CANCELLED);
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  std::string state = "PENDING";
+  while (std::chrono::steady_clock::now() < end && state == "PENDING") {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    state = JobState(pending.slurm_job_id());
+  }
+  EXPECT_TRUE(state.empty() || state == "CANCELLED") << state;
+}
+
+// kill -9 of the daemon while its job runs: the restart scancels the job
+// (its worker's stream is gone) and runs the run again from its checkpoint;
+// it SUCCEEDS with every sample, none twice.
+TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartFinishesTheRun) {
+  StartSlurmDaemon();
+  RunMsg run = Create(*slurm_, TinyScene(60, 0.1));  // several wall seconds
+  RunMsg running = WaitFor(*slurm_, run.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 100;
+  });
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING);
+  const std::string first_job = running.slurm_job_id();
+  slurm_->Signal(SIGKILL);
+  slurm_->Wait(10);
+  slurm_->Start();
+  ASSERT_TRUE(slurm_->WaitServing(20)) << slurm_->Log();
+  RunMsg done = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
+                        120);
+  EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
+  EXPECT_NE(done.slurm_job_id(), first_job);
+  EXPECT_EQ(done.interruptions(), 1);
+  EXPECT_EQ(done.sample_count(), 600);
+  StatusOr<RunMsg> final_run = Status::Internal("");
+  std::vector<Sample> samples = Watch(*slurm_, run.id(), &final_run);
+  ASSERT_EQ(samples.size(), 600u);
+  for (size_t k = 0; k < samples.size(); ++k) ASSERT_EQ(samples[k].index(), static_cast<int64_t>(k));
+}
+
+}  // namespace
+}  // namespace drum::server_test
