@@ -74,5 +74,41 @@ TEST(DaemonConfigTest, BadInputExitsWithUsageCode) {
   EXPECT_NE(help.message.find("--queue-limit"), std::string::npos);
 }
 
+TEST(DaemonConfigTest, SlurmExecutorNeedsASharedDirAndAnAdvertisedAddress) {
+  DaemonArgs local = ParseDaemonArgs({"drumsimd", "--store", "/data/x.db"});
+  ASSERT_FALSE(local.exit_now) << local.message;
+  EXPECT_EQ(local.config.executor, "local");
+  EXPECT_EQ(local.config.checkpoints, "/data/checkpoints");
+
+  DaemonArgs bad = ParseDaemonArgs({"drumsimd", "--executor", "pbs"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.message.find("executor: \"pbs\" is not one of local, slurm"), std::string::npos) << bad.message;
+
+  DaemonArgs no_dir = ParseDaemonArgs({"drumsimd", "--executor", "slurm"});
+  EXPECT_EQ(no_dir.exit_code, 2);
+  EXPECT_NE(no_dir.message.find("--shared-dir"), std::string::npos) << no_dir.message;
+
+  DaemonArgs no_addr = ParseDaemonArgs(
+      {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--listen", "0.0.0.0:50051", "--insecure"});
+  EXPECT_EQ(no_addr.exit_code, 2);
+  EXPECT_NE(no_addr.message.find("--advertise"), std::string::npos) << no_addr.message;
+
+  DaemonArgs time = ParseDaemonArgs(
+      {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--slurm-time", "-1"});
+  EXPECT_EQ(time.exit_code, 2);
+  EXPECT_NE(time.message.find("slurm_time: -1 minutes is out of range"), std::string::npos) << time.message;
+
+  DaemonArgs ok = ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--store",
+                                   "/data/x.db", "--slurm-partition", "ci", "--slurm-max-concurrent", "4"});
+  ASSERT_FALSE(ok.exit_now) << ok.message;
+  EXPECT_EQ(ok.config.executor, "slurm");
+  EXPECT_EQ(ok.config.slurm_partition, "ci");
+  EXPECT_EQ(ok.config.slurm_max_concurrent, 4);
+  // The jobs need the beds and checkpoints: by default in the shared directory.
+  EXPECT_EQ(ok.config.bed_cache, "/shared/beds");
+  EXPECT_EQ(ok.config.checkpoints, "/shared/checkpoints");
+  EXPECT_EQ(ok.config.snapshots, "/shared/snapshots");
+}
+
 }  // namespace
 }  // namespace drum::server
