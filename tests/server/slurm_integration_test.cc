@@ -241,5 +241,64 @@ TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartFinishes
   for (size_t k = 0; k < samples.size(); ++k) ASSERT_EQ(samples[k].index(), static_cast<int64_t>(k));
 }
 
+// A job killed by Slurm mid-run (`scancel --full --signal=KILL`): the run is
+// requeued and a new job continues it from its last checkpoint to the end.
+TEST_F(SlurmIntegrationTest, AJobKilledBySlurmMidRunIsRequeuedAndResumesFromItsCheckpoint) {
+  StartSlurmDaemon();
+  RunMsg run = Create(*slurm_, TinyScene(60, 0.1));
+  RunMsg running = WaitFor(*slurm_, run.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 150;
+  });
+  ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING);
+  const std::string first_job = running.slurm_job_id();
+  StatusOr<server::CommandResult> killed =
+      server::RunCommand({"scancel", "--full", "--signal=KILL", first_job}, 30);
+  ASSERT_TRUE(killed.ok() && killed->exit_code == 0) << (killed.ok() ? killed->err : killed.status().ToString());
+  RunMsg done = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
+                        120);
+  EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
+  EXPECT_NE(done.slurm_job_id(), first_job);
+  // Slurm delivers a catchable signal first (the worker then checkpoints and
+  // stops itself: not an interruption) or the worker dies (one interruption).
+  EXPECT_LE(done.interruptions(), 1);
+  EXPECT_GT(done.summary().resumed_from_step(), 0) << "continued from its checkpoint";
+  EXPECT_EQ(done.sample_count(), 600);
+}
+
+// A sweep through Slurm (each point one job) stores the Delta K_min of every
+// point exactly as the same sweep on the local pool.
+TEST_F(SlurmIntegrationTest, ASweepThroughSlurmStoresTheDeltaKMinOfTheLocalPool) {
+  drum::v1::CreateSweepRequest request;
+  request.set_scene_json(TinyScene(3.0, 0.01).dump());
+  drum::v1::Forcing* f = request.add_forcings();
+  f->set_amplitude(0);
+  f->set_frequency(120);
+  f->set_label("a");
+  for (double w : {2.0, 4.0, 6.0}) request.add_omega_rpm(w);
+  auto run_sweep = [&](const DaemonProcess& d) {
+    StatusOr<drum::v1::Sweep> created = Client(d).CreateSweep(request);
+    EXPECT_TRUE(created.ok()) << created.status().ToString();
+    if (!created.ok()) return drum::v1::Sweep();
+    StatusOr<drum::v1::Sweep> final_sweep =
+        Client(d).WatchSweep(created->id(), [](const drum::v1::WatchSweepResponse&) { return true; }, 180);
+    EXPECT_TRUE(final_sweep.ok()) << final_sweep.status().ToString();
+    return final_sweep.ok() ? *final_sweep : drum::v1::Sweep();
+  };
+  StartLocalDaemon();
+  const drum::v1::Sweep local = run_sweep(*local_);
+  StartSlurmDaemon();
+  const drum::v1::Sweep slurm = run_sweep(*slurm_);
+  ASSERT_EQ(local.points_size(), 3);
+  ASSERT_EQ(slurm.points_size(), 3);
+  for (int p = 0; p < 3; ++p) {
+    EXPECT_EQ(slurm.points(p).run_state(), drum::v1::RUN_STATE_SUCCEEDED) << p;
+    ASSERT_EQ(slurm.points(p).has_delta_k_min(), local.points(p).has_delta_k_min()) << p;
+    EXPECT_EQ(slurm.points(p).delta_k_min(), local.points(p).delta_k_min()) << "point " << p << ", bit for bit";
+    StatusOr<RunMsg> r = Client(*slurm_).GetRun(slurm.points(p).run_id());
+    ASSERT_TRUE(r.ok());
+    EXPECT_FALSE(r->slurm_job_id().empty()) << "point " << p << " ran as a Slurm job";
+  }
+}
+
 }  // namespace
 }  // namespace drum::server_test
