@@ -105,6 +105,13 @@ ALTER TABLE samples ADD COLUMN contacts_per_particle REAL;
 ALTER TABLE samples ADD COLUMN wall_contacts_per_particle REAL;
 )sql";
 
+// Version 6: the Slurm job (drumsimd --executor slurm) that holds or last held
+// the run; '' for runs of the local executor. A QUEUED run with a job id is
+// pending in Slurm and is not claimed again (RunStore::ClaimNextQueued).
+constexpr const char kSchemaV6[] = R"sql(
+ALTER TABLE runs ADD COLUMN slurm_job_id TEXT NOT NULL DEFAULT '';
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -171,6 +178,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 4:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 5, kSchemaV5));
+      if (target_version == 5) return Status::Ok();
+      [[fallthrough]];
+    case 5:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 6, kSchemaV6));
       [[fallthrough]];
     case kSchemaVersion:
       break;
