@@ -88,6 +88,15 @@ inline bool IsTerminalState(drum::v1::RunState state) {
 
 inline int Fail(const Status& s) {
   std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
+  // A refused or unreachable daemon: say what to do (the address tried is in
+  // gRPC's message).
+  if (s.code() == StatusCode::kUnavailable &&
+      (s.message().find("connect") != std::string::npos || s.message().find("unavailable") != std::string::npos)) {
+    std::fprintf(stderr,
+                 "drumsim: no drumsimd answered there. Point the client at a daemon with --server HOST:PORT "
+                 "(or unix:PATH), or DRUMSIM_SERVER; start one with `drumsimd --listen 127.0.0.1:50051` "
+                 "(docs/service.md)\n");
+  }
   return ExitCodeFor(s);
 }
 

@@ -18,6 +18,7 @@
 #include <memory>
 #include <mutex>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -974,6 +975,14 @@ TEST_F(CliTest, WaitAndCancelTakeSeveralRunsAndBothBinariesHaveVersion) {
   EXPECT_NE(out.find(slow), std::string::npos) << out;
   EXPECT_EQ(Drumsim("wait " + a + " " + slow, &out), 4) << "the worst of SUCCEEDED and CANCELLED";
   EXPECT_EQ(Drumsim("wait " + a + " --timeout nan", &out), 2) << "a usage error";
+
+  // A refused connection says what to do.
+  EXPECT_EQ(Drumsim("list --timeout 2", &out, "127.0.0.1:" + std::to_string(FreePort())), 1);
+  std::ifstream err(dir_.File("cli.err"));
+  std::stringstream text;
+  text << err.rdbuf();
+  EXPECT_NE(text.str().find("DRUMSIM_SERVER"), std::string::npos) << text.str();
+  EXPECT_NE(text.str().find("drumsimd --listen"), std::string::npos) << text.str();
 }
 
 }  // namespace
