@@ -9,6 +9,8 @@
 // the worker binary (DRUMSIMD_PATH) and the shared directory are reachable at
 // the same paths, and 127.0.0.1 is the advertised address.
 #include <gtest/gtest.h>
+#include <cstdlib>
+#include <unistd.h>
 #include <signal.h>
 
 #include <chrono>
@@ -28,9 +30,18 @@ using client::DrumClient;
 using RunMsg = drum::v1::Run;
 using drum::v1::Sample;
 
-bool HaveSlurm() {
+// "" when a Slurm cluster answers here, else why not (the skip message). The
+// client tools alone are not enough: without a readable slurm.conf every
+// command retries for 60 s, and with one but no controller it fails.
+std::string WhyNoSlurm() {
   StatusOr<server::CommandResult> r = server::RunCommand({"sh", "-c", "command -v sbatch"}, 10);
-  return r.ok() && r->exit_code == 0;
+  if (!r.ok() || r->exit_code != 0) return "sbatch is not on PATH";
+  const char* conf = std::getenv("SLURM_CONF");
+  const std::string path = conf != nullptr && conf[0] != '\0' ? conf : "/etc/slurm/slurm.conf";
+  if (access(path.c_str(), R_OK) != 0) return "no readable " + path;
+  r = server::RunCommand({"sinfo", "-h", "-o", "%T"}, 15);
+  if (!r.ok() || r->exit_code != 0) return "sinfo does not answer (no controller running)";
+  return "";
 }
 
 // squeue's state of a job ("" if Slurm no longer shows it).
@@ -44,7 +55,8 @@ std::string JobState(const std::string& job) {
 class SlurmIntegrationTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!HaveSlurm()) GTEST_SKIP() << "sbatch is not on PATH: no Slurm here (bash ci/slurm-single-node.sh up)";
+    static const std::string why = WhyNoSlurm();
+    if (!why.empty()) GTEST_SKIP() << "no Slurm here: " << why << " (bash ci/slurm-single-node.sh up)";
   }
   void TearDown() override {
     for (auto* d : {&local_, &slurm_}) {
