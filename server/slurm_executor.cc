@@ -308,24 +308,9 @@ Status SlurmExecutor::Submit(const storage::RunRecord& run) {
     std::error_code ec;
     std::filesystem::create_directories(snapshot_dir, ec);
   }
-  drum::v1::WorkAssignment assignment;
-  assignment.set_scene_json(run.scene_json);
-  assignment.set_bed_cache_dir(options_.bed_cache_dir);
-  assignment.set_snapshot_dir(snapshot_dir);
-  assignment.set_checkpoint_path(CheckpointPath(id));
-  assignment.set_checkpoint_interval(options_.checkpoint_interval);
-  assignment.set_progress_interval(options_.progress_interval);
-  assignment.set_batch_samples(1);  // live: each sample reaches the watchers at once
-  if (options_.cost_limits) {
-    const engine::CostLimits& c = *options_.cost_limits;
-    drum::v1::CostLimits* m = assignment.mutable_cost_limits();
-    m->set_max_particle_steps(c.max_particle_steps);
-    m->set_max_samples(c.max_samples);
-    m->set_max_snapshots(c.max_snapshots);
-    m->set_max_grid_bytes(c.max_grid_bytes);
-    m->set_max_explicit_particles(c.max_explicit_particles);
-    m->set_max_json_depth(c.max_json_depth);
-  }
+  const drum::v1::WorkAssignment assignment =
+      MakeWorkAssignment(run.scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
+                         options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   job->session = std::make_shared<WorkerSession>(secret, job->attempt.get(), assignment);
   // The worker's hello: its job has started. It may come before sbatch has
   // returned here; it then waits until the job id is recorded.

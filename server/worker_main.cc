@@ -21,6 +21,7 @@
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "server/run_conversion.h"
+#include "server/worker_session.h"
 
 namespace drum::server {
 
@@ -193,17 +194,7 @@ int RunWorker(const WorkerArgs& args) {
   stream.StartReader();
 
   drum::v1::WorkerResult result;
-  std::optional<engine::CostLimits> limits;
-  if (assignment.has_cost_limits()) {
-    const drum::v1::CostLimits& m = assignment.cost_limits();
-    limits.emplace();
-    limits->max_particle_steps = m.max_particle_steps();
-    limits->max_samples = m.max_samples();
-    limits->max_snapshots = m.max_snapshots();
-    limits->max_grid_bytes = m.max_grid_bytes();
-    limits->max_explicit_particles = m.max_explicit_particles();
-    limits->max_json_depth = m.max_json_depth();
-  }
+  const std::optional<engine::CostLimits> limits = CostLimitsOf(assignment);
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(assignment.scene_json());
   if (!scene.ok()) {
     result.set_status_code(static_cast<int32_t>(scene.status().code()));

@@ -277,24 +277,9 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
 AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::string& snapshot_dir,
                                         RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active) {
   const std::string& id = attempt->run().id;
-  drum::v1::WorkAssignment assignment;
-  assignment.set_scene_json(attempt->run().scene_json);
-  assignment.set_bed_cache_dir(options_.bed_cache_dir);
-  assignment.set_snapshot_dir(snapshot_dir);
-  assignment.set_checkpoint_path(CheckpointPath(id));
-  assignment.set_checkpoint_interval(options_.checkpoint_interval);
-  assignment.set_progress_interval(options_.progress_interval);
-  assignment.set_batch_samples(1);  // live: each sample reaches the watchers at once
-  if (options_.cost_limits) {
-    const engine::CostLimits& c = *options_.cost_limits;
-    drum::v1::CostLimits* m = assignment.mutable_cost_limits();
-    m->set_max_particle_steps(c.max_particle_steps);
-    m->set_max_samples(c.max_samples);
-    m->set_max_snapshots(c.max_snapshots);
-    m->set_max_grid_bytes(c.max_grid_bytes);
-    m->set_max_explicit_particles(c.max_explicit_particles);
-    m->set_max_json_depth(c.max_json_depth);
-  }
+  const drum::v1::WorkAssignment assignment =
+      MakeWorkAssignment(attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
+                         options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);
