@@ -31,15 +31,10 @@ void OnSigint(int) {
   g_interrupted.store(true, std::memory_order_release);
 }
 
-std::string DefaultBedCache() {
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/drumsim/beds";
-  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/drumsim/beds";
-  return "/tmp/drumsim-beds";
-}
-
 struct RunArgs {
   std::string scene_file;
   std::vector<std::string> overrides;
+  std::string preset;  // "" or "study" (LoadSceneJson)
   std::string out_dir = "drumsim-out";
   std::string bed_cache = DefaultBedCache();
   bool no_cache = false;
@@ -101,7 +96,7 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
 int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache);
 
 int RunLocal(const RunArgs& args) {
-  StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
+  StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides, args.preset);
   if (!sj.ok()) {
     std::cerr << "drumsim run: " << sj.status().message() << '\n';
     return 2;
@@ -379,6 +374,7 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--scene", args->scene_file, "Scene JSON file (docs/scene.md); missing keys take the paper's defaults");
   run->add_option("--set", args->overrides, "Override a scene key: key.path=value (SI units; drum.omega_rpm in rpm)")
       ->take_all()->allow_extra_args(false);
+  run->add_option("--preset", args->preset, kScenePresetHelp)->check(CLI::IsMember({"study"}));
   run->add_option("--out", args->out_dir, "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");

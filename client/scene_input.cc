@@ -1,5 +1,6 @@
 #include "client/scene_input.h"
 
+#include <cstdlib>
 #include <fstream>
 #include <utility>
 
@@ -8,8 +9,17 @@
 
 namespace drum::client {
 
+std::string DefaultBedCache() {
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/drumsim/beds";
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/drumsim/beds";
+  return "/tmp/drumsim-beds";
+}
+
 StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
-                                       const std::vector<std::string>& overrides) {
+                                       const std::vector<std::string>& overrides, const std::string& preset) {
+  if (!preset.empty() && preset != "study") {
+    return Status::InvalidArgument("--preset: value \"" + engine::EchoText(preset) + "\" is not allowed; allowed study");
+  }
   nlohmann::json j = nlohmann::json::object();
   if (!scene_file.empty()) {
     std::ifstream in(scene_file, std::ios::binary);
@@ -40,6 +50,7 @@ StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
   for (const std::string& o : overrides) {
     DRUM_RETURN_IF_ERROR(engine::ApplySceneOverride(o, &j));
   }
+  if (preset == "study") DRUM_RETURN_IF_ERROR(engine::ApplyStudyProtocol(&j));
   return j;
 }
 

@@ -19,10 +19,22 @@ inline constexpr size_t kMaxSceneFileBytes = size_t{64} << 20;
 
 // Reads FILE (if non-empty) as a JSON object, at most kMaxSceneFileBytes and
 // nested at most engine::kDefaultMaxJsonDepth deep (engine/bounded_json.h), and
-// applies each override in order. INVALID_ARGUMENT naming the file (and the cap)
-// or the assignment on failure.
+// applies each override in order, then the preset ("" none, "study":
+// engine::ApplyStudyProtocol, whose keys win over the file and the overrides).
+// INVALID_ARGUMENT naming the file (and the cap), the assignment or the preset
+// on failure.
 StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
-                                       const std::vector<std::string>& overrides);
+                                       const std::vector<std::string>& overrides,
+                                       const std::string& preset = "");
+
+// The local commands' settled-bed cache: $XDG_CACHE_HOME/drumsim/beds, else
+// ~/.cache/drumsim/beds, else /tmp/drumsim-beds.
+std::string DefaultBedCache();
+
+// The --preset option's help text (run, submit, scene check, vibration-response).
+inline constexpr const char* kScenePresetHelp =
+    "study: the study's protocol, overriding the scene file and --set for these keys: a level "
+    "settled bed without pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]";
 
 }  // namespace drum::client
 

@@ -97,12 +97,31 @@ void PrintRunText(const drum::v1::Run& run) {
   }
   if (run.has_summary()) {
     const auto& s = run.summary();
-    if (s.has_delta_k_min()) std::printf("delta_k_min: %.6g J\n", s.delta_k_min());
+    if (s.has_delta_k_min()) {
+      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(), s.delta_k_min_definition().empty() ? "" : " (",
+                  s.delta_k_min_definition().c_str(), s.delta_k_min_definition().empty() ? "" : ")");
+    }
+    if (s.has_delta_k_min_lowest()) {
+      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n", s.delta_k_min_lowest(),
+                  s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(), static_cast<long long>(s.gaps()));
+    }
+    if (s.has_vibration_floor()) {
+      std::printf("vibration floor: %.6g J", s.vibration_floor());
+      if (s.has_vibration_response_ratio()) {
+        std::printf(" (%.3g x a bed following the walls rigidly)", s.vibration_response_ratio());
+      }
+      std::printf("\n");
+    }
     if (!s.regime().empty()) {
       std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
                   static_cast<long long>(s.avalanche_count()));
       if (s.has_mean_avalanche_period()) std::printf(", mean period %.3g s", s.mean_avalanche_period());
       std::printf(")\n");
+      if (!s.regime_strict().empty()) {
+        std::printf("  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
+                    s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
+                    static_cast<long long>(s.gaps()));
+      }
     }
     if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
       std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n", s.surface_angle_before(),
@@ -296,7 +315,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         app.add_subcommand("submit", "queue a run on drumsimd; prints its id on the first line");
     auto common = std::make_shared<Common>();
     struct Args {
-      std::string scene_file, request_id;
+      std::string scene_file, request_id, preset;
       std::vector<std::string> sets;
       bool watch = false, wait = false;
     };
@@ -304,12 +323,13 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     AddCommon(sub, common);
     sub->add_option("--scene", args->scene_file, "scene JSON file (docs/scene.md)");
     sub->add_option("--set", args->sets, "override a scene key: key.path=value (repeatable)");
+    sub->add_option("--preset", args->preset, kScenePresetHelp)->check(CLI::IsMember({"study"}));
     sub->add_option("--request-id", args->request_id,
                     "idempotency key: a retry returns the same run");
     auto* watch = sub->add_flag("--watch", args->watch, "follow the run live until it ends");
     sub->add_flag("--wait", args->wait, "wait silently until the run ends")->excludes(watch);
     sub->callback([common, args, exit_code] {
-      StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
+      StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets, args->preset);
       if (!scene.ok()) {
         *exit_code = Fail(scene.status());
         return;

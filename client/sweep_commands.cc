@@ -17,6 +17,8 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <numbers>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -226,27 +228,30 @@ void PrintSweepText(const drum::v1::Sweep& s) {
               s.failure_reason().empty() ? "" : ": ", s.failure_reason().c_str());
   std::printf("owner:     %s\n", s.owner().empty() ? "-" : s.owner().c_str());
   if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
+  const int seeds = std::max(1, s.seeds());
   std::printf(
-      "points:    %d = %d forcings x %d speeds (%d succeeded, %d failed, %d cancelled, %d "
+      "points:    %d = %d forcings x %d speeds x %d seed%s (%d succeeded, %d failed, %d cancelled, %d "
       "running, %d queued)\n\n",
-      s.points_size(), s.forcings_size(), s.omega_rpm_size(), counts[drum::v1::RUN_STATE_SUCCEEDED],
-      counts[drum::v1::RUN_STATE_FAILED], counts[drum::v1::RUN_STATE_CANCELLED],
-      counts[drum::v1::RUN_STATE_RUNNING], counts[drum::v1::RUN_STATE_QUEUED]);
-  std::printf("%5s %-8s %8s %6s %7s  %-10s %13s  %-10s %s\n", "POINT", "FORCING", "A_um", "f_Hz",
-              "OMEGA", "STATE", "DELTA_K_MIN_J", "REGIME", "RUN");
+      s.points_size(), s.forcings_size(), s.omega_rpm_size(), seeds, seeds == 1 ? "" : "s",
+      counts[drum::v1::RUN_STATE_SUCCEEDED], counts[drum::v1::RUN_STATE_FAILED],
+      counts[drum::v1::RUN_STATE_CANCELLED], counts[drum::v1::RUN_STATE_RUNNING],
+      counts[drum::v1::RUN_STATE_QUEUED]);
+  std::printf("%5s %-8s %8s %6s %7s %5s  %-10s %13s  %-10s %-10s %s\n", "POINT", "FORCING", "A_um", "f_Hz",
+              "OMEGA", "SEED", "STATE", "DELTA_K_MIN_J", "REGIME", "STRICT", "RUN");
   for (const auto& p : s.points()) {
     std::string state = StateName(p.run_state());
     if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress() &&
         p.progress().end_time() > 0) {
       state += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
     }
-    std::printf("%5d %-8s %8.4g %6.4g %7.4g  %-10s %13s  %-10s %s%s%s\n", p.index(),
+    std::printf("%5d %-8s %8.4g %6.4g %7.4g %5llu  %-10s %13s  %-10s %-10s %s%s%s\n", p.index(),
                 ForcingName(s, p.forcing_index()).c_str(), AmplitudeUm(s, p.forcing_index()),
                 p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
                                                       : kNaN,
-                p.omega_rpm(), state.c_str(),
+                p.omega_rpm(), static_cast<unsigned long long>(p.seed()), state.c_str(),
                 p.has_delta_k_min() ? Num(p.delta_k_min(), 4).c_str() : "-",
-                p.regime().empty() ? "-" : p.regime().c_str(), p.run_id().c_str(),
+                p.regime().empty() ? "-" : p.regime().c_str(),
+                p.regime_strict().empty() ? "-" : p.regime_strict().c_str(), p.run_id().c_str(),
                 p.failure_reason().empty() ? "" : "  ", p.failure_reason().c_str());
   }
   PrintOmegaCTable(s);
@@ -413,6 +418,102 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   return kExitOk;
 }
 
+// The Delta K_min of point `p` by definition `def` ("lowest", "gap_mean",
+// "gap_median"; "stored" = delta_k_min as the run chose it), if it has one.
+std::optional<double> PointValue(const drum::v1::SweepPoint& p, const std::string& def) {
+  if (p.run_state() != drum::v1::RUN_STATE_SUCCEEDED) return std::nullopt;
+  if (def == "lowest") {
+    if (p.has_delta_k_min_lowest()) return p.delta_k_min_lowest();
+    // Runs stored before the definitions existed: their delta_k_min was the lowest.
+    return p.has_delta_k_min() && !p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min()) : std::nullopt;
+  }
+  if (def == "gap_mean") return p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min_gap_mean()) : std::nullopt;
+  if (def == "gap_median") {
+    return p.has_delta_k_min_gap_median() ? std::optional(p.delta_k_min_gap_median()) : std::nullopt;
+  }
+  return p.has_delta_k_min() ? std::optional(p.delta_k_min()) : std::nullopt;
+}
+
+// `sweep refit`: the Omega_c hinge fit of every forcing redone from the stored
+// points with each Delta K_min definition (all seeds together) and either
+// regime test for the veto; optionally the points and fits as CSV.
+int RefitSweep(DrumClient& client, const std::string& id, const std::vector<std::string>& definitions,
+               const std::string& regime_test, const std::string& points_csv, const std::string& fits_csv) {
+  StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
+  if (!sweep.ok()) return Fail(sweep.status());
+  const drum::v1::Sweep& s = *sweep;
+  constexpr double kMgdPaper = 1.2838e-8;  // J, m g d of the paper's grain (1 mm, 2500 kg/m^3)
+  double mgd = kMgdPaper;
+  if (nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false); scene.is_object()) {
+    const double d = scene.value("/particles/diameter"_json_pointer, 1e-3);
+    const double rho = scene.value("/particles/density"_json_pointer, 2500.0);
+    mgd = rho * std::numbers::pi * d * d * d / 6.0 * 9.81 * d;
+  }
+  if (!points_csv.empty()) {
+    std::ofstream csv(points_csv);
+    if (!csv) return Fail(Status::InvalidArgument("--points-csv: cannot write " + points_csv));
+    csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_min_gap_mean_J,"
+           "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id\n";
+    auto cell = [](std::optional<double> v) { return v ? Num(*v, 10) : std::string(); };
+    for (const auto& p : s.points()) {
+      csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6) << ","
+          << Num(p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency() : kNaN, 6)
+          << "," << Num(p.omega_rpm(), 6) << "," << p.seed() << "," << StateName(p.run_state()) << ","
+          << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
+          << cell(PointValue(p, "gap_median")) << ","
+          << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << "," << p.regime() << ","
+          << p.regime_strict() << "," << p.run_id() << "\n";
+    }
+  }
+  std::ofstream fits;
+  if (!fits_csv.empty()) {
+    fits.open(fits_csv);
+    if (!fits) return Fail(Status::InvalidArgument("--fits-csv: cannot write " + fits_csv));
+    fits << "definition,regime_test,forcing,amplitude_um,frequency_hz,n,outcome,omega_c_rpm,interval_low_rpm,"
+            "interval_high_rpm,low_bounded,high_bounded,plateau_mgd\n";
+  }
+  std::printf("sweep %s: Omega_c per forcing by Delta K_min definition (veto: %s regimes; values in m g d = %.4g J)\n",
+              id.c_str(), regime_test.c_str(), mgd);
+  for (const std::string& def : definitions) {
+    std::printf("\n%s\n", def.c_str());
+    std::printf("  %-8s %8s %6s %4s  %-22s %9s  %-22s %s\n", "FORCING", "A_um", "f_Hz", "N", "OUTCOME", "OMEGA_C",
+                "95% INTERVAL", "PLATEAU");
+    for (int i = 0; i < s.forcings_size(); ++i) {
+      std::vector<double> x, y;
+      std::vector<std::string> regimes;
+      for (const auto& p : s.points()) {
+        if (p.forcing_index() != i) continue;
+        std::optional<double> v = PointValue(p, def);
+        if (!v || !std::isfinite(*v)) continue;
+        x.push_back(p.omega_rpm());
+        y.push_back(*v);
+        regimes.push_back(regime_test == "strict" ? p.regime_strict() : p.regime());
+      }
+      StatusOr<analysis::HingeFit> fit =
+          analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, regimes));
+      if (!fit.ok()) return Fail(fit.status());
+      const bool transition = fit->outcome == analysis::HingeOutcome::kTransition;
+      std::string interval = "-";
+      if (transition && std::isfinite(fit->interval_low)) {
+        interval = std::string(fit->interval_low_bounded ? "[" : "[<= ") + Num(fit->interval_low, 3) + ", " +
+                   Num(fit->interval_high, 3) + (fit->interval_high_bounded ? "]" : ")");
+      }
+      std::printf("  %-8s %8.4g %6.4g %4d  %-22s %9s  %-22s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                  s.forcings(i).frequency(), fit->n, analysis::HingeOutcomeName(fit->outcome),
+                  fit->outcome == analysis::HingeOutcome::kInsufficientData ? "-" : Num(fit->omega_c, 4).c_str(),
+                  interval.c_str(), Num(fit->c / mgd, 3).c_str());
+      if (fits.is_open()) {
+        fits << def << "," << regime_test << "," << ForcingName(s, i) << "," << Num(AmplitudeUm(s, i), 6) << ","
+             << Num(s.forcings(i).frequency(), 6) << "," << fit->n << "," << analysis::HingeOutcomeName(fit->outcome)
+             << "," << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << "," << Num(fit->interval_high, 6)
+             << "," << fit->interval_low_bounded << "," << fit->interval_high_bounded << ","
+             << Num(fit->c / mgd, 6) << "\n";
+      }
+    }
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 // `sweep NAME ID`: the common client flags and a required sweep id; `body` gets a
@@ -448,13 +549,20 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       std::vector<double> omegas;
       bool paper = false, watch = false;
       double eps = 0;
+      int seeds = 1;
     };
     auto args = std::make_shared<Args>();
     AddCommon(sub, common);
     sub->add_option("--preset", args->preset,
                     "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
-                    "--forcing/--omega replace those lists")
-        ->check(CLI::IsMember({"paper"}));
+                    "study: those and the study's protocol on the base scene (level settled bed, no "
+                    "pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]); "
+                    "--forcing/--omega replace the lists")
+        ->check(CLI::IsMember({"paper", "study"}));
+    sub->add_option("--seeds", args->seeds,
+                    "independently filled beds per (forcing, Omega): particles.seed = the base "
+                    "scene's seed + 0..K-1; every seed enters the Omega_c fit (default 1)")
+        ->check(CLI::Range(1, 64));
     sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
     sub->add_option("--set", args->sets,
                     "override a base scene key: key.path=value (repeatable)");
@@ -486,6 +594,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       }
       for (double w : args->omegas) request.add_omega_rpm(w);
       request.set_preset(args->preset);
+      if (args->seeds > 1) request.set_seeds(args->seeds);
       if (args->eps != 0) request.set_model_eps(args->eps);
       request.set_request_id(args->request_id);
       DrumClient client(common->ClientOptions());
@@ -579,6 +688,33 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
                               .c_str());
         return kExitOk;
       });
+  // refit
+  {
+    struct RefitArgs {
+      std::vector<std::string> definitions;
+      std::string regime = "operational", points_csv, fits_csv;
+    };
+    auto args = std::make_shared<RefitArgs>();
+    CLI::App* sub = AddSweepIdCommand(
+        sweep, "refit",
+        "redo each forcing's Omega_c fit from the stored points with each Delta K_min definition "
+        "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), all seeds together; prints the "
+        "table, nothing is stored",
+        exit_code, [args](DrumClient& client, const std::string& id) {
+          std::vector<std::string> defs = args->definitions;
+          if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};
+          return RefitSweep(client, id, defs, args->regime, args->points_csv, args->fits_csv);
+        });
+    sub->add_option("--definition", args->definitions,
+                    "lowest, gap_mean, gap_median or stored (the runs' own delta_k_min); repeatable "
+                    "(default: the first three)")
+        ->check(CLI::IsMember({"lowest", "gap_mean", "gap_median", "stored"}));
+    sub->add_option("--regime", args->regime,
+                    "which regime vetoes a \"no transition\" answer: operational (default) or strict")
+        ->check(CLI::IsMember({"operational", "strict"}));
+    sub->add_option("--points-csv", args->points_csv, "write every point with each definition to this CSV");
+    sub->add_option("--fits-csv", args->fits_csv, "write the fits to this CSV");
+  }
   // watch
   AddSweepIdCommand(sweep, "watch",
                     "follow a sweep: progress per point and the fits as they are made; exit 0 "

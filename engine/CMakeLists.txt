@@ -13,6 +13,7 @@ add_library(drum_engine STATIC
   simulation.cc
   filling.cc
   run_driver.cc
+  vibration_probe.cc
   vtk_writer.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})

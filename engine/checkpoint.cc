@@ -18,7 +18,7 @@ namespace {
 constexpr uint64_t kMagic = 0x31504b434d555244ULL;  // "DRUMCKP1"
 // 2: Sample gained elastic_energy and the coordination numbers (acc_sum and
 // the samples are raw Sample bytes).
-constexpr uint32_t kFormat = 2;
+constexpr uint32_t kFormat = 3;  // 3: vibration_floor
 constexpr uint64_t kMaxItems = uint64_t{1} << 32;
 
 std::string Payload(const RunCheckpoint& c) {
@@ -29,7 +29,7 @@ std::string Payload(const RunCheckpoint& c) {
   w.Put(c.sample_index);
   w.Put(c.acc_sum);
   w.Put(c.acc_count);
-  for (double v : {c.energy_limit, c.wall_seconds, c.cpu_seconds, c.sampling_seconds}) w.Put(v);
+  for (double v : {c.energy_limit, c.wall_seconds, c.cpu_seconds, c.sampling_seconds, c.vibration_floor}) w.Put(v);
   w.Put(c.settle_steps);
   w.Put(c.settle_wall_seconds);
   w.Put<uint8_t>(c.bed_from_cache ? 1 : 0);
@@ -53,7 +53,9 @@ bool ParsePayload(const std::string& bytes, RunCheckpoint* c) {
   r.Get(&c->sample_index);
   r.Get(&c->acc_sum);
   r.Get(&c->acc_count);
-  for (double* v : {&c->energy_limit, &c->wall_seconds, &c->cpu_seconds, &c->sampling_seconds}) r.Get(v);
+  for (double* v : {&c->energy_limit, &c->wall_seconds, &c->cpu_seconds, &c->sampling_seconds, &c->vibration_floor}) {
+    r.Get(v);
+  }
   r.Get(&c->settle_steps);
   r.Get(&c->settle_wall_seconds);
   uint8_t from_cache = 0;

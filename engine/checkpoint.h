@@ -111,6 +111,7 @@ struct RunCheckpoint {
   double wall_seconds = 0;        // rotating-phase wall time spent before this checkpoint
   double cpu_seconds = 0;
   double sampling_seconds = 0;
+  double vibration_floor = 0;     // J, the probe's result (NaN: none); RunSummary::vibration_floor
   int64_t settle_steps = 0;
   double settle_wall_seconds = 0;
   bool bed_from_cache = false;

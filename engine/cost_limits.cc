@@ -31,7 +31,8 @@ SceneCost EstimateSceneCost(const Scene& s) {
   c.run_steps = StepsOf(s.RunDuration(), s.dt);
   const bool settles = s.explicit_particles.empty() && Norm(s.gravity) > 0;
   c.settle_steps = settles ? std::round(s.settle_max_time / s.dt) : 0;
-  c.particle_steps = c.particles * (c.run_steps + c.settle_steps);
+  c.probe_steps = static_cast<double>(s.VibrationProbeSteps());
+  c.particle_steps = c.particles * (c.run_steps + c.settle_steps + c.probe_steps);
   c.samples = std::floor(c.run_steps / StepsOf(s.sample_interval, s.dt));
   c.snapshots = s.snapshot_interval > 0 ? 1 + std::floor(c.run_steps / StepsOf(s.snapshot_interval, s.dt)) : 0;
   c.grid_bytes = NeighborGridBytes(s);
@@ -53,8 +54,8 @@ Status CheckSceneCost(const Scene& s, const CostLimits& limits, const std::strin
   }
   if (!(c.particle_steps <= static_cast<double>(limits.max_particle_steps))) {
     return Exceeded("particle-steps", c.particle_steps,
-                    Count(c.particles) + " particles x " + Count(c.run_steps + c.settle_steps) +
-                        " steps, settling included",
+                    Count(c.particles) + " particles x " + Count(c.run_steps + c.settle_steps + c.probe_steps) +
+                        " steps, settling and the vibration floor probe included",
                     limits.max_particle_steps, setting, "--max-particle-steps");
   }
   if (!(c.samples <= static_cast<double>(limits.max_samples))) {

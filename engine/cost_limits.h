@@ -51,7 +51,8 @@ struct SceneCost {
   double particles = 0;       // ParticleCount()
   double run_steps = 0;       // rotating phase: max(1, round(duration / dt))
   double settle_steps = 0;    // filled beds with gravity: round(settle_max_time / dt); else 0
-  double particle_steps = 0;  // particles x (run_steps + settle_steps)
+  double probe_steps = 0;     // the vibration floor probe (Scene::VibrationProbeSteps)
+  double particle_steps = 0;  // particles x (run_steps + settle_steps + probe_steps)
   double samples = 0;         // floor(run_steps / max(1, round(sample_interval / dt)))
   double snapshots = 0;       // 0 without snapshots; else 1 + floor(run_steps / snapshot steps)
   int64_t grid_bytes = 0;     // NeighborGridBytes(scene)

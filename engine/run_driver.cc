@@ -8,6 +8,7 @@
 #include <numbers>
 #include <optional>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -23,6 +24,7 @@
 #include "engine/contact_params.h"
 #include "engine/filling.h"
 #include "engine/simulation.h"
+#include "engine/vibration_probe.h"
 #include "engine/vtk_writer.h"
 
 #include "drum_build_version.h"  // generated: DRUM_BUILD_VERSION
@@ -214,7 +216,56 @@ std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOption
   return std::move(*c);
 }
 
+// The vibration floor of a filled bed under the scene's forcing (the probe of
+// engine/vibration_probe.h on the level settled bed), into the summary: 0 by
+// definition without vibration; unmeasured for explicit particles or
+// analysis.vibration_floor_time = 0. A probe that fails (diverges, is
+// cancelled) fails the run.
+Status ProbeVibrationFloor(const Scene& scene, const std::vector<ParticleState>& bed, const RunCallbacks& callbacks,
+                           RunSummary* summary) {
+  if (!scene.explicit_particles.empty() || !(scene.vibration_floor_time > 0)) return Status::Ok();
+  summary->vibration_floor_measured = true;
+  summary->vibration_floor = 0;
+  summary->vibration_response_ratio = std::numeric_limits<double>::quiet_NaN();
+  if (scene.VibrationProbeSteps() == 0) return Status::Ok();
+  StatusOr<VibrationResponse> r = MeasureVibrationResponse(scene, bed, callbacks.cancel);
+  if (!r.ok()) return r.status();
+  summary->vibration_floor = r->mean_excess;
+  summary->vibration_response_ratio = r->ratio;
+  summary->vibration_probe_steps = r->steps;
+  summary->vibration_probe_wall_seconds = r->wall_seconds;
+  return Status::Ok();
+}
+
 }  // namespace
+
+StatusOr<std::vector<ParticleState>> SettledBed(const Scene& scene, const RunOptions& options,
+                                                const RunCallbacks& callbacks) {
+  DRUM_RETURN_IF_ERROR(ValidateScene(scene));
+  if (options.cost_limits) DRUM_RETURN_IF_ERROR(CheckSceneCost(scene, *options.cost_limits));
+  std::vector<ParticleState> bed;
+  RunSummary ignored;
+  DRUM_RETURN_IF_ERROR(PrepareBed(scene, options, callbacks, &bed, &ignored));
+  return bed;
+}
+
+analysis::RegimeCriteria AnalysisCriteria(const Scene& scene) {
+  analysis::RegimeCriteria c;
+  c.strict_return = scene.strict_return_threshold;
+  // SceneFromJson admits only the names ParseDeltaKMinDefinition knows.
+  analysis::ParseDeltaKMinDefinition(scene.delta_k_min_definition, &c.delta_k_min_definition);
+  return c;
+}
+
+StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::vector<Sample>& samples,
+                                               const RunSummary& summary) {
+  const double mgd = scene.ParticleMass() * Norm(scene.gravity) * scene.particle_diameter;
+  return analysis::AnalyzeRun(samples, scene.steady_window_start, scene.steady_window_end,
+                              mgd > 0 ? mgd : scene.ParticleMass() * 9.81 * scene.particle_diameter,
+                              AnalysisCriteria(scene),
+                              summary.vibration_floor_measured ? summary.vibration_floor
+                                                               : std::numeric_limits<double>::quiet_NaN());
+}
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
 
@@ -234,6 +285,14 @@ nlohmann::json RunSummaryToJson(const RunSummary& s) {
   j["dt_over_critical"] = s.dt_over_critical;
   j["warnings"] = s.warnings;
   if (s.resumed_from_step > 0) j["resumed_from_step"] = s.resumed_from_step;
+  j["vibration_floor"] = finite_or_null(s.vibration_floor_measured, s.vibration_floor);
+  if (s.vibration_floor_measured && std::isfinite(s.vibration_response_ratio)) {
+    j["vibration_response_ratio"] = s.vibration_response_ratio;
+  }
+  if (s.vibration_probe_steps > 0) {
+    j["vibration_probe_steps"] = s.vibration_probe_steps;
+    j["vibration_probe_wall_seconds"] = s.vibration_probe_wall_seconds;
+  }
   j["build_version"] = BuildVersion();
   j["build_id"] = BuildIdentity();  // version + executable hash: equal ids give equal results
   const analysis::RunAnalysis& a = s.analysis;
@@ -243,6 +302,14 @@ nlohmann::json RunSummaryToJson(const RunSummary& s) {
     j["mean_avalanche_period"] = finite_or_null(true, a.mean_avalanche_period);
     j["surface_angle_before"] = finite_or_null(a.angles_valid, a.surface_angle_before);
     j["surface_angle_after"] = finite_or_null(a.angles_valid, a.surface_angle_after);
+    j["delta_k_min_lowest"] = finite_or_null(true, a.delta_k_min_lowest);
+    j["delta_k_min_gap_mean"] = finite_or_null(true, a.delta_k_min_gap_mean);
+    j["delta_k_min_gap_median"] = finite_or_null(true, a.delta_k_min_gap_median);
+    j["delta_k_min_definition"] = s.delta_k_min_definition;
+    j["regime_strict"] = analysis::RegimeName(a.regime_strict);
+    j["gaps"] = a.gaps;
+    j["gaps_returned"] = a.gaps_returned;
+    j["gaps_returned_strict"] = a.gaps_returned_strict;
   }
   return j;
 }
@@ -275,9 +342,13 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     summary.warnings = resume->warnings;  // the first attempt's, which include the dt check's
     summary.resumed_from_step = resume->step;
     energy_limit = resume->energy_limit;
+    summary.vibration_floor_measured = !std::isnan(resume->vibration_floor);
+    summary.vibration_floor = summary.vibration_floor_measured ? resume->vibration_floor : 0.0;
   } else {
     std::vector<ParticleState> bed;
     outcome.status = PrepareBed(scene, options, callbacks, &bed, &summary);
+    if (!outcome.status.ok()) return outcome;
+    outcome.status = ProbeVibrationFloor(scene, bed, callbacks, &summary);
     if (!outcome.status.ok()) return outcome;
     if (scene.explicit_particles.empty() && scene.pre_rotation_deg > 0) {
       RotateBedAboutAxis(scene.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
@@ -287,7 +358,6 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     energy_limit = scene.max_energy_factor *
                    EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
   }
-  const double mgd = scene.ParticleMass() * Norm(scene.gravity) * scene.particle_diameter;
   const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
   const int64_t sample_steps = std::max<int64_t>(1, std::llround(scene.sample_interval / scene.dt));
   const int64_t snapshot_steps =
@@ -331,6 +401,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     c.acc_sum = acc.sum;
     c.acc_count = acc.count;
     c.energy_limit = energy_limit;
+    c.vibration_floor = summary.vibration_floor_measured ? summary.vibration_floor
+                                                         : std::numeric_limits<double>::quiet_NaN();
     c.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
     c.cpu_seconds = prior_cpu + ThreadCpuSeconds() - cpu_start;
     c.sampling_seconds = sampling_seconds;
@@ -437,13 +509,12 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   }
   outcome.final_state = sim.State();
   if (outcome.status.ok() && options.keep_samples) {
-    StatusOr<analysis::RunAnalysis> a =
-        analysis::AnalyzeRun(outcome.samples, scene.steady_window_start, scene.steady_window_end,
-                             mgd > 0 ? mgd : scene.ParticleMass() * 9.81 * scene.particle_diameter);
+    StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene, outcome.samples, summary);
     if (a.ok() && a->valid) {
       summary.analysis = *a;
       summary.delta_k_min = a->delta_k_min;
       summary.delta_k_min_valid = true;
+      summary.delta_k_min_definition = analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene).delta_k_min_definition);
     }
   }
   return outcome;

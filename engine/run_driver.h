@@ -77,9 +77,19 @@ struct RunSummary {
   double wall_seconds = 0;            // rotating phase
   double cpu_seconds = 0;             // rotating phase, this thread's CPU time
   double particle_steps_per_second = 0;  // rotating phase
-  double delta_k_min = 0;             // J, min over the steady window of K - K_rigid
+  double delta_k_min = 0;             // J, the window's statistic analysis.delta_k_min names
   bool delta_k_min_valid = false;     // false when the window holds no sample
+  // The vibration floor (engine/vibration_probe.h): J, the mean K - K_rigid of the
+  // level bed in a resting drum under the run's forcing; 0 without vibration.
+  // Unmeasured (NaN, vibration_floor_measured false) for explicit particles or
+  // analysis.vibration_floor_time = 0.
+  double vibration_floor = 0;
+  bool vibration_floor_measured = false;
+  double vibration_response_ratio = 0;  // floor / M (2 pi f A)^2 / 4; NaN without vibration
+  int64_t vibration_probe_steps = 0;
+  double vibration_probe_wall_seconds = 0;
   analysis::RunAnalysis analysis;     // regime, avalanches, angles (valid: analysis.valid)
+  std::string delta_k_min_definition; // analysis.delta_k_min of the scene that made delta_k_min
   bool bed_from_cache = false;
   std::string bed_cache_file;
   int64_t resumed_from_step = 0;      // > 0: this attempt continued a checkpoint at that step
@@ -99,13 +109,32 @@ struct RunOutcome {
 
 RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks);
 
+// The level bed a filled scene's rotating phase starts from (before any
+// filling.pre_rotation_deg): the cached settled bed or a fresh filling settled
+// now (and cached), as RunScene makes it; explicit particles as given. For
+// tools that probe a scene's bed (`drumsim vibration-response`).
+StatusOr<std::vector<ParticleState>> SettledBed(const Scene& scene, const RunOptions& options,
+                                                const RunCallbacks& callbacks = {});
+
+// The analysis constants a scene sets (analysis.strict_return_threshold,
+// analysis.delta_k_min; the rest are RegimeCriteria's defaults).
+analysis::RegimeCriteria AnalysisCriteria(const Scene& scene);
+// AnalyzeRun of `samples` with the scene's window, energy scale (m g d) and
+// criteria, and summary's vibration floor: what RunScene stores, and what
+// `drumsim analyze` recomputes from a run's samples.
+StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::vector<Sample>& samples,
+                                               const RunSummary& summary);
+
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
 // runs.summary_json): delta_k_min (J, null when the window held no sample),
 // particle_steps_per_second, steps, wall/CPU seconds, settling, bed cache,
 // dt_over_critical, warnings, build_version, resumed_from_step (when > 0),
 // and from the per-run analysis
 // regime ("discrete"/"continuous"), avalanche_count, mean_avalanche_period (s)
-// and surface_angle_before/after (deg) where measurable.
+// and surface_angle_before/after (deg) where measurable; delta_k_min_lowest,
+// delta_k_min_gap_mean, delta_k_min_gap_median (J), delta_k_min_definition,
+// gaps, gaps_returned, gaps_returned_strict, regime_strict; vibration_floor (J,
+// null when unmeasured) and vibration_response_ratio.
 nlohmann::json RunSummaryToJson(const RunSummary& summary);
 
 // The build version string stamped into summaries ("0.1.0+<git describe>").

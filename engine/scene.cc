@@ -55,6 +55,9 @@ const std::vector<NumberKey>& NumberKeys() {
       {"filling.pre_rotation_deg", "deg", 0.0, 90.0, false, [](Scene& s) -> double& { return s.pre_rotation_deg; }},
       {"analysis.steady_window_start", "fraction of the run", 0.0, 1.0, false, [](Scene& s) -> double& { return s.steady_window_start; }},
       {"analysis.steady_window_end", "fraction of the run", 0.0, 1.0, true, [](Scene& s) -> double& { return s.steady_window_end; }},
+      {"analysis.strict_return_threshold", "m g d", 0.0, 1e3, false, [](Scene& s) -> double& { return s.strict_return_threshold; }},
+      {"analysis.vibration_floor_time", "s", 0.0, 100.0, false, [](Scene& s) -> double& { return s.vibration_floor_time; }},
+      {"analysis.vibration_floor_transient", "s", 0.0, 100.0, false, [](Scene& s) -> double& { return s.vibration_floor_transient; }},
       {"numerics.skin_fraction", "d", 0.01, 1.0, false, [](Scene& s) -> double& { return s.skin_fraction; }},
       {"numerics.max_energy_factor", "1", 1.0, 1e12, false, [](Scene& s) -> double& { return s.max_energy_factor; }},
       {"output.snapshot_interval", "s", 0.0, 1e6, false, [](Scene& s) -> double& { return s.snapshot_interval; }},
@@ -124,7 +127,7 @@ const std::set<std::string>& KnownLeafPaths() {
     for (const auto& k : NumberKeys()) p.insert(k.path);
     for (const char* s : {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
                           "contact.wall_calibration", "contact.clip_normal_force", "gravity",
-                          "filling.reuse"}) {
+                          "filling.reuse", "analysis.delta_k_min"}) {
       p.insert(s);
     }
     return p;
@@ -204,6 +207,13 @@ double Scene::RunDuration() const {
   return turns * 2.0 * std::numbers::pi / omega;
 }
 double Scene::OmegaRpm() const { return omega / kRpmToRadPerSecond; }
+int64_t Scene::VibrationProbeSteps() const {
+  if (!(vibration_amplitude > 0) || !(vibration_frequency > 0) || !(vibration_floor_time > 0) || !(dt > 0)) {
+    return 0;
+  }
+  const double steps = std::ceil((vibration_floor_transient + vibration_floor_time) / dt);
+  return steps < kMaxStepCount ? static_cast<int64_t>(steps) : static_cast<int64_t>(kMaxStepCount);
+}
 
 Scene PaperScene() { return Scene(); }
 
@@ -250,6 +260,14 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
     else if (*v == "single_stiffness") s.wall_calibration = WallCalibration::kSingleStiffness;
     else return Status::InvalidArgument("contact.wall_calibration: value " + EchoJson(*v) +
                                         " is not allowed; allowed \"per_contact\" or \"single_stiffness\"");
+  }
+  if (const auto* v = Find(j, "analysis.delta_k_min")) {
+    const bool known = v->is_string() && (*v == "lowest" || *v == "gap_mean" || *v == "gap_median");
+    if (!known) {
+      return Status::InvalidArgument("analysis.delta_k_min: value " + EchoJson(*v) +
+                                     " is not allowed; allowed \"lowest\", \"gap_mean\" or \"gap_median\"");
+    }
+    s.delta_k_min_definition = v->get<std::string>();
   }
   if (const auto* v = Find(j, "contact.clip_normal_force")) {
     if (!v->is_boolean()) return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " + EchoJson(*v));
@@ -318,7 +336,29 @@ nlohmann::json SceneToJson(const Scene& s) {
       s.wall_calibration == WallCalibration::kPerContact ? "per_contact" : "single_stiffness";
   j["contact"]["clip_normal_force"] = s.clip_normal_force;
   j["filling"]["reuse"] = s.settle_reuse;
+  j["analysis"]["delta_k_min"] = s.delta_k_min_definition;
   return j;
+}
+
+Status ApplyStudyProtocol(nlohmann::json* scene_json) {
+  nlohmann::json& j = *scene_json;
+  if (!j.is_object()) return Status::InvalidArgument("scene: expected a JSON object, got " + EchoJson(j));
+  double t_c = Scene().collision_time;
+  if (const auto* v = Find(j, "contact.collision_time")) {
+    DRUM_RETURN_IF_ERROR(ReadNumber(*v, "contact.collision_time", &t_c));
+  }
+  for (const char* section : {"filling", "time", "analysis"}) {
+    if (j.contains(section) && !j[section].is_object()) {
+      return Status::InvalidArgument(std::string(section) + ": expected a JSON object, got " + EchoJson(j[section]));
+    }
+  }
+  j["filling"]["pre_rotation_deg"] = 0.0;
+  j["time"]["turns"] = 2.0;
+  j["time"]["duration"] = 0.0;
+  j["time"]["dt"] = t_c / 50.0;
+  j["analysis"]["steady_window_start"] = 0.5;
+  j["analysis"]["steady_window_end"] = 1.0;
+  return Status::Ok();
 }
 
 Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json) {
@@ -461,6 +501,11 @@ Status ValidateScene(const Scene& s) {
                         ", 0.01] s for a filled bed: settling would take " + FormatNumber(settle_steps) +
                         " steps (at most 1e15)");
     }
+  }
+  if (!((s.vibration_floor_transient + s.vibration_floor_time) / s.dt <= kMaxStepCount)) {
+    return RangeError("analysis.vibration_floor_time", FormatNumber(s.vibration_floor_time),
+                      "[0, 1e15 time.dt - analysis.vibration_floor_transient] s: the vibration floor probe would take " +
+                      FormatNumber((s.vibration_floor_transient + s.vibration_floor_time) / s.dt) + " steps");
   }
   if (s.vibration_amplitude > 0 && !(s.vibration_frequency * s.dt <= 0.05)) {
     return RangeError("vibration.frequency", FormatNumber(s.vibration_frequency),

@@ -108,6 +108,19 @@ struct Scene {
   // analysis.*: steady window as fractions of the rotating phase
   double steady_window_start = 0.5;
   double steady_window_end = 1.0;
+  // Which statistic of K - K_rigid over the window is Delta K_min: "lowest" (the
+  // single lowest sample), "gap_mean" or "gap_median" (of the minima between
+  // consecutive avalanches); docs/analysis.md "Delta K_min as the study defines it" (analysis::DeltaKMinDefinition).
+  std::string delta_k_min_definition = "gap_mean";
+  // The strict return test: a gap returns when K - K_rigid comes within this many
+  // m g d of the vibration floor.
+  double strict_return_threshold = 1.0;  // m g d
+  // The vibration floor probe (engine/vibration_probe.h): the settled bed in a
+  // resting drum under the run's forcing, for transient + time seconds, the mean
+  // K - K_rigid over the last `time` seconds. time 0 (or no vibration): no probe,
+  // floor 0.
+  double vibration_floor_time = 0.2;       // s
+  double vibration_floor_transient = 0.05; // s
 
   // numerics.*
   double skin_fraction = 0.1;        // Verlet skin / d
@@ -125,6 +138,8 @@ struct Scene {
   int64_t ParticleCount() const;         // explicit list size when given
   double RunDuration() const;            // s of the rotating phase
   double OmegaRpm() const;
+  // Steps of the vibration floor probe (0 when there is none).
+  int64_t VibrationProbeSteps() const;
 };
 
 // The paper's scene (SCIENCE.md section 1).
@@ -143,6 +158,14 @@ nlohmann::json SceneToJson(const Scene& scene);
 // Applies "key.path=value" to a JSON scene object (value parsed as JSON, else
 // taken as a string). INVALID_ARGUMENT for malformed assignments.
 Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json);
+
+// The study's protocol (SCIENCE.md; preset "study"): sets, on a JSON scene,
+// filling.pre_rotation_deg = 0 (the level settled bed), time.turns = 2 with
+// time.duration = 0 (two whole turns), time.dt = contact.collision_time / 50
+// (the scene's collision time, or the default), and the steady window [0.5, 1]
+// (the second turn). Every other key is left as it is. INVALID_ARGUMENT when
+// the scene is not an object or its collision time is not a number.
+Status ApplyStudyProtocol(nlohmann::json* scene_json);
 
 // Checks every value against its range; returns the first violation. Every
 // check holds for extreme doubles (NaN fails every check; denormals, 1e308, inf)

@@ -47,8 +47,24 @@ void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
   }
   for (auto [key, setter] : {std::pair{"mean_avalanche_period", &drum::v1::RunSummary::set_mean_avalanche_period},
                              std::pair{"surface_angle_before", &drum::v1::RunSummary::set_surface_angle_before},
-                             std::pair{"surface_angle_after", &drum::v1::RunSummary::set_surface_angle_after}}) {
+                             std::pair{"surface_angle_after", &drum::v1::RunSummary::set_surface_angle_after},
+                             std::pair{"delta_k_min_lowest", &drum::v1::RunSummary::set_delta_k_min_lowest},
+                             std::pair{"delta_k_min_gap_mean", &drum::v1::RunSummary::set_delta_k_min_gap_mean},
+                             std::pair{"delta_k_min_gap_median", &drum::v1::RunSummary::set_delta_k_min_gap_median},
+                             std::pair{"vibration_floor", &drum::v1::RunSummary::set_vibration_floor},
+                             std::pair{"vibration_response_ratio", &drum::v1::RunSummary::set_vibration_response_ratio}}) {
     if (auto it = j.find(key); it != j.end() && it->is_number()) (out->*setter)(it->get<double>());
+  }
+  for (auto [key, setter] : {std::pair{"gaps", &drum::v1::RunSummary::set_gaps},
+                             std::pair{"gaps_returned", &drum::v1::RunSummary::set_gaps_returned},
+                             std::pair{"gaps_returned_strict", &drum::v1::RunSummary::set_gaps_returned_strict}}) {
+    if (auto it = j.find(key); it != j.end() && it->is_number_integer()) (out->*setter)(it->get<int64_t>());
+  }
+  if (auto it = j.find("delta_k_min_definition"); it != j.end() && it->is_string()) {
+    out->set_delta_k_min_definition(it->get<std::string>());
+  }
+  if (auto it = j.find("regime_strict"); it != j.end() && it->is_string()) {
+    out->set_regime_strict(it->get<std::string>());
   }
   if (auto it = j.find("build_version"); it != j.end() && it->is_string()) {
     out->set_build_version(it->get<std::string>());

@@ -42,12 +42,18 @@ drum::v1::SweepPoint SweepPointToProto(const SweepSpec& spec, const storage::Run
   if (index < spec.PointCount()) {
     p.set_forcing_index(static_cast<int32_t>(spec.ForcingOf(index)));
     p.set_omega_rpm(spec.OmegaOf(index));
+    p.set_seed(spec.seeds > 1 ? spec.SeedOf(index) : spec.base_seed);
   }
   p.set_run_id(run.id);
   p.set_run_state(RunStateToProto(run.state));
   const PointResult r = PointResultOf(run);
   if (r.delta_k_min) p.set_delta_k_min(*r.delta_k_min);
   p.set_regime(r.regime);
+  if (r.delta_k_min_lowest) p.set_delta_k_min_lowest(*r.delta_k_min_lowest);
+  if (r.delta_k_min_gap_mean) p.set_delta_k_min_gap_mean(*r.delta_k_min_gap_mean);
+  if (r.delta_k_min_gap_median) p.set_delta_k_min_gap_median(*r.delta_k_min_gap_median);
+  if (r.vibration_floor) p.set_vibration_floor(*r.vibration_floor);
+  p.set_regime_strict(r.regime_strict);
   p.set_failure_reason(run.failure_reason);
   if (run.state == storage::RunState::kRunning) {
     drum::v1::RunProgress* pr = p.mutable_progress();
@@ -153,6 +159,7 @@ drum::v1::Sweep SweepToProto(const storage::SweepRecord& record, const SweepSpec
   s.set_request_id(record.request_id);
   s.set_preset(spec.preset);
   s.set_model_eps(spec.model_eps);
+  s.set_seeds(spec.seeds);
   for (const storage::RunRecord& run : runs) *s.add_points() = SweepPointToProto(spec, run);
   std::vector<drum::v1::OmegaCFit> omega_c;
   for (const storage::FitRecord& fit : fits) {

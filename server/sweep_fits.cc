@@ -36,11 +36,20 @@ PointResult PointResultOf(const storage::RunRecord& run) {
     p.delta_k_min = it->get<double>();
   }
   if (auto it = j.find("regime"); it != j.end() && it->is_string()) p.regime = it->get<std::string>();
+  if (run.state == storage::RunState::kSucceeded) {
+    for (auto [key, field] : {std::pair{"delta_k_min_lowest", &PointResult::delta_k_min_lowest},
+                              std::pair{"delta_k_min_gap_mean", &PointResult::delta_k_min_gap_mean},
+                              std::pair{"delta_k_min_gap_median", &PointResult::delta_k_min_gap_median},
+                              std::pair{"vibration_floor", &PointResult::vibration_floor}}) {
+      if (auto it = j.find(key); it != j.end() && it->is_number()) p.*field = it->get<double>();
+    }
+  }
+  if (auto it = j.find("regime_strict"); it != j.end() && it->is_string()) p.regime_strict = it->get<std::string>();
   return p;
 }
 
 bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<PointResult>& points) {
-  const size_t n = spec.omega_rpm.size();
+  const size_t n = spec.PointsPerForcing();
   for (size_t k = 0; k < n; ++k) {
     const size_t p = forcing * n + k;
     if (p >= points.size() || !storage::IsTerminal(points[p].state)) return false;
@@ -51,13 +60,15 @@ bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<Po
 nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
                              const std::vector<PointResult>& points) {
   const SweepForcing& f = spec.forcings[forcing];
-  const size_t n = spec.omega_rpm.size();
+  // Every seed's point enters the fit: the scatter between seeds is then the
+  // residual the profile interval is made from.
+  const size_t n = spec.PointsPerForcing();
   std::vector<double> x, y;
   nlohmann::json used = nlohmann::json::array();
   nlohmann::json excluded = nlohmann::json::array();
   for (size_t k = 0; k < n; ++k) {
     const size_t p = forcing * n + k;
-    const double omega = spec.omega_rpm[k];
+    const double omega = spec.OmegaOf(p);
     const PointResult& r = points[p];
     std::string reason;
     if (r.state != storage::RunState::kSucceeded) {

@@ -33,6 +33,10 @@ struct PointResult {
   std::optional<double> delta_k_min;  // J; set for a SUCCEEDED run with a steady window
   std::string regime;                 // "" if not classified
   std::string failure_reason;
+  // J, each Delta K_min definition and the vibration floor (docs/analysis.md
+  // section 3), when the run's summary has them.
+  std::optional<double> delta_k_min_lowest, delta_k_min_gap_mean, delta_k_min_gap_median, vibration_floor;
+  std::string regime_strict;          // "" if not classified
 };
 PointResult PointResultOf(const storage::RunRecord& run);
 

@@ -94,12 +94,21 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
                                         const engine::CostLimits& limits) {
   point_scenes->clear();
   SweepSpec spec;
-  if (!request.preset().empty() && request.preset() != "paper") {
-    return Status::InvalidArgument("preset: unknown value \"" + request.preset() +
-                                   "\"; allowed \"\" (none) or \"paper\"");
+  if (!request.preset().empty() && request.preset() != "paper" && request.preset() != "study") {
+    return Status::InvalidArgument("preset: unknown value \"" + engine::EchoText(request.preset()) +
+                                   "\"; allowed \"\" (none), \"paper\" or \"study\"");
   }
   spec.preset = request.preset();
-  const bool paper = spec.preset == "paper";
+  // "study" is "paper" (the lists) plus the study's protocol on the base scene.
+  const bool paper = spec.preset == "paper" || spec.preset == "study";
+  if (request.seeds() != 0) {
+    if (request.seeds() < 1 || request.seeds() > kMaxSweepSeeds) {
+      return Status::InvalidArgument("seeds: value " + std::to_string(request.seeds()) +
+                                     " is out of range; allowed [1, " + std::to_string(kMaxSweepSeeds) +
+                                     "] (0 or unset: 1)");
+    }
+    spec.seeds = request.seeds();
+  }
 
   if (request.forcings_size() > 0) {
     if (static_cast<size_t>(request.forcings_size()) > kMaxSweepForcings) {
@@ -160,7 +169,7 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
   }
   if (spec.PointCount() > kMaxSweepPoints) {
     return Status::InvalidArgument(
-        "forcings x omega_rpm: " + std::to_string(spec.PointCount()) + " points; at most " +
+        "forcings x omega_rpm x seeds: " + std::to_string(spec.PointCount()) + " points; at most " +
         std::to_string(kMaxSweepPoints));
   }
 
@@ -172,6 +181,11 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
 
   StatusOr<nlohmann::json> raw = RawBaseScene(request, limits);
   if (!raw.ok()) return raw.status();
+  if (spec.preset == "study") {
+    if (Status st = engine::ApplyStudyProtocol(&*raw); !st.ok()) {
+      return Status::InvalidArgument("scene: " + st.message());
+    }
+  }
   {
     if (Status st = engine::CheckExplicitCountJson(*raw, limits); !st.ok()) {
       return Status(st.code(), "scene: " + st.message());
@@ -179,6 +193,11 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
     if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
     spec.base_scene = engine::SceneToJson(*base);
+    spec.base_seed = base->seed;
+    if (spec.seeds > 1 && base->seed > UINT64_MAX - static_cast<uint64_t>(spec.seeds)) {
+      return Status::InvalidArgument("scene: particles.seed " + std::to_string(base->seed) +
+                                     " leaves no room for " + std::to_string(spec.seeds) + " seeds");
+    }
     // Every point stores and validates its own copy of the explicit list: bound the
     // sweep's total (points x explicit particles) by the same limit as one scene.
     const double total = static_cast<double>(spec.PointCount()) *
@@ -197,10 +216,13 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     scene["vibration"]["amplitude"] = f.amplitude;
     scene["vibration"]["frequency"] = f.frequency;
     scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
+    if (spec.seeds > 1) scene["particles"]["seed"] = spec.SeedOf(p);
     StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
     const std::string point = "point " + std::to_string(p) + " (forcings[" +
                               std::to_string(spec.ForcingOf(p)) + "] x omega_rpm[" +
-                              std::to_string(p % spec.omega_rpm.size()) + "]): ";
+                              std::to_string(spec.OmegaIndexOf(p)) + "]" +
+                              (spec.seeds > 1 ? " x seed " + std::to_string(spec.SeedOf(p)) : std::string()) +
+                              "): ";
     if (!resolved.ok()) return Status::InvalidArgument(point + resolved.status().message());
     // Cost bounds per point (Omega changes the run's length, the vibration its grid).
     if (Status st = engine::CheckSceneCost(*resolved, limits); !st.ok()) {
@@ -217,8 +239,13 @@ nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
     forcings.push_back(
         {{"amplitude", f.amplitude}, {"frequency", f.frequency}, {"label", f.label}, {"key", f.key}});
   }
-  return {{"version", 1},          {"base_scene", spec.base_scene}, {"forcings", forcings},
-          {"omega_rpm", spec.omega_rpm}, {"preset", spec.preset}, {"model_eps", spec.model_eps}};
+  nlohmann::json j = {{"version", 1},          {"base_scene", spec.base_scene}, {"forcings", forcings},
+                      {"omega_rpm", spec.omega_rpm}, {"preset", spec.preset}, {"model_eps", spec.model_eps}};
+  if (spec.seeds > 1) {  // absent: one seed (the layout of every sweep stored before seeds)
+    j["seeds"] = spec.seeds;
+    j["base_seed"] = spec.base_seed;
+  }
+  return j;
 }
 
 StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text) {
@@ -241,10 +268,13 @@ StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text) {
     spec.omega_rpm = j.at("omega_rpm").get<std::vector<double>>();
     spec.preset = j.value("preset", "");
     spec.model_eps = j.value("model_eps", 0.01);
+    spec.seeds = j.value("seeds", 1);
+    spec.base_seed = j.value("base_seed", uint64_t{1});
   } catch (const nlohmann::json::exception& e) {
     return bad(e.what());
   }
   if (spec.omega_rpm.empty() || spec.forcings.empty()) return bad("no forcings or no speeds");
+  if (spec.seeds < 1 || spec.seeds > kMaxSweepSeeds) return bad("seeds out of range");
   return spec;
 }
 

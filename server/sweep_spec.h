@@ -3,8 +3,11 @@
 // request field, the "paper" preset, the point scenes validated by the engine),
 // and its JSON form, stored as the sweep's spec_json (docs/service.md, "Sweeps").
 //
-// Point i is forcing i / omega_rpm.size() at omega_rpm[i % omega_rpm.size()]
-// (forcing-major), and its run has sweep_point = i.
+// Point i is forcing i / (W S) at omega_rpm[(i / S) % W] with seed index i % S
+// (W speeds, S seeds; forcing-major, then speed, then seed), and its run has
+// sweep_point = i. With one seed (every sweep before seeds existed) point i is
+// forcing i / W at omega_rpm[i % W]. Seed index k runs particles.seed = the
+// base scene's particles.seed + k: an independently filled and settled bed.
 //
 // Units: amplitude in m and frequency in Hz (SI, as the scene), Omega in rpm.
 // Pure functions, thread-safe.
@@ -12,6 +15,7 @@
 #define DRUM_SERVER_SWEEP_SPEC_H_
 
 #include <cstddef>
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -33,13 +37,22 @@ struct SweepSpec {
   nlohmann::json base_scene;  // the resolved base scene (every key present)
   std::vector<SweepForcing> forcings;
   std::vector<double> omega_rpm;  // rpm
-  std::string preset;             // "" or "paper"
+  std::string preset;             // "", "paper" or "study"
   double model_eps = 0.01;        // eps held fixed in the model fit
+  int seeds = 1;                  // independently filled beds per (forcing, Omega)
+  uint64_t base_seed = 1;         // the base scene's particles.seed
 
-  size_t PointCount() const { return forcings.size() * omega_rpm.size(); }
-  size_t ForcingOf(size_t point) const { return point / omega_rpm.size(); }
-  double OmegaOf(size_t point) const { return omega_rpm[point % omega_rpm.size()]; }
+  size_t PointsPerForcing() const { return omega_rpm.size() * static_cast<size_t>(seeds); }
+  size_t PointCount() const { return forcings.size() * PointsPerForcing(); }
+  size_t ForcingOf(size_t point) const { return point / PointsPerForcing(); }
+  size_t OmegaIndexOf(size_t point) const { return (point / static_cast<size_t>(seeds)) % omega_rpm.size(); }
+  double OmegaOf(size_t point) const { return omega_rpm[OmegaIndexOf(point)]; }
+  size_t SeedIndexOf(size_t point) const { return point % static_cast<size_t>(seeds); }
+  uint64_t SeedOf(size_t point) const { return base_seed + SeedIndexOf(point); }
 };
+
+// Seeds per point: 1 .. kMaxSweepSeeds.
+inline constexpr int kMaxSweepSeeds = 64;
 
 // Limits of a sweep request.
 inline constexpr size_t kMaxSweepForcings = 100;

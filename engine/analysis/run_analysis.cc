@@ -14,9 +14,29 @@ const char* RegimeName(Regime r) {
   return r == Regime::kDiscrete ? "discrete" : "continuous";
 }
 
+const char* DeltaKMinDefinitionName(DeltaKMinDefinition d) {
+  switch (d) {
+    case DeltaKMinDefinition::kLowest: return "lowest";
+    case DeltaKMinDefinition::kGapMean: return "gap_mean";
+    case DeltaKMinDefinition::kGapMedian: return "gap_median";
+  }
+  return "gap_mean";
+}
+
+bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out) {
+  for (DeltaKMinDefinition d :
+       {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean, DeltaKMinDefinition::kGapMedian}) {
+    if (name == DeltaKMinDefinitionName(d)) {
+      *out = d;
+      return true;
+    }
+  }
+  return false;
+}
+
 StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
                                  double window_start, double window_end, double energy_scale_j,
-                                 const RegimeCriteria& criteria) {
+                                 const RegimeCriteria& criteria, double vibration_floor_j) {
   if (!std::isfinite(window_start) || !std::isfinite(window_end) || window_start < 0 ||
       window_end > 1 || window_start >= window_end) {
     std::ostringstream os;
@@ -28,6 +48,9 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     std::ostringstream os;
     os << "energy scale " << energy_scale_j << " J is invalid (allowed: finite, > 0)";
     return Status::InvalidArgument(os.str());
+  }
+  if (std::isinf(vibration_floor_j)) {
+    return Status::InvalidArgument("vibration floor is infinite (allowed: finite J, or NaN for unknown)");
   }
   for (size_t i = 0; i < samples.size(); ++i) {
     const engine::Sample& s = samples[i];
@@ -43,7 +66,10 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   }
 
   RunAnalysis out;
+  out.vibration_floor_measured = !std::isnan(vibration_floor_j);
+  out.vibration_floor = out.vibration_floor_measured ? vibration_floor_j : 0.0;
   out.delta_k_min = out.delta_k_min_time = out.excess_max = kNaN;
+  out.delta_k_min_lowest = out.delta_k_min_gap_mean = out.delta_k_min_gap_median = kNaN;
   out.mean_avalanche_period = out.surface_angle_before = out.surface_angle_after = kNaN;
   if (samples.empty()) return out;
   const double duration = samples.back().time;
@@ -70,9 +96,20 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     if (e[j] > e[j_max]) j_max = j;
   }
   const double e_min = e[j_min], e_max = e[j_max];
-  out.delta_k_min = e_min;
+  out.delta_k_min_lowest = e_min;
   out.delta_k_min_time = samples[idx[j_min]].time;
   out.excess_max = e_max;
+  // Without gaps the window has one minimum; the gap statistics are set below when
+  // there are gaps.
+  out.delta_k_min_gap_mean = out.delta_k_min_gap_median = e_min;
+  auto choose_delta_k_min = [&out, &criteria] {
+    switch (criteria.delta_k_min_definition) {
+      case DeltaKMinDefinition::kLowest: out.delta_k_min = out.delta_k_min_lowest; break;
+      case DeltaKMinDefinition::kGapMean: out.delta_k_min = out.delta_k_min_gap_mean; break;
+      case DeltaKMinDefinition::kGapMedian: out.delta_k_min = out.delta_k_min_gap_median; break;
+    }
+  };
+  choose_delta_k_min();
   const double range = e_max - e_min;
   // "Back to K_rigid": the level a gap between avalanches must reach. A window with
   // fewer than two excursions is judged by whether the bed co-rotates anywhere in it
@@ -80,6 +117,9 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   const double return_level =
       std::max(criteria.return_abs * energy_scale_j, criteria.return_rel * e_max);
   out.regime = e_min <= return_level ? Regime::kDiscrete : Regime::kContinuous;
+  // The strict test: within strict_return energy scales of the vibration floor.
+  const double strict_level = out.vibration_floor + criteria.strict_return * energy_scale_j;
+  out.regime_strict = e_min <= strict_level ? Regime::kDiscrete : Regime::kContinuous;
   if (!(range >= criteria.min_excursion * energy_scale_j) || range <= 0) return out;
 
   // Excursions with hysteresis; remember each one's peak.
@@ -111,12 +151,26 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     double gap_min = std::numeric_limits<double>::infinity();
     for (size_t j = peaks[p] + 1; j < peaks[p + 1]; ++j) gap_min = std::min(gap_min, e[j]);
     ++out.gaps;
+    out.gap_minima.push_back(gap_min);
     if (gap_min <= return_level) ++out.gaps_returned;
+    if (gap_min <= strict_level) ++out.gaps_returned_strict;
   }
   if (peaks.size() >= 2) {
-    const bool discrete =
-        out.gaps > 0 && out.gaps_returned >= criteria.min_return_fraction * out.gaps - 1e-12;
-    out.regime = discrete ? Regime::kDiscrete : Regime::kContinuous;
+    auto discrete = [&](int returned) {
+      return out.gaps > 0 && returned >= criteria.min_return_fraction * out.gaps - 1e-12;
+    };
+    out.regime = discrete(out.gaps_returned) ? Regime::kDiscrete : Regime::kContinuous;
+    out.regime_strict = discrete(out.gaps_returned_strict) ? Regime::kDiscrete : Regime::kContinuous;
+  }
+  if (!out.gap_minima.empty()) {
+    double sum = 0;
+    for (double g : out.gap_minima) sum += g;
+    out.delta_k_min_gap_mean = sum / static_cast<double>(out.gap_minima.size());
+    std::vector<double> sorted = out.gap_minima;
+    std::sort(sorted.begin(), sorted.end());
+    const size_t n = sorted.size();
+    out.delta_k_min_gap_median = n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
+    choose_delta_k_min();
   }
 
   // Onsets, ends and the surface angles around each avalanche.

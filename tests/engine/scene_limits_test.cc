@@ -288,7 +288,7 @@ TEST(SceneLimitsTest, ParticleStepsLimitNamesValueAndSetting) {
   Status st = CheckSceneCost(s, CostLimits{});
   EXPECT_EQ(st.code(), StatusCode::kResourceExhausted);
   EXPECT_EQ(st.message(),
-            "particle-steps 4.5000135e+14 (4500 particles x 100000300000 steps, settling included) exceed "
+            "particle-steps 4.500014625e+14 (4500 particles x 100000325000 steps, settling and the vibration floor probe included) exceed "
             "the limit 1e+13 (drumsimd --max-particle-steps)");
   EXPECT_NE(CheckSceneCost(s, CostLimits{}, "drumsim run").message().find("(drumsim run --max-particle-steps)"),
             std::string::npos);

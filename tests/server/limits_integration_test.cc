@@ -77,7 +77,7 @@ std::vector<Poison> PoisonousScenes() {
                  "limit 10000 (drumsimd --max-snapshots)"});
   }
   p.push_back({"4500 grains for 1e6 s", R"({"time":{"duration":1e6}})", StatusCode::kResourceExhausted,
-               "particle-steps 4.5000135e+14 (4500 particles x 100000300000 steps, settling included) exceed "
+               "particle-steps 4.500014625e+14 (4500 particles x 100000325000 steps, settling and the vibration floor probe included) exceed "
                "the limit 1e+13 (drumsimd --max-particle-steps)"});
   {
     // 20,000 grains in one plane (O(N^2) validation before); above this daemon's

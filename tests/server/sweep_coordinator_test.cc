@@ -75,6 +75,98 @@ TEST(SweepSpecTest, PointScenesAreTheBaseWithForcingAndSpeedSet) {
   EXPECT_EQ(SweepSpecFromJson("[1]").status().code(), StatusCode::kDataLoss);
 }
 
+// Seeds: point i is forcing i / (W S), speed (i / S) % W, seed base + i % S; the
+// stored form keeps them; out-of-range counts name the field.
+TEST(SweepSpecTest, SeedsMultiplyThePointsAndSetParticlesSeed) {
+  drum::v1::CreateSweepRequest r = TinyRequest();
+  nlohmann::json base = nlohmann::json::parse(r.scene_json());
+  base["particles"]["seed"] = 7;
+  r.set_scene_json(base.dump());
+  r.set_seeds(3);
+  std::vector<std::string> scenes;
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(r, &scenes);
+  ASSERT_TRUE(spec.ok()) << spec.status().ToString();
+  ASSERT_EQ(spec->PointCount(), 18u);  // 2 forcings x 3 speeds x 3 seeds
+  ASSERT_EQ(scenes.size(), 18u);
+  for (size_t p = 0; p < 18; ++p) {
+    nlohmann::json j = nlohmann::json::parse(scenes[p]);
+    EXPECT_EQ(spec->ForcingOf(p), p / 9) << p;
+    EXPECT_DOUBLE_EQ(spec->OmegaOf(p), (std::vector<double>{2.0, 5.0, 10.0})[(p / 3) % 3]) << p;
+    EXPECT_EQ(j["particles"]["seed"].get<uint64_t>(), 7 + p % 3) << p;
+    EXPECT_DOUBLE_EQ(j["drum"]["omega_rpm"].get<double>(), spec->OmegaOf(p));
+  }
+  StatusOr<SweepSpec> back = SweepSpecFromJson(SweepSpecToJson(*spec).dump());
+  ASSERT_TRUE(back.ok());
+  EXPECT_EQ(back->seeds, 3);
+  EXPECT_EQ(back->base_seed, 7u);
+  // A spec stored before seeds existed has one seed.
+  nlohmann::json old = SweepSpecToJson(*spec);
+  old.erase("seeds");
+  old.erase("base_seed");
+  EXPECT_EQ(SweepSpecFromJson(old.dump())->seeds, 1);
+  r.set_seeds(65);
+  EXPECT_EQ(ErrorOf(r), "seeds: value 65 is out of range; allowed [1, 64] (0 or unset: 1)");
+  r.set_seeds(-1);
+  EXPECT_EQ(ErrorOf(r), "seeds: value -1 is out of range; allowed [1, 64] (0 or unset: 1)");
+}
+
+// Every seed's point enters its forcing's fit, and the scatter between seeds
+// widens the Omega_c interval.
+TEST(SweepSpecTest, EverySeedEntersTheFitAndItsScatterWidensTheInterval) {
+  drum::v1::CreateSweepRequest r = TinyRequest();
+  r.clear_omega_rpm();
+  const std::vector<double> omegas = {1, 2, 3, 4, 5, 6, 7, 8};
+  for (double w : omegas) r.add_omega_rpm(w);
+  r.set_seeds(2);
+  std::vector<std::string> scenes;
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(r, &scenes);
+  ASSERT_TRUE(spec.ok()) << spec.status().ToString();
+  auto fit_with_scatter = [&](double scatter) {
+    std::vector<PointResult> points(spec->PointCount());
+    for (size_t p = 0; p < points.size(); ++p) {
+      const double w = spec->OmegaOf(p);
+      const double sign = spec->SeedIndexOf(p) == 0 ? 1.0 : -1.0;
+      points[p].state = RunState::kSucceeded;
+      points[p].delta_k_min = std::max(1e-9, 1e-9 + 5e-9 * (w - 4.5)) + 1e-11 * std::sin(3.1 * w) + sign * scatter;
+    }
+    return OmegaCFitJson(*spec, 0, points);
+  };
+  const nlohmann::json tight = fit_with_scatter(1e-11);
+  const nlohmann::json loose = fit_with_scatter(1e-9);
+  EXPECT_EQ(tight["n"], 16);
+  EXPECT_EQ(tight["used_points"].size(), 16u);
+  EXPECT_EQ(tight["used_points"][15], 15);
+  ASSERT_EQ(tight["outcome"], "transition");
+  ASSERT_EQ(loose["outcome"], "transition");
+  EXPECT_NEAR(tight["omega_c"].get<double>(), 4.5, 0.1);
+  const double width_tight = tight["interval"]["high"].get<double>() - tight["interval"]["low"].get<double>();
+  const double width_loose = loose["interval"]["high"].get<double>() - loose["interval"]["low"].get<double>();
+  EXPECT_GT(width_loose, 3 * width_tight);
+}
+
+// Preset "study": the paper's lists and the study's protocol on the base scene,
+// whatever the request's scene said about those keys; the drum stays the request's.
+TEST(SweepSpecTest, StudyPresetSetsTheStudysProtocol) {
+  drum::v1::CreateSweepRequest r;
+  r.set_scene_json(R"({"drum": {"diameter": 0.0347}, "time": {"dt": 2.5e-5, "duration": 3},
+                       "filling": {"pre_rotation_deg": 34},
+                       "analysis": {"steady_window_start": 0.333}})");
+  r.set_preset("study");
+  std::vector<std::string> scenes;
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(r, &scenes);
+  ASSERT_TRUE(spec.ok()) << spec.status().ToString();
+  EXPECT_EQ(spec->forcings.size(), 11u);
+  EXPECT_EQ(spec->omega_rpm, PaperOmegasRpm());
+  const nlohmann::json& b = spec->base_scene;
+  EXPECT_DOUBLE_EQ(b["time"]["dt"].get<double>(), 5e-4 / 50);
+  EXPECT_DOUBLE_EQ(b["time"]["turns"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(b["time"]["duration"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(b["filling"]["pre_rotation_deg"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(b["analysis"]["steady_window_start"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(b["analysis"]["steady_window_end"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(b["drum"]["diameter"].get<double>(), 0.0347);
+}
+
 TEST(SweepSpecTest, PaperPresetIsTable2OverTheDefaultSpeedsAndEveryListIsOverridable) {
   drum::v1::CreateSweepRequest r;
   r.set_preset("paper");

@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The Fig. 3b reproduction experiments of docs/reproduction.md, end to end
+# through a daemon: sweeps over (A, f) x Omega with several seeds, refitted with
+# each Delta K_min definition, the study's protocol on a subset, and the
+# vibration's frequency response. Long (an hour or more on 2 cores); it prints
+# figures and writes CSV and plots, it never passes or fails on them.
+#
+#   DRUMSIM_SERVER=HOST:PORT bench/run-reproduction.sh [EXPERIMENT ...]
+#
+# Experiments (default: all, in this order):
+#   medium     1500-grain drum (docs/examples/sweep_medium_drum.json), 6 s from the
+#              pre-rotated bed, window 1-6 s, forcings a f h h+ (120 Hz) and e
+#              (240 Hz), Omega 1.5-7 rpm, SEEDS seeds (default 3)
+#   study      the study's protocol (--preset study: level bed, two turns,
+#              dt = t_c/50) on the same drum, A = 0 and 1.0 um, Omega 3-6 rpm
+#   paper      the paper's drum with the README's short protocol
+#              (docs/examples/sweep_short_runs.json), the same forcings, one seed
+#   response   `drumsim vibration-response` on both drums (local, no daemon)
+# Outputs: OUT (default drumsim-out/reproduction)/<experiment>_{points,fits}.csv,
+# <experiment>_hinge.* / _critical.* (drumsim plot sweep), response_*.{csv,svg,png}.
+# Without DRUMSIM_SERVER a daemon is started on ./drumsim-data-repro (2 workers).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD_DIR=${BUILD_DIR:-build}
+DRUMSIM="$BUILD_DIR/client/drumsim"
+OUT=${OUT:-drumsim-out/reproduction}
+SEEDS=${SEEDS:-3}
+mkdir -p "$OUT"
+if [ -z "${DRUMSIM_SERVER:-}" ]; then
+  cmake -S . -B "$BUILD_DIR" >/dev/null
+  cmake --build "$BUILD_DIR" -j2 --target drumsimd drumsim
+  . ./deploy/daemon-lib.sh
+  start_drumsimd "$BUILD_DIR" "${DRUMSIM_DATA:-$PWD/drumsim-data-repro}"
+fi
+experiments=("$@")
+[ ${#experiments[@]} -gt 0 ] || experiments=(medium study paper response)
+FORCINGS=(--forcing 0:120:a --forcing 0.555:120:f --forcing 0.833:120:h --forcing 1.0:120:h+ --forcing 0.416:240:e)
+OMEGAS=()
+for w in 1.5 2 2.5 3 3.5 4 4.5 5 5.5 6 7; do OMEGAS+=(--omega "$w"); done
+
+sweep() {  # name, then sweep submit arguments
+  local name=$1; shift
+  local start id
+  start=$(date +%s)
+  id=$("$DRUMSIM" sweep submit "$@" | head -n 1)
+  echo "== $name: sweep $id: drumsim sweep submit $*"
+  "$DRUMSIM" sweep watch "$id" >/dev/null || true
+  echo "$name wall time: $(( $(date +%s) - start )) s"
+  report "$name" "$id"
+}
+
+report() {  # name, sweep id
+  "$DRUMSIM" sweep refit "$2" --points-csv "$OUT/$1_points.csv" --fits-csv "$OUT/$1_fits.csv"
+  "$DRUMSIM" sweep refit "$2" --regime strict --definition gap_mean --definition gap_median
+  "$DRUMSIM" plot sweep "$2" --out "$OUT/$1" >/dev/null
+}
+
+for e in "${experiments[@]}"; do
+  case $e in
+    medium)
+      sweep medium --scene docs/examples/sweep_medium_drum.json --set time.duration=6 \
+        --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
+    study)
+      sweep study --scene docs/examples/sweep_medium_drum.json --preset study \
+        --forcing 0:120:a --forcing 1.0:120:h+ --omega 3 --omega 4 --omega 5 --omega 6 ;;
+    paper)
+      sweep paper --scene docs/examples/sweep_short_runs.json "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
+    response)
+      "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json --out "$OUT/response_paper"
+      "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json \
+        --set contact.wall_calibration=single_stiffness --out "$OUT/response_paper_single_stiffness"
+      "$DRUMSIM" vibration-response --scene docs/examples/sweep_medium_drum.json --out "$OUT/response_medium" ;;
+    *) echo "unknown experiment $e (medium, study, paper, response)" >&2; exit 2 ;;
+  esac
+done
