@@ -375,7 +375,7 @@ int RunDaemon(const DaemonConfig& config) {
     pool_for_workers = slurm_executor.get();
     service.Attach(store.get(), &hub, slurm_executor.get(), &sweeps, &sweep_watch);
     sweeps.Start();
-    slurm_executor->Start();
+    slurm_executor->Start(*requeued);
     spdlog::info("executor slurm: jobs call back on {}, shared directory {}", so.advertise, so.shared_dir);
   } else {
     // Runs a Slurm daemon left pending on this store have no job any more.

@@ -128,6 +128,8 @@ StatusOr<CommandResult> RunCommand(const std::vector<std::string>& argv, double 
   return result;
 }
 
+std::string SlurmBaseJobId(const std::string& id) { return id.substr(0, id.find('_')); }
+
 bool IsFinishedSlurmState(const std::string& state) {
   return !(state.empty() || state == "PENDING" || state == "RUNNING" || state == "CONFIGURING" ||
            state == "COMPLETING" || state == "SUSPENDED" || state == "REQUEUED" || state == "REQUEUE_HOLD" ||
@@ -168,31 +170,69 @@ StatusOr<std::string> SlurmCli::Submit(const std::vector<std::string>& args) con
   return id;
 }
 
-StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::Queue(const std::vector<std::string>& ids) const {
-  std::map<std::string, SlurmJobInfo> out;
-  if (ids.empty()) return out;
-  std::string list;
-  for (const std::string& id : ids) list += (list.empty() ? "" : ",") + id;
-  bool unknown = false;
-  StatusOr<CommandResult> r = Run({options_.squeue, "-h", "-t", "all", "-o", "%i|%T|%r", "-j", list}, &unknown);
-  if (!r.ok()) return r.status();
-  if (unknown) return out;  // a single id Slurm has forgotten
-  std::istringstream lines(r->out);
+namespace {
+
+// Parses squeue lines of `fields` ('i' id, 'j' name, 'T' state, 'r' reason)
+// separated by '|'; the reason is last and may itself hold '|'.
+std::map<std::string, SlurmJobInfo> ParseQueue(const std::string& out, const std::string& fields) {
+  std::map<std::string, SlurmJobInfo> jobs;
+  std::istringstream lines(out);
   std::string line;
   while (std::getline(lines, line)) {
     line = Trim(line);
-    const size_t a = line.find('|');
-    if (a == std::string::npos) continue;
-    const size_t b = line.find('|', a + 1);
+    if (line.empty()) continue;
+    // Split into at most fields.size() parts; the last takes the rest.
+    std::vector<std::string> parts;
+    size_t from = 0;
+    while (parts.size() + 1 < fields.size()) {
+      const size_t bar = line.find('|', from);
+      if (bar == std::string::npos) break;
+      parts.push_back(line.substr(from, bar - from));
+      from = bar + 1;
+    }
+    parts.push_back(line.substr(from));
+    // Every column but a trailing reason must be there.
+    const bool complete = parts.size() == fields.size() || (parts.size() + 1 == fields.size() && fields.back() == 'r');
     SlurmJobInfo job;
-    job.id = line.substr(0, a);
-    job.state = line.substr(a + 1, b == std::string::npos ? std::string::npos : b - a - 1);
-    if (b != std::string::npos) job.reason = line.substr(b + 1);
-    // squeue may show "CANCELLED by 0" style states in some versions.
-    job.state = job.state.substr(0, job.state.find(' '));
-    out[job.id] = job;
+    for (size_t f = 0; f < parts.size(); ++f) {
+      switch (fields[f]) {
+        case 'i': job.id = parts[f]; break;
+        case 'j': job.name = parts[f]; break;
+        // squeue may show "CANCELLED by 0" style states in some versions.
+        case 'T': job.state = parts[f].substr(0, parts[f].find(' ')); break;
+        case 'r': job.reason = parts[f]; break;
+        default: break;
+      }
+    }
+    if (complete && !job.id.empty()) jobs[job.id] = job;
   }
-  return out;
+  return jobs;
+}
+
+std::string CommaList(const std::vector<std::string>& items) {
+  std::string list;
+  for (const std::string& i : items) list += (list.empty() ? "" : ",") + i;
+  return list;
+}
+
+}  // namespace
+
+StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::Queue(const std::vector<std::string>& ids) const {
+  if (ids.empty()) return std::map<std::string, SlurmJobInfo>();
+  bool unknown = false;
+  StatusOr<CommandResult> r =
+      Run({options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%T|%r", "-j", CommaList(ids)}, &unknown);
+  if (!r.ok()) return r.status();
+  if (unknown) return std::map<std::string, SlurmJobInfo>();  // a single id Slurm has forgotten
+  return ParseQueue(r->out, "iTr");
+}
+
+StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::QueueByName(const std::vector<std::string>& names) const {
+  if (names.empty()) return std::map<std::string, SlurmJobInfo>();
+  StatusOr<CommandResult> r =
+      Run({options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%j|%T|%r", "--name=" + CommaList(names)});
+  if (!r.ok()) return r.status();
+  return ParseQueue(r->out, "ijTr");
 }
 
 StatusOr<SlurmJobInfo> SlurmCli::Show(const std::string& id) const {
@@ -210,9 +250,14 @@ StatusOr<SlurmJobInfo> SlurmCli::Show(const std::string& id) const {
   return job;
 }
 
-Status SlurmCli::Cancel(const std::string& id) const {
+Status SlurmCli::Cancel(const std::string& id) const { return Cancel(std::vector<std::string>{id}); }
+
+Status SlurmCli::Cancel(const std::vector<std::string>& ids) const {
+  if (ids.empty()) return Status::Ok();
+  std::vector<std::string> argv = {options_.scancel};
+  argv.insert(argv.end(), ids.begin(), ids.end());
   bool unknown = false;
-  StatusOr<CommandResult> r = Run({options_.scancel, id}, &unknown);
+  StatusOr<CommandResult> r = Run(argv, &unknown);
   return r.ok() ? Status::Ok() : r.status();
 }
 

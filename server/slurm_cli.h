@@ -35,11 +35,15 @@ StatusOr<CommandResult> RunCommand(const std::vector<std::string>& argv, double 
 
 // One job as squeue or scontrol shows it.
 struct SlurmJobInfo {
-  std::string id;
+  std::string id;         // "42", or "42_3" for element 3 of array job 42
+  std::string name;       // the job name (squeue %j); "" when not asked for
   std::string state;      // PENDING, RUNNING, COMPLETED, TIMEOUT, NODE_FAIL, ...
   std::string reason;     // squeue %r / scontrol Reason ("None" when none)
   std::string exit_code;  // scontrol ExitCode ("0:0", "1:0", "0:9"); "" from squeue
 };
+
+// "42" of "42_3" (an array element's array job); `id` itself otherwise.
+std::string SlurmBaseJobId(const std::string& id);
 
 // True for the states of a job that has ended (COMPLETED, FAILED, TIMEOUT,
 // NODE_FAIL, OUT_OF_MEMORY, PREEMPTED, CANCELLED, BOOT_FAIL, DEADLINE, ...).
@@ -59,14 +63,21 @@ class SlurmCli {
 
   // `sbatch --parsable <args>`; the job id (the part before ';' of the output).
   StatusOr<std::string> Submit(const std::vector<std::string>& args) const;
-  // One `squeue -h -t all -o "%i|%T|%r" -j <ids>` call. Jobs Slurm no longer
-  // shows are absent from the map.
+  // One `squeue -h -r -t all -o "%i|%T|%r" -j <ids>` call. `ids` are job ids or
+  // array job ids; -r lists every element of an array on its own line, keyed
+  // "<array>_<task>". Jobs Slurm no longer shows are absent from the map.
   StatusOr<std::map<std::string, SlurmJobInfo>> Queue(const std::vector<std::string>& ids) const;
+  // One `squeue -h -r -t all -o "%i|%j|%T|%r" --name=<names>` call: every job
+  // (array elements one by one) with one of these names, keyed by id. For a
+  // restart's reconciliation by job name.
+  StatusOr<std::map<std::string, SlurmJobInfo>> QueueByName(const std::vector<std::string>& names) const;
   // `scontrol show job -o <id>`: JobState, Reason, ExitCode. NOT_FOUND if
   // Slurm has forgotten the job.
   StatusOr<SlurmJobInfo> Show(const std::string& id) const;
   // `scancel <id>`. OK also for a job that has already ended.
   Status Cancel(const std::string& id) const;
+  // One `scancel <id> <id> ...` call (job ids, array job ids, "<array>_<task>").
+  Status Cancel(const std::vector<std::string>& ids) const;
 
  private:
   // Runs a tool; UNAVAILABLE (naming the command and its stderr) unless it exits 0.

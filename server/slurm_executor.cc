@@ -10,6 +10,9 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
 #include <system_error>
 #include <utility>
 
@@ -48,6 +51,13 @@ Status WritePrivateFile(const std::string& path, const std::string& text) {
   return Status::Ok();
 }
 
+std::string ReadFirstLine(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  return line;
+}
+
 Status MakePrivateDir(const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -70,14 +80,24 @@ SlurmExecutor::SlurmExecutor(storage::RunStore* store, RunHub* hub, Options opti
 
 SlurmExecutor::~SlurmExecutor() { Drain(); }
 
-void SlurmExecutor::Start() {
+SlurmExecutor::IndexFile::~IndexFile() {
+  std::error_code ec;
+  std::filesystem::remove(path, ec);
+}
+
+void SlurmExecutor::Start(const storage::RequeueReport& restart) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (started_) return;
     started_ = true;
   }
-  Reconcile();
+  restart_ = restart;
   thread_ = std::thread([this] { Loop(); });
+}
+
+bool SlurmExecutor::Reconciled() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return reconciled_;
 }
 
 void SlurmExecutor::Notify() {
@@ -95,6 +115,7 @@ bool SlurmExecutor::Cancel(const std::string& run_id) {
     auto it = jobs_.find(run_id);
     if (it == jobs_.end()) return false;
     it->second->user_cancel = true;
+    if (!it->second->cancel_requested_at) it->second->cancel_requested_at = Clock::now();
     session = it->second->session;
     ++wake_seq_;
   }
@@ -145,161 +166,15 @@ void SlurmExecutor::ControllerStatus(const Status& s) {
                            : std::min(2 * backoff_, options_.max_backoff);
 }
 
-void SlurmExecutor::Reconcile() {
-  StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSlurmRuns();
-  if (!runs.ok()) {
-    spdlog::error("slurm: cannot list the runs in Slurm: {}", runs.status().ToString());
-    return;
-  }
-  if (runs->empty()) return;
-  std::vector<std::string> ids;
-  for (const storage::RunRecord& r : *runs) ids.push_back(r.slurm_job_id);
-  StatusOr<std::map<std::string, SlurmJobInfo>> queue = cli_.Queue(ids);
-  if (!queue.ok()) ControllerStatus(queue.status());
-  for (const storage::RunRecord& r : *runs) {
-    // The previous daemon's sessions are gone, so its workers cannot report:
-    // their jobs are cancelled and the runs continue from their checkpoints.
-    bool alive = !queue.ok();
-    if (queue.ok()) {
-      auto it = queue->find(r.slurm_job_id);
-      alive = it != queue->end() && !IsFinishedSlurmState(it->second.state);
-    }
-    if (alive) {
-      Status c = cli_.Cancel(r.slurm_job_id);
-      if (!c.ok()) spdlog::warn("slurm: cannot scancel job {} of run {}: {}", r.slurm_job_id, r.id, c.message());
-    }
-    StatusOr<storage::RunState> next = store_->EndSlurmJob(r.id, /*interruption=*/false, "", 0);
-    if (!next.ok()) {
-      spdlog::error("run {}: cannot requeue after the restart: {}", r.id, next.status().ToString());
-      continue;
-    }
-    spdlog::info("run {} {} (its Slurm job {} belonged to the previous daemon{})", r.id,
-                 storage::RunStateName(*next), r.slurm_job_id, alive ? "; scancelled" : " and has ended");
-    if (storage::IsTerminal(*next)) {
-      std::error_code ec;
-      if (!CheckpointPath(r.id).empty()) std::filesystem::remove(CheckpointPath(r.id), ec);
-      if (options_.on_run_changed) options_.on_run_changed(r);
-    }
-  }
-}
-
-void SlurmExecutor::Loop() {
-  while (true) {
-    bool draining;
-    uint64_t seen;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      draining = draining_;
-      seen = wake_seq_;
-    }
-    if (draining) break;
-    // The queue is looked at when woken (CreateRun), else once a second; while
-    // the controller does not answer, only after the backoff.
-    const bool woken = seen != last_seen_seq_;
-    last_seen_seq_ = seen;
-    if (Clock::now() >= next_submit_ || (woken && !controller_down_)) SubmitQueued();
-    if (Clock::now() >= next_poll_) Poll();
-    Reap();
-    std::unique_lock<std::mutex> lock(mu_);
-    cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return draining_ || wake_seq_ != seen; });
-  }
-  // Drain: running workers were asked to checkpoint and stop; pending jobs are
-  // cancelled now; after drain_timeout every job left is cancelled.
-  const auto drain_start = Clock::now();
-  while (true) {
-    std::vector<std::shared_ptr<Job>> jobs;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      for (auto& [id, job] : jobs_) jobs.push_back(job);
-    }
-    if (jobs.empty()) break;
-    const bool late = SecondsSince(drain_start) > options_.drain_timeout;
-    for (const std::shared_ptr<Job>& job : jobs) {
-      if (!job->scancelled && (late || !job->session->ever_attached())) {
-        cli_.Cancel(job->job_id);
-        job->scancelled = true;
-        if (!job->ended_at) job->ended_at = Clock::now();
-      }
-    }
-    if (late && SecondsSince(drain_start) > options_.drain_timeout + options_.result_grace) {
-      for (const std::shared_ptr<Job>& job : jobs) Finish(job);
-      break;
-    }
-    Reap();
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-}
-
-std::vector<std::string> SlurmExecutor::SbatchArgs(const storage::RunRecord& run,
-                                                   const std::string& secret_file) const {
-  int64_t minutes = options_.time_minutes;
-  if (minutes <= 0) {
-    StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
-    minutes = SlurmTimeMinutes(scene.ok() ? engine::EstimateSceneCost(*scene).particle_steps : 0);
-  }
-  std::vector<std::string> args = {
-      "--job-name=drumsim-" + run.id,
-      "--time=" + std::to_string(minutes),
-      // B: the batch shell itself, which is the worker (exec): it checkpoints
-      // and stops 60 s before the limit, and the run continues in a new job.
-      "--signal=B:USR1@60",
-      "--output=" + options_.shared_dir + "/logs/" + run.id + "-%j.out",
-  };
-  if (!options_.partition.empty()) args.push_back("--partition=" + options_.partition);
-  if (!options_.account.empty()) args.push_back("--account=" + options_.account);
-  for (const std::string& a : options_.extra_args) args.push_back(a);
-  std::string wrap = "exec " + ShellQuote(options_.worker_command) + " worker --server " +
-                     ShellQuote(options_.advertise) + " --run " + ShellQuote(run.id) + " --secret-file " +
-                     ShellQuote(secret_file);
-  if (!options_.worker_ca_file.empty()) wrap += " --ca " + ShellQuote(options_.worker_ca_file);
-  args.push_back("--wrap=" + wrap);
-  return args;
-}
-
-void SlurmExecutor::SubmitQueued() {
-  while (true) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (draining_) return;
-      if (options_.max_concurrent > 0 && static_cast<int>(jobs_.size()) >= options_.max_concurrent) return;
-    }
-    StatusOr<std::optional<storage::RunRecord>> claim = store_->ClaimNextQueued("slurm");
-    if (!claim.ok()) {
-      spdlog::warn("slurm: cannot claim a run: {}", claim.status().ToString());
-      next_submit_ = Clock::now() + std::chrono::seconds(1);
-      return;
-    }
-    if (!claim->has_value()) {
-      next_submit_ = Clock::now() + std::chrono::seconds(1);
-      return;
-    }
-    Status s = Submit(**claim);
-    if (!s.ok()) {
-      ControllerStatus(s);
-      next_submit_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                        std::chrono::duration<double>(backoff_));
-      return;
-    }
-  }
-}
-
-Status SlurmExecutor::Submit(const storage::RunRecord& run) {
-  const std::string& id = run.id;
+std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunRecord& run,
+                                                          const std::string& secret_file,
+                                                          const std::string& secret, int64_t stored_samples) {
+  const std::string id = run.id;
   auto job = std::make_shared<Job>();
   job->run = run;
-  // Per attempt: a late worker of an earlier job of this run cannot read it.
-  job->secret_file = options_.shared_dir + "/secrets/" + id + "-" + std::to_string(run.attempts) + ".secret";
-  const std::string secret = NewWorkerSecret();
-  Status w = MakePrivateDir(options_.shared_dir + "/secrets");
-  if (w.ok()) w = MakePrivateDir(options_.shared_dir + "/logs");
-  if (w.ok()) w = WritePrivateFile(job->secret_file, secret);
-  if (!w.ok()) {
-    store_->RequeueDrained(id);
-    return w;
-  }
+  job->secret_file = secret_file;
   RunAttempt::Options attempt_options;
   job->attempt = std::make_unique<RunAttempt>(store_, hub_, run, attempt_options);
-
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
   const std::string snapshot_dir = scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
                                        ? options_.snapshot_root + "/" + id
@@ -308,9 +183,10 @@ Status SlurmExecutor::Submit(const storage::RunRecord& run) {
     std::error_code ec;
     std::filesystem::create_directories(snapshot_dir, ec);
   }
-  const drum::v1::WorkAssignment assignment =
+  drum::v1::WorkAssignment assignment =
       MakeWorkAssignment(run.scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
                          options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
+  assignment.set_stored_samples(stored_samples);
   job->session = std::make_shared<WorkerSession>(secret, job->attempt.get(), assignment);
   // The worker's hello: its job has started. It may come before sbatch has
   // returned here; it then waits until the job id is recorded.
@@ -339,38 +215,441 @@ Status SlurmExecutor::Submit(const storage::RunRecord& run) {
   }
   hub_->Activate(id);
   options_.sessions->Add(job->session);
+  return job;
+}
 
-  StatusOr<std::string> job_id = cli_.Submit(SbatchArgs(run, job->secret_file));
-  Status recorded = job_id.ok() ? store_->SetSlurmJob(id, *job_id) : job_id.status();
-  if (!recorded.ok()) {
-    if (job_id.ok()) cli_.Cancel(*job_id);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      job->gone = true;
-      jobs_.erase(id);
-    }
-    cv_.notify_all();
-    job->session->Close(0);
-    job->session->Abandon();
-    options_.sessions->Remove(id);
-    hub_->Deactivate(id);
-    std::error_code ec;
-    std::filesystem::remove(job->secret_file, ec);
-    Status back = store_->RequeueDrained(id);
-    if (!back.ok()) spdlog::error("run {}: cannot put it back in the queue: {}", id, back.ToString());
-    return Status::Unavailable("cannot submit run " + id + ": " + recorded.message());
-  }
-  ControllerStatus(Status::Ok());
+void SlurmExecutor::DropJob(const std::shared_ptr<Job>& job) {
+  const std::string& id = job->run.id;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    job->job_id = *job_id;
+    job->gone = true;
+    jobs_.erase(id);
   }
   cv_.notify_all();
-  spdlog::info("run {} QUEUED in Slurm as job {} (attempt {})", id, *job_id, run.attempts);
+  job->session->Close(0);
+  job->session->Abandon();
+  options_.sessions->Remove(id);
+  hub_->Deactivate(id);
+  std::error_code ec;
+  std::filesystem::remove(job->secret_file, ec);
+}
+
+bool SlurmExecutor::TryReconcile() {
+  StatusOr<std::vector<storage::RunRecord>> listed = store_->ListSlurmRuns();
+  if (!listed.ok()) {
+    spdlog::error("slurm: cannot list the runs in Slurm: {}", listed.status().ToString());
+    return true;  // a store error: nothing to reconcile with (runs stay as they are)
+  }
+  std::vector<storage::RunRecord> runs = std::move(*listed);
+  // Runs the restart ended (cancelled, or FAILED at the limit) whose job may
+  // still be alive.
+  std::vector<storage::RunRecord> ended;
+  for (const auto* ids : {&restart_.cancelled, &restart_.failed}) {
+    for (const std::string& id : *ids) {
+      StatusOr<storage::RunRecord> r = store_->GetRun(id);
+      if (r.ok() && !r->slurm_job_id.empty()) ended.push_back(*r);
+    }
+  }
+  const std::set<std::string> counted(restart_.requeued.begin(), restart_.requeued.end());
+  std::set<std::string> names, recorded;
+  for (const auto* list : {&runs, &ended}) {
+    for (const storage::RunRecord& r : *list) {
+      names.insert("drumsim-" + r.id);
+      if (!r.sweep_id.empty()) names.insert("drumsim-" + r.sweep_id);
+      recorded.insert(r.slurm_job_id);
+    }
+  }
+  // Phase 1, questions only (a controller that does not answer changes nothing).
+  std::map<std::string, SlurmJobInfo> ours;
+  if (!names.empty()) {
+    StatusOr<std::map<std::string, SlurmJobInfo>> q =
+        cli_.QueueByName(std::vector<std::string>(names.begin(), names.end()));
+    if (!q.ok()) {
+      ControllerStatus(q.status());
+      return false;
+    }
+    ours = std::move(*q);
+  }
+  std::map<std::string, SlurmJobInfo> state;  // by recorded job id
+  for (const auto* list : {&runs, &ended}) {
+    for (const storage::RunRecord& r : *list) {
+      auto it = ours.find(r.slurm_job_id);
+      if (it != ours.end()) {
+        state[r.slurm_job_id] = it->second;
+        continue;
+      }
+      StatusOr<SlurmJobInfo> shown = cli_.Show(r.slurm_job_id);
+      if (shown.ok()) {
+        state[r.slurm_job_id] = *shown;
+      } else if (shown.status().code() == StatusCode::kNotFound) {
+        SlurmJobInfo gone;
+        gone.id = r.slurm_job_id;
+        gone.state = "VANISHED";
+        gone.reason = "the job left squeue and scontrol without a trace";
+        state[r.slurm_job_id] = gone;
+      } else {
+        ControllerStatus(shown.status());
+        return false;
+      }
+    }
+  }
+  ControllerStatus(Status::Ok());
+
+  // Phase 2. The index files of the arrays (by run id), to keep those whose
+  // elements are reattached.
+  std::map<std::string, std::shared_ptr<IndexFile>> index_of_run;
+  std::vector<std::shared_ptr<IndexFile>> all_index_files;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(options_.shared_dir + "/arrays", ec)) {
+    if (entry.path().extension() != ".index") continue;
+    auto file = std::make_shared<IndexFile>();
+    file->path = entry.path().string();
+    all_index_files.push_back(file);
+    std::ifstream in(file->path);
+    for (std::string line; std::getline(in, line);) {
+      const size_t a = line.find('\t');
+      const size_t b = a == std::string::npos ? a : line.find('\t', a + 1);
+      if (b != std::string::npos) index_of_run[line.substr(a + 1, b - a - 1)] = file;
+    }
+  }
+  std::vector<std::string> cancel;
+  for (const auto& [id, info] : ours) {
+    if (recorded.count(id) == 0 && !IsFinishedSlurmState(info.state)) {
+      spdlog::warn("slurm: job {} ({}) is ours but no run records it (a submission cut off by the crash): scancel",
+                   id, info.name);
+      cancel.push_back(id);
+    }
+  }
+  for (const storage::RunRecord& r : ended) {
+    if (!IsFinishedSlurmState(state[r.slurm_job_id].state)) {
+      spdlog::info("run {} is {}: scancel of its Slurm job {}", r.id, storage::RunStateName(r.state), r.slurm_job_id);
+      cancel.push_back(r.slurm_job_id);
+    }
+  }
+  for (const storage::RunRecord& r : runs) {
+    const SlurmJobInfo& info = state[r.slurm_job_id];
+    const std::string secret_file =
+        options_.shared_dir + "/secrets/" + r.id + "-" + std::to_string(r.attempts) + ".secret";
+    if (!IsFinishedSlurmState(info.state)) {
+      const std::string secret = ReadFirstLine(secret_file);
+      if (!secret.empty()) {
+        std::shared_ptr<Job> job = NewJob(r, secret_file, secret, store_->SampleCount(r.id));
+        {
+          std::lock_guard<std::mutex> lock(mu_);
+          job->job_id = r.slurm_job_id;
+          if (r.slurm_job_id.find('_') != std::string::npos) job->array_id = SlurmBaseJobId(r.slurm_job_id);
+          auto idx = index_of_run.find(r.id);
+          if (idx != index_of_run.end()) job->index = idx->second;
+        }
+        spdlog::info("run {}: reattached to its Slurm job {} ({}); {}", r.id, r.slurm_job_id, info.state,
+                     info.state == "PENDING" ? "its worker starts later" : "its worker reconnects");
+        continue;
+      }
+      spdlog::warn("run {}: its Slurm job {} is {} but the attempt's secret {} is gone: scancel", r.id,
+                   r.slurm_job_id, info.state, secret_file);
+      cancel.push_back(r.slurm_job_id);
+    }
+    std::filesystem::remove(secret_file, ec);
+    std::string reason = "Slurm job " + r.slurm_job_id + " ended " + info.state;
+    if (!info.reason.empty() && info.reason != "None") reason += " (reason " + info.reason + ")";
+    if (!info.exit_code.empty()) reason += ", exit code " + info.exit_code;
+    reason += " while the daemon was down, before its worker reported a result";
+    if (!IsFinishedSlurmState(info.state)) reason = "Slurm job " + r.slurm_job_id + " could not be taken back";
+    // A job that ended without a report lost its run's progress (counted
+    // once: RequeueInterrupted may have counted the crash already); one taken
+    // away alive only lost its place in Slurm's queue.
+    const bool interruption = IsFinishedSlurmState(info.state) && counted.count(r.id) == 0;
+    StatusOr<storage::RunState> next = store_->EndSlurmJob(r.id, interruption, reason, options_.max_interruptions);
+    if (!next.ok()) {
+      spdlog::error("run {}: cannot requeue after the restart: {}", r.id, next.status().ToString());
+      continue;
+    }
+    spdlog::info("run {} {} ({}{})", r.id, storage::RunStateName(*next), reason,
+                 interruption ? ", counted as an interruption" : "");
+    if (storage::IsTerminal(*next)) {
+      if (!CheckpointPath(r.id).empty()) std::filesystem::remove(CheckpointPath(r.id), ec);
+      if (options_.on_run_changed) options_.on_run_changed(r);
+    }
+  }
+  if (!cancel.empty()) {
+    Status c = cli_.Cancel(cancel);
+    if (!c.ok()) spdlog::warn("slurm: scancel after the restart: {}", c.message());
+  }
+  // Index files no reattached element needs go when `all_index_files` does.
+  return true;
+}
+
+void SlurmExecutor::Loop() {
+  while (true) {
+    bool draining, reconciled;
+    uint64_t seen;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      draining = draining_;
+      reconciled = reconciled_;
+      seen = wake_seq_;
+    }
+    if (draining) break;
+    if (!reconciled) {
+      // Nothing is submitted before the previous daemon's jobs are known.
+      if (Clock::now() >= next_reconcile_) {
+        const bool done = TryReconcile();
+        if (done) {
+          std::lock_guard<std::mutex> lock(mu_);
+          reconciled_ = true;
+        } else {
+          next_reconcile_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                               std::chrono::duration<double>(backoff_));
+        }
+      }
+      std::unique_lock<std::mutex> lock(mu_);
+      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return draining_; });
+      continue;
+    }
+    // The queue is looked at when woken (CreateRun), else once a second; while
+    // the controller does not answer, only after the backoff.
+    const bool woken = seen != last_seen_seq_;
+    last_seen_seq_ = seen;
+    if (Clock::now() >= next_submit_ || (woken && !controller_down_)) SubmitQueued();
+    if (Clock::now() >= next_poll_) Poll();
+    Reap();
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return draining_ || wake_seq_ != seen; });
+  }
+  // A run claimed but not submitted goes back to the queue.
+  if (carry_) {
+    store_->RequeueDrained(carry_->id);
+    carry_.reset();
+  }
+  // Drain: running workers were asked to checkpoint and stop; pending jobs are
+  // cancelled now; after drain_timeout every job left is cancelled.
+  const auto drain_start = Clock::now();
+  while (true) {
+    std::vector<std::shared_ptr<Job>> jobs;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (auto& [id, job] : jobs_) jobs.push_back(job);
+    }
+    if (jobs.empty()) break;
+    const bool late = SecondsSince(drain_start) > options_.drain_timeout;
+    std::vector<std::shared_ptr<Job>> to_cancel;
+    for (const std::shared_ptr<Job>& job : jobs) {
+      if (!job->scancelled && (late || !job->session->ever_attached())) to_cancel.push_back(job);
+    }
+    if (!to_cancel.empty()) {
+      CancelJobs(to_cancel);
+      for (const auto& job : to_cancel) {
+        job->scancelled = true;  // tried once; a drain does not wait for the controller
+        if (!job->ended_at) job->ended_at = Clock::now();
+      }
+    }
+    if (late && SecondsSince(drain_start) > options_.drain_timeout + options_.result_grace) {
+      for (const std::shared_ptr<Job>& job : jobs) Finish(job);
+      break;
+    }
+    Reap();
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+}
+
+std::vector<std::string> SlurmExecutor::SbatchArgs(const std::vector<storage::RunRecord>& runs,
+                                                   const std::string& secret_file,
+                                                   const std::string& index_file) const {
+  const bool array = !index_file.empty();
+  int64_t minutes = options_.time_minutes;
+  if (minutes <= 0) {
+    for (const storage::RunRecord& run : runs) {
+      StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
+      minutes = std::max(minutes, SlurmTimeMinutes(scene.ok() ? engine::EstimateSceneCost(*scene).particle_steps : 0));
+    }
+  }
+  const std::string name = array ? runs.front().sweep_id : runs.front().id;
+  std::vector<std::string> args = {
+      "--job-name=drumsim-" + name,
+      "--time=" + std::to_string(minutes),
+      // B: the batch shell itself, which is the worker (exec): it checkpoints
+      // and stops 60 s before the limit, and the run continues in a new job.
+      "--signal=B:USR1@60",
+      "--output=" + options_.shared_dir + "/logs/" + name + (array ? "-%A_%a.out" : "-%j.out"),
+  };
+  if (array) {
+    std::string spec = "--array=0-" + std::to_string(runs.size() - 1);
+    if (options_.max_concurrent > 0) spec += "%" + std::to_string(options_.max_concurrent);
+    args.push_back(spec);
+  }
+  if (!options_.partition.empty()) args.push_back("--partition=" + options_.partition);
+  if (!options_.account.empty()) args.push_back("--account=" + options_.account);
+  for (const std::string& a : options_.extra_args) args.push_back(a);
+  std::string wrap = "exec " + ShellQuote(options_.worker_command) + " worker --server " + ShellQuote(options_.advertise);
+  if (array) {
+    wrap += " --array-index " + ShellQuote(index_file);
+  } else {
+    wrap += " --run " + ShellQuote(runs.front().id) + " --secret-file " + ShellQuote(secret_file);
+  }
+  if (options_.reconnect_timeout > 0) {
+    std::ostringstream t;
+    t << options_.reconnect_timeout;
+    wrap += " --reconnect-timeout " + t.str();
+  }
+  if (!options_.worker_ca_file.empty()) wrap += " --ca " + ShellQuote(options_.worker_ca_file);
+  args.push_back("--wrap=" + wrap);
+  return args;
+}
+
+void SlurmExecutor::SubmitQueued() {
+  auto claim = [this]() -> StatusOr<std::optional<storage::RunRecord>> {
+    if (carry_) {
+      std::optional<storage::RunRecord> c = std::move(carry_);
+      carry_.reset();
+      return c;
+    }
+    return store_->ClaimNextQueued("slurm");
+  };
+  while (true) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (draining_) return;
+      if (options_.max_concurrent > 0 && !carry_) {
+        int singles = 0;
+        for (const auto& [id, job] : jobs_) singles += job->array_id.empty() && job->index == nullptr ? 1 : 0;
+        if (singles >= options_.max_concurrent) {
+          next_submit_ = Clock::now() + std::chrono::seconds(1);
+          return;
+        }
+      }
+    }
+    StatusOr<std::optional<storage::RunRecord>> first = claim();
+    if (!first.ok() || !first->has_value()) {
+      if (!first.ok()) spdlog::warn("slurm: cannot claim a run: {}", first.status().ToString());
+      next_submit_ = Clock::now() + std::chrono::seconds(1);
+      return;
+    }
+    std::vector<storage::RunRecord> group = {std::move(**first)};
+    // The sweep's next points in the queue join its array; the first run of
+    // anything else ends the group and starts the next one.
+    if (!group.front().sweep_id.empty()) {
+      while (group.size() < kSlurmMaxArrayElements) {
+        StatusOr<std::optional<storage::RunRecord>> next = store_->ClaimNextQueued("slurm");
+        if (!next.ok() || !next->has_value()) break;
+        if ((*next)->sweep_id != group.front().sweep_id) {
+          carry_ = std::move(**next);
+          break;
+        }
+        group.push_back(std::move(**next));
+      }
+    }
+    Status s = Submit(group);
+    if (!s.ok()) {
+      ControllerStatus(s);
+      next_submit_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(backoff_));
+      return;
+    }
+  }
+}
+
+Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
+  const bool array = runs.size() > 1;
+  Status w = MakePrivateDir(options_.shared_dir + "/secrets");
+  if (w.ok()) w = MakePrivateDir(options_.shared_dir + "/logs");
+  if (w.ok() && array) w = MakePrivateDir(options_.shared_dir + "/arrays");
+  std::vector<std::shared_ptr<Job>> jobs;
+  std::string index_text;
+  for (size_t k = 0; k < runs.size() && w.ok(); ++k) {
+    const storage::RunRecord& run = runs[k];
+    // Per attempt: a late worker of an earlier job of this run cannot read it.
+    const std::string secret_file =
+        options_.shared_dir + "/secrets/" + run.id + "-" + std::to_string(run.attempts) + ".secret";
+    const std::string secret = NewWorkerSecret();
+    w = WritePrivateFile(secret_file, secret);
+    if (w.ok()) jobs.push_back(NewJob(run, secret_file, secret, 0));
+    index_text += std::to_string(k) + "\t" + run.id + "\t" + secret_file + "\n";
+  }
+  std::shared_ptr<IndexFile> index;
+  if (w.ok() && array) {
+    index = std::make_shared<IndexFile>();
+    index->path = options_.shared_dir + "/arrays/" + runs.front().sweep_id + "-" + NewWorkerSecret().substr(0, 8) +
+                  ".index";
+    w = WritePrivateFile(index->path, index_text);
+  }
+  StatusOr<std::string> job_id = w.ok() ? cli_.Submit(SbatchArgs(runs, jobs.front()->secret_file,
+                                                                 index ? index->path : std::string()))
+                                        : StatusOr<std::string>(w);
+  if (!job_id.ok()) {
+    for (const auto& job : jobs) DropJob(job);
+    for (const storage::RunRecord& run : runs) {
+      Status back = store_->RequeueDrained(run.id);
+      if (!back.ok()) spdlog::error("run {}: cannot put it back in the queue: {}", run.id, back.ToString());
+    }
+    return Status::Unavailable("cannot submit " + (array ? "the points of sweep " + runs.front().sweep_id
+                                                         : "run " + runs.front().id) +
+                               ": " + job_id.status().message());
+  }
+  ControllerStatus(Status::Ok());
+  for (size_t k = 0; k < jobs.size(); ++k) {
+    const std::shared_ptr<Job>& job = jobs[k];
+    const std::string id = job->run.id;
+    const std::string element = array ? *job_id + "_" + std::to_string(k) : *job_id;
+    Status recorded = store_->SetSlurmJob(id, element);
+    if (!recorded.ok()) {
+      spdlog::error("run {}: cannot record its Slurm job {}: {}; scancel", id, element, recorded.ToString());
+      cli_.Cancel(element);
+      DropJob(job);
+      Status back = store_->RequeueDrained(id);
+      if (!back.ok()) spdlog::error("run {}: cannot put it back in the queue: {}", id, back.ToString());
+      continue;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      job->job_id = element;
+      if (array) job->array_id = *job_id;
+      job->index = index;
+    }
+    spdlog::info("run {} QUEUED in Slurm as job {} (attempt {})", id, element, job->run.attempts);
+  }
+  cv_.notify_all();
+  if (array) {
+    spdlog::info("sweep {}: {} points submitted as Slurm job array {} (--array=0-{}{})", runs.front().sweep_id,
+                 runs.size(), *job_id, runs.size() - 1,
+                 options_.max_concurrent > 0 ? "%" + std::to_string(options_.max_concurrent) : "");
+  }
   // A cancel that reached only the store between the claim and here.
-  StatusOr<storage::RunRecord> fresh = store_->GetRun(id);
-  if (fresh.ok() && fresh->cancel_requested) Cancel(id);
+  for (const auto& job : jobs) {
+    StatusOr<storage::RunRecord> fresh = store_->GetRun(job->run.id);
+    if (fresh.ok() && fresh->cancel_requested) Cancel(job->run.id);
+  }
   return Status::Ok();
+}
+
+Status SlurmExecutor::CancelJobs(const std::vector<std::shared_ptr<Job>>& jobs) {
+  std::map<std::string, size_t> open_elements;  // array id -> its elements still here
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, job] : jobs_) {
+      if (!job->array_id.empty()) ++open_elements[job->array_id];
+    }
+  }
+  std::map<std::string, size_t> asked;
+  for (const auto& job : jobs) {
+    if (!job->array_id.empty()) ++asked[job->array_id];
+  }
+  std::vector<std::string> ids;
+  std::set<std::string> whole;
+  for (const auto& [array, n] : asked) {
+    if (n == open_elements[array]) {
+      whole.insert(array);
+      ids.push_back(array);
+    }
+  }
+  for (const auto& job : jobs) {
+    if (job->job_id.empty() || whole.count(job->array_id) > 0) continue;
+    ids.push_back(job->job_id);
+  }
+  Status c = cli_.Cancel(ids);
+  if (c.ok()) {
+    for (const auto& job : jobs) job->scancelled = true;
+  }
+  return c;
 }
 
 void SlurmExecutor::Poll() {
@@ -388,9 +667,11 @@ void SlurmExecutor::Poll() {
     schedule(options_.poll_interval);
     return;
   }
-  std::vector<std::string> ids;
-  for (const auto& j : jobs) ids.push_back(j->job_id);
-  StatusOr<std::map<std::string, SlurmJobInfo>> queue = cli_.Queue(ids);
+  // One squeue for every job and array: an array by its array job id (-r
+  // lists its elements).
+  std::set<std::string> ids;
+  for (const auto& j : jobs) ids.insert(SlurmBaseJobId(j->job_id));
+  StatusOr<std::map<std::string, SlurmJobInfo>> queue = cli_.Queue(std::vector<std::string>(ids.begin(), ids.end()));
   if (!queue.ok()) {
     ControllerStatus(queue.status());
     schedule(backoff_);
@@ -435,6 +716,48 @@ void SlurmExecutor::Reap() {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto& [id, job] : jobs_) jobs.push_back(job);
   }
+  // Pending jobs to scancel, gathered so that a sweep's cancel is one call.
+  std::vector<std::shared_ptr<Job>> to_cancel;
+  bool wait_for_more = false;
+  for (const std::shared_ptr<Job>& job : jobs) {
+    bool user_cancel;
+    std::optional<Clock::time_point> asked_at;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      user_cancel = job->user_cancel;
+      asked_at = job->cancel_requested_at;
+    }
+    if (!user_cancel || job->scancelled || job->job_id.empty()) continue;
+    if (asked_at && SecondsSince(*asked_at) < kSlurmCancelCoalesceSeconds) {
+      wait_for_more = true;
+    } else {
+      to_cancel.push_back(job);  // pending, or running (scancelled with its array)
+    }
+  }
+  if (!wait_for_more && !to_cancel.empty()) {
+    // Running elements are scancelled only with their whole array; alone they
+    // stop through their session (and are scancelled after cancel_grace).
+    std::vector<std::shared_ptr<Job>> pending;
+    std::map<std::string, size_t> per_array;
+    for (const auto& job : to_cancel) {
+      if (!job->array_id.empty()) ++per_array[job->array_id];
+    }
+    std::map<std::string, size_t> open_elements;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (const auto& [id, job] : jobs_) {
+        if (!job->array_id.empty()) ++open_elements[job->array_id];
+      }
+    }
+    for (const auto& job : to_cancel) {
+      const bool whole_array = !job->array_id.empty() && per_array[job->array_id] == open_elements[job->array_id];
+      if (!job->session->ever_attached() || whole_array) pending.push_back(job);
+    }
+    if (!pending.empty()) {
+      Status c = CancelJobs(pending);
+      if (!c.ok()) ControllerStatus(c);  // tried again at the next pass
+    }
+  }
   for (const std::shared_ptr<Job>& job : jobs) {
     bool user_cancel, drain;
     {
@@ -457,16 +780,9 @@ void SlurmExecutor::Reap() {
       continue;
     }
     if ((user_cancel || drain) && !attached) {
-      // Pending (or not yet started): nothing to checkpoint.
-      if (!job->scancelled) {
-        Status c = cli_.Cancel(job->job_id);
-        if (!c.ok()) {
-          ControllerStatus(c);
-          continue;  // tried again at the next pass
-        }
-        job->scancelled = true;
-      }
-      Finish(job);
+      // Pending (or not yet started): nothing to checkpoint. Scancelled above
+      // (a user's cancel) or by the drain loop.
+      if (job->scancelled) Finish(job);
       continue;
     }
     if (user_cancel && attached && !job->scancelled) {

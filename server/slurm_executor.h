@@ -7,30 +7,50 @@
 //
 // A run's life here (docs/service.md "Running on a Slurm cluster"):
 //   - claim (RunStore::ClaimNextQueued), open a WorkerSession with a fresh
-//     secret (written 0600 under <shared>/secrets), `sbatch --parsable
-//     --job-name=drumsim-<run id> --time=<minutes> --signal=B:USR1@60 ...
-//     --wrap "exec <drumsimd> worker ..."`, then RunStore::SetSlurmJob: the
-//     run is QUEUED with its job id (PENDING in Slurm);
+//     secret (written 0600 under <shared>/secrets), submit, then
+//     RunStore::SetSlurmJob: the run is QUEUED with its job id (PENDING in
+//     Slurm). Consecutive queued points of one sweep are claimed together and
+//     submitted as ONE job array: `sbatch --parsable --array=0-<n-1>%<M>
+//     --job-name=drumsim-<sweep id> ...`, M = --slurm-max-concurrent; element
+//     k finds its run and secret file on line k of an index file
+//     <shared>/arrays/<sweep id>-<random>.index (`drumsimd worker
+//     --array-index FILE`, $SLURM_ARRAY_TASK_ID), and the run records the job
+//     "<array job id>_<k>". Any other run (a single run, or a sweep point
+//     requeued alone after a TIMEOUT etc.) is one job `--job-name=drumsim-<run
+//     id>`. Always `--time` (SlurmTimeMinutes of the longest element, unless
+//     --slurm-time) and `--signal=B:USR1@60`;
 //   - the worker's hello (WorkerSession on_attach) makes it RUNNING
 //     (RunStore::StartSlurmRun); samples, flushes and the result go through
 //     the attempt as for a local worker, and the worker's result ends it
 //     (RunAttempt::Conclude: a physics failure is final; a stop by a signal
 //     with a checkpoint, e.g. USR1 before the time limit, requeues it);
-//   - one `squeue` call per poll interval for all its jobs (+ `scontrol show
-//     job` for one that left squeue): a job that ended without a result
-//     (vanished, TIMEOUT, NODE_FAIL, OUT_OF_MEMORY, PREEMPTED, ...) is
-//     requeued counting an interruption (RunStore::EndSlurmJob), FAILED with
-//     Slurm's state and reason at --max-interruptions;
+//   - one `squeue -r -j <job and array ids>` call per poll interval for all
+//     its jobs and arrays (+ `scontrol show job` for one that ended or left
+//     squeue): a job that ended without a result (vanished, TIMEOUT,
+//     NODE_FAIL, OUT_OF_MEMORY, PREEMPTED, ...) is requeued counting an
+//     interruption (RunStore::EndSlurmJob), FAILED with Slurm's state and
+//     reason at --max-interruptions;
 //   - a controller that does not answer (a tool exits non-zero or times out)
 //     is retried with backoff and logged once; no run fails because of it;
-//   - cancel: the worker gets a stop through its session and the job is
-//     scancelled (at once if it never started);
+//   - cancel: the worker gets a stop through its session; pending jobs are
+//     scancelled. Cancels that arrive within kSlurmCancelCoalesceSeconds of
+//     each other are handled together: when every open element of an array is
+//     cancelled (CancelSweep) that is one `scancel <array job id>`, else one
+//     `scancel <job>_<task> ...` for the pending ones;
 //   - drain: running workers checkpoint and stop (the run goes back to QUEUED),
 //     pending jobs are scancelled;
-//   - start-up (Start): every run the store says is in Slurm (a daemon crash
-//     broke its worker's stream) has its job scancelled and is requeued to
-//     continue from its checkpoint; RequeueInterrupted already counted the
-//     crash for those that were RUNNING. None is left RUNNING.
+//   - start-up (the executor's thread, before it submits anything, retried
+//     with backoff while the controller does not answer): the jobs the store
+//     records, and every job named after them (`squeue --name=drumsim-<run or
+//     sweep id>,...`), are reconciled with Slurm: a job still PENDING or
+//     RUNNING keeps its run, whose session is re-opened with the attempt's
+//     secret from <shared>/secrets (the worker of a running job is
+//     reconnecting: it resends the samples the store lacks and goes on); a
+//     job that ended or vanished without a report requeues its run (one
+//     interruption, unless RequeueInterrupted already counted the crash for
+//     it) or FAILS it at the limit; a job of a run that is terminal, or a job
+//     with our name that no run records (an sbatch the crash cut off), is
+//     scancelled. None is left RUNNING without a job.
 //
 // Thread-safety: public methods are safe from any thread and never run a Slurm
 // command themselves (Cancel and Notify only wake the executor's thread, which
@@ -67,6 +87,11 @@ inline constexpr double kSlurmParticleStepsPerSecond = 1e7;
 inline constexpr double kSlurmTimeMargin = 3;
 inline constexpr int64_t kSlurmMinMinutes = 5;
 
+// Elements of one job array at most (Slurm's default MaxArraySize is 1001).
+inline constexpr size_t kSlurmMaxArrayElements = 1000;
+// Cancels this close together are handled as one (s).
+inline constexpr double kSlurmCancelCoalesceSeconds = 0.25;
+
 // Minutes for sbatch --time of a scene of `particle_steps` (settling included).
 int64_t SlurmTimeMinutes(double particle_steps);
 
@@ -87,13 +112,16 @@ class SlurmExecutor : public RunExecutor {
     std::string partition, account;
     std::vector<std::string> extra_args;
     int64_t time_minutes = 0;     // 0 = SlurmTimeMinutes of the run
-    int max_concurrent = 0;       // runs in Slurm at once; 0 = no limit
+    // Array elements running at once (sbatch --array=...%M) and single jobs
+    // the daemon keeps in Slurm at once; 0 = no limit.
+    int max_concurrent = 0;
     int max_interruptions = 3;    // 0 = no limit
     double poll_interval = 5;     // s between squeue calls
     double max_backoff = 60;      // s between attempts while the controller is down
     double result_grace = 10;     // s a finished job's stream gets to deliver its result
     double cancel_grace = 10;     // s a cancelled running worker gets before scancel
     double drain_timeout = 30;    // s a drain waits for workers to checkpoint
+    double reconnect_timeout = 600;  // s a job's worker waits for a restarted daemon (--reconnect-timeout)
     std::function<void(const storage::RunRecord&)> on_run_changed;  // as WorkerPool's
     WorkerSessions* sessions = nullptr;
   };
@@ -104,9 +132,12 @@ class SlurmExecutor : public RunExecutor {
   SlurmExecutor(const SlurmExecutor&) = delete;
   SlurmExecutor& operator=(const SlurmExecutor&) = delete;
 
-  // Reconciles the runs a previous daemon left in Slurm (see above), then
-  // starts the executor's thread. Call once, after RequeueInterrupted.
-  void Start();
+  // Starts the executor's thread, which first reconciles the runs a previous
+  // daemon left in Slurm (see above). Call once, after RequeueInterrupted;
+  // `restart` is its report (the crashes it counted, the runs it ended).
+  void Start(const storage::RequeueReport& restart = {});
+  // The restart's reconciliation is done (for tests and logs).
+  bool Reconciled() const;
   void Notify() override;
   bool Cancel(const std::string& run_id) override;
   // Stops submitting, checkpoints and stops running workers (their runs go back
@@ -117,15 +148,23 @@ class SlurmExecutor : public RunExecutor {
 
  private:
   using Clock = std::chrono::steady_clock;
+  // An array's index file, removed with the last of its elements.
+  struct IndexFile {
+    std::string path;
+    ~IndexFile();
+  };
   struct Job {
     storage::RunRecord run;  // as claimed
-    std::string job_id;  // GUARDED_BY(mu_) until set, then constant
+    std::string job_id;  // GUARDED_BY(mu_) until set, then constant: "<id>" or "<array>_<task>"
+    std::string array_id;  // with job_id: the array job's id; "" for a single job
+    std::shared_ptr<IndexFile> index;  // the array's index file; null for a single job
     std::string secret_file;
     std::unique_ptr<RunAttempt> attempt;
     std::shared_ptr<WorkerSession> session;
     bool user_cancel = false;  // GUARDED_BY(mu_)
     bool drain = false;        // GUARDED_BY(mu_)
     bool gone = false;         // GUARDED_BY(mu_): given up (an attach waiting for job_id stops)
+    std::optional<Clock::time_point> cancel_requested_at;  // GUARDED_BY(mu_)
     std::optional<Clock::time_point> cancel_at;  // when the cancel was seen (thread only)
     bool scancelled = false;                     // thread only
     std::optional<Clock::time_point> ended_at;   // Slurm says the job has ended (thread only)
@@ -134,14 +173,26 @@ class SlurmExecutor : public RunExecutor {
   };
 
   void Loop();
-  void Reconcile();
+  // The restart's reconciliation; false while the controller does not answer
+  // (nothing has changed then; it is tried again after the backoff).
+  bool TryReconcile();
+  // A job for `run` with the attempt's secret, its session registered.
+  std::shared_ptr<Job> NewJob(const storage::RunRecord& run, const std::string& secret_file,
+                              const std::string& secret, int64_t stored_samples);
+  // Undoes NewJob for a job that never reached Slurm (or whose record failed).
+  void DropJob(const std::shared_ptr<Job>& job);
   void SubmitQueued();
-  Status Submit(const storage::RunRecord& run);
+  // Submits `runs` (> 1: the points of one sweep) as one job or one array.
+  Status Submit(const std::vector<storage::RunRecord>& runs);
+  // scancel of these jobs in one call: an array whose open elements are all
+  // among them by its array id, the others one by one. Marks them scancelled.
+  Status CancelJobs(const std::vector<std::shared_ptr<Job>>& jobs);
   void Poll();
   // Ends jobs whose worker reported or whose Slurm job ended; cancels.
   void Reap();
   void Finish(const std::shared_ptr<Job>& job);
-  std::vector<std::string> SbatchArgs(const storage::RunRecord& run, const std::string& secret_file) const;
+  std::vector<std::string> SbatchArgs(const std::vector<storage::RunRecord>& runs, const std::string& secret_file,
+                                      const std::string& index_file) const;
   std::string CheckpointPath(const std::string& run_id) const;
   // The controller answered (ok) or not; logs the change once.
   void ControllerStatus(const Status& s);
@@ -159,7 +210,12 @@ class SlurmExecutor : public RunExecutor {
   std::map<std::string, std::shared_ptr<Job>> jobs_;       // GUARDED_BY(mu_), by run id
   std::thread thread_;
 
+  storage::RequeueReport restart_;                         // set by Start, then read by the thread
+  bool reconciled_ = false;                                // GUARDED_BY(mu_)
+
   // The executor thread's own state.
+  std::optional<storage::RunRecord> carry_;  // claimed, not yet submitted (ends a sweep's group)
+  Clock::time_point next_reconcile_{};
   bool controller_down_ = false;
   uint64_t last_seen_seq_ = 0;
   double backoff_ = 0;

@@ -9,15 +9,25 @@
 //
 // Signals: SIGTERM, SIGINT and SIGUSR1 ask the engine to checkpoint and stop
 // (the daemon then requeues the run; a job about to reach its time limit gets
-// one of them first). A lost connection to the daemon stops the engine.
+// one of them first). A lost connection to the daemon stops the engine,
+// unless --reconnect-timeout lets it wait for a restarted daemon.
+//
+// Slurm job arrays: `--array-index FILE` instead of `--run`/`--secret-file`
+// takes both from the line of FILE for the element's $SLURM_ARRAY_TASK_ID
+// (or --array-task K). `--reconnect-timeout S` (the Slurm executor passes
+// 600): a broken call to the daemon pauses the engine and reconnects (see
+// WorkLink in worker_main.cc) instead of stopping it.
 //
 // Exit codes: 0 the outcome was reported (whatever it was), 1 the daemon could
 // not be reached or refused the worker, 2 usage.
 #ifndef DRUM_SERVER_WORKER_MAIN_H_
 #define DRUM_SERVER_WORKER_MAIN_H_
 
+#include <cstdint>
 #include <string>
 #include <vector>
+
+#include "engine/status.h"
 
 namespace drum::server {
 
@@ -27,7 +37,21 @@ struct WorkerArgs {
   std::string secret;       // the attempt's secret
   std::string worker_name;  // shown as the run's worker; "" = "<host>/pid <pid>"
   std::string ca_file;      // PEM roots for a TLS channel; "" = plaintext (unix: or loopback)
+  // Seconds a worker whose call broke (the daemon died) keeps saying hello
+  // again, its engine paused, before it gives up; 0 = never (the local
+  // executor's workers die with their daemon anyway).
+  double reconnect_timeout = 0;
 };
+
+// One line of a Slurm job array's index file (`drumsimd worker --array-index
+// FILE`): "<task id> <run id> <secret file>", separated by single tabs, one
+// line per array element (written by server/slurm_executor.cc). NOT_FOUND if
+// `task` has no line, INVALID_ARGUMENT for a malformed file (the line named).
+struct ArrayIndexEntry {
+  std::string run_id;
+  std::string secret_file;
+};
+StatusOr<ArrayIndexEntry> ReadArrayIndex(const std::string& path, int64_t task);
 
 // gethostname(), or "localhost": the first part of worker names.
 std::string HostName();

@@ -19,6 +19,7 @@
 #include "server/run_hub.h"
 #include "server/slurm_cli.h"
 #include "server/slurm_executor.h"
+#include "server/worker_main.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
@@ -30,23 +31,56 @@ using server::SlurmExecutor;
 using storage::RunRecord;
 using storage::RunState;
 
+// sbatch records its arguments in args.<id> and the job's name in
+// names/<id>; with --array=0-N it makes the elements jobs/<id>_0..<id>_N.
 const char kSbatch[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
 if [ -e "$S/down" ]; then echo "sbatch: error: Batch job submission failed: Unable to contact slurm controller" >&2; exit 1; fi
 n=$(cat "$S/next" 2>/dev/null || echo 100); echo $((n + 1)) > "$S/next"
-mkdir -p "$S/jobs"; echo "PENDING|Priority|0:0" > "$S/jobs/$n"
+mkdir -p "$S/jobs" "$S/names"
+last=""
+for a in "$@"; do
+  case "$a" in
+    --array=*) spec="${a#--array=}"; spec="${spec%%%*}"; last="${spec#*-}" ;;
+    --job-name=*) name="${a#--job-name=}" ;;
+  esac
+done
+if [ -n "$last" ]; then
+  k=0; while [ $k -le $last ]; do echo "PENDING|Priority|0:0" > "$S/jobs/${n}_$k"; echo "$name" > "$S/names/${n}_$k"; k=$((k + 1)); done
+else
+  echo "PENDING|Priority|0:0" > "$S/jobs/$n"; echo "$name" > "$S/names/$n"
+fi
 for a in "$@"; do printf '%s\n' "$a"; done > "$S/args.$n"
 echo "$n"
 )SH";
 
+// squeue -j IDS (an array id lists its elements) or --name=NAMES; -o with %j
+// adds the name column.
 const char kSqueue[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
 if [ -e "$S/down" ]; then echo "squeue: error: Unable to contact slurm controller (connect failure)" >&2; exit 1; fi
 echo "$@" >> "$S/squeue.calls"
-for a in "$@"; do ids="$a"; done
-for id in $(echo "$ids" | tr ',' ' '); do
-  if [ -f "$S/jobs/$id" ]; then IFS='|' read st r e < "$S/jobs/$id"; echo "$id|$st|$r"; fi
+fmt=""; ids=""; names=""; prev=""
+for a in "$@"; do
+  case "$prev" in -o) fmt="$a" ;; -j) ids="$a" ;; esac
+  case "$a" in --name=*) names="${a#--name=}" ;; esac
+  prev="$a"
 done
+show() {
+  IFS='|' read st r e < "$S/jobs/$1"
+  case "$fmt" in *%j*) echo "$1|$(cat "$S/names/$1")|$st|$r" ;; *) echo "$1|$st|$r" ;; esac
+}
+if [ -n "$names" ]; then
+  for f in "$S"/jobs/*; do
+    [ -f "$f" ] || continue; id=$(basename "$f")
+    for nm in $(echo "$names" | tr ',' ' '); do [ "$(cat "$S/names/$id")" = "$nm" ] && show "$id"; done
+  done
+  exit 0
+fi
+for id in $(echo "$ids" | tr ',' ' '); do
+  for f in "$S/jobs/$id" "$S/jobs/${id}"_*; do [ -f "$f" ] && show "$(basename "$f")"; done
+done
+exit 0
 )SH";
 
 const char kScontrol[] = R"SH(#!/bin/sh
@@ -57,11 +91,16 @@ if [ -f "$S/jobs/$id" ]; then IFS='|' read st r e < "$S/jobs/$id"; echo "JobId=$
 echo "slurm_load_jobs error: Invalid job id specified" >&2; exit 1
 )SH";
 
+// One line per call in `scancelled`: its arguments. An array id cancels its
+// elements.
 const char kScancel[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
 if [ -e "$S/down" ]; then echo "scancel: error: Unable to contact slurm controller" >&2; exit 1; fi
-echo "$1" >> "$S/scancelled"
-if [ -f "$S/jobs/$1" ]; then echo "CANCELLED|None|0:15" > "$S/jobs/$1"; fi
+echo "$*" >> "$S/scancelled"
+for id in "$@"; do
+  for f in "$S/jobs/$id" "$S/jobs/${id}"_*; do [ -f "$f" ] && echo "CANCELLED|None|0:15" > "$f"; done
+done
+exit 0
 )SH";
 
 std::string ReadFile(const std::string& path) {
@@ -90,6 +129,7 @@ class SlurmExecutorTest : public ::testing::Test {
   void SetUp() override {
     fake_ = dir_.File("slurm");
     std::filesystem::create_directories(fake_ + "/jobs");
+    std::filesystem::create_directories(fake_ + "/names");
     ::setenv("FAKE_SLURM", fake_.c_str(), 1);
     WriteScript(dir_.File("sbatch"), kSbatch);
     WriteScript(dir_.File("squeue"), kSqueue);
@@ -129,6 +169,26 @@ class SlurmExecutorTest : public ::testing::Test {
     EXPECT_TRUE(run.ok());
     if (executor_) executor_->Notify();
     return run.ok() ? *run : RunRecord();
+  }
+  // A sweep of `points` queued runs (what CreateSweep stores), in point order.
+  std::vector<RunRecord> CreateSweep(int points, std::string* sweep_id) {
+    std::vector<std::string> scenes(points, TinyScene(0.01, 0.005).dump());
+    StatusOr<storage::SweepRecord> sweep = store_->CreateSweep("{}", "", scenes, nullptr);
+    EXPECT_TRUE(sweep.ok()) << sweep.status().ToString();
+    std::vector<RunRecord> runs;
+    if (!sweep.ok()) return runs;
+    *sweep_id = sweep->id;
+    StatusOr<std::vector<RunRecord>> listed = store_->ListSweepRuns(sweep->id);
+    EXPECT_TRUE(listed.ok());
+    if (listed.ok()) runs = *listed;
+    if (executor_) executor_->Notify();
+    return runs;
+  }
+  int SqueueCalls() {
+    std::ifstream in(fake_ + "/squeue.calls");
+    int n = 0;
+    for (std::string line; std::getline(in, line);) ++n;
+    return n;
   }
   RunRecord Get(const std::string& id) {
     StatusOr<RunRecord> r = store_->GetRun(id);
@@ -346,9 +406,10 @@ TEST_F(SlurmExecutorTest, CancelOfARunningJobStopsItsWorker) {
   ASSERT_TRUE(WaitFor([&] { return Get(run.id).state == RunState::kCancelled; }));
 }
 
-TEST_F(SlurmExecutorTest, ARestartScancelsThePreviousDaemonsJobsAndRequeuesTheirRuns) {
+TEST_F(SlurmExecutorTest, ARestartWithoutTheAttemptsSecretsScancelsTheJobsAndRequeuesTheirRuns) {
   // What a killed daemon left: a run RUNNING in job 7 (RequeueInterrupted made
-  // it QUEUED, keeping the job id) and a run pending in job 8.
+  // it QUEUED, keeping the job id) and a run pending in job 8; their secrets
+  // are gone, so no worker of theirs could ever be taken back.
   RunRecord a = Create();
   RunRecord b = Create();
   for (const auto& [id, job] : {std::pair{a.id, std::string("7")}, std::pair{b.id, std::string("8")}}) {
@@ -359,18 +420,109 @@ TEST_F(SlurmExecutorTest, ARestartScancelsThePreviousDaemonsJobsAndRequeuesTheir
   ASSERT_TRUE(store_->StartSlurmRun(a.id, "slurm job 7").ok());
   SetJob("7", "RUNNING|None|0:0");
   SetJob("8", "PENDING|Priority|0:0");
-  ASSERT_TRUE(store_->RequeueInterrupted(3).ok());
+  std::ofstream(fake_ + "/names/7") << "drumsim-" << a.id << "\n";
+  std::ofstream(fake_ + "/names/8") << "drumsim-" << b.id << "\n";
+  StatusOr<storage::RequeueReport> report = store_->RequeueInterrupted(3);
+  ASSERT_TRUE(report.ok());
   EXPECT_EQ(Get(a.id).state, RunState::kQueued);
   EXPECT_EQ(Get(a.id).interruptions, 1);
-  StartExecutor();
+  executor_ = std::make_unique<SlurmExecutor>(store_.get(), hub_.get(), options_);
+  executor_->Start(*report);
+  ASSERT_TRUE(WaitFor([&] { return executor_->Reconciled(); }));
   const std::string scancelled = ReadFile(fake_ + "/scancelled");
-  EXPECT_NE(scancelled.find("7\n"), std::string::npos) << scancelled;
-  EXPECT_NE(scancelled.find("8\n"), std::string::npos) << scancelled;
+  EXPECT_NE(scancelled.find("7 8\n"), std::string::npos) << "one scancel call: " << scancelled;
   // Both are submitted again as new jobs; nothing is left RUNNING.
   EXPECT_FALSE(WaitJob(a.id, "7").empty());
   EXPECT_FALSE(WaitJob(b.id, "8").empty());
   EXPECT_EQ(Get(a.id).interruptions, 1) << "the crash was counted once";
   EXPECT_EQ(Get(b.id).interruptions, 0);
+}
+
+// kill -9 of the daemon with a sweep's array in Slurm: element 0 running (its
+// worker is reconnecting), element 1 pending, element 2 vanished, plus a job
+// with the sweep's name that no run records (the crash cut the submission
+// off). The restart re-opens the sessions of 0 and 1 (same jobs: nothing runs
+// twice), requeues 2 counting an interruption, and scancels the orphan.
+TEST_F(SlurmExecutorTest, ARestartReattachesLiveJobsRequeuesAVanishedOneAndScancelsAnOrphan) {
+  std::string sweep;
+  std::vector<RunRecord> points = CreateSweep(3, &sweep);
+  ASSERT_EQ(points.size(), 3u);
+  // What the killed daemon left (its executor is gone without a drain):
+  // array 300, element 0 RUNNING with 2 samples stored, 1 pending, 2 gone.
+  const std::string array = "300";
+  std::filesystem::create_directories(options_.shared_dir + "/secrets");
+  std::filesystem::create_directories(options_.shared_dir + "/arrays");
+  const std::string index = options_.shared_dir + "/arrays/" + sweep + "-0123abcd.index";
+  std::ofstream index_out(index);
+  for (int k = 0; k < 3; ++k) {
+    StatusOr<std::optional<RunRecord>> claimed = store_->ClaimNextQueued("slurm");
+    ASSERT_TRUE(claimed.ok() && claimed->has_value());
+    ASSERT_EQ((*claimed)->id, points[k].id);
+    const std::string job = array + "_" + std::to_string(k);
+    ASSERT_TRUE(store_->SetSlurmJob(points[k].id, job).ok());
+    const std::string secret_file = options_.shared_dir + "/secrets/" + points[k].id + "-1.secret";
+    std::ofstream(secret_file) << "secret" << k;
+    index_out << k << "\t" << points[k].id << "\t" << secret_file << "\n";
+    std::ofstream(fake_ + "/names/" + job) << "drumsim-" << sweep << "\n";
+  }
+  index_out.close();
+  ASSERT_TRUE(store_->StartSlurmRun(points[0].id, "slurm job 300_0").ok());
+  std::vector<engine::Sample> stored(2);
+  for (int i = 0; i < 2; ++i) {
+    stored[i].index = i;
+    stored[i].time = 0.005 * (i + 1);
+  }
+  ASSERT_TRUE(store_->AppendSamples(points[0].id, stored).ok());
+  SetJob(array + "_0", "RUNNING|None|0:0");
+  SetJob(array + "_1", "PENDING|Priority|0:0");
+  const std::string secret0 = "secret0";
+  SetJob("555", "RUNNING|None|0:0");
+  std::ofstream(fake_ + "/names/555") << "drumsim-" << sweep << "\n";
+  StatusOr<storage::RequeueReport> report = store_->RequeueInterrupted(3);
+  ASSERT_TRUE(report.ok());
+  EXPECT_EQ(Get(points[0].id).interruptions, 1) << "RequeueInterrupted counted the crash";
+
+  // The controller is down at the restart: nothing changes until it answers.
+  std::ofstream(fake_ + "/down") << "";
+  executor_ = std::make_unique<SlurmExecutor>(store_.get(), hub_.get(), options_);
+  executor_->Start(*report);
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  EXPECT_FALSE(executor_->Reconciled());
+  EXPECT_EQ(Get(points[2].id).slurm_job_id, array + "_2");
+  std::filesystem::remove(fake_ + "/down");
+  ASSERT_TRUE(WaitFor([&] { return executor_->Reconciled(); }));
+  EXPECT_NE(ReadFile(fake_ + "/scancelled").find("555"), std::string::npos);
+  EXPECT_EQ(ReadFile(fake_ + "/scancelled").find(array + "_0"), std::string::npos);
+  EXPECT_EQ(ReadFile(fake_ + "/scancelled").find(array + "_1"), std::string::npos);
+  EXPECT_NE(ReadFile(fake_ + "/squeue.calls").find("--name=drumsim-"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(index)) << "kept: elements 0 and 1 still read it";
+
+  // Element 0's worker reconnects with the same secret and is told what the store holds.
+  std::shared_ptr<server::WorkerSession> again;
+  ASSERT_TRUE(WaitFor([&] { return (again = sessions_.Find(points[0].id)) != nullptr; }));
+  EXPECT_TRUE(again->SecretMatches(secret0));
+  std::vector<drum::v1::DaemonMessage> sent;
+  ASSERT_TRUE(again->Attach([&sent](const drum::v1::DaemonMessage& m) {
+    sent.push_back(m);
+    return true;
+  }));
+  ASSERT_FALSE(sent.empty());
+  EXPECT_EQ(sent[0].assignment().stored_samples(), 2);
+  EXPECT_EQ(Get(points[0].id).state, RunState::kRunning);
+  EXPECT_EQ(Get(points[0].id).slurm_job_id, array + "_0") << "the same job: nothing runs twice";
+  Report(again.get(), StatusCode::kOk, 3);
+  SetJob(array + "_0", "COMPLETED|None|0:0");
+  ASSERT_TRUE(WaitFor([&] { return Get(points[0].id).state == RunState::kSucceeded; }));
+  EXPECT_EQ(store_->SampleCount(points[0].id), 3);
+  EXPECT_EQ(Get(points[0].id).interruptions, 1);
+  // Element 1 keeps its pending job; element 2 is requeued (a new single job).
+  EXPECT_EQ(Get(points[1].id).slurm_job_id, array + "_1");
+  EXPECT_NE(sessions_.Find(points[1].id), nullptr);
+  const std::string fresh = WaitJob(points[2].id, array + "_2");
+  ASSERT_FALSE(fresh.empty());
+  EXPECT_EQ(fresh.find('_'), std::string::npos) << "requeued alone: a single job";
+  EXPECT_EQ(Get(points[2].id).interruptions, 1) << "vanished without a report";
+  EXPECT_NE(ReadFile(fake_ + "/args." + fresh).find("--job-name=drumsim-" + points[2].id + "\n"), std::string::npos);
 }
 
 TEST_F(SlurmExecutorTest, ADrainScancelsPendingJobsAndRequeuesTheirRuns) {
@@ -398,6 +550,187 @@ TEST_F(SlurmExecutorTest, MaxConcurrentBoundsTheJobsInSlurm) {
   ASSERT_TRUE(session);
   Report(session.get(), StatusCode::kOk, 1);
   EXPECT_FALSE(WaitJob(b.id).empty());
+}
+
+// The points of a sweep are one job array: its submission line, the index
+// file each element reads, the "<array>_<task>" ids, one squeue per poll for
+// the whole array, and an element that reports twice.
+TEST_F(SlurmExecutorTest, ASweepIsOneJobArrayWhoseElementsFindTheirRunsInTheIndexFile) {
+  options_.max_concurrent = 2;
+  StartExecutor();
+  std::string sweep;
+  std::vector<RunRecord> points = CreateSweep(3, &sweep);
+  ASSERT_EQ(points.size(), 3u);
+  std::vector<std::string> jobs(3);
+  ASSERT_TRUE(WaitFor([&] {
+    for (int k = 0; k < 3; ++k) jobs[k] = Get(points[k].id).slurm_job_id;
+    return !jobs[0].empty() && !jobs[1].empty() && !jobs[2].empty();
+  }));
+  const std::string array = server::SlurmBaseJobId(jobs[0]);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(jobs[k], array + "_" + std::to_string(k));
+    EXPECT_EQ(Get(points[k].id).state, RunState::kQueued);
+  }
+  EXPECT_FALSE(std::filesystem::exists(fake_ + "/args." + std::to_string(std::stoi(array) + 1)))
+      << "one sbatch for the sweep";
+  const std::string args = ReadFile(fake_ + "/args." + array);
+  EXPECT_NE(args.find("--array=0-2%2\n"), std::string::npos) << args;
+  EXPECT_NE(args.find("--job-name=drumsim-" + sweep + "\n"), std::string::npos) << args;
+  EXPECT_NE(args.find("--time=5\n"), std::string::npos) << args;
+  EXPECT_NE(args.find("--signal=B:USR1@60\n"), std::string::npos) << args;
+  EXPECT_NE(args.find("--output=" + options_.shared_dir + "/logs/" + sweep + "-%A_%a.out\n"), std::string::npos)
+      << args;
+  const std::string prefix = "--wrap=exec '/opt/drumsim/bin/drumsimd' worker --server 'head.example:50051' --array-index '";
+  const size_t at = args.find(prefix);
+  ASSERT_NE(at, std::string::npos) << args;
+  const std::string index = args.substr(at + prefix.size(), args.find('\'', at + prefix.size()) - at - prefix.size());
+  EXPECT_NE(args.find("--reconnect-timeout 600"), std::string::npos) << args;
+  struct stat st {};
+  ASSERT_EQ(::stat(index.c_str(), &st), 0) << index;
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  for (int k = 0; k < 3; ++k) {
+    StatusOr<server::ArrayIndexEntry> e = server::ReadArrayIndex(index, k);
+    ASSERT_TRUE(e.ok()) << e.status().ToString();
+    EXPECT_EQ(e->run_id, points[k].id);
+    EXPECT_TRUE(sessions_.Find(points[k].id)->SecretMatches(ReadFile(e->secret_file)));
+  }
+  EXPECT_EQ(server::ReadArrayIndex(index, 3).status().code(), StatusCode::kNotFound);
+
+  // Polling: each poll is one squeue of the array job (-r lists its
+  // elements), never one per run.
+  ASSERT_TRUE(WaitFor([&] { return SqueueCalls() >= 2; }));
+  std::istringstream calls(ReadFile(fake_ + "/squeue.calls"));
+  for (std::string line; std::getline(calls, line);) {
+    EXPECT_EQ(line, "-h -r -t all -o %i|%T|%r -j " + array);
+  }
+  for (int k = 0; k < 3; ++k) {
+    SetJob(jobs[k], "RUNNING|None|0:0");
+    std::shared_ptr<server::WorkerSession> session = Attach(points[k].id, nullptr);
+    ASSERT_TRUE(session);
+    EXPECT_EQ(Get(points[k].id).worker, "slurm job " + jobs[k]);
+    // An element that reports twice: its second Work call is refused.
+    EXPECT_FALSE(session->Attach([](const drum::v1::DaemonMessage&) { return true; }));
+    Report(session.get(), StatusCode::kOk, 2);
+    SetJob(jobs[k], "COMPLETED|None|0:0");
+  }
+  for (const RunRecord& p : points) {
+    ASSERT_TRUE(WaitFor([&] { return Get(p.id).state == RunState::kSucceeded; })) << p.id;
+  }
+  EXPECT_TRUE(WaitFor([&] { return !std::filesystem::exists(index); })) << "removed with the last element";
+}
+
+// Elements of one array end badly in three ways: vanished (pending), TIMEOUT,
+// NODE_FAIL (running): each run is requeued with one interruption and
+// submitted again in a new job; the others of the array are untouched.
+TEST_F(SlurmExecutorTest, AVanishedATimedOutAndANodeFailedElementAreRequeuedInNewJobs) {
+  StartExecutor();
+  std::string sweep;
+  std::vector<RunRecord> points = CreateSweep(4, &sweep);
+  std::vector<std::string> jobs(4);
+  ASSERT_TRUE(WaitFor([&] {
+    for (int k = 0; k < 4; ++k) jobs[k] = Get(points[k].id).slurm_job_id;
+    return !jobs[0].empty() && !jobs[1].empty() && !jobs[2].empty() && !jobs[3].empty();
+  }));
+  std::filesystem::remove(fake_ + "/jobs/" + jobs[0]);
+  SetJob(jobs[1], "TIMEOUT|TimeLimit|0:15");
+  SetJob(jobs[2], "RUNNING|None|0:0");
+  std::shared_ptr<server::WorkerSession> session = Attach(points[2].id, nullptr);
+  ASSERT_TRUE(session);
+  session->Detach();  // the node died under it
+  SetJob(jobs[2], "NODE_FAIL|NodeDown|0:0");
+  for (int k = 0; k < 3; ++k) {
+    const std::string next = WaitJob(points[k].id, jobs[k]);
+    ASSERT_FALSE(next.empty()) << "element " << k << " submitted again";
+    EXPECT_NE(server::SlurmBaseJobId(next), server::SlurmBaseJobId(jobs[k])) << "a new job: " << next;
+    EXPECT_EQ(Get(points[k].id).interruptions, 1) << k;
+    // Alone (a single job named after the run), or with the sweep's other
+    // points requeued at the same poll (a new array named after the sweep).
+    const std::string args = ReadFile(fake_ + "/args." + server::SlurmBaseJobId(next));
+    const std::string name = next.find('_') == std::string::npos ? points[k].id : sweep;
+    EXPECT_NE(args.find("--job-name=drumsim-" + name + "\n"), std::string::npos) << next << ": " << args;
+  }
+  EXPECT_EQ(Get(points[3].id).slurm_job_id, jobs[3]) << "the fourth element is untouched";
+  EXPECT_EQ(Get(points[3].id).interruptions, 0);
+}
+
+// Cancel of one pending element scancels "<array>_<task>" alone; the cancel
+// of the whole sweep (every point, as CancelSweep does) is one scancel of the
+// array job.
+TEST_F(SlurmExecutorTest, CancelOfAPendingElementScancelsItAloneAndOfTheSweepScancelsTheArrayOnce) {
+  StartExecutor();
+  std::string sweep;
+  std::vector<RunRecord> points = CreateSweep(3, &sweep);
+  std::vector<std::string> jobs(3);
+  ASSERT_TRUE(WaitFor([&] {
+    for (int k = 0; k < 3; ++k) jobs[k] = Get(points[k].id).slurm_job_id;
+    return !jobs[0].empty() && !jobs[1].empty() && !jobs[2].empty();
+  }));
+  const std::string array = server::SlurmBaseJobId(jobs[0]);
+  ASSERT_TRUE(store_->RequestCancel(points[1].id).ok());
+  EXPECT_TRUE(executor_->Cancel(points[1].id));
+  ASSERT_TRUE(WaitFor([&] { return ReadFile(fake_ + "/scancelled") == jobs[1] + "\n"; }))
+      << ReadFile(fake_ + "/scancelled");
+  EXPECT_TRUE(WaitFor([&] { return executor_->ActiveCount() == 2; }));
+  EXPECT_EQ(Get(points[1].id).state, RunState::kCancelled);
+  EXPECT_EQ(sessions_.Find(points[1].id), nullptr) << "a worker that starts anyway is refused";
+  EXPECT_EQ(Get(points[0].id).state, RunState::kQueued);
+
+  // Element 0 runs; the rest of the sweep is cancelled.
+  SetJob(jobs[0], "RUNNING|None|0:0");
+  std::vector<drum::v1::DaemonMessage> sent;
+  std::shared_ptr<server::WorkerSession> session = Attach(points[0].id, &sent);
+  ASSERT_TRUE(session);
+  for (int k : {0, 2}) {
+    ASSERT_TRUE(store_->RequestCancel(points[k].id).ok());
+    EXPECT_TRUE(executor_->Cancel(points[k].id));
+  }
+  ASSERT_TRUE(WaitFor([&] { return ReadFile(fake_ + "/scancelled") == jobs[1] + "\n" + array + "\n"; }))
+      << ReadFile(fake_ + "/scancelled");
+  ASSERT_TRUE(sent.back().has_stop());
+  EXPECT_FALSE(sent.back().stop().checkpoint());
+  Report(session.get(), StatusCode::kCancelled, 1);
+  for (const RunRecord& p : points) {
+    ASSERT_TRUE(WaitFor([&] { return Get(p.id).state == RunState::kCancelled; })) << p.id;
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(ReadFile(fake_ + "/scancelled"), jobs[1] + "\n" + array + "\n") << "nothing else was scancelled";
+}
+
+TEST(SlurmCliTest, SqueueLinesOfArraysAndNamesAreParsed) {
+  TempDir dir;
+  const std::string squeue = dir.File("squeue");
+  const std::string script = "#!/bin/sh\necho \"$@\" > " + dir.File("argv") + "\n"
+      "printf '42_0|drumsim-sweep-1|RUNNING|None\\n42_1|drumsim-sweep-1|PENDING|JobArrayTaskLimit\\n"
+      "43|drumsim-run-x|COMPLETED|\\ngarbage\\n'\n";
+  WriteScript(squeue, script.c_str());
+  server::SlurmCli::Options o;
+  o.squeue = squeue;
+  server::SlurmCli cli(o);
+  StatusOr<std::map<std::string, server::SlurmJobInfo>> named = cli.QueueByName({"drumsim-sweep-1", "drumsim-run-x"});
+  ASSERT_TRUE(named.ok()) << named.status().ToString();
+  EXPECT_EQ(ReadFile(dir.File("argv")), "-h -r -t all -o %i|%j|%T|%r --name=drumsim-sweep-1,drumsim-run-x\n");
+  ASSERT_EQ(named->size(), 3u);
+  EXPECT_EQ(named->at("42_1").name, "drumsim-sweep-1");
+  EXPECT_EQ(named->at("42_1").state, "PENDING");
+  EXPECT_EQ(named->at("42_1").reason, "JobArrayTaskLimit");
+  EXPECT_EQ(named->at("43").state, "COMPLETED");
+  EXPECT_EQ(server::SlurmBaseJobId("42_1"), "42");
+  EXPECT_EQ(server::SlurmBaseJobId("43"), "43");
+}
+
+TEST(ArrayIndexTest, MalformedLinesAndMissingTasksAreNamed) {
+  TempDir dir;
+  std::ofstream(dir.File("ok.index")) << "0\trun-a\t/s/a.secret\n1\trun-b\t/s/b.secret\n";
+  StatusOr<server::ArrayIndexEntry> e = server::ReadArrayIndex(dir.File("ok.index"), 1);
+  ASSERT_TRUE(e.ok());
+  EXPECT_EQ(e->run_id, "run-b");
+  EXPECT_EQ(e->secret_file, "/s/b.secret");
+  EXPECT_EQ(server::ReadArrayIndex(dir.File("ok.index"), 2).status().message(),
+            "--array-index " + dir.File("ok.index") + ": no line for array task 2");
+  std::ofstream(dir.File("bad.index")) << "0\trun-a\t/s/a.secret\nx\trun-b\t/s/b\n";
+  EXPECT_NE(server::ReadArrayIndex(dir.File("bad.index"), 5).status().message().find("line 2: task \"x\""),
+            std::string::npos);
+  EXPECT_EQ(server::ReadArrayIndex(dir.File("none.index"), 0).status().code(), StatusCode::kNotFound);
 }
 
 TEST(SlurmCliTest, ACommandThatHangsTimesOutAndOneThatIsMissingIsUnavailable) {

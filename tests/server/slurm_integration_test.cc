@@ -226,10 +226,11 @@ TEST_F(SlurmIntegrationTest, CancelOfAPendingJobScancelsIt) {
   EXPECT_TRUE(state.empty() || state == "CANCELLED") << state;
 }
 
-// kill -9 of the daemon while its job runs: the restart scancels the job
-// (its worker's stream is gone) and runs the run again from its checkpoint;
-// it SUCCEEDS with every sample, none twice.
-TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartFinishesTheRun) {
+// kill -9 of the daemon while its job runs: the job's worker pauses its
+// engine and reconnects; the restarted daemon finds the job still RUNNING in
+// Slurm and takes it back (same job: nothing runs twice), the worker resends
+// what the store lacks, and the run SUCCEEDS with every sample exactly once.
+TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartReattachesTheJob) {
   StartSlurmDaemon();
   RunMsg run = Create(*slurm_, TinyScene(60, 0.1));  // several wall seconds
   RunMsg running = WaitFor(*slurm_, run.id(), [](const RunMsg& r) {
@@ -239,14 +240,17 @@ TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartFinishes
   const std::string first_job = running.slurm_job_id();
   slurm_->Signal(SIGKILL);
   slurm_->Wait(10);
+  EXPECT_EQ(JobState(first_job), "RUNNING") << "the job outlives the daemon";
   slurm_->Start();
   ASSERT_TRUE(slurm_->WaitServing(20)) << slurm_->Log();
   RunMsg done = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
                         120);
   EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
-  EXPECT_NE(done.slurm_job_id(), first_job);
-  EXPECT_EQ(done.interruptions(), 1);
+  EXPECT_EQ(done.slurm_job_id(), first_job) << "reattached, not run again";
+  EXPECT_EQ(done.attempts(), 1);
+  EXPECT_EQ(done.interruptions(), 1) << "the daemon's crash, counted as for the local pool";
   EXPECT_EQ(done.sample_count(), 600);
+  EXPECT_NE(slurm_->Log().find("reattached to its Slurm job " + first_job), std::string::npos) << slurm_->Log();
   StatusOr<RunMsg> final_run = Status::Internal("");
   std::vector<Sample> samples = Watch(*slurm_, run.id(), &final_run);
   ASSERT_EQ(samples.size(), 600u);
@@ -300,6 +304,7 @@ TEST_F(SlurmIntegrationTest, ASweepThroughSlurmStoresTheDeltaKMinOfTheLocalPool)
   const drum::v1::Sweep local = run_sweep(*local_);
   StartSlurmDaemon();
   const drum::v1::Sweep slurm = run_sweep(*slurm_);
+  std::vector<std::string> array_ids;
   ASSERT_EQ(local.points_size(), 3);
   ASSERT_EQ(slurm.points_size(), 3);
   for (int p = 0; p < 3; ++p) {
@@ -309,7 +314,52 @@ TEST_F(SlurmIntegrationTest, ASweepThroughSlurmStoresTheDeltaKMinOfTheLocalPool)
     StatusOr<RunMsg> r = Client(*slurm_).GetRun(slurm.points(p).run_id());
     ASSERT_TRUE(r.ok());
     EXPECT_FALSE(r->slurm_job_id().empty()) << "point " << p << " ran as a Slurm job";
+    array_ids.push_back(r->slurm_job_id());
   }
+  // One job array for the sweep: "<array>_<task>".
+  ASSERT_EQ(array_ids.size(), 3u);
+  const std::string array = server::SlurmBaseJobId(array_ids[0]);
+  for (size_t p = 0; p < 3; ++p) EXPECT_EQ(array_ids[p], array + "_" + std::to_string(p));
+}
+
+// Cancel of a sweep whose array has one element running and two pending
+// (--slurm-max-concurrent 1): every point ends CANCELLED and no element of
+// the array is left in Slurm.
+TEST_F(SlurmIntegrationTest, CancelOfASweepEndsEveryElementOfItsArray) {
+  StartSlurmDaemon({"--slurm-max-concurrent", "1"});
+  drum::v1::CreateSweepRequest request;
+  request.set_scene_json(TinyScene(1000, 0.01).dump());  // would take minutes
+  drum::v1::Forcing* f = request.add_forcings();
+  f->set_amplitude(0);
+  f->set_frequency(120);
+  f->set_label("a");
+  for (double w : {2.0, 4.0, 6.0}) request.add_omega_rpm(w);
+  StatusOr<drum::v1::Sweep> created = Client(*slurm_).CreateSweep(request);
+  ASSERT_TRUE(created.ok()) << created.status().ToString();
+  ASSERT_EQ(created->points_size(), 3);
+  RunMsg first = WaitFor(*slurm_, created->points(0).run_id(),
+                         [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 60);
+  ASSERT_EQ(first.state(), drum::v1::RUN_STATE_RUNNING);
+  const std::string array = server::SlurmBaseJobId(first.slurm_job_id());
+  EXPECT_EQ(JobState(array + "_1"), "PENDING");
+  StatusOr<drum::v1::Sweep> cancelled = Client(*slurm_).CancelSweep(created->id());
+  ASSERT_TRUE(cancelled.ok()) << cancelled.status().ToString();
+  for (int p = 0; p < 3; ++p) {
+    RunMsg r = WaitFor(*slurm_, created->points(p).run_id(),
+                       [](const RunMsg& m) { return m.state() >= drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+    EXPECT_EQ(r.state(), drum::v1::RUN_STATE_CANCELLED) << p;
+  }
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  bool left = true;
+  while (left && std::chrono::steady_clock::now() < end) {
+    left = false;
+    for (int p = 0; p < 3; ++p) {
+      const std::string state = JobState(array + "_" + std::to_string(p));
+      if (!state.empty() && !server::IsFinishedSlurmState(state)) left = true;
+    }
+    if (left) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  EXPECT_FALSE(left) << "an element of array " << array << " is still in Slurm";
 }
 
 }  // namespace
