@@ -57,6 +57,15 @@ status=0
 "$DRUMSIM" sweep watch "$id" || status=$?
 echo "sweep wall time: $(( $(date +%s) - start )) s"
 "$DRUMSIM" sweep get "$id"
+if [ "${EXECUTOR:-local}" = slurm ]; then
+  echo "Slurm jobs of the points (one job array; a point requeued after a TIMEOUT etc. runs in a job of its own):"
+  "$DRUMSIM" list --limit 500 -o json | python3 -c '
+import json, sys
+runs = [r for r in json.load(sys.stdin).get("runs", []) if r.get("sweepId") == sys.argv[1]]
+for r in sorted(runs, key=lambda r: int(r.get("sweepPoint", 0))):
+    print(f"  point {r.get(\"sweepPoint\", 0)}: {r[\"id\"]} {r[\"state\"]} slurm job {r.get(\"slurmJobId\", \"\")}")
+' "$id"
+fi
 "$DRUMSIM" plot sweep "$id" --out "$OUT/$id"
 echo "plots: $OUT/$id""_hinge.png, $OUT/$id""_critical.png (and .svg, .gp, .csv)"
 exit $status

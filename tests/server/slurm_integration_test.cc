@@ -338,7 +338,11 @@ TEST_F(SlurmIntegrationTest, CancelOfASweepEndsEveryElementOfItsArray) {
   ASSERT_TRUE(created.ok()) << created.status().ToString();
   ASSERT_EQ(created->points_size(), 3);
   RunMsg first = WaitFor(*slurm_, created->points(0).run_id(),
-                         [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 60);
+                         [](const RunMsg& r) {
+                           // The worker's hello (not the claim before sbatch) names the job.
+                           return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+                         },
+                         60);
   ASSERT_EQ(first.state(), drum::v1::RUN_STATE_RUNNING);
   const std::string array = server::SlurmBaseJobId(first.slurm_job_id());
   EXPECT_EQ(JobState(array + "_1"), "PENDING");
