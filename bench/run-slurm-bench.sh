@@ -69,32 +69,45 @@ run_sweep slurm --executor slurm --shared-dir "$WORK/shared" --slurm-max-concurr
   --slurm-poll-interval "${BENCH_POLL_INTERVAL:-1}"
 grep -h "Slurm job array" "$WORK/slurm/drumsimd.log" | sed 's/^/   /' || true
 
-python3 - "$WORK/local.json" "$WORK/slurm.json" "$DURATION" <<'PY'
+python3 - "$WORK/local.json" "$WORK/slurm.json" "$DURATION" "$CONCURRENCY" <<'PY'
 import json, statistics, sys
 local, slurm = (json.load(open(p)) for p in sys.argv[1:3])
-print(f"== one sweep, {len(local['points'])} points of {sys.argv[3]} s each (1500 grains), 2 at a time")
-print("| executor | sweep wall s | submit -> first sample s (median, max) | last sample -> stored fit s (median, max) | last sample -> point stored s (median) |")
-print("|---|---|---|---|---|")
-for r in (local, slurm):
+c = int(sys.argv[4])
+def overheads(r):
     pts = r["points"]
-    first = [p["submit_to_first_sample_s"] for p in pts if "submit_to_first_sample_s" in p]
-    fit = [p["last_sample_to_fit_s"] for p in pts if "last_sample_to_fit_s" in p]
-    term = [p["last_sample_to_terminal_s"] for p in pts if "last_sample_to_terminal_s" in p]
-    f = lambda xs: f"{statistics.median(xs):.2f}, {max(xs):.2f}" if xs else "-"
-    print(f"| {r['label']} | {r['wall_seconds']:.1f} | {f(first)} | {f(fit)} | {statistics.median(term):.2f} |" if term else
-          f"| {r['label']} | {r['wall_seconds']:.1f} | {f(first)} | {f(fit)} | - |")
-print("per point (local | slurm): first sample s, engine wall s, Slurm job")
-ok = local["state"] == "SUCCEEDED" and slurm["state"] == "SUCCEEDED"
+    # Points that started at once: CreateSweep to their first sample.
+    by_start = sorted(pts, key=lambda p: p["t_first_sample"])
+    first = [p["t_first_sample"] for p in by_start[:c]]
+    # The others waited for a slot: the point stored that freed it to their first sample.
+    stored = sorted(p["t_stored"] for p in pts)
+    handoff = [p["t_first_sample"] - stored[k] for k, p in enumerate(by_start[c:])]
+    # Each forcing's fit waits for its last point: that point's last sample to the stored fit.
+    fit = []
+    for f in sorted({p["forcing_index"] for p in pts}):
+        mine = [p for p in pts if p["forcing_index"] == f and "t_fit" in p]
+        if mine:
+            last = max(mine, key=lambda p: p["t_last_sample"])
+            fit.append(last["t_fit"] - last["t_last_sample"])
+    stored_after = [p["t_stored"] - p["t_last_sample"] for p in pts]
+    engine = sum(p.get("engine_wall_seconds", 0) for p in pts)
+    return first, handoff, fit, stored_after, engine
+med = lambda xs: f"{statistics.median(xs):.2f}" if xs else "-"
+rng = lambda xs: f"{min(xs):.2f}-{max(xs):.2f}" if xs else "-"
+print(f"== one sweep: {len(local['points'])} points of {sys.argv[3]} s each (1500 grains), {c} at a time, same settled bed")
+print("| executor | sweep wall s | engine s (sum over points) | submit -> first sample s (first points) | point stored -> next point's first sample s (median, range) | last sample -> point stored s (median) | last sample -> stored Omega_c fit s (per forcing) |")
+print("|---|---|---|---|---|---|---|")
+for r in (local, slurm):
+    first, handoff, fit, stored_after, engine = overheads(r)
+    print(f"| {r['label']} | {r['wall_seconds']:.1f} | {engine:.1f} | {', '.join(f'{x:.2f}' for x in first)} | "
+          f"{med(handoff)} ({rng(handoff)}) | {med(stored_after)} | {', '.join(f'{x:.2f}' for x in fit)} |")
+ok = local["state"].endswith("SUCCEEDED") and slurm["state"].endswith("SUCCEEDED")
 same = True
 for a, b in zip(local["points"], slurm["points"]):
-    eq = a["delta_k_min"] == b["delta_k_min"]
+    eq = a["delta_k_min"] == b["delta_k_min"] and a["delta_k_min"] != ""
     same = same and eq
-    print(f"   point {a['index']} (forcing {a['forcing_index']}, {a['omega_rpm']:g} rpm): "
-          f"{a.get('submit_to_first_sample_s', float('nan')):.2f} | {b.get('submit_to_first_sample_s', float('nan')):.2f} s; "
-          f"engine {a.get('engine_wall_seconds', 0):.2f} | {b.get('engine_wall_seconds', 0):.2f} s; "
-          f"job {b.get('slurm_job_id', '')}; Delta K_min {a['delta_k_min']} {'==' if eq else '!='} {b['delta_k_min']}")
-extra = slurm["wall_seconds"] - local["wall_seconds"]
-print(f"== Slurm - local: {extra:+.1f} s over the sweep ({extra / len(local['points']):+.2f} s per point); "
-      f"stored Delta K_min {'identical for every point' if same else 'DIFFER'}; sweeps {local['state']} / {slurm['state']}")
+    print(f"   point {a['index']} (forcing {a['forcing_index']}, {a['omega_rpm']:g} rpm): engine {a.get('engine_wall_seconds', 0):.1f} | "
+          f"{b.get('engine_wall_seconds', 0):.1f} s, Slurm job {b.get('slurm_job_id', '')}, "
+          f"Delta K_min {a['delta_k_min']} {'==' if eq else '!='} {b['delta_k_min']}")
+print(f"== stored Delta K_min {'identical (17 digits) for every point' if same else 'DIFFER'}; sweeps {local['state']} / {slurm['state']}")
 sys.exit(0 if ok and same else 1)
 PY

@@ -156,6 +156,12 @@ int main(int argc, char** argv) {
       j["slurm_job_id"] = run->slurm_job_id();
       j["engine_wall_seconds"] = run->summary().wall_seconds();
     }
+    // Seconds after CreateSweep: the first and last sample, the point stored
+    // (terminal in WatchSweep), its forcing's first Omega_c fit.
+    if (times[p].first_sample) j["t_first_sample"] = Seconds(submitted, *times[p].first_sample);
+    if (times[p].last_sample) j["t_last_sample"] = Seconds(submitted, *times[p].last_sample);
+    if (times[p].terminal) j["t_stored"] = Seconds(submitted, *times[p].terminal);
+    if (fit_at.count(point.forcing_index()) > 0) j["t_fit"] = Seconds(submitted, fit_at[point.forcing_index()]);
     if (times[p].first_sample) j["submit_to_first_sample_s"] = Seconds(submitted, *times[p].first_sample);
     if (times[p].last_sample && times[p].terminal) {
       j["last_sample_to_terminal_s"] = Seconds(*times[p].last_sample, *times[p].terminal);
