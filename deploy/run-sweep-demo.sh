@@ -61,9 +61,9 @@ if [ "${EXECUTOR:-local}" = slurm ]; then
   echo "Slurm jobs of the points (one job array; a point requeued after a TIMEOUT etc. runs in a job of its own):"
   "$DRUMSIM" list --limit 500 -o json | python3 -c '
 import json, sys
-runs = [r for r in json.load(sys.stdin).get("runs", []) if r.get("sweepId") == sys.argv[1]]
-for r in sorted(runs, key=lambda r: int(r.get("sweepPoint", 0))):
-    print(f"  point {r.get(\"sweepPoint\", 0)}: {r[\"id\"]} {r[\"state\"]} slurm job {r.get(\"slurmJobId\", \"\")}")
+runs = [r for r in json.load(sys.stdin) if r.get("sweep_id") == sys.argv[1]]
+for r in sorted(runs, key=lambda r: int(r.get("sweep_point", 0))):
+    print("  point %s: %s %s, slurm job %s" % (r.get("sweep_point", 0), r["id"], r["state"], r.get("slurm_job_id", "")))
 ' "$id"
 fi
 "$DRUMSIM" plot sweep "$id" --out "$OUT/$id"
