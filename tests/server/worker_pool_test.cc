@@ -106,7 +106,13 @@ TEST_F(WorkerPoolTest, DrainStopsEnginesAndRequeuesTheirRuns) {
   const std::string b = Queue(server_test::TinyScene(1000, 0.01));
   ASSERT_EQ(WaitState(a, storage::RunState::kRunning).state, storage::RunState::kRunning);
   ASSERT_EQ(WaitState(b, storage::RunState::kRunning).state, storage::RunState::kRunning);
-  std::this_thread::sleep_for(700ms);  // a batch or two is persisted
+  // A batch or two is persisted (waited for, not slept: worker processes
+  // start slowly on a loaded machine).
+  const auto persisted_by = std::chrono::steady_clock::now() + 20s;
+  while ((store_->SampleCount(a) == 0 || store_->SampleCount(b) == 0) &&
+         std::chrono::steady_clock::now() < persisted_by) {
+    std::this_thread::sleep_for(10ms);
+  }
   const auto start = std::chrono::steady_clock::now();
   pool_->Drain();
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
