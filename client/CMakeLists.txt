@@ -6,7 +6,7 @@
 add_executable(drumsim main.cc run_commands.cc scene_input.cc analysis_commands.cc fit_plots.cc gnuplot_plot.cc
                sample_csv.cc service_commands.cc sweep_commands.cc token_commands.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion CLI11::CLI11
+target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)
 drum_warnings(drumsim)
 

@@ -18,6 +18,7 @@
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
+#include "proto/summary_conversion.h"
 
 namespace drum::client {
 
@@ -73,25 +74,12 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
     }
     if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
   }
-  const auto& sm = out.summary;
-  nlohmann::json j = engine::RunSummaryToJson(sm);
+  // drum.v1.RunSummary (proto/summary_conversion.h), plus the run's own fields
+  // (Run.state, failure_reason and the resolved scene in the service).
+  nlohmann::json j = SummaryToJson(SummaryToProto(scene, out.summary));
   j["status"] = out.status.ok() ? "SUCCEEDED" : StatusCodeName(out.status.code());
   if (!out.status.ok()) j["failure_reason"] = out.status.message();
   j["scene"] = engine::SceneToJson(scene);
-  j["seed"] = scene.seed;
-  j["particles"] = scene.ParticleCount();
-  j["particle_steps_per_cpu_second"] =
-      sm.cpu_seconds > 0 ? scene.ParticleCount() * static_cast<double>(sm.steps) / sm.cpu_seconds : 0.0;
-  const double steps = std::max<double>(1, sm.profile.steps);
-  const double n = static_cast<double>(scene.ParticleCount());
-  j["profile_ns_per_particle_step"] = {
-      {"neighbor_search", 1e9 * sm.profile.neighbor_search / steps / n},
-      {"pair_forces", 1e9 * sm.profile.pair_forces / steps / n},
-      {"wall_forces", 1e9 * sm.profile.wall_forces / steps / n},
-      {"integration", 1e9 * sm.profile.integration / steps / n},
-      {"sampling", 1e9 * sm.profile.sampling / steps / n},
-  };
-  j["neighbor_rebuilds"] = sm.profile.rebuilds;
   std::ofstream f(args.out_dir + "/summary.json");
   f << j.dump(2) << '\n';
   if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/summary.json");

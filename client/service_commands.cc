@@ -24,6 +24,7 @@
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "proto/sample_conversion.h"
+#include "proto/summary_conversion.h"
 
 namespace drum::client {
 
@@ -51,6 +52,8 @@ nlohmann::json RunToJson(const drum::v1::Run& run) {
   nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) j = nlohmann::json::object();
   j["state"] = StateName(run.state());
+  // The summary in its one JSON form, as the store and summary.json have it.
+  if (run.has_summary()) j["summary"] = SummaryToJson(run.summary());
   j.erase("scene_json");
   nlohmann::json scene = nlohmann::json::parse(run.scene_json(), nullptr, false);
   j["scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;

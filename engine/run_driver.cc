@@ -218,35 +218,6 @@ std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOption
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
 
-nlohmann::json RunSummaryToJson(const RunSummary& s) {
-  auto finite_or_null = [](bool valid, double v) {
-    return valid && std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-  };
-  nlohmann::json j;
-  j["delta_k_min"] = finite_or_null(s.delta_k_min_valid, s.delta_k_min);
-  j["particle_steps_per_second"] = s.particle_steps_per_second;
-  j["steps"] = s.steps;
-  j["wall_seconds"] = s.wall_seconds;
-  j["cpu_seconds"] = s.cpu_seconds;
-  j["settle_steps"] = s.settle_steps;
-  j["settle_wall_seconds"] = s.settle_wall_seconds;
-  j["bed_from_cache"] = s.bed_from_cache;
-  j["dt_over_critical"] = s.dt_over_critical;
-  j["warnings"] = s.warnings;
-  if (s.resumed_from_step > 0) j["resumed_from_step"] = s.resumed_from_step;
-  j["build_version"] = BuildVersion();
-  j["build_id"] = BuildIdentity();  // version + executable hash: equal ids give equal results
-  const analysis::RunAnalysis& a = s.analysis;
-  if (a.valid) {
-    j["regime"] = analysis::RegimeName(a.regime);
-    j["avalanche_count"] = a.avalanche_count;
-    j["mean_avalanche_period"] = finite_or_null(true, a.mean_avalanche_period);
-    j["surface_angle_before"] = finite_or_null(a.angles_valid, a.surface_angle_before);
-    j["surface_angle_after"] = finite_or_null(a.angles_valid, a.surface_angle_after);
-  }
-  return j;
-}
-
 RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks) {
   RunOutcome outcome;
   RunSummary& summary = outcome.summary;

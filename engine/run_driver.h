@@ -100,13 +100,8 @@ struct RunOutcome {
 RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks);
 
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
-// runs.summary_json): delta_k_min (J, null when the window held no sample),
-// particle_steps_per_second, steps, wall/CPU seconds, settling, bed cache,
-// dt_over_critical, warnings, build_version, resumed_from_step (when > 0),
-// and from the per-run analysis
-// regime ("discrete"/"continuous"), avalanche_count, mean_avalanche_period (s)
-// and surface_angle_before/after (deg) where measurable.
-nlohmann::json RunSummaryToJson(const RunSummary& summary);
+// runs.summary_json, `drumsim get`) is drum.v1.RunSummary, converted outside
+// the engine by proto/summary_conversion.h (SummaryToProto).
 
 // The build version string stamped into summaries ("0.1.0+<git describe>").
 const char* BuildVersion();

@@ -46,3 +46,10 @@ add_library(drum_sample_conversion STATIC sample_conversion.cc)
 target_include_directories(drum_sample_conversion PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_sample_conversion PUBLIC drum_proto)
 drum_warnings(drum_sample_conversion)
+
+# engine::RunSummary -> drum.v1.RunSummary and the summary's JSON form
+# (proto/summary_conversion.h): for the worker, the daemon and the CLI.
+add_library(drum_summary_conversion STATIC summary_conversion.cc)
+target_include_directories(drum_summary_conversion PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(drum_summary_conversion PUBLIC drum_proto drum_engine)
+drum_warnings(drum_summary_conversion)

@@ -8,6 +8,8 @@
 #include <system_error>
 #include <utility>
 
+#include "proto/summary_conversion.h"
+
 namespace drum::server {
 
 namespace {
@@ -80,12 +82,11 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
   const std::string& id = run_.id;
   const Status& status = outcome.status;
   std::string summary;
-  nlohmann::json j;
+  drum::v1::RunSummary parsed;
   if (!outcome.summary_json.empty() && (status.ok() || status.code() == StatusCode::kDiverged)) {
-    j = nlohmann::json::parse(outcome.summary_json, nullptr, /*allow_exceptions=*/false);
-    if (j.is_object()) {
-      if (!replay_warning_.empty()) j["warnings"].push_back(replay_warning_);
-      summary = j.dump();
+    if (SummaryFromJson(outcome.summary_json, &parsed).ok()) {
+      if (!replay_warning_.empty()) parsed.add_warnings(replay_warning_);
+      summary = SummaryToJsonText(parsed);
     }
   }
 
@@ -138,9 +139,8 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
   if (!s.ok()) {
     spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state), s.ToString());
   } else if (final_state == storage::RunState::kSucceeded) {
-    const bool has = j.is_object();
-    spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker,
-                 has ? j.value("steps", int64_t{0}) : 0, has ? j.value("wall_seconds", 0.0) : 0.0);
+    spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker, parsed.steps(),
+                 parsed.wall_seconds());
   } else {
     spdlog::info("run {} {} on {}: {}", id, storage::RunStateName(final_state), worker, reason);
   }

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "proto/summary_conversion.h"
+
 namespace drum::server {
 
 namespace {
@@ -15,53 +17,6 @@ void SetTimestamp(double unix_seconds, google::protobuf::Timestamp* ts) {
     nanos -= 1000000000;
   }
   ts->set_nanos(nanos);
-}
-
-void SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object()) return;
-  auto number = [&j](const char* key) {
-    auto it = j.find(key);
-    return it != j.end() && it->is_number() ? it->get<double>() : 0.0;
-  };
-  if (auto it = j.find("delta_k_min"); it != j.end() && it->is_number()) {
-    out->set_delta_k_min(it->get<double>());
-  }
-  out->set_particle_steps_per_second(number("particle_steps_per_second"));
-  out->set_steps(static_cast<int64_t>(number("steps")));
-  out->set_wall_seconds(number("wall_seconds"));
-  out->set_settle_steps(static_cast<int64_t>(number("settle_steps")));
-  out->set_settle_wall_seconds(number("settle_wall_seconds"));
-  out->set_dt_over_critical(number("dt_over_critical"));
-  if (auto it = j.find("bed_from_cache"); it != j.end() && it->is_boolean()) {
-    out->set_bed_from_cache(it->get<bool>());
-  }
-  if (auto it = j.find("regime"); it != j.end() && it->is_string()) {
-    out->set_regime(it->get<std::string>());
-  }
-  if (auto it = j.find("avalanche_count"); it != j.end() && it->is_number()) {
-    out->set_avalanche_count(it->get<int64_t>());
-  }
-  if (auto it = j.find("resumed_from_step"); it != j.end() && it->is_number_integer()) {
-    out->set_resumed_from_step(it->get<int64_t>());
-  }
-  for (auto [key, setter] : {std::pair{"mean_avalanche_period", &drum::v1::RunSummary::set_mean_avalanche_period},
-                             std::pair{"surface_angle_before", &drum::v1::RunSummary::set_surface_angle_before},
-                             std::pair{"surface_angle_after", &drum::v1::RunSummary::set_surface_angle_after}}) {
-    if (auto it = j.find(key); it != j.end() && it->is_number()) (out->*setter)(it->get<double>());
-  }
-  if (auto it = j.find("build_version"); it != j.end() && it->is_string()) {
-    out->set_build_version(it->get<std::string>());
-  }
-  if (auto it = j.find("build_id"); it != j.end() && it->is_string()) out->set_build_id(it->get<std::string>());
-  if (auto it = j.find("reused_from_run"); it != j.end() && it->is_string()) {
-    out->set_reused_from_run(it->get<std::string>());
-  }
-  if (auto it = j.find("warnings"); it != j.end() && it->is_array()) {
-    for (const auto& w : *it) {
-      if (w.is_string()) out->add_warnings(w.get<std::string>());
-    }
-  }
 }
 
 }  // namespace
@@ -120,7 +75,7 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count, bool
     p->set_eta_seconds(r.progress_eta_seconds);
   }
   run.set_worker(r.worker);
-  if (!r.summary_json.empty()) SummaryFromJson(r.summary_json, run.mutable_summary());
+  if (!r.summary_json.empty()) (void)SummaryFromJson(r.summary_json, run.mutable_summary());
   if (with_scene) run.set_scene_json(r.scene_json);
   run.set_request_id(r.request_id);
   run.set_attempts(r.attempts);

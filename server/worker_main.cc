@@ -20,6 +20,7 @@
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
+#include "proto/summary_conversion.h"
 #include "server/run_conversion.h"
 #include "server/worker_session.h"
 
@@ -243,7 +244,7 @@ int RunWorker(const WorkerArgs& args) {
     result.set_status_code(static_cast<int32_t>(outcome.status.code()));
     result.set_status_message(outcome.status.message());
     if (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged) {
-      result.set_summary_json(engine::RunSummaryToJson(outcome.summary).dump());
+      result.set_summary_json(SummaryToJsonText(SummaryToProto(*scene, outcome.summary)));
     }
     result.set_checkpointed_at_stop(outcome.summary.checkpointed_at_stop);
     result.set_resumed_from_step(outcome.summary.resumed_from_step);

@@ -21,6 +21,7 @@
 #include "engine/checkpoint.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
+#include "proto/summary_conversion.h"
 #include "server/run_conversion.h"
 #include "server/worker_process.h"
 
@@ -95,16 +96,16 @@ bool WorkerPool::FinishFromTwin(const std::string& worker, const storage::RunRec
       store_->FindSucceededTwin(run.id, run.scene_json, engine::BuildIdentity());
   if (!twin.ok() || !twin->has_value()) return false;
   const storage::RunRecord& from = **twin;
-  nlohmann::json summary = nlohmann::json::parse(from.summary_json, nullptr, /*allow_exceptions=*/false);
-  if (!summary.is_object()) return false;
-  summary["reused_from_run"] = from.id;
+  drum::v1::RunSummary summary;
+  if (!SummaryFromJson(from.summary_json, &summary).ok()) return false;
+  summary.set_reused_from_run(from.id);
   Status copied = store_->CopySamples(from.id, run.id);
   if (!copied.ok()) {
     spdlog::warn("run {}: cannot reuse run {}'s samples ({}); computing it", run.id, from.id, copied.ToString());
     store_->DeleteSamplesFrom(run.id, 0);
     return false;
   }
-  Status s = store_->FinishRun(run.id, storage::RunState::kSucceeded, "", summary.dump());
+  Status s = store_->FinishRun(run.id, storage::RunState::kSucceeded, "", SummaryToJsonText(summary));
   if (!s.ok()) {
     spdlog::error("run {}: cannot record SUCCEEDED: {}", run.id, s.ToString());
     return false;
@@ -267,7 +268,7 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   AttemptOutcome outcome;
   outcome.status = run.status;
   if (run.status.ok() || run.status.code() == StatusCode::kDiverged) {
-    outcome.summary_json = engine::RunSummaryToJson(run.summary).dump();
+    outcome.summary_json = SummaryToJsonText(SummaryToProto(scene, run.summary));
   }
   outcome.checkpointed_at_stop = run.summary.checkpointed_at_stop;
   outcome.resumed_from_step = run.summary.resumed_from_step;

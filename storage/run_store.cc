@@ -860,7 +860,7 @@ StatusOr<std::optional<RunRecord>> RunStore::FindSucceededTwin(const std::string
       Sql("SELECT ", kRunColumns,
           " FROM runs WHERE state = 'SUCCEEDED' AND id != ?1 AND scene_json = ?2 "
           "AND json_extract(summary_json, '$.build_id') = ?3 "
-          "AND json_extract(summary_json, '$.reused_from_run') IS NULL "
+          "AND IFNULL(json_extract(summary_json, '$.reused_from_run'), '') = '' "
           "ORDER BY queue_seq LIMIT 1"));
   if (!s.ok()) return s.status();
   (*s)->BindText(1, run_id);

@@ -11,6 +11,7 @@
 
 #include "engine/contact_params.h"
 #include "engine/filling.h"
+#include "proto/summary_conversion.h"
 #include "tests/engine/test_scenes.h"
 
 namespace drum::engine {
@@ -48,7 +49,7 @@ TEST(BedTest, SettledBedCoRotatesWithDrum) {
   }
   // The stored summary carries the analysis: Delta K_min near zero on the
   // m g d scale (the bed co-rotates), no avalanche, so no period or angles.
-  nlohmann::json j = RunSummaryToJson(out.summary);
+  nlohmann::json j = drum::SummaryToJson(drum::SummaryToProto(s, out.summary));
   const double mgd = s.ParticleMass() * 9.81 * s.particle_diameter;
   ASSERT_TRUE(j["delta_k_min"].is_number());
   EXPECT_LT(std::abs(j["delta_k_min"].get<double>()), mgd);

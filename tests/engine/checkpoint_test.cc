@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/run_driver.h"
+#include "proto/summary_conversion.h"
 
 namespace drum::engine {
 namespace {
@@ -117,7 +118,7 @@ TEST_F(CheckpointTest, StopWithCheckpointThenResumeIsBitIdentical) {
   // Sample 13 ends at step 14 * 500; the stop is honoured on the next step.
   EXPECT_EQ(resumed.summary.resumed_from_step, 14 * 500 + 1);
   EXPECT_EQ(first_resumed_index, 14) << "the resumed attempt emits only the samples the first did not";
-  EXPECT_EQ(RunSummaryToJson(resumed.summary)["resumed_from_step"], resumed.summary.resumed_from_step);
+  EXPECT_EQ(drum::SummaryToJson(drum::SummaryToProto(MovingBed(), resumed.summary))["resumed_from_step"], resumed.summary.resumed_from_step);
   ExpectIdentical(reference_, resumed);
 }
 

@@ -876,6 +876,56 @@ TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
   EXPECT_EQ(exported.find(",\n"), std::string::npos);
 }
 
+// summary.json of a local `drumsim run` and the summary of `drumsim get -o
+// json` for the same scene run by the daemon are one form (drum.v1.RunSummary,
+// proto/summary_conversion.h): the same keys, the same values but for the
+// timings and the executable's hash; summary.json adds the run's own status
+// and scene.
+TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {
+  StartDaemon();
+  std::ofstream(dir_.File("tiny.json")) << TinyScene(0.05, 0.001).dump();
+  std::string out;
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out), 0)
+      << out;
+  const std::string id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(Drumsim("get " + id + " -o json", &out), 0);
+  const nlohmann::json got = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_TRUE(got.is_object()) << out;
+  nlohmann::json daemon = got["summary"];
+  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --no-bed-cache --out " +
+                        dir_.File("local"),
+                    &out),
+            0);
+  std::ifstream local_file(dir_.File("local/summary.json"));
+  nlohmann::json local = nlohmann::json::parse(local_file, nullptr, false);
+  ASSERT_TRUE(local.is_object());
+  EXPECT_EQ(local["status"], "SUCCEEDED");
+  EXPECT_DOUBLE_EQ(local["scene"]["drum"]["omega_rpm"].get<double>(), 20.0);
+  for (const char* key : {"status", "scene"}) local.erase(key);
+  for (const char* key : {"cpu_seconds", "seed", "particles", "neighbor_rebuilds", "profile_ns_per_particle_step",
+                          "particle_steps_per_cpu_second", "warnings", "steps", "regime"}) {
+    EXPECT_TRUE(daemon.contains(key)) << key << " in " << daemon.dump();
+  }
+  EXPECT_EQ(daemon["particles"], 3);
+  EXPECT_TRUE(daemon["steps"].is_number_integer()) << "int64 as numbers, as in summary.json";
+  EXPECT_GT(daemon["neighbor_rebuilds"].get<int64_t>(), 0);
+  std::vector<std::string> local_keys, daemon_keys;
+  for (const auto& [k, v] : local.items()) local_keys.push_back(k);
+  for (const auto& [k, v] : daemon.items()) daemon_keys.push_back(k);
+  EXPECT_EQ(local_keys, daemon_keys);
+  EXPECT_FALSE(local["build_id"].get<std::string>().empty());
+  EXPECT_FALSE(daemon["build_id"].get<std::string>().empty());
+  for (const char* timing : {"wall_seconds", "cpu_seconds", "particle_steps_per_second",
+                             "particle_steps_per_cpu_second", "settle_wall_seconds", "build_id"}) {
+    local.erase(timing);
+    daemon.erase(timing);
+  }
+  for (nlohmann::json* j : {&local, &daemon}) {
+    for (auto& [stage, ns] : (*j)["profile_ns_per_particle_step"].items()) ns = "timing";
+  }
+  EXPECT_EQ(local, daemon) << "local " << local.dump() << "\ndaemon " << daemon.dump();
+}
+
 TEST_F(CliTest, SubmitWatchGetListExportCancel) {
   StartDaemon();
   std::ofstream(dir_.File("tiny.json")) << TinyScene(0.1, 0.001).dump();
