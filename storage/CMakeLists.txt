@@ -3,6 +3,10 @@ add_library(drum_storage STATIC
   database.cc
   migrations.cc
   run_store.cc
+  run_store_rows.cc
+  sample_store.cc
+  sweep_store.cc
+  fit_store.cc
   store_lock.cc
   statement.cc
 )
