@@ -7,5 +7,7 @@ add_executable(storage_tests
   samples_test.cc
 )
 target_link_libraries(storage_tests PRIVATE drum_storage GTest::gtest_main)
+# The store fixture of each past schema version (fixtures/make_fixtures.py).
+target_compile_definitions(storage_tests PRIVATE DRUM_STORAGE_FIXTURES="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 drum_warnings(storage_tests)
 gtest_discover_tests(storage_tests DISCOVERY_TIMEOUT 30)

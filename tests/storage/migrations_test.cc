@@ -4,6 +4,7 @@
 #include <sqlite3.h>
 
 #include <cmath>
+#include <filesystem>
 #include <set>
 #include <string>
 #include <vector>
@@ -18,60 +19,21 @@ namespace {
 
 using testing::TempDir;
 
-// The schema of version 1 exactly as released, frozen here as a fixture: the test
-// must keep passing against this text even if migrations.cc is edited.
-constexpr const char kFrozenV1[] = R"sql(
-CREATE TABLE runs (
-  id TEXT PRIMARY KEY NOT NULL,
-  request_id TEXT UNIQUE,
-  state TEXT NOT NULL
-    CHECK (state IN ('QUEUED', 'RUNNING', 'SUCCEEDED', 'FAILED', 'CANCELLED')),
-  scene_json TEXT NOT NULL,
-  created_at REAL NOT NULL,
-  started_at REAL,
-  finished_at REAL,
-  queue_seq INTEGER NOT NULL UNIQUE,
-  failure_reason TEXT,
-  worker TEXT,
-  attempts INTEGER NOT NULL DEFAULT 0,
-  cancel_requested INTEGER NOT NULL DEFAULT 0 CHECK (cancel_requested IN (0, 1)),
-  progress_sim_time REAL,
-  progress_end_time REAL,
-  progress_steps_per_second REAL,
-  progress_eta_seconds REAL,
-  progress_phase TEXT,
-  summary_json TEXT
-) STRICT;
-CREATE INDEX runs_by_state ON runs (state, queue_seq);
-CREATE TABLE samples (
-  run_id TEXT NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
-  idx INTEGER NOT NULL,
-  time REAL,
-  step INTEGER NOT NULL,
-  kinetic_translational REAL,
-  kinetic_rotational REAL,
-  kinetic_rigid REAL,
-  potential REAL,
-  com_x REAL,
-  com_y REAL,
-  com_z REAL,
-  surface_angle REAL,
-  PRIMARY KEY (run_id, idx)
-) STRICT, WITHOUT ROWID;
-INSERT INTO runs (id, request_id, state, scene_json, created_at, started_at, finished_at,
-                  queue_seq, worker, attempts, summary_json)
-  VALUES ('run-00000000000a', 'req-a', 'SUCCEEDED', '{"n":1}', 100.0, 101.0, 102.0, 1,
-          'w0', 1, '{"regime":"rolling"}');
-INSERT INTO runs (id, state, scene_json, created_at, queue_seq)
-  VALUES ('run-00000000000b', 'QUEUED', '{"n":2}', 103.0, 2);
-INSERT INTO samples VALUES ('run-00000000000a', 0, 0.01, 100, 1e-6, 2e-7, 3e-7, -4e-3,
-                            0.0, 0.001, 0.002, 35.5);
-INSERT INTO samples VALUES ('run-00000000000a', 1, 0.02, 200, 1.1e-6, 2e-7, 3e-7, -4e-3,
-                            0.0, 0.001, 0.002, 36.0);
-PRAGMA user_version = 1;
-)sql";
+// The store fixtures: a small store of each past schema version as that
+// version wrote it (tests/storage/fixtures/vN.db, made once by
+// make_fixtures.py from the migrations' history and never regenerated). A
+// test works on a copy in its temporary directory.
+std::string CopyFixture(int version, const TempDir& dir) {
+  const std::string from = std::string(DRUM_STORAGE_FIXTURES) + "/v" + std::to_string(version) + ".db";
+  const std::string to = dir.File("v" + std::to_string(version) + ".db");
+  std::error_code ec;
+  std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
+  EXPECT_FALSE(ec) << from << ": " << ec.message();
+  std::filesystem::permissions(to, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write, ec);
+  return to;
+}
 
-// Writes `sql` with the plain C API (default rollback journal), as an old build would.
+// Runs `sql` on the file with the plain C API (default rollback journal), as an old build would.
 void WriteRawFile(const std::string& path, const char* sql) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
@@ -182,8 +144,7 @@ TEST(MigrationsTest, RunStoreOpenCreatesParentDirsAndMigrates) {
 
 TEST(MigrationsTest, FromV1Fixture) {
   TempDir dir;
-  std::string path = dir.File("v1.db");
-  WriteRawFile(path, kFrozenV1);
+  std::string path = CopyFixture(1, dir);
   {
     StatusOr<Database> db = Database::Open(path);
     ASSERT_TRUE(db.ok());
@@ -229,20 +190,11 @@ TEST(MigrationsTest, FromV1Fixture) {
 // A v3 store (before owners) with a run and a sweep: v4 gives both owner ''.
 TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
   TempDir dir;
-  const std::string path = dir.File("v3.db");
+  const std::string path = CopyFixture(3, dir);
   {
     StatusOr<Database> db = Database::Open(path);
     ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(MigrateTo(*db, 3).ok());
     ASSERT_EQ(*ReadSchemaVersion(*db), 3);
-    ASSERT_TRUE(db->Execute("INSERT INTO sweeps (id, seq, spec_json, state, created_at) "
-                            "VALUES ('sweep-00000000000a', 1, '{}', 'QUEUED', 1)")
-                    .ok());
-    ASSERT_TRUE(
-        db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq, sweep_id, "
-                    "sweep_point) VALUES ('run-00000000000a', 'QUEUED', '{}', 1, 1, "
-                    "'sweep-00000000000a', 0)")
-            .ok());
   }
   StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status().ToString();
@@ -266,18 +218,11 @@ TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
 // columns; the old sample reads them as absent (NaN), new samples keep them.
 TEST(MigrationsTest, FromV4OldSamplesHaveTheContactObservablesAbsent) {
   TempDir dir;
-  const std::string path = dir.File("v4.db");
+  const std::string path = CopyFixture(4, dir);
   {
     StatusOr<Database> db = Database::Open(path);
     ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(MigrateTo(*db, 4).ok());
     ASSERT_EQ(*ReadSchemaVersion(*db), 4);
-    ASSERT_TRUE(db->Execute("INSERT INTO runs (id, state, scene_json, created_at, queue_seq) "
-                            "VALUES ('run-00000000000a', 'RUNNING', '{}', 1, 1)")
-                    .ok());
-    ASSERT_TRUE(db->Execute("INSERT INTO samples VALUES ('run-00000000000a', 0, 0.01, 100, 1e-6, "
-                            "2e-7, 3e-7, -4e-3, 0.0, 0.001, 0.002, 35.5)")
-                    .ok());
   }
   StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status().ToString();
@@ -303,6 +248,43 @@ TEST(MigrationsTest, FromV4OldSamplesHaveTheContactObservablesAbsent) {
   EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM samples WHERE elastic_energy IS NULL"), 1);
 }
 
+// Every past version's fixture opens, migrates to the current schema and keeps
+// its rows; the migrated file equals the schema a new store gets.
+TEST(MigrationsTest, EveryPastVersionFixtureMigrates) {
+  for (int version = 1; version < kSchemaVersion; ++version) {
+    SCOPED_TRACE("v" + std::to_string(version));
+    TempDir dir;
+    const std::string path = CopyFixture(version, dir);
+    int64_t runs = 0, samples = 0;
+    {
+      StatusOr<Database> db = Database::Open(path);
+      ASSERT_TRUE(db.ok());
+      ASSERT_EQ(*ReadSchemaVersion(*db), version);
+      runs = *db->QueryInt64("SELECT count(*) FROM runs");
+      samples = *db->QueryInt64("SELECT count(*) FROM samples");
+      EXPECT_GT(runs, 0);
+    }
+    StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    StatusOr<RunRecord> a = (*store)->GetRun("run-00000000000a");
+    ASSERT_TRUE(a.ok()) << a.status().ToString();
+    EXPECT_EQ((*store)->CountRuns(std::nullopt), runs);
+    EXPECT_EQ((*store)->SampleCount("run-00000000000a"), samples);
+    StatusOr<RunRecord> added = (*store)->CreateRun("{}", "", "", -1, nullptr);
+    ASSERT_TRUE(added.ok()) << added.status().ToString();
+    EXPECT_EQ(added->queue_seq, runs + 1);
+    store->reset();
+    StatusOr<Database> db = Database::Open(path);
+    ASSERT_TRUE(db.ok());
+    ExpectCurrentSchema(*db);
+    StatusOr<Database> fresh = Database::Open(dir.File("fresh.db"));
+    ASSERT_TRUE(fresh.ok() && Migrate(*fresh).ok());
+    for (const char* table : {"runs", "samples", "sweeps", "fits"}) {
+      EXPECT_EQ(Columns(*db, table), Columns(*fresh, table)) << table;
+    }
+  }
+}
+
 // The samples table has one column per engine::kSampleFields entry, in order
 // (the key field is `idx`).
 TEST(MigrationsTest, SampleColumnsFollowTheFieldTable) {
@@ -319,8 +301,7 @@ TEST(MigrationsTest, SampleColumnsFollowTheFieldTable) {
 
 TEST(MigrationsTest, CodeV1MatchesFrozenFixture) {
   TempDir dir;
-  WriteRawFile(dir.File("fixture.db"), kFrozenV1);
-  StatusOr<Database> fixture = Database::Open(dir.File("fixture.db"));
+  StatusOr<Database> fixture = Database::Open(CopyFixture(1, dir));
   StatusOr<Database> fresh = Database::Open(dir.File("fresh.db"));
   ASSERT_TRUE(fixture.ok() && fresh.ok());
   ASSERT_TRUE(MigrateTo(*fresh, 1).ok());
@@ -333,10 +314,8 @@ TEST(MigrationsTest, CodeV1MatchesFrozenFixture) {
 
 TEST(MigrationsTest, RefusesNewerVersion) {
   TempDir dir;
-  std::string path = dir.File("future.db");
-  WriteRawFile(path, (std::string(kFrozenV1) +
-                      "PRAGMA user_version = " + std::to_string(kSchemaVersion + 1) + ";")
-                         .c_str());
+  std::string path = CopyFixture(1, dir);
+  WriteRawFile(path, ("PRAGMA user_version = " + std::to_string(kSchemaVersion + 1) + ";").c_str());
   StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
@@ -358,10 +337,10 @@ TEST(MigrationsTest, NegativeVersionIsDataLoss) {
 
 TEST(MigrationsTest, FailedStepRollsBackWhole) {
   TempDir dir;
-  std::string path = dir.File("clash.db");
   // A v1 file that happens to hold a table named like one v2 creates, so step 2
   // fails after its first statements would have run.
-  WriteRawFile(path, (std::string(kFrozenV1) + "CREATE TABLE fits (x INTEGER);").c_str());
+  std::string path = CopyFixture(1, dir);
+  WriteRawFile(path, "CREATE TABLE fits (x INTEGER);");
   StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
   ASSERT_FALSE(store.ok());
   StatusOr<Database> db = Database::Open(path);
