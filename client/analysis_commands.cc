@@ -1,3 +1,7 @@
+// About 960 lines, not split yet: issue 12 wants its CSV reader, the model,
+// fit and plot commands in files of their own (and `plot run`/`plot sweep`
+// moved here from client/sweep_commands.cc); until then, this file's sections
+// ("---- ... ----") are those concepts.
 // drumsim's analysis commands: `model` (simulate, critical, fit), `fit` (the hinge fit
 // of Delta K_min(Omega)) and `plot` (kt, hinge, critical, model; SVG + PNG via gnuplot,
 // plus the CSV behind each plot). docs/analysis.md documents them with examples.

@@ -1,3 +1,5 @@
+// Over 600 lines: the tokens parser, the listen rules and every role against
+// every RPC share one daemon fixture; splitting would repeat it.
 // Callers are known (docs/security.md): the tokens file parser and the listen
 // rules in-process, then the real drumsimd (DRUMSIMD_PATH) with --tokens on a
 // unix socket (every role against every RPC), TLS and mutual TLS with

@@ -1,3 +1,5 @@
+// Over 600 lines: every case shares the DaemonTest / CliTest fixtures (a
+// drumsimd child process and its store); one case per behaviour of the daemon.
 // Integration tests: the real drumsimd process (DRUMSIMD_PATH) on a free loopback
 // port with a real SQLite store in a temp dir, driven through drum_client.
 // Scenes are tiny (three particles), so each run takes at most a few seconds.

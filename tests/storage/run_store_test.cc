@@ -1,3 +1,5 @@
+// RunStore's contract, case by case (over 600 lines: one fixture, a store in a
+// temporary directory, for runs, the queue, samples, sweeps and fits).
 #include "storage/run_store.h"
 
 #include <gtest/gtest.h>
