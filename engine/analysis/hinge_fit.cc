@@ -113,117 +113,91 @@ double HingeSseAt(const std::vector<double>& x, const std::vector<double>& y, do
   return sse;
 }
 
-StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y,
-                            const HingeOptions& options) {
-  if (x.size() != y.size()) {
-    return Status::InvalidArgument("hinge fit: x and y have different lengths");
-  }
-  for (size_t i = 0; i < x.size(); ++i) {
-    if (!std::isfinite(x[i]) || !std::isfinite(y[i])) {
-      return Status::InvalidArgument("hinge fit: non-finite value in row " + std::to_string(i));
-    }
-  }
-  HingeFit fit;
-  fit.n = static_cast<int>(x.size());
-  fit.omega_c_stderr = fit.interval_low = fit.interval_high = kNaN;
-  std::vector<double> xs = x;
-  std::sort(xs.begin(), xs.end());
-  xs.erase(std::unique(xs.begin(), xs.end()), xs.end());
-  if (fit.n < 3 || xs.size() < 3) {
-    fit.outcome = HingeOutcome::kInsufficientData;
-    fit.omega_c = fit.c = fit.a = fit.sse = kNaN;
-    if (!xs.empty()) {
-      fit.x_min = xs.front();
-      fit.x_max = xs.back();
-    }
-    return fit;
-  }
-  const int n = fit.n;
-  fit.x_min = xs.front();
-  fit.x_max = xs.back();
+namespace {
 
-  auto eval = [&](double x_c) {
-    Candidate cand;
-    cand.x_c = x_c;
-    cand.sse = HingeSseAt(x, y, x_c, &cand.c, &cand.a);
-    return cand;
+Candidate EvalHinge(const std::vector<double>& x, const std::vector<double>& y, double x_c) {
+  Candidate cand;
+  cand.x_c = x_c;
+  cand.sse = HingeSseAt(x, y, x_c, &cand.c, &cand.a);
+  return cand;
+}
+
+// The best hinge with its break in [lo, hi]: the segment's ends, the closed-form
+// optimum (constant left, line right) when it falls inside, and a scan with a
+// golden refinement (robust against several local minima).
+Candidate BestHingeInSegment(const std::vector<double>& x, const std::vector<double>& y, double lo,
+                             double hi) {
+  const int n = static_cast<int>(x.size());
+  auto eval = [&](double x_c) { return EvalHinge(x, y, x_c); };
+  Candidate seg_best = eval(lo);
+  auto consider = [&](double x_c) {
+    if (!(x_c >= lo && x_c <= hi)) return;
+    const Candidate cand = eval(x_c);
+    if (cand.sse < seg_best.sse) seg_best = cand;
   };
-  Candidate line = eval(fit.x_min);      // every point right of the break: a line
-  Candidate constant = eval(fit.x_max);  // no point right of the break: a constant
-  fit.sse_line = line.sse;
-  fit.sse_constant = constant.sse;
-
-  // Best interior hinge, segment by segment.
-  Candidate best;
-  for (size_t s = 0; s + 1 < xs.size(); ++s) {
-    const double lo = xs[s], hi = xs[s + 1];
-    Candidate seg_best = eval(lo);
-    auto consider = [&](double x_c) {
-      if (!(x_c >= lo && x_c <= hi)) return;
-      const Candidate cand = eval(x_c);
-      if (cand.sse < seg_best.sse) seg_best = cand;
-    };
-    consider(hi);
-    // Closed-form: constant on the left group, line on the right group; their
-    // intersection is the segment's optimum when it falls inside the segment.
-    {
-      double sl = 0, nl = 0, sx = 0, sxx = 0, sxy = 0, sy = 0, nr = 0;
-      for (int i = 0; i < n; ++i) {
-        if (x[i] <= lo) {
-          sl += y[i];
-          nl += 1;
-        } else {
-          sx += x[i];
-          sxx += x[i] * x[i];
-          sxy += x[i] * y[i];
-          sy += y[i];
-          nr += 1;
-        }
-      }
-      const double den = nr * sxx - sx * sx;
-      if (nl > 0 && nr >= 2 && den > 0) {
-        const double slope = (nr * sxy - sx * sy) / den;
-        const double icpt = (sy - slope * sx) / nr;
-        if (slope > 0) consider((sl / nl - icpt) / slope);
-      }
-    }
-    // Scan and golden refinement (robust against several local minima).
-    int best_k = 0;
-    double best_sse = std::numeric_limits<double>::infinity();
-    for (int k = 0; k <= kSegmentScan; ++k) {
-      const double x_c = lo + (hi - lo) * k / kSegmentScan;
-      const double sse = HingeSseAt(x, y, x_c, nullptr, nullptr);
-      if (sse < best_sse) {
-        best_sse = sse;
-        best_k = k;
-      }
-    }
-    double a_ = lo + (hi - lo) * std::max(0, best_k - 1) / kSegmentScan;
-    double b_ = lo + (hi - lo) * std::min(kSegmentScan, best_k + 1) / kSegmentScan;
-    const double r = 0.5 * (std::sqrt(5.0) - 1.0);
-    double x1 = b_ - r * (b_ - a_), x2 = a_ + r * (b_ - a_);
-    double f1 = HingeSseAt(x, y, x1, nullptr, nullptr), f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
-    for (int it = 0; it < 100 && (b_ - a_) > 1e-13 * std::max(1.0, std::abs(a_)); ++it) {
-      if (f1 < f2) {
-        b_ = x2; x2 = x1; f2 = f1;
-        x1 = b_ - r * (b_ - a_);
-        f1 = HingeSseAt(x, y, x1, nullptr, nullptr);
+  consider(hi);
+  // Closed-form: constant on the left group, line on the right group; their
+  // intersection is the segment's optimum when it falls inside the segment.
+  {
+    double sl = 0, nl = 0, sx = 0, sxx = 0, sxy = 0, sy = 0, nr = 0;
+    for (int i = 0; i < n; ++i) {
+      if (x[i] <= lo) {
+        sl += y[i];
+        nl += 1;
       } else {
-        a_ = x1; x1 = x2; f1 = f2;
-        x2 = a_ + r * (b_ - a_);
-        f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
+        sx += x[i];
+        sxx += x[i] * x[i];
+        sxy += x[i] * y[i];
+        sy += y[i];
+        nr += 1;
       }
     }
-    consider(0.5 * (a_ + b_));
-    consider(lo + (hi - lo) * best_k / kSegmentScan);
-    if (seg_best.sse < best.sse) best = seg_best;
+    const double den = nr * sxx - sx * sx;
+    if (nl > 0 && nr >= 2 && den > 0) {
+      const double slope = (nr * sxy - sx * sy) / den;
+      const double icpt = (sy - slope * sx) / nr;
+      if (slope > 0) consider((sl / nl - icpt) / slope);
+    }
   }
-  fit.sse_hinge = best.sse;
+  // Scan and golden refinement (robust against several local minima).
+  int best_k = 0;
+  double best_sse = std::numeric_limits<double>::infinity();
+  for (int k = 0; k <= kSegmentScan; ++k) {
+    const double x_c = lo + (hi - lo) * k / kSegmentScan;
+    const double sse = HingeSseAt(x, y, x_c, nullptr, nullptr);
+    if (sse < best_sse) {
+      best_sse = sse;
+      best_k = k;
+    }
+  }
+  double a_ = lo + (hi - lo) * std::max(0, best_k - 1) / kSegmentScan;
+  double b_ = lo + (hi - lo) * std::min(kSegmentScan, best_k + 1) / kSegmentScan;
+  const double r = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = b_ - r * (b_ - a_), x2 = a_ + r * (b_ - a_);
+  double f1 = HingeSseAt(x, y, x1, nullptr, nullptr), f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
+  for (int it = 0; it < 100 && (b_ - a_) > 1e-13 * std::max(1.0, std::abs(a_)); ++it) {
+    if (f1 < f2) {
+      b_ = x2; x2 = x1; f2 = f1;
+      x1 = b_ - r * (b_ - a_);
+      f1 = HingeSseAt(x, y, x1, nullptr, nullptr);
+    } else {
+      a_ = x1; x1 = x2; f1 = f2;
+      x2 = a_ + r * (b_ - a_);
+      f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
+    }
+  }
+  consider(0.5 * (a_ + b_));
+  consider(lo + (hi - lo) * best_k / kSegmentScan);
+  return seg_best;
+}
 
-  // Model selection (see the header), among the allowed limits.
-  // With both limits ruled out, any interior hinge is the answer; only a degenerate
-  // one falls back to the default choice between the limits.
-  const bool both_off = !options.allow_continuous_everywhere && !options.allow_discrete_everywhere;
+// Model selection (see the header), among the allowed limits: true when the
+// interior hinge `best` is kept against the line and the constant.
+// With both limits ruled out, any interior hinge is the answer; only a degenerate
+// one falls back to the default choice between the limits.
+bool KeepHinge(const Candidate& best, const Candidate& line, const Candidate& constant, const HingeFit& fit,
+               const HingeOptions& options) {
+  const int n = fit.n;
   const bool use_line = options.allow_continuous_everywhere;
   const bool use_const = options.allow_discrete_everywhere;
   const double dof = n - 3;
@@ -242,37 +216,43 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
   } else if (keep_hinge) {
     keep_hinge = (!use_line || best.sse < line.sse) && (!use_const || best.sse < constant.sse);
   }
-  if (!keep_hinge) {
-    // Line against constant: the slope must be significant, F test with F(1, n-2).
-    bool line_wins = line.a > 0 && line.sse < constant.sse;
-    if (line_wins && line.sse > 0) {
-      line_wins = (constant.sse - line.sse) / (line.sse / (n - 2)) > FQuantile(0.95, 1, n - 2);
-    }
-    if (!both_off && !use_line) line_wins = false;
-    if (!both_off && !use_const && line.a > 0) line_wins = true;
-    if (line_wins) {
-      fit.outcome = HingeOutcome::kContinuousEverywhere;
-      fit.omega_c = fit.x_min;
-      fit.c = line.c;
-      fit.a = line.a;
-      fit.sse = line.sse;
-    } else {
-      fit.outcome = HingeOutcome::kDiscreteEverywhere;
-      fit.omega_c = fit.x_max;
-      fit.c = constant.c;
-      fit.a = 0.0;
-      fit.sse = constant.sse;
-    }
-    return fit;
-  }
-  fit.outcome = HingeOutcome::kTransition;
-  fit.omega_c = best.x_c;
-  fit.c = best.c;
-  fit.a = best.a;
-  fit.sse = best.sse;
-  if (dof <= 0) return fit;
+  return keep_hinge;
+}
 
-  // Standard error from the linearised model.
+// No interior hinge: line (continuous everywhere) against constant (discrete
+// everywhere); the slope must be significant, F test with F(1, n-2).
+void ChooseLimit(const Candidate& line, const Candidate& constant, const HingeOptions& options, HingeFit* fit_out) {
+  HingeFit& fit = *fit_out;
+  const int n = fit.n;
+  const bool both_off = !options.allow_continuous_everywhere && !options.allow_discrete_everywhere;
+  const bool use_line = options.allow_continuous_everywhere;
+  const bool use_const = options.allow_discrete_everywhere;
+  // Line against constant: the slope must be significant, F test with F(1, n-2).
+  bool line_wins = line.a > 0 && line.sse < constant.sse;
+  if (line_wins && line.sse > 0) {
+    line_wins = (constant.sse - line.sse) / (line.sse / (n - 2)) > FQuantile(0.95, 1, n - 2);
+  }
+  if (!both_off && !use_line) line_wins = false;
+  if (!both_off && !use_const && line.a > 0) line_wins = true;
+  if (line_wins) {
+    fit.outcome = HingeOutcome::kContinuousEverywhere;
+    fit.omega_c = fit.x_min;
+    fit.c = line.c;
+    fit.a = line.a;
+    fit.sse = line.sse;
+  } else {
+    fit.outcome = HingeOutcome::kDiscreteEverywhere;
+    fit.omega_c = fit.x_max;
+    fit.c = constant.c;
+    fit.a = 0.0;
+    fit.sse = constant.sse;
+  }
+}
+
+// Standard error of Omega_c from the linearised model (NaN when singular).
+void SetOmegaCStderr(const std::vector<double>& x, const Candidate& best, double dof, HingeFit* fit_out) {
+  HingeFit& fit = *fit_out;
+  const int n = fit.n;
   Eigen::MatrixXd jac(n, 3);
   for (int i = 0; i < n; ++i) {
     const bool right = x[i] > best.x_c;
@@ -291,9 +271,13 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
       if (var >= 0) fit.omega_c_stderr = std::sqrt(var);
     }
   }
+}
 
-  // Profile-likelihood interval: walk outwards from the optimum on a fine grid over
-  // the data range and bisect the last crossing of the threshold on each side.
+// Profile-likelihood interval of Omega_c: walk outwards from the optimum on a fine
+// grid over the data range and bisect the last crossing of the threshold on each side.
+void SetProfileInterval(const std::vector<double>& x, const std::vector<double>& y, const Candidate& best,
+                        double dof, HingeFit* fit_out) {
+  HingeFit& fit = *fit_out;
   const double threshold = best.sse * (1.0 + FQuantile(0.95, 1, dof) / dof);
   auto prof = [&](double x_c) { return HingeSseAt(x, y, x_c, nullptr, nullptr); };
   const int grid = 4000;
@@ -331,6 +315,67 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
     fit.interval_high = refine(last_in_high, std::min(fit.x_max, last_in_high + step));
     fit.interval_high_bounded = true;
   }
+}
+
+}  // namespace
+
+StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<double>& y,
+                            const HingeOptions& options) {
+  if (x.size() != y.size()) {
+    return Status::InvalidArgument("hinge fit: x and y have different lengths");
+  }
+  for (size_t i = 0; i < x.size(); ++i) {
+    if (!std::isfinite(x[i]) || !std::isfinite(y[i])) {
+      return Status::InvalidArgument("hinge fit: non-finite value in row " + std::to_string(i));
+    }
+  }
+  HingeFit fit;
+  fit.n = static_cast<int>(x.size());
+  fit.omega_c_stderr = fit.interval_low = fit.interval_high = kNaN;
+  std::vector<double> xs = x;
+  std::sort(xs.begin(), xs.end());
+  xs.erase(std::unique(xs.begin(), xs.end()), xs.end());
+  if (fit.n < 3 || xs.size() < 3) {
+    fit.outcome = HingeOutcome::kInsufficientData;
+    fit.omega_c = fit.c = fit.a = fit.sse = kNaN;
+    if (!xs.empty()) {
+      fit.x_min = xs.front();
+      fit.x_max = xs.back();
+    }
+    return fit;
+  }
+  const int n = fit.n;
+  fit.x_min = xs.front();
+  fit.x_max = xs.back();
+
+  auto eval = [&](double x_c) { return EvalHinge(x, y, x_c); };
+  Candidate line = eval(fit.x_min);      // every point right of the break: a line
+  Candidate constant = eval(fit.x_max);  // no point right of the break: a constant
+  fit.sse_line = line.sse;
+  fit.sse_constant = constant.sse;
+
+  // Best interior hinge, segment by segment.
+  Candidate best;
+  for (size_t s = 0; s + 1 < xs.size(); ++s) {
+    const Candidate seg_best = BestHingeInSegment(x, y, xs[s], xs[s + 1]);
+    if (seg_best.sse < best.sse) best = seg_best;
+  }
+  fit.sse_hinge = best.sse;
+
+  const double dof = n - 3;
+  if (!KeepHinge(best, line, constant, fit, options)) {
+    ChooseLimit(line, constant, options, &fit);
+    return fit;
+  }
+  fit.outcome = HingeOutcome::kTransition;
+  fit.omega_c = best.x_c;
+  fit.c = best.c;
+  fit.a = best.a;
+  fit.sse = best.sse;
+  if (dof <= 0) return fit;
+
+  SetOmegaCStderr(x, best, dof, &fit);
+  SetProfileInterval(x, y, best, dof, &fit);
   return fit;
 }
 
