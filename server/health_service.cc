@@ -22,14 +22,14 @@ class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheck
 
   // The status is now `status`; after sending it, end the stream if `last`.
   void Notify(ServingStatus status, bool last) {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     pending_ = status;
     if (last) finish_requested_ = true;
     PumpLocked();
   }
 
   void OnWriteDone(bool ok) override {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     writing_ = false;
     if (!ok) {
       FinishLocked(grpc::Status::CANCELLED);  // the client went away
@@ -38,7 +38,7 @@ class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheck
     PumpLocked();
   }
   void OnCancel() override {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     finish_requested_ = true;
     pending_.reset();
     PumpLocked();
@@ -49,8 +49,8 @@ class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheck
   }
 
  private:
-  // Requires mu_: starts the next write, or finishes when asked and idle.
-  void PumpLocked() {
+  // Starts the next write, or finishes when asked and idle.
+  void PumpLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (writing_ || finished_) return;
     if (pending_.has_value() && (!sent_any_ || *pending_ != last_sent_)) {
       response_.set_status(*pending_);
@@ -64,7 +64,7 @@ class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheck
     pending_.reset();
     if (finish_requested_) FinishLocked(grpc::Status::OK);
   }
-  void FinishLocked(const grpc::Status& status) {
+  void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (finished_) return;
     finished_ = true;
     Finish(status);
@@ -73,14 +73,14 @@ class HealthService::Watcher final : public grpc::ServerWriteReactor<HealthCheck
   HealthService* const service_;
   const std::string name_;
   StreamQuota::Ticket ticket_;  // released with the watcher
-  std::mutex mu_;
-  HealthCheckResponse response_;         // GUARDED_BY(mu_): the write in flight
-  std::optional<ServingStatus> pending_;  // GUARDED_BY(mu_)
-  ServingStatus last_sent_ = HealthCheckResponse::UNKNOWN;  // GUARDED_BY(mu_)
-  bool sent_any_ = false;           // GUARDED_BY(mu_)
-  bool writing_ = false;            // GUARDED_BY(mu_)
-  bool finish_requested_ = false;   // GUARDED_BY(mu_)
-  bool finished_ = false;           // GUARDED_BY(mu_)
+  Mutex mu_;
+  HealthCheckResponse response_ ABSL_GUARDED_BY(mu_);  // the write in flight
+  std::optional<ServingStatus> pending_ ABSL_GUARDED_BY(mu_);
+  ServingStatus last_sent_ ABSL_GUARDED_BY(mu_) = HealthCheckResponse::UNKNOWN;
+  bool sent_any_ ABSL_GUARDED_BY(mu_) = false;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 namespace {
@@ -111,7 +111,7 @@ void HealthService::NotifyAllLocked() {
 }
 
 void HealthService::SetServing(bool serving) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (shutdown_) return;
   for (auto& [name, status] : status_) {
     status = serving ? HealthCheckResponse::SERVING : HealthCheckResponse::NOT_SERVING;
@@ -120,7 +120,7 @@ void HealthService::SetServing(bool serving) {
 }
 
 void HealthService::Shutdown() {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (shutdown_) return;
   shutdown_ = true;
   for (auto& [name, status] : status_) status = HealthCheckResponse::NOT_SERVING;
@@ -128,12 +128,12 @@ void HealthService::Shutdown() {
 }
 
 int64_t HealthService::OpenWatches() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return static_cast<int64_t>(watchers_.size());
 }
 
 void HealthService::Unregister(Watcher* watcher) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   watchers_.erase(watcher);
 }
 
@@ -145,7 +145,7 @@ grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* cont
     reactor->Finish(ToGrpcStatus(caller.status()));
     return reactor;
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   auto it = status_.find(request->service());
   if (it == status_.end()) {
     reactor->Finish(grpc::Status(grpc::StatusCode::NOT_FOUND,
@@ -169,7 +169,7 @@ grpc::ServerWriteReactor<HealthCheckResponse>* HealthService::Watch(grpc::Callba
     }
     ticket = std::move(*got);
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (static_cast<int64_t>(watchers_.size()) >= options_.max_watches) {
     return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                                          "too many open health watches (" + std::to_string(watchers_.size()) +

@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "base/mutex.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "server/stream_quota.h"
 #include "server/auth.h"
@@ -65,15 +66,14 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
  private:
   class Watcher;
   void Unregister(Watcher* watcher);
-  // Requires mu_.
-  ServingStatus StatusOfLocked(const std::string& service) const;
-  void NotifyAllLocked();
+  ServingStatus StatusOfLocked(const std::string& service) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void NotifyAllLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const Options options_;
-  mutable std::mutex mu_;
-  std::map<std::string, ServingStatus> status_;  // GUARDED_BY(mu_)
-  std::set<Watcher*> watchers_;                  // GUARDED_BY(mu_)
-  bool shutdown_ = false;                        // GUARDED_BY(mu_)
+  mutable Mutex mu_;
+  std::map<std::string, ServingStatus> status_ ABSL_GUARDED_BY(mu_);
+  std::set<Watcher*> watchers_ ABSL_GUARDED_BY(mu_);
+  bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
   const Authorizer* auth_ = nullptr;             // set before serving; read-only after
 };
 
