@@ -269,51 +269,6 @@ StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::ve
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
 
-nlohmann::json RunSummaryToJson(const RunSummary& s) {
-  auto finite_or_null = [](bool valid, double v) {
-    return valid && std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-  };
-  nlohmann::json j;
-  j["delta_k_min"] = finite_or_null(s.delta_k_min_valid, s.delta_k_min);
-  j["particle_steps_per_second"] = s.particle_steps_per_second;
-  j["steps"] = s.steps;
-  j["wall_seconds"] = s.wall_seconds;
-  j["cpu_seconds"] = s.cpu_seconds;
-  j["settle_steps"] = s.settle_steps;
-  j["settle_wall_seconds"] = s.settle_wall_seconds;
-  j["bed_from_cache"] = s.bed_from_cache;
-  j["dt_over_critical"] = s.dt_over_critical;
-  j["warnings"] = s.warnings;
-  if (s.resumed_from_step > 0) j["resumed_from_step"] = s.resumed_from_step;
-  j["vibration_floor"] = finite_or_null(s.vibration_floor_measured, s.vibration_floor);
-  if (s.vibration_floor_measured && std::isfinite(s.vibration_response_ratio)) {
-    j["vibration_response_ratio"] = s.vibration_response_ratio;
-  }
-  if (s.vibration_probe_steps > 0) {
-    j["vibration_probe_steps"] = s.vibration_probe_steps;
-    j["vibration_probe_wall_seconds"] = s.vibration_probe_wall_seconds;
-  }
-  j["build_version"] = BuildVersion();
-  j["build_id"] = BuildIdentity();  // version + executable hash: equal ids give equal results
-  const analysis::RunAnalysis& a = s.analysis;
-  if (a.valid) {
-    j["regime"] = analysis::RegimeName(a.regime);
-    j["avalanche_count"] = a.avalanche_count;
-    j["mean_avalanche_period"] = finite_or_null(true, a.mean_avalanche_period);
-    j["surface_angle_before"] = finite_or_null(a.angles_valid, a.surface_angle_before);
-    j["surface_angle_after"] = finite_or_null(a.angles_valid, a.surface_angle_after);
-    j["delta_k_min_lowest"] = finite_or_null(true, a.delta_k_min_lowest);
-    j["delta_k_min_gap_mean"] = finite_or_null(true, a.delta_k_min_gap_mean);
-    j["delta_k_min_gap_median"] = finite_or_null(true, a.delta_k_min_gap_median);
-    j["delta_k_min_definition"] = s.delta_k_min_definition;
-    j["regime_strict"] = analysis::RegimeName(a.regime_strict);
-    j["gaps"] = a.gaps;
-    j["gaps_returned"] = a.gaps_returned;
-    j["gaps_returned_strict"] = a.gaps_returned_strict;
-  }
-  return j;
-}
-
 RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks) {
   RunOutcome outcome;
   RunSummary& summary = outcome.summary;

@@ -126,16 +126,8 @@ StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::ve
                                                const RunSummary& summary);
 
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
-// runs.summary_json): delta_k_min (J, null when the window held no sample),
-// particle_steps_per_second, steps, wall/CPU seconds, settling, bed cache,
-// dt_over_critical, warnings, build_version, resumed_from_step (when > 0),
-// and from the per-run analysis
-// regime ("discrete"/"continuous"), avalanche_count, mean_avalanche_period (s)
-// and surface_angle_before/after (deg) where measurable; delta_k_min_lowest,
-// delta_k_min_gap_mean, delta_k_min_gap_median (J), delta_k_min_definition,
-// gaps, gaps_returned, gaps_returned_strict, regime_strict; vibration_floor (J,
-// null when unmeasured) and vibration_response_ratio.
-nlohmann::json RunSummaryToJson(const RunSummary& summary);
+// runs.summary_json, `drumsim get`) is drum.v1.RunSummary, converted outside
+// the engine by proto/summary_conversion.h (SummaryToProto).
 
 // The build version string stamped into summaries ("0.1.0+<git describe>").
 const char* BuildVersion();

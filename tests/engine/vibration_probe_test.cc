@@ -88,11 +88,10 @@ TEST(VibrationProbeTest, RunSceneReportsTheFloor) {
   EXPECT_TRUE(vib.summary.vibration_floor_measured);
   EXPECT_GT(vib.summary.vibration_floor, 0);
   EXPECT_EQ(vib.summary.vibration_probe_steps, std::llround(0.07 / s.dt));
-  nlohmann::json j = RunSummaryToJson(vib.summary);
-  EXPECT_DOUBLE_EQ(j["vibration_floor"].get<double>(), vib.summary.vibration_floor);
-  EXPECT_GT(j["vibration_response_ratio"].get<double>(), 0);
-  ASSERT_TRUE(j.contains("delta_k_min_gap_mean"));
-  EXPECT_EQ(j["delta_k_min_definition"], "gap_mean");
+  EXPECT_GT(vib.summary.vibration_response_ratio, 0);
+  EXPECT_EQ(vib.summary.delta_k_min_definition, "gap_mean");
+  ASSERT_TRUE(vib.summary.delta_k_min_valid);
+  EXPECT_EQ(vib.summary.delta_k_min, vib.summary.analysis.delta_k_min_gap_mean);
 
   s.vibration_amplitude = 0;
   RunOutcome still = RunScene(s, {}, {});
@@ -106,7 +105,6 @@ TEST(VibrationProbeTest, RunSceneReportsTheFloor) {
   RunOutcome unmeasured = RunScene(s, {}, {});
   ASSERT_TRUE(unmeasured.status.ok());
   EXPECT_FALSE(unmeasured.summary.vibration_floor_measured);
-  EXPECT_TRUE(RunSummaryToJson(unmeasured.summary)["vibration_floor"].is_null());
   // The probe only reads the bed: the run's samples are those of a run without it.
   EXPECT_EQ(unmeasured.samples.size(), vib.samples.size());
   for (size_t i = 0; i < vib.samples.size(); ++i) {
