@@ -24,7 +24,17 @@ struct ContactForces {
 // relative to I at the contact point (m/s); w_rel = w_P - w_I (rad/s);
 // lever_p, lever_i: distances from the centres to the contact point (m).
 // spring_t and spring_r are the contact's springs (m), updated in place.
-template <bool kSliding, bool kRolling, bool kClip>
+// kProjectSliding false (walls under contact.wall_sliding_spring = "unprojected"):
+// the sliding spring is not put back into the current tangent plane before it is
+// incremented, as in MercuryDPM's particle-wall contacts (its
+// SlidingFrictionInteraction::computeFrictionForce sets slidingSpringVelocity_ =
+// tangentialRelativeVelocity for a wall, xi += dt v_t, with the rotation
+// correction only for particle pairs; read in kuwt/MercuryDPM_fork,
+// Kernel/Interactions/FrictionForceInteractions/SlidingFrictionInteraction.cc).
+// A spring that gains a normal component when n turns then pushes or pulls along
+// n through -k_t xi, and |F_t| in the Coulomb test includes that component
+// (MercuryDPM does both); the torque -lever n x F_t sees only the tangential part.
+template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding = true>
 inline ContactForces EvaluateContact(const ContactCoefficients& c, double dt, Vec3 n, double delta,
                                      Vec3 v_rel, Vec3 w_rel, double lever_p, double lever_i,
                                      Vec3* spring_t, Vec3* spring_r) {
@@ -37,7 +47,7 @@ inline ContactForces EvaluateContact(const ContactCoefficients& c, double dt, Ve
   if constexpr (kSliding) {
     const Vec3 v_t = v_rel - v_n * n;
     Vec3 xi = *spring_t;
-    xi -= Dot(xi, n) * n;  // keep the spring in the current tangent plane
+    if constexpr (kProjectSliding) xi -= Dot(xi, n) * n;  // keep the spring in the current tangent plane
     xi += dt * v_t;
     Vec3 f_t = -c.k_t * xi - c.eta_t * v_t;
     const double limit = c.mu_s * f_n_pos;

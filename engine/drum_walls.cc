@@ -11,6 +11,10 @@ DrumWalls DrumWalls::FromScene(const Scene& s) {
   w.omega = s.omega;
   w.amplitude = s.vibration_amplitude;
   w.angular_frequency = 2.0 * std::numbers::pi * s.vibration_frequency;
+  if (s.vibration_mode == VibrationMode::kBreathing) {
+    w.cylinder_axial_sign = 0;
+    w.right_cap_axial_sign = -1;
+  }
   return w;
 }
 
@@ -26,8 +30,8 @@ void DrumWalls::ListCandidates(const std::vector<Vec3>& pos, double r, double ma
   for (size_t i = 0; i < pos.size(); ++i) {
     const Vec3 p = pos[i];
     if (p.y * p.y + p.z * p.z >= shell2) lists[kCylinder].push_back(static_cast<int32_t>(i));
-    if (p.x - (xw - half_length) - r < cap_margin) lists[kLeftCap].push_back(static_cast<int32_t>(i));
-    if ((xw + half_length) - p.x - r < cap_margin) lists[kRightCap].push_back(static_cast<int32_t>(i));
+    if (p.x - LeftCapX(xw) - r < cap_margin) lists[kLeftCap].push_back(static_cast<int32_t>(i));
+    if (RightCapX(xw) - p.x - r < cap_margin) lists[kRightCap].push_back(static_cast<int32_t>(i));
   }
 }
 
@@ -35,7 +39,7 @@ bool DrumWalls::Escaped(Vec3 p, double t) const {
   const double xw = AxialOffset(t);
   const double rho2 = p.y * p.y + p.z * p.z;
   // Written so that NaN counts as escaped.
-  return !(rho2 < radius * radius) || !(p.x > xw - half_length) || !(p.x < xw + half_length);
+  return !(rho2 < radius * radius) || !(p.x > LeftCapX(xw)) || !(p.x < RightCapX(xw));
 }
 
 }  // namespace drum::engine

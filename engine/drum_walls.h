@@ -1,6 +1,9 @@
 // DrumWalls: the analytic drum, a cylinder's inner surface (radius R about the
 // x axis) and two flat end caps at x = -L/2 and x = +L/2, all rotating at
-// Omega about the x axis and all vibrating axially as x_w(t) = A sin(2 pi f t).
+// Omega about the x axis and vibrating axially with x_w(t) = A sin(2 pi f t):
+// vibration.mode "together" moves all three walls by +x_w; "breathing" moves the
+// left cap by +x_w and the right cap by -x_w (L(t) = L - 2 x_w) and leaves the
+// cylinder without axial motion.
 // No meshes: distances are closed-form. Plain data; thread-compatible.
 #ifndef DRUM_ENGINE_DRUM_WALLS_H_
 #define DRUM_ENGINE_DRUM_WALLS_H_
@@ -22,6 +25,10 @@ struct DrumWalls {
   double omega = 0;              // rad/s about +x
   double amplitude = 0;          // m
   double angular_frequency = 0;  // rad/s, 2 pi f
+  // Each wall's axial displacement is sign * x_w(t) (the left cap's sign is 1):
+  // together: 1, 1; breathing: cylinder 0, right cap -1.
+  double cylinder_axial_sign = 1;
+  double right_cap_axial_sign = 1;
 
   static DrumWalls FromScene(const Scene& scene);
 
@@ -29,7 +36,10 @@ struct DrumWalls {
   double AxialVelocity(double t) const {
     return amplitude * angular_frequency * std::cos(angular_frequency * t);
   }
-  // Velocity of the wall material at point c (m), at time t.
+  // Cap positions (m) for the axial offset x_w = AxialOffset(t).
+  double LeftCapX(double offset) const { return offset - half_length; }
+  double RightCapX(double offset) const { return right_cap_axial_sign * offset + half_length; }
+  // Velocity of the wall material at point c (m), given that wall's axial velocity.
   Vec3 VelocityAt(Vec3 c, double axial_velocity) const {
     return {axial_velocity, -omega * c.z, omega * c.y};
   }

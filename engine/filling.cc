@@ -185,6 +185,9 @@ std::string BedCacheKey(const Scene& s) {
   key["drum_diameter"] = s.drum_diameter;
   key["drum_length"] = s.drum_length;
   key["contact"] = full["contact"];
+  // Keys added after the cache format: present only when not at their default,
+  // so the beds cached for default scenes keep their key.
+  if (s.wall_sliding_spring == WallSlidingSpring::kProjected) key["contact"].erase("wall_sliding_spring");
   key["gravity"] = full["gravity"];
   key["dt"] = s.dt;
   key["filling"] = full["filling"];

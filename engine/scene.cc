@@ -124,7 +124,7 @@ const std::set<std::string>& KnownLeafPaths() {
     for (const auto& k : NumberKeys()) p.insert(k.path);
     for (const char* s : {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
                           "contact.wall_calibration", "contact.clip_normal_force", "gravity",
-                          "filling.reuse"}) {
+                          "filling.reuse", "contact.wall_sliding_spring", "vibration.mode"}) {
       p.insert(s);
     }
     return p;
@@ -255,6 +255,18 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
     if (!v->is_boolean()) return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " + EchoJson(*v));
     s.clip_normal_force = v->get<bool>();
   }
+  if (const auto* v = Find(j, "contact.wall_sliding_spring")) {
+    if (v->is_string() && *v == "projected") s.wall_sliding_spring = WallSlidingSpring::kProjected;
+    else if (v->is_string() && *v == "unprojected") s.wall_sliding_spring = WallSlidingSpring::kUnprojected;
+    else return Status::InvalidArgument("contact.wall_sliding_spring: value " + EchoJson(*v) +
+                                        " is not allowed; allowed \"projected\" or \"unprojected\"");
+  }
+  if (const auto* v = Find(j, "vibration.mode")) {
+    if (v->is_string() && *v == "together") s.vibration_mode = VibrationMode::kTogether;
+    else if (v->is_string() && *v == "breathing") s.vibration_mode = VibrationMode::kBreathing;
+    else return Status::InvalidArgument("vibration.mode: value " + EchoJson(*v) +
+                                        " is not allowed; allowed \"together\" or \"breathing\"");
+  }
   if (const auto* v = Find(j, "filling.reuse")) {
     if (!v->is_boolean()) return Status::InvalidArgument("filling.reuse: expected true or false, got " + EchoJson(*v));
     s.settle_reuse = v->get<bool>();
@@ -317,6 +329,9 @@ nlohmann::json SceneToJson(const Scene& s) {
   j["contact"]["wall_calibration"] =
       s.wall_calibration == WallCalibration::kPerContact ? "per_contact" : "single_stiffness";
   j["contact"]["clip_normal_force"] = s.clip_normal_force;
+  j["contact"]["wall_sliding_spring"] =
+      s.wall_sliding_spring == WallSlidingSpring::kProjected ? "projected" : "unprojected";
+  j["vibration"]["mode"] = s.vibration_mode == VibrationMode::kTogether ? "together" : "breathing";
   j["filling"]["reuse"] = s.settle_reuse;
   return j;
 }

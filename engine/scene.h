@@ -31,6 +31,21 @@ enum class WallCalibration {
   kSingleStiffness,  // MercuryDPM habit: pair k_n, eta_n for walls too (t_c 7.05e-4, e 0.778)
 };
 
+// How the Cundall-Strack sliding spring of a particle-WALL contact is carried
+// from step to step (particle pairs are always projected).
+enum class WallSlidingSpring {
+  kProjected,    // xi -= (xi . n) n before xi += v_t dt: the spring stays tangent (default)
+  kUnprojected,  // MercuryDPM: xi += v_t dt only, so xi keeps a normal component
+                 // once the contact normal turns (e.g. carried round the cylinder)
+};
+
+// What the axial vibration A sin(2 pi f t) moves.
+enum class VibrationMode {
+  kTogether,   // cylinder and both caps move along x by +A sin(2 pi f t) (default)
+  kBreathing,  // left cap +A sin, right cap -A sin (the length breathes by 2A);
+               // the cylinder does not move axially
+};
+
 // Explicit particles may overlap by at most this fraction of d at the start
 // (accepted as pre-loaded contacts, so a particles.csv restart works); more is
 // refused with the pair named.
@@ -69,9 +84,10 @@ struct Scene {
   double drum_length = 10e-3;    // m
   double omega = 0;              // rad/s (JSON: drum.omega_rpm); default 10 rpm set in ctor
 
-  // vibration.* : every wall moves along x as A sin(2 pi f t)
+  // vibration.* : the walls move along x as A sin(2 pi f t) (see VibrationMode)
   double vibration_amplitude = 0.8e-6;  // m
   double vibration_frequency = 120;     // Hz
+  VibrationMode vibration_mode = VibrationMode::kTogether;
 
   // contact.*
   double collision_time = 5e-4;  // s
@@ -84,6 +100,7 @@ struct Scene {
   double rolling_stiffness_ratio = 2.0 / 7.0;     // k_r/k_n = eta_r/eta_n
   WallCalibration wall_calibration = WallCalibration::kPerContact;
   bool clip_normal_force = false;  // false: MercuryDPM's unclipped F_n (default)
+  WallSlidingSpring wall_sliding_spring = WallSlidingSpring::kProjected;
 
   Vec3 gravity{0, 0, -9.81};  // m/s^2
 

@@ -70,20 +70,24 @@ void Simulation::SelectKernels(const Scene& s) {
   const bool slide_p = s.sliding_friction_particle > 0, roll_p = s.rolling_friction_particle > 0;
   const bool slide_w = s.sliding_friction_wall > 0, roll_w = s.rolling_friction_wall > 0;
   const bool clip = s.clip_normal_force;
-#define DRUM_PICK(kernel, member, slide, roll)                                            \
+#define DRUM_PICK(kernel, member, slide, roll, ...)                                       \
   if (clip) {                                                                             \
-    if (slide && roll) member = &Simulation::kernel<true, true, true>;                     \
-    else if (slide) member = &Simulation::kernel<true, false, true>;                      \
-    else if (roll) member = &Simulation::kernel<false, true, true>;                       \
-    else member = &Simulation::kernel<false, false, true>;                                \
+    if (slide && roll) member = &Simulation::kernel<true, true, true __VA_OPT__(,) __VA_ARGS__>;    \
+    else if (slide) member = &Simulation::kernel<true, false, true __VA_OPT__(,) __VA_ARGS__>;      \
+    else if (roll) member = &Simulation::kernel<false, true, true __VA_OPT__(,) __VA_ARGS__>;       \
+    else member = &Simulation::kernel<false, false, true __VA_OPT__(,) __VA_ARGS__>;                \
   } else {                                                                                \
-    if (slide && roll) member = &Simulation::kernel<true, true, false>;                    \
-    else if (slide) member = &Simulation::kernel<true, false, false>;                     \
-    else if (roll) member = &Simulation::kernel<false, true, false>;                      \
-    else member = &Simulation::kernel<false, false, false>;                               \
+    if (slide && roll) member = &Simulation::kernel<true, true, false __VA_OPT__(,) __VA_ARGS__>;   \
+    else if (slide) member = &Simulation::kernel<true, false, false __VA_OPT__(,) __VA_ARGS__>;     \
+    else if (roll) member = &Simulation::kernel<false, true, false __VA_OPT__(,) __VA_ARGS__>;      \
+    else member = &Simulation::kernel<false, false, false __VA_OPT__(,) __VA_ARGS__>;               \
   }
   DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p)
-  DRUM_PICK(WallForces, wall_kernel_, slide_w, roll_w)
+  if (s.wall_sliding_spring == WallSlidingSpring::kProjected) {
+    DRUM_PICK(WallForces, wall_kernel_, slide_w, roll_w, true)
+  } else {
+    DRUM_PICK(WallForces, wall_kernel_, slide_w, roll_w, false)
+  }
 #undef DRUM_PICK
 }
 
@@ -376,13 +380,16 @@ void Simulation::ContactScratch::Resize(size_t n) {
 // the contacts and gathers their inputs (normal, overlap, relative velocity
 // at the contact point, relative spin, springs) into SoA scratch, the
 // contact law runs vectorised over it, and a scalar pass scatters.
-template <bool kSliding, bool kRolling, bool kClip>
+template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
 void Simulation::WallForces() {
   const double r = radius_;
   const double R = walls_.radius;
   const double inner2 = (R - r) * (R - r);
-  const double left = wall_offset_ - walls_.half_length;
-  const double right = wall_offset_ + walls_.half_length;
+  const double left = walls_.LeftCapX(wall_offset_);
+  const double right = walls_.RightCapX(wall_offset_);
+  // Axial velocity of each wall's material (vibration.mode).
+  const double axial[kWallCount] = {walls_.cylinder_axial_sign * wall_velocity_, wall_velocity_,
+                                    walls_.right_cap_axial_sign * wall_velocity_};
   size_t candidates = 0;
   for (const auto& list : wall_candidates_) candidates += list.size();
   ContactScratch& o = wall_scratch_;
@@ -401,7 +408,7 @@ void Simulation::WallForces() {
     }
     const double lever = r - 0.5 * delta;
     const Vec3 cpt = pos_[i] - lever * nrm;
-    const Vec3 u_wall = walls_.VelocityAt(cpt, wall_velocity_);
+    const Vec3 u_wall = walls_.VelocityAt(cpt, axial[wall]);
     const Vec3 v_rel = vel_[i] - lever * Cross(omega_[i], nrm) - u_wall;
     const Vec3 w_rel = omega_[i] - Vec3{walls_.omega, 0, 0};
     const int64_t q = count++;
@@ -455,7 +462,7 @@ void Simulation::WallForces() {
     const Vec3 nrm{nx[q], ny[q], nz[q]};
     const double delta = dl[q];
     Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
-    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip, kProjectSliding>(
         cc, dt, nrm, delta, Vec3{vx[q], vy[q], vz[q]}, Vec3{wx[q], wy[q], wz[q]}, r - 0.5 * delta, 0.0, &st, &sr);
     fx[q] = f.force.x; fy[q] = f.force.y; fz[q] = f.force.z;
     tx[q] = f.torque_p.x; ty[q] = f.torque_p.y; tz[q] = f.torque_p.z;
@@ -560,8 +567,8 @@ ContactObservables Simulation::ComputeContactObservables() const {
   const ContactCoefficients& w = params_.wall;
   const double r = radius_, R = walls_.radius;
   const double inner2 = (R - r) * (R - r);
-  const double left = wall_offset_ - walls_.half_length;
-  const double right = wall_offset_ + walls_.half_length;
+  const double left = walls_.LeftCapX(wall_offset_);
+  const double right = walls_.RightCapX(wall_offset_);
   auto add = [&](int32_t i, int wall, double delta) {
     if (!(delta > 0)) return;
     const size_t slot = static_cast<size_t>(i) * kWallCount + wall;

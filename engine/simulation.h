@@ -100,7 +100,7 @@ class Simulation {
   Status Rebuild();
   template <bool kSliding, bool kRolling, bool kClip>
   void PairForces();
-  template <bool kSliding, bool kRolling, bool kClip>
+  template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
   void WallForces();
   void SelectKernels(const Scene& scene);
   void ConfigureGrid();

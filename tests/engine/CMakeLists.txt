@@ -10,6 +10,7 @@ add_executable(engine_tests
   observables_test.cc
   determinism_test.cc
   scene_limits_test.cc
+  options_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(engine_tests PRIVATE drum_engine GTest::gtest_main)

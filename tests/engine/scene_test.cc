@@ -33,6 +33,32 @@ TEST(SceneTest, JsonRoundTripAndOverrides) {
   EXPECT_EQ(ApplySceneOverride("novalue", &j).code(), StatusCode::kInvalidArgument);
 }
 
+// The suspects' options of issue 10: defaults are today's behaviour, both
+// values parse, and the resolved scene (what `drumsim scene defaults` prints)
+// names them.
+TEST(SceneTest, WallSpringAndVibrationModeKeys) {
+  const nlohmann::json defaults = SceneToJson(PaperScene());
+  EXPECT_EQ(defaults["contact"]["wall_sliding_spring"], "projected");
+  EXPECT_EQ(defaults["vibration"]["mode"], "together");
+  EXPECT_EQ(PaperScene().wall_sliding_spring, WallSlidingSpring::kProjected);
+  EXPECT_EQ(PaperScene().vibration_mode, VibrationMode::kTogether);
+  nlohmann::json j = nlohmann::json::object();
+  ASSERT_TRUE(ApplySceneOverride("contact.wall_sliding_spring=unprojected", &j).ok());
+  ASSERT_TRUE(ApplySceneOverride("vibration.mode=breathing", &j).ok());
+  ASSERT_TRUE(ApplySceneOverride("contact.rolling_stiffness_ratio=0.4", &j).ok());
+  auto s = SceneFromJson(j);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_EQ(s->wall_sliding_spring, WallSlidingSpring::kUnprojected);
+  EXPECT_EQ(s->vibration_mode, VibrationMode::kBreathing);
+  EXPECT_DOUBLE_EQ(s->rolling_stiffness_ratio, 0.4);
+  const nlohmann::json back = SceneToJson(*s);
+  EXPECT_EQ(back["contact"]["wall_sliding_spring"], "unprojected");
+  EXPECT_EQ(back["vibration"]["mode"], "breathing");
+  auto again = SceneFromJson(back);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(SceneToJson(*again), back);
+}
+
 struct BadCase {
   const char* assignment;
   const char* must_mention;
@@ -70,6 +96,12 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"contact.rolling_friction_wall=\"x\"", "expected a number in [0, 10], got"},
         BadCase{"contact.wall_calibration=sometimes", "per_contact"},
         BadCase{"contact.clip_normal_force=3", "true or false"},
+        BadCase{"contact.wall_sliding_spring=rotated",
+                "contact.wall_sliding_spring: value \"rotated\" is not allowed; allowed \"projected\" or \"unprojected\""},
+        BadCase{"contact.wall_sliding_spring=1", "value 1 is not allowed; allowed \"projected\" or \"unprojected\""},
+        BadCase{"vibration.mode=antiphase",
+                "vibration.mode: value \"antiphase\" is not allowed; allowed \"together\" or \"breathing\""},
+        BadCase{"vibration.mode=true", "value true is not allowed; allowed \"together\" or \"breathing\""},
         BadCase{"gravity=[0,0]", "3 numbers"}, BadCase{"gravity=[0,0,-5000]", "[-1000, 1000]"},
         BadCase{"time.dt=0", "allowed"}, BadCase{"time.dt=0.001", "stability limit"},
         BadCase{"time.turns=0", "allowed"}, BadCase{"time.duration=-1", "allowed"},
