@@ -4,6 +4,7 @@
 //   contact.rolling_stiffness_ratio at 2/5 (MercuryDPM's rolling self-test) and 2/7
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <numbers>
 #include <vector>
 
@@ -246,6 +247,32 @@ TEST(VibrationModeTest, EachWallMovesWithItsSignAndTheCylinderStillWhenBreathing
       const double Tt = Transmissibility(c.k_t, c.eta_t, (2.0 / 7.0) * m, 2 * kPi * 120);
       EXPECT_NEAR(bottom.sin_part, (2.0 / 7.0) * Tt * A, 0.01 * (2.0 / 7.0) * A);
     }
+  }
+}
+
+// At A = 0 no wall moves in either mode: a rotating bed's trajectory is the same bit
+// for bit (so "breathing" at A = 0 is the default run, and need not be re-run).
+TEST(VibrationModeTest, BreathingAtZeroAmplitudeIsTheDefaultBitForBit) {
+  auto run = [](VibrationMode mode) {
+    Scene s = testing::EmptyLab();
+    s.gravity = {0, 0, -9.81};
+    s.sliding_friction_wall = 0.4;
+    s.rolling_friction_wall = 0.01;
+    s.omega = 2 * kPi * 3.5 / 60.0;
+    s.vibration_mode = mode;
+    const double r = s.ParticleRadius(), R = 0.5 * s.drum_diameter, half_l = 0.5 * s.drum_length;
+    Simulation sim(s);
+    // Three grains: on the cylinder, against each cap.
+    sim.SetState({{{0, 0, -(R - r)}, {}, {}},
+                  {{-half_l + r, 0, -(R - 3 * r)}, {-1e-3, 0, 0}, {}},
+                  {{half_l - r, 0, -(R - 5 * r)}, {1e-3, 0, 0}, {}}});
+    for (int n = 0; n < 20000; ++n) EXPECT_TRUE(sim.Step().ok());
+    return sim.State();
+  };
+  const std::vector<ParticleState> a = run(VibrationMode::kTogether), b = run(VibrationMode::kBreathing);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(std::memcmp(&a[i], &b[i], sizeof(ParticleState)), 0) << "grain " << i;
   }
 }
 
