@@ -64,6 +64,8 @@ def analyze(d):
         "gap_median": statistics.median(gaps) / mgd if gaps else float("nan"),
         "gaps": len(gaps), "peak_max": max(ew[p] for p in peaks) / mgd if peaks else float("nan"),
         "status": sm.get("status"), "wall_seconds": sm.get("wall_seconds"),
+        "period": sm.get("mean_avalanche_period"), "angle_before": sm.get("surface_angle_before"),
+        "angle_after": sm.get("surface_angle_after"),
     }
 
 
@@ -82,18 +84,21 @@ def main():
     with open(os.path.join(ROOT, "table.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["config", "A_um", "omega_rpm", "seed", "delta_k_min_mgd", "regime", "avalanche_count",
-                    "gaps", "gap_min_lowest_mgd", "gap_min_median_mgd", "largest_peak_mgd", "dir"])
+                    "gaps", "gap_min_lowest_mgd", "gap_min_median_mgd", "largest_peak_mgd", "mean_period_s",
+                    "surface_angle_before_deg", "surface_angle_after_deg", "dir"])
         for r in rows:
             w.writerow([r["cfg"], r["A"], r["W"], r["S"], r["delta_k_min"] / r["mgd"], r["regime"],
-                        r["avalanche_count"], r["gaps"], r["gap_lowest"], r["gap_median"], r["peak_max"], r["dir"]])
+                        r["avalanche_count"], r["gaps"], r["gap_lowest"], r["gap_median"], r["peak_max"], r["period"],
+                        r["angle_before"], r["angle_after"], r["dir"]])
     print("| config | A (um) | Omega (rpm) | seed | delta_k_min (m g d) | regime | avalanches | gaps "
-          "| lowest gap min (m g d) | median gap min (m g d) | largest peak (m g d) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| lowest gap min (m g d) | median gap min (m g d) | largest peak (m g d) | period (s) | angle before/after (deg) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     f = lambda v: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.2f}"
     for r in rows:
         print(f"| {r['cfg']} | {r['A']:g} | {r['W']:g} | {r['S']} | {f(r['delta_k_min'] / r['mgd'])} | "
               f"{r['regime']} | {r['avalanche_count']} | {r['gaps']} | {f(r['gap_lowest'])} | "
-              f"{f(r['gap_median'])} | {f(r['peak_max'])} |")
+              f"{f(r['gap_median'])} | {f(r['peak_max'])} | {f(r['period'])} | "
+              f"{f(r['angle_before'])} / {f(r['angle_after'])} |")
 
 
 if __name__ == "__main__":
