@@ -131,6 +131,9 @@ TEST(SummaryConversionTest, SummaryOfARunHasTheScenesSeedAndProfile) {
 }  // namespace
 }  // namespace drum
 
+namespace drum {
+namespace {
+
 // Issue 10's fields: each Delta K_min definition, the strict regime and the
 // vibration floor reach the JSON; an unmeasured floor stays absent.
 TEST(SummaryConversionTest, TheDeltaKMinDefinitionsAndTheFloorReachTheJson) {
@@ -166,3 +169,6 @@ TEST(SummaryConversionTest, TheDeltaKMinDefinitionsAndTheFloorReachTheJson) {
   j = SummaryToJson(SummaryToProto(scene, s));
   EXPECT_FALSE(j.contains("vibration_floor"));
 }
+
+}  // namespace
+}  // namespace drum
