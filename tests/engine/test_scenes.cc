@@ -17,6 +17,15 @@ Scene EmptyLab() {
   return s;
 }
 
+Scene CapFloor(double amplitude) {
+  Scene s = EmptyLab();
+  s.gravity = {-9.81, 0, 0};
+  s.sliding_friction_wall = 0.4;
+  s.vibration_amplitude = amplitude;
+  s.vibration_frequency = 120;
+  return s;
+}
+
 Collision FollowCollision(Simulation* sim, int partner, Vec3 normal, const OverlapFn& overlap,
                           int max_steps) {
   Collision c;

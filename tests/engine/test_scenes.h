@@ -15,6 +15,11 @@ namespace drum::engine::testing {
 // size; the test adds explicit particles.
 Scene EmptyLab();
 
+// EmptyLab with gravity along -x (onto the left cap), wall friction 0.4 and the
+// walls vibrating along x by `amplitude` (m) at 120 Hz: the scene of a grain
+// resting on a vibrating cap (the test places the grain).
+Scene CapFloor(double amplitude);
+
 // The overlap (m) of the contact under test, from the current state.
 using OverlapFn = std::function<double(const std::vector<ParticleState>&)>;
 

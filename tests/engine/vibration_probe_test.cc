@@ -18,12 +18,8 @@ namespace {
 // vibrating along x at 120 Hz: Gamma = A (2 pi f)^2 / g = 0.058 at 1 um, so it
 // never leaves the cap, and 120 Hz is far below the contact's own frequency
 // (1 / t_c = 2 kHz), so it follows rigidly.
-Scene CapFloor(double amplitude) {
-  Scene s = testing::EmptyLab();
-  s.gravity = {-9.81, 0, 0};
-  s.sliding_friction_wall = 0.4;
-  s.vibration_amplitude = amplitude;
-  s.vibration_frequency = 120;
+Scene ProbedCapFloor(double amplitude) {
+  Scene s = testing::CapFloor(amplitude);
   s.vibration_floor_transient = 0.05;
   s.vibration_floor_time = 10 / 120.0;  // ten periods
   return s;
@@ -37,7 +33,7 @@ std::vector<ParticleState> RestingOnCap(const Scene& s) {
 
 TEST(VibrationProbeTest, AGrainOnTheCapFollowsItRigidly) {
   for (double amplitude : {1e-6, 1e-8}) {
-    Scene s = CapFloor(amplitude);
+    Scene s = ProbedCapFloor(amplitude);
     s.explicit_particles = {{RestingOnCap(s)[0].position, {}, {}}};
     StatusOr<VibrationResponse> r = MeasureVibrationResponse(s, RestingOnCap(s));
     ASSERT_TRUE(r.ok()) << r.status().ToString();
@@ -54,7 +50,7 @@ TEST(VibrationProbeTest, AGrainOnTheCapFollowsItRigidly) {
 // Without vibration the grain stays at rest: the floor is zero (to rounding)
 // and the ratio undefined.
 TEST(VibrationProbeTest, NoVibrationNoFloor) {
-  Scene s = CapFloor(0);
+  Scene s = ProbedCapFloor(0);
   s.explicit_particles = {{RestingOnCap(s)[0].position, {}, {}}};
   StatusOr<VibrationResponse> r = MeasureVibrationResponse(s, RestingOnCap(s));
   ASSERT_TRUE(r.ok());
@@ -63,7 +59,7 @@ TEST(VibrationProbeTest, NoVibrationNoFloor) {
 }
 
 TEST(VibrationProbeTest, RefusesABedOfTheWrongSize) {
-  Scene s = CapFloor(1e-6);
+  Scene s = ProbedCapFloor(1e-6);
   EXPECT_EQ(MeasureVibrationResponse(s, {}).status().code(), StatusCode::kInvalidArgument);
 }
 

@@ -11,14 +11,7 @@ namespace drum::engine {
 namespace {
 
 // One particle resting on the left cap (gravity -x) with the walls vibrating.
-Scene CapFloor(double amplitude) {
-  Scene s = testing::EmptyLab();
-  s.gravity = {-9.81, 0, 0};
-  s.sliding_friction_wall = 0.4;
-  s.vibration_amplitude = amplitude;
-  s.vibration_frequency = 120;
-  return s;
-}
+using testing::CapFloor;
 
 struct Follow {
   double mean_kinetic;        // J, over the measuring window
