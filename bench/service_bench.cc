@@ -4,14 +4,13 @@
 // once, and reports the samples per second delivered to all watchers and the
 // run's engine throughput (worker slowdown against the run with 0 watchers).
 // Prints figures; never passes or fails on time.
+#include <CLI/CLI.hpp>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 
 #include "client/drum_client.h"
 
@@ -70,7 +69,8 @@ int main(int argc, char** argv) {
     }
     const auto start = Clock::now();
     std::vector<int64_t> counts(watchers, 0);
-    std::vector<uint64_t> hashes(watchers, 1469598103934665603ULL);  // FNV-1a over the samples' bytes
+    std::vector<uint64_t> hashes(watchers,
+                                 1469598103934665603ULL);  // FNV-1a over the samples' bytes
     std::vector<std::thread> threads;
     for (int w = 0; w < watchers; ++w) {
       threads.emplace_back([&, w] {
@@ -117,10 +117,13 @@ int main(int argc, char** argv) {
                  drum::v1::RunState_Name(final_run.state()).c_str());
   }
   const double base = results.empty() ? 0 : results[0].engine_particle_steps_per_second;
-  std::printf("| watchers | engine particle-steps/s | worker slowdown vs first row | samples delivered (all watchers) | samples/s delivered | every watcher got the identical sequence |\n");
+  std::printf(
+      "| watchers | engine particle-steps/s | worker slowdown vs first row | samples delivered "
+      "(all watchers) | samples/s delivered | every watcher got the identical sequence |\n");
   std::printf("|---|---|---|---|---|---|\n");
   for (const Result& r : results) {
-    std::printf("| %d | %.4g | %+.1f%% | %lld | %.4g | %s |\n", r.watchers, r.engine_particle_steps_per_second,
+    std::printf("| %d | %.4g | %+.1f%% | %lld | %.4g | %s |\n", r.watchers,
+                r.engine_particle_steps_per_second,
                 base > 0 ? 100.0 * (base - r.engine_particle_steps_per_second) / base : 0.0,
                 static_cast<long long>(r.samples_total), r.samples_total / r.stream_seconds,
                 r.watchers == 0 ? "-" : (r.identical ? "yes" : "NO"));

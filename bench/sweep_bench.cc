@@ -9,20 +9,19 @@
 // significant digits, so runs through different executors can be compared bit
 // for bit. bench/run-slurm-bench.sh runs it against the local pool and against
 // Slurm. Prints figures; never passes or fails on time.
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
-#include <optional>
 #include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 
 #include "client/drum_client.h"
 
@@ -30,7 +29,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Seconds(Clock::time_point from, Clock::time_point to) { return std::chrono::duration<double>(to - from).count(); }
+double Seconds(Clock::time_point from, Clock::time_point to) {
+  return std::chrono::duration<double>(to - from).count();
+}
 
 struct PointTimes {
   std::optional<Clock::time_point> first_sample, last_sample, terminal;
@@ -46,7 +47,8 @@ std::string Exact(double v) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"drumsim-sweep-bench: one sweep through drumsimd, wall time and per-point overheads (JSON)"};
+  CLI::App app{
+      "drumsim-sweep-bench: one sweep through drumsimd, wall time and per-point overheads (JSON)"};
   std::string server = "127.0.0.1:50051";
   std::string scene_file;
   std::vector<std::string> forcings;
@@ -58,7 +60,8 @@ int main(int argc, char** argv) {
   app.add_option("--forcing", forcings, "A_um:f_Hz (repeatable)")->required();
   app.add_option("--omega", omegas, "rpm (repeatable)")->required();
   app.add_option("--label", label, "a name for this run of the benchmark, echoed in the output");
-  app.add_option("--timeout", timeout, "s to wait for the sweep at most")->check(CLI::Range(1.0, 86400.0));
+  app.add_option("--timeout", timeout, "s to wait for the sweep at most")
+      ->check(CLI::Range(1.0, 86400.0));
   CLI11_PARSE(app, argc, argv);
 
   std::ifstream in(scene_file);
@@ -161,8 +164,10 @@ int main(int argc, char** argv) {
     if (times[p].first_sample) j["t_first_sample"] = Seconds(submitted, *times[p].first_sample);
     if (times[p].last_sample) j["t_last_sample"] = Seconds(submitted, *times[p].last_sample);
     if (times[p].terminal) j["t_stored"] = Seconds(submitted, *times[p].terminal);
-    if (fit_at.count(point.forcing_index()) > 0) j["t_fit"] = Seconds(submitted, fit_at[point.forcing_index()]);
-    if (times[p].first_sample) j["submit_to_first_sample_s"] = Seconds(submitted, *times[p].first_sample);
+    if (fit_at.count(point.forcing_index()) > 0)
+      j["t_fit"] = Seconds(submitted, fit_at[point.forcing_index()]);
+    if (times[p].first_sample)
+      j["submit_to_first_sample_s"] = Seconds(submitted, *times[p].first_sample);
     if (times[p].last_sample && times[p].terminal) {
       j["last_sample_to_terminal_s"] = Seconds(*times[p].last_sample, *times[p].terminal);
     }

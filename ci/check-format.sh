@@ -1,8 +1,8 @@
 #!/bin/sh
 # Checks that every C++ file is formatted by the repository's .clang-format
-# (clang-format from Debian: apt-get install clang-format). Not called by
-# .ci/run yet: the tree is formatted once, after the open branches merge
-# (issue 12); then .ci/run calls this.
+# (clang-format from Debian: apt-get install clang-format); .ci/run calls it.
+# Lines stay within the 100-column limit except raw string literals (JSON and
+# shell fixtures in tests), which clang-format does not break.
 #
 #   ci/check-format.sh            list the files clang-format would change; exit 1 if any
 #   ci/check-format.sh --fix      format them in place

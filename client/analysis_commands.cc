@@ -138,8 +138,8 @@ StatusOr<double> CellNumber(const CsvTable& t, size_t row, int col) {
   const double v = std::strtod(s.c_str(), &end);
   if (s.empty() || end != s.c_str() + s.size() || !std::isfinite(v)) {
     std::ostringstream os;
-    os << t.path << " line " << t.line_numbers[row] << ": column '" << t.header[col]
-       << "' value '" << s << "' is not a finite number";
+    os << t.path << " line " << t.line_numbers[row] << ": column '" << t.header[col] << "' value '"
+       << s << "' is not a finite number";
     return Status::InvalidArgument(os.str());
   }
   return v;
@@ -148,8 +148,8 @@ StatusOr<double> CellNumber(const CsvTable& t, size_t row, int col) {
 Status RowError(const CsvTable& t, size_t row, const std::string& column, double value,
                 const std::string& allowed) {
   std::ostringstream os;
-  os << t.path << " line " << t.line_numbers[row] << ": column '" << column << "' value "
-     << value << " is out of range (allowed: " << allowed << ")";
+  os << t.path << " line " << t.line_numbers[row] << ": column '" << column << "' value " << value
+     << " is out of range (allowed: " << allowed << ")";
   return Status::InvalidArgument(os.str());
 }
 
@@ -181,7 +181,8 @@ void AddModelParamOptions(CLI::App* cmd, SelkovParams* p) {
   cmd->add_option("--eps", p->eps, "model time-scale ratio eps (> 0)")->capture_default_str();
   cmd->add_option("--r1", p->r1, "g(Omega) = r1 (Omega + r2): slope r1, 1/rpm (> 0)")
       ->capture_default_str();
-  cmd->add_option("--r2", p->r2, "g(Omega) offset r2, rpm (>= 0: g(Omega) >= 0 for Omega >= 0)")->capture_default_str();
+  cmd->add_option("--r2", p->r2, "g(Omega) offset r2, rpm (>= 0: g(Omega) >= 0 for Omega >= 0)")
+      ->capture_default_str();
   cmd->add_option("--k", p->k, "f(A) = A^k exponent (> 0)")->capture_default_str();
 }
 
@@ -395,7 +396,8 @@ StatusOr<std::vector<analysis::CriticalPoint>> ReadCriticalPoints(const std::str
 }
 
 int RunModelFit(const ModelFitArgs& a) {
-  if (a.csv.empty()) return Fail(2, "--csv FILE is required (columns amplitude,omega_c[,sigma][,bound])");
+  if (a.csv.empty())
+    return Fail(2, "--csv FILE is required (columns amplitude,omega_c[,sigma][,bound])");
   if (a.output != "text" && a.output != "json") {
     return Fail(2, "-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
   }
@@ -424,8 +426,8 @@ int RunModelFit(const ModelFitArgs& a) {
     j["residuals_rpm"] = fit->residuals_rpm;
     std::cout << j.dump(2) << "\n";
   } else {
-    std::cout << "model fit (eps fixed at " << fit->params.eps << ", " << pts->size()
-              << " points, " << (fit->weighted ? "weighted by 1/sigma^2" : "unweighted")
+    std::cout << "model fit (eps fixed at " << fit->params.eps << ", " << pts->size() << " points, "
+              << (fit->weighted ? "weighted by 1/sigma^2" : "unweighted")
               << (fit->converged ? ", converged" : ", NOT converged") << ")\n";
     const char* names[] = {"r1", "r2", "k"};
     const double vals[] = {fit->params.r1, fit->params.r2, fit->params.k};
@@ -437,16 +439,16 @@ int RunModelFit(const ModelFitArgs& a) {
         std::cout << " +- " << Num(fit->std_errors[i], 3) << "\n";
       }
     }
-    std::cout << "  chi2 = " << Num(fit->chi2) << ", rms residual = "
-              << Num(fit->rms_residual_rpm) << " rpm\n";
+    std::cout << "  chi2 = " << Num(fit->chi2) << ", rms residual = " << Num(fit->rms_residual_rpm)
+              << " rpm\n";
     for (size_t i = 0; i < pts->size(); ++i) {
       const analysis::CriticalPoint& p = (*pts)[i];
       const char* kind = p.bound == analysis::CriticalBound::kUpper   ? "Omega_c <="
                          : p.bound == analysis::CriticalBound::kLower ? "Omega_c >="
                                                                       : "Omega_c =";
       std::cout << "  A = " << Num(p.amplitude_um, 4) << " um: " << kind << " "
-                << Num(p.omega_c_rpm, 4) << " rpm, model - data = "
-                << Num(fit->residuals_rpm[i], 3) << " rpm\n";
+                << Num(p.omega_c_rpm, 4) << " rpm, model - data = " << Num(fit->residuals_rpm[i], 3)
+                << " rpm\n";
     }
   }
   return 0;
@@ -462,7 +464,8 @@ StatusOr<std::vector<std::string>> ReadRegimes(const CsvTable& t, const std::vec
   for (size_t r : rows) {
     const std::string& v = t.rows[r][col];
     if (v != "" && v != "discrete" && v != "continuous") {
-      return Status::InvalidArgument(t.path + " line " + std::to_string(t.line_numbers[r]) + ": regime = '" + v +
+      return Status::InvalidArgument(t.path + " line " + std::to_string(t.line_numbers[r]) +
+                                     ": regime = '" + v +
                                      "' is invalid (allowed: discrete, continuous, or empty)");
     }
     regimes.push_back(v);
@@ -542,7 +545,8 @@ struct PlotKtArgs {
 // scene: its steady window and m g d are the run's own, so a plot of that run
 // shows the window its Delta K_min was taken over (flags still win).
 void TakeWindowFromSummary(PlotKtArgs* a) {
-  const std::filesystem::path summary = std::filesystem::path(a->samples).parent_path() / "summary.json";
+  const std::filesystem::path summary =
+      std::filesystem::path(a->samples).parent_path() / "summary.json";
   std::ifstream in(summary);
   if (!in) return;
   nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
@@ -555,15 +559,15 @@ void TakeWindowFromSummary(PlotKtArgs* a) {
     std::cerr << "steady window " << a->window_start << "-" << a->window_end << " of the run, from "
               << summary.string() << "\n";
   }
-  const double mgd = scene->ParticleMass() * engine::Norm(scene->gravity) * scene->particle_diameter;
+  const double mgd =
+      scene->ParticleMass() * engine::Norm(scene->gravity) * scene->particle_diameter;
   if (!a->energy_scale_given && mgd > 0) a->energy_scale = mgd;
 }
 
 int RunPlotKt(PlotKtArgs a) {
   if (a.samples.empty()) return Fail(2, "--samples FILE is required");
   if (a.out.empty()) return Fail(2, "--out PREFIX is required");
-  if (Status s = CheckOutputsSpareInput(a.out, {".csv", ".svg", ".png", ".gp"}, a.samples);
-      !s.ok())
+  if (Status s = CheckOutputsSpareInput(a.out, {".csv", ".svg", ".png", ".gp"}, a.samples); !s.ok())
     return FailStatus(s);
   StatusOr<CsvTable> t = ReadCsv(a.samples, "--samples");
   if (!t.ok()) return FailStatus(t.status());
@@ -642,7 +646,6 @@ int RunPlotKt(PlotKtArgs a) {
 
 // ---- plot hinge ---------------------------------------------------------------------
 
-
 struct PlotHingeArgs {
   std::string csv, out;
 };
@@ -678,8 +681,8 @@ int RunPlotHinge(const PlotHingeArgs& a) {
     }
     StatusOr<std::vector<std::string>> regimes = ReadRegimes(*t, groups[name]);
     if (!regimes.ok()) return FailStatus(regimes.status());
-    StatusOr<analysis::HingeFit> fit =
-        analysis::FitHinge(hs.omega, hs.delta_k_min, analysis::HingeOptionsFromRegimes(hs.omega, *regimes));
+    StatusOr<analysis::HingeFit> fit = analysis::FitHinge(
+        hs.omega, hs.delta_k_min, analysis::HingeOptionsFromRegimes(hs.omega, *regimes));
     if (!fit.ok()) return FailStatus(fit.status());
     hs.fit = *fit;
     series.push_back(std::move(hs));
@@ -717,7 +720,8 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
     if (v[2] > v[1]) return FailStatus(RowError(*t, r, "omega_c_low", v[2], "<= omega_c"));
     if (v[3] < v[1]) return FailStatus(RowError(*t, r, "omega_c_high", v[3], ">= omega_c"));
   }
-  std::vector<std::pair<std::string, SelkovParams>> models = {{"model (given parameters)", a.params}};
+  std::vector<std::pair<std::string, SelkovParams>> models = {
+      {"model (given parameters)", a.params}};
   if (a.fit) {
     std::vector<analysis::CriticalPoint> pts;
     for (const auto& v : *rows) pts.push_back({v[0], v[1], (v[3] - v[2]) / 3.92});
@@ -810,16 +814,16 @@ int RunPlotModel(const PlotModelArgs& a) {
   for (size_t k = 0; k < a.omegas.size(); ++k) {
     const analysis::FixedPoint fp = analysis::ComputeFixedPoint(a.amplitude, a.omegas[k], a.params);
     if (k) plot += ", ";
-    plot += "$u using 1:" + std::to_string(k + 2) + " with lines lw 1.8 lc " + std::to_string(k + 1) +
-            " title " +
-            GnuplotQuote("{/Symbol W} = " + Num(a.omegas[k]) + " rpm (" +
-                         (fp.unstable ? "limit cycle: discrete" : "stable fixed point: continuous") +
-                         ")");
+    plot += "$u using 1:" + std::to_string(k + 2) + " with lines lw 1.8 lc " +
+            std::to_string(k + 1) + " title " +
+            GnuplotQuote(
+                "{/Symbol W} = " + Num(a.omegas[k]) + " rpm (" +
+                (fp.unstable ? "limit cycle: discrete" : "stable fixed point: continuous") + ")");
   }
   gp.AddLine("set title " + GnuplotQuote("Self-oscillation model u(t) at A = " + Num(a.amplitude) +
-                                         " {/Symbol m}m ({/Symbol e}=" + Num(a.params.eps) + ", r_1=" +
-                                         Num(a.params.r1) + ", r_2=" + Num(a.params.r2) + ", k=" +
-                                         Num(a.params.k) + ")"));
+                                         " {/Symbol m}m ({/Symbol e}=" + Num(a.params.eps) +
+                                         ", r_1=" + Num(a.params.r1) + ", r_2=" + Num(a.params.r2) +
+                                         ", k=" + Num(a.params.k) + ")"));
   gp.AddLine("set xlabel 'model time t (dimensionless)'");
   gp.AddLine("set ylabel 'u (potential-energy variable, dimensionless)'");
   gp.AddLine("set grid");
@@ -842,8 +846,8 @@ int PlotKtOfSamples(const std::string& samples_csv, const std::string& out_prefi
 
 void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   // ---- model ----
-  CLI::App* model = app.add_subcommand(
-      "model", "the self-oscillation (Sel'kov) model: A in um, Omega in rpm");
+  CLI::App* model =
+      app.add_subcommand("model", "the self-oscillation (Sel'kov) model: A in um, Omega in rpm");
   model->require_subcommand(1);
 
   auto sim = std::make_shared<SimulateArgs>();
@@ -909,18 +913,20 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
 
   auto kt = std::make_shared<PlotKtArgs>();
   CLI::App* plot_kt = plot->add_subcommand(
-      "kt", "K(t) and K_rigid(t) of a run (samples CSV with columns time (s), "
-            "kinetic_translational (J), kinetic_rigid (J)) with the steady window shaded");
+      "kt",
+      "K(t) and K_rigid(t) of a run (samples CSV with columns time (s), "
+      "kinetic_translational (J), kinetic_rigid (J)) with the steady window shaded");
   plot_kt->add_option("--samples", kt->samples, "samples CSV file");
   CLI::Option* kt_start =
       plot_kt->add_option("--window-start", kt->window_start,
                           "steady window start (fraction of run; default: the run's own from "
                           "summary.json beside the samples, else 0.5)");
-  CLI::Option* kt_end = plot_kt->add_option(
-      "--window-end", kt->window_end, "steady window end (fraction of run; default: the run's own, else 1)");
-  CLI::Option* kt_scale = plot_kt->add_option(
-      "--energy-scale", kt->energy_scale,
-      "natural energy scale m g d (J) for the regime test (default: the run's grains, else 1.284e-8)");
+  CLI::Option* kt_end =
+      plot_kt->add_option("--window-end", kt->window_end,
+                          "steady window end (fraction of run; default: the run's own, else 1)");
+  CLI::Option* kt_scale = plot_kt->add_option("--energy-scale", kt->energy_scale,
+                                              "natural energy scale m g d (J) for the regime test "
+                                              "(default: the run's grains, else 1.284e-8)");
   plot_kt->add_flag("--linear-y", kt->linear, "linear instead of logarithmic energy axis");
   plot_kt->add_option("--out", kt->out, "output prefix");
   plot_kt->callback([kt, kt_start, kt_end, kt_scale, exit_code] {
@@ -930,17 +936,19 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   });
 
   auto ph = std::make_shared<PlotHingeArgs>();
-  CLI::App* plot_hinge = plot->add_subcommand(
-      "hinge", "Delta K_min(Omega) per forcing with hinge fits and Omega_c marked (CSV "
-               "columns forcing, omega (rpm), delta_k_min (J))");
+  CLI::App* plot_hinge =
+      plot->add_subcommand("hinge",
+                           "Delta K_min(Omega) per forcing with hinge fits and Omega_c marked (CSV "
+                           "columns forcing, omega (rpm), delta_k_min (J))");
   plot_hinge->add_option("--csv", ph->csv, "input CSV file");
   plot_hinge->add_option("--out", ph->out, "output prefix");
   plot_hinge->callback([ph, exit_code] { *exit_code = RunPlotHinge(*ph); });
 
   auto pc = std::make_shared<PlotCriticalArgs>();
   CLI::App* plot_critical = plot->add_subcommand(
-      "critical", "DEM critical speeds with error bars and the model's Hopf curve (CSV columns "
-                  "amplitude (um), omega_c, omega_c_low, omega_c_high (rpm))");
+      "critical",
+      "DEM critical speeds with error bars and the model's Hopf curve (CSV columns "
+      "amplitude (um), omega_c, omega_c_low, omega_c_high (rpm))");
   plot_critical->add_option("--csv", pc->csv, "input CSV file");
   plot_critical->add_option("--out", pc->out, "output prefix");
   plot_critical->add_flag("--fit", pc->fit,

@@ -1,8 +1,8 @@
 #include "client/drum_client.h"
 
-#include <algorithm>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -147,7 +147,7 @@ DrumClient::DrumClient(Options options) : options_(std::move(options)) {
 }
 
 void DrumClient::SetDeadline(grpc::ClientContext* context, double seconds) const {
-  if (!(seconds > 0)) return;  // 0 or NaN: no deadline
+  if (!(seconds > 0)) return;        // 0 or NaN: no deadline
   seconds = std::min(seconds, 1e6);  // an infinite or huge value must not overflow the clock
   context->set_deadline(std::chrono::system_clock::now() +
                         std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6)));
@@ -170,8 +170,7 @@ StatusOr<Response> Unary(grpc::ClientContext* context, const Call& call) {
 // error. `what` names the record in the error for a stream that ended without it.
 template <typename Event, typename Final, typename Handler, typename FinalOf>
 StatusOr<Final> ReadUntilFinal(grpc::ClientContext* context, grpc::ClientReader<Event>* reader,
-                               const Handler& handler, const FinalOf& final_of,
-                               const char* what) {
+                               const Handler& handler, const FinalOf& final_of, const char* what) {
   Event event;
   std::optional<Final> final_record;
   bool stopped = false;

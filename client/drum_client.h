@@ -58,7 +58,8 @@ class DrumClient {
 
   StatusOr<drum::v1::Run> CreateRun(const drum::v1::CreateRunRequest& request);
   // `view`: RUN_VIEW_BASIC leaves out the resolved scene (polling, `wait`).
-  StatusOr<drum::v1::Run> GetRun(const std::string& run_id, drum::v1::RunView view = drum::v1::RUN_VIEW_FULL);
+  StatusOr<drum::v1::Run> GetRun(const std::string& run_id,
+                                 drum::v1::RunView view = drum::v1::RUN_VIEW_FULL);
   StatusOr<drum::v1::ListRunsResponse> ListRuns(const drum::v1::ListRunsRequest& request);
   StatusOr<drum::v1::Run> CancelRun(const std::string& run_id);
 

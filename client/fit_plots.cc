@@ -15,8 +15,7 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // The model's upper and lower branches from A = 0 to a_hi (um).
-StatusOr<std::vector<std::vector<double>>> HopfCurve(const analysis::SelkovParams& p,
-                                                      double a_hi) {
+StatusOr<std::vector<std::vector<double>>> HopfCurve(const analysis::SelkovParams& p, double a_hi) {
   std::vector<std::vector<double>> rows;
   const int n = 400;
   std::vector<double> amps;
@@ -147,7 +146,8 @@ Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string&
     if (drawn++) plot += ", ";
     plot += "$" + block + " using 1:2 with points pt " + std::to_string(5 + 2 * (g % 4)) +
             " ps 1.2" + lc + " title " + GnuplotQuote(label);
-    if (has_fit) plot += ", $h" + std::to_string(g) + " using 1:2 with lines lw 2" + lc + " notitle";
+    if (has_fit)
+      plot += ", $h" + std::to_string(g) + " using 1:2 with lines lw 2" + lc + " notitle";
   }
   if (drawn == 0) return Status::InvalidArgument("no points to plot");
   DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + ".csv", csv.str()));
@@ -190,14 +190,16 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   if (!upper_rows.empty()) {
     gp.AddDataBlock("upper", upper_rows);
     plot += plot.empty() ? "plot " : ", ";
-    plot += "$upper using 1:2 with points pt 11 ps 1.8 lc rgb 'black' title 'no transition in "
-            "range: {/Symbol W}_c <= smallest {/Symbol W}'";
+    plot +=
+        "$upper using 1:2 with points pt 11 ps 1.8 lc rgb 'black' title 'no transition in "
+        "range: {/Symbol W}_c <= smallest {/Symbol W}'";
   }
   if (!lower_rows.empty()) {
     gp.AddDataBlock("lower", lower_rows);
     plot += plot.empty() ? "plot " : ", ";
-    plot += "$lower using 1:2 with points pt 9 ps 1.8 lc rgb 'black' title 'discrete everywhere: "
-            "{/Symbol W}_c >= largest {/Symbol W}'";
+    plot +=
+        "$lower using 1:2 with points pt 9 ps 1.8 lc rgb 'black' title 'discrete everywhere: "
+        "{/Symbol W}_c >= largest {/Symbol W}'";
   }
   std::ostringstream csv;
   csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";
@@ -214,7 +216,8 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   }
   double x_max = a_top > 0 ? 1.6 * a_top : 1.1 * max_amax;
   if (a_top > 0 && std::isfinite(min_amax)) x_max = std::max(x_max, 1.1 * min_amax);
-  if (a_top > 0 && max_amax > 0 && max_amax * 1.1 < 3 * a_top) x_max = std::max(x_max, 1.1 * max_amax);
+  if (a_top > 0 && max_amax > 0 && max_amax * 1.1 < 3 * a_top)
+    x_max = std::max(x_max, 1.1 * max_amax);
   for (size_t m = 0; m < models.size(); ++m) {
     const analysis::SelkovParams& p = models[m].params;
     StatusOr<double> amax = analysis::MaxDiscreteAmplitude(p);

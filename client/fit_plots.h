@@ -31,9 +31,9 @@ std::string HingeText(const analysis::HingeFit& fit);
 
 // One forcing's points and (if made) its fit.
 struct HingeSeries {
-  std::string name;                      // legend / CSV "forcing" column
-  std::vector<double> omega;             // rpm
-  std::vector<double> delta_k_min;       // J
+  std::string name;                       // legend / CSV "forcing" column
+  std::vector<double> omega;              // rpm
+  std::vector<double> delta_k_min;        // J
   std::optional<analysis::HingeFit> fit;  // none: points only
 };
 

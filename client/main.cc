@@ -5,7 +5,8 @@
 #include "engine/run_driver.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"drumsim: rotating-drum DEM simulations (local runs, analysis, and drumsimd client)"};
+  CLI::App app{
+      "drumsim: rotating-drum DEM simulations (local runs, analysis, and drumsimd client)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("drumsim ") + drum::engine::BuildVersion());
   int exit_code = 0;

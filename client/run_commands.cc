@@ -40,13 +40,14 @@ struct RunArgs {
   std::string bed_cache = DefaultBedCache();
   bool no_cache = false;
   bool dt_study = false;
-  std::string checkpoint;            // resume from / write checkpoints to this file
-  double checkpoint_interval = 60;   // wall s between periodic checkpoints
+  std::string checkpoint;           // resume from / write checkpoints to this file
+  double checkpoint_interval = 60;  // wall s between periodic checkpoints
   // drumsimd's defaults (engine/cost_limits.h); --max-* flags raise them.
   engine::CostLimits limits;
 };
 
-Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engine::RunOutcome& out) {
+Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
+                    const engine::RunOutcome& out) {
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(args.out_dir, ec);
@@ -63,9 +64,9 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene, const engin
     f << "id,x,y,z,vx,vy,vz,wx,wy,wz\n";
     for (size_t i = 0; i < out.final_state.size(); ++i) {
       const auto& p = out.final_state[i];
-      f << i << ',' << p.position.x << ',' << p.position.y << ',' << p.position.z << ',' << p.velocity.x
-        << ',' << p.velocity.y << ',' << p.velocity.z << ',' << p.angular_velocity.x << ','
-        << p.angular_velocity.y << ',' << p.angular_velocity.z << '\n';
+      f << i << ',' << p.position.x << ',' << p.position.y << ',' << p.position.z << ','
+        << p.velocity.x << ',' << p.velocity.y << ',' << p.velocity.z << ',' << p.angular_velocity.x
+        << ',' << p.angular_velocity.y << ',' << p.angular_velocity.z << '\n';
     }
     if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
   }
@@ -118,27 +119,32 @@ int RunLocal(const RunArgs& args) {
     last_krigid = s.kinetic_rigid;
     if (!tty) {
       std::fprintf(stderr, "sample %lld t=%.3f s K=%.4e J K_rigid=%.4e J K_rot=%.4e J\n",
-                   static_cast<long long>(s.index), s.time, s.kinetic_translational, s.kinetic_rigid,
-                   s.kinetic_rotational);
+                   static_cast<long long>(s.index), s.time, s.kinetic_translational,
+                   s.kinetic_rigid, s.kinetic_rotational);
     }
   };
   cb.on_progress = [&](const engine::Progress& p) {
     if (tty) {
-      std::fprintf(stderr, "\r\033[K%-8s t=%7.3f/%.3f s  %8.0f steps/s  ETA %6.0f s  K=%.3e J  K_rigid=%.3e J",
-                   p.phase, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds, last_k, last_krigid);
+      std::fprintf(
+          stderr,
+          "\r\033[K%-8s t=%7.3f/%.3f s  %8.0f steps/s  ETA %6.0f s  K=%.3e J  K_rigid=%.3e J",
+          p.phase, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds, last_k, last_krigid);
     } else {
-      std::fprintf(stderr, "progress %s t=%.3f/%.3f s steps/s=%.0f eta=%.0f s\n", p.phase, p.sim_time,
-                   p.end_time, p.steps_per_second, p.eta_seconds);
+      std::fprintf(stderr, "progress %s t=%.3f/%.3f s steps/s=%.0f eta=%.0f s\n", p.phase,
+                   p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds);
     }
   };
-  std::fprintf(stderr, "drumsim run: %lld particles, Omega = %.3g rpm, A = %.3g um, f = %g Hz, dt = %g s, %.3g s\n",
-               static_cast<long long>(scene->ParticleCount()), scene->OmegaRpm(),
-               scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt, scene->RunDuration());
+  std::fprintf(
+      stderr,
+      "drumsim run: %lld particles, Omega = %.3g rpm, A = %.3g um, f = %g Hz, dt = %g s, %.3g s\n",
+      static_cast<long long>(scene->ParticleCount()), scene->OmegaRpm(),
+      scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt,
+      scene->RunDuration());
   engine::RunOutcome out = engine::RunScene(*scene, opts, cb);
   if (tty) std::fprintf(stderr, "\n");
   if (out.summary.resumed_from_step > 0) {
-    std::fprintf(stderr, "drumsim run: resumed from checkpoint %s at step %lld\n", args.checkpoint.c_str(),
-                 static_cast<long long>(out.summary.resumed_from_step));
+    std::fprintf(stderr, "drumsim run: resumed from checkpoint %s at step %lld\n",
+                 args.checkpoint.c_str(), static_cast<long long>(out.summary.resumed_from_step));
   }
   for (const auto& w : out.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (out.status.code() == StatusCode::kInvalidArgument) {
@@ -151,8 +157,9 @@ int RunLocal(const RunArgs& args) {
     return 1;
   }
   if (!out.status.ok()) {
-    std::cerr << "drumsim run: run " << (out.status.code() == StatusCode::kCancelled ? "CANCELLED" : "FAILED")
-              << ": " << out.status.message() << '\n';
+    std::cerr << "drumsim run: run "
+              << (out.status.code() == StatusCode::kCancelled ? "CANCELLED" : "FAILED") << ": "
+              << out.status.message() << '\n';
     if (out.summary.checkpointed_at_stop) {
       std::cerr << "drumsim run: checkpoint written to " << args.checkpoint
                 << "; the same command continues the run from there\n";
@@ -163,11 +170,14 @@ int RunLocal(const RunArgs& args) {
     std::error_code ec;
     std::filesystem::remove(args.checkpoint, ec);  // the run is complete
   }
-  std::fprintf(stderr, "drumsim run: SUCCEEDED: %lld steps in %.2f s (%.3g particle-steps/s), Delta K_min = %s J; outputs in %s\n",
-               static_cast<long long>(out.summary.steps), out.summary.wall_seconds,
-               out.summary.particle_steps_per_second,
-               out.summary.delta_k_min_valid ? engine::FormatNumber(out.summary.delta_k_min).c_str() : "n/a",
-               args.out_dir.c_str());
+  std::fprintf(
+      stderr,
+      "drumsim run: SUCCEEDED: %lld steps in %.2f s (%.3g particle-steps/s), Delta K_min = %s J; "
+      "outputs in %s\n",
+      static_cast<long long>(out.summary.steps), out.summary.wall_seconds,
+      out.summary.particle_steps_per_second,
+      out.summary.delta_k_min_valid ? engine::FormatNumber(out.summary.delta_k_min).c_str() : "n/a",
+      args.out_dir.c_str());
   return 0;
 }
 
@@ -220,11 +230,12 @@ int BenchThroughput(const BenchArgs& args) {
                    {"particle_steps_per_second", ps / sm.wall_seconds},
                    {"particle_steps_per_cpu_second", ps / sm.cpu_seconds},
                    {"ns_per_particle_step", ns(sm.wall_seconds)},
-                   {"stages_ns", {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                                  {"pair_forces", ns(sm.profile.pair_forces)},
-                                  {"wall_forces", ns(sm.profile.wall_forces)},
-                                  {"integration", ns(sm.profile.integration)},
-                                  {"sampling", ns(sm.profile.sampling)}}},
+                   {"stages_ns",
+                    {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                     {"pair_forces", ns(sm.profile.pair_forces)},
+                     {"wall_forces", ns(sm.profile.wall_forces)},
+                     {"integration", ns(sm.profile.integration)},
+                     {"sampling", ns(sm.profile.sampling)}}},
                    {"rebuilds", sm.profile.rebuilds},
                    {"bed_from_cache", sm.bed_from_cache}});
   }
@@ -268,16 +279,22 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
   }
   std::vector<double> ratios = args.ratios;
   ratios.push_back(args.finest_ratio);
-  struct Row { double ratio, dt, wall, e, dkm; bool ok; std::string error; };
+  struct Row {
+    double ratio, dt, wall, e, dkm;
+    bool ok;
+    std::string error;
+  };
   std::vector<Row> rows;
-  std::fprintf(stderr, "dt study: %lld particles, Omega %.3g rpm, A %.3g um, %.3g s of rotation per dt\n",
-               static_cast<long long>(scene.ParticleCount()), scene.OmegaRpm(), scene.vibration_amplitude * 1e6,
-               scene.RunDuration());
+  std::fprintf(stderr,
+               "dt study: %lld particles, Omega %.3g rpm, A %.3g um, %.3g s of rotation per dt\n",
+               static_cast<long long>(scene.ParticleCount()), scene.OmegaRpm(),
+               scene.vibration_amplitude * 1e6, scene.RunDuration());
   for (double ratio : ratios) {
     engine::Scene s = scene;
     s.dt = s.collision_time / ratio;
     s.explicit_particles.clear();
-    for (const auto& p : bed.final_state) s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+    for (const auto& p : bed.final_state)
+      s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
     s.duration = scene.RunDuration();
     Row row{ratio, s.dt, 0, 0, 0, false, ""};
     Status valid = engine::ValidateScene(s);
@@ -302,30 +319,44 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
     engine::Scene s = scene;
     s.dt = s.collision_time / 50;
     s.explicit_particles.clear();
-    for (const auto& p : bed.final_state) s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+    for (const auto& p : bed.final_state)
+      s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
     s.explicit_particles[0].position.x += 1e-9 * s.particle_diameter;
     s.duration = scene.RunDuration();
     engine::RunOutcome out = engine::RunScene(s, {}, {});
-    Row row{50, s.dt, out.summary.cpu_seconds, MeasuredRestitution(s, s.dt), out.summary.delta_k_min,
-            out.status.ok() && out.summary.delta_k_min_valid, out.status.ok() ? "" : out.status.ToString()};
+    Row row{50,
+            s.dt,
+            out.summary.cpu_seconds,
+            MeasuredRestitution(s, s.dt),
+            out.summary.delta_k_min,
+            out.status.ok() && out.summary.delta_k_min_valid,
+            out.status.ok() ? "" : out.status.ToString()};
     rows.insert(rows.end() - 1, row);
-    std::fprintf(stderr, "  noise floor (t_c/50, one grain moved by 1e-9 d) done in %.1f s\n", row.wall);
+    std::fprintf(stderr, "  noise floor (t_c/50, one grain moved by 1e-9 d) done in %.1f s\n",
+                 row.wall);
   }
   const Row& ref = rows.back();
   const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
-  std::printf("| dt | dt (s) | CPU time (s) | speed vs finest | restitution (exact %.3f) | error vs finest | Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
-              scene.restitution);
+  std::printf(
+      "| dt | dt (s) | CPU time (s) | speed vs finest | restitution (exact %.3f) | error vs finest "
+      "| Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
+      scene.restitution);
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   // (m g d = one grain falling one diameter: the natural scale of Delta K_min.)
   for (const Row& r : rows) {
     if (!r.error.empty() && !r.ok) {
-      std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt, r.error.c_str());
+      std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt,
+                  r.error.c_str());
       continue;
     }
     const bool floor_row = &r == &rows[rows.size() - 2];
-    std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n", r.ratio,
-                &r == &ref ? " (finest)" : floor_row ? ", one grain moved 1e-9 d (chaos floor)" : "", r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e,
-                r.dkm, r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
+    std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n",
+                r.ratio,
+                &r == &ref  ? " (finest)"
+                : floor_row ? ", one grain moved 1e-9 d (chaos floor)"
+                            : "",
+                r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e, r.dkm,
+                r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
   }
   return 0;
 }
@@ -358,30 +389,40 @@ int RunAccuracy(const AccuracyArgs& args) {
 
 void AddRunCommands(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<RunArgs>();
-  CLI::App* run = app.add_subcommand("run", "Run a scene locally, without a daemon (no --scene: the paper's scene)");
-  run->add_option("--scene", args->scene_file, "Scene JSON file (docs/scene.md); missing keys take the paper's defaults");
-  run->add_option("--set", args->overrides, "Override a scene key: key.path=value (SI units; drum.omega_rpm in rpm)")
-      ->take_all()->allow_extra_args(false);
+  CLI::App* run = app.add_subcommand(
+      "run", "Run a scene locally, without a daemon (no --scene: the paper's scene)");
+  run->add_option("--scene", args->scene_file,
+                  "Scene JSON file (docs/scene.md); missing keys take the paper's defaults");
+  run->add_option("--set", args->overrides,
+                  "Override a scene key: key.path=value (SI units; drum.omega_rpm in rpm)")
+      ->take_all()
+      ->allow_extra_args(false);
   run->add_option("--preset", args->preset, kScenePresetHelp)->check(CLI::IsMember({"study"}));
-  run->add_option("--out", args->out_dir, "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
+  run->add_option("--out", args->out_dir,
+                  "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
-  run->add_option("--checkpoint", args->checkpoint,
-                  "Checkpoint file: resume from it when it holds this scene's checkpoint (same binary), "
-                  "write one every --checkpoint-interval and on Ctrl-C/SIGTERM; removed when the run succeeds");
-  run->add_option("--checkpoint-interval", args->checkpoint_interval,
-                  "Wall seconds between periodic checkpoints (default 60; 0: only on Ctrl-C/SIGTERM)")
+  run->add_option(
+      "--checkpoint", args->checkpoint,
+      "Checkpoint file: resume from it when it holds this scene's checkpoint (same binary), "
+      "write one every --checkpoint-interval and on Ctrl-C/SIGTERM; removed when the run succeeds");
+  run->add_option(
+         "--checkpoint-interval", args->checkpoint_interval,
+         "Wall seconds between periodic checkpoints (default 60; 0: only on Ctrl-C/SIGTERM)")
       ->check(CLI::NonNegativeNumber);
   run->add_flag("--dt-study", args->dt_study,
-                 "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, /50, /100 vs t_c/200");
+                "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, "
+                "/50, /100 vs t_c/200");
   // The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
   // Integers, also written as 1e13 (parsed as a double, which must be integral).
-  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min, const std::string& help) {
+  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min,
+                         const std::string& help) {
     run->add_option_function<double>(
         flag,
         [flag, target, min](const double& v) {
           if (!(v >= static_cast<double>(min) && v <= 9.2e18) || v != std::floor(v)) {
-            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) + " is out of range; allowed integers in [" +
+            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) +
+                                                 " is out of range; allowed integers in [" +
                                                  std::to_string(min) + ", 9.2e18]");
           }
           *target = static_cast<int64_t>(v);
@@ -390,8 +431,10 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   };
   add_limit("--max-particle-steps", &args->limits.max_particle_steps, 1,
             "Refuse runs of more particles x steps, settling included (default 1e13)");
-  add_limit("--max-samples", &args->limits.max_samples, 1, "Refuse runs of more samples (default 1e6)");
-  add_limit("--max-snapshots", &args->limits.max_snapshots, 0, "Refuse runs of more ParaView snapshots (default 10000)");
+  add_limit("--max-samples", &args->limits.max_samples, 1,
+            "Refuse runs of more samples (default 1e6)");
+  add_limit("--max-snapshots", &args->limits.max_snapshots, 0,
+            "Refuse runs of more ParaView snapshots (default 10000)");
   add_limit("--max-grid-bytes", &args->limits.max_grid_bytes, 1,
             "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)");
   add_limit("--max-explicit-particles", &args->limits.max_explicit_particles, 1,
@@ -399,24 +442,33 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
 
   auto bench_args = std::make_shared<BenchArgs>();
-  CLI::App* bench = app.add_subcommand("bench", "Engine benchmarks (print figures; never pass or fail)");
+  CLI::App* bench =
+      app.add_subcommand("bench", "Engine benchmarks (print figures; never pass or fail)");
   bench->require_subcommand(1);
   CLI::App* throughput = bench->add_subcommand(
-      "throughput", "Paper scene (settled, 10 rpm, A = 0.8 um, 120 Hz, dt = 1e-5 s): particle-steps/s by stage");
-  throughput->add_option("--particles", bench_args->particles,
-                         "Particle counts (drums of the paper's shape and fill); default 4500")->take_all();
+      "throughput",
+      "Paper scene (settled, 10 rpm, A = 0.8 um, 120 Hz, dt = 1e-5 s): particle-steps/s by stage");
+  throughput
+      ->add_option("--particles", bench_args->particles,
+                   "Particle counts (drums of the paper's shape and fill); default 4500")
+      ->take_all();
   throughput->add_option("--steps", bench_args->steps, "Timed steps per size (default 20000)");
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
-  throughput->add_option("--json", bench_args->json_out, "Also write the figures as JSON to this file");
+  throughput->add_option("--json", bench_args->json_out,
+                         "Also write the figures as JSON to this file");
   throughput->callback([bench_args, exit_code] { *exit_code = BenchThroughput(*bench_args); });
 
   auto acc_args = std::make_shared<AccuracyArgs>();
-  CLI::App* accuracy = bench->add_subcommand(
-      "accuracy", "Speed against error: wall time, restitution and Delta K_min at dt = t_c/20, /50, /100 vs t_c/200");
-  accuracy->add_option("--scene", acc_args->scene_file, "Scene JSON (default: 1000 grains, paper shape, 2 s at 10 rpm)");
+  CLI::App* accuracy = bench->add_subcommand("accuracy",
+                                             "Speed against error: wall time, restitution and "
+                                             "Delta K_min at dt = t_c/20, /50, /100 vs t_c/200");
+  accuracy->add_option("--scene", acc_args->scene_file,
+                       "Scene JSON (default: 1000 grains, paper shape, 2 s at 10 rpm)");
   accuracy->add_option("--set", acc_args->overrides, "Override: key.path=value");
-  accuracy->add_option("--ratios", acc_args->ratios, "t_c/dt values to compare (default 20 50 100)")->take_all();
-  accuracy->add_option("--finest", acc_args->finest_ratio, "t_c/dt of the reference run (default 200)");
+  accuracy->add_option("--ratios", acc_args->ratios, "t_c/dt values to compare (default 20 50 100)")
+      ->take_all();
+  accuracy->add_option("--finest", acc_args->finest_ratio,
+                       "t_c/dt of the reference run (default 200)");
   accuracy->callback([acc_args, exit_code] { *exit_code = RunAccuracy(*acc_args); });
 
   CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
@@ -432,9 +484,17 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   check->add_option("--set", check_args->overrides, "Override: key.path=value")->take_all();
   check->callback([check_args, exit_code] {
     StatusOr<nlohmann::json> sj = LoadSceneJson(check_args->scene_file, check_args->overrides);
-    if (!sj.ok()) { std::cerr << "drumsim scene check: " << sj.status().message() << '\n'; *exit_code = 2; return; }
+    if (!sj.ok()) {
+      std::cerr << "drumsim scene check: " << sj.status().message() << '\n';
+      *exit_code = 2;
+      return;
+    }
     StatusOr<engine::Scene> s = engine::SceneFromJson(*sj);
-    if (!s.ok()) { std::cerr << "drumsim scene check: invalid scene: " << s.status().message() << '\n'; *exit_code = 2; return; }
+    if (!s.ok()) {
+      std::cerr << "drumsim scene check: invalid scene: " << s.status().message() << '\n';
+      *exit_code = 2;
+      return;
+    }
     std::cout << engine::SceneToJson(*s).dump(2) << '\n';
     *exit_code = 0;
   });

@@ -10,15 +10,18 @@
 namespace drum::client {
 
 std::string DefaultBedCache() {
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/drumsim/beds";
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x)
+    return std::string(x) + "/drumsim/beds";
   if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/drumsim/beds";
   return "/tmp/drumsim-beds";
 }
 
 StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
-                                       const std::vector<std::string>& overrides, const std::string& preset) {
+                                       const std::vector<std::string>& overrides,
+                                       const std::string& preset) {
   if (!preset.empty() && preset != "study") {
-    return Status::InvalidArgument("--preset: value \"" + engine::EchoText(preset) + "\" is not allowed; allowed study");
+    return Status::InvalidArgument("--preset: value \"" + engine::EchoText(preset) +
+                                   "\" is not allowed; allowed study");
   }
   nlohmann::json j = nlohmann::json::object();
   if (!scene_file.empty()) {

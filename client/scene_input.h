@@ -4,10 +4,9 @@
 #define DRUM_CLIENT_SCENE_INPUT_H_
 
 #include <cstddef>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "engine/status.h"
 

@@ -32,7 +32,8 @@ void AddTokenCommands(CLI::App& app, int* exit_code);
 
 // A run's stored samples as the CSV `drumsim export` prints (header row, every
 // sample in index order) to `out`; returns the run's final record.
-StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id, std::FILE* out);
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
+                                              std::FILE* out);
 
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitConnection = 1;
@@ -91,11 +92,13 @@ inline int Fail(const Status& s) {
   // A refused or unreachable daemon: say what to do (the address tried is in
   // gRPC's message).
   if (s.code() == StatusCode::kUnavailable &&
-      (s.message().find("connect") != std::string::npos || s.message().find("unavailable") != std::string::npos)) {
-    std::fprintf(stderr,
-                 "drumsim: no drumsimd answered there. Point the client at a daemon with --server HOST:PORT "
-                 "(or unix:PATH), or DRUMSIM_SERVER; start one with `drumsimd --listen 127.0.0.1:50051` "
-                 "(docs/service.md)\n");
+      (s.message().find("connect") != std::string::npos ||
+       s.message().find("unavailable") != std::string::npos)) {
+    std::fprintf(
+        stderr,
+        "drumsim: no drumsimd answered there. Point the client at a daemon with --server HOST:PORT "
+        "(or unix:PATH), or DRUMSIM_SERVER; start one with `drumsimd --listen 127.0.0.1:50051` "
+        "(docs/service.md)\n");
   }
   return ExitCodeFor(s);
 }
@@ -160,7 +163,8 @@ struct Common {
 };
 
 // `request_timeout` false: the command defines its own --timeout (`wait`).
-inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c, bool request_timeout = true) {
+inline void AddCommon(CLI::App* sub, const std::shared_ptr<Common>& c,
+                      bool request_timeout = true) {
   sub->add_option("--server", c->server,
                   "drumsimd address (default: $DRUMSIM_SERVER, else 127.0.0.1:50051)");
   if (request_timeout) {

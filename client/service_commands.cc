@@ -83,9 +83,10 @@ void PrintRunText(const drum::v1::Run& run) {
   std::printf("owner:     %s\n", run.owner().empty() ? "-" : run.owner().c_str());
   if (!run.worker().empty()) {
     std::printf("worker:    %s (attempt %d%s)\n", run.worker().c_str(), run.attempts(),
-                run.interruptions() > 0
-                    ? (", " + std::to_string(run.interruptions()) + " daemon crash(es) while running").c_str()
-                    : "");
+                run.interruptions() > 0 ? (", " + std::to_string(run.interruptions()) +
+                                           " daemon crash(es) while running")
+                                              .c_str()
+                                        : "");
   }
   if (!run.slurm_job_id().empty()) {
     std::printf("slurm job: %s%s\n", run.slurm_job_id().c_str(),
@@ -95,18 +96,21 @@ void PrintRunText(const drum::v1::Run& run) {
   if (run.has_progress()) {
     const auto& p = run.progress();
     std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s%s\n", p.phase().c_str(),
-                p.sim_time(), p.end_time(), p.steps_per_second(), p.phase() == "settling" ? "<= " : "",
-                FormatDuration(p.eta_seconds()).c_str());
+                p.sim_time(), p.end_time(), p.steps_per_second(),
+                p.phase() == "settling" ? "<= " : "", FormatDuration(p.eta_seconds()).c_str());
   }
   if (run.has_summary()) {
     const auto& s = run.summary();
     if (s.has_delta_k_min()) {
-      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(), s.delta_k_min_definition().empty() ? "" : " (",
-                  s.delta_k_min_definition().c_str(), s.delta_k_min_definition().empty() ? "" : ")");
+      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(),
+                  s.delta_k_min_definition().empty() ? "" : " (",
+                  s.delta_k_min_definition().c_str(),
+                  s.delta_k_min_definition().empty() ? "" : ")");
     }
     if (s.has_delta_k_min_lowest()) {
-      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n", s.delta_k_min_lowest(),
-                  s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(), static_cast<long long>(s.gaps()));
+      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n",
+                  s.delta_k_min_lowest(), s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(),
+                  static_cast<long long>(s.gaps()));
     }
     if (s.has_vibration_floor()) {
       std::printf("vibration floor: %.6g J", s.vibration_floor());
@@ -118,26 +122,31 @@ void PrintRunText(const drum::v1::Run& run) {
     if (!s.regime().empty()) {
       std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
                   static_cast<long long>(s.avalanche_count()));
-      if (s.has_mean_avalanche_period()) std::printf(", mean period %.3g s", s.mean_avalanche_period());
+      if (s.has_mean_avalanche_period())
+        std::printf(", mean period %.3g s", s.mean_avalanche_period());
       std::printf(")\n");
       if (!s.regime_strict().empty()) {
-        std::printf("  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
-                    s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
-                    static_cast<long long>(s.gaps()));
+        std::printf(
+            "  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
+            s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
+            static_cast<long long>(s.gaps()));
       }
     }
     if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
-      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n", s.surface_angle_before(),
-                  s.surface_angle_after());
+      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n",
+                  s.surface_angle_before(), s.surface_angle_after());
     }
     std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
                 s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
     if (!s.reused_from_run().empty()) {
-      std::printf("reused:    identical to run %s (same scene and build): its samples and summary, not recomputed\n",
-                  s.reused_from_run().c_str());
+      std::printf(
+          "reused:    identical to run %s (same scene and build): its samples and summary, not "
+          "recomputed\n",
+          s.reused_from_run().c_str());
     }
     if (s.resumed_from_step() > 0) {
-      std::printf("resumed:   from its checkpoint at step %lld\n", static_cast<long long>(s.resumed_from_step()));
+      std::printf("resumed:   from its checkpoint at step %lld\n",
+                  static_cast<long long>(s.resumed_from_step()));
     }
   }
 }
@@ -295,7 +304,8 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
 
 }  // namespace
 
-StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id, std::FILE* out) {
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
+                                              std::FILE* out) {
   drum::v1::WatchRunRequest request;
   request.set_run_id(id);
   request.set_stored_only(true);
@@ -464,8 +474,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
   // cancel
   {
     auto* sub = app.add_subcommand(
-        "cancel", "cancel queued or running runs (idempotent); exit 0 if every cancel was accepted, else the "
-                  "highest exit code of the failed ones");
+        "cancel",
+        "cancel queued or running runs (idempotent); exit 0 if every cancel was accepted, else the "
+        "highest exit code of the failed ones");
     auto common = std::make_shared<Common>();
     auto ids = std::make_shared<std::vector<std::string>>();
     AddCommon(sub, common);
@@ -480,7 +491,8 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
           continue;
         }
         std::printf("%s %s\n", run->id().c_str(),
-                    run->state() == drum::v1::RUN_STATE_RUNNING ? "CANCELLING" : StateName(run->state()).c_str());
+                    run->state() == drum::v1::RUN_STATE_RUNNING ? "CANCELLING"
+                                                                : StateName(run->state()).c_str());
       }
       *exit_code = worst;
     });
@@ -488,14 +500,16 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
   // wait
   {
     auto* sub = app.add_subcommand(
-        "wait", "block until each run is terminal (kubectl wait); exit with the worst run's code "
-                "(0 all SUCCEEDED, 3 one FAILED, 4 one CANCELLED; 1 on --timeout)");
+        "wait",
+        "block until each run is terminal (kubectl wait); exit with the worst run's code "
+        "(0 all SUCCEEDED, 3 one FAILED, 4 one CANCELLED; 1 on --timeout)");
     auto common = std::make_shared<Common>();
     auto ids = std::make_shared<std::vector<std::string>>();
     auto timeout = std::make_shared<double>(0);
     AddCommon(sub, common, /*request_timeout=*/false);
     sub->add_option("id", *ids, "run ids")->required();
-    sub->add_option("--timeout", *timeout, "give up after this many seconds (default: wait as long as it takes)")
+    sub->add_option("--timeout", *timeout,
+                    "give up after this many seconds (default: wait as long as it takes)")
         ->check(TimeoutSeconds());
     sub->callback([common, ids, timeout, exit_code] {
       DrumClient client(common->ClientOptions());
@@ -514,10 +528,11 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
             worst = std::max(worst, ExitCodeForRun(run->state()));
             break;
           }
-          const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+          const double waited =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
           if (*timeout > 0 && waited >= *timeout) {
-            std::fprintf(stderr, "drumsim: wait: run %s is still %s after --timeout %g s\n", id.c_str(),
-                         StateName(run->state()).c_str(), *timeout);
+            std::fprintf(stderr, "drumsim: wait: run %s is still %s after --timeout %g s\n",
+                         id.c_str(), StateName(run->state()).c_str(), *timeout);
             *exit_code = std::max(worst, kExitConnection);
             return;
           }

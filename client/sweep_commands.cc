@@ -9,11 +9,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <iostream>
 #include <limits>
-#include <functional>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -44,7 +44,8 @@ StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   size_t start = 0;
   while (true) {
     const size_t colon = text.find(':', start);
-    parts.push_back(text.substr(start, colon == std::string::npos ? std::string::npos : colon - start));
+    parts.push_back(
+        text.substr(start, colon == std::string::npos ? std::string::npos : colon - start));
     if (colon == std::string::npos) break;
     start = colon + 1;
     if (parts.size() == 2) {  // the label may contain ':'
@@ -154,8 +155,8 @@ nlohmann::json SweepToJson(const drum::v1::Sweep& sweep) {
 
 std::string IntervalText(const drum::v1::OmegaCFit& f) {
   if (!std::isfinite(f.interval_low()) || !std::isfinite(f.interval_high())) return "-";
-  return "[" + std::string(f.interval_low_bounded() ? "" : "<=") + Num(f.interval_low(), 4) +
-         ", " + (f.interval_high_bounded() ? "" : ">=") + Num(f.interval_high(), 4) + "]";
+  return "[" + std::string(f.interval_low_bounded() ? "" : "<=") + Num(f.interval_low(), 4) + ", " +
+         (f.interval_high_bounded() ? "" : ">=") + Num(f.interval_high(), 4) + "]";
 }
 
 void PrintOmegaCTable(const drum::v1::Sweep& s) {
@@ -209,7 +210,8 @@ void PrintOmegaCTable(const drum::v1::Sweep& s) {
               Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
   std::printf("  chi2 = %s, rms residual = %s rpm, bounds violated: %d\n", Num(m.chi2()).c_str(),
               Num(m.rms_residual_rpm(), 3).c_str(), m.bounds_violated());
-  for (const std::string& e : m.excluded_forcings()) std::printf("  not in the fit: forcing %s\n", e.c_str());
+  for (const std::string& e : m.excluded_forcings())
+    std::printf("  not in the fit: forcing %s\n", e.c_str());
   for (const auto& p : m.points()) {
     const char* rel = p.bound() == "upper" ? "<=" : p.bound() == "lower" ? ">=" : "=";
     std::printf("  forcing %-6s A = %-6s um  Omega_c %s %-7s rpm  model - data = %s rpm\n",
@@ -230,29 +232,30 @@ void PrintSweepText(const drum::v1::Sweep& s) {
   if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
   const int seeds = std::max(1, s.seeds());
   std::printf(
-      "points:    %d = %d forcings x %d speeds x %d seed%s (%d succeeded, %d failed, %d cancelled, %d "
+      "points:    %d = %d forcings x %d speeds x %d seed%s (%d succeeded, %d failed, %d cancelled, "
+      "%d "
       "running, %d queued)\n\n",
       s.points_size(), s.forcings_size(), s.omega_rpm_size(), seeds, seeds == 1 ? "" : "s",
       counts[drum::v1::RUN_STATE_SUCCEEDED], counts[drum::v1::RUN_STATE_FAILED],
       counts[drum::v1::RUN_STATE_CANCELLED], counts[drum::v1::RUN_STATE_RUNNING],
       counts[drum::v1::RUN_STATE_QUEUED]);
-  std::printf("%5s %-8s %8s %6s %7s %5s  %-10s %13s  %-10s %-10s %s\n", "POINT", "FORCING", "A_um", "f_Hz",
-              "OMEGA", "SEED", "STATE", "DELTA_K_MIN_J", "REGIME", "STRICT", "RUN");
+  std::printf("%5s %-8s %8s %6s %7s %5s  %-10s %13s  %-10s %-10s %s\n", "POINT", "FORCING", "A_um",
+              "f_Hz", "OMEGA", "SEED", "STATE", "DELTA_K_MIN_J", "REGIME", "STRICT", "RUN");
   for (const auto& p : s.points()) {
     std::string state = StateName(p.run_state());
     if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress() &&
         p.progress().end_time() > 0) {
       state += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
     }
-    std::printf("%5d %-8s %8.4g %6.4g %7.4g %5llu  %-10s %13s  %-10s %-10s %s%s%s\n", p.index(),
-                ForcingName(s, p.forcing_index()).c_str(), AmplitudeUm(s, p.forcing_index()),
-                p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
-                                                      : kNaN,
-                p.omega_rpm(), static_cast<unsigned long long>(p.seed()), state.c_str(),
-                p.has_delta_k_min() ? Num(p.delta_k_min(), 4).c_str() : "-",
-                p.regime().empty() ? "-" : p.regime().c_str(),
-                p.regime_strict().empty() ? "-" : p.regime_strict().c_str(), p.run_id().c_str(),
-                p.failure_reason().empty() ? "" : "  ", p.failure_reason().c_str());
+    std::printf(
+        "%5d %-8s %8.4g %6.4g %7.4g %5llu  %-10s %13s  %-10s %-10s %s%s%s\n", p.index(),
+        ForcingName(s, p.forcing_index()).c_str(), AmplitudeUm(s, p.forcing_index()),
+        p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency() : kNaN,
+        p.omega_rpm(), static_cast<unsigned long long>(p.seed()), state.c_str(),
+        p.has_delta_k_min() ? Num(p.delta_k_min(), 4).c_str() : "-",
+        p.regime().empty() ? "-" : p.regime().c_str(),
+        p.regime_strict().empty() ? "-" : p.regime_strict().c_str(), p.run_id().c_str(),
+        p.failure_reason().empty() ? "" : "  ", p.failure_reason().c_str());
   }
   PrintOmegaCTable(s);
 }
@@ -261,18 +264,20 @@ void PrintSweepText(const drum::v1::Sweep& s) {
 // point), per fit, and the end. Returns the exit code.
 int FollowSweep(DrumClient& client, const std::string& id) {
   std::map<int, std::pair<int, int>> seen;  // point -> (state, progress quarter)
-  drum::v1::Sweep names;  // forcing names for the lines, from the first GetSweep
+  drum::v1::Sweep names;                    // forcing names for the lines, from the first GetSweep
   if (StatusOr<drum::v1::Sweep> s = client.GetSweep(id); s.ok()) names = *s;
   StatusOr<drum::v1::Sweep> final_sweep =
       client.WatchSweep(id, [&](const drum::v1::WatchSweepResponse& e) {
         if (e.has_point()) {
           const auto& p = e.point();
           int quarter = 0;
-          if (p.has_progress() && p.progress().end_time() > 0 && p.progress().phase() != "settling") {
+          if (p.has_progress() && p.progress().end_time() > 0 &&
+              p.progress().phase() != "settling") {
             quarter = static_cast<int>(4 * p.progress().sim_time() / p.progress().end_time());
           }
           auto it = seen.find(p.index());
-          if (it != seen.end() && it->second == std::make_pair(static_cast<int>(p.run_state()), quarter)) {
+          if (it != seen.end() &&
+              it->second == std::make_pair(static_cast<int>(p.run_state()), quarter)) {
             return true;
           }
           seen[p.index()] = {static_cast<int>(p.run_state()), quarter};
@@ -327,20 +332,23 @@ int FollowSweep(DrumClient& client, const std::string& id) {
 int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
   std::error_code ec;
   char pattern[] = "/tmp/drumsim-plot-run.XXXXXX";
-  if (mkdtemp(pattern) == nullptr) return Fail(Status::Unavailable("cannot create a scratch folder in /tmp"));
+  if (mkdtemp(pattern) == nullptr)
+    return Fail(Status::Unavailable("cannot create a scratch folder in /tmp"));
   const std::filesystem::path dir(pattern);
   int code = kExitOk;
   {
     std::FILE* f = std::fopen((dir / "samples.csv").c_str(), "w");
-    StatusOr<drum::v1::Run> run = f ? WriteStoredSamplesCsv(client, id, f)
-                                    : StatusOr<drum::v1::Run>(Status::Unavailable("cannot write in /tmp"));
+    StatusOr<drum::v1::Run> run =
+        f ? WriteStoredSamplesCsv(client, id, f)
+          : StatusOr<drum::v1::Run>(Status::Unavailable("cannot write in /tmp"));
     if (f) std::fclose(f);
     if (!run.ok()) {
       code = Fail(run.status());
     } else if (run->sample_count() == 0) {
       code = Fail(Status::FailedPrecondition("run " + id + " has no samples yet"));
     } else {
-      nlohmann::json summary = {{"scene", nlohmann::json::parse(run->scene_json(), nullptr, false)}};
+      nlohmann::json summary = {
+          {"scene", nlohmann::json::parse(run->scene_json(), nullptr, false)}};
       std::ofstream(dir / "summary.json") << summary.dump();
       code = PlotKtOfSamples((dir / "samples.csv").string(), out);
     }
@@ -358,8 +366,8 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   std::vector<HingeSeries> series;
   for (int i = 0; i < s.forcings_size(); ++i) {
     HingeSeries hs;
-    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) + " um, f=" +
-              Num(s.forcings(i).frequency(), 4) + " Hz)";
+    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) +
+              " um, f=" + Num(s.forcings(i).frequency(), 4) + " Hz)";
     for (const auto& p : s.points()) {
       if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED ||
           !p.has_delta_k_min()) {
@@ -425,11 +433,14 @@ std::optional<double> PointValue(const drum::v1::SweepPoint& p, const std::strin
   if (def == "lowest") {
     if (p.has_delta_k_min_lowest()) return p.delta_k_min_lowest();
     // Runs stored before the definitions existed: their delta_k_min was the lowest.
-    return p.has_delta_k_min() && !p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min()) : std::nullopt;
+    return p.has_delta_k_min() && !p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min())
+                                                                : std::nullopt;
   }
-  if (def == "gap_mean") return p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min_gap_mean()) : std::nullopt;
+  if (def == "gap_mean")
+    return p.has_delta_k_min_gap_mean() ? std::optional(p.delta_k_min_gap_mean()) : std::nullopt;
   if (def == "gap_median") {
-    return p.has_delta_k_min_gap_median() ? std::optional(p.delta_k_min_gap_median()) : std::nullopt;
+    return p.has_delta_k_min_gap_median() ? std::optional(p.delta_k_min_gap_median())
+                                          : std::nullopt;
   }
   return p.has_delta_k_min() ? std::optional(p.delta_k_min()) : std::nullopt;
 }
@@ -437,14 +448,16 @@ std::optional<double> PointValue(const drum::v1::SweepPoint& p, const std::strin
 // `sweep refit`: the Omega_c hinge fit of every forcing redone from the stored
 // points with each Delta K_min definition (all seeds together) and either
 // regime test for the veto; optionally the points and fits as CSV.
-int RefitSweep(DrumClient& client, const std::string& id, const std::vector<std::string>& definitions,
-               const std::string& regime_test, const std::string& points_csv, const std::string& fits_csv) {
+int RefitSweep(DrumClient& client, const std::string& id,
+               const std::vector<std::string>& definitions, const std::string& regime_test,
+               const std::string& points_csv, const std::string& fits_csv) {
   StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
   if (!sweep.ok()) return Fail(sweep.status());
   const drum::v1::Sweep& s = *sweep;
   constexpr double kMgdPaper = 1.2838e-8;  // J, m g d of the paper's grain (1 mm, 2500 kg/m^3)
   double mgd = kMgdPaper;
-  if (nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false); scene.is_object()) {
+  if (nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false);
+      scene.is_object()) {
     const double d = scene.value("/particles/diameter"_json_pointer, 1e-3);
     const double rho = scene.value("/particles/density"_json_pointer, 2500.0);
     mgd = rho * std::numbers::pi * d * d * d / 6.0 * 9.81 * d;
@@ -452,32 +465,39 @@ int RefitSweep(DrumClient& client, const std::string& id, const std::vector<std:
   if (!points_csv.empty()) {
     std::ofstream csv(points_csv);
     if (!csv) return Fail(Status::InvalidArgument("--points-csv: cannot write " + points_csv));
-    csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_min_gap_mean_J,"
+    csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_"
+           "min_gap_mean_J,"
            "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id\n";
     auto cell = [](std::optional<double> v) { return v ? Num(*v, 10) : std::string(); };
     for (const auto& p : s.points()) {
-      csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6) << ","
-          << Num(p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency() : kNaN, 6)
-          << "," << Num(p.omega_rpm(), 6) << "," << p.seed() << "," << StateName(p.run_state()) << ","
-          << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
+      csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6)
+          << ","
+          << Num(p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
+                                                       : kNaN,
+                 6)
+          << "," << Num(p.omega_rpm(), 6) << "," << p.seed() << "," << StateName(p.run_state())
+          << "," << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
           << cell(PointValue(p, "gap_median")) << ","
-          << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << "," << p.regime() << ","
-          << p.regime_strict() << "," << p.run_id() << "\n";
+          << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << ","
+          << p.regime() << "," << p.regime_strict() << "," << p.run_id() << "\n";
     }
   }
   std::ofstream fits;
   if (!fits_csv.empty()) {
     fits.open(fits_csv);
     if (!fits) return Fail(Status::InvalidArgument("--fits-csv: cannot write " + fits_csv));
-    fits << "definition,regime_test,forcing,amplitude_um,frequency_hz,n,outcome,omega_c_rpm,interval_low_rpm,"
+    fits << "definition,regime_test,forcing,amplitude_um,frequency_hz,n,outcome,omega_c_rpm,"
+            "interval_low_rpm,"
             "interval_high_rpm,low_bounded,high_bounded,plateau_mgd\n";
   }
-  std::printf("sweep %s: Omega_c per forcing by Delta K_min definition (veto: %s regimes; values in m g d = %.4g J)\n",
-              id.c_str(), regime_test.c_str(), mgd);
+  std::printf(
+      "sweep %s: Omega_c per forcing by Delta K_min definition (veto: %s regimes; values in m g d "
+      "= %.4g J)\n",
+      id.c_str(), regime_test.c_str(), mgd);
   for (const std::string& def : definitions) {
     std::printf("\n%s\n", def.c_str());
-    std::printf("  %-8s %8s %6s %4s  %-22s %9s  %-22s %s\n", "FORCING", "A_um", "f_Hz", "N", "OUTCOME", "OMEGA_C",
-                "95% INTERVAL", "PLATEAU");
+    std::printf("  %-8s %8s %6s %4s  %-22s %9s  %-22s %s\n", "FORCING", "A_um", "f_Hz", "N",
+                "OUTCOME", "OMEGA_C", "95% INTERVAL", "PLATEAU");
     for (int i = 0; i < s.forcings_size(); ++i) {
       std::vector<double> x, y;
       std::vector<std::string> regimes;
@@ -495,19 +515,24 @@ int RefitSweep(DrumClient& client, const std::string& id, const std::vector<std:
       const bool transition = fit->outcome == analysis::HingeOutcome::kTransition;
       std::string interval = "-";
       if (transition && std::isfinite(fit->interval_low)) {
-        interval = std::string(fit->interval_low_bounded ? "[" : "[<= ") + Num(fit->interval_low, 3) + ", " +
-                   Num(fit->interval_high, 3) + (fit->interval_high_bounded ? "]" : ")");
+        interval = std::string(fit->interval_low_bounded ? "[" : "[<= ") +
+                   Num(fit->interval_low, 3) + ", " + Num(fit->interval_high, 3) +
+                   (fit->interval_high_bounded ? "]" : ")");
       }
-      std::printf("  %-8s %8.4g %6.4g %4d  %-22s %9s  %-22s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
-                  s.forcings(i).frequency(), fit->n, analysis::HingeOutcomeName(fit->outcome),
-                  fit->outcome == analysis::HingeOutcome::kInsufficientData ? "-" : Num(fit->omega_c, 4).c_str(),
+      std::printf("  %-8s %8.4g %6.4g %4d  %-22s %9s  %-22s %s\n", ForcingName(s, i).c_str(),
+                  AmplitudeUm(s, i), s.forcings(i).frequency(), fit->n,
+                  analysis::HingeOutcomeName(fit->outcome),
+                  fit->outcome == analysis::HingeOutcome::kInsufficientData
+                      ? "-"
+                      : Num(fit->omega_c, 4).c_str(),
                   interval.c_str(), Num(fit->c / mgd, 3).c_str());
       if (fits.is_open()) {
-        fits << def << "," << regime_test << "," << ForcingName(s, i) << "," << Num(AmplitudeUm(s, i), 6) << ","
-             << Num(s.forcings(i).frequency(), 6) << "," << fit->n << "," << analysis::HingeOutcomeName(fit->outcome)
-             << "," << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << "," << Num(fit->interval_high, 6)
-             << "," << fit->interval_low_bounded << "," << fit->interval_high_bounded << ","
-             << Num(fit->c / mgd, 6) << "\n";
+        fits << def << "," << regime_test << "," << ForcingName(s, i) << ","
+             << Num(AmplitudeUm(s, i), 6) << "," << Num(s.forcings(i).frequency(), 6) << ","
+             << fit->n << "," << analysis::HingeOutcomeName(fit->outcome) << ","
+             << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << ","
+             << Num(fit->interval_high, 6) << "," << fit->interval_low_bounded << ","
+             << fit->interval_high_bounded << "," << Num(fit->c / mgd, 6) << "\n";
       }
     }
   }
@@ -553,19 +578,19 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     };
     auto args = std::make_shared<Args>();
     AddCommon(sub, common);
-    sub->add_option("--preset", args->preset,
-                    "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
-                    "study: those and the study's protocol on the base scene (level settled bed, no "
-                    "pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]); "
-                    "--forcing/--omega replace the lists")
+    sub->add_option(
+           "--preset", args->preset,
+           "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
+           "study: those and the study's protocol on the base scene (level settled bed, no "
+           "pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]); "
+           "--forcing/--omega replace the lists")
         ->check(CLI::IsMember({"paper", "study"}));
     sub->add_option("--seeds", args->seeds,
                     "independently filled beds per (forcing, Omega): particles.seed = the base "
                     "scene's seed + 0..K-1; every seed enters the Omega_c fit (default 1)")
         ->check(CLI::Range(1, 64));
     sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
-    sub->add_option("--set", args->sets,
-                    "override a base scene key: key.path=value (repeatable)");
+    sub->add_option("--set", args->sets, "override a base scene key: key.path=value (repeatable)");
     sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
     sub->add_option("--forcing", args->forcings,
                     "a forcing A_um:f_Hz[:label]: amplitude in um (micrometres), frequency in Hz, "
@@ -681,11 +706,11 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         if (!s.ok()) return Fail(s.status());
         int open_points = 0;
         for (const auto& p : s->points()) open_points += !IsTerminalState(p.run_state());
-        std::printf("%s %s\n", s->id().c_str(),
-                    IsTerminalState(s->state())
-                        ? StateName(s->state()).c_str()
-                        : ("CANCELLING (" + std::to_string(open_points) + " points stopping)")
-                              .c_str());
+        std::printf(
+            "%s %s\n", s->id().c_str(),
+            IsTerminalState(s->state())
+                ? StateName(s->state()).c_str()
+                : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
         return kExitOk;
       });
   // refit
@@ -698,30 +723,33 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     CLI::App* sub = AddSweepIdCommand(
         sweep, "refit",
         "redo each forcing's Omega_c fit from the stored points with each Delta K_min definition "
-        "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), all seeds together; prints the "
+        "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), "
+        "all seeds together; prints the "
         "table, nothing is stored",
         exit_code, [args](DrumClient& client, const std::string& id) {
           std::vector<std::string> defs = args->definitions;
           if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};
           return RefitSweep(client, id, defs, args->regime, args->points_csv, args->fits_csv);
         });
-    sub->add_option("--definition", args->definitions,
-                    "lowest, gap_mean, gap_median or stored (the runs' own delta_k_min); repeatable "
-                    "(default: the first three)")
+    sub->add_option(
+           "--definition", args->definitions,
+           "lowest, gap_mean, gap_median or stored (the runs' own delta_k_min); repeatable "
+           "(default: the first three)")
         ->check(CLI::IsMember({"lowest", "gap_mean", "gap_median", "stored"}));
-    sub->add_option("--regime", args->regime,
-                    "which regime vetoes a \"no transition\" answer: operational (default) or strict")
+    sub->add_option(
+           "--regime", args->regime,
+           "which regime vetoes a \"no transition\" answer: operational (default) or strict")
         ->check(CLI::IsMember({"operational", "strict"}));
-    sub->add_option("--points-csv", args->points_csv, "write every point with each definition to this CSV");
+    sub->add_option("--points-csv", args->points_csv,
+                    "write every point with each definition to this CSV");
     sub->add_option("--fits-csv", args->fits_csv, "write the fits to this CSV");
   }
   // watch
-  AddSweepIdCommand(sweep, "watch",
-                    "follow a sweep: progress per point and the fits as they are made; exit 0 "
-                    "if it SUCCEEDED (3 failed, 4 cancelled)",
-                    exit_code, [](DrumClient& client, const std::string& id) {
-                      return FollowSweep(client, id);
-                    });
+  AddSweepIdCommand(
+      sweep, "watch",
+      "follow a sweep: progress per point and the fits as they are made; exit 0 "
+      "if it SUCCEEDED (3 failed, 4 cancelled)",
+      exit_code, [](DrumClient& client, const std::string& id) { return FollowSweep(client, id); });
   // plot sweep
   if (CLI::App* plot = app.get_subcommand("plot"); plot != nullptr) {
     auto* sub = plot->add_subcommand(

@@ -29,9 +29,9 @@ void AppendBounded(const nlohmann::json& v, size_t limit, std::string* out) {
       if (out->size() > limit) return;
       if (!first) out->push_back(',');
       first = false;
-      *out += EchoText(nlohmann::json(it.key()).dump(-1, ' ', false,
-                                                     nlohmann::json::error_handler_t::replace),
-                       limit);
+      *out += EchoText(
+          nlohmann::json(it.key()).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
+          limit);
       out->push_back(':');
       AppendBounded(it.value(), limit, out);
     }
@@ -54,9 +54,12 @@ Status CheckJsonDepth(std::string_view text, int max_depth, const std::string& w
   for (size_t i = 0; i < text.size(); ++i) {
     const char c = text[i];
     if (in_string) {
-      if (escaped) escaped = false;
-      else if (c == '\\') escaped = true;
-      else if (c == '"') in_string = false;
+      if (escaped)
+        escaped = false;
+      else if (c == '\\')
+        escaped = true;
+      else if (c == '"')
+        in_string = false;
       continue;
     }
     if (c == '"') {

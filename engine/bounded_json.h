@@ -14,10 +14,9 @@
 #define DRUM_ENGINE_BOUNDED_JSON_H_
 
 #include <cstddef>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
-
-#include <nlohmann/json.hpp>
 
 #include "engine/status.h"
 

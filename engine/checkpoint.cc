@@ -29,7 +29,9 @@ std::string Payload(const RunCheckpoint& c) {
   w.Put(c.sample_index);
   w.Put(c.acc_sum);
   w.Put(c.acc_count);
-  for (double v : {c.energy_limit, c.wall_seconds, c.cpu_seconds, c.sampling_seconds, c.vibration_floor}) w.Put(v);
+  for (double v :
+       {c.energy_limit, c.wall_seconds, c.cpu_seconds, c.sampling_seconds, c.vibration_floor})
+    w.Put(v);
   w.Put(c.settle_steps);
   w.Put(c.settle_wall_seconds);
   w.Put<uint8_t>(c.bed_from_cache ? 1 : 0);
@@ -53,7 +55,8 @@ bool ParsePayload(const std::string& bytes, RunCheckpoint* c) {
   r.Get(&c->sample_index);
   r.Get(&c->acc_sum);
   r.Get(&c->acc_count);
-  for (double* v : {&c->energy_limit, &c->wall_seconds, &c->cpu_seconds, &c->sampling_seconds, &c->vibration_floor}) {
+  for (double* v : {&c->energy_limit, &c->wall_seconds, &c->cpu_seconds, &c->sampling_seconds,
+                    &c->vibration_floor}) {
     r.Get(v);
   }
   r.Get(&c->settle_steps);
@@ -105,15 +108,18 @@ Status WriteCheckpoint(const std::string& path, const RunCheckpoint& checkpoint)
   const std::string tmp = path + ".tmp";
   // 0600: a checkpoint holds a user's whole run state; only the daemon's user reads it.
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-  if (fd < 0) return Status::Unavailable("cannot write checkpoint " + tmp + ": " + std::strerror(errno));
+  if (fd < 0)
+    return Status::Unavailable("cannot write checkpoint " + tmp + ": " + std::strerror(errno));
   bool ok = true;
   for (const std::string* part : {&header.bytes(), &payload}) {
     size_t done = 0;
     while (ok && done < part->size()) {
       const ssize_t n = ::write(fd, part->data() + done, part->size() - done);
       if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) ok = false;
-      else done += static_cast<size_t>(n);
+      if (n <= 0)
+        ok = false;
+      else
+        done += static_cast<size_t>(n);
     }
   }
   ok = ok && ::fsync(fd) == 0;
@@ -121,7 +127,8 @@ Status WriteCheckpoint(const std::string& path, const RunCheckpoint& checkpoint)
   ::close(fd);
   if (!ok) {
     std::filesystem::remove(tmp, ec);
-    return Status::Unavailable("cannot write checkpoint " + tmp + ": " + std::strerror(saved_errno));
+    return Status::Unavailable("cannot write checkpoint " + tmp + ": " +
+                               std::strerror(saved_errno));
   }
   std::filesystem::rename(tmp, path, ec);
   if (ec) return Status::Unavailable("cannot rename checkpoint to " + path + ": " + ec.message());
@@ -149,22 +156,25 @@ StatusOr<RunCheckpoint> ReadCheckpoint(const std::string& path, const Scene& sce
   r.Get(&size);
   r.Get(&hash);
   constexpr size_t kHeader = sizeof magic + sizeof format + sizeof size + sizeof hash;
-  if (!r.ok() || magic != kMagic) return Status::DataLoss("checkpoint " + path + " is not a drumsim checkpoint");
+  if (!r.ok() || magic != kMagic)
+    return Status::DataLoss("checkpoint " + path + " is not a drumsim checkpoint");
   if (format != kFormat) {
-    return Status::DataLoss("checkpoint " + path + " has format " + std::to_string(format) + ", expected " +
-                            std::to_string(kFormat));
+    return Status::DataLoss("checkpoint " + path + " has format " + std::to_string(format) +
+                            ", expected " + std::to_string(kFormat));
   }
   if (bytes.size() - kHeader != size) {
-    return Status::DataLoss("checkpoint " + path + " is truncated (" + std::to_string(bytes.size() - kHeader) +
-                            " of " + std::to_string(size) + " payload bytes)");
+    return Status::DataLoss("checkpoint " + path + " is truncated (" +
+                            std::to_string(bytes.size() - kHeader) + " of " + std::to_string(size) +
+                            " payload bytes)");
   }
   const std::string payload = bytes.substr(kHeader);
-  if (Fnv1a64(payload) != hash) return Status::DataLoss("checkpoint " + path + " fails its checksum");
+  if (Fnv1a64(payload) != hash)
+    return Status::DataLoss("checkpoint " + path + " fails its checksum");
   RunCheckpoint c;
   if (!ParsePayload(payload, &c)) return Status::DataLoss("checkpoint " + path + " is malformed");
   if (c.build_version != BuildIdentity()) {
-    return Status::FailedPrecondition("checkpoint " + path + " was written by build " + c.build_version +
-                                      ", this is " + BuildIdentity());
+    return Status::FailedPrecondition("checkpoint " + path + " was written by build " +
+                                      c.build_version + ", this is " + BuildIdentity());
   }
   if (c.scene_fingerprint != SceneFingerprint(scene)) {
     return Status::FailedPrecondition("checkpoint " + path + " belongs to another scene");

@@ -100,25 +100,25 @@ class ByteReader {
 // The driver's part of a checkpoint (the Simulation's part is opaque bytes).
 struct RunCheckpoint {
   std::string scene_fingerprint;  // SceneFingerprint() of the run's scene
-  std::string build_version;      // set by WriteCheckpoint: BuildVersion() + a hash of the executable
-  int64_t step = 0;               // rotating-phase steps done
-  int64_t sample_index = 0;       // index of the next sample
+  std::string build_version;  // set by WriteCheckpoint: BuildVersion() + a hash of the executable
+  int64_t step = 0;           // rotating-phase steps done
+  int64_t sample_index = 0;   // index of the next sample
   // The open sample interval (SampleAccumulator in run_driver.cc): the sums of
   // the kMean fields of kSampleFields (its other fields unused) over acc_count steps.
   Sample acc_sum;
   int64_t acc_count = 0;
-  double energy_limit = 0;        // J, fixed at the run's start
-  double wall_seconds = 0;        // rotating-phase wall time spent before this checkpoint
+  double energy_limit = 0;  // J, fixed at the run's start
+  double wall_seconds = 0;  // rotating-phase wall time spent before this checkpoint
   double cpu_seconds = 0;
   double sampling_seconds = 0;
-  double vibration_floor = 0;     // J, the probe's result (NaN: none); RunSummary::vibration_floor
+  double vibration_floor = 0;  // J, the probe's result (NaN: none); RunSummary::vibration_floor
   int64_t settle_steps = 0;
   double settle_wall_seconds = 0;
   bool bed_from_cache = false;
   std::vector<std::string> warnings;
-  std::vector<Sample> samples;    // every sample so far, index 0 .. sample_index-1
+  std::vector<Sample> samples;  // every sample so far, index 0 .. sample_index-1
   std::vector<std::pair<double, std::string>> snapshots;  // VTK series index so far
-  std::string simulation_state;   // Simulation::SaveState bytes
+  std::string simulation_state;                           // Simulation::SaveState bytes
 };
 
 // This binary's identity: BuildVersion() + "/" + a hash of the executable. Two

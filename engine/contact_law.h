@@ -47,7 +47,8 @@ inline ContactForces EvaluateContact(const ContactCoefficients& c, double dt, Ve
   if constexpr (kSliding) {
     const Vec3 v_t = v_rel - v_n * n;
     Vec3 xi = *spring_t;
-    if constexpr (kProjectSliding) xi -= Dot(xi, n) * n;  // keep the spring in the current tangent plane
+    if constexpr (kProjectSliding)
+      xi -= Dot(xi, n) * n;  // keep the spring in the current tangent plane
     xi += dt * v_t;
     Vec3 f_t = -c.k_t * xi - c.eta_t * v_t;
     const double limit = c.mu_s * f_n_pos;

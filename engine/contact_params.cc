@@ -46,11 +46,11 @@ ContactParams DeriveContactParams(const Scene& s) {
   const double inertia = s.ParticleInertia();
   ContactParams p;
   // Equal spheres: r_eff = r/2, a = 2 r_eff = r. Walls are flat: r_eff = r, a = d.
-  p.pair = MakeCoefficients(s, 0.5 * m, s.sliding_friction_particle,
-                            s.rolling_friction_particle, r);
+  p.pair =
+      MakeCoefficients(s, 0.5 * m, s.sliding_friction_particle, s.rolling_friction_particle, r);
   const double wall_m_eff = s.wall_calibration == WallCalibration::kPerContact ? m : 0.5 * m;
-  p.wall = MakeCoefficients(s, wall_m_eff, s.sliding_friction_wall, s.rolling_friction_wall,
-                            2.0 * r);
+  p.wall =
+      MakeCoefficients(s, wall_m_eff, s.sliding_friction_wall, s.rolling_friction_wall, 2.0 * r);
 
   // Stability: each spring as a 1-DOF oscillator with the mass it really moves.
   p.dt_two_body = std::numeric_limits<double>::infinity();

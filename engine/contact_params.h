@@ -11,15 +11,15 @@ namespace drum::engine {
 
 // Coefficients of one kind of contact (particle-particle or particle-wall).
 struct ContactCoefficients {
-  double m_eff = 0;    // kg, effective mass the calibration assumed
-  double k_n = 0;      // N/m
-  double eta_n = 0;    // N s/m
-  double k_t = 0;      // N/m, Cundall-Strack sliding spring
-  double eta_t = 0;    // N s/m
-  double k_r = 0;      // N/m, rolling spring
-  double eta_r = 0;    // N s/m
-  double mu_s = 0;     // sliding friction coefficient
-  double mu_r = 0;     // rolling friction coefficient
+  double m_eff = 0;        // kg, effective mass the calibration assumed
+  double k_n = 0;          // N/m
+  double eta_n = 0;        // N s/m
+  double k_t = 0;          // N/m, Cundall-Strack sliding spring
+  double eta_t = 0;        // N s/m
+  double k_r = 0;          // N/m, rolling spring
+  double eta_r = 0;        // N s/m
+  double mu_s = 0;         // sliding friction coefficient
+  double mu_r = 0;         // rolling friction coefficient
   double rolling_arm = 0;  // m, a = 2 r_eff (r for equal particles, d on a wall)
 };
 

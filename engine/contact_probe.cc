@@ -18,7 +18,8 @@ PairImpact MeasureHeadOnPairImpact(const Scene& base, double speed, double phase
   // The surfaces close at 2 * speed: they touch (3 + phase) steps in.
   const double gap = 2 * speed * s.dt * (3 + phase);
   Simulation sim(s);
-  sim.SetState({{{0, 0.5 * (d + gap), 0}, {0, -speed, 0}, {}}, {{0, -0.5 * (d + gap), 0}, {0, speed, 0}, {}}});
+  sim.SetState({{{0, 0.5 * (d + gap), 0}, {0, -speed, 0}, {}},
+                {{0, -0.5 * (d + gap), 0}, {0, speed, 0}, {}}});
   PairImpact impact;
   bool touched = false;
   int64_t steps_in_contact = 0;
@@ -40,7 +41,8 @@ PairImpact MeasureHeadOnPairImpact(const Scene& base, double speed, double phase
   return impact;
 }
 
-PhaseAveragedRestitution MeasurePhaseAveragedRestitution(const Scene& scene, double speed, int phases) {
+PhaseAveragedRestitution MeasurePhaseAveragedRestitution(const Scene& scene, double speed,
+                                                         int phases) {
   PhaseAveragedRestitution out;
   out.min = 1e300;
   out.max = -1e300;

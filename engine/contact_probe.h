@@ -32,7 +32,8 @@ struct PhaseAveragedRestitution {
   double mean = 0, min = 0, max = 0;  // over the phases (k + 0.5) / phases
   int phases = 0;
 };
-PhaseAveragedRestitution MeasurePhaseAveragedRestitution(const Scene& scene, double speed, int phases);
+PhaseAveragedRestitution MeasurePhaseAveragedRestitution(const Scene& scene, double speed,
+                                                         int phases);
 
 }  // namespace drum::engine
 

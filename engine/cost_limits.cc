@@ -17,9 +17,9 @@ std::string Count(double v) { return FormatNumber(v); }
 
 Status Exceeded(const std::string& what, double value, const std::string& detail, int64_t limit,
                 const std::string& setting, const char* flag) {
-  return Status::ResourceExhausted(what + " " + Count(value) + (detail.empty() ? "" : " (" + detail + ")") +
-                                   " exceed the limit " + Count(static_cast<double>(limit)) + " (" +
-                                   setting + " " + flag + ")");
+  return Status::ResourceExhausted(
+      what + " " + Count(value) + (detail.empty() ? "" : " (" + detail + ")") +
+      " exceed the limit " + Count(static_cast<double>(limit)) + " (" + setting + " " + flag + ")");
 }
 
 }  // namespace
@@ -34,7 +34,9 @@ SceneCost EstimateSceneCost(const Scene& s) {
   c.probe_steps = static_cast<double>(s.VibrationProbeSteps());
   c.particle_steps = c.particles * (c.run_steps + c.settle_steps + c.probe_steps);
   c.samples = std::floor(c.run_steps / StepsOf(s.sample_interval, s.dt));
-  c.snapshots = s.snapshot_interval > 0 ? 1 + std::floor(c.run_steps / StepsOf(s.snapshot_interval, s.dt)) : 0;
+  c.snapshots = s.snapshot_interval > 0
+                    ? 1 + std::floor(c.run_steps / StepsOf(s.snapshot_interval, s.dt))
+                    : 0;
   c.grid_bytes = NeighborGridBytes(s);
   return c;
 }
@@ -42,19 +44,22 @@ SceneCost EstimateSceneCost(const Scene& s) {
 Status CheckSceneCost(const Scene& s, const CostLimits& limits, const std::string& setting) {
   const SceneCost c = EstimateSceneCost(s);
   if (c.explicit_particles > limits.max_explicit_particles) {
-    return Exceeded("particles.explicit: explicit particles", static_cast<double>(c.explicit_particles), "",
-                    limits.max_explicit_particles, setting, "--max-explicit-particles");
+    return Exceeded("particles.explicit: explicit particles",
+                    static_cast<double>(c.explicit_particles), "", limits.max_explicit_particles,
+                    setting, "--max-explicit-particles");
   }
   if (c.grid_bytes > limits.max_grid_bytes) {
     return Exceeded("neighbour-grid bytes", static_cast<double>(c.grid_bytes),
                     "drum.diameter " + FormatNumber(s.drum_diameter) + " m x drum.length " +
-                        FormatNumber(s.drum_length) + " m in cells of particles.diameter + skin = " +
+                        FormatNumber(s.drum_length) +
+                        " m in cells of particles.diameter + skin = " +
                         FormatNumber(s.particle_diameter * (1 + s.skin_fraction)) + " m",
                     limits.max_grid_bytes, setting, "--max-grid-bytes");
   }
   if (!(c.particle_steps <= static_cast<double>(limits.max_particle_steps))) {
     return Exceeded("particle-steps", c.particle_steps,
-                    Count(c.particles) + " particles x " + Count(c.run_steps + c.settle_steps + c.probe_steps) +
+                    Count(c.particles) + " particles x " +
+                        Count(c.run_steps + c.settle_steps + c.probe_steps) +
                         " steps, settling and the vibration floor probe included",
                     limits.max_particle_steps, setting, "--max-particle-steps");
   }

@@ -1,10 +1,10 @@
 #include "engine/filling.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -34,12 +34,14 @@ StatusOr<std::vector<ParticleState>> RandomFilling(const Scene& s) {
   const double d = s.particle_diameter, r = s.ParticleRadius();
   const double rho = 0.5 * s.drum_diameter - r;  // centres stay inside this disk
   const double half_x = 0.5 * s.drum_length - r;
-  if (rho <= 0 || half_x < 0) return Status::InvalidArgument("drum.diameter: too small for one particle");
+  if (rho <= 0 || half_x < 0)
+    return Status::InvalidArgument("drum.diameter: too small for one particle");
   // "Up" in the y-z plane (opposite to gravity's projection); none: fill all.
   const double gy = s.gravity.y, gz = s.gravity.z, gn = std::hypot(gy, gz);
   const double uy = gn > 0 ? -gy / gn : 0, uz = gn > 0 ? -gz / gn : 1;
   const double particle_volume = std::numbers::pi * d * d * d / 6.0;
-  const double needed_area = n * particle_volume / (kInsertionPacking * 2 * std::max(half_x, 1e-300));
+  const double needed_area =
+      n * particle_volume / (kInsertionPacking * 2 * std::max(half_x, 1e-300));
   double h_top = rho;
   if (gn > 0) {
     double lo = -rho, hi = rho;
@@ -65,8 +67,9 @@ StatusOr<std::vector<ParticleState>> RandomFilling(const Scene& s) {
   while (static_cast<int64_t>(out.size()) < n) {
     if (++attempts > attempts_per_widening) {
       if (h_top >= rho) {
-        return Status::InvalidArgument("particles.count: could only insert " + std::to_string(out.size()) +
-                                       " of " + std::to_string(n) + " particles without overlap");
+        return Status::InvalidArgument("particles.count: could only insert " +
+                                       std::to_string(out.size()) + " of " + std::to_string(n) +
+                                       " particles without overlap");
       }
       h_top = std::min(rho, h_top + d);
       attempts = 0;
@@ -83,7 +86,10 @@ StatusOr<std::vector<ParticleState>> RandomFilling(const Scene& s) {
         for (int64_t c = cz - 1; c <= cz + 1 && !overlap; ++c) {
           auto range = grid.equal_range(key3(a, b, c));
           for (auto it = range.first; it != range.second; ++it) {
-            if (Norm2(out[it->second].position - p) < d * d) { overlap = true; break; }
+            if (Norm2(out[it->second].position - p) < d * d) {
+              overlap = true;
+              break;
+            }
           }
         }
     if (overlap) continue;
@@ -121,15 +127,16 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
         Energies e = sim.ComputeEnergies();
         result.final_kinetic = e.kinetic_translational + e.kinetic_rotational;
         if (!std::isfinite(result.final_kinetic)) {
-          return Status::Diverged("while settling: non-finite kinetic energy at t = " + std::to_string(sim.time()) + " s");
+          return Status::Diverged("while settling: non-finite kinetic energy at t = " +
+                                  std::to_string(sim.time()) + " s");
         }
         if (step >= min_steps && result.final_kinetic < threshold) {
           result.at_rest = true;
           break;
         }
         auto now = std::chrono::steady_clock::now();
-        if (callbacks.on_progress &&
-            std::chrono::duration<double>(now - last_progress).count() >= options.progress_interval) {
+        if (callbacks.on_progress && std::chrono::duration<double>(now - last_progress).count() >=
+                                         options.progress_interval) {
           last_progress = now;
           Progress p;
           p.phase = "settling";
@@ -151,7 +158,8 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
   }
   result.steps = sim.step_count();
   result.simulated_seconds = sim.time();
-  result.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.wall_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   // The settled bed is stored in cell order and exactly at rest (the residual
   // velocities are below the settling threshold): a run starts from exactly
   // what the cache holds, whichever path produced it.
@@ -187,7 +195,8 @@ std::string BedCacheKey(const Scene& s) {
   key["contact"] = full["contact"];
   // Keys added after the cache format: present only when not at their default,
   // so the beds cached for default scenes keep their key.
-  if (s.wall_sliding_spring == WallSlidingSpring::kProjected) key["contact"].erase("wall_sliding_spring");
+  if (s.wall_sliding_spring == WallSlidingSpring::kProjected)
+    key["contact"].erase("wall_sliding_spring");
   key["gravity"] = full["gravity"];
   key["dt"] = s.dt;
   key["filling"] = full["filling"];
@@ -202,18 +211,21 @@ Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {
   std::error_code ec;
   std::filesystem::path p(path);
   if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path(), ec);
-  const std::string tmp = path + ".tmp" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count());
+  const std::string tmp =
+      path + ".tmp" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count());
   {
     std::ofstream out(tmp, std::ios::binary);
     if (!out) return Status::Unavailable("cannot write bed cache file " + tmp);
     const uint64_t n = bed.size();
     out.write(reinterpret_cast<const char*>(&kBedMagic), sizeof kBedMagic);
     out.write(reinterpret_cast<const char*>(&n), sizeof n);
-    out.write(reinterpret_cast<const char*>(bed.data()), static_cast<std::streamsize>(n * sizeof(ParticleState)));
+    out.write(reinterpret_cast<const char*>(bed.data()),
+              static_cast<std::streamsize>(n * sizeof(ParticleState)));
     if (!out) return Status::Unavailable("short write to bed cache file " + tmp);
   }
   std::filesystem::rename(tmp, path, ec);
-  if (ec) return Status::Unavailable("cannot rename bed cache file to " + path + ": " + ec.message());
+  if (ec)
+    return Status::Unavailable("cannot rename bed cache file to " + path + ": " + ec.message());
   return Status::Ok();
 }
 
@@ -224,10 +236,12 @@ StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t ex
   in.read(reinterpret_cast<char*>(&magic), sizeof magic);
   in.read(reinterpret_cast<char*>(&n), sizeof n);
   if (!in || magic != kBedMagic || static_cast<int64_t>(n) != expected_count) {
-    return Status::DataLoss("bed cache file " + path + " is not a bed of " + std::to_string(expected_count) + " particles");
+    return Status::DataLoss("bed cache file " + path + " is not a bed of " +
+                            std::to_string(expected_count) + " particles");
   }
   std::vector<ParticleState> bed(n);
-  in.read(reinterpret_cast<char*>(bed.data()), static_cast<std::streamsize>(n * sizeof(ParticleState)));
+  in.read(reinterpret_cast<char*>(bed.data()),
+          static_cast<std::streamsize>(n * sizeof(ParticleState)));
   if (!in) return Status::DataLoss("bed cache file " + path + " is truncated");
   return bed;
 }

@@ -25,8 +25,8 @@ struct SettleResult {
   int64_t steps = 0;
   double wall_seconds = 0;
   double simulated_seconds = 0;
-  bool at_rest = false;       // false: filling.settle_max_time ran out first
-  double final_kinetic = 0;   // J, translational + rotational at the end
+  bool at_rest = false;      // false: filling.settle_max_time ran out first
+  double final_kinetic = 0;  // J, translational + rotational at the end
 };
 
 // Runs the filling with the drum still (Omega = 0, A = 0) until the kinetic

@@ -69,8 +69,9 @@ void NeighborList::BinParticles(const std::vector<Vec3>& pos) {
   // leaves cell_start_[c] at the start of cell c and each cell in ascending order.
   cell_start_.assign(static_cast<size_t>(ncell) + 1, 0);
   for (int i = 0; i < n; ++i) {
-    const int64_t c = (CellCoord(pos[i].z, box_lo_.z, nz_) * ny_ + CellCoord(pos[i].y, box_lo_.y, ny_)) * nx_ +
-                      CellCoord(pos[i].x, box_lo_.x, nx_);
+    const int64_t c =
+        (CellCoord(pos[i].z, box_lo_.z, nz_) * ny_ + CellCoord(pos[i].y, box_lo_.y, ny_)) * nx_ +
+        CellCoord(pos[i].x, box_lo_.x, nx_);
     cell_of_[i] = c;
     ++cell_start_[c];
   }

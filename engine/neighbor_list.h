@@ -67,8 +67,8 @@ class NeighborList {
   double cell_size_ = 0;
   double cutoff_ = 0;
   int64_t nx_ = 1, ny_ = 1, nz_ = 1;
-  std::vector<int64_t> cell_of_;        // particle -> cell (64-bit: cells may exceed 2^31)
-  std::vector<int32_t> cell_start_;     // CSR over cells (values are particle indices)
+  std::vector<int64_t> cell_of_;     // particle -> cell (64-bit: cells may exceed 2^31)
+  std::vector<int32_t> cell_start_;  // CSR over cells (values are particle indices)
   std::vector<int32_t> cell_particles_;
   // Scratch for the rebuild (kept to avoid reallocations).
   std::vector<int32_t> new_row_start_, new_neighbors_;

@@ -1,24 +1,23 @@
 #include "engine/run_driver.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <time.h>
+#include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
-#include <memory>
 #include <cmath>
-#include <numbers>
-#include <optional>
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <memory>
 #include <mutex>
+#include <numbers>
+#include <optional>
 #include <thread>
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <unistd.h>
-#include <cerrno>
-#include <thread>
-
+#include "drum_build_version.h"  // generated: DRUM_BUILD_VERSION
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
 #include "engine/contact_params.h"
@@ -26,8 +25,6 @@
 #include "engine/simulation.h"
 #include "engine/vibration_probe.h"
 #include "engine/vtk_writer.h"
-
-#include "drum_build_version.h"  // generated: DRUM_BUILD_VERSION
 
 namespace drum::engine {
 
@@ -106,16 +103,19 @@ double EnergyScale(const Scene& s, const ContactParams& params, double initial_k
   const double max_overlap = kMaxExplicitOverlapFraction * s.particle_diameter;
   const double preload = s.explicit_particles.empty()
                              ? 0
-                             : s.ParticleCount() * std::max(params.pair.k_n, params.wall.k_n) * max_overlap * max_overlap;
+                             : s.ParticleCount() * std::max(params.pair.k_n, params.wall.k_n) *
+                                   max_overlap * max_overlap;
   const double rim_speed = s.omega * 0.5 * s.drum_diameter;
   const double vib_speed = 2 * 3.141592653589793 * s.vibration_frequency * s.vibration_amplitude;
-  return total_mass * (Norm(s.gravity) * s.drum_diameter + rim_speed * rim_speed + vib_speed * vib_speed) +
+  return total_mass *
+             (Norm(s.gravity) * s.drum_diameter + rim_speed * rim_speed + vib_speed * vib_speed) +
          initial_kinetic + preload;
 }
 
 std::vector<ParticleState> ExplicitState(const Scene& s) {
   std::vector<ParticleState> out;
-  for (const auto& p : s.explicit_particles) out.push_back({p.position, p.velocity, p.angular_velocity});
+  for (const auto& p : s.explicit_particles)
+    out.push_back({p.position, p.velocity, p.angular_velocity});
   return out;
 }
 
@@ -128,7 +128,8 @@ std::vector<ParticleState> ExplicitState(const Scene& s) {
 class BedLock {
  public:
   explicit BedLock(const std::string& cache_file)
-      : fd_(::open((cache_file + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0600)) {}
+      : fd_(::open((cache_file + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW,
+                   0600)) {}
   ~BedLock() {
     if (fd_ >= 0) ::close(fd_);  // releases the flock
   }
@@ -138,7 +139,8 @@ class BedLock {
   bool Acquire(const std::atomic<bool>* cancel) {
     if (fd_ < 0) return true;
     while (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-      if (errno != EWOULDBLOCK && errno != EINTR) return true;  // no locking here (e.g. a file system without it)
+      if (errno != EWOULDBLOCK && errno != EINTR)
+        return true;  // no locking here (e.g. a file system without it)
       if (cancel && cancel->load(std::memory_order_relaxed)) return false;
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
@@ -197,8 +199,8 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
 // The checkpoint this run continues from, loaded into `sim`, or nothing (no
 // path, no file, or one that does not fit: a warning says why and the run
 // starts from the beginning).
-std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOptions& options, Simulation* sim,
-                                             RunSummary* summary) {
+std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOptions& options,
+                                             Simulation* sim, RunSummary* summary) {
   if (options.checkpoint_path.empty()) return std::nullopt;
   StatusOr<RunCheckpoint> c = ReadCheckpoint(options.checkpoint_path, scene);
   if (!c.ok()) {
@@ -221,8 +223,8 @@ std::optional<RunCheckpoint> LoadResumePoint(const Scene& scene, const RunOption
 // definition without vibration; unmeasured for explicit particles or
 // analysis.vibration_floor_time = 0. A probe that fails (diverges, is
 // cancelled) fails the run.
-Status ProbeVibrationFloor(const Scene& scene, const std::vector<ParticleState>& bed, const RunCallbacks& callbacks,
-                           RunSummary* summary) {
+Status ProbeVibrationFloor(const Scene& scene, const std::vector<ParticleState>& bed,
+                           const RunCallbacks& callbacks, RunSummary* summary) {
   if (!scene.explicit_particles.empty() || !(scene.vibration_floor_time > 0)) return Status::Ok();
   summary->vibration_floor_measured = true;
   summary->vibration_floor = 0;
@@ -257,14 +259,16 @@ analysis::RegimeCriteria AnalysisCriteria(const Scene& scene) {
   return c;
 }
 
-StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::vector<Sample>& samples,
+StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
+                                               const std::vector<Sample>& samples,
                                                const RunSummary& summary) {
   const double mgd = scene.ParticleMass() * Norm(scene.gravity) * scene.particle_diameter;
   return analysis::AnalyzeRun(samples, scene.steady_window_start, scene.steady_window_end,
                               mgd > 0 ? mgd : scene.ParticleMass() * 9.81 * scene.particle_diameter,
                               AnalysisCriteria(scene),
-                              summary.vibration_floor_measured ? summary.vibration_floor
-                                                               : std::numeric_limits<double>::quiet_NaN());
+                              summary.vibration_floor_measured
+                                  ? summary.vibration_floor
+                                  : std::numeric_limits<double>::quiet_NaN());
 }
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
@@ -310,13 +314,16 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     }
     sim.SetState(bed);
     const Energies initial = sim.ComputeEnergies();
-    energy_limit = scene.max_energy_factor *
-                   EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
+    energy_limit =
+        scene.max_energy_factor *
+        EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
   }
   const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
   const int64_t sample_steps = std::max<int64_t>(1, std::llround(scene.sample_interval / scene.dt));
   const int64_t snapshot_steps =
-      scene.snapshot_interval > 0 ? std::max<int64_t>(1, std::llround(scene.snapshot_interval / scene.dt)) : 0;
+      scene.snapshot_interval > 0
+          ? std::max<int64_t>(1, std::llround(scene.snapshot_interval / scene.dt))
+          : 0;
   std::unique_ptr<VtkSeriesWriter> vtk;
   if (snapshot_steps > 0 && !options.snapshot_dir.empty()) {
     vtk = std::make_unique<VtkSeriesWriter>(options.snapshot_dir);
@@ -405,13 +412,15 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       acc = SampleAccumulator();
       const double k = s.kinetic_translational + s.kinetic_rotational;
       if (!std::isfinite(k) || !std::isfinite(s.potential)) {
-        outcome.status = Status::Diverged("non-finite energy at t = " + FormatNumber(s.time) + " s");
+        outcome.status =
+            Status::Diverged("non-finite energy at t = " + FormatNumber(s.time) + " s");
         break;
       }
       if (k > energy_limit) {
         outcome.status = Status::Diverged(
             "runaway kinetic energy " + FormatNumber(k) + " J at t = " + FormatNumber(s.time) +
-            " s exceeds numerics.max_energy_factor x the bed's energy scale = " + FormatNumber(energy_limit) + " J");
+            " s exceeds numerics.max_energy_factor x the bed's energy scale = " +
+            FormatNumber(energy_limit) + " J");
         break;
       }
       if (options.keep_samples) outcome.samples.push_back(s);
@@ -431,7 +440,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     }
     if ((step & 255) == 0) {
       if (checkpointing && options.checkpoint_interval > 0 &&
-          std::chrono::duration<double>(s1 - last_checkpoint).count() >= options.checkpoint_interval) {
+          std::chrono::duration<double>(s1 - last_checkpoint).count() >=
+              options.checkpoint_interval) {
         write_checkpoint(step);
         last_checkpoint = Clock::now();
       }
@@ -456,7 +466,9 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
   summary.profile = sim.profile();
   summary.profile.sampling = sampling_seconds;
   summary.particle_steps_per_second =
-      summary.wall_seconds > 0 ? sim.particle_count() * static_cast<double>(summary.steps) / summary.wall_seconds : 0;
+      summary.wall_seconds > 0
+          ? sim.particle_count() * static_cast<double>(summary.steps) / summary.wall_seconds
+          : 0;
   // Never report numbers from a run that blew up.
   if (outcome.status.code() == StatusCode::kDiverged) {
     outcome.samples.clear();
@@ -469,7 +481,8 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       summary.analysis = *a;
       summary.delta_k_min = a->delta_k_min;
       summary.delta_k_min_valid = true;
-      summary.delta_k_min_definition = analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene).delta_k_min_definition);
+      summary.delta_k_min_definition =
+          analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene).delta_k_min_definition);
     }
   }
   return outcome;

@@ -26,20 +26,20 @@
 namespace drum::engine {
 
 struct Progress {
-  const char* phase = "";    // "settling" or "running"
-  double sim_time = 0;       // s into the phase
-  double end_time = 0;       // s, the phase's planned length (settling: its maximum)
-  int64_t step = 0;          // steps into the phase
+  const char* phase = "";  // "settling" or "running"
+  double sim_time = 0;     // s into the phase
+  double end_time = 0;     // s, the phase's planned length (settling: its maximum)
+  int64_t step = 0;        // steps into the phase
   double steps_per_second = 0;
-  double eta_seconds = 0;    // wall seconds left in the run; while settling an upper
-                             // bound (settling to its limit, then the rotating phase)
+  double eta_seconds = 0;  // wall seconds left in the run; while settling an upper
+                           // bound (settling to its limit, then the rotating phase)
 };
 
 struct RunOptions {
-  std::string bed_cache_dir;      // where settled beds are kept; empty: no cache
-  std::string snapshot_dir;       // ParaView .vtp/.pvd output; empty: none
-  double progress_interval = 0.5; // wall seconds between on_progress calls
-  bool keep_samples = true;       // collect samples into RunOutcome::samples
+  std::string bed_cache_dir;       // where settled beds are kept; empty: no cache
+  std::string snapshot_dir;        // ParaView .vtp/.pvd output; empty: none
+  double progress_interval = 0.5;  // wall seconds between on_progress calls
+  bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the
   // file when it holds a valid checkpoint of this scene and build (else starts
   // from the beginning, with a warning unless there was no file), writes a
@@ -58,7 +58,7 @@ struct RunOptions {
 struct RunCallbacks {
   std::function<void(const Sample&)> on_sample;      // each finished sample
   std::function<void(const Progress&)> on_progress;  // throttled by progress_interval
-  const std::atomic<bool>* cancel = nullptr;          // set true to stop within one step
+  const std::atomic<bool>* cancel = nullptr;         // set true to stop within one step
   // Set before `cancel` (cancel stored with memory_order_release): in the
   // rotating phase the stop then writes a checkpoint first (summary
   // checkpointed_at_stop); while settling there is nothing to checkpoint and
@@ -72,13 +72,13 @@ struct RunCallbacks {
 
 struct RunSummary {
   int64_t settle_steps = 0;
-  int64_t steps = 0;                  // rotating-phase steps
+  int64_t steps = 0;  // rotating-phase steps
   double settle_wall_seconds = 0;
-  double wall_seconds = 0;            // rotating phase
-  double cpu_seconds = 0;             // rotating phase, this thread's CPU time
+  double wall_seconds = 0;               // rotating phase
+  double cpu_seconds = 0;                // rotating phase, this thread's CPU time
   double particle_steps_per_second = 0;  // rotating phase
-  double delta_k_min = 0;             // J, the window's statistic analysis.delta_k_min names
-  bool delta_k_min_valid = false;     // false when the window holds no sample
+  double delta_k_min = 0;                // J, the window's statistic analysis.delta_k_min names
+  bool delta_k_min_valid = false;        // false when the window holds no sample
   // The vibration floor (engine/vibration_probe.h): J, the mean K - K_rigid of the
   // level bed in a resting drum under the run's forcing; 0 without vibration.
   // Unmeasured (NaN, vibration_floor_measured false) for explicit particles or
@@ -88,8 +88,8 @@ struct RunSummary {
   double vibration_response_ratio = 0;  // floor / M (2 pi f A)^2 / 4; NaN without vibration
   int64_t vibration_probe_steps = 0;
   double vibration_probe_wall_seconds = 0;
-  analysis::RunAnalysis analysis;     // regime, avalanches, angles (valid: analysis.valid)
-  std::string delta_k_min_definition; // analysis.delta_k_min of the scene that made delta_k_min
+  analysis::RunAnalysis analysis;      // regime, avalanches, angles (valid: analysis.valid)
+  std::string delta_k_min_definition;  // analysis.delta_k_min of the scene that made delta_k_min
   bool bed_from_cache = false;
   std::string bed_cache_file;
   int64_t resumed_from_step = 0;      // > 0: this attempt continued a checkpoint at that step
@@ -103,7 +103,7 @@ struct RunSummary {
 struct RunOutcome {
   Status status;  // OK, CANCELLED, DIVERGED (reason in the message), INVALID_ARGUMENT
   RunSummary summary;
-  std::vector<Sample> samples;          // when RunOptions::keep_samples
+  std::vector<Sample> samples;  // when RunOptions::keep_samples
   std::vector<ParticleState> final_state;
 };
 
@@ -122,7 +122,8 @@ analysis::RegimeCriteria AnalysisCriteria(const Scene& scene);
 // AnalyzeRun of `samples` with the scene's window, energy scale (m g d) and
 // criteria, and summary's vibration floor: what RunScene stores, and what
 // `drumsim analyze` recomputes from a run's samples.
-StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene, const std::vector<Sample>& samples,
+StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
+                                               const std::vector<Sample>& samples,
                                                const RunSummary& summary);
 
 // The summary as stored and shown (summary.json of `drumsim run`, the store's

@@ -24,13 +24,13 @@ namespace drum::engine {
 inline constexpr double kAbsent = std::numeric_limits<double>::quiet_NaN();
 
 struct Sample {
-  int64_t index = 0;                 // 0, 1, 2, ... within the rotating phase
-  double time = 0;                   // s since the end of settling; end of the interval
-  int64_t step = 0;                  // step count since the end of settling, end of interval
-  double kinetic_translational = 0;  // J, sum 1/2 m v^2 (the study's K)
-  double kinetic_rotational = 0;     // J, sum 1/2 I w^2
-  double kinetic_rigid = 0;          // J, 1/2 Omega^2 sum m r_perp^2
-  double potential = 0;              // J, -sum m g.x (zero at the drum axis)
+  int64_t index = 0;                       // 0, 1, 2, ... within the rotating phase
+  double time = 0;                         // s since the end of settling; end of the interval
+  int64_t step = 0;                        // step count since the end of settling, end of interval
+  double kinetic_translational = 0;        // J, sum 1/2 m v^2 (the study's K)
+  double kinetic_rotational = 0;           // J, sum 1/2 I w^2
+  double kinetic_rigid = 0;                // J, 1/2 Omega^2 sum m r_perp^2
+  double potential = 0;                    // J, -sum m g.x (zero at the drum axis)
   double com_x = 0, com_y = 0, com_z = 0;  // m, centre of mass
   // degrees: the tilt of the bed's free surface in the y-z plane, from the principal
   // axes of the particles' cross-section (instantaneous, at the interval's end).
@@ -79,8 +79,10 @@ inline constexpr std::array<SampleField, 14> kSampleFields = {{
     {"index", "1", SampleKind::kKey, &Sample::index, nullptr, 0},
     {"time", "s", SampleKind::kClock, nullptr, &Sample::time, kSampleDigits},
     {"step", "1", SampleKind::kClock, &Sample::step, nullptr, 0},
-    {"kinetic_translational", "J", SampleKind::kMean, nullptr, &Sample::kinetic_translational, kSampleDigits},
-    {"kinetic_rotational", "J", SampleKind::kMean, nullptr, &Sample::kinetic_rotational, kSampleDigits},
+    {"kinetic_translational", "J", SampleKind::kMean, nullptr, &Sample::kinetic_translational,
+     kSampleDigits},
+    {"kinetic_rotational", "J", SampleKind::kMean, nullptr, &Sample::kinetic_rotational,
+     kSampleDigits},
     {"kinetic_rigid", "J", SampleKind::kMean, nullptr, &Sample::kinetic_rigid, kSampleDigits},
     {"potential", "J", SampleKind::kMean, nullptr, &Sample::potential, kSampleDigits},
     {"com_x", "m", SampleKind::kMean, nullptr, &Sample::com_x, kSampleDigits},
@@ -88,9 +90,10 @@ inline constexpr std::array<SampleField, 14> kSampleFields = {{
     {"com_z", "m", SampleKind::kMean, nullptr, &Sample::com_z, kSampleDigits},
     {"surface_angle", "deg", SampleKind::kEnd, nullptr, &Sample::surface_angle, kSampleDigits},
     {"elastic_energy", "J", SampleKind::kEnd, nullptr, &Sample::elastic_energy, kSampleDigits},
-    {"contacts_per_particle", "1", SampleKind::kEnd, nullptr, &Sample::contacts_per_particle, kSampleDigits},
-    {"wall_contacts_per_particle", "1", SampleKind::kEnd, nullptr, &Sample::wall_contacts_per_particle,
+    {"contacts_per_particle", "1", SampleKind::kEnd, nullptr, &Sample::contacts_per_particle,
      kSampleDigits},
+    {"wall_contacts_per_particle", "1", SampleKind::kEnd, nullptr,
+     &Sample::wall_contacts_per_particle, kSampleDigits},
 }};
 
 // Every field equal, NaN equal to NaN (absent equals absent); bit patterns of

@@ -32,35 +32,59 @@ struct NumberKey {
 
 const std::vector<NumberKey>& NumberKeys() {
   static const std::vector<NumberKey> keys = {
-      {"particles.diameter", "m", 1e-6, 1.0, false, [](Scene& s) -> double& { return s.particle_diameter; }},
-      {"particles.density", "kg/m^3", 1.0, 1e5, false, [](Scene& s) -> double& { return s.particle_density; }},
+      {"particles.diameter", "m", 1e-6, 1.0, false,
+       [](Scene& s) -> double& { return s.particle_diameter; }},
+      {"particles.density", "kg/m^3", 1.0, 1e5, false,
+       [](Scene& s) -> double& { return s.particle_density; }},
       {"drum.diameter", "m", 0.0, 100.0, true, [](Scene& s) -> double& { return s.drum_diameter; }},
       {"drum.length", "m", 0.0, 100.0, true, [](Scene& s) -> double& { return s.drum_length; }},
-      {"vibration.amplitude", "m", 0.0, 1e-3, false, [](Scene& s) -> double& { return s.vibration_amplitude; }},
-      {"vibration.frequency", "Hz", 0.0, 1e4, false, [](Scene& s) -> double& { return s.vibration_frequency; }},
-      {"contact.collision_time", "s", 0.0, 1.0, true, [](Scene& s) -> double& { return s.collision_time; }},
-      {"contact.restitution", "1", 0.0, 1.0, true, [](Scene& s) -> double& { return s.restitution; }},
-      {"contact.sliding_friction_particle", "1", 0.0, 10.0, false, [](Scene& s) -> double& { return s.sliding_friction_particle; }},
-      {"contact.sliding_friction_wall", "1", 0.0, 10.0, false, [](Scene& s) -> double& { return s.sliding_friction_wall; }},
-      {"contact.rolling_friction_particle", "1", 0.0, 10.0, false, [](Scene& s) -> double& { return s.rolling_friction_particle; }},
-      {"contact.rolling_friction_wall", "1", 0.0, 10.0, false, [](Scene& s) -> double& { return s.rolling_friction_wall; }},
-      {"contact.tangential_stiffness_ratio", "1", 0.0, 10.0, true, [](Scene& s) -> double& { return s.tangential_stiffness_ratio; }},
-      {"contact.rolling_stiffness_ratio", "1", 0.0, 10.0, true, [](Scene& s) -> double& { return s.rolling_stiffness_ratio; }},
+      {"vibration.amplitude", "m", 0.0, 1e-3, false,
+       [](Scene& s) -> double& { return s.vibration_amplitude; }},
+      {"vibration.frequency", "Hz", 0.0, 1e4, false,
+       [](Scene& s) -> double& { return s.vibration_frequency; }},
+      {"contact.collision_time", "s", 0.0, 1.0, true,
+       [](Scene& s) -> double& { return s.collision_time; }},
+      {"contact.restitution", "1", 0.0, 1.0, true,
+       [](Scene& s) -> double& { return s.restitution; }},
+      {"contact.sliding_friction_particle", "1", 0.0, 10.0, false,
+       [](Scene& s) -> double& { return s.sliding_friction_particle; }},
+      {"contact.sliding_friction_wall", "1", 0.0, 10.0, false,
+       [](Scene& s) -> double& { return s.sliding_friction_wall; }},
+      {"contact.rolling_friction_particle", "1", 0.0, 10.0, false,
+       [](Scene& s) -> double& { return s.rolling_friction_particle; }},
+      {"contact.rolling_friction_wall", "1", 0.0, 10.0, false,
+       [](Scene& s) -> double& { return s.rolling_friction_wall; }},
+      {"contact.tangential_stiffness_ratio", "1", 0.0, 10.0, true,
+       [](Scene& s) -> double& { return s.tangential_stiffness_ratio; }},
+      {"contact.rolling_stiffness_ratio", "1", 0.0, 10.0, true,
+       [](Scene& s) -> double& { return s.rolling_stiffness_ratio; }},
       {"time.dt", "s", 0.0, 1e-2, true, [](Scene& s) -> double& { return s.dt; }},
       {"time.turns", "turns", 0.0, 1e4, true, [](Scene& s) -> double& { return s.turns; }},
       {"time.duration", "s", 0.0, 1e6, false, [](Scene& s) -> double& { return s.duration; }},
-      {"time.sample_interval", "s", 0.0, 1e4, true, [](Scene& s) -> double& { return s.sample_interval; }},
-      {"filling.settle_max_time", "s", 0.0, 1e3, false, [](Scene& s) -> double& { return s.settle_max_time; }},
-      {"filling.settle_kinetic_per_particle", "m g d", 0.0, 1.0, true, [](Scene& s) -> double& { return s.settle_kinetic_per_particle; }},
-      {"filling.pre_rotation_deg", "deg", 0.0, 90.0, false, [](Scene& s) -> double& { return s.pre_rotation_deg; }},
-      {"analysis.steady_window_start", "fraction of the run", 0.0, 1.0, false, [](Scene& s) -> double& { return s.steady_window_start; }},
-      {"analysis.steady_window_end", "fraction of the run", 0.0, 1.0, true, [](Scene& s) -> double& { return s.steady_window_end; }},
-      {"analysis.strict_return_threshold", "m g d", 0.0, 1e3, false, [](Scene& s) -> double& { return s.strict_return_threshold; }},
-      {"analysis.vibration_floor_time", "s", 0.0, 100.0, false, [](Scene& s) -> double& { return s.vibration_floor_time; }},
-      {"analysis.vibration_floor_transient", "s", 0.0, 100.0, false, [](Scene& s) -> double& { return s.vibration_floor_transient; }},
-      {"numerics.skin_fraction", "d", 0.01, 1.0, false, [](Scene& s) -> double& { return s.skin_fraction; }},
-      {"numerics.max_energy_factor", "1", 1.0, 1e12, false, [](Scene& s) -> double& { return s.max_energy_factor; }},
-      {"output.snapshot_interval", "s", 0.0, 1e6, false, [](Scene& s) -> double& { return s.snapshot_interval; }},
+      {"time.sample_interval", "s", 0.0, 1e4, true,
+       [](Scene& s) -> double& { return s.sample_interval; }},
+      {"filling.settle_max_time", "s", 0.0, 1e3, false,
+       [](Scene& s) -> double& { return s.settle_max_time; }},
+      {"filling.settle_kinetic_per_particle", "m g d", 0.0, 1.0, true,
+       [](Scene& s) -> double& { return s.settle_kinetic_per_particle; }},
+      {"filling.pre_rotation_deg", "deg", 0.0, 90.0, false,
+       [](Scene& s) -> double& { return s.pre_rotation_deg; }},
+      {"analysis.steady_window_start", "fraction of the run", 0.0, 1.0, false,
+       [](Scene& s) -> double& { return s.steady_window_start; }},
+      {"analysis.steady_window_end", "fraction of the run", 0.0, 1.0, true,
+       [](Scene& s) -> double& { return s.steady_window_end; }},
+      {"analysis.strict_return_threshold", "m g d", 0.0, 1e3, false,
+       [](Scene& s) -> double& { return s.strict_return_threshold; }},
+      {"analysis.vibration_floor_time", "s", 0.0, 100.0, false,
+       [](Scene& s) -> double& { return s.vibration_floor_time; }},
+      {"analysis.vibration_floor_transient", "s", 0.0, 100.0, false,
+       [](Scene& s) -> double& { return s.vibration_floor_transient; }},
+      {"numerics.skin_fraction", "d", 0.01, 1.0, false,
+       [](Scene& s) -> double& { return s.skin_fraction; }},
+      {"numerics.max_energy_factor", "1", 1.0, 1e12, false,
+       [](Scene& s) -> double& { return s.max_energy_factor; }},
+      {"output.snapshot_interval", "s", 0.0, 1e6, false,
+       [](Scene& s) -> double& { return s.snapshot_interval; }},
   };
   return keys;
 }
@@ -110,7 +134,8 @@ const nlohmann::json* Find(const nlohmann::json& root, const std::string& path) 
   size_t start = 0;
   while (true) {
     size_t dot = path.find('.', start);
-    std::string part = path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    std::string part =
+        path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
     if (!node->is_object()) return nullptr;
     auto it = node->find(part);
     if (it == node->end()) return nullptr;
@@ -125,9 +150,10 @@ const std::set<std::string>& KnownLeafPaths() {
   static const std::set<std::string> paths = [] {
     std::set<std::string> p;
     for (const auto& k : NumberKeys()) p.insert(k.path);
-    for (const char* s : {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
-                          "contact.wall_calibration", "contact.clip_normal_force", "gravity",
-                          "filling.reuse", "analysis.delta_k_min", "contact.wall_sliding_spring", "vibration.mode"}) {
+    for (const char* s :
+         {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
+          "contact.wall_calibration", "contact.clip_normal_force", "gravity", "filling.reuse",
+          "analysis.delta_k_min", "contact.wall_sliding_spring", "vibration.mode"}) {
       p.insert(s);
     }
     return p;
@@ -146,7 +172,10 @@ Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
     if (known.count(path)) continue;
     bool is_section = false;
     for (const auto& k : known) {
-      if (k.rfind(path + ".", 0) == 0) { is_section = true; break; }
+      if (k.rfind(path + ".", 0) == 0) {
+        is_section = true;
+        break;
+      }
     }
     if (!is_section) return Status::InvalidArgument(EchoText(path) + ": unknown scene key");
     DRUM_RETURN_IF_ERROR(CheckUnknownKeys(it.value(), path));
@@ -208,7 +237,8 @@ double Scene::RunDuration() const {
 }
 double Scene::OmegaRpm() const { return omega / kRpmToRadPerSecond; }
 int64_t Scene::VibrationProbeSteps() const {
-  if (!(vibration_amplitude > 0) || !(vibration_frequency > 0) || !(vibration_floor_time > 0) || !(dt > 0)) {
+  if (!(vibration_amplitude > 0) || !(vibration_frequency > 0) || !(vibration_floor_time > 0) ||
+      !(dt > 0)) {
     return 0;
   }
   const double steps = std::ceil((vibration_floor_transient + vibration_floor_time) / dt);
@@ -224,25 +254,29 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
     if (const auto* v = Find(j, key.path)) {
       if (!v->is_number()) {
         return Status::InvalidArgument(std::string(key.path) + ": expected a number in " +
-                                       RangeText(key.min, key.max, key.min_exclusive, key.unit) + ", got " +
-                                       EchoJson(*v));
+                                       RangeText(key.min, key.max, key.min_exclusive, key.unit) +
+                                       ", got " + EchoJson(*v));
       }
       DRUM_RETURN_IF_ERROR(ReadNumber(*v, key.path, &key.ref(s)));
     }
   }
   if (const auto* v = Find(j, "particles.count")) {
-    if (!v->is_number_integer() && !(v->is_number() && std::floor(v->get<double>()) == v->get<double>())) {
+    if (!v->is_number_integer() &&
+        !(v->is_number() && std::floor(v->get<double>()) == v->get<double>())) {
       return Status::InvalidArgument("particles.count: expected an integer, got " + EchoJson(*v));
     }
     double c = v->get<double>();
     if (c < 1 || c > kMaxParticles) {
-      return RangeError("particles.count", EchoJson(*v), "[1, " + std::to_string(kMaxParticles) + "]");
+      return RangeError("particles.count", EchoJson(*v),
+                        "[1, " + std::to_string(kMaxParticles) + "]");
     }
     s.particle_count = static_cast<int64_t>(c);
   }
   if (const auto* v = Find(j, "particles.seed")) {
-    if (!v->is_number_integer() || (v->is_number_integer() && !v->is_number_unsigned() && v->get<int64_t>() < 0)) {
-      return Status::InvalidArgument("particles.seed: expected a non-negative integer, got " + EchoJson(*v));
+    if (!v->is_number_integer() ||
+        (v->is_number_integer() && !v->is_number_unsigned() && v->get<int64_t>() < 0)) {
+      return Status::InvalidArgument("particles.seed: expected a non-negative integer, got " +
+                                     EchoJson(*v));
     }
     s.seed = v->get<uint64_t>();
   }
@@ -250,47 +284,63 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
     double rpm;
     DRUM_RETURN_IF_ERROR(ReadNumber(*v, "drum.omega_rpm", &rpm));
     if (rpm < 0 || rpm > kMaxOmegaRpm) {
-      return RangeError("drum.omega_rpm", FormatNumber(rpm), "[0, " + FormatNumber(kMaxOmegaRpm) + "] rpm");
+      return RangeError("drum.omega_rpm", FormatNumber(rpm),
+                        "[0, " + FormatNumber(kMaxOmegaRpm) + "] rpm");
     }
     s.omega = rpm * kRpmToRadPerSecond;
   }
   if (const auto* v = Find(j, "gravity")) DRUM_RETURN_IF_ERROR(ReadVec3(*v, "gravity", &s.gravity));
   if (const auto* v = Find(j, "contact.wall_calibration")) {
-    if (*v == "per_contact") s.wall_calibration = WallCalibration::kPerContact;
-    else if (*v == "single_stiffness") s.wall_calibration = WallCalibration::kSingleStiffness;
-    else return Status::InvalidArgument("contact.wall_calibration: value " + EchoJson(*v) +
-                                        " is not allowed; allowed \"per_contact\" or \"single_stiffness\"");
+    if (*v == "per_contact")
+      s.wall_calibration = WallCalibration::kPerContact;
+    else if (*v == "single_stiffness")
+      s.wall_calibration = WallCalibration::kSingleStiffness;
+    else
+      return Status::InvalidArgument(
+          "contact.wall_calibration: value " + EchoJson(*v) +
+          " is not allowed; allowed \"per_contact\" or \"single_stiffness\"");
   }
   if (const auto* v = Find(j, "analysis.delta_k_min")) {
     const bool known = v->is_string() && (*v == "lowest" || *v == "gap_mean" || *v == "gap_median");
     if (!known) {
-      return Status::InvalidArgument("analysis.delta_k_min: value " + EchoJson(*v) +
-                                     " is not allowed; allowed \"lowest\", \"gap_mean\" or \"gap_median\"");
+      return Status::InvalidArgument(
+          "analysis.delta_k_min: value " + EchoJson(*v) +
+          " is not allowed; allowed \"lowest\", \"gap_mean\" or \"gap_median\"");
     }
     s.delta_k_min_definition = v->get<std::string>();
   }
   if (const auto* v = Find(j, "contact.clip_normal_force")) {
-    if (!v->is_boolean()) return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " + EchoJson(*v));
+    if (!v->is_boolean())
+      return Status::InvalidArgument("contact.clip_normal_force: expected true or false, got " +
+                                     EchoJson(*v));
     s.clip_normal_force = v->get<bool>();
   }
   if (const auto* v = Find(j, "contact.wall_sliding_spring")) {
-    if (v->is_string() && *v == "projected") s.wall_sliding_spring = WallSlidingSpring::kProjected;
-    else if (v->is_string() && *v == "unprojected") s.wall_sliding_spring = WallSlidingSpring::kUnprojected;
-    else return Status::InvalidArgument("contact.wall_sliding_spring: value " + EchoJson(*v) +
-                                        " is not allowed; allowed \"projected\" or \"unprojected\"");
+    if (v->is_string() && *v == "projected")
+      s.wall_sliding_spring = WallSlidingSpring::kProjected;
+    else if (v->is_string() && *v == "unprojected")
+      s.wall_sliding_spring = WallSlidingSpring::kUnprojected;
+    else
+      return Status::InvalidArgument("contact.wall_sliding_spring: value " + EchoJson(*v) +
+                                     " is not allowed; allowed \"projected\" or \"unprojected\"");
   }
   if (const auto* v = Find(j, "vibration.mode")) {
-    if (v->is_string() && *v == "together") s.vibration_mode = VibrationMode::kTogether;
-    else if (v->is_string() && *v == "breathing") s.vibration_mode = VibrationMode::kBreathing;
-    else return Status::InvalidArgument("vibration.mode: value " + EchoJson(*v) +
-                                        " is not allowed; allowed \"together\" or \"breathing\"");
+    if (v->is_string() && *v == "together")
+      s.vibration_mode = VibrationMode::kTogether;
+    else if (v->is_string() && *v == "breathing")
+      s.vibration_mode = VibrationMode::kBreathing;
+    else
+      return Status::InvalidArgument("vibration.mode: value " + EchoJson(*v) +
+                                     " is not allowed; allowed \"together\" or \"breathing\"");
   }
   if (const auto* v = Find(j, "filling.reuse")) {
-    if (!v->is_boolean()) return Status::InvalidArgument("filling.reuse: expected true or false, got " + EchoJson(*v));
+    if (!v->is_boolean())
+      return Status::InvalidArgument("filling.reuse: expected true or false, got " + EchoJson(*v));
     s.settle_reuse = v->get<bool>();
   }
   if (const auto* v = Find(j, "particles.explicit")) {
-    if (!v->is_array()) return Status::InvalidArgument("particles.explicit: expected a list of particles");
+    if (!v->is_array())
+      return Status::InvalidArgument("particles.explicit: expected a list of particles");
     for (size_t i = 0; i < v->size(); ++i) {
       const auto& p = (*v)[i];
       std::string base = "particles.explicit[" + std::to_string(i) + "]";
@@ -299,19 +349,24 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
       for (auto it = p.begin(); it != p.end(); ++it) {
         const std::string& k = it.key();
         if (k != "position" && k != "velocity" && k != "angular_velocity") {
-          return Status::InvalidArgument(base + "." + EchoText(k) + ": unknown key; allowed position, velocity, angular_velocity");
+          return Status::InvalidArgument(
+              base + "." + EchoText(k) +
+              ": unknown key; allowed position, velocity, angular_velocity");
         }
       }
       if (!p.contains("position")) return Status::InvalidArgument(base + ".position: missing");
       DRUM_RETURN_IF_ERROR(ReadVec3(p["position"], base + ".position", &ep.position));
-      if (p.contains("velocity")) DRUM_RETURN_IF_ERROR(ReadVec3(p["velocity"], base + ".velocity", &ep.velocity));
+      if (p.contains("velocity"))
+        DRUM_RETURN_IF_ERROR(ReadVec3(p["velocity"], base + ".velocity", &ep.velocity));
       if (p.contains("angular_velocity")) {
-        DRUM_RETURN_IF_ERROR(ReadVec3(p["angular_velocity"], base + ".angular_velocity", &ep.angular_velocity));
+        DRUM_RETURN_IF_ERROR(
+            ReadVec3(p["angular_velocity"], base + ".angular_velocity", &ep.angular_velocity));
       }
       s.explicit_particles.push_back(ep);
     }
     if (s.explicit_particles.size() > static_cast<size_t>(kMaxParticles)) {
-      return RangeError("particles.explicit", std::to_string(s.explicit_particles.size()) + " particles",
+      return RangeError("particles.explicit",
+                        std::to_string(s.explicit_particles.size()) + " particles",
                         "at most " + std::to_string(kMaxParticles));
     }
   }
@@ -357,14 +412,16 @@ nlohmann::json SceneToJson(const Scene& s) {
 
 Status ApplyStudyProtocol(nlohmann::json* scene_json) {
   nlohmann::json& j = *scene_json;
-  if (!j.is_object()) return Status::InvalidArgument("scene: expected a JSON object, got " + EchoJson(j));
+  if (!j.is_object())
+    return Status::InvalidArgument("scene: expected a JSON object, got " + EchoJson(j));
   double t_c = Scene().collision_time;
   if (const auto* v = Find(j, "contact.collision_time")) {
     DRUM_RETURN_IF_ERROR(ReadNumber(*v, "contact.collision_time", &t_c));
   }
   for (const char* section : {"filling", "time", "analysis"}) {
     if (j.contains(section) && !j[section].is_object()) {
-      return Status::InvalidArgument(std::string(section) + ": expected a JSON object, got " + EchoJson(j[section]));
+      return Status::InvalidArgument(std::string(section) + ": expected a JSON object, got " +
+                                     EchoJson(j[section]));
     }
   }
   j["filling"]["pre_rotation_deg"] = 0.0;
@@ -393,8 +450,10 @@ Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_j
   size_t start = 0;
   while (true) {
     size_t dot = path.find('.', start);
-    std::string part = path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
-    if (part.empty()) return Status::InvalidArgument("--set " + EchoText(assignment) + ": empty key in path");
+    std::string part =
+        path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    if (part.empty())
+      return Status::InvalidArgument("--set " + EchoText(assignment) + ": empty key in path");
     if (dot == std::string::npos) {
       (*node)[part] = value;
       return Status::Ok();
@@ -412,7 +471,8 @@ Status ValidateScene(const Scene& s) {
     double v = key.ref(copy);
     bool below = key.min_exclusive ? !(v > key.min) : !(v >= key.min);
     if (below || !(v <= key.max)) {
-      return RangeError(key.path, FormatNumber(v), RangeText(key.min, key.max, key.min_exclusive, key.unit));
+      return RangeError(key.path, FormatNumber(v),
+                        RangeText(key.min, key.max, key.min_exclusive, key.unit));
     }
   }
   const double d = s.particle_diameter;
@@ -433,8 +493,10 @@ Status ValidateScene(const Scene& s) {
   }
   for (double g : {s.gravity.x, s.gravity.y, s.gravity.z}) {
     if (!(std::abs(g) <= 1000)) {
-      return RangeError("gravity", "[" + FormatNumber(s.gravity.x) + ", " + FormatNumber(s.gravity.y) +
-                        ", " + FormatNumber(s.gravity.z) + "]", "components in [-1000, 1000] m/s^2");
+      return RangeError("gravity",
+                        "[" + FormatNumber(s.gravity.x) + ", " + FormatNumber(s.gravity.y) + ", " +
+                            FormatNumber(s.gravity.z) + "]",
+                        "components in [-1000, 1000] m/s^2");
     }
   }
   if (!(s.duration > 0) && !(s.omega > 0)) {
@@ -446,18 +508,21 @@ Status ValidateScene(const Scene& s) {
   // (a tiny Omega would otherwise give a run of thousands of years).
   constexpr double kMaxRunDuration = 1e6;  // s, the top of time.duration's range
   if (!(s.duration > 0) && !(s.RunDuration() <= kMaxRunDuration)) {
-    return RangeError("drum.omega_rpm", FormatNumber(s.OmegaRpm()),
-                      "0 or [60 time.turns / 1e6 s = " + FormatNumber(s.turns * 60.0 / kMaxRunDuration) +
-                      ", 120] rpm for time.turns = " + FormatNumber(s.turns) + ": the rotating phase would last " +
-                      FormatNumber(s.RunDuration()) + " s, allowed at most 1e6 s (or set time.duration)");
+    return RangeError(
+        "drum.omega_rpm", FormatNumber(s.OmegaRpm()),
+        "0 or [60 time.turns / 1e6 s = " + FormatNumber(s.turns * 60.0 / kMaxRunDuration) +
+            ", 120] rpm for time.turns = " + FormatNumber(s.turns) +
+            ": the rotating phase would last " + FormatNumber(s.RunDuration()) +
+            " s, allowed at most 1e6 s (or set time.duration)");
   }
   if (!(s.sample_interval >= s.dt)) {
     return RangeError("time.sample_interval", FormatNumber(s.sample_interval),
                       "[time.dt = " + FormatNumber(s.dt) + ", 1e4] s");
   }
   if (!(s.steady_window_end > s.steady_window_start)) {
-    return RangeError("analysis.steady_window_end", FormatNumber(s.steady_window_end),
-                      "(analysis.steady_window_start = " + FormatNumber(s.steady_window_start) + ", 1]");
+    return RangeError(
+        "analysis.steady_window_end", FormatNumber(s.steady_window_end),
+        "(analysis.steady_window_start = " + FormatNumber(s.steady_window_start) + ", 1]");
   }
   // Stability of the explicit integrator (SCIENCE.md s.3). The coefficients are
   // derived quantities: a tiny t_c overflows k_n = m_eff (pi^2 + ln^2 e)/t_c^2, and
@@ -468,43 +533,46 @@ Status ValidateScene(const Scene& s) {
     for (double v : {c->k_n, c->eta_n, c->k_t, c->eta_t, c->k_r, c->eta_r}) {
       if (!std::isfinite(v)) {
         return RangeError("contact.collision_time", FormatNumber(s.collision_time),
-                          "(0, 1] s with finite contact coefficients; it gives the " + std::string(kind) +
-                          " k_n = " + FormatNumber(c->k_n) + " N/m, eta_n = " + FormatNumber(c->eta_n) +
-                          " N s/m (k_n = m_eff (pi^2 + ln^2 e)/t_c^2)");
+                          "(0, 1] s with finite contact coefficients; it gives the " +
+                              std::string(kind) + " k_n = " + FormatNumber(c->k_n) +
+                              " N/m, eta_n = " + FormatNumber(c->eta_n) +
+                              " N s/m (k_n = m_eff (pi^2 + ln^2 e)/t_c^2)");
       }
     }
   }
   if (!(cp.dt_critical > 0 && std::isfinite(cp.dt_critical))) {
     return RangeError("contact.collision_time", FormatNumber(s.collision_time),
                       "(0, 1] s with a finite positive stability limit; it gives dt_critical = " +
-                      FormatNumber(cp.dt_critical) + " s");
+                          FormatNumber(cp.dt_critical) + " s");
   }
   if (!(s.dt <= cp.dt_critical)) {
     return RangeError("time.dt", FormatNumber(s.dt),
-                      "(0, " + FormatNumber(cp.dt_critical) + "] s: the stability limit of a dense bed, set by the " +
-                      cp.limiting_mode + " contact (dt/t_c = " + FormatNumber(s.dt / s.collision_time) +
-                      ", limit " + FormatNumber(cp.dt_critical / s.collision_time) + " t_c)");
+                      "(0, " + FormatNumber(cp.dt_critical) +
+                          "] s: the stability limit of a dense bed, set by the " +
+                          cp.limiting_mode +
+                          " contact (dt/t_c = " + FormatNumber(s.dt / s.collision_time) +
+                          ", limit " + FormatNumber(cp.dt_critical / s.collision_time) + " t_c)");
   }
   // Step counts: each interval / dt must be a finite count the engine can hold
   // (a denormal dt made duration/dt infinite and llround gave 1 step).
   const double run_steps = s.RunDuration() / s.dt;
   if (!(run_steps <= kMaxStepCount)) {
     return RangeError("time.dt", FormatNumber(s.dt),
-                      "[rotating phase / 1e15 = " + FormatNumber(s.RunDuration() / kMaxStepCount) + ", " +
-                      FormatNumber(std::min(cp.dt_critical, 1e-2)) + "] s: the rotating phase of " +
-                      FormatNumber(s.RunDuration()) + " s would take " + FormatNumber(run_steps) +
-                      " steps (at most 1e15)");
+                      "[rotating phase / 1e15 = " + FormatNumber(s.RunDuration() / kMaxStepCount) +
+                          ", " + FormatNumber(std::min(cp.dt_critical, 1e-2)) +
+                          "] s: the rotating phase of " + FormatNumber(s.RunDuration()) +
+                          " s would take " + FormatNumber(run_steps) + " steps (at most 1e15)");
   }
   if (!(s.sample_interval / s.dt <= kMaxStepCount)) {
     return RangeError("time.sample_interval", FormatNumber(s.sample_interval),
                       "[time.dt = " + FormatNumber(s.dt) + ", min(1e4, 1e15 time.dt = " +
-                      FormatNumber(kMaxStepCount * s.dt) + ")] s");
+                          FormatNumber(kMaxStepCount * s.dt) + ")] s");
   }
   if (s.snapshot_interval != 0 &&
       !(s.snapshot_interval >= s.dt && s.snapshot_interval / s.dt <= kMaxStepCount)) {
     return RangeError("output.snapshot_interval", FormatNumber(s.snapshot_interval),
                       "0 or [time.dt = " + FormatNumber(s.dt) + ", min(1e6, 1e15 time.dt = " +
-                      FormatNumber(kMaxStepCount * s.dt) + ")] s");
+                          FormatNumber(kMaxStepCount * s.dt) + ")] s");
   }
   if (s.explicit_particles.empty()) {
     // Settling steps, its energy checks every 0.01 s and from 0.05 s (engine/filling.cc).
@@ -512,30 +580,35 @@ Status ValidateScene(const Scene& s) {
     if (!(settle_steps <= kMaxStepCount)) {
       return RangeError("time.dt", FormatNumber(s.dt),
                         "[max(filling.settle_max_time, 0.05 s) / 1e15 = " +
-                        FormatNumber(std::max(s.settle_max_time, 0.05) / kMaxStepCount) +
-                        ", 0.01] s for a filled bed: settling would take " + FormatNumber(settle_steps) +
-                        " steps (at most 1e15)");
+                            FormatNumber(std::max(s.settle_max_time, 0.05) / kMaxStepCount) +
+                            ", 0.01] s for a filled bed: settling would take " +
+                            FormatNumber(settle_steps) + " steps (at most 1e15)");
     }
   }
   if (!((s.vibration_floor_transient + s.vibration_floor_time) / s.dt <= kMaxStepCount)) {
-    return RangeError("analysis.vibration_floor_time", FormatNumber(s.vibration_floor_time),
-                      "[0, 1e15 time.dt - analysis.vibration_floor_transient] s: the vibration floor probe would take " +
-                      FormatNumber((s.vibration_floor_transient + s.vibration_floor_time) / s.dt) + " steps");
+    return RangeError(
+        "analysis.vibration_floor_time", FormatNumber(s.vibration_floor_time),
+        "[0, 1e15 time.dt - analysis.vibration_floor_transient] s: the vibration floor probe would "
+        "take " +
+            FormatNumber((s.vibration_floor_transient + s.vibration_floor_time) / s.dt) + " steps");
   }
   if (s.vibration_amplitude > 0 && !(s.vibration_frequency * s.dt <= 0.05)) {
     return RangeError("vibration.frequency", FormatNumber(s.vibration_frequency),
                       "[0, 0.05/time.dt = " + FormatNumber(0.05 / s.dt) +
-                      "] Hz (at least 20 steps per vibration period)");
+                          "] Hz (at least 20 steps per vibration period)");
   }
-  const double drum_volume = std::numbers::pi * 0.25 * s.drum_diameter * s.drum_diameter * s.drum_length;
+  const double drum_volume =
+      std::numbers::pi * 0.25 * s.drum_diameter * s.drum_diameter * s.drum_length;
   const double particle_volume = std::numbers::pi * d * d * d / 6.0;
   if (s.explicit_particles.empty()) {
     const double fill = s.particle_count * particle_volume / drum_volume;
     if (!(fill <= kMaxFillFraction)) {
       return RangeError("particles.count", std::to_string(s.particle_count),
-                        "[1, " + std::to_string(static_cast<int64_t>(kMaxFillFraction * drum_volume / particle_volume)) +
-                        "] for this drum (fill fraction " + FormatNumber(fill) + " > " +
-                        FormatNumber(kMaxFillFraction) + ")");
+                        "[1, " +
+                            std::to_string(static_cast<int64_t>(kMaxFillFraction * drum_volume /
+                                                                particle_volume)) +
+                            "] for this drum (fill fraction " + FormatNumber(fill) + " > " +
+                            FormatNumber(kMaxFillFraction) + ")");
     }
   }
   // Explicit particles: inside the drum and not overlapping (refused, pair named).
@@ -551,7 +624,8 @@ Status ValidateScene(const Scene& s) {
     if (!(rho + r <= R + tolerance && std::abs(p.x) + r <= half_l + tolerance)) {
       return Status::InvalidArgument(
           "particles.explicit[" + std::to_string(i) + "].position: [" + FormatNumber(p.x) + ", " +
-          FormatNumber(p.y) + ", " + FormatNumber(p.z) + "] m puts the particle outside the drum; allowed "
+          FormatNumber(p.y) + ", " + FormatNumber(p.z) +
+          "] m puts the particle outside the drum; allowed "
           "sqrt(y^2+z^2) <= drum.diameter/2 - r and |x| <= drum.length/2 - r (to within 5% of d)");
     }
   }
@@ -630,8 +704,8 @@ Status CheckExplicitOverlaps(const Scene& s, int64_t* comparisons) {
     if (worst < ps.size()) {
       if (comparisons != nullptr) *comparisons = tests;
       return Status::InvalidArgument(
-          "particles.explicit[" + std::to_string(worst) + "] and particles.explicit[" + std::to_string(k) +
-          "] overlap by " + FormatNumber(-worst_gap) + " m; allowed at most " +
+          "particles.explicit[" + std::to_string(worst) + "] and particles.explicit[" +
+          std::to_string(k) + "] overlap by " + FormatNumber(-worst_gap) + " m; allowed at most " +
           FormatNumber(tolerance) + " m (5% of particles.diameter) at the start");
     }
     auto [it, inserted] = head.try_emplace(c, static_cast<int32_t>(k));

@@ -8,10 +8,9 @@
 #define DRUM_ENGINE_SCENE_H_
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "engine/bounded_json.h"
 #include "engine/status.h"
@@ -111,9 +110,9 @@ struct Scene {
   double sample_interval = 0.01;  // s
 
   // filling.*
-  double settle_max_time = 3.0;      // s of simulated settling before giving up
+  double settle_max_time = 3.0;               // s of simulated settling before giving up
   double settle_kinetic_per_particle = 1e-4;  // settled when K/N < this * m g d
-  bool settle_reuse = true;          // reuse a cached settled bed if one exists
+  bool settle_reuse = true;                   // reuse a cached settled bed if one exists
   // Degrees (like drum.omega_rpm, a non-SI unit named in the key): the settled bed is
   // turned rigidly by this angle about +x (the drum's sense of rotation) before the
   // rotating phase, as if the drum had carried it that far without an avalanche. It
@@ -127,7 +126,8 @@ struct Scene {
   double steady_window_end = 1.0;
   // Which statistic of K - K_rigid over the window is Delta K_min: "lowest" (the
   // single lowest sample), "gap_mean" or "gap_median" (of the minima between
-  // consecutive avalanches); docs/analysis.md "Delta K_min as the study defines it" (analysis::DeltaKMinDefinition).
+  // consecutive avalanches); docs/analysis.md "Delta K_min as the study defines it"
+  // (analysis::DeltaKMinDefinition).
   std::string delta_k_min_definition = "gap_mean";
   // The strict return test: a gap returns when K - K_rigid comes within this many
   // m g d of the vibration floor.
@@ -136,12 +136,12 @@ struct Scene {
   // resting drum under the run's forcing, for transient + time seconds, the mean
   // K - K_rigid over the last `time` seconds. time 0 (or no vibration): no probe,
   // floor 0.
-  double vibration_floor_time = 0.2;       // s
-  double vibration_floor_transient = 0.05; // s
+  double vibration_floor_time = 0.2;        // s
+  double vibration_floor_transient = 0.05;  // s
 
   // numerics.*
-  double skin_fraction = 0.1;        // Verlet skin / d
-  double max_energy_factor = 100;    // runaway when K exceeds this x the energy scale
+  double skin_fraction = 0.1;      // Verlet skin / d
+  double max_energy_factor = 100;  // runaway when K exceeds this x the energy scale
 
   // output.*
   double snapshot_interval = 0;  // s; 0 = no ParaView snapshots
@@ -150,10 +150,10 @@ struct Scene {
 
   // Derived quantities.
   double ParticleRadius() const { return 0.5 * particle_diameter; }
-  double ParticleMass() const;           // kg
-  double ParticleInertia() const;        // kg m^2, 2/5 m r^2
-  int64_t ParticleCount() const;         // explicit list size when given
-  double RunDuration() const;            // s of the rotating phase
+  double ParticleMass() const;     // kg
+  double ParticleInertia() const;  // kg m^2, 2/5 m r^2
+  int64_t ParticleCount() const;   // explicit list size when given
+  double RunDuration() const;      // s of the rotating phase
   double OmegaRpm() const;
   // Steps of the vibration floor probe (0 when there is none).
   int64_t VibrationProbeSteps() const;
@@ -167,7 +167,8 @@ Scene PaperScene();
 // Values quoted in messages are cut to ~200 bytes (engine/bounded_json.h).
 StatusOr<Scene> SceneFromJson(const nlohmann::json& j);
 // Text form: parsed with a nesting-depth limit (engine/bounded_json.h) first.
-StatusOr<Scene> SceneFromJsonText(const std::string& text, int max_json_depth = kDefaultMaxJsonDepth);
+StatusOr<Scene> SceneFromJsonText(const std::string& text,
+                                  int max_json_depth = kDefaultMaxJsonDepth);
 
 // The fully resolved scene as JSON (every key present).
 nlohmann::json SceneToJson(const Scene& scene);

@@ -1,8 +1,8 @@
 #include "engine/simulation.h"
 
 #include <chrono>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <string>
 
@@ -70,17 +70,25 @@ void Simulation::SelectKernels(const Scene& s) {
   const bool slide_p = s.sliding_friction_particle > 0, roll_p = s.rolling_friction_particle > 0;
   const bool slide_w = s.sliding_friction_wall > 0, roll_w = s.rolling_friction_wall > 0;
   const bool clip = s.clip_normal_force;
-#define DRUM_PICK(kernel, member, slide, roll, ...)                                       \
-  if (clip) {                                                                             \
-    if (slide && roll) member = &Simulation::kernel<true, true, true __VA_OPT__(,) __VA_ARGS__>;    \
-    else if (slide) member = &Simulation::kernel<true, false, true __VA_OPT__(,) __VA_ARGS__>;      \
-    else if (roll) member = &Simulation::kernel<false, true, true __VA_OPT__(,) __VA_ARGS__>;       \
-    else member = &Simulation::kernel<false, false, true __VA_OPT__(,) __VA_ARGS__>;                \
-  } else {                                                                                \
-    if (slide && roll) member = &Simulation::kernel<true, true, false __VA_OPT__(,) __VA_ARGS__>;   \
-    else if (slide) member = &Simulation::kernel<true, false, false __VA_OPT__(,) __VA_ARGS__>;     \
-    else if (roll) member = &Simulation::kernel<false, true, false __VA_OPT__(,) __VA_ARGS__>;      \
-    else member = &Simulation::kernel<false, false, false __VA_OPT__(,) __VA_ARGS__>;               \
+#define DRUM_PICK(kernel, member, slide, roll, ...)                                 \
+  if (clip) {                                                                       \
+    if (slide && roll)                                                              \
+      member = &Simulation::kernel<true, true, true __VA_OPT__(, ) __VA_ARGS__>;    \
+    else if (slide)                                                                 \
+      member = &Simulation::kernel<true, false, true __VA_OPT__(, ) __VA_ARGS__>;   \
+    else if (roll)                                                                  \
+      member = &Simulation::kernel<false, true, true __VA_OPT__(, ) __VA_ARGS__>;   \
+    else                                                                            \
+      member = &Simulation::kernel<false, false, true __VA_OPT__(, ) __VA_ARGS__>;  \
+  } else {                                                                          \
+    if (slide && roll)                                                              \
+      member = &Simulation::kernel<true, true, false __VA_OPT__(, ) __VA_ARGS__>;   \
+    else if (slide)                                                                 \
+      member = &Simulation::kernel<true, false, false __VA_OPT__(, ) __VA_ARGS__>;  \
+    else if (roll)                                                                  \
+      member = &Simulation::kernel<false, true, false __VA_OPT__(, ) __VA_ARGS__>;  \
+    else                                                                            \
+      member = &Simulation::kernel<false, false, false __VA_OPT__(, ) __VA_ARGS__>; \
   }
   DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p)
   if (s.wall_sliding_spring == WallSlidingSpring::kProjected) {
@@ -128,7 +136,8 @@ void Simulation::SortByCell() {
 std::string Simulation::SaveState() const {
   ByteWriter w;
   w.Put<uint64_t>(pos_.size());
-  for (const std::vector<Vec3>* v : {&pos_, &vel_, &omega_, &force_, &torque_, &pos_at_build_}) w.PutVector(*v);
+  for (const std::vector<Vec3>* v : {&pos_, &vel_, &omega_, &force_, &torque_, &pos_at_build_})
+    w.PutVector(*v);
   w.PutVector(neighbors_.row_start_);
   w.PutVector(neighbors_.neighbors_);
   w.PutVector(neighbors_.owner_);
@@ -181,7 +190,8 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   r.Get(&needs_build);
   const size_t pairs = list.neighbors_.size();
   bool consistent = r.ok() && r.at_end();
-  for (const std::vector<Vec3>* v : {&pos, &vel, &omega, &force, &torque, &at_build}) consistent &= v->size() == n;
+  for (const std::vector<Vec3>* v : {&pos, &vel, &omega, &force, &torque, &at_build})
+    consistent &= v->size() == n;
   consistent &= list.row_start_.empty()
                     ? pairs == 0
                     : list.row_start_.size() == n + 1 && list.row_start_.front() == 0 &&
@@ -251,8 +261,8 @@ Status Simulation::RebuildIfNeeded() {
 }
 
 // Two passes (peers/README.md: 24% faster than one): a branch-light sweep of
-// the Verlet list collects the pairs in contact and clears the history of pairs that just separated; the force
-// pass then runs only over contacts: gather (scalar), contact law over SoA
+// the Verlet list collects the pairs in contact and clears the history of pairs that just
+// separated; the force pass then runs only over contacts: gather (scalar), contact law over SoA
 // scratch (vectorised), scatter (scalar).
 template <bool kSliding, bool kRolling, bool kClip>
 void Simulation::PairForces() {
@@ -315,14 +325,30 @@ void Simulation::PairForces() {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
     const Vec3 dx = pos[i] - pos[j], dv = vel[i] - vel[j], wi = omega[i], wj = omega[j];
-    dxs[q] = dx.x; dys[q] = dx.y; dzs[q] = dx.z;
-    dvx[q] = dv.x; dvy[q] = dv.y; dvz[q] = dv.z;
+    dxs[q] = dx.x;
+    dys[q] = dx.y;
+    dzs[q] = dx.z;
+    dvx[q] = dv.x;
+    dvy[q] = dv.y;
+    dvz[q] = dv.z;
     if constexpr (kSliding || kRolling) {
-      wix[q] = wi.x; wiy[q] = wi.y; wiz[q] = wi.z;
-      wjx[q] = wj.x; wjy[q] = wj.y; wjz[q] = wj.z;
+      wix[q] = wi.x;
+      wiy[q] = wi.y;
+      wiz[q] = wi.z;
+      wjx[q] = wj.x;
+      wjy[q] = wj.y;
+      wjz[q] = wj.z;
     }
-    if constexpr (kSliding) { stx[q] = spring_t[k].x; sty[q] = spring_t[k].y; stz[q] = spring_t[k].z; }
-    if constexpr (kRolling) { srx[q] = spring_r[k].x; sry[q] = spring_r[k].y; srz[q] = spring_r[k].z; }
+    if constexpr (kSliding) {
+      stx[q] = spring_t[k].x;
+      sty[q] = spring_t[k].y;
+      stz[q] = spring_t[k].z;
+    }
+    if constexpr (kRolling) {
+      srx[q] = spring_r[k].x;
+      sry[q] = spring_r[k].y;
+      srz[q] = spring_r[k].z;
+    }
   }
   // Pass 2b: the contact law over contiguous SoA data (vectorised).
   const double radius = radius_, dt = dt_;
@@ -340,15 +366,29 @@ void Simulation::PairForces() {
     Vec3 v_rel{dvx[q], dvy[q], dvz[q]};
     if constexpr (kSliding || kRolling) v_rel -= lever * Cross(wi + wj, nrm);
     Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
-    const ContactForces f =
-        EvaluateContact<kSliding, kRolling, kClip>(cc, dt, nrm, delta, v_rel, wi - wj, lever, lever, &st, &sr);
-    fx[q] = f.force.x; fy[q] = f.force.y; fz[q] = f.force.z;
+    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+        cc, dt, nrm, delta, v_rel, wi - wj, lever, lever, &st, &sr);
+    fx[q] = f.force.x;
+    fy[q] = f.force.y;
+    fz[q] = f.force.z;
     if constexpr (kSliding || kRolling) {
-      tix[q] = f.torque_p.x; tiy[q] = f.torque_p.y; tiz[q] = f.torque_p.z;
-      tjx[q] = f.torque_i.x; tjy[q] = f.torque_i.y; tjz[q] = f.torque_i.z;
+      tix[q] = f.torque_p.x;
+      tiy[q] = f.torque_p.y;
+      tiz[q] = f.torque_p.z;
+      tjx[q] = f.torque_i.x;
+      tjy[q] = f.torque_i.y;
+      tjz[q] = f.torque_i.z;
     }
-    if constexpr (kSliding) { stx[q] = st.x; sty[q] = st.y; stz[q] = st.z; }
-    if constexpr (kRolling) { srx[q] = sr.x; sry[q] = sr.y; srz[q] = sr.z; }
+    if constexpr (kSliding) {
+      stx[q] = st.x;
+      sty[q] = st.y;
+      stz[q] = st.z;
+    }
+    if constexpr (kRolling) {
+      srx[q] = sr.x;
+      sry[q] = sr.y;
+      srz[q] = sr.z;
+    }
   }
   // Pass 2c: scalar scatter of forces, torques and springs.
   for (int64_t q = 0; q < count; ++q) {
@@ -370,8 +410,9 @@ void Simulation::PairForces() {
 void Simulation::ContactScratch::Resize(size_t n) {
   if (fx.size() >= n) return;
   n = n + n / 2 + 64;
-  for (auto* v : {&dx, &dy, &dz, &dvx, &dvy, &dvz, &wix, &wiy, &wiz, &wjx, &wjy, &wjz, &fx, &fy, &fz,
-                  &tix, &tiy, &tiz, &tjx, &tjy, &tjz, &stx, &sty, &stz, &srx, &sry, &srz, &delta}) {
+  for (auto* v :
+       {&dx, &dy,  &dz,  &dvx, &dvy, &dvz, &wix, &wiy, &wiz, &wjx, &wjy, &wjz, &fx,  &fy,
+        &fz, &tix, &tiy, &tiz, &tjx, &tjy, &tjz, &stx, &sty, &stz, &srx, &sry, &srz, &delta}) {
     v->resize(n);
   }
 }
@@ -413,12 +454,26 @@ void Simulation::WallForces() {
     const Vec3 w_rel = omega_[i] - Vec3{walls_.omega, 0, 0};
     const int64_t q = count++;
     wall_contact_slot_[q] = slot;
-    o.dx[q] = nrm.x; o.dy[q] = nrm.y; o.dz[q] = nrm.z;
+    o.dx[q] = nrm.x;
+    o.dy[q] = nrm.y;
+    o.dz[q] = nrm.z;
     o.delta[q] = delta;
-    o.dvx[q] = v_rel.x; o.dvy[q] = v_rel.y; o.dvz[q] = v_rel.z;
-    o.wix[q] = w_rel.x; o.wiy[q] = w_rel.y; o.wiz[q] = w_rel.z;
-    if constexpr (kSliding) { o.stx[q] = wall_sliding_[slot].x; o.sty[q] = wall_sliding_[slot].y; o.stz[q] = wall_sliding_[slot].z; }
-    if constexpr (kRolling) { o.srx[q] = wall_rolling_[slot].x; o.sry[q] = wall_rolling_[slot].y; o.srz[q] = wall_rolling_[slot].z; }
+    o.dvx[q] = v_rel.x;
+    o.dvy[q] = v_rel.y;
+    o.dvz[q] = v_rel.z;
+    o.wix[q] = w_rel.x;
+    o.wiy[q] = w_rel.y;
+    o.wiz[q] = w_rel.z;
+    if constexpr (kSliding) {
+      o.stx[q] = wall_sliding_[slot].x;
+      o.sty[q] = wall_sliding_[slot].y;
+      o.stz[q] = wall_sliding_[slot].z;
+    }
+    if constexpr (kRolling) {
+      o.srx[q] = wall_rolling_[slot].x;
+      o.sry[q] = wall_rolling_[slot].y;
+      o.srz[q] = wall_rolling_[slot].z;
+    }
   };
   for (int32_t i : wall_candidates_[kCylinder]) {
     const Vec3 p = pos_[i];
@@ -430,8 +485,10 @@ void Simulation::WallForces() {
     const double rho = std::sqrt(rho2);
     gather(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
   }
-  for (int32_t i : wall_candidates_[kLeftCap]) gather(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
-  for (int32_t i : wall_candidates_[kRightCap]) gather(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
+  for (int32_t i : wall_candidates_[kLeftCap])
+    gather(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
+  for (int32_t i : wall_candidates_[kRightCap])
+    gather(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
 
   const ContactCoefficients cc = params_.wall;
   const double dt = dt_;
@@ -463,11 +520,24 @@ void Simulation::WallForces() {
     const double delta = dl[q];
     Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
     const ContactForces f = EvaluateContact<kSliding, kRolling, kClip, kProjectSliding>(
-        cc, dt, nrm, delta, Vec3{vx[q], vy[q], vz[q]}, Vec3{wx[q], wy[q], wz[q]}, r - 0.5 * delta, 0.0, &st, &sr);
-    fx[q] = f.force.x; fy[q] = f.force.y; fz[q] = f.force.z;
-    tx[q] = f.torque_p.x; ty[q] = f.torque_p.y; tz[q] = f.torque_p.z;
-    if constexpr (kSliding) { stx[q] = st.x; sty[q] = st.y; stz[q] = st.z; }
-    if constexpr (kRolling) { srx[q] = sr.x; sry[q] = sr.y; srz[q] = sr.z; }
+        cc, dt, nrm, delta, Vec3{vx[q], vy[q], vz[q]}, Vec3{wx[q], wy[q], wz[q]}, r - 0.5 * delta,
+        0.0, &st, &sr);
+    fx[q] = f.force.x;
+    fy[q] = f.force.y;
+    fz[q] = f.force.z;
+    tx[q] = f.torque_p.x;
+    ty[q] = f.torque_p.y;
+    tz[q] = f.torque_p.z;
+    if constexpr (kSliding) {
+      stx[q] = st.x;
+      sty[q] = st.y;
+      stz[q] = st.z;
+    }
+    if constexpr (kRolling) {
+      srx[q] = sr.x;
+      sry[q] = sr.y;
+      srz[q] = sr.z;
+    }
   }
   for (int64_t q = 0; q < count; ++q) {
     const int slot = wall_contact_slot_[q];
@@ -559,7 +629,8 @@ ContactObservables Simulation::ComputeContactObservables() const {
     const double dist2 = Norm2(pos_[neighbors_.owner_[k]] - pos_[neighbors_.neighbors_[k]]);
     if (!(dist2 < d2)) continue;
     const double delta = d - std::sqrt(dist2);
-    out.elastic_energy += 0.5 * c.k_n * delta * delta + 0.5 * c.k_t * Norm2(neighbors_.sliding_spring_[k]) +
+    out.elastic_energy += 0.5 * c.k_n * delta * delta +
+                          0.5 * c.k_t * Norm2(neighbors_.sliding_spring_[k]) +
                           0.5 * c.k_r * Norm2(neighbors_.rolling_spring_[k]);
     ++out.pair_contacts;
   }
@@ -591,7 +662,7 @@ double Simulation::SurfaceAngle() const {
   const double gy = gravity_.y, gz = gravity_.z;
   const double gn = std::hypot(gy, gz);
   if (gn == 0 || pos_.size() < 3) return 0;
-  const double hy = -gz / gn, hz = gy / gn;  // horizontal unit vector
+  const double hy = -gz / gn, hz = gy / gn;   // horizontal unit vector
   const double uy = -gy / gn, uz = -gz / gn;  // up
   double mh = 0, mu = 0;
   for (const Vec3& p : pos_) {

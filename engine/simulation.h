@@ -127,7 +127,7 @@ class Simulation {
     std::vector<double> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
     std::vector<double> fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
     std::vector<double> stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
-    std::vector<double> delta;                          // m (wall contacts)
+    std::vector<double> delta;                         // m (wall contacts)
     void Resize(size_t n);
   } scratch_, wall_scratch_;
   std::vector<int32_t> wall_contact_slot_;  // scratch: slot of each wall contact

@@ -18,14 +18,14 @@ enum class StatusCode {
   kNotFound,            // unknown run or sweep id
   kFailedPrecondition,  // operation not allowed in the current state
   kAlreadyExists,
-  kResourceExhausted,   // queue full
-  kCancelled,           // run cancelled by a user
-  kDiverged,            // numerical blow-up: NaN, escape, runaway energy
-  kUnavailable,         // store busy, server draining
-  kDataLoss,            // corrupt store
+  kResourceExhausted,  // queue full
+  kCancelled,          // run cancelled by a user
+  kDiverged,           // numerical blow-up: NaN, escape, runaway energy
+  kUnavailable,        // store busy, server draining
+  kDataLoss,           // corrupt store
   kInternal,
-  kUnauthenticated,     // drumsimd --tokens: no valid token (server/auth.h)
-  kPermissionDenied,    // the caller's role or ownership does not allow the call
+  kUnauthenticated,   // drumsimd --tokens: no valid token (server/auth.h)
+  kPermissionDenied,  // the caller's role or ownership does not allow the call
 };
 
 class Status {
@@ -34,7 +34,9 @@ class Status {
   Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
 
   static Status Ok() { return Status(); }
-  static Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+  static Status InvalidArgument(std::string m) {
+    return {StatusCode::kInvalidArgument, std::move(m)};
+  }
   static Status NotFound(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
   static Status FailedPrecondition(std::string m) {
     return {StatusCode::kFailedPrecondition, std::move(m)};
@@ -74,19 +76,32 @@ inline std::string Status::ToString() const {
 
 inline const char* StatusCodeName(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return "OK";
-    case StatusCode::kInvalidArgument: return "INVALID_ARGUMENT";
-    case StatusCode::kNotFound: return "NOT_FOUND";
-    case StatusCode::kFailedPrecondition: return "FAILED_PRECONDITION";
-    case StatusCode::kAlreadyExists: return "ALREADY_EXISTS";
-    case StatusCode::kResourceExhausted: return "RESOURCE_EXHAUSTED";
-    case StatusCode::kCancelled: return "CANCELLED";
-    case StatusCode::kDiverged: return "DIVERGED";
-    case StatusCode::kUnavailable: return "UNAVAILABLE";
-    case StatusCode::kDataLoss: return "DATA_LOSS";
-    case StatusCode::kInternal: return "INTERNAL";
-    case StatusCode::kUnauthenticated: return "UNAUTHENTICATED";
-    case StatusCode::kPermissionDenied: return "PERMISSION_DENIED";
+    case StatusCode::kOk:
+      return "OK";
+    case StatusCode::kInvalidArgument:
+      return "INVALID_ARGUMENT";
+    case StatusCode::kNotFound:
+      return "NOT_FOUND";
+    case StatusCode::kFailedPrecondition:
+      return "FAILED_PRECONDITION";
+    case StatusCode::kAlreadyExists:
+      return "ALREADY_EXISTS";
+    case StatusCode::kResourceExhausted:
+      return "RESOURCE_EXHAUSTED";
+    case StatusCode::kCancelled:
+      return "CANCELLED";
+    case StatusCode::kDiverged:
+      return "DIVERGED";
+    case StatusCode::kUnavailable:
+      return "UNAVAILABLE";
+    case StatusCode::kDataLoss:
+      return "DATA_LOSS";
+    case StatusCode::kInternal:
+      return "INTERNAL";
+    case StatusCode::kUnauthenticated:
+      return "UNAUTHENTICATED";
+    case StatusCode::kPermissionDenied:
+      return "PERMISSION_DENIED";
   }
   return "UNKNOWN";
 }
@@ -114,9 +129,9 @@ class StatusOr {
 
 }  // namespace drum
 
-#define DRUM_RETURN_IF_ERROR(expr)        \
-  do {                                    \
-    ::drum::Status _drum_status = (expr); \
+#define DRUM_RETURN_IF_ERROR(expr)               \
+  do {                                           \
+    ::drum::Status _drum_status = (expr);        \
     if (!_drum_status.ok()) return _drum_status; \
   } while (0)
 

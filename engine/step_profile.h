@@ -18,9 +18,13 @@ struct StepProfile {
     return neighbor_search + pair_forces + wall_forces + integration + sampling;
   }
   void Add(const StepProfile& o) {
-    neighbor_search += o.neighbor_search; pair_forces += o.pair_forces;
-    wall_forces += o.wall_forces; integration += o.integration; sampling += o.sampling;
-    steps += o.steps; rebuilds += o.rebuilds;
+    neighbor_search += o.neighbor_search;
+    pair_forces += o.pair_forces;
+    wall_forces += o.wall_forces;
+    integration += o.integration;
+    sampling += o.sampling;
+    steps += o.steps;
+    rebuilds += o.rebuilds;
   }
 };
 

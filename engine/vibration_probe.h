@@ -27,15 +27,15 @@
 namespace drum::engine {
 
 struct VibrationResponse {
-  double frequency = 0;        // Hz, vibration.frequency
-  double amplitude = 0;        // m, vibration.amplitude
-  double wall_speed = 0;       // m/s, 2 pi f A: the walls' peak axial speed
-  double mean_excess = 0;      // J, mean of K_translational - K_rigid over the measuring time
+  double frequency = 0;    // Hz, vibration.frequency
+  double amplitude = 0;    // m, vibration.amplitude
+  double wall_speed = 0;   // m/s, 2 pi f A: the walls' peak axial speed
+  double mean_excess = 0;  // J, mean of K_translational - K_rigid over the measuring time
   // J, M (2 pi f A)^2 / 4: the mean kinetic energy of a bed of mass M that
   // follows the walls' axial motion rigidly.
   double rigid_following = 0;
-  double ratio = 0;            // mean_excess / rigid_following; NaN when A or f is 0
-  int64_t steps = 0;           // steps simulated (transient included)
+  double ratio = 0;   // mean_excess / rigid_following; NaN when A or f is 0
+  int64_t steps = 0;  // steps simulated (transient included)
   double wall_seconds = 0;
 };
 
@@ -45,7 +45,8 @@ struct VibrationResponse {
 // DIVERGED (with the reason) when the probe's bed blows up, CANCELLED when
 // *cancel becomes true (polled every step), INVALID_ARGUMENT for a bed of the
 // wrong size.
-StatusOr<VibrationResponse> MeasureVibrationResponse(const Scene& scene, const std::vector<ParticleState>& bed,
+StatusOr<VibrationResponse> MeasureVibrationResponse(const Scene& scene,
+                                                     const std::vector<ParticleState>& bed,
                                                      const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace drum::engine

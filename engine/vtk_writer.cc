@@ -14,18 +14,28 @@ Status VtkSeriesWriter::Write(double time, double radius, const std::vector<Part
   std::ofstream out(dir_ + "/" + name);
   if (!out) return Status::Unavailable("cannot write " + dir_ + "/" + name);
   out.precision(9);
-  out << "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
-      << "<PolyData><Piece NumberOfPoints=\"" << ps.size() << "\" NumberOfVerts=\"" << ps.size() << "\" NumberOfLines=\"0\" "
-      << "NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-  for (const auto& p : ps) out << p.position.x << ' ' << p.position.y << ' ' << p.position.z << '\n';
+  out << "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" "
+         "byte_order=\"LittleEndian\">\n"
+      << "<PolyData><Piece NumberOfPoints=\"" << ps.size() << "\" NumberOfVerts=\"" << ps.size()
+      << "\" NumberOfLines=\"0\" "
+      << "NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n<Points><DataArray type=\"Float64\" "
+         "NumberOfComponents=\"3\" format=\"ascii\">\n";
+  for (const auto& p : ps)
+    out << p.position.x << ' ' << p.position.y << ' ' << p.position.z << '\n';
   out << "</DataArray></Points>\n<PointData Scalars=\"radius\" Vectors=\"velocity\">\n"
       << "<DataArray type=\"Float64\" Name=\"radius\" format=\"ascii\">\n";
   for (size_t i = 0; i < ps.size(); ++i) out << radius << '\n';
-  out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"velocity\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-  for (const auto& p : ps) out << p.velocity.x << ' ' << p.velocity.y << ' ' << p.velocity.z << '\n';
-  out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"angular_velocity\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-  for (const auto& p : ps) out << p.angular_velocity.x << ' ' << p.angular_velocity.y << ' ' << p.angular_velocity.z << '\n';
-  out << "</DataArray>\n</PointData>\n<Verts><DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n";
+  out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"velocity\" NumberOfComponents=\"3\" "
+         "format=\"ascii\">\n";
+  for (const auto& p : ps)
+    out << p.velocity.x << ' ' << p.velocity.y << ' ' << p.velocity.z << '\n';
+  out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"angular_velocity\" "
+         "NumberOfComponents=\"3\" format=\"ascii\">\n";
+  for (const auto& p : ps)
+    out << p.angular_velocity.x << ' ' << p.angular_velocity.y << ' ' << p.angular_velocity.z
+        << '\n';
+  out << "</DataArray>\n</PointData>\n<Verts><DataArray type=\"Int64\" Name=\"connectivity\" "
+         "format=\"ascii\">\n";
   for (size_t i = 0; i < ps.size(); ++i) out << i << '\n';
   out << "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
   for (size_t i = 0; i < ps.size(); ++i) out << i + 1 << '\n';

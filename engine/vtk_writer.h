@@ -25,7 +25,9 @@ class VtkSeriesWriter {
   // The series so far (time s, file name), for a checkpoint; Resume continues
   // a series that a checkpointed run had started (no file is rewritten).
   const std::vector<std::pair<double, std::string>>& entries() const { return entries_; }
-  void Resume(std::vector<std::pair<double, std::string>> entries) { entries_ = std::move(entries); }
+  void Resume(std::vector<std::pair<double, std::string>> entries) {
+    entries_ = std::move(entries);
+  }
 
  private:
   std::string dir_;

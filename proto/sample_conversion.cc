@@ -23,7 +23,8 @@ const std::vector<std::pair<const engine::SampleField*, const FieldDescriptor*>>
     const Descriptor* d = drum::v1::Sample::descriptor();
     for (const engine::SampleField& f : engine::kSampleFields) {
       const FieldDescriptor* p = d->FindFieldByName(std::string(f.name));
-      const auto want = f.is_integer() ? FieldDescriptor::CPPTYPE_INT64 : FieldDescriptor::CPPTYPE_DOUBLE;
+      const auto want =
+          f.is_integer() ? FieldDescriptor::CPPTYPE_INT64 : FieldDescriptor::CPPTYPE_DOUBLE;
       if (p != nullptr && (p->cpp_type() != want || p->is_repeated())) p = nullptr;
       out.emplace_back(&f, p);
     }
@@ -58,7 +59,8 @@ engine::Sample SampleFromProto(const drum::v1::Sample& m) {
     if (f->is_integer()) {
       s.*f->int_member = r->GetInt64(m, p);
     } else {
-      s.*f->double_member = p->has_presence() && !r->HasField(m, p) ? engine::kAbsent : r->GetDouble(m, p);
+      s.*f->double_member =
+          p->has_presence() && !r->HasField(m, p) ? engine::kAbsent : r->GetDouble(m, p);
     }
   }
   return s;
@@ -67,14 +69,16 @@ engine::Sample SampleFromProto(const drum::v1::Sample& m) {
 Status CheckSampleProtoMatchesFieldTable() {
   for (const auto& [f, p] : FieldMap()) {
     if (p == nullptr) {
-      return Status::Internal("drum.v1.Sample has no " + std::string(f->is_integer() ? "int64" : "double") +
-                              " field " + std::string(f->name));
+      return Status::Internal("drum.v1.Sample has no " +
+                              std::string(f->is_integer() ? "int64" : "double") + " field " +
+                              std::string(f->name));
     }
   }
   const Descriptor* d = drum::v1::Sample::descriptor();
   if (static_cast<size_t>(d->field_count()) != engine::kSampleFields.size()) {
     return Status::Internal("drum.v1.Sample has " + std::to_string(d->field_count()) +
-                            " fields, the engine's table " + std::to_string(engine::kSampleFields.size()));
+                            " fields, the engine's table " +
+                            std::to_string(engine::kSampleFields.size()));
   }
   return Status::Ok();
 }

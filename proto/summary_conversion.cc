@@ -60,12 +60,14 @@ drum::v1::RunSummary SummaryToProto(const engine::Scene& scene, const engine::Ru
   for (const std::string& w : s.warnings) out.add_warnings(w);
   out.set_resumed_from_step(s.resumed_from_step);
   out.set_build_version(engine::BuildVersion());
-  out.set_build_id(engine::BuildIdentity());  // version + executable hash: equal ids give equal results
+  out.set_build_id(
+      engine::BuildIdentity());  // version + executable hash: equal ids give equal results
   out.set_seed(scene.seed);
   const int64_t n = scene.ParticleCount();
   out.set_particles(n);
   out.set_particle_steps_per_cpu_second(
-      s.cpu_seconds > 0 ? static_cast<double>(n) * static_cast<double>(s.steps) / s.cpu_seconds : 0.0);
+      s.cpu_seconds > 0 ? static_cast<double>(n) * static_cast<double>(s.steps) / s.cpu_seconds
+                        : 0.0);
   out.set_neighbor_rebuilds(s.profile.rebuilds);
   const double steps = std::max<double>(1, static_cast<double>(s.profile.steps));
   auto ns = [&](double seconds) { return 1e9 * seconds / steps / static_cast<double>(n); };
@@ -80,18 +82,22 @@ drum::v1::RunSummary SummaryToProto(const engine::Scene& scene, const engine::Ru
     out.set_regime(analysis::RegimeName(a.regime));
     out.set_avalanche_count(a.avalanche_count);
     set_finite(true, a.mean_avalanche_period, [&](double v) { out.set_mean_avalanche_period(v); });
-    set_finite(a.angles_valid, a.surface_angle_before, [&](double v) { out.set_surface_angle_before(v); });
-    set_finite(a.angles_valid, a.surface_angle_after, [&](double v) { out.set_surface_angle_after(v); });
+    set_finite(a.angles_valid, a.surface_angle_before,
+               [&](double v) { out.set_surface_angle_before(v); });
+    set_finite(a.angles_valid, a.surface_angle_after,
+               [&](double v) { out.set_surface_angle_after(v); });
     set_finite(true, a.delta_k_min_lowest, [&](double v) { out.set_delta_k_min_lowest(v); });
     set_finite(true, a.delta_k_min_gap_mean, [&](double v) { out.set_delta_k_min_gap_mean(v); });
-    set_finite(true, a.delta_k_min_gap_median, [&](double v) { out.set_delta_k_min_gap_median(v); });
+    set_finite(true, a.delta_k_min_gap_median,
+               [&](double v) { out.set_delta_k_min_gap_median(v); });
     out.set_delta_k_min_definition(s.delta_k_min_definition);
     out.set_regime_strict(analysis::RegimeName(a.regime_strict));
     out.set_gaps(a.gaps);
     out.set_gaps_returned(a.gaps_returned);
     out.set_gaps_returned_strict(a.gaps_returned_strict);
   }
-  set_finite(s.vibration_floor_measured, s.vibration_floor, [&](double v) { out.set_vibration_floor(v); });
+  set_finite(s.vibration_floor_measured, s.vibration_floor,
+             [&](double v) { out.set_vibration_floor(v); });
   set_finite(s.vibration_floor_measured, s.vibration_response_ratio,
              [&](double v) { out.set_vibration_response_ratio(v); });
   out.set_vibration_probe_steps(s.vibration_probe_steps);
@@ -111,7 +117,9 @@ nlohmann::json SummaryToJson(const drum::v1::RunSummary& summary) {
   return j;
 }
 
-std::string SummaryToJsonText(const drum::v1::RunSummary& summary) { return SummaryToJson(summary).dump(); }
+std::string SummaryToJsonText(const drum::v1::RunSummary& summary) {
+  return SummaryToJson(summary).dump();
+}
 
 Status SummaryFromJson(const std::string& text, drum::v1::RunSummary* out) {
   out->Clear();

@@ -68,7 +68,8 @@ void RemoveStaleCheckpoints(storage::RunStore* store, const std::string& dir) {
   for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
     const std::filesystem::path& p = entry.path();
     if (p.extension() != ".ckpt" && p.extension() != ".tmp") continue;
-    const std::string id = p.stem().extension() == ".ckpt" ? p.stem().stem().string() : p.stem().string();
+    const std::string id =
+        p.stem().extension() == ".ckpt" ? p.stem().stem().string() : p.stem().string();
     StatusOr<storage::RunRecord> run = store->GetRun(id);
     if (p.extension() == ".ckpt" && run.ok() && run->state == storage::RunState::kQueued) continue;
     std::error_code rm;
@@ -217,15 +218,17 @@ int RunDaemon(const DaemonConfig& config) {
   // Engines run in worker processes that reach the daemon on a private unix
   // socket (server/worker_main.h); a crash of one ends only its run.
   WorkerSessions worker_sessions;
-  RunExecutor* pool_for_workers = nullptr;  // set once the executor exists, before any worker starts
+  RunExecutor* pool_for_workers =
+      nullptr;  // set once the executor exists, before any worker starts
   WorkerService worker_service(&worker_sessions, [&pool_for_workers](const std::string& id) {
     if (pool_for_workers != nullptr) pool_for_workers->Cancel(id);
   });
   PrivateDir private_dir;
   const std::string worker_binary = SelfExecutable();
   if (private_dir.path().empty() || worker_binary.empty()) {
-    spdlog::critical("cannot prepare the worker processes (a private directory under {}, /proc/self/exe)",
-                     std::filesystem::temp_directory_path().string());
+    spdlog::critical(
+        "cannot prepare the worker processes (a private directory under {}, /proc/self/exe)",
+        std::filesystem::temp_directory_path().string());
     return 1;
   }
   const std::string worker_address = "unix:" + private_dir.path() + "/worker.sock";
@@ -243,9 +246,9 @@ int RunDaemon(const DaemonConfig& config) {
   builder.RegisterService(&health_service);
   builder.RegisterService(&worker_service);
   // Malformed requests: INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
-  builder.experimental().SetInterceptorCreators(
-      RequestInterceptors({drum::v1::DrumService::service_full_name(), drum::v1::WorkerService::service_full_name(),
-                           grpc::health::v1::Health::service_full_name()}));
+  builder.experimental().SetInterceptorCreators(RequestInterceptors(
+      {drum::v1::DrumService::service_full_name(), drum::v1::WorkerService::service_full_name(),
+       grpc::health::v1::Health::service_full_name()}));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   const bool unix_socket = IsUnixAddress(config.listen);
   if (!server || (port == 0 && !unix_socket)) {
@@ -306,15 +309,17 @@ int RunDaemon(const DaemonConfig& config) {
     return 1;
   }
   for (const std::string& id : requeued->requeued) {
-    spdlog::info("run {} QUEUED (requeued: the daemon stopped while it ran; it continues from its last "
-                 "checkpoint, if any, else from the beginning)", id);
+    spdlog::info(
+        "run {} QUEUED (requeued: the daemon stopped while it ran; it continues from its last "
+        "checkpoint, if any, else from the beginning)",
+        id);
   }
   for (const std::string& id : requeued->cancelled) {
     spdlog::info("run {} CANCELLED (its cancel was requested before the daemon stopped)", id);
   }
   for (const std::string& id : requeued->failed) {
-    spdlog::warn("run {} FAILED: the daemon stopped {} times while it ran (--max-interruptions)", id,
-                 config.max_interruptions);
+    spdlog::warn("run {} FAILED: the daemon stopped {} times while it ran (--max-interruptions)",
+                 id, config.max_interruptions);
   }
   RemoveStaleCheckpoints(store.get(), config.checkpoints);
   std::error_code ec;
@@ -376,14 +381,17 @@ int RunDaemon(const DaemonConfig& config) {
     service.Attach(store.get(), &hub, slurm_executor.get(), &sweeps, &sweep_watch);
     sweeps.Start();
     slurm_executor->Start(*requeued);
-    spdlog::info("executor slurm: jobs call back on {}, shared directory {}", so.advertise, so.shared_dir);
+    spdlog::info("executor slurm: jobs call back on {}, shared directory {}", so.advertise,
+                 so.shared_dir);
   } else {
     // Runs a Slurm daemon left pending on this store have no job any more.
     StatusOr<std::vector<storage::RunRecord>> in_slurm = store->ListSlurmRuns();
-    for (const storage::RunRecord& r : in_slurm.ok() ? *in_slurm : std::vector<storage::RunRecord>()) {
+    for (const storage::RunRecord& r :
+         in_slurm.ok() ? *in_slurm : std::vector<storage::RunRecord>()) {
       if (store->EndSlurmJob(r.id, false, "", 0).ok()) {
-        spdlog::warn("run {}: forgot its Slurm job {} (executor local; the job is not cancelled here)", r.id,
-                     r.slurm_job_id);
+        spdlog::warn(
+            "run {}: forgot its Slurm job {} (executor local; the job is not cancelled here)", r.id,
+            r.slurm_job_id);
       }
     }
     pool_for_workers = &pool;
@@ -392,11 +400,12 @@ int RunDaemon(const DaemonConfig& config) {
     pool.Start();
   }
   set_health(true);
-  spdlog::info("SERVING: store {}, {} {}, queue limit {}, bed cache {}, snapshots {}, "
-               "checkpoints {} (every {} s)",
-               config.store, slurm ? "executor" : std::to_string(config.workers), slurm ? "slurm" : "workers",
-               config.queue_limit, pool_options.bed_cache_dir, config.snapshots, config.checkpoints,
-               config.checkpoint_interval);
+  spdlog::info(
+      "SERVING: store {}, {} {}, queue limit {}, bed cache {}, snapshots {}, "
+      "checkpoints {} (every {} s)",
+      config.store, slurm ? "executor" : std::to_string(config.workers),
+      slurm ? "slurm" : "workers", config.queue_limit, pool_options.bed_cache_dir, config.snapshots,
+      config.checkpoints, config.checkpoint_interval);
 
   const sigset_t signals = DrainSignals();
   int sig = 0;
@@ -408,7 +417,8 @@ int RunDaemon(const DaemonConfig& config) {
   if (config.drain_grace_ms > 0) {
     // Load balancers and health watchers see NOT_SERVING (new runs are already
     // refused) while the engines still run; then they checkpoint and stop.
-    spdlog::info("draining: NOT_SERVING for {} ms before stopping the engines", config.drain_grace_ms);
+    spdlog::info("draining: NOT_SERVING for {} ms before stopping the engines",
+                 config.drain_grace_ms);
     std::this_thread::sleep_for(std::chrono::milliseconds(config.drain_grace_ms));
   }
   hub.Shutdown();

@@ -1,7 +1,5 @@
 #include "server/daemon_config.h"
 
-#include "engine/run_driver.h"
-
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
@@ -12,6 +10,8 @@
 #include <fstream>
 #include <sstream>
 #include <thread>
+
+#include "engine/run_driver.h"
 
 namespace drum::server {
 
@@ -264,12 +264,14 @@ Status ValidateConfig(const DaemonConfig& c) {
                                    " is out of range; allowed >= 0");
   }
   if (c.max_streams_per_client < 0 || c.max_streams_per_client > 100000) {
-    return Status::InvalidArgument("max_streams_per_client: " + std::to_string(c.max_streams_per_client) +
-                                   " is out of range; allowed [0, 100000] (0 = no limit)");
+    return Status::InvalidArgument(
+        "max_streams_per_client: " + std::to_string(c.max_streams_per_client) +
+        " is out of range; allowed [0, 100000] (0 = no limit)");
   }
   if (!(c.checkpoint_interval >= 0)) {
-    return Status::InvalidArgument("checkpoint_interval: " + std::to_string(c.checkpoint_interval) +
-                                   " s is out of range; allowed >= 0 (0 = checkpoint only at a drain)");
+    return Status::InvalidArgument(
+        "checkpoint_interval: " + std::to_string(c.checkpoint_interval) +
+        " s is out of range; allowed >= 0 (0 = checkpoint only at a drain)");
   }
   if (c.max_interruptions < 0) {
     return Status::InvalidArgument("max_interruptions: " + std::to_string(c.max_interruptions) +
@@ -282,22 +284,26 @@ Status ValidateConfig(const DaemonConfig& c) {
   if (c.executor == "slurm") {
     if (c.shared_dir.empty()) {
       return Status::InvalidArgument(
-          "shared_dir: required with executor slurm (--shared-dir DIR: a directory the compute nodes "
+          "shared_dir: required with executor slurm (--shared-dir DIR: a directory the compute "
+          "nodes "
           "see at the same path, for beds, checkpoints and the jobs' secrets)");
     }
     if (c.advertise.empty() && !IsLoopbackAddress(c.listen)) {
-      return Status::InvalidArgument("advertise: required with executor slurm when listen (" + c.listen +
-                                     ") is not a loopback address (--advertise HOST:PORT: the address "
-                                     "the jobs call back on)");
+      return Status::InvalidArgument(
+          "advertise: required with executor slurm when listen (" + c.listen +
+          ") is not a loopback address (--advertise HOST:PORT: the address "
+          "the jobs call back on)");
     }
   }
   if (c.slurm_max_concurrent < 0 || c.slurm_max_concurrent > 1000000) {
-    return Status::InvalidArgument("slurm_max_concurrent: " + std::to_string(c.slurm_max_concurrent) +
-                                   " is out of range; allowed [0, 1000000] (0 = no limit)");
+    return Status::InvalidArgument(
+        "slurm_max_concurrent: " + std::to_string(c.slurm_max_concurrent) +
+        " is out of range; allowed [0, 1000000] (0 = no limit)");
   }
   if (c.slurm_time_minutes < 0 || c.slurm_time_minutes > 525600) {
-    return Status::InvalidArgument("slurm_time: " + std::to_string(c.slurm_time_minutes) +
-                                   " minutes is out of range; allowed [0, 525600] (0 = from the run's cost)");
+    return Status::InvalidArgument(
+        "slurm_time: " + std::to_string(c.slurm_time_minutes) +
+        " minutes is out of range; allowed [0, 525600] (0 = from the run's cost)");
   }
   if (!(c.slurm_poll_interval >= 0.1 && c.slurm_poll_interval <= 3600)) {
     return Status::InvalidArgument("slurm_poll_interval: " + std::to_string(c.slurm_poll_interval) +
@@ -367,10 +373,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       "--drain-grace-ms", flags.drain_grace_ms,
       "at SIGTERM, report NOT_SERVING (and refuse new runs) this long before stopping the "
       "engines, so load balancers move away first (default 0)");
-  auto* max_streams = app.add_option(
-      "--max-streams-per-client", flags.max_streams_per_client,
-      "open WatchRun, WatchSweep and health Watch streams one client (user, or host) may hold at once; "
-      "0 = no limit (default 256)");
+  auto* max_streams = app.add_option("--max-streams-per-client", flags.max_streams_per_client,
+                                     "open WatchRun, WatchSweep and health Watch streams one "
+                                     "client (user, or host) may hold at once; "
+                                     "0 = no limit (default 256)");
   auto* port_file =
       app.add_option("--port-file", flags.port_file,
                      "write the bound port to this file once listening (with --listen HOST:0)");
@@ -387,25 +393,30 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* insecure = app.add_flag(
       "--insecure", flags.insecure,
       "allow listening on a non-loopback TCP address without TLS and tokens (logs a warning)");
-  auto* executor = app.add_option("--executor", flags.executor,
-                                  "where runs execute: local (worker processes here, default) or slurm "
-                                  "(one sbatch job per run)");
-  auto* advertise = app.add_option("--advertise", flags.advertise,
-                                   "with --executor slurm: HOST:PORT the jobs call back on (default: --listen, "
-                                   "only if loopback)");
-  auto* shared_dir = app.add_option("--shared-dir", flags.shared_dir,
-                                    "with --executor slurm: directory shared with the compute nodes (beds, "
-                                    "checkpoints, snapshots, secrets, job logs)");
-  auto* slurm_partition = app.add_option("--slurm-partition", flags.slurm_partition, "sbatch --partition");
+  auto* executor =
+      app.add_option("--executor", flags.executor,
+                     "where runs execute: local (worker processes here, default) or slurm "
+                     "(one sbatch job per run)");
+  auto* advertise =
+      app.add_option("--advertise", flags.advertise,
+                     "with --executor slurm: HOST:PORT the jobs call back on (default: --listen, "
+                     "only if loopback)");
+  auto* shared_dir =
+      app.add_option("--shared-dir", flags.shared_dir,
+                     "with --executor slurm: directory shared with the compute nodes (beds, "
+                     "checkpoints, snapshots, secrets, job logs)");
+  auto* slurm_partition =
+      app.add_option("--slurm-partition", flags.slurm_partition, "sbatch --partition");
   auto* slurm_account = app.add_option("--slurm-account", flags.slurm_account, "sbatch --account");
-  auto* slurm_max_concurrent = app.add_option(
-      "--slurm-max-concurrent", flags.slurm_max_concurrent,
-      "runs in Slurm (pending or running) at once (default 0 = no limit)");
+  auto* slurm_max_concurrent =
+      app.add_option("--slurm-max-concurrent", flags.slurm_max_concurrent,
+                     "runs in Slurm (pending or running) at once (default 0 = no limit)");
   auto* slurm_extra_args = app.add_option("--slurm-extra-args", flags.slurm_extra_args,
                                           "more sbatch arguments, split on whitespace");
-  auto* slurm_time = app.add_option("--slurm-time", flags.slurm_time_minutes,
-                                    "sbatch --time in minutes (default 0: 3 x the run's particle-steps at "
-                                    "1e7 per second, at least 5)");
+  auto* slurm_time =
+      app.add_option("--slurm-time", flags.slurm_time_minutes,
+                     "sbatch --time in minutes (default 0: 3 x the run's particle-steps at "
+                     "1e7 per second, at least 5)");
   auto* slurm_poll = app.add_option("--slurm-poll-interval", flags.slurm_poll_interval,
                                     "seconds between squeue calls (default 5)");
   app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");

@@ -40,10 +40,11 @@ struct DaemonConfig {
                             // "" = "snapshots" next to the store
   std::string checkpoints;  // engine checkpoints of running runs, <dir>/<run id>.ckpt;
                             // "" = "checkpoints" next to the store
-  double checkpoint_interval = 60;  // wall s between a run's periodic checkpoints; 0 = only at drain
+  double checkpoint_interval =
+      60;                     // wall s between a run's periodic checkpoints; 0 = only at drain
   int max_interruptions = 3;  // a run RUNNING at this many daemon crashes is FAILED; 0 = no limit
   bool reuse_results = true;  // a run identical to a computed SUCCEEDED one takes its result
-  bool reflection = false;  // serve grpc.reflection.v1alpha
+  bool reflection = false;    // serve grpc.reflection.v1alpha
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   double drain_timeout = 5;        // s: in-flight calls get this long on shutdown
   int64_t startup_delay_ms = 0;    // wait before opening the store (tests observe NOT_SERVING)

@@ -10,12 +10,12 @@ namespace {
 
 // One limit: its config key / flag, where it lives, its allowed minimum and maximum.
 struct LimitKey {
-  const char* key;   // config key; the flag is "--" + key with '-' for '_'
+  const char* key;  // config key; the flag is "--" + key with '-' for '_'
   const char* help;
   int64_t min, max;
-  int64_t DaemonLimits::*plain = nullptr;            // max_request_bytes
-  int64_t engine::CostLimits::*cost = nullptr;       // the int64 cost limits
-  bool is_depth = false;                             // CostLimits::max_json_depth (int)
+  int64_t DaemonLimits::*plain = nullptr;       // max_request_bytes
+  int64_t engine::CostLimits::*cost = nullptr;  // the int64 cost limits
+  bool is_depth = false;                        // CostLimits::max_json_depth (int)
 };
 
 const std::vector<LimitKey>& LimitKeys() {
@@ -30,7 +30,8 @@ const std::vector<LimitKey>& LimitKeys() {
        INT64_MAX, nullptr, &engine::CostLimits::max_grid_bytes},
       {"max_explicit_particles", "particles.explicit entries of one scene (default 1000000)", 1,
        INT64_MAX, nullptr, &engine::CostLimits::max_explicit_particles},
-      {"max_json_depth", "nesting depth of scene_json (default 64)", 4, 1000, nullptr, nullptr, true},
+      {"max_json_depth", "nesting depth of scene_json (default 64)", 4, 1000, nullptr, nullptr,
+       true},
       {"max_request_bytes", "bytes of one request message (default 16777216 = 16 MiB)", 1024,
        INT32_MAX, &DaemonLimits::max_request_bytes},
   };
@@ -44,9 +45,12 @@ int64_t Get(const LimitKey& k, const DaemonLimits& l) {
 }
 
 void Set(const LimitKey& k, int64_t v, DaemonLimits* l) {
-  if (k.plain) l->*k.plain = v;
-  else if (k.cost) l->cost.*k.cost = v;
-  else l->cost.max_json_depth = static_cast<int>(v);
+  if (k.plain)
+    l->*k.plain = v;
+  else if (k.cost)
+    l->cost.*k.cost = v;
+  else
+    l->cost.max_json_depth = static_cast<int>(v);
 }
 
 std::string FlagOf(const LimitKey& k) {
@@ -60,7 +64,8 @@ std::string FlagOf(const LimitKey& k) {
 // An integral value given as an integer or as a number such as 1e13; false when
 // it is not integral or does not fit an int64.
 bool ToInt64(double v, int64_t* out) {
-  if (!(v >= -9.2e18 && v <= 9.2e18) || v != static_cast<double>(static_cast<int64_t>(v))) return false;
+  if (!(v >= -9.2e18 && v <= 9.2e18) || v != static_cast<double>(static_cast<int64_t>(v)))
+    return false;
   *out = static_cast<int64_t>(v);
   return true;
 }
@@ -75,7 +80,8 @@ void LimitFlags::Add(CLI::App* app) {
         [this, &k](const double& v) {
           int64_t n = 0;
           if (!ToInt64(v, &n)) {
-            throw CLI::ValidationError(FlagOf(k), "expected an integer, got " + engine::FormatNumber(v));
+            throw CLI::ValidationError(FlagOf(k),
+                                       "expected an integer, got " + engine::FormatNumber(v));
           }
           Set(k, n, &flags_);
         },
@@ -96,8 +102,8 @@ bool ApplyLimitConfigKey(const std::string& key, const nlohmann::json& v, Daemon
     if (key != k.key) continue;
     int64_t n = 0;
     const bool ok = v.is_number_integer() && !v.is_number_unsigned() ? (n = v.get<int64_t>(), true)
-                    : v.is_number()                                 ? ToInt64(v.get<double>(), &n)
-                                                                    : false;
+                    : v.is_number()                                  ? ToInt64(v.get<double>(), &n)
+                                                                     : false;
     if (!ok) {
       *status = Status::InvalidArgument("config key \"" + key + "\": expected an integer, got " +
                                         engine::EchoJson(v));

@@ -94,7 +94,8 @@ class RefusedWatch final : public grpc::ServerWriteReactor<HealthCheckResponse> 
 
 }  // namespace
 
-HealthService::HealthService(const std::vector<std::string>& services, Options options) : options_(options) {
+HealthService::HealthService(const std::vector<std::string>& services, Options options)
+    : options_(options) {
   status_[""] = HealthCheckResponse::NOT_SERVING;
   for (const std::string& s : services) status_[s] = HealthCheckResponse::NOT_SERVING;
 }
@@ -138,7 +139,8 @@ void HealthService::Unregister(Watcher* watcher) {
 }
 
 grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* context,
-                                               const HealthCheckRequest* request, HealthCheckResponse* response) {
+                                               const HealthCheckRequest* request,
+                                               HealthCheckResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Check");
   if (!caller.ok()) {
@@ -157,23 +159,26 @@ grpc::ServerUnaryReactor* HealthService::Check(grpc::CallbackServerContext* cont
   return reactor;
 }
 
-grpc::ServerWriteReactor<HealthCheckResponse>* HealthService::Watch(grpc::CallbackServerContext* context,
-                                                                    const HealthCheckRequest* request) {
+grpc::ServerWriteReactor<HealthCheckResponse>* HealthService::Watch(
+    grpc::CallbackServerContext* context, const HealthCheckRequest* request) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "Health/Watch");
   if (!caller.ok()) return new RefusedWatch(ToGrpcStatus(caller.status()));
   StreamQuota::Ticket ticket;
   if (options_.quota != nullptr) {
-    StatusOr<StreamQuota::Ticket> got = options_.quota->Acquire(StreamQuota::ClientOf(*context, caller->name));
+    StatusOr<StreamQuota::Ticket> got =
+        options_.quota->Acquire(StreamQuota::ClientOf(*context, caller->name));
     if (!got.ok()) {
-      return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, got.status().message()));
+      return new RefusedWatch(
+          grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, got.status().message()));
     }
     ticket = std::move(*got);
   }
   MutexLock lock(mu_);
   if (static_cast<int64_t>(watchers_.size()) >= options_.max_watches) {
     return new RefusedWatch(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                                         "too many open health watches (" + std::to_string(watchers_.size()) +
-                                             ", limit " + std::to_string(options_.max_watches) + ")"));
+                                         "too many open health watches (" +
+                                             std::to_string(watchers_.size()) + ", limit " +
+                                             std::to_string(options_.max_watches) + ")"));
   }
   auto* watcher = new Watcher(this, request->service(), std::move(ticket));
   watchers_.insert(watcher);

@@ -28,8 +28,8 @@
 
 #include "base/mutex.h"
 #include "grpc/health/v1/health.grpc.pb.h"
-#include "server/stream_quota.h"
 #include "server/auth.h"
+#include "server/stream_quota.h"
 
 namespace drum::server {
 
@@ -38,12 +38,13 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
   using ServingStatus = grpc::health::v1::HealthCheckResponse::ServingStatus;
 
   struct Options {
-    int64_t max_watches = 10000;     // open Watch streams in all
-    StreamQuota* quota = nullptr;    // per-client stream cap (may be null: none)
+    int64_t max_watches = 10000;   // open Watch streams in all
+    StreamQuota* quota = nullptr;  // per-client stream cap (may be null: none)
   };
 
   // `services`: the names answered besides "" (every name starts NOT_SERVING).
-  explicit HealthService(const std::vector<std::string>& services) : HealthService(services, Options()) {}
+  explicit HealthService(const std::vector<std::string>& services)
+      : HealthService(services, Options()) {}
   HealthService(const std::vector<std::string>& services, Options options);
   ~HealthService() override;
 
@@ -61,7 +62,8 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
                                   const grpc::health::v1::HealthCheckRequest* request,
                                   grpc::health::v1::HealthCheckResponse* response) override;
   grpc::ServerWriteReactor<grpc::health::v1::HealthCheckResponse>* Watch(
-      grpc::CallbackServerContext* context, const grpc::health::v1::HealthCheckRequest* request) override;
+      grpc::CallbackServerContext* context,
+      const grpc::health::v1::HealthCheckRequest* request) override;
 
  private:
   class Watcher;
@@ -74,7 +76,7 @@ class HealthService final : public grpc::health::v1::Health::CallbackService {
   std::map<std::string, ServingStatus> status_ ABSL_GUARDED_BY(mu_);
   std::set<Watcher*> watchers_ ABSL_GUARDED_BY(mu_);
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
-  const Authorizer* auth_ = nullptr;             // set before serving; read-only after
+  const Authorizer* auth_ = nullptr;  // set before serving; read-only after
 };
 
 }  // namespace drum::server

@@ -17,7 +17,8 @@ std::string RequestTypeOf(const char* method, const std::vector<std::string>& se
   const std::string path(method + 1);
   const size_t slash = path.find('/');
   if (slash == std::string::npos) return "";
-  if (std::find(services.begin(), services.end(), path.substr(0, slash)) == services.end()) return "";
+  if (std::find(services.begin(), services.end(), path.substr(0, slash)) == services.end())
+    return "";
   const google::protobuf::ServiceDescriptor* service =
       google::protobuf::DescriptorPool::generated_pool()->FindServiceByName(path.substr(0, slash));
   if (service == nullptr) return "";
@@ -27,13 +28,16 @@ std::string RequestTypeOf(const char* method, const std::vector<std::string>& se
 
 class RequestStatusInterceptor final : public grpc::experimental::Interceptor {
  public:
-  RequestStatusInterceptor(grpc::experimental::ServerRpcInfo* info, const std::vector<std::string>* services)
+  RequestStatusInterceptor(grpc::experimental::ServerRpcInfo* info,
+                           const std::vector<std::string>* services)
       : info_(info), services_(services) {}
 
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
-    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
+    if (methods->QueryInterceptionHookPoint(
+            grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
       const grpc::Status status = methods->GetSendStatus();
-      if (status.error_code() == grpc::StatusCode::UNIMPLEMENTED && status.error_message().empty()) {
+      if (status.error_code() == grpc::StatusCode::UNIMPLEMENTED &&
+          status.error_message().empty()) {
         const std::string type = RequestTypeOf(info_->method(), *services_);
         if (!type.empty()) {
           methods->ModifySendStatus(grpc::Status(
@@ -48,7 +52,8 @@ class RequestStatusInterceptor final : public grpc::experimental::Interceptor {
 
  private:
   grpc::experimental::ServerRpcInfo* const info_;
-  const std::vector<std::string>* const services_;  // owned by the factory, which outlives the server
+  const std::vector<std::string>* const
+      services_;  // owned by the factory, which outlives the server
 };
 
 }  // namespace
@@ -58,8 +63,8 @@ grpc::experimental::Interceptor* RequestStatusInterceptorFactory::CreateServerIn
   return new RequestStatusInterceptor(info, &services_);
 }
 
-std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> RequestInterceptors(
-    std::vector<std::string> services) {
+std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+RequestInterceptors(std::vector<std::string> services) {
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> out;
   out.push_back(std::make_unique<RequestStatusInterceptorFactory>(std::move(services)));
   return out;

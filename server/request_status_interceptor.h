@@ -19,20 +19,23 @@
 
 namespace drum::server {
 
-class RequestStatusInterceptorFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
+class RequestStatusInterceptorFactory final
+    : public grpc::experimental::ServerInterceptorFactoryInterface {
  public:
   // `services`: the full names of the services this server implements (a
   // method of any other service stays UNIMPLEMENTED).
-  explicit RequestStatusInterceptorFactory(std::vector<std::string> services) : services_(std::move(services)) {}
-  grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override;
+  explicit RequestStatusInterceptorFactory(std::vector<std::string> services)
+      : services_(std::move(services)) {}
+  grpc::experimental::Interceptor* CreateServerInterceptor(
+      grpc::experimental::ServerRpcInfo* info) override;
 
  private:
   const std::vector<std::string> services_;
 };
 
 // The interceptor creators for grpc::ServerBuilder::experimental().SetInterceptorCreators.
-std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> RequestInterceptors(
-    std::vector<std::string> services);
+std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+RequestInterceptors(std::vector<std::string> services);
 
 }  // namespace drum::server
 

@@ -1,10 +1,10 @@
 #include "server/run_attempt.h"
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <system_error>
 #include <utility>
 
@@ -18,7 +18,8 @@ using Clock = std::chrono::steady_clock;
 
 }  // namespace
 
-RunAttempt::RunAttempt(storage::RunStore* store, RunHub* hub, storage::RunRecord run, Options options)
+RunAttempt::RunAttempt(storage::RunStore* store, RunHub* hub, storage::RunRecord run,
+                       Options options)
     : store_(store), hub_(hub), run_(std::move(run)), options_(options), last_flush_(Clock::now()) {
   if (run_.attempts > 1) {
     StatusOr<std::vector<engine::Sample>> stored = store_->ReadSamples(run_.id, 0, 0);
@@ -35,11 +36,12 @@ void RunAttempt::OnSample(const engine::Sample& sample) {
     } else if (!engine::SameSample(sample, earlier_[k])) {
       replay_checked_ = true;
       Status d = store_->DeleteSamplesFrom(run_.id, sample.index);
-      replay_warning_ = "the restarted run's sample " + std::to_string(sample.index) +
-                        " differs from the one stored by its earlier attempt (another build?); the stored "
-                        "samples from index " +
-                        std::to_string(sample.index) + " on were replaced" +
-                        (d.ok() ? "" : " (failed: " + d.ToString() + ")");
+      replay_warning_ =
+          "the restarted run's sample " + std::to_string(sample.index) +
+          " differs from the one stored by its earlier attempt (another build?); the stored "
+          "samples from index " +
+          std::to_string(sample.index) + " on were replaced" +
+          (d.ok() ? "" : " (failed: " + d.ToString() + ")");
       spdlog::warn("run {}: {}", run_.id, replay_warning_);
       earlier_.clear();
     }
@@ -54,10 +56,11 @@ void RunAttempt::OnSample(const engine::Sample& sample) {
 
 bool RunAttempt::OnProgress(const engine::Progress& p) {
   hub_->PublishProgress(run_.id, p);
-  if (std::chrono::duration<double>(Clock::now() - last_flush_).count() >= options_.batch_seconds) Flush();
+  if (std::chrono::duration<double>(Clock::now() - last_flush_).count() >= options_.batch_seconds)
+    Flush();
   bool requested = false;
-  Status s = store_->UpdateProgress(run_.id, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds,
-                                    p.phase != nullptr ? p.phase : "", &requested);
+  Status s = store_->UpdateProgress(run_.id, p.sim_time, p.end_time, p.steps_per_second,
+                                    p.eta_seconds, p.phase != nullptr ? p.phase : "", &requested);
   if (!s.ok()) spdlog::warn("run {}: cannot record progress: {}", run_.id, s.ToString());
   return requested;
 }
@@ -101,7 +104,8 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
     // A drain stops the engine to continue it later; so does a worker that
     // checkpointed on its own (a job about to reach its time limit). A user's
     // cancel always ends the run.
-    if (!stop.user_cancel && (stop.drain || outcome.checkpointed_at_stop || outcome.stopped_by_signal)) {
+    if (!stop.user_cancel &&
+        (stop.drain || outcome.checkpointed_at_stop || outcome.stopped_by_signal)) {
       requeue = true;
     } else {
       final_state = storage::RunState::kCancelled;
@@ -112,24 +116,30 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
   }
 
   if (outcome.resumed_from_step > 0) {
-    spdlog::info("run {} continued from its checkpoint at step {} on {}", id, outcome.resumed_from_step, worker);
+    spdlog::info("run {} continued from its checkpoint at step {} on {}", id,
+                 outcome.resumed_from_step, worker);
   }
   if (requeue) {
     Status s = store_->RequeueDrained(id);
     if (!s.ok()) {
-      spdlog::error("run {}: cannot requeue after the stop: {} (the next start requeues it)", id, s.ToString());
+      spdlog::error("run {}: cannot requeue after the stop: {} (the next start requeues it)", id,
+                    s.ToString());
     } else if (outcome.checkpointed_at_stop && stop.drain) {
-      spdlog::info("run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)", id,
-                   worker, status.message());
+      spdlog::info(
+          "run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)", id,
+          worker, status.message());
     } else if (!stop.drain) {
-      spdlog::info("run {} QUEUED (a signal to its worker on {} stopped it: {}; it continues{})", id, worker,
-                   status.message(), outcome.checkpointed_at_stop ? " from its checkpoint" : " from the beginning");
+      spdlog::info("run {} QUEUED (a signal to its worker on {} stopped it: {}; it continues{})",
+                   id, worker, status.message(),
+                   outcome.checkpointed_at_stop ? " from its checkpoint" : " from the beginning");
     } else if (checkpoint_path.empty()) {
-      spdlog::info("run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
-                   worker);
+      spdlog::info(
+          "run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
+          worker);
     } else {
-      spdlog::info("run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)", id,
-                   worker);
+      spdlog::info(
+          "run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)", id,
+          worker);
     }
     return false;
   }
@@ -137,7 +147,8 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
   if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
   Status s = store_->FinishRun(id, final_state, reason, summary);
   if (!s.ok()) {
-    spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state), s.ToString());
+    spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),
+                  s.ToString());
   } else if (final_state == storage::RunState::kSucceeded) {
     spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker, parsed.steps(),
                  parsed.wall_seconds());

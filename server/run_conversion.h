@@ -23,10 +23,11 @@ drum::v1::RunState RunStateToProto(storage::RunState state);
 std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);
 
 // The proto Run for a stored record. `sample_count` fills Run.sample_count.
-// summary_json (proto/summary_conversion.h: any of its forms) fills Run.summary; progress is set only
-// while the run is RUNNING.
-// `with_scene` false gives the basic view (RUN_VIEW_BASIC: no scene_json).
-drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count, bool with_scene = true);
+// summary_json (proto/summary_conversion.h: any of its forms) fills Run.summary; progress is set
+// only while the run is RUNNING. `with_scene` false gives the basic view (RUN_VIEW_BASIC: no
+// scene_json).
+drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count,
+                         bool with_scene = true);
 
 // Samples: drum::SampleToProto / SampleFromProto (proto/sample_conversion.h).
 drum::v1::RunProgress ProgressToProto(const engine::Progress& progress);

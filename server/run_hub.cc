@@ -298,9 +298,11 @@ void RunHub::Fill(const std::shared_ptr<WatchSession>& s) {
         if (seq_ != seq) {
           // The run started or stopped while we read: look again (Pump reschedules).
         } else if (s->options_.stored_only) {
-          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view), grpc::Status::OK);
+          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view),
+                              grpc::Status::OK);
         } else if (storage::IsTerminal(record->state)) {
-          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view), EndStatusFor(*record));
+          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view),
+                              EndStatusFor(*record));
         } else {
           // Queued (or claimed, not yet activated): wait for the worker.
           s->mode_ = Mode::kWaiting;

@@ -96,7 +96,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
         if (!existing.ok()) return existing.status();
         if (existing->has_value()) {
           DRUM_RETURN_IF_ERROR(check_same_scene(**existing));
-          *response = RunToProto(**existing, store_->SampleCount((*existing)->id), request.view() != drum::v1::RUN_VIEW_BASIC);
+          *response = RunToProto(**existing, store_->SampleCount((*existing)->id),
+                                 request.view() != drum::v1::RUN_VIEW_BASIC);
           return Status::Ok();
         }
       }
@@ -111,7 +112,8 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
-    *response = RunToProto(*record, store_->SampleCount(record->id), request.view() != drum::v1::RUN_VIEW_BASIC);
+    *response = RunToProto(*record, store_->SampleCount(record->id),
+                           request.view() != drum::v1::RUN_VIEW_BASIC);
     return Status::Ok();
   }
   spdlog::info("run {} QUEUED{}", record->id,
@@ -127,7 +129,8 @@ Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   StatusOr<storage::RunRecord> record = store_->GetRun(request.run_id());
   if (!record.ok()) return record.status();
-  *response = RunToProto(*record, store_->SampleCount(record->id), request.view() != drum::v1::RUN_VIEW_BASIC);
+  *response = RunToProto(*record, store_->SampleCount(record->id),
+                         request.view() != drum::v1::RUN_VIEW_BASIC);
   return Status::Ok();
 }
 
@@ -147,7 +150,8 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
       store_->ListRuns(state, request.page_size(), request.page_token(), &next);
   if (!runs.ok()) return runs.status();
   const bool full = request.view() == drum::v1::RUN_VIEW_FULL;
-  for (const auto& r : *runs) *response->add_runs() = RunToProto(r, store_->SampleCount(r.id), full);
+  for (const auto& r : *runs)
+    *response->add_runs() = RunToProto(r, store_->SampleCount(r.id), full);
   response->set_next_page_token(next);
   return Status::Ok();
 }
@@ -225,10 +229,11 @@ grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerConte
   return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
-Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context, const std::string& user,
-                                        StreamQuota::Ticket* ticket) {
+Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context,
+                                        const std::string& user, StreamQuota::Ticket* ticket) {
   if (options_.stream_quota == nullptr) return Status::Ok();
-  StatusOr<StreamQuota::Ticket> got = options_.stream_quota->Acquire(StreamQuota::ClientOf(context, user));
+  StatusOr<StreamQuota::Ticket> got =
+      options_.stream_quota->Acquire(StreamQuota::ClientOf(context, user));
   if (!got.ok()) return got.status();
   *ticket = std::move(*got);
   return Status::Ok();
@@ -295,10 +300,10 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
     if (queued < 0) return Status::Unavailable("cannot read the store");
     const int64_t points = static_cast<int64_t>(point_scenes.size());
     if (queued + points > options_.queue_limit) {
-      return Status::ResourceExhausted(
-          "the queue cannot take the sweep's " + std::to_string(points) + " runs: " +
-          std::to_string(queued) + " runs queued (limit " + std::to_string(options_.queue_limit) +
-          ")");
+      return Status::ResourceExhausted("the queue cannot take the sweep's " +
+                                       std::to_string(points) + " runs: " + std::to_string(queued) +
+                                       " runs queued (limit " +
+                                       std::to_string(options_.queue_limit) + ")");
     }
   }
   bool created = false;
@@ -370,8 +375,8 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
     if (!st.ok() && st.code() != StatusCode::kFailedPrecondition) return st;
     ++requested;
   }
-  spdlog::info("sweep {} cancel requested ({} of {} points were queued or running)", id,
-               requested, runs->size());
+  spdlog::info("sweep {} cancel requested ({} of {} points were queued or running)", id, requested,
+               runs->size());
   sweeps_->NotifyRunChanged(id);
   StatusOr<drum::v1::Sweep> loaded = LoadSweep(store_, id);
   if (!loaded.ok()) return loaded.status();
@@ -403,9 +408,9 @@ grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContex
   return FinishUnary(context, DoGetSweep(*request, response));
 }
 
-grpc::ServerUnaryReactor* SimulationService::ListSweeps(
-    grpc::CallbackServerContext* context, const drum::v1::ListSweepsRequest* request,
-    drum::v1::ListSweepsResponse* response) {
+grpc::ServerUnaryReactor* SimulationService::ListSweeps(grpc::CallbackServerContext* context,
+                                                        const drum::v1::ListSweepsRequest* request,
+                                                        drum::v1::ListSweepsResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListSweeps(*request, response));

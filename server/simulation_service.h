@@ -27,11 +27,11 @@
 #include "drum/v1/drum_service.grpc.pb.h"
 #include "engine/cost_limits.h"
 #include "server/auth.h"
+#include "server/run_executor.h"
 #include "server/run_hub.h"
 #include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
-#include "server/run_executor.h"
 #include "server/worker_pool.h"
 #include "storage/run_store.h"
 
@@ -40,8 +40,8 @@ namespace drum::server {
 class SimulationService final : public drum::v1::DrumService::CallbackService {
  public:
   struct Options {
-    int64_t queue_limit = 1000;  // queued runs at most; <= 0: unlimited
-    size_t watch_buffer = 256;   // messages buffered per WatchRun stream
+    int64_t queue_limit = 1000;           // queued runs at most; <= 0: unlimited
+    size_t watch_buffer = 256;            // messages buffered per WatchRun stream
     StreamQuota* stream_quota = nullptr;  // per-client cap on open Watch streams (null: none)
     // Cost bounds of one run (engine/cost_limits.h): CreateRun and every point of
     // CreateSweep are refused (RESOURCE_EXHAUSTED) before anything is stored.
@@ -129,7 +129,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   RunExecutor* pool_ = nullptr;
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
-  std::mutex create_mu_;  // makes "count queued, then insert" atomic among creates
+  std::mutex create_mu_;              // makes "count queued, then insert" atomic among creates
   const Authorizer* auth_ = nullptr;  // set before serving (SetAuthorizer); null = no tokens
 };
 

@@ -34,7 +34,8 @@ std::string Joined(const std::vector<std::string>& argv) {
 }
 
 bool MentionsUnknownJob(const std::string& err) {
-  return err.find("Invalid job id") != std::string::npos || err.find("not found") != std::string::npos;
+  return err.find("Invalid job id") != std::string::npos ||
+         err.find("not found") != std::string::npos;
 }
 
 // The value of `Key=` in a one-line `scontrol show job -o` record.
@@ -56,7 +57,8 @@ std::string Field(const std::string& line, const std::string& key) {
 StatusOr<CommandResult> RunCommand(const std::vector<std::string>& argv, double timeout_seconds) {
   if (argv.empty()) return Status::InvalidArgument("RunCommand: no command");
   int out_pipe[2], err_pipe[2];
-  if (pipe2(out_pipe, O_CLOEXEC) != 0) return Status::Internal(std::string("pipe: ") + std::strerror(errno));
+  if (pipe2(out_pipe, O_CLOEXEC) != 0)
+    return Status::Internal(std::string("pipe: ") + std::strerror(errno));
   if (pipe2(err_pipe, O_CLOEXEC) != 0) {
     close(out_pipe[0]);
     close(out_pipe[1]);
@@ -89,14 +91,15 @@ StatusOr<CommandResult> RunCommand(const std::vector<std::string>& argv, double 
     return Status::Internal("cannot start " + argv[0] + ": " + std::strerror(rc));
   }
   CommandResult result;
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                             std::chrono::duration<double>(timeout_seconds));
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(timeout_seconds));
   pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
   int open_fds = 2;
   char buf[4096];
   while (open_fds > 0) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       result.timed_out = true;
       kill(pid, SIGKILL);
@@ -132,17 +135,19 @@ std::string SlurmBaseJobId(const std::string& id) { return id.substr(0, id.find(
 
 bool IsFinishedSlurmState(const std::string& state) {
   return !(state.empty() || state == "PENDING" || state == "RUNNING" || state == "CONFIGURING" ||
-           state == "COMPLETING" || state == "SUSPENDED" || state == "REQUEUED" || state == "REQUEUE_HOLD" ||
-           state == "REQUEUE_FED" || state == "RESIZING" || state == "SIGNALING" || state == "STAGE_OUT" ||
-           state == "STOPPED" || state == "RESV_DEL_HOLD");
+           state == "COMPLETING" || state == "SUSPENDED" || state == "REQUEUED" ||
+           state == "REQUEUE_HOLD" || state == "REQUEUE_FED" || state == "RESIZING" ||
+           state == "SIGNALING" || state == "STAGE_OUT" || state == "STOPPED" ||
+           state == "RESV_DEL_HOLD");
 }
 
-StatusOr<CommandResult> SlurmCli::Run(const std::vector<std::string>& argv, bool* unknown_job) const {
+StatusOr<CommandResult> SlurmCli::Run(const std::vector<std::string>& argv,
+                                      bool* unknown_job) const {
   StatusOr<CommandResult> r = RunCommand(argv, options_.timeout_seconds);
   if (!r.ok()) return Status::Unavailable(r.status().message());
   if (r->timed_out) {
-    return Status::Unavailable(Joined(argv) + ": no answer within " + std::to_string(options_.timeout_seconds) +
-                               " s (is slurmctld up?)");
+    return Status::Unavailable(Joined(argv) + ": no answer within " +
+                               std::to_string(options_.timeout_seconds) + " s (is slurmctld up?)");
   }
   if (r->exit_code != 0) {
     if (unknown_job != nullptr && MentionsUnknownJob(r->err)) {
@@ -192,16 +197,26 @@ std::map<std::string, SlurmJobInfo> ParseQueue(const std::string& out, const std
     }
     parts.push_back(line.substr(from));
     // Every column but a trailing reason must be there.
-    const bool complete = parts.size() == fields.size() || (parts.size() + 1 == fields.size() && fields.back() == 'r');
+    const bool complete = parts.size() == fields.size() ||
+                          (parts.size() + 1 == fields.size() && fields.back() == 'r');
     SlurmJobInfo job;
     for (size_t f = 0; f < parts.size(); ++f) {
       switch (fields[f]) {
-        case 'i': job.id = parts[f]; break;
-        case 'j': job.name = parts[f]; break;
+        case 'i':
+          job.id = parts[f];
+          break;
+        case 'j':
+          job.name = parts[f];
+          break;
         // squeue may show "CANCELLED by 0" style states in some versions.
-        case 'T': job.state = parts[f].substr(0, parts[f].find(' ')); break;
-        case 'r': job.reason = parts[f]; break;
-        default: break;
+        case 'T':
+          job.state = parts[f].substr(0, parts[f].find(' '));
+          break;
+        case 'r':
+          job.reason = parts[f];
+          break;
+        default:
+          break;
       }
     }
     if (complete && !job.id.empty()) jobs[job.id] = job;
@@ -217,20 +232,22 @@ std::string CommaList(const std::vector<std::string>& items) {
 
 }  // namespace
 
-StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::Queue(const std::vector<std::string>& ids) const {
+StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::Queue(
+    const std::vector<std::string>& ids) const {
   if (ids.empty()) return std::map<std::string, SlurmJobInfo>();
   bool unknown = false;
-  StatusOr<CommandResult> r =
-      Run({options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%T|%r", "-j", CommaList(ids)}, &unknown);
+  StatusOr<CommandResult> r = Run(
+      {options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%T|%r", "-j", CommaList(ids)}, &unknown);
   if (!r.ok()) return r.status();
   if (unknown) return std::map<std::string, SlurmJobInfo>();  // a single id Slurm has forgotten
   return ParseQueue(r->out, "iTr");
 }
 
-StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::QueueByName(const std::vector<std::string>& names) const {
+StatusOr<std::map<std::string, SlurmJobInfo>> SlurmCli::QueueByName(
+    const std::vector<std::string>& names) const {
   if (names.empty()) return std::map<std::string, SlurmJobInfo>();
-  StatusOr<CommandResult> r =
-      Run({options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%j|%T|%r", "--name=" + CommaList(names)});
+  StatusOr<CommandResult> r = Run({options_.squeue, "-h", "-r", "-t", "all", "-o", "%i|%j|%T|%r",
+                                   "--name=" + CommaList(names)});
   if (!r.ok()) return r.status();
   return ParseQueue(r->out, "ijTr");
 }
@@ -250,7 +267,9 @@ StatusOr<SlurmJobInfo> SlurmCli::Show(const std::string& id) const {
   return job;
 }
 
-Status SlurmCli::Cancel(const std::string& id) const { return Cancel(std::vector<std::string>{id}); }
+Status SlurmCli::Cancel(const std::string& id) const {
+  return Cancel(std::vector<std::string>{id});
+}
 
 Status SlurmCli::Cancel(const std::vector<std::string>& ids) const {
   if (ids.empty()) return Status::Ok();

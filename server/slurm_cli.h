@@ -70,7 +70,8 @@ class SlurmCli {
   // One `squeue -h -r -t all -o "%i|%j|%T|%r" --name=<names>` call: every job
   // (array elements one by one) with one of these names, keyed by id. For a
   // restart's reconciliation by job name.
-  StatusOr<std::map<std::string, SlurmJobInfo>> QueueByName(const std::vector<std::string>& names) const;
+  StatusOr<std::map<std::string, SlurmJobInfo>> QueueByName(
+      const std::vector<std::string>& names) const;
   // `scontrol show job -o <id>`: JobState, Reason, ExitCode. NOT_FOUND if
   // Slurm has forgotten the job.
   StatusOr<SlurmJobInfo> Show(const std::string& id) const;
@@ -81,7 +82,8 @@ class SlurmCli {
 
  private:
   // Runs a tool; UNAVAILABLE (naming the command and its stderr) unless it exits 0.
-  StatusOr<CommandResult> Run(const std::vector<std::string>& argv, bool* unknown_job = nullptr) const;
+  StatusOr<CommandResult> Run(const std::vector<std::string>& argv,
+                              bool* unknown_job = nullptr) const;
 
   const Options options_;
 };

@@ -70,7 +70,8 @@ Status MakePrivateDir(const std::string& dir) {
 
 int64_t SlurmTimeMinutes(double particle_steps) {
   if (!(particle_steps > 0) || !std::isfinite(particle_steps)) return kSlurmMinMinutes;
-  const double minutes = std::ceil(particle_steps / kSlurmParticleStepsPerSecond * kSlurmTimeMargin / 60.0);
+  const double minutes =
+      std::ceil(particle_steps / kSlurmParticleStepsPerSecond * kSlurmTimeMargin / 60.0);
   if (minutes > 525600) return 525600;  // a year: Slurm's own limits take over from there
   return std::max<int64_t>(kSlurmMinMinutes, static_cast<int64_t>(minutes));
 }
@@ -147,7 +148,8 @@ int SlurmExecutor::ActiveCount() const {
 }
 
 std::string SlurmExecutor::CheckpointPath(const std::string& run_id) const {
-  return options_.checkpoint_dir.empty() ? std::string() : options_.checkpoint_dir + "/" + run_id + ".ckpt";
+  return options_.checkpoint_dir.empty() ? std::string()
+                                         : options_.checkpoint_dir + "/" + run_id + ".ckpt";
 }
 
 void SlurmExecutor::ControllerStatus(const Status& s) {
@@ -158,8 +160,8 @@ void SlurmExecutor::ControllerStatus(const Status& s) {
     return;
   }
   if (!controller_down_) {
-    spdlog::warn("slurm: {} (retrying with backoff up to {} s; runs are not failed for this)", s.message(),
-                 options_.max_backoff);
+    spdlog::warn("slurm: {} (retrying with backoff up to {} s; runs are not failed for this)",
+                 s.message(), options_.max_backoff);
   }
   controller_down_ = true;
   backoff_ = backoff_ <= 0 ? std::min(options_.poll_interval, options_.max_backoff)
@@ -168,7 +170,8 @@ void SlurmExecutor::ControllerStatus(const Status& s) {
 
 std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunRecord& run,
                                                           const std::string& secret_file,
-                                                          const std::string& secret, int64_t stored_samples) {
+                                                          const std::string& secret,
+                                                          int64_t stored_samples) {
   const std::string id = run.id;
   auto job = std::make_shared<Job>();
   job->run = run;
@@ -176,16 +179,17 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
   RunAttempt::Options attempt_options;
   job->attempt = std::make_unique<RunAttempt>(store_, hub_, run, attempt_options);
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
-  const std::string snapshot_dir = scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
-                                       ? options_.snapshot_root + "/" + id
-                                       : std::string();
+  const std::string snapshot_dir =
+      scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
+          ? options_.snapshot_root + "/" + id
+          : std::string();
   if (!snapshot_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(snapshot_dir, ec);
   }
-  drum::v1::WorkAssignment assignment =
-      MakeWorkAssignment(run.scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
-                         options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
+  drum::v1::WorkAssignment assignment = MakeWorkAssignment(
+      run.scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
+      options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   assignment.set_stored_samples(stored_samples);
   job->session = std::make_shared<WorkerSession>(secret, job->attempt.get(), assignment);
   // The worker's hello: its job has started. It may come before sbatch has
@@ -300,7 +304,8 @@ bool SlurmExecutor::TryReconcile() {
   std::map<std::string, std::shared_ptr<IndexFile>> index_of_run;
   std::vector<std::shared_ptr<IndexFile>> all_index_files;
   std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(options_.shared_dir + "/arrays", ec)) {
+  for (const auto& entry :
+       std::filesystem::directory_iterator(options_.shared_dir + "/arrays", ec)) {
     if (entry.path().extension() != ".index") continue;
     auto file = std::make_shared<IndexFile>();
     file->path = entry.path().string();
@@ -315,14 +320,17 @@ bool SlurmExecutor::TryReconcile() {
   std::vector<std::string> cancel;
   for (const auto& [id, info] : ours) {
     if (recorded.count(id) == 0 && !IsFinishedSlurmState(info.state)) {
-      spdlog::warn("slurm: job {} ({}) is ours but no run records it (a submission cut off by the crash): scancel",
-                   id, info.name);
+      spdlog::warn(
+          "slurm: job {} ({}) is ours but no run records it (a submission cut off by the crash): "
+          "scancel",
+          id, info.name);
       cancel.push_back(id);
     }
   }
   for (const storage::RunRecord& r : ended) {
     if (!IsFinishedSlurmState(state[r.slurm_job_id].state)) {
-      spdlog::info("run {} is {}: scancel of its Slurm job {}", r.id, storage::RunStateName(r.state), r.slurm_job_id);
+      spdlog::info("run {} is {}: scancel of its Slurm job {}", r.id,
+                   storage::RunStateName(r.state), r.slurm_job_id);
       cancel.push_back(r.slurm_job_id);
     }
   }
@@ -337,16 +345,18 @@ bool SlurmExecutor::TryReconcile() {
         {
           std::lock_guard<std::mutex> lock(mu_);
           job->job_id = r.slurm_job_id;
-          if (r.slurm_job_id.find('_') != std::string::npos) job->array_id = SlurmBaseJobId(r.slurm_job_id);
+          if (r.slurm_job_id.find('_') != std::string::npos)
+            job->array_id = SlurmBaseJobId(r.slurm_job_id);
           auto idx = index_of_run.find(r.id);
           if (idx != index_of_run.end()) job->index = idx->second;
         }
-        spdlog::info("run {}: reattached to its Slurm job {} ({}); {}", r.id, r.slurm_job_id, info.state,
+        spdlog::info("run {}: reattached to its Slurm job {} ({}); {}", r.id, r.slurm_job_id,
+                     info.state,
                      info.state == "PENDING" ? "its worker starts later" : "its worker reconnects");
         continue;
       }
-      spdlog::warn("run {}: its Slurm job {} is {} but the attempt's secret {} is gone: scancel", r.id,
-                   r.slurm_job_id, info.state, secret_file);
+      spdlog::warn("run {}: its Slurm job {} is {} but the attempt's secret {} is gone: scancel",
+                   r.id, r.slurm_job_id, info.state, secret_file);
       cancel.push_back(r.slurm_job_id);
     }
     std::filesystem::remove(secret_file, ec);
@@ -354,12 +364,14 @@ bool SlurmExecutor::TryReconcile() {
     if (!info.reason.empty() && info.reason != "None") reason += " (reason " + info.reason + ")";
     if (!info.exit_code.empty()) reason += ", exit code " + info.exit_code;
     reason += " while the daemon was down, before its worker reported a result";
-    if (!IsFinishedSlurmState(info.state)) reason = "Slurm job " + r.slurm_job_id + " could not be taken back";
+    if (!IsFinishedSlurmState(info.state))
+      reason = "Slurm job " + r.slurm_job_id + " could not be taken back";
     // A job that ended without a report lost its run's progress (counted
     // once: RequeueInterrupted may have counted the crash already); one taken
     // away alive only lost its place in Slurm's queue.
     const bool interruption = IsFinishedSlurmState(info.state) && counted.count(r.id) == 0;
-    StatusOr<storage::RunState> next = store_->EndSlurmJob(r.id, interruption, reason, options_.max_interruptions);
+    StatusOr<storage::RunState> next =
+        store_->EndSlurmJob(r.id, interruption, reason, options_.max_interruptions);
     if (!next.ok()) {
       spdlog::error("run {}: cannot requeue after the restart: {}", r.id, next.status().ToString());
       continue;
@@ -414,7 +426,8 @@ void SlurmExecutor::Loop() {
     if (Clock::now() >= next_poll_) Poll();
     Reap();
     std::unique_lock<std::mutex> lock(mu_);
-    cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return draining_ || wake_seq_ != seen; });
+    cv_.wait_for(lock, std::chrono::milliseconds(100),
+                 [&] { return draining_ || wake_seq_ != seen; });
   }
   // A run claimed but not submitted goes back to the queue.
   if (carry_) {
@@ -460,7 +473,9 @@ std::vector<std::string> SlurmExecutor::SbatchArgs(const std::vector<storage::Ru
   if (minutes <= 0) {
     for (const storage::RunRecord& run : runs) {
       StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
-      minutes = std::max(minutes, SlurmTimeMinutes(scene.ok() ? engine::EstimateSceneCost(*scene).particle_steps : 0));
+      minutes = std::max(
+          minutes,
+          SlurmTimeMinutes(scene.ok() ? engine::EstimateSceneCost(*scene).particle_steps : 0));
     }
   }
   const std::string name = array ? runs.front().sweep_id : runs.front().id;
@@ -480,7 +495,8 @@ std::vector<std::string> SlurmExecutor::SbatchArgs(const std::vector<storage::Ru
   if (!options_.partition.empty()) args.push_back("--partition=" + options_.partition);
   if (!options_.account.empty()) args.push_back("--account=" + options_.account);
   for (const std::string& a : options_.extra_args) args.push_back(a);
-  std::string wrap = "exec " + ShellQuote(options_.worker_command) + " worker --server " + ShellQuote(options_.advertise);
+  std::string wrap = "exec " + ShellQuote(options_.worker_command) + " worker --server " +
+                     ShellQuote(options_.advertise);
   if (array) {
     wrap += " --array-index " + ShellQuote(index_file);
   } else {
@@ -511,7 +527,8 @@ void SlurmExecutor::SubmitQueued() {
       if (draining_) return;
       if (options_.max_concurrent > 0 && !carry_) {
         int singles = 0;
-        for (const auto& [id, job] : jobs_) singles += job->array_id.empty() && job->index == nullptr ? 1 : 0;
+        for (const auto& [id, job] : jobs_)
+          singles += job->array_id.empty() && job->index == nullptr ? 1 : 0;
         if (singles >= options_.max_concurrent) {
           next_submit_ = Clock::now() + std::chrono::seconds(1);
           return;
@@ -568,22 +585,25 @@ Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
   std::shared_ptr<IndexFile> index;
   if (w.ok() && array) {
     index = std::make_shared<IndexFile>();
-    index->path = options_.shared_dir + "/arrays/" + runs.front().sweep_id + "-" + NewWorkerSecret().substr(0, 8) +
-                  ".index";
+    index->path = options_.shared_dir + "/arrays/" + runs.front().sweep_id + "-" +
+                  NewWorkerSecret().substr(0, 8) + ".index";
     w = WritePrivateFile(index->path, index_text);
   }
-  StatusOr<std::string> job_id = w.ok() ? cli_.Submit(SbatchArgs(runs, jobs.front()->secret_file,
-                                                                 index ? index->path : std::string()))
-                                        : StatusOr<std::string>(w);
+  StatusOr<std::string> job_id = w.ok()
+                                     ? cli_.Submit(SbatchArgs(runs, jobs.front()->secret_file,
+                                                              index ? index->path : std::string()))
+                                     : StatusOr<std::string>(w);
   if (!job_id.ok()) {
     for (const auto& job : jobs) DropJob(job);
     for (const storage::RunRecord& run : runs) {
       Status back = store_->RequeueDrained(run.id);
-      if (!back.ok()) spdlog::error("run {}: cannot put it back in the queue: {}", run.id, back.ToString());
+      if (!back.ok())
+        spdlog::error("run {}: cannot put it back in the queue: {}", run.id, back.ToString());
     }
-    return Status::Unavailable("cannot submit " + (array ? "the points of sweep " + runs.front().sweep_id
-                                                         : "run " + runs.front().id) +
-                               ": " + job_id.status().message());
+    return Status::Unavailable(
+        "cannot submit " +
+        (array ? "the points of sweep " + runs.front().sweep_id : "run " + runs.front().id) + ": " +
+        job_id.status().message());
   }
   ControllerStatus(Status::Ok());
   for (size_t k = 0; k < jobs.size(); ++k) {
@@ -592,11 +612,13 @@ Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
     const std::string element = array ? *job_id + "_" + std::to_string(k) : *job_id;
     Status recorded = store_->SetSlurmJob(id, element);
     if (!recorded.ok()) {
-      spdlog::error("run {}: cannot record its Slurm job {}: {}; scancel", id, element, recorded.ToString());
+      spdlog::error("run {}: cannot record its Slurm job {}: {}; scancel", id, element,
+                    recorded.ToString());
       cli_.Cancel(element);
       DropJob(job);
       Status back = store_->RequeueDrained(id);
-      if (!back.ok()) spdlog::error("run {}: cannot put it back in the queue: {}", id, back.ToString());
+      if (!back.ok())
+        spdlog::error("run {}: cannot put it back in the queue: {}", id, back.ToString());
       continue;
     }
     {
@@ -609,8 +631,8 @@ Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
   }
   cv_.notify_all();
   if (array) {
-    spdlog::info("sweep {}: {} points submitted as Slurm job array {} (--array=0-{}{})", runs.front().sweep_id,
-                 runs.size(), *job_id, runs.size() - 1,
+    spdlog::info("sweep {}: {} points submitted as Slurm job array {} (--array=0-{}{})",
+                 runs.front().sweep_id, runs.size(), *job_id, runs.size() - 1,
                  options_.max_concurrent > 0 ? "%" + std::to_string(options_.max_concurrent) : "");
   }
   // A cancel that reached only the store between the claim and here.
@@ -661,7 +683,8 @@ void SlurmExecutor::Poll() {
     }
   }
   auto schedule = [this](double seconds) {
-    next_poll_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    next_poll_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                    std::chrono::duration<double>(seconds));
   };
   if (jobs.empty()) {
     schedule(options_.poll_interval);
@@ -671,7 +694,8 @@ void SlurmExecutor::Poll() {
   // lists its elements).
   std::set<std::string> ids;
   for (const auto& j : jobs) ids.insert(SlurmBaseJobId(j->job_id));
-  StatusOr<std::map<std::string, SlurmJobInfo>> queue = cli_.Queue(std::vector<std::string>(ids.begin(), ids.end()));
+  StatusOr<std::map<std::string, SlurmJobInfo>> queue =
+      cli_.Queue(std::vector<std::string>(ids.begin(), ids.end()));
   if (!queue.ok()) {
     ControllerStatus(queue.status());
     schedule(backoff_);
@@ -750,7 +774,8 @@ void SlurmExecutor::Reap() {
       }
     }
     for (const auto& job : to_cancel) {
-      const bool whole_array = !job->array_id.empty() && per_array[job->array_id] == open_elements[job->array_id];
+      const bool whole_array =
+          !job->array_id.empty() && per_array[job->array_id] == open_elements[job->array_id];
       if (!job->session->ever_attached() || whole_array) pending.push_back(job);
     }
     if (!pending.empty()) {
@@ -788,18 +813,20 @@ void SlurmExecutor::Reap() {
     if (user_cancel && attached && !job->scancelled) {
       if (!job->cancel_at) job->cancel_at = Clock::now();
       if (SecondsSince(*job->cancel_at) > options_.cancel_grace) {
-        spdlog::warn("run {}: the worker of Slurm job {} did not stop within {} s; scancel", job->run.id,
-                     job->job_id, options_.cancel_grace);
+        spdlog::warn("run {}: the worker of Slurm job {} did not stop within {} s; scancel",
+                     job->run.id, job->job_id, options_.cancel_grace);
         if (cli_.Cancel(job->job_id).ok()) job->scancelled = true;
       }
     }
-    if (job->ended_at && (!attached || SecondsSince(*job->ended_at) > options_.result_grace)) Finish(job);
+    if (job->ended_at && (!attached || SecondsSince(*job->ended_at) > options_.result_grace))
+      Finish(job);
   }
 }
 
 void SlurmExecutor::Finish(const std::shared_ptr<Job>& job) {
   const std::string& id = job->run.id;
-  std::optional<drum::v1::WorkerResult> result = job->session->Close(job->session->ever_attached() ? 1.0 : 0.0);
+  std::optional<drum::v1::WorkerResult> result =
+      job->session->Close(job->session->ever_attached() ? 1.0 : 0.0);
   job->session->Abandon();
   options_.sessions->Remove(id);
   std::error_code ec;
@@ -817,7 +844,8 @@ void SlurmExecutor::Finish(const std::shared_ptr<Job>& job) {
   bool terminal = false;
   if (result.has_value()) {
     AttemptOutcome outcome;
-    outcome.status = Status(static_cast<StatusCode>(result->status_code()), result->status_message());
+    outcome.status =
+        Status(static_cast<StatusCode>(result->status_code()), result->status_message());
     outcome.summary_json = result->summary_json();
     outcome.checkpointed_at_stop = result->checkpointed_at_stop();
     outcome.resumed_from_step = result->resumed_from_step();

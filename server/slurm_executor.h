@@ -99,29 +99,30 @@ class SlurmExecutor : public RunExecutor {
  public:
   struct Options {
     SlurmCli::Options cli;
-    std::string worker_command;   // the drumsimd binary as the compute nodes see it
-    std::string advertise;        // the address the workers call (HOST:PORT)
-    std::string worker_ca_file;   // passed to the worker as --ca ("" = plaintext)
-    std::string shared_dir;       // <dir>/secrets, <dir>/logs
-    std::string bed_cache_dir;    // in the shared dir: one settled bed for every job
-    std::string snapshot_root;    // "" = no snapshots
-    std::string checkpoint_dir;   // "" = no checkpoints
+    std::string worker_command;  // the drumsimd binary as the compute nodes see it
+    std::string advertise;       // the address the workers call (HOST:PORT)
+    std::string worker_ca_file;  // passed to the worker as --ca ("" = plaintext)
+    std::string shared_dir;      // <dir>/secrets, <dir>/logs
+    std::string bed_cache_dir;   // in the shared dir: one settled bed for every job
+    std::string snapshot_root;   // "" = no snapshots
+    std::string checkpoint_dir;  // "" = no checkpoints
     double checkpoint_interval = 60;
     double progress_interval = 0.5;
     std::optional<engine::CostLimits> cost_limits;
     std::string partition, account;
     std::vector<std::string> extra_args;
-    int64_t time_minutes = 0;     // 0 = SlurmTimeMinutes of the run
+    int64_t time_minutes = 0;  // 0 = SlurmTimeMinutes of the run
     // Array elements running at once (sbatch --array=...%M) and single jobs
     // the daemon keeps in Slurm at once; 0 = no limit.
     int max_concurrent = 0;
-    int max_interruptions = 3;    // 0 = no limit
-    double poll_interval = 5;     // s between squeue calls
-    double max_backoff = 60;      // s between attempts while the controller is down
-    double result_grace = 10;     // s a finished job's stream gets to deliver its result
-    double cancel_grace = 10;     // s a cancelled running worker gets before scancel
-    double drain_timeout = 30;    // s a drain waits for workers to checkpoint
-    double reconnect_timeout = 600;  // s a job's worker waits for a restarted daemon (--reconnect-timeout)
+    int max_interruptions = 3;  // 0 = no limit
+    double poll_interval = 5;   // s between squeue calls
+    double max_backoff = 60;    // s between attempts while the controller is down
+    double result_grace = 10;   // s a finished job's stream gets to deliver its result
+    double cancel_grace = 10;   // s a cancelled running worker gets before scancel
+    double drain_timeout = 30;  // s a drain waits for workers to checkpoint
+    double reconnect_timeout =
+        600;  // s a job's worker waits for a restarted daemon (--reconnect-timeout)
     std::function<void(const storage::RunRecord&)> on_run_changed;  // as WorkerPool's
     WorkerSessions* sessions = nullptr;
   };
@@ -155,8 +156,8 @@ class SlurmExecutor : public RunExecutor {
   };
   struct Job {
     storage::RunRecord run;  // as claimed
-    std::string job_id;  // GUARDED_BY(mu_) until set, then constant: "<id>" or "<array>_<task>"
-    std::string array_id;  // with job_id: the array job's id; "" for a single job
+    std::string job_id;      // GUARDED_BY(mu_) until set, then constant: "<id>" or "<array>_<task>"
+    std::string array_id;    // with job_id: the array job's id; "" for a single job
     std::shared_ptr<IndexFile> index;  // the array's index file; null for a single job
     std::string secret_file;
     std::unique_ptr<RunAttempt> attempt;
@@ -165,11 +166,11 @@ class SlurmExecutor : public RunExecutor {
     bool drain = false;        // GUARDED_BY(mu_)
     bool gone = false;         // GUARDED_BY(mu_): given up (an attach waiting for job_id stops)
     std::optional<Clock::time_point> cancel_requested_at;  // GUARDED_BY(mu_)
-    std::optional<Clock::time_point> cancel_at;  // when the cancel was seen (thread only)
-    bool scancelled = false;                     // thread only
-    std::optional<Clock::time_point> ended_at;   // Slurm says the job has ended (thread only)
+    std::optional<Clock::time_point> cancel_at;            // when the cancel was seen (thread only)
+    bool scancelled = false;                               // thread only
+    std::optional<Clock::time_point> ended_at;       // Slurm says the job has ended (thread only)
     std::optional<Clock::time_point> stream_end_at;  // the worker's stream ended without a result
-    std::string end_state, end_reason, end_exit;  // thread only
+    std::string end_state, end_reason, end_exit;     // thread only
   };
 
   void Loop();
@@ -191,7 +192,8 @@ class SlurmExecutor : public RunExecutor {
   // Ends jobs whose worker reported or whose Slurm job ended; cancels.
   void Reap();
   void Finish(const std::shared_ptr<Job>& job);
-  std::vector<std::string> SbatchArgs(const std::vector<storage::RunRecord>& runs, const std::string& secret_file,
+  std::vector<std::string> SbatchArgs(const std::vector<storage::RunRecord>& runs,
+                                      const std::string& secret_file,
                                       const std::string& index_file) const;
   std::string CheckpointPath(const std::string& run_id) const;
   // The controller answered (ok) or not; logs the change once.
@@ -204,14 +206,14 @@ class SlurmExecutor : public RunExecutor {
 
   mutable std::mutex mu_;
   std::condition_variable cv_;
-  bool draining_ = false;                                  // GUARDED_BY(mu_)
-  bool started_ = false;                                   // GUARDED_BY(mu_)
-  uint64_t wake_seq_ = 0;                                  // GUARDED_BY(mu_)
-  std::map<std::string, std::shared_ptr<Job>> jobs_;       // GUARDED_BY(mu_), by run id
+  bool draining_ = false;                             // GUARDED_BY(mu_)
+  bool started_ = false;                              // GUARDED_BY(mu_)
+  uint64_t wake_seq_ = 0;                             // GUARDED_BY(mu_)
+  std::map<std::string, std::shared_ptr<Job>> jobs_;  // GUARDED_BY(mu_), by run id
   std::thread thread_;
 
-  storage::RequeueReport restart_;                         // set by Start, then read by the thread
-  bool reconciled_ = false;                                // GUARDED_BY(mu_)
+  storage::RequeueReport restart_;  // set by Start, then read by the thread
+  bool reconciled_ = false;         // GUARDED_BY(mu_)
 
   // The executor thread's own state.
   std::optional<storage::RunRecord> carry_;  // claimed, not yet submitted (ends a sweep's group)

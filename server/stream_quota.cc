@@ -16,8 +16,8 @@ StatusOr<StreamQuota::Ticket> StreamQuota::Acquire(const std::string& client) {
   if (per_client_ > 0 && n >= per_client_) {
     if (n == 0) open_.erase(client);
     return Status::ResourceExhausted("too many open streams from " + client.substr(0, 200) + ": " +
-                                     std::to_string(n) + " open, limit " + std::to_string(per_client_) + " (drumsimd " +
-                                     setting_ + ")");
+                                     std::to_string(n) + " open, limit " +
+                                     std::to_string(per_client_) + " (drumsimd " + setting_ + ")");
   }
   ++n;
   return Ticket(this, client);
@@ -29,7 +29,8 @@ int64_t StreamQuota::OpenStreams(const std::string& client) const {
   return it == open_.end() ? 0 : it->second;
 }
 
-std::string StreamQuota::ClientOf(const grpc::CallbackServerContext& context, const std::string& user) {
+std::string StreamQuota::ClientOf(const grpc::CallbackServerContext& context,
+                                  const std::string& user) {
   if (!user.empty()) return "user:" + user;
   std::string peer = context.peer();
   if (peer.rfind("unix:", 0) == 0) return "unix:";

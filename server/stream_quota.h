@@ -52,7 +52,8 @@ class StreamQuota {
   };
 
   // `per_client` <= 0: no cap. `setting` names the flag in messages.
-  StreamQuota(int64_t per_client, std::string setting) : per_client_(per_client), setting_(std::move(setting)) {}
+  StreamQuota(int64_t per_client, std::string setting)
+      : per_client_(per_client), setting_(std::move(setting)) {}
 
   StatusOr<Ticket> Acquire(const std::string& client);
   int64_t OpenStreams(const std::string& client) const;
@@ -60,7 +61,8 @@ class StreamQuota {
   // The client key of a call: "user:<user>" for an authenticated caller
   // (`user` non-empty), else the peer without its port ("ipv4:127.0.0.1",
   // "ipv6:[::1]", "unix:").
-  static std::string ClientOf(const grpc::CallbackServerContext& context, const std::string& user = "");
+  static std::string ClientOf(const grpc::CallbackServerContext& context,
+                              const std::string& user = "");
 
  private:
   const int64_t per_client_;

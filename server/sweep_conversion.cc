@@ -130,7 +130,8 @@ drum::v1::ModelFit ModelFitToProto(const nlohmann::json& j, double updated_at) {
   m.set_r2_at_bound(j.value("r2_at_bound", false));
   if (auto it = j.find("excluded_forcings"); it != j.end() && it->is_array()) {
     for (const auto& e : *it) {
-      if (e.is_object()) m.add_excluded_forcings(e.value("label", "") + ": " + e.value("outcome", ""));
+      if (e.is_object())
+        m.add_excluded_forcings(e.value("label", "") + ": " + e.value("outcome", ""));
     }
   }
   m.set_error(j.value("error", ""));

@@ -77,7 +77,8 @@ void SweepCoordinator::Loop() {
   const auto recheck = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(options_.recheck_seconds));
   // Start-up: every sweep, finished ones refitted with this daemon's analysis.
-  if (Status s = RefitAll(); !s.ok()) spdlog::warn("sweeps: start-up refit failed: {}", s.ToString());
+  if (Status s = RefitAll(); !s.ok())
+    spdlog::warn("sweeps: start-up refit failed: {}", s.ToString());
   auto next_recheck = std::chrono::steady_clock::now() + recheck;
   while (true) {
     std::string id;
@@ -107,8 +108,7 @@ void SweepCoordinator::Loop() {
   }
 }
 
-Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed,
-                                bool refit_finished) {
+Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed, bool refit_finished) {
   if (changed != nullptr) *changed = false;
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(sweep_id);
   if (!sweep.ok()) return sweep.status();
@@ -170,7 +170,8 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed,
     Status s = store_->DeleteFit(sweep_id, kModelFitKind, "");
     if (!s.ok() && s.code() != StatusCode::kNotFound) return s;
     if (changed != nullptr) *changed = true;
-    spdlog::info("sweep {}: model fit removed (fewer than 3 forcings with a transition now)", sweep_id);
+    spdlog::info("sweep {}: model fit removed (fewer than 3 forcings with a transition now)",
+                 sweep_id);
   }
 
   // 3. The sweep's state (a finished sweep keeps its own).

@@ -69,8 +69,7 @@ class SweepCoordinator {
   // also used by tests). Sets *changed (may be null) when it wrote a fit or the state.
   // A finished sweep is left alone unless refit_finished: then its fits are
   // recomputed (and rewritten where they differ), its state is not touched.
-  Status Update(const std::string& sweep_id, bool* changed = nullptr,
-                bool refit_finished = false);
+  Status Update(const std::string& sweep_id, bool* changed = nullptr, bool refit_finished = false);
   // Update(id, _, /*refit_finished=*/true) for every sweep in the store (start-up).
   Status RefitAll();
   // Update() for every unfinished sweep; returns the first error.

@@ -31,24 +31,28 @@ PointResult PointResultOf(const storage::RunRecord& run) {
   if (run.summary_json.empty()) return p;
   nlohmann::json j = nlohmann::json::parse(run.summary_json, nullptr, /*allow_exceptions=*/false);
   if (!j.is_object()) return p;
-  if (auto it = j.find("delta_k_min"); it != j.end() && it->is_number() &&
-                                      run.state == storage::RunState::kSucceeded) {
+  if (auto it = j.find("delta_k_min");
+      it != j.end() && it->is_number() && run.state == storage::RunState::kSucceeded) {
     p.delta_k_min = it->get<double>();
   }
-  if (auto it = j.find("regime"); it != j.end() && it->is_string()) p.regime = it->get<std::string>();
+  if (auto it = j.find("regime"); it != j.end() && it->is_string())
+    p.regime = it->get<std::string>();
   if (run.state == storage::RunState::kSucceeded) {
-    for (auto [key, field] : {std::pair{"delta_k_min_lowest", &PointResult::delta_k_min_lowest},
-                              std::pair{"delta_k_min_gap_mean", &PointResult::delta_k_min_gap_mean},
-                              std::pair{"delta_k_min_gap_median", &PointResult::delta_k_min_gap_median},
-                              std::pair{"vibration_floor", &PointResult::vibration_floor}}) {
+    for (auto [key, field] :
+         {std::pair{"delta_k_min_lowest", &PointResult::delta_k_min_lowest},
+          std::pair{"delta_k_min_gap_mean", &PointResult::delta_k_min_gap_mean},
+          std::pair{"delta_k_min_gap_median", &PointResult::delta_k_min_gap_median},
+          std::pair{"vibration_floor", &PointResult::vibration_floor}}) {
       if (auto it = j.find(key); it != j.end() && it->is_number()) p.*field = it->get<double>();
     }
   }
-  if (auto it = j.find("regime_strict"); it != j.end() && it->is_string()) p.regime_strict = it->get<std::string>();
+  if (auto it = j.find("regime_strict"); it != j.end() && it->is_string())
+    p.regime_strict = it->get<std::string>();
   return p;
 }
 
-bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<PointResult>& points) {
+bool ForcingFinished(const SweepSpec& spec, size_t forcing,
+                     const std::vector<PointResult>& points) {
   const size_t n = spec.PointsPerForcing();
   for (size_t k = 0; k < n; ++k) {
     const size_t p = forcing * n + k;
@@ -181,11 +185,10 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
     cp.bound = e.kind;
     if (cp.bound == analysis::CriticalBound::kMeasured) {
       double sigma = 0;
-      const nlohmann::json& in =
-          f.contains("interval") ? f["interval"] : nlohmann::json::object();
+      const nlohmann::json& in = f.contains("interval") ? f["interval"] : nlohmann::json::object();
       const double lo = NumOr(in, "low", NAN), hi = NumOr(in, "high", NAN);
-      if (in.value("low_bounded", false) && in.value("high_bounded", false) &&
-          std::isfinite(lo) && std::isfinite(hi) && hi > lo) {
+      if (in.value("low_bounded", false) && in.value("high_bounded", false) && std::isfinite(lo) &&
+          std::isfinite(hi) && hi > lo) {
         sigma = (hi - lo) / 3.92;
       } else {
         const double se = NumOr(f, "omega_c_stderr", NAN);
@@ -228,9 +231,8 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
                         {"omega_c_rpm", points[i].omega_c_rpm},
                         {"sigma_rpm", points[i].sigma_rpm},
                         {"bound", CriticalBoundName(points[i].bound)}};
-    p["residual_rpm"] = fit.ok() && i < fit->residuals_rpm.size()
-                            ? JsonNum(fit->residuals_rpm[i])
-                            : nlohmann::json(nullptr);
+    p["residual_rpm"] = fit.ok() && i < fit->residuals_rpm.size() ? JsonNum(fit->residuals_rpm[i])
+                                                                  : nlohmann::json(nullptr);
     pts.push_back(std::move(p));
   }
   j["points"] = pts;

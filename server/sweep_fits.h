@@ -35,8 +35,9 @@ struct PointResult {
   std::string failure_reason;
   // J, each Delta K_min definition and the vibration floor (docs/analysis.md
   // section 3), when the run's summary has them.
-  std::optional<double> delta_k_min_lowest, delta_k_min_gap_mean, delta_k_min_gap_median, vibration_floor;
-  std::string regime_strict;          // "" if not classified
+  std::optional<double> delta_k_min_lowest, delta_k_min_gap_mean, delta_k_min_gap_median,
+      vibration_floor;
+  std::string regime_strict;  // "" if not classified
 };
 PointResult PointResultOf(const storage::RunRecord& run);
 

@@ -14,9 +14,9 @@ namespace drum::server {
 
 namespace {
 
-constexpr double kMaxAmplitudeM = 1e-3;   // the engine's vibration.amplitude range
-constexpr double kMaxFrequencyHz = 1e4;   // the engine's vibration.frequency range
-constexpr double kMaxOmegaRpm = 120;      // the engine's drum.omega_rpm range
+constexpr double kMaxAmplitudeM = 1e-3;  // the engine's vibration.amplitude range
+constexpr double kMaxFrequencyHz = 1e4;  // the engine's vibration.frequency range
+constexpr double kMaxOmegaRpm = 120;     // the engine's drum.omega_rpm range
 constexpr size_t kMaxLabelBytes = 64;
 
 std::string Number(double v) {
@@ -40,7 +40,8 @@ StatusOr<nlohmann::json> RawBaseScene(const drum::v1::CreateSweepRequest& reques
     case drum::v1::CreateSweepRequest::kSceneJson: {
       StatusOr<nlohmann::json> j =
           engine::ParseJsonBounded(request.scene_json(), limits.max_json_depth, "scene_json");
-      if (!j.ok() && j.status().message().find("nesting depth") != std::string::npos) return j.status();
+      if (!j.ok() && j.status().message().find("nesting depth") != std::string::npos)
+        return j.status();
       if (!j.ok() || !j->is_object()) {
         return Status::InvalidArgument("scene_json: not a JSON object");
       }
@@ -104,8 +105,8 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
   if (request.seeds() != 0) {
     if (request.seeds() < 1 || request.seeds() > kMaxSweepSeeds) {
       return Status::InvalidArgument("seeds: value " + std::to_string(request.seeds()) +
-                                     " is out of range; allowed [1, " + std::to_string(kMaxSweepSeeds) +
-                                     "] (0 or unset: 1)");
+                                     " is out of range; allowed [1, " +
+                                     std::to_string(kMaxSweepSeeds) + "] (0 or unset: 1)");
     }
     spec.seeds = request.seeds();
   }
@@ -143,7 +144,8 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
   } else if (paper) {
     spec.forcings = PaperForcings();
   } else {
-    return Status::InvalidArgument("forcings: at least one forcing is required (or preset \"paper\")");
+    return Status::InvalidArgument(
+        "forcings: at least one forcing is required (or preset \"paper\")");
   }
 
   if (request.omega_rpm_size() > 0) {
@@ -196,7 +198,8 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     spec.base_seed = base->seed;
     if (spec.seeds > 1 && base->seed > UINT64_MAX - static_cast<uint64_t>(spec.seeds)) {
       return Status::InvalidArgument("scene: particles.seed " + std::to_string(base->seed) +
-                                     " leaves no room for " + std::to_string(spec.seeds) + " seeds");
+                                     " leaves no room for " + std::to_string(spec.seeds) +
+                                     " seeds");
     }
     // Every point stores and validates its own copy of the explicit list: bound the
     // sweep's total (points x explicit particles) by the same limit as one scene.
@@ -206,8 +209,9 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
       return Status::ResourceExhausted(
           "scene: explicit particles of the sweep " + engine::FormatNumber(total) + " (" +
           std::to_string(spec.PointCount()) + " points x " +
-          std::to_string(base->explicit_particles.size()) + " particles.explicit) exceed the limit " +
-          std::to_string(limits.max_explicit_particles) + " (drumsimd --max-explicit-particles)");
+          std::to_string(base->explicit_particles.size()) +
+          " particles.explicit) exceed the limit " + std::to_string(limits.max_explicit_particles) +
+          " (drumsimd --max-explicit-particles)");
     }
   }
   for (size_t p = 0; p < spec.PointCount(); ++p) {
@@ -218,11 +222,10 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
     if (spec.seeds > 1) scene["particles"]["seed"] = spec.SeedOf(p);
     StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
-    const std::string point = "point " + std::to_string(p) + " (forcings[" +
-                              std::to_string(spec.ForcingOf(p)) + "] x omega_rpm[" +
-                              std::to_string(spec.OmegaIndexOf(p)) + "]" +
-                              (spec.seeds > 1 ? " x seed " + std::to_string(spec.SeedOf(p)) : std::string()) +
-                              "): ";
+    const std::string point =
+        "point " + std::to_string(p) + " (forcings[" + std::to_string(spec.ForcingOf(p)) +
+        "] x omega_rpm[" + std::to_string(spec.OmegaIndexOf(p)) + "]" +
+        (spec.seeds > 1 ? " x seed " + std::to_string(spec.SeedOf(p)) : std::string()) + "): ";
     if (!resolved.ok()) return Status::InvalidArgument(point + resolved.status().message());
     // Cost bounds per point (Omega changes the run's length, the vibration its grid).
     if (Status st = engine::CheckSceneCost(*resolved, limits); !st.ok()) {
@@ -236,11 +239,14 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
 nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
   nlohmann::json forcings = nlohmann::json::array();
   for (const SweepForcing& f : spec.forcings) {
-    forcings.push_back(
-        {{"amplitude", f.amplitude}, {"frequency", f.frequency}, {"label", f.label}, {"key", f.key}});
+    forcings.push_back({{"amplitude", f.amplitude},
+                        {"frequency", f.frequency},
+                        {"label", f.label},
+                        {"key", f.key}});
   }
-  nlohmann::json j = {{"version", 1},          {"base_scene", spec.base_scene}, {"forcings", forcings},
-                      {"omega_rpm", spec.omega_rpm}, {"preset", spec.preset}, {"model_eps", spec.model_eps}};
+  nlohmann::json j = {{"version", 1},          {"base_scene", spec.base_scene},
+                      {"forcings", forcings},  {"omega_rpm", spec.omega_rpm},
+                      {"preset", spec.preset}, {"model_eps", spec.model_eps}};
   if (spec.seeds > 1) {  // absent: one seed (the layout of every sweep stored before seeds)
     j["seeds"] = spec.seeds;
     j["base_seed"] = spec.base_seed;

@@ -45,7 +45,9 @@ struct SweepSpec {
   size_t PointsPerForcing() const { return omega_rpm.size() * static_cast<size_t>(seeds); }
   size_t PointCount() const { return forcings.size() * PointsPerForcing(); }
   size_t ForcingOf(size_t point) const { return point / PointsPerForcing(); }
-  size_t OmegaIndexOf(size_t point) const { return (point / static_cast<size_t>(seeds)) % omega_rpm.size(); }
+  size_t OmegaIndexOf(size_t point) const {
+    return (point / static_cast<size_t>(seeds)) % omega_rpm.size();
+  }
   double OmegaOf(size_t point) const { return omega_rpm[OmegaIndexOf(point)]; }
   size_t SeedIndexOf(size_t point) const { return point % static_cast<size_t>(seeds); }
   uint64_t SeedOf(size_t point) const { return base_seed + SeedIndexOf(point); }

@@ -27,8 +27,8 @@
 #include <string>
 #include <thread>
 
-#include "server/stream_quota.h"
 #include "drum/v1/drum_service.pb.h"
+#include "server/stream_quota.h"
 #include "storage/run_store.h"
 
 namespace drum::server {

@@ -23,7 +23,8 @@ class WatchReactor::Session final : public WatchSession {
   WatchReactor* const reactor_;
 };
 
-WatchReactor* WatchReactor::Create(RunHub* hub, WatchSession::Options options, StreamQuota::Ticket ticket) {
+WatchReactor* WatchReactor::Create(RunHub* hub, WatchSession::Options options,
+                                   StreamQuota::Ticket ticket) {
   auto* reactor = new WatchReactor();
   reactor->ticket_ = std::move(ticket);
   reactor->session_ = std::make_shared<Session>(reactor, hub, std::move(options));

@@ -20,7 +20,8 @@ class WatchReactor final : public grpc::ServerWriteReactor<drum::v1::WatchRunRes
   // Creates the reactor and starts streaming. gRPC owns the result: it is deleted
   // in OnDone. Return it from the WatchRun handler.
   // `ticket`: the caller's StreamQuota slot, held until the stream ends.
-  static WatchReactor* Create(RunHub* hub, WatchSession::Options options, StreamQuota::Ticket ticket = {});
+  static WatchReactor* Create(RunHub* hub, WatchSession::Options options,
+                              StreamQuota::Ticket ticket = {});
 
   void OnWriteDone(bool ok) override;
   void OnCancel() override;

@@ -1,11 +1,11 @@
 #include "server/worker_main.h"
 
-#include <CLI/CLI.hpp>
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -90,9 +90,12 @@ bool IsFinalAnswer(const grpc::Status& s) {
 // re-opens the sessions of the Slurm jobs it finds still running.
 class WorkLink {
  public:
-  WorkLink(drum::v1::WorkerService::Stub* stub, drum::v1::WorkerMessage hello, double reconnect_timeout,
-           std::string tag)
-      : stub_(stub), hello_(std::move(hello)), reconnect_timeout_(reconnect_timeout), tag_(std::move(tag)) {}
+  WorkLink(drum::v1::WorkerService::Stub* stub, drum::v1::WorkerMessage hello,
+           double reconnect_timeout, std::string tag)
+      : stub_(stub),
+        hello_(std::move(hello)),
+        reconnect_timeout_(reconnect_timeout),
+        tag_(std::move(tag)) {}
   ~WorkLink() { Close(); }
 
   // The first call: hello, then the assignment. False if the daemon refused
@@ -133,7 +136,8 @@ class WorkLink {
       if (!Write(m)) return false;
       if (generation != generation_) continue;  // reconnected while sending: ask again
       std::unique_lock<std::mutex> lock(ack_mu_);
-      ack_cv_.wait_for(lock, std::chrono::seconds(120), [&] { return acked_ >= seq || reader_done_; });
+      ack_cv_.wait_for(lock, std::chrono::seconds(120),
+                       [&] { return acked_ >= seq || reader_done_; });
       if (acked_ >= seq) return ack_ok_;
       if (!reader_done_) return false;  // no answer in 120 s
       // The call broke before the ack: the next Write reconnects; ask again.
@@ -153,7 +157,8 @@ class WorkLink {
  private:
   struct Call {
     grpc::ClientContext context;
-    std::unique_ptr<grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>> stream;
+    std::unique_ptr<grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>>
+        stream;
     std::thread reader;
     bool finished = false;
     grpc::Status status;
@@ -227,14 +232,17 @@ class WorkLink {
   bool Reconnect(bool closed = false) {
     grpc::Status last = closed ? call_->status : CloseCall();
     if (IsFinalAnswer(last) && !closed) {
-      std::fprintf(stderr, "%s: the daemon ended the call: %s\n", tag_.c_str(), last.error_message().c_str());
+      std::fprintf(stderr, "%s: the daemon ended the call: %s\n", tag_.c_str(),
+                   last.error_message().c_str());
       return false;
     }
     if (reconnect_timeout_ <= 0) return false;
-    std::fprintf(stderr, "%s: lost the daemon (%s); reconnecting for up to %g s, the engine paused\n",
+    std::fprintf(stderr,
+                 "%s: lost the daemon (%s); reconnecting for up to %g s, the engine paused\n",
                  tag_.c_str(), last.error_message().c_str(), reconnect_timeout_);
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                                                 std::chrono::duration<double>(reconnect_timeout_));
+    const auto deadline = std::chrono::steady_clock::now() +
+                          std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                              std::chrono::duration<double>(reconnect_timeout_));
     double pause = 0.5;
     while (std::chrono::steady_clock::now() < deadline) {
       if (g_signalled.load(std::memory_order_relaxed)) {
@@ -256,14 +264,16 @@ class WorkLink {
         }
         if (batch.samples().samples_size() > 0) ok = ok && call_->stream->Write(batch);
         if (ok) {
-          std::fprintf(stderr, "%s: reconnected; resent the samples from index %lld on\n", tag_.c_str(),
-                       static_cast<long long>(from));
+          std::fprintf(stderr, "%s: reconnected; resent the samples from index %lld on\n",
+                       tag_.c_str(), static_cast<long long>(from));
           return true;
         }
       }
       grpc::Status s = CloseCall();
-      if (s.error_code() == grpc::StatusCode::ABORTED || s.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
-        std::fprintf(stderr, "%s: the daemon refused the reconnect: %s\n", tag_.c_str(), s.error_message().c_str());
+      if (s.error_code() == grpc::StatusCode::ABORTED ||
+          s.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
+        std::fprintf(stderr, "%s: the daemon refused the reconnect: %s\n", tag_.c_str(),
+                     s.error_message().c_str());
         return false;
       }
       // PERMISSION_DENIED too: a restarted daemon re-opens its sessions only
@@ -271,7 +281,8 @@ class WorkLink {
       std::this_thread::sleep_for(std::chrono::duration<double>(pause));
       pause = std::min(2 * pause, 5.0);
     }
-    std::fprintf(stderr, "%s: no daemon took the attempt back within %g s\n", tag_.c_str(), reconnect_timeout_);
+    std::fprintf(stderr, "%s: no daemon took the attempt back within %g s\n", tag_.c_str(),
+                 reconnect_timeout_);
     return false;
   }
 
@@ -286,9 +297,9 @@ class WorkLink {
   int64_t flush_seq_ = 0;               // writer thread only
   std::mutex ack_mu_;
   std::condition_variable ack_cv_;
-  int64_t acked_ = 0;          // GUARDED_BY(ack_mu_)
-  bool ack_ok_ = false;        // GUARDED_BY(ack_mu_)
-  bool reader_done_ = false;   // GUARDED_BY(ack_mu_): the current call's reader ended
+  int64_t acked_ = 0;         // GUARDED_BY(ack_mu_)
+  bool ack_ok_ = false;       // GUARDED_BY(ack_mu_)
+  bool reader_done_ = false;  // GUARDED_BY(ack_mu_): the current call's reader ended
 };
 
 }  // namespace
@@ -321,7 +332,8 @@ int RunWorker(const WorkerArgs& args) {
   }
   std::shared_ptr<grpc::Channel> channel = grpc::CreateChannel(args.server, credentials);
   if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(30))) {
-    std::fprintf(stderr, "%s: cannot reach the daemon at %s within 30 s\n", tag.c_str(), args.server.c_str());
+    std::fprintf(stderr, "%s: cannot reach the daemon at %s within 30 s\n", tag.c_str(),
+                 args.server.c_str());
     return 1;
   }
   auto stub = drum::v1::WorkerService::NewStub(channel);
@@ -336,8 +348,8 @@ int RunWorker(const WorkerArgs& args) {
   drum::v1::WorkAssignment assignment;
   grpc::Status refused;
   if (!stream.Open(&assignment, &refused)) {
-    std::fprintf(stderr, "%s: the daemon at %s refused the worker: %s\n", tag.c_str(), args.server.c_str(),
-                 refused.error_message().c_str());
+    std::fprintf(stderr, "%s: the daemon at %s refused the worker: %s\n", tag.c_str(),
+                 args.server.c_str(), refused.error_message().c_str());
     return 1;
   }
 
@@ -351,12 +363,14 @@ int RunWorker(const WorkerArgs& args) {
     engine::RunOptions options;
     options.bed_cache_dir = assignment.bed_cache_dir();
     options.snapshot_dir = assignment.snapshot_dir();
-    options.progress_interval = assignment.progress_interval() > 0 ? assignment.progress_interval() : 0.5;
+    options.progress_interval =
+        assignment.progress_interval() > 0 ? assignment.progress_interval() : 0.5;
     options.keep_samples = true;  // the end-of-run analysis needs them
     options.checkpoint_path = assignment.checkpoint_path();
     options.checkpoint_interval = assignment.checkpoint_interval();
     options.cost_limits = limits;
-    const size_t batch = assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
+    const size_t batch =
+        assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
 
     drum::v1::WorkerMessage pending;  // samples not yet sent
     auto send_samples = [&] {
@@ -423,19 +437,23 @@ StatusOr<ArrayIndexEntry> ReadArrayIndex(const std::string& path, int64_t task) 
     char* end = nullptr;
     const long long k = std::strtoll(line.c_str(), &end, 10);
     if (end != line.c_str() + a) {
-      return Status::InvalidArgument("--array-index " + path + " line " + std::to_string(n) + ": task \"" +
-                                     line.substr(0, a) + "\" is not an integer");
+      return Status::InvalidArgument("--array-index " + path + " line " + std::to_string(n) +
+                                     ": task \"" + line.substr(0, a) + "\" is not an integer");
     }
     if (k == task) return ArrayIndexEntry{line.substr(a + 1, b - a - 1), line.substr(b + 1)};
   }
-  return Status::NotFound("--array-index " + path + ": no line for array task " + std::to_string(task));
+  return Status::NotFound("--array-index " + path + ": no line for array task " +
+                          std::to_string(task));
 }
 
 int WorkerMain(const std::vector<std::string>& words) {
-  CLI::App app{"drumsimd worker: run one attempt of one run for drumsimd (started by the daemon's executor)"};
+  CLI::App app{
+      "drumsimd worker: run one attempt of one run for drumsimd (started by the daemon's "
+      "executor)"};
   WorkerArgs args;
   std::string secret_file;
-  app.add_option("--server", args.server, "the daemon's address, host:port or unix:PATH")->required();
+  app.add_option("--server", args.server, "the daemon's address, host:port or unix:PATH")
+      ->required();
   CLI::Option* run_option = app.add_option("--run", args.run_id, "the run id");
   app.add_option("--name", args.worker_name, "the worker's name shown by `drumsim get`");
   app.add_option("--secret-file", secret_file,
@@ -443,11 +461,14 @@ int WorkerMain(const std::vector<std::string>& words) {
   app.add_option("--ca", args.ca_file, "PEM CA bundle: connect with TLS");
   std::string array_index;
   int64_t array_task = -1;
-  app.add_option("--array-index", array_index,
-                 "a Slurm job array's index file: the run and secret file of this element (instead of --run)");
-  app.add_option("--array-task", array_task, "the element's task id (default: $SLURM_ARRAY_TASK_ID)");
-  app.add_option("--reconnect-timeout", args.reconnect_timeout,
-                 "s to keep reconnecting, the engine paused, when the daemon goes away (0: stop at once)")
+  app.add_option(
+      "--array-index", array_index,
+      "a Slurm job array's index file: the run and secret file of this element (instead of --run)");
+  app.add_option("--array-task", array_task,
+                 "the element's task id (default: $SLURM_ARRAY_TASK_ID)");
+  app.add_option(
+         "--reconnect-timeout", args.reconnect_timeout,
+         "s to keep reconnecting, the engine paused, when the daemon goes away (0: stop at once)")
       ->check(CLI::Range(0.0, 86400.0));
   std::vector<std::string> reversed(words.rbegin(), words.rend());
   try {
@@ -458,7 +479,8 @@ int WorkerMain(const std::vector<std::string>& words) {
   }
   if (!array_index.empty()) {
     if (!args.run_id.empty() || !secret_file.empty()) {
-      std::fprintf(stderr, "drumsimd worker: --array-index takes the place of --run and --secret-file\n");
+      std::fprintf(stderr,
+                   "drumsimd worker: --array-index takes the place of --run and --secret-file\n");
       return 2;
     }
     if (array_task < 0) {
@@ -466,8 +488,10 @@ int WorkerMain(const std::vector<std::string>& words) {
       char* end = nullptr;
       array_task = env != nullptr ? std::strtoll(env, &end, 10) : -1;
       if (env == nullptr || *env == '\0' || *end != '\0' || array_task < 0) {
-        std::fprintf(stderr, "drumsimd worker: --array-index needs --array-task K or $SLURM_ARRAY_TASK_ID "
-                             "(a non-negative integer; got \"%s\")\n", env != nullptr ? env : "");
+        std::fprintf(stderr,
+                     "drumsimd worker: --array-index needs --array-task K or $SLURM_ARRAY_TASK_ID "
+                     "(a non-negative integer; got \"%s\")\n",
+                     env != nullptr ? env : "");
         return 2;
       }
     }
@@ -486,14 +510,16 @@ int WorkerMain(const std::vector<std::string>& words) {
     std::ifstream in(secret_file);
     std::getline(in, args.secret);
     if (!in && args.secret.empty()) {
-      std::fprintf(stderr, "drumsimd worker: --secret-file %s: cannot read it\n", secret_file.c_str());
+      std::fprintf(stderr, "drumsimd worker: --secret-file %s: cannot read it\n",
+                   secret_file.c_str());
       return 2;
     }
   } else if (const char* env = std::getenv("DRUMSIM_WORKER_SECRET")) {
     args.secret = env;
   }
   if (args.secret.empty()) {
-    std::fprintf(stderr, "drumsimd worker: no secret: set DRUMSIM_WORKER_SECRET or --secret-file\n");
+    std::fprintf(stderr,
+                 "drumsimd worker: no secret: set DRUMSIM_WORKER_SECRET or --secret-file\n");
     return 2;
   }
   return RunWorker(args);

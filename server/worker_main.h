@@ -32,7 +32,7 @@
 namespace drum::server {
 
 struct WorkerArgs {
-  std::string server;       // host:port or unix:PATH of the daemon
+  std::string server;  // host:port or unix:PATH of the daemon
   std::string run_id;
   std::string secret;       // the attempt's secret
   std::string worker_name;  // shown as the run's worker; "" = "<host>/pid <pid>"

@@ -1,21 +1,19 @@
 #include "server/worker_pool.h"
 
-#include <nlohmann/json.hpp>
-#include <spdlog/spdlog.h>
-
-#include <chrono>
-#include <cmath>
-#include <exception>
-#include <filesystem>
-#include <thread>
-#include <utility>
-
 #include <signal.h>
+#include <spdlog/spdlog.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
+#include <cmath>
 #include <cstring>
+#include <exception>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
+#include <utility>
 
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
@@ -45,16 +43,18 @@ Status MakeRunDirectory(const std::string& dir) {
   if (::mkdir(dir.c_str(), 0700) == 0) return Status::Ok();
   const int err = errno;
   struct stat st;
-  if (err == EEXIST && ::lstat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode) && !S_ISLNK(st.st_mode) &&
-      st.st_uid == ::geteuid()) {
+  if (err == EEXIST && ::lstat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode) &&
+      !S_ISLNK(st.st_mode) && st.st_uid == ::geteuid()) {
     return Status::Ok();
   }
   if (err == EEXIST) {
-    return Status::FailedPrecondition("the run's snapshot folder " + dir +
-                                      " already exists and is not a directory of the daemon's user (a symbolic "
-                                      "link?); refusing to write snapshots there");
+    return Status::FailedPrecondition(
+        "the run's snapshot folder " + dir +
+        " already exists and is not a directory of the daemon's user (a symbolic "
+        "link?); refusing to write snapshots there");
   }
-  return Status::Internal("cannot create the run's snapshot folder " + dir + ": " + std::strerror(err));
+  return Status::Internal("cannot create the run's snapshot folder " + dir + ": " +
+                          std::strerror(err));
 }
 
 }  // namespace
@@ -101,22 +101,27 @@ bool WorkerPool::FinishFromTwin(const std::string& worker, const storage::RunRec
   summary.set_reused_from_run(from.id);
   Status copied = store_->CopySamples(from.id, run.id);
   if (!copied.ok()) {
-    spdlog::warn("run {}: cannot reuse run {}'s samples ({}); computing it", run.id, from.id, copied.ToString());
+    spdlog::warn("run {}: cannot reuse run {}'s samples ({}); computing it", run.id, from.id,
+                 copied.ToString());
     store_->DeleteSamplesFrom(run.id, 0);
     return false;
   }
-  Status s = store_->FinishRun(run.id, storage::RunState::kSucceeded, "", SummaryToJsonText(summary));
+  Status s =
+      store_->FinishRun(run.id, storage::RunState::kSucceeded, "", SummaryToJsonText(summary));
   if (!s.ok()) {
     spdlog::error("run {}: cannot record SUCCEEDED: {}", run.id, s.ToString());
     return false;
   }
-  spdlog::info("run {} SUCCEEDED on {} (identical to run {}: same scene and build; its samples and "
-               "summary reused, nothing recomputed)", run.id, worker, from.id);
+  spdlog::info(
+      "run {} SUCCEEDED on {} (identical to run {}: same scene and build; its samples and "
+      "summary reused, nothing recomputed)",
+      run.id, worker, from.id);
   return true;
 }
 
 std::string WorkerPool::CheckpointPath(const std::string& run_id) const {
-  return options_.checkpoint_dir.empty() ? std::string() : options_.checkpoint_dir + "/" + run_id + ".ckpt";
+  return options_.checkpoint_dir.empty() ? std::string()
+                                         : options_.checkpoint_dir + "/" + run_id + ".ckpt";
 }
 
 bool WorkerPool::Cancel(const std::string& run_id) {
@@ -206,13 +211,15 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   attempt_options.batch_samples = options_.batch_samples;
   attempt_options.batch_seconds = options_.batch_seconds;
   RunAttempt attempt(store_, hub_, run, attempt_options);
-  const std::string snapshot_dir = scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
-                                       ? options_.snapshot_root + "/" + id
-                                       : std::string();
+  const std::string snapshot_dir =
+      scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
+          ? options_.snapshot_root + "/" + id
+          : std::string();
   AttemptOutcome outcome;
   if (!scene.ok()) {
     outcome.status = scene.status();
-  } else if (Status made = snapshot_dir.empty() ? Status::Ok() : MakeRunDirectory(snapshot_dir); !made.ok()) {
+  } else if (Status made = snapshot_dir.empty() ? Status::Ok() : MakeRunDirectory(snapshot_dir);
+             !made.ok()) {
     outcome.status = made;
   } else if (options_.worker_command.empty()) {
     outcome = RunInThread(*scene, snapshot_dir, &attempt, active);
@@ -234,7 +241,8 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
 }
 
 AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::string& snapshot_dir,
-                                       RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active) {
+                                       RunAttempt* attempt,
+                                       const std::shared_ptr<ActiveRun>& active) {
   engine::RunOptions run_options;
   run_options.bed_cache_dir = options_.bed_cache_dir;
   run_options.snapshot_dir = snapshot_dir;
@@ -276,11 +284,12 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
 }
 
 AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::string& snapshot_dir,
-                                        RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active) {
+                                        RunAttempt* attempt,
+                                        const std::shared_ptr<ActiveRun>& active) {
   const std::string& id = attempt->run().id;
-  const drum::v1::WorkAssignment assignment =
-      MakeWorkAssignment(attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
-                         options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
+  const drum::v1::WorkAssignment assignment = MakeWorkAssignment(
+      attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
+      options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);
@@ -293,7 +302,8 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   AttemptOutcome outcome;
   WorkerProcess process;
   Status started = process.Start(
-      {options_.worker_command, "worker", "--server", options_.worker_address, "--run", id, "--name", worker},
+      {options_.worker_command, "worker", "--server", options_.worker_address, "--run", id,
+       "--name", worker},
       {"DRUMSIM_WORKER_SECRET=" + secret, "DRUMSIM_WORKER_PARENT_PID=" + std::to_string(getpid())});
   std::optional<ChildExit> exit;
   pid_t pid = -1;
@@ -311,8 +321,9 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
       if (!active->cancel.load(std::memory_order_relaxed) || killed) continue;
       if (!stop_seen) stop_seen = Clock::now();
       if (SecondsSince(*stop_seen) > options_.kill_grace_seconds) {
-        spdlog::warn("run {}: the worker (pid {}) did not stop within {} s of the request; killing it", id,
-                     process.pid(), options_.kill_grace_seconds);
+        spdlog::warn(
+            "run {}: the worker (pid {}) did not stop within {} s of the request; killing it", id,
+            process.pid(), options_.kill_grace_seconds);
         process.Kill(SIGKILL);
         killed = true;
       }
@@ -328,7 +339,8 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   }
   if (!started.ok()) return outcome;
   if (result.has_value()) {
-    outcome.status = Status(static_cast<StatusCode>(result->status_code()), result->status_message());
+    outcome.status =
+        Status(static_cast<StatusCode>(result->status_code()), result->status_message());
     outcome.summary_json = result->summary_json();
     outcome.checkpointed_at_stop = result->checkpointed_at_stop();
     outcome.resumed_from_step = result->resumed_from_step();
@@ -343,12 +355,13 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
     drain = active->drain;
     user_cancel = active->user_cancel;
   }
-  const std::string death =
-      "the worker process (pid " + std::to_string(pid) + ") " + DescribeExit(*exit) + " before it reported an outcome";
+  const std::string death = "the worker process (pid " + std::to_string(pid) + ") " +
+                            DescribeExit(*exit) + " before it reported an outcome";
   if (user_cancel) {
     outcome.status = Status::Cancelled(death);
   } else if (drain) {
-    outcome.status = Status::Cancelled(death + " (drained: the run continues from its last checkpoint)");
+    outcome.status =
+        Status::Cancelled(death + " (drained: the run continues from its last checkpoint)");
   } else {
     outcome.status = Status::Internal(death);
   }

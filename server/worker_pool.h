@@ -36,9 +36,9 @@
 #include <thread>
 #include <vector>
 
+#include "engine/cost_limits.h"
 #include "server/run_attempt.h"
 #include "server/run_executor.h"
-#include "engine/cost_limits.h"
 #include "server/run_hub.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
@@ -107,9 +107,9 @@ class WorkerPool : public RunExecutor {
   struct ActiveRun {
     std::atomic<bool> cancel{false};
     std::atomic<bool> checkpoint_and_stop{false};  // set before cancel by a drain
-    bool user_cancel = false;  // GUARDED_BY(mu_)
-    bool drain = false;        // GUARDED_BY(mu_)
-    std::shared_ptr<WorkerSession> session;  // GUARDED_BY(mu_): its worker process's link
+    bool user_cancel = false;                      // GUARDED_BY(mu_)
+    bool drain = false;                            // GUARDED_BY(mu_)
+    std::shared_ptr<WorkerSession> session;        // GUARDED_BY(mu_): its worker process's link
   };
 
   void WorkerLoop(int index);
@@ -117,10 +117,10 @@ class WorkerPool : public RunExecutor {
   // The reuse path of Execute: true if the run was finished from a twin.
   bool FinishFromTwin(const std::string& worker, const storage::RunRecord& run);
   // One attempt's engine, on this thread or in a worker process.
-  AttemptOutcome RunInThread(const engine::Scene& scene, const std::string& snapshot_dir, RunAttempt* attempt,
-                             const std::shared_ptr<ActiveRun>& active);
-  AttemptOutcome RunInProcess(const std::string& worker, const std::string& snapshot_dir, RunAttempt* attempt,
-                              const std::shared_ptr<ActiveRun>& active);
+  AttemptOutcome RunInThread(const engine::Scene& scene, const std::string& snapshot_dir,
+                             RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active);
+  AttemptOutcome RunInProcess(const std::string& worker, const std::string& snapshot_dir,
+                              RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active);
   std::string CheckpointPath(const std::string& run_id) const;
   // Requires mu_.
   void CancelLocked(ActiveRun* run, bool user);

@@ -16,8 +16,8 @@ std::string DescribeExit(const ChildExit& e) {
   if (!e.signalled) return "exited with code " + std::to_string(e.code);
   const char* abbrev = sigabbrev_np(e.signal);
   const char* text = strsignal(e.signal);
-  return "was killed by signal " + std::to_string(e.signal) + " (" + (abbrev ? std::string("SIG") + abbrev : "?") +
-         ": " + (text ? text : "unknown") + ")";
+  return "was killed by signal " + std::to_string(e.signal) + " (" +
+         (abbrev ? std::string("SIG") + abbrev : "?") + ": " + (text ? text : "unknown") + ")";
 }
 
 WorkerProcess::~WorkerProcess() {
@@ -29,7 +29,8 @@ WorkerProcess::~WorkerProcess() {
   }
 }
 
-Status WorkerProcess::Start(const std::vector<std::string>& argv, const std::vector<std::string>& extra_env) {
+Status WorkerProcess::Start(const std::vector<std::string>& argv,
+                            const std::vector<std::string>& extra_env) {
   if (argv.empty()) return Status::Internal("no worker command");
   std::vector<char*> args;
   for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));

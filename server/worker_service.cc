@@ -8,31 +8,36 @@
 
 namespace drum::server {
 
-WorkerService::WorkerService(WorkerSessions* sessions, std::function<void(const std::string&)> on_cancel_requested)
+WorkerService::WorkerService(WorkerSessions* sessions,
+                             std::function<void(const std::string&)> on_cancel_requested)
     : sessions_(sessions), on_cancel_requested_(std::move(on_cancel_requested)) {}
 
 grpc::Status WorkerService::Work(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<drum::v1::DaemonMessage, drum::v1::WorkerMessage>* stream) {
   drum::v1::WorkerMessage message;
-  if (!stream->Read(&message)) return grpc::Status(grpc::StatusCode::CANCELLED, "the worker went away");
+  if (!stream->Read(&message))
+    return grpc::Status(grpc::StatusCode::CANCELLED, "the worker went away");
   if (!message.has_hello()) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "the first message of Work must be hello");
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "the first message of Work must be hello");
   }
   const drum::v1::WorkerHello hello = message.hello();
   std::shared_ptr<WorkerSession> session = sessions_->Find(hello.run_id());
   if (!session || !session->SecretMatches(hello.secret())) {
     spdlog::warn("worker {} (peer {}) refused: no open attempt of run '{}' with that secret",
                  hello.worker_name().substr(0, 200), context->peer(), hello.run_id().substr(0, 80));
-    return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                        "no open attempt of this run with this secret (the attempt ended, or the secret is wrong)");
+    return grpc::Status(
+        grpc::StatusCode::PERMISSION_DENIED,
+        "no open attempt of this run with this secret (the attempt ended, or the secret is wrong)");
   }
   const std::string id = session->run_id();
   if (!session->Attach([stream](const drum::v1::DaemonMessage& m) { return stream->Write(m); })) {
     return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
                         "run " + id + ": this attempt already has a worker (or has ended)");
   }
-  spdlog::debug("run {}: worker {} attached ({})", id, hello.worker_name().substr(0, 200), context->peer());
+  spdlog::debug("run {}: worker {} attached ({})", id, hello.worker_name().substr(0, 200),
+                context->peer());
 
   bool result_seen = false;
   bool abandoned = false;
@@ -40,12 +45,14 @@ grpc::Status WorkerService::Work(
     switch (message.kind_case()) {
       case drum::v1::WorkerMessage::kSamples:
         abandoned = !session->Feed([&](RunAttempt* a) {
-          for (const drum::v1::Sample& s : message.samples().samples()) a->OnSample(SampleFromProto(s));
+          for (const drum::v1::Sample& s : message.samples().samples())
+            a->OnSample(SampleFromProto(s));
         });
         break;
       case drum::v1::WorkerMessage::kProgress: {
         bool cancel = false;
-        abandoned = !session->Feed([&](RunAttempt* a) { cancel = a->OnProgress(ProgressFromProto(message.progress())); });
+        abandoned = !session->Feed(
+            [&](RunAttempt* a) { cancel = a->OnProgress(ProgressFromProto(message.progress())); });
         if (cancel && on_cancel_requested_) on_cancel_requested_(id);
         break;
       }
@@ -68,8 +75,11 @@ grpc::Status WorkerService::Work(
     }
   }
   session->Detach();
-  if (abandoned) return grpc::Status(grpc::StatusCode::ABORTED, "run " + id + ": the daemon gave up on this worker");
-  if (!result_seen) return grpc::Status(grpc::StatusCode::CANCELLED, "the worker's stream ended without a result");
+  if (abandoned)
+    return grpc::Status(grpc::StatusCode::ABORTED,
+                        "run " + id + ": the daemon gave up on this worker");
+  if (!result_seen)
+    return grpc::Status(grpc::StatusCode::CANCELLED, "the worker's stream ended without a result");
   return grpc::Status::OK;
 }
 

@@ -28,10 +28,12 @@ class WorkerService final : public drum::v1::WorkerService::Service {
   // `sessions` must outlive the service. `on_cancel_requested(run_id)` is
   // called when the store says a run's cancel was asked (a CancelRun that
   // reached only the store); the executor stops that worker.
-  WorkerService(WorkerSessions* sessions, std::function<void(const std::string&)> on_cancel_requested);
+  WorkerService(WorkerSessions* sessions,
+                std::function<void(const std::string&)> on_cancel_requested);
 
-  grpc::Status Work(grpc::ServerContext* context,
-                    grpc::ServerReaderWriter<drum::v1::DaemonMessage, drum::v1::WorkerMessage>* stream) override;
+  grpc::Status Work(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<drum::v1::DaemonMessage, drum::v1::WorkerMessage>* stream) override;
 
  private:
   WorkerSessions* const sessions_;

@@ -26,8 +26,10 @@ std::string NewWorkerSecret() {
   return out;
 }
 
-drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json, const std::string& bed_cache_dir,
-                                            const std::string& snapshot_dir, const std::string& checkpoint_path,
+drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
+                                            const std::string& bed_cache_dir,
+                                            const std::string& snapshot_dir,
+                                            const std::string& checkpoint_path,
                                             double checkpoint_interval, double progress_interval,
                                             const std::optional<engine::CostLimits>& cost_limits) {
   drum::v1::WorkAssignment a;
@@ -63,13 +65,15 @@ std::optional<engine::CostLimits> CostLimitsOf(const drum::v1::WorkAssignment& a
   return c;
 }
 
-WorkerSession::WorkerSession(std::string secret, RunAttempt* attempt, drum::v1::WorkAssignment assignment)
+WorkerSession::WorkerSession(std::string secret, RunAttempt* attempt,
+                             drum::v1::WorkAssignment assignment)
     : secret_(std::move(secret)), attempt_(attempt), assignment_(std::move(assignment)) {}
 
 bool WorkerSession::SecretMatches(const std::string& secret) const {
   if (secret.size() != secret_.size()) return false;
   unsigned char diff = 0;
-  for (size_t i = 0; i < secret.size(); ++i) diff |= static_cast<unsigned char>(secret[i] ^ secret_[i]);
+  for (size_t i = 0; i < secret.size(); ++i)
+    diff |= static_cast<unsigned char>(secret[i] ^ secret_[i]);
   return diff == 0;
 }
 

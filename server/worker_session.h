@@ -35,8 +35,10 @@ std::string NewWorkerSecret();
 // What an executor hands a worker (both executors build it here): the
 // resolved scene, where its bed cache, snapshots and checkpoint go, the
 // intervals (wall s), samples sent one at a time (live), and the cost limits.
-drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json, const std::string& bed_cache_dir,
-                                            const std::string& snapshot_dir, const std::string& checkpoint_path,
+drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
+                                            const std::string& bed_cache_dir,
+                                            const std::string& snapshot_dir,
+                                            const std::string& checkpoint_path,
                                             double checkpoint_interval, double progress_interval,
                                             const std::optional<engine::CostLimits>& cost_limits);
 // The worker's side: the limits an assignment carries (nullopt: none).
@@ -95,16 +97,16 @@ class WorkerSession {
   const drum::v1::WorkAssignment assignment_;
   std::function<Status()> on_attach_;
 
-  std::mutex feed_mu_;  // held while the handler feeds the attempt
+  std::mutex feed_mu_;      // held while the handler feeds the attempt
   bool abandoned_ = false;  // GUARDED_BY(feed_mu_)
 
   mutable std::mutex mu_;
   std::condition_variable cv_;
-  Writer writer_;                                  // GUARDED_BY(mu_), set while attached
-  bool attached_ever_ = false;                     // GUARDED_BY(mu_)
-  bool closed_ = false;                            // GUARDED_BY(mu_)
-  std::optional<bool> stop_;                       // GUARDED_BY(mu_): requested, with checkpoint?
-  std::optional<drum::v1::WorkerResult> result_;   // GUARDED_BY(mu_)
+  Writer writer_;                                 // GUARDED_BY(mu_), set while attached
+  bool attached_ever_ = false;                    // GUARDED_BY(mu_)
+  bool closed_ = false;                           // GUARDED_BY(mu_)
+  std::optional<bool> stop_;                      // GUARDED_BY(mu_): requested, with checkpoint?
+  std::optional<drum::v1::WorkerResult> result_;  // GUARDED_BY(mu_)
 };
 
 class WorkerSessions {
@@ -114,7 +116,7 @@ class WorkerSessions {
   std::shared_ptr<WorkerSession> Find(const std::string& run_id) const;
 
  private:
-  std::mutex feed_mu_;  // held while the handler feeds the attempt
+  std::mutex feed_mu_;      // held while the handler feeds the attempt
   bool abandoned_ = false;  // GUARDED_BY(feed_mu_)
 
   mutable std::mutex mu_;

@@ -1,22 +1,21 @@
 // RunStore (storage/run_store.h), its fits (one per sweep, kind and forcing; upsert, delete, read).
-#include "storage/run_store.h"
-
 #include <algorithm>
 #include <string>
 #include <string_view>
 #include <utility>
 
 #include "storage/database.h"
+#include "storage/run_store.h"
 #include "storage/run_store_rows.h"
 #include "storage/statement.h"
 #include "storage/transaction.h"
 
 namespace drum::storage {
 
-using internal::kFitColumns;
-using internal::Sql;
-using internal::ReadFit;
 using internal::Exists;
+using internal::kFitColumns;
+using internal::ReadFit;
+using internal::Sql;
 
 StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::string& kind,
                                         const std::string& forcing_key,
@@ -60,10 +59,11 @@ StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::
 }
 
 Status RunStore::DeleteFit(const std::string& sweep_id, const std::string& kind,
-                          const std::string& forcing_key) {
+                           const std::string& forcing_key) {
   std::lock_guard<std::mutex> lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
-      "DELETE FROM fits WHERE sweep_id = ?1 AND kind = ?2 AND ifnull(forcing_key, '') = ?3 RETURNING id");
+      "DELETE FROM fits WHERE sweep_id = ?1 AND kind = ?2 AND ifnull(forcing_key, '') = ?3 "
+      "RETURNING id");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, sweep_id);
   (*s)->BindText(2, kind);

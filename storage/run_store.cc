@@ -31,18 +31,18 @@
 
 namespace drum::storage {
 
+using internal::ClampPageSize;
+using internal::Exists;
+using internal::ExplainRunRefusal;
+using internal::FindByRequestId;
+using internal::kFitColumns;
 using internal::kRunColumns;
 using internal::kSweepColumns;
-using internal::kFitColumns;
-using internal::Sql;
+using internal::ParsePageToken;
+using internal::ReadFit;
 using internal::ReadRun;
 using internal::ReadSweep;
-using internal::ReadFit;
-using internal::ClampPageSize;
-using internal::ParsePageToken;
-using internal::Exists;
-using internal::FindByRequestId;
-using internal::ExplainRunRefusal;
+using internal::Sql;
 
 const char* RunStateName(RunState state) {
   switch (state) {
@@ -198,7 +198,6 @@ StatusOr<FitRecord> RunStore::GetFitOn(Database& db, const std::string& sweep_id
   }
   return ReadFit(**s);
 }
-
 
 StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
                                                 const std::string& request_id,
@@ -372,7 +371,6 @@ StatusOr<std::optional<RunRecord>> RunStore::ClaimNextQueued(const std::string& 
   DRUM_RETURN_IF_ERROR(txn.Commit());
   return claimed;
 }
-
 
 Status RunStore::UpdateProgress(const std::string& id, double sim_time, double end_time,
                                 double steps_per_second, double eta_seconds,
@@ -569,12 +567,15 @@ StatusOr<RunState> RunStore::EndSlurmJob(const std::string& id, bool interruptio
     StatusOr<ScopedStatement> s =
         next == RunState::kQueued
             ? writer_->Prepare(
-                  "UPDATE runs SET state = 'QUEUED', slurm_job_id = '', worker = NULL, started_at = NULL, "
+                  "UPDATE runs SET state = 'QUEUED', slurm_job_id = '', worker = NULL, started_at "
+                  "= NULL, "
                   "interruptions = ?2, progress_sim_time = NULL, progress_end_time = NULL, "
-                  "progress_steps_per_second = NULL, progress_eta_seconds = NULL, progress_phase = NULL "
+                  "progress_steps_per_second = NULL, progress_eta_seconds = NULL, progress_phase = "
+                  "NULL "
                   "WHERE id = ?1")
             : writer_->Prepare(
-                  "UPDATE runs SET state = ?3, interruptions = ?2, finished_at = ?4, failure_reason = ?5 "
+                  "UPDATE runs SET state = ?3, interruptions = ?2, finished_at = ?4, "
+                  "failure_reason = ?5 "
                   "WHERE id = ?1");
     if (!s.ok()) return s.status();
     (*s)->BindText(1, id);
@@ -593,9 +594,9 @@ StatusOr<RunState> RunStore::EndSlurmJob(const std::string& id, bool interruptio
 StatusOr<std::vector<RunRecord>> RunStore::ListSlurmRuns() {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
-  StatusOr<ScopedStatement> s = reader->db().Prepare(
-      Sql("SELECT ", kRunColumns,
-          " FROM runs WHERE state IN ('QUEUED', 'RUNNING') AND slurm_job_id != '' ORDER BY queue_seq"));
+  StatusOr<ScopedStatement> s = reader->db().Prepare(Sql(
+      "SELECT ", kRunColumns,
+      " FROM runs WHERE state IN ('QUEUED', 'RUNNING') AND slurm_job_id != '' ORDER BY queue_seq"));
   if (!s.ok()) return s.status();
   std::vector<RunRecord> out;
   while (true) {
@@ -623,8 +624,8 @@ int64_t RunStore::CountRuns(std::optional<RunState> state) {
 }
 
 StatusOr<std::optional<RunRecord>> RunStore::FindSucceededTwin(const std::string& run_id,
-                                                                const std::string& scene_json,
-                                                                const std::string& build_id) {
+                                                               const std::string& scene_json,
+                                                               const std::string& build_id) {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
   StatusOr<ScopedStatement> s = reader->db().Prepare(

@@ -67,7 +67,8 @@ struct RunRecord {
   double progress_steps_per_second = 0;  // steps/s (wall clock)
   double progress_eta_seconds = 0;       // s of wall time left (estimate)
   std::string progress_phase;            // e.g. "settling", "rotating"
-  std::string summary_json;  // drum.v1.RunSummary as JSON (proto/summary_conversion.h); "" until finished
+  std::string
+      summary_json;  // drum.v1.RunSummary as JSON (proto/summary_conversion.h); "" until finished
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
   std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens
@@ -213,8 +214,8 @@ class RunStore {
   // `reason` when the interruptions reach `max_interruptions` (> 0), else
   // QUEUED without a job (claimable again, continuing from its checkpoint).
   // Returns the new state; FAILED_PRECONDITION if the run is terminal.
-  StatusOr<RunState> EndSlurmJob(const std::string& id, bool interruption, const std::string& reason,
-                                 int max_interruptions);
+  StatusOr<RunState> EndSlurmJob(const std::string& id, bool interruption,
+                                 const std::string& reason, int max_interruptions);
   // QUEUED and RUNNING runs with a Slurm job, in queue order (for a restart's
   // reconciliation).
   StatusOr<std::vector<RunRecord>> ListSlurmRuns();
@@ -233,7 +234,8 @@ class RunStore {
   // whose summary names `build_id` (the engine's BuildIdentity) and that was
   // itself computed (not reused): its result is this run's, bit for bit. None if
   // there is no such run.
-  StatusOr<std::optional<RunRecord>> FindSucceededTwin(const std::string& run_id, const std::string& scene_json,
+  StatusOr<std::optional<RunRecord>> FindSucceededTwin(const std::string& run_id,
+                                                       const std::string& scene_json,
                                                        const std::string& build_id);
   // Copies every sample of `from_run` to `to_run` (indices kept; indices already
   // stored for `to_run` are left as they are), in one statement.
@@ -291,7 +293,8 @@ class RunStore {
                                 const std::string& forcing_key, const std::string& result_json);
 
   // Removes the fit (a model fit whose inputs no longer support it). NOT_FOUND if none.
-  Status DeleteFit(const std::string& sweep_id, const std::string& kind, const std::string& forcing_key);
+  Status DeleteFit(const std::string& sweep_id, const std::string& kind,
+                   const std::string& forcing_key);
 
   // NOT_FOUND if no such fit.
   StatusOr<FitRecord> GetFit(const std::string& sweep_id, const std::string& kind,

@@ -50,7 +50,8 @@ StatusOr<std::optional<int64_t>> ParsePageToken(const std::string& token);
 // True if `sql` (one parameter ?1 = key) finds a row.
 StatusOr<bool> Exists(Database& db, std::string_view sql, const std::string& key);
 // The id found by `sql` (one parameter ?1 = request_id), or "" if none.
-StatusOr<std::string> FindByRequestId(Database& db, std::string_view sql, const std::string& request_id);
+StatusOr<std::string> FindByRequestId(Database& db, std::string_view sql,
+                                      const std::string& request_id);
 // NOT_FOUND if `id` names no run, else FAILED_PRECONDITION naming its state; used
 // after a conditional UPDATE changed nothing.
 Status ExplainRunRefusal(Database& db, const std::string& id, std::string_view action);

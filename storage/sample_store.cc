@@ -1,6 +1,5 @@
-// RunStore (storage/run_store.h), its samples (append in batches, copy, delete a tail, read, count).
-#include "storage/run_store.h"
-
+// RunStore (storage/run_store.h), its samples (append in batches, copy, delete a tail, read,
+// count).
 #include <algorithm>
 #include <limits>
 #include <string>
@@ -8,14 +7,15 @@
 #include <utility>
 
 #include "storage/database.h"
+#include "storage/run_store.h"
 #include "storage/run_store_rows.h"
 #include "storage/statement.h"
 #include "storage/transaction.h"
 
 namespace drum::storage {
 
-using internal::Sql;
 using internal::Exists;
+using internal::Sql;
 
 namespace {
 
@@ -105,9 +105,9 @@ Status RunStore::AppendSamples(const std::string& run_id,
 
 Status RunStore::CopySamples(const std::string& from_run, const std::string& to_run) {
   std::lock_guard<std::mutex> lock(writer_mu_);
-  StatusOr<ScopedStatement> s = writer_->Prepare(
-      Sql("INSERT OR IGNORE INTO samples (run_id, ", SampleColumns(),
-          ") SELECT ?2, " + SampleColumns() + " FROM samples WHERE run_id = ?1"));
+  StatusOr<ScopedStatement> s =
+      writer_->Prepare(Sql("INSERT OR IGNORE INTO samples (run_id, ", SampleColumns(),
+                           ") SELECT ?2, " + SampleColumns() + " FROM samples WHERE run_id = ?1"));
   if (!s.ok()) return s.status();
   (*s)->BindText(1, from_run);
   (*s)->BindText(2, to_run);
@@ -116,7 +116,8 @@ Status RunStore::CopySamples(const std::string& from_run, const std::string& to_
 
 Status RunStore::DeleteSamplesFrom(const std::string& run_id, int64_t from_index) {
   std::lock_guard<std::mutex> lock(writer_mu_);
-  StatusOr<ScopedStatement> s = writer_->Prepare("DELETE FROM samples WHERE run_id = ?1 AND idx >= ?2");
+  StatusOr<ScopedStatement> s =
+      writer_->Prepare("DELETE FROM samples WHERE run_id = ?1 AND idx >= ?2");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, run_id);
   (*s)->BindInt64(2, from_index);

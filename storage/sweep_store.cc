@@ -1,25 +1,25 @@
-// RunStore (storage/run_store.h), its sweeps (created with their point runs in one transaction, state, listing).
-#include "storage/run_store.h"
-
+// RunStore (storage/run_store.h), its sweeps (created with their point runs in one transaction,
+// state, listing).
 #include <algorithm>
 #include <string>
 #include <string_view>
 #include <utility>
 
 #include "storage/database.h"
+#include "storage/run_store.h"
 #include "storage/run_store_rows.h"
 #include "storage/statement.h"
 #include "storage/transaction.h"
 
 namespace drum::storage {
 
-using internal::kSweepColumns;
-using internal::Sql;
-using internal::ReadSweep;
 using internal::ClampPageSize;
-using internal::ParsePageToken;
 using internal::Exists;
 using internal::FindByRequestId;
+using internal::kSweepColumns;
+using internal::ParsePageToken;
+using internal::ReadSweep;
+using internal::Sql;
 
 StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
                                             const std::string& request_id,
@@ -74,8 +74,7 @@ StatusOr<SweepRecord> RunStore::GetSweep(const std::string& id) {
   return GetSweepOn(reader->db(), id);
 }
 
-StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(
-    const std::string& request_id) {
+StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(const std::string& request_id) {
   if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
@@ -91,9 +90,8 @@ StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(
 StatusOr<std::vector<SweepRecord>> RunStore::ListUnfinishedSweeps() {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
-  StatusOr<ScopedStatement> s = reader->db().Prepare(
-      Sql("SELECT ", kSweepColumns,
-          " FROM sweeps WHERE state IN ('QUEUED', 'RUNNING') ORDER BY seq"));
+  StatusOr<ScopedStatement> s = reader->db().Prepare(Sql(
+      "SELECT ", kSweepColumns, " FROM sweeps WHERE state IN ('QUEUED', 'RUNNING') ORDER BY seq"));
   if (!s.ok()) return s.status();
   std::vector<SweepRecord> sweeps;
   while (true) {

@@ -63,10 +63,14 @@ struct Candidate {
 
 const char* HingeOutcomeName(HingeOutcome o) {
   switch (o) {
-    case HingeOutcome::kTransition: return "transition";
-    case HingeOutcome::kContinuousEverywhere: return "continuous_everywhere";
-    case HingeOutcome::kDiscreteEverywhere: return "discrete_everywhere";
-    case HingeOutcome::kInsufficientData: return "insufficient_data";
+    case HingeOutcome::kTransition:
+      return "transition";
+    case HingeOutcome::kContinuousEverywhere:
+      return "continuous_everywhere";
+    case HingeOutcome::kDiscreteEverywhere:
+      return "discrete_everywhere";
+    case HingeOutcome::kInsufficientData:
+      return "insufficient_data";
   }
   return "unknown";
 }
@@ -177,11 +181,15 @@ Candidate BestHingeInSegment(const std::vector<double>& x, const std::vector<dou
   double f1 = HingeSseAt(x, y, x1, nullptr, nullptr), f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
   for (int it = 0; it < 100 && (b_ - a_) > 1e-13 * std::max(1.0, std::abs(a_)); ++it) {
     if (f1 < f2) {
-      b_ = x2; x2 = x1; f2 = f1;
+      b_ = x2;
+      x2 = x1;
+      f2 = f1;
       x1 = b_ - r * (b_ - a_);
       f1 = HingeSseAt(x, y, x1, nullptr, nullptr);
     } else {
-      a_ = x1; x1 = x2; f1 = f2;
+      a_ = x1;
+      x1 = x2;
+      f1 = f2;
       x2 = a_ + r * (b_ - a_);
       f2 = HingeSseAt(x, y, x2, nullptr, nullptr);
     }
@@ -195,8 +203,8 @@ Candidate BestHingeInSegment(const std::vector<double>& x, const std::vector<dou
 // interior hinge `best` is kept against the line and the constant.
 // With both limits ruled out, any interior hinge is the answer; only a degenerate
 // one falls back to the default choice between the limits.
-bool KeepHinge(const Candidate& best, const Candidate& line, const Candidate& constant, const HingeFit& fit,
-               const HingeOptions& options) {
+bool KeepHinge(const Candidate& best, const Candidate& line, const Candidate& constant,
+               const HingeFit& fit, const HingeOptions& options) {
   const int n = fit.n;
   const bool use_line = options.allow_continuous_everywhere;
   const bool use_const = options.allow_discrete_everywhere;
@@ -221,7 +229,8 @@ bool KeepHinge(const Candidate& best, const Candidate& line, const Candidate& co
 
 // No interior hinge: line (continuous everywhere) against constant (discrete
 // everywhere); the slope must be significant, F test with F(1, n-2).
-void ChooseLimit(const Candidate& line, const Candidate& constant, const HingeOptions& options, HingeFit* fit_out) {
+void ChooseLimit(const Candidate& line, const Candidate& constant, const HingeOptions& options,
+                 HingeFit* fit_out) {
   HingeFit& fit = *fit_out;
   const int n = fit.n;
   const bool both_off = !options.allow_continuous_everywhere && !options.allow_discrete_everywhere;
@@ -250,7 +259,8 @@ void ChooseLimit(const Candidate& line, const Candidate& constant, const HingeOp
 }
 
 // Standard error of Omega_c from the linearised model (NaN when singular).
-void SetOmegaCStderr(const std::vector<double>& x, const Candidate& best, double dof, HingeFit* fit_out) {
+void SetOmegaCStderr(const std::vector<double>& x, const Candidate& best, double dof,
+                     HingeFit* fit_out) {
   HingeFit& fit = *fit_out;
   const int n = fit.n;
   Eigen::MatrixXd jac(n, 3);
@@ -275,8 +285,8 @@ void SetOmegaCStderr(const std::vector<double>& x, const Candidate& best, double
 
 // Profile-likelihood interval of Omega_c: walk outwards from the optimum on a fine
 // grid over the data range and bisect the last crossing of the threshold on each side.
-void SetProfileInterval(const std::vector<double>& x, const std::vector<double>& y, const Candidate& best,
-                        double dof, HingeFit* fit_out) {
+void SetProfileInterval(const std::vector<double>& x, const std::vector<double>& y,
+                        const Candidate& best, double dof, HingeFit* fit_out) {
   HingeFit& fit = *fit_out;
   const double threshold = best.sse * (1.0 + FQuantile(0.95, 1, dof) / dof);
   auto prof = [&](double x_c) { return HingeSseAt(x, y, x_c, nullptr, nullptr); };
@@ -379,7 +389,8 @@ StatusOr<HingeFit> FitHinge(const std::vector<double>& x, const std::vector<doub
   return fit;
 }
 
-HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x, const std::vector<std::string>& regimes) {
+HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x,
+                                     const std::vector<std::string>& regimes) {
   HingeOptions options;
   if (x.empty() || regimes.size() != x.size()) return options;
   const size_t lo = std::min_element(x.begin(), x.end()) - x.begin();

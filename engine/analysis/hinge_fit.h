@@ -49,23 +49,23 @@
 namespace drum::analysis {
 
 enum class HingeOutcome {
-  kTransition,             // Omega_c inside (x_min, x_max)
-  kContinuousEverywhere,   // linear increase over the whole range: Omega_c <= x_min
-  kDiscreteEverywhere,     // flat over the whole range: Omega_c >= x_max
-  kInsufficientData,       // < 3 points or < 3 distinct x
+  kTransition,            // Omega_c inside (x_min, x_max)
+  kContinuousEverywhere,  // linear increase over the whole range: Omega_c <= x_min
+  kDiscreteEverywhere,    // flat over the whole range: Omega_c >= x_max
+  kInsufficientData,      // < 3 points or < 3 distinct x
 };
 const char* HingeOutcomeName(HingeOutcome o);  // "transition", "continuous_everywhere", ...
 
 struct HingeFit {
   HingeOutcome outcome = HingeOutcome::kInsufficientData;
-  int n = 0;              // number of points
-  double omega_c = 0;     // x of the break (see the outcome rules above)
-  double c = 0;           // plateau level, y units
-  double a = 0;           // slope right of the break, y per x, >= 0
-  double sse = 0;         // residual sum of squares of the chosen model
-  double sse_hinge = 0;   // best hinge with x_c interior (equal to sse for kTransition)
-  double sse_line = 0;    // best line with a >= 0 (the x_c <= x_min limit)
-  double sse_constant = 0;  // constant (the a = 0 limit)
+  int n = 0;                  // number of points
+  double omega_c = 0;         // x of the break (see the outcome rules above)
+  double c = 0;               // plateau level, y units
+  double a = 0;               // slope right of the break, y per x, >= 0
+  double sse = 0;             // residual sum of squares of the chosen model
+  double sse_hinge = 0;       // best hinge with x_c interior (equal to sse for kTransition)
+  double sse_line = 0;        // best line with a >= 0 (the x_c <= x_min limit)
+  double sse_constant = 0;    // constant (the a = 0 limit)
   double omega_c_stderr = 0;  // NaN unless kTransition with n >= 4
   double interval_low = 0;    // profile-likelihood 95% interval for omega_c (NaN if n/a)
   double interval_high = 0;
@@ -75,8 +75,8 @@ struct HingeFit {
 };
 
 // Least-squares (c, a >= 0) at a fixed break x_c; returns the SSE.
-double HingeSseAt(const std::vector<double>& x, const std::vector<double>& y, double x_c,
-                  double* c, double* a);
+double HingeSseAt(const std::vector<double>& x, const std::vector<double>& y, double x_c, double* c,
+                  double* a);
 
 // Which "no transition in range" answers the data allow. The sweep service clears
 // allow_continuous_everywhere when the run at the smallest Omega is itself discrete
@@ -99,7 +99,8 @@ struct HingeOptions {
 // "discrete", "continuous" or "" (unknown: no veto); an empty `regimes` gives
 // the default options. The service's per-forcing fits and `drumsim fit --csv`
 // (optional `regime` column) both decide this way.
-HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x, const std::vector<std::string>& regimes);
+HingeOptions HingeOptionsFromRegimes(const std::vector<double>& x,
+                                     const std::vector<std::string>& regimes);
 
 // Fits the hinge. InvalidArgument if x and y differ in length or hold non-finite
 // values; otherwise OK, with kInsufficientData as a valid outcome.

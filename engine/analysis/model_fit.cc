@@ -231,7 +231,8 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   if (options.restarts) {
     for (double fr1 : {0.5, 2.0}) {
       for (double dr2 : {-2.0, 2.0}) {
-        for (double fk : {0.5, 2.0}) starts.push_back({ini.r1 * fr1, std::max(0.0, ini.r2 + dr2), ini.k * fk});
+        for (double fk : {0.5, 2.0})
+          starts.push_back({ini.r1 * fr1, std::max(0.0, ini.r2 + dr2), ini.k * fk});
       }
     }
   }

@@ -57,24 +57,24 @@ struct CriticalPoint {
 };
 
 struct ModelFitOptions {
-  SelkovParams initial;     // eps is held fixed at initial.eps
+  SelkovParams initial;      // eps is held fixed at initial.eps
   int max_iterations = 200;  // per start
   bool restarts = true;      // also try the 8 perturbed starts
 };
 
 struct ModelFitResult {
-  SelkovParams params;             // best fit (eps as given)
-  double chi2 = 0;                 // weighted SSE at the optimum (rpm^2 if unweighted)
-  double rms_residual_rpm = 0;     // sqrt(mean of squared unweighted residuals over the
-                                   // measured points and the violated bounds)
-  std::vector<double> residuals_rpm;  // model - measured, per point, rpm (a bound: its
-                                      // violation, 0 when respected)
+  SelkovParams params;                 // best fit (eps as given)
+  double chi2 = 0;                     // weighted SSE at the optimum (rpm^2 if unweighted)
+  double rms_residual_rpm = 0;         // sqrt(mean of squared unweighted residuals over the
+                                       // measured points and the violated bounds)
+  std::vector<double> residuals_rpm;   // model - measured, per point, rpm (a bound: its
+                                       // violation, 0 when respected)
   int bounds_violated = 0;             // bound points the optimum does not respect
   std::array<double, 3> std_errors{};  // r1, r2, k; NaN if unavailable
   bool std_errors_valid = false;
   bool converged = false;
   bool r2_at_bound = false;  // the optimum sits on r2 = 0 (the constraint is active)
-  int iterations = 0;  // of the winning start
+  int iterations = 0;        // of the winning start
   bool weighted = false;
 };
 

@@ -10,22 +10,23 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 }  // namespace
 
-const char* RegimeName(Regime r) {
-  return r == Regime::kDiscrete ? "discrete" : "continuous";
-}
+const char* RegimeName(Regime r) { return r == Regime::kDiscrete ? "discrete" : "continuous"; }
 
 const char* DeltaKMinDefinitionName(DeltaKMinDefinition d) {
   switch (d) {
-    case DeltaKMinDefinition::kLowest: return "lowest";
-    case DeltaKMinDefinition::kGapMean: return "gap_mean";
-    case DeltaKMinDefinition::kGapMedian: return "gap_median";
+    case DeltaKMinDefinition::kLowest:
+      return "lowest";
+    case DeltaKMinDefinition::kGapMean:
+      return "gap_mean";
+    case DeltaKMinDefinition::kGapMedian:
+      return "gap_median";
   }
   return "gap_mean";
 }
 
 bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out) {
-  for (DeltaKMinDefinition d :
-       {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean, DeltaKMinDefinition::kGapMedian}) {
+  for (DeltaKMinDefinition d : {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean,
+                                DeltaKMinDefinition::kGapMedian}) {
     if (name == DeltaKMinDefinitionName(d)) {
       *out = d;
       return true;
@@ -34,8 +35,8 @@ bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out)
   return false;
 }
 
-StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
-                                 double window_start, double window_end, double energy_scale_j,
+StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples, double window_start,
+                                 double window_end, double energy_scale_j,
                                  const RegimeCriteria& criteria, double vibration_floor_j) {
   if (!std::isfinite(window_start) || !std::isfinite(window_end) || window_start < 0 ||
       window_end > 1 || window_start >= window_end) {
@@ -50,7 +51,8 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     return Status::InvalidArgument(os.str());
   }
   if (std::isinf(vibration_floor_j)) {
-    return Status::InvalidArgument("vibration floor is infinite (allowed: finite J, or NaN for unknown)");
+    return Status::InvalidArgument(
+        "vibration floor is infinite (allowed: finite J, or NaN for unknown)");
   }
   for (size_t i = 0; i < samples.size(); ++i) {
     const engine::Sample& s = samples[i];
@@ -104,9 +106,15 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
   out.delta_k_min_gap_mean = out.delta_k_min_gap_median = e_min;
   auto choose_delta_k_min = [&out, &criteria] {
     switch (criteria.delta_k_min_definition) {
-      case DeltaKMinDefinition::kLowest: out.delta_k_min = out.delta_k_min_lowest; break;
-      case DeltaKMinDefinition::kGapMean: out.delta_k_min = out.delta_k_min_gap_mean; break;
-      case DeltaKMinDefinition::kGapMedian: out.delta_k_min = out.delta_k_min_gap_median; break;
+      case DeltaKMinDefinition::kLowest:
+        out.delta_k_min = out.delta_k_min_lowest;
+        break;
+      case DeltaKMinDefinition::kGapMean:
+        out.delta_k_min = out.delta_k_min_gap_mean;
+        break;
+      case DeltaKMinDefinition::kGapMedian:
+        out.delta_k_min = out.delta_k_min_gap_median;
+        break;
     }
   };
   choose_delta_k_min();
@@ -160,7 +168,8 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
       return out.gaps > 0 && returned >= criteria.min_return_fraction * out.gaps - 1e-12;
     };
     out.regime = discrete(out.gaps_returned) ? Regime::kDiscrete : Regime::kContinuous;
-    out.regime_strict = discrete(out.gaps_returned_strict) ? Regime::kDiscrete : Regime::kContinuous;
+    out.regime_strict =
+        discrete(out.gaps_returned_strict) ? Regime::kDiscrete : Regime::kContinuous;
   }
   if (!out.gap_minima.empty()) {
     double sum = 0;
@@ -169,7 +178,8 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
     std::vector<double> sorted = out.gap_minima;
     std::sort(sorted.begin(), sorted.end());
     const size_t n = sorted.size();
-    out.delta_k_min_gap_median = n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
+    out.delta_k_min_gap_median =
+        n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
     choose_delta_k_min();
   }
 

@@ -8,7 +8,8 @@
 //  - Window: the samples with time in [window_start T, window_end T], T = the last
 //    sample's time (Sample::time counts from the end of settling, so the run spans
 //    [0, T]). Default [0.5, 1.0]: the second of the two turns.
-//  - delta_k_min_lowest = min e = e_min. valid = false (and everything else NaN/0) if the window holds
+//  - delta_k_min_lowest = min e = e_min. valid = false (and everything else NaN/0) if the window
+//  holds
 //    no sample.
 //  - Excursions ("avalanche peaks"): with e_min, e_max over the window and P = e_max -
 //    e_min, an excursion starts when e rises above e_min + peak_level P and ends when it
@@ -33,7 +34,8 @@
 //    minima. Without a gap (fewer than two excursions: a flat series, a build-up longer
 //    than the window, or flow that never stops) the window has one minimum and both
 //    equal e_min. delta_k_min is the one that RegimeCriteria::delta_k_min_definition
-//    names (scene key analysis.delta_k_min, docs/analysis.md "Delta K_min as the study defines it").
+//    names (scene key analysis.delta_k_min, docs/analysis.md "Delta K_min as the study defines
+//    it").
 //  - Strict return test: a gap returns strictly if its minimum is at most
 //    vibration_floor + strict_return x energy_scale, where vibration_floor (J) is the
 //    mean K - K_rigid of the co-rotating bed under the same forcing (measured by the
@@ -73,40 +75,40 @@ const char* DeltaKMinDefinitionName(DeltaKMinDefinition d);  // "lowest", "gap_m
 bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out);
 
 struct RegimeCriteria {
-  double peak_level = 0.5;       // fraction of P above e_min that opens an excursion
-  double exit_level = 0.2;       // fraction of P above e_min that closes it
-  double base_level = 0.1;       // fraction of P above e_min that marks onset/end
-  double min_excursion = 5.0;    // P must exceed this many energy scales
-  double return_abs = 2.0;       // return level in energy scales (m g d)
-  double return_rel = 0.1;       // return level as a fraction of e_max
+  double peak_level = 0.5;                 // fraction of P above e_min that opens an excursion
+  double exit_level = 0.2;                 // fraction of P above e_min that closes it
+  double base_level = 0.1;                 // fraction of P above e_min that marks onset/end
+  double min_excursion = 5.0;              // P must exceed this many energy scales
+  double return_abs = 2.0;                 // return level in energy scales (m g d)
+  double return_rel = 0.1;                 // return level as a fraction of e_max
   double min_return_fraction = 2.0 / 3.0;  // share of gaps that must return
-  double strict_return = 1.0;    // strict test: energy scales above the vibration floor
+  double strict_return = 1.0;              // strict test: energy scales above the vibration floor
   // The library's default is the operational definition; the scene key
   // analysis.delta_k_min defaults to gap_mean (engine/scene.h, docs/analysis.md).
   DeltaKMinDefinition delta_k_min_definition = DeltaKMinDefinition::kLowest;
 };
 
 struct Avalanche {
-  double peak_time = 0;      // s
-  double peak_excess = 0;    // J, max of K - K_rigid
-  double onset_time = 0;     // s, NaN if before the window
-  double end_time = 0;       // s, NaN if after the window
+  double peak_time = 0;    // s
+  double peak_excess = 0;  // J, max of K - K_rigid
+  double onset_time = 0;   // s, NaN if before the window
+  double end_time = 0;     // s, NaN if after the window
 };
 
 struct RunAnalysis {
-  bool valid = false;        // false: the window holds no sample
+  bool valid = false;  // false: the window holds no sample
   int window_samples = 0;
   double window_start_s = 0;  // s, absolute window bounds
   double window_end_s = 0;
-  double delta_k_min = 0;     // J, the statistic criteria.delta_k_min_definition names
-  double delta_k_min_lowest = 0;      // J, min over the window of K - K_rigid
-  double delta_k_min_time = 0;        // s, where the lowest occurs
-  double delta_k_min_gap_mean = 0;    // J, mean of the gap minima (e_min without a gap)
-  double delta_k_min_gap_median = 0;  // J, median of the gap minima (e_min without a gap)
-  std::vector<double> gap_minima;     // J, one per gap, in time order
-  double vibration_floor = 0;         // J, as passed in (0 when unknown)
+  double delta_k_min = 0;                 // J, the statistic criteria.delta_k_min_definition names
+  double delta_k_min_lowest = 0;          // J, min over the window of K - K_rigid
+  double delta_k_min_time = 0;            // s, where the lowest occurs
+  double delta_k_min_gap_mean = 0;        // J, mean of the gap minima (e_min without a gap)
+  double delta_k_min_gap_median = 0;      // J, median of the gap minima (e_min without a gap)
+  std::vector<double> gap_minima;         // J, one per gap, in time order
+  double vibration_floor = 0;             // J, as passed in (0 when unknown)
   bool vibration_floor_measured = false;  // false: no floor was passed in
-  double excess_max = 0;      // J, max over the window of K - K_rigid
+  double excess_max = 0;                  // J, max over the window of K - K_rigid
   Regime regime = Regime::kContinuous;
   int avalanche_count = 0;
   double mean_avalanche_period = 0;  // s, NaN if avalanche_count < 2
@@ -115,8 +117,8 @@ struct RunAnalysis {
   int gaps_returned_strict = 0;      // of which came within strict_return of the floor
   Regime regime_strict = Regime::kContinuous;
   bool angles_valid = false;
-  double surface_angle_before = 0;   // deg, mean at onsets (marginal stability)
-  double surface_angle_after = 0;    // deg, mean at ends (repose)
+  double surface_angle_before = 0;  // deg, mean at onsets (marginal stability)
+  double surface_angle_after = 0;   // deg, mean at ends (repose)
   std::vector<Avalanche> avalanches;
 };
 
@@ -126,11 +128,10 @@ struct RunAnalysis {
 // times; an empty window is not an error (valid = false). vibration_floor_j: the
 // run's vibration floor (J, finite), or NaN when unknown (then 0 is used and
 // vibration_floor_measured is false).
-StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples,
-                                 double window_start, double window_end,
-                                 double energy_scale_j,
-                                 const RegimeCriteria& criteria = RegimeCriteria(),
-                                 double vibration_floor_j = std::numeric_limits<double>::quiet_NaN());
+StatusOr<RunAnalysis> AnalyzeRun(
+    const std::vector<engine::Sample>& samples, double window_start, double window_end,
+    double energy_scale_j, const RegimeCriteria& criteria = RegimeCriteria(),
+    double vibration_floor_j = std::numeric_limits<double>::quiet_NaN());
 
 }  // namespace drum::analysis
 

@@ -82,15 +82,15 @@ std::pair<double, double> MaxHopfOnRange(double f, double eps, double g_lo, doub
 Status ValidateSelkovParams(const SelkovParams& p) {
   auto bad = [](const char* name, double v, const char* range) {
     std::ostringstream os;
-    os << "model parameter " << name << " = " << v << " is out of range (allowed: " << range
-       << ")";
+    os << "model parameter " << name << " = " << v << " is out of range (allowed: " << range << ")";
     return Status::InvalidArgument(os.str());
   };
   if (!std::isfinite(p.eps) || p.eps <= 0) return bad("eps", p.eps, "finite, > 0");
   if (!std::isfinite(p.r1) || p.r1 <= 0) return bad("r1", p.r1, "finite, > 0");
   // g(Omega) = r1 (Omega + r2) drives u, the stand-in for the potential
   // energy (u* = g / (1 + v*^2)): it must not be negative for Omega >= 0.
-  if (!std::isfinite(p.r2) || p.r2 < 0) return bad("r2", p.r2, "finite, >= 0 rpm, so that g(Omega) >= 0 for Omega >= 0");
+  if (!std::isfinite(p.r2) || p.r2 < 0)
+    return bad("r2", p.r2, "finite, >= 0 rpm, so that g(Omega) >= 0 for Omega >= 0");
   if (!std::isfinite(p.k) || p.k <= 0) return bad("k", p.k, "finite, > 0");
   return Status::Ok();
 }
@@ -135,8 +135,8 @@ SelkovState Rk4Step(const SelkovState& s, double f, double g, double eps, double
           s.v + dt / 6.0 * (k1.v + 2.0 * k2.v + 2.0 * k3.v + k4.v)};
 }
 
-StatusOr<Trajectory> IntegrateSelkov(double amplitude_um, double omega_rpm,
-                                     const SelkovParams& p, const IntegrationOptions& opt) {
+StatusOr<Trajectory> IntegrateSelkov(double amplitude_um, double omega_rpm, const SelkovParams& p,
+                                     const IntegrationOptions& opt) {
   DRUM_RETURN_IF_ERROR(ValidateSelkovParams(p));
   if (!std::isfinite(amplitude_um) || amplitude_um < 0) {
     return Status::InvalidArgument("amplitude A must be finite and >= 0 um");
@@ -185,8 +185,7 @@ StatusOr<Trajectory> IntegrateSelkov(double amplitude_um, double omega_rpm,
     if (!std::isfinite(s.u) || !std::isfinite(s.v) || !std::isfinite(coarse.u) ||
         !std::isfinite(coarse.v)) {
       std::ostringstream os;
-      os << "the model state became non-finite at t = " << (i + 1) * opt.dt
-         << "; reduce dt";
+      os << "the model state became non-finite at t = " << (i + 1) * opt.dt << "; reduce dt";
       return Status::Diverged(os.str());
     }
     if ((i + 1) % opt.output_every == 0 || i == steps - 1) {

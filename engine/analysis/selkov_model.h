@@ -87,10 +87,10 @@ struct Trajectory {
 };
 
 struct IntegrationOptions {
-  double t_end = 200;   // model time units, > 0 (the study's limit cycle: period ~14)
-  double dt = 0.01;     // step, 0 < dt <= t_end
-  double u0 = 0;        // initial u
-  double v0 = 0;        // initial v
+  double t_end = 200;  // model time units, > 0 (the study's limit cycle: period ~14)
+  double dt = 0.01;    // step, 0 < dt <= t_end
+  double u0 = 0;       // initial u
+  double v0 = 0;       // initial v
   // Output every `output_every` steps of size dt (t_end is always the last row).
   int output_every = 1;
   // If true, also integrate with dt/2 and return *that* (finer) solution sampled at
@@ -102,8 +102,8 @@ struct IntegrationOptions {
 // Integrates the model from (u0, v0) with classical RK4. InvalidArgument for bad
 // parameters or options (non-finite, dt <= 0, more than 5e7 steps); Diverged if the
 // state becomes non-finite.
-StatusOr<Trajectory> IntegrateSelkov(double amplitude_um, double omega_rpm,
-                                     const SelkovParams& p, const IntegrationOptions& opt);
+StatusOr<Trajectory> IntegrateSelkov(double amplitude_um, double omega_rpm, const SelkovParams& p,
+                                     const IntegrationOptions& opt);
 
 // The Hopf crossings in Omega >= 0 at one amplitude.
 struct HopfCrossings {
@@ -158,8 +158,7 @@ StatusOr<UpperHopfRoot> FindUpperHopfRoot(double amplitude_um, const SelkovParam
 // The same without the extension: empty past the fold, where H(f, g) < 0 for every
 // g > 0 (no Hopf point, no discrete regime at any Omega). Used for upper bounds in
 // the model fit, which such a model always respects.
-StatusOr<std::optional<double>> UpperCriticalOmegaIfAny(double amplitude_um,
-                                                        const SelkovParams& p);
+StatusOr<std::optional<double>> UpperCriticalOmegaIfAny(double amplitude_um, const SelkovParams& p);
 
 }  // namespace drum::analysis
 

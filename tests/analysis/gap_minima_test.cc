@@ -15,8 +15,8 @@ namespace {
 using engine::Sample;
 
 constexpr double kMgd = 1.308997e-6 * 9.81 * 1e-3;  // J
-constexpr double kRigid = 3e-7;                       // J
-constexpr double kPulse = 5e-6;                       // J, about 390 m g d
+constexpr double kRigid = 3e-7;                     // J
+constexpr double kPulse = 5e-6;                     // J, about 390 m g d
 
 // Peaks at t = 1, 2, ..., n_peaks s (Gaussian pulses, sigma 0.05 s: at a gap's
 // middle a pulse adds 5e-6 exp(-50) ~ 1e-27 J); the level between peak k and
@@ -56,9 +56,9 @@ RegimeCriteria With(DeltaKMinDefinition d) {
 // m g d before the first and after the last peak) are not gaps.
 TEST(GapMinimaTest, EachDefinitionOfKnownMinima) {
   const auto samples = Gapped({0, 1, 5, 2, 8}, 10);
-  for (auto [def, expected] : {std::pair{DeltaKMinDefinition::kLowest, 0.0},
-                               std::pair{DeltaKMinDefinition::kGapMean, 3.2},
-                               std::pair{DeltaKMinDefinition::kGapMedian, 2.0}}) {
+  for (auto [def, expected] :
+       {std::pair{DeltaKMinDefinition::kLowest, 0.0}, std::pair{DeltaKMinDefinition::kGapMean, 3.2},
+        std::pair{DeltaKMinDefinition::kGapMedian, 2.0}}) {
     const auto r = AnalyzeRun(samples, 0.0, 1.0, kMgd, With(def));
     ASSERT_TRUE(r.ok()) << r.status().ToString();
     EXPECT_EQ(r->avalanche_count, 6);
@@ -75,7 +75,8 @@ TEST(GapMinimaTest, EachDefinitionOfKnownMinima) {
 
 // An even number of gaps: the median is the mean of the middle two.
 TEST(GapMinimaTest, MedianOfAnEvenCount) {
-  const auto r = AnalyzeRun(Gapped({4, 1, 7, 2}, 10), 0.0, 1.0, kMgd, With(DeltaKMinDefinition::kGapMedian));
+  const auto r =
+      AnalyzeRun(Gapped({4, 1, 7, 2}, 10), 0.0, 1.0, kMgd, With(DeltaKMinDefinition::kGapMedian));
   ASSERT_TRUE(r.ok());
   EXPECT_NEAR(r->delta_k_min, 3.0 * kMgd, 1e-15);  // (2 + 4) / 2
   EXPECT_NEAR(r->delta_k_min_gap_mean, 3.5 * kMgd, 1e-15);
@@ -136,8 +137,8 @@ TEST(GapMinimaTest, WithoutGapsEveryDefinitionIsTheMinimum) {
     s.kinetic_translational = kRigid + (20 + 2 * std::sin(s.time * 7)) * kMgd;
     flow.push_back(s);
   }
-  for (DeltaKMinDefinition d :
-       {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean, DeltaKMinDefinition::kGapMedian}) {
+  for (DeltaKMinDefinition d : {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean,
+                                DeltaKMinDefinition::kGapMedian}) {
     const auto r = AnalyzeRun(flow, 0.0, 1.0, kMgd, With(d), 0.0);
     ASSERT_TRUE(r.ok());
     EXPECT_EQ(r->gaps, 0);
@@ -150,8 +151,8 @@ TEST(GapMinimaTest, WithoutGapsEveryDefinitionIsTheMinimum) {
 }
 
 TEST(GapMinimaTest, DefinitionNamesRoundTrip) {
-  for (DeltaKMinDefinition d :
-       {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean, DeltaKMinDefinition::kGapMedian}) {
+  for (DeltaKMinDefinition d : {DeltaKMinDefinition::kLowest, DeltaKMinDefinition::kGapMean,
+                                DeltaKMinDefinition::kGapMedian}) {
     DeltaKMinDefinition back = DeltaKMinDefinition::kLowest;
     ASSERT_TRUE(ParseDeltaKMinDefinition(DeltaKMinDefinitionName(d), &back));
     EXPECT_EQ(back, d);

@@ -66,8 +66,8 @@ TEST(ModelFitTest, NoisyPointsGiveHonestErrors) {
 // parameter valid for `drumsim model critical`. With g >= 0 the model cannot
 // hold Omega_c flat once f = A^k passes 1: the misfit shows in the residuals.
 TEST(ModelFitTest, FlatPointsStopAtTheR2Bound) {
-  const std::vector<CriticalPoint> pts = {{0.0, 5.4, 0}, {0.555, 5.5, 0}, {0.833, 5.3, 0},
-                                          {1.0, 5.6, 0}, {1.166, 5.4, 0}};
+  const std::vector<CriticalPoint> pts = {
+      {0.0, 5.4, 0}, {0.555, 5.5, 0}, {0.833, 5.3, 0}, {1.0, 5.6, 0}, {1.166, 5.4, 0}};
   const auto fit = FitSelkovModel(pts);
   ASSERT_TRUE(fit.ok()) << fit.status().ToString();
   EXPECT_GE(fit->params.r2, 0.0);
@@ -155,7 +155,8 @@ TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
 }
 
 TEST(ModelFitTest, BoundsAloneAreNotEnough) {
-  const auto fit = FitSelkovModel({{0.0, 5.0, 0}, {0.5, 4.9, 0},
+  const auto fit = FitSelkovModel({{0.0, 5.0, 0},
+                                   {0.5, 4.9, 0},
                                    {1.2, 1.5, 0, CriticalBound::kUpper},
                                    {1.4, 1.5, 0, CriticalBound::kUpper}});
   EXPECT_EQ(fit.status().code(), StatusCode::kInvalidArgument);

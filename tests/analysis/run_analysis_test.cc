@@ -11,7 +11,7 @@ namespace {
 using engine::Sample;
 
 constexpr double kMgd = 1.308997e-6 * 9.81 * 1e-3;  // J, one grain falling one diameter
-constexpr double kRigid = 2e-7;                       // J
+constexpr double kRigid = 2e-7;                     // J
 
 // Stick-slip: Gaussian avalanche pulses of 5e-6 J (sigma 0.1 s) every `period` s, first
 // at t = 0.65 s; between them K sits 0.2 m g d above K_rigid, with noise of 0.1 m g d.

@@ -3,6 +3,7 @@
 // service's regime veto), the per-run K(t) plot with the run's own steady
 // window, and every plot's SVG/PNG/CSV/script outputs. Exit codes as
 // documented (0 ok, 2 invalid input naming the field).
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -12,8 +13,6 @@
 #include <sstream>
 #include <string>
 
-#include <gtest/gtest.h>
-
 namespace {
 
 namespace fs = std::filesystem;
@@ -22,7 +21,8 @@ class AnalysisCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() /
-           ("drumsim-cli-" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "-" +
+           ("drumsim-cli-" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "-" +
             std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
@@ -46,7 +46,9 @@ class AnalysisCliTest : public ::testing::Test {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
   std::string File(const std::string& name) const { return (dir_ / name).string(); }
-  void Write(const std::string& name, const std::string& text) const { std::ofstream(File(name)) << text; }
+  void Write(const std::string& name, const std::string& text) const {
+    std::ofstream(File(name)) << text;
+  }
   // PREFIX.svg, PREFIX.png (PNG magic), PREFIX.gp and PREFIX.csv exist and are not empty.
   void ExpectPlotFiles(const std::string& prefix) const {
     for (const char* ext : {".svg", ".png", ".gp", ".csv"}) {
@@ -69,7 +71,8 @@ class AnalysisCliTest : public ::testing::Test {
 };
 
 TEST_F(AnalysisCliTest, ModelSimulatePrintsRk4CsvWithItsErrorEstimate) {
-  ASSERT_EQ(Drumsim("model simulate --amplitude 0.8 --omega 2 --t-end 20 --dt 0.01 --every 100"), 0) << err_;
+  ASSERT_EQ(Drumsim("model simulate --amplitude 0.8 --omega 2 --t-end 20 --dt 0.01 --every 100"), 0)
+      << err_;
   EXPECT_EQ(out_.rfind("t,u,v\n", 0), 0u) << out_;
   int rows = 0;
   for (char c : out_) rows += c == '\n';
@@ -97,7 +100,8 @@ TEST_F(AnalysisCliTest, FitCsvFindsTheBreakAndHonoursTheRunsRegimes) {
   // A hinge at 4.3 rpm: flat 1e-9 J below, slope 2e-8 J/rpm above.
   std::ostringstream hinge;
   hinge << "omega,delta_k_min\n";
-  for (double w = 1; w <= 8; w += 1) hinge << w << "," << (w < 4.3 ? 1e-9 : 1e-9 + 2e-8 * (w - 4.3)) << "\n";
+  for (double w = 1; w <= 8; w += 1)
+    hinge << w << "," << (w < 4.3 ? 1e-9 : 1e-9 + 2e-8 * (w - 4.3)) << "\n";
   Write("hinge.csv", hinge.str());
   ASSERT_EQ(Drumsim("fit --csv " + File("hinge.csv")), 0) << err_;
   EXPECT_NE(out_.find("outcome: transition"), std::string::npos) << out_;
@@ -110,11 +114,13 @@ TEST_F(AnalysisCliTest, FitCsvFindsTheBreakAndHonoursTheRunsRegimes) {
   std::ostringstream rising;
   rising << "omega,delta_k_min,regime\n";
   const double y[] = {0.2e-8, 1.1e-8, 1.9e-8, 3.2e-8, 4.0e-8, 5.1e-8};
-  for (int i = 0; i < 6; ++i) rising << 1.5 + i << "," << y[i] << "," << (i == 0 ? "discrete" : "continuous") << "\n";
+  for (int i = 0; i < 6; ++i)
+    rising << 1.5 + i << "," << y[i] << "," << (i == 0 ? "discrete" : "continuous") << "\n";
   Write("rising.csv", rising.str());
   std::string no_regime = rising.str();
   for (const char* r : {",discrete", ",continuous", ",regime"}) {
-    for (size_t at; (at = no_regime.find(r)) != std::string::npos;) no_regime.erase(at, std::string(r).size());
+    for (size_t at; (at = no_regime.find(r)) != std::string::npos;)
+      no_regime.erase(at, std::string(r).size());
   }
   Write("rising_plain.csv", no_regime);
   ASSERT_EQ(Drumsim("fit --csv " + File("rising_plain.csv")), 0) << err_;
@@ -132,11 +138,15 @@ TEST_F(AnalysisCliTest, FitCsvFindsTheBreakAndHonoursTheRunsRegimes) {
 
 TEST_F(AnalysisCliTest, PlotsWriteSvgPngScriptAndCsv) {
   // K(t) of a local run: the plot takes the run's own steady window from summary.json.
-  Write("pair.json", R"({"particles": {"explicit": [{"position": [0, 0.001, -0.02]}, {"position": [0, -0.001, -0.02]}]},
+  Write(
+      "pair.json",
+      R"({"particles": {"explicit": [{"position": [0, 0.001, -0.02]}, {"position": [0, -0.001, -0.02]}]},
                          "time": {"duration": 0.05, "sample_interval": 0.001},
                          "analysis": {"steady_window_start": 0.2, "steady_window_end": 0.6}})");
-  ASSERT_EQ(Drumsim("run --scene " + File("pair.json") + " --no-bed-cache --out " + File("run")), 0) << err_;
-  ASSERT_EQ(Drumsim("plot kt --samples " + File("run/samples.csv") + " --out " + File("kt")), 0) << err_;
+  ASSERT_EQ(Drumsim("run --scene " + File("pair.json") + " --no-bed-cache --out " + File("run")), 0)
+      << err_;
+  ASSERT_EQ(Drumsim("plot kt --samples " + File("run/samples.csv") + " --out " + File("kt")), 0)
+      << err_;
   EXPECT_NE(err_.find("steady window 0.2-0.6 of the run"), std::string::npos) << err_;
   ExpectPlotFiles(File("kt"));
   std::ifstream kt_csv(File("kt.csv"));
@@ -144,13 +154,22 @@ TEST_F(AnalysisCliTest, PlotsWriteSvgPngScriptAndCsv) {
   std::getline(kt_csv, header);
   EXPECT_EQ(header, "time,kinetic_translational,kinetic_rigid,excess,in_window");
 
-  Write("sweep.csv", "forcing,omega,delta_k_min\na,1,1e-9\na,3,1e-9\na,5,4e-8\na,7,8e-8\nb,1,2e-9\nb,3,3e-8\nb,5,7e-8\nb,7,1.1e-7\n");
-  ASSERT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("hinge")), 0) << err_;
+  Write("sweep.csv",
+        "forcing,omega,delta_k_min\na,1,1e-9\na,3,1e-9\na,5,4e-8\na,7,8e-8\nb,1,2e-9\nb,3,3e-8\nb,"
+        "5,7e-8\nb,7,1.1e-7\n");
+  ASSERT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("hinge")), 0)
+      << err_;
   ExpectPlotFiles(File("hinge"));
-  Write("crit.csv", "amplitude,omega_c,omega_c_low,omega_c_high\n0,4.2,3.9,4.5\n0.6,4.1,3.8,4.4\n0.8,3.8,3.4,4.1\n1.0,2.6,2.0,3.1\n");
-  ASSERT_EQ(Drumsim("plot critical --csv " + File("crit.csv") + " --out " + File("critical")), 0) << err_;
+  Write("crit.csv",
+        "amplitude,omega_c,omega_c_low,omega_c_high\n0,4.2,3.9,4.5\n0.6,4.1,3.8,4.4\n0.8,3.8,3.4,4."
+        "1\n1.0,2.6,2.0,3.1\n");
+  ASSERT_EQ(Drumsim("plot critical --csv " + File("crit.csv") + " --out " + File("critical")), 0)
+      << err_;
   ExpectPlotFiles(File("critical"));
-  ASSERT_EQ(Drumsim("plot model --amplitude 0.8 --omega 2 --omega 10 --t-end 60 --out " + File("model")), 0) << err_;
+  ASSERT_EQ(
+      Drumsim("plot model --amplitude 0.8 --omega 2 --omega 10 --t-end 60 --out " + File("model")),
+      0)
+      << err_;
   ExpectPlotFiles(File("model"));
   // A prefix that would overwrite the input is refused.
   EXPECT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("sweep")), 2);

@@ -1,13 +1,13 @@
 // Beds of many particles through RunScene: co-rotation (K = K_rigid), a bed at
 // rest for seconds (no creep), dense beds at the stability limit, the fastest
 // drum, divergence reporting, determinism and the settled-bed cache.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <filesystem>
 #include <limits>
 #include <numbers>
 #include <thread>
-
-#include <gtest/gtest.h>
 
 #include "engine/contact_params.h"
 #include "engine/filling.h"
@@ -32,7 +32,8 @@ Scene SmallDrum() {
 }
 
 std::string TempDir(const std::string& name) {
-  auto p = std::filesystem::temp_directory_path() / ("drumsim-test-" + name + "-" + std::to_string(::getpid()));
+  auto p = std::filesystem::temp_directory_path() /
+           ("drumsim-test-" + name + "-" + std::to_string(::getpid()));
   std::filesystem::create_directories(p);
   return p.string();
 }
@@ -104,10 +105,12 @@ TEST(BedTest, DenseBedStabilityLimitIsRealAndRespected) {
   fast.duration = 0.5;
   fast.sample_interval = 100 * fast.dt;
   fast.explicit_particles.clear();
-  for (const auto& p : settled.final_state) fast.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+  for (const auto& p : settled.final_state)
+    fast.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
   RunOutcome out = RunScene(fast, {}, {});
   ASSERT_TRUE(out.status.ok()) << out.status.ToString();
-  for (const Sample& smp : out.samples) EXPECT_LT(smp.kinetic_translational, 2 * k_rigid) << smp.time;
+  for (const Sample& smp : out.samples)
+    EXPECT_LT(smp.kinetic_translational, 2 * k_rigid) << smp.time;
   Scene over = fast;
   over.dt = 1.05 * limit;
   Status st = ValidateScene(over);
@@ -182,15 +185,17 @@ TEST(BedTest, AcceptedStartupOverlapSeparatesCleanly) {
   const double d = s.particle_diameter, overlap = 0.04 * d;
   s.duration = 0.01;
   s.sample_interval = 1e-3;
-  s.explicit_particles = {{{0, 0.5 * (d - overlap), 0}, {}, {}}, {{0, -0.5 * (d - overlap), 0}, {}, {}}};
+  s.explicit_particles = {{{0, 0.5 * (d - overlap), 0}, {}, {}},
+                          {{0, -0.5 * (d - overlap), 0}, {}, {}}};
   RunOutcome out = RunScene(s, {}, {});
   ASSERT_TRUE(out.status.ok()) << out.status.ToString();
   ASSERT_EQ(out.final_state.size(), 2u);
   const double gap = Norm(out.final_state[0].position - out.final_state[1].position) - d;
   EXPECT_GT(gap, 0) << "the pair must have separated";
   const double m = s.ParticleMass();
-  const double k_final = 0.5 * m * (Dot(out.final_state[0].velocity, out.final_state[0].velocity) +
-                                    Dot(out.final_state[1].velocity, out.final_state[1].velocity));
+  const double k_final = 0.5 * m *
+                         (Dot(out.final_state[0].velocity, out.final_state[0].velocity) +
+                          Dot(out.final_state[1].velocity, out.final_state[1].velocity));
   const double stored = 0.5 * DeriveContactParams(s).pair.k_n * overlap * overlap;
   EXPECT_LT(k_final, stored);
   EXPECT_GT(k_final, 0.3 * stored);

@@ -5,6 +5,7 @@
 // run starts from the beginning with a warning.
 #include "engine/checkpoint.h"
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -12,8 +13,6 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "engine/run_driver.h"
 #include "proto/summary_conversion.h"
@@ -53,16 +52,22 @@ void ExpectIdentical(const RunOutcome& a, const RunOutcome& b) {
     const Sample &x = a.samples[i], &y = b.samples[i];
     EXPECT_EQ(x.index, y.index);
     EXPECT_EQ(x.step, y.step);
-    for (auto [p, q] : {std::pair{x.time, y.time}, {x.kinetic_translational, y.kinetic_translational},
-                        {x.kinetic_rotational, y.kinetic_rotational}, {x.kinetic_rigid, y.kinetic_rigid},
-                        {x.potential, y.potential}, {x.com_x, y.com_x}, {x.com_y, y.com_y},
-                        {x.com_z, y.com_z}, {x.surface_angle, y.surface_angle}}) {
+    for (auto [p, q] : {std::pair{x.time, y.time},
+                        {x.kinetic_translational, y.kinetic_translational},
+                        {x.kinetic_rotational, y.kinetic_rotational},
+                        {x.kinetic_rigid, y.kinetic_rigid},
+                        {x.potential, y.potential},
+                        {x.com_x, y.com_x},
+                        {x.com_y, y.com_y},
+                        {x.com_z, y.com_z},
+                        {x.surface_angle, y.surface_angle}}) {
       EXPECT_TRUE(SameBits(p, q)) << "sample " << i << ": " << p << " vs " << q;
     }
   }
   ASSERT_EQ(a.final_state.size(), b.final_state.size());
   for (size_t i = 0; i < a.final_state.size(); ++i) {
-    EXPECT_EQ(std::memcmp(&a.final_state[i], &b.final_state[i], sizeof(ParticleState)), 0) << "particle " << i;
+    EXPECT_EQ(std::memcmp(&a.final_state[i], &b.final_state[i], sizeof(ParticleState)), 0)
+        << "particle " << i;
   }
   EXPECT_TRUE(SameBits(a.summary.delta_k_min, b.summary.delta_k_min));
   EXPECT_EQ(a.summary.steps, b.summary.steps);
@@ -117,8 +122,11 @@ TEST_F(CheckpointTest, StopWithCheckpointThenResumeIsBitIdentical) {
   ASSERT_TRUE(resumed.status.ok()) << resumed.status.ToString();
   // Sample 13 ends at step 14 * 500; the stop is honoured on the next step.
   EXPECT_EQ(resumed.summary.resumed_from_step, 14 * 500 + 1);
-  EXPECT_EQ(first_resumed_index, 14) << "the resumed attempt emits only the samples the first did not";
-  EXPECT_EQ(drum::SummaryToJson(drum::SummaryToProto(MovingBed(), resumed.summary))["resumed_from_step"], resumed.summary.resumed_from_step);
+  EXPECT_EQ(first_resumed_index, 14)
+      << "the resumed attempt emits only the samples the first did not";
+  EXPECT_EQ(
+      drum::SummaryToJson(drum::SummaryToProto(MovingBed(), resumed.summary))["resumed_from_step"],
+      resumed.summary.resumed_from_step);
   ExpectIdentical(reference_, resumed);
 }
 
@@ -173,7 +181,8 @@ TEST_F(CheckpointTest, ForeignOrDamagedCheckpointStartsFromTheBeginning) {
   std::filesystem::resize_file(opts_.checkpoint_path, 100);
   StatusOr<RunCheckpoint> truncated = ReadCheckpoint(opts_.checkpoint_path, other);
   EXPECT_EQ(truncated.status().code(), StatusCode::kDataLoss);
-  EXPECT_NE(truncated.status().message().find("truncated"), std::string::npos) << truncated.status().message();
+  EXPECT_NE(truncated.status().message().find("truncated"), std::string::npos)
+      << truncated.status().message();
   RunOutcome restarted = RunScene(other, opts_, {});
   ASSERT_TRUE(restarted.status.ok());
   EXPECT_EQ(restarted.summary.resumed_from_step, 0);

@@ -2,9 +2,9 @@
 // form, for particle pairs and particle-wall contacts, both calibrations, both
 // normal-force conventions, several impact speeds, and the integrator's
 // known restitution error at coarse dt.
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "engine/contact_params.h"
 #include "engine/contact_probe.h"
@@ -27,8 +27,9 @@ PairImpact PairCollision(const Scene& s, double speed, double phase) {
 // The same pair contact in the 1-D reference model of the scheme.
 testing::ReferenceContact PairReference(const Scene& s, double speed, double phase) {
   const ContactParams p = DeriveContactParams(s);
-  return testing::VerletContactReference(p.pair.k_n, p.pair.eta_n, 0.5 * s.ParticleMass(), 2 * speed,
-                                         2 * speed * s.dt * (3 + phase), s.dt, s.clip_normal_force);
+  return testing::VerletContactReference(p.pair.k_n, p.pair.eta_n, 0.5 * s.ParticleMass(),
+                                         2 * speed, 2 * speed * s.dt * (3 + phase), s.dt,
+                                         s.clip_normal_force);
 }
 
 // One particle moving radially (+y) into the cylinder wall.
@@ -68,8 +69,9 @@ TEST(NormalContactTest, CalibrationMatchesScience) {
 
 TEST(NormalContactTest, PairRestitutionAndDurationUnclipped) {
   Scene s = EmptyLab();
-  ClosedForm exact = SpringDashpot(DeriveContactParams(s).pair.k_n, DeriveContactParams(s).pair.eta_n,
-                                   0.5 * s.ParticleMass(), false);
+  ClosedForm exact =
+      SpringDashpot(DeriveContactParams(s).pair.k_n, DeriveContactParams(s).pair.eta_n,
+                    0.5 * s.ParticleMass(), false);
   EXPECT_NEAR(exact.duration, 5e-4, 1e-12);
   EXPECT_NEAR(exact.restitution, 0.7, 1e-12);
   for (double speed : {0.01, 0.1, 0.5, 2.0}) {
@@ -181,7 +183,10 @@ TEST(NormalContactTest, ElasticGasConservesEnergy) {
   // 3 x 3 x 5 lattice with pseudo-random velocities.
   std::vector<ParticleState> st;
   uint64_t x = 12345;
-  auto rnd = [&x] { x = x * 6364136223846793005ULL + 1442695040888963407ULL; return ((x >> 11) * 0x1.0p-53) - 0.5; };
+  auto rnd = [&x] {
+    x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+    return ((x >> 11) * 0x1.0p-53) - 0.5;
+  };
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
       for (int k = 0; k < 3; ++k) {

@@ -14,11 +14,11 @@
 // read the hash it prints, put it in kExpectedHash for that level (build the
 // other level with -DDRUM_ISA=... to update its value too) in the same commit
 // as the change, and say in the commit message why trajectories move.
+#include <gtest/gtest.h>
+
 #include <cstdio>
 #include <cstring>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "engine/run_driver.h"
 #include "engine/scene.h"
@@ -49,8 +49,8 @@ TEST(DeterminismTest, PaperLikeRunHashesToTheRecordedValue) {
       recorded = true;
     }
   }
-  StatusOr<Scene> scene =
-      SceneFromJson(nlohmann::json::parse(R"({"particles": {"count": 300}, "time": {"duration": 0.05}})"));
+  StatusOr<Scene> scene = SceneFromJson(
+      nlohmann::json::parse(R"({"particles": {"count": 300}, "time": {"duration": 0.05}})"));
   ASSERT_TRUE(scene.ok()) << scene.status().ToString();
   RunOptions options;  // no bed cache: the filling and settling are part of the hash
   RunOutcome out = RunScene(*scene, options, RunCallbacks());
@@ -61,8 +61,9 @@ TEST(DeterminismTest, PaperLikeRunHashesToTheRecordedValue) {
   const uint64_t hash = Fnv1a64(bytes);
   std::printf("final state hash: 0x%016llxULL\n", static_cast<unsigned long long>(hash));
   if (!recorded) GTEST_SKIP() << "no recorded hash for DRUM_ISA=" << DRUM_ENGINE_ISA;
-  EXPECT_EQ(hash, expected) << "DRUM_ISA=" << DRUM_ENGINE_ISA
-                            << ": trajectories moved; see the comment at the top to update on purpose";
+  EXPECT_EQ(hash, expected)
+      << "DRUM_ISA=" << DRUM_ENGINE_ISA
+      << ": trajectories moved; see the comment at the top to update on purpose";
 }
 
 }  // namespace

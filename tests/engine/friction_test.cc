@@ -10,9 +10,9 @@
 // 2/7 the tangential oscillator of effective mass (2/7) m has the normal
 // one's period and damping, so the contact point's tangential velocity comes
 // back reversed and scaled by e: u_t' = -e u_t.
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "tests/engine/test_scenes.h"
 
@@ -28,9 +28,10 @@ Impact CapImpact(Scene s, double v_n, double v_t, Vec3 spin) {
   const double r = s.ParticleRadius(), half_l = 0.5 * s.drum_length;
   Simulation sim(s);
   sim.SetState({{{-half_l + r + 3.3 * v_n * s.dt, 0, 0}, {-v_n, v_t, 0}, spin}});
-  auto c = testing::FollowCollision(&sim, -1, {1, 0, 0}, [r, half_l](const std::vector<ParticleState>& st) {
-    return r - (st[0].position.x + half_l);
-  });
+  auto c = testing::FollowCollision(&sim, -1, {1, 0, 0},
+                                    [r, half_l](const std::vector<ParticleState>& st) {
+                                      return r - (st[0].position.x + half_l);
+                                    });
   EXPECT_TRUE(c.completed);
   return {c.velocity_after, c.angular_velocity_after, c.restitution};
 }
@@ -117,7 +118,8 @@ PairImpactOut ObliquePair(Scene s, double v_n, double u_t) {
   s.dt = s.collision_time / 50;
   const double d = s.particle_diameter, gap = 2 * v_n * s.dt * 3.3;
   Simulation sim(s);
-  sim.SetState({{{0, 0.5 * (d + gap), 0}, {0.5 * u_t, -v_n, 0}, {}}, {{0, -0.5 * (d + gap), 0}, {-0.5 * u_t, v_n, 0}, {}}});
+  sim.SetState({{{0, 0.5 * (d + gap), 0}, {0.5 * u_t, -v_n, 0}, {}},
+                {{0, -0.5 * (d + gap), 0}, {-0.5 * u_t, v_n, 0}, {}}});
   auto c = testing::FollowCollision(&sim, 1, {0, 1, 0}, [d](const std::vector<ParticleState>& st) {
     return d - Norm(st[0].position - st[1].position);
   });

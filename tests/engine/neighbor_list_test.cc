@@ -1,8 +1,8 @@
 // NeighborList: exact pair sets on hand-built systems and contact history
 // carried across rebuilds.
-#include <gtest/gtest.h>
-
 #include "engine/neighbor_list.h"
+
+#include <gtest/gtest.h>
 
 namespace drum::engine {
 namespace {
@@ -10,7 +10,8 @@ namespace {
 std::vector<std::pair<int, int>> Pairs(const NeighborList& nl) {
   std::vector<std::pair<int, int>> out;
   for (size_t i = 0; i + 1 < nl.row_start_.size(); ++i)
-    for (int k = nl.row_start_[i]; k < nl.row_start_[i + 1]; ++k) out.emplace_back(i, nl.neighbors_[k]);
+    for (int k = nl.row_start_[i]; k < nl.row_start_[i + 1]; ++k)
+      out.emplace_back(i, nl.neighbors_[k]);
   return out;
 }
 
@@ -37,7 +38,7 @@ TEST(NeighborListTest, HistorySurvivesRebuild) {
   nl.Configure({-1, -1, -1}, {1, 1, 1}, 0.3);
   std::vector<Vec3> pos = {{0, 0, 0}, {0.2, 0, 0}, {0.4, 0, 0}};
   nl.Rebuild(pos);
-  ASSERT_EQ(nl.pair_count(), 2);  // (0,1), (1,2)
+  ASSERT_EQ(nl.pair_count(), 2);         // (0,1), (1,2)
   nl.sliding_spring_[1] = {0, 1e-6, 0};  // pair (1,2) touching with a loaded spring
   nl.rolling_spring_[1] = {0, 0, 2e-6};
   nl.touching_[1] = 1;

@@ -7,11 +7,11 @@
 //    2 m g / k_w, elastic energy (m g)^2 / (2 k_p) + (2 m g)^2 / (2 k_w),
 //    contacts_per_particle = 1, wall_contacts_per_particle = 1/2.
 // And the field table itself: every Sample member appears once.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <set>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "engine/contact_params.h"
 #include "engine/run_driver.h"

@@ -2,13 +2,13 @@
 //   contact.wall_sliding_spring  projected (default) | unprojected (MercuryDPM)
 //   vibration.mode               together (default)  | breathing
 //   contact.rolling_stiffness_ratio at 2/5 (MercuryDPM's rolling self-test) and 2/7
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <numbers>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "engine/contact_law.h"
 #include "engine/contact_params.h"
@@ -33,15 +33,16 @@ constexpr double kDeg = 180.0 / kPi;
 //                k_t s0 sin theta along n: F . n = F_n + k_t s0 sin theta,
 //                F . e(theta) = -k_t s0 cos theta.
 template <bool kProject>
-ContactForces TurnLoadedContact(const ContactCoefficients& c, double theta, int steps, double delta, double s0,
-                                Vec3* spring) {
+ContactForces TurnLoadedContact(const ContactCoefficients& c, double theta, int steps, double delta,
+                                double s0, Vec3* spring) {
   *spring = {0, s0, 0};
   Vec3 rolling{};
   ContactForces f;
   for (int k = 1; k <= steps; ++k) {
     const double phi = theta * k / steps;
     const Vec3 n{0, -std::sin(phi), std::cos(phi)};
-    f = EvaluateContact<true, false, false, kProject>(c, 1e-5, n, delta, Vec3{}, Vec3{}, 5e-4, 0.0, spring, &rolling);
+    f = EvaluateContact<true, false, false, kProject>(c, 1e-5, n, delta, Vec3{}, Vec3{}, 5e-4, 0.0,
+                                                      spring, &rolling);
   }
   return f;
 }
@@ -126,8 +127,10 @@ TEST(WallSlidingSpringTest, GrainCarriedUpTheCylinderSlipsAtTheClosedFormAngle) 
   const double mu = 0.4;
   const double projected = SlipAngleDegrees(WallSlidingSpring::kProjected);
   const double unprojected = SlipAngleDegrees(WallSlidingSpring::kUnprojected);
-  std::printf("slip angle: projected %.4f deg (closed form %.4f), unprojected %.4f deg (closed form %.4f)\n",
-              projected, std::atan(mu) * kDeg, unprojected, 2 * std::asin(0.5 * mu) * kDeg);
+  std::printf(
+      "slip angle: projected %.4f deg (closed form %.4f), unprojected %.4f deg (closed form "
+      "%.4f)\n",
+      projected, std::atan(mu) * kDeg, unprojected, 2 * std::asin(0.5 * mu) * kDeg);
   EXPECT_NEAR(projected, std::atan(mu) * kDeg, 0.12);
   EXPECT_NEAR(unprojected, 2 * std::asin(0.5 * mu) * kDeg, 0.12);
 }
@@ -148,7 +151,8 @@ TEST(WallSlidingSpringTest, CapContactsAreIdenticalUnderBothOptions) {
     for (int n = 0; n < 20000; ++n) EXPECT_TRUE(sim.Step().ok());
     return sim.State()[0];
   };
-  const ParticleState a = run(WallSlidingSpring::kProjected), b = run(WallSlidingSpring::kUnprojected);
+  const ParticleState a = run(WallSlidingSpring::kProjected),
+                      b = run(WallSlidingSpring::kUnprojected);
   EXPECT_EQ(a.position.x, b.position.x);
   EXPECT_EQ(a.position.y, b.position.y);
   EXPECT_EQ(a.velocity.z, b.velocity.z);
@@ -178,8 +182,8 @@ TEST(WallSlidingSpringTest, OnlyTheNonDefaultChangesTheBedCacheKey) {
 // tangential effective mass 2/7 m) and the centre moves 2/7 of it, (2/7) T A; with
 // the cylinder axially still (breathing) nothing moves the grain along x at all.
 struct AxialResponse {
-  double sin_part;  // m: (2/T) int (x - mean) sin(w t) dt over whole periods
-  double cos_part;  // m
+  double sin_part;       // m: (2/T) int (x - mean) sin(w t) dt over whole periods
+  double cos_part;       // m
   double max_excursion;  // m: max |x - x_0|
 };
 
@@ -193,7 +197,8 @@ AxialResponse RestingGrain(VibrationMode mode, Vec3 gravity, Vec3 start) {
   Simulation sim(s);
   sim.SetState({{start, {}, {}}});
   const double w = 2 * kPi * s.vibration_frequency;
-  for (int n = 0; n < 5000; ++n) EXPECT_TRUE(sim.Step().ok());  // 50 ms: the transient decays on t_c
+  for (int n = 0; n < 5000; ++n)
+    EXPECT_TRUE(sim.Step().ok());  // 50 ms: the transient decays on t_c
   const int steps = static_cast<int>(std::lround(20 / s.vibration_frequency / s.dt));
   std::vector<double> x, t;
   double mean = 0, excursion = 0;
@@ -226,7 +231,8 @@ TEST(VibrationModeTest, EachWallMovesWithItsSignAndTheCylinderStillWhenBreathing
   const double sag = m * 9.81 / c.k_n;
   const double T = Transmissibility(c.k_n, c.eta_n, m, 2 * kPi * 120);
   ASSERT_GT(T, 1.01);  // 1.0144: the contact's own response is resolved
-  const Vec3 on_left{-half_l + r - sag, 0, 0}, on_right{half_l - r + sag, 0, 0}, on_bottom{0, 0, -(R - r + sag)};
+  const Vec3 on_left{-half_l + r - sag, 0, 0}, on_right{half_l - r + sag, 0, 0},
+      on_bottom{0, 0, -(R - r + sag)};
   const Vec3 g_left{-9.81, 0, 0}, g_right{9.81, 0, 0}, g_down{0, 0, -9.81};
   for (VibrationMode mode : {VibrationMode::kTogether, VibrationMode::kBreathing}) {
     const bool breathing = mode == VibrationMode::kBreathing;
@@ -238,9 +244,10 @@ TEST(VibrationModeTest, EachWallMovesWithItsSignAndTheCylinderStillWhenBreathing
     EXPECT_NEAR(right.sin_part, (breathing ? -1 : 1) * T * A, 0.005 * A);
     EXPECT_NEAR(right.cos_part, 0, 0.005 * A);
     const AxialResponse bottom = RestingGrain(mode, g_down, on_bottom);
-    std::printf("%s: left %.5f A, right %.5f A (T = %.5f), cylinder %.5f A (max excursion %.3g A)\n",
-                breathing ? "breathing" : "together", left.sin_part / A, right.sin_part / A, T, bottom.sin_part / A,
-                bottom.max_excursion / A);
+    std::printf(
+        "%s: left %.5f A, right %.5f A (T = %.5f), cylinder %.5f A (max excursion %.3g A)\n",
+        breathing ? "breathing" : "together", left.sin_part / A, right.sin_part / A, T,
+        bottom.sin_part / A, bottom.max_excursion / A);
     if (breathing) {
       EXPECT_EQ(bottom.max_excursion, 0.0);  // no axial force on it at all
     } else {
@@ -269,7 +276,8 @@ TEST(VibrationModeTest, BreathingAtZeroAmplitudeIsTheDefaultBitForBit) {
     for (int n = 0; n < 20000; ++n) EXPECT_TRUE(sim.Step().ok());
     return sim.State();
   };
-  const std::vector<ParticleState> a = run(VibrationMode::kTogether), b = run(VibrationMode::kBreathing);
+  const std::vector<ParticleState> a = run(VibrationMode::kTogether),
+                                   b = run(VibrationMode::kBreathing);
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_EQ(std::memcmp(&a[i], &b[i], sizeof(ParticleState)), 0) << "grain " << i;
@@ -350,13 +358,17 @@ TEST(RollingStiffnessTest, RollingOscillatorAtTwoFifthsAndTwoSevenths) {
     const double w0 = std::sqrt(10 * ratio * c.k_n / m), zeta = std::sqrt(10 * ratio) * zeta_n;
     const double wd = w0 * std::sqrt(1 - zeta * zeta);
     const Ringing ring = RollingRing(ratio);
-    std::printf("rolling ratio %.4f: half period %.6g s (closed form %.6g), decay %.4f (closed form %.4f)\n", ratio,
-                ring.half_period, kPi / wd, ring.decay, std::exp(-kPi * zeta / std::sqrt(1 - zeta * zeta)));
+    std::printf(
+        "rolling ratio %.4f: half period %.6g s (closed form %.6g), decay %.4f (closed form "
+        "%.4f)\n",
+        ratio, ring.half_period, kPi / wd, ring.decay,
+        std::exp(-kPi * zeta / std::sqrt(1 - zeta * zeta)));
     EXPECT_NEAR(ring.half_period, kPi / wd, 2e-3 * kPi / wd);
     EXPECT_NEAR(ring.decay, std::exp(-kPi * zeta / std::sqrt(1 - zeta * zeta)), 0.01);
   }
   // 2/5 on a wall: the rolling frequency is exactly twice the normal one.
-  EXPECT_NEAR(std::sqrt(10 * 0.4 * c.k_n / m), 2 * std::sqrt(c.k_n / m), 1e-9 * std::sqrt(c.k_n / m));
+  EXPECT_NEAR(std::sqrt(10 * 0.4 * c.k_n / m), 2 * std::sqrt(c.k_n / m),
+              1e-9 * std::sqrt(c.k_n / m));
 }
 
 }  // namespace

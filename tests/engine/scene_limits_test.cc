@@ -44,7 +44,8 @@ TEST(SceneLimitsTest, GridShapeOfAHugeDrumIsCountedIn64Bits) {
   // 29.43 m / 1.1 mm = 26,754 cells across y and z: 4.3e9 cells, more than an int.
   const Scene s = Valid(HugeDrumOneGrain());
   const double margin = 0.5 * s.drum_diameter + s.particle_diameter + 0.1 * s.particle_diameter;
-  const GridShape g = NeighborList::Shape({-0.01, -margin, -margin}, {0.01, margin, margin}, 1.1e-3);
+  const GridShape g =
+      NeighborList::Shape({-0.01, -margin, -margin}, {0.01, margin, margin}, 1.1e-3);
   EXPECT_EQ(g.cells, g.nx * g.ny * g.nz);
   EXPECT_GT(g.cells, int64_t{std::numeric_limits<int32_t>::max()});
   EXPECT_GT(NeighborGridBytes(s), int64_t{16} << 30);  // > 16 GiB: it will not fit
@@ -124,18 +125,23 @@ TEST(SceneLimitsTest, DeepValueBuiltInMemoryIsEchoedCut) {
   // nlohmann's own parser is iterative, so a caller can hold such a value; every
   // message that quotes it must stay short and must not recurse 100,000 times.
   nlohmann::json deep = nlohmann::json::parse(Nested(100000));
-  for (const char* path : {"drum", "gravity", "time.dt", "particles.count", "contact.clip_normal_force",
-                           "contact.wall_calibration", "particles.explicit"}) {
+  for (const char* path :
+       {"drum", "gravity", "time.dt", "particles.count", "contact.clip_normal_force",
+        "contact.wall_calibration", "particles.explicit"}) {
     nlohmann::json j = nlohmann::json::object();
     std::string p(path);
     const size_t dot = p.find('.');
-    if (dot == std::string::npos) j[p] = deep;
-    else j[p.substr(0, dot)][p.substr(dot + 1)] = deep;
+    if (dot == std::string::npos)
+      j[p] = deep;
+    else
+      j[p.substr(0, dot)][p.substr(dot + 1)] = deep;
     StatusOr<Scene> s = SceneFromJson(j);
     ASSERT_FALSE(s.ok()) << path;
-    EXPECT_LT(s.status().message().size(), 600u) << path << ": " << s.status().message().substr(0, 300);
+    EXPECT_LT(s.status().message().size(), 600u)
+        << path << ": " << s.status().message().substr(0, 300);
   }
-  nlohmann::json particles = {{"particles", {{"explicit", nlohmann::json::array({{{"position", deep}}})}}}};
+  nlohmann::json particles = {
+      {"particles", {{"explicit", nlohmann::json::array({{{"position", deep}}})}}}};
   StatusOr<Scene> s = SceneFromJson(particles);
   ASSERT_FALSE(s.ok());
   EXPECT_LT(s.status().message().size(), 600u);
@@ -191,7 +197,8 @@ Status WithValue(const std::string& path, double v) {
 TEST(SceneLimitsTest, DenormalDtIsRefusedNotRunAsOneStep) {
   Status st = WithValue("time.dt", kDenormal);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(st.message().rfind("time.dt: value 4.94065645841e-324 is out of range; allowed [", 0), 0u)
+  EXPECT_EQ(st.message().rfind("time.dt: value 4.94065645841e-324 is out of range; allowed [", 0),
+            0u)
       << st.message();
   EXPECT_NE(st.message().find("steps (at most 1e15)"), std::string::npos) << st.message();
 }
@@ -199,7 +206,8 @@ TEST(SceneLimitsTest, DenormalDtIsRefusedNotRunAsOneStep) {
 TEST(SceneLimitsTest, DenormalCollisionTimeIsRefusedNotComparedAsNaN) {
   Status st = WithValue("contact.collision_time", kDenormal);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(st.message().rfind("contact.collision_time: value 4.94065645841e-324 is out of range", 0), 0u)
+  EXPECT_EQ(
+      st.message().rfind("contact.collision_time: value 4.94065645841e-324 is out of range", 0), 0u)
       << st.message();
   EXPECT_NE(st.message().find("k_n = inf"), std::string::npos) << st.message();
 }
@@ -207,10 +215,11 @@ TEST(SceneLimitsTest, DenormalCollisionTimeIsRefusedNotComparedAsNaN) {
 TEST(SceneLimitsTest, DenormalSnapshotIntervalIsRefused) {
   Status st = WithValue("output.snapshot_interval", kDenormal);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(st.message().rfind("output.snapshot_interval: value 4.94065645841e-324 is out of range; "
-                               "allowed 0 or [time.dt = 1e-05, ",
-                               0),
-            0u)
+  EXPECT_EQ(
+      st.message().rfind("output.snapshot_interval: value 4.94065645841e-324 is out of range; "
+                         "allowed 0 or [time.dt = 1e-05, ",
+                         0),
+      0u)
       << st.message();
   EXPECT_TRUE(WithValue("output.snapshot_interval", 1e-5).ok());
 }
@@ -220,8 +229,10 @@ TEST(SceneLimitsTest, TinyOmegaGivingAThousandYearRunIsRefused) {
   for (double rpm : {1e-7, 1e-300}) {
     Status st = WithValue("drum.omega_rpm", rpm);
     EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << rpm;
-    EXPECT_EQ(st.message().rfind("drum.omega_rpm: value " + FormatNumber(rpm) + " is out of range; allowed 0 or [", 0),
-              0u)
+    EXPECT_EQ(
+        st.message().rfind(
+            "drum.omega_rpm: value " + FormatNumber(rpm) + " is out of range; allowed 0 or [", 0),
+        0u)
         << st.message();
     EXPECT_NE(st.message().find("at most 1e6 s"), std::string::npos) << st.message();
   }
@@ -233,7 +244,8 @@ TEST(SceneLimitsTest, SampleAndSettlingStepCountsAreBounded) {
   nlohmann::json j = {{"time", {{"dt", 1e-20}, {"duration", 1e-6}, {"sample_interval", 1.0}}},
                       {"vibration", {{"amplitude", 0}}}};
   Status st = SceneFromJson(j).status();
-  EXPECT_EQ(st.message().rfind("time.sample_interval: value 1 is out of range", 0), 0u) << st.message();
+  EXPECT_EQ(st.message().rfind("time.sample_interval: value 1 is out of range", 0), 0u)
+      << st.message();
   j["time"]["sample_interval"] = 1e-7;
   st = SceneFromJson(j).status();
   EXPECT_EQ(st.message().rfind("time.dt: value 1e-20 is out of range", 0), 0u) << st.message();
@@ -262,7 +274,8 @@ TEST(SceneLimitsTest, EveryNumericKeyHoldsForExtremeDoubles) {
       EXPECT_TRUE(c.samples >= 0 && c.samples <= c.run_steps) << k.path << " = " << v;
       EXPECT_TRUE(c.snapshots >= 0 && c.snapshots <= c.run_steps + 1) << k.path << " = " << v;
       const ContactParams cp = DeriveContactParams(*s);
-      EXPECT_TRUE(std::isfinite(cp.pair.k_n) && std::isfinite(cp.wall.eta_n)) << k.path << " = " << v;
+      EXPECT_TRUE(std::isfinite(cp.pair.k_n) && std::isfinite(cp.wall.eta_n))
+          << k.path << " = " << v;
       EXPECT_TRUE(cp.dt_critical > 0 && s->dt / cp.dt_critical <= 1) << k.path << " = " << v;
     }
   }
@@ -288,9 +301,12 @@ TEST(SceneLimitsTest, ParticleStepsLimitNamesValueAndSetting) {
   Status st = CheckSceneCost(s, CostLimits{});
   EXPECT_EQ(st.code(), StatusCode::kResourceExhausted);
   EXPECT_EQ(st.message(),
-            "particle-steps 4.500014625e+14 (4500 particles x 100000325000 steps, settling and the vibration floor probe included) exceed "
+            "particle-steps 4.500014625e+14 (4500 particles x 100000325000 steps, settling and the "
+            "vibration floor probe included) exceed "
             "the limit 1e+13 (drumsimd --max-particle-steps)");
-  EXPECT_NE(CheckSceneCost(s, CostLimits{}, "drumsim run").message().find("(drumsim run --max-particle-steps)"),
+  EXPECT_NE(CheckSceneCost(s, CostLimits{}, "drumsim run")
+                .message()
+                .find("(drumsim run --max-particle-steps)"),
             std::string::npos);
   CostLimits raised;
   raised.max_particle_steps = 1'000'000'000'000'000;
@@ -313,7 +329,8 @@ TEST(SceneLimitsTest, SamplesSnapshotsAndExplicitParticlesLimits) {
   st = CheckSceneCost(s, limits);
   EXPECT_EQ(st.code(), StatusCode::kResourceExhausted);
   EXPECT_EQ(st.message().rfind("snapshots 5001 (", 0), 0u) << st.message();
-  EXPECT_NE(st.message().find("exceed the limit 1000 (drumsimd --max-snapshots)"), std::string::npos);
+  EXPECT_NE(st.message().find("exceed the limit 1000 (drumsimd --max-snapshots)"),
+            std::string::npos);
 
   nlohmann::json three = nlohmann::json::parse(R"({"particles":{"explicit":[
       {"position":[0,0,0]},{"position":[0,0.003,0]},{"position":[0,0.006,0]}]},"time":{"duration":0.01}})");
@@ -322,7 +339,8 @@ TEST(SceneLimitsTest, SamplesSnapshotsAndExplicitParticlesLimits) {
   st = CheckSceneCost(Valid(three), limits);
   EXPECT_EQ(st.code(), StatusCode::kResourceExhausted);
   EXPECT_EQ(st.message(),
-            "particles.explicit: explicit particles 3 exceed the limit 2 (drumsimd --max-explicit-particles)");
+            "particles.explicit: explicit particles 3 exceed the limit 2 (drumsimd "
+            "--max-explicit-particles)");
   EXPECT_EQ(CheckExplicitCountJson(three, limits).code(), StatusCode::kResourceExhausted);
   EXPECT_TRUE(CheckExplicitCountJson(three, CostLimits{}).ok());
 }
@@ -348,7 +366,8 @@ TEST(SceneLimitsTest, OverlapCheckIsLinearForGrainsInOnePlane) {
   // One overlapping grain at the end is found, named with its partner.
   s.explicit_particles.push_back(ExplicitParticle{{0, -71 * step + 0.1 * d, -71 * step}, {}, {}});
   Status st = CheckExplicitOverlaps(s, &comparisons);
-  EXPECT_EQ(st.message().rfind("particles.explicit[0] and particles.explicit[20000] overlap by", 0), 0u)
+  EXPECT_EQ(st.message().rfind("particles.explicit[0] and particles.explicit[20000] overlap by", 0),
+            0u)
       << st.message();
   EXPECT_LT(comparisons, 10 * 20001);
 }

@@ -1,8 +1,8 @@
 // The scene format: defaults, overrides and every validation error (key path,
 // value and allowed range in the message).
-#include <gtest/gtest.h>
-
 #include "engine/scene.h"
+
+#include <gtest/gtest.h>
 
 namespace drum::engine {
 namespace {
@@ -83,13 +83,16 @@ INSTANTIATE_TEST_SUITE_P(
     EveryKey, SceneValidationTest,
     ::testing::Values(
         BadCase{"particles.count=0", "[1, 2000000]"}, BadCase{"particles.count=2.5", "integer"},
-        BadCase{"particles.count=100000", "fill fraction"}, BadCase{"particles.diameter=-1", "allowed"},
-        BadCase{"particles.density=0", "allowed"}, BadCase{"particles.seed=-3", "non-negative"},
-        BadCase{"drum.diameter=0.0015", "> 2 particles.diameter"}, BadCase{"drum.length=0", "allowed"},
-        BadCase{"drum.omega_rpm=500", "[0, 120] rpm"}, BadCase{"drum.omega_rpm=-1", "rpm"},
-        BadCase{"vibration.amplitude=0.01", "allowed"}, BadCase{"vibration.frequency=-5", "allowed"},
+        BadCase{"particles.count=100000", "fill fraction"},
+        BadCase{"particles.diameter=-1", "allowed"}, BadCase{"particles.density=0", "allowed"},
+        BadCase{"particles.seed=-3", "non-negative"},
+        BadCase{"drum.diameter=0.0015", "> 2 particles.diameter"},
+        BadCase{"drum.length=0", "allowed"}, BadCase{"drum.omega_rpm=500", "[0, 120] rpm"},
+        BadCase{"drum.omega_rpm=-1", "rpm"}, BadCase{"vibration.amplitude=0.01", "allowed"},
+        BadCase{"vibration.frequency=-5", "allowed"},
         BadCase{"vibration.frequency=9000", "20 steps per vibration period"},
-        BadCase{"contact.collision_time=0", "allowed"}, BadCase{"contact.restitution=1.5", "(0, 1]"},
+        BadCase{"contact.collision_time=0", "allowed"},
+        BadCase{"contact.restitution=1.5", "(0, 1]"},
         BadCase{"contact.sliding_friction_particle=-0.1", "allowed"},
         BadCase{"contact.sliding_friction_wall=11", "allowed"},
         BadCase{"contact.rolling_friction_particle=-1", "allowed"},
@@ -97,25 +100,35 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"contact.wall_calibration=sometimes", "per_contact"},
         BadCase{"contact.clip_normal_force=3", "true or false"},
         BadCase{"contact.wall_sliding_spring=rotated",
-                "contact.wall_sliding_spring: value \"rotated\" is not allowed; allowed \"projected\" or \"unprojected\""},
-        BadCase{"contact.wall_sliding_spring=1", "value 1 is not allowed; allowed \"projected\" or \"unprojected\""},
+                "contact.wall_sliding_spring: value \"rotated\" is not allowed; allowed "
+                "\"projected\" or \"unprojected\""},
+        BadCase{"contact.wall_sliding_spring=1",
+                "value 1 is not allowed; allowed \"projected\" or \"unprojected\""},
         BadCase{"vibration.mode=antiphase",
-                "vibration.mode: value \"antiphase\" is not allowed; allowed \"together\" or \"breathing\""},
-        BadCase{"vibration.mode=true", "value true is not allowed; allowed \"together\" or \"breathing\""},
+                "vibration.mode: value \"antiphase\" is not allowed; allowed \"together\" or "
+                "\"breathing\""},
+        BadCase{"vibration.mode=true",
+                "value true is not allowed; allowed \"together\" or \"breathing\""},
         BadCase{"gravity=[0,0]", "3 numbers"}, BadCase{"gravity=[0,0,-5000]", "[-1000, 1000]"},
         BadCase{"time.dt=0", "allowed"}, BadCase{"time.dt=0.001", "stability limit"},
         BadCase{"time.turns=0", "allowed"}, BadCase{"time.duration=-1", "allowed"},
-        BadCase{"time.sample_interval=1e-6", "time.dt"}, BadCase{"filling.reuse=2", "true or false"},
+        BadCase{"time.sample_interval=1e-6", "time.dt"},
+        BadCase{"filling.reuse=2", "true or false"},
         BadCase{"analysis.steady_window_start=1.2", "allowed"},
-        BadCase{"numerics.skin_fraction=5", "allowed"}, BadCase{"drum.colour=3", "unknown scene key"},
-        BadCase{"vibration.amplitude=0.0006", "value 0.0006 is out of range; allowed [0, particles.diameter/2 = 0.0005] m"},
-        BadCase{"analysis.steady_window_end=0.4", "value 0.4 is out of range; allowed (analysis.steady_window_start = 0.5, 1]"},
+        BadCase{"numerics.skin_fraction=5", "allowed"},
+        BadCase{"drum.colour=3", "unknown scene key"},
+        BadCase{"vibration.amplitude=0.0006",
+                "value 0.0006 is out of range; allowed [0, particles.diameter/2 = 0.0005] m"},
+        BadCase{"analysis.steady_window_end=0.4",
+                "value 0.4 is out of range; allowed (analysis.steady_window_start = 0.5, 1]"},
         BadCase{"filling.pre_rotation_deg=91", "value 91 is out of range; allowed [0, 90] deg"},
         BadCase{"numerics.max_energy_factor=0.5", "value 0.5 is out of range; allowed [1, 1e+12]"},
         BadCase{"output.snapshot_interval=-1", "value -1 is out of range; allowed [0, 1000000] s"},
         BadCase{"contact.tangential_stiffness_ratio=0", "value 0 is out of range; allowed (0, 10]"},
-        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"velocity\":[1,2]}]", "particles.explicit[0].velocity: expected an array of 3 numbers"},
-        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"angular_velocity\":\"spin\"}]", "particles.explicit[0].angular_velocity"},
+        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"velocity\":[1,2]}]",
+                "particles.explicit[0].velocity: expected an array of 3 numbers"},
+        BadCase{"particles.explicit=[{\"position\":[0,0,-0.02],\"angular_velocity\":\"spin\"}]",
+                "particles.explicit[0].angular_velocity"},
         BadCase{"particles.explicit=5", "list"}));
 
 // Every numeric key, just outside each end of its documented range and with a
@@ -133,14 +146,18 @@ TEST(SceneTest, EveryNumericKeyOutOfRangeNamesKeyValueAndRange) {
       auto s = SceneFromJson(j);
       ASSERT_FALSE(s.ok()) << k.path << " = " << v;
       const std::string& m = s.status().message();
-      EXPECT_EQ(m.rfind(k.path + ": value " + FormatNumber(v) + " is out of range; allowed " + k.range, 0), 0u)
+      EXPECT_EQ(
+          m.rfind(k.path + ": value " + FormatNumber(v) + " is out of range; allowed " + k.range,
+                  0),
+          0u)
           << m;
     }
     nlohmann::json j = nlohmann::json::object();
     ASSERT_TRUE(ApplySceneOverride(k.path + "=\"x\"", &j).ok());
     auto typed = SceneFromJson(j);
     ASSERT_FALSE(typed.ok());
-    EXPECT_EQ(typed.status().message(), k.path + ": expected a number in " + k.range + ", got \"x\"");
+    EXPECT_EQ(typed.status().message(),
+              k.path + ": expected a number in " + k.range + ", got \"x\"");
   }
 }
 

@@ -59,8 +59,8 @@ double OnStepDashpotLagBias(double e, double dt_over_tc) {
   return std::log(e) * (1 - e * e) / (2 * e) * dt_over_tc;
 }
 
-ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed, double gap, double dt,
-                                        bool clipped) {
+ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed,
+                                        double gap, double dt, bool clipped) {
   double closing = speed, overlap = -gap, force = 0;  // force: repulsive normal force (N)
   bool touched = false;
   int steps_in_contact = 0;
@@ -84,7 +84,9 @@ ClosedForm SpringDashpot(double k, double eta, double m, bool clipped) {
   // delta(t) = (v0/wd) e^{-g t} sin(wd t), g = eta/(2m), wd = sqrt(k/m - g^2), v0 = 1.
   const double g = eta / (2 * m), wd = std::sqrt(k / m - g * g);
   auto delta = [&](double t) { return std::exp(-g * t) * std::sin(wd * t) / wd; };
-  auto rate = [&](double t) { return std::exp(-g * t) * (std::cos(wd * t) - g / wd * std::sin(wd * t)); };
+  auto rate = [&](double t) {
+    return std::exp(-g * t) * (std::cos(wd * t) - g / wd * std::sin(wd * t));
+  };
   if (!clipped) {
     const double tc = std::numbers::pi / wd;
     return {tc, -rate(tc)};

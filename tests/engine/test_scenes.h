@@ -62,8 +62,8 @@ struct ReferenceContact {
   double restitution;
   double duration;  // s
 };
-ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed, double gap, double dt,
-                                        bool clipped);
+ReferenceContact VerletContactReference(double k, double eta, double m_eff, double speed,
+                                        double gap, double dt, bool clipped);
 
 }  // namespace drum::engine::testing
 

@@ -3,10 +3,10 @@
 // vibration has no floor, and RunScene reports the floor of a settled bed.
 #include "engine/vibration_probe.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "engine/contact_params.h"
 #include "tests/engine/test_scenes.h"
@@ -39,7 +39,8 @@ TEST(VibrationProbeTest, AGrainOnTheCapFollowsItRigidly) {
     ASSERT_TRUE(r.ok()) << r.status().ToString();
     const double v = 2 * std::numbers::pi * 120 * amplitude;
     EXPECT_DOUBLE_EQ(r->wall_speed, v);
-    EXPECT_NEAR(r->rigid_following, 0.25 * s.ParticleMass() * v * v, 1e-12 * s.ParticleMass() * v * v);
+    EXPECT_NEAR(r->rigid_following, 0.25 * s.ParticleMass() * v * v,
+                1e-12 * s.ParticleMass() * v * v);
     // Within 5%: the contact flexes by (f / f_contact)^2 ~ 1% and the
     // average over ten periods sampled every step is exact to < 1%.
     EXPECT_NEAR(r->ratio, 1.0, 0.05) << "A = " << amplitude;
@@ -104,7 +105,8 @@ TEST(VibrationProbeTest, RunSceneReportsTheFloor) {
   // The probe only reads the bed: the run's samples are those of a run without it.
   EXPECT_EQ(unmeasured.samples.size(), vib.samples.size());
   for (size_t i = 0; i < vib.samples.size(); ++i) {
-    EXPECT_EQ(unmeasured.samples[i].kinetic_translational, vib.samples[i].kinetic_translational) << i;
+    EXPECT_EQ(unmeasured.samples[i].kinetic_translational, vib.samples[i].kinetic_translational)
+        << i;
   }
 }
 

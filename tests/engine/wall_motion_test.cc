@@ -1,9 +1,9 @@
 // Moving walls: a particle resting on a vibrating end cap follows it, and the
 // vibration's share of K scales as A^2 down to A = 1 nm.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 #include "tests/engine/test_scenes.h"
 

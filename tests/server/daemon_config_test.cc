@@ -82,24 +82,27 @@ TEST(DaemonConfigTest, SlurmExecutorNeedsASharedDirAndAnAdvertisedAddress) {
 
   DaemonArgs bad = ParseDaemonArgs({"drumsimd", "--executor", "pbs"});
   EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.message.find("executor: \"pbs\" is not one of local, slurm"), std::string::npos) << bad.message;
+  EXPECT_NE(bad.message.find("executor: \"pbs\" is not one of local, slurm"), std::string::npos)
+      << bad.message;
 
   DaemonArgs no_dir = ParseDaemonArgs({"drumsimd", "--executor", "slurm"});
   EXPECT_EQ(no_dir.exit_code, 2);
   EXPECT_NE(no_dir.message.find("--shared-dir"), std::string::npos) << no_dir.message;
 
-  DaemonArgs no_addr = ParseDaemonArgs(
-      {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--listen", "0.0.0.0:50051", "--insecure"});
+  DaemonArgs no_addr = ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir",
+                                        "/shared", "--listen", "0.0.0.0:50051", "--insecure"});
   EXPECT_EQ(no_addr.exit_code, 2);
   EXPECT_NE(no_addr.message.find("--advertise"), std::string::npos) << no_addr.message;
 
   DaemonArgs time = ParseDaemonArgs(
       {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--slurm-time", "-1"});
   EXPECT_EQ(time.exit_code, 2);
-  EXPECT_NE(time.message.find("slurm_time: -1 minutes is out of range"), std::string::npos) << time.message;
+  EXPECT_NE(time.message.find("slurm_time: -1 minutes is out of range"), std::string::npos)
+      << time.message;
 
-  DaemonArgs ok = ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--store",
-                                   "/data/x.db", "--slurm-partition", "ci", "--slurm-max-concurrent", "4"});
+  DaemonArgs ok =
+      ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--store",
+                       "/data/x.db", "--slurm-partition", "ci", "--slurm-max-concurrent", "4"});
   ASSERT_FALSE(ok.exit_now) << ok.message;
   EXPECT_EQ(ok.config.executor, "slurm");
   EXPECT_EQ(ok.config.slurm_partition, "ci");

@@ -175,7 +175,8 @@ TEST_F(DaemonTest, RunWithSnapshotIntervalWritesAParaViewSeries) {
       std::filesystem::path(daemon_->store()).parent_path() / "snapshots" / created.id();
   ASSERT_TRUE(std::filesystem::exists(dir / "snapshots.pvd")) << dir;
   int vtp = 0;
-  for (const auto& e : std::filesystem::directory_iterator(dir)) vtp += e.path().extension() == ".vtp";
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    vtp += e.path().extension() == ".vtp";
   EXPECT_EQ(vtp, 6) << "t = 0 and every 0.01 s of 0.05 s";
   // A run without the key writes nothing.
   RunMsg plain = Create(TinyScene(0.02, 0.01));
@@ -280,7 +281,8 @@ TEST_F(DaemonTest, CancelStopsAPaperScaleRunWithinHalfASecond) {
   for (double z = -radius; z <= radius && particles.size() < 4500; z += spacing) {
     for (double y = -radius; y <= radius && particles.size() < 4500; y += spacing) {
       if (y * y + z * z > radius * radius) continue;
-      for (int i = -4; i <= 4 && particles.size() < 4500; ++i) particles.push_back({{"position", {i * spacing, y, z}}});
+      for (int i = -4; i <= 4 && particles.size() < 4500; ++i)
+        particles.push_back({{"position", {i * spacing, y, z}}});
     }
   }
   ASSERT_EQ(particles.size(), 4500u);
@@ -288,7 +290,10 @@ TEST_F(DaemonTest, CancelStopsAPaperScaleRunWithinHalfASecond) {
                           {"time", {{"duration", 600}, {"sample_interval", 0.01}}}};
   RunMsg run = Create(scene);
   RunMsg running = WaitFor(
-      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0; },
+      run.id(),
+      [](const RunMsg& r) {
+        return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+      },
       60);
   ASSERT_EQ(running.state(), drum::v1::RUN_STATE_RUNNING) << daemon_->Log();
   const auto start = std::chrono::steady_clock::now();
@@ -298,7 +303,8 @@ TEST_F(DaemonTest, CancelStopsAPaperScaleRunWithinHalfASecond) {
   const double elapsed = SecondsSince(start);
   EXPECT_EQ(cancelled.state(), drum::v1::RUN_STATE_CANCELLED);
   EXPECT_LT(elapsed, 0.5);
-  std::fprintf(stderr, "paper-scale cancel: %.3f s from CancelRun to CANCELLED in the store\n", elapsed);
+  std::fprintf(stderr, "paper-scale cancel: %.3f s from CancelRun to CANCELLED in the store\n",
+               elapsed);
 }
 
 TEST_F(DaemonTest, CancelOfAQueuedRunEndsItsWatchers) {
@@ -548,13 +554,15 @@ TEST_F(DaemonTest, IdenticalRunReusesTheComputedResultUnlessTurnedOff) {
   StartDaemon({"--workers", "1"});
   const nlohmann::json scene = TinyScene(2, 0.01);
   RunMsg first = Create(scene);
-  RunMsg a = WaitFor(first.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  RunMsg a = WaitFor(first.id(),
+                     [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
   ASSERT_EQ(a.state(), drum::v1::RUN_STATE_SUCCEEDED);
   EXPECT_TRUE(a.summary().reused_from_run().empty());
   EXPECT_FALSE(a.summary().build_id().empty());
 
   RunMsg second = Create(scene);
-  RunMsg b = WaitFor(second.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  RunMsg b = WaitFor(second.id(),
+                     [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
   ASSERT_EQ(b.state(), drum::v1::RUN_STATE_SUCCEEDED);
   EXPECT_EQ(b.summary().reused_from_run(), first.id());
   EXPECT_EQ(b.sample_count(), a.sample_count());
@@ -565,19 +573,23 @@ TEST_F(DaemonTest, IdenticalRunReusesTheComputedResultUnlessTurnedOff) {
   nlohmann::json other = scene;
   other["drum"]["omega_rpm"] = 20;
   RunMsg third = Create(other);
-  RunMsg c = WaitFor(third.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  RunMsg c = WaitFor(third.id(),
+                     [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
   EXPECT_TRUE(c.summary().reused_from_run().empty()) << "a different scene is computed";
 
   daemon_->Signal(SIGTERM);
   ASSERT_EQ(daemon_->Wait(15), 0);
-  daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
+  daemon_ = std::make_unique<DaemonProcess>(
+      dir_.path(), std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
   daemon_->Start();
   ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
   RunMsg fourth = Create(scene);
-  RunMsg d = WaitFor(fourth.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
+  RunMsg d = WaitFor(fourth.id(),
+                     [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
   ASSERT_EQ(d.state(), drum::v1::RUN_STATE_SUCCEEDED);
   EXPECT_TRUE(d.summary().reused_from_run().empty());
-  ExpectSameSeries(Watch(fourth.id()).samples, Watch(first.id()).samples);  // determinism, recomputed
+  ExpectSameSeries(Watch(fourth.id()).samples,
+                   Watch(first.id()).samples);  // determinism, recomputed
 }
 
 // SIGTERM mid-run: the engine checkpoints (after the worker persisted every
@@ -594,7 +606,8 @@ TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
   ASSERT_EQ(daemon_->Wait(15), 0) << daemon_->Log();
   const std::string checkpoint = dir_.path() + "/checkpoints/" + victim.id() + ".ckpt";
   EXPECT_TRUE(std::filesystem::exists(checkpoint)) << daemon_->Log();
-  EXPECT_NE(daemon_->Log().find("continues from its checkpoint at the next start"), std::string::npos)
+  EXPECT_NE(daemon_->Log().find("continues from its checkpoint at the next start"),
+            std::string::npos)
       << daemon_->Log();
 
   daemon_->Start();
@@ -609,7 +622,9 @@ TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
   EXPECT_NE(daemon_->Log().find("continued from its checkpoint at step"), std::string::npos);
 
   RunMsg reference = Create(scene);
-  WaitFor(reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  WaitFor(
+      reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; },
+      60);
   WatchResult resumed = Watch(victim.id()), fresh = Watch(reference.id());
   ExpectConsecutive(resumed.samples, 0, 3000);
   ExpectSameSeries(resumed.samples, fresh.samples);
@@ -621,7 +636,8 @@ TEST_F(DaemonTest, DrainCheckpointsAndTheRestartContinuesBitIdentically) {
 // (not from the beginning) and still reproduces the uninterrupted series; a
 // run that is RUNNING at --max-interruptions crashes is FAILED, not requeued.
 TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
-  StartDaemon({"--workers", "1", "--checkpoint-interval", "0.1", "--max-interruptions", "2", "--no-reuse-results"});
+  StartDaemon({"--workers", "1", "--checkpoint-interval", "0.1", "--max-interruptions", "2",
+               "--no-reuse-results"});
   const nlohmann::json scene = TinyScene(30, 0.01);
   RunMsg victim = Create(scene);
   const std::string checkpoint = dir_.path() + "/checkpoints/" + victim.id() + ".ckpt";
@@ -638,7 +654,9 @@ TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
   EXPECT_EQ(finished.interruptions(), 1);
   EXPECT_GT(finished.summary().resumed_from_step(), 0);
   RunMsg reference = Create(scene);
-  WaitFor(reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+  WaitFor(
+      reference.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; },
+      60);
   ExpectSameSeries(Watch(victim.id()).samples, Watch(reference.id()).samples);
 
   // A run the daemon keeps dying under: requeued after the first crash, FAILED at the second.
@@ -654,9 +672,11 @@ TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
   StatusOr<RunMsg> failed = Client().GetRun(crasher.id());
   ASSERT_TRUE(failed.ok());
   EXPECT_EQ(failed->state(), drum::v1::RUN_STATE_FAILED);
-  EXPECT_NE(failed->failure_reason().find("daemon restart"), std::string::npos) << failed->failure_reason();
+  EXPECT_NE(failed->failure_reason().find("daemon restart"), std::string::npos)
+      << failed->failure_reason();
   EXPECT_EQ(failed->interruptions(), 2);
-  EXPECT_EQ(WaitFor(behind.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; })
+  EXPECT_EQ(WaitFor(behind.id(),
+                    [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; })
                 .state(),
             drum::v1::RUN_STATE_SUCCEEDED);
   EXPECT_FALSE(std::filesystem::exists(dir_.path() + "/checkpoints/" + crasher.id() + ".ckpt"))
@@ -665,8 +685,8 @@ TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
 
 TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   daemon_ = std::make_unique<DaemonProcess>(
-      dir_.path(),
-      std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500", "--drain-grace-ms", "1500"});
+      dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500",
+                                            "--drain-grace-ms", "1500"});
   daemon_->Start();
   bool saw_not_serving = false, saw_serving = false;
   const auto start = std::chrono::steady_clock::now();
@@ -733,7 +753,8 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   while (!saw_draining && SecondsSince(drain_start) < 1.2) {
     DrumClient client = Client(1);
     auto whole = client.CheckHealth(), api = client.CheckHealth("drum.v1.DrumService");
-    if (whole.ok() && *whole == HealthStatus::NOT_SERVING && api.ok() && *api == HealthStatus::NOT_SERVING) {
+    if (whole.ok() && *whole == HealthStatus::NOT_SERVING && api.ok() &&
+        *api == HealthStatus::NOT_SERVING) {
       drum::v1::CreateRunRequest r;
       r.set_scene_json(TinyScene(0.05, 0.01).dump());
       auto refused = client.CreateRun(r);
@@ -850,21 +871,25 @@ TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
   StartDaemon();
   std::ofstream(dir_.File("tiny.json")) << TinyScene(0.05, 0.001).dump();
   std::string out;
-  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out), 0)
+  ASSERT_EQ(
+      Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out),
+      0)
       << out;
   const std::string id = out.substr(0, out.find('\n'));
   std::string exported;
   ASSERT_EQ(Drumsim("export " + id, &exported), 0);
-  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --no-bed-cache --out " +
-                        dir_.File("local"),
+  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") +
+                        " --set drum.omega_rpm=20 --no-bed-cache --out " + dir_.File("local"),
                     &out),
             0);
   std::ifstream local_file(dir_.File("local/samples.csv"));
-  const std::string local((std::istreambuf_iterator<char>(local_file)), std::istreambuf_iterator<char>());
+  const std::string local((std::istreambuf_iterator<char>(local_file)),
+                          std::istreambuf_iterator<char>());
   EXPECT_EQ(local, exported);
   const std::string header = exported.substr(0, exported.find('\n'));
   EXPECT_EQ(header,
-            "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,com_x,com_y,"
+            "index,time,step,kinetic_translational,kinetic_rotational,kinetic_rigid,potential,com_"
+            "x,com_y,"
             "com_z,surface_angle,elastic_energy,contacts_per_particle,wall_contacts_per_particle");
   std::string watched;
   ASSERT_EQ(Drumsim("watch " + id, &watched), 0);
@@ -887,15 +912,17 @@ TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {
   StartDaemon();
   std::ofstream(dir_.File("tiny.json")) << TinyScene(0.05, 0.001).dump();
   std::string out;
-  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out), 0)
+  ASSERT_EQ(
+      Drumsim("submit --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --wait", &out),
+      0)
       << out;
   const std::string id = out.substr(0, out.find('\n'));
   ASSERT_EQ(Drumsim("get " + id + " -o json", &out), 0);
   const nlohmann::json got = nlohmann::json::parse(out, nullptr, false);
   ASSERT_TRUE(got.is_object()) << out;
   nlohmann::json daemon = got["summary"];
-  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") + " --set drum.omega_rpm=20 --no-bed-cache --out " +
-                        dir_.File("local"),
+  ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") +
+                        " --set drum.omega_rpm=20 --no-bed-cache --out " + dir_.File("local"),
                     &out),
             0);
   std::ifstream local_file(dir_.File("local/summary.json"));
@@ -904,8 +931,9 @@ TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {
   EXPECT_EQ(local["status"], "SUCCEEDED");
   EXPECT_DOUBLE_EQ(local["scene"]["drum"]["omega_rpm"].get<double>(), 20.0);
   for (const char* key : {"status", "scene"}) local.erase(key);
-  for (const char* key : {"cpu_seconds", "seed", "particles", "neighbor_rebuilds", "profile_ns_per_particle_step",
-                          "particle_steps_per_cpu_second", "warnings", "steps", "regime"}) {
+  for (const char* key :
+       {"cpu_seconds", "seed", "particles", "neighbor_rebuilds", "profile_ns_per_particle_step",
+        "particle_steps_per_cpu_second", "warnings", "steps", "regime"}) {
     EXPECT_TRUE(daemon.contains(key)) << key << " in " << daemon.dump();
   }
   EXPECT_EQ(daemon["particles"], 3);
@@ -1013,7 +1041,8 @@ TEST_F(CliTest, WaitAndCancelTakeSeveralRunsAndBothBinariesHaveVersion) {
   std::ofstream(dir_.File("long.json")) << TinyScene(600.0, 0.1).dump();
   std::string a, b, slow;
   ASSERT_EQ(Drumsim("submit --scene " + dir_.File("short.json"), &a), 0);
-  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("short.json") + " --set drum.omega_rpm=3", &b), 0);
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("short.json") + " --set drum.omega_rpm=3", &b),
+            0);
   a = a.substr(0, a.find('\n'));
   b = b.substr(0, b.find('\n'));
   ASSERT_EQ(Drumsim("wait " + a + " " + b, &out), 0) << out;
@@ -1023,7 +1052,8 @@ TEST_F(CliTest, WaitAndCancelTakeSeveralRunsAndBothBinariesHaveVersion) {
   ASSERT_EQ(Drumsim("submit --scene " + dir_.File("long.json"), &slow), 0);
   slow = slow.substr(0, slow.find('\n'));
   EXPECT_EQ(Drumsim("wait " + slow + " --timeout 0.5", &out), 1) << "still running at the timeout";
-  EXPECT_EQ(Drumsim("cancel " + slow + " run-000000000000", &out), 5) << "the worst: one id is unknown";
+  EXPECT_EQ(Drumsim("cancel " + slow + " run-000000000000", &out), 5)
+      << "the worst: one id is unknown";
   EXPECT_NE(out.find(slow), std::string::npos) << out;
   EXPECT_EQ(Drumsim("wait " + a + " " + slow, &out), 4) << "the worst of SUCCEEDED and CANCELLED";
   EXPECT_EQ(Drumsim("wait " + a + " --timeout nan", &out), 2) << "a usage error";

@@ -18,7 +18,8 @@
 namespace drum::server_test {
 namespace {
 
-grpc::Status RawUnary(const std::string& address, const std::string& method, const std::string& body) {
+grpc::Status RawUnary(const std::string& address, const std::string& method,
+                      const std::string& body) {
   auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
   grpc::GenericStub stub(channel);
   grpc::ClientContext context;
@@ -26,14 +27,16 @@ grpc::Status RawUnary(const std::string& address, const std::string& method, con
   grpc::Slice slice(body);
   grpc::ByteBuffer in(&slice, 1), out;
   std::promise<grpc::Status> done;
-  stub.UnaryCall(&context, method, grpc::StubOptions(), &in, &out, [&done](grpc::Status s) { done.set_value(s); });
+  stub.UnaryCall(&context, method, grpc::StubOptions(), &in, &out,
+                 [&done](grpc::Status s) { done.set_value(s); });
   return done.get_future().get();
 }
 
 class MalformedRequestTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", "1"});
+    daemon_ =
+        std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", "1"});
     daemon_->Start();
     ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
   }
@@ -48,8 +51,10 @@ TEST_F(MalformedRequestTest, RandomBytesAndInvalidUtf8AreInvalidArgumentWithAMes
   for (const char* method : {"/drum.v1.DrumService/CreateRun", "/drum.v1.DrumService/GetRun",
                              "/drum.v1.DrumService/CreateSweep"}) {
     grpc::Status s = RawUnary(daemon_->address(), method, junk);
-    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << method << ": " << s.error_message();
-    EXPECT_NE(s.error_message().find("is not a valid drum.v1."), std::string::npos) << s.error_message();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << method << ": " << s.error_message();
+    EXPECT_NE(s.error_message().find("is not a valid drum.v1."), std::string::npos)
+        << s.error_message();
   }
   // An unknown method stays UNIMPLEMENTED.
   EXPECT_EQ(RawUnary(daemon_->address(), "/drum.v1.DrumService/NoSuchMethod", "").error_code(),
@@ -80,7 +85,8 @@ TEST_F(MalformedRequestTest, ARunWithSixtyThousandGrainsLeavesListWatchAndGetUsa
   for (int i = 0; i < 40; ++i)
     for (int j = 0; j < 40; ++j)
       for (int k = 0; k < 38; ++k)
-        particles.push_back({{"position", {-0.028 + 0.0015 * k, -0.03 + 0.0015 * i, -0.03 + 0.0015 * j}}});
+        particles.push_back(
+            {{"position", {-0.028 + 0.0015 * k, -0.03 + 0.0015 * i, -0.03 + 0.0015 * j}}});
   ASSERT_GE(particles.size(), 60000u);
   nlohmann::json scene = {{"particles", {{"explicit", particles}}},
                           {"drum", {{"diameter", 0.2}, {"length", 0.08}}},
@@ -103,7 +109,8 @@ TEST_F(MalformedRequestTest, ARunWithSixtyThousandGrainsLeavesListWatchAndGetUsa
   ASSERT_TRUE(client.CancelRun(big->id()).ok());
   drum::v1::WatchRunRequest watch;
   watch.set_run_id(big->id());
-  StatusOr<drum::v1::Run> final_run = client.WatchRun(watch, [](const drum::v1::WatchRunResponse&) { return true; }, 30);
+  StatusOr<drum::v1::Run> final_run = client.WatchRun(
+      watch, [](const drum::v1::WatchRunResponse&) { return true; }, 30);
   ASSERT_TRUE(final_run.ok()) << final_run.status().ToString();
   EXPECT_EQ(final_run->state(), drum::v1::RUN_STATE_CANCELLED);
   EXPECT_TRUE(final_run->scene_json().empty());

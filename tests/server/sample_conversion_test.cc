@@ -2,13 +2,14 @@
 // the proto has exactly the table's fields, every field survives the round
 // trip bit for bit, and an absent (NaN) observable stays absent: unset in the
 // proto (`optional`), NaN again after the round trip, never 0.
-#include <cmath>
-#include <limits>
+#include "proto/sample_conversion.h"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
 #include "engine/sample.h"
-#include "proto/sample_conversion.h"
 
 namespace drum {
 namespace {

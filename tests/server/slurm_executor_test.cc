@@ -4,6 +4,8 @@
 // Slurm's states (or deletes it: the job vanished), and plays the job's worker
 // itself through the WorkerSessions table (attach, samples, result), as the
 // WorkerService.Work handler does for a real worker.
+#include "server/slurm_executor.h"
+
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
@@ -18,7 +20,6 @@
 
 #include "server/run_hub.h"
 #include "server/slurm_cli.h"
-#include "server/slurm_executor.h"
 #include "server/worker_main.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
@@ -135,7 +136,8 @@ class SlurmExecutorTest : public ::testing::Test {
     WriteScript(dir_.File("squeue"), kSqueue);
     WriteScript(dir_.File("scontrol"), kScontrol);
     WriteScript(dir_.File("scancel"), kScancel);
-    StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(dir_.File("runs.db"));
+    StatusOr<std::unique_ptr<storage::RunStore>> store =
+        storage::RunStore::Open(dir_.File("runs.db"));
     ASSERT_TRUE(store.ok()) << store.status().ToString();
     store_ = std::move(*store);
     hub_ = std::make_unique<server::RunHub>(store_.get());
@@ -203,10 +205,13 @@ class SlurmExecutorTest : public ::testing::Test {
     });
     return job;
   }
-  void SetJob(const std::string& job, const std::string& line) { std::ofstream(fake_ + "/jobs/" + job) << line << "\n"; }
+  void SetJob(const std::string& job, const std::string& line) {
+    std::ofstream(fake_ + "/jobs/" + job) << line << "\n";
+  }
 
   // The job's worker: attaches to the run's session as the Work handler does.
-  std::shared_ptr<server::WorkerSession> Attach(const std::string& run_id, std::vector<drum::v1::DaemonMessage>* sent) {
+  std::shared_ptr<server::WorkerSession> Attach(const std::string& run_id,
+                                                std::vector<drum::v1::DaemonMessage>* sent) {
     std::shared_ptr<server::WorkerSession> s;
     WaitFor([&] { return (s = sessions_.Find(run_id)) != nullptr; });
     if (!s) return nullptr;
@@ -266,9 +271,11 @@ TEST_F(SlurmExecutorTest, ARunIsOneJobPendingIsQueuedTheWorkersHelloIsRunningIts
   EXPECT_NE(args.find("--partition=ci\n"), std::string::npos) << args;
   EXPECT_NE(args.find("--qos=normal\n"), std::string::npos) << args;
   const std::string secret_file = options_.shared_dir + "/secrets/" + run.id + "-1.secret";
-  EXPECT_NE(args.find("--wrap=exec '/opt/drumsim/bin/drumsimd' worker --server 'head.example:50051' --run '" +
-                      run.id + "' --secret-file '" + secret_file + "'"),
-            std::string::npos)
+  EXPECT_NE(
+      args.find(
+          "--wrap=exec '/opt/drumsim/bin/drumsimd' worker --server 'head.example:50051' --run '" +
+          run.id + "' --secret-file '" + secret_file + "'"),
+      std::string::npos)
       << args;
   struct stat st {};
   ASSERT_EQ(::stat(secret_file.c_str(), &st), 0);
@@ -282,7 +289,8 @@ TEST_F(SlurmExecutorTest, ARunIsOneJobPendingIsQueuedTheWorkersHelloIsRunningIts
   ASSERT_TRUE(Attach(run.id, &sent));
   ASSERT_FALSE(sent.empty());
   EXPECT_TRUE(sent[0].has_assignment());
-  EXPECT_EQ(sent[0].assignment().checkpoint_path(), options_.checkpoint_dir + "/" + run.id + ".ckpt");
+  EXPECT_EQ(sent[0].assignment().checkpoint_path(),
+            options_.checkpoint_dir + "/" + run.id + ".ckpt");
   EXPECT_EQ(Get(run.id).state, RunState::kRunning);
   EXPECT_EQ(Get(run.id).worker, "slurm job " + job);
   // A job that reports twice: the second Work call is refused; the first goes on.
@@ -382,7 +390,8 @@ TEST_F(SlurmExecutorTest, CancelOfAPendingJobScancelsIt) {
   ASSERT_FALSE(job.empty());
   ASSERT_TRUE(store_->RequestCancel(run.id).ok());  // what CancelRun does, then:
   EXPECT_TRUE(executor_->Cancel(run.id));
-  ASSERT_TRUE(WaitFor([&] { return ReadFile(fake_ + "/scancelled").find(job) != std::string::npos; }));
+  ASSERT_TRUE(
+      WaitFor([&] { return ReadFile(fake_ + "/scancelled").find(job) != std::string::npos; }));
   EXPECT_TRUE(WaitFor([&] { return executor_->ActiveCount() == 0; }));
   EXPECT_EQ(Get(run.id).state, RunState::kCancelled);
   // A worker that starts anyway is refused.
@@ -412,7 +421,8 @@ TEST_F(SlurmExecutorTest, ARestartWithoutTheAttemptsSecretsScancelsTheJobsAndReq
   // are gone, so no worker of theirs could ever be taken back.
   RunRecord a = Create();
   RunRecord b = Create();
-  for (const auto& [id, job] : {std::pair{a.id, std::string("7")}, std::pair{b.id, std::string("8")}}) {
+  for (const auto& [id, job] :
+       {std::pair{a.id, std::string("7")}, std::pair{b.id, std::string("8")}}) {
     StatusOr<std::optional<RunRecord>> claimed = store_->ClaimNextQueued("slurm");
     ASSERT_TRUE(claimed.ok() && claimed->has_value());
     ASSERT_TRUE(store_->SetSlurmJob((*claimed)->id, job).ok());
@@ -522,7 +532,8 @@ TEST_F(SlurmExecutorTest, ARestartReattachesLiveJobsRequeuesAVanishedOneAndScanc
   ASSERT_FALSE(fresh.empty());
   EXPECT_EQ(fresh.find('_'), std::string::npos) << "requeued alone: a single job";
   EXPECT_EQ(Get(points[2].id).interruptions, 1) << "vanished without a report";
-  EXPECT_NE(ReadFile(fake_ + "/args." + fresh).find("--job-name=drumsim-" + points[2].id + "\n"), std::string::npos);
+  EXPECT_NE(ReadFile(fake_ + "/args." + fresh).find("--job-name=drumsim-" + points[2].id + "\n"),
+            std::string::npos);
 }
 
 TEST_F(SlurmExecutorTest, ADrainScancelsPendingJobsAndRequeuesTheirRuns) {
@@ -578,12 +589,16 @@ TEST_F(SlurmExecutorTest, ASweepIsOneJobArrayWhoseElementsFindTheirRunsInTheInde
   EXPECT_NE(args.find("--job-name=drumsim-" + sweep + "\n"), std::string::npos) << args;
   EXPECT_NE(args.find("--time=5\n"), std::string::npos) << args;
   EXPECT_NE(args.find("--signal=B:USR1@60\n"), std::string::npos) << args;
-  EXPECT_NE(args.find("--output=" + options_.shared_dir + "/logs/" + sweep + "-%A_%a.out\n"), std::string::npos)
+  EXPECT_NE(args.find("--output=" + options_.shared_dir + "/logs/" + sweep + "-%A_%a.out\n"),
+            std::string::npos)
       << args;
-  const std::string prefix = "--wrap=exec '/opt/drumsim/bin/drumsimd' worker --server 'head.example:50051' --array-index '";
+  const std::string prefix =
+      "--wrap=exec '/opt/drumsim/bin/drumsimd' worker --server 'head.example:50051' --array-index "
+      "'";
   const size_t at = args.find(prefix);
   ASSERT_NE(at, std::string::npos) << args;
-  const std::string index = args.substr(at + prefix.size(), args.find('\'', at + prefix.size()) - at - prefix.size());
+  const std::string index =
+      args.substr(at + prefix.size(), args.find('\'', at + prefix.size()) - at - prefix.size());
   EXPECT_NE(args.find("--reconnect-timeout 600"), std::string::npos) << args;
   struct stat st {};
   ASSERT_EQ(::stat(index.c_str(), &st), 0) << index;
@@ -616,7 +631,8 @@ TEST_F(SlurmExecutorTest, ASweepIsOneJobArrayWhoseElementsFindTheirRunsInTheInde
   for (const RunRecord& p : points) {
     ASSERT_TRUE(WaitFor([&] { return Get(p.id).state == RunState::kSucceeded; })) << p.id;
   }
-  EXPECT_TRUE(WaitFor([&] { return !std::filesystem::exists(index); })) << "removed with the last element";
+  EXPECT_TRUE(WaitFor([&] { return !std::filesystem::exists(index); }))
+      << "removed with the last element";
 }
 
 // Elements of one array end badly in three ways: vanished (pending), TIMEOUT,
@@ -641,13 +657,15 @@ TEST_F(SlurmExecutorTest, AVanishedATimedOutAndANodeFailedElementAreRequeuedInNe
   for (int k = 0; k < 3; ++k) {
     const std::string next = WaitJob(points[k].id, jobs[k]);
     ASSERT_FALSE(next.empty()) << "element " << k << " submitted again";
-    EXPECT_NE(server::SlurmBaseJobId(next), server::SlurmBaseJobId(jobs[k])) << "a new job: " << next;
+    EXPECT_NE(server::SlurmBaseJobId(next), server::SlurmBaseJobId(jobs[k]))
+        << "a new job: " << next;
     EXPECT_EQ(Get(points[k].id).interruptions, 1) << k;
     // Alone (a single job named after the run), or with the sweep's other
     // points requeued at the same poll (a new array named after the sweep).
     const std::string args = ReadFile(fake_ + "/args." + server::SlurmBaseJobId(next));
     const std::string name = next.find('_') == std::string::npos ? points[k].id : sweep;
-    EXPECT_NE(args.find("--job-name=drumsim-" + name + "\n"), std::string::npos) << next << ": " << args;
+    EXPECT_NE(args.find("--job-name=drumsim-" + name + "\n"), std::string::npos)
+        << next << ": " << args;
   }
   EXPECT_EQ(Get(points[3].id).slurm_job_id, jobs[3]) << "the fourth element is untouched";
   EXPECT_EQ(Get(points[3].id).interruptions, 0);
@@ -684,8 +702,9 @@ TEST_F(SlurmExecutorTest, CancelOfAPendingElementScancelsItAloneAndOfTheSweepSca
     ASSERT_TRUE(store_->RequestCancel(points[k].id).ok());
     EXPECT_TRUE(executor_->Cancel(points[k].id));
   }
-  ASSERT_TRUE(WaitFor([&] { return ReadFile(fake_ + "/scancelled") == jobs[1] + "\n" + array + "\n"; }))
-      << ReadFile(fake_ + "/scancelled");
+  ASSERT_TRUE(WaitFor([&] {
+    return ReadFile(fake_ + "/scancelled") == jobs[1] + "\n" + array + "\n";
+  })) << ReadFile(fake_ + "/scancelled");
   ASSERT_TRUE(sent.back().has_stop());
   EXPECT_FALSE(sent.back().stop().checkpoint());
   Report(session.get(), StatusCode::kCancelled, 1);
@@ -693,22 +712,28 @@ TEST_F(SlurmExecutorTest, CancelOfAPendingElementScancelsItAloneAndOfTheSweepSca
     ASSERT_TRUE(WaitFor([&] { return Get(p.id).state == RunState::kCancelled; })) << p.id;
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  EXPECT_EQ(ReadFile(fake_ + "/scancelled"), jobs[1] + "\n" + array + "\n") << "nothing else was scancelled";
+  EXPECT_EQ(ReadFile(fake_ + "/scancelled"), jobs[1] + "\n" + array + "\n")
+      << "nothing else was scancelled";
 }
 
 TEST(SlurmCliTest, SqueueLinesOfArraysAndNamesAreParsed) {
   TempDir dir;
   const std::string squeue = dir.File("squeue");
-  const std::string script = "#!/bin/sh\necho \"$@\" > " + dir.File("argv") + "\n"
-      "printf '42_0|drumsim-sweep-1|RUNNING|None\\n42_1|drumsim-sweep-1|PENDING|JobArrayTaskLimit\\n"
+  const std::string script =
+      "#!/bin/sh\necho \"$@\" > " + dir.File("argv") +
+      "\n"
+      "printf "
+      "'42_0|drumsim-sweep-1|RUNNING|None\\n42_1|drumsim-sweep-1|PENDING|JobArrayTaskLimit\\n"
       "43|drumsim-run-x|COMPLETED|\\ngarbage\\n'\n";
   WriteScript(squeue, script.c_str());
   server::SlurmCli::Options o;
   o.squeue = squeue;
   server::SlurmCli cli(o);
-  StatusOr<std::map<std::string, server::SlurmJobInfo>> named = cli.QueueByName({"drumsim-sweep-1", "drumsim-run-x"});
+  StatusOr<std::map<std::string, server::SlurmJobInfo>> named =
+      cli.QueueByName({"drumsim-sweep-1", "drumsim-run-x"});
   ASSERT_TRUE(named.ok()) << named.status().ToString();
-  EXPECT_EQ(ReadFile(dir.File("argv")), "-h -r -t all -o %i|%j|%T|%r --name=drumsim-sweep-1,drumsim-run-x\n");
+  EXPECT_EQ(ReadFile(dir.File("argv")),
+            "-h -r -t all -o %i|%j|%T|%r --name=drumsim-sweep-1,drumsim-run-x\n");
   ASSERT_EQ(named->size(), 3u);
   EXPECT_EQ(named->at("42_1").name, "drumsim-sweep-1");
   EXPECT_EQ(named->at("42_1").state, "PENDING");
@@ -728,9 +753,13 @@ TEST(ArrayIndexTest, MalformedLinesAndMissingTasksAreNamed) {
   EXPECT_EQ(server::ReadArrayIndex(dir.File("ok.index"), 2).status().message(),
             "--array-index " + dir.File("ok.index") + ": no line for array task 2");
   std::ofstream(dir.File("bad.index")) << "0\trun-a\t/s/a.secret\nx\trun-b\t/s/b\n";
-  EXPECT_NE(server::ReadArrayIndex(dir.File("bad.index"), 5).status().message().find("line 2: task \"x\""),
+  EXPECT_NE(server::ReadArrayIndex(dir.File("bad.index"), 5)
+                .status()
+                .message()
+                .find("line 2: task \"x\""),
             std::string::npos);
-  EXPECT_EQ(server::ReadArrayIndex(dir.File("none.index"), 0).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(server::ReadArrayIndex(dir.File("none.index"), 0).status().code(),
+            StatusCode::kNotFound);
 }
 
 TEST(SlurmCliTest, ACommandThatHangsTimesOutAndOneThatIsMissingIsUnavailable) {
@@ -741,7 +770,8 @@ TEST(SlurmCliTest, ACommandThatHangsTimesOutAndOneThatIsMissingIsUnavailable) {
   o.sbatch = "/nonexistent/sbatch";
   server::SlurmCli cli(o);
   EXPECT_EQ(cli.Submit({}).status().code(), StatusCode::kUnavailable);
-  StatusOr<server::CommandResult> echo = server::RunCommand({"sh", "-c", "echo out; echo err >&2; exit 3"}, 5);
+  StatusOr<server::CommandResult> echo =
+      server::RunCommand({"sh", "-c", "echo out; echo err >&2; exit 3"}, 5);
   ASSERT_TRUE(echo.ok());
   EXPECT_EQ(echo->exit_code, 3);
   EXPECT_EQ(echo->out, "out\n");

@@ -9,11 +9,11 @@
 // the worker binary (DRUMSIMD_PATH) and the shared directory are reachable at
 // the same paths, and 127.0.0.1 is the advertised address.
 #include <gtest/gtest.h>
-#include <cstdlib>
-#include <unistd.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <functional>
 #include <string>
 #include <thread>
@@ -56,26 +56,34 @@ class SlurmIntegrationTest : public ::testing::Test {
  protected:
   void SetUp() override {
     static const std::string why = WhyNoSlurm();
-    if (!why.empty()) GTEST_SKIP() << "no Slurm here: " << why << " (bash ci/slurm-single-node.sh up)";
+    if (!why.empty())
+      GTEST_SKIP() << "no Slurm here: " << why << " (bash ci/slurm-single-node.sh up)";
   }
   void TearDown() override {
     for (auto* d : {&local_, &slurm_}) {
-      if (HasFailure() && *d) std::fprintf(stderr, "--- drumsimd log ---\n%s\n", (*d)->Log().c_str());
+      if (HasFailure() && *d)
+        std::fprintf(stderr, "--- drumsimd log ---\n%s\n", (*d)->Log().c_str());
     }
   }
 
   void StartSlurmDaemon(std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {"--executor", "slurm", "--shared-dir", slurm_dir_.File("shared"),
-                                     "--slurm-poll-interval", "1", "--no-reuse-results",
-                                     "--checkpoint-interval", "1"};
+    std::vector<std::string> args = {"--executor",
+                                     "slurm",
+                                     "--shared-dir",
+                                     slurm_dir_.File("shared"),
+                                     "--slurm-poll-interval",
+                                     "1",
+                                     "--no-reuse-results",
+                                     "--checkpoint-interval",
+                                     "1"};
     args.insert(args.end(), extra.begin(), extra.end());
     slurm_ = std::make_unique<DaemonProcess>(slurm_dir_.path(), args);
     slurm_->Start();
     ASSERT_TRUE(slurm_->WaitServing(20)) << slurm_->Log();
   }
   void StartLocalDaemon() {
-    local_ = std::make_unique<DaemonProcess>(local_dir_.path(),
-                                             std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
+    local_ = std::make_unique<DaemonProcess>(
+        local_dir_.path(), std::vector<std::string>{"--workers", "1", "--no-reuse-results"});
     local_->Start();
     ASSERT_TRUE(local_->WaitServing(20)) << local_->Log();
   }
@@ -93,8 +101,8 @@ class SlurmIntegrationTest : public ::testing::Test {
     EXPECT_TRUE(run.ok()) << run.status().ToString();
     return run.ok() ? *run : RunMsg();
   }
-  static RunMsg WaitFor(const DaemonProcess& d, const std::string& id, const std::function<bool(const RunMsg&)>& pred,
-                        double seconds = 60) {
+  static RunMsg WaitFor(const DaemonProcess& d, const std::string& id,
+                        const std::function<bool(const RunMsg&)>& pred, double seconds = 60) {
     const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
     RunMsg last;
     while (std::chrono::steady_clock::now() < end) {
@@ -109,7 +117,8 @@ class SlurmIntegrationTest : public ::testing::Test {
   }
   // Watches the run to its end; `on_sample` sees each sample as it arrives
   // (with the run's state from GetRun at that moment, for live checks).
-  static std::vector<Sample> Watch(const DaemonProcess& d, const std::string& id, StatusOr<RunMsg>* final_run,
+  static std::vector<Sample> Watch(const DaemonProcess& d, const std::string& id,
+                                   StatusOr<RunMsg>* final_run,
                                    const std::function<bool(const Sample&)>& on_sample = nullptr) {
     std::vector<Sample> samples;
     drum::v1::WatchRunRequest request;
@@ -155,14 +164,16 @@ TEST_F(SlurmIntegrationTest, ARunThroughSlurmSucceedsWithTheSamplesOfTheLocalExe
   EXPECT_EQ(got->worker(), "slurm job " + got->slurm_job_id());
   ASSERT_EQ(samples.size(), local_samples.size());
   for (size_t k = 0; k < samples.size(); ++k) {
-    ASSERT_EQ(samples[k].SerializeAsString(), local_samples[k].SerializeAsString()) << "sample " << k;
+    ASSERT_EQ(samples[k].SerializeAsString(), local_samples[k].SerializeAsString())
+        << "sample " << k;
   }
   // And what the store kept (a second watch of the finished run reads it).
   StatusOr<RunMsg> again = Status::Internal("");
   std::vector<Sample> stored = Watch(*slurm_, run.id(), &again);
   ASSERT_EQ(stored.size(), local_samples.size());
   for (size_t k = 0; k < stored.size(); ++k) {
-    ASSERT_EQ(stored[k].SerializeAsString(), local_samples[k].SerializeAsString()) << "stored sample " << k;
+    ASSERT_EQ(stored[k].SerializeAsString(), local_samples[k].SerializeAsString())
+        << "stored sample " << k;
   }
 }
 
@@ -202,7 +213,8 @@ TEST_F(SlurmIntegrationTest, WatchStreamsARunExecutingInSlurmLiveAndCancelEndsIt
     if (state.empty() || server::IsFinishedSlurmState(state)) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
-  EXPECT_TRUE(state.empty() || server::IsFinishedSlurmState(state)) << "job " << job << " is " << state;
+  EXPECT_TRUE(state.empty() || server::IsFinishedSlurmState(state))
+      << "job " << job << " is " << state;
 }
 
 // A job held pending (--begin in an hour) is QUEUED with its job id; its
@@ -210,7 +222,8 @@ TEST_F(SlurmIntegrationTest, WatchStreamsARunExecutingInSlurmLiveAndCancelEndsIt
 TEST_F(SlurmIntegrationTest, CancelOfAPendingJobScancelsIt) {
   StartSlurmDaemon({"--slurm-extra-args", "--begin=now+3600"});
   RunMsg run = Create(*slurm_, TinyScene(0.05, 0.01));
-  RunMsg pending = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return !r.slurm_job_id().empty(); }, 30);
+  RunMsg pending = WaitFor(
+      *slurm_, run.id(), [](const RunMsg& r) { return !r.slurm_job_id().empty(); }, 30);
   ASSERT_FALSE(pending.slurm_job_id().empty());
   EXPECT_EQ(pending.state(), drum::v1::RUN_STATE_QUEUED);
   EXPECT_EQ(JobState(pending.slurm_job_id()), "PENDING");
@@ -243,18 +256,21 @@ TEST_F(SlurmIntegrationTest, KillNineOfTheDaemonWhileAJobRunsThenRestartReattach
   EXPECT_EQ(JobState(first_job), "RUNNING") << "the job outlives the daemon";
   slurm_->Start();
   ASSERT_TRUE(slurm_->WaitServing(20)) << slurm_->Log();
-  RunMsg done = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
-                        120);
+  RunMsg done = WaitFor(
+      *slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
+      120);
   EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
   EXPECT_EQ(done.slurm_job_id(), first_job) << "reattached, not run again";
   EXPECT_EQ(done.attempts(), 1);
   EXPECT_EQ(done.interruptions(), 1) << "the daemon's crash, counted as for the local pool";
   EXPECT_EQ(done.sample_count(), 600);
-  EXPECT_NE(slurm_->Log().find("reattached to its Slurm job " + first_job), std::string::npos) << slurm_->Log();
+  EXPECT_NE(slurm_->Log().find("reattached to its Slurm job " + first_job), std::string::npos)
+      << slurm_->Log();
   StatusOr<RunMsg> final_run = Status::Internal("");
   std::vector<Sample> samples = Watch(*slurm_, run.id(), &final_run);
   ASSERT_EQ(samples.size(), 600u);
-  for (size_t k = 0; k < samples.size(); ++k) ASSERT_EQ(samples[k].index(), static_cast<int64_t>(k));
+  for (size_t k = 0; k < samples.size(); ++k)
+    ASSERT_EQ(samples[k].index(), static_cast<int64_t>(k));
 }
 
 // A job killed by Slurm mid-run (`scancel --full --signal=KILL`): the run is
@@ -269,9 +285,11 @@ TEST_F(SlurmIntegrationTest, AJobKilledBySlurmMidRunIsRequeuedAndResumesFromItsC
   const std::string first_job = running.slurm_job_id();
   StatusOr<server::CommandResult> killed =
       server::RunCommand({"scancel", "--full", "--signal=KILL", first_job}, 30);
-  ASSERT_TRUE(killed.ok() && killed->exit_code == 0) << (killed.ok() ? killed->err : killed.status().ToString());
-  RunMsg done = WaitFor(*slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
-                        120);
+  ASSERT_TRUE(killed.ok() && killed->exit_code == 0)
+      << (killed.ok() ? killed->err : killed.status().ToString());
+  RunMsg done = WaitFor(
+      *slurm_, run.id(), [](const RunMsg& r) { return r.state() >= drum::v1::RUN_STATE_SUCCEEDED; },
+      120);
   EXPECT_EQ(done.state(), drum::v1::RUN_STATE_SUCCEEDED) << done.failure_reason();
   EXPECT_NE(done.slurm_job_id(), first_job);
   // Slurm delivers a catchable signal first (the worker then checkpoints and
@@ -295,8 +313,8 @@ TEST_F(SlurmIntegrationTest, ASweepThroughSlurmStoresTheDeltaKMinOfTheLocalPool)
     StatusOr<drum::v1::Sweep> created = Client(d).CreateSweep(request);
     EXPECT_TRUE(created.ok()) << created.status().ToString();
     if (!created.ok()) return drum::v1::Sweep();
-    StatusOr<drum::v1::Sweep> final_sweep =
-        Client(d).WatchSweep(created->id(), [](const drum::v1::WatchSweepResponse&) { return true; }, 180);
+    StatusOr<drum::v1::Sweep> final_sweep = Client(d).WatchSweep(
+        created->id(), [](const drum::v1::WatchSweepResponse&) { return true; }, 180);
     EXPECT_TRUE(final_sweep.ok()) << final_sweep.status().ToString();
     return final_sweep.ok() ? *final_sweep : drum::v1::Sweep();
   };
@@ -310,7 +328,8 @@ TEST_F(SlurmIntegrationTest, ASweepThroughSlurmStoresTheDeltaKMinOfTheLocalPool)
   for (int p = 0; p < 3; ++p) {
     EXPECT_EQ(slurm.points(p).run_state(), drum::v1::RUN_STATE_SUCCEEDED) << p;
     ASSERT_EQ(slurm.points(p).has_delta_k_min(), local.points(p).has_delta_k_min()) << p;
-    EXPECT_EQ(slurm.points(p).delta_k_min(), local.points(p).delta_k_min()) << "point " << p << ", bit for bit";
+    EXPECT_EQ(slurm.points(p).delta_k_min(), local.points(p).delta_k_min())
+        << "point " << p << ", bit for bit";
     StatusOr<RunMsg> r = Client(*slurm_).GetRun(slurm.points(p).run_id());
     ASSERT_TRUE(r.ok());
     EXPECT_FALSE(r->slurm_job_id().empty()) << "point " << p << " ran as a Slurm job";
@@ -337,20 +356,22 @@ TEST_F(SlurmIntegrationTest, CancelOfASweepEndsEveryElementOfItsArray) {
   StatusOr<drum::v1::Sweep> created = Client(*slurm_).CreateSweep(request);
   ASSERT_TRUE(created.ok()) << created.status().ToString();
   ASSERT_EQ(created->points_size(), 3);
-  RunMsg first = WaitFor(*slurm_, created->points(0).run_id(),
-                         [](const RunMsg& r) {
-                           // The worker's hello (not the claim before sbatch) names the job.
-                           return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
-                         },
-                         60);
+  RunMsg first = WaitFor(
+      *slurm_, created->points(0).run_id(),
+      [](const RunMsg& r) {
+        // The worker's hello (not the claim before sbatch) names the job.
+        return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+      },
+      60);
   ASSERT_EQ(first.state(), drum::v1::RUN_STATE_RUNNING);
   const std::string array = server::SlurmBaseJobId(first.slurm_job_id());
   EXPECT_EQ(JobState(array + "_1"), "PENDING");
   StatusOr<drum::v1::Sweep> cancelled = Client(*slurm_).CancelSweep(created->id());
   ASSERT_TRUE(cancelled.ok()) << cancelled.status().ToString();
   for (int p = 0; p < 3; ++p) {
-    RunMsg r = WaitFor(*slurm_, created->points(p).run_id(),
-                       [](const RunMsg& m) { return m.state() >= drum::v1::RUN_STATE_SUCCEEDED; }, 60);
+    RunMsg r = WaitFor(
+        *slurm_, created->points(p).run_id(),
+        [](const RunMsg& m) { return m.state() >= drum::v1::RUN_STATE_SUCCEEDED; }, 60);
     EXPECT_EQ(r.state(), drum::v1::RUN_STATE_CANCELLED) << p;
   }
   const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);

@@ -7,8 +7,8 @@
 #include <chrono>
 #include <fstream>
 #include <memory>
-#include <thread>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "client/drum_client.h"
@@ -82,7 +82,8 @@ TEST(StreamLimitsTest, HealthWatchesTakeNoThreadEachAndAreCappedPerClient) {
       case 2:
         c->finished = true;
         ++refused;
-        EXPECT_EQ(c->status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << c->status.error_message();
+        EXPECT_EQ(c->status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+            << c->status.error_message();
         EXPECT_NE(c->status.error_message().find("--max-streams-per-client"), std::string::npos)
             << c->status.error_message();
         break;
@@ -91,14 +92,15 @@ TEST(StreamLimitsTest, HealthWatchesTakeNoThreadEachAndAreCappedPerClient) {
   EXPECT_EQ(served, 150);
   EXPECT_EQ(refused, kCalls - 150);
   const int threads_open = ThreadsOf(daemon.pid());
-  EXPECT_LT(threads_open - threads_before, 20) << "threads before " << threads_before << ", with " << served
-                                               << " open watches " << threads_open;
+  EXPECT_LT(threads_open - threads_before, 20) << "threads before " << threads_before << ", with "
+                                               << served << " open watches " << threads_open;
 
   // Closing them gives the slots back.
   for (auto& c : calls) {
     if (!c->served) continue;
     c->context.TryCancel();
-    c->reader->Finish(&c->status, reinterpret_cast<void*>(static_cast<intptr_t>((&c - calls.data()) * 4 + 3)));
+    c->reader->Finish(&c->status,
+                      reinterpret_cast<void*>(static_cast<intptr_t>((&c - calls.data()) * 4 + 3)));
   }
   for (int left = served; left > 0;) {
     void* tag = nullptr;
@@ -119,10 +121,12 @@ TEST(StreamLimitsTest, HealthWatchesTakeNoThreadEachAndAreCappedPerClient) {
   client::DrumClient client(o);
   bool saw = false;
   for (int attempt = 0; attempt < 50 && !saw; ++attempt) {
-    Status s = client.WatchHealth([&](HealthCheckResponse::ServingStatus st) {
-      saw = st == HealthCheckResponse::SERVING;
-      return false;
-    }, /*deadline_seconds=*/5);
+    Status s = client.WatchHealth(
+        [&](HealthCheckResponse::ServingStatus st) {
+          saw = st == HealthCheckResponse::SERVING;
+          return false;
+        },
+        /*deadline_seconds=*/5);
     (void)s;
     if (!saw) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }

@@ -2,11 +2,12 @@
 // JSON mapping with 64-bit integers as numbers; absent values left out; the
 // canonical mapping's int64 strings and the hand-written JSON stored before
 // (runs.summary_json and summary.json of older builds, null for absent) load.
+#include "proto/summary_conversion.h"
+
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
-#include "proto/summary_conversion.h"
 #include "server/run_conversion.h"
 
 namespace drum {
@@ -84,7 +85,8 @@ TEST(SummaryConversionTest, WritesInt64AsNumbersAndReadsTheMappingsStrings) {
   ASSERT_TRUE(SummaryFromJson(SummaryToJsonText(s), &back).ok());
   EXPECT_EQ(back.SerializeAsString(), s.SerializeAsString());
   // The canonical mapping (what `drumsim get -o json` printed before): strings.
-  ASSERT_TRUE(SummaryFromJson(R"({"steps":"1234567890123","seed":"18446744073709551615"})", &back).ok());
+  ASSERT_TRUE(
+      SummaryFromJson(R"({"steps":"1234567890123","seed":"18446744073709551615"})", &back).ok());
   EXPECT_EQ(back.steps(), 1234567890123);
   EXPECT_EQ(back.seed(), 18446744073709551615ull);
 }

@@ -2,23 +2,24 @@
 // and the coordinator's fits and states on a real RunStore with synthetic point
 // results (Delta K_min from a known hinge, so transitions and the model fit can be
 // checked without DEM runs that would have to show them).
+#include "server/sweep_coordinator.h"
+
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <thread>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "engine/analysis/selkov_model.h"
 #include "engine/scene.h"
 #include "server/sweep_conversion.h"
-#include "server/sweep_coordinator.h"
 #include "server/sweep_fits.h"
 #include "server/sweep_spec.h"
 #include "server/sweep_watch.h"
@@ -127,7 +128,8 @@ TEST(SweepSpecTest, EverySeedEntersTheFitAndItsScatterWidensTheInterval) {
       const double w = spec->OmegaOf(p);
       const double sign = spec->SeedIndexOf(p) == 0 ? 1.0 : -1.0;
       points[p].state = RunState::kSucceeded;
-      points[p].delta_k_min = std::max(1e-9, 1e-9 + 5e-9 * (w - 4.5)) + 1e-11 * std::sin(3.1 * w) + sign * scatter;
+      points[p].delta_k_min =
+          std::max(1e-9, 1e-9 + 5e-9 * (w - 4.5)) + 1e-11 * std::sin(3.1 * w) + sign * scatter;
     }
     return OmegaCFitJson(*spec, 0, points);
   };
@@ -139,8 +141,10 @@ TEST(SweepSpecTest, EverySeedEntersTheFitAndItsScatterWidensTheInterval) {
   ASSERT_EQ(tight["outcome"], "transition");
   ASSERT_EQ(loose["outcome"], "transition");
   EXPECT_NEAR(tight["omega_c"].get<double>(), 4.5, 0.1);
-  const double width_tight = tight["interval"]["high"].get<double>() - tight["interval"]["low"].get<double>();
-  const double width_loose = loose["interval"]["high"].get<double>() - loose["interval"]["low"].get<double>();
+  const double width_tight =
+      tight["interval"]["high"].get<double>() - tight["interval"]["low"].get<double>();
+  const double width_loose =
+      loose["interval"]["high"].get<double>() - loose["interval"]["low"].get<double>();
   EXPECT_GT(width_loose, 3 * width_tight);
 }
 
@@ -206,7 +210,8 @@ TEST(SweepSpecTest, ValidationErrorsNameTheField) {
   EXPECT_EQ(ErrorOf(r), "forcings[2].amplitude: value -1 is out of range; allowed [0, 0.001] m");
   r = TinyRequest();
   r.mutable_forcings(1)->set_frequency(2e4);
-  EXPECT_EQ(ErrorOf(r), "forcings[1].frequency: value 20000 is out of range; allowed [0, 10000] Hz");
+  EXPECT_EQ(ErrorOf(r),
+            "forcings[1].frequency: value 20000 is out of range; allowed [0, 10000] Hz");
   r = TinyRequest();
   r.set_omega_rpm(0, 500);
   EXPECT_EQ(ErrorOf(r), "omega_rpm[0]: value 500 is out of range; allowed [0, 120] rpm");
@@ -260,8 +265,8 @@ class SweepCoordinatorTest : public ::testing::Test {
     auto store = storage::RunStore::Open(dir_.File("store.db"));
     ASSERT_TRUE(store.ok()) << store.status().ToString();
     store_ = std::move(*store);
-    coordinator_ = std::make_unique<SweepCoordinator>(store_.get(), SweepCoordinator::Options(),
-                                                      nullptr);
+    coordinator_ =
+        std::make_unique<SweepCoordinator>(store_.get(), SweepCoordinator::Options(), nullptr);
   }
 
   // A sweep over `amplitudes_um` (f = 120 Hz) x `omegas`.
@@ -424,7 +429,7 @@ TEST_F(SweepCoordinatorTest, FailedAndCancelledPointsAreListedInTheFitNotDropped
 TEST_F(SweepCoordinatorTest, NoTransitionInRangeAndTooFewPointsAreStoredAnswers) {
   const std::string id = CreateSweep({0.0, 1.2, 0.5}, {2, 4, 6, 8});
   for (size_t k = 0; k < 4; ++k) {
-    Finish(k, RunState::kSucceeded, 1e-9 + 1e-12 * static_cast<double>(k % 2));  // flat
+    Finish(k, RunState::kSucceeded, 1e-9 + 1e-12 * static_cast<double>(k % 2));          // flat
     Finish(4 + k, RunState::kSucceeded, 1e-9 + 4e-9 * (2.0 * k + 2) + 1e-11 * (k % 2));  // line
     if (k < 2) {
       Finish(8 + k, RunState::kSucceeded, 1e-9);
@@ -495,7 +500,8 @@ TEST_F(SweepCoordinatorTest, RunRegimesRuleOutAContradictingNoTransitionAnswer) 
   for (size_t k = 0; k < omegas.size(); ++k) {
     const double dk = mgd[k] * 1.2841e-8;
     Finish(k, RunState::kSucceeded, dk);  // forcing 0: no regimes
-    Finish(omegas.size() + k, RunState::kSucceeded, dk, "", omegas[k] < 5.8 ? "discrete" : "continuous");
+    Finish(omegas.size() + k, RunState::kSucceeded, dk, "",
+           omegas[k] < 5.8 ? "discrete" : "continuous");
   }
   ASSERT_TRUE(coordinator_->Update(id).ok());
   drum::v1::Sweep s = Load(id);
@@ -518,8 +524,9 @@ TEST_F(SweepCoordinatorTest, StartUpRefitsFinishedSweepsWithTheCurrentAnalysis) 
   ASSERT_EQ(store_->GetSweep(id)->state, RunState::kSucceeded);
   const std::string good = store_->ListFits(id)->at(0).result_json;
   // A fit as an older daemon might have stored it.
-  ASSERT_TRUE(store_->UpsertFit(id, "omega_c", store_->ListFits(id)->at(0).forcing_key,
-                                R"({"outcome":"discrete_everywhere"})")
+  ASSERT_TRUE(store_
+                  ->UpsertFit(id, "omega_c", store_->ListFits(id)->at(0).forcing_key,
+                              R"({"outcome":"discrete_everywhere"})")
                   .ok());
   bool changed = true;
   ASSERT_TRUE(coordinator_->Update(id, &changed).ok());
@@ -537,17 +544,21 @@ TEST_F(SweepCoordinatorTest, StartUpRefitsFinishedSweepsWithTheCurrentAnalysis) 
 TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed) {
   const std::vector<double> omegas = {1, 2, 3, 4, 5, 6};
   const std::string id = CreateSweep({0.0, 0.5, 0.8}, omegas);
-  for (size_t k = 0; k < omegas.size(); ++k) Finish(k, RunState::kSucceeded, Hinge(omegas[k], 3.5, 0));
-  for (size_t k = 0; k < omegas.size(); ++k) Finish(6 + k, RunState::kSucceeded, Hinge(omegas[k], 3.4, 1));
+  for (size_t k = 0; k < omegas.size(); ++k)
+    Finish(k, RunState::kSucceeded, Hinge(omegas[k], 3.5, 0));
+  for (size_t k = 0; k < omegas.size(); ++k)
+    Finish(6 + k, RunState::kSucceeded, Hinge(omegas[k], 3.4, 1));
   // The third forcing: only two points succeed, too few for a hinge.
   for (size_t k = 0; k < omegas.size(); ++k) {
-    Finish(12 + k, k < 2 ? RunState::kSucceeded : RunState::kFailed, Hinge(omegas[k], 3.0, 2), "boom");
+    Finish(12 + k, k < 2 ? RunState::kSucceeded : RunState::kFailed, Hinge(omegas[k], 3.0, 2),
+           "boom");
   }
   ASSERT_TRUE(coordinator_->Update(id).ok());
   drum::v1::Sweep s = Load(id);
   EXPECT_FALSE(s.has_model_fit()) << "two transitions";
   // A model fit as an older daemon might have stored it from other outcomes.
-  ASSERT_TRUE(store_->UpsertFit(id, "model", "", R"({"eps":0.01,"r1":1,"r2":1,"k":1,"points":[]})").ok());
+  ASSERT_TRUE(
+      store_->UpsertFit(id, "model", "", R"({"eps":0.01,"r1":1,"r2":1,"k":1,"points":[]})").ok());
   ASSERT_TRUE(Load(id).has_model_fit());
   bool changed = false;
   ASSERT_TRUE(coordinator_->Update(id, &changed, /*refit_finished=*/true).ok());
@@ -559,7 +570,8 @@ TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed)
   const std::string id2 = CreateSweep({0.0, 0.5, 0.8, 1.0}, omegas);
   for (size_t f = 0; f < 3; ++f) {
     for (size_t k = 0; k < omegas.size(); ++k) {
-      Finish(f * 6 + k, RunState::kSucceeded, Hinge(omegas[k], 4.2 - 0.2 * static_cast<double>(f), f));
+      Finish(f * 6 + k, RunState::kSucceeded,
+             Hinge(omegas[k], 4.2 - 0.2 * static_cast<double>(f), f));
     }
   }
   for (size_t k = 0; k < omegas.size(); ++k) Finish(18 + k, RunState::kFailed, 0, "boom");

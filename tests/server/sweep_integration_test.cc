@@ -183,10 +183,9 @@ TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTh
   });
   ASSERT_TRUE(replay.ok());
   EXPECT_EQ(again.size(), 6u + 2u + 1u);
-  EXPECT_EQ(Client().WatchSweep("sweep-000000000000", [](const auto&) { return true; })
-                .status()
-                .code(),
-            StatusCode::kNotFound);
+  EXPECT_EQ(
+      Client().WatchSweep("sweep-000000000000", [](const auto&) { return true; }).status().code(),
+      StatusCode::kNotFound);
 }
 
 TEST_F(SweepDaemonTest, ValidationNamesTheFieldAndRequestIdIsIdempotent) {
@@ -207,9 +206,9 @@ TEST_F(SweepDaemonTest, ValidationNamesTheFieldAndRequestIdIsIdempotent) {
       << r.status().message();
   bad = Request({700.0}, {2});  // A = 0.7 mm > d/2: refused by the engine for the point
   r = Client().CreateSweep(bad);
-  EXPECT_EQ(r.status().message().rfind("point 0 (forcings[0] x omega_rpm[0]): vibration.amplitude",
-                                       0),
-            0u)
+  EXPECT_EQ(
+      r.status().message().rfind("point 0 (forcings[0] x omega_rpm[0]): vibration.amplitude", 0),
+      0u)
       << r.status().message();
   drum::v1::ListSweepsRequest list;
   EXPECT_EQ(Client().ListSweeps(list)->sweeps_size(), 0) << "nothing stored";
@@ -261,7 +260,8 @@ TEST_F(SweepDaemonTest, CancelledAndFailedPointsAreReportedInTheFitNotDropped) {
   failing.set_scene_json(bad.dump());
   StatusOr<Sweep> f = Client().CreateSweep(failing);
   ASSERT_TRUE(f.ok()) << f.status().ToString();
-  StatusOr<Sweep> watched = Client().WatchSweep(f->id(), [](const auto&) { return true; }, 60);
+  StatusOr<Sweep> watched = Client().WatchSweep(
+      f->id(), [](const auto&) { return true; }, 60);
   ASSERT_TRUE(watched.ok()) << watched.status().ToString();
   EXPECT_EQ(watched->state(), drum::v1::RUN_STATE_FAILED);
   EXPECT_EQ(watched->failure_reason(), "every point failed");
@@ -318,8 +318,11 @@ TEST_F(SweepDaemonTest, CancelSweepStopsItsPointsAndIsIdempotent) {
 
   // The CLI: exit 0 on a cancelled sweep; a finished one is refused (exit code 6).
   const std::string base = "DRUMSIM_SERVER=" + daemon_->address() + " " + DRUMSIM_PATH;
-  EXPECT_EQ(WEXITSTATUS(std::system((base + " sweep cancel " + s->id() + " >/dev/null").c_str())), 0);
-  EXPECT_EQ(WEXITSTATUS(std::system((base + " sweep cancel " + quick->id() + " 2>/dev/null").c_str())), 6);
+  EXPECT_EQ(WEXITSTATUS(std::system((base + " sweep cancel " + s->id() + " >/dev/null").c_str())),
+            0);
+  EXPECT_EQ(
+      WEXITSTATUS(std::system((base + " sweep cancel " + quick->id() + " 2>/dev/null").c_str())),
+      6);
 }
 
 TEST_F(SweepDaemonTest, KillNineMidSweepThenRestartCompletesItWithItsFits) {

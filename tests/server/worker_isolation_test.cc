@@ -59,12 +59,14 @@ bool ProcessExists(pid_t pid) { return std::filesystem::exists("/proc/" + std::t
 class WorkerIsolationTest : public ::testing::Test {
  protected:
   void StartDaemon(const std::string& workers = "2") {
-    daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", workers});
+    daemon_ = std::make_unique<DaemonProcess>(dir_.path(),
+                                              std::vector<std::string>{"--workers", workers});
     daemon_->Start();
     ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
   }
   void TearDown() override {
-    if (HasFailure() && daemon_) std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
+    if (HasFailure() && daemon_)
+      std::fprintf(stderr, "--- drumsimd log ---\n%s\n", daemon_->Log().c_str());
   }
   DrumClient Client() {
     DrumClient::Options o;
@@ -79,7 +81,8 @@ class WorkerIsolationTest : public ::testing::Test {
     EXPECT_TRUE(run.ok()) << run.status().ToString();
     return run.ok() ? *run : RunMsg();
   }
-  RunMsg WaitFor(const std::string& id, const std::function<bool(const RunMsg&)>& pred, double seconds = 60) {
+  RunMsg WaitFor(const std::string& id, const std::function<bool(const RunMsg&)>& pred,
+                 double seconds = 60) {
     const auto start = std::chrono::steady_clock::now();
     RunMsg last;
     while (SecondsSince(start) < seconds) {
@@ -96,7 +99,9 @@ class WorkerIsolationTest : public ::testing::Test {
     return r.state() == drum::v1::RUN_STATE_SUCCEEDED || r.state() == drum::v1::RUN_STATE_FAILED ||
            r.state() == drum::v1::RUN_STATE_CANCELLED;
   }
-  static bool Streaming(const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0; }
+  static bool Streaming(const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+  }
 
   TempDir dir_;
   std::unique_ptr<DaemonProcess> daemon_;
@@ -171,7 +176,8 @@ TEST_F(WorkerIsolationTest, APlantedSymlinkAtTheRunsSnapshotFolderIsNotFollowed)
   nlohmann::json scene = TinyScene(0.05, 0.01);
   scene["output"]["snapshot_interval"] = 0.01;
   RunMsg target = Create(scene);
-  const std::filesystem::path root = std::filesystem::path(daemon_->store()).parent_path() / "snapshots";
+  const std::filesystem::path root =
+      std::filesystem::path(daemon_->store()).parent_path() / "snapshots";
   const std::filesystem::path elsewhere = dir_.File("elsewhere");
   std::filesystem::create_directories(root);
   std::filesystem::create_directories(elsewhere);
@@ -179,7 +185,8 @@ TEST_F(WorkerIsolationTest, APlantedSymlinkAtTheRunsSnapshotFolderIsNotFollowed)
   ASSERT_TRUE(Client().CancelRun(blocker.id()).ok());
   RunMsg ended = WaitFor(target.id(), Terminal);
   EXPECT_EQ(ended.state(), drum::v1::RUN_STATE_FAILED);
-  EXPECT_NE(ended.failure_reason().find("symbolic link"), std::string::npos) << ended.failure_reason();
+  EXPECT_NE(ended.failure_reason().find("symbolic link"), std::string::npos)
+      << ended.failure_reason();
   EXPECT_TRUE(std::filesystem::is_empty(elsewhere)) << "nothing written through the link";
 }
 
@@ -194,7 +201,8 @@ class WorkerSessionTest : public ::testing::Test {
     auto run = store_->CreateRun(TinyScene(0.1, 0.01).dump(), "", "", -1, nullptr);
     ASSERT_TRUE(run.ok());
     hub_ = std::make_unique<server::RunHub>(store_.get());
-    attempt_ = std::make_unique<server::RunAttempt>(store_.get(), hub_.get(), *run, server::RunAttempt::Options());
+    attempt_ = std::make_unique<server::RunAttempt>(store_.get(), hub_.get(), *run,
+                                                    server::RunAttempt::Options());
     assignment_.set_scene_json("{}");
   }
   TempDir dir_;

@@ -152,7 +152,8 @@ TEST_F(WorkerPoolTest, RestartThatDoesNotReproduceStoredSamplesReplacesThem) {
   ASSERT_TRUE(samples.ok());
   ASSERT_EQ(samples->size(), 10u);
   for (const auto& s : *samples) EXPECT_NE(s.kinetic_translational, 123.0) << s.index;
-  EXPECT_NE(done.summary_json.find("differs from the one stored by its earlier attempt"), std::string::npos)
+  EXPECT_NE(done.summary_json.find("differs from the one stored by its earlier attempt"),
+            std::string::npos)
       << done.summary_json;
 }
 

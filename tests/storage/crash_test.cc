@@ -107,7 +107,8 @@ TEST_P(CrashTest, KillNineLosesNothingCommitted) {
   // kill in the middle of its writes.
   std::vector<int64_t> reported;
   int64_t first = 0;
-  if (read(fds[0], &first, sizeof(first)) == static_cast<ssize_t>(sizeof(first))) reported.push_back(first);
+  if (read(fds[0], &first, sizeof(first)) == static_cast<ssize_t>(sizeof(first)))
+    reported.push_back(first);
   std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
   ASSERT_EQ(kill(pid, SIGKILL), 0);
   int wstatus = 0;

@@ -24,12 +24,14 @@ using testing::TempDir;
 // make_fixtures.py from the migrations' history and never regenerated). A
 // test works on a copy in its temporary directory.
 std::string CopyFixture(int version, const TempDir& dir) {
-  const std::string from = std::string(DRUM_STORAGE_FIXTURES) + "/v" + std::to_string(version) + ".db";
+  const std::string from =
+      std::string(DRUM_STORAGE_FIXTURES) + "/v" + std::to_string(version) + ".db";
   const std::string to = dir.File("v" + std::to_string(version) + ".db");
   std::error_code ec;
   std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
   EXPECT_FALSE(ec) << from << ": " << ec.message();
-  std::filesystem::permissions(to, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write, ec);
+  std::filesystem::permissions(
+      to, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write, ec);
   return to;
 }
 
@@ -233,7 +235,8 @@ TEST(MigrationsTest, FromV4OldSamplesHaveTheContactObservablesAbsent) {
   next.contacts_per_particle = 4.25;
   next.wall_contacts_per_particle = 0.125;
   ASSERT_TRUE((*store)->AppendSamples("run-00000000000a", {next}).ok());
-  StatusOr<std::vector<drum::engine::Sample>> samples = (*store)->ReadSamples("run-00000000000a", 0, 0);
+  StatusOr<std::vector<drum::engine::Sample>> samples =
+      (*store)->ReadSamples("run-00000000000a", 0, 0);
   ASSERT_TRUE(samples.ok());
   ASSERT_EQ(samples->size(), 2u);
   EXPECT_EQ((*samples)[0].surface_angle, 35.5);

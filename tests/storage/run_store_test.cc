@@ -487,7 +487,8 @@ TEST_F(RunStoreTest, RequeueInterruptedFailsARunAtTheInterruptionLimit) {
   StatusOr<RunRecord> failed = store_->GetRun(crasher.id);
   EXPECT_EQ(failed->state, RunState::kFailed);
   EXPECT_EQ(failed->interruptions, 3);
-  EXPECT_NE(failed->failure_reason.find("daemon restart: the daemon stopped 3 times"), std::string::npos)
+  EXPECT_NE(failed->failure_reason.find("daemon restart: the daemon stopped 3 times"),
+            std::string::npos)
       << failed->failure_reason;
   EXPECT_GT(failed->finished_at, 0.0);
   EXPECT_EQ(Claim("w").id, behind.id);
@@ -500,7 +501,8 @@ TEST_F(RunStoreTest, SlurmJobLifecycle) {
   RunRecord a = Create("{}");
   RunRecord b = Create("{}");
   EXPECT_EQ(Claim("slurm").id, a.id);
-  EXPECT_EQ(store_->StartSlurmRun(a.id, "x").code(), StatusCode::kFailedPrecondition);  // no job yet
+  EXPECT_EQ(store_->StartSlurmRun(a.id, "x").code(),
+            StatusCode::kFailedPrecondition);  // no job yet
   ASSERT_TRUE(store_->SetSlurmJob(a.id, "101").ok());
   EXPECT_EQ(store_->SetSlurmJob(a.id, "102").code(), StatusCode::kFailedPrecondition);
   StatusOr<RunRecord> pending = store_->GetRun(a.id);
@@ -534,8 +536,10 @@ TEST_F(RunStoreTest, SlurmJobLifecycle) {
   StatusOr<RunRecord> failed = store_->GetRun(a.id);
   EXPECT_EQ(failed->state, RunState::kFailed);
   EXPECT_EQ(failed->slurm_job_id, "103");
-  EXPECT_NE(failed->failure_reason.find("job 103 TIMEOUT"), std::string::npos) << failed->failure_reason;
-  EXPECT_EQ(store_->EndSlurmJob(a.id, true, "again", 2).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(failed->failure_reason.find("job 103 TIMEOUT"), std::string::npos)
+      << failed->failure_reason;
+  EXPECT_EQ(store_->EndSlurmJob(a.id, true, "again", 2).status().code(),
+            StatusCode::kFailedPrecondition);
 
   // A cancelled run ends CANCELLED; a cancel makes StartSlurmRun refuse.
   RunRecord c = Create("{}");
