@@ -1,3 +1,6 @@
+// Over 600 lines: the scene key table (one row per documented key: name, unit,
+// range, member) and the validation that reads it are one concept; the table is
+// the list of keys that docs/scene.md documents.
 #include "engine/scene.h"
 
 #include <algorithm>

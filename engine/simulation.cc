@@ -1,3 +1,8 @@
+// Over 600 lines: the fixed step pipeline (neighbour rebuild, pair and wall
+// forces, integration, the timed stages) and its kernels stay in one
+// translation unit so the compiler can inline the kernels into the stage loops;
+// the kernels are templates on the scene's switches (terms a scene turns off are
+// compiled out), which a split across files would have to instantiate by hand.
 #include "engine/simulation.h"
 
 #include <chrono>

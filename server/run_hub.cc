@@ -30,7 +30,7 @@ WatchSession::~WatchSession() = default;
 
 void WatchSession::Start() {
   if (!hub_->Register(shared_from_this())) {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     error_status_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "drumsimd is shutting down");
     mode_ = Mode::kDone;
   }
@@ -38,13 +38,13 @@ void WatchSession::Start() {
 }
 
 int64_t WatchSession::next_index() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return next_;
 }
 
 void WatchSession::OnWriteDone(bool ok) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     writing_ = false;
     if (!buffer_.empty()) buffer_.pop_front();
     if (!ok) cancelled_ = true;
@@ -54,7 +54,7 @@ void WatchSession::OnWriteDone(bool ok) {
 
 void WatchSession::OnCancelled() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     cancelled_ = true;
   }
   Pump();
@@ -75,7 +75,7 @@ void WatchSession::Pump() {
   const drum::v1::WatchRunResponse* message = nullptr;
   grpc::Status status;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (finish_called_ || writing_) return;
     if (cancelled_) {
       status = grpc::Status(grpc::StatusCode::CANCELLED, "watch cancelled");
@@ -132,7 +132,7 @@ RunHub::RunHub(storage::RunStore* store, Options options) : store_(store), optio
 
 RunHub::~RunHub() {
   {
-    std::lock_guard<std::mutex> lock(queue_mu_);
+    MutexLock lock(queue_mu_);
     stop_ = true;
     queue_.clear();
   }
@@ -141,14 +141,14 @@ RunHub::~RunHub() {
 }
 
 bool RunHub::Register(const std::shared_ptr<WatchSession>& session) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (shutdown_) return false;
   sessions_[session.get()] = session;
   return true;
 }
 
 void RunHub::Remove(WatchSession* session) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   sessions_.erase(session);
   auto it = runs_.find(session->run_id());
   if (it == runs_.end()) return;
@@ -165,13 +165,13 @@ void RunHub::Remove(WatchSession* session) {
 }
 
 size_t RunHub::SessionCount() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return sessions_.size();
 }
 
 void RunHub::ScheduleFill(std::shared_ptr<WatchSession> session) {
   {
-    std::lock_guard<std::mutex> lock(queue_mu_);
+    MutexLock lock(queue_mu_);
     if (stop_) return;
     queue_.push_back(std::move(session));
   }
@@ -182,8 +182,8 @@ void RunHub::CatchUpLoop() {
   while (true) {
     std::shared_ptr<WatchSession> session;
     {
-      std::unique_lock<std::mutex> lock(queue_mu_);
-      queue_cv_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+      MutexLock lock(queue_mu_);
+      while (!stop_ && queue_.empty()) queue_cv_.wait(lock.native());
       if (stop_) return;
       session = std::move(queue_.front());
       queue_.pop_front();
@@ -201,8 +201,8 @@ void RunHub::Fill(const std::shared_ptr<WatchSession>& s) {
   uint64_t seq = 0;
   bool need_store = false;
   {
-    std::lock_guard<std::mutex> hub_lock(mu_);
-    std::lock_guard<std::mutex> lock(s->mu_);
+    MutexLock hub_lock(mu_);
+    MutexLock lock(s->mu_);
     const size_t cap = std::max<size_t>(2, s->options_.buffer_capacity);
     const size_t room = s->buffer_.size() < cap ? cap - s->buffer_.size() : 0;
     bool done = s->mode_ != Mode::kFilling || s->finish_called_ || room == 0;
@@ -270,8 +270,8 @@ void RunHub::Fill(const std::shared_ptr<WatchSession>& s) {
     sample_count = store_->SampleCount(run_id);
   }
   {
-    std::lock_guard<std::mutex> hub_lock(mu_);
-    std::lock_guard<std::mutex> lock(s->mu_);
+    MutexLock hub_lock(mu_);
+    MutexLock lock(s->mu_);
     s->fill_scheduled_ = false;
     if (s->mode_ != Mode::kFilling || s->finish_called_) {
       // Cancelled or shut down meanwhile.
@@ -328,7 +328,7 @@ void RunHub::WakeAllLocked(const std::string& run_id,
   Entry& e = it->second;
   for (auto* set : {&e.live, &e.waiters}) {
     for (const auto& s : *set) {
-      std::lock_guard<std::mutex> lock(s->mu_);
+      MutexLock lock(s->mu_);
       if (s->mode_ == WatchSession::Mode::kLive || s->mode_ == WatchSession::Mode::kWaiting) {
         s->mode_ = WatchSession::Mode::kFilling;
         to_pump->push_back(s);
@@ -342,7 +342,7 @@ void RunHub::WakeAllLocked(const std::string& run_id,
 void RunHub::Activate(const std::string& run_id) {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     ++seq_;
     Entry& e = runs_[run_id];
     e.active = true;
@@ -358,7 +358,7 @@ void RunHub::Activate(const std::string& run_id) {
 void RunHub::Deactivate(const std::string& run_id) {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     ++seq_;
     auto it = runs_.find(run_id);
     if (it == runs_.end()) return;
@@ -372,7 +372,7 @@ void RunHub::Deactivate(const std::string& run_id) {
 void RunHub::Poke(const std::string& run_id) {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     ++seq_;
     WakeAllLocked(run_id, &to_pump);
   }
@@ -382,7 +382,7 @@ void RunHub::Poke(const std::string& run_id) {
 void RunHub::Publish(const std::string& run_id, const engine::Sample& sample) {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     auto it = runs_.find(run_id);
     if (it == runs_.end() || !it->second.active) return;
     Entry& e = it->second;
@@ -400,7 +400,7 @@ void RunHub::Publish(const std::string& run_id, const engine::Sample& sample) {
       const std::shared_ptr<WatchSession>& s = *s_it;
       bool drop = false;
       {
-        std::lock_guard<std::mutex> s_lock(s->mu_);
+        MutexLock s_lock(s->mu_);
         const size_t cap = std::max<size_t>(2, s->options_.buffer_capacity);
         if (s->mode_ != WatchSession::Mode::kLive) {
           drop = true;
@@ -426,7 +426,7 @@ void RunHub::Publish(const std::string& run_id, const engine::Sample& sample) {
 }
 
 void RunHub::SetPersisted(const std::string& run_id, int64_t next_unpersisted) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   auto it = runs_.find(run_id);
   if (it == runs_.end() || !it->second.active) return;
   it->second.persisted = std::max(it->second.persisted, next_unpersisted);
@@ -436,12 +436,12 @@ void RunHub::SetPersisted(const std::string& run_id, int64_t next_unpersisted) {
 void RunHub::PublishProgress(const std::string& run_id, const engine::Progress& progress) {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     auto it = runs_.find(run_id);
     if (it == runs_.end() || !it->second.active) return;
     const drum::v1::RunProgress proto = ProgressToProto(progress);
     for (const auto& s : it->second.live) {
-      std::lock_guard<std::mutex> s_lock(s->mu_);
+      MutexLock s_lock(s->mu_);
       if (s->mode_ != WatchSession::Mode::kLive) continue;
       s->progress_ = proto;
       to_pump.push_back(s);
@@ -453,7 +453,7 @@ void RunHub::PublishProgress(const std::string& run_id, const engine::Progress& 
 void RunHub::Shutdown() {
   std::vector<std::shared_ptr<WatchSession>> to_pump;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     shutdown_ = true;
     for (auto& [run_id, e] : runs_) {
       e.live.clear();
@@ -462,7 +462,7 @@ void RunHub::Shutdown() {
     for (auto& [ptr, weak] : sessions_) {
       std::shared_ptr<WatchSession> s = weak.lock();
       if (!s) continue;
-      std::lock_guard<std::mutex> s_lock(s->mu_);
+      MutexLock s_lock(s->mu_);
       if (s->finish_called_) continue;
       s->error_status_ = grpc::Status(grpc::StatusCode::UNAVAILABLE,
                                       "drumsimd is shutting down; watch again from index " +

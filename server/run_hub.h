@@ -48,6 +48,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
 #include "engine/sample.h"
@@ -100,22 +101,26 @@ class WatchSession : public std::enable_shared_from_this<WatchSession> {
   // Starts the next write, the finish, or a store read, as the state demands.
   void Pump();
   // Requires mu_. Queues the final record; the stream ends with `status` after it.
-  void QueueFinalLocked(const drum::v1::Run& run, const grpc::Status& status);
+  void QueueFinalLocked(const drum::v1::Run& run, const grpc::Status& status)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   RunHub* const hub_;
   const Options options_;
 
-  mutable std::mutex mu_;
-  std::deque<drum::v1::WatchRunResponse> buffer_;  // front = the write in flight
-  int64_t next_ = 0;                               // index of the next sample to queue
-  Mode mode_ = Mode::kFilling;                     // changed only with the hub mutex held too
-  bool writing_ = false;
-  bool fill_scheduled_ = false;
-  bool cancelled_ = false;
-  bool finish_called_ = false;
-  std::optional<drum::v1::RunProgress> progress_;  // coalesced: only the newest
-  std::optional<grpc::Status> final_status_;       // after the buffer drains
-  std::optional<grpc::Status> error_status_;       // at once, dropping the buffer
+  mutable Mutex mu_;
+  // front = the write in flight
+  std::deque<drum::v1::WatchRunResponse> buffer_ ABSL_GUARDED_BY(mu_);
+  int64_t next_ ABSL_GUARDED_BY(mu_) = 0;  // index of the next sample to queue
+  // Changed only with the hub mutex held too.
+  Mode mode_ ABSL_GUARDED_BY(mu_) = Mode::kFilling;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool fill_scheduled_ ABSL_GUARDED_BY(mu_) = false;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  bool finish_called_ ABSL_GUARDED_BY(mu_) = false;
+  // Coalesced: only the newest.
+  std::optional<drum::v1::RunProgress> progress_ ABSL_GUARDED_BY(mu_);
+  std::optional<grpc::Status> final_status_ ABSL_GUARDED_BY(mu_);  // after the buffer drains
+  std::optional<grpc::Status> error_status_ ABSL_GUARDED_BY(mu_);  // at once, dropping the buffer
 };
 
 class RunHub {
@@ -180,23 +185,23 @@ class RunHub {
   void CatchUpLoop();
   // Requires mu_. Moves the run's live and waiting sessions to kFilling; appends
   // them to *to_pump. Erases the entry when it is inactive and empty.
-  void WakeAllLocked(const std::string& run_id,
-                     std::vector<std::shared_ptr<WatchSession>>* to_pump);
-  void TrimLocked(Entry* entry);
+  void WakeAllLocked(const std::string& run_id, std::vector<std::shared_ptr<WatchSession>>* to_pump)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void TrimLocked(Entry* entry) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   storage::RunStore* const store_;
   const Options options_;
 
-  mutable std::mutex mu_;
-  std::map<std::string, Entry> runs_;                              // GUARDED_BY(mu_)
-  std::map<WatchSession*, std::weak_ptr<WatchSession>> sessions_;  // GUARDED_BY(mu_)
-  uint64_t seq_ = 0;                                               // GUARDED_BY(mu_)
-  bool shutdown_ = false;                                          // GUARDED_BY(mu_)
+  mutable Mutex mu_;
+  std::map<std::string, Entry> runs_ ABSL_GUARDED_BY(mu_);
+  std::map<WatchSession*, std::weak_ptr<WatchSession>> sessions_ ABSL_GUARDED_BY(mu_);
+  uint64_t seq_ ABSL_GUARDED_BY(mu_) = 0;
+  bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
 
-  std::mutex queue_mu_;
+  Mutex queue_mu_;
   std::condition_variable queue_cv_;
-  std::deque<std::shared_ptr<WatchSession>> queue_;  // GUARDED_BY(queue_mu_)
-  bool stop_ = false;                                // GUARDED_BY(queue_mu_)
+  std::deque<std::shared_ptr<WatchSession>> queue_ ABSL_GUARDED_BY(queue_mu_);
+  bool stop_ ABSL_GUARDED_BY(queue_mu_) = false;
   std::vector<std::thread> threads_;
 };
 

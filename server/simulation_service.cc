@@ -85,7 +85,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     return Status::Ok();
   };
 
-  std::lock_guard<std::mutex> lock(create_mu_);
+  MutexLock lock(create_mu_);
   if (options_.queue_limit > 0) {
     const int64_t queued = store_->CountRuns(storage::RunState::kQueued);
     if (queued < 0) return Status::Unavailable("cannot read the store");
@@ -288,7 +288,7 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
     return Status::Ok();
   };
 
-  std::lock_guard<std::mutex> lock(create_mu_);
+  MutexLock lock(create_mu_);
   if (!request.request_id().empty()) {
     StatusOr<std::optional<storage::SweepRecord>> existing =
         store_->FindSweepByRequestId(request.request_id());

@@ -24,6 +24,7 @@
 #include <mutex>
 #include <string>
 
+#include "base/mutex.h"
 #include "drum/v1/drum_service.grpc.pb.h"
 #include "engine/cost_limits.h"
 #include "server/auth.h"
@@ -129,7 +130,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   RunExecutor* pool_ = nullptr;
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
-  std::mutex create_mu_;              // makes "count queued, then insert" atomic among creates
+  Mutex create_mu_;                   // makes "count queued, then insert" atomic among creates
   const Authorizer* auth_ = nullptr;  // set before serving (SetAuthorizer); null = no tokens
 };
 

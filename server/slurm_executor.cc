@@ -1,3 +1,7 @@
+// Over 600 lines: one state machine (submit as job arrays, poll, reap, requeue
+// from checkpoints, and the restart reconciliation) over one job table under
+// one mutex; the steps share the Job records and the lock, so a split would
+// expose the table and its locking to other files.
 #include "server/slurm_executor.h"
 
 #include <fcntl.h>

@@ -4,14 +4,14 @@ namespace drum::server {
 
 void StreamQuota::Ticket::Release() {
   if (quota_ == nullptr) return;
-  std::lock_guard<std::mutex> lock(quota_->mu_);
+  MutexLock lock(quota_->mu_);
   auto it = quota_->open_.find(client_);
   if (it != quota_->open_.end() && --it->second <= 0) quota_->open_.erase(it);
   quota_ = nullptr;
 }
 
 StatusOr<StreamQuota::Ticket> StreamQuota::Acquire(const std::string& client) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   int64_t& n = open_[client];
   if (per_client_ > 0 && n >= per_client_) {
     if (n == 0) open_.erase(client);
@@ -24,7 +24,7 @@ StatusOr<StreamQuota::Ticket> StreamQuota::Acquire(const std::string& client) {
 }
 
 int64_t StreamQuota::OpenStreams(const std::string& client) const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   auto it = open_.find(client);
   return it == open_.end() ? 0 : it->second;
 }

@@ -18,6 +18,7 @@
 #include <mutex>
 #include <string>
 
+#include "base/mutex.h"
 #include "engine/status.h"
 
 namespace drum::server {
@@ -67,8 +68,8 @@ class StreamQuota {
  private:
   const int64_t per_client_;
   const std::string setting_;
-  mutable std::mutex mu_;
-  std::map<std::string, int64_t> open_;  // GUARDED_BY(mu_)
+  mutable Mutex mu_;
+  std::map<std::string, int64_t> open_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace drum::server

@@ -24,7 +24,7 @@ void SweepCoordinator::Start() {
 
 void SweepCoordinator::Stop() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     stop_ = true;
   }
   cv_.notify_all();
@@ -34,7 +34,7 @@ void SweepCoordinator::Stop() {
 void SweepCoordinator::NotifyRunChanged(const std::string& sweep_id) {
   if (sweep_id.empty()) return;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (!queued_.insert(sweep_id).second) return;
     queue_.push_back(sweep_id);
   }
@@ -84,8 +84,10 @@ void SweepCoordinator::Loop() {
     std::string id;
     bool all = false;
     {
-      std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait_until(lock, next_recheck, [this] { return stop_ || !queue_.empty(); });
+      MutexLock lock(mu_);
+      while (!stop_ && queue_.empty()) {
+        if (cv_.wait_until(lock.native(), next_recheck) == std::cv_status::timeout) break;
+      }
       if (stop_) return;
       if (!queue_.empty()) {
         id = std::move(queue_.front());

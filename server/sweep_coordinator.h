@@ -35,6 +35,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "engine/status.h"
 #include "storage/run_store.h"
 
@@ -85,11 +86,11 @@ class SweepCoordinator {
   const Options options_;
   const std::function<void(const std::string&)> on_updated_;
 
-  std::mutex mu_;
+  Mutex mu_;
   std::condition_variable cv_;
-  std::deque<std::string> queue_;  // GUARDED_BY(mu_)
-  std::set<std::string> queued_;   // GUARDED_BY(mu_): the ids in queue_, once each
-  bool stop_ = false;              // GUARDED_BY(mu_)
+  std::deque<std::string> queue_ ABSL_GUARDED_BY(mu_);
+  std::set<std::string> queued_ ABSL_GUARDED_BY(mu_);  // the ids in queue_, once each
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;
 };
 

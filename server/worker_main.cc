@@ -19,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
@@ -135,9 +136,11 @@ class WorkLink {
       m.mutable_flush()->set_sequence(seq);
       if (!Write(m)) return false;
       if (generation != generation_) continue;  // reconnected while sending: ask again
-      std::unique_lock<std::mutex> lock(ack_mu_);
-      ack_cv_.wait_for(lock, std::chrono::seconds(120),
-                       [&] { return acked_ >= seq || reader_done_; });
+      MutexLock lock(ack_mu_);
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+      while (acked_ < seq && !reader_done_) {
+        if (ack_cv_.wait_until(lock.native(), deadline) == std::cv_status::timeout) break;
+      }
       if (acked_ >= seq) return ack_ok_;
       if (!reader_done_) return false;  // no answer in 120 s
       // The call broke before the ack: the next Write reconnects; ask again.
@@ -165,7 +168,7 @@ class WorkLink {
   };
 
   bool broken() {
-    std::lock_guard<std::mutex> lock(ack_mu_);
+    MutexLock lock(ack_mu_);
     return reader_done_;
   }
   // Starts a call: hello, the assignment, then the reader thread.
@@ -173,7 +176,7 @@ class WorkLink {
     call_ = std::make_unique<Call>();
     call_->stream = stub_->Work(&call_->context);
     {
-      std::lock_guard<std::mutex> lock(ack_mu_);
+      MutexLock lock(ack_mu_);
       reader_done_ = false;
     }
     if (!call_->stream->Write(hello_)) return false;
@@ -191,13 +194,13 @@ class WorkLink {
           if (msg.stop().checkpoint()) g_checkpoint_and_stop.store(true, std::memory_order_relaxed);
           g_stop.store(true, std::memory_order_release);
         } else if (msg.has_flush_ack()) {
-          std::lock_guard<std::mutex> lock(ack_mu_);
+          MutexLock lock(ack_mu_);
           acked_ = msg.flush_ack().sequence();
           ack_ok_ = msg.flush_ack().ok();
           ack_cv_.notify_all();
         }
       }
-      std::lock_guard<std::mutex> lock(ack_mu_);
+      MutexLock lock(ack_mu_);
       reader_done_ = true;
       ack_cv_.notify_all();
     });
@@ -209,11 +212,16 @@ class WorkLink {
     call_->stream->WritesDone();
     if (call_->reader.joinable()) {
       // The daemon answers a half-close by ending the call; a dead one may not.
-      std::unique_lock<std::mutex> lock(ack_mu_);
-      if (!ack_cv_.wait_for(lock, std::chrono::seconds(30), [&] { return reader_done_; })) {
-        lock.unlock();
-        call_->context.TryCancel();
+      bool reader_done = false;
+      {
+        MutexLock lock(ack_mu_);
+        const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+        while (!reader_done_) {
+          if (ack_cv_.wait_until(lock.native(), deadline) == std::cv_status::timeout) break;
+        }
+        reader_done = reader_done_;
       }
+      if (!reader_done) call_->context.TryCancel();
     }
     if (call_->reader.joinable()) call_->reader.join();
     call_->status = call_->stream->Finish();
@@ -295,11 +303,11 @@ class WorkLink {
   bool gone_ = false;                   // writer thread only
   uint64_t generation_ = 0;             // writer thread only: calls opened
   int64_t flush_seq_ = 0;               // writer thread only
-  std::mutex ack_mu_;
+  Mutex ack_mu_;
   std::condition_variable ack_cv_;
-  int64_t acked_ = 0;         // GUARDED_BY(ack_mu_)
-  bool ack_ok_ = false;       // GUARDED_BY(ack_mu_)
-  bool reader_done_ = false;  // GUARDED_BY(ack_mu_): the current call's reader ended
+  int64_t acked_ ABSL_GUARDED_BY(ack_mu_) = 0;
+  bool ack_ok_ ABSL_GUARDED_BY(ack_mu_) = false;
+  bool reader_done_ ABSL_GUARDED_BY(ack_mu_) = false;  // the current call's reader ended
 };
 
 }  // namespace

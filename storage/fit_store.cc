@@ -27,7 +27,7 @@ StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::
   } else {
     return Status::InvalidArgument("unknown fit kind \"" + kind + "\"");
   }
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   StatusOr<bool> known = Exists(*writer_, "SELECT 1 FROM sweeps WHERE id = ?1", sweep_id);
@@ -60,7 +60,7 @@ StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::
 
 Status RunStore::DeleteFit(const std::string& sweep_id, const std::string& kind,
                            const std::string& forcing_key) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "DELETE FROM fits WHERE sweep_id = ?1 AND kind = ?2 AND ifnull(forcing_key, '') = ?3 "
       "RETURNING id");

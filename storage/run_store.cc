@@ -114,22 +114,25 @@ RunStore::RunStore(std::string path, Options options, std::unique_ptr<Database> 
 RunStore::~RunStore() = default;
 
 StatusOr<RunStore::ReaderLease> RunStore::AcquireReader() {
-  std::unique_lock<std::mutex> lock(readers_mu_);
-  readers_cv_.wait(
-      lock, [this] { return !idle_readers_.empty() || open_readers_ < options_.max_readers; });
-  if (!idle_readers_.empty()) {
-    std::unique_ptr<Database> db = std::move(idle_readers_.back());
-    idle_readers_.pop_back();
-    return ReaderLease(this, std::move(db));
+  {
+    MutexLock lock(readers_mu_);
+    while (idle_readers_.empty() && open_readers_ >= options_.max_readers) {
+      readers_cv_.wait(lock.native());
+    }
+    if (!idle_readers_.empty()) {
+      std::unique_ptr<Database> db = std::move(idle_readers_.back());
+      idle_readers_.pop_back();
+      return ReaderLease(this, std::move(db));
+    }
+    ++open_readers_;
   }
-  ++open_readers_;
-  lock.unlock();
+  // A new reader connection, opened outside the lock (it touches the file).
   Database::Options db_options;
   db_options.create = false;
   db_options.query_only = true;
   StatusOr<Database> db = Database::Open(path_, db_options);
   if (!db.ok()) {
-    lock.lock();
+    MutexLock lock(readers_mu_);
     --open_readers_;
     readers_cv_.notify_one();
     return db.status();
@@ -138,7 +141,7 @@ StatusOr<RunStore::ReaderLease> RunStore::AcquireReader() {
 }
 
 void RunStore::ReleaseReader(std::unique_ptr<Database> db) {
-  std::lock_guard<std::mutex> lock(readers_mu_);
+  MutexLock lock(readers_mu_);
   idle_readers_.push_back(std::move(db));
   readers_cv_.notify_one();
 }
@@ -238,7 +241,7 @@ StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
                                         int64_t sweep_point, bool* created,
                                         const std::string& owner) {
   if (created != nullptr) *created = false;
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   if (!request_id.empty()) {
@@ -343,7 +346,7 @@ StatusOr<std::vector<RunRecord>> RunStore::ListSweepRuns(const std::string& swee
 }
 
 StatusOr<std::optional<RunRecord>> RunStore::ClaimNextQueued(const std::string& worker) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   std::optional<RunRecord> claimed;
@@ -375,7 +378,7 @@ StatusOr<std::optional<RunRecord>> RunStore::ClaimNextQueued(const std::string& 
 Status RunStore::UpdateProgress(const std::string& id, double sim_time, double end_time,
                                 double steps_per_second, double eta_seconds,
                                 const std::string& phase, bool* cancel_requested) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET progress_sim_time = ?2, progress_end_time = ?3, "
       "progress_steps_per_second = ?4, progress_eta_seconds = ?5, progress_phase = ?6 "
@@ -402,7 +405,7 @@ Status RunStore::FinishRun(const std::string& id, RunState terminal_state,
     return Status::InvalidArgument(std::string("FinishRun needs a terminal state, not ") +
                                    RunStateName(terminal_state));
   }
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET state = ?2, finished_at = ?3, failure_reason = ?4, summary_json = ?5 "
       "WHERE id = ?1 AND state IN ('QUEUED', 'RUNNING')");
@@ -418,7 +421,7 @@ Status RunStore::FinishRun(const std::string& id, RunState terminal_state,
 }
 
 StatusOr<RunRecord> RunStore::RequestCancel(const std::string& id) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   StatusOr<RunRecord> run = GetRunOn(*writer_, id);
@@ -446,7 +449,7 @@ StatusOr<RunRecord> RunStore::RequestCancel(const std::string& id) {
 }
 
 StatusOr<RequeueReport> RunStore::RequeueInterrupted(int max_interruptions) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   RequeueReport report;
@@ -498,7 +501,7 @@ StatusOr<RequeueReport> RunStore::RequeueInterrupted(int max_interruptions) {
 }
 
 Status RunStore::RequeueDrained(const std::string& id) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET state = 'QUEUED', worker = NULL, started_at = NULL, "
       "progress_sim_time = NULL, progress_end_time = NULL, progress_steps_per_second = NULL, "
@@ -515,7 +518,7 @@ Status RunStore::RequeueDrained(const std::string& id) {
 
 Status RunStore::SetSlurmJob(const std::string& id, const std::string& job_id) {
   if (job_id.empty()) return Status::InvalidArgument("SetSlurmJob needs a job id");
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET state = 'QUEUED', slurm_job_id = ?2, worker = NULL, started_at = NULL "
       "WHERE id = ?1 AND state = 'RUNNING' AND slurm_job_id = ''");
@@ -528,7 +531,7 @@ Status RunStore::SetSlurmJob(const std::string& id, const std::string& job_id) {
 }
 
 Status RunStore::StartSlurmRun(const std::string& id, const std::string& worker) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "UPDATE runs SET state = 'RUNNING', worker = ?2, started_at = ?3 "
       "WHERE id = ?1 AND state = 'QUEUED' AND slurm_job_id != '' AND cancel_requested = 0");
@@ -543,7 +546,7 @@ Status RunStore::StartSlurmRun(const std::string& id, const std::string& worker)
 
 StatusOr<RunState> RunStore::EndSlurmJob(const std::string& id, bool interruption,
                                          const std::string& reason, int max_interruptions) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   StatusOr<RunRecord> run = GetRunOn(*writer_, id);

@@ -27,6 +27,7 @@
 #include <string_view>
 #include <vector>
 
+#include "base/mutex.h"
 #include "engine/sample.h"
 #include "engine/status.h"
 
@@ -313,8 +314,8 @@ class RunStore {
   StatusOr<ReaderLease> AcquireReader();
   void ReleaseReader(std::unique_ptr<Database> db);
 
-  double Now();                                // requires writer_mu_
-  std::string NewId(std::string_view prefix);  // requires writer_mu_
+  double Now();  // requires writer_mu_
+  std::string NewId(std::string_view prefix) ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mu_);
   StatusOr<RunRecord> GetRunOn(Database& db, const std::string& id);
   StatusOr<SweepRecord> GetSweepOn(Database& db, const std::string& id);
   StatusOr<FitRecord> GetFitOn(Database& db, const std::string& sweep_id, const std::string& kind,
@@ -322,19 +323,20 @@ class RunStore {
   // Inserts a QUEUED run inside the caller's transaction; requires writer_mu_.
   StatusOr<std::string> InsertRunLocked(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
-                                        int64_t sweep_point, double now, const std::string& owner);
+                                        int64_t sweep_point, double now, const std::string& owner)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mu_);
 
   const std::string path_;
   const Options options_;
 
-  std::mutex writer_mu_;              // serializes every write
-  std::unique_ptr<Database> writer_;  // GUARDED_BY(writer_mu_)
-  std::mt19937_64 rng_;               // GUARDED_BY(writer_mu_)
+  Mutex writer_mu_;  // serializes every write
+  std::unique_ptr<Database> writer_ ABSL_GUARDED_BY(writer_mu_);
+  std::mt19937_64 rng_ ABSL_GUARDED_BY(writer_mu_);
 
-  std::mutex readers_mu_;
+  Mutex readers_mu_;
   std::condition_variable readers_cv_;
-  std::vector<std::unique_ptr<Database>> idle_readers_;  // GUARDED_BY(readers_mu_)
-  int open_readers_ = 0;                                 // GUARDED_BY(readers_mu_)
+  std::vector<std::unique_ptr<Database>> idle_readers_ ABSL_GUARDED_BY(readers_mu_);
+  int open_readers_ ABSL_GUARDED_BY(readers_mu_) = 0;
 };
 
 }  // namespace drum::storage

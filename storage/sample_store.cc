@@ -74,7 +74,7 @@ drum::engine::Sample ReadSample(const Statement& s) {
 
 Status RunStore::AppendSamples(const std::string& run_id,
                                const std::vector<drum::engine::Sample>& batch) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   StatusOr<bool> known = Exists(*writer_, "SELECT 1 FROM runs WHERE id = ?1", run_id);
@@ -104,7 +104,7 @@ Status RunStore::AppendSamples(const std::string& run_id,
 }
 
 Status RunStore::CopySamples(const std::string& from_run, const std::string& to_run) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s =
       writer_->Prepare(Sql("INSERT OR IGNORE INTO samples (run_id, ", SampleColumns(),
                            ") SELECT ?2, " + SampleColumns() + " FROM samples WHERE run_id = ?1"));
@@ -115,7 +115,7 @@ Status RunStore::CopySamples(const std::string& from_run, const std::string& to_
 }
 
 Status RunStore::DeleteSamplesFrom(const std::string& run_id, int64_t from_index) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   StatusOr<ScopedStatement> s =
       writer_->Prepare("DELETE FROM samples WHERE run_id = ?1 AND idx >= ?2");
   if (!s.ok()) return s.status();

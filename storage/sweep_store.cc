@@ -26,7 +26,7 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
                                             const std::vector<std::string>& point_scene_jsons,
                                             bool* created, const std::string& owner) {
   if (created != nullptr) *created = false;
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   if (!request_id.empty()) {
@@ -145,7 +145,7 @@ StatusOr<std::vector<SweepRecord>> RunStore::ListSweeps(int page_size,
 
 Status RunStore::UpdateSweepState(const std::string& id, RunState state,
                                   const std::string& failure_reason) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
+  MutexLock lock(writer_mu_);
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   StatusOr<SweepRecord> sweep = GetSweepOn(*writer_, id);

@@ -1,3 +1,5 @@
+// Over 600 lines: every case shares the fake-Slurm fixture (scripts, job files,
+// a store and a WorkerSessions table); one case per Slurm behaviour.
 // The SlurmExecutor's state machine against fake sbatch / squeue / scontrol /
 // scancel scripts written into a temp dir. A fake job is a file
 // <state>/jobs/<id> holding "STATE|REASON|EXITCODE"; the test moves it through

@@ -1,3 +1,5 @@
+// Over 600 lines: SweepSpec's validation and the coordinator's fits share one
+// fixture (a real RunStore in a temp dir with synthetic point results).
 // In-process tests of sweeps: the request's validation and preset (SweepSpec),
 // and the coordinator's fits and states on a real RunStore with synthetic point
 // results (Delta K_min from a known hinge, so transitions and the model fit can be
