@@ -273,219 +273,285 @@ StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
 
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
 
-RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks) {
-  RunOutcome outcome;
-  RunSummary& summary = outcome.summary;
-  outcome.status = ValidateScene(scene);
-  if (!outcome.status.ok()) return outcome;
-  if (options.cost_limits) {
-    outcome.status = CheckSceneCost(scene, *options.cost_limits);
-    if (!outcome.status.ok()) return outcome;
-  }
-  const ContactParams params = DeriveContactParams(scene);
-  summary.dt_over_critical = scene.dt / params.dt_critical;
-  if (summary.dt_over_critical > kDtWarnFraction) {
-    summary.warnings.push_back("time.dt = " + FormatNumber(scene.dt) + " s is " +
-                               FormatNumber(summary.dt_over_critical) +
-                               " of the dense-bed stability limit (" + params.limiting_mode +
-                               " contact); results lose accuracy near the limit");
+namespace {
+
+// One RunScene call as named steps: Check (validation, cost, the dt warning),
+// Begin (a checkpoint to resume, or the settled bed, its vibration probe and the
+// pre-rotation), Loop (the fixed step pipeline, with sampling, snapshots,
+// checkpoints and progress between steps) and Conclude (timings and the
+// analysis). Single-threaded; lives for one call.
+class SceneRun {
+ public:
+  SceneRun(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks)
+      : scene_(scene), options_(options), callbacks_(callbacks) {}
+
+  RunOutcome Execute() {
+    outcome_.status = Check();
+    if (!outcome_.status.ok()) return std::move(outcome_);
+    sim_.emplace(scene_);
+    outcome_.status = Begin();
+    if (!outcome_.status.ok()) return std::move(outcome_);
+    OpenSnapshots();
+    Loop();
+    Conclude();
+    return std::move(outcome_);
   }
 
-  Simulation sim(scene);
-  std::optional<RunCheckpoint> resume = LoadResumePoint(scene, options, &sim, &summary);
-  double energy_limit = 0;
-  if (resume) {
-    summary.settle_steps = resume->settle_steps;
-    summary.settle_wall_seconds = resume->settle_wall_seconds;
-    summary.bed_from_cache = resume->bed_from_cache;
-    summary.warnings = resume->warnings;  // the first attempt's, which include the dt check's
-    summary.resumed_from_step = resume->step;
-    energy_limit = resume->energy_limit;
-    summary.vibration_floor_measured = !std::isnan(resume->vibration_floor);
-    summary.vibration_floor = summary.vibration_floor_measured ? resume->vibration_floor : 0.0;
-  } else {
+ private:
+  Status Check() {
+    if (Status st = ValidateScene(scene_); !st.ok()) return st;
+    if (options_.cost_limits) {
+      if (Status st = CheckSceneCost(scene_, *options_.cost_limits); !st.ok()) return st;
+    }
+    params_ = DeriveContactParams(scene_);
+    summary().dt_over_critical = scene_.dt / params_.dt_critical;
+    if (summary().dt_over_critical > kDtWarnFraction) {
+      summary().warnings.push_back("time.dt = " + FormatNumber(scene_.dt) + " s is " +
+                                   FormatNumber(summary().dt_over_critical) +
+                                   " of the dense-bed stability limit (" + params_.limiting_mode +
+                                   " contact); results lose accuracy near the limit");
+    }
+    total_steps_ = std::max<int64_t>(1, std::llround(scene_.RunDuration() / scene_.dt));
+    sample_steps_ = std::max<int64_t>(1, std::llround(scene_.sample_interval / scene_.dt));
+    snapshot_steps_ = scene_.snapshot_interval > 0
+                          ? std::max<int64_t>(1, std::llround(scene_.snapshot_interval / scene_.dt))
+                          : 0;
+    return Status::Ok();
+  }
+
+  // The state the loop starts from: a checkpoint of an earlier attempt, or a
+  // fresh start from the settled bed.
+  Status Begin() {
+    resume_ = LoadResumePoint(scene_, options_, &*sim_, &summary());
+    if (!resume_) return BeginFresh();
+    RunSummary& sum = summary();
+    sum.settle_steps = resume_->settle_steps;
+    sum.settle_wall_seconds = resume_->settle_wall_seconds;
+    sum.bed_from_cache = resume_->bed_from_cache;
+    sum.warnings = resume_->warnings;  // the first attempt's, which include the dt check's
+    sum.resumed_from_step = resume_->step;
+    energy_limit_ = resume_->energy_limit;
+    sum.vibration_floor_measured = !std::isnan(resume_->vibration_floor);
+    sum.vibration_floor = sum.vibration_floor_measured ? resume_->vibration_floor : 0.0;
+    acc_.sum = resume_->acc_sum;
+    acc_.count = resume_->acc_count;
+    sample_index_ = resume_->sample_index;
+    first_step_ = resume_->step + 1;
+    sampling_seconds_ = resume_->sampling_seconds;
+    prior_wall_ = resume_->wall_seconds;
+    prior_cpu_ = resume_->cpu_seconds;
+    if (options_.keep_samples) outcome_.samples = std::move(resume_->samples);
+    return Status::Ok();
+  }
+
+  Status BeginFresh() {
     std::vector<ParticleState> bed;
-    outcome.status = PrepareBed(scene, options, callbacks, &bed, &summary);
-    if (!outcome.status.ok()) return outcome;
-    outcome.status = ProbeVibrationFloor(scene, bed, callbacks, &summary);
-    if (!outcome.status.ok()) return outcome;
-    if (scene.explicit_particles.empty() && scene.pre_rotation_deg > 0) {
-      RotateBedAboutAxis(scene.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
+    if (Status st = PrepareBed(scene_, options_, callbacks_, &bed, &summary()); !st.ok()) {
+      return st;
     }
-    sim.SetState(bed);
-    const Energies initial = sim.ComputeEnergies();
-    energy_limit =
-        scene.max_energy_factor *
-        EnergyScale(scene, params, initial.kinetic_translational + initial.kinetic_rotational);
+    if (Status st = ProbeVibrationFloor(scene_, bed, callbacks_, &summary()); !st.ok()) return st;
+    if (scene_.explicit_particles.empty() && scene_.pre_rotation_deg > 0) {
+      RotateBedAboutAxis(scene_.pre_rotation_deg * std::numbers::pi / 180.0, &bed);
+    }
+    sim_->SetState(bed);
+    const Energies initial = sim_->ComputeEnergies();
+    energy_limit_ =
+        scene_.max_energy_factor *
+        EnergyScale(scene_, params_, initial.kinetic_translational + initial.kinetic_rotational);
+    return Status::Ok();
   }
-  const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
-  const int64_t sample_steps = std::max<int64_t>(1, std::llround(scene.sample_interval / scene.dt));
-  const int64_t snapshot_steps =
-      scene.snapshot_interval > 0
-          ? std::max<int64_t>(1, std::llround(scene.snapshot_interval / scene.dt))
-          : 0;
-  std::unique_ptr<VtkSeriesWriter> vtk;
-  if (snapshot_steps > 0 && !options.snapshot_dir.empty()) {
-    vtk = std::make_unique<VtkSeriesWriter>(options.snapshot_dir);
-    if (resume) {
-      vtk->Resume(resume->snapshots);
+
+  void OpenSnapshots() {
+    if (snapshot_steps_ == 0 || options_.snapshot_dir.empty()) return;
+    vtk_ = std::make_unique<VtkSeriesWriter>(options_.snapshot_dir);
+    if (resume_) {
+      vtk_->Resume(resume_->snapshots);
     } else {
-      Status st = vtk->Write(0.0, scene.ParticleRadius(), sim.State());
-      if (!st.ok()) summary.warnings.push_back(st.message());
+      Status st = vtk_->Write(0.0, scene_.ParticleRadius(), sim_->State());
+      if (!st.ok()) summary().warnings.push_back(st.message());
     }
   }
 
-  SampleAccumulator acc;
-  int64_t sample_index = 0;
-  int64_t first_step = 1;
-  double sampling_seconds = 0, prior_wall = 0, prior_cpu = 0;
-  if (resume) {
-    acc.sum = resume->acc_sum;
-    acc.count = resume->acc_count;
-    sample_index = resume->sample_index;
-    first_step = resume->step + 1;
-    sampling_seconds = resume->sampling_seconds;
-    prior_wall = resume->wall_seconds;
-    prior_cpu = resume->cpu_seconds;
-    if (options.keep_samples) outcome.samples = std::move(resume->samples);
+  // The fixed step pipeline; between steps: cancel, sampling, snapshots,
+  // checkpoints and progress. Ends at the last step or with outcome_.status set.
+  void Loop() {
+    start_ = Clock::now();
+    cpu_start_ = ThreadCpuSeconds();
+    last_progress_ = last_checkpoint_ = start_;
+    const bool checkpointing = !options_.checkpoint_path.empty();
+    bool stop_with_checkpoint = false;
+    for (int64_t step = first_step_; step <= total_steps_; ++step) {
+      if (Status st = sim_->Step(); !st.ok()) {
+        outcome_.status = st;
+        return;
+      }
+      if (callbacks_.cancel && callbacks_.cancel->load(std::memory_order_acquire)) {
+        if (checkpointing && callbacks_.checkpoint_and_stop &&
+            callbacks_.checkpoint_and_stop->load(std::memory_order_relaxed)) {
+          stop_with_checkpoint = true;  // after this step's sampling, below
+        } else {
+          outcome_.status =
+              Status::Cancelled("cancelled at t = " + FormatNumber(sim_->time()) + " s");
+          return;
+        }
+      }
+      const auto s0 = Clock::now();
+      acc_.Add(MeanFieldsNow(sim_->ComputeEnergies()));
+      if (step % sample_steps_ == 0) {
+        outcome_.status = EmitSample(step);
+        if (!outcome_.status.ok()) return;
+      }
+      if (vtk_ && step % snapshot_steps_ == 0) {
+        Warn(vtk_->Write(sim_->time(), scene_.ParticleRadius(), sim_->State()));
+      }
+      const auto s1 = Clock::now();
+      sampling_seconds_ += std::chrono::duration<double>(s1 - s0).count();
+      if (stop_with_checkpoint && step < total_steps_) {  // at the last step: just finish
+        summary().checkpointed_at_stop = WriteCheckpointAt(step);
+        outcome_.status =
+            Status::Cancelled("interrupted at t = " + FormatNumber(sim_->time()) + " s" +
+                              (summary().checkpointed_at_stop ? " (checkpointed)" : ""));
+        return;
+      }
+      if ((step & 255) == 0) BetweenBlocks(step, s1, checkpointing);
+    }
   }
-  const auto start = Clock::now();
-  const double cpu_start = ThreadCpuSeconds();
-  auto last_progress = start;
-  auto last_checkpoint = start;
+
+  // The sample that ends at `step`; DIVERGED (and no sample) if the bed blew up.
+  Status EmitSample(int64_t step) {
+    Sample s;
+    s.index = sample_index_++;
+    s.time = sim_->time();
+    s.step = step;
+    acc_.MeansInto(&s);
+    SetEndFields(*sim_, &s);
+    acc_ = SampleAccumulator();
+    const double k = s.kinetic_translational + s.kinetic_rotational;
+    if (!std::isfinite(k) || !std::isfinite(s.potential)) {
+      return Status::Diverged("non-finite energy at t = " + FormatNumber(s.time) + " s");
+    }
+    if (k > energy_limit_) {
+      return Status::Diverged("runaway kinetic energy " + FormatNumber(k) +
+                              " J at t = " + FormatNumber(s.time) +
+                              " s exceeds numerics.max_energy_factor x the bed's energy scale = " +
+                              FormatNumber(energy_limit_) + " J");
+    }
+    if (options_.keep_samples) outcome_.samples.push_back(s);
+    if (callbacks_.on_sample) callbacks_.on_sample(s);
+    return Status::Ok();
+  }
+
+  // Every 256 steps: the periodic checkpoint and the progress report.
+  void BetweenBlocks(int64_t step, Clock::time_point now, bool checkpointing) {
+    if (checkpointing && options_.checkpoint_interval > 0 &&
+        std::chrono::duration<double>(now - last_checkpoint_).count() >=
+            options_.checkpoint_interval) {
+      WriteCheckpointAt(step);
+      last_checkpoint_ = Clock::now();
+    }
+    if (callbacks_.on_progress &&
+        std::chrono::duration<double>(now - last_progress_).count() >= options_.progress_interval) {
+      last_progress_ = now;
+      const double elapsed = std::chrono::duration<double>(now - start_).count();
+      Progress p;
+      p.phase = "running";
+      p.sim_time = sim_->time();
+      p.end_time = total_steps_ * scene_.dt;
+      p.step = step;
+      p.steps_per_second = (step - first_step_ + 1) / std::max(elapsed, 1e-9);
+      p.eta_seconds = (total_steps_ - step) / std::max(p.steps_per_second, 1e-9);
+      callbacks_.on_progress(p);
+    }
+  }
+
   // Everything needed to continue after `step` (its sample emitted), as of now.
-  auto write_checkpoint = [&](int64_t step) {
-    if (callbacks.before_checkpoint && !callbacks.before_checkpoint()) return false;
+  bool WriteCheckpointAt(int64_t step) {
+    if (callbacks_.before_checkpoint && !callbacks_.before_checkpoint()) return false;
+    const RunSummary& sum = summary();
     RunCheckpoint c;
-    c.scene_fingerprint = SceneFingerprint(scene);
+    c.scene_fingerprint = SceneFingerprint(scene_);
     c.step = step;
-    c.sample_index = sample_index;
-    c.acc_sum = acc.sum;
-    c.acc_count = acc.count;
-    c.energy_limit = energy_limit;
-    c.vibration_floor = summary.vibration_floor_measured ? summary.vibration_floor
-                                                         : std::numeric_limits<double>::quiet_NaN();
-    c.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
-    c.cpu_seconds = prior_cpu + ThreadCpuSeconds() - cpu_start;
-    c.sampling_seconds = sampling_seconds;
-    c.settle_steps = summary.settle_steps;
-    c.settle_wall_seconds = summary.settle_wall_seconds;
-    c.bed_from_cache = summary.bed_from_cache;
-    c.warnings = summary.warnings;
-    if (options.keep_samples) c.samples = outcome.samples;
-    if (vtk) c.snapshots = vtk->entries();
-    c.simulation_state = sim.SaveState();
-    Status st = WriteCheckpoint(options.checkpoint_path, c);
+    c.sample_index = sample_index_;
+    c.acc_sum = acc_.sum;
+    c.acc_count = acc_.count;
+    c.energy_limit = energy_limit_;
+    c.vibration_floor = sum.vibration_floor_measured ? sum.vibration_floor
+                                                     : std::numeric_limits<double>::quiet_NaN();
+    c.wall_seconds = prior_wall_ + std::chrono::duration<double>(Clock::now() - start_).count();
+    c.cpu_seconds = prior_cpu_ + ThreadCpuSeconds() - cpu_start_;
+    c.sampling_seconds = sampling_seconds_;
+    c.settle_steps = sum.settle_steps;
+    c.settle_wall_seconds = sum.settle_wall_seconds;
+    c.bed_from_cache = sum.bed_from_cache;
+    c.warnings = sum.warnings;
+    if (options_.keep_samples) c.samples = outcome_.samples;
+    if (vtk_) c.snapshots = vtk_->entries();
+    c.simulation_state = sim_->SaveState();
+    Status st = WriteCheckpoint(options_.checkpoint_path, c);
     if (!st.ok()) {
-      if (summary.warnings.size() < 10) summary.warnings.push_back(st.message());
+      if (summary().warnings.size() < 10) summary().warnings.push_back(st.message());
       return false;
     }
-    ++summary.checkpoints_written;
+    ++summary().checkpoints_written;
     return true;
-  };
-  const bool checkpointing = !options.checkpoint_path.empty();
-  bool stop_with_checkpoint = false;
-  for (int64_t step = first_step; step <= total_steps; ++step) {
-    Status st = sim.Step();
-    if (!st.ok()) {
-      outcome.status = st;
-      break;
-    }
-    if (callbacks.cancel && callbacks.cancel->load(std::memory_order_acquire)) {
-      if (checkpointing && callbacks.checkpoint_and_stop &&
-          callbacks.checkpoint_and_stop->load(std::memory_order_relaxed)) {
-        stop_with_checkpoint = true;  // after this step's sampling, below
-      } else {
-        outcome.status = Status::Cancelled("cancelled at t = " + FormatNumber(sim.time()) + " s");
-        break;
-      }
-    }
-    const auto s0 = Clock::now();
-    acc.Add(MeanFieldsNow(sim.ComputeEnergies()));
-    if (step % sample_steps == 0) {
-      Sample s;
-      s.index = sample_index++;
-      s.time = sim.time();
-      s.step = step;
-      acc.MeansInto(&s);
-      SetEndFields(sim, &s);
-      acc = SampleAccumulator();
-      const double k = s.kinetic_translational + s.kinetic_rotational;
-      if (!std::isfinite(k) || !std::isfinite(s.potential)) {
-        outcome.status =
-            Status::Diverged("non-finite energy at t = " + FormatNumber(s.time) + " s");
-        break;
-      }
-      if (k > energy_limit) {
-        outcome.status = Status::Diverged(
-            "runaway kinetic energy " + FormatNumber(k) + " J at t = " + FormatNumber(s.time) +
-            " s exceeds numerics.max_energy_factor x the bed's energy scale = " +
-            FormatNumber(energy_limit) + " J");
-        break;
-      }
-      if (options.keep_samples) outcome.samples.push_back(s);
-      if (callbacks.on_sample) callbacks.on_sample(s);
-    }
-    if (vtk && step % snapshot_steps == 0) {
-      Status w = vtk->Write(sim.time(), scene.ParticleRadius(), sim.State());
-      if (!w.ok() && summary.warnings.size() < 10) summary.warnings.push_back(w.message());
-    }
-    const auto s1 = Clock::now();
-    sampling_seconds += std::chrono::duration<double>(s1 - s0).count();
-    if (stop_with_checkpoint && step < total_steps) {  // at the last step: just finish
-      summary.checkpointed_at_stop = write_checkpoint(step);
-      outcome.status = Status::Cancelled("interrupted at t = " + FormatNumber(sim.time()) + " s" +
-                                         (summary.checkpointed_at_stop ? " (checkpointed)" : ""));
-      break;
-    }
-    if ((step & 255) == 0) {
-      if (checkpointing && options.checkpoint_interval > 0 &&
-          std::chrono::duration<double>(s1 - last_checkpoint).count() >=
-              options.checkpoint_interval) {
-        write_checkpoint(step);
-        last_checkpoint = Clock::now();
-      }
-      if (callbacks.on_progress &&
-          std::chrono::duration<double>(s1 - last_progress).count() >= options.progress_interval) {
-        last_progress = s1;
-        const double elapsed = std::chrono::duration<double>(s1 - start).count();
-        Progress p;
-        p.phase = "running";
-        p.sim_time = sim.time();
-        p.end_time = total_steps * scene.dt;
-        p.step = step;
-        p.steps_per_second = (step - first_step + 1) / std::max(elapsed, 1e-9);
-        p.eta_seconds = (total_steps - step) / std::max(p.steps_per_second, 1e-9);
-        callbacks.on_progress(p);
-      }
-    }
   }
-  summary.wall_seconds = prior_wall + std::chrono::duration<double>(Clock::now() - start).count();
-  summary.cpu_seconds = prior_cpu + ThreadCpuSeconds() - cpu_start;
-  summary.steps = sim.step_count();
-  summary.profile = sim.profile();
-  summary.profile.sampling = sampling_seconds;
-  summary.particle_steps_per_second =
-      summary.wall_seconds > 0
-          ? sim.particle_count() * static_cast<double>(summary.steps) / summary.wall_seconds
-          : 0;
-  // Never report numbers from a run that blew up.
-  if (outcome.status.code() == StatusCode::kDiverged) {
-    outcome.samples.clear();
-    return outcome;
-  }
-  outcome.final_state = sim.State();
-  if (outcome.status.ok() && options.keep_samples) {
-    StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene, outcome.samples, summary);
+
+  // Timings, and the analysis of a run that ended well. A run that blew up
+  // reports no samples and no numbers.
+  void Conclude() {
+    RunSummary& sum = summary();
+    sum.wall_seconds = prior_wall_ + std::chrono::duration<double>(Clock::now() - start_).count();
+    sum.cpu_seconds = prior_cpu_ + ThreadCpuSeconds() - cpu_start_;
+    sum.steps = sim_->step_count();
+    sum.profile = sim_->profile();
+    sum.profile.sampling = sampling_seconds_;
+    sum.particle_steps_per_second =
+        sum.wall_seconds > 0
+            ? sim_->particle_count() * static_cast<double>(sum.steps) / sum.wall_seconds
+            : 0;
+    if (outcome_.status.code() == StatusCode::kDiverged) {
+      outcome_.samples.clear();
+      return;
+    }
+    outcome_.final_state = sim_->State();
+    if (!outcome_.status.ok() || !options_.keep_samples) return;
+    StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene_, outcome_.samples, sum);
     if (a.ok() && a->valid) {
-      summary.analysis = *a;
-      summary.delta_k_min = a->delta_k_min;
-      summary.delta_k_min_valid = true;
-      summary.delta_k_min_definition =
-          analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene).delta_k_min_definition);
+      sum.analysis = *a;
+      sum.delta_k_min = a->delta_k_min;
+      sum.delta_k_min_valid = true;
+      sum.delta_k_min_definition =
+          analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene_).delta_k_min_definition);
     }
   }
-  return outcome;
+
+  void Warn(const Status& st) {
+    if (!st.ok() && summary().warnings.size() < 10) summary().warnings.push_back(st.message());
+  }
+  RunSummary& summary() { return outcome_.summary; }
+
+  const Scene& scene_;
+  const RunOptions& options_;
+  const RunCallbacks& callbacks_;
+  RunOutcome outcome_;
+  ContactParams params_;
+  std::optional<Simulation> sim_;  // after Check: built from the valid scene
+  std::optional<RunCheckpoint> resume_;
+  std::unique_ptr<VtkSeriesWriter> vtk_;
+  int64_t total_steps_ = 0, sample_steps_ = 0, snapshot_steps_ = 0;
+  double energy_limit_ = 0;  // J: a sample's K above it ends the run DIVERGED
+  SampleAccumulator acc_;
+  int64_t sample_index_ = 0;
+  int64_t first_step_ = 1;
+  double sampling_seconds_ = 0, prior_wall_ = 0, prior_cpu_ = 0;  // s
+  Clock::time_point start_, last_progress_, last_checkpoint_;
+  double cpu_start_ = 0;  // s of thread CPU time at the loop's start
+};
+
+}  // namespace
+
+RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCallbacks& callbacks) {
+  return SceneRun(scene, options, callbacks).Execute();
 }
 
 }  // namespace drum::engine
