@@ -12,7 +12,14 @@
 #              pre-rotated bed, window 1-6 s, forcings a f h h+ (120 Hz) and e
 #              (240 Hz), Omega 1.5-7 rpm, SEEDS seeds (default 3)
 #   study      the study's protocol (--preset study: level bed, two turns,
-#              dt = t_c/50) on the same drum, A = 0 and 1.0 um, Omega 3-6 rpm
+#              dt = t_c/50) on the same drum, A = 0 and 1.0 um, Omega 4-7 rpm
+#              (around this drum's short-protocol Omega_c of 5-6 rpm)
+#   resonance  the 1500-grain drum driven on its own mode: A = 0.6667 um at 180 Hz
+#              (the peak wall speed of A = 1.0 um at 120 Hz, 754 um/s; the medium
+#              drum's response at 180 Hz matches the paper drum's at 120 Hz), as
+#              `medium`, SEEDS seeds; compare with medium's forcing a (A = 0)
+#   f240       the 1500-grain drum with the study's 240 Hz forcing e (A = 0.416 um),
+#              as `medium`, SEEDS seeds
 #   paper      the paper's drum with the README's short protocol
 #              (docs/examples/sweep_short_runs.json), the same forcings, one seed
 #   response   `drumsim vibration-response` on both drums (local, no daemon)
@@ -62,7 +69,15 @@ for e in "${experiments[@]}"; do
         --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
     study)
       sweep study --scene docs/examples/sweep_medium_drum.json --preset study \
-        --forcing 0:120:a --forcing 1.0:120:h+ --omega 3 --omega 4 --omega 5 --omega 6 ;;
+        --forcing 0:120:a --forcing 1.0:120:h+ --omega 4 --omega 5 --omega 6 --omega 7 ;;
+    resonance)
+      sweep resonance --scene docs/examples/sweep_medium_drum.json --set time.duration=6 \
+        --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" \
+        --forcing 0.6667:180:h180 "${OMEGAS[@]}" ;;
+    f240)
+      sweep f240 --scene docs/examples/sweep_medium_drum.json --set time.duration=6 \
+        --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" \
+        --forcing 0.416:240:e "${OMEGAS[@]}" ;;
     paper)
       sweep paper --scene docs/examples/sweep_short_runs.json "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
     response)
@@ -70,6 +85,6 @@ for e in "${experiments[@]}"; do
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json \
         --set contact.wall_calibration=single_stiffness --out "$OUT/response_paper_single_stiffness"
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_medium_drum.json --out "$OUT/response_medium" ;;
-    *) echo "unknown experiment $e (medium, study, paper, response)" >&2; exit 2 ;;
+    *) echo "unknown experiment $e (medium, study, resonance, f240, paper, response)" >&2; exit 2 ;;
   esac
 done
