@@ -78,3 +78,14 @@ if(DRUM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+# `cmake --install BUILD [--prefix /usr/local]`: both binaries, the docs that
+# deploy/drumsimd.service names (and the rest of docs/), the unit and the example
+# config. The unit expects /usr/local/bin/drumsimd and reads
+# /etc/drumsim/drumsimd.toml (copy the example there; the install never writes /etc).
+install(TARGETS drumsim RUNTIME DESTINATION bin)
+file(GLOB DRUM_DOCS ${CMAKE_SOURCE_DIR}/docs/*.md)
+install(FILES ${DRUM_DOCS} ${CMAKE_SOURCE_DIR}/README.md ${CMAKE_SOURCE_DIR}/ARCHITECTURE.md
+        DESTINATION share/doc/drumsim)
+install(FILES ${CMAKE_SOURCE_DIR}/deploy/drumsimd.example.toml ${CMAKE_SOURCE_DIR}/deploy/drumsimd.service
+        DESTINATION share/doc/drumsim/examples)

@@ -217,6 +217,41 @@ StatusOr<drum::v1::Run> DrumClient::GetRun(const std::string& run_id, drum::v1::
   });
 }
 
+StatusOr<drum::v1::ListRunFilesResponse> DrumClient::ListRunFiles(const std::string& run_id) {
+  if (!status_.ok()) return status_;
+  grpc::ClientContext context;
+  SetDeadline(&context, options_.timeout_seconds);
+  drum::v1::ListRunFilesRequest request;
+  request.set_run_id(run_id);
+  return Unary<drum::v1::ListRunFilesResponse>(
+      &context, [&](grpc::ClientContext* c, drum::v1::ListRunFilesResponse* r) {
+        return stub_->ListRunFiles(c, request, r);
+      });
+}
+
+StatusOr<int64_t> DrumClient::DownloadRunFile(const std::string& run_id, const std::string& name,
+                                              std::ostream& out) {
+  if (!status_.ok()) return status_;
+  int64_t offset = 0;
+  while (true) {
+    grpc::ClientContext context;
+    SetDeadline(&context, options_.timeout_seconds);
+    drum::v1::ReadRunFileRequest request;
+    request.set_run_id(run_id);
+    request.set_name(name);
+    request.set_offset(offset);
+    StatusOr<drum::v1::ReadRunFileResponse> chunk = Unary<drum::v1::ReadRunFileResponse>(
+        &context, [&](grpc::ClientContext* c, drum::v1::ReadRunFileResponse* r) {
+          return stub_->ReadRunFile(c, request, r);
+        });
+    if (!chunk.ok()) return chunk.status();
+    out.write(chunk->data().data(), static_cast<std::streamsize>(chunk->data().size()));
+    if (!out) return Status::Unavailable("cannot write " + name);
+    offset += static_cast<int64_t>(chunk->data().size());
+    if (chunk->eof() || chunk->data().empty()) return offset;
+  }
+}
+
 StatusOr<drum::v1::ListRunsResponse> DrumClient::ListRuns(
     const drum::v1::ListRunsRequest& request) {
   if (!status_.ok()) return status_;

@@ -22,6 +22,7 @@
 
 #include <functional>
 #include <memory>
+#include <ostream>
 #include <string>
 
 #include "drum/v1/drum_service.grpc.pb.h"
@@ -62,6 +63,12 @@ class DrumClient {
                                  drum::v1::RunView view = drum::v1::RUN_VIEW_FULL);
   StatusOr<drum::v1::ListRunsResponse> ListRuns(const drum::v1::ListRunsRequest& request);
   StatusOr<drum::v1::Run> CancelRun(const std::string& run_id);
+  // A run's files on the daemon (particles.csv, the ParaView series).
+  StatusOr<drum::v1::ListRunFilesResponse> ListRunFiles(const std::string& run_id);
+  // Copies one of them to `out` in pages of 1 MiB (one ReadRunFile call each,
+  // each under the timeout); returns the bytes written.
+  StatusOr<int64_t> DownloadRunFile(const std::string& run_id, const std::string& name,
+                                    std::ostream& out);
 
   // Receives one WatchRun event; return false to stop watching (the call is
   // cancelled; the run is not affected).

@@ -15,6 +15,7 @@
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
 #include "engine/cost_limits.h"
+#include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
@@ -40,8 +41,10 @@ struct RunArgs {
   std::string bed_cache = DefaultBedCache();
   bool no_cache = false;
   bool dt_study = false;
-  std::string checkpoint;           // resume from / write checkpoints to this file
-  double checkpoint_interval = 60;  // wall s between periodic checkpoints
+  std::string checkpoint;                 // resume from / write checkpoints to this file
+  double checkpoint_interval = 60;        // wall s between periodic checkpoints
+  std::string snapshot_format = "ascii";  // ParaView snapshots: ascii | binary
+  bool no_snapshot_drum = false;          // no drum part beside the grains
   // drumsimd's defaults (engine/cost_limits.h); --max-* flags raise them.
   engine::CostLimits limits;
 };
@@ -58,17 +61,9 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
     for (const auto& s : out.samples) f << SampleRow(s) << '\n';
     if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/samples.csv");
   }
-  {
-    std::ofstream f(args.out_dir + "/particles.csv");
-    f.precision(12);
-    f << "id,x,y,z,vx,vy,vz,wx,wy,wz\n";
-    for (size_t i = 0; i < out.final_state.size(); ++i) {
-      const auto& p = out.final_state[i];
-      f << i << ',' << p.position.x << ',' << p.position.y << ',' << p.position.z << ','
-        << p.velocity.x << ',' << p.velocity.y << ',' << p.velocity.z << ',' << p.angular_velocity.x
-        << ',' << p.angular_velocity.y << ',' << p.angular_velocity.z << '\n';
-    }
-    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
+  if (Status st = engine::WriteParticlesCsv(args.out_dir + "/particles.csv", out.final_state);
+      !st.ok()) {
+    return st;
   }
   // drum.v1.RunSummary (proto/summary_conversion.h), plus the run's own fields
   // (Run.state, failure_reason and the resolved scene in the service).
@@ -104,6 +99,9 @@ int RunLocal(const RunArgs& args) {
   engine::RunOptions opts;
   opts.bed_cache_dir = args.no_cache ? "" : args.bed_cache;
   opts.snapshot_dir = args.out_dir + "/snapshots";
+  opts.snapshot_format =
+      args.snapshot_format == "binary" ? engine::VtkFormat::kBinary : engine::VtkFormat::kAscii;
+  opts.snapshot_drum = !args.no_snapshot_drum;
   opts.progress_interval = tty ? 0.25 : 2.0;
   opts.checkpoint_path = args.checkpoint;
   opts.checkpoint_interval = args.checkpoint_interval;
@@ -401,6 +399,12 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--out", args->out_dir,
                   "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
+  run->add_option("--snapshot-format", args->snapshot_format,
+                  "ParaView snapshots (output.snapshot_interval > 0): ascii (default) or binary "
+                  "(VTK appended raw data: smaller, faster to load)")
+      ->check(CLI::IsMember({"ascii", "binary"}));
+  run->add_flag("--no-snapshot-drum", args->no_snapshot_drum,
+                "Snapshots without the drum part (cylinder and caps at each snapshot's phase)");
   run->add_flag("--no-bed-cache", args->no_cache, "Neither read nor write the settled-bed cache");
   run->add_option(
       "--checkpoint", args->checkpoint,

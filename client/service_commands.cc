@@ -12,6 +12,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -302,6 +304,57 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
   return ExitCodeForRun(run.state());
 }
 
+// `export --particles FILE --snapshots DIR`: the run's files from the daemon
+// (ListRunFiles, ReadRunFile). A file is written to FILE.part first and renamed
+// when complete, so an interrupted export leaves no truncated file behind.
+Status ExportRunFiles(DrumClient& client, const std::string& id, const std::string& particles,
+                      const std::string& snapshots) {
+  StatusOr<drum::v1::ListRunFilesResponse> files = client.ListRunFiles(id);
+  if (!files.ok()) return files.status();
+  auto download = [&](const std::string& name, const std::string& path) -> Status {
+    const std::string part = path + ".part";
+    std::ofstream out(part, std::ios::binary);
+    if (!out) return Status::Unavailable("cannot write " + part);
+    StatusOr<int64_t> bytes = client.DownloadRunFile(id, name, out);
+    out.close();
+    if (!bytes.ok() || !out) {
+      std::remove(part.c_str());
+      return bytes.ok() ? Status::Unavailable("cannot write " + path) : bytes.status();
+    }
+    if (std::rename(part.c_str(), path.c_str()) != 0) {
+      return Status::Unavailable("cannot rename " + part + " to " + path);
+    }
+    std::fprintf(stderr, "%s: %lld bytes\n", path.c_str(), static_cast<long long>(*bytes));
+    return Status::Ok();
+  };
+  if (!particles.empty()) {
+    bool listed = false;
+    for (const auto& f : files->files()) listed = listed || f.name() == "particles.csv";
+    if (!listed) {
+      return Status::NotFound("run " + id +
+                              " has no particles.csv on the daemon (only runs that SUCCEEDED "
+                              "have one, and only those run by a daemon of this version)");
+    }
+    DRUM_RETURN_IF_ERROR(download("particles.csv", particles));
+  }
+  if (!snapshots.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(snapshots, ec);
+    if (ec) return Status::Unavailable("--snapshots " + snapshots + ": " + ec.message());
+    int copied = 0;
+    for (const auto& f : files->files()) {
+      if (f.name() == "particles.csv") continue;
+      DRUM_RETURN_IF_ERROR(download(f.name(), snapshots + "/" + f.name()));
+      ++copied;
+    }
+    if (copied == 0) {
+      return Status::NotFound("run " + id +
+                              " has no snapshots (its scene has output.snapshot_interval = 0)");
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
@@ -544,15 +597,32 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
   }
   // export
   {
-    auto* sub = app.add_subcommand("export", "print a run's stored samples as CSV");
+    auto* sub =
+        app.add_subcommand("export",
+                           "print a run's stored samples as CSV, or fetch its final particle state "
+                           "(--particles) and ParaView snapshots (--snapshots) from the daemon");
     auto common = std::make_shared<Common>();
     auto id = std::make_shared<std::string>();
+    auto particles = std::make_shared<std::string>();
+    auto snapshots = std::make_shared<std::string>();
     AddCommon(sub, common);
     sub->add_option("id", *id, "run id")->required();
-    sub->callback([common, id, exit_code] {
+    sub->add_option(
+        "--particles", *particles,
+        "write the run's final particle state (particles.csv: id,x,y,z,vx,vy,vz,wx,wy,"
+        "wz in m, m/s, rad/s; runs that SUCCEEDED) to FILE instead of printing samples");
+    sub->add_option("--snapshots", *snapshots,
+                    "copy the run's ParaView series (snapshots.pvd, snapshot_*.vtp, drum_*.vtp) "
+                    "into DIR (created) instead of printing samples");
+    sub->callback([common, id, particles, snapshots, exit_code] {
       DrumClient client(common->ClientOptions());
-      StatusOr<drum::v1::Run> run = WriteStoredSamplesCsv(client, *id, stdout);
-      *exit_code = run.ok() ? kExitOk : Fail(run.status());
+      if (particles->empty() && snapshots->empty()) {
+        StatusOr<drum::v1::Run> run = WriteStoredSamplesCsv(client, *id, stdout);
+        *exit_code = run.ok() ? kExitOk : Fail(run.status());
+        return;
+      }
+      Status st = ExportRunFiles(client, *id, *particles, *snapshots);
+      *exit_code = st.ok() ? kExitOk : Fail(st);
     });
   }
 }

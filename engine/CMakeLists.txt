@@ -15,6 +15,7 @@ add_library(drum_engine STATIC
   run_driver.cc
   vibration_probe.cc
   vtk_writer.cc
+  particle_csv.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analysis

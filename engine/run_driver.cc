@@ -363,7 +363,10 @@ class SceneRun {
 
   void OpenSnapshots() {
     if (snapshot_steps_ == 0 || options_.snapshot_dir.empty()) return;
-    vtk_ = std::make_unique<VtkSeriesWriter>(options_.snapshot_dir);
+    VtkSeriesWriter::Options vtk_options;
+    vtk_options.format = options_.snapshot_format;
+    if (options_.snapshot_drum) vtk_options.drum = DrumWalls::FromScene(scene_);
+    vtk_ = std::make_unique<VtkSeriesWriter>(options_.snapshot_dir, vtk_options);
     if (resume_) {
       vtk_->Resume(resume_->snapshots);
     } else {

@@ -22,6 +22,7 @@
 #include "engine/status.h"
 #include "engine/step_profile.h"
 #include "engine/vec3.h"
+#include "engine/vtk_writer.h"
 
 namespace drum::engine {
 
@@ -36,8 +37,12 @@ struct Progress {
 };
 
 struct RunOptions {
-  std::string bed_cache_dir;       // where settled beds are kept; empty: no cache
-  std::string snapshot_dir;        // ParaView .vtp/.pvd output; empty: none
+  std::string bed_cache_dir;  // where settled beds are kept; empty: no cache
+  std::string snapshot_dir;   // ParaView .vtp/.pvd output; empty: none
+  // The snapshots' encoding, and whether a drum part (cylinder and caps at each
+  // snapshot's phase) goes beside the grains (engine/vtk_writer.h).
+  VtkFormat snapshot_format = VtkFormat::kAscii;
+  bool snapshot_drum = true;
   double progress_interval = 0.5;  // wall seconds between on_progress calls
   bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the

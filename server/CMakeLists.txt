@@ -20,7 +20,9 @@ add_library(drum_server STATIC
   sweep_watch.cc
   watch_reactor.cc
   request_status_interceptor.cc
+  request_log_interceptor.cc
   run_attempt.cc
+  run_files.cc
   worker_main.cc
   worker_pool.cc
   worker_process.cc

@@ -51,6 +51,8 @@ enum class Permission { kRead, kSubmit, kCancel };
 struct Caller {
   std::string name;
   Role role = Role::kAdmin;
+  std::string request_id =
+      "";  // the call's x-request-id (server/request_log_interceptor.h), for logs
 };
 
 // The SHA-256 of `data` as 64 lower-case hex digits (OpenSSL).

@@ -177,7 +177,8 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
 int RunDaemon(const DaemonConfig& config) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("drumsimd"));
   spdlog::set_level(spdlog::level::from_str(config.log_level));
-  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  // UTC with the zone, ISO 8601: 2026-12-18T13:05:09.123Z info ...
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%eZ %^%l%$ %v", spdlog::pattern_time_type::utc);
   // Everything the daemon creates (store, WAL, checkpoints, beds, snapshots,
   // the socket) is its user's only unless made otherwise explicitly.
   ::umask(077);
@@ -210,7 +211,8 @@ int RunDaemon(const DaemonConfig& config) {
   SimulationService::Options service_options;
   service_options.queue_limit = config.queue_limit;
   service_options.stream_quota = &stream_quota;
-  service_options.cost_limits = config.limits.cost;  // engine::CheckSceneCost per request
+  service_options.cost_limits = config.limits.cost;   // engine::CheckSceneCost per request
+  service_options.run_files_root = config.snapshots;  // as the executors write them
   SimulationService service(service_options);
   service.SetAuthorizer(auth.get());
   health_service.SetAuthorizer(auth.get());
@@ -450,8 +452,9 @@ int DaemonMain(int argc, char** argv) {
     std::fputs(args.message.c_str(), args.exit_code == 0 ? stdout : stderr);
     return args.exit_code;
   }
+  if (!args.warning.empty()) std::fprintf(stderr, "drumsimd: warning: %s\n", args.warning.c_str());
   if (args.print_config) {
-    std::printf("%s\n", ConfigToJson(args.config).dump(2).c_str());
+    std::fputs(args.config_toml.c_str(), stdout);
     return 0;
   }
   return RunDaemon(args.config);

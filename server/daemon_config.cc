@@ -4,6 +4,8 @@
 #include <netinet/in.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cctype>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -11,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "base/nearest_name.h"
 #include "engine/run_driver.h"
 
 namespace drum::server {
@@ -320,13 +323,83 @@ Status ValidateConfig(const DaemonConfig& c) {
                                  "\" is not one of trace, debug, info, warn, error, critical, off");
 }
 
+namespace {
+
+// The FILE of the last `--config FILE` / `--config=FILE` in args ("" if none).
+std::string ConfigFileArgument(const std::vector<std::string>& args) {
+  std::string file;
+  for (size_t k = 1; k < args.size(); ++k) {
+    if (args[k] == "--config" && k + 1 < args.size()) {
+      file = args[++k];
+    } else if (args[k].rfind("--config=", 0) == 0) {
+      file = args[k].substr(9);
+    }
+  }
+  return file;
+}
+
+// True when the file's first non-blank character is '{' (a JSON config).
+bool FileLooksLikeJson(const std::string& path) {
+  std::ifstream in(path);
+  char c = 0;
+  while (in.get(c)) {
+    if (!std::isspace(static_cast<unsigned char>(c))) return c == '{';
+  }
+  return false;
+}
+
+// A JSON scalar as TOML: numbers and booleans read the same, and JSON's string
+// escapes are TOML's basic-string escapes.
+std::string TomlValue(const nlohmann::json& v) { return v.dump(); }
+
+// The effective config as a TOML file CLI11 reads back: one `key = value` per
+// option of `app` (key: the flag name without '--'), its description above it.
+std::string ConfigToToml(const CLI::App& app, const DaemonConfig& c) {
+  const nlohmann::json j = ConfigToJson(c);
+  std::ostringstream os;
+  os << "# drumsimd config (TOML). Keys are drumsimd's flag names without the leading\n"
+        "# dashes; a flag given on the command line wins over its key here.\n"
+        "# Written by `drumsimd --print-config` (build "
+     << engine::BuildVersion() << ").\n";
+  for (const CLI::Option* opt : app.get_options()) {
+    if (opt->get_lnames().empty()) continue;
+    const std::string name = opt->get_lnames().front();
+    if (name == "help" || name == "version" || name == "config" || name == "print-config") {
+      continue;
+    }
+    std::string key = name;
+    std::replace(key.begin(), key.end(), '-', '_');
+    nlohmann::json value;
+    if (name == "no-reuse-results") {
+      value = !j.at("reuse_results").get<bool>();
+    } else if (j.contains(key)) {
+      value = j.at(key);
+    } else {
+      continue;  // not a setting (none today)
+    }
+    os << "\n# " << opt->get_description() << "\n" << name << " = " << TomlValue(value) << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace
+
 DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   DaemonArgs out;
   CLI::App app{"drumsimd: the drumsim simulation service (docs/service.md)", "drumsimd"};
   app.set_version_flag("--version", std::string("drumsimd ") + engine::BuildVersion());
   DaemonConfig flags;
-  std::string config_file;
-  app.add_option("--config", config_file, "JSON config file (flags given here win over it)");
+  // --config FILE: TOML, which CLI11 reads into the flags below (flags on the
+  // command line win); a JSON file is read by ApplyConfigJson instead.
+  std::string config_file = ConfigFileArgument(args);
+  const bool json_config = !config_file.empty() && FileLooksLikeJson(config_file);
+  if (json_config) {
+    app.add_option("--config", config_file, "config file (TOML; JSON deprecated)");
+  } else {
+    app.set_config("--config", "",
+                   "TOML config file: keys are the flag names without '--' (drumsimd "
+                   "--print-config writes one); flags given here win over it");
+  }
   auto* listen =
       app.add_option("--listen", flags.listen, "address to listen on (default 127.0.0.1:50051)");
   auto* store = app.add_option(
@@ -419,10 +492,16 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
                      "1e7 per second, at least 5)");
   auto* slurm_poll = app.add_option("--slurm-poll-interval", flags.slurm_poll_interval,
                                     "seconds between squeue calls (default 5)");
-  app.add_flag("--print-config", out.print_config, "print the effective config as JSON and exit");
+  app.add_flag("--print-config", out.print_config,
+               "print the effective config as a TOML config file (every key, with its "
+               "description) and exit");
   LimitFlags limit_flags;  // --max-* (server/daemon_limits.h)
   limit_flags.Add(&app);
 
+  // Unknown TOML keys and flags are collected (not ignored, not CLI11's bare
+  // "not expected") and refused below with the nearest known name.
+  app.allow_config_extras(CLI::config_extras_mode::capture);
+  app.allow_extras();
   std::vector<const char*> argv;
   for (const auto& a : args) argv.push_back(a.c_str());
   try {
@@ -442,7 +521,32 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
     out.message = "drumsimd: " + s.message() + "\n";
     return out;
   };
-  if (!config_file.empty()) {
+  if (const std::vector<std::string> extras = app.remaining(); !extras.empty()) {
+    std::vector<std::string> keys;
+    for (const CLI::Option* opt : app.get_options()) {
+      if (!opt->get_lnames().empty()) keys.push_back(opt->get_lnames().front());
+    }
+    const std::string& extra = extras.front();
+    if (extra.rfind("--", 0) == 0) {  // from the command line
+      std::vector<std::string> flags;
+      for (const std::string& k : keys) flags.push_back("--" + k);
+      const std::string flag = extra.substr(0, extra.find('='));
+      return fail(Status::InvalidArgument("unknown flag " + flag + DidYouMean(flag, flags) +
+                                          " (drumsimd --help lists them)"));
+    }
+    if (extra.rfind("-", 0) == 0 || config_file.empty()) {
+      return fail(Status::InvalidArgument("unexpected argument \"" + extra +
+                                          "\" (drumsimd --help lists the flags)"));
+    }
+    return fail(Status::InvalidArgument("--config " + config_file + ": unknown key \"" + extra +
+                                        "\"" + DidYouMean(extra, keys) +
+                                        "; the keys are drumsimd's flag names without '--'"));
+  }
+  if (json_config) {
+    out.warning = "--config " + config_file +
+                  ": JSON config files are deprecated and will not be read by the next "
+                  "release; `drumsimd --config " +
+                  config_file + " --print-config` prints it as TOML";
     std::ifstream in(config_file);
     if (!in)
       return fail(Status::InvalidArgument("--config " + config_file + ": cannot read the file"));
@@ -492,6 +596,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (!s.ok()) return fail(s);
   ResolveDefaults(&config);
   out.config = config;
+  if (out.print_config) out.config_toml = ConfigToToml(app, config);
   return out;
 }
 

@@ -1,7 +1,13 @@
-// DaemonConfig: drumsimd's settings, from a JSON config file (--config) and
-// command-line flags; flags win over the file, the file over the defaults.
+// DaemonConfig: drumsimd's settings, from a TOML config file (--config, read by
+// CLI11: keys are the flag names without the leading dashes, e.g.
+// `queue-limit = 1000`, `no-reuse-results = false`) and command-line flags;
+// flags win over the file, the file over the defaults. `drumsimd --print-config`
+// prints the effective config as such a file, every key with its description
+// as a comment (deploy/drumsimd.example.toml).
 //
-// JSON keys (all optional) = flag names with '_' for '-':
+// Deprecated, read for one more release with a warning: a JSON config file
+// (first character '{'), keys = flag names with '_' for '-' (and reuse_results
+// for --no-reuse-results, inverted):
 //   {"listen": "127.0.0.1:50051", "store": "/var/lib/drumsim/drumsim.db",
 //    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
 //    "snapshots": "/var/lib/drumsim/snapshots",
@@ -103,6 +109,8 @@ Status ValidateConfig(const DaemonConfig& config);
 struct DaemonArgs {
   DaemonConfig config;        // resolved (defaults filled) when status is OK
   bool print_config = false;  // --print-config
+  std::string config_toml;    // with print_config: the effective config as TOML
+  std::string warning;        // to log at start-up (a deprecated JSON config)
   bool exit_now = false;      // --help (or a parse error): exit with exit_code
   int exit_code = 0;
   std::string message;  // text to print when exit_now (help or error)

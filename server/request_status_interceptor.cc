@@ -6,6 +6,8 @@
 #include <string>
 #include <utility>
 
+#include "server/request_log_interceptor.h"
+
 namespace drum::server {
 
 namespace {
@@ -66,6 +68,9 @@ grpc::experimental::Interceptor* RequestStatusInterceptorFactory::CreateServerIn
 std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
 RequestInterceptors(std::vector<std::string> services) {
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> out;
+  // The request log (server/request_log_interceptor.h): its
+  // POST_RECV_INITIAL_METADATA hook sets the request id before the handler runs.
+  out.push_back(std::make_unique<RequestLogInterceptorFactory>());
   out.push_back(std::make_unique<RequestStatusInterceptorFactory>(std::move(services)));
   return out;
 }

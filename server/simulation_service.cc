@@ -5,7 +5,9 @@
 #include <utility>
 
 #include "server/grpc_status.h"
+#include "server/request_log_interceptor.h"
 #include "server/run_conversion.h"
+#include "server/run_files.h"
 #include "server/scene_conversion.h"
 #include "server/sweep_conversion.h"
 #include "server/sweep_spec.h"
@@ -24,6 +26,11 @@ class FinishedWriter final : public grpc::ServerWriteReactor<Response> {
   explicit FinishedWriter(const grpc::Status& status) { this->Finish(status); }
   void OnDone() override { delete this; }
 };
+
+// " req=ID" for a log line of the caller's call ("" without one).
+std::string RequestTag(const Caller* caller) {
+  return caller != nullptr && !caller->request_id.empty() ? " req=" + caller->request_id : "";
+}
 
 grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, const Status& status) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
@@ -116,7 +123,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
                            request.view() != drum::v1::RUN_VIEW_BASIC);
     return Status::Ok();
   }
-  spdlog::info("run {} QUEUED{}", record->id,
+  spdlog::info("run {} QUEUED{}{}", record->id, RequestTag(caller),
                request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
   pool_->Notify();
   *response = RunToProto(*record, 0, request.view() != drum::v1::RUN_VIEW_BASIC);
@@ -132,6 +139,52 @@ Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
   *response = RunToProto(*record, store_->SampleCount(record->id),
                          request.view() != drum::v1::RUN_VIEW_BASIC);
   return Status::Ok();
+}
+
+StatusOr<std::string> SimulationService::RunFolder(const std::string& run_id) {
+  DRUM_RETURN_IF_ERROR(CheckAttached());
+  DRUM_RETURN_IF_ERROR(CheckRunId(run_id));
+  StatusOr<storage::RunRecord> record = store_->GetRun(run_id);
+  if (!record.ok()) return record.status();
+  if (options_.run_files_root.empty()) return std::string();
+  return options_.run_files_root + "/" + record->id;
+}
+
+grpc::ServerUnaryReactor* SimulationService::ListRunFiles(
+    grpc::CallbackServerContext* context, const drum::v1::ListRunFilesRequest* request,
+    drum::v1::ListRunFilesResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRunFiles");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  StatusOr<std::string> dir = RunFolder(request->run_id());
+  if (!dir.ok()) return FinishUnary(context, dir.status());
+  if (dir->empty()) return FinishUnary(context, Status::Ok());
+  StatusOr<std::vector<RunFileInfo>> files = server::ListRunFiles(*dir);
+  if (!files.ok()) return FinishUnary(context, files.status());
+  for (const RunFileInfo& f : *files) {
+    drum::v1::RunFile* out = response->add_files();
+    out->set_name(f.name);
+    out->set_size(f.size);
+  }
+  return FinishUnary(context, Status::Ok());
+}
+
+grpc::ServerUnaryReactor* SimulationService::ReadRunFile(
+    grpc::CallbackServerContext* context, const drum::v1::ReadRunFileRequest* request,
+    drum::v1::ReadRunFileResponse* response) {
+  StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ReadRunFile");
+  if (!caller.ok()) return FinishUnary(context, caller.status());
+  StatusOr<std::string> dir = RunFolder(request->run_id());
+  if (!dir.ok()) return FinishUnary(context, dir.status());
+  if (dir->empty()) {
+    return FinishUnary(context, Status::NotFound("this daemon serves no run files"));
+  }
+  StatusOr<RunFileChunk> chunk =
+      server::ReadRunFile(*dir, request->name(), request->offset(), request->max_bytes());
+  if (!chunk.ok()) return FinishUnary(context, chunk.status());
+  response->set_data(std::move(chunk->data));
+  response->set_size(chunk->size);
+  response->set_eof(chunk->eof);
+  return FinishUnary(context, Status::Ok());
 }
 
 Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
@@ -183,9 +236,9 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
   if (record->state == storage::RunState::kRunning) {
     // If the worker has not registered the run yet, it sees the store's flag.
     pool_->Cancel(id);
-    spdlog::info("run {} cancel requested (running)", id);
+    spdlog::info("run {} cancel requested (running){}", id, RequestTag(caller));
   } else if (record->state == storage::RunState::kCancelled) {
-    spdlog::info("run {} CANCELLED (was queued)", id);
+    spdlog::info("run {} CANCELLED (was queued){}", id, RequestTag(caller));
     // A run pending in Slurm is QUEUED in the store: its job is cancelled too.
     if (!record->slurm_job_id.empty()) pool_->Cancel(id);
     hub_->Poke(id);
@@ -202,6 +255,7 @@ grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerConte
                                                        drum::v1::Run* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
+  caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCreateRun(*request, response, &*caller));
 }
 
@@ -226,6 +280,7 @@ grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerConte
                                                        drum::v1::Run* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
+  caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
@@ -312,8 +367,9 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
                           caller != nullptr ? caller->name : "");
   if (!record.ok()) return record.status();
   if (!created) return existing_sweep(*record);
-  spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}", record->id,
+  spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}{}", record->id,
                spec->forcings.size(), spec->omega_rpm.size(), point_scenes.size(),
+               RequestTag(caller),
                request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
   pool_->Notify();
   StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, record->id);
@@ -389,6 +445,7 @@ grpc::ServerUnaryReactor* SimulationService::CancelSweep(
     drum::v1::Sweep* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
+  caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCancelSweep(*request, response, &*caller));
 }
 
@@ -397,6 +454,7 @@ grpc::ServerUnaryReactor* SimulationService::CreateSweep(
     drum::v1::Sweep* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
+  caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCreateSweep(*request, response, &*caller));
 }
 

@@ -47,6 +47,9 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
     // Cost bounds of one run (engine/cost_limits.h): CreateRun and every point of
     // CreateSweep are refused (RESOURCE_EXHAUSTED) before anything is stored.
     engine::CostLimits cost_limits;
+    // The runs' folders (<run_files_root>/<run id>/: particles.csv, snapshots),
+    // served by ListRunFiles / ReadRunFile; "" = none served.
+    std::string run_files_root;
   };
 
   explicit SimulationService(Options options) : options_(options) {}
@@ -69,6 +72,12 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   grpc::ServerUnaryReactor* GetRun(grpc::CallbackServerContext* context,
                                    const drum::v1::GetRunRequest* request,
                                    drum::v1::Run* response) override;
+  grpc::ServerUnaryReactor* ListRunFiles(grpc::CallbackServerContext* context,
+                                         const drum::v1::ListRunFilesRequest* request,
+                                         drum::v1::ListRunFilesResponse* response) override;
+  grpc::ServerUnaryReactor* ReadRunFile(grpc::CallbackServerContext* context,
+                                        const drum::v1::ReadRunFileRequest* request,
+                                        drum::v1::ReadRunFileResponse* response) override;
   grpc::ServerUnaryReactor* ListRuns(grpc::CallbackServerContext* context,
                                      const drum::v1::ListRunsRequest* request,
                                      drum::v1::ListRunsResponse* response) override;
@@ -98,6 +107,8 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response,
                      const Caller* caller = nullptr);
   Status DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response);
+  // The folder of an existing run (NOT_FOUND for an unknown one).
+  StatusOr<std::string> RunFolder(const std::string& run_id);
   Status DoListRuns(const drum::v1::ListRunsRequest& request, drum::v1::ListRunsResponse* response);
   Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response,
                      const Caller* caller = nullptr);

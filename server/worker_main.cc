@@ -21,6 +21,7 @@
 
 #include "base/mutex.h"
 #include "drum/v1/worker_service.grpc.pb.h"
+#include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "proto/summary_conversion.h"
@@ -414,6 +415,13 @@ int RunWorker(const WorkerArgs& args) {
     result.set_status_message(outcome.status.message());
     if (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged) {
       result.set_summary_json(SummaryToJsonText(SummaryToProto(*scene, outcome.summary)));
+    }
+    if (outcome.status.ok() && !assignment.particles_path().empty()) {
+      // The daemon serves it (ReadRunFile); a failure to write it is not the run's.
+      if (Status st = engine::WriteParticlesCsv(assignment.particles_path(), outcome.final_state);
+          !st.ok()) {
+        std::fprintf(stderr, "%s: %s\n", tag.c_str(), st.message().c_str());
+      }
     }
     result.set_checkpointed_at_stop(outcome.summary.checkpointed_at_stop);
     result.set_resumed_from_step(outcome.summary.resumed_from_step);

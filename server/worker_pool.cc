@@ -17,6 +17,7 @@
 
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
+#include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "proto/summary_conversion.h"
@@ -211,15 +212,16 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   attempt_options.batch_samples = options_.batch_samples;
   attempt_options.batch_seconds = options_.batch_seconds;
   RunAttempt attempt(store_, hub_, run, attempt_options);
+  // The run's folder (served by ReadRunFile): particles.csv at the end, and the
+  // snapshots when the scene asks for them.
+  const std::string run_dir =
+      options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id;
   const std::string snapshot_dir =
-      scene.ok() && scene->snapshot_interval > 0 && !options_.snapshot_root.empty()
-          ? options_.snapshot_root + "/" + id
-          : std::string();
+      scene.ok() && scene->snapshot_interval > 0 ? run_dir : std::string();
   AttemptOutcome outcome;
   if (!scene.ok()) {
     outcome.status = scene.status();
-  } else if (Status made = snapshot_dir.empty() ? Status::Ok() : MakeRunDirectory(snapshot_dir);
-             !made.ok()) {
+  } else if (Status made = run_dir.empty() ? Status::Ok() : MakeRunDirectory(run_dir); !made.ok()) {
     outcome.status = made;
   } else if (options_.worker_command.empty()) {
     outcome = RunInThread(*scene, snapshot_dir, &attempt, active);
@@ -278,6 +280,12 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   if (run.status.ok() || run.status.code() == StatusCode::kDiverged) {
     outcome.summary_json = SummaryToJsonText(SummaryToProto(scene, run.summary));
   }
+  if (run.status.ok() && !options_.snapshot_root.empty()) {  // as the worker process does
+    const std::string path = options_.snapshot_root + "/" + attempt->run().id + "/particles.csv";
+    if (Status st = engine::WriteParticlesCsv(path, run.final_state); !st.ok()) {
+      spdlog::warn("run {}: {}", attempt->run().id, st.message());
+    }
+  }
   outcome.checkpointed_at_stop = run.summary.checkpointed_at_stop;
   outcome.resumed_from_step = run.summary.resumed_from_step;
   return outcome;
@@ -288,8 +296,10 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
                                         const std::shared_ptr<ActiveRun>& active) {
   const std::string& id = attempt->run().id;
   const drum::v1::WorkAssignment assignment = MakeWorkAssignment(
-      attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir, CheckpointPath(id),
-      options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
+      attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir,
+      options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id + "/particles.csv",
+      CheckpointPath(id), options_.checkpoint_interval, options_.progress_interval,
+      options_.cost_limits);
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);

@@ -29,6 +29,7 @@ std::string NewWorkerSecret() {
 drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
                                             const std::string& bed_cache_dir,
                                             const std::string& snapshot_dir,
+                                            const std::string& particles_path,
                                             const std::string& checkpoint_path,
                                             double checkpoint_interval, double progress_interval,
                                             const std::optional<engine::CostLimits>& cost_limits) {
@@ -36,6 +37,7 @@ drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
   a.set_scene_json(scene_json);
   a.set_bed_cache_dir(bed_cache_dir);
   a.set_snapshot_dir(snapshot_dir);
+  a.set_particles_path(particles_path);
   a.set_checkpoint_path(checkpoint_path);
   a.set_checkpoint_interval(checkpoint_interval);
   a.set_progress_interval(progress_interval);

@@ -38,6 +38,7 @@ std::string NewWorkerSecret();
 drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
                                             const std::string& bed_cache_dir,
                                             const std::string& snapshot_dir,
+                                            const std::string& particles_path,
                                             const std::string& checkpoint_path,
                                             double checkpoint_interval, double progress_interval,
                                             const std::optional<engine::CostLimits>& cost_limits);

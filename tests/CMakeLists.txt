@@ -6,3 +6,9 @@ foreach(suite engine analysis storage server client)
     add_subdirectory(${suite})
   endif()
 endforeach()
+
+# `cmake --install` into a scratch prefix: both binaries run (--version), and the
+# docs the systemd unit names, the unit and the example config are in place.
+add_test(NAME InstallLayout.BinariesDocsUnitAndExampleConfig
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/install_layout_test.sh ${CMAKE_BINARY_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/install-prefix)

@@ -12,6 +12,7 @@ add_executable(engine_tests
   scene_limits_test.cc
   vibration_probe_test.cc
   options_test.cc
+  vtk_writer_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 # drum_summary_conversion: two tests read the summary in its stored JSON form.

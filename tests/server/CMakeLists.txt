@@ -16,12 +16,14 @@ add_executable(server_tests
   stream_limits_test.cc
   sweep_integration_test.cc
   limits_integration_test.cc
+  nearest_name_test.cc
   test_util.cc
   worker_isolation_test.cc
 )
 target_include_directories(server_tests PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(server_tests PRIVATE drum_server drum_client GTest::gtest_main Threads::Threads)
 target_compile_definitions(server_tests PRIVATE
+  DRUM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   DRUMSIMD_PATH="$<TARGET_FILE:drumsimd>"
   DRUMSIM_PATH="$<TARGET_FILE:drumsim>")
 add_dependencies(server_tests drumsimd drumsim)

@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <sstream>
 
 #include "tests/server/test_util.h"
 
@@ -50,6 +51,106 @@ TEST(DaemonConfigTest, FlagsWinOverTheConfigFile) {
   DaemonConfig round;
   ASSERT_TRUE(ApplyConfigJson(ConfigToJson(args.config), &round).ok());
   EXPECT_EQ(ConfigToJson(round), ConfigToJson(args.config));
+}
+
+TEST(DaemonConfigTest, TomlConfigIsReadAndFlagsWin) {
+  server_test::TempDir dir;
+  std::ofstream(dir.File("c.toml")) << "# a comment\n"
+                                       "listen = \"0.0.0.0:6000\"\n"
+                                       "workers = 3\n"
+                                       "queue-limit = 5 # trailing comment\n"
+                                       "reflection = true\n"
+                                       "no-reuse-results = true\n"
+                                       "max-samples = 77\n"
+                                       "insecure = true\n";
+  DaemonArgs args = ParseDaemonArgs({"drumsimd", "--config", dir.File("c.toml"), "--workers", "7"});
+  ASSERT_FALSE(args.exit_now) << args.message;
+  EXPECT_TRUE(args.warning.empty()) << args.warning;
+  EXPECT_EQ(args.config.listen, "0.0.0.0:6000");
+  EXPECT_EQ(args.config.workers, 7);
+  EXPECT_EQ(args.config.queue_limit, 5);
+  EXPECT_TRUE(args.config.reflection);
+  EXPECT_FALSE(args.config.reuse_results);
+  EXPECT_EQ(args.config.limits.cost.max_samples, 77);
+}
+
+// --print-config writes every setting as TOML that reads back as the same config.
+TEST(DaemonConfigTest, PrintedTomlReadsBackAsTheSameConfig) {
+  server_test::TempDir dir;
+  DaemonArgs args = ParseDaemonArgs({"drumsimd", "--store", "/data/a.db", "--queue-limit", "12",
+                                     "--no-reuse-results", "--slurm-extra-args",
+                                     "--qos=high --nice=5", "--print-config"});
+  ASSERT_FALSE(args.exit_now) << args.message;
+  ASSERT_TRUE(args.print_config);
+  EXPECT_NE(args.config_toml.find("\nqueue-limit = 12\n"), std::string::npos) << args.config_toml;
+  EXPECT_NE(args.config_toml.find("\nno-reuse-results = true\n"), std::string::npos);
+  EXPECT_NE(args.config_toml.find("\n# queued runs at most"), std::string::npos)
+      << "each key carries its description";
+  std::ofstream(dir.File("p.toml")) << args.config_toml;
+  DaemonArgs round = ParseDaemonArgs({"drumsimd", "--config", dir.File("p.toml")});
+  ASSERT_FALSE(round.exit_now) << round.message;
+  EXPECT_EQ(ConfigToJson(round.config), ConfigToJson(args.config));
+}
+
+TEST(DaemonConfigTest, TomlErrorsNameTheKey) {
+  server_test::TempDir dir;
+  std::ofstream(dir.File("typo.toml")) << "wrokers = 2\n";
+  DaemonArgs typo = ParseDaemonArgs({"drumsimd", "--config", dir.File("typo.toml")});
+  EXPECT_TRUE(typo.exit_now);
+  EXPECT_EQ(typo.exit_code, 2);
+  EXPECT_NE(typo.message.find("unknown key \"wrokers\" (did you mean \"workers\"?)"),
+            std::string::npos)
+      << typo.message;
+  std::ofstream(dir.File("range.toml")) << "workers = -4\n";
+  DaemonArgs range = ParseDaemonArgs({"drumsimd", "--config", dir.File("range.toml")});
+  EXPECT_TRUE(range.exit_now);
+  EXPECT_EQ(range.exit_code, 2);
+  EXPECT_NE(range.message.find("workers"), std::string::npos) << range.message;
+  DaemonArgs flag = ParseDaemonArgs({"drumsimd", "--queue-limt", "3"});
+  EXPECT_TRUE(flag.exit_now);
+  EXPECT_EQ(flag.exit_code, 2);
+  EXPECT_NE(flag.message.find("unknown flag --queue-limt (did you mean \"--queue-limit\"?)"),
+            std::string::npos)
+      << flag.message;
+  DaemonArgs missing = ParseDaemonArgs({"drumsimd", "--config", dir.File("none.toml")});
+  EXPECT_TRUE(missing.exit_now);
+  EXPECT_EQ(missing.exit_code, 2);
+}
+
+TEST(DaemonConfigTest, JsonConfigStillReadsWithADeprecationWarning) {
+  server_test::TempDir dir;
+  std::ofstream(dir.File("c.json")) << R"(  {"workers": 3, "queue_limit": 9})";
+  DaemonArgs args = ParseDaemonArgs({"drumsimd", "--config", dir.File("c.json")});
+  ASSERT_FALSE(args.exit_now) << args.message;
+  EXPECT_EQ(args.config.workers, 3);
+  EXPECT_EQ(args.config.queue_limit, 9);
+  EXPECT_NE(args.warning.find("deprecated"), std::string::npos) << args.warning;
+}
+
+// deploy/drumsimd.example.toml lists every key --print-config writes, and reads.
+TEST(DaemonConfigTest, ExampleConfigListsEveryKey) {
+  const std::string example = std::string(DRUM_SOURCE_DIR) + "/deploy/drumsimd.example.toml";
+  std::ifstream in(example);
+  ASSERT_TRUE(in) << example;
+  std::stringstream text;
+  text << in.rdbuf();
+  DaemonArgs printed = ParseDaemonArgs({"drumsimd", "--print-config"});
+  ASSERT_FALSE(printed.exit_now) << printed.message;
+  std::istringstream lines(printed.config_toml);
+  int keys = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    const std::string key = line.substr(0, line.find(" = "));
+    ++keys;
+    EXPECT_NE(text.str().find("\n" + key + " = "), std::string::npos) << key << " missing";
+  }
+  EXPECT_GT(keys, 30);
+  // It reads, and validates once its TLS and token files are taken away (they
+  // need not exist here; flags win over the file).
+  DaemonArgs parsed = ParseDaemonArgs({"drumsimd", "--config", example, "--listen", "127.0.0.1:0",
+                                       "--tls-cert", "", "--tls-key", "", "--tokens", ""});
+  EXPECT_FALSE(parsed.exit_now) << parsed.message;
+  EXPECT_EQ(parsed.config.store, "/var/lib/drumsim/drumsim.db");
 }
 
 TEST(DaemonConfigTest, BadInputExitsWithUsageCode) {

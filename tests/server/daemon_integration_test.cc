@@ -4,6 +4,7 @@
 // port with a real SQLite store in a temp dir, driven through drum_client.
 // Scenes are tiny (three particles), so each run takes at most a few seconds.
 #include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -26,6 +27,7 @@
 #include <vector>
 
 #include "client/drum_client.h"
+#include "drum/v1/drum_service.grpc.pb.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
@@ -176,12 +178,18 @@ TEST_F(DaemonTest, RunWithSnapshotIntervalWritesAParaViewSeries) {
   ASSERT_TRUE(std::filesystem::exists(dir / "snapshots.pvd")) << dir;
   int vtp = 0;
   for (const auto& e : std::filesystem::directory_iterator(dir))
-    vtp += e.path().extension() == ".vtp";
+    vtp += e.path().extension() == ".vtp" && e.path().filename().string().starts_with("snapshot_");
   EXPECT_EQ(vtp, 6) << "t = 0 and every 0.01 s of 0.05 s";
-  // A run without the key writes nothing.
+  EXPECT_TRUE(std::filesystem::exists(dir / "drum_000005.vtp")) << "the drum beside each snapshot";
+  // A run without the key writes no snapshots: its folder holds only particles.csv.
   RunMsg plain = Create(TinyScene(0.02, 0.01));
   WaitFor(plain.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_SUCCEEDED; });
-  EXPECT_FALSE(std::filesystem::exists(dir.parent_path() / plain.id()));
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir.parent_path() / plain.id())) {
+    EXPECT_EQ(e.path().filename(), "particles.csv");
+    ++files;
+  }
+  EXPECT_EQ(files, 1);
 }
 
 TEST_F(DaemonTest, WatcherThatReconnectsFromItsIndexMissesNothing) {
@@ -829,8 +837,8 @@ TEST_F(DaemonTest, ReflectionIsServedOnlyWithTheFlag) {
 }
 
 TEST_F(DaemonTest, PrintConfigShowsTheEffectiveConfig) {
-  std::ofstream(dir_.File("c.json")) << R"({"workers": 3, "queue_limit": 9})";
-  const std::string cmd = std::string(DRUMSIMD_PATH) + " --config " + dir_.File("c.json") +
+  std::ofstream(dir_.File("c.toml")) << "workers = 3\nqueue-limit = 9\n";
+  const std::string cmd = std::string(DRUMSIMD_PATH) + " --config " + dir_.File("c.toml") +
                           " --queue-limit 4 --print-config";
   FILE* p = popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);
@@ -838,11 +846,55 @@ TEST_F(DaemonTest, PrintConfigShowsTheEffectiveConfig) {
   char buf[512];
   while (fgets(buf, sizeof(buf), p) != nullptr) out += buf;
   EXPECT_EQ(pclose(p), 0);
-  nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
-  ASSERT_FALSE(j.is_discarded()) << out;
-  EXPECT_EQ(j["workers"], 3);
-  EXPECT_EQ(j["queue_limit"], 4);
-  EXPECT_EQ(j["listen"], "127.0.0.1:50051");
+  EXPECT_NE(out.find("\nworkers = 3\n"), std::string::npos) << out;
+  EXPECT_NE(out.find("\nqueue-limit = 4\n"), std::string::npos) << out;
+  EXPECT_NE(out.find("\nlisten = \"127.0.0.1:50051\"\n"), std::string::npos) << out;
+}
+
+// Logs: UTC timestamps with the zone, one request line per call with its
+// request id and peer (debug for reads, info for Create/Cancel), the client's
+// x-request-id kept and echoed, the daemon's own id otherwise.
+TEST_F(DaemonTest, LogsNameEachCallsRequestIdAndPeerInUtc) {
+  StartDaemon({"--workers", "1", "--log-level", "debug"});
+  auto channel = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
+  auto stub = drum::v1::DrumService::NewStub(channel);
+  grpc::ClientContext ctx;
+  ctx.AddMetadata("x-request-id", "lab-run-42");
+  drum::v1::ListRunsRequest request;
+  drum::v1::ListRunsResponse response;
+  ASSERT_TRUE(stub->ListRuns(&ctx, request, &response).ok());
+  auto echoed = ctx.GetServerInitialMetadata().find("x-request-id");
+  ASSERT_NE(echoed, ctx.GetServerInitialMetadata().end());
+  EXPECT_EQ(std::string(echoed->second.data(), echoed->second.size()), "lab-run-42");
+
+  grpc::ClientContext bad;
+  bad.AddMetadata("x-request-id", "has spaces in it");
+  drum::v1::GetRunRequest get;
+  get.set_run_id("run-000000000000");
+  drum::v1::Run run;
+  EXPECT_EQ(stub->GetRun(&bad, get, &run).error_code(), grpc::StatusCode::NOT_FOUND);
+  auto drawn = bad.GetServerInitialMetadata().find("x-request-id");
+  ASSERT_NE(drawn, bad.GetServerInitialMetadata().end());
+  const std::string drawn_id(drawn->second.data(), drawn->second.size());
+  EXPECT_EQ(drawn_id.rfind("d-", 0), 0u) << drawn_id;
+
+  RunMsg created = Create(TinyScene(0.02, 0.01));
+  std::string log;
+  for (int i = 0; i < 50; ++i) {  // the log is flushed line by line; give it a moment
+    log = daemon_->Log();
+    if (log.find("rpc CreateRun") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_NE(log.find("rpc ListRuns req=lab-run-42 peer=ipv4:127.0.0.1:"), std::string::npos) << log;
+  EXPECT_NE(log.find("rpc GetRun req=" + drawn_id + " peer="), std::string::npos) << log;
+  EXPECT_NE(log.find("-> NOT_FOUND: "), std::string::npos) << log;
+  const size_t queued = log.find("run " + created.id() + " QUEUED req=d-");
+  EXPECT_NE(queued, std::string::npos) << log;
+  // The line starts with an ISO 8601 UTC time: 2026-12-18T13:05:09.123Z
+  const size_t line = log.rfind('\n', queued) + 1;
+  ASSERT_GT(queued, line + 24);
+  EXPECT_EQ(log[line + 10], 'T') << log.substr(line, 40);
+  EXPECT_EQ(log[line + 23], 'Z') << log.substr(line, 40);
 }
 
 // The drumsim client commands against the daemon.
@@ -954,6 +1006,76 @@ TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {
     for (auto& [stage, ns] : (*j)["profile_ns_per_particle_step"].items()) ns = "timing";
   }
   EXPECT_EQ(local, daemon) << "local " << local.dump() << "\ndaemon " << daemon.dump();
+}
+
+// `drumsim export ID --particles FILE --snapshots DIR` fetches the run's files
+// over the API (ListRunFiles / ReadRunFile), byte for byte as the daemon wrote
+// them; names outside the run's folder and planted symlinks are not served.
+TEST_F(CliTest, ExportFetchesParticlesAndSnapshotsOverTheApi) {
+  StartDaemon();
+  nlohmann::json scene = TinyScene(0.05, 0.01);
+  scene["output"]["snapshot_interval"] = 0.01;
+  std::ofstream(dir_.File("snap.json")) << scene.dump();
+  std::string out;
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("snap.json") + " --wait", &out), 0) << out;
+  const std::string id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(Drumsim("export " + id + " --particles " + dir_.File("p.csv") + " --snapshots " +
+                        dir_.File("snaps"),
+                    &out),
+            0)
+      << out;
+  std::ifstream particles(dir_.File("p.csv"));
+  std::string header, row;
+  std::getline(particles, header);
+  EXPECT_EQ(header, "id,x,y,z,vx,vy,vz,wx,wy,wz");
+  int rows = 0;
+  while (std::getline(particles, row)) ++rows;
+  EXPECT_EQ(rows, 3);
+  const std::filesystem::path served =
+      std::filesystem::path(daemon_->store()).parent_path() / "snapshots" / id;
+  int copied = 0;
+  for (const auto& e : std::filesystem::directory_iterator(served)) {
+    if (e.path().filename() == "particles.csv") continue;
+    const std::filesystem::path local = dir_.File("snaps") / e.path().filename();
+    std::ifstream a(e.path(), std::ios::binary), b(local, std::ios::binary);
+    std::stringstream sa, sb;
+    sa << a.rdbuf();
+    sb << b.rdbuf();
+    EXPECT_EQ(sa.str(), sb.str()) << local;
+    ++copied;
+  }
+  EXPECT_EQ(copied, 13) << "snapshots.pvd and 6 grain + 6 drum files";
+
+  // Only the run's own regular files are served.
+  std::filesystem::create_symlink("/etc/passwd", served / "passwd");
+  auto channel = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
+  auto stub = drum::v1::DrumService::NewStub(channel);
+  for (const std::string name : {"passwd", "../drumsim.db", "/etc/passwd", ""}) {
+    grpc::ClientContext ctx;
+    drum::v1::ReadRunFileRequest request;
+    request.set_run_id(id);
+    request.set_name(name);
+    drum::v1::ReadRunFileResponse response;
+    EXPECT_EQ(stub->ReadRunFile(&ctx, request, &response).error_code(), grpc::StatusCode::NOT_FOUND)
+        << name;
+  }
+  grpc::ClientContext list_ctx;
+  drum::v1::ListRunFilesRequest list;
+  list.set_run_id(id);
+  drum::v1::ListRunFilesResponse files;
+  ASSERT_TRUE(stub->ListRunFiles(&list_ctx, list, &files).ok());
+  for (const auto& f : files.files()) EXPECT_NE(f.name(), "passwd");
+  // A page past the end is refused; an unknown run is NOT_FOUND (exit 5).
+  grpc::ClientContext past_ctx;
+  drum::v1::ReadRunFileRequest past;
+  past.set_run_id(id);
+  past.set_name("particles.csv");
+  past.set_offset(int64_t{1} << 40);
+  drum::v1::ReadRunFileResponse ignored;
+  EXPECT_EQ(stub->ReadRunFile(&past_ctx, past, &ignored).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(Drumsim("export run-000000000000 --particles " + dir_.File("x.csv"), &out), 5);
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("x.csv")));
 }
 
 TEST_F(CliTest, SubmitWatchGetListExportCancel) {
