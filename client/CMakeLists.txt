@@ -4,7 +4,8 @@
 #   service_commands.cc   (submit, watch, get, list, cancel, export, sweep) -- service owners
 # The gRPC client library drum_client is defined below by the service owners.
 add_executable(drumsim main.cc run_commands.cc scene_input.cc analysis_commands.cc fit_plots.cc gnuplot_plot.cc
-               sample_csv.cc service_commands.cc sweep_commands.cc token_commands.cc response_commands.cc)
+               sample_csv.cc service_commands.cc sweep_commands.cc token_commands.cc response_commands.cc
+               bench_price.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)

@@ -8,10 +8,11 @@
 
 namespace drum::client {
 
-void AddRunCommands(CLI::App& app, int* exit_code);       // run, scene, bench
-void AddAnalysisCommands(CLI::App& app, int* exit_code);  // model, fit, plot
-void AddServiceCommands(CLI::App& app, int* exit_code);   // submit, watch, get, ...
-void AddResponseCommands(CLI::App& app, int* exit_code);  // vibration-response
+void AddRunCommands(CLI::App& app, int* exit_code);          // run, scene, bench
+void AddAnalysisCommands(CLI::App& app, int* exit_code);     // model, fit, plot
+void AddServiceCommands(CLI::App& app, int* exit_code);      // submit, watch, get, ...
+void AddResponseCommands(CLI::App& app, int* exit_code);     // vibration-response
+void AddBenchPriceCommand(CLI::App* bench, int* exit_code);  // bench price (bench_price.cc)
 
 // `plot kt` on a samples CSV with the defaults (a summary.json beside it sets the
 // steady window and m g d): PREFIX.svg/.png/.gp/.csv. Returns the exit code.

@@ -474,6 +474,7 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   accuracy->add_option("--finest", acc_args->finest_ratio,
                        "t_c/dt of the reference run (default 200)");
   accuracy->callback([acc_args, exit_code] { *exit_code = RunAccuracy(*acc_args); });
+  AddBenchPriceCommand(bench, exit_code);
 
   CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
   scene->require_subcommand(1);
