@@ -43,6 +43,7 @@ struct RunArgs {
   bool dt_study = false;
   std::string checkpoint;                 // resume from / write checkpoints to this file
   double checkpoint_interval = 60;        // wall s between periodic checkpoints
+  int threads = 1;                        // threads sharing each step (same bits for any)
   std::string snapshot_format = "ascii";  // ParaView snapshots: ascii | binary
   bool no_snapshot_drum = false;          // no drum part beside the grains
   // drumsimd's defaults (engine/cost_limits.h); --max-* flags raise them.
@@ -102,6 +103,7 @@ int RunLocal(const RunArgs& args) {
   opts.snapshot_format =
       args.snapshot_format == "binary" ? engine::VtkFormat::kBinary : engine::VtkFormat::kAscii;
   opts.snapshot_drum = !args.no_snapshot_drum;
+  opts.threads = args.threads;
   opts.progress_interval = tty ? 0.25 : 2.0;
   opts.checkpoint_path = args.checkpoint;
   opts.checkpoint_interval = args.checkpoint_interval;
@@ -191,6 +193,7 @@ engine::Scene BenchScene(int64_t particles) {
 
 struct BenchArgs {
   std::vector<int64_t> particles{4500};
+  std::vector<int> threads{1};
   int64_t steps = 20000;
   std::string bed_cache = DefaultBedCache();
   std::string json_out;
@@ -198,44 +201,61 @@ struct BenchArgs {
 
 // Throughput of the rotating phase (settled bed, 10 rpm, A = 0.8 um, 120 Hz,
 // dt = 1e-5 s): particle-steps per second and the time per step by stage.
+// FNV-1a over the bytes of the final state: equal across thread counts when
+// the run is bit-identical.
+uint64_t StateHash(const std::vector<engine::ParticleState>& state) {
+  uint64_t h = 1469598103934665603ull;
+  const auto* bytes = reinterpret_cast<const unsigned char*>(state.data());
+  for (size_t k = 0; k < state.size() * sizeof(engine::ParticleState); ++k) {
+    h = (h ^ bytes[k]) * 1099511628211ull;
+  }
+  return h;
+}
+
 int BenchThroughput(const BenchArgs& args) {
   nlohmann::json all = nlohmann::json::array();
-  std::printf("%9s %8s %14s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step)\n", "particles",
-              "steps", "p-steps/s", "p-steps/cpu-s", "ns/p-step", "neighbor", "pairs", "walls",
-              "integr.", "sampling");
+  std::printf("%9s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %16s\n",
+              "particles", "threads", "steps", "p-steps/s", "ns/p-step", "neighbor", "pairs",
+              "walls", "integr.", "sampling", "final-state hash");
   for (int64_t n : args.particles) {
-    engine::Scene s = BenchScene(n);
-    s.duration = args.steps * s.dt;
-    s.sample_interval = 0.01;
-    engine::RunOptions opts;
-    opts.bed_cache_dir = args.bed_cache;
-    engine::RunOutcome out = engine::RunScene(s, opts, {});
-    if (!out.status.ok()) {
-      std::fprintf(stderr, "drumsim bench: %s\n", out.status.ToString().c_str());
-      return 3;
+    for (int threads : args.threads) {
+      engine::Scene s = BenchScene(n);
+      s.duration = args.steps * s.dt;
+      s.sample_interval = 0.01;
+      engine::RunOptions opts;
+      opts.bed_cache_dir = args.bed_cache;
+      opts.threads = threads;
+      engine::RunOutcome out = engine::RunScene(s, opts, {});
+      if (!out.status.ok()) {
+        std::fprintf(stderr, "drumsim bench: %s\n", out.status.ToString().c_str());
+        return 3;
+      }
+      const auto& sm = out.summary;
+      const double ps = static_cast<double>(n) * sm.steps;
+      auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+      const uint64_t hash = StateHash(out.final_state);
+      std::printf("%9lld %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %39s%016llx\n",
+                  static_cast<long long>(n), threads, static_cast<long long>(sm.steps),
+                  ps / sm.wall_seconds, ns(sm.wall_seconds), ns(sm.profile.neighbor_search),
+                  ns(sm.profile.pair_forces), ns(sm.profile.wall_forces),
+                  ns(sm.profile.integration), ns(sm.profile.sampling), "",
+                  static_cast<unsigned long long>(hash));
+      std::fflush(stdout);
+      all.push_back({{"particles", n},
+                     {"threads", threads},
+                     {"steps", sm.steps},
+                     {"particle_steps_per_second", ps / sm.wall_seconds},
+                     {"ns_per_particle_step", ns(sm.wall_seconds)},
+                     {"stages_ns",
+                      {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                       {"pair_forces", ns(sm.profile.pair_forces)},
+                       {"wall_forces", ns(sm.profile.wall_forces)},
+                       {"integration", ns(sm.profile.integration)},
+                       {"sampling", ns(sm.profile.sampling)}}},
+                     {"rebuilds", sm.profile.rebuilds},
+                     {"final_state_fnv1a", hash},
+                     {"bed_from_cache", sm.bed_from_cache}});
     }
-    const auto& sm = out.summary;
-    const double ps = static_cast<double>(n) * sm.steps;
-    auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
-    std::printf("%9lld %8lld %14.4g %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f\n",
-                static_cast<long long>(n), static_cast<long long>(sm.steps), ps / sm.wall_seconds,
-                ps / sm.cpu_seconds, ns(sm.wall_seconds), ns(sm.profile.neighbor_search),
-                ns(sm.profile.pair_forces), ns(sm.profile.wall_forces), ns(sm.profile.integration),
-                ns(sm.profile.sampling));
-    std::fflush(stdout);
-    all.push_back({{"particles", n},
-                   {"steps", sm.steps},
-                   {"particle_steps_per_second", ps / sm.wall_seconds},
-                   {"particle_steps_per_cpu_second", ps / sm.cpu_seconds},
-                   {"ns_per_particle_step", ns(sm.wall_seconds)},
-                   {"stages_ns",
-                    {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                     {"pair_forces", ns(sm.profile.pair_forces)},
-                     {"wall_forces", ns(sm.profile.wall_forces)},
-                     {"integration", ns(sm.profile.integration)},
-                     {"sampling", ns(sm.profile.sampling)}}},
-                   {"rebuilds", sm.profile.rebuilds},
-                   {"bed_from_cache", sm.bed_from_cache}});
   }
   if (!args.json_out.empty()) {
     std::ofstream f(args.json_out);
@@ -399,6 +419,10 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_option("--out", args->out_dir,
                   "Output directory (samples.csv, summary.json, particles.csv, snapshots/)");
   run->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
+  run->add_option("--threads", args->threads,
+                  "Threads sharing each step of the rotating phase (default 1); any count gives "
+                  "the same results, bit for bit (a run option, not a scene key)")
+      ->check(CLI::Range(1, 256));
   run->add_option("--snapshot-format", args->snapshot_format,
                   "ParaView snapshots (output.snapshot_interval > 0): ascii (default) or binary "
                   "(VTK appended raw data: smaller, faster to load)")
@@ -457,6 +481,11 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "Particle counts (drums of the paper's shape and fill); default 4500")
       ->take_all();
   throughput->add_option("--steps", bench_args->steps, "Timed steps per size (default 20000)");
+  throughput
+      ->add_option("--threads", bench_args->threads,
+                   "Thread counts per size (default 1); the final-state hash shows the runs agree")
+      ->take_all()
+      ->check(CLI::Range(1, 256));
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
   throughput->add_option("--json", bench_args->json_out,
                          "Also write the figures as JSON to this file");

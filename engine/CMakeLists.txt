@@ -15,6 +15,7 @@ add_library(drum_engine STATIC
   run_driver.cc
   vibration_probe.cc
   vtk_writer.cc
+  step_threads.cc
   particle_csv.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})

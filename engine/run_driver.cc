@@ -289,6 +289,7 @@ class SceneRun {
     outcome_.status = Check();
     if (!outcome_.status.ok()) return std::move(outcome_);
     sim_.emplace(scene_);
+    sim_->SetThreads(options_.threads);
     outcome_.status = Begin();
     if (!outcome_.status.ok()) return std::move(outcome_);
     OpenSnapshots();

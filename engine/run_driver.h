@@ -43,6 +43,9 @@ struct RunOptions {
   // snapshot's phase) goes beside the grains (engine/vtk_writer.h).
   VtkFormat snapshot_format = VtkFormat::kAscii;
   bool snapshot_drum = true;
+  // Threads sharing each step of the rotating phase (Simulation::SetThreads);
+  // any count gives the same samples, bit for bit. Settling runs on one.
+  int threads = 1;
   double progress_interval = 0.5;  // wall seconds between on_progress calls
   bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the

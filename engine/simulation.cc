@@ -5,18 +5,28 @@
 // compiled out), which a split across files would have to instantiate by hand.
 #include "engine/simulation.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <numbers>
 #include <string>
 
 #include "engine/checkpoint.h"
 #include "engine/contact_law.h"
+#include "engine/step_threads.h"
 
 namespace drum::engine {
 
 namespace {
+
+// Particle loops (kicks, drift) shorter than this run on one thread: below it
+// the fork-join of StepThreads costs more than the loop (~3 ns per particle).
+constexpr int64_t kParallelParticlesMin = 16384;
+// Contacts per call of the vectorised contact law (a multiple of the vector
+// width; 256 x 8 bytes = 2 KiB per array, so every block starts equally aligned).
+constexpr int64_t kLawBlock = 256;
 
 using Clock = std::chrono::steady_clock;
 
@@ -59,11 +69,20 @@ Simulation::Simulation(const Scene& scene)
       skin_(scene.skin_fraction * scene.particle_diameter),
       gravity_(scene.gravity),
       params_(DeriveContactParams(scene)),
-      walls_(DrumWalls::FromScene(scene)) {
+      walls_(DrumWalls::FromScene(scene)),
+      threads_(std::make_unique<StepThreads>(1)) {
   ConfigureGrid();
   SelectKernels(scene);
   wall_offset_ = walls_.AxialOffset(0);
 }
+
+Simulation::~Simulation() = default;
+
+void Simulation::SetThreads(int threads) {
+  if (threads != threads_->size()) threads_ = std::make_unique<StepThreads>(threads);
+}
+
+int Simulation::threads() const { return threads_->size(); }
 
 void Simulation::ConfigureGrid() {
   const GridBox box = GridBoxFor(walls_, radius_, skin_);
@@ -269,34 +288,16 @@ Status Simulation::RebuildIfNeeded() {
 // the Verlet list collects the pairs in contact and clears the history of pairs that just
 // separated; the force pass then runs only over contacts: gather (scalar), contact law over SoA
 // scratch (vectorised), scatter (scalar).
-template <bool kSliding, bool kRolling, bool kClip>
-void Simulation::PairForces() {
-  const ContactCoefficients& c = params_.pair;
-  const double d = 2 * radius_, d2 = d * d;
-  const int64_t m = neighbors_.pair_count();
+// Pass 2a on contacts [begin, end): their inputs gathered into the SoA scratch.
+template <bool kSliding, bool kRolling>
+void Simulation::GatherPairs(int64_t begin, int64_t end) {
+  ContactScratch& o = scratch_;
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
-  uint8_t* touching = neighbors_.touching_.data();
-  Vec3* spring_t = neighbors_.sliding_spring_.data();
-  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  const Vec3* spring_t = neighbors_.sliding_spring_.data();
+  const Vec3* spring_r = neighbors_.rolling_spring_.data();
   const Vec3* pos = pos_.data();
-  contacts_.resize(m);
-  int32_t* contact = contacts_.data();
-  int64_t count = 0;
-  for (int64_t k = 0; k < m; ++k) {
-    const Vec3 dx = pos[owner[k]] - pos[nbr[k]];
-    const bool in_contact = Norm2(dx) < d2;
-    contact[count] = static_cast<int32_t>(k);  // branch-free append
-    count += in_contact;
-    if (!in_contact && touching[k]) {  // the contact opened: its springs die with it
-      touching[k] = 0;
-      spring_t[k] = Vec3{};
-      spring_r[k] = Vec3{};
-    }
-  }
-  // Pass 2a: gather the contacts' inputs into SoA scratch (scalar).
-  ContactScratch& o = scratch_;
-  o.Resize(count);
+  const int32_t* contact = contacts_.data();
   const Vec3* vel = vel_.data();
   double* __restrict dxs = o.dx.data();
   double* __restrict dys = o.dy.data();
@@ -311,22 +312,13 @@ void Simulation::PairForces() {
   double* __restrict wjx = o.wjx.data();
   double* __restrict wjy = o.wjy.data();
   double* __restrict wjz = o.wjz.data();
-  double* __restrict fx = o.fx.data();
-  double* __restrict fy = o.fy.data();
-  double* __restrict fz = o.fz.data();
-  double* __restrict tix = o.tix.data();
-  double* __restrict tiy = o.tiy.data();
-  double* __restrict tiz = o.tiz.data();
-  double* __restrict tjx = o.tjx.data();
-  double* __restrict tjy = o.tjy.data();
-  double* __restrict tjz = o.tjz.data();
   double* __restrict stx = o.stx.data();
   double* __restrict sty = o.sty.data();
   double* __restrict stz = o.stz.data();
   double* __restrict srx = o.srx.data();
   double* __restrict sry = o.sry.data();
   double* __restrict srz = o.srz.data();
-  for (int64_t q = 0; q < count; ++q) {
+  for (int64_t q = begin; q < end; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
     const Vec3 dx = pos[i] - pos[j], dv = vel[i] - vel[j], wi = omega[i], wj = omega[j];
@@ -355,12 +347,46 @@ void Simulation::PairForces() {
       srz[q] = spring_r[k].z;
     }
   }
-  // Pass 2b: the contact law over contiguous SoA data (vectorised).
+}
+
+// Pass 2b on contacts [begin, end): the contact law over the SoA scratch
+// (contiguous, vectorised), forces, torques and updated springs written back.
+template <bool kSliding, bool kRolling, bool kClip>
+void Simulation::PairLaw(int64_t begin, int64_t end) {
+  ContactScratch& o = scratch_;
+  const double d = 2 * radius_;
   const double radius = radius_, dt = dt_;
-  const ContactCoefficients cc = c;  // a local copy: no aliasing with the outputs
+  const ContactCoefficients cc = params_.pair;  // a local copy: no aliasing with the outputs
+  double* __restrict dxs = o.dx.data();
+  double* __restrict dys = o.dy.data();
+  double* __restrict dzs = o.dz.data();
+  double* __restrict dvx = o.dvx.data();
+  double* __restrict dvy = o.dvy.data();
+  double* __restrict dvz = o.dvz.data();
+  double* __restrict wix = o.wix.data();
+  double* __restrict wiy = o.wiy.data();
+  double* __restrict wiz = o.wiz.data();
+  double* __restrict wjx = o.wjx.data();
+  double* __restrict wjy = o.wjy.data();
+  double* __restrict wjz = o.wjz.data();
+  double* __restrict fx = o.fx.data();
+  double* __restrict fy = o.fy.data();
+  double* __restrict fz = o.fz.data();
+  double* __restrict tix = o.tix.data();
+  double* __restrict tiy = o.tiy.data();
+  double* __restrict tiz = o.tiz.data();
+  double* __restrict tjx = o.tjx.data();
+  double* __restrict tjy = o.tjy.data();
+  double* __restrict tjz = o.tjz.data();
+  double* __restrict stx = o.stx.data();
+  double* __restrict sty = o.sty.data();
+  double* __restrict stz = o.stz.data();
+  double* __restrict srx = o.srx.data();
+  double* __restrict sry = o.sry.data();
+  double* __restrict srz = o.srz.data();
   // (GCC 12 trusts the __restrict locals only with ivdep.)
 #pragma GCC ivdep
-  for (int64_t q = 0; q < count; ++q) {
+  for (int64_t q = begin; q < end; ++q) {
     const Vec3 dx{dxs[q], dys[q], dzs[q]};
     const double dist = std::sqrt(Norm2(dx));
     const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
@@ -395,7 +421,67 @@ void Simulation::PairForces() {
       srz[q] = sr.z;
     }
   }
-  // Pass 2c: scalar scatter of forces, torques and springs.
+}
+
+template <bool kSliding, bool kRolling, bool kClip>
+void Simulation::PairForces() {
+  const double d = 2 * radius_, d2 = d * d;
+  const int64_t m = neighbors_.pair_count();
+  const int32_t* owner = neighbors_.owner_.data();
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  uint8_t* touching = neighbors_.touching_.data();
+  Vec3* spring_t = neighbors_.sliding_spring_.data();
+  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  const Vec3* pos = pos_.data();
+  contacts_.resize(m);
+  int32_t* contact = contacts_.data();
+  // Pass 1, one share of the list per thread: each share appends its contacts
+  // from its own first slot on; the shares are then packed in order, so the
+  // contact list is the same for any thread count.
+  StepThreads& team = *threads_;
+  share_count_.assign(team.size(), 0);
+  team.For(m, [&](int64_t begin, int64_t end, int share) {
+    int64_t c = begin;
+    for (int64_t k = begin; k < end; ++k) {
+      const Vec3 dx = pos[owner[k]] - pos[nbr[k]];
+      const bool in_contact = Norm2(dx) < d2;
+      contact[c] = static_cast<int32_t>(k);  // branch-free append
+      c += in_contact;
+      if (!in_contact && touching[k]) {  // the contact opened: its springs die with it
+        touching[k] = 0;
+        spring_t[k] = Vec3{};
+        spring_r[k] = Vec3{};
+      }
+    }
+    share_count_[share] = c - begin;
+  });
+  int64_t count = share_count_[0];
+  for (int share = 1; share < team.size(); ++share) {
+    const int64_t begin = team.ShareBegin(m, share);
+    if (begin != count) {
+      std::memmove(contact + count, contact + begin, share_count_[share] * sizeof(int32_t));
+    }
+    count += share_count_[share];
+  }
+  // Pass 2a: gather the contacts' inputs into SoA scratch (scalar), and
+  // pass 2b: the contact law over it (vectorised); one share of the contacts
+  // per thread, each writing only its own rows of the scratch.
+  // The law runs in fixed blocks of kLawBlock contacts, and the shares are
+  // whole blocks: every contact is computed by the same code path (vector body
+  // or remainder, same alignment) whatever the thread count, so the bits agree.
+  ContactScratch& o = scratch_;
+  o.Resize(count);
+  const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
+  team.For(blocks, [&](int64_t first_block, int64_t end_block, int) {
+    const int64_t begin = first_block * kLawBlock;
+    const int64_t end = std::min(count, end_block * kLawBlock);
+    GatherPairs<kSliding, kRolling>(begin, end);
+    for (int64_t b = begin; b < end; b += kLawBlock) {
+      PairLaw<kSliding, kRolling, kClip>(b, std::min(end, b + kLawBlock));
+    }
+  });
+  // Pass 2c: scalar scatter of forces, torques and springs, on this thread in
+  // list order (the sums onto each particle in the same order for any team).
   for (int64_t q = 0; q < count; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
@@ -570,11 +656,17 @@ Status Simulation::Step() {
     (this->*wall_kernel_)();
   }
   auto t0 = Clock::now();
-  for (size_t i = 0; i < n; ++i) {
-    vel_[i] += (half_dt * inv_mass_) * force_[i];
-    omega_[i] += (half_dt * inv_inertia_) * torque_[i];
-    pos_[i] += dt_ * vel_[i];
-  }
+  // Kicks and drift per particle: shared out only where the fork-join pays.
+  threads_->For(
+      static_cast<int64_t>(n),
+      [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+          vel_[i] += (half_dt * inv_mass_) * force_[i];
+          omega_[i] += (half_dt * inv_inertia_) * torque_[i];
+          pos_[i] += dt_ * vel_[i];
+        }
+      },
+      kParallelParticlesMin);
   const double t_half = time_ + half_dt;
   ++step_count_;
   time_ = step_count_ * dt_;  // no accumulated round-off in the wall phase
@@ -592,10 +684,15 @@ Status Simulation::Step() {
   auto t3 = Clock::now();
   (this->*wall_kernel_)();
   auto t4 = Clock::now();
-  for (size_t i = 0; i < n; ++i) {
-    vel_[i] += (half_dt * inv_mass_) * force_[i];
-    omega_[i] += (half_dt * inv_inertia_) * torque_[i];
-  }
+  threads_->For(
+      static_cast<int64_t>(n),
+      [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+          vel_[i] += (half_dt * inv_mass_) * force_[i];
+          omega_[i] += (half_dt * inv_inertia_) * torque_[i];
+        }
+      },
+      kParallelParticlesMin);
   auto t5 = Clock::now();
   profile_.integration += Seconds(t0, t1) + Seconds(t4, t5);
   profile_.neighbor_search += Seconds(t1, t2);

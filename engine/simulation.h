@@ -20,6 +20,7 @@
 #define DRUM_ENGINE_SIMULATION_H_
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "engine/contact_params.h"
@@ -29,6 +30,7 @@
 #include "engine/scene.h"
 #include "engine/status.h"
 #include "engine/step_profile.h"
+#include "engine/step_threads.h"
 
 namespace drum::engine {
 
@@ -62,6 +64,7 @@ class Simulation {
  public:
   // Copies what it needs from the scene; particles come from SetState().
   explicit Simulation(const Scene& scene);
+  ~Simulation();
 
   void SetState(const std::vector<ParticleState>& state);
   std::vector<ParticleState> State() const;
@@ -79,6 +82,12 @@ class Simulation {
 
   // Advances one step. DIVERGED when a particle is non-finite or outside the drum.
   Status Step();
+  // Threads that share the step's loops (engine/step_threads.h): the pair
+  // contacts' detection, gathering and contact law, and the particle kicks.
+  // Any count gives the same bits (the sums onto particles stay serial, in list
+  // order); 1 (the default) starts no thread. A run option, not a scene key.
+  void SetThreads(int threads);
+  int threads() const;
 
   Energies ComputeEnergies() const;
   // O(Verlet pairs + wall candidates): for sampling, never in the step loop.
@@ -100,6 +109,10 @@ class Simulation {
   Status Rebuild();
   template <bool kSliding, bool kRolling, bool kClip>
   void PairForces();
+  template <bool kSliding, bool kRolling>
+  void GatherPairs(int64_t begin, int64_t end);
+  template <bool kSliding, bool kRolling, bool kClip>
+  void PairLaw(int64_t begin, int64_t end);
   template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
   void WallForces();
   void SelectKernels(const Scene& scene);
@@ -117,7 +130,9 @@ class Simulation {
 
   NeighborList neighbors_;
   std::vector<int32_t> wall_candidates_[kWallCount];
-  std::vector<int32_t> contacts_;  // scratch: list slots k of the pairs in contact
+  std::vector<int32_t> contacts_;         // scratch: list slots k of the pairs in contact
+  std::unique_ptr<StepThreads> threads_;  // never null; size 1 by default
+  std::vector<int64_t> share_count_;      // scratch: contacts found per share (pass 1)
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
   // i, torques on i and j, updated sliding and rolling springs. For wall
   // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the

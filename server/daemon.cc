@@ -336,6 +336,7 @@ int RunDaemon(const DaemonConfig& config) {
                           [&sweep_watch](const std::string& id) { sweep_watch.Poke(id); });
   WorkerPool::Options pool_options;
   pool_options.workers = config.workers;
+  pool_options.threads_per_run = config.threads_per_run;
   // Every run, sweep points included, shares the one bed cache: the points of a
   // sweep with the same filling settle one bed (the engine's cache key excludes
   // Omega and the vibration).
@@ -368,6 +369,7 @@ int RunDaemon(const DaemonConfig& config) {
     so.checkpoint_dir = config.checkpoints;
     so.checkpoint_interval = config.checkpoint_interval;
     so.cost_limits = config.limits.cost;
+    so.threads_per_run = config.threads_per_run;
     so.partition = config.slurm_partition;
     so.account = config.slurm_account;
     std::istringstream extra(config.slurm_extra_args);

@@ -102,9 +102,9 @@ std::string DefaultStorePath() {
 
 void ResolveDefaults(DaemonConfig* c) {
   if (c->store.empty()) c->store = DefaultStorePath();
-  if (c->workers == 0) {
+  if (c->workers == 0) {  // one per core, or per threads-per-run cores
     const unsigned n = std::thread::hardware_concurrency();
-    c->workers = n == 0 ? 1 : static_cast<int>(n);
+    c->workers = std::max(1, (n == 0 ? 1 : static_cast<int>(n)) / std::max(1, c->threads_per_run));
   }
   // With Slurm the jobs read and write beds, checkpoints and snapshots, so by
   // default they live in the shared directory.
@@ -149,6 +149,9 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "workers") {
       if (!v.is_number_integer()) return KeyError(k, "an integer", v);
       c->workers = v.get<int>();
+    } else if (k == "threads_per_run") {
+      if (!v.is_number_integer()) return KeyError(k, "an integer", v);
+      c->threads_per_run = v.get<int>();
     } else if (k == "queue_limit") {
       if (!v.is_number_integer()) return KeyError(k, "an integer", v);
       c->queue_limit = v.get<int64_t>();
@@ -218,6 +221,7 @@ nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
   return {{"listen", c.listen},
           {"store", c.store},
           {"workers", c.workers},
+          {"threads_per_run", c.threads_per_run},
           {"queue_limit", c.queue_limit},
           {"bed_cache", c.bed_cache},
           {"snapshots", c.snapshots},
@@ -259,6 +263,21 @@ nlohmann::json ConfigToJson(const DaemonConfig& c) {
 Status ValidateConfig(const DaemonConfig& c) {
   if (c.listen.empty()) return Status::InvalidArgument("listen: must not be empty");
   if (c.workers < 0) return Status::InvalidArgument("workers: must be >= 0 (0 = one per core)");
+  if (c.threads_per_run < 1 || c.threads_per_run > 256) {
+    return Status::InvalidArgument("threads-per-run: value " + std::to_string(c.threads_per_run) +
+                                   " is out of range; allowed [1, 256]");
+  }
+  if (c.executor == "local" && c.threads_per_run > 1 && c.workers > 0) {
+    const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    if (c.workers * c.threads_per_run > cores) {
+      return Status::InvalidArgument("workers x threads-per-run = " + std::to_string(c.workers) +
+                                     " x " + std::to_string(c.threads_per_run) + " = " +
+                                     std::to_string(c.workers * c.threads_per_run) +
+                                     " exceeds this machine's " + std::to_string(cores) +
+                                     " cores; allowed at most " + std::to_string(cores) +
+                                     " (--workers 0 picks cores / threads-per-run)");
+    }
+  }
   if (c.queue_limit < 0) return Status::InvalidArgument("queue_limit: must be >= 0 (0 = no limit)");
   if (!(c.drain_timeout >= 0)) return Status::InvalidArgument("drain_timeout: must be >= 0");
   if (c.startup_delay_ms < 0) return Status::InvalidArgument("startup_delay_ms: must be >= 0");
@@ -407,6 +426,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       "SQLite store (default ${XDG_DATA_HOME:-$HOME/.local/share}/drumsim/drumsim.db)");
   auto* workers =
       app.add_option("--workers", flags.workers, "worker threads (default: one per core)");
+  auto* threads_per_run = app.add_option(
+      "--threads-per-run", flags.threads_per_run,
+      "engine threads sharing each run's steps (default 1; same results for any count); local "
+      "executor: workers x threads-per-run at most the cores; slurm: sbatch --cpus-per-task");
   auto* queue_limit = app.add_option(
       "--queue-limit", flags.queue_limit,
       "queued runs at most; CreateRun beyond: RESOURCE_EXHAUSTED (default 1000, 0 = none)");
@@ -563,6 +586,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (listen->count() > 0) config.listen = flags.listen;
   if (store->count() > 0) config.store = flags.store;
   if (workers->count() > 0) config.workers = flags.workers;
+  if (threads_per_run->count() > 0) config.threads_per_run = flags.threads_per_run;
   if (queue_limit->count() > 0) config.queue_limit = flags.queue_limit;
   if (bed_cache->count() > 0) config.bed_cache = flags.bed_cache;
   if (snapshots->count() > 0) config.snapshots = flags.snapshots;

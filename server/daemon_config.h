@@ -38,6 +38,7 @@ struct DaemonConfig {
   std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free one
   std::string store;                       // SQLite file; "" = DefaultStorePath()
   int workers = 0;                         // 0 = one per core (std::thread::hardware_concurrency)
+  int threads_per_run = 1;  // engine threads per run; local: workers x threads <= cores
   int64_t queue_limit =
       1000;                 // queued runs at most (CreateRun beyond: RESOURCE_EXHAUSTED); 0 = none
   std::string bed_cache;    // settled-bed cache directory; "" = "beds" next to the store

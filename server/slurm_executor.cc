@@ -198,6 +198,7 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
       run_dir.empty() ? "" : run_dir + "/particles.csv", CheckpointPath(id),
       options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   assignment.set_stored_samples(stored_samples);
+  assignment.set_engine_threads(options_.threads_per_run);
   job->session = std::make_shared<WorkerSession>(secret, job->attempt.get(), assignment);
   // The worker's hello: its job has started. It may come before sbatch has
   // returned here; it then waits until the job id is recorded.
@@ -498,6 +499,9 @@ std::vector<std::string> SlurmExecutor::SbatchArgs(const std::vector<storage::Ru
     std::string spec = "--array=0-" + std::to_string(runs.size() - 1);
     if (options_.max_concurrent > 0) spec += "%" + std::to_string(options_.max_concurrent);
     args.push_back(spec);
+  }
+  if (options_.threads_per_run > 1) {
+    args.push_back("--cpus-per-task=" + std::to_string(options_.threads_per_run));
   }
   if (!options_.partition.empty()) args.push_back("--partition=" + options_.partition);
   if (!options_.account.empty()) args.push_back("--account=" + options_.account);

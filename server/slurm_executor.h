@@ -112,6 +112,9 @@ class SlurmExecutor : public RunExecutor {
     std::string partition, account;
     std::vector<std::string> extra_args;
     int64_t time_minutes = 0;  // 0 = SlurmTimeMinutes of the run
+    // Engine threads of each job's run: sbatch --cpus-per-task, and the
+    // worker's RunOptions::threads (the job uses its whole allocation).
+    int threads_per_run = 1;
     // Array elements running at once (sbatch --array=...%M) and single jobs
     // the daemon keeps in Slurm at once; 0 = no limit.
     int max_concurrent = 0;

@@ -378,6 +378,7 @@ int RunWorker(const WorkerArgs& args) {
     options.checkpoint_path = assignment.checkpoint_path();
     options.checkpoint_interval = assignment.checkpoint_interval();
     options.cost_limits = limits;
+    options.threads = std::max(1, assignment.engine_threads());
     const size_t batch =
         assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
 

@@ -253,6 +253,7 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   run_options.checkpoint_path = CheckpointPath(attempt->run().id);
   run_options.checkpoint_interval = options_.checkpoint_interval;
   run_options.cost_limits = options_.cost_limits;
+  run_options.threads = options_.threads_per_run;
   engine::RunCallbacks callbacks;
   callbacks.cancel = &active->cancel;
   callbacks.checkpoint_and_stop = &active->checkpoint_and_stop;
@@ -295,11 +296,12 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
                                         RunAttempt* attempt,
                                         const std::shared_ptr<ActiveRun>& active) {
   const std::string& id = attempt->run().id;
-  const drum::v1::WorkAssignment assignment = MakeWorkAssignment(
+  drum::v1::WorkAssignment assignment = MakeWorkAssignment(
       attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir,
       options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id + "/particles.csv",
       CheckpointPath(id), options_.checkpoint_interval, options_.progress_interval,
       options_.cost_limits);
+  assignment.set_engine_threads(options_.threads_per_run);
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);

@@ -49,6 +49,7 @@ class WorkerPool : public RunExecutor {
  public:
   struct Options {
     int workers = 1;                     // threads, >= 1
+    int threads_per_run = 1;             // engine threads of each run (RunOptions::threads)
     std::string bed_cache_dir;           // engine RunOptions::bed_cache_dir ("" = no cache)
     std::string snapshot_root;           // runs with output.snapshot_interval > 0 write
                                          // ParaView snapshots to <root>/<run id> ("" = none)

@@ -13,6 +13,7 @@ add_executable(engine_tests
   vibration_probe_test.cc
   options_test.cc
   vtk_writer_test.cc
+  threads_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 # drum_summary_conversion: two tests read the summary in its stored JSON form.

@@ -2,9 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "tests/server/test_util.h"
 
@@ -151,6 +153,28 @@ TEST(DaemonConfigTest, ExampleConfigListsEveryKey) {
                                        "--tls-cert", "", "--tls-key", "", "--tokens", ""});
   EXPECT_FALSE(parsed.exit_now) << parsed.message;
   EXPECT_EQ(parsed.config.store, "/var/lib/drumsim/drumsim.db");
+}
+
+// --threads-per-run: workers x threads may not exceed the cores (local
+// executor); --workers 0 then picks cores / threads.
+TEST(DaemonConfigTest, ThreadsPerRunKeepWorkersTimesThreadsWithinTheCores) {
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  DaemonArgs over =
+      ParseDaemonArgs({"drumsimd", "--workers", std::to_string(cores), "--threads-per-run", "2"});
+  EXPECT_TRUE(over.exit_now);
+  EXPECT_EQ(over.exit_code, 2);
+  EXPECT_NE(over.message.find("workers x threads-per-run = " + std::to_string(cores) + " x 2"),
+            std::string::npos)
+      << over.message;
+  DaemonArgs fit = ParseDaemonArgs({"drumsimd", "--threads-per-run", "2"});
+  ASSERT_FALSE(fit.exit_now) << fit.message;
+  EXPECT_EQ(fit.config.threads_per_run, 2);
+  EXPECT_EQ(fit.config.workers, std::max(1, cores / 2));
+  DaemonArgs zero = ParseDaemonArgs({"drumsimd", "--threads-per-run", "0"});
+  EXPECT_TRUE(zero.exit_now);
+  EXPECT_NE(zero.message.find("threads-per-run: value 0 is out of range; allowed [1, 256]"),
+            std::string::npos)
+      << zero.message;
 }
 
 TEST(DaemonConfigTest, BadInputExitsWithUsageCode) {

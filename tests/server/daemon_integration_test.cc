@@ -1008,6 +1008,30 @@ TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {
   EXPECT_EQ(local, daemon) << "local " << local.dump() << "\ndaemon " << daemon.dump();
 }
 
+// --threads-per-run: the worker's engine shares each step among threads; the
+// stored samples equal those of a one-thread daemon, bit for bit.
+TEST_F(CliTest, ThreadsPerRunGiveTheSameStoredSamples) {
+  nlohmann::json scene = TinyScene(0.05, 0.005);
+  std::ofstream(dir_.File("t.json")) << scene.dump();
+  std::string one, two, out;
+  StartDaemon({"--workers", "1", "--no-reuse-results"});
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("t.json") + " --wait", &out), 0) << out;
+  ASSERT_EQ(Drumsim("export " + out.substr(0, out.find('\n')), &one), 0);
+  daemon_->Signal(SIGTERM);
+  ASSERT_EQ(daemon_->Wait(30), 0);
+  TempDir other;
+  daemon_ = std::make_unique<DaemonProcess>(
+      other.path(), std::vector<std::string>{"--workers", "1", "--threads-per-run", "2"});
+  daemon_->Start();
+  ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+  ASSERT_EQ(Drumsim("submit --scene " + dir_.File("t.json") + " --wait", &out), 0) << out;
+  ASSERT_EQ(Drumsim("export " + out.substr(0, out.find('\n')), &two), 0);
+  EXPECT_EQ(std::count(one.begin(), one.end(), '\n'), 11);
+  EXPECT_EQ(one, two);
+  daemon_->Signal(SIGTERM);  // before `other`, its store's folder, goes
+  daemon_->Wait(30);
+}
+
 // `drumsim export ID --particles FILE --snapshots DIR` fetches the run's files
 // over the API (ListRunFiles / ReadRunFile), byte for byte as the daemon wrote
 // them; names outside the run's folder and planted symlinks are not served.
