@@ -565,6 +565,26 @@ TEST_F(SlurmExecutorTest, MaxConcurrentBoundsTheJobsInSlurm) {
   EXPECT_FALSE(WaitJob(b.id).empty());
 }
 
+// --threads-per-run: each job asks Slurm for that many CPUs and its worker's
+// engine is told to use them (WorkAssignment.engine_threads).
+TEST_F(SlurmExecutorTest, ThreadsPerRunAskCpusPerTaskAndReachTheWorker) {
+  options_.threads_per_run = 4;
+  StartExecutor();
+  RunRecord a = Create();
+  const std::string job = WaitJob(a.id);
+  ASSERT_FALSE(job.empty());
+  const std::string args = ReadFile(fake_ + "/args." + job);
+  EXPECT_NE(args.find("--cpus-per-task=4\n"), std::string::npos) << args;
+  SetJob(job, "RUNNING|None|0:0");
+  std::vector<drum::v1::DaemonMessage> sent;
+  std::shared_ptr<server::WorkerSession> session = Attach(a.id, &sent);
+  ASSERT_TRUE(session);
+  ASSERT_FALSE(sent.empty());
+  ASSERT_TRUE(sent.front().has_assignment());
+  EXPECT_EQ(sent.front().assignment().engine_threads(), 4);
+  Report(session.get(), StatusCode::kOk, 1);
+}
+
 // The points of a sweep are one job array: its submission line, the index
 // file each element reads, the "<array>_<task>" ids, one squeue per poll for
 // the whole array, and an element that reports twice.
