@@ -1,6 +1,8 @@
 // The registration functions of drumsim's subcommand groups. Each registers
 // its subcommands on `app`; a subcommand's callback stores the process exit
 // code in *exit_code (0 success; see docs/cli.md for the codes).
+// AddAnalysisCommands is in client/analysis_cli.cc; the files of each group:
+// client/CMakeLists.txt.
 #ifndef DRUM_CLIENT_COMMANDS_H_
 #define DRUM_CLIENT_COMMANDS_H_
 
@@ -9,13 +11,9 @@
 namespace drum::client {
 
 void AddRunCommands(CLI::App& app, int* exit_code);       // run, scene, bench
-void AddAnalysisCommands(CLI::App& app, int* exit_code);  // model, fit, plot
+void AddAnalysisCommands(CLI::App& app, int* exit_code);  // model, fit, plot (also run, sweep)
 void AddServiceCommands(CLI::App& app, int* exit_code);   // submit, watch, get, ...
 void AddResponseCommands(CLI::App& app, int* exit_code);  // vibration-response
-
-// `plot kt` on a samples CSV with the defaults (a summary.json beside it sets the
-// steady window and m g d): PREFIX.svg/.png/.gp/.csv. Returns the exit code.
-int PlotKtOfSamples(const std::string& samples_csv, const std::string& out_prefix);
 
 }  // namespace drum::client
 

@@ -13,6 +13,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -23,12 +24,17 @@
 
 namespace drum::client {
 
-// Registers `sweep submit|get|list|watch|cancel`, `plot sweep` and `plot run` (the
-// `plot` group must exist already: AddAnalysisCommands runs first).
+// Registers `sweep submit|get|list|watch|cancel|refit` (client/sweep_commands.cc).
 void AddSweepCommands(CLI::App& app, int* exit_code);
 
 // Registers `token create` (client/token_commands.cc).
 void AddTokenCommands(CLI::App& app, int* exit_code);
+
+// Streams a run's stored samples, in index order, to `on_sample`; returns the
+// run's final record (or the stream's error: NOT_FOUND for an unknown id).
+StatusOr<drum::v1::Run> ReadStoredSamples(
+    DrumClient& client, const std::string& id,
+    const std::function<void(const drum::v1::Sample&)>& on_sample);
 
 // A run's stored samples as the CSV `drumsim export` prints (header row, every
 // sample in index order) to `out`; returns the run's final record.

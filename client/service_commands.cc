@@ -304,23 +304,30 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
 
 }  // namespace
 
-StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
-                                              std::FILE* out) {
+StatusOr<drum::v1::Run> ReadStoredSamples(
+    DrumClient& client, const std::string& id,
+    const std::function<void(const drum::v1::Sample&)>& on_sample) {
   drum::v1::WatchRunRequest request;
   request.set_run_id(id);
   request.set_stored_only(true);
-  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
-  StatusOr<drum::v1::Run> run = client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
-    if (!e.has_sample()) return true;
-    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(e.sample())).c_str());
+  return client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
+    if (e.has_sample()) on_sample(e.sample());
     return true;
+  });
+}
+
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
+                                              std::FILE* out) {
+  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+  StatusOr<drum::v1::Run> run = ReadStoredSamples(client, id, [&](const drum::v1::Sample& s) {
+    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(s)).c_str());
   });
   std::fflush(out);
   return run;
 }
 
 void AddServiceCommands(CLI::App& app, int* exit_code) {
-  AddSweepCommands(app, exit_code);  // sweep ..., plot sweep (client/sweep_commands.cc)
+  AddSweepCommands(app, exit_code);  // sweep ... (client/sweep_commands.cc)
   AddTokenCommands(app, exit_code);  // token create (client/token_commands.cc)
   // submit
   {

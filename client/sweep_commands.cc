@@ -1,6 +1,6 @@
 // drumsim's sweep commands against drumsimd (docs/service.md, "Sweeps"):
-//   sweep submit | get | list | watch, and plot sweep (the Delta K_min(Omega) and
-//   Omega_c(A) plots of a sweep, drawn with client/fit_plots.h).
+//   sweep submit | get | list | watch | cancel | refit (`plot sweep` is in
+//   client/plot_commands.cc).
 //
 // Units on the command line: A in um, f in Hz, Omega in rpm (the API takes A in m).
 // Exit codes: client/service_cli.h (0 = the sweep SUCCEEDED for watch).
@@ -9,7 +9,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -28,6 +27,7 @@
 #include "client/fit_plots.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
+#include "client/sweep_view.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/selkov_model.h"
 
@@ -73,17 +73,6 @@ StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   return f;
 }
 
-std::string ForcingName(const drum::v1::Sweep& s, int index) {
-  if (index >= 0 && index < s.forcings_size() && !s.forcings(index).label().empty()) {
-    return s.forcings(index).label();
-  }
-  return "#" + std::to_string(index);
-}
-
-double AmplitudeUm(const drum::v1::Sweep& s, int index) {
-  return index >= 0 && index < s.forcings_size() ? s.forcings(index).amplitude() * 1e6 : kNaN;
-}
-
 std::string OutcomeName(drum::v1::HingeOutcome o) {
   switch (o) {
     case drum::v1::HINGE_OUTCOME_TRANSITION:
@@ -97,37 +86,6 @@ std::string OutcomeName(drum::v1::HingeOutcome o) {
     default:
       return "unspecified";
   }
-}
-
-// The stored fit as the analysis struct (for HingeText and the plot).
-analysis::HingeFit ToHingeFit(const drum::v1::OmegaCFit& f) {
-  analysis::HingeFit h;
-  switch (f.outcome()) {
-    case drum::v1::HINGE_OUTCOME_TRANSITION:
-      h.outcome = analysis::HingeOutcome::kTransition;
-      break;
-    case drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE:
-      h.outcome = analysis::HingeOutcome::kContinuousEverywhere;
-      break;
-    case drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE:
-      h.outcome = analysis::HingeOutcome::kDiscreteEverywhere;
-      break;
-    default:
-      h.outcome = analysis::HingeOutcome::kInsufficientData;
-  }
-  h.n = f.n_points();
-  h.omega_c = f.omega_c();
-  h.c = f.c();
-  h.a = f.a();
-  h.sse = f.sse();
-  h.omega_c_stderr = f.omega_c_stderr();
-  h.interval_low = f.interval_low();
-  h.interval_high = f.interval_high();
-  h.interval_low_bounded = f.interval_low_bounded();
-  h.interval_high_bounded = f.interval_high_bounded();
-  h.x_min = f.omega_min();
-  h.x_max = f.omega_max();
-  return h;
 }
 
 nlohmann::json SweepToJson(const drum::v1::Sweep& sweep) {
@@ -324,106 +282,6 @@ int FollowSweep(DrumClient& client, const std::string& id) {
                final_sweep->failure_reason().empty() ? "" : ": ",
                final_sweep->failure_reason().c_str());
   return ExitCodeForRun(final_sweep->state());
-}
-
-// `plot run`: the run's stored samples and resolved scene go to a scratch folder
-// as samples.csv + summary.json (the layout `drumsim run` writes), and `plot kt`
-// draws them with the scene's steady window and grains.
-int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
-  std::error_code ec;
-  char pattern[] = "/tmp/drumsim-plot-run.XXXXXX";
-  if (mkdtemp(pattern) == nullptr)
-    return Fail(Status::Unavailable("cannot create a scratch folder in /tmp"));
-  const std::filesystem::path dir(pattern);
-  int code = kExitOk;
-  {
-    std::FILE* f = std::fopen((dir / "samples.csv").c_str(), "w");
-    StatusOr<drum::v1::Run> run =
-        f ? WriteStoredSamplesCsv(client, id, f)
-          : StatusOr<drum::v1::Run>(Status::Unavailable("cannot write in /tmp"));
-    if (f) std::fclose(f);
-    if (!run.ok()) {
-      code = Fail(run.status());
-    } else if (run->sample_count() == 0) {
-      code = Fail(Status::FailedPrecondition("run " + id + " has no samples yet"));
-    } else {
-      nlohmann::json summary = {
-          {"scene", nlohmann::json::parse(run->scene_json(), nullptr, false)}};
-      std::ofstream(dir / "summary.json") << summary.dump();
-      code = PlotKtOfSamples((dir / "samples.csv").string(), out);
-    }
-  }
-  std::filesystem::remove_all(dir, ec);
-  return code;
-}
-
-// `plot sweep`: PREFIX_hinge.* and PREFIX_critical.* from the sweep's points and fits.
-int PlotSweep(DrumClient& client, const std::string& id, const std::string& out) {
-  if (out.empty()) return Fail(Status::InvalidArgument("--out PREFIX is required"));
-  StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
-  if (!sweep.ok()) return Fail(sweep.status());
-  const drum::v1::Sweep& s = *sweep;
-  std::vector<HingeSeries> series;
-  for (int i = 0; i < s.forcings_size(); ++i) {
-    HingeSeries hs;
-    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) +
-              " um, f=" + Num(s.forcings(i).frequency(), 4) + " Hz)";
-    for (const auto& p : s.points()) {
-      if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED ||
-          !p.has_delta_k_min()) {
-        continue;
-      }
-      hs.omega.push_back(p.omega_rpm());
-      hs.delta_k_min.push_back(p.delta_k_min());
-    }
-    for (const auto& f : s.omega_c_fits()) {
-      if (f.forcing_index() == i) hs.fit = ToHingeFit(f);
-    }
-    series.push_back(std::move(hs));
-  }
-  const std::string hinge_prefix = out + "_hinge";
-  if (Status st = WriteHingePlot(series, hinge_prefix, std::cout); !st.ok()) return Fail(st);
-
-  std::vector<CriticalPlotPoint> points;
-  for (const auto& f : s.omega_c_fits()) {
-    CriticalPlotPoint p;
-    p.name = ForcingName(s, f.forcing_index());
-    p.amplitude_um = AmplitudeUm(s, f.forcing_index());
-    p.omega_c = f.omega_c();
-    if (f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ||
-        f.outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) {
-      p.bound = f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ? "upper" : "lower";
-      p.omega_c_low = p.omega_c_high = p.omega_c;
-      points.push_back(p);
-      continue;
-    }
-    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
-    const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
-    p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
-    p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
-    points.push_back(p);
-  }
-  std::vector<ModelCurve> curves;
-  analysis::SelkovParams study;
-  study.eps = s.model_eps() > 0 ? s.model_eps() : study.eps;
-  if (s.has_model_fit() && s.model_fit().error().empty() && s.model_fit().r1() > 0 &&
-      s.model_fit().k() > 0) {
-    analysis::SelkovParams fitted;
-    fitted.eps = s.model_fit().eps();
-    fitted.r1 = s.model_fit().r1();
-    fitted.r2 = s.model_fit().r2();
-    fitted.k = s.model_fit().k();
-    curves.push_back({"model fitted to this sweep", "fitted", fitted});
-    curves.push_back({"the study's parameters", "study", study});
-  } else {
-    curves.push_back({"model, the study's parameters (no fit yet)", "study", study});
-  }
-  const std::string critical_prefix = out + "_critical";
-  if (Status st = WriteCriticalPlot(points, curves, critical_prefix, /*points_csv=*/true); !st.ok())
-    return Fail(st);
-  std::cout << "wrote " << hinge_prefix << ".{svg,png,gp,csv}, " << hinge_prefix << "_fits.csv, "
-            << critical_prefix << ".{svg,png,gp,csv}, " << critical_prefix << "_points.csv\n";
-  return kExitOk;
 }
 
 // The Delta K_min of point `p` by definition `def` ("lowest", "gap_mean",
@@ -750,40 +608,6 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       "follow a sweep: progress per point and the fits as they are made; exit 0 "
       "if it SUCCEEDED (3 failed, 4 cancelled)",
       exit_code, [](DrumClient& client, const std::string& id) { return FollowSweep(client, id); });
-  // plot sweep
-  if (CLI::App* plot = app.get_subcommand("plot"); plot != nullptr) {
-    auto* sub = plot->add_subcommand(
-        "sweep",
-        "a drumsimd sweep's plots: PREFIX_hinge (Delta K_min vs Omega with the hinge fits, "
-        "Omega_c marked) and PREFIX_critical (Omega_c vs A in um with the model's Hopf curve), "
-        "each .svg/.png/.gp/.csv");
-    auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
-    auto out = std::make_shared<std::string>();
-    AddCommon(sub, common);
-    sub->add_option("id", *id, "sweep id")->required();
-    sub->add_option("--out", *out, "output prefix")->required();
-    sub->callback([common, id, out, exit_code] {
-      DrumClient client(common->ClientOptions());
-      *exit_code = PlotSweep(client, *id, *out);
-    });
-
-    // plot run: K(t) of a stored run with its own steady window.
-    auto* run_sub = plot->add_subcommand(
-        "run",
-        "K(t) and K_rigid(t) of a drumsimd run with the steady window of its scene shaded and its "
-        "Delta K_min and regime in the title: PREFIX.svg/.png/.gp/.csv (as plot kt)");
-    auto run_common = std::make_shared<Common>();
-    auto run_id = std::make_shared<std::string>();
-    auto run_out = std::make_shared<std::string>();
-    AddCommon(run_sub, run_common);
-    run_sub->add_option("id", *run_id, "run id")->required();
-    run_sub->add_option("--out", *run_out, "output prefix")->required();
-    run_sub->callback([run_common, run_id, run_out, exit_code] {
-      DrumClient client(run_common->ClientOptions());
-      *exit_code = PlotRun(client, *run_id, *run_out);
-    });
-  }
 }
 
 }  // namespace drum::client
