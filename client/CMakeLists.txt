@@ -11,7 +11,7 @@
 # (the CSV reader), kt_plot and fit_plots (the drawings, via gnuplot_plot),
 # sweep_view (reading a Sweep), sample_csv, scene_input, service_cli.h.
 # The gRPC client library drum_client is defined below by the service owners.
-add_executable(drumsim main.cc run_commands.cc scene_input.cc analysis_cli.cc csv_table.cc
+add_executable(drumsim main.cc cli_errors.cc run_commands.cc scene_input.cc analysis_cli.cc csv_table.cc
                model_commands.cc fit_commands.cc plot_commands.cc kt_plot.cc fit_plots.cc
                gnuplot_plot.cc sample_csv.cc service_commands.cc sweep_commands.cc sweep_view.cc
                token_commands.cc response_commands.cc)

@@ -1,7 +1,6 @@
 #include "client/analysis_cli.h"
 
 #include <filesystem>
-#include <iostream>
 #include <sstream>
 
 namespace drum::client {
@@ -12,15 +11,6 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code) {
   AddModelCommands(app, exit_code);
   AddFitCommand(app, exit_code);
   AddPlotCommands(app, exit_code);
-}
-
-int Fail(int code, const std::string& message) {
-  std::cerr << "drumsim: error: " << message << "\n";
-  return code;
-}
-
-int FailStatus(const Status& s) {
-  return Fail(s.code() == StatusCode::kInvalidArgument ? 2 : 1, s.message());
 }
 
 void AddModelParamOptions(CLI::App* cmd, SelkovParams* p) {

@@ -1,10 +1,8 @@
 // Helpers shared by drumsim's analysis commands (client/model_commands.cc,
-// client/fit_commands.cc, client/plot_commands.cc): error printing and exit codes,
-// range checks that name the flag, the model's parameter flags, and the
-// registration functions AddAnalysisCommands (client/commands.h) calls.
-//
-// Exit codes: 0 success, 2 invalid input (the message names the flag or column, the
-// value and the allowed range), 1 runtime failure (gnuplot, files).
+// client/fit_commands.cc, client/plot_commands.cc): range checks that name the
+// flag, the model's parameter flags, and the registration functions
+// AddAnalysisCommands (client/commands.h) calls. Errors and exit codes:
+// client/cli_errors.h (2 invalid input, 1 files and gnuplot).
 #ifndef DRUM_CLIENT_ANALYSIS_CLI_H_
 #define DRUM_CLIENT_ANALYSIS_CLI_H_
 
@@ -15,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "client/cli_errors.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/status.h"
 
@@ -23,11 +22,6 @@ namespace drum::client {
 inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // m g d for the default grains (d = 1 mm, 2500 kg/m^3), J: SCIENCE.md section 4.
 inline constexpr double kDefaultEnergyScale = 1.308997e-6 * 9.81 * 1e-3;
-
-// Prints "drumsim: error: MESSAGE" to stderr; returns `code`.
-int Fail(int code, const std::string& message);
-// Fail with 2 for INVALID_ARGUMENT, else 1.
-int FailStatus(const Status& s);
 
 // `v` as a JSON number, null if it is not finite.
 inline nlohmann::json JsonNum(double v) {

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "client/cli_errors.h"
+
 namespace drum::client {
 
 std::string Trim(const std::string& s) {
@@ -30,7 +32,7 @@ std::vector<std::string> SplitCsvLine(const std::string& line) {
 
 StatusOr<CsvTable> ReadCsv(const std::string& path, const std::string& flag) {
   std::ifstream in(path);
-  if (!in) return Status::InvalidArgument(flag + ": cannot open '" + path + "'");
+  if (!in) return FileError(flag + ": cannot open '" + path + "'");
   CsvTable t;
   t.path = path;
   std::string line;

@@ -1,7 +1,8 @@
 // The CSV input of drumsim's analysis commands (`fit`, `model fit`, `plot kt|hinge|
 // critical`): a comma-separated file with a header row, read whole into strings,
 // and the typed readers over it. Every error is INVALID_ARGUMENT naming the file,
-// its line, the column and the value (and the allowed range where there is one).
+// its line, the column and the value (and the allowed range where there is one);
+// a file that cannot be opened is a FileError (client/cli_errors.h: exit 1).
 #ifndef DRUM_CLIENT_CSV_TABLE_H_
 #define DRUM_CLIENT_CSV_TABLE_H_
 

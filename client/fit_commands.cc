@@ -1,7 +1,7 @@
 // drumsim's `fit`: the hinge fit Delta K_min = max(c, c + a (Omega - Omega_c)) of
 // a CSV (columns omega in rpm, delta_k_min in J, optional regime), with the
 // service's regime veto (analysis::HingeOptionsFromRegimes); text or JSON.
-// docs/analysis.md has examples; exit codes: client/analysis_cli.h.
+// docs/analysis.md has examples; errors and exit codes: client/cli_errors.h.
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <memory>
@@ -44,27 +44,27 @@ struct HingeArgs {
 };
 
 int RunHingeFit(const HingeArgs& a) {
-  if (a.csv.empty()) return Fail(2, "--csv FILE is required (columns omega,delta_k_min)");
+  if (a.csv.empty()) return FailUsage("--csv FILE is required (columns omega,delta_k_min)");
   if (a.output != "text" && a.output != "json") {
-    return Fail(2, "-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
+    return FailUsage("-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
   }
   StatusOr<CsvTable> t = ReadCsv(a.csv, "--csv");
-  if (!t.ok()) return FailStatus(t.status());
+  if (!t.ok()) return Fail(t.status());
   StatusOr<std::vector<std::vector<double>>> rows = ReadColumns(*t, {"omega", "delta_k_min"});
-  if (!rows.ok()) return FailStatus(rows.status());
+  if (!rows.ok()) return Fail(rows.status());
   std::vector<double> x, y;
   std::vector<size_t> all_rows;
   for (size_t r = 0; r < rows->size(); ++r) {
-    if ((*rows)[r][0] < 0) return FailStatus(RowError(*t, r, "omega", (*rows)[r][0], ">= 0 rpm"));
+    if ((*rows)[r][0] < 0) return Fail(RowError(*t, r, "omega", (*rows)[r][0], ">= 0 rpm"));
     x.push_back((*rows)[r][0]);
     y.push_back((*rows)[r][1]);
     all_rows.push_back(r);
   }
   StatusOr<std::vector<std::string>> regimes = ReadRegimes(*t, all_rows);
-  if (!regimes.ok()) return FailStatus(regimes.status());
+  if (!regimes.ok()) return Fail(regimes.status());
   StatusOr<analysis::HingeFit> fit =
       analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, *regimes));
-  if (!fit.ok()) return FailStatus(fit.status());
+  if (!fit.ok()) return Fail(fit.status());
   if (a.output == "json") {
     std::cout << HingeJson(*fit).dump(2) << "\n";
   } else {

@@ -2,7 +2,7 @@
 // s.6 -- `model simulate` (RK4 solution u(t), v(t)), `model critical` (its Hopf
 // curve Omega_c(A)) and `model fit` (r1, r2, k fitted to measured critical speeds).
 // Units: A in um, Omega in rpm, model time dimensionless. docs/analysis.md has
-// examples; exit codes: client/analysis_cli.h.
+// examples; errors and exit codes: client/cli_errors.h.
 #include <CLI/CLI.hpp>
 #include <cmath>
 #include <cstdio>
@@ -35,8 +35,8 @@ struct SimulateArgs {
 };
 
 int RunSimulate(const SimulateArgs& a) {
-  if (std::isnan(a.amplitude)) return Fail(2, "--amplitude is required (A in um, >= 0)");
-  if (std::isnan(a.omega)) return Fail(2, "--omega is required (Omega in rpm, >= 0)");
+  if (std::isnan(a.amplitude)) return FailUsage("--amplitude is required (A in um, >= 0)");
+  if (std::isnan(a.omega)) return FailUsage("--omega is required (Omega in rpm, >= 0)");
   for (const Status& s :
        {CheckRange("--amplitude", a.amplitude, 0, 1e3, "0 <= A <= 1000 um"),
         CheckRange("--omega", a.omega, 0, 1e4, "0 <= Omega <= 10000 rpm"),
@@ -44,13 +44,13 @@ int RunSimulate(const SimulateArgs& a) {
         CheckRange("--dt", a.integration.dt, 1e-12, a.integration.t_end, "0 < dt <= t_end"),
         CheckRange("--every", a.every, 1, 1e9, "integer >= 1"),
         analysis::ValidateSelkovParams(a.params)}) {
-    if (!s.ok()) return FailStatus(s);
+    if (!s.ok()) return Fail(s);
   }
   analysis::IntegrationOptions opt = a.integration;
   opt.output_every = a.every;
   opt.estimate_error = true;
   StatusOr<analysis::Trajectory> t = analysis::IntegrateSelkov(a.amplitude, a.omega, a.params, opt);
-  if (!t.ok()) return FailStatus(t.status());
+  if (!t.ok()) return Fail(t.status());
   std::string out = "t,u,v\n";
   char buf[96];
   for (size_t i = 0; i < t->t.size(); ++i) {
@@ -76,34 +76,34 @@ struct CriticalArgs {
 };
 
 int RunCritical(const CriticalArgs& a) {
-  if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return FailStatus(s);
+  if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return Fail(s);
   std::vector<double> amps;
   const bool single = !std::isnan(a.amplitude);
   const bool range = !std::isnan(a.amplitude_min) || !std::isnan(a.amplitude_max);
   if (single == range) {
-    return Fail(2, "give either --amplitude A or --amplitude-min/--amplitude-max (A in um)");
+    return FailUsage("give either --amplitude A or --amplitude-min/--amplitude-max (A in um)");
   }
   if (single) {
     if (Status s = CheckRange("--amplitude", a.amplitude, 0, 1e3, "0 <= A <= 1000 um"); !s.ok())
-      return FailStatus(s);
+      return Fail(s);
     amps.push_back(a.amplitude);
   } else {
     if (std::isnan(a.amplitude_min) || std::isnan(a.amplitude_max)) {
-      return Fail(2, "a range needs both --amplitude-min and --amplitude-max (A in um)");
+      return FailUsage("a range needs both --amplitude-min and --amplitude-max (A in um)");
     }
     for (const Status& s :
          {CheckRange("--amplitude-min", a.amplitude_min, 0, 1e3, "0 <= A <= 1000 um"),
           CheckRange("--amplitude-max", a.amplitude_max, a.amplitude_min, 1e3,
                      "--amplitude-min <= A <= 1000 um"),
           CheckRange("--points", a.points, 2, 100000, "2 <= points <= 100000")}) {
-      if (!s.ok()) return FailStatus(s);
+      if (!s.ok()) return Fail(s);
     }
     for (int i = 0; i < a.points; ++i) {
       amps.push_back(a.amplitude_min + (a.amplitude_max - a.amplitude_min) * i / (a.points - 1));
     }
   }
   StatusOr<double> amax = analysis::MaxDiscreteAmplitude(a.params);
-  if (!amax.ok()) return FailStatus(amax.status());
+  if (!amax.ok()) return Fail(amax.status());
   std::ostringstream os;
   if (a.csv) {
     os << "amplitude,omega_c_upper,omega_c_lower,discrete\n";
@@ -119,7 +119,7 @@ int RunCritical(const CriticalArgs& a) {
   }
   for (double amp : amps) {
     StatusOr<analysis::HopfCrossings> h = analysis::FindHopfCrossings(amp, a.params);
-    if (!h.ok()) return FailStatus(h.status());
+    if (!h.ok()) return Fail(h.status());
     const double up = h->omega_c_upper_rpm.value_or(kNaN);
     const double lo = h->omega_c_lower_rpm.value_or(kNaN);
     if (a.csv) {
@@ -210,16 +210,16 @@ StatusOr<std::vector<analysis::CriticalPoint>> ReadCriticalPoints(const std::str
 
 int RunModelFit(const ModelFitArgs& a) {
   if (a.csv.empty())
-    return Fail(2, "--csv FILE is required (columns amplitude,omega_c[,sigma][,bound])");
+    return FailUsage("--csv FILE is required (columns amplitude,omega_c[,sigma][,bound])");
   if (a.output != "text" && a.output != "json") {
-    return Fail(2, "-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
+    return FailUsage("-o/--output = '" + a.output + "' is invalid (allowed: text, json)");
   }
   StatusOr<std::vector<analysis::CriticalPoint>> pts = ReadCriticalPoints(a.csv, "--csv");
-  if (!pts.ok()) return FailStatus(pts.status());
+  if (!pts.ok()) return Fail(pts.status());
   analysis::ModelFitOptions opt;
   opt.initial = a.params;
   StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(*pts, opt);
-  if (!fit.ok()) return FailStatus(fit.status());
+  if (!fit.ok()) return Fail(fit.status());
   if (a.output == "json") {
     nlohmann::json j;
     j["eps"] = fit->params.eps;

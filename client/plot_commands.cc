@@ -2,8 +2,8 @@
 // CSV behind each plot, from CSV files (`plot kt|hinge|critical|model`) or from
 // drumsimd (`plot run` of a stored run, `plot sweep` of a sweep's points and fits).
 // The drawings are client/kt_plot.h and client/fit_plots.h; units: time in s,
-// energies in J, A in um, Omega in rpm. docs/analysis.md has examples; exit codes:
-// client/analysis_cli.h (the drumsimd ones: client/service_cli.h).
+// energies in J, A in um, Omega in rpm. docs/analysis.md has examples; errors and
+// exit codes: client/cli_errors.h.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>
@@ -70,16 +70,16 @@ void TakeWindowFromSummary(PlotKtArgs* a) {
 }
 
 int RunPlotKt(PlotKtArgs a) {
-  if (a.samples.empty()) return Fail(2, "--samples FILE is required");
-  if (a.out.empty()) return Fail(2, "--out PREFIX is required");
+  if (a.samples.empty()) return FailUsage("--samples FILE is required");
+  if (a.out.empty()) return FailUsage("--out PREFIX is required");
   if (Status s = CheckOutputsSpareInput(a.out, {".csv", ".svg", ".png", ".gp"}, a.samples); !s.ok())
-    return FailStatus(s);
+    return Fail(s);
   StatusOr<CsvTable> t = ReadCsv(a.samples, "--samples");
-  if (!t.ok()) return FailStatus(t.status());
+  if (!t.ok()) return Fail(t.status());
   TakeWindowFromSummary(&a);
   StatusOr<std::vector<std::vector<double>>> rows =
       ReadColumns(*t, {"time", "kinetic_translational", "kinetic_rigid"});
-  if (!rows.ok()) return FailStatus(rows.status());
+  if (!rows.ok()) return Fail(rows.status());
   const int angle_col = ColumnIndex(*t, "surface_angle");
   for (size_t r = 0; r < rows->size(); ++r) {
     engine::Sample s;
@@ -89,15 +89,15 @@ int RunPlotKt(PlotKtArgs a) {
     s.kinetic_rigid = (*rows)[r][2];
     if (angle_col >= 0) {
       StatusOr<double> ang = CellNumber(*t, r, angle_col);
-      if (!ang.ok()) return FailStatus(ang.status());
+      if (!ang.ok()) return Fail(ang.status());
       s.surface_angle = *ang;
     } else {
       s.surface_angle = kNaN;
     }
     a.plot.samples.push_back(s);
   }
-  if (a.plot.samples.empty()) return Fail(2, a.samples + ": no data rows");
-  if (Status s = WriteKtPlot(a.plot, a.out, std::cout); !s.ok()) return FailStatus(s);
+  if (a.plot.samples.empty()) return FailUsage(a.samples + ": no data rows");
+  if (Status s = WriteKtPlot(a.plot, a.out, std::cout); !s.ok()) return Fail(s);
   return 0;
 }
 
@@ -119,7 +119,7 @@ int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
     std::cerr << "steady window " << plot.window_start << "-" << plot.window_end
               << " of the run, from run " << id << "\n";
   }
-  if (Status s = WriteKtPlot(plot, out, std::cout); !s.ok()) return FailStatus(s);
+  if (Status s = WriteKtPlot(plot, out, std::cout); !s.ok()) return Fail(s);
   return kExitOk;
 }
 
@@ -130,26 +130,26 @@ struct PlotHingeArgs {
 };
 
 int RunPlotHinge(const PlotHingeArgs& a) {
-  if (a.csv.empty()) return Fail(2, "--csv FILE is required (columns forcing,omega,delta_k_min)");
-  if (a.out.empty()) return Fail(2, "--out PREFIX is required");
+  if (a.csv.empty()) return FailUsage("--csv FILE is required (columns forcing,omega,delta_k_min)");
+  if (a.out.empty()) return FailUsage("--out PREFIX is required");
   if (Status s = CheckOutputsSpareInput(a.out, {".csv", "_fits.csv", ".svg", ".png", ".gp"}, a.csv);
       !s.ok())
-    return FailStatus(s);
+    return Fail(s);
   StatusOr<CsvTable> t = ReadCsv(a.csv, "--csv");
-  if (!t.ok()) return FailStatus(t.status());
+  if (!t.ok()) return Fail(t.status());
   StatusOr<int> fcol = RequireColumn(*t, "forcing");
-  if (!fcol.ok()) return FailStatus(fcol.status());
+  if (!fcol.ok()) return Fail(fcol.status());
   StatusOr<std::vector<std::vector<double>>> rows = ReadColumns(*t, {"omega", "delta_k_min"});
-  if (!rows.ok()) return FailStatus(rows.status());
+  if (!rows.ok()) return Fail(rows.status());
   std::vector<std::string> order;
   std::map<std::string, std::vector<size_t>> groups;
   for (size_t r = 0; r < rows->size(); ++r) {
-    if ((*rows)[r][0] < 0) return FailStatus(RowError(*t, r, "omega", (*rows)[r][0], ">= 0 rpm"));
+    if ((*rows)[r][0] < 0) return Fail(RowError(*t, r, "omega", (*rows)[r][0], ">= 0 rpm"));
     const std::string& f = t->rows[r][*fcol];
     if (!groups.count(f)) order.push_back(f);
     groups[f].push_back(r);
   }
-  if (order.empty()) return Fail(2, a.csv + ": no data rows");
+  if (order.empty()) return FailUsage(a.csv + ": no data rows");
   std::vector<HingeSeries> series;
   for (const std::string& name : order) {
     HingeSeries hs;
@@ -159,14 +159,14 @@ int RunPlotHinge(const PlotHingeArgs& a) {
       hs.delta_k_min.push_back((*rows)[r][1]);
     }
     StatusOr<std::vector<std::string>> regimes = ReadRegimes(*t, groups[name]);
-    if (!regimes.ok()) return FailStatus(regimes.status());
+    if (!regimes.ok()) return Fail(regimes.status());
     StatusOr<analysis::HingeFit> fit = analysis::FitHinge(
         hs.omega, hs.delta_k_min, analysis::HingeOptionsFromRegimes(hs.omega, *regimes));
-    if (!fit.ok()) return FailStatus(fit.status());
+    if (!fit.ok()) return Fail(fit.status());
     hs.fit = *fit;
     series.push_back(std::move(hs));
   }
-  if (Status s = WriteHingePlot(series, a.out, std::cout); !s.ok()) return FailStatus(s);
+  if (Status s = WriteHingePlot(series, a.out, std::cout); !s.ok()) return Fail(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv, " << a.out
             << "_fits.csv, " << a.out << ".gp\n";
   return 0;
@@ -182,22 +182,22 @@ struct PlotCriticalArgs {
 
 int RunPlotCritical(const PlotCriticalArgs& a) {
   if (a.csv.empty()) {
-    return Fail(2, "--csv FILE is required (columns amplitude,omega_c,omega_c_low,omega_c_high)");
+    return FailUsage("--csv FILE is required (columns amplitude,omega_c,omega_c_low,omega_c_high)");
   }
-  if (a.out.empty()) return Fail(2, "--out PREFIX is required");
-  if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return FailStatus(s);
+  if (a.out.empty()) return FailUsage("--out PREFIX is required");
+  if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return Fail(s);
   if (Status s = CheckOutputsSpareInput(a.out, {".csv", ".svg", ".png", ".gp"}, a.csv); !s.ok())
-    return FailStatus(s);
+    return Fail(s);
   StatusOr<CsvTable> t = ReadCsv(a.csv, "--csv");
-  if (!t.ok()) return FailStatus(t.status());
+  if (!t.ok()) return Fail(t.status());
   StatusOr<std::vector<std::vector<double>>> rows =
       ReadColumns(*t, {"amplitude", "omega_c", "omega_c_low", "omega_c_high"});
-  if (!rows.ok()) return FailStatus(rows.status());
+  if (!rows.ok()) return Fail(rows.status());
   for (size_t r = 0; r < rows->size(); ++r) {
     const auto& v = (*rows)[r];
-    if (v[0] < 0) return FailStatus(RowError(*t, r, "amplitude", v[0], ">= 0 um"));
-    if (v[2] > v[1]) return FailStatus(RowError(*t, r, "omega_c_low", v[2], "<= omega_c"));
-    if (v[3] < v[1]) return FailStatus(RowError(*t, r, "omega_c_high", v[3], ">= omega_c"));
+    if (v[0] < 0) return Fail(RowError(*t, r, "amplitude", v[0], ">= 0 um"));
+    if (v[2] > v[1]) return Fail(RowError(*t, r, "omega_c_low", v[2], "<= omega_c"));
+    if (v[3] < v[1]) return Fail(RowError(*t, r, "omega_c_high", v[3], ">= omega_c"));
   }
   std::vector<std::pair<std::string, SelkovParams>> models = {
       {"model (given parameters)", a.params}};
@@ -212,7 +212,7 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
     analysis::ModelFitOptions opt;
     opt.initial = a.params;
     StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(pts, opt);
-    if (!fit.ok()) return FailStatus(fit.status());
+    if (!fit.ok()) return Fail(fit.status());
     std::cout << "fitted: r1 = " << Num(fit->params.r1) << " +- " << Num(fit->std_errors[0], 3)
               << ", r2 = " << Num(fit->params.r2) << " +- " << Num(fit->std_errors[1], 3)
               << ", k = " << Num(fit->params.k) << " +- " << Num(fit->std_errors[2], 3)
@@ -227,7 +227,7 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
     curves.push_back({models[m].first, m == 0 ? "given" : "fitted", models[m].second});
   }
   if (Status s = WriteCriticalPlot(points, curves, a.out, /*points_csv=*/false); !s.ok())
-    return FailStatus(s);
+    return Fail(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv (model curve), "
             << a.out << ".gp\n";
   return 0;
@@ -244,18 +244,18 @@ struct PlotModelArgs {
 };
 
 int RunPlotModel(const PlotModelArgs& a) {
-  if (std::isnan(a.amplitude)) return Fail(2, "--amplitude is required (A in um, >= 0)");
-  if (a.omegas.empty()) return Fail(2, "--omega is required (Omega in rpm; repeat for more)");
-  if (a.out.empty()) return Fail(2, "--out PREFIX is required");
+  if (std::isnan(a.amplitude)) return FailUsage("--amplitude is required (A in um, >= 0)");
+  if (a.omegas.empty()) return FailUsage("--omega is required (Omega in rpm; repeat for more)");
+  if (a.out.empty()) return FailUsage("--out PREFIX is required");
   for (const Status& s : {CheckRange("--amplitude", a.amplitude, 0, 1e3, "0 <= A <= 1000 um"),
                           CheckRange("--t-end", a.t_end, 1e-9, 1e7, "0 < t_end <= 1e7"),
                           CheckRange("--dt", a.dt, 1e-9, a.t_end, "0 < dt <= t_end"),
                           analysis::ValidateSelkovParams(a.params)}) {
-    if (!s.ok()) return FailStatus(s);
+    if (!s.ok()) return Fail(s);
   }
   for (double w : a.omegas) {
     if (Status s = CheckRange("--omega", w, 0, 1e4, "0 <= Omega <= 10000 rpm"); !s.ok())
-      return FailStatus(s);
+      return Fail(s);
   }
   analysis::IntegrationOptions opt;
   opt.t_end = a.t_end;
@@ -268,7 +268,7 @@ int RunPlotModel(const PlotModelArgs& a) {
   std::vector<analysis::Trajectory> runs;
   for (double w : a.omegas) {
     StatusOr<analysis::Trajectory> t = analysis::IntegrateSelkov(a.amplitude, w, a.params, opt);
-    if (!t.ok()) return FailStatus(t.status());
+    if (!t.ok()) return Fail(t.status());
     runs.push_back(std::move(*t));
   }
   std::ostringstream csv;
@@ -286,7 +286,7 @@ int RunPlotModel(const PlotModelArgs& a) {
     csv << "\n";
     data.push_back(std::move(row));
   }
-  if (Status s = WriteTextFile(a.out + ".csv", csv.str()); !s.ok()) return FailStatus(s);
+  if (Status s = WriteTextFile(a.out + ".csv", csv.str()); !s.ok()) return Fail(s);
   GnuplotScript gp;
   gp.AddDataBlock("u", data);
   std::string plot = "plot ";
@@ -308,7 +308,7 @@ int RunPlotModel(const PlotModelArgs& a) {
   gp.AddLine("set grid");
   gp.AddLine("set key top right opaque box");
   gp.AddLine(plot);
-  if (Status s = RenderSvgAndPng(gp, a.out); !s.ok()) return FailStatus(s);
+  if (Status s = RenderSvgAndPng(gp, a.out); !s.ok()) return Fail(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv, " << a.out
             << ".gp\n";
   return 0;

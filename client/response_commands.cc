@@ -84,7 +84,7 @@ int RunResponse(const ResponseArgs& a) {
   std::ofstream csv;
   if (!a.out.empty()) {
     csv.open(a.out + ".csv");
-    if (!csv) return Fail(Status::InvalidArgument("--out: cannot write " + a.out + ".csv"));
+    if (!csv) return Fail(FileError("--out: cannot write " + a.out + ".csv"));
     csv << "frequency_hz,amplitude_um,wall_speed_um_s,mean_excess_J,rigid_following_J,ratio,"
            "steps\n";
   }

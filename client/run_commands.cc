@@ -1,4 +1,5 @@
-// drumsim run | scene defaults: the local, daemon-less path through the engine.
+// drumsim run | scene defaults|check | bench: the local, daemon-less path through the
+// engine. Errors and exit codes: client/cli_errors.h.
 #include <unistd.h>
 
 #include <atomic>
@@ -10,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "client/cli_errors.h"
 #include "client/commands.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
@@ -51,12 +53,12 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(args.out_dir, ec);
-  if (ec) return Status::Unavailable("--out " + args.out_dir + ": " + ec.message());
+  if (ec) return FileError("--out " + args.out_dir + ": " + ec.message());
   {
     std::ofstream f(args.out_dir + "/samples.csv");
     f << SampleCsvHeader() << '\n';
     for (const auto& s : out.samples) f << SampleRow(s) << '\n';
-    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/samples.csv");
+    if (!f) return FileError("cannot write " + args.out_dir + "/samples.csv");
   }
   {
     std::ofstream f(args.out_dir + "/particles.csv");
@@ -68,7 +70,7 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
         << p.velocity.x << ',' << p.velocity.y << ',' << p.velocity.z << ',' << p.angular_velocity.x
         << ',' << p.angular_velocity.y << ',' << p.angular_velocity.z << '\n';
     }
-    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/particles.csv");
+    if (!f) return FileError("cannot write " + args.out_dir + "/particles.csv");
   }
   // drum.v1.RunSummary (proto/summary_conversion.h), plus the run's own fields
   // (Run.state, failure_reason and the resolved scene in the service).
@@ -78,7 +80,7 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
   j["scene"] = engine::SceneToJson(scene);
   std::ofstream f(args.out_dir + "/summary.json");
   f << j.dump(2) << '\n';
-  if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/summary.json");
+  if (!f) return FileError("cannot write " + args.out_dir + "/summary.json");
   return Status::Ok();
 }
 
@@ -87,17 +89,14 @@ int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache);
 int RunLocal(const RunArgs& args) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides, args.preset);
   if (!sj.ok()) {
-    std::cerr << "drumsim run: " << sj.status().message() << '\n';
-    return 2;
+    return Fail(sj.status());
   }
   StatusOr<engine::Scene> scene = engine::SceneFromJson(*sj);
   if (!scene.ok()) {
-    std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + scene.status().message());
   }
   if (Status cost = engine::CheckSceneCost(*scene, args.limits, "drumsim run"); !cost.ok()) {
-    std::cerr << "drumsim run: refused: " << cost.message() << '\n';
-    return 6;  // RESOURCE_EXHAUSTED (docs/service.md, exit codes)
+    return Fail(cost);  // RESOURCE_EXHAUSTED: refused, exit 6
   }
   if (args.dt_study) return RunDtStudy(*scene, args.bed_cache);
   const bool tty = isatty(STDERR_FILENO);
@@ -148,13 +147,11 @@ int RunLocal(const RunArgs& args) {
   }
   for (const auto& w : out.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (out.status.code() == StatusCode::kInvalidArgument) {
-    std::cerr << "drumsim run: invalid scene: " << out.status.message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + out.status.message());
   }
   Status written = WriteOutputs(args, *scene, out);
   if (!written.ok()) {
-    std::cerr << "drumsim run: " << written.message() << '\n';
-    return 1;
+    return Fail(written);
   }
   if (!out.status.ok()) {
     std::cerr << "drumsim run: run "
@@ -213,8 +210,7 @@ int BenchThroughput(const BenchArgs& args) {
     opts.bed_cache_dir = args.bed_cache;
     engine::RunOutcome out = engine::RunScene(s, opts, {});
     if (!out.status.ok()) {
-      std::fprintf(stderr, "drumsim bench: %s\n", out.status.ToString().c_str());
-      return 3;
+      return Fail(out.status);
     }
     const auto& sm = out.summary;
     const double ps = static_cast<double>(n) * sm.steps;
@@ -274,8 +270,7 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
   opts.bed_cache_dir = args.bed_cache;
   engine::RunOutcome bed = engine::RunScene(bed_scene, opts, {});
   if (!bed.status.ok()) {
-    std::fprintf(stderr, "drumsim: settling failed: %s\n", bed.status.ToString().c_str());
-    return 3;
+    return Fail(Status(bed.status.code(), "settling failed: " + bed.status.message()));
   }
   std::vector<double> ratios = args.ratios;
   ratios.push_back(args.finest_ratio);
@@ -370,8 +365,7 @@ int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache) {
 int RunAccuracy(const AccuracyArgs& args) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
   if (!sj.ok()) {
-    std::cerr << "drumsim bench accuracy: " << sj.status().message() << '\n';
-    return 2;
+    return Fail(sj.status());
   }
   // Default: a 1000-grain drum of the paper's shape and fill, 2 s at 10 rpm.
   nlohmann::json base = engine::SceneToJson(BenchScene(1000));
@@ -379,8 +373,7 @@ int RunAccuracy(const AccuracyArgs& args) {
   base.merge_patch(*sj);
   StatusOr<engine::Scene> scene = engine::SceneFromJson(base);
   if (!scene.ok()) {
-    std::cerr << "drumsim bench accuracy: invalid scene: " << scene.status().message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + scene.status().message());
   }
   return DtStudy(*scene, args);
 }
@@ -485,14 +478,12 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   check->callback([check_args, exit_code] {
     StatusOr<nlohmann::json> sj = LoadSceneJson(check_args->scene_file, check_args->overrides);
     if (!sj.ok()) {
-      std::cerr << "drumsim scene check: " << sj.status().message() << '\n';
-      *exit_code = 2;
+      *exit_code = Fail(sj.status());
       return;
     }
     StatusOr<engine::Scene> s = engine::SceneFromJson(*sj);
     if (!s.ok()) {
-      std::cerr << "drumsim scene check: invalid scene: " << s.status().message() << '\n';
-      *exit_code = 2;
+      *exit_code = FailUsage("invalid scene: " + s.status().message());
       return;
     }
     std::cout << engine::SceneToJson(*s).dump(2) << '\n';

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <utility>
 
+#include "client/cli_errors.h"
 #include "engine/bounded_json.h"
 #include "engine/scene.h"
 
@@ -26,7 +27,7 @@ StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
   nlohmann::json j = nlohmann::json::object();
   if (!scene_file.empty()) {
     std::ifstream in(scene_file, std::ios::binary);
-    if (!in) return Status::InvalidArgument("--scene " + scene_file + ": cannot open the file");
+    if (!in) return FileError("--scene " + scene_file + ": cannot open the file");
     // Read at most the cap + 1 bytes: a larger file (or /dev/zero) is refused.
     std::string text;
     char buf[1 << 16];

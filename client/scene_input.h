@@ -21,7 +21,7 @@ inline constexpr size_t kMaxSceneFileBytes = size_t{64} << 20;
 // applies each override in order, then the preset ("" none, "study":
 // engine::ApplyStudyProtocol, whose keys win over the file and the overrides).
 // INVALID_ARGUMENT naming the file (and the cap), the assignment or the preset
-// on failure.
+// on failure; a file that cannot be opened is a FileError (exit 1).
 StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
                                        const std::vector<std::string>& overrides,
                                        const std::string& preset = "");

@@ -1,12 +1,7 @@
 // Helpers shared by drumsim's drumsimd client commands (service_commands.cc,
-// sweep_commands.cc): exit codes, error printing, state names, the common
-// --server/--timeout options.
-//
-// Exit codes: 0 success (for watch/submit --watch/--wait: the run or sweep
-// SUCCEEDED), 1 the daemon is unreachable / unavailable / internal error, 2 usage
-// error or INVALID_ARGUMENT, 3 FAILED, 4 CANCELLED, 5 NOT_FOUND, 6 refused
-// (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS), 7 not allowed
-// (UNAUTHENTICATED, PERMISSION_DENIED).
+// sweep_commands.cc, plot run/sweep): a run state's exit code and name, the
+// common --server/--timeout/TLS/token options. Errors and exit codes:
+// client/cli_errors.h.
 #ifndef DRUM_CLIENT_SERVICE_CLI_H_
 #define DRUM_CLIENT_SERVICE_CLI_H_
 
@@ -18,6 +13,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "client/cli_errors.h"
 #include "client/drum_client.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/status.h"
@@ -41,39 +37,6 @@ StatusOr<drum::v1::Run> ReadStoredSamples(
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
                                               std::FILE* out);
 
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitConnection = 1;
-inline constexpr int kExitUsage = 2;
-inline constexpr int kExitRunFailed = 3;
-inline constexpr int kExitRunCancelled = 4;
-inline constexpr int kExitNotFound = 5;
-inline constexpr int kExitRefused = 6;
-inline constexpr int kExitDenied = 7;
-
-inline int ExitCodeFor(const Status& s) {
-  switch (s.code()) {
-    case StatusCode::kOk:
-      return kExitOk;
-    case StatusCode::kInvalidArgument:
-      return kExitUsage;
-    case StatusCode::kNotFound:
-      return kExitNotFound;
-    case StatusCode::kFailedPrecondition:
-    case StatusCode::kResourceExhausted:
-    case StatusCode::kAlreadyExists:
-      return kExitRefused;
-    case StatusCode::kDiverged:
-      return kExitRunFailed;
-    case StatusCode::kCancelled:
-      return kExitRunCancelled;
-    case StatusCode::kUnauthenticated:
-    case StatusCode::kPermissionDenied:
-      return kExitDenied;
-    default:
-      return kExitConnection;
-  }
-}
-
 inline int ExitCodeForRun(drum::v1::RunState state) {
   switch (state) {
     case drum::v1::RUN_STATE_SUCCEEDED:
@@ -91,22 +54,6 @@ inline int ExitCodeForRun(drum::v1::RunState state) {
 inline bool IsTerminalState(drum::v1::RunState state) {
   return state == drum::v1::RUN_STATE_SUCCEEDED || state == drum::v1::RUN_STATE_FAILED ||
          state == drum::v1::RUN_STATE_CANCELLED;
-}
-
-inline int Fail(const Status& s) {
-  std::fprintf(stderr, "drumsim: %s\n", s.ToString().c_str());
-  // A refused or unreachable daemon: say what to do (the address tried is in
-  // gRPC's message).
-  if (s.code() == StatusCode::kUnavailable &&
-      (s.message().find("connect") != std::string::npos ||
-       s.message().find("unavailable") != std::string::npos)) {
-    std::fprintf(
-        stderr,
-        "drumsim: no drumsimd answered there. Point the client at a daemon with --server HOST:PORT "
-        "(or unix:PATH), or DRUMSIM_SERVER; start one with `drumsimd --listen 127.0.0.1:50051` "
-        "(docs/service.md)\n");
-  }
-  return ExitCodeFor(s);
 }
 
 // "SUCCEEDED" for RUN_STATE_SUCCEEDED.

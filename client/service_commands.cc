@@ -1,10 +1,8 @@
 // drumsim's client subcommands of drumsimd: submit, watch, get, list, cancel,
 // export (docs/service.md, "Client").
 //
-// Exit codes: 0 success (for watch/submit --watch/--wait: the run SUCCEEDED),
-// 1 the daemon is unreachable / unavailable / internal error, 2 usage error or
-// INVALID_ARGUMENT, 3 the run FAILED, 4 the run was CANCELLED, 5 NOT_FOUND,
-// 6 refused (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS).
+// Errors and exit codes: client/cli_errors.h (0 success; for watch, wait and
+// submit --watch/--wait: the run SUCCEEDED).
 #include <google/protobuf/util/json_util.h>
 #include <unistd.h>
 
@@ -290,10 +288,9 @@ int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index,
   if (tty) view.Finish();
   std::fflush(stdout);
   if (!final_run.ok()) {
-    std::fprintf(stderr, "drumsim: %s\n", final_run.status().ToString().c_str());
-    std::fprintf(stderr, "drumsim: resume with: drumsim watch %s --from %lld\n", run_id.c_str(),
-                 static_cast<long long>(next));
-    return ExitCodeFor(final_run.status());
+    const int code = Fail(final_run.status());
+    PrintHint("resume with: drumsim watch " + run_id + " --from " + std::to_string(next));
+    return code;
   }
   const drum::v1::Run& run = *final_run;
   std::fprintf(quiet ? stdout : stderr, "run %s %s%s%s\n", run.id().c_str(),
@@ -538,9 +535,12 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
           const double waited =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
           if (*timeout > 0 && waited >= *timeout) {
-            std::fprintf(stderr, "drumsim: wait: run %s is still %s after --timeout %g s\n",
-                         id.c_str(), StateName(run->state()).c_str(), *timeout);
-            *exit_code = std::max(worst, kExitConnection);
+            char after[32];
+            std::snprintf(after, sizeof after, "%g", *timeout);
+            const int code = Fail(Status::Unavailable("wait: run " + id + " is still " +
+                                                      StateName(run->state()) +
+                                                      " after --timeout " + after + " s"));
+            *exit_code = std::max(worst, code);
             return;
           }
           std::this_thread::sleep_for(std::chrono::milliseconds(200));

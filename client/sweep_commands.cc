@@ -3,7 +3,7 @@
 //   client/plot_commands.cc).
 //
 // Units on the command line: A in um, f in Hz, Omega in rpm (the API takes A in m).
-// Exit codes: client/service_cli.h (0 = the sweep SUCCEEDED for watch).
+// Errors and exit codes: client/cli_errors.h (0 = the sweep SUCCEEDED for watch).
 #include <google/protobuf/util/json_util.h>
 
 #include <cmath>
@@ -274,9 +274,9 @@ int FollowSweep(DrumClient& client, const std::string& id) {
         return true;
       });
   if (!final_sweep.ok()) {
-    std::fprintf(stderr, "drumsim: %s\n", final_sweep.status().ToString().c_str());
-    std::fprintf(stderr, "drumsim: watch again with: drumsim sweep watch %s\n", id.c_str());
-    return ExitCodeFor(final_sweep.status());
+    const int code = Fail(final_sweep.status());
+    PrintHint("watch again with: drumsim sweep watch " + id);
+    return code;
   }
   std::fprintf(stderr, "sweep %s %s%s%s\n", id.c_str(), StateName(final_sweep->state()).c_str(),
                final_sweep->failure_reason().empty() ? "" : ": ",
@@ -322,7 +322,7 @@ int RefitSweep(DrumClient& client, const std::string& id,
   }
   if (!points_csv.empty()) {
     std::ofstream csv(points_csv);
-    if (!csv) return Fail(Status::InvalidArgument("--points-csv: cannot write " + points_csv));
+    if (!csv) return Fail(FileError("--points-csv: cannot write " + points_csv));
     csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_"
            "min_gap_mean_J,"
            "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id\n";
@@ -343,7 +343,7 @@ int RefitSweep(DrumClient& client, const std::string& id,
   std::ofstream fits;
   if (!fits_csv.empty()) {
     fits.open(fits_csv);
-    if (!fits) return Fail(Status::InvalidArgument("--fits-csv: cannot write " + fits_csv));
+    if (!fits) return Fail(FileError("--fits-csv: cannot write " + fits_csv));
     fits << "definition,regime_test,forcing,amplitude_um,frequency_hz,n,outcome,omega_c_rpm,"
             "interval_low_rpm,"
             "interval_high_rpm,low_bounded,high_bounded,plateau_mgd\n";

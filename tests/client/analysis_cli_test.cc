@@ -13,6 +13,8 @@
 #include <sstream>
 #include <string>
 
+#include "tests/client/cli_runner.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -31,19 +33,8 @@ class AnalysisCliTest : public ::testing::Test {
 
   // Runs `drumsim ARGS`; stdout into out_, stderr into err_; returns the exit code.
   int Drumsim(const std::string& args) {
-    const std::string err_file = (dir_ / "stderr.txt").string();
-    const std::string cmd = std::string(DRUMSIM_PATH) + " " + args + " 2>" + err_file;
-    FILE* p = popen(cmd.c_str(), "r");
-    if (p == nullptr) return -1;
-    out_.clear();
-    char buf[4096];
-    while (fgets(buf, sizeof buf, p) != nullptr) out_ += buf;
-    const int status = pclose(p);
-    std::ifstream e(err_file);
-    std::stringstream ss;
-    ss << e.rdbuf();
-    err_ = ss.str();
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return drum::cli_test::RunCapturing(std::string(DRUMSIM_PATH) + " " + args,
+                                        (dir_ / "stderr.txt").string(), &out_, &err_);
   }
   std::string File(const std::string& name) const { return (dir_ / name).string(); }
   void Write(const std::string& name, const std::string& text) const {
