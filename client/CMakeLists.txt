@@ -7,14 +7,17 @@
 #   service_commands.cc   (submit, watch, get, list, cancel, wait, export) -- service owners
 #   sweep_commands.cc     (sweep submit|get|list|watch|cancel|refit) -- service owners
 #   token_commands.cc     (token create)                         -- service owners
-# and their shared pieces: analysis_cli (the analysis commands' helpers), csv_table
-# (the CSV reader), kt_plot and fit_plots (the drawings, via gnuplot_plot),
-# sweep_view (reading a Sweep), sample_csv, scene_input, service_cli.h.
+# and their shared pieces: cli_errors (the error format, exit codes), table_output
+# (-o formats), run_view and sweep_view (how runs and sweeps are shown),
+# analysis_cli (the analysis commands' helpers), csv_table (the CSV reader),
+# kt_plot and fit_plots (the drawings, via gnuplot_plot), sample_csv, scene_input,
+# service_cli.h.
 # The gRPC client library drum_client is defined below by the service owners.
-add_executable(drumsim main.cc cli_errors.cc run_commands.cc scene_input.cc analysis_cli.cc csv_table.cc
-               model_commands.cc fit_commands.cc plot_commands.cc kt_plot.cc fit_plots.cc
-               gnuplot_plot.cc sample_csv.cc service_commands.cc sweep_commands.cc sweep_view.cc
-               token_commands.cc response_commands.cc)
+add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc scene_input.cc
+               analysis_cli.cc csv_table.cc model_commands.cc fit_commands.cc plot_commands.cc
+               kt_plot.cc fit_plots.cc gnuplot_plot.cc sample_csv.cc run_view.cc
+               service_commands.cc sweep_commands.cc sweep_view.cc token_commands.cc
+               response_commands.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)

@@ -3,7 +3,6 @@
 //
 // Errors and exit codes: client/cli_errors.h (0 success; for watch, wait and
 // submit --watch/--wait: the run SUCCEEDED).
-#include <google/protobuf/util/json_util.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -18,11 +17,12 @@
 
 #include "client/commands.h"
 #include "client/drum_client.h"
+#include "client/run_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
+#include "client/table_output.h"
 #include "proto/sample_conversion.h"
-#include "proto/summary_conversion.h"
 
 namespace drum::client {
 
@@ -37,128 +37,6 @@ StatusOr<drum::v1::RunState> ParseStateName(std::string name) {
   }
   return Status::InvalidArgument("--state " + name +
                                  ": expected QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
-}
-
-// The run as JSON: proto field names, the state by its short name, the resolved
-// scene as an object.
-nlohmann::json RunToJson(const drum::v1::Run& run) {
-  std::string text;
-  google::protobuf::util::JsonPrintOptions options;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  (void)google::protobuf::util::MessageToJsonString(run, &text, options);
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) j = nlohmann::json::object();
-  j["state"] = StateName(run.state());
-  // The summary in its one JSON form, as the store and summary.json have it.
-  if (run.has_summary()) j["summary"] = SummaryToJson(run.summary());
-  j.erase("scene_json");
-  nlohmann::json scene = nlohmann::json::parse(run.scene_json(), nullptr, false);
-  j["scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
-  return j;
-}
-
-std::string FormatDuration(double seconds) {
-  if (!(seconds >= 0) || !std::isfinite(seconds)) return "?";
-  char buf[32];
-  const long s = std::lround(seconds);
-  if (s >= 3600) {
-    std::snprintf(buf, sizeof(buf), "%ldh%02ldm", s / 3600, (s / 60) % 60);
-  } else if (s >= 60) {
-    std::snprintf(buf, sizeof(buf), "%ldm%02lds", s / 60, s % 60);
-  } else {
-    std::snprintf(buf, sizeof(buf), "%lds", s);
-  }
-  return buf;
-}
-
-void PrintRunText(const drum::v1::Run& run) {
-  std::printf("id:        %s\n", run.id().c_str());
-  std::printf(
-      "state:     %s%s\n", StateName(run.state()).c_str(),
-      run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
-  if (!run.failure_reason().empty()) std::printf("reason:    %s\n", run.failure_reason().c_str());
-  std::printf("owner:     %s\n", run.owner().empty() ? "-" : run.owner().c_str());
-  if (!run.worker().empty()) {
-    std::printf("worker:    %s (attempt %d%s)\n", run.worker().c_str(), run.attempts(),
-                run.interruptions() > 0 ? (", " + std::to_string(run.interruptions()) +
-                                           " daemon crash(es) while running")
-                                              .c_str()
-                                        : "");
-  }
-  if (!run.slurm_job_id().empty()) {
-    std::printf("slurm job: %s%s\n", run.slurm_job_id().c_str(),
-                run.state() == drum::v1::RUN_STATE_QUEUED ? " (pending in Slurm)" : "");
-  }
-  std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
-  if (run.has_progress()) {
-    const auto& p = run.progress();
-    std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s%s\n", p.phase().c_str(),
-                p.sim_time(), p.end_time(), p.steps_per_second(),
-                p.phase() == "settling" ? "<= " : "", FormatDuration(p.eta_seconds()).c_str());
-  }
-  if (run.has_summary()) {
-    const auto& s = run.summary();
-    if (s.has_delta_k_min()) {
-      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(),
-                  s.delta_k_min_definition().empty() ? "" : " (",
-                  s.delta_k_min_definition().c_str(),
-                  s.delta_k_min_definition().empty() ? "" : ")");
-    }
-    if (s.has_delta_k_min_lowest()) {
-      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n",
-                  s.delta_k_min_lowest(), s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(),
-                  static_cast<long long>(s.gaps()));
-    }
-    if (s.has_vibration_floor()) {
-      std::printf("vibration floor: %.6g J", s.vibration_floor());
-      if (s.has_vibration_response_ratio()) {
-        std::printf(" (%.3g x a bed following the walls rigidly)", s.vibration_response_ratio());
-      }
-      std::printf("\n");
-    }
-    if (!s.regime().empty()) {
-      std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
-                  static_cast<long long>(s.avalanche_count()));
-      if (s.has_mean_avalanche_period())
-        std::printf(", mean period %.3g s", s.mean_avalanche_period());
-      std::printf(")\n");
-      if (!s.regime_strict().empty()) {
-        std::printf(
-            "  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
-            s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
-            static_cast<long long>(s.gaps()));
-      }
-    }
-    if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
-      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n",
-                  s.surface_angle_before(), s.surface_angle_after());
-    }
-    std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
-                s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
-    if (!s.reused_from_run().empty()) {
-      std::printf(
-          "reused:    identical to run %s (same scene and build): its samples and summary, not "
-          "recomputed\n",
-          s.reused_from_run().c_str());
-    }
-    if (s.resumed_from_step() > 0) {
-      std::printf("resumed:   from its checkpoint at step %lld\n",
-                  static_cast<long long>(s.resumed_from_step()));
-    }
-  }
-}
-
-// The rotating phase's length from a resolved scene: time.duration if > 0, else
-// time.turns at drum.omega_rpm; 0 if unknown.
-double PlannedDuration(const std::string& scene_json) {
-  nlohmann::json j = nlohmann::json::parse(scene_json, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object()) return 0;
-  const double duration = j.value("/time/duration"_json_pointer, 0.0);
-  if (duration > 0) return duration;
-  const double turns = j.value("/time/turns"_json_pointer, 0.0);
-  const double rpm = j.value("/drum/omega_rpm"_json_pointer, 0.0);
-  return rpm > 0 ? turns * 60.0 / rpm : 0.0;
 }
 
 // Draws `drumsim watch` on a terminal: three lines redrawn in place.
@@ -385,24 +263,37 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
   }
   // get
   {
-    auto* sub = app.add_subcommand("get", "show a run");
+    auto* sub = app.add_subcommand(
+        "get",
+        "show a run: -o text (key: value), wide (and its forcing, Omega, particles, "
+        "elapsed time, sweep), csv (the row of list -o csv) or json");
     auto common = std::make_shared<Common>();
     auto id = std::make_shared<std::string>();
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("id", *id, "run id")->required();
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    AddOutputOptions(sub, output.get());
     sub->callback([common, id, output, exit_code] {
+      if (Status s = CheckNoHeaders(*output, /*text_is_table=*/false); !s.ok()) {
+        *exit_code = Fail(s);
+        return;
+      }
       DrumClient client(common->ClientOptions());
       StatusOr<drum::v1::Run> run = client.GetRun(*id);
       if (!run.ok()) {
         *exit_code = Fail(run.status());
         return;
       }
-      if (*output == "json") {
-        std::printf("%s\n", RunToJson(*run).dump(2).c_str());
-      } else {
-        PrintRunText(*run);
+      switch (output->Format()) {
+        case OutputFormat::kJson:
+          std::printf("%s\n", RunToJson(*run).dump(2).c_str());
+          break;
+        case OutputFormat::kCsv:
+          std::fputs(RunTable({*run}).Render(OutputFormat::kCsv, !output->no_headers).c_str(),
+                     stdout);
+          break;
+        default:
+          PrintRunText(*run, output->Format() == OutputFormat::kWide);
       }
       *exit_code = kExitOk;
     });
@@ -413,15 +304,24 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     auto common = std::make_shared<Common>();
     auto state = std::make_shared<std::string>();
     auto limit = std::make_shared<int>(20);
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("--state", *state,
                     "only runs in this state (QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)");
     sub->add_option("--limit", *limit, "at most this many runs (default 20)")
         ->check(CLI::PositiveNumber);
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    AddOutputOptions(sub, output.get());
     sub->callback([common, state, limit, output, exit_code] {
+      if (Status s = CheckNoHeaders(*output, /*text_is_table=*/true); !s.ok()) {
+        *exit_code = Fail(s);
+        return;
+      }
       drum::v1::ListRunsRequest request;
+      // wide and csv read the forcing, Omega and particles from the resolved scene.
+      const OutputFormat format = output->Format();
+      if (format == OutputFormat::kWide || format == OutputFormat::kCsv) {
+        request.set_view(drum::v1::RUN_VIEW_FULL);
+      }
       if (!state->empty()) {
         StatusOr<drum::v1::RunState> s = ParseStateName(*state);
         if (!s.ok()) {
@@ -443,34 +343,12 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         if (page->next_page_token().empty()) break;
         request.set_page_token(page->next_page_token());
       }
-      if (*output == "json") {
+      if (format == OutputFormat::kJson) {
         nlohmann::json list = nlohmann::json::array();
         for (const auto& r : runs) list.push_back(RunToJson(r));
         std::printf("%s\n", list.dump(2).c_str());
       } else {
-        std::printf("%-18s %-10s %-12s %8s  %-20s %s\n", "ID", "STATE", "OWNER", "SAMPLES",
-                    "CREATED", "DETAIL");
-        for (const auto& r : runs) {
-          char created[32] = "";
-          const time_t t = static_cast<time_t>(r.create_time().seconds());
-          struct tm tm_utc;
-          if (gmtime_r(&t, &tm_utc) != nullptr)
-            std::strftime(created, sizeof(created), "%Y-%m-%dT%H:%M:%SZ", &tm_utc);
-          std::string detail = r.failure_reason();
-          if (r.state() == drum::v1::RUN_STATE_RUNNING && r.has_progress() &&
-              r.progress().end_time() > 0) {
-            char buf[64];
-            std::snprintf(buf, sizeof(buf), "%s %.0f%%", r.progress().phase().c_str(),
-                          100 * r.progress().sim_time() / r.progress().end_time());
-            detail = buf;
-          }
-          if (!r.slurm_job_id().empty()) {
-            detail = "slurm job " + r.slurm_job_id() + (detail.empty() ? "" : ", " + detail);
-          }
-          std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(),
-                      StateName(r.state()).c_str(), r.owner().empty() ? "-" : r.owner().c_str(),
-                      static_cast<long long>(r.sample_count()), created, detail.c_str());
-        }
+        std::fputs(RunTable(runs).Render(format, !output->no_headers).c_str(), stdout);
       }
       *exit_code = kExitOk;
     });

@@ -4,8 +4,6 @@
 //
 // Units on the command line: A in um, f in Hz, Omega in rpm (the API takes A in m).
 // Errors and exit codes: client/cli_errors.h (0 = the sweep SUCCEEDED for watch).
-#include <google/protobuf/util/json_util.h>
-
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -28,6 +26,7 @@
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
+#include "client/table_output.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/selkov_model.h"
 
@@ -71,151 +70,6 @@ StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   f.set_frequency(f_hz);
   if (parts.size() > 2) f.set_label(parts[2]);
   return f;
-}
-
-std::string OutcomeName(drum::v1::HingeOutcome o) {
-  switch (o) {
-    case drum::v1::HINGE_OUTCOME_TRANSITION:
-      return "transition";
-    case drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE:
-      return "continuous_everywhere";
-    case drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE:
-      return "discrete_everywhere";
-    case drum::v1::HINGE_OUTCOME_INSUFFICIENT_DATA:
-      return "insufficient_data";
-    default:
-      return "unspecified";
-  }
-}
-
-nlohmann::json SweepToJson(const drum::v1::Sweep& sweep) {
-  std::string text;
-  google::protobuf::util::JsonPrintOptions options;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  (void)google::protobuf::util::MessageToJsonString(sweep, &text, options);
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) j = nlohmann::json::object();
-  j["state"] = StateName(sweep.state());
-  for (auto& p : j["points"]) {
-    if (p.contains("run_state")) {
-      drum::v1::RunState st;
-      if (drum::v1::RunState_Parse(p["run_state"].get<std::string>(), &st)) {
-        p["run_state"] = StateName(st);
-      }
-    }
-  }
-  j.erase("base_scene_json");
-  nlohmann::json scene = nlohmann::json::parse(sweep.base_scene_json(), nullptr, false);
-  j["base_scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
-  return j;
-}
-
-std::string IntervalText(const drum::v1::OmegaCFit& f) {
-  if (!std::isfinite(f.interval_low()) || !std::isfinite(f.interval_high())) return "-";
-  return "[" + std::string(f.interval_low_bounded() ? "" : "<=") + Num(f.interval_low(), 4) + ", " +
-         (f.interval_high_bounded() ? "" : ">=") + Num(f.interval_high(), 4) + "]";
-}
-
-void PrintOmegaCTable(const drum::v1::Sweep& s) {
-  std::printf("\nOmega_c per forcing (hinge fit of Delta K_min(Omega) on the SUCCEEDED points):\n");
-  std::printf("%-8s %8s %6s  %-22s %9s  %-20s %8s %3s  %s\n", "FORCING", "A_um", "f_Hz", "OUTCOME",
-              "OMEGA_C", "95% INTERVAL (rpm)", "STDERR", "N", "EXCLUDED");
-  for (int i = 0; i < s.forcings_size(); ++i) {
-    const drum::v1::OmegaCFit* fit = nullptr;
-    for (const auto& f : s.omega_c_fits()) {
-      if (f.forcing_index() == i) fit = &f;
-    }
-    if (fit == nullptr) {
-      std::printf("%-8s %8.4g %6.4g  %-22s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
-                  s.forcings(i).frequency(), "(not all points done)");
-      continue;
-    }
-    std::string omega = Num(fit->omega_c(), 4);
-    if (fit->outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE) omega = "<=" + omega;
-    if (fit->outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) omega = ">=" + omega;
-    if (fit->outcome() == drum::v1::HINGE_OUTCOME_INSUFFICIENT_DATA) omega = "-";
-    std::string excluded;
-    for (const auto& e : fit->excluded_points()) {
-      if (!excluded.empty()) excluded += "; ";
-      excluded += "point " + std::to_string(e.point_index()) + " (" + Num(e.omega_rpm(), 4) +
-                  " rpm): " + e.reason();
-    }
-    std::printf("%-8s %8.4g %6.4g  %-22s %9s  %-20s %8s %3d  %s\n", ForcingName(s, i).c_str(),
-                AmplitudeUm(s, i), s.forcings(i).frequency(), OutcomeName(fit->outcome()).c_str(),
-                omega.c_str(), IntervalText(*fit).c_str(), Num(fit->omega_c_stderr(), 3).c_str(),
-                fit->n_points(), excluded.empty() ? "-" : excluded.c_str());
-  }
-  std::printf("\nModel fit (r1, r2, k; eps fixed at %g): ", s.model_eps());
-  if (!s.has_model_fit()) {
-    std::printf("not made (needs >= 3 forcings with a transition)\n");
-    return;
-  }
-  const drum::v1::ModelFit& m = s.model_fit();
-  if (!m.error().empty()) {
-    std::printf("failed: %s\n", m.error().c_str());
-    return;
-  }
-  int bounds = 0;
-  for (const auto& p : m.points()) bounds += !p.bound().empty() && p.bound() != "measured";
-  std::printf("%d forcings (%d with a transition, %d bounds), %s, %s\n", m.points_size(),
-              m.points_size() - bounds, bounds,
-              m.weighted() ? "weighted by 1/sigma^2" : "unweighted",
-              m.converged() ? "converged" : "NOT converged");
-  std::printf("  r1 = %s +- %s 1/rpm, r2 = %s %s rpm, k = %s +- %s\n", Num(m.r1()).c_str(),
-              Num(m.r1_stderr(), 3).c_str(), Num(m.r2()).c_str(),
-              m.r2_at_bound() ? "(on its bound r2 >= 0)" : ("+- " + Num(m.r2_stderr(), 3)).c_str(),
-              Num(m.k()).c_str(), Num(m.k_stderr(), 3).c_str());
-  std::printf("  chi2 = %s, rms residual = %s rpm, bounds violated: %d\n", Num(m.chi2()).c_str(),
-              Num(m.rms_residual_rpm(), 3).c_str(), m.bounds_violated());
-  for (const std::string& e : m.excluded_forcings())
-    std::printf("  not in the fit: forcing %s\n", e.c_str());
-  for (const auto& p : m.points()) {
-    const char* rel = p.bound() == "upper" ? "<=" : p.bound() == "lower" ? ">=" : "=";
-    std::printf("  forcing %-6s A = %-6s um  Omega_c %s %-7s rpm  model - data = %s rpm\n",
-                ForcingName(s, p.forcing_index()).c_str(), Num(p.amplitude_um(), 4).c_str(), rel,
-                Num(p.omega_c_rpm(), 4).c_str(), Num(p.residual_rpm(), 3).c_str());
-  }
-}
-
-void PrintSweepText(const drum::v1::Sweep& s) {
-  int counts[6] = {0, 0, 0, 0, 0, 0};
-  for (const auto& p : s.points()) {
-    if (p.run_state() >= 0 && p.run_state() < 6) ++counts[p.run_state()];
-  }
-  std::printf("id:        %s\n", s.id().c_str());
-  std::printf("state:     %s%s%s\n", StateName(s.state()).c_str(),
-              s.failure_reason().empty() ? "" : ": ", s.failure_reason().c_str());
-  std::printf("owner:     %s\n", s.owner().empty() ? "-" : s.owner().c_str());
-  if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
-  const int seeds = std::max(1, s.seeds());
-  std::printf(
-      "points:    %d = %d forcings x %d speeds x %d seed%s (%d succeeded, %d failed, %d cancelled, "
-      "%d "
-      "running, %d queued)\n\n",
-      s.points_size(), s.forcings_size(), s.omega_rpm_size(), seeds, seeds == 1 ? "" : "s",
-      counts[drum::v1::RUN_STATE_SUCCEEDED], counts[drum::v1::RUN_STATE_FAILED],
-      counts[drum::v1::RUN_STATE_CANCELLED], counts[drum::v1::RUN_STATE_RUNNING],
-      counts[drum::v1::RUN_STATE_QUEUED]);
-  std::printf("%5s %-8s %8s %6s %7s %5s  %-10s %13s  %-10s %-10s %s\n", "POINT", "FORCING", "A_um",
-              "f_Hz", "OMEGA", "SEED", "STATE", "DELTA_K_MIN_J", "REGIME", "STRICT", "RUN");
-  for (const auto& p : s.points()) {
-    std::string state = StateName(p.run_state());
-    if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress() &&
-        p.progress().end_time() > 0) {
-      state += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
-    }
-    std::printf(
-        "%5d %-8s %8.4g %6.4g %7.4g %5llu  %-10s %13s  %-10s %-10s %s%s%s\n", p.index(),
-        ForcingName(s, p.forcing_index()).c_str(), AmplitudeUm(s, p.forcing_index()),
-        p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency() : kNaN,
-        p.omega_rpm(), static_cast<unsigned long long>(p.seed()), state.c_str(),
-        p.has_delta_k_min() ? Num(p.delta_k_min(), 4).c_str() : "-",
-        p.regime().empty() ? "-" : p.regime().c_str(),
-        p.regime_strict().empty() ? "-" : p.regime_strict().c_str(), p.run_id().c_str(),
-        p.failure_reason().empty() ? "" : "  ", p.failure_reason().c_str());
-  }
-  PrintOmegaCTable(s);
 }
 
 // Follows a sweep, one line per point state change (and per 25% of a running
@@ -493,34 +347,46 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
   }
   // get
   {
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     CLI::App* sub = AddSweepIdCommand(
         sweep, "get",
         "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
-        "forcing and the model fit",
+        "forcing and the model fit; -o csv: the points table",
         exit_code, [output](DrumClient& client, const std::string& id) {
+          if (Status st = CheckNoHeaders(*output, /*text_is_table=*/false); !st.ok())
+            return Fail(st);
           StatusOr<drum::v1::Sweep> s = client.GetSweep(id);
           if (!s.ok()) return Fail(s.status());
-          if (*output == "json") {
-            std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
-          } else {
-            PrintSweepText(*s);
+          switch (output->Format()) {
+            case OutputFormat::kJson:
+              std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
+              break;
+            case OutputFormat::kCsv:
+              std::fputs(PointTable(*s).Render(OutputFormat::kCsv, !output->no_headers).c_str(),
+                         stdout);
+              break;
+            default:
+              PrintSweepText(*s, output->Format() == OutputFormat::kWide);
           }
           return kExitOk;
         });
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    AddOutputOptions(sub, output.get());
   }
   // list
   {
     auto* sub = sweep->add_subcommand("list", "list sweeps, newest first");
     auto common = std::make_shared<Common>();
     auto limit = std::make_shared<int>(20);
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("--limit", *limit, "at most this many sweeps (default 20)")
         ->check(CLI::PositiveNumber);
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    AddOutputOptions(sub, output.get());
     sub->callback([common, limit, output, exit_code] {
+      if (Status st = CheckNoHeaders(*output, /*text_is_table=*/true); !st.ok()) {
+        *exit_code = Fail(st);
+        return;
+      }
       DrumClient client(common->ClientOptions());
       drum::v1::ListSweepsRequest request;
       std::vector<drum::v1::Sweep> sweeps;
@@ -535,21 +401,13 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         if (page->next_page_token().empty()) break;
         request.set_page_token(page->next_page_token());
       }
-      if (*output == "json") {
+      if (output->Format() == OutputFormat::kJson) {
         nlohmann::json list = nlohmann::json::array();
         for (const auto& s : sweeps) list.push_back(SweepToJson(s));
         std::printf("%s\n", list.dump(2).c_str());
       } else {
-        std::printf("%-20s %-10s %8s %8s %6s  %s\n", "ID", "STATE", "FORCINGS", "SPEEDS", "DONE",
-                    "FITS");
-        for (const auto& s : sweeps) {
-          int done = 0;
-          for (const auto& p : s.points()) done += IsTerminalState(p.run_state());
-          std::printf("%-20s %-10s %8d %8d %6s  %d omega_c%s\n", s.id().c_str(),
-                      StateName(s.state()).c_str(), s.forcings_size(), s.omega_rpm_size(),
-                      (std::to_string(done) + "/" + std::to_string(s.points_size())).c_str(),
-                      s.omega_c_fits_size(), s.has_model_fit() ? ", model" : "");
-        }
+        std::fputs(SweepTable(sweeps).Render(output->Format(), !output->no_headers).c_str(),
+                   stdout);
       }
       *exit_code = kExitOk;
     });

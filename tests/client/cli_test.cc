@@ -119,5 +119,115 @@ TEST_F(CliDaemonTest, EveryCommandHasOneErrorFormatAndOneExitCodeMap) {
   ExpectOneErrorFormat("list without a daemon");
 }
 
+// The lines of `text`.
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+// Item 2: -o text|json|csv|wide and --no-headers on get, list, sweep get and
+// sweep list; wide adds the forcing, Omega, particle count, worker, elapsed
+// time and sweep id.
+TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  ASSERT_EQ(Drumsim("submit --wait --scene " + tiny + " --set drum.omega_rpm=20"), 0) << err_;
+  const std::string id = FirstLine();
+  ASSERT_EQ(Drumsim("submit --wait --scene " + tiny), 0) << err_;
+
+  ASSERT_EQ(Drumsim("list"), 0) << err_;
+  std::vector<std::string> lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 3u) << out_;
+  EXPECT_EQ(lines[0].rfind("ID ", 0), 0u) << out_;
+  EXPECT_EQ(lines[0].find("OMEGA_RPM"), std::string::npos) << "text has no wide columns";
+  ASSERT_EQ(Drumsim("list --no-headers"), 0);
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 2u) << out_;
+  EXPECT_EQ(lines[0].rfind("run-", 0), 0u) << out_;
+
+  ASSERT_EQ(Drumsim("list -o wide"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 3u) << out_;
+  for (const char* column :
+       {"A_UM", "F_HZ", "OMEGA_RPM", "PARTICLES", "WORKER", "ELAPSED", "SWEEP"})
+    EXPECT_NE(lines[0].find(column), std::string::npos) << column << " in " << lines[0];
+  EXPECT_NE(lines[2].find("  20  "), std::string::npos) << "Omega in rpm: " << lines[2];
+  EXPECT_NE(lines[2].find("  0.8  "), std::string::npos) << "A in um: " << lines[2];
+
+  ASSERT_EQ(Drumsim("list -o csv"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 3u) << out_;
+  EXPECT_EQ(lines[0],
+            "id,state,owner,samples,created,detail,amplitude_um,frequency_hz,omega_rpm,particles,"
+            "worker,elapsed_s,sweep_id");
+  EXPECT_EQ(lines[2].rfind(id + ",SUCCEEDED,,5,", 0), 0u) << "oldest last: " << lines[2];
+  EXPECT_NE(lines[2].find(",0.8,120,20,3,"), std::string::npos) << lines[2];
+  ASSERT_EQ(Drumsim("list -o csv --no-headers"), 0);
+  EXPECT_EQ(Lines(out_).size(), 2u) << out_;
+  ASSERT_EQ(Drumsim("list -o json"), 0);
+  const nlohmann::json list = nlohmann::json::parse(out_, nullptr, false);
+  ASSERT_TRUE(list.is_array()) << out_;
+  EXPECT_EQ(list.size(), 2u);
+  EXPECT_EQ(Drumsim("list -o json --no-headers"), 2) << "json has no header row";
+  ExpectOneErrorFormat("list -o json --no-headers");
+  EXPECT_EQ(Drumsim("list -o yaml"), 2);
+
+  ASSERT_EQ(Drumsim("get " + id + " -o wide"), 0) << err_;
+  EXPECT_NE(out_.find("state:     SUCCEEDED"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("forcing:   A = 0.8 um, f = 120 Hz"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("omega:     20 rpm"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("particles: 3"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("elapsed:   "), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("get " + id + " -o csv"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 2u) << out_;
+  EXPECT_EQ(lines[1].rfind(id + ",SUCCEEDED,", 0), 0u) << out_;
+  ASSERT_EQ(Drumsim("get " + id + " -o csv --no-headers"), 0) << err_;
+  EXPECT_EQ(Lines(out_).size(), 1u) << out_;
+  EXPECT_EQ(Drumsim("get " + id + " --no-headers"), 2) << "the key-value view has no header";
+  ASSERT_EQ(Drumsim("get " + id + " -o json"), 0);
+  const nlohmann::json run = nlohmann::json::parse(out_, nullptr, false);
+  ASSERT_TRUE(run.is_object()) << out_;
+  EXPECT_EQ(run["id"], id);
+  EXPECT_EQ(run["sample_count"], "5") << "int64 as a string: the proto's JSON mapping";
+
+  // Sweeps: two speeds of one forcing.
+  ASSERT_EQ(
+      Drumsim("sweep submit --scene " + tiny + " --forcing 0.8:120:a --omega 2 --omega 4 --watch"),
+      0)
+      << err_;
+  const std::string sweep = FirstLine();
+  ASSERT_EQ(Drumsim("sweep get " + sweep + " -o csv"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 3u) << out_;
+  EXPECT_EQ(lines[0].rfind("point,forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,", 0), 0u)
+      << lines[0];
+  EXPECT_NE(lines[0].find(",delta_k_min_gap_mean_j,"), std::string::npos) << lines[0];
+  EXPECT_EQ(lines[1].rfind("0,a,0.8,120,2,", 0), 0u) << lines[1];
+  ASSERT_EQ(Drumsim("sweep get " + sweep + " -o wide"), 0) << err_;
+  EXPECT_NE(out_.find("GAP_MEAN_J"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("Omega_c per forcing"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("sweep get " + sweep), 0) << err_;
+  EXPECT_EQ(out_.find("GAP_MEAN_J"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("sweep list -o csv"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 2u) << out_;
+  EXPECT_EQ(lines[0], "id,state,forcings,speeds,done,fits,owner,preset,seeds,points");
+  EXPECT_EQ(lines[1].rfind(sweep + ",SUCCEEDED,1,2,2,", 0), 0u) << lines[1];
+  ASSERT_EQ(Drumsim("sweep list --no-headers"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 1u) << out_;
+  EXPECT_EQ(lines[0].rfind(sweep, 0), 0u) << out_;
+  ASSERT_EQ(Drumsim("sweep list -o wide"), 0) << err_;
+  EXPECT_NE(out_.find("PRESET"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("sweep list -o json"), 0) << err_;
+  EXPECT_TRUE(nlohmann::json::parse(out_, nullptr, false).is_array()) << out_;
+  // The sweep's points are runs: list -o wide names their sweep.
+  ASSERT_EQ(Drumsim("list -o wide"), 0) << err_;
+  EXPECT_NE(out_.find(sweep), std::string::npos) << out_;
+}
+
 }  // namespace
 }  // namespace drum::cli_test
