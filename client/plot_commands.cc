@@ -113,6 +113,7 @@ int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
   if (plot.samples.empty()) {
     return Fail(Status::FailedPrecondition("run " + id + " has no samples yet"));
   }
+  plot.label = run->name().empty() ? id : run->name() + " (" + id + ")";
   nlohmann::json scene_json = nlohmann::json::parse(run->scene_json(), nullptr, false);
   if (StatusOr<engine::Scene> scene = engine::SceneFromJson(scene_json); scene.ok()) {
     TakeWindowAndScaleFromScene(*scene, &plot);

@@ -44,6 +44,7 @@ std::string FormatDuration(double seconds) {
 
 void PrintRunText(const drum::v1::Run& run, bool wide) {
   std::printf("id:        %s\n", run.id().c_str());
+  std::printf("name:      %s\n", run.name().empty() ? "-" : run.name().c_str());
   std::printf(
       "state:     %s%s\n", StateName(run.state()).c_str(),
       run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
@@ -207,6 +208,7 @@ RunFacts FactsOf(const drum::v1::Run& run) {
 
 Table RunTable(const std::vector<drum::v1::Run>& runs) {
   Table t({{"ID", "id"},
+           {"NAME", "name"},
            {"STATE", "state"},
            {"OWNER", "owner"},
            {"SAMPLES", "samples"},
@@ -221,7 +223,7 @@ Table RunTable(const std::vector<drum::v1::Run>& runs) {
            {"SWEEP", "sweep_id", true}});
   for (const auto& r : runs) {
     const RunFacts f = FactsOf(r);
-    t.AddRow({r.id(), StateName(r.state()), r.owner(), std::to_string(r.sample_count()),
+    t.AddRow({r.id(), r.name(), StateName(r.state()), r.owner(), std::to_string(r.sample_count()),
               UtcTime(r.create_time()), Detail(r), CellNumber(f.amplitude_um, 4),
               CellNumber(f.frequency_hz, 4), CellNumber(f.omega_rpm, 4),
               f.particles >= 0 ? std::to_string(f.particles) : "", r.worker(),

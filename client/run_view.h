@@ -41,7 +41,7 @@ RunFacts FactsOf(const drum::v1::Run& run);
 // The key-value view of `get -o text` (with `wide`: the RunFacts lines too) on stdout.
 void PrintRunText(const drum::v1::Run& run, bool wide);
 
-// The table of `list` and `get -o csv`: ID, STATE, OWNER, SAMPLES, CREATED,
+// The table of `list` and `get -o csv`: ID, NAME, STATE, OWNER, SAMPLES, CREATED,
 // DETAIL; wide and csv add A_UM, F_HZ, OMEGA_RPM, PARTICLES, WORKER, ELAPSED, SWEEP.
 Table RunTable(const std::vector<drum::v1::Run>& runs);
 

@@ -210,7 +210,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         app.add_subcommand("submit", "queue a run on drumsimd; prints its id on the first line");
     auto common = std::make_shared<Common>();
     struct Args {
-      std::string scene_file, request_id, preset;
+      std::string scene_file, request_id, preset, name;
       std::vector<std::string> sets;
       bool watch = false, wait = false;
     };
@@ -221,6 +221,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     sub->add_option("--preset", args->preset, kScenePresetHelp)->check(CLI::IsMember({"study"}));
     sub->add_option("--request-id", args->request_id,
                     "idempotency key: a retry returns the same run");
+    sub->add_option("--name", args->name,
+                    "a label for the run (sbatch --job-name), shown by get and list and matched "
+                    "by list --name; at most 128 bytes, not unique");
     auto* watch = sub->add_flag("--watch", args->watch, "follow the run live until it ends");
     sub->add_flag("--wait", args->wait, "wait silently until the run ends")->excludes(watch);
     sub->callback([common, args, exit_code] {
@@ -233,6 +236,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
       request.set_view(drum::v1::RUN_VIEW_BASIC);  // the reply need not repeat the scene
       request.set_scene_json(scene->dump());
       request.set_request_id(args->request_id);
+      request.set_name(args->name);
       DrumClient client(common->ClientOptions());
       StatusOr<drum::v1::Run> run = client.CreateRun(request);
       if (!run.ok()) {
@@ -303,20 +307,25 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     auto* sub = app.add_subcommand("list", "list runs, newest first");
     auto common = std::make_shared<Common>();
     auto state = std::make_shared<std::string>();
+    auto name = std::make_shared<std::string>();
     auto limit = std::make_shared<int>(20);
     auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("--state", *state,
                     "only runs in this state (QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)");
+    sub->add_option("--name", *name,
+                    "only runs with this name; a trailing * matches the names that start with "
+                    "the rest (quote it: --name 'mysweep/*' lists a sweep's points)");
     sub->add_option("--limit", *limit, "at most this many runs (default 20)")
         ->check(CLI::PositiveNumber);
     AddOutputOptions(sub, output.get());
-    sub->callback([common, state, limit, output, exit_code] {
+    sub->callback([common, state, name, limit, output, exit_code] {
       if (Status s = CheckNoHeaders(*output, /*text_is_table=*/true); !s.ok()) {
         *exit_code = Fail(s);
         return;
       }
       drum::v1::ListRunsRequest request;
+      request.set_name(*name);
       // wide and csv read the forcing, Omega and particles from the resolved scene.
       const OutputFormat format = output->Format();
       if (format == OutputFormat::kWide || format == OutputFormat::kCsv) {

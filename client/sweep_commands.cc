@@ -281,7 +281,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         "queue a sweep; prints its id on the first line. Units: A in um, f in Hz, Omega in rpm");
     auto common = std::make_shared<Common>();
     struct Args {
-      std::string scene_file, request_id, preset;
+      std::string scene_file, request_id, preset, name;
       std::vector<std::string> sets, forcings;
       std::vector<double> omegas;
       bool paper = false, watch = false;
@@ -310,6 +310,9 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     sub->add_option("--model-eps", args->eps, "eps held fixed in the model fit (default 0.01)");
     sub->add_option("--request-id", args->request_id,
                     "idempotency key: a retry returns the same sweep");
+    sub->add_option("--name", args->name,
+                    "a label for the sweep; its points are named NAME/FORCING/OMEGA (list --name "
+                    "'NAME/*' lists them); at most 128 bytes");
     sub->add_flag("--watch", args->watch, "follow the sweep until it ends (like sweep watch)");
     sub->callback([common, args, exit_code] {
       drum::v1::CreateSweepRequest request;
@@ -334,6 +337,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       if (args->seeds > 1) request.set_seeds(args->seeds);
       if (args->eps != 0) request.set_model_eps(args->eps);
       request.set_request_id(args->request_id);
+      request.set_name(args->name);
       DrumClient client(common->ClientOptions());
       StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
       if (!created.ok()) {

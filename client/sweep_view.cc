@@ -172,6 +172,7 @@ void PrintSweepText(const drum::v1::Sweep& s, bool wide) {
     if (p.run_state() >= 0 && p.run_state() < 6) ++counts[p.run_state()];
   }
   std::printf("id:        %s\n", s.id().c_str());
+  std::printf("name:      %s\n", s.name().empty() ? "-" : s.name().c_str());
   std::printf("state:     %s%s%s\n", StateName(s.state()).c_str(),
               s.failure_reason().empty() ? "" : ": ", s.failure_reason().c_str());
   std::printf("owner:     %s\n", s.owner().empty() ? "-" : s.owner().c_str());
@@ -233,6 +234,7 @@ Table PointTable(const drum::v1::Sweep& s) {
 
 Table SweepTable(const std::vector<drum::v1::Sweep>& sweeps) {
   Table t({{"ID", "id"},
+           {"NAME", "name"},
            {"STATE", "state"},
            {"FORCINGS", "forcings"},
            {"SPEEDS", "speeds"},
@@ -246,7 +248,7 @@ Table SweepTable(const std::vector<drum::v1::Sweep>& sweeps) {
     int done = 0;
     for (const auto& p : s.points()) done += IsTerminalState(p.run_state());
     t.AddRow(
-        {s.id(), StateName(s.state()), std::to_string(s.forcings_size()),
+        {s.id(), s.name(), StateName(s.state()), std::to_string(s.forcings_size()),
          std::to_string(s.omega_rpm_size()),
          Table::Cell(std::to_string(done) + "/" + std::to_string(s.points_size()),
                      std::to_string(done)),

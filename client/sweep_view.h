@@ -37,7 +37,7 @@ void PrintSweepText(const drum::v1::Sweep& s, bool wide);
 // definition (LOWEST_J, GAP_MEAN_J, GAP_MEDIAN_J) and VIB_FLOOR_J.
 Table PointTable(const drum::v1::Sweep& s);
 
-// `sweep list`: ID, STATE, FORCINGS, SPEEDS, DONE, FITS; wide and csv add OWNER,
+// `sweep list`: ID, NAME, STATE, FORCINGS, SPEEDS, DONE, FITS; wide and csv add OWNER,
 // PRESET, SEEDS, POINTS.
 Table SweepTable(const std::vector<drum::v1::Sweep>& sweeps);
 

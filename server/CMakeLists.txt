@@ -7,6 +7,7 @@ add_library(drum_server STATIC
   grpc_status.cc
   health_service.cc
   run_conversion.cc
+  run_name.cc
   run_hub.cc
   scene_conversion.cc
   simulation_service.cc

@@ -82,6 +82,7 @@ drum::v1::Run RunToProto(const storage::RunRecord& r, int64_t sample_count, bool
   run.set_interruptions(r.interruptions);
   run.set_owner(r.owner);
   run.set_slurm_job_id(r.slurm_job_id);
+  run.set_name(r.name);
   run.set_cancel_requested(r.cancel_requested);
   run.set_sample_count(sample_count < 0 ? 0 : sample_count);
   run.set_sweep_id(r.sweep_id);

@@ -6,6 +6,7 @@
 
 #include "server/grpc_status.h"
 #include "server/run_conversion.h"
+#include "server/run_name.h"
 #include "server/scene_conversion.h"
 #include "server/sweep_conversion.h"
 #include "server/sweep_spec.h"
@@ -72,6 +73,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   if (request.request_id().size() > kMaxRequestIdBytes) {
     return Status::InvalidArgument("request_id: longer than 200 bytes");
   }
+  DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
   // Validation, JSON depth and cost bounds (CheckSceneCost) before anything is stored.
   StatusOr<nlohmann::json> resolved = ResolveRequestScene(request, options_.cost_limits);
   if (!resolved.ok()) return resolved.status();
@@ -107,8 +109,9 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     }
   }
   bool created = false;
-  StatusOr<storage::RunRecord> record = store_->CreateRun(
-      scene_json, request.request_id(), "", -1, &created, caller != nullptr ? caller->name : "");
+  StatusOr<storage::RunRecord> record =
+      store_->CreateRun(scene_json, request.request_id(), "", -1, &created,
+                        caller != nullptr ? caller->name : "", request.name());
   if (!record.ok()) return record.status();
   if (!created) {
     DRUM_RETURN_IF_ERROR(check_same_scene(*record));
@@ -145,9 +148,10 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
       return Status::InvalidArgument("state: unknown value " + std::to_string(request.state()));
     }
   }
+  DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
   std::string next;
-  StatusOr<std::vector<storage::RunRecord>> runs =
-      store_->ListRuns(state, request.page_size(), request.page_token(), &next);
+  StatusOr<std::vector<storage::RunRecord>> runs = store_->ListRuns(
+      state, request.page_size(), request.page_token(), &next, /*sweep_id=*/"", request.name());
   if (!runs.ok()) return runs.status();
   const bool full = request.view() == drum::v1::RUN_VIEW_FULL;
   for (const auto& r : *runs)
@@ -306,10 +310,12 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
                                        std::to_string(options_.queue_limit) + ")");
     }
   }
+  std::vector<std::string> point_labels;  // Run.name = "<sweep name or id>/<label>"
+  for (size_t i = 0; i < point_scenes.size(); ++i) point_labels.push_back(spec->PointLabel(i));
   bool created = false;
   StatusOr<storage::SweepRecord> record =
       store_->CreateSweep(spec_json, request.request_id(), point_scenes, &created,
-                          caller != nullptr ? caller->name : "");
+                          caller != nullptr ? caller->name : "", spec->name, point_labels);
   if (!record.ok()) return record.status();
   if (!created) return existing_sweep(*record);
   spdlog::info("sweep {} QUEUED: {} forcings x {} speeds = {} runs{}", record->id,

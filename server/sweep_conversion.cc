@@ -147,6 +147,7 @@ drum::v1::Sweep SweepToProto(const storage::SweepRecord& record, const SweepSpec
   s.set_state(RunStateToProto(record.state));
   s.set_failure_reason(record.failure_reason);
   s.set_owner(record.owner);
+  s.set_name(spec.name);
   if (record.created_at > 0) UnixToTimestamp(record.created_at, s.mutable_create_time());
   if (record.finished_at > 0) UnixToTimestamp(record.finished_at, s.mutable_finish_time());
   s.set_base_scene_json(spec.base_scene.dump());

@@ -8,6 +8,7 @@
 
 #include "engine/bounded_json.h"
 #include "engine/scene.h"
+#include "server/run_name.h"
 #include "server/scene_conversion.h"
 
 namespace drum::server {
@@ -100,6 +101,8 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
                                    "\"; allowed \"\" (none), \"paper\" or \"study\"");
   }
   spec.preset = request.preset();
+  DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
+  spec.name = request.name();
   // "study" is "paper" (the lists) plus the study's protocol on the base scene.
   const bool paper = spec.preset == "paper" || spec.preset == "study";
   if (request.seeds() != 0) {
@@ -236,6 +239,21 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
   return spec;
 }
 
+std::string SweepSpec::PointLabel(size_t point) const {
+  const size_t f = ForcingOf(point);
+  std::string label = "#";  // (appended, not "#" + ...: GCC 12 warns a false -Wrestrict)
+  if (f < forcings.size() && !forcings[f].label.empty()) {
+    label = forcings[f].label;
+  } else {
+    label += std::to_string(f);
+  }
+  char omega[32];
+  std::snprintf(omega, sizeof omega, "/%g", OmegaOf(point));
+  label += omega;
+  if (seeds > 1) label += "/seed" + std::to_string(SeedIndexOf(point));
+  return label;
+}
+
 nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
   nlohmann::json forcings = nlohmann::json::array();
   for (const SweepForcing& f : spec.forcings) {
@@ -251,6 +269,7 @@ nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
     j["seeds"] = spec.seeds;
     j["base_seed"] = spec.base_seed;
   }
+  if (!spec.name.empty()) j["name"] = spec.name;  // absent: no name (every sweep before v7)
   return j;
 }
 
@@ -276,6 +295,7 @@ StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text) {
     spec.model_eps = j.value("model_eps", 0.01);
     spec.seeds = j.value("seeds", 1);
     spec.base_seed = j.value("base_seed", uint64_t{1});
+    spec.name = j.value("name", "");
   } catch (const nlohmann::json::exception& e) {
     return bad(e.what());
   }

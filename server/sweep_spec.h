@@ -41,6 +41,7 @@ struct SweepSpec {
   double model_eps = 0.01;        // eps held fixed in the model fit
   int seeds = 1;                  // independently filled beds per (forcing, Omega)
   uint64_t base_seed = 1;         // the base scene's particles.seed
+  std::string name;               // CreateSweepRequest.name; "" for none
 
   size_t PointsPerForcing() const { return omega_rpm.size() * static_cast<size_t>(seeds); }
   size_t PointCount() const { return forcings.size() * PointsPerForcing(); }
@@ -51,6 +52,10 @@ struct SweepSpec {
   double OmegaOf(size_t point) const { return omega_rpm[OmegaIndexOf(point)]; }
   size_t SeedIndexOf(size_t point) const { return point % static_cast<size_t>(seeds); }
   uint64_t SeedOf(size_t point) const { return base_seed + SeedIndexOf(point); }
+  // The point's part of its run's name (Run.name = "<sweep name or id>/" + this):
+  // "<forcing label, else #index>/<omega rpm, %g>", plus "/seed<k>" (k = the seed
+  // index) when there are several seeds.
+  std::string PointLabel(size_t point) const;
 };
 
 // Seeds per point: 1 .. kMaxSweepSeeds.

@@ -112,6 +112,14 @@ constexpr const char kSchemaV6[] = R"sql(
 ALTER TABLE runs ADD COLUMN slurm_job_id TEXT NOT NULL DEFAULT '';
 )sql";
 
+// Version 7: the run's label (drumsim submit --name; a sweep point's is
+// "<sweep name or id>/<forcing>/<omega>"), not unique; '' for older runs. The
+// partial index serves `drumsim list --name` without growing with unnamed runs.
+constexpr const char kSchemaV7[] = R"sql(
+ALTER TABLE runs ADD COLUMN name TEXT NOT NULL DEFAULT '';
+CREATE INDEX runs_by_name ON runs (name, queue_seq) WHERE name <> '';
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -182,6 +190,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 5:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 6, kSchemaV6));
+      if (target_version == 6) return Status::Ok();
+      [[fallthrough]];
+    case 6:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 7, kSchemaV7));
       [[fallthrough]];
     case kSchemaVersion:
       break;

@@ -8,6 +8,7 @@
 //   4  runs.owner, sweeps.owner ('' for older rows)
 //   5  samples.elastic_energy, contacts_per_particle, wall_contacts_per_particle (NULL = absent)
 //   6  runs.slurm_job_id ('' for runs of the local executor)
+//   7  runs.name ('' for older runs) and its partial index runs_by_name
 // Each step runs in its own BEGIN IMMEDIATE transaction ending with
 // PRAGMA user_version = N, so a crash mid-migration leaves the previous version
 // intact, and two processes migrating the same file at once do each step once.
@@ -22,7 +23,7 @@
 namespace drum::storage {
 
 // The schema version this build writes and the newest it can read.
-inline constexpr int kSchemaVersion = 6;
+inline constexpr int kSchemaVersion = 7;
 
 // PRAGMA user_version of the open file.
 StatusOr<int> ReadSchemaVersion(Database& db);

@@ -202,7 +202,8 @@ StatusOr<FitRecord> RunStore::GetFitOn(Database& db, const std::string& sweep_id
 StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
                                                 const std::string& request_id,
                                                 const std::string& sweep_id, int64_t sweep_point,
-                                                double now, const std::string& owner) {
+                                                double now, const std::string& owner,
+                                                const std::string& name) {
   // 48 random bits: a clash is astronomically rare, but the check is cheap and we hold
   // the write lock, so it is definitive.
   std::string id;
@@ -215,8 +216,8 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
   }
   StatusOr<ScopedStatement> s = writer_->Prepare(
       "INSERT INTO runs (id, request_id, sweep_id, sweep_point, state, scene_json, created_at, "
-      "queue_seq, owner) VALUES (?1, ?2, ?3, ?4, 'QUEUED', ?5, ?6, "
-      "(SELECT ifnull(max(queue_seq), 0) + 1 FROM runs), ?7)");
+      "queue_seq, owner, name) VALUES (?1, ?2, ?3, ?4, 'QUEUED', ?5, ?6, "
+      "(SELECT ifnull(max(queue_seq), 0) + 1 FROM runs), ?7, ?8)");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, id);
   (*s)->BindTextOrNull(2, request_id);
@@ -229,6 +230,7 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
   (*s)->BindText(5, scene_json);
   (*s)->BindDouble(6, now);
   (*s)->BindText(7, owner);
+  (*s)->BindText(8, name);
   DRUM_RETURN_IF_ERROR((*s)->Run());
   return id;
 }
@@ -236,7 +238,7 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
 StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
                                         int64_t sweep_point, bool* created,
-                                        const std::string& owner) {
+                                        const std::string& owner, const std::string& name) {
   if (created != nullptr) *created = false;
   std::lock_guard<std::mutex> lock(writer_mu_);
   Transaction txn(*writer_);
@@ -253,7 +255,7 @@ StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
     if (!*known) return Status::NotFound("no sweep " + sweep_id);
   }
   StatusOr<std::string> id =
-      InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now(), owner);
+      InsertRunLocked(scene_json, request_id, sweep_id, sweep_point, Now(), owner, name);
   if (!id.ok()) return id.status();
   StatusOr<RunRecord> record = GetRunOn(*writer_, *id);
   if (!record.ok()) return record.status();
@@ -271,7 +273,8 @@ StatusOr<RunRecord> RunStore::GetRun(const std::string& id) {
 StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> state, int page_size,
                                                     const std::string& page_token,
                                                     std::string* next_page_token,
-                                                    const std::string& sweep_id) {
+                                                    const std::string& sweep_id,
+                                                    const std::string& name) {
   // Parse before touching *next_page_token: callers may pass the same string as both.
   StatusOr<std::optional<int64_t>> before = ParsePageToken(page_token);
   if (next_page_token != nullptr) next_page_token->clear();
@@ -282,6 +285,13 @@ StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> stat
   std::string sql = Sql("SELECT ", kRunColumns, " FROM runs WHERE 1");
   if (state.has_value()) sql += " AND state = ?1";
   if (!sweep_id.empty()) sql += " AND sweep_id = ?2";
+  const bool name_prefix = !name.empty() && name.back() == '*';
+  const std::string name_text = name_prefix ? name.substr(0, name.size() - 1) : name;
+  if (name_prefix) {
+    sql += " AND name <> '' AND substr(name, 1, length(?5)) = ?5";
+  } else if (!name.empty()) {
+    sql += " AND name = ?5";
+  }
   if (before->has_value()) sql += " AND queue_seq < ?3";
   sql += " ORDER BY queue_seq DESC LIMIT ?4";
 
@@ -291,6 +301,7 @@ StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> stat
   if (!s.ok()) return s.status();
   if (state.has_value()) (*s)->BindText(1, RunStateName(*state));
   if (!sweep_id.empty()) (*s)->BindText(2, sweep_id);
+  if (!name.empty()) (*s)->BindText(5, name_text);
   if (before->has_value()) (*s)->BindInt64(3, **before);
   (*s)->BindInt64(4, limit + 1);  // one extra row tells whether another page exists
 

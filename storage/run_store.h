@@ -73,6 +73,7 @@ struct RunRecord {
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
   std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens
   std::string slurm_job_id;  // Slurm job holding / last holding it (--executor slurm); "" if none
+  std::string name;          // the run's label (not unique); "" if none
 };
 
 // What RequeueInterrupted did, each list in queue order.
@@ -133,15 +134,16 @@ class RunStore {
   // run with it already exists, returns that run unchanged and sets *created=false
   // (scene is not compared). `sweep_id` "" for none (else it must name an existing
   // sweep: NOT_FOUND otherwise); `sweep_point` -1 for none. `created` may be null.
-  // `owner`: the creating user ("" = unknown).
+  // `owner`: the creating user ("" = unknown); `name`: the run's label ("" = none).
   StatusOr<RunRecord> CreateRun(const std::string& scene_json, const std::string& request_id,
                                 const std::string& sweep_id, int64_t sweep_point, bool* created,
-                                const std::string& owner = "");
+                                const std::string& owner = "", const std::string& name = "");
 
   // NOT_FOUND if unknown.
   StatusOr<RunRecord> GetRun(const std::string& id);
 
-  // Newest first (by creation). `state` and `sweep_id` ("" = any) filter.
+  // Newest first (by creation). `state`, `sweep_id` and `name` ("" = any) filter;
+  // a `name` ending in '*' matches every name starting with the rest.
   // `page_size` <= 0 means 50; capped at 1000. `page_token` "" for the first page,
   // else a token returned by a previous call with the same filters (INVALID_ARGUMENT
   // if malformed). *next_page_token (may be null, may alias page_token) is set to ""
@@ -149,7 +151,8 @@ class RunStore {
   StatusOr<std::vector<RunRecord>> ListRuns(std::optional<RunState> state, int page_size,
                                             const std::string& page_token,
                                             std::string* next_page_token,
-                                            const std::string& sweep_id = "");
+                                            const std::string& sweep_id = "",
+                                            const std::string& name = "");
 
   // The run created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
   // empty request_id). One indexed read (request_id is UNIQUE).
@@ -259,10 +262,13 @@ class RunStore {
   // `point_scene_jsons` (sweep_point = its index, no request_id), so a crash never
   // leaves a sweep with half its runs. Idempotent on a non-empty `request_id` like
   // CreateRun (*created=false, nothing added). `created` may be null. `owner`
-  // is recorded on the sweep and on each of its point runs.
+  // is recorded on the sweep and on each of its point runs. Point i is named
+  // "<name, or the sweep's id if empty>/<point_labels[i]>" (none without labels).
   StatusOr<SweepRecord> CreateSweep(const std::string& spec_json, const std::string& request_id,
                                     const std::vector<std::string>& point_scene_jsons,
-                                    bool* created, const std::string& owner = "");
+                                    bool* created, const std::string& owner = "",
+                                    const std::string& name = "",
+                                    const std::vector<std::string>& point_labels = {});
 
   // NOT_FOUND if unknown.
   StatusOr<SweepRecord> GetSweep(const std::string& id);
@@ -322,7 +328,8 @@ class RunStore {
   // Inserts a QUEUED run inside the caller's transaction; requires writer_mu_.
   StatusOr<std::string> InsertRunLocked(const std::string& scene_json,
                                         const std::string& request_id, const std::string& sweep_id,
-                                        int64_t sweep_point, double now, const std::string& owner);
+                                        int64_t sweep_point, double now, const std::string& owner,
+                                        const std::string& name);
 
   const std::string path_;
   const Options options_;

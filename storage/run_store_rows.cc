@@ -50,6 +50,7 @@ StatusOr<RunRecord> ReadRun(const Statement& s) {
   r.interruptions = static_cast<int>(s.ColumnInt64(20));
   r.owner = s.ColumnText(21);
   r.slurm_job_id = s.ColumnText(22);
+  r.name = s.ColumnText(23);
   return r;
 }
 

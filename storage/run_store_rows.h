@@ -26,7 +26,7 @@ inline constexpr char kRunColumns[] =
     "id, request_id, sweep_id, sweep_point, state, scene_json, created_at, started_at, "
     "finished_at, failure_reason, worker, attempts, cancel_requested, progress_sim_time, "
     "progress_end_time, progress_steps_per_second, progress_eta_seconds, progress_phase, "
-    "summary_json, queue_seq, interruptions, owner, slurm_job_id";
+    "summary_json, queue_seq, interruptions, owner, slurm_job_id, name";
 
 // Column order read by ReadSweep().
 inline constexpr char kSweepColumns[] =

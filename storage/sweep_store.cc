@@ -24,7 +24,9 @@ using internal::Sql;
 StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
                                             const std::string& request_id,
                                             const std::vector<std::string>& point_scene_jsons,
-                                            bool* created, const std::string& owner) {
+                                            bool* created, const std::string& owner,
+                                            const std::string& name,
+                                            const std::vector<std::string>& point_labels) {
   if (created != nullptr) *created = false;
   std::lock_guard<std::mutex> lock(writer_mu_);
   Transaction txn(*writer_);
@@ -56,9 +58,12 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
     (*s)->BindText(5, owner);
     DRUM_RETURN_IF_ERROR((*s)->Run());
   }
+  const std::string& prefix = name.empty() ? id : name;
   for (size_t i = 0; i < point_scene_jsons.size(); ++i) {
-    StatusOr<std::string> run =
-        InsertRunLocked(point_scene_jsons[i], "", id, static_cast<int64_t>(i), now, owner);
+    const std::string point_name =
+        i < point_labels.size() ? prefix + "/" + point_labels[i] : std::string();
+    StatusOr<std::string> run = InsertRunLocked(point_scene_jsons[i], "", id,
+                                                static_cast<int64_t>(i), now, owner, point_name);
     if (!run.ok()) return run.status();
   }
   StatusOr<SweepRecord> sweep = GetSweepOn(*writer_, id);

@@ -160,9 +160,9 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 3u) << out_;
   EXPECT_EQ(lines[0],
-            "id,state,owner,samples,created,detail,amplitude_um,frequency_hz,omega_rpm,particles,"
-            "worker,elapsed_s,sweep_id");
-  EXPECT_EQ(lines[2].rfind(id + ",SUCCEEDED,,5,", 0), 0u) << "oldest last: " << lines[2];
+            "id,name,state,owner,samples,created,detail,amplitude_um,frequency_hz,omega_rpm,"
+            "particles,worker,elapsed_s,sweep_id");
+  EXPECT_EQ(lines[2].rfind(id + ",,SUCCEEDED,,5,", 0), 0u) << "oldest last: " << lines[2];
   EXPECT_NE(lines[2].find(",0.8,120,20,3,"), std::string::npos) << lines[2];
   ASSERT_EQ(Drumsim("list -o csv --no-headers"), 0);
   EXPECT_EQ(Lines(out_).size(), 2u) << out_;
@@ -183,7 +183,7 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
   ASSERT_EQ(Drumsim("get " + id + " -o csv"), 0) << err_;
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 2u) << out_;
-  EXPECT_EQ(lines[1].rfind(id + ",SUCCEEDED,", 0), 0u) << out_;
+  EXPECT_EQ(lines[1].rfind(id + ",,SUCCEEDED,", 0), 0u) << out_;
   ASSERT_EQ(Drumsim("get " + id + " -o csv --no-headers"), 0) << err_;
   EXPECT_EQ(Lines(out_).size(), 1u) << out_;
   EXPECT_EQ(Drumsim("get " + id + " --no-headers"), 2) << "the key-value view has no header";
@@ -214,8 +214,8 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
   ASSERT_EQ(Drumsim("sweep list -o csv"), 0) << err_;
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 2u) << out_;
-  EXPECT_EQ(lines[0], "id,state,forcings,speeds,done,fits,owner,preset,seeds,points");
-  EXPECT_EQ(lines[1].rfind(sweep + ",SUCCEEDED,1,2,2,", 0), 0u) << lines[1];
+  EXPECT_EQ(lines[0], "id,name,state,forcings,speeds,done,fits,owner,preset,seeds,points");
+  EXPECT_EQ(lines[1].rfind(sweep + ",,SUCCEEDED,1,2,2,", 0), 0u) << lines[1];
   ASSERT_EQ(Drumsim("sweep list --no-headers"), 0) << err_;
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 1u) << out_;
@@ -227,6 +227,62 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
   // The sweep's points are runs: list -o wide names their sweep.
   ASSERT_EQ(Drumsim("list -o wide"), 0) << err_;
   EXPECT_NE(out_.find(sweep), std::string::npos) << out_;
+}
+
+// Item 3: `submit --name` is stored and shown by get and list, `list --name`
+// filters (exactly, or by a prefix with a trailing '*'), a sweep's points are
+// named <sweep name>/<forcing>/<omega>, and a run without a name shows none.
+TEST_F(CliDaemonTest, RunsAndSweepsCarryANameThatListFilters) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  ASSERT_EQ(Drumsim("submit --wait --name calib-1 --scene " + tiny), 0) << err_;
+  const std::string named = FirstLine();
+  ASSERT_EQ(Drumsim("submit --wait --scene " + tiny), 0) << err_;
+  const std::string unnamed = FirstLine();
+
+  ASSERT_EQ(Drumsim("get " + named), 0) << err_;
+  EXPECT_NE(out_.find("name:      calib-1\n"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("get " + unnamed), 0) << err_;
+  EXPECT_NE(out_.find("name:      -\n"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("get " + named + " -o json"), 0) << err_;
+  EXPECT_EQ(nlohmann::json::parse(out_, nullptr, false)["name"], "calib-1") << out_;
+
+  ASSERT_EQ(Drumsim("list"), 0) << err_;
+  std::vector<std::string> lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 3u) << out_;
+  EXPECT_EQ(lines[0].rfind("ID ", 0), 0u);
+  EXPECT_NE(lines[0].find("  NAME "), std::string::npos) << lines[0];
+  EXPECT_NE(lines[2].find(" calib-1 "), std::string::npos) << "oldest last: " << out_;
+  EXPECT_NE(lines[1].find(unnamed + "  -  "), std::string::npos) << "no name: -: " << out_;
+  ASSERT_EQ(Drumsim("list --name calib-1 -o csv --no-headers"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 1u) << out_;
+  EXPECT_EQ(lines[0].rfind(named + ",calib-1,SUCCEEDED,", 0), 0u) << out_;
+  ASSERT_EQ(Drumsim("list --name calib --no-headers"), 0) << err_;
+  EXPECT_EQ(out_, "") << "exact unless it ends in *";
+  ASSERT_EQ(Drumsim("list --name 'cal*' --no-headers"), 0) << err_;
+  EXPECT_EQ(Lines(out_).size(), 1u) << out_;
+
+  ASSERT_EQ(Drumsim("sweep submit --name scan --scene " + tiny +
+                    " --forcing 0.8:120:a --omega 2 --omega 4.5 --watch"),
+            0)
+      << err_;
+  const std::string sweep = FirstLine();
+  ASSERT_EQ(Drumsim("sweep get " + sweep), 0) << err_;
+  EXPECT_NE(out_.find("name:      scan\n"), std::string::npos) << out_;
+  ASSERT_EQ(Drumsim("sweep list -o csv --no-headers"), 0) << err_;
+  EXPECT_EQ(out_.rfind(sweep + ",scan,", 0), 0u) << out_;
+  ASSERT_EQ(Drumsim("list --name 'scan/*' -o csv --no-headers"), 0) << err_;
+  lines = Lines(out_);
+  ASSERT_EQ(lines.size(), 2u) << out_;
+  EXPECT_NE(lines[0].find(",scan/a/4.5,"), std::string::npos) << "newest first: " << out_;
+  EXPECT_NE(lines[1].find(",scan/a/2,"), std::string::npos) << out_;
+  EXPECT_NE(lines[1].find("," + sweep), std::string::npos) << out_;
+
+  // A name over 128 bytes is refused, naming the field.
+  EXPECT_EQ(Drumsim("submit --scene " + tiny + " --name " + std::string(200, 'x')), 2);
+  ExpectOneErrorFormat("a long name");
+  EXPECT_NE(err_.find("name: 200 bytes is too long"), std::string::npos) << err_;
 }
 
 }  // namespace

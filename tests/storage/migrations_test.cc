@@ -101,7 +101,8 @@ void ExpectCurrentSchema(Database& db) {
                                                            "sweep_point",
                                                            "interruptions",
                                                            "owner",
-                                                           "slurm_job_id"}));
+                                                           "slurm_job_id",
+                                                           "name"}));
   EXPECT_EQ(Columns(db, "samples"),
             (std::vector<std::string>{"run_id", "idx", "time", "step", "kinetic_translational",
                                       "kinetic_rotational", "kinetic_rigid", "potential", "com_x",
@@ -214,6 +215,28 @@ TEST(MigrationsTest, FromV3OldRowsGetAnEmptyOwner) {
   StatusOr<Database> db = Database::Open(path);
   ASSERT_TRUE(db.ok());
   ExpectCurrentSchema(*db);
+}
+
+// A v6 store (before names): v7 gives its runs the name '' (no name) and keeps
+// the rest; a new run stores its name.
+TEST(MigrationsTest, FromV6OldRunsHaveNoName) {
+  TempDir dir;
+  const std::string path = CopyFixture(6, dir);
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  StatusOr<RunRecord> run = (*store)->GetRun("run-00000000000a");
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  EXPECT_EQ(run->name, "");
+  EXPECT_EQ(run->owner, "bob");
+  EXPECT_EQ(run->slurm_job_id, "4242");
+  StatusOr<RunRecord> named = (*store)->CreateRun("{}", "", "", -1, nullptr, "", "warm-up");
+  ASSERT_TRUE(named.ok());
+  EXPECT_EQ((*store)->GetRun(named->id)->name, "warm-up");
+  store->reset();
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+  EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM sqlite_schema WHERE name = 'runs_by_name'"), 1);
 }
 
 // A v4 store (before the contact observables) with a sample: v5 adds the

@@ -110,6 +110,42 @@ TEST_F(RunStoreTest, OwnersAreRecordedForRunsSweepsAndTheirPoints) {
   EXPECT_EQ(listed->back().owner, "alice");  // oldest last
 }
 
+// Names (v7): stored, matched exactly or by a prefix with a trailing '*' (old
+// runs without a name never match), and a sweep's points are named
+// "<sweep name, else its id>/<label>".
+TEST_F(RunStoreTest, NamesAreStoredFilteredAndGivenToSweepPoints) {
+  StatusOr<RunRecord> a = store_->CreateRun("{}", "", "", -1, nullptr, "", "calib/a");
+  StatusOr<RunRecord> b = store_->CreateRun("{}", "", "", -1, nullptr, "", "calib/b");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->name, "calib/a");
+  Create("{}");  // no name
+  auto names = [&](const std::string& filter) {
+    std::vector<std::string> out;
+    StatusOr<std::vector<RunRecord>> runs =
+        store_->ListRuns(std::nullopt, 0, "", nullptr, "", filter);
+    EXPECT_TRUE(runs.ok()) << runs.status().ToString();
+    for (const RunRecord& r : *runs) out.push_back(r.name);
+    return out;
+  };
+  EXPECT_EQ(names("calib/a"), (std::vector<std::string>{"calib/a"}));
+  EXPECT_EQ(names("calib/*"), (std::vector<std::string>{"calib/b", "calib/a"}));
+  EXPECT_EQ(names("calib"), (std::vector<std::string>{}));
+  EXPECT_EQ(names("*"), (std::vector<std::string>{"calib/b", "calib/a"}));
+  EXPECT_EQ(names("").size(), 3u);
+
+  StatusOr<SweepRecord> named =
+      store_->CreateSweep("{}", "", {"{}", "{}"}, nullptr, "", "scan", {"a/2", "a/4"});
+  StatusOr<SweepRecord> unnamed = store_->CreateSweep("{}", "", {"{}"}, nullptr, "", "", {"h/2"});
+  ASSERT_TRUE(named.ok() && unnamed.ok());
+  StatusOr<std::vector<RunRecord>> points = store_->ListSweepRuns(named->id);
+  ASSERT_TRUE(points.ok());
+  ASSERT_EQ(points->size(), 2u);
+  EXPECT_EQ((*points)[0].name, "scan/a/2");
+  EXPECT_EQ((*points)[1].name, "scan/a/4");
+  EXPECT_EQ(store_->ListSweepRuns(unnamed->id)->front().name, unnamed->id + "/h/2");
+  EXPECT_EQ(names("scan/*"), (std::vector<std::string>{"scan/a/4", "scan/a/2"}));
+}
+
 TEST(RunStoreFilesTest, NewStoreIsTheOwnersOnly) {
   TempDir dir;
   const std::string path = dir.path() + "/a/b/store.db";
