@@ -32,21 +32,47 @@ int ExitCodeFor(const Status& s) {
   return kExitIo;
 }
 
+namespace {
+
+struct ServerAddressNote {
+  std::string address, source;
+};
+ServerAddressNote& NotedServer() {
+  static ServerAddressNote note;
+  return note;
+}
+
+// What to do when no daemon answered: the address tried and where it came from,
+// how to point the client elsewhere, how to start drumsimd there.
+void PrintNoDaemonHint() {
+  const ServerAddressNote& n = NotedServer();
+  const std::string at = n.address.empty() ? "" : " at " + n.address + " (" + n.source + ")";
+  const std::string listen = n.address.empty() ? "127.0.0.1:50051" : n.address;
+  PrintHint("no drumsimd answered" + at +
+            ". Point the client at a daemon with --server HOST:PORT (or unix:PATH), or set "
+            "DRUMSIM_SERVER; start one there with `drumsimd --listen " +
+            listen + " --store drumsim-data/drumsim.db` (docs/service.md)");
+}
+
+}  // namespace
+
+void NoteServerAddress(const std::string& address, const std::string& source) {
+  NotedServer() = {address, source};
+}
+
 void PrintHint(const std::string& text) {
   std::fprintf(stderr, "drumsim: hint: %s\n", text.c_str());
 }
 
 int Fail(const Status& s) {
   std::fprintf(stderr, "drumsim: error: %s\n", s.message().c_str());
-  // A refused or unreachable daemon: say what to do (the address tried is in
-  // the message).
+  // A refused or unreachable daemon (not a draining one, which says so): say
+  // what to do.
   if (s.code() == StatusCode::kUnavailable &&
       (s.message().find("connect") != std::string::npos ||
-       s.message().find("unavailable") != std::string::npos)) {
-    PrintHint(
-        "no drumsimd answered there. Point the client at a daemon with --server HOST:PORT "
-        "(or unix:PATH), or DRUMSIM_SERVER; start one with `drumsimd --listen 127.0.0.1:50051` "
-        "(docs/service.md)");
+       s.message().find("unavailable") != std::string::npos ||
+       s.message().find("deadline exceeded") != std::string::npos)) {
+    PrintNoDaemonHint();
   }
   return ExitCodeFor(s);
 }

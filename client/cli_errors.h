@@ -47,6 +47,11 @@ int Fail(const Status& s);
 // Fail(INVALID_ARGUMENT `message`): exit 2.
 int FailUsage(const std::string& message);
 
+// The drumsimd address a command is about to use and where it came from
+// ("--server", "$DRUMSIM_SERVER" or "the default"): Fail's hint names both when
+// no daemon answers there. One per process (a command talks to one daemon).
+void NoteServerAddress(const std::string& address, const std::string& source);
+
 // Prints `drumsim: hint: TEXT`.
 void PrintHint(const std::string& text);
 

@@ -101,6 +101,9 @@ struct Common {
   DrumClient::Options ClientOptions() const {
     DrumClient::Options o;
     o.server = server.empty() ? DefaultServerAddress() : server;
+    NoteServerAddress(o.server, !server.empty()                    ? "--server"
+                                : !EnvOr("DRUMSIM_SERVER").empty() ? "$DRUMSIM_SERVER"
+                                                                   : "the default");
     o.timeout_seconds = timeout;
     o.ca_file = ca.empty() ? EnvOr("DRUMSIM_CA") : ca;
     o.cert_file = cert.empty() ? EnvOr("DRUMSIM_CERT") : cert;

@@ -285,5 +285,61 @@ TEST_F(CliDaemonTest, RunsAndSweepsCarryANameThatListFilters) {
   EXPECT_NE(err_.find("name: 200 bytes is too long"), std::string::npos) << err_;
 }
 
+// Items 4, 5 and 8: `wait ID...` exits with the worst run's code, `cancel
+// ID...` takes several ids, both binaries say their build version, and a
+// refused connection names the address tried, where it came from and what to do.
+TEST_F(CliDaemonTest, WaitCancelVersionAndARefusedConnectionSayWhatHappened) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  nlohmann::json bad = TinyScene(0.1, 0.001);
+  bad["particles"]["explicit"][0]["velocity"] = {0.0, 0.0, -2000.0};
+  const std::string blowup = Write("blowup.json", bad.dump());
+  const std::string slow = Write("slow.json", TinyScene(600.0, 0.1).dump());
+  ASSERT_EQ(Drumsim("submit --scene " + tiny), 0) << err_;
+  const std::string good = FirstLine();
+  ASSERT_EQ(Drumsim("submit --scene " + blowup), 0) << err_;
+  const std::string failing = FirstLine();
+  EXPECT_EQ(Drumsim("wait " + good + " " + failing), 3) << "the worst: FAILED\n" << err_;
+  EXPECT_NE(out_.find(good + " SUCCEEDED\n"), std::string::npos) << out_;
+  EXPECT_NE(out_.find(failing + " FAILED\n"), std::string::npos) << out_;
+
+  ASSERT_EQ(Drumsim("submit --scene " + slow), 0) << err_;
+  const std::string slow1 = FirstLine();
+  ASSERT_EQ(Drumsim("submit --scene " + slow), 0) << err_;
+  const std::string slow2 = FirstLine();
+  EXPECT_EQ(Drumsim("wait " + slow1 + " --timeout 0.3"), 1) << "still running";
+  ExpectOneErrorFormat("wait --timeout");
+  EXPECT_NE(err_.find("--timeout 0.3"), std::string::npos) << err_;
+  ASSERT_EQ(Drumsim("cancel " + slow1 + " " + slow2), 0) << err_;
+  EXPECT_NE(out_.find(slow1 + " CANCEL"), std::string::npos) << out_;
+  EXPECT_NE(out_.find(slow2 + " CANCEL"), std::string::npos) << out_;
+  EXPECT_EQ(Drumsim("wait " + slow1 + " " + slow2 + " " + good), 4) << err_;
+  EXPECT_EQ(Drumsim("wait " + good + " run-000000000000"), 5) << "an unknown id is the worst";
+
+  ASSERT_EQ(Drumsim("--version"), 0);
+  EXPECT_EQ(out_.rfind("drumsim 0.1.0+", 0), 0u) << out_;
+  std::string daemon_out, daemon_err;
+  ASSERT_EQ(RunCapturing(std::string(DRUMSIMD_PATH) + " --version", dir_.File("d.err"), &daemon_out,
+                         &daemon_err),
+            0);
+  EXPECT_EQ(daemon_out.rfind("drumsimd 0.1.0+", 0), 0u) << daemon_out;
+  // The same build version the summaries record.
+  ASSERT_EQ(Drumsim("get " + good + " -o json"), 0);
+  const std::string recorded =
+      nlohmann::json::parse(out_, nullptr, false)["summary"].value("build_version", "");
+  EXPECT_FALSE(recorded.empty()) << out_;
+  EXPECT_NE(daemon_out.find(recorded), std::string::npos) << daemon_out << " vs " << recorded;
+
+  const std::string nobody = "127.0.0.1:" + std::to_string(FreePort());
+  EXPECT_EQ(Drumsim("list --timeout 2 --server " + nobody), 1);
+  ExpectOneErrorFormat("no daemon");
+  EXPECT_NE(err_.find("no drumsimd answered at " + nobody + " (--server)"), std::string::npos)
+      << err_;
+  EXPECT_NE(err_.find("DRUMSIM_SERVER"), std::string::npos) << err_;
+  EXPECT_NE(err_.find("drumsimd --listen " + nobody), std::string::npos) << err_;
+  EXPECT_EQ(Drumsim("get " + good + " --timeout 2", nobody), 1);
+  EXPECT_NE(err_.find("at " + nobody + " ($DRUMSIM_SERVER)"), std::string::npos) << err_;
+}
+
 }  // namespace
 }  // namespace drum::cli_test
