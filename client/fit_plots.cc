@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "client/gnuplot_plot.h"
+#include "client/length_units.h"
 
 namespace drum::client {
 
@@ -234,7 +235,7 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
     const std::string lc = std::string(" lc rgb '") + colors[m % 3] + "'";
     std::ostringstream label;
     label << models[m].label << ": r_1=" << Num(p.r1, 4) << ", r_2=" << Num(p.r2, 4)
-          << ", k=" << Num(p.k, 4) << ", A_{max}=" << Num(*amax, 4) << " {/Symbol m}m";
+          << ", k=" << Num(p.k, 4) << ", A_{max}=" << Num(*amax, 4) << " " << kPlotMicrometre;
     plot += plot.empty() ? "plot " : ", ";
     plot += "$" + block + " using 1:2 with lines lw 2" + lc + " title " + GnuplotQuote(label.str());
     plot += ", $" + block + " using 1:3 with lines lw 2 dt 2" + lc + " title 'lower branch'";
@@ -245,7 +246,7 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   gp.AddLine(
       "set title 'Critical drum speed {/Symbol W}_c(A): discrete avalanches below, continuous "
       "flow above'");
-  gp.AddLine("set xlabel 'vibration amplitude A ({/Symbol m}m)'");
+  gp.AddLine(std::string("set xlabel 'vibration amplitude A (") + kPlotMicrometre + ")'");
   gp.AddLine("set ylabel 'critical speed {/Symbol W}_c (rpm)'");
   gp.AddLine("set grid");
   gp.AddLine("set yrange [0:*]");

@@ -16,6 +16,7 @@
 #include "client/analysis_cli.h"
 #include "client/csv_table.h"
 #include "client/fit_plots.h"
+#include "client/length_units.h"
 #include "engine/analysis/model_fit.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/status.h"
@@ -279,7 +280,10 @@ void AddModelCommands(CLI::App& app, int* exit_code) {
       "simulate",
       "integrate the model with RK4; CSV t,u,v on stdout, the step-doubling error estimate "
       "on stderr as '# error_estimate=...'");
-  simulate->add_option("--amplitude", sim->amplitude, "vibration amplitude A (um, >= 0)");
+  simulate
+      ->add_option("--amplitude", sim->amplitude,
+                   "vibration amplitude A (um, >= 0; or with a unit: 0.8um, 800nm, 8e-7m)")
+      ->transform(AmplitudeInMicrometres());
   simulate->add_option("--omega", sim->omega, "drum speed Omega (rpm, >= 0)");
   simulate->add_option("--t-end", sim->integration.t_end, "end time (model units)")
       ->capture_default_str();
@@ -296,9 +300,14 @@ void AddModelCommands(CLI::App& app, int* exit_code) {
       "critical",
       "the Hopf curve Omega_c(A) (rpm) at one amplitude or over a range (A in um), both "
       "branches; discrete below the upper branch");
-  critical->add_option("--amplitude", crit->amplitude, "one amplitude A (um, >= 0)");
-  critical->add_option("--amplitude-min", crit->amplitude_min, "range start (um)");
-  critical->add_option("--amplitude-max", crit->amplitude_max, "range end (um)");
+  critical
+      ->add_option("--amplitude", crit->amplitude,
+                   "one amplitude A (um, >= 0; or with a unit: 0.8um, 800nm, 8e-7m)")
+      ->transform(AmplitudeInMicrometres());
+  critical->add_option("--amplitude-min", crit->amplitude_min, "range start (um, or with a unit)")
+      ->transform(AmplitudeInMicrometres());
+  critical->add_option("--amplitude-max", crit->amplitude_max, "range end (um, or with a unit)")
+      ->transform(AmplitudeInMicrometres());
   critical->add_option("--points", crit->points, "number of amplitudes in the range (>= 2)")
       ->capture_default_str();
   critical->add_flag("--csv", crit->csv,

@@ -23,6 +23,7 @@
 #include "client/fit_plots.h"
 #include "client/gnuplot_plot.h"
 #include "client/kt_plot.h"
+#include "client/length_units.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
 #include "engine/analysis/hinge_fit.h"
@@ -300,10 +301,11 @@ int RunPlotModel(const PlotModelArgs& a) {
                 "{/Symbol W} = " + Num(a.omegas[k]) + " rpm (" +
                 (fp.unstable ? "limit cycle: discrete" : "stable fixed point: continuous") + ")");
   }
-  gp.AddLine("set title " + GnuplotQuote("Self-oscillation model u(t) at A = " + Num(a.amplitude) +
-                                         " {/Symbol m}m ({/Symbol e}=" + Num(a.params.eps) +
-                                         ", r_1=" + Num(a.params.r1) + ", r_2=" + Num(a.params.r2) +
-                                         ", k=" + Num(a.params.k) + ")"));
+  gp.AddLine("set title " +
+             GnuplotQuote("Self-oscillation model u(t) at A = " + Num(a.amplitude) + " " +
+                          std::string(kPlotMicrometre) + " ({/Symbol e}=" + Num(a.params.eps) +
+                          ", r_1=" + Num(a.params.r1) + ", r_2=" + Num(a.params.r2) +
+                          ", k=" + Num(a.params.k) + ")"));
   gp.AddLine("set xlabel 'model time t (dimensionless)'");
   gp.AddLine("set ylabel 'u (potential-energy variable, dimensionless)'");
   gp.AddLine("set grid");
@@ -326,8 +328,8 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   std::vector<HingeSeries> series;
   for (int i = 0; i < s.forcings_size(); ++i) {
     HingeSeries hs;
-    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) +
-              " um, f=" + Num(s.forcings(i).frequency(), 4) + " Hz)";
+    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) + " " + kPlotMicrometre +
+              ", f=" + Num(s.forcings(i).frequency(), 4) + " Hz)";
     for (const auto& p : s.points()) {
       if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED ||
           !p.has_delta_k_min()) {
@@ -442,7 +444,10 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
   auto pm = std::make_shared<PlotModelArgs>();
   CLI::App* plot_model = plot->add_subcommand(
       "model", "u(t) of the model at one amplitude (um) and one or more drum speeds (rpm)");
-  plot_model->add_option("--amplitude", pm->amplitude, "vibration amplitude A (um, >= 0)");
+  plot_model
+      ->add_option("--amplitude", pm->amplitude,
+                   "vibration amplitude A (um, >= 0; or with a unit: 0.8um, 800nm, 8e-7m)")
+      ->transform(AmplitudeInMicrometres());
   plot_model->add_option("--omega", pm->omegas, "drum speed Omega (rpm); repeat for more curves");
   plot_model->add_option("--t-end", pm->t_end, "end time (model units)")->capture_default_str();
   plot_model->add_option("--dt", pm->dt, "RK4 step (model units)")->capture_default_str();

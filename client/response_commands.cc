@@ -17,6 +17,7 @@
 
 #include "client/commands.h"
 #include "client/gnuplot_plot.h"
+#include "client/length_units.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "engine/run_driver.h"
@@ -111,8 +112,8 @@ int RunResponse(const ResponseArgs& a) {
     g.AddDataBlock("response", rows);
     g.AddLine("set title " +
               GnuplotQuote("Vibration response of the settled bed at constant wall speed " +
-                           Fmt(v * 1e6) + " um/s (" + std::to_string(scene.ParticleCount()) +
-                           " grains)"));
+                           Fmt(v * 1e6) + " " + kPlotMicrometre + "/s (" +
+                           std::to_string(scene.ParticleCount()) + " grains)"));
     g.AddLine("set xlabel 'f (Hz)'");
     g.AddLine("set ylabel 'mean K - K_{rigid} / (M v^2/4)'");
     g.AddLine("set logscale y");

@@ -23,6 +23,7 @@
 #include "client/commands.h"
 #include "client/drum_client.h"
 #include "client/fit_plots.h"
+#include "client/length_units.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
@@ -36,7 +37,8 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// "A_um:f_Hz[:label]" -> Forcing (A in m). INVALID_ARGUMENT naming the flag.
+// "A:f_Hz[:label]" -> Forcing (A in m; the text A is client/length_units.h's:
+// micrometres, or with a unit). INVALID_ARGUMENT naming the flag.
 StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   const std::string flag = "--forcing " + text;
   std::vector<std::string> parts;
@@ -55,18 +57,18 @@ StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   if (parts.size() < 2) {
     return Status::InvalidArgument(flag + ": expected A_um:f_Hz[:label], e.g. 0.833:120:h");
   }
-  double a_um = 0, f_hz = 0;
+  StatusOr<double> a_um = ParseAmplitudeUm(flag + ": A", parts[0]);
+  if (!a_um.ok()) return a_um.status();
+  double f_hz = 0;
   try {
     size_t used = 0;
-    a_um = std::stod(parts[0], &used);
-    if (used != parts[0].size()) throw std::invalid_argument("trailing");
     f_hz = std::stod(parts[1], &used);
     if (used != parts[1].size()) throw std::invalid_argument("trailing");
   } catch (const std::exception&) {
-    return Status::InvalidArgument(flag + ": A (um) and f (Hz) must be numbers");
+    return Status::InvalidArgument(flag + ": f (Hz) must be a number");
   }
   drum::v1::Forcing f;
-  f.set_amplitude(a_um * 1e-6);
+  f.set_amplitude(*a_um * 1e-6);
   f.set_frequency(f_hz);
   if (parts.size() > 2) f.set_label(parts[2]);
   return f;
@@ -305,8 +307,8 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     sub->add_option("--set", args->sets, "override a base scene key: key.path=value (repeatable)");
     sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
     sub->add_option("--forcing", args->forcings,
-                    "a forcing A_um:f_Hz[:label]: amplitude in um (micrometres), frequency in Hz, "
-                    "e.g. 0.833:120:h (repeatable)");
+                    "a forcing A:f_Hz[:label]: amplitude in um (micrometres) or with a unit "
+                    "(0.833um, 833nm, 8.33e-7m), frequency in Hz, e.g. 0.833:120:h (repeatable)");
     sub->add_option("--model-eps", args->eps, "eps held fixed in the model fit (default 0.01)");
     sub->add_option("--request-id", args->request_id,
                     "idempotency key: a retry returns the same sweep");

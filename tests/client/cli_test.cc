@@ -341,5 +341,49 @@ TEST_F(CliDaemonTest, WaitCancelVersionAndARefusedConnectionSayWhatHappened) {
   EXPECT_NE(err_.find("at " + nobody + " ($DRUMSIM_SERVER)"), std::string::npos) << err_;
 }
 
+// Item 6: amplitudes take a unit (0.8um, 800nm, 8e-7m; bare = um), a bare
+// number below 1e-3 is refused naming both readings, and plots spell the micro
+// sign one way (U+00B5), never gnuplot's Symbol-font m.
+TEST_F(CliDaemonTest, AmplitudesTakeUnitsAndATinyBareNumberIsRefused) {
+  StartDaemon();
+  ASSERT_EQ(Drumsim("model critical --amplitude 0.8"), 0) << err_;
+  const std::string bare = out_;
+  for (const char* a : {"0.8um", "800nm", "8e-7m", "0.0008mm", "0.8\u00b5m", "0.8\u03bcm"}) {
+    ASSERT_EQ(Drumsim(std::string("model critical --amplitude ") + a), 0) << a << ": " << err_;
+    EXPECT_EQ(out_, bare) << a;
+  }
+  EXPECT_EQ(Drumsim("model simulate --omega 2 --amplitude 800e-9"), 2);
+  ExpectOneErrorFormat("a tiny bare amplitude");
+  EXPECT_NE(err_.find("8e-13 m"), std::string::npos) << "read as um: " << err_;
+  EXPECT_NE(err_.find("0.8 um"), std::string::npos) << "read as m: " << err_;
+  EXPECT_NE(err_.find("800e-9m"), std::string::npos) << "what to write: " << err_;
+  EXPECT_EQ(Drumsim("model critical --amplitude 2furlongs"), 2);
+  EXPECT_NE(err_.find("--amplitude"), std::string::npos) << err_;
+
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  EXPECT_EQ(Drumsim("sweep submit --scene " + tiny + " --forcing 800e-9:120 --omega 2"), 2);
+  ExpectOneErrorFormat("--forcing 800e-9:120");
+  EXPECT_NE(err_.find("--forcing 800e-9:120"), std::string::npos) << err_;
+  EXPECT_NE(err_.find("8e-13 m"), std::string::npos) << err_;
+  ASSERT_EQ(Drumsim("sweep submit --scene " + tiny + " --forcing 800nm:120:a --forcing 1.2:120:b " +
+                    "--omega 2"),
+            0)
+      << err_;
+  ASSERT_EQ(Drumsim("sweep get " + FirstLine() + " -o json"), 0) << err_;
+  const nlohmann::json sweep = nlohmann::json::parse(out_, nullptr, false);
+  ASSERT_TRUE(sweep.is_object()) << out_;
+  EXPECT_DOUBLE_EQ(sweep["forcings"][0]["amplitude"].get<double>(), 8e-7) << "800nm in m";
+  EXPECT_DOUBLE_EQ(sweep["forcings"][1]["amplitude"].get<double>(), 1.2e-6) << "bare: um";
+
+  ASSERT_EQ(
+      Drumsim("plot model --amplitude 800nm --omega 2 --t-end 20 --out " + dir_.File("model")), 0)
+      << err_;
+  std::ifstream gp(dir_.File("model.gp"));
+  std::stringstream script;
+  script << gp.rdbuf();
+  EXPECT_NE(script.str().find("A = 0.8 \u00b5m"), std::string::npos) << script.str();
+  EXPECT_EQ(script.str().find("{/Symbol m}"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace drum::cli_test
