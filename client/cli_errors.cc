@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <vector>
 
+#include "base/nearest_name.h"
+
 namespace drum::client {
 
 int ExitCodeFor(const Status& s) {
@@ -79,17 +81,64 @@ int Fail(const Status& s) {
 
 int FailUsage(const std::string& message) { return Fail(Status::InvalidArgument(message)); }
 
+namespace {
+
+// Every spelling of `app`'s flags: "--name" and "-n".
+std::vector<std::string> FlagNames(const CLI::App* app) {
+  std::vector<std::string> names;
+  for (const CLI::Option* o : app->get_options()) {
+    for (const std::string& l : o->get_lnames()) names.push_back("--" + l);
+    for (const std::string& s : o->get_snames()) names.push_back("-" + s);
+  }
+  return names;
+}
+
+std::vector<std::string> SubcommandNames(const CLI::App* app) {
+  std::vector<std::string> names;
+  for (const CLI::App* sub : app->get_subcommands([](const CLI::App*) { return true; })) {
+    names.push_back(sub->get_name());
+  }
+  return names;
+}
+
+}  // namespace
+
 std::string ParseFailureMessage(const CLI::App* app, const CLI::Error& e) {
-  // The deepest subcommand on the command line names the --help to read.
+  // The deepest subcommand on the command line names the --help to read and the
+  // flags and subcommands a mistyped word is compared with.
+  const CLI::App* deepest = app;
   std::string path;
   for (const CLI::App* a = app;;) {
     const std::vector<CLI::App*> chosen = a->get_subcommands();
     if (chosen.empty()) break;
     a = chosen.front();
+    deepest = a;
     path += (path.empty() ? "" : " ") + a->get_name();
   }
-  return "drumsim: error: " + std::string(e.what()) + "\ndrumsim: hint: see `drumsim " +
-         (path.empty() ? "" : path + " ") + "--help`\n";
+  const std::string command = "drumsim" + (path.empty() ? "" : " " + path);
+  std::string message = e.what();
+  std::string hints;
+  const std::vector<std::string> subcommands = SubcommandNames(deepest);
+  for (const std::string& word : deepest->remaining()) {
+    const bool is_flag = word.size() > 1 && word[0] == '-';
+    if (!is_flag && !subcommands.empty()) {
+      // A word where a subcommand was expected: name it (CLI11 only says one is required).
+      message = "unknown subcommand '" + word + "' of `" + command + "`";
+      const std::string nearest = NearestName(word, subcommands);
+      std::string known;
+      for (const std::string& s : subcommands) known += (known.empty() ? "" : ", ") + s;
+      if (!nearest.empty()) message += "; did you mean '" + nearest + "'?";
+      message += " (allowed: " + known + ")";
+      break;
+    }
+    if (is_flag) {
+      const std::string flag = word.substr(0, word.find('='));
+      const std::string nearest = NearestName(flag, FlagNames(deepest));
+      if (!nearest.empty()) hints += "drumsim: hint: " + flag + ": did you mean " + nearest + "?\n";
+    }
+  }
+  return "drumsim: error: " + message + "\n" + hints + "drumsim: hint: see `" + command +
+         " --help`\n";
 }
 
 }  // namespace drum::client

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "base/nearest_name.h"
 #include "engine/bounded_json.h"
 #include "engine/contact_params.h"
 
@@ -177,7 +178,18 @@ Status CheckUnknownKeys(const nlohmann::json& node, const std::string& prefix) {
         break;
       }
     }
-    if (!is_section) return Status::InvalidArgument(EchoText(path) + ": unknown scene key");
+    if (!is_section) {
+      // Did you mean: the nearest known key or section (base/nearest_name.h).
+      std::vector<std::string> names(known.begin(), known.end());
+      for (const auto& k : known) {
+        for (size_t dot = k.find('.'); dot != std::string::npos; dot = k.find('.', dot + 1)) {
+          names.push_back(k.substr(0, dot));
+        }
+      }
+      const std::string nearest = NearestName(path, names);
+      return Status::InvalidArgument(EchoText(path) + ": unknown scene key" +
+                                     (nearest.empty() ? "" : "; did you mean " + nearest + "?"));
+    }
     DRUM_RETURN_IF_ERROR(CheckUnknownKeys(it.value(), path));
   }
   return Status::Ok();

@@ -385,5 +385,34 @@ TEST_F(CliDaemonTest, AmplitudesTakeUnitsAndATinyBareNumberIsRefused) {
   EXPECT_EQ(script.str().find("{/Symbol m}"), std::string::npos);
 }
 
+// Item 7: an unknown scene key, flag or subcommand is named with the nearest
+// known name ("did you mean"), for a local command and through the daemon alike.
+TEST_F(CliDaemonTest, TyposGetTheNearestKnownName) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  struct Case {
+    std::string args, says;
+  };
+  const std::vector<Case> cases = {
+      {"submit --scene " + tiny + " --set drum.omega=3",
+       "drum.omega: unknown scene key; did you mean drum.omega_rpm?"},
+      {"scene check --set vibraton.amplitude=1e-6", "did you mean vibration?"},
+      {"sumbit --scene " + tiny,
+       "unknown subcommand 'sumbit' of `drumsim`; did you mean 'submit'?"},
+      {"sweep lst", "unknown subcommand 'lst' of `drumsim sweep`; did you mean 'list'?"},
+      {"bogus", "unknown subcommand 'bogus' of `drumsim`"},
+      {"list --limt 3", "--limt: did you mean --limit?"},
+      {"list --stat=QUEUED", "--stat: did you mean --state?"},
+      {"plot kt --sample x.csv --out p", "--sample: did you mean --samples?"},
+  };
+  for (const Case& c : cases) {
+    EXPECT_EQ(Drumsim(c.args), 2) << c.args << ": " << err_;
+    ExpectOneErrorFormat(c.args);
+    EXPECT_NE(err_.find(c.says), std::string::npos) << c.args << ": " << err_;
+  }
+  EXPECT_EQ(Drumsim("scene check --set drum.colour=3"), 2);
+  EXPECT_EQ(err_.find("did you mean"), std::string::npos) << "nothing near: no guess: " << err_;
+}
+
 }  // namespace
 }  // namespace drum::cli_test

@@ -117,6 +117,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"analysis.steady_window_start=1.2", "allowed"},
         BadCase{"numerics.skin_fraction=5", "allowed"},
         BadCase{"drum.colour=3", "unknown scene key"},
+        BadCase{"drum.omega=3", "drum.omega: unknown scene key; did you mean drum.omega_rpm?"},
+        BadCase{"vibration.amplitud=1e-6", "did you mean vibration.amplitude?"},
         BadCase{"vibration.amplitude=0.0006",
                 "value 0.0006 is out of range; allowed [0, particles.diameter/2 = 0.0005] m"},
         BadCase{"analysis.steady_window_end=0.4",
