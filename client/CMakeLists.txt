@@ -15,7 +15,7 @@
 # The gRPC client library drum_client is defined below by the service owners.
 add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc scene_input.cc
                analysis_cli.cc csv_table.cc model_commands.cc fit_commands.cc plot_commands.cc
-               kt_plot.cc fit_plots.cc gnuplot_plot.cc sample_csv.cc length_units.cc run_view.cc
+               kt_plot.cc fit_plots.cc gnuplot_plot.cc sample_csv.cc length_units.cc live_view.cc run_view.cc
                service_commands.cc sweep_commands.cc sweep_view.cc token_commands.cc
                response_commands.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})

@@ -13,6 +13,7 @@
 
 #include "client/cli_errors.h"
 #include "client/commands.h"
+#include "client/live_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
@@ -112,27 +113,10 @@ int RunLocal(const RunArgs& args) {
   cb.checkpoint_and_stop = &g_checkpoint_and_stop;
   std::signal(SIGINT, OnSigint);
   std::signal(SIGTERM, OnSigint);
-  double last_k = 0, last_krigid = 0;
-  cb.on_sample = [&](const engine::Sample& s) {
-    last_k = s.kinetic_translational;
-    last_krigid = s.kinetic_rigid;
-    if (!tty) {
-      std::fprintf(stderr, "sample %lld t=%.3f s K=%.4e J K_rigid=%.4e J K_rot=%.4e J\n",
-                   static_cast<long long>(s.index), s.time, s.kinetic_translational,
-                   s.kinetic_rigid, s.kinetic_rotational);
-    }
-  };
-  cb.on_progress = [&](const engine::Progress& p) {
-    if (tty) {
-      std::fprintf(
-          stderr,
-          "\r\033[K%-8s t=%7.3f/%.3f s  %8.0f steps/s  ETA %6.0f s  K=%.3e J  K_rigid=%.3e J",
-          p.phase, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds, last_k, last_krigid);
-    } else {
-      std::fprintf(stderr, "progress %s t=%.3f/%.3f s steps/s=%.0f eta=%.0f s\n", p.phase,
-                   p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds);
-    }
-  };
+  // The live view `drumsim watch` draws too (client/live_view.h), on stderr.
+  LiveView view(stderr, tty, "drumsim run", scene->RunDuration(), /*headers=*/true);
+  cb.on_sample = [&view](const engine::Sample& s) { view.OnSample(s); };
+  cb.on_progress = [&view](const engine::Progress& p) { view.OnProgress(p); };
   std::fprintf(
       stderr,
       "drumsim run: %lld particles, Omega = %.3g rpm, A = %.3g um, f = %g Hz, dt = %g s, %.3g s\n",
@@ -140,7 +124,7 @@ int RunLocal(const RunArgs& args) {
       scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt,
       scene->RunDuration());
   engine::RunOutcome out = engine::RunScene(*scene, opts, cb);
-  if (tty) std::fprintf(stderr, "\n");
+  view.Finish();
   if (out.summary.resumed_from_step > 0) {
     std::fprintf(stderr, "drumsim run: resumed from checkpoint %s at step %lld\n",
                  args.checkpoint.c_str(), static_cast<long long>(out.summary.resumed_from_step));

@@ -17,11 +17,13 @@
 
 #include "client/commands.h"
 #include "client/drum_client.h"
+#include "client/live_view.h"
 #include "client/run_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "client/table_output.h"
+#include "proto/progress_conversion.h"
 #include "proto/sample_conversion.h"
 
 namespace drum::client {
@@ -39,132 +41,36 @@ StatusOr<drum::v1::RunState> ParseStateName(std::string name) {
                                  ": expected QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
 }
 
-// Draws `drumsim watch` on a terminal: three lines redrawn in place.
-class TerminalView {
- public:
-  // `planned_end` (s of the rotating phase, from the scene) drives the bar until
-  // the first progress report arrives.
-  TerminalView(std::string run_id, double planned_end)
-      : run_id_(std::move(run_id)), planned_end_(planned_end) {}
-
-  void OnSample(const drum::v1::Sample& s) {
-    last_ = s;
-    have_sample_ = true;
-    k_.push_back(s.kinetic_translational());
-    MaybeDraw(false);
-  }
-  void OnProgress(const drum::v1::RunProgress& p) {
-    progress_ = p;
-    have_progress_ = true;
-    MaybeDraw(false);
-  }
-  void Finish() { MaybeDraw(true); }
-
- private:
-  void MaybeDraw(bool force) {
-    const auto now = std::chrono::steady_clock::now();
-    if (!force && drawn_ && now - last_draw_ < std::chrono::milliseconds(100)) return;
-    last_draw_ = now;
-    if (drawn_) std::fputs("\x1b[3F", stdout);  // back to the first of our 3 lines
-    drawn_ = true;
-
-    std::string line = run_id_ + "  ";
-    // Samples are newer than the (throttled) progress reports in the rotating phase.
-    const bool rotating = !have_progress_ || progress_.phase() != "settling";
-    double t = have_progress_ ? progress_.sim_time() : 0;
-    double end = have_progress_ && progress_.end_time() > 0 ? progress_.end_time() : planned_end_;
-    if (rotating && have_sample_) t = std::max(t, last_.time());
-    if (!have_progress_ && !have_sample_) {
-      line += "waiting for the run to start...";
-    } else {
-      const double f = end > 0 ? std::clamp(t / end, 0.0, 1.0) : 0.0;
-      const int width = 30, filled = static_cast<int>(std::lround(f * width));
-      char buf[200];
-      std::snprintf(buf, sizeof(buf), "%-8s [%s%s] %5.1f%%  t=%.3g/%.3g s",
-                    rotating ? "running" : "settling", std::string(filled, '#').c_str(),
-                    std::string(width - filled, '.').c_str(), 100 * f, t, end);
-      line += buf;
-      if (have_progress_) {
-        std::snprintf(buf, sizeof(buf), "  %.3g steps/s  ETA %s%s", progress_.steps_per_second(),
-                      rotating ? "" : "<= ", FormatDuration(progress_.eta_seconds()).c_str());
-        line += buf;
-      }
-    }
-    std::printf("\x1b[2K%s\n", line.c_str());
-    if (have_sample_) {
-      std::printf("\x1b[2Ksample %lld  t=%.4g s  K=%.4e J  Krot=%.4e J  Krigid=%.4e J  U=%.4e J\n",
-                  static_cast<long long>(last_.index()), last_.time(),
-                  last_.kinetic_translational(), last_.kinetic_rotational(), last_.kinetic_rigid(),
-                  last_.potential());
-    } else {
-      std::printf("\x1b[2K(no samples yet)\n");
-    }
-    std::printf("\x1b[2KK(t) %s\n", Sparkline(60).c_str());
-    std::fflush(stdout);
-  }
-
-  std::string Sparkline(size_t width) const {
-    static const char* const kBars[] = {"\u2581", "\u2582", "\u2583", "\u2584",
-                                        "\u2585", "\u2586", "\u2587", "\u2588"};
-    if (k_.empty()) return "";
-    const size_t n = std::min(width, k_.size());
-    std::vector<double> bins(n, 0.0);
-    for (size_t b = 0; b < n; ++b) {
-      const size_t lo = b * k_.size() / n, hi = std::max(lo + 1, (b + 1) * k_.size() / n);
-      double sum = 0;
-      for (size_t i = lo; i < hi; ++i) sum += k_[i];
-      bins[b] = sum / static_cast<double>(hi - lo);
-    }
-    const auto [mn, mx] = std::minmax_element(bins.begin(), bins.end());
-    std::string out;
-    for (double v : bins) {
-      int level = *mx > *mn ? static_cast<int>((v - *mn) / (*mx - *mn) * 7.999) : 0;
-      out += kBars[std::clamp(level, 0, 7)];
-    }
-    return out;
-  }
-
-  const std::string run_id_;
-  const double planned_end_;
-  drum::v1::Sample last_;
-  drum::v1::RunProgress progress_;
-  bool have_sample_ = false;
-  bool have_progress_ = false;
-  std::vector<double> k_;
-  bool drawn_ = false;
-  std::chrono::steady_clock::time_point last_draw_;
-};
-
 // Follows a run; `quiet` prints nothing per event (submit --wait). Returns the
 // exit code.
-int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index, bool quiet) {
+int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index, bool quiet,
+              bool headers) {
   drum::v1::WatchRunRequest request;
   request.set_run_id(run_id);
   request.set_from_index(from_index);
   const bool tty = !quiet && isatty(STDOUT_FILENO) == 1;
   double planned_end = 0;
+  std::string title = run_id;
   if (tty) {
     StatusOr<drum::v1::Run> run = client.GetRun(run_id);
-    if (run.ok()) planned_end = PlannedDuration(run->scene_json());
+    if (run.ok()) {
+      planned_end = PlannedDuration(run->scene_json());
+      if (!run->name().empty()) title = run->name() + " (" + run_id + ")";
+    }
   }
-  TerminalView view(run_id, planned_end);
+  LiveView view(stdout, tty, title, planned_end, headers);
   int64_t next = from_index;
   StatusOr<drum::v1::Run> final_run =
       client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
         if (e.has_sample()) {
           next = e.sample().index() + 1;
-          if (tty) {
-            view.OnSample(e.sample());
-          } else if (!quiet) {
-            std::printf("%s\n", SampleRow(SampleFromProto(e.sample()), kWatchLine).c_str());
-          }
-        } else if (e.has_progress() && tty) {
-          view.OnProgress(e.progress());
+          if (!quiet) view.OnSample(SampleFromProto(e.sample()));
+        } else if (e.has_progress() && !quiet) {
+          view.OnProgress(ProgressFromProto(e.progress()));
         }
         return true;
       });
-  if (tty) view.Finish();
-  std::fflush(stdout);
+  view.Finish();
   if (!final_run.ok()) {
     const int code = Fail(final_run.status());
     PrintHint("resume with: drumsim watch " + run_id + " --from " + std::to_string(next));
@@ -245,8 +151,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
       }
       std::printf("%s\n", run->id().c_str());
       std::fflush(stdout);
-      *exit_code =
-          (args->watch || args->wait) ? FollowRun(client, run->id(), 0, args->wait) : kExitOk;
+      *exit_code = (args->watch || args->wait)
+                       ? FollowRun(client, run->id(), 0, args->wait, /*headers=*/true)
+                       : kExitOk;
     });
   }
   // watch
@@ -256,13 +163,16 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     auto common = std::make_shared<Common>();
     auto id = std::make_shared<std::string>();
     auto from = std::make_shared<int64_t>(0);
+    auto no_headers = std::make_shared<bool>(false);
     AddCommon(sub, common);
     sub->add_option("id", *id, "run id")->required();
     sub->add_option("--from", *from, "first sample index (default 0)")
         ->check(CLI::NonNegativeNumber);
-    sub->callback([common, id, from, exit_code] {
+    sub->add_flag("--no-headers", *no_headers,
+                  "piped: leave out the header line naming the columns and units");
+    sub->callback([common, id, from, no_headers, exit_code] {
       DrumClient client(common->ClientOptions());
-      *exit_code = FollowRun(client, *id, *from, /*quiet=*/false);
+      *exit_code = FollowRun(client, *id, *from, /*quiet=*/false, !*no_headers);
     });
   }
   // get

@@ -40,9 +40,10 @@ target_include_directories(drum_proto PUBLIC ${DRUM_PROTO_GEN_DIR})
 target_link_libraries(drum_proto PUBLIC gRPC::grpc++ protobuf::libprotobuf)
 set_target_properties(drum_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# engine::Sample <-> drum.v1.Sample by field name (proto/sample_conversion.h);
+# engine::Sample <-> drum.v1.Sample by field name (proto/sample_conversion.h) and
+# engine::Progress <-> drum.v1.RunProgress (proto/progress_conversion.h);
 # needs only the engine's headers.
-add_library(drum_sample_conversion STATIC sample_conversion.cc)
+add_library(drum_sample_conversion STATIC sample_conversion.cc progress_conversion.cc)
 target_include_directories(drum_sample_conversion PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_sample_conversion PUBLIC drum_proto)
 drum_warnings(drum_sample_conversion)

@@ -10,6 +10,7 @@
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
 #include "engine/sample.h"
+#include "proto/progress_conversion.h"
 #include "proto/sample_conversion.h"
 #include "storage/run_store.h"
 
@@ -29,12 +30,8 @@ std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);
 drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count,
                          bool with_scene = true);
 
-// Samples: drum::SampleToProto / SampleFromProto (proto/sample_conversion.h).
-drum::v1::RunProgress ProgressToProto(const engine::Progress& progress);
-// The inverse (a worker process's progress reaches the daemon as a message).
-// Progress::phase points at a static string: "settling", "running", or "" for
-// anything else.
-engine::Progress ProgressFromProto(const drum::v1::RunProgress& progress);
+// Samples: drum::SampleToProto / SampleFromProto (proto/sample_conversion.h);
+// progress: drum::ProgressToProto / ProgressFromProto (proto/progress_conversion.h).
 
 // The JSON stored as RunRecord::summary_json: the engine summary plus, when the
 // analysis classified the run, "regime". Keys: delta_k_min (null when not valid),

@@ -414,5 +414,37 @@ TEST_F(CliDaemonTest, TyposGetTheNearestKnownName) {
   EXPECT_EQ(err_.find("did you mean"), std::string::npos) << "nothing near: no guess: " << err_;
 }
 
+// Item 9, live output: `drumsim run` (on stderr) and `drumsim watch` (on
+// stdout) share one renderer; piped, both start with the header naming each
+// column and its unit, then the same rows in the same order (explicit
+// particles: the local and the daemon's run are identical).
+TEST_F(CliDaemonTest, RunAndWatchPrintOneHeaderAndOneColumnOrderWhenPiped) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  ASSERT_EQ(Drumsim("submit --wait --scene " + tiny), 0) << err_;
+  const std::string id = FirstLine();
+  ASSERT_EQ(Drumsim("watch " + id), 0) << err_;
+  const std::string watched = out_;
+  const std::vector<std::string> lines = Lines(watched);
+  ASSERT_EQ(lines.size(), 6u) << "a header and 5 samples: " << watched;
+  EXPECT_EQ(lines[0],
+            "# index time[s] step kinetic_translational[J] kinetic_rotational[J] "
+            "kinetic_rigid[J] potential[J] com_x[m] com_y[m] com_z[m] surface_angle[deg] "
+            "elastic_energy[J] contacts_per_particle wall_contacts_per_particle");
+  EXPECT_EQ(lines[1].rfind("0 ", 0), 0u) << lines[1];
+  ASSERT_EQ(Drumsim("watch " + id + " --no-headers"), 0) << err_;
+  EXPECT_EQ(out_, watched.substr(lines[0].size() + 1));
+
+  ASSERT_EQ(Drumsim("run --no-bed-cache --scene " + tiny + " --out " + dir_.File("local")), 0)
+      << err_;
+  std::string rendered;  // the live lines of the local run's stderr
+  for (const std::string& line : Lines(err_)) {
+    if (line.rfind("drumsim run:", 0) != 0 && line.rfind("warning:", 0) != 0) {
+      rendered += line + "\n";
+    }
+  }
+  EXPECT_EQ(rendered, watched);
+}
+
 }  // namespace
 }  // namespace drum::cli_test

@@ -892,7 +892,8 @@ TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
             "x,com_y,"
             "com_z,surface_angle,elastic_energy,contacts_per_particle,wall_contacts_per_particle");
   std::string watched;
-  ASSERT_EQ(Drumsim("watch " + id, &watched), 0);
+  // --no-headers: the rows alone (a piped watch starts with a header line otherwise).
+  ASSERT_EQ(Drumsim("watch " + id + " --no-headers", &watched), 0);
   std::string rows = exported.substr(header.size() + 1);
   std::replace(rows.begin(), rows.end(), ',', ' ');
   EXPECT_EQ(watched, rows);
@@ -991,7 +992,8 @@ TEST_F(CliTest, SubmitWatchGetListExportCancel) {
       0u);
   EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 101);
 
-  ASSERT_EQ(Drumsim("watch " + id + " --from 95", &out), 0);  // not a terminal: one line per sample
+  ASSERT_EQ(Drumsim("watch " + id + " --from 95 --no-headers", &out),
+            0);  // not a terminal: one line per sample
   EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 5);
   EXPECT_EQ(out.rfind("95 ", 0), 0u) << out;
 
