@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -16,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -24,6 +26,7 @@
 #include "client/drum_client.h"
 #include "client/fit_plots.h"
 #include "client/length_units.h"
+#include "client/run_view.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
@@ -80,6 +83,24 @@ int FollowSweep(DrumClient& client, const std::string& id) {
   std::map<int, std::pair<int, int>> seen;  // point -> (state, progress quarter)
   drum::v1::Sweep names;                    // forcing names for the lines, from the first GetSweep
   if (StatusOr<drum::v1::Sweep> s = client.GetSweep(id); s.ok()) names = *s;
+  std::set<int> done;  // points in a terminal state
+  for (const auto& p : names.points()) {
+    if (IsTerminalState(p.run_state())) done.insert(p.index());
+  }
+  // "[done/total done, ETA 2m10s]": the ETA from the rate at which points have
+  // finished since the sweep was created (points run in parallel).
+  auto tally = [&]() {
+    const int total = names.points_size();
+    std::string text = "[" + std::to_string(done.size()) + "/" + std::to_string(total) + " done";
+    const double elapsed = static_cast<double>(std::time(nullptr)) -
+                           static_cast<double>(names.create_time().seconds());
+    if (!done.empty() && static_cast<int>(done.size()) < total && elapsed > 0 &&
+        names.has_create_time()) {
+      text += ", ETA " + FormatDuration(elapsed * (total - static_cast<double>(done.size())) /
+                                        static_cast<double>(done.size()));
+    }
+    return text + "]";
+  };
   StatusOr<drum::v1::Sweep> final_sweep =
       client.WatchSweep(id, [&](const drum::v1::WatchSweepResponse& e) {
         if (e.has_point()) {
@@ -95,6 +116,7 @@ int FollowSweep(DrumClient& client, const std::string& id) {
             return true;
           }
           seen[p.index()] = {static_cast<int>(p.run_state()), quarter};
+          if (IsTerminalState(p.run_state())) done.insert(p.index());
           std::string detail;
           if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress()) {
             detail = p.progress().phase();
@@ -108,9 +130,9 @@ int FollowSweep(DrumClient& client, const std::string& id) {
           if (p.has_delta_k_min()) add("Delta K_min = " + Num(p.delta_k_min(), 4) + " J");
           if (!p.regime().empty()) add("(" + p.regime() + ")");
           if (!p.failure_reason().empty()) add(p.failure_reason());
-          std::printf("point %d  forcing %s  Omega %g rpm  %s  %s\n", p.index(),
+          std::printf("point %d  forcing %s  Omega %g rpm  %s  %s  %s\n", p.index(),
                       ForcingName(names, p.forcing_index()).c_str(), p.omega_rpm(),
-                      StateName(p.run_state()).c_str(), detail.c_str());
+                      StateName(p.run_state()).c_str(), detail.c_str(), tally().c_str());
         } else if (e.has_omega_c_fit()) {
           const auto& f = e.omega_c_fit();
           std::printf("fit    forcing %s: %s", ForcingName(names, f.forcing_index()).c_str(),

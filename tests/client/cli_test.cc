@@ -199,6 +199,9 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
       0)
       << err_;
   const std::string sweep = FirstLine();
+  // Item 9: sweep watch counts the points done (and estimates the rest).
+  EXPECT_NE(out_.find("[1/2 done"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("[2/2 done]"), std::string::npos) << out_;
   ASSERT_EQ(Drumsim("sweep get " + sweep + " -o csv"), 0) << err_;
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 3u) << out_;
