@@ -78,3 +78,12 @@ if(DRUM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+# cmake --install build [--prefix /usr/local]: both binaries (bin/), the docs the
+# systemd unit names and the rest of docs/ (share/doc/drumsim/), and the example
+# config with the unit (share/drumsim/). docs/cli.md, "Install".
+include(GNUInstallDirs)
+file(GLOB DRUM_DOCS ${CMAKE_SOURCE_DIR}/docs/*.md)
+install(FILES README.md ARCHITECTURE.md ${DRUM_DOCS} DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES deploy/drumsimd.example.json deploy/drumsimd.service
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/drumsim)

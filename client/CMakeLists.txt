@@ -22,6 +22,7 @@ target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)
 drum_warnings(drumsim)
+install(TARGETS drumsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # drum_client: the blocking gRPC client of drumsimd (service owners); used by the
 # service subcommands above and by tests/server. Needs only drum_proto (and the

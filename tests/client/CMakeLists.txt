@@ -19,3 +19,8 @@ target_compile_definitions(cli_tests PRIVATE
 add_dependencies(cli_tests drumsimd drumsim)
 drum_warnings(cli_tests)
 gtest_discover_tests(cli_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+
+# InstallTest: cmake --install into a temp prefix, then the installed binaries.
+add_test(NAME InstallTest.InstallsBinariesDocsAndExampleConfig
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(InstallTest.InstallsBinariesDocsAndExampleConfig PROPERTIES TIMEOUT 120)
