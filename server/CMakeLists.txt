@@ -21,6 +21,7 @@ add_library(drum_server STATIC
   sweep_watch.cc
   watch_reactor.cc
   request_status_interceptor.cc
+  request_log_interceptor.cc
   run_attempt.cc
   worker_main.cc
   worker_pool.cc

@@ -177,7 +177,8 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
 int RunDaemon(const DaemonConfig& config) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("drumsimd"));
   spdlog::set_level(spdlog::level::from_str(config.log_level));
-  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  // UTC, with the zone ('Z'), so logs of machines in different zones line up.
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%eZ %^%l%$ %v", spdlog::pattern_time_type::utc);
   // Everything the daemon creates (store, WAL, checkpoints, beds, snapshots,
   // the socket) is its user's only unless made otherwise explicitly.
   ::umask(077);

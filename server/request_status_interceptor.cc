@@ -6,6 +6,8 @@
 #include <string>
 #include <utility>
 
+#include "server/request_log_interceptor.h"
+
 namespace drum::server {
 
 namespace {
@@ -67,6 +69,7 @@ std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterfac
 RequestInterceptors(std::vector<std::string> services) {
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> out;
   out.push_back(std::make_unique<RequestStatusInterceptorFactory>(std::move(services)));
+  out.push_back(std::make_unique<RequestLogInterceptorFactory>());  // after: logs the final status
   return out;
 }
 

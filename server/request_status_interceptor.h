@@ -33,7 +33,8 @@ class RequestStatusInterceptorFactory final
   const std::vector<std::string> services_;
 };
 
-// The interceptor creators for grpc::ServerBuilder::experimental().SetInterceptorCreators.
+// The interceptor creators for grpc::ServerBuilder::experimental().SetInterceptorCreators:
+// this one, then the request log (server/request_log_interceptor.h).
 std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
 RequestInterceptors(std::vector<std::string> services);
 

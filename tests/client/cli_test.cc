@@ -25,9 +25,8 @@ using server_test::TinyScene;
 
 class CliDaemonTest : public ::testing::Test {
  protected:
-  void StartDaemon() {
-    daemon_ =
-        std::make_unique<DaemonProcess>(dir_.path(), std::vector<std::string>{"--workers", "2"});
+  void StartDaemon(std::vector<std::string> args = {"--workers", "2"}) {
+    daemon_ = std::make_unique<DaemonProcess>(dir_.path(), std::move(args));
     daemon_->Start();
     ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
   }
@@ -447,6 +446,26 @@ TEST_F(CliDaemonTest, RunAndWatchPrintOneHeaderAndOneColumnOrderWhenPiped) {
     }
   }
   EXPECT_EQ(rendered, watched);
+}
+
+// Item 9, logs: drumsimd logs in UTC with the zone, and one line per request
+// with its request id, method and peer (debug for OK, info otherwise).
+TEST_F(CliDaemonTest, DaemonLogsAreUtcWithARequestIdAndPeerPerRequest) {
+  StartDaemon({"--workers", "1", "--log-level", "debug"});
+  ASSERT_EQ(Drumsim("list"), 0) << err_;
+  EXPECT_EQ(Drumsim("get run-000000000000"), 5);
+  const std::string log = daemon_->Log();
+  std::istringstream lines(log);
+  std::string first;
+  ASSERT_TRUE(std::getline(lines, first)) << log;
+  ASSERT_GT(first.size(), 24u) << first;
+  EXPECT_EQ(first[23], 'Z') << "2026-12-18T13:59:33.776Z: " << first;
+  EXPECT_NE(log.find(" debug request "), std::string::npos) << log;
+  EXPECT_NE(log.find("/drum.v1.DrumService/ListRuns from ipv4:127.0.0.1:"), std::string::npos)
+      << log;
+  EXPECT_NE(log.find(" info request "), std::string::npos) << log;
+  EXPECT_NE(log.find("/drum.v1.DrumService/GetRun from ipv4:127.0.0.1:"), std::string::npos) << log;
+  EXPECT_NE(log.find(": NOT_FOUND "), std::string::npos) << log;
 }
 
 }  // namespace
