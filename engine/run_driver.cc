@@ -330,7 +330,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
     if (resume) {
       vtk->Resume(resume->snapshots);
     } else {
-      Status st = vtk->Write(0.0, scene.ParticleRadius(), sim.State());
+      Status st = vtk->Write(0.0, scene.ParticleRadius(), sim.State(), sim.walls());
       if (!st.ok()) summary.warnings.push_back(st.message());
     }
   }
@@ -427,7 +427,7 @@ RunOutcome RunScene(const Scene& scene, const RunOptions& options, const RunCall
       if (callbacks.on_sample) callbacks.on_sample(s);
     }
     if (vtk && step % snapshot_steps == 0) {
-      Status w = vtk->Write(sim.time(), scene.ParticleRadius(), sim.State());
+      Status w = vtk->Write(sim.time(), scene.ParticleRadius(), sim.State(), sim.walls());
       if (!w.ok() && summary.warnings.size() < 10) summary.warnings.push_back(w.message());
     }
     const auto s1 = Clock::now();

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -466,6 +467,47 @@ TEST_F(CliDaemonTest, DaemonLogsAreUtcWithARequestIdAndPeerPerRequest) {
   EXPECT_NE(log.find(" info request "), std::string::npos) << log;
   EXPECT_NE(log.find("/drum.v1.DrumService/GetRun from ipv4:127.0.0.1:"), std::string::npos) << log;
   EXPECT_NE(log.find(": NOT_FOUND "), std::string::npos) << log;
+}
+
+// Item 9, ParaView: snapshots carry particle ids, and each has the drum at that
+// instant (cylinder and caps turned by Omega t, in drum/) as part 1 of the .pvd.
+TEST_F(CliDaemonTest, SnapshotsCarryIdsAndTheDrumAtEachInstant) {
+  StartDaemon();
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  ASSERT_EQ(Drumsim("submit --wait --scene " + tiny +
+                    " --set output.snapshot_interval=0.05 --set drum.omega_rpm=20"),
+            0)
+      << err_;
+  const std::string dir = dir_.path() + "/snapshots/" + FirstLine();
+  auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  const std::string grains = read(dir + "/snapshot_000000.vtp");
+  EXPECT_NE(grains.find("Name=\"id\""), std::string::npos) << grains.substr(0, 600);
+  const std::string pvd = read(dir + "/snapshots.pvd");
+  EXPECT_NE(pvd.find("part=\"1\" file=\"drum/drum_000000.vtp\""), std::string::npos) << pvd;
+  EXPECT_NE(pvd.find("part=\"1\" file=\"drum/drum_000001.vtp\""), std::string::npos) << pvd;
+  const std::string drum0 = read(dir + "/drum/drum_000000.vtp");
+  const std::string drum1 = read(dir + "/drum/drum_000001.vtp");
+  EXPECT_NE(drum0.find("Name=\"part\""), std::string::npos) << drum0.substr(0, 600);
+  EXPECT_NE(drum0.find("NumberOfPolys=\"50\""), std::string::npos) << "48 quads and 2 caps";
+  // The first cylinder point: (x, R cos(Omega t), R sin(Omega t)) with R = 25 mm.
+  auto first_point = [](const std::string& vtp) {
+    const size_t at = vtp.find("format=\"ascii\">\n") + 16;
+    std::istringstream in(vtp.substr(at));
+    double x = 0, y = 0, z = 0;
+    in >> x >> y >> z;
+    return std::vector<double>{x, y, z};
+  };
+  const std::vector<double> p0 = first_point(drum0), p1 = first_point(drum1);
+  EXPECT_NEAR(p0[1], 0.025, 1e-9);
+  EXPECT_NEAR(p0[2], 0.0, 1e-9);
+  const double turned = 20 * 2 * 3.14159265358979 / 60 * 0.05;  // rad at t = 0.05 s
+  EXPECT_NEAR(p1[1], 0.025 * std::cos(turned), 1e-6);
+  EXPECT_NEAR(p1[2], 0.025 * std::sin(turned), 1e-6);
 }
 
 }  // namespace
