@@ -47,6 +47,8 @@ std::string Num(double v, int digits) {
   return os.str();
 }
 
+std::string CaptionNum(double v, int digits) { return std::isfinite(v) ? Num(v, digits) : "n/a"; }
+
 Status WriteTextFile(const std::string& path, const std::string& text) {
   std::ofstream out(path);
   if (!out) return Status::DataLoss("cannot write " + path);
@@ -92,10 +94,16 @@ std::string HingeText(const analysis::HingeFit& f) {
 }
 
 Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string& prefix,
-                      std::ostream& log) {
+                      std::ostream& log, double energy_scale) {
+  if (!(energy_scale > 0) || !std::isfinite(energy_scale)) {
+    return Status::InvalidArgument("--energy-scale: value " + Num(energy_scale) +
+                                   " is out of range; allowed > 0 J (m g d of the grains)");
+  }
+  const double mgd = energy_scale;
   GnuplotScript gp;
-  std::ostringstream csv, fits;
+  std::ostringstream csv, fits, drawn_csv;
   csv << "forcing,omega,delta_k_min,fitted\n";
+  drawn_csv << "forcing,omega,delta_k_min_mgd,fitted_mgd,mgd_j\n";
   fits << "forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,omega_c_stderr\n";
   std::string plot = "plot ";
   int arrow = 1;
@@ -118,25 +126,35 @@ Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string&
     };
     std::vector<std::vector<double>> pts, line;
     for (size_t i = 0; i < s.omega.size(); ++i) {
-      pts.push_back({s.omega[i], s.delta_k_min[i]});
+      pts.push_back({s.omega[i], s.delta_k_min[i] / mgd});
       csv << name << "," << Num(s.omega[i], 10) << "," << Num(s.delta_k_min[i], 10) << ","
           << (has_fit ? Num(model(s.omega[i]), 10) : "nan") << "\n";
+      drawn_csv << name << "," << Num(s.omega[i], 10) << "," << Num(s.delta_k_min[i] / mgd, 10)
+                << "," << (has_fit ? Num(model(s.omega[i]) / mgd, 10) : "nan") << ","
+                << Num(mgd, 10) << "\n";
     }
     if (pts.empty()) continue;  // nothing to draw (e.g. every point failed)
-    const std::string lc = " lc " + std::to_string(g + 1);
+    const std::string colour = kPlotColours[g % 11];
+    const std::string lc = " lc rgb '" + colour + "'";
     const std::string block = "p" + std::to_string(g);
     gp.AddDataBlock(block, pts);
     std::string label = "forcing " + name;
     if (has_fit) {
       const analysis::HingeFit& fit = *s.fit;
       for (double xv : {fit.x_min, std::clamp(fit.omega_c, fit.x_min, fit.x_max), fit.x_max}) {
-        line.push_back({xv, model(xv)});
+        line.push_back({xv, model(xv) / mgd});
       }
       gp.AddDataBlock("h" + std::to_string(g), line);
       if (fit.outcome == analysis::HingeOutcome::kTransition) {
-        label += " ({/Symbol W}_c = " + Num(fit.omega_c, 3) + " rpm)";
-        gp.AddLine("set arrow " + std::to_string(arrow++) + " from " + Num(fit.omega_c, 10) +
+        label += " ({/Symbol W}_c = " + CaptionNum(fit.omega_c, 3) + " rpm)";
+        const int n = arrow++;
+        gp.AddLine("set arrow " + std::to_string(n) + " from " + Num(fit.omega_c, 10) +
                    ", graph 0 to " + Num(fit.omega_c, 10) + ", graph 1 nohead dt 3" + lc);
+        // The line's label: its value, up the line, in the series' colour.
+        gp.AddLine("set label " + std::to_string(n) + " " +
+                   GnuplotQuote("{/Symbol W}_c = " + CaptionNum(fit.omega_c, 3)) + " at " +
+                   Num(fit.omega_c, 10) + ", graph " + Num(0.04 + 0.07 * (n - 1), 3) +
+                   " rotate by 90 left offset character -0.8, 0 tc rgb '" + colour + "'");
       } else {
         // "discrete_everywhere" -> "discrete everywhere" ('_' is a subscript in enhanced text).
         std::string outcome = analysis::HingeOutcomeName(fit.outcome);
@@ -145,22 +163,24 @@ Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string&
       }
     }
     if (drawn++) plot += ", ";
-    plot += "$" + block + " using 1:2 with points pt " + std::to_string(5 + 2 * (g % 4)) +
-            " ps 1.2" + lc + " title " + GnuplotQuote(label);
+    plot += "$" + block + " using 1:2 with points pt " + std::to_string(kPlotMarkers[g % 11]) +
+            " ps 1.3" + lc + " title " + GnuplotQuote(label);
     if (has_fit)
       plot += ", $h" + std::to_string(g) + " using 1:2 with lines lw 2" + lc + " notitle";
   }
   if (drawn == 0) return Status::InvalidArgument("no points to plot");
   DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + ".csv", csv.str()));
   DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + "_fits.csv", fits.str()));
+  DRUM_RETURN_IF_ERROR(WriteTextFile(prefix + "_mgd.csv", drawn_csv.str()));
   gp.AddLine(
       "set title '{/Symbol D}K_{min}({/Symbol W}) with hinge fits max(c, c + a({/Symbol W} - "
       "{/Symbol W}_c)); dotted: {/Symbol W}_c'");
   gp.AddLine("set xlabel 'drum speed {/Symbol W} (rpm)'");
-  gp.AddLine("set ylabel '{/Symbol D}K_{min} = min(K - K_{rigid}) (J)'");
+  gp.AddLine("set ylabel " +
+             GnuplotQuote("{/Symbol D}K_{min} / (m g d),  m g d = " + Num(mgd, 4) + " J"));
   gp.AddLine("set grid");
   gp.AddLine("set key top left opaque box");
-  gp.AddLine("set format y '%.1e'");
+  gp.AddLine("set format y '%g'");
   gp.AddLine(plot);
   return RenderSvgAndPng(gp, prefix);
 }
@@ -204,7 +224,7 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   }
   std::ostringstream csv;
   csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";
-  const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c"};
+  const char* const* colors = kPlotColours;  // colour-blind-safe (fit_plots.h)
   // The view: the data with room to spare, and every model's A_max unless a
   // model's curve runs far beyond the data (a fit with a small k can reach
   // A_max = 20 um; its curve is then clipped rather than squeezing the points).
@@ -232,10 +252,11 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
     }
     const std::string block = "m" + std::to_string(m);
     gp.AddDataBlock(block, *curve);
-    const std::string lc = std::string(" lc rgb '") + colors[m % 3] + "'";
+    const std::string lc = std::string(" lc rgb '") + colors[m % 11] + "'";
     std::ostringstream label;
-    label << models[m].label << ": r_1=" << Num(p.r1, 4) << ", r_2=" << Num(p.r2, 4)
-          << ", k=" << Num(p.k, 4) << ", A_{max}=" << Num(*amax, 4) << " " << kPlotMicrometre;
+    label << models[m].label << ": r_1=" << CaptionNum(p.r1, 4) << ", r_2=" << CaptionNum(p.r2, 4)
+          << ", k=" << CaptionNum(p.k, 4) << ", A_{max}=" << CaptionNum(*amax, 4) << " "
+          << kPlotMicrometre;
     plot += plot.empty() ? "plot " : ", ";
     plot += "$" + block + " using 1:2 with lines lw 2" + lc + " title " + GnuplotQuote(label.str());
     plot += ", $" + block + " using 1:3 with lines lw 2 dt 2" + lc + " title 'lower branch'";

@@ -24,6 +24,17 @@ namespace drum::client {
 
 // `v` with `digits` significant digits; "nan" for non-finite values.
 std::string Num(double v, int digits = 6);
+// For plot captions and legends: Num, but "n/a" for a non-finite value (no
+// caption says "nan").
+std::string CaptionNum(double v, int digits = 6);
+
+// The plots' colours: Okabe and Ito's colour-blind-safe eight (black last) and
+// three of Paul Tol's, distinct for up to 11 series (forcings a-k); and as many
+// distinct gnuplot point types (filled, then open shapes).
+inline constexpr const char* kPlotColours[11] = {"#0072B2", "#D55E00", "#009E73", "#CC79A7",
+                                                 "#E69F00", "#56B4E9", "#F0E442", "#000000",
+                                                 "#882255", "#44AA99", "#999999"};
+inline constexpr int kPlotMarkers[11] = {7, 5, 9, 11, 13, 6, 4, 8, 10, 12, 14};
 
 // The hinge fit as the text `drumsim fit` prints (outcome, Omega_c with its
 // interval and standard error, c, a, SSE).
@@ -37,13 +48,15 @@ struct HingeSeries {
   std::optional<analysis::HingeFit> fit;  // none: points only
 };
 
-// Writes the Delta K_min(Omega) plot: one colour per series, its hinge (solid) and
-// a dotted line at Omega_c for a transition. CSVs: PREFIX.csv
-// (forcing,omega,delta_k_min,fitted) and PREFIX_fits.csv
-// (forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,omega_c_stderr).
-// Prints each fit's text to `log`.
+// Writes the Delta K_min(Omega) plot in units of m g d (`energy_scale`, J > 0,
+// as the README's tables): one colour and marker per series (kPlotColours,
+// kPlotMarkers), its hinge (solid) and for a transition a dotted line at Omega_c
+// labelled with its value. CSVs: PREFIX.csv (forcing,omega,delta_k_min,fitted; J),
+// PREFIX_mgd.csv (forcing,omega,delta_k_min_mgd,fitted_mgd,mgd_j: what is drawn)
+// and PREFIX_fits.csv (forcing,outcome,omega_c,c,a,sse,interval_low,interval_high,
+// omega_c_stderr). Prints each fit's text to `log`.
 Status WriteHingePlot(const std::vector<HingeSeries>& series, const std::string& prefix,
-                      std::ostream& log);
+                      std::ostream& log, double energy_scale);
 
 // One DEM critical speed with its uncertainty: rpm, A in um.
 struct CriticalPlotPoint {

@@ -8,10 +8,14 @@
 
 namespace drum::client {
 
+double GrainEnergyScale(const engine::Scene& scene) {
+  return scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
+}
+
 void TakeWindowAndScaleFromScene(const engine::Scene& scene, KtPlotInput* input) {
   input->window_start = scene.steady_window_start;
   input->window_end = scene.steady_window_end;
-  const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
+  const double mgd = GrainEnergyScale(scene);
   if (mgd > 0) input->energy_scale = mgd;
 }
 
@@ -39,10 +43,10 @@ Status WriteKtPlot(const KtPlotInput& in, const std::string& prefix, std::ostrea
   gp.AddDataBlock("kt", data);
   std::ostringstream title;
   if (!in.label.empty()) title << in.label << ": ";
-  title << "K(t) and K_{rigid}(t); steady window " << Num(ra->window_start_s, 4) << "-"
-        << Num(ra->window_end_s, 4) << " s: {/Symbol D}K_{min} = " << Num(ra->delta_k_min, 3)
-        << " J, " << analysis::RegimeName(ra->regime) << ", " << ra->avalanche_count
-        << " avalanches";
+  title << "K(t) and K_{rigid}(t); steady window " << CaptionNum(ra->window_start_s, 4) << "-"
+        << CaptionNum(ra->window_end_s, 4)
+        << " s: {/Symbol D}K_{min} = " << CaptionNum(ra->delta_k_min, 3) << " J, "
+        << analysis::RegimeName(ra->regime) << ", " << ra->avalanche_count << " avalanches";
   if (std::isfinite(ra->mean_avalanche_period)) {
     title << ", period " << Num(ra->mean_avalanche_period, 3) << " s";
   }

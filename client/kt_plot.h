@@ -31,6 +31,9 @@ struct KtPlotInput {
   std::string label;  // "" or what is plotted (e.g. the run id), put before the title
 };
 
+// m g d of the scene's grains (J): the natural energy scale of Delta K_min.
+double GrainEnergyScale(const engine::Scene& scene);
+
 // The run's own steady window and m g d, from its resolved scene.
 void TakeWindowAndScaleFromScene(const engine::Scene& scene, KtPlotInput* input);
 

@@ -129,6 +129,7 @@ int PlotRun(DrumClient& client, const std::string& id, const std::string& out) {
 
 struct PlotHingeArgs {
   std::string csv, out;
+  double energy_scale = kDefaultEnergyScale;  // J, m g d: the plot's unit of Delta K_min
 };
 
 int RunPlotHinge(const PlotHingeArgs& a) {
@@ -168,9 +169,9 @@ int RunPlotHinge(const PlotHingeArgs& a) {
     hs.fit = *fit;
     series.push_back(std::move(hs));
   }
-  if (Status s = WriteHingePlot(series, a.out, std::cout); !s.ok()) return Fail(s);
+  if (Status s = WriteHingePlot(series, a.out, std::cout, a.energy_scale); !s.ok()) return Fail(s);
   std::cout << "wrote " << a.out << ".svg, " << a.out << ".png, " << a.out << ".csv, " << a.out
-            << "_fits.csv, " << a.out << ".gp\n";
+            << "_mgd.csv, " << a.out << "_fits.csv, " << a.out << ".gp\n";
   return 0;
 }
 
@@ -328,8 +329,8 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   std::vector<HingeSeries> series;
   for (int i = 0; i < s.forcings_size(); ++i) {
     HingeSeries hs;
-    hs.name = ForcingName(s, i) + " (A=" + Num(AmplitudeUm(s, i), 4) + " " + kPlotMicrometre +
-              ", f=" + Num(s.forcings(i).frequency(), 4) + " Hz)";
+    hs.name = ForcingName(s, i) + " (A=" + CaptionNum(AmplitudeUm(s, i), 4) + " " +
+              kPlotMicrometre + ", f=" + CaptionNum(s.forcings(i).frequency(), 4) + " Hz)";
     for (const auto& p : s.points()) {
       if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED ||
           !p.has_delta_k_min()) {
@@ -344,7 +345,14 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
     series.push_back(std::move(hs));
   }
   const std::string hinge_prefix = out + "_hinge";
-  if (Status st = WriteHingePlot(series, hinge_prefix, std::cout); !st.ok()) return Fail(st);
+  // Delta K_min in units of m g d of the sweep's grains.
+  double mgd = kDefaultEnergyScale;
+  if (StatusOr<engine::Scene> base =
+          engine::SceneFromJson(nlohmann::json::parse(s.base_scene_json(), nullptr, false));
+      base.ok() && GrainEnergyScale(*base) > 0) {
+    mgd = GrainEnergyScale(*base);
+  }
+  if (Status st = WriteHingePlot(series, hinge_prefix, std::cout, mgd); !st.ok()) return Fail(st);
 
   std::vector<CriticalPlotPoint> points;
   for (const auto& f : s.omega_c_fits()) {
@@ -383,8 +391,9 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   const std::string critical_prefix = out + "_critical";
   if (Status st = WriteCriticalPlot(points, curves, critical_prefix, /*points_csv=*/true); !st.ok())
     return Fail(st);
-  std::cout << "wrote " << hinge_prefix << ".{svg,png,gp,csv}, " << hinge_prefix << "_fits.csv, "
-            << critical_prefix << ".{svg,png,gp,csv}, " << critical_prefix << "_points.csv\n";
+  std::cout << "wrote " << hinge_prefix << ".{svg,png,gp,csv}, " << hinge_prefix << "_mgd.csv, "
+            << hinge_prefix << "_fits.csv, " << critical_prefix << ".{svg,png,gp,csv}, "
+            << critical_prefix << "_points.csv\n";
   return kExitOk;
 }
 
@@ -426,6 +435,9 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
                            "columns forcing, omega (rpm), delta_k_min (J))");
   plot_hinge->add_option("--csv", ph->csv, "input CSV file");
   plot_hinge->add_option("--out", ph->out, "output prefix");
+  plot_hinge->add_option("--energy-scale", ph->energy_scale,
+                         "m g d of the grains (J): Delta K_min is drawn in its units (default "
+                         "the paper's grains, 1.284e-8)");
   plot_hinge->callback([ph, exit_code] { *exit_code = RunPlotHinge(*ph); });
 
   auto pc = std::make_shared<PlotCriticalArgs>();

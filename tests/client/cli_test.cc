@@ -510,5 +510,66 @@ TEST_F(CliDaemonTest, SnapshotsCarryIdsAndTheDrumAtEachInstant) {
   EXPECT_NEAR(p1[2], 0.025 * std::sin(turned), 1e-6);
 }
 
+// Item 9, plots to publish: Delta K_min in units of m g d, a colour-blind-safe
+// colour and a distinct marker per forcing, Omega_c lines labelled with their
+// value, no "nan" in any caption, the CSV beside every plot.
+TEST_F(CliDaemonTest, HingePlotsAreInUnitsOfMgdWithDistinctSeriesAndNoNan) {
+  StartDaemon();
+  auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  auto captions = [](const std::string& gp) {  // the lines with text a reader sees
+    std::string out;
+    for (const std::string& line : Lines(gp)) {
+      if (line.find("title") != std::string::npos || line.rfind("set label", 0) == 0 ||
+          line.rfind("set ylabel", 0) == 0 || line.rfind("set xlabel", 0) == 0) {
+        out += line + "\n";
+      }
+    }
+    return out;
+  };
+  const std::string csv =
+      Write("sweep.csv",
+            "forcing,omega,delta_k_min\na,1,1e-9\na,3,1e-9\na,5,4e-8\na,7,8e-8\n"
+            "b,1,2e-9\nb,3,3e-8\nb,5,7e-8\nb,7,1.1e-7\n");
+  ASSERT_EQ(Drumsim("plot hinge --csv " + csv + " --out " + dir_.File("hinge")), 0) << err_;
+  const std::string gp = read(dir_.File("hinge.gp"));
+  const std::string text = captions(gp);
+  EXPECT_NE(text.find("/ (m g d),  m g d = 1.284e-08 J"), std::string::npos) << text;
+  EXPECT_NE(text.find("set label 1 '{/Symbol W}_c = "), std::string::npos) << text;
+  EXPECT_EQ(text.find("nan"), std::string::npos) << text;
+  EXPECT_NE(gp.find("pt 7 ps 1.3 lc rgb '#0072B2'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("pt 5 ps 1.3 lc rgb '#D55E00'"), std::string::npos) << gp;
+  std::istringstream rows(read(dir_.File("hinge_mgd.csv")));  // what is drawn
+  std::string header, first;
+  std::getline(rows, header);
+  std::getline(rows, first);
+  EXPECT_EQ(header, "forcing,omega,delta_k_min_mgd,fitted_mgd,mgd_j");
+  EXPECT_EQ(first.rfind("a,1,0.0778", 0), 0u) << "1e-9 J / 1.284e-8 J: " << first;
+  EXPECT_EQ(Drumsim("plot hinge --csv " + csv + " --out " + dir_.File("h2") + " --energy-scale 0"),
+            2);
+
+  // From the daemon: a sweep whose fits have no transition still has no "nan".
+  const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
+  ASSERT_EQ(Drumsim("sweep submit --scene " + tiny +
+                    " --forcing 0.8:120:a --forcing 0.4:120:b --omega 2 --omega 4 --watch"),
+            0)
+      << err_;
+  ASSERT_EQ(Drumsim("plot sweep " + FirstLine() + " --out " + dir_.File("sw")), 0) << err_;
+  for (const char* plot : {"sw_hinge.gp", "sw_critical.gp"}) {
+    const std::string c = captions(read(dir_.File(plot)));
+    EXPECT_EQ(c.find("nan"), std::string::npos) << plot << ":\n" << c;
+    EXPECT_EQ(c.find("{/Symbol m}"), std::string::npos) << plot;
+  }
+  EXPECT_NE(read(dir_.File("sw_hinge.gp")).find("m g d = "), std::string::npos);
+  for (const char* file :
+       {"sw_hinge.csv", "sw_hinge_mgd.csv", "sw_hinge_fits.csv", "sw_critical.csv"}) {
+    EXPECT_FALSE(read(dir_.File(file)).empty()) << file;
+  }
+}
+
 }  // namespace
 }  // namespace drum::cli_test
