@@ -67,7 +67,7 @@ void PrintHint(const std::string& text) {
 }
 
 int Fail(const Status& s) {
-  std::fprintf(stderr, "drumsim: error: %s\n", s.message().c_str());
+  std::fprintf(stderr, "drumsim: error: %s: %s\n", CodeLabel(s).c_str(), s.message().c_str());
   // A refused or unreachable daemon (not a draining one, which says so): say
   // what to do.
   if (s.code() == StatusCode::kUnavailable &&
@@ -77,6 +77,12 @@ int Fail(const Status& s) {
     PrintNoDaemonHint();
   }
   return ExitCodeFor(s);
+}
+
+std::string CodeLabel(const Status& s) {
+  // DATA_LOSS is what a file that cannot be opened, read or written is
+  // (FileError), and a daemon's unreadable store: both I/O, exit 1.
+  return s.code() == StatusCode::kDataLoss ? "IO_ERROR" : StatusCodeName(s.code());
 }
 
 int FailUsage(const std::string& message) { return Fail(Status::InvalidArgument(message)); }
@@ -137,8 +143,8 @@ std::string ParseFailureMessage(const CLI::App* app, const CLI::Error& e) {
       if (!nearest.empty()) hints += "drumsim: hint: " + flag + ": did you mean " + nearest + "?\n";
     }
   }
-  return "drumsim: error: " + message + "\n" + hints + "drumsim: hint: see `" + command +
-         " --help`\n";
+  return "drumsim: error: INVALID_ARGUMENT: " + message + "\n" + hints + "drumsim: hint: see `" +
+         command + " --help`\n";
 }
 
 }  // namespace drum::client

@@ -1,9 +1,11 @@
 // The one error format and the one exit-code map of every drumsim command
 // (docs/cli.md, "Errors and exit codes").
 //
-// An error is one line on stderr, `drumsim: error: MESSAGE` (the message names the
-// flag, key path or column, the value and the allowed range), optionally followed
-// by `drumsim: hint: ...` lines saying what to do. The exit code is the class of
+// An error is one line on stderr, `drumsim: error: CODE: MESSAGE` (CODE the
+// Status's name, e.g. INVALID_ARGUMENT, NOT_FOUND, and IO_ERROR for DATA_LOSS;
+// the message names the flag, key path or column, the value and the allowed
+// range), optionally followed by
+// `drumsim: hint: ...` lines saying what to do. The exit code is the class of
 // the error's Status:
 //   0 success (watch, wait, submit --watch/--wait: the run or sweep SUCCEEDED)
 //   1 I/O or connection: a file that cannot be opened, read or written (DATA_LOSS),
@@ -43,6 +45,9 @@ int ExitCodeFor(const Status& s);
 // Prints `s` in the one format (plus a hint for a daemon that did not answer);
 // returns ExitCodeFor(s).
 int Fail(const Status& s);
+
+// The CODE of the error line: the Status's name, IO_ERROR for DATA_LOSS.
+std::string CodeLabel(const Status& s);
 
 // Fail(INVALID_ARGUMENT `message`): exit 2.
 int FailUsage(const std::string& message);

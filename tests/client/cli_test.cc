@@ -1,6 +1,6 @@
-// Over 600 lines would be a reason to split; one fixture (a drumsimd child
-// process on a temp store, and the drumsim binary run as a user would) serves
-// every case of docs/cli.md checked here, one case per promise of issue 13.
+// The drumsim binary against a real drumsimd, as a user would run it: one
+// fixture (a drumsimd child process on a temp store, tests/server/test_util.h)
+// and one case per promise of issue 13 that docs/cli.md documents.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -106,6 +106,13 @@ TEST_F(CliDaemonTest, EveryCommandHasOneErrorFormatAndOneExitCodeMap) {
     ExpectOneErrorFormat(c.args);
     EXPECT_NE(err_.find(c.names), std::string::npos) << c.args << ": " << err_;
   }
+  // The line names the class: "drumsim: error: CODE: message".
+  EXPECT_EQ(Drumsim("get run-000000000000"), 5);
+  EXPECT_EQ(err_.rfind("drumsim: error: NOT_FOUND: ", 0), 0u) << err_;
+  EXPECT_EQ(Drumsim("fit --csv " + dir_.File("missing.csv")), 1);
+  EXPECT_EQ(err_.rfind("drumsim: error: IO_ERROR: --csv: cannot open", 0), 0u) << err_;
+  EXPECT_EQ(Drumsim("list --no-such-flag"), 2);
+  EXPECT_EQ(err_.rfind("drumsim: error: INVALID_ARGUMENT: ", 0), 0u) << err_;
   // 6: refused (cancelling a finished run); 3 and 4: the run's outcome.
   ASSERT_EQ(Drumsim("submit --wait --scene " + tiny), 0) << err_;
   const std::string id = FirstLine();
