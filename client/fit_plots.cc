@@ -191,16 +191,32 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
   double a_top = 0;
   std::vector<std::vector<double>> rows, upper_rows, lower_rows;
   std::ostringstream pcsv;
-  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high,bound\n";
+  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high,bound,low_open,high_open\n";
   for (const CriticalPlotPoint& p : points) {
     a_top = std::max(a_top, p.amplitude_um);
     auto& target = p.bound == "upper" ? upper_rows : p.bound == "lower" ? lower_rows : rows;
-    target.push_back({p.amplitude_um, p.omega_c, p.omega_c_low, p.omega_c_high});
+    // An open end has an arrow (below) instead of a bar end: the bar stops at Omega_c.
+    target.push_back({p.amplitude_um, p.omega_c, p.low_open ? p.omega_c : p.omega_c_low,
+                      p.high_open ? p.omega_c : p.omega_c_high});
     pcsv << p.name << "," << Num(p.amplitude_um, 10) << "," << Num(p.omega_c, 10) << ","
          << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << ","
-         << (p.bound.empty() ? "measured" : p.bound) << "\n";
+         << (p.bound.empty() ? "measured" : p.bound) << "," << p.low_open << "," << p.high_open
+         << "\n";
   }
   GnuplotScript gp;
+  // Open interval ends: an arrow from Omega_c past the end it could not bound.
+  int open_arrows = 0;
+  for (const CriticalPlotPoint& p : points) {
+    if (!p.bound.empty()) continue;
+    for (const auto& [open, end] :
+         {std::pair{p.low_open, p.omega_c_low}, std::pair{p.high_open, p.omega_c_high}}) {
+      if (!open || !std::isfinite(end)) continue;
+      gp.AddLine("set arrow " + std::to_string(100 + open_arrows++) + " from " +
+                 Num(p.amplitude_um, 10) + ", " + Num(p.omega_c, 10) + " to " +
+                 Num(p.amplitude_um, 10) + ", " + Num(end, 10) +
+                 " head filled size screen 0.012,20 lw 1.5 lc rgb 'black'");
+    }
+  }
   std::string plot;
   if (!rows.empty()) {
     gp.AddDataBlock("pts", rows);

@@ -68,6 +68,9 @@ struct CriticalPlotPoint {
   // "" (a measured Omega_c), "upper" (Omega_c <= omega_c: continuous at every Omega of
   // the sweep) or "lower" (Omega_c >= omega_c): drawn as down / up triangles.
   std::string bound;
+  // An interval end the fit could not bound (the profile did not rise enough
+  // within the speeds tried): drawn as an arrow past the value, not a bar end.
+  bool low_open = false, high_open = false;
 };
 
 // A model curve to draw: legend prefix, CSV tag ("given", "fitted", "study"), params.
@@ -81,7 +84,7 @@ struct ModelCurve {
 // (solid) and lower (dashed) Hopf branches up to past A_max. CSV PREFIX.csv: the
 // curves (model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower); with
 // `points_csv`, also PREFIX_points.csv (name,amplitude_um,omega_c,omega_c_low,
-// omega_c_high).
+// omega_c_high,bound,low_open,high_open). An open interval end is an arrow.
 Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
                          const std::vector<ModelCurve>& models, const std::string& prefix,
                          bool points_csv);

@@ -224,7 +224,25 @@ int RunPlotCritical(const PlotCriticalArgs& a) {
     models.push_back({"model fitted to these points", fit->params});
   }
   std::vector<CriticalPlotPoint> points;
-  for (const auto& v : *rows) points.push_back({"", v[0], v[1], v[2], v[3], ""});
+  // Optional columns low_open, high_open (0/1; plot sweep's PREFIX_critical_points.csv
+  // has them): an interval end the fit could not bound, drawn as an arrow.
+  const int low_open_col = ColumnIndex(*t, "low_open");
+  const int high_open_col = ColumnIndex(*t, "high_open");
+  for (size_t r = 0; r < rows->size(); ++r) {
+    const auto& v = (*rows)[r];
+    CriticalPlotPoint p{"", v[0], v[1], v[2], v[3], ""};
+    for (const auto& [col, flag] :
+         {std::pair{low_open_col, &p.low_open}, std::pair{high_open_col, &p.high_open}}) {
+      if (col < 0) continue;
+      StatusOr<double> open = CellNumber(*t, r, col);
+      if (!open.ok()) return Fail(open.status());
+      if (*open != 0 && *open != 1) {
+        return Fail(RowError(*t, r, t->header[col], *open, "0 or 1"));
+      }
+      *flag = *open == 1;
+    }
+    points.push_back(p);
+  }
   std::vector<ModelCurve> curves;
   for (size_t m = 0; m < models.size(); ++m) {
     curves.push_back({models[m].first, m == 0 ? "given" : "fitted", models[m].second});
@@ -371,6 +389,8 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
     const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
     p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
     p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
+    p.low_open = std::isfinite(f.interval_low()) && !f.interval_low_bounded();
+    p.high_open = std::isfinite(f.interval_high()) && !f.interval_high_bounded();
     points.push_back(p);
   }
   std::vector<ModelCurve> curves;

@@ -559,6 +559,20 @@ TEST_F(CliDaemonTest, HingePlotsAreInUnitsOfMgdWithDistinctSeriesAndNoNan) {
   EXPECT_EQ(Drumsim("plot hinge --csv " + csv + " --out " + dir_.File("h2") + " --energy-scale 0"),
             2);
 
+  // Open interval ends (low_open/high_open, as plot sweep's _points.csv has them)
+  // are arrows past Omega_c, not bar ends.
+  const std::string crit = Write("crit.csv",
+                                 "amplitude,omega_c,omega_c_low,omega_c_high,low_open,high_open\n"
+                                 "0,4.2,3.9,4.5,0,0\n0.6,4.1,3.0,4.4,1,0\n0.8,3.8,3.4,5,0,1\n");
+  ASSERT_EQ(Drumsim("plot critical --csv " + crit + " --out " + dir_.File("critplot")), 0) << err_;
+  const std::string crit_gp = read(dir_.File("critplot.gp"));
+  EXPECT_NE(crit_gp.find("set arrow 100 from 0.6, 4.1 to 0.6, 3 head"), std::string::npos)
+      << crit_gp;
+  EXPECT_NE(crit_gp.find("set arrow 101 from 0.8, 3.8 to 0.8, 5 head"), std::string::npos)
+      << crit_gp;
+  EXPECT_NE(crit_gp.find("\n0.6 4.1 4.1 4.4\n"), std::string::npos) << "the bar stops at Omega_c";
+  EXPECT_EQ(captions(crit_gp).find("nan"), std::string::npos);
+
   // From the daemon: a sweep whose fits have no transition still has no "nan".
   const std::string tiny = Write("tiny.json", TinyScene(0.05, 0.01).dump());
   ASSERT_EQ(Drumsim("sweep submit --scene " + tiny +
