@@ -17,6 +17,7 @@
 
 #include "client/commands.h"
 #include "client/gnuplot_plot.h"
+#include "client/length_units.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "engine/run_driver.h"
@@ -84,7 +85,7 @@ int RunResponse(const ResponseArgs& a) {
   std::ofstream csv;
   if (!a.out.empty()) {
     csv.open(a.out + ".csv");
-    if (!csv) return Fail(Status::InvalidArgument("--out: cannot write " + a.out + ".csv"));
+    if (!csv) return Fail(FileError("--out: cannot write " + a.out + ".csv"));
     csv << "frequency_hz,amplitude_um,wall_speed_um_s,mean_excess_J,rigid_following_J,ratio,"
            "steps\n";
   }
@@ -111,8 +112,8 @@ int RunResponse(const ResponseArgs& a) {
     g.AddDataBlock("response", rows);
     g.AddLine("set title " +
               GnuplotQuote("Vibration response of the settled bed at constant wall speed " +
-                           Fmt(v * 1e6) + " um/s (" + std::to_string(scene.ParticleCount()) +
-                           " grains)"));
+                           Fmt(v * 1e6) + " " + kPlotMicrometre + "/s (" +
+                           std::to_string(scene.ParticleCount()) + " grains)"));
     g.AddLine("set xlabel 'f (Hz)'");
     g.AddLine("set ylabel 'mean K - K_{rigid} / (M v^2/4)'");
     g.AddLine("set logscale y");

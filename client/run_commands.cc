@@ -1,4 +1,5 @@
-// drumsim run | scene defaults: the local, daemon-less path through the engine.
+// drumsim run | scene defaults|check | bench: the local, daemon-less path through the
+// engine. Errors and exit codes: client/cli_errors.h.
 #include <unistd.h>
 
 #include <atomic>
@@ -10,7 +11,9 @@
 #include <fstream>
 #include <iostream>
 
+#include "client/cli_errors.h"
 #include "client/commands.h"
+#include "client/live_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
@@ -55,16 +58,16 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(args.out_dir, ec);
-  if (ec) return Status::Unavailable("--out " + args.out_dir + ": " + ec.message());
+  if (ec) return FileError("--out " + args.out_dir + ": " + ec.message());
   {
     std::ofstream f(args.out_dir + "/samples.csv");
     f << SampleCsvHeader() << '\n';
     for (const auto& s : out.samples) f << SampleRow(s) << '\n';
-    if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/samples.csv");
+    if (!f) return FileError("cannot write " + args.out_dir + "/samples.csv");
   }
   if (Status st = engine::WriteParticlesCsv(args.out_dir + "/particles.csv", out.final_state);
       !st.ok()) {
-    return st;
+    return FileError(st.message());
   }
   // drum.v1.RunSummary (proto/summary_conversion.h), plus the run's own fields
   // (Run.state, failure_reason and the resolved scene in the service).
@@ -74,7 +77,7 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
   j["scene"] = engine::SceneToJson(scene);
   std::ofstream f(args.out_dir + "/summary.json");
   f << j.dump(2) << '\n';
-  if (!f) return Status::Unavailable("cannot write " + args.out_dir + "/summary.json");
+  if (!f) return FileError("cannot write " + args.out_dir + "/summary.json");
   return Status::Ok();
 }
 
@@ -83,17 +86,14 @@ int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache);
 int RunLocal(const RunArgs& args) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides, args.preset);
   if (!sj.ok()) {
-    std::cerr << "drumsim run: " << sj.status().message() << '\n';
-    return 2;
+    return Fail(sj.status());
   }
   StatusOr<engine::Scene> scene = engine::SceneFromJson(*sj);
   if (!scene.ok()) {
-    std::cerr << "drumsim run: invalid scene: " << scene.status().message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + scene.status().message());
   }
   if (Status cost = engine::CheckSceneCost(*scene, args.limits, "drumsim run"); !cost.ok()) {
-    std::cerr << "drumsim run: refused: " << cost.message() << '\n';
-    return 6;  // RESOURCE_EXHAUSTED (docs/service.md, exit codes)
+    return Fail(cost);  // RESOURCE_EXHAUSTED: refused, exit 6
   }
   if (args.dt_study) return RunDtStudy(*scene, args.bed_cache);
   const bool tty = isatty(STDERR_FILENO);
@@ -113,27 +113,10 @@ int RunLocal(const RunArgs& args) {
   cb.checkpoint_and_stop = &g_checkpoint_and_stop;
   std::signal(SIGINT, OnSigint);
   std::signal(SIGTERM, OnSigint);
-  double last_k = 0, last_krigid = 0;
-  cb.on_sample = [&](const engine::Sample& s) {
-    last_k = s.kinetic_translational;
-    last_krigid = s.kinetic_rigid;
-    if (!tty) {
-      std::fprintf(stderr, "sample %lld t=%.3f s K=%.4e J K_rigid=%.4e J K_rot=%.4e J\n",
-                   static_cast<long long>(s.index), s.time, s.kinetic_translational,
-                   s.kinetic_rigid, s.kinetic_rotational);
-    }
-  };
-  cb.on_progress = [&](const engine::Progress& p) {
-    if (tty) {
-      std::fprintf(
-          stderr,
-          "\r\033[K%-8s t=%7.3f/%.3f s  %8.0f steps/s  ETA %6.0f s  K=%.3e J  K_rigid=%.3e J",
-          p.phase, p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds, last_k, last_krigid);
-    } else {
-      std::fprintf(stderr, "progress %s t=%.3f/%.3f s steps/s=%.0f eta=%.0f s\n", p.phase,
-                   p.sim_time, p.end_time, p.steps_per_second, p.eta_seconds);
-    }
-  };
+  // The live view `drumsim watch` draws too (client/live_view.h), on stderr.
+  LiveView view(stderr, tty, "drumsim run", scene->RunDuration(), /*headers=*/true);
+  cb.on_sample = [&view](const engine::Sample& s) { view.OnSample(s); };
+  cb.on_progress = [&view](const engine::Progress& p) { view.OnProgress(p); };
   std::fprintf(
       stderr,
       "drumsim run: %lld particles, Omega = %.3g rpm, A = %.3g um, f = %g Hz, dt = %g s, %.3g s\n",
@@ -141,20 +124,18 @@ int RunLocal(const RunArgs& args) {
       scene->vibration_amplitude * 1e6, scene->vibration_frequency, scene->dt,
       scene->RunDuration());
   engine::RunOutcome out = engine::RunScene(*scene, opts, cb);
-  if (tty) std::fprintf(stderr, "\n");
+  view.Finish();
   if (out.summary.resumed_from_step > 0) {
     std::fprintf(stderr, "drumsim run: resumed from checkpoint %s at step %lld\n",
                  args.checkpoint.c_str(), static_cast<long long>(out.summary.resumed_from_step));
   }
   for (const auto& w : out.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (out.status.code() == StatusCode::kInvalidArgument) {
-    std::cerr << "drumsim run: invalid scene: " << out.status.message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + out.status.message());
   }
   Status written = WriteOutputs(args, *scene, out);
   if (!written.ok()) {
-    std::cerr << "drumsim run: " << written.message() << '\n';
-    return 1;
+    return Fail(written);
   }
   if (!out.status.ok()) {
     std::cerr << "drumsim run: run "
@@ -227,8 +208,7 @@ int BenchThroughput(const BenchArgs& args) {
       opts.threads = threads;
       engine::RunOutcome out = engine::RunScene(s, opts, {});
       if (!out.status.ok()) {
-        std::fprintf(stderr, "drumsim bench: %s\n", out.status.ToString().c_str());
-        return 3;
+        return Fail(out.status);
       }
       const auto& sm = out.summary;
       const double ps = static_cast<double>(n) * sm.steps;
@@ -292,8 +272,7 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
   opts.bed_cache_dir = args.bed_cache;
   engine::RunOutcome bed = engine::RunScene(bed_scene, opts, {});
   if (!bed.status.ok()) {
-    std::fprintf(stderr, "drumsim: settling failed: %s\n", bed.status.ToString().c_str());
-    return 3;
+    return Fail(Status(bed.status.code(), "settling failed: " + bed.status.message()));
   }
   std::vector<double> ratios = args.ratios;
   ratios.push_back(args.finest_ratio);
@@ -388,8 +367,7 @@ int RunDtStudy(const engine::Scene& scene, const std::string& bed_cache) {
 int RunAccuracy(const AccuracyArgs& args) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(args.scene_file, args.overrides);
   if (!sj.ok()) {
-    std::cerr << "drumsim bench accuracy: " << sj.status().message() << '\n';
-    return 2;
+    return Fail(sj.status());
   }
   // Default: a 1000-grain drum of the paper's shape and fill, 2 s at 10 rpm.
   nlohmann::json base = engine::SceneToJson(BenchScene(1000));
@@ -397,8 +375,7 @@ int RunAccuracy(const AccuracyArgs& args) {
   base.merge_patch(*sj);
   StatusOr<engine::Scene> scene = engine::SceneFromJson(base);
   if (!scene.ok()) {
-    std::cerr << "drumsim bench accuracy: invalid scene: " << scene.status().message() << '\n';
-    return 2;
+    return FailUsage("invalid scene: " + scene.status().message());
   }
   return DtStudy(*scene, args);
 }
@@ -519,14 +496,12 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   check->callback([check_args, exit_code] {
     StatusOr<nlohmann::json> sj = LoadSceneJson(check_args->scene_file, check_args->overrides);
     if (!sj.ok()) {
-      std::cerr << "drumsim scene check: " << sj.status().message() << '\n';
-      *exit_code = 2;
+      *exit_code = Fail(sj.status());
       return;
     }
     StatusOr<engine::Scene> s = engine::SceneFromJson(*sj);
     if (!s.ok()) {
-      std::cerr << "drumsim scene check: invalid scene: " << s.status().message() << '\n';
-      *exit_code = 2;
+      *exit_code = FailUsage("invalid scene: " + s.status().message());
       return;
     }
     std::cout << engine::SceneToJson(*s).dump(2) << '\n';

@@ -1,11 +1,8 @@
 // drumsim's client subcommands of drumsimd: submit, watch, get, list, cancel,
 // export (docs/service.md, "Client").
 //
-// Exit codes: 0 success (for watch/submit --watch/--wait: the run SUCCEEDED),
-// 1 the daemon is unreachable / unavailable / internal error, 2 usage error or
-// INVALID_ARGUMENT, 3 the run FAILED, 4 the run was CANCELLED, 5 NOT_FOUND,
-// 6 refused (FAILED_PRECONDITION, RESOURCE_EXHAUSTED, ALREADY_EXISTS).
-#include <google/protobuf/util/json_util.h>
+// Errors and exit codes: client/cli_errors.h (0 success; for watch, wait and
+// submit --watch/--wait: the run SUCCEEDED).
 #include <unistd.h>
 
 #include <algorithm>
@@ -22,11 +19,14 @@
 
 #include "client/commands.h"
 #include "client/drum_client.h"
+#include "client/live_view.h"
+#include "client/run_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
+#include "client/table_output.h"
+#include "proto/progress_conversion.h"
 #include "proto/sample_conversion.h"
-#include "proto/summary_conversion.h"
 
 namespace drum::client {
 
@@ -43,259 +43,40 @@ StatusOr<drum::v1::RunState> ParseStateName(std::string name) {
                                  ": expected QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
 }
 
-// The run as JSON: proto field names, the state by its short name, the resolved
-// scene as an object.
-nlohmann::json RunToJson(const drum::v1::Run& run) {
-  std::string text;
-  google::protobuf::util::JsonPrintOptions options;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  (void)google::protobuf::util::MessageToJsonString(run, &text, options);
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) j = nlohmann::json::object();
-  j["state"] = StateName(run.state());
-  // The summary in its one JSON form, as the store and summary.json have it.
-  if (run.has_summary()) j["summary"] = SummaryToJson(run.summary());
-  j.erase("scene_json");
-  nlohmann::json scene = nlohmann::json::parse(run.scene_json(), nullptr, false);
-  j["scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
-  return j;
-}
-
-std::string FormatDuration(double seconds) {
-  if (!(seconds >= 0) || !std::isfinite(seconds)) return "?";
-  char buf[32];
-  const long s = std::lround(seconds);
-  if (s >= 3600) {
-    std::snprintf(buf, sizeof(buf), "%ldh%02ldm", s / 3600, (s / 60) % 60);
-  } else if (s >= 60) {
-    std::snprintf(buf, sizeof(buf), "%ldm%02lds", s / 60, s % 60);
-  } else {
-    std::snprintf(buf, sizeof(buf), "%lds", s);
-  }
-  return buf;
-}
-
-void PrintRunText(const drum::v1::Run& run) {
-  std::printf("id:        %s\n", run.id().c_str());
-  std::printf(
-      "state:     %s%s\n", StateName(run.state()).c_str(),
-      run.cancel_requested() && run.state() == drum::v1::RUN_STATE_RUNNING ? " (cancelling)" : "");
-  if (!run.failure_reason().empty()) std::printf("reason:    %s\n", run.failure_reason().c_str());
-  std::printf("owner:     %s\n", run.owner().empty() ? "-" : run.owner().c_str());
-  if (!run.worker().empty()) {
-    std::printf("worker:    %s (attempt %d%s)\n", run.worker().c_str(), run.attempts(),
-                run.interruptions() > 0 ? (", " + std::to_string(run.interruptions()) +
-                                           " daemon crash(es) while running")
-                                              .c_str()
-                                        : "");
-  }
-  if (!run.slurm_job_id().empty()) {
-    std::printf("slurm job: %s%s\n", run.slurm_job_id().c_str(),
-                run.state() == drum::v1::RUN_STATE_QUEUED ? " (pending in Slurm)" : "");
-  }
-  std::printf("samples:   %lld\n", static_cast<long long>(run.sample_count()));
-  if (run.has_progress()) {
-    const auto& p = run.progress();
-    std::printf("progress:  %s %.4g / %.4g s, %.3g steps/s, ETA %s%s\n", p.phase().c_str(),
-                p.sim_time(), p.end_time(), p.steps_per_second(),
-                p.phase() == "settling" ? "<= " : "", FormatDuration(p.eta_seconds()).c_str());
-  }
-  if (run.has_summary()) {
-    const auto& s = run.summary();
-    if (s.has_delta_k_min()) {
-      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(),
-                  s.delta_k_min_definition().empty() ? "" : " (",
-                  s.delta_k_min_definition().c_str(),
-                  s.delta_k_min_definition().empty() ? "" : ")");
-    }
-    if (s.has_delta_k_min_lowest()) {
-      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n",
-                  s.delta_k_min_lowest(), s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(),
-                  static_cast<long long>(s.gaps()));
-    }
-    if (s.has_vibration_floor()) {
-      std::printf("vibration floor: %.6g J", s.vibration_floor());
-      if (s.has_vibration_response_ratio()) {
-        std::printf(" (%.3g x a bed following the walls rigidly)", s.vibration_response_ratio());
-      }
-      std::printf("\n");
-    }
-    if (!s.regime().empty()) {
-      std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
-                  static_cast<long long>(s.avalanche_count()));
-      if (s.has_mean_avalanche_period())
-        std::printf(", mean period %.3g s", s.mean_avalanche_period());
-      std::printf(")\n");
-      if (!s.regime_strict().empty()) {
-        std::printf(
-            "  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
-            s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
-            static_cast<long long>(s.gaps()));
-      }
-    }
-    if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
-      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n",
-                  s.surface_angle_before(), s.surface_angle_after());
-    }
-    std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
-                s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
-    if (!s.reused_from_run().empty()) {
-      std::printf(
-          "reused:    identical to run %s (same scene and build): its samples and summary, not "
-          "recomputed\n",
-          s.reused_from_run().c_str());
-    }
-    if (s.resumed_from_step() > 0) {
-      std::printf("resumed:   from its checkpoint at step %lld\n",
-                  static_cast<long long>(s.resumed_from_step()));
-    }
-  }
-}
-
-// The rotating phase's length from a resolved scene: time.duration if > 0, else
-// time.turns at drum.omega_rpm; 0 if unknown.
-double PlannedDuration(const std::string& scene_json) {
-  nlohmann::json j = nlohmann::json::parse(scene_json, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object()) return 0;
-  const double duration = j.value("/time/duration"_json_pointer, 0.0);
-  if (duration > 0) return duration;
-  const double turns = j.value("/time/turns"_json_pointer, 0.0);
-  const double rpm = j.value("/drum/omega_rpm"_json_pointer, 0.0);
-  return rpm > 0 ? turns * 60.0 / rpm : 0.0;
-}
-
-// Draws `drumsim watch` on a terminal: three lines redrawn in place.
-class TerminalView {
- public:
-  // `planned_end` (s of the rotating phase, from the scene) drives the bar until
-  // the first progress report arrives.
-  TerminalView(std::string run_id, double planned_end)
-      : run_id_(std::move(run_id)), planned_end_(planned_end) {}
-
-  void OnSample(const drum::v1::Sample& s) {
-    last_ = s;
-    have_sample_ = true;
-    k_.push_back(s.kinetic_translational());
-    MaybeDraw(false);
-  }
-  void OnProgress(const drum::v1::RunProgress& p) {
-    progress_ = p;
-    have_progress_ = true;
-    MaybeDraw(false);
-  }
-  void Finish() { MaybeDraw(true); }
-
- private:
-  void MaybeDraw(bool force) {
-    const auto now = std::chrono::steady_clock::now();
-    if (!force && drawn_ && now - last_draw_ < std::chrono::milliseconds(100)) return;
-    last_draw_ = now;
-    if (drawn_) std::fputs("\x1b[3F", stdout);  // back to the first of our 3 lines
-    drawn_ = true;
-
-    std::string line = run_id_ + "  ";
-    // Samples are newer than the (throttled) progress reports in the rotating phase.
-    const bool rotating = !have_progress_ || progress_.phase() != "settling";
-    double t = have_progress_ ? progress_.sim_time() : 0;
-    double end = have_progress_ && progress_.end_time() > 0 ? progress_.end_time() : planned_end_;
-    if (rotating && have_sample_) t = std::max(t, last_.time());
-    if (!have_progress_ && !have_sample_) {
-      line += "waiting for the run to start...";
-    } else {
-      const double f = end > 0 ? std::clamp(t / end, 0.0, 1.0) : 0.0;
-      const int width = 30, filled = static_cast<int>(std::lround(f * width));
-      char buf[200];
-      std::snprintf(buf, sizeof(buf), "%-8s [%s%s] %5.1f%%  t=%.3g/%.3g s",
-                    rotating ? "running" : "settling", std::string(filled, '#').c_str(),
-                    std::string(width - filled, '.').c_str(), 100 * f, t, end);
-      line += buf;
-      if (have_progress_) {
-        std::snprintf(buf, sizeof(buf), "  %.3g steps/s  ETA %s%s", progress_.steps_per_second(),
-                      rotating ? "" : "<= ", FormatDuration(progress_.eta_seconds()).c_str());
-        line += buf;
-      }
-    }
-    std::printf("\x1b[2K%s\n", line.c_str());
-    if (have_sample_) {
-      std::printf("\x1b[2Ksample %lld  t=%.4g s  K=%.4e J  Krot=%.4e J  Krigid=%.4e J  U=%.4e J\n",
-                  static_cast<long long>(last_.index()), last_.time(),
-                  last_.kinetic_translational(), last_.kinetic_rotational(), last_.kinetic_rigid(),
-                  last_.potential());
-    } else {
-      std::printf("\x1b[2K(no samples yet)\n");
-    }
-    std::printf("\x1b[2KK(t) %s\n", Sparkline(60).c_str());
-    std::fflush(stdout);
-  }
-
-  std::string Sparkline(size_t width) const {
-    static const char* const kBars[] = {"\u2581", "\u2582", "\u2583", "\u2584",
-                                        "\u2585", "\u2586", "\u2587", "\u2588"};
-    if (k_.empty()) return "";
-    const size_t n = std::min(width, k_.size());
-    std::vector<double> bins(n, 0.0);
-    for (size_t b = 0; b < n; ++b) {
-      const size_t lo = b * k_.size() / n, hi = std::max(lo + 1, (b + 1) * k_.size() / n);
-      double sum = 0;
-      for (size_t i = lo; i < hi; ++i) sum += k_[i];
-      bins[b] = sum / static_cast<double>(hi - lo);
-    }
-    const auto [mn, mx] = std::minmax_element(bins.begin(), bins.end());
-    std::string out;
-    for (double v : bins) {
-      int level = *mx > *mn ? static_cast<int>((v - *mn) / (*mx - *mn) * 7.999) : 0;
-      out += kBars[std::clamp(level, 0, 7)];
-    }
-    return out;
-  }
-
-  const std::string run_id_;
-  const double planned_end_;
-  drum::v1::Sample last_;
-  drum::v1::RunProgress progress_;
-  bool have_sample_ = false;
-  bool have_progress_ = false;
-  std::vector<double> k_;
-  bool drawn_ = false;
-  std::chrono::steady_clock::time_point last_draw_;
-};
-
 // Follows a run; `quiet` prints nothing per event (submit --wait). Returns the
 // exit code.
-int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index, bool quiet) {
+int FollowRun(DrumClient& client, const std::string& run_id, int64_t from_index, bool quiet,
+              bool headers) {
   drum::v1::WatchRunRequest request;
   request.set_run_id(run_id);
   request.set_from_index(from_index);
   const bool tty = !quiet && isatty(STDOUT_FILENO) == 1;
   double planned_end = 0;
+  std::string title = run_id;
   if (tty) {
     StatusOr<drum::v1::Run> run = client.GetRun(run_id);
-    if (run.ok()) planned_end = PlannedDuration(run->scene_json());
+    if (run.ok()) {
+      planned_end = PlannedDuration(run->scene_json());
+      if (!run->name().empty()) title = run->name() + " (" + run_id + ")";
+    }
   }
-  TerminalView view(run_id, planned_end);
+  LiveView view(stdout, tty, title, planned_end, headers);
   int64_t next = from_index;
   StatusOr<drum::v1::Run> final_run =
       client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
         if (e.has_sample()) {
           next = e.sample().index() + 1;
-          if (tty) {
-            view.OnSample(e.sample());
-          } else if (!quiet) {
-            std::printf("%s\n", SampleRow(SampleFromProto(e.sample()), kWatchLine).c_str());
-          }
-        } else if (e.has_progress() && tty) {
-          view.OnProgress(e.progress());
+          if (!quiet) view.OnSample(SampleFromProto(e.sample()));
+        } else if (e.has_progress() && !quiet) {
+          view.OnProgress(ProgressFromProto(e.progress()));
         }
         return true;
       });
-  if (tty) view.Finish();
-  std::fflush(stdout);
+  view.Finish();
   if (!final_run.ok()) {
-    std::fprintf(stderr, "drumsim: %s\n", final_run.status().ToString().c_str());
-    std::fprintf(stderr, "drumsim: resume with: drumsim watch %s --from %lld\n", run_id.c_str(),
-                 static_cast<long long>(next));
-    return ExitCodeFor(final_run.status());
+    const int code = Fail(final_run.status());
+    PrintHint("resume with: drumsim watch " + run_id + " --from " + std::to_string(next));
+    return code;
   }
   const drum::v1::Run& run = *final_run;
   std::fprintf(quiet ? stdout : stderr, "run %s %s%s%s\n", run.id().c_str(),
@@ -357,23 +138,30 @@ Status ExportRunFiles(DrumClient& client, const std::string& id, const std::stri
 
 }  // namespace
 
-StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
-                                              std::FILE* out) {
+StatusOr<drum::v1::Run> ReadStoredSamples(
+    DrumClient& client, const std::string& id,
+    const std::function<void(const drum::v1::Sample&)>& on_sample) {
   drum::v1::WatchRunRequest request;
   request.set_run_id(id);
   request.set_stored_only(true);
-  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
-  StatusOr<drum::v1::Run> run = client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
-    if (!e.has_sample()) return true;
-    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(e.sample())).c_str());
+  return client.WatchRun(request, [&](const drum::v1::WatchRunResponse& e) {
+    if (e.has_sample()) on_sample(e.sample());
     return true;
+  });
+}
+
+StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
+                                              std::FILE* out) {
+  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+  StatusOr<drum::v1::Run> run = ReadStoredSamples(client, id, [&](const drum::v1::Sample& s) {
+    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(s)).c_str());
   });
   std::fflush(out);
   return run;
 }
 
 void AddServiceCommands(CLI::App& app, int* exit_code) {
-  AddSweepCommands(app, exit_code);  // sweep ..., plot sweep (client/sweep_commands.cc)
+  AddSweepCommands(app, exit_code);  // sweep ... (client/sweep_commands.cc)
   AddTokenCommands(app, exit_code);  // token create (client/token_commands.cc)
   // submit
   {
@@ -381,7 +169,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         app.add_subcommand("submit", "queue a run on drumsimd; prints its id on the first line");
     auto common = std::make_shared<Common>();
     struct Args {
-      std::string scene_file, request_id, preset;
+      std::string scene_file, request_id, preset, name;
       std::vector<std::string> sets;
       bool watch = false, wait = false;
     };
@@ -392,6 +180,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     sub->add_option("--preset", args->preset, kScenePresetHelp)->check(CLI::IsMember({"study"}));
     sub->add_option("--request-id", args->request_id,
                     "idempotency key: a retry returns the same run");
+    sub->add_option("--name", args->name,
+                    "a label for the run (sbatch --job-name), shown by get and list and matched "
+                    "by list --name; at most 128 bytes, not unique");
     auto* watch = sub->add_flag("--watch", args->watch, "follow the run live until it ends");
     sub->add_flag("--wait", args->wait, "wait silently until the run ends")->excludes(watch);
     sub->callback([common, args, exit_code] {
@@ -404,6 +195,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
       request.set_view(drum::v1::RUN_VIEW_BASIC);  // the reply need not repeat the scene
       request.set_scene_json(scene->dump());
       request.set_request_id(args->request_id);
+      request.set_name(args->name);
       DrumClient client(common->ClientOptions());
       StatusOr<drum::v1::Run> run = client.CreateRun(request);
       if (!run.ok()) {
@@ -412,8 +204,9 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
       }
       std::printf("%s\n", run->id().c_str());
       std::fflush(stdout);
-      *exit_code =
-          (args->watch || args->wait) ? FollowRun(client, run->id(), 0, args->wait) : kExitOk;
+      *exit_code = (args->watch || args->wait)
+                       ? FollowRun(client, run->id(), 0, args->wait, /*headers=*/true)
+                       : kExitOk;
     });
   }
   // watch
@@ -423,35 +216,51 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     auto common = std::make_shared<Common>();
     auto id = std::make_shared<std::string>();
     auto from = std::make_shared<int64_t>(0);
+    auto no_headers = std::make_shared<bool>(false);
     AddCommon(sub, common);
     sub->add_option("id", *id, "run id")->required();
     sub->add_option("--from", *from, "first sample index (default 0)")
         ->check(CLI::NonNegativeNumber);
-    sub->callback([common, id, from, exit_code] {
+    sub->add_flag("--no-headers", *no_headers,
+                  "piped: leave out the header line naming the columns and units");
+    sub->callback([common, id, from, no_headers, exit_code] {
       DrumClient client(common->ClientOptions());
-      *exit_code = FollowRun(client, *id, *from, /*quiet=*/false);
+      *exit_code = FollowRun(client, *id, *from, /*quiet=*/false, !*no_headers);
     });
   }
   // get
   {
-    auto* sub = app.add_subcommand("get", "show a run");
+    auto* sub = app.add_subcommand(
+        "get",
+        "show a run: -o text (key: value), wide (and its forcing, Omega, particles, "
+        "elapsed time, sweep), csv (the row of list -o csv) or json");
     auto common = std::make_shared<Common>();
     auto id = std::make_shared<std::string>();
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("id", *id, "run id")->required();
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
+    AddOutputOptions(sub, output.get());
     sub->callback([common, id, output, exit_code] {
+      if (Status s = CheckNoHeaders(*output, /*text_is_table=*/false); !s.ok()) {
+        *exit_code = Fail(s);
+        return;
+      }
       DrumClient client(common->ClientOptions());
       StatusOr<drum::v1::Run> run = client.GetRun(*id);
       if (!run.ok()) {
         *exit_code = Fail(run.status());
         return;
       }
-      if (*output == "json") {
-        std::printf("%s\n", RunToJson(*run).dump(2).c_str());
-      } else {
-        PrintRunText(*run);
+      switch (output->Format()) {
+        case OutputFormat::kJson:
+          std::printf("%s\n", RunToJson(*run).dump(2).c_str());
+          break;
+        case OutputFormat::kCsv:
+          std::fputs(RunTable({*run}).Render(OutputFormat::kCsv, !output->no_headers).c_str(),
+                     stdout);
+          break;
+        default:
+          PrintRunText(*run, output->Format() == OutputFormat::kWide);
       }
       *exit_code = kExitOk;
     });
@@ -461,16 +270,30 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
     auto* sub = app.add_subcommand("list", "list runs, newest first");
     auto common = std::make_shared<Common>();
     auto state = std::make_shared<std::string>();
+    auto name = std::make_shared<std::string>();
     auto limit = std::make_shared<int>(20);
-    auto output = std::make_shared<std::string>("text");
+    auto output = std::make_shared<OutputOptions>();
     AddCommon(sub, common);
     sub->add_option("--state", *state,
                     "only runs in this state (QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)");
+    sub->add_option("--name", *name,
+                    "only runs with this name; a trailing * matches the names that start with "
+                    "the rest (quote it: --name 'mysweep/*' lists a sweep's points)");
     sub->add_option("--limit", *limit, "at most this many runs (default 20)")
         ->check(CLI::PositiveNumber);
-    sub->add_option("-o,--output", *output, "text or json")->check(CLI::IsMember({"text", "json"}));
-    sub->callback([common, state, limit, output, exit_code] {
+    AddOutputOptions(sub, output.get());
+    sub->callback([common, state, name, limit, output, exit_code] {
+      if (Status s = CheckNoHeaders(*output, /*text_is_table=*/true); !s.ok()) {
+        *exit_code = Fail(s);
+        return;
+      }
       drum::v1::ListRunsRequest request;
+      request.set_name(*name);
+      // wide and csv read the forcing, Omega and particles from the resolved scene.
+      const OutputFormat format = output->Format();
+      if (format == OutputFormat::kWide || format == OutputFormat::kCsv) {
+        request.set_view(drum::v1::RUN_VIEW_FULL);
+      }
       if (!state->empty()) {
         StatusOr<drum::v1::RunState> s = ParseStateName(*state);
         if (!s.ok()) {
@@ -492,34 +315,12 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
         if (page->next_page_token().empty()) break;
         request.set_page_token(page->next_page_token());
       }
-      if (*output == "json") {
+      if (format == OutputFormat::kJson) {
         nlohmann::json list = nlohmann::json::array();
         for (const auto& r : runs) list.push_back(RunToJson(r));
         std::printf("%s\n", list.dump(2).c_str());
       } else {
-        std::printf("%-18s %-10s %-12s %8s  %-20s %s\n", "ID", "STATE", "OWNER", "SAMPLES",
-                    "CREATED", "DETAIL");
-        for (const auto& r : runs) {
-          char created[32] = "";
-          const time_t t = static_cast<time_t>(r.create_time().seconds());
-          struct tm tm_utc;
-          if (gmtime_r(&t, &tm_utc) != nullptr)
-            std::strftime(created, sizeof(created), "%Y-%m-%dT%H:%M:%SZ", &tm_utc);
-          std::string detail = r.failure_reason();
-          if (r.state() == drum::v1::RUN_STATE_RUNNING && r.has_progress() &&
-              r.progress().end_time() > 0) {
-            char buf[64];
-            std::snprintf(buf, sizeof(buf), "%s %.0f%%", r.progress().phase().c_str(),
-                          100 * r.progress().sim_time() / r.progress().end_time());
-            detail = buf;
-          }
-          if (!r.slurm_job_id().empty()) {
-            detail = "slurm job " + r.slurm_job_id() + (detail.empty() ? "" : ", " + detail);
-          }
-          std::printf("%-18s %-10s %-12s %8lld  %-20s %s\n", r.id().c_str(),
-                      StateName(r.state()).c_str(), r.owner().empty() ? "-" : r.owner().c_str(),
-                      static_cast<long long>(r.sample_count()), created, detail.c_str());
-        }
+        std::fputs(RunTable(runs).Render(format, !output->no_headers).c_str(), stdout);
       }
       *exit_code = kExitOk;
     });
@@ -584,9 +385,12 @@ void AddServiceCommands(CLI::App& app, int* exit_code) {
           const double waited =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
           if (*timeout > 0 && waited >= *timeout) {
-            std::fprintf(stderr, "drumsim: wait: run %s is still %s after --timeout %g s\n",
-                         id.c_str(), StateName(run->state()).c_str(), *timeout);
-            *exit_code = std::max(worst, kExitConnection);
+            char after[32];
+            std::snprintf(after, sizeof after, "%g", *timeout);
+            const int code = Fail(Status::Unavailable("wait: run " + id + " is still " +
+                                                      StateName(run->state()) +
+                                                      " after --timeout " + after + " s"));
+            *exit_code = std::max(worst, code);
             return;
           }
           std::this_thread::sleep_for(std::chrono::milliseconds(200));

@@ -65,8 +65,8 @@ class RequestLogInterceptor final : public grpc::experimental::Interceptor {
     if (code == grpc::StatusCode::INTERNAL || code == grpc::StatusCode::UNKNOWN ||
         code == grpc::StatusCode::DATA_LOSS) {
       level = spdlog::level::warn;
-    } else if (ChangesState(method)) {
-      level = spdlog::level::info;
+    } else if (ChangesState(method) || code != grpc::StatusCode::OK) {
+      level = spdlog::level::info;  // what changed, and who was refused
     }
     if (!spdlog::should_log(level)) return;
     const grpc::ServerContextBase* context = info_->server_context();

@@ -1,8 +1,10 @@
 // RequestLogInterceptor: one log line per RPC, when its status is sent:
 //   rpc CreateRun req=d-1f3a9c000002 peer=ipv4:127.0.0.1:41234 -> OK (1.8 ms)
-// at info for the calls that change state (Create*, Cancel*), at warn for
-// INTERNAL / UNKNOWN / DATA_LOSS answers, and at debug for the rest (reads,
-// watches, health checks, workers), so `--log-level debug` shows every call.
+// at info for the calls that change state (Create*, Cancel*) and for every
+// refusal (any status but OK), at warn for INTERNAL / UNKNOWN / DATA_LOSS, and at
+// debug for the rest (reads, watches, health checks, workers that succeeded), so
+// the default level shows what changed and who was refused, and `--log-level
+// debug` shows every call.
 //
 // Request ids: a client's `x-request-id` metadata (printable ASCII, at most 64
 // characters) is kept, else the daemon draws one ("d-" + 12 hex digits: a
