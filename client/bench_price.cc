@@ -33,14 +33,15 @@ struct PriceArgs {
 };
 
 // Particle-steps per wall second of `engines` paper-scene engines running at
-// once (one thread each), summed; 0 on failure.
-double MeasureThroughput(const PriceArgs& args, int engines) {
+// once (`threads_per_engine` threads each), summed; 0 on failure.
+double MeasureThroughput(const PriceArgs& args, int engines, int threads_per_engine = 1) {
   engine::Scene s = engine::PaperScene();
   s.dt = kStudyDt;
   s.duration = args.steps * s.dt;
   s.sample_interval = 0.01;
   engine::RunOptions opts;
   opts.bed_cache_dir = args.bed_cache;
+  opts.threads = threads_per_engine;
   // The settled bed first (cached), so the timed runs only rotate.
   if (!engine::SettledBed(s, opts).ok()) return 0;
   std::vector<double> rate(engines, 0.0);
@@ -81,7 +82,8 @@ int RunPrice(const PriceArgs& args) {
   std::fflush(stdout);
   const double one = MeasureThroughput(args, 1);
   const double all = cores > 1 ? MeasureThroughput(args, static_cast<int>(cores)) : one;
-  if (!(one > 0) || !(all > 0)) {
+  const double team = cores > 1 ? MeasureThroughput(args, 1, static_cast<int>(cores)) : one;
+  if (!(one > 0) || !(all > 0) || !(team > 0)) {
     std::fprintf(stderr, "drumsim bench price: the throughput measurement failed\n");
     return 3;
   }
@@ -89,6 +91,8 @@ int RunPrice(const PriceArgs& args) {
   std::printf("%-52s %14.4g %10.1f\n", "one engine, one thread (a single worker)", one,
               total / one / 3600);
   char label[96];
+  std::snprintf(label, sizeof label, "one engine, %u threads (--threads-per-run %u)", cores, cores);
+  std::printf("%-52s %14.4g %10.1f\n", label, team, total / team / 3600);
   std::snprintf(label, sizeof label, "this machine, local pool: %u workers x 1 thread", cores);
   std::printf("%-52s %14.4g %10.1f\n", label, all, total / all / 3600);
   for (int c : args.cluster_cores) {
@@ -103,9 +107,10 @@ int RunPrice(const PriceArgs& args) {
                 waves * per_run / 3600);
   }
   std::printf(
-      "\n(Measured in this invocation; the mixed-precision kernel and several threads\n"
-      "per run (issue 14) do not exist yet, so their rows are absent. A cluster row\n"
-      "assumes its cores run as fast as this machine's.)\n");
+      "\n(Measured in this invocation; any thread count gives the same results. The\n"
+      "mixed-precision kernel (issue 14) does not exist yet, so its rows are absent.\n"
+      "A cluster row assumes its cores run as fast as this machine's and counts each\n"
+      "wave at the mean run's length.)\n");
   return 0;
 }
 

@@ -1,3 +1,6 @@
+// Over 600 lines: drumsimd's settings in one place: the flags, the TOML config (CLI11)
+// and the deprecated JSON reader, validation and the printed config share the
+// one option table, so a key is added in one file.
 #include "server/daemon_config.h"
 
 #include <arpa/inet.h>
