@@ -82,7 +82,7 @@ def write_plot(prefix, table, meta):
         lines.append(
             f"'{prefix}.csv' using 2:(strcol(1) eq '{forcing}' ? $6 : NaN) with linespoints "
             f"lw 2 pt {k + 4} ps 1.3 lc rgb '{COLOURS[k % len(COLOURS)]}' "
-            f"title '{forcing}: A = {float(a):.3g} {chr(0xb5)}m, f = {float(hz):g} Hz'")
+            f"title '{forcing}: A = {float(a):.3g} um, f = {float(hz):g} Hz'")
     gp = (f"set datafile separator ','\nset key top left\nset grid\n"
           f"set xlabel 'drum speed {chr(0x3a9)} (rpm)'\n"
           f"set ylabel 'fraction of seeds flowing continuously (strict test)'\n"

@@ -32,8 +32,10 @@ StatusOr<double> ParseAmplitudeUm(const std::string& flag, const std::string& te
 // error (CLI11 puts the flag's name in front).
 CLI::Validator AmplitudeInMicrometres();
 
-// The plots' spelling of the unit: "µm" (UTF-8 of U+00B5 MICRO SIGN, then m).
-inline constexpr const char* kPlotMicrometre = "\u00b5m";
+// The one spelling of the micrometre in every output, text and plots alike:
+// "um" (ASCII, as the CLI's `--amplitude 0.8um`, the CSV columns `amplitude_um`
+// and every table print it; the input side also accepts "\u00b5m" and "\u03bcm").
+inline constexpr const char* kPlotMicrometre = "um";
 
 }  // namespace drum::client
 

@@ -391,7 +391,8 @@ TEST_F(CliDaemonTest, AmplitudesTakeUnitsAndATinyBareNumberIsRefused) {
   std::ifstream gp(dir_.File("model.gp"));
   std::stringstream script;
   script << gp.rdbuf();
-  EXPECT_NE(script.str().find("A = 0.8 \u00b5m"), std::string::npos) << script.str();
+  EXPECT_NE(script.str().find("A = 0.8 um"), std::string::npos) << script.str();
+  EXPECT_EQ(script.str().find("\u00b5"), std::string::npos) << "one spelling: um";
   EXPECT_EQ(script.str().find("{/Symbol m}"), std::string::npos);
 }
 
