@@ -1,8 +1,8 @@
 #!/bin/sh
 # Checks that every C++ file is formatted by the repository's .clang-format
 # (clang-format from Debian: apt-get install clang-format); .ci/run calls it.
-# Lines stay within the 100-column limit except raw string literals (JSON and
-# shell fixtures in tests), which clang-format does not break.
+# Lines stay within the 100-column limit; long raw-string fixtures in tests are
+# split into adjacent literals (R"(...)" R"(...)"), which leaves their text as is.
 #
 #   ci/check-format.sh            list the files clang-format would change; exit 1 if any
 #   ci/check-format.sh --fix      format them in place
@@ -22,5 +22,11 @@ for f in $files; do
     bad=1
   fi
 done
-[ $bad -eq 0 ] && echo "check-format: every file formatted"
+for f in $files; do
+  if awk 'length > 100 { exit 1 }' "$f"; then :; else
+    echo "$f: a line over 100 columns"
+    bad=1
+  fi
+done
+[ $bad -eq 0 ] && echo "check-format: every file formatted, every line within 100 columns"
 exit $bad

@@ -129,9 +129,9 @@ TEST_F(AnalysisCliTest, FitCsvFindsTheBreakAndHonoursTheRunsRegimes) {
 
 TEST_F(AnalysisCliTest, PlotsWriteSvgPngScriptAndCsv) {
   // K(t) of a local run: the plot takes the run's own steady window from summary.json.
-  Write(
-      "pair.json",
-      R"({"particles": {"explicit": [{"position": [0, 0.001, -0.02]}, {"position": [0, -0.001, -0.02]}]},
+  Write("pair.json",
+        R"({"particles": {"explicit": [{"position": [0, 0.001, -0.02]}, {"position": [0, -0.001, )"
+        R"(-0.02]}]},
                          "time": {"duration": 0.05, "sample_interval": 0.001},
                          "analysis": {"steady_window_start": 0.2, "steady_window_end": 0.6}})");
   ASSERT_EQ(Drumsim("run --scene " + File("pair.json") + " --no-bed-cache --out " + File("run")), 0)

@@ -27,7 +27,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // The reproduction of issue 9: one grain in a 29.43 m x 5 mm drum.
 nlohmann::json HugeDrumOneGrain() {
   return nlohmann::json::parse(
-      R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,"omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],"time":{"duration":0.01}})");
+      R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,)"
+      R"("omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],)"
+      R"("time":{"duration":0.01}})");
 }
 
 std::string Nested(int depth) { return std::string(depth, '[') + std::string(depth, ']'); }
@@ -333,7 +335,8 @@ TEST(SceneLimitsTest, SamplesSnapshotsAndExplicitParticlesLimits) {
             std::string::npos);
 
   nlohmann::json three = nlohmann::json::parse(R"({"particles":{"explicit":[
-      {"position":[0,0,0]},{"position":[0,0.003,0]},{"position":[0,0.006,0]}]},"time":{"duration":0.01}})");
+      {"position":[0,0,0]},{"position":[0,0.003,0]},{"position":[0,0.006,0]}]},)"
+                                               R"("time":{"duration":0.01}})");
   limits = CostLimits{};
   limits.max_explicit_particles = 2;
   st = CheckSceneCost(Valid(three), limits);

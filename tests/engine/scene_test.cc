@@ -192,7 +192,8 @@ TEST(SceneTest, ExplicitParticleOutsideDrumIsRefused) {
 
 TEST(SceneTest, ExplicitParticleUnknownKey) {
   nlohmann::json j = nlohmann::json::parse(R"({
-    "time": {"duration": 0.01}, "particles": {"explicit": [{"position": [0, 0, 0], "spin": [1,2,3]}]}})");
+    "time": {"duration": 0.01}, "particles": {"explicit": [{"position": [0, 0, 0], "spin": [1,2,)"
+                                           R"(3]}]}})");
   auto s = SceneFromJson(j);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.status().message().find("particles.explicit[0].spin"), std::string::npos);

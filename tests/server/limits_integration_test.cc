@@ -38,7 +38,9 @@ struct Poison {
 std::vector<Poison> PoisonousScenes() {
   std::vector<Poison> p;
   const std::string huge_drum =
-      R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,"omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],"time":{"duration":0.01}})";
+      R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,)"
+      R"("omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],)"
+      R"("time":{"duration":0.01}})";
   p.push_back({"29.43 m drum, one grain (segfaulted the daemon)", huge_drum,
                StatusCode::kResourceExhausted, "(drumsimd --max-grid-bytes)"});
   nlohmann::json half = nlohmann::json::parse(huge_drum);
@@ -317,7 +319,9 @@ TEST(CliLimitsTest, TimeoutMustBeFiniteAndInRange) {
 TEST(CliLimitsTest, LocalRunAppliesTheDaemonsCostLimits) {
   TempDir dir;
   std::ofstream(dir.File("huge.json"))
-      << R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,"omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],"time":{"duration":0.01}})";
+      << R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,)"
+         R"("length":0.005,"omega_rpm":0},"vibration":{"amplitude":0},"gravity":[0,0,0],)"
+         R"("time":{"duration":0.01}})";
   std::string err;
   EXPECT_EQ(
       Drumsim(dir,

@@ -38,7 +38,8 @@ using storage::RunState;
 // names/<id>; with --array=0-N it makes the elements jobs/<id>_0..<id>_N.
 const char kSbatch[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
-if [ -e "$S/down" ]; then echo "sbatch: error: Batch job submission failed: Unable to contact slurm controller" >&2; exit 1; fi
+if [ -e "$S/down" ]; then echo "sbatch: error: Batch job submission failed: Unable to contact )SH"
+                       R"SH(slurm controller" >&2; exit 1; fi
 n=$(cat "$S/next" 2>/dev/null || echo 100); echo $((n + 1)) > "$S/next"
 mkdir -p "$S/jobs" "$S/names"
 last=""
@@ -49,7 +50,8 @@ for a in "$@"; do
   esac
 done
 if [ -n "$last" ]; then
-  k=0; while [ $k -le $last ]; do echo "PENDING|Priority|0:0" > "$S/jobs/${n}_$k"; echo "$name" > "$S/names/${n}_$k"; k=$((k + 1)); done
+  k=0; while [ $k -le $last ]; do echo "PENDING|Priority|0:0" > "$S/jobs/${n}_$k"; echo "$name" )SH"
+                       R"SH(> "$S/names/${n}_$k"; k=$((k + 1)); done
 else
   echo "PENDING|Priority|0:0" > "$S/jobs/$n"; echo "$name" > "$S/names/$n"
 fi
@@ -61,7 +63,8 @@ echo "$n"
 // adds the name column.
 const char kSqueue[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
-if [ -e "$S/down" ]; then echo "squeue: error: Unable to contact slurm controller (connect failure)" >&2; exit 1; fi
+if [ -e "$S/down" ]; then echo "squeue: error: Unable to contact slurm controller (connect )SH"
+                       R"SH(failure)" >&2; exit 1; fi
 echo "$@" >> "$S/squeue.calls"
 fmt=""; ids=""; names=""; prev=""
 for a in "$@"; do
@@ -76,7 +79,8 @@ show() {
 if [ -n "$names" ]; then
   for f in "$S"/jobs/*; do
     [ -f "$f" ] || continue; id=$(basename "$f")
-    for nm in $(echo "$names" | tr ',' ' '); do [ "$(cat "$S/names/$id")" = "$nm" ] && show "$id"; done
+    for nm in $(echo "$names" | tr ',' ' '); do [ "$(cat "$S/names/$id")" = "$nm" ] && show )SH"
+                       R"SH("$id"; done
   done
   exit 0
 fi
@@ -90,7 +94,8 @@ const char kScontrol[] = R"SH(#!/bin/sh
 S="$FAKE_SLURM"
 if [ -e "$S/down" ]; then echo "scontrol: error: Unable to contact slurm controller" >&2; exit 1; fi
 for a in "$@"; do id="$a"; done
-if [ -f "$S/jobs/$id" ]; then IFS='|' read st r e < "$S/jobs/$id"; echo "JobId=$id JobName=x JobState=$st Reason=$r ExitCode=$e"; exit 0; fi
+if [ -f "$S/jobs/$id" ]; then IFS='|' read st r e < "$S/jobs/$id"; echo "JobId=$id JobName=x )SH"
+                         R"SH(JobState=$st Reason=$r ExitCode=$e"; exit 0; fi
 echo "slurm_load_jobs error: Invalid job id specified" >&2; exit 1
 )SH";
 
@@ -101,7 +106,8 @@ S="$FAKE_SLURM"
 if [ -e "$S/down" ]; then echo "scancel: error: Unable to contact slurm controller" >&2; exit 1; fi
 echo "$*" >> "$S/scancelled"
 for id in "$@"; do
-  for f in "$S/jobs/$id" "$S/jobs/${id}"_*; do [ -f "$f" ] && echo "CANCELLED|None|0:15" > "$f"; done
+  for f in "$S/jobs/$id" "$S/jobs/${id}"_*; do [ -f "$f" ] && echo "CANCELLED|None|0:15" > )SH"
+                        R"SH("$f"; done
 done
 exit 0
 )SH";

@@ -16,7 +16,8 @@ namespace {
 // runs.summary_json as engine::RunSummaryToJson wrote it before the proto
 // mapping (one stored by an older daemon, with a reused twin).
 constexpr const char* kOldStoredSummary = R"({"avalanche_count":3,"bed_from_cache":true,
-  "build_id":"0.1.0+g1234/abcdef","build_version":"0.1.0+g1234","cpu_seconds":0.19,"delta_k_min":null,
+  "build_id":"0.1.0+g1234/abcdef","build_version":"0.1.0+g1234","cpu_seconds":0.19,)"
+                                          R"("delta_k_min":null,
   "dt_over_critical":0.021,"mean_avalanche_period":0.5,"particle_steps_per_second":15000000.0,
   "regime":"discrete","resumed_from_step":500,"reused_from_run":"run-0123456789ab","settle_steps":0,
   "settle_wall_seconds":0.0,"steps":2000,"surface_angle_after":null,"surface_angle_before":31.5,
@@ -26,7 +27,8 @@ constexpr const char* kOldStoredSummary = R"({"avalanche_count":3,"bed_from_cach
 constexpr const char* kOldLocalSummary = R"({"avalanche_count":0,"bed_from_cache":false,
   "build_id":"b","build_version":"v","cpu_seconds":2.0,"delta_k_min":0.25,"dt_over_critical":0.02,
   "failure_reason":"x","neighbor_rebuilds":12,"particle_steps_per_cpu_second":1500.0,
-  "particle_steps_per_second":1400.0,"particles":3,"profile_ns_per_particle_step":{"integration":4.0,
+  "particle_steps_per_second":1400.0,"particles":3,)"
+                                         R"("profile_ns_per_particle_step":{"integration":4.0,
   "neighbor_search":1.0,"pair_forces":2.0,"sampling":5.0,"wall_forces":3.0},"regime":"continuous",
   "scene":{"drum":{"omega_rpm":20}},"seed":18446744073709551615,"settle_steps":100,
   "settle_wall_seconds":0.5,"status":"SUCCEEDED","steps":1000,"wall_seconds":2.1,"warnings":[]})";
