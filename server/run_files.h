@@ -17,6 +17,16 @@ namespace drum::server {
 
 inline constexpr int64_t kMaxRunFileChunk = 1 << 20;  // bytes per ReadRunFile
 
+// The folder of run `run_id` under `root` (the daemon's --snapshots), "" when
+// root is "" (no run folders); and the final particle state's file in it.
+// The executors write there and ListRunFiles / ReadRunFile serve it.
+inline std::string RunFolderPath(const std::string& root, const std::string& run_id) {
+  return root.empty() ? std::string() : root + "/" + run_id;
+}
+inline std::string ParticlesPath(const std::string& run_folder) {
+  return run_folder.empty() ? std::string() : run_folder + "/particles.csv";
+}
+
 struct RunFileInfo {
   std::string name;
   int64_t size = 0;  // bytes

@@ -149,8 +149,7 @@ StatusOr<std::string> SimulationService::RunFolder(const std::string& run_id) {
   DRUM_RETURN_IF_ERROR(CheckRunId(run_id));
   StatusOr<storage::RunRecord> record = store_->GetRun(run_id);
   if (!record.ok()) return record.status();
-  if (options_.run_files_root.empty()) return std::string();
-  return options_.run_files_root + "/" + record->id;
+  return RunFolderPath(options_.run_files_root, record->id);
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListRunFiles(

@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "engine/scene.h"
+#include "server/run_files.h"
 
 namespace drum::server {
 
@@ -185,18 +186,17 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
   // The run's folder in the shared directory: particles.csv at the end, and the
   // snapshots when the scene asks for them (served by ReadRunFile).
-  const std::string run_dir =
-      options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id;
+  const std::string run_dir = RunFolderPath(options_.snapshot_root, id);
   const std::string snapshot_dir =
       scene.ok() && scene->snapshot_interval > 0 ? run_dir : std::string();
   if (!run_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(run_dir, ec);
   }
-  drum::v1::WorkAssignment assignment = MakeWorkAssignment(
-      run.scene_json, options_.bed_cache_dir, snapshot_dir,
-      run_dir.empty() ? "" : run_dir + "/particles.csv", CheckpointPath(id),
-      options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
+  drum::v1::WorkAssignment assignment =
+      MakeWorkAssignment(run.scene_json, options_.bed_cache_dir, snapshot_dir,
+                         ParticlesPath(run_dir), CheckpointPath(id), options_.checkpoint_interval,
+                         options_.progress_interval, options_.cost_limits);
   assignment.set_stored_samples(stored_samples);
   assignment.set_engine_threads(options_.threads_per_run);
   job->session = std::make_shared<WorkerSession>(secret, job->attempt.get(), assignment);

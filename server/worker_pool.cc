@@ -22,6 +22,7 @@
 #include "engine/scene.h"
 #include "proto/summary_conversion.h"
 #include "server/run_conversion.h"
+#include "server/run_files.h"
 #include "server/worker_process.h"
 
 namespace drum::server {
@@ -214,8 +215,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   RunAttempt attempt(store_, hub_, run, attempt_options);
   // The run's folder (served by ReadRunFile): particles.csv at the end, and the
   // snapshots when the scene asks for them.
-  const std::string run_dir =
-      options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id;
+  const std::string run_dir = RunFolderPath(options_.snapshot_root, id);
   const std::string snapshot_dir =
       scene.ok() && scene->snapshot_interval > 0 ? run_dir : std::string();
   AttemptOutcome outcome;
@@ -281,8 +281,8 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   if (run.status.ok() || run.status.code() == StatusCode::kDiverged) {
     outcome.summary_json = SummaryToJsonText(SummaryToProto(scene, run.summary));
   }
-  if (run.status.ok() && !options_.snapshot_root.empty()) {  // as the worker process does
-    const std::string path = options_.snapshot_root + "/" + attempt->run().id + "/particles.csv";
+  const std::string path = ParticlesPath(RunFolderPath(options_.snapshot_root, attempt->run().id));
+  if (run.status.ok() && !path.empty()) {  // as the worker process does
     if (Status st = engine::WriteParticlesCsv(path, run.final_state); !st.ok()) {
       spdlog::warn("run {}: {}", attempt->run().id, st.message());
     }
@@ -298,9 +298,8 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   const std::string& id = attempt->run().id;
   drum::v1::WorkAssignment assignment = MakeWorkAssignment(
       attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir,
-      options_.snapshot_root.empty() ? "" : options_.snapshot_root + "/" + id + "/particles.csv",
-      CheckpointPath(id), options_.checkpoint_interval, options_.progress_interval,
-      options_.cost_limits);
+      ParticlesPath(RunFolderPath(options_.snapshot_root, id)), CheckpointPath(id),
+      options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   assignment.set_engine_threads(options_.threads_per_run);
   const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
