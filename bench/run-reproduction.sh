@@ -20,8 +20,10 @@
 #              `medium`, SEEDS seeds; compare with medium's forcing a (A = 0)
 #   f240       the 1500-grain drum with the study's 240 Hz forcing e (A = 0.416 um),
 #              as `medium`, SEEDS seeds
+#   fh         the 1500-grain drum with forcings f and h (A = 0.555, 0.833 um at
+#              120 Hz), as `medium`, SEEDS seeds (the amplitudes between a and h+)
 #   paper      the paper's drum with the README's short protocol
-#              (docs/examples/sweep_short_runs.json), the same forcings, one seed
+#              (docs/examples/sweep_short_runs.json), the same forcings, SEEDS seeds
 #   response   `drumsim vibration-response` on both drums (local, no daemon)
 # Outputs: OUT (default drumsim-out/reproduction)/<experiment>_{points,fits}.csv,
 # <experiment>_hinge.* / _critical.* (drumsim plot sweep), response_*.{csv,svg,png}.
@@ -78,13 +80,18 @@ for e in "${experiments[@]}"; do
       sweep f240 --scene docs/examples/sweep_medium_drum.json --set time.duration=6 \
         --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" \
         --forcing 0.416:240:e "${OMEGAS[@]}" ;;
+    fh)
+      sweep fh --scene docs/examples/sweep_medium_drum.json --set time.duration=6 \
+        --set analysis.steady_window_start=0.1666666667 --seeds "$SEEDS" \
+        --forcing 0.555:120:f --forcing 0.833:120:h "${OMEGAS[@]}" ;;
     paper)
-      sweep paper --scene docs/examples/sweep_short_runs.json "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
+      sweep paper --scene docs/examples/sweep_short_runs.json --seeds "$SEEDS" \
+        "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
     response)
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json --out "$OUT/response_paper"
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json \
         --set contact.wall_calibration=single_stiffness --out "$OUT/response_paper_single_stiffness"
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_medium_drum.json --out "$OUT/response_medium" ;;
-    *) echo "unknown experiment $e (medium, study, resonance, f240, paper, response)" >&2; exit 2 ;;
+    *) echo "unknown experiment $e (medium, study, resonance, f240, fh, paper, response)" >&2; exit 2 ;;
   esac
 done
