@@ -3,9 +3,13 @@
 # scene in LIGGGHTS (../shared/peers/liggghts, Debian package) in the same run,
 # the ratio, what the second vCPU adds (two engines at once, one per vCPU, as
 # the daemon's worker pool runs them), and the cost per step at N = 4500,
-# 20000 and 80000, and the speed-against-error table. Prints figures; never passes or fails on time.
+# 20000 and 80000, one run on 1 and 2 threads in double and mixed precision against
+# LIGGGHTS on 1 and 2 MPI ranks, the cost per particle-step up to N = 320000 with and
+# without Morton reordering, the speed-against-error tables (dt, and mixed precision)
+# and the study's price. Prints figures; never passes or fails on time.
 #   SKIP_LIGGGHTS=1  skip the peer     SIZES="4500 20000 80000"   STEPS=20000
-#   SKIP_ACCURACY=1  skip the speed-against-error table (about 2.5 CPU minutes)
+#   LONG_SIZES="4500 18000 81000 319500"  (the long-drum scaling table)
+#   SKIP_ACCURACY=1  skip the speed-against-error tables (about 8 CPU minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
@@ -29,10 +33,29 @@ if [ "${SKIP_LIGGGHTS:-0}" != 1 ] && [ -x "$PEER/run.sh" ]; then
   PIN1=0 NSTEPS=$STEPS "$PEER/run.sh" > "$OUT/liggghts.txt" 2>&1 || true
   grep -E "bench_np[12]:" "$OUT/liggghts.txt" || tail -5 "$OUT/liggghts.txt"
   theirs=$(grep -E "bench_np1:" "$OUT/liggghts.txt" | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1)
+  theirs2=$(grep -E "bench_np2:" "$OUT/liggghts.txt" | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1)
   if [ -n "$theirs" ]; then
     python3 -c "o=$ours;t=$theirs;print(f'== ratio drumsim / LIGGGHTS (1 thread each, vCPU 0): {o:.4g} / {t:.4g} = {o/t:.2f}x  ({1e9/o:.0f} vs {1e9/t:.0f} ns per particle-step)')"
   fi
 fi
+
+echo "== one run on 1 and 2 threads, double and mixed, N = $SIZES (unpinned: 2 threads need both vCPUs)"
+"$DRUMSIM" bench throughput --particles $SIZES --steps "${THREAD_STEPS:-5000}" --threads 1 2 \
+  --precision double mixed --json "$OUT/threads.json" | tee "$OUT/threads.txt"
+if [ -n "${theirs2:-}" ]; then
+  python3 - "$OUT/threads.json" "$theirs" "$theirs2" <<'PY'
+import json, sys
+rows, l1, l2 = json.load(open(sys.argv[1])), float(sys.argv[2]), float(sys.argv[3])
+for r in rows:
+    if r["particles"] == 4500:
+        print(f"   N 4500 {r['precision']:6s} {r['threads']} thread(s): {r['particle_steps_per_second']:.4g}"
+              f" = {r['particle_steps_per_second']/l1:.2f}x LIGGGHTS 1 rank, {r['particle_steps_per_second']/l2:.2f}x 2 ranks")
+PY
+fi
+
+echo "== cost per particle-step up to N = 320000: the paper's drum made longer (bed repeated), with and without Morton reordering (vCPU 0)"
+taskset -c 0 "$DRUMSIM" bench throughput --shape long --particles ${LONG_SIZES:-4500 18000 81000 319500} \
+  --reorder-interval 0 2000 --steps "${LONG_STEPS:-2000}" --json "$OUT/long.json" | tee "$OUT/long.txt"
 
 echo "== second vCPU: two paper-scene engines at once (vCPU 0 and vCPU 1)"
 taskset -c 0 "$DRUMSIM" bench throughput --particles 4500 --steps "$STEPS" --json "$OUT/core0.json" > "$OUT/core0.txt" &
@@ -54,4 +77,9 @@ taskset -c 0 "$DRUMSIM" bench throughput --particles $SIZES --steps "${SCALING_S
 if [ "${SKIP_ACCURACY:-0}" != 1 ]; then
   echo "== speed against error: dt = t_c/20, t_c/50, t_c/100 against t_c/200 (1000 grains, vCPU 0; SKIP_ACCURACY=1 skips)"
   taskset -c 0 "$DRUMSIM" bench accuracy | tee "$OUT/accuracy.md"
+  echo "== mixed precision against double (restitution by phase, a resting bed for 10 s, Delta K_min over 3 seeds, hard cases; vCPU 0)"
+  taskset -c 0 "$DRUMSIM" bench accuracy --precision | tee "$OUT/precision.md"
 fi
+
+echo "== what the study costs (both precisions, both thread modes)"
+"$DRUMSIM" bench price | tee "$OUT/price.txt"

@@ -17,7 +17,8 @@ add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc sce
                analysis_cli.cc csv_table.cc model_commands.cc fit_commands.cc plot_commands.cc
                kt_plot.cc fit_plots.cc gnuplot_plot.cc sample_csv.cc length_units.cc live_view.cc run_view.cc
                service_commands.cc sweep_commands.cc sweep_view.cc token_commands.cc
-               response_commands.cc bench_price.cc)
+               response_commands.cc bench_price.cc
+               bench_precision.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)

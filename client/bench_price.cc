@@ -34,8 +34,10 @@ struct PriceArgs {
 
 // Particle-steps per wall second of `engines` paper-scene engines running at
 // once (`threads_per_engine` threads each), summed; 0 on failure.
-double MeasureThroughput(const PriceArgs& args, int engines, int threads_per_engine = 1) {
+double MeasureThroughput(const PriceArgs& args, engine::Precision precision, int engines,
+                         int threads_per_engine = 1) {
   engine::Scene s = engine::PaperScene();
+  s.precision = precision;
   s.dt = kStudyDt;
   s.duration = args.steps * s.dt;
   s.sample_interval = 0.01;
@@ -80,37 +82,45 @@ int RunPrice(const PriceArgs& args) {
   std::printf("measuring (paper scene, %lld steps per engine) ...\n",
               static_cast<long long>(args.steps));
   std::fflush(stdout);
-  const double one = MeasureThroughput(args, 1);
-  const double all = cores > 1 ? MeasureThroughput(args, static_cast<int>(cores)) : one;
-  const double team = cores > 1 ? MeasureThroughput(args, 1, static_cast<int>(cores)) : one;
-  if (!(one > 0) || !(all > 0) || !(team > 0)) {
-    std::fprintf(stderr, "drumsim bench price: the throughput measurement failed\n");
-    return 3;
-  }
-  std::printf("\n%-52s %14s %10s\n", "configuration (double precision)", "p-steps/s", "hours");
-  std::printf("%-52s %14.4g %10.1f\n", "one engine, one thread (a single worker)", one,
-              total / one / 3600);
-  char label[96];
-  std::snprintf(label, sizeof label, "one engine, %u threads (--threads-per-run %u)", cores, cores);
-  std::printf("%-52s %14.4g %10.1f\n", label, team, total / team / 3600);
-  std::snprintf(label, sizeof label, "this machine, local pool: %u workers x 1 thread", cores);
-  std::printf("%-52s %14.4g %10.1f\n", label, all, total / all / 3600);
-  for (int c : args.cluster_cores) {
-    // One run per core, each at the single-engine rate measured here; the
-    // runs are independent (no communication), so the pool scales until a
-    // core has no run left (the last wave is counted whole).
-    const double waves = std::ceil(runs / c);
-    const double per_run = total / runs / one;  // s, the mean run
-    std::snprintf(label, sizeof label, "cluster of %d cores (1 run per core, %.0f waves)", c,
-                  waves);
-    std::printf("%-52s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
-                waves * per_run / 3600);
+  std::printf("\n%-60s %14s %10s\n", "configuration", "p-steps/s", "hours");
+  for (engine::Precision precision : {engine::Precision::kDouble, engine::Precision::kMixed}) {
+    const char* name = precision == engine::Precision::kDouble ? "double" : "mixed";
+    const double one = MeasureThroughput(args, precision, 1);
+    const double all =
+        cores > 1 ? MeasureThroughput(args, precision, static_cast<int>(cores)) : one;
+    const double team =
+        cores > 1 ? MeasureThroughput(args, precision, 1, static_cast<int>(cores)) : one;
+    if (!(one > 0) || !(all > 0) || !(team > 0)) {
+      std::fprintf(stderr, "drumsim bench price: the throughput measurement failed\n");
+      return 3;
+    }
+    char label[128];
+    std::snprintf(label, sizeof label, "%s: one engine, one thread (a single worker)", name);
+    std::printf("%-60s %14.4g %10.1f\n", label, one, total / one / 3600);
+    std::snprintf(label, sizeof label, "%s: one engine, %u threads (--threads-per-run %u)", name,
+                  cores, cores);
+    std::printf("%-60s %14.4g %10.1f\n", label, team, total / team / 3600);
+    std::snprintf(label, sizeof label, "%s: this machine, local pool: %u workers x 1 thread", name,
+                  cores);
+    std::printf("%-60s %14.4g %10.1f\n", label, all, total / all / 3600);
+    for (int c : args.cluster_cores) {
+      // One run per core, each at the single-engine rate measured here; the
+      // runs are independent (no communication), so the pool scales until a
+      // core has no run left (the last wave is counted whole).
+      const double waves = std::ceil(runs / c);
+      const double per_run = total / runs / one;  // s, the mean run
+      std::snprintf(label, sizeof label, "%s: cluster of %d cores (1 run per core, %.0f waves)",
+                    name, c, waves);
+      std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
+                  waves * per_run / 3600);
+    }
+    std::fflush(stdout);
   }
   std::printf(
-      "\n(Measured in this invocation; any thread count gives the same results. The\n"
-      "mixed-precision kernel (issue 14) does not exist yet, so its rows are absent.\n"
-      "A cluster row assumes its cores run as fast as this machine's and counts each\n"
-      "wave at the mean run's length.)\n");
+      "\n(Measured in this invocation; any thread count gives the same results. Mixed:\n"
+      "numerics.precision = \"mixed\", whose error against double is `drumsim bench\n"
+      "accuracy --precision`. A cluster row assumes its cores run as fast as this\n"
+      "machine's and counts each wave at the mean run's length.)\n");
   return 0;
 }
 

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "client/bench_precision.h"
 #include "client/cli_errors.h"
 #include "client/commands.h"
 #include "client/live_view.h"
@@ -172,9 +173,46 @@ engine::Scene BenchScene(int64_t particles) {
   return s;
 }
 
+// The paper's drum k = round(particles / 4500) times longer, with the paper's
+// settled bed repeated k times along the axis (copies touch at most where their
+// grains touched a cap) and then put in the filling's cell order, as a settled
+// bed of that drum would be: large beds without settling them (a 320000-grain
+// bed would take hours to settle). k = 1 is the paper's scene.
+StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed_cache) {
+  const engine::Scene paper = engine::PaperScene();
+  const int64_t k = std::max<int64_t>(
+      1, std::llround(static_cast<double>(particles) / static_cast<double>(paper.particle_count)));
+  engine::RunOptions opts;
+  opts.bed_cache_dir = bed_cache;
+  StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(paper, opts);
+  if (!bed.ok()) return bed.status();
+  engine::Scene s = paper;
+  s.drum_length = paper.drum_length * static_cast<double>(k);
+  std::vector<engine::ParticleState> tiled;
+  tiled.reserve(bed->size() * k);
+  for (int64_t c = 0; c < k; ++c) {
+    const double shift =
+        (static_cast<double>(c) - 0.5 * static_cast<double>(k - 1)) * paper.drum_length;
+    for (engine::ParticleState p : *bed) {
+      p.position.x += shift;
+      tiled.push_back(p);
+    }
+  }
+  s.particle_count = static_cast<int64_t>(tiled.size());
+  engine::Simulation sorter(s);
+  sorter.SetState(tiled);
+  sorter.SortByCell();
+  for (const engine::ParticleState& p : sorter.State())
+    s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+  return s;
+}
+
 struct BenchArgs {
   std::vector<int64_t> particles{4500};
   std::vector<int> threads{1};
+  std::vector<std::string> precisions{"double"};
+  std::vector<double> reorder_intervals{0};
+  std::string shape = "scaled";
   int64_t steps = 20000;
   std::string bed_cache = DefaultBedCache();
   std::string json_out;
@@ -195,47 +233,65 @@ uint64_t StateHash(const std::vector<engine::ParticleState>& state) {
 
 int BenchThroughput(const BenchArgs& args) {
   nlohmann::json all = nlohmann::json::array();
-  std::printf("%9s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %16s\n",
-              "particles", "threads", "steps", "p-steps/s", "ns/p-step", "neighbor", "pairs",
-              "walls", "integr.", "sampling", "final-state hash");
-  for (int64_t n : args.particles) {
-    for (int threads : args.threads) {
-      engine::Scene s = BenchScene(n);
-      s.duration = args.steps * s.dt;
-      s.sample_interval = 0.01;
-      engine::RunOptions opts;
-      opts.bed_cache_dir = args.bed_cache;
-      opts.threads = threads;
-      engine::RunOutcome out = engine::RunScene(s, opts, {});
-      if (!out.status.ok()) {
-        return Fail(out.status);
-      }
-      const auto& sm = out.summary;
-      const double ps = static_cast<double>(n) * sm.steps;
-      auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
-      const uint64_t hash = StateHash(out.final_state);
-      std::printf("%9lld %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %39s%016llx\n",
-                  static_cast<long long>(n), threads, static_cast<long long>(sm.steps),
-                  ps / sm.wall_seconds, ns(sm.wall_seconds), ns(sm.profile.neighbor_search),
-                  ns(sm.profile.pair_forces), ns(sm.profile.wall_forces),
-                  ns(sm.profile.integration), ns(sm.profile.sampling), "",
-                  static_cast<unsigned long long>(hash));
-      std::fflush(stdout);
-      all.push_back({{"particles", n},
-                     {"threads", threads},
-                     {"steps", sm.steps},
-                     {"particle_steps_per_second", ps / sm.wall_seconds},
-                     {"ns_per_particle_step", ns(sm.wall_seconds)},
-                     {"stages_ns",
-                      {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                       {"pair_forces", ns(sm.profile.pair_forces)},
-                       {"wall_forces", ns(sm.profile.wall_forces)},
-                       {"integration", ns(sm.profile.integration)},
-                       {"sampling", ns(sm.profile.sampling)}}},
-                     {"rebuilds", sm.profile.rebuilds},
-                     {"final_state_fnv1a", hash},
-                     {"bed_from_cache", sm.bed_from_cache}});
+  std::printf("%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %16s\n",
+              "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step",
+              "neighbor", "pairs", "walls", "integr.", "sampling", "final-state hash");
+  for (int64_t requested : args.particles) {
+    engine::Scene base = BenchScene(requested);
+    if (args.shape == "long") {
+      StatusOr<engine::Scene> long_scene = LongBenchScene(requested, args.bed_cache);
+      if (!long_scene.ok()) return Fail(long_scene.status());
+      base = *long_scene;
     }
+    const int64_t n = base.ParticleCount();
+    for (const std::string& precision : args.precisions)
+      for (double reorder : args.reorder_intervals)
+        for (int threads : args.threads) {
+          engine::Scene s = base;
+          s.precision =
+              precision == "mixed" ? engine::Precision::kMixed : engine::Precision::kDouble;
+          s.reorder_interval = reorder;
+          s.vibration_floor_time = 0;  // the floor probe is analysis, not the timed loop
+          s.duration = args.steps * s.dt;
+          s.sample_interval = 0.01;
+          engine::RunOptions opts;
+          opts.bed_cache_dir = args.bed_cache;
+          opts.threads = threads;
+          engine::RunOutcome out = engine::RunScene(s, opts, {});
+          if (!out.status.ok()) {
+            return Fail(out.status);
+          }
+          const auto& sm = out.summary;
+          const double ps = static_cast<double>(n) * sm.steps;
+          auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+          const uint64_t hash = StateHash(out.final_state);
+          std::printf(
+              "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %39s"
+              "%016llx\n",
+              static_cast<long long>(n), precision.c_str(), reorder, threads,
+              static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
+              ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces),
+              ns(sm.profile.wall_forces), ns(sm.profile.integration), ns(sm.profile.sampling), "",
+              static_cast<unsigned long long>(hash));
+          std::fflush(stdout);
+          all.push_back({{"particles", n},
+                         {"precision", precision},
+                         {"reorder_interval", reorder},
+                         {"shape", args.shape},
+                         {"threads", threads},
+                         {"steps", sm.steps},
+                         {"particle_steps_per_second", ps / sm.wall_seconds},
+                         {"ns_per_particle_step", ns(sm.wall_seconds)},
+                         {"stages_ns",
+                          {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                           {"pair_forces", ns(sm.profile.pair_forces)},
+                           {"wall_forces", ns(sm.profile.wall_forces)},
+                           {"integration", ns(sm.profile.integration)},
+                           {"sampling", ns(sm.profile.sampling)}}},
+                         {"rebuilds", sm.profile.rebuilds},
+                         {"final_state_fnv1a", hash},
+                         {"bed_from_cache", sm.bed_from_cache}});
+        }
   }
   if (!args.json_out.empty()) {
     std::ofstream f(args.json_out);
@@ -258,6 +314,8 @@ struct AccuracyArgs {
   std::vector<double> ratios{20, 50, 100};
   double finest_ratio = 200;
   std::string bed_cache = DefaultBedCache();
+  bool precision = false;  // the mixed-precision rows instead of the dt study
+  PrecisionStudyArgs precision_args;
 };
 
 // Speed against error: the same settled bed run at dt = t_c/ratio; wall time,
@@ -377,6 +435,11 @@ int RunAccuracy(const AccuracyArgs& args) {
   if (!scene.ok()) {
     return FailUsage("invalid scene: " + scene.status().message());
   }
+  if (args.precision) {
+    PrecisionStudyArgs p = args.precision_args;
+    p.bed_cache = args.bed_cache;
+    return RunPrecisionStudy(*scene, p);
+  }
   return DtStudy(*scene, args);
 }
 
@@ -463,6 +526,22 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "Thread counts per size (default 1); the final-state hash shows the runs agree")
       ->take_all()
       ->check(CLI::Range(1, 256));
+  throughput
+      ->add_option("--reorder-interval", bench_args->reorder_intervals,
+                   "numerics.reorder_interval values (steps; 0 = never, the default)")
+      ->take_all()
+      ->check(CLI::Range(0.0, 1e9));
+  throughput
+      ->add_option("--shape", bench_args->shape,
+                   "scaled (default): drums of the paper's shape and fill, settled (cached); "
+                   "long: the paper's drum round(N/4500) times longer with its settled bed "
+                   "repeated along the axis (no settling; for N up to 320000)")
+      ->check(CLI::IsMember({"scaled", "long"}));
+  throughput
+      ->add_option("--precision", bench_args->precisions,
+                   "numerics.precision values per size: double (default), mixed, or both")
+      ->take_all()
+      ->check(CLI::IsMember({"double", "mixed"}));
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
   throughput->add_option("--json", bench_args->json_out,
                          "Also write the figures as JSON to this file");
@@ -479,6 +558,18 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
       ->take_all();
   accuracy->add_option("--finest", acc_args->finest_ratio,
                        "t_c/dt of the reference run (default 200)");
+  accuracy->add_flag("--precision", acc_args->precision,
+                     "Instead of the dt study: numerics.precision = mixed against double "
+                     "(restitution by phase, a resting bed's drift, Delta K_min over seeds, "
+                     "the stability hard cases)");
+  accuracy
+      ->add_option("--seeds", acc_args->precision_args.seeds,
+                   "With --precision: filled beds for the Delta K_min rows (default 3)")
+      ->check(CLI::Range(2, 100));
+  accuracy
+      ->add_option("--drift-time", acc_args->precision_args.drift_time,
+                   "With --precision: seconds of the resting bed's run (default 10)")
+      ->check(CLI::Range(1.0, 1000.0));
   accuracy->callback([acc_args, exit_code] { *exit_code = RunAccuracy(*acc_args); });
   AddBenchPriceCommand(bench, exit_code);
 

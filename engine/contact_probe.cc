@@ -14,6 +14,7 @@ PairImpact MeasureHeadOnPairImpact(const Scene& base, double speed, double phase
   s.sliding_friction_particle = s.sliding_friction_wall = 0;
   s.rolling_friction_particle = s.rolling_friction_wall = 0;
   s.explicit_particles.clear();
+  s.reorder_interval = 0;  // positions() below is read in SetState order
   const double d = s.particle_diameter;
   // The surfaces close at 2 * speed: they touch (3 + phase) steps in.
   const double gap = 2 * speed * s.dt * (3 + phase);

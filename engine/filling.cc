@@ -104,6 +104,11 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
   Scene still = scene;
   still.omega = 0;
   still.vibration_amplitude = 0;
+  // Beds settle in double whatever numerics.precision says: the bed cache key
+  // leaves precision out, so double and mixed runs of one scene share a bed
+  // (and a double run never starts from a bed a mixed kernel settled).
+  still.precision = Precision::kDouble;
+  still.reorder_interval = 0;  // likewise: the bed's bits do not depend on it
   Simulation sim(still);
   sim.SetState(initial);
   sim.SortByCell();

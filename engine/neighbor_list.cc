@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 namespace drum::engine {
 
@@ -84,6 +85,70 @@ void NeighborList::BinParticles(const std::vector<Vec3>& pos) {
 std::vector<int32_t> NeighborList::CellOrder(const std::vector<Vec3>& positions) {
   BinParticles(positions);
   return cell_particles_;
+}
+
+namespace {
+
+// The bits of v (< 2^21) spread to every third bit.
+uint64_t SpreadBits(uint64_t v) {
+  v &= 0x1fffff;
+  v = (v | v << 32) & 0x1f00000000ffffull;
+  v = (v | v << 16) & 0x1f0000ff0000ffull;
+  v = (v | v << 8) & 0x100f00f00f00f00full;
+  v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+  v = (v | v << 2) & 0x1249249249249249ull;
+  return v;
+}
+
+}  // namespace
+
+std::vector<int32_t> NeighborList::MortonOrder(const std::vector<Vec3>& pos) const {
+  const size_t n = pos.size();
+  std::vector<std::pair<uint64_t, int32_t>> keyed(n);
+  for (size_t i = 0; i < n; ++i) {
+    const uint64_t cx = static_cast<uint64_t>(CellCoord(pos[i].x, box_lo_.x, nx_));
+    const uint64_t cy = static_cast<uint64_t>(CellCoord(pos[i].y, box_lo_.y, ny_));
+    const uint64_t cz = static_cast<uint64_t>(CellCoord(pos[i].z, box_lo_.z, nz_));
+    keyed[i] = {SpreadBits(cx) | SpreadBits(cy) << 1 | SpreadBits(cz) << 2,
+                static_cast<int32_t>(i)};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<int32_t> order(n);
+  for (size_t k = 0; k < n; ++k) order[k] = keyed[k].second;
+  return order;
+}
+
+void NeighborList::Permute(const std::vector<int32_t>& new_index) {
+  const size_t m = neighbors_.size();
+  const int n = static_cast<int>(new_index.size());
+  if (static_cast<int>(row_start_.size()) != n + 1) return;  // no list yet
+  struct Pair {
+    int32_t i, j;
+    Vec3 sliding, rolling;
+    uint8_t touching;
+  };
+  std::vector<Pair> pairs(m);
+  for (size_t k = 0; k < m; ++k) {
+    int32_t a = new_index[owner_[k]], b = new_index[neighbors_[k]];
+    Vec3 sliding = sliding_spring_[k];
+    if (a > b) {
+      std::swap(a, b);
+      sliding = -sliding;
+    }
+    pairs[k] = {a, b, sliding, rolling_spring_[k], touching_[k]};
+  }
+  std::sort(pairs.begin(), pairs.end(),
+            [](const Pair& x, const Pair& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
+  row_start_.assign(n + 1, 0);
+  for (size_t k = 0; k < m; ++k) {
+    owner_[k] = pairs[k].i;
+    neighbors_[k] = pairs[k].j;
+    sliding_spring_[k] = pairs[k].sliding;
+    rolling_spring_[k] = pairs[k].rolling;
+    touching_[k] = pairs[k].touching;
+    ++row_start_[pairs[k].i + 1];
+  }
+  for (int i = 0; i < n; ++i) row_start_[i + 1] += row_start_[i];
 }
 
 void NeighborList::Rebuild(const std::vector<Vec3>& pos) {

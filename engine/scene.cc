@@ -87,6 +87,8 @@ const std::vector<NumberKey>& NumberKeys() {
        [](Scene& s) -> double& { return s.skin_fraction; }},
       {"numerics.max_energy_factor", "1", 1.0, 1e12, false,
        [](Scene& s) -> double& { return s.max_energy_factor; }},
+      {"numerics.reorder_interval", "steps", 0.0, 1e9, false,
+       [](Scene& s) -> double& { return s.reorder_interval; }},
       {"output.snapshot_interval", "s", 0.0, 1e6, false,
        [](Scene& s) -> double& { return s.snapshot_interval; }},
   };
@@ -154,10 +156,10 @@ const std::set<std::string>& KnownLeafPaths() {
   static const std::set<std::string> paths = [] {
     std::set<std::string> p;
     for (const auto& k : NumberKeys()) p.insert(k.path);
-    for (const char* s :
-         {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
-          "contact.wall_calibration", "contact.clip_normal_force", "gravity", "filling.reuse",
-          "analysis.delta_k_min", "contact.wall_sliding_spring", "vibration.mode"}) {
+    for (const char* s : {"particles.count", "particles.seed", "particles.explicit",
+                          "drum.omega_rpm", "contact.wall_calibration", "contact.clip_normal_force",
+                          "gravity", "filling.reuse", "analysis.delta_k_min",
+                          "contact.wall_sliding_spring", "vibration.mode", "numerics.precision"}) {
       p.insert(s);
     }
     return p;
@@ -339,6 +341,15 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
       return Status::InvalidArgument("contact.wall_sliding_spring: value " + EchoJson(*v) +
                                      " is not allowed; allowed \"projected\" or \"unprojected\"");
   }
+  if (const auto* v = Find(j, "numerics.precision")) {
+    if (v->is_string() && *v == "double")
+      s.precision = Precision::kDouble;
+    else if (v->is_string() && *v == "mixed")
+      s.precision = Precision::kMixed;
+    else
+      return Status::InvalidArgument("numerics.precision: value " + EchoJson(*v) +
+                                     " is not allowed; allowed \"double\" or \"mixed\"");
+  }
   if (const auto* v = Find(j, "vibration.mode")) {
     if (v->is_string() && *v == "together")
       s.vibration_mode = VibrationMode::kTogether;
@@ -420,6 +431,7 @@ nlohmann::json SceneToJson(const Scene& s) {
   j["contact"]["wall_sliding_spring"] =
       s.wall_sliding_spring == WallSlidingSpring::kProjected ? "projected" : "unprojected";
   j["vibration"]["mode"] = s.vibration_mode == VibrationMode::kTogether ? "together" : "breathing";
+  j["numerics"]["precision"] = s.precision == Precision::kDouble ? "double" : "mixed";
   j["filling"]["reuse"] = s.settle_reuse;
   j["analysis"]["delta_k_min"] = s.delta_k_min_definition;
   return j;

@@ -45,6 +45,14 @@ enum class VibrationMode {
                // the cylinder does not move axially
 };
 
+// The arithmetic of the particle-pair contact law (numerics.precision).
+enum class Precision {
+  kDouble,  // everything in double (default)
+  kMixed,   // the pair law's arithmetic on relative quantities in float; positions,
+            // velocities, spins, springs and the sums onto particles stay double;
+            // wall contacts stay double (README, "Mixed precision")
+};
+
 // Explicit particles may overlap by at most this fraction of d at the start
 // (accepted as pre-loaded contacts, so a particles.csv restart works); more is
 // refused with the pair named.
@@ -142,6 +150,13 @@ struct Scene {
   // numerics.*
   double skin_fraction = 0.1;      // Verlet skin / d
   double max_energy_factor = 100;  // runaway when K exceeds this x the energy scale
+  Precision precision = Precision::kDouble;
+  // Steps (an integer) between renumberings of the particles along the Morton
+  // curve of their cells, done at the first neighbour rebuild after that many
+  // steps, so that neighbours stay close in memory as the bed flows; 0: never
+  // (the particles keep the cell order of the settled bed). Changes the order
+  // of the force sums, so the bits (README, "Cost at large N").
+  double reorder_interval = 0;
 
   // output.*
   double snapshot_interval = 0;  // s; 0 = no ParaView snapshots

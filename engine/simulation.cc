@@ -12,6 +12,7 @@
 #include <cstring>
 #include <numbers>
 #include <string>
+#include <type_traits>
 
 #include "engine/checkpoint.h"
 #include "engine/contact_law.h"
@@ -70,7 +71,8 @@ Simulation::Simulation(const Scene& scene)
       gravity_(scene.gravity),
       params_(DeriveContactParams(scene)),
       walls_(DrumWalls::FromScene(scene)),
-      threads_(std::make_unique<StepThreads>(1)) {
+      threads_(std::make_unique<StepThreads>(1)),
+      reorder_interval_(std::llround(scene.reorder_interval)) {
   ConfigureGrid();
   SelectKernels(scene);
   wall_offset_ = walls_.AxialOffset(0);
@@ -114,7 +116,11 @@ void Simulation::SelectKernels(const Scene& s) {
     else                                                                            \
       member = &Simulation::kernel<false, false, false __VA_OPT__(, ) __VA_ARGS__>; \
   }
-  DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p)
+  if (s.precision == Precision::kMixed) {
+    DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p, true)
+  } else {
+    DRUM_PICK(PairForces, pair_kernel_, slide_p, roll_p, false)
+  }
   if (s.wall_sliding_spring == WallSlidingSpring::kProjected) {
     DRUM_PICK(WallForces, wall_kernel_, slide_w, roll_w, true)
   } else {
@@ -136,6 +142,9 @@ void Simulation::SetState(const std::vector<ParticleState>& state) {
   force_.assign(n, Vec3{});
   torque_.assign(n, Vec3{});
   pos_at_build_ = pos_;
+  id_.resize(n);
+  for (size_t i = 0; i < n; ++i) id_[i] = static_cast<int32_t>(i);
+  last_reorder_step_ = step_count_ - reorder_interval_;  // the first rebuild reorders
   wall_sliding_.assign(n * kWallCount, Vec3{});
   wall_rolling_.assign(n * kWallCount, Vec3{});
   wall_touching_.assign(n * kWallCount, 0);
@@ -146,8 +155,30 @@ void Simulation::SetState(const std::vector<ParticleState>& state) {
 
 std::vector<ParticleState> Simulation::State() const {
   std::vector<ParticleState> out(pos_.size());
-  for (size_t i = 0; i < pos_.size(); ++i) out[i] = {pos_[i], vel_[i], omega_[i]};
+  for (size_t i = 0; i < pos_.size(); ++i) out[id_[i]] = {pos_[i], vel_[i], omega_[i]};
   return out;
+}
+
+void Simulation::Reorder() {
+  const std::vector<int32_t> order = neighbors_.MortonOrder(pos_);  // slot k <- old order[k]
+  const size_t n = order.size();
+  std::vector<int32_t> new_index(n);
+  for (size_t k = 0; k < n; ++k) new_index[order[k]] = static_cast<int32_t>(k);
+  auto permute = [&](auto& v, size_t per) {
+    auto copy = v;
+    for (size_t k = 0; k < n; ++k) {
+      for (size_t w = 0; w < per; ++w) v[k * per + w] = copy[order[k] * per + w];
+    }
+  };
+  for (std::vector<Vec3>* v : {&pos_, &vel_, &omega_, &force_, &torque_, &pos_at_build_})
+    permute(*v, 1);
+  permute(id_, 1);
+  permute(wall_sliding_, kWallCount);
+  permute(wall_rolling_, kWallCount);
+  permute(wall_touching_, kWallCount);
+  neighbors_.Permute(new_index);
+  last_reorder_step_ = step_count_;
+  ++reorders_;
 }
 
 void Simulation::SortByCell() {
@@ -177,6 +208,8 @@ std::string Simulation::SaveState() const {
   w.Put(wall_offset_);
   w.Put(step_count_);
   w.Put<uint8_t>(needs_build_ ? 1 : 0);
+  w.PutVector(id_);
+  w.Put(last_reorder_step_);
   return w.bytes();
 }
 
@@ -212,6 +245,10 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   r.Get(&wall_offset);
   r.Get(&step_count);
   r.Get(&needs_build);
+  std::vector<int32_t> id;
+  int64_t last_reorder_step = 0;
+  r.GetVector(&id, n);
+  r.Get(&last_reorder_step);
   const size_t pairs = list.neighbors_.size();
   bool consistent = r.ok() && r.at_end();
   for (const std::vector<Vec3>* v : {&pos, &vel, &omega, &force, &torque, &at_build})
@@ -227,6 +264,14 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   for (int32_t j : list.neighbors_) consistent &= j >= 0 && static_cast<uint64_t>(j) < n;
   for (const auto& c : candidates) {
     for (int32_t i : c) consistent &= i >= 0 && static_cast<uint64_t>(i) < n;
+  }
+  consistent &= id.size() == n;
+  if (consistent) {  // a permutation of 0..n-1
+    std::vector<uint8_t> seen(n, 0);
+    for (int32_t i : id) {
+      consistent &= i >= 0 && static_cast<uint64_t>(i) < n && !seen[i];
+      if (consistent) seen[i] = 1;
+    }
   }
   if (!consistent) return Status::DataLoss("checkpoint simulation state is malformed");
   pos_ = std::move(pos);
@@ -245,6 +290,8 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   wall_offset_ = wall_offset;
   step_count_ = step_count;
   needs_build_ = needs_build != 0;
+  id_ = std::move(id);
+  last_reorder_step_ = last_reorder_step;
   return Status::Ok();
 }
 
@@ -253,14 +300,16 @@ Status Simulation::Rebuild() {
     const Vec3 p = pos_[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) ||
         !std::isfinite(vel_[i].x) || !std::isfinite(vel_[i].y) || !std::isfinite(vel_[i].z)) {
-      return Status::Diverged("particle " + std::to_string(i) + " has a non-finite state at t = " +
-                              std::to_string(time_) + " s (position " + FormatVec(p) + ")");
+      return Status::Diverged("particle " + std::to_string(id_[i]) +
+                              " has a non-finite state at t = " + std::to_string(time_) +
+                              " s (position " + FormatVec(p) + ")");
     }
     if (walls_.Escaped(p, time_)) {
-      return Status::Diverged("particle " + std::to_string(i) + " escaped the drum at t = " +
+      return Status::Diverged("particle " + std::to_string(id_[i]) + " escaped the drum at t = " +
                               std::to_string(time_) + " s (position " + FormatVec(p) + " m)");
     }
   }
+  if (reorder_interval_ > 0 && step_count_ - last_reorder_step_ >= reorder_interval_) Reorder();
   neighbors_.Rebuild(pos_);
   walls_.ListCandidates(pos_, radius_, skin_, time_, wall_candidates_);
   pos_at_build_ = pos_;
@@ -289,9 +338,10 @@ Status Simulation::RebuildIfNeeded() {
 // separated; the force pass then runs only over contacts: gather (scalar), contact law over SoA
 // scratch (vectorised), scatter (scalar).
 // Pass 2a on contacts [begin, end): their inputs gathered into the SoA scratch.
-template <bool kSliding, bool kRolling>
+template <bool kSliding, bool kRolling, bool kMixed>
 void Simulation::GatherPairs(int64_t begin, int64_t end) {
-  ContactScratch& o = scratch_;
+  using T = std::conditional_t<kMixed, float, double>;
+  auto& o = PairScratch<kMixed>();
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
   const Vec3* spring_t = neighbors_.sliding_spring_.data();
@@ -299,105 +349,119 @@ void Simulation::GatherPairs(int64_t begin, int64_t end) {
   const Vec3* pos = pos_.data();
   const int32_t* contact = contacts_.data();
   const Vec3* vel = vel_.data();
-  double* __restrict dxs = o.dx.data();
-  double* __restrict dys = o.dy.data();
-  double* __restrict dzs = o.dz.data();
+  const double d2 = 4 * radius_ * radius_;
+  T* __restrict dxs = o.dx.data();
+  T* __restrict dys = o.dy.data();
+  T* __restrict dzs = o.dz.data();
+  T* __restrict gap = o.delta.data();
   const Vec3* omega = omega_.data();
-  double* __restrict dvx = o.dvx.data();
-  double* __restrict dvy = o.dvy.data();
-  double* __restrict dvz = o.dvz.data();
-  double* __restrict wix = o.wix.data();
-  double* __restrict wiy = o.wiy.data();
-  double* __restrict wiz = o.wiz.data();
-  double* __restrict wjx = o.wjx.data();
-  double* __restrict wjy = o.wjy.data();
-  double* __restrict wjz = o.wjz.data();
-  double* __restrict stx = o.stx.data();
-  double* __restrict sty = o.sty.data();
-  double* __restrict stz = o.stz.data();
-  double* __restrict srx = o.srx.data();
-  double* __restrict sry = o.sry.data();
-  double* __restrict srz = o.srz.data();
+  T* __restrict dvx = o.dvx.data();
+  T* __restrict dvy = o.dvy.data();
+  T* __restrict dvz = o.dvz.data();
+  T* __restrict wix = o.wix.data();
+  T* __restrict wiy = o.wiy.data();
+  T* __restrict wiz = o.wiz.data();
+  T* __restrict wjx = o.wjx.data();
+  T* __restrict wjy = o.wjy.data();
+  T* __restrict wjz = o.wjz.data();
+  T* __restrict stx = o.stx.data();
+  T* __restrict sty = o.sty.data();
+  T* __restrict stz = o.stz.data();
+  T* __restrict srx = o.srx.data();
+  T* __restrict sry = o.sry.data();
+  T* __restrict srz = o.srz.data();
   for (int64_t q = begin; q < end; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
     const Vec3 dx = pos[i] - pos[j], dv = vel[i] - vel[j], wi = omega[i], wj = omega[j];
-    dxs[q] = dx.x;
-    dys[q] = dx.y;
-    dzs[q] = dx.z;
-    dvx[q] = dv.x;
-    dvy[q] = dv.y;
-    dvz[q] = dv.z;
+    dxs[q] = static_cast<T>(dx.x);
+    dys[q] = static_cast<T>(dx.y);
+    dzs[q] = static_cast<T>(dx.z);
+    if constexpr (kMixed) gap[q] = static_cast<T>(d2 - Norm2(dx));
+    dvx[q] = static_cast<T>(dv.x);
+    dvy[q] = static_cast<T>(dv.y);
+    dvz[q] = static_cast<T>(dv.z);
     if constexpr (kSliding || kRolling) {
-      wix[q] = wi.x;
-      wiy[q] = wi.y;
-      wiz[q] = wi.z;
-      wjx[q] = wj.x;
-      wjy[q] = wj.y;
-      wjz[q] = wj.z;
+      wix[q] = static_cast<T>(wi.x);
+      wiy[q] = static_cast<T>(wi.y);
+      wiz[q] = static_cast<T>(wi.z);
+      wjx[q] = static_cast<T>(wj.x);
+      wjy[q] = static_cast<T>(wj.y);
+      wjz[q] = static_cast<T>(wj.z);
     }
     if constexpr (kSliding) {
-      stx[q] = spring_t[k].x;
-      sty[q] = spring_t[k].y;
-      stz[q] = spring_t[k].z;
+      stx[q] = static_cast<T>(spring_t[k].x);
+      sty[q] = static_cast<T>(spring_t[k].y);
+      stz[q] = static_cast<T>(spring_t[k].z);
     }
     if constexpr (kRolling) {
-      srx[q] = spring_r[k].x;
-      sry[q] = spring_r[k].y;
-      srz[q] = spring_r[k].z;
+      srx[q] = static_cast<T>(spring_r[k].x);
+      sry[q] = static_cast<T>(spring_r[k].y);
+      srz[q] = static_cast<T>(spring_r[k].z);
     }
   }
 }
 
 // Pass 2b on contacts [begin, end): the contact law over the SoA scratch
 // (contiguous, vectorised), forces, torques and updated springs written back.
-template <bool kSliding, bool kRolling, bool kClip>
+// Mixed: the same law in float (twice the lanes), the overlap from the
+// double-formed d^2 - |dx|^2 as (d^2 - |dx|^2) / (d + |dx|), and the springs'
+// increments out, not the springs.
+template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
 void Simulation::PairLaw(int64_t begin, int64_t end) {
-  ContactScratch& o = scratch_;
-  const double d = 2 * radius_;
-  const double radius = radius_, dt = dt_;
-  const ContactCoefficients cc = params_.pair;  // a local copy: no aliasing with the outputs
-  double* __restrict dxs = o.dx.data();
-  double* __restrict dys = o.dy.data();
-  double* __restrict dzs = o.dz.data();
-  double* __restrict dvx = o.dvx.data();
-  double* __restrict dvy = o.dvy.data();
-  double* __restrict dvz = o.dvz.data();
-  double* __restrict wix = o.wix.data();
-  double* __restrict wiy = o.wiy.data();
-  double* __restrict wiz = o.wiz.data();
-  double* __restrict wjx = o.wjx.data();
-  double* __restrict wjy = o.wjy.data();
-  double* __restrict wjz = o.wjz.data();
-  double* __restrict fx = o.fx.data();
-  double* __restrict fy = o.fy.data();
-  double* __restrict fz = o.fz.data();
-  double* __restrict tix = o.tix.data();
-  double* __restrict tiy = o.tiy.data();
-  double* __restrict tiz = o.tiz.data();
-  double* __restrict tjx = o.tjx.data();
-  double* __restrict tjy = o.tjy.data();
-  double* __restrict tjz = o.tjz.data();
-  double* __restrict stx = o.stx.data();
-  double* __restrict sty = o.sty.data();
-  double* __restrict stz = o.stz.data();
-  double* __restrict srx = o.srx.data();
-  double* __restrict sry = o.sry.data();
-  double* __restrict srz = o.srz.data();
+  using T = std::conditional_t<kMixed, float, double>;
+  using V = BasicVec3<T>;
+  auto& o = PairScratch<kMixed>();
+  const T d = static_cast<T>(2 * radius_);
+  const T radius = static_cast<T>(radius_), dt = static_cast<T>(dt_);
+  // A local copy: no aliasing with the outputs.
+  const std::conditional_t<kMixed, ContactCoefficientsF, ContactCoefficients> cc(params_.pair);
+  T* __restrict dxs = o.dx.data();
+  T* __restrict dys = o.dy.data();
+  T* __restrict dzs = o.dz.data();
+  T* __restrict gap = o.delta.data();
+  T* __restrict dvx = o.dvx.data();
+  T* __restrict dvy = o.dvy.data();
+  T* __restrict dvz = o.dvz.data();
+  T* __restrict wix = o.wix.data();
+  T* __restrict wiy = o.wiy.data();
+  T* __restrict wiz = o.wiz.data();
+  T* __restrict wjx = o.wjx.data();
+  T* __restrict wjy = o.wjy.data();
+  T* __restrict wjz = o.wjz.data();
+  T* __restrict fx = o.fx.data();
+  T* __restrict fy = o.fy.data();
+  T* __restrict fz = o.fz.data();
+  T* __restrict tix = o.tix.data();
+  T* __restrict tiy = o.tiy.data();
+  T* __restrict tiz = o.tiz.data();
+  T* __restrict tjx = o.tjx.data();
+  T* __restrict tjy = o.tjy.data();
+  T* __restrict tjz = o.tjz.data();
+  T* __restrict stx = o.stx.data();
+  T* __restrict sty = o.sty.data();
+  T* __restrict stz = o.stz.data();
+  T* __restrict srx = o.srx.data();
+  T* __restrict sry = o.sry.data();
+  T* __restrict srz = o.srz.data();
   // (GCC 12 trusts the __restrict locals only with ivdep.)
 #pragma GCC ivdep
   for (int64_t q = begin; q < end; ++q) {
-    const Vec3 dx{dxs[q], dys[q], dzs[q]};
-    const double dist = std::sqrt(Norm2(dx));
-    const Vec3 nrm = (1.0 / dist) * dx;  // from j to i
-    const double delta = d - dist;
-    const double lever = radius - 0.5 * delta;
-    const Vec3 wi{wix[q], wiy[q], wiz[q]}, wj{wjx[q], wjy[q], wjz[q]};
+    const V dx{dxs[q], dys[q], dzs[q]};
+    const T dist = std::sqrt(Norm2(dx));
+    const V nrm = (T(1) / dist) * dx;  // from j to i
+    T delta;
+    if constexpr (kMixed)
+      delta = gap[q] / (d + dist);
+    else
+      delta = d - dist;
+    const T lever = radius - T(0.5) * delta;
+    const V wi{wix[q], wiy[q], wiz[q]}, wj{wjx[q], wjy[q], wjz[q]};
     // u_i(c) - u_j(c) with c in the middle of the overlap.
-    Vec3 v_rel{dvx[q], dvy[q], dvz[q]};
+    V v_rel{dvx[q], dvy[q], dvz[q]};
     if constexpr (kSliding || kRolling) v_rel -= lever * Cross(wi + wj, nrm);
-    Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
-    const ContactForces f = EvaluateContact<kSliding, kRolling, kClip>(
+    V st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
+    const BasicContactForces<T> f = EvaluateContact<kSliding, kRolling, kClip, true, kMixed, T>(
         cc, dt, nrm, delta, v_rel, wi - wj, lever, lever, &st, &sr);
     fx[q] = f.force.x;
     fy[q] = f.force.y;
@@ -423,7 +487,7 @@ void Simulation::PairLaw(int64_t begin, int64_t end) {
   }
 }
 
-template <bool kSliding, bool kRolling, bool kClip>
+template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
 void Simulation::PairForces() {
   const double d = 2 * radius_, d2 = d * d;
   const int64_t m = neighbors_.pair_count();
@@ -469,15 +533,15 @@ void Simulation::PairForces() {
   // The law runs in fixed blocks of kLawBlock contacts, and the shares are
   // whole blocks: every contact is computed by the same code path (vector body
   // or remainder, same alignment) whatever the thread count, so the bits agree.
-  ContactScratch& o = scratch_;
+  auto& o = PairScratch<kMixed>();
   o.Resize(count);
   const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
   team.For(blocks, [&](int64_t first_block, int64_t end_block, int) {
     const int64_t begin = first_block * kLawBlock;
     const int64_t end = std::min(count, end_block * kLawBlock);
-    GatherPairs<kSliding, kRolling>(begin, end);
+    GatherPairs<kSliding, kRolling, kMixed>(begin, end);
     for (int64_t b = begin; b < end; b += kLawBlock) {
-      PairLaw<kSliding, kRolling, kClip>(b, std::min(end, b + kLawBlock));
+      PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(end, b + kLawBlock));
     }
   });
   // Pass 2c: scalar scatter of forces, torques and springs, on this thread in
@@ -493,12 +557,18 @@ void Simulation::PairForces() {
       torque_[i] += Vec3{o.tix[q], o.tiy[q], o.tiz[q]};
       torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
     }
-    if constexpr (kSliding) spring_t[k] = {o.stx[q], o.sty[q], o.stz[q]};
-    if constexpr (kRolling) spring_r[k] = {o.srx[q], o.sry[q], o.srz[q]};
+    if constexpr (kMixed) {  // the float law's increments, added in double
+      if constexpr (kSliding) spring_t[k] += Vec3{o.stx[q], o.sty[q], o.stz[q]};
+      if constexpr (kRolling) spring_r[k] += Vec3{o.srx[q], o.sry[q], o.srz[q]};
+    } else {
+      if constexpr (kSliding) spring_t[k] = {o.stx[q], o.sty[q], o.stz[q]};
+      if constexpr (kRolling) spring_r[k] = {o.srx[q], o.sry[q], o.srz[q]};
+    }
   }
 }
 
-void Simulation::ContactScratch::Resize(size_t n) {
+template <class T>
+void Simulation::ContactScratch<T>::Resize(size_t n) {
   if (fx.size() >= n) return;
   n = n + n / 2 + 64;
   for (auto* v :
@@ -524,7 +594,7 @@ void Simulation::WallForces() {
                                     walls_.right_cap_axial_sign * wall_velocity_};
   size_t candidates = 0;
   for (const auto& list : wall_candidates_) candidates += list.size();
-  ContactScratch& o = wall_scratch_;
+  ContactScratch<double>& o = wall_scratch_;
   o.Resize(candidates);
   wall_contact_slot_.resize(candidates);
   int64_t count = 0;

@@ -102,16 +102,25 @@ class Simulation {
   void ResetProfile() { profile_ = StepProfile(); }
   const ContactParams& contact_params() const { return params_; }
   const DrumWalls& walls() const { return walls_; }
+  // Positions in slot order: the SetState order until a reordering
+  // (numerics.reorder_interval) renumbers the slots; State() is always in the
+  // SetState order.
   const std::vector<Vec3>& positions() const { return pos_; }
+  int64_t reorders() const { return reorders_; }
 
  private:
   Status RebuildIfNeeded();
   Status Rebuild();
-  template <bool kSliding, bool kRolling, bool kClip>
+  // Renumbers the slots along the Morton curve (numerics.reorder_interval):
+  // every per-particle array, the wall history and the Verlet list's history.
+  void Reorder();
+  // kMixed: the contact law in float (numerics.precision = "mixed"), with the
+  // state, the sums onto particles and the springs in double.
+  template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
   void PairForces();
-  template <bool kSliding, bool kRolling>
+  template <bool kSliding, bool kRolling, bool kMixed>
   void GatherPairs(int64_t begin, int64_t end);
-  template <bool kSliding, bool kRolling, bool kClip>
+  template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
   void PairLaw(int64_t begin, int64_t end);
   template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
   void WallForces();
@@ -127,6 +136,7 @@ class Simulation {
   // Hot state, one entry per particle.
   std::vector<Vec3> pos_, vel_, omega_, force_, torque_;
   std::vector<Vec3> pos_at_build_;  // positions at the last rebuild
+  std::vector<int32_t> id_;         // id_[slot]: the particle's index in SetState order
 
   NeighborList neighbors_;
   std::vector<int32_t> wall_candidates_[kWallCount];
@@ -136,15 +146,28 @@ class Simulation {
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
   // i, torques on i and j, updated sliding and rolling springs. For wall
   // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the
-  // contact point, wi the spin relative to the wall, delta the overlap.
+  // contact point, wi the spin relative to the wall, delta the overlap. T is
+  // the law's arithmetic: double, or float for the mixed pair kernel, where the
+  // springs out are the springs' increments and delta holds d^2 - |x_i - x_j|^2
+  // (m^2, formed in double so that the overlap keeps its digits).
+  template <class T>
   struct ContactScratch {
     // gathered inputs: x_i - x_j, v_i - v_j, w_i, w_j
-    std::vector<double> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
-    std::vector<double> fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
-    std::vector<double> stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
-    std::vector<double> delta;                         // m (wall contacts)
+    std::vector<T> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
+    std::vector<T> fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
+    std::vector<T> stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
+    std::vector<T> delta;                         // m (wall contacts)
     void Resize(size_t n);
-  } scratch_, wall_scratch_;
+  };
+  ContactScratch<double> scratch_, wall_scratch_;
+  ContactScratch<float> scratch_f_;  // the mixed pair kernel's
+  template <bool kMixed>
+  auto& PairScratch() {
+    if constexpr (kMixed)
+      return scratch_f_;
+    else
+      return scratch_;
+  }
   std::vector<int32_t> wall_contact_slot_;  // scratch: slot of each wall contact
   // Wall contact history: fixed slots [particle * kWallCount + wall].
   std::vector<Vec3> wall_sliding_, wall_rolling_;
@@ -154,6 +177,9 @@ class Simulation {
   double wall_velocity_ = 0;  // m/s, axial wall velocity at the current half step
   double wall_offset_ = 0;    // m, axial wall position at the current time
   int64_t step_count_ = 0;
+  int64_t reorder_interval_ = 0;   // steps; 0: never
+  int64_t last_reorder_step_ = 0;  // step_count_ at the last reordering
+  int64_t reorders_ = 0;
   bool needs_build_ = true;
   StepProfile profile_;
 

@@ -14,6 +14,8 @@ add_executable(engine_tests
   options_test.cc
   vtk_writer_test.cc
   threads_test.cc
+  precision_test.cc
+  reorder_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
 # drum_summary_conversion: two tests read the summary in its stored JSON form.

@@ -17,19 +17,7 @@
 namespace drum::engine {
 namespace {
 
-// 300 paper grains in a 20 x 5 mm drum (about 12% fill, like the paper).
-Scene SmallDrum() {
-  Scene s;
-  s.particle_count = 300;
-  s.drum_diameter = 20e-3;
-  s.drum_length = 5e-3;
-  s.omega = 2 * std::numbers::pi * 2.0 / 60.0;
-  s.vibration_amplitude = 0;
-  s.duration = 0.3;
-  s.sample_interval = 0.01;
-  s.settle_kinetic_per_particle = 1e-5;
-  return s;
-}
+using testing::SmallDrum;
 
 std::string TempDir(const std::string& name) {
   auto p = std::filesystem::temp_directory_path() /
@@ -60,8 +48,13 @@ TEST(BedTest, SettledBedCoRotatesWithDrum) {
   EXPECT_TRUE(j["regime"].is_string());
 }
 
-TEST(BedTest, BedAtRestForSecondsHasNoEnergyCreep) {
+// In both numerics.precision modes (the mixed kernel's float law must not
+// pump energy into a bed at rest either).
+class BedAtRestTest : public ::testing::TestWithParam<Precision> {};
+
+TEST_P(BedAtRestTest, BedAtRestForSecondsHasNoEnergyCreep) {
   Scene s = SmallDrum();
+  s.precision = GetParam();
   s.omega = 0;
   s.duration = 2.0;
   s.sample_interval = 0.1;
@@ -84,6 +77,12 @@ TEST(BedTest, BedAtRestForSecondsHasNoEnergyCreep) {
   const auto& last = out.samples.back();
   EXPECT_LT(last.kinetic_translational + last.kinetic_rotational, 0.5 * k_settled);
 }
+
+INSTANTIATE_TEST_SUITE_P(Precision, BedAtRestTest,
+                         ::testing::Values(Precision::kDouble, Precision::kMixed),
+                         [](const ::testing::TestParamInfo<Precision>& info) {
+                           return info.param == Precision::kDouble ? "Double" : "Mixed";
+                         });
 
 // The dense-bed bound dt_two_body/sqrt(12) (0.089 t_c for the paper's law,
 // set by the wall rolling spring) is conservative, and the margin is measured

@@ -6,6 +6,19 @@
 
 namespace drum::engine::testing {
 
+Scene SmallDrum() {
+  Scene s;
+  s.particle_count = 300;
+  s.drum_diameter = 20e-3;
+  s.drum_length = 5e-3;
+  s.omega = 2 * std::numbers::pi * 2.0 / 60.0;
+  s.vibration_amplitude = 0;
+  s.duration = 0.3;
+  s.sample_interval = 0.01;
+  s.settle_kinetic_per_particle = 1e-5;
+  return s;
+}
+
 Scene EmptyLab() {
   Scene s;
   s.gravity = {0, 0, 0};

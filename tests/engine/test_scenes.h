@@ -15,6 +15,10 @@ namespace drum::engine::testing {
 // size; the test adds explicit particles.
 Scene EmptyLab();
 
+// 300 paper grains in a 20 x 5 mm drum (about 12% fill, like the paper) at
+// 2 rpm, without vibration, 0.3 s of rotation: the beds of bed_test.cc.
+Scene SmallDrum();
+
 // EmptyLab with gravity along -x (onto the left cap), wall friction 0.4 and the
 // walls vibrating along x by `amplitude` (m) at 120 Hz: the scene of a grain
 // resting on a vibrating cap (the test places the grain).

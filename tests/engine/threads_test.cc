@@ -65,8 +65,9 @@ RunOutcome RunWithThreads(const Scene& scene, int threads) {
   return RunScene(scene, options, {});
 }
 
-TEST(ThreadsTest, OneTwoAndThreeThreadsGiveTheSameBits) {
-  const Scene scene = ThreadedScene();
+void ExpectTheSameBitsForOneTwoAndThreeThreads(Precision precision) {
+  Scene scene = ThreadedScene();
+  scene.precision = precision;
   const RunOutcome one = RunWithThreads(scene, 1);
   ASSERT_TRUE(one.status.ok()) << one.status.ToString();
   ASSERT_EQ(one.samples.size(), 10u);
@@ -91,6 +92,15 @@ TEST(ThreadsTest, OneTwoAndThreeThreadsGiveTheSameBits) {
   }
   // The run had contacts to share out: a dense bed.
   EXPECT_GT(one.samples.back().contacts_per_particle, 3.0);
+}
+
+TEST(ThreadsTest, OneTwoAndThreeThreadsGiveTheSameBits) {
+  ExpectTheSameBitsForOneTwoAndThreeThreads(Precision::kDouble);
+}
+
+// The float law runs in the same fixed blocks, so mixed precision keeps the promise.
+TEST(ThreadsTest, MixedPrecisionGivesTheSameBitsForAnyThreadCount) {
+  ExpectTheSameBitsForOneTwoAndThreeThreads(Precision::kMixed);
 }
 
 }  // namespace

@@ -35,7 +35,7 @@ class VtkWriterTest : public ::testing::Test {
     particles_.resize(3);
     for (int i = 0; i < 3; ++i) {
       particles_[i].position = {0.001 * i, 0.1 + i, -0.2 / 3.0};
-      particles_[i].velocity = {1.0 / 3.0, 2, 3 + i};
+      particles_[i].velocity = {1.0 / 3.0, 2, 3.0 + i};
       particles_[i].angular_velocity = {-1, 0, 1e-300};
     }
     drum_.radius = 0.02;
