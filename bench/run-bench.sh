@@ -53,9 +53,12 @@ for r in rows:
 PY
 fi
 
-echo "== cost per particle-step up to N = 320000: the paper's drum made longer (bed repeated), with and without Morton reordering (vCPU 0)"
+echo "== cost per particle-step up to N = 320000: the paper's drum made longer (bed repeated): sorted, shuffled, shuffled + reordered (vCPU 0)"
 taskset -c 0 "$DRUMSIM" bench throughput --shape long --particles ${LONG_SIZES:-4500 18000 81000 319500} \
-  --reorder-interval 0 2000 --steps "${LONG_STEPS:-2000}" --json "$OUT/long.json" | tee "$OUT/long.txt"
+  --steps "${LONG_STEPS:-2000}" --json "$OUT/long_sorted.json" | tee "$OUT/long_sorted.txt"
+taskset -c 0 "$DRUMSIM" bench throughput --shape long --particles ${LONG_SIZES:-4500 18000 81000 319500} \
+  --shuffle --reorder-interval 0 2000 --steps "${LONG_STEPS:-2000}" --json "$OUT/long_shuffled.json" \
+  | tee "$OUT/long_shuffled.txt"
 
 echo "== second vCPU: two paper-scene engines at once (vCPU 0 and vCPU 1)"
 taskset -c 0 "$DRUMSIM" bench throughput --particles 4500 --steps "$STEPS" --json "$OUT/core0.json" > "$OUT/core0.txt" &

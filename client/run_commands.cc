@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <random>
 
 #include "client/bench_precision.h"
 #include "client/cli_errors.h"
@@ -211,8 +212,9 @@ struct BenchArgs {
   std::vector<int64_t> particles{4500};
   std::vector<int> threads{1};
   std::vector<std::string> precisions{"double"};
-  std::vector<double> reorder_intervals{0};
+  std::vector<double> reorder_intervals{engine::Scene().reorder_interval};
   std::string shape = "scaled";
+  bool shuffle = false;
   int64_t steps = 20000;
   std::string bed_cache = DefaultBedCache();
   std::string json_out;
@@ -242,6 +244,22 @@ int BenchThroughput(const BenchArgs& args) {
       StatusOr<engine::Scene> long_scene = LongBenchScene(requested, args.bed_cache);
       if (!long_scene.ok()) return Fail(long_scene.status());
       base = *long_scene;
+    }
+    if (args.shuffle) {
+      // The settled bed in a random order (seeded: the same for every row), as
+      // a bed is after it has flowed and mixed for long: the memory order
+      // numerics.reorder_interval restores.
+      if (base.explicit_particles.empty()) {
+        engine::RunOptions opts;
+        opts.bed_cache_dir = args.bed_cache;
+        StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(base, opts);
+        if (!bed.ok()) return Fail(bed.status());
+        for (const engine::ParticleState& p : *bed)
+          base.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+      }
+      std::mt19937_64 rng(20261218);
+      auto& list = base.explicit_particles;
+      for (size_t i = list.size(); i > 1; --i) std::swap(list[i - 1], list[rng() % i]);
     }
     const int64_t n = base.ParticleCount();
     for (const std::string& precision : args.precisions)
@@ -528,7 +546,7 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
       ->check(CLI::Range(1, 256));
   throughput
       ->add_option("--reorder-interval", bench_args->reorder_intervals,
-                   "numerics.reorder_interval values (steps; 0 = never, the default)")
+                   "numerics.reorder_interval values (steps; 0 = never; default the scene's 10000)")
       ->take_all()
       ->check(CLI::Range(0.0, 1e9));
   throughput
@@ -537,6 +555,9 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "long: the paper's drum round(N/4500) times longer with its settled bed "
                    "repeated along the axis (no settling; for N up to 320000)")
       ->check(CLI::IsMember({"scaled", "long"}));
+  throughput->add_flag("--shuffle", bench_args->shuffle,
+                       "Start from the settled bed in a random memory order (as after long "
+                       "flow), the order --reorder-interval restores");
   throughput
       ->add_option("--precision", bench_args->precisions,
                    "numerics.precision values per size: double (default), mixed, or both")

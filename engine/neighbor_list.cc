@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <utility>
 
 namespace drum::engine {
 
@@ -85,37 +84,6 @@ void NeighborList::BinParticles(const std::vector<Vec3>& pos) {
 std::vector<int32_t> NeighborList::CellOrder(const std::vector<Vec3>& positions) {
   BinParticles(positions);
   return cell_particles_;
-}
-
-namespace {
-
-// The bits of v (< 2^21) spread to every third bit.
-uint64_t SpreadBits(uint64_t v) {
-  v &= 0x1fffff;
-  v = (v | v << 32) & 0x1f00000000ffffull;
-  v = (v | v << 16) & 0x1f0000ff0000ffull;
-  v = (v | v << 8) & 0x100f00f00f00f00full;
-  v = (v | v << 4) & 0x10c30c30c30c30c3ull;
-  v = (v | v << 2) & 0x1249249249249249ull;
-  return v;
-}
-
-}  // namespace
-
-std::vector<int32_t> NeighborList::MortonOrder(const std::vector<Vec3>& pos) const {
-  const size_t n = pos.size();
-  std::vector<std::pair<uint64_t, int32_t>> keyed(n);
-  for (size_t i = 0; i < n; ++i) {
-    const uint64_t cx = static_cast<uint64_t>(CellCoord(pos[i].x, box_lo_.x, nx_));
-    const uint64_t cy = static_cast<uint64_t>(CellCoord(pos[i].y, box_lo_.y, ny_));
-    const uint64_t cz = static_cast<uint64_t>(CellCoord(pos[i].z, box_lo_.z, nz_));
-    keyed[i] = {SpreadBits(cx) | SpreadBits(cy) << 1 | SpreadBits(cz) << 2,
-                static_cast<int32_t>(i)};
-  }
-  std::sort(keyed.begin(), keyed.end());
-  std::vector<int32_t> order(n);
-  for (size_t k = 0; k < n; ++k) order[k] = keyed[k].second;
-  return order;
 }
 
 void NeighborList::Permute(const std::vector<int32_t>& new_index) {

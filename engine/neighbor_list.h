@@ -48,10 +48,6 @@ class NeighborList {
 
   // A permutation of particle indices in cell order (for memory locality).
   std::vector<int32_t> CellOrder(const std::vector<Vec3>& positions);
-  // A permutation of particle indices along the Morton (Z-order) curve of their
-  // cells, ties by index: neighbours in space stay close in memory along all
-  // three axes (row-major cell order keeps them close only along x).
-  std::vector<int32_t> MortonOrder(const std::vector<Vec3>& positions) const;
   // Renumbers the particles of the list and its history: particle p becomes
   // new_index[p]. A pair whose ends swap order (the list keeps i < j) has its
   // sliding spring negated (it is the spring of i relative to j) and its rolling

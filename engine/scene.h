@@ -151,12 +151,15 @@ struct Scene {
   double skin_fraction = 0.1;      // Verlet skin / d
   double max_energy_factor = 100;  // runaway when K exceeds this x the energy scale
   Precision precision = Precision::kDouble;
-  // Steps (an integer) between renumberings of the particles along the Morton
-  // curve of their cells, done at the first neighbour rebuild after that many
-  // steps, so that neighbours stay close in memory as the bed flows; 0: never
-  // (the particles keep the cell order of the settled bed). Changes the order
-  // of the force sums, so the bits (README, "Cost at large N").
-  double reorder_interval = 0;
+  // Steps (an integer) between renumberings of the particles in the order of
+  // their neighbour cells (as the filling leaves a settled bed), done at the
+  // first neighbour rebuild of the rotating phase and then at the first rebuild
+  // after that many steps, so that neighbours stay close in memory as the bed
+  // flows and mixes; 0: never. Changes the order of the force sums, so the
+  // bits (README, "Cost at large N"). Default 10000 steps (0.1 s at the paper's
+  // dt): a shuffled 81000-grain bed steps 1.56x faster renumbered; a sort of
+  // that bed costs about one step.
+  double reorder_interval = 10000;
 
   // output.*
   double snapshot_interval = 0;  // s; 0 = no ParaView snapshots

@@ -160,7 +160,7 @@ std::vector<ParticleState> Simulation::State() const {
 }
 
 void Simulation::Reorder() {
-  const std::vector<int32_t> order = neighbors_.MortonOrder(pos_);  // slot k <- old order[k]
+  const std::vector<int32_t> order = neighbors_.CellOrder(pos_);  // slot k <- old order[k]
   const size_t n = order.size();
   std::vector<int32_t> new_index(n);
   for (size_t k = 0; k < n; ++k) new_index[order[k]] = static_cast<int32_t>(k);

@@ -111,8 +111,9 @@ class Simulation {
  private:
   Status RebuildIfNeeded();
   Status Rebuild();
-  // Renumbers the slots along the Morton curve (numerics.reorder_interval):
-  // every per-particle array, the wall history and the Verlet list's history.
+  // Renumbers the slots in the neighbour grid's cell order (x fastest, as the
+  // filling leaves a bed; numerics.reorder_interval): every per-particle array,
+  // the wall history and the Verlet list's history.
   void Reorder();
   // kMixed: the contact law in float (numerics.precision = "mixed"), with the
   // state, the sums onto particles and the springs in double.

@@ -1,9 +1,8 @@
-// numerics.reorder_interval: the particles renumbered along the Morton curve at
-// rebuilds. The renumbering must change nothing but the order of the sums: the
-// Verlet list's history follows its pairs (with the sliding spring negated when
-// a pair's ends swap), State() keeps the caller's order, a run with reordering
-// follows the run without it to round-off, and a checkpoint taken after a
-// reordering resumes bit for bit.
+// numerics.reorder_interval: the particles renumbered in cell order at rebuilds. The renumbering
+// must change nothing but the order of the sums: the Verlet list's history follows its pairs (with
+// the sliding spring negated when a pair's ends swap), State() keeps the caller's order, a run with
+// reordering follows the run without it to round-off, and a checkpoint taken after a reordering
+// resumes bit for bit.
 #include <gtest/gtest.h>
 
 #include <cmath>
