@@ -7,14 +7,14 @@
 # LIGGGHTS on 1 and 2 MPI ranks, the cost per particle-step up to N = 320000 with and
 # without Morton reordering, the speed-against-error tables (dt, and mixed precision)
 # and the study's price. Prints figures; never passes or fails on time.
-#   SKIP_LIGGGHTS=1  skip the peer     SIZES="4500 20000 80000"   STEPS=20000
+#   SKIP_LIGGGHTS=1  skip the peer     SIZES="4500 20000" (settled, cached; 80000 settles for long)   STEPS=20000
 #   LONG_SIZES="4500 18000 81000 319500"  (the long-drum scaling table)
 #   SKIP_ACCURACY=1  skip the speed-against-error tables (about 8 CPU minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
 STEPS=${STEPS:-20000}
-SIZES=${SIZES:-"4500 20000 80000"}
+SIZES=${SIZES:-"4500 20000"}
 PEER=${PEER:-$(cd .. && pwd)/shared/peers/liggghts}
 ./deploy/install-deps.sh
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
@@ -39,9 +39,10 @@ if [ "${SKIP_LIGGGHTS:-0}" != 1 ] && [ -x "$PEER/run.sh" ]; then
   fi
 fi
 
-echo "== one run on 1 and 2 threads, double and mixed, N = $SIZES (unpinned: 2 threads need both vCPUs)"
-"$DRUMSIM" bench throughput --particles $SIZES --steps "${THREAD_STEPS:-5000}" --threads 1 2 \
-  --precision double mixed --json "$OUT/threads.json" | tee "$OUT/threads.txt"
+echo "== one run on 1 and 2 threads, double and mixed, N = ${THREAD_SIZES:-4500 18000 81000} (long drums; unpinned: 2 threads need both vCPUs)"
+"$DRUMSIM" bench throughput --shape long --particles ${THREAD_SIZES:-4500 18000 81000} \
+  --steps "${THREAD_STEPS:-3000}" --threads 1 2 --precision double mixed --json "$OUT/threads.json" \
+  | tee "$OUT/threads.txt"
 if [ -n "${theirs2:-}" ]; then
   python3 - "$OUT/threads.json" "$theirs" "$theirs2" <<'PY'
 import json, sys
@@ -74,7 +75,7 @@ b = json.load(open(f"{out}/core1.json"))[0]["particle_steps_per_second"]
 print(f"   vCPU 0: {a:.4g}, vCPU 1: {b:.4g}, together {a+b:.4g} particle-steps/s = {(a+b)/single:.2f}x one engine alone")
 PY
 
-echo "== O(N): cost per step for drums of the paper's shape and fill (vCPU 0)"
+echo "== O(N): cost per step for drums of the paper's shape and fill, N = $SIZES (settled beds, cached; vCPU 0)"
 taskset -c 0 "$DRUMSIM" bench throughput --particles $SIZES --steps "${SCALING_STEPS:-5000}" --json "$OUT/scaling.json"
 
 if [ "${SKIP_ACCURACY:-0}" != 1 ]; then
