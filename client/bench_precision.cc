@@ -6,7 +6,8 @@
 //      potential energy, per grain in m g d;
 //   3. Delta K_min of `seeds` independently filled beds, each run in both
 //      precisions from the same settled bed: the mixed-double difference per
-//      seed against the spread between seeds (single runs are chaotic);
+//      seed against the spread between seeds and against the chaos floor (the
+//      double run again with one grain moved by 1e-9 d: single runs are chaotic);
 //   4. the stability hard cases: a dense bed at 0.95, 3 and 4 times the dt bound
 //      (the largest K over 0.5 s against K_rigid), the fastest drum (120 rpm),
 //      and a grain fired through the wall (the run must fail with a reason).
@@ -119,48 +120,63 @@ int DriftRows(const engine::Scene& drum, const PrecisionStudyArgs& args) {
 int SeedRows(const engine::Scene& drum, const PrecisionStudyArgs& args) {
   std::printf(
       "\n3. Delta K_min (%s) of %d independently filled beds, each run in both precisions "
-      "from its settled bed (m g d)\n\n",
+      "from its settled bed, and in double with one grain moved by 1e-9 d (the chaos "
+      "floor: a flowing bed amplifies any perturbation; m g d)\n\n",
       drum.delta_k_min_definition.c_str(), args.seeds);
   std::printf(
-      "| seed | double | mixed | mixed - double | CPU s double | CPU s mixed |\n"
-      "|---|---|---|---|---|---|\n");
-  std::vector<double> dbl, diff;
+      "| seed | double | mixed | mixed - double | double, one grain moved 1e-9 d | "
+      "moved - double | CPU s double | CPU s mixed |\n|---|---|---|---|---|---|---|---|\n");
+  std::vector<double> dbl, diff, chaos;
   const double mgd = Mgd(drum);
   for (int k = 0; k < args.seeds; ++k) {
     engine::Scene s = drum;
     s.seed = drum.seed + static_cast<uint64_t>(k);
     engine::RunOptions opts;
     opts.bed_cache_dir = args.bed_cache;
-    double value[2] = {0, 0}, cpu[2] = {0, 0};
+    StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(s, opts);
+    if (!bed.ok()) {
+      std::printf("| %llu | settling failed | | | | | | |\n",
+                  static_cast<unsigned long long>(s.seed));
+      continue;
+    }
+    double value[3] = {0, 0, 0}, cpu[3] = {0, 0, 0};
     bool ok = true;
-    for (int m = 0; m < 2; ++m) {
+    for (int m = 0; m < 3; ++m) {
+      engine::Scene run = With(s, m == 1 ? Precision::kMixed : Precision::kDouble);
+      if (m == 2) {  // the same bed, one grain moved: explicit particles
+        for (const engine::ParticleState& p : *bed)
+          run.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+        run.explicit_particles[0].position.x += 1e-9 * run.particle_diameter;
+      }
       const std::clock_t c0 = std::clock();
-      const engine::RunOutcome out = engine::RunScene(With(s, kBoth[m]), opts, {});
+      const engine::RunOutcome out = engine::RunScene(run, opts, {});
       cpu[m] = CpuSince(c0);
       ok &= out.status.ok() && out.summary.delta_k_min_valid;
       value[m] = out.summary.delta_k_min / mgd;
     }
     if (!ok) {
-      std::printf("| %llu | a run failed | | | | |\n", static_cast<unsigned long long>(s.seed));
+      std::printf("| %llu | a run failed | | | | | | |\n", static_cast<unsigned long long>(s.seed));
       continue;
     }
     dbl.push_back(value[0]);
     diff.push_back(value[1] - value[0]);
-    std::printf("| %llu | %.3f | %.3f | %+.3f | %.1f | %.1f |\n",
+    chaos.push_back(value[2] - value[0]);
+    std::printf("| %llu | %.3f | %.3f | %+.3f | %.3f | %+.3f | %.1f | %.1f |\n",
                 static_cast<unsigned long long>(s.seed), value[0], value[1], value[1] - value[0],
-                cpu[0], cpu[1]);
+                value[2], value[2] - value[0], cpu[0], cpu[1]);
     std::fflush(stdout);
   }
   if (dbl.size() >= 2) {
-    double mean = 0, abs_diff = 0;
+    double mean = 0, abs_diff = 0, abs_chaos = 0;
     for (double v : dbl) mean += v / dbl.size();
     double var = 0;
     for (double v : dbl) var += (v - mean) * (v - mean) / (dbl.size() - 1);
     for (double d : diff) abs_diff += std::fabs(d) / diff.size();
+    for (double d : chaos) abs_chaos += std::fabs(d) / chaos.size();
     std::printf(
-        "\nspread between seeds (sample std of double): %.3f m g d; "
-        "mean |mixed - double|: %.3f m g d (%.2f of the spread)\n",
-        std::sqrt(var), abs_diff, abs_diff / std::max(std::sqrt(var), 1e-300));
+        "\nspread between seeds (sample std of double): %.3f m g d; mean |mixed - double|: "
+        "%.3f m g d (%.2f of the spread); mean |moved - double| (chaos floor): %.3f m g d\n",
+        std::sqrt(var), abs_diff, abs_diff / std::max(std::sqrt(var), 1e-300), abs_chaos);
   }
   return 0;
 }
