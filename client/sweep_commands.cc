@@ -31,6 +31,7 @@
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
 #include "client/table_output.h"
+#include "engine/analysis/flow_onset.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/selkov_model.h"
 
@@ -272,6 +273,35 @@ int RefitSweep(DrumClient& client, const std::string& id,
       }
     }
   }
+  // The onset of continuous flow by the regime test (docs/reproduction.md s.6):
+  // per forcing and speed, the seeds the test calls continuous.
+  std::printf(
+      "\nonset of continuous flow (%s regime test): Omega_flow, the lowest speed from "
+      "which at least half of the seeds flow continuously at every higher speed\n",
+      regime_test.c_str());
+  std::printf("  %-8s %8s %6s  %-24s %s\n", "FORCING", "A_um", "f_Hz", "OMEGA_FLOW",
+              "CONTINUOUS/SEEDS PER SPEED (rpm:count)");
+  for (int i = 0; i < s.forcings_size(); ++i) {
+    std::map<double, analysis::SpeedRegimes> by_speed;
+    for (const auto& p : s.points()) {
+      if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED) continue;
+      const std::string& regime = regime_test == "strict" ? p.regime_strict() : p.regime();
+      if (regime.empty()) continue;
+      analysis::SpeedRegimes& r = by_speed[p.omega_rpm()];
+      r.omega_rpm = p.omega_rpm();
+      ++r.seeds;
+      r.continuous += regime == "continuous";
+    }
+    std::vector<analysis::SpeedRegimes> counts;
+    std::string cells;
+    for (const auto& [w, r] : by_speed) {
+      counts.push_back(r);
+      cells += Num(w, 3) + ":" + std::to_string(r.continuous) + "/" + std::to_string(r.seeds) + " ";
+    }
+    std::printf("  %-8s %8.4g %6.4g  %-24s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                s.forcings(i).frequency(),
+                analysis::FormatFlowOnset(analysis::FindFlowOnset(counts)).c_str(), cells.c_str());
+  }
   return kExitOk;
 }
 
@@ -468,8 +498,8 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         sweep, "refit",
         "redo each forcing's Omega_c fit from the stored points with each Delta K_min definition "
         "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), "
-        "all seeds together; prints the "
-        "table, nothing is stored",
+        "all seeds together, and the onset of continuous flow by the regime test; prints the "
+        "tables, nothing is stored",
         exit_code, [args](DrumClient& client, const std::string& id) {
           std::vector<std::string> defs = args->definitions;
           if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};

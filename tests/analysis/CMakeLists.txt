@@ -4,6 +4,7 @@ add_executable(analysis_tests
   selkov_model_test.cc
   model_fit_test.cc
   gap_minima_test.cc
+  flow_onset_test.cc
 )
 target_link_libraries(analysis_tests PRIVATE drum_analysis GTest::gtest_main)
 drum_warnings(analysis_tests)
