@@ -29,7 +29,7 @@ ours=$(python3 -c "import json;print(json.load(open('$OUT/drumsim_4500.json'))[0
 
 if [ "${SKIP_LIGGGHTS:-0}" != 1 ] && [ -x "$PEER/run.sh" ]; then
   echo "== LIGGGHTS 3.8.0, same scene (mesh drum), 1 rank pinned to vCPU 0, $STEPS steps"
-  export LIGGGHTS_WORK=${LIGGGHTS_WORK:-$PWD/$OUT/liggghts-work}
+  export LIGGGHTS_WORK=${LIGGGHTS_WORK:-$(realpath -m "$OUT")/liggghts-work}
   PIN1=0 NSTEPS=$STEPS "$PEER/run.sh" > "$OUT/liggghts.txt" 2>&1 || true
   grep -E "bench_np[12]:" "$OUT/liggghts.txt" || tail -5 "$OUT/liggghts.txt"
   theirs=$(grep -E "bench_np1:" "$OUT/liggghts.txt" | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1)

@@ -157,8 +157,8 @@ struct Scene {
   // after that many steps, so that neighbours stay close in memory as the bed
   // flows and mixes; 0: never. Changes the order of the force sums, so the
   // bits (README, "Cost at large N"). Default 10000 steps (0.1 s at the paper's
-  // dt): a shuffled 81000-grain bed steps 1.56x faster renumbered; a sort of
-  // that bed costs about one step.
+  // dt): a shuffled 81000-grain bed steps 1.56-1.63x faster renumbered
+  // (`drumsim bench throughput --shape long --shuffle --reorder-interval 0 2000`).
   double reorder_interval = 10000;
 
   // output.*

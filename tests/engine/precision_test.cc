@@ -29,7 +29,8 @@ Scene WithPrecision(Scene s, Precision p) {
 // Restitution of the head-on pair at t_c/50 by contact phase: the mixed kernel
 // within 2e-5 of double at every phase (float's 6e-8 relative rounding on
 // overlap and relative velocity, accumulated over the ~50 steps of a contact;
-// measured below 3e-6), so within the closed-form tolerance of contact_test.cc;
+// `drumsim bench accuracy --precision` measured at most 1.05e-8 at 0.1 m/s),
+// so within the closed-form tolerance of contact_test.cc;
 // the duration the same to a step.
 TEST(MixedPrecisionTest, PairRestitutionAndDurationByPhaseMatchDouble) {
   const Scene dbl = testing::EmptyLab();
@@ -91,7 +92,7 @@ TEST(MixedPrecisionTest, ObliquePairImpactsMatchDouble) {
 // starts at 10 um, v_t = 1e-7 m/s adds 1e-12 m per step, about one float ulp
 // of the spring. With increments added in double the spring ends within 1e-16 m
 // of the exact 10 um + 1 nm after 1000 steps; a float-stored spring would move
-// in whole ulps and miss by up to ~4e-10 m.
+// in whole ulps and could miss by up to ~4e-10 m (half an ulp per step, estimated).
 TEST(MixedPrecisionTest, SpringIncrementsKeepTheSpringInDouble) {
   ContactCoefficients c;
   c.k_n = 26.17;
