@@ -24,6 +24,14 @@
 #              120 Hz), as `medium`, SEEDS seeds (the amplitudes between a and h+)
 #   paper      the paper's drum with the README's short protocol
 #              (docs/examples/sweep_short_runs.json), the same forcings, SEEDS seeds
+#   paper-fh   the paper's drum, forcings f and h only (A = 0.555, 0.833 um at
+#              120 Hz), as `paper` (completes a paper sweep that ran a, h+ and e)
+#   options    the code options of docs/reproduction_options.md on the paper's drum:
+#              default, contact.wall_sliding_spring=unprojected and
+#              contact.rolling_stiffness_ratio=0.4 at A = 0 and 1.0 um, and
+#              vibration.mode=breathing at 1.0 um (at A = 0 it is the default bit
+#              for bit), Omega 2.5, 3.5, 4.5 rpm, OPTION_SEEDS seeds (default 2):
+#              42 runs, one sweep per configuration
 #   response   `drumsim vibration-response` on both drums (local, no daemon)
 # Outputs: OUT (default drumsim-out/reproduction)/<experiment>_{points,fits}.csv,
 # <experiment>_hinge.* / _critical.* (drumsim plot sweep), response_*.{csv,svg,png}.
@@ -34,6 +42,7 @@ BUILD_DIR=${BUILD_DIR:-build}
 DRUMSIM="$BUILD_DIR/client/drumsim"
 OUT=${OUT:-drumsim-out/reproduction}
 SEEDS=${SEEDS:-3}
+OPTION_SEEDS=${OPTION_SEEDS:-2}
 mkdir -p "$OUT"
 if [ -z "${DRUMSIM_SERVER:-}" ]; then
   cmake -S . -B "$BUILD_DIR" >/dev/null
@@ -87,11 +96,27 @@ for e in "${experiments[@]}"; do
     paper)
       sweep paper --scene docs/examples/sweep_short_runs.json --seeds "$SEEDS" \
         "${FORCINGS[@]}" "${OMEGAS[@]}" ;;
+    paper-fh)
+      sweep paper_fh --scene docs/examples/sweep_short_runs.json --seeds "$SEEDS" \
+        --forcing 0.555:120:f --forcing 0.833:120:h "${OMEGAS[@]}" ;;
+    options)
+      OPT_OMEGAS=(--omega 2.5 --omega 3.5 --omega 4.5)
+      sweep options_default --scene docs/examples/sweep_short_runs.json --seeds "$OPTION_SEEDS" \
+        --forcing 0:120:a --forcing 1.0:120:h+ "${OPT_OMEGAS[@]}"
+      sweep options_unprojected --scene docs/examples/sweep_short_runs.json \
+        --seeds "$OPTION_SEEDS" --set contact.wall_sliding_spring=unprojected \
+        --forcing 0:120:a --forcing 1.0:120:h+ "${OPT_OMEGAS[@]}"
+      sweep options_roll25 --scene docs/examples/sweep_short_runs.json \
+        --seeds "$OPTION_SEEDS" --set contact.rolling_stiffness_ratio=0.4 \
+        --forcing 0:120:a --forcing 1.0:120:h+ "${OPT_OMEGAS[@]}"
+      sweep options_breathing --scene docs/examples/sweep_short_runs.json \
+        --seeds "$OPTION_SEEDS" --set vibration.mode=breathing \
+        --forcing 1.0:120:h+ "${OPT_OMEGAS[@]}" ;;
     response)
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json --out "$OUT/response_paper"
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_short_runs.json \
         --set contact.wall_calibration=single_stiffness --out "$OUT/response_paper_single_stiffness"
       "$DRUMSIM" vibration-response --scene docs/examples/sweep_medium_drum.json --out "$OUT/response_medium" ;;
-    *) echo "unknown experiment $e (medium, study, resonance, f240, fh, paper, response)" >&2; exit 2 ;;
+    *) echo "unknown experiment $e (medium, study, resonance, f240, fh, paper, paper-fh, options, response)" >&2; exit 2 ;;
   esac
 done
