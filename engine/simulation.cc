@@ -28,6 +28,9 @@ constexpr int64_t kParallelParticlesMin = 16384;
 // Contacts per call of the vectorised contact law (a multiple of the vector
 // width; 256 x 8 bytes = 2 KiB per array, so every block starts equally aligned).
 constexpr int64_t kLawBlock = 256;
+// Contacts per gather-law-scatter chunk on one thread: 512 x 28 scratch
+// arrays x 8 bytes = 115 KB, inside L2.
+constexpr int64_t kPairChunk = 512;
 
 using Clock = std::chrono::steady_clock;
 
@@ -339,7 +342,7 @@ Status Simulation::RebuildIfNeeded() {
 // scratch (vectorised), scatter (scalar).
 // Pass 2a on contacts [begin, end): their inputs gathered into the SoA scratch.
 template <bool kSliding, bool kRolling, bool kMixed>
-void Simulation::GatherPairs(int64_t begin, int64_t end) {
+void Simulation::GatherPairs(int64_t begin, int64_t end, int64_t base) {
   using T = std::conditional_t<kMixed, float, double>;
   auto& o = PairScratch<kMixed>();
   const int32_t* owner = neighbors_.owner_.data();
@@ -350,27 +353,30 @@ void Simulation::GatherPairs(int64_t begin, int64_t end) {
   const int32_t* contact = contacts_.data();
   const Vec3* vel = vel_.data();
   const double d2 = 4 * radius_ * radius_;
-  T* __restrict dxs = o.dx.data();
-  T* __restrict dys = o.dy.data();
-  T* __restrict dzs = o.dz.data();
-  T* __restrict gap = o.delta.data();
+  const size_t row0 = static_cast<size_t>(begin - base);  // scratch row of contact `begin`
+  contact += begin;
+  end -= begin;
+  T* __restrict dxs = o.dx.data() + row0;
+  T* __restrict dys = o.dy.data() + row0;
+  T* __restrict dzs = o.dz.data() + row0;
+  T* __restrict gap = o.delta.data() + row0;
   const Vec3* omega = omega_.data();
-  T* __restrict dvx = o.dvx.data();
-  T* __restrict dvy = o.dvy.data();
-  T* __restrict dvz = o.dvz.data();
-  T* __restrict wix = o.wix.data();
-  T* __restrict wiy = o.wiy.data();
-  T* __restrict wiz = o.wiz.data();
-  T* __restrict wjx = o.wjx.data();
-  T* __restrict wjy = o.wjy.data();
-  T* __restrict wjz = o.wjz.data();
-  T* __restrict stx = o.stx.data();
-  T* __restrict sty = o.sty.data();
-  T* __restrict stz = o.stz.data();
-  T* __restrict srx = o.srx.data();
-  T* __restrict sry = o.sry.data();
-  T* __restrict srz = o.srz.data();
-  for (int64_t q = begin; q < end; ++q) {
+  T* __restrict dvx = o.dvx.data() + row0;
+  T* __restrict dvy = o.dvy.data() + row0;
+  T* __restrict dvz = o.dvz.data() + row0;
+  T* __restrict wix = o.wix.data() + row0;
+  T* __restrict wiy = o.wiy.data() + row0;
+  T* __restrict wiz = o.wiz.data() + row0;
+  T* __restrict wjx = o.wjx.data() + row0;
+  T* __restrict wjy = o.wjy.data() + row0;
+  T* __restrict wjz = o.wjz.data() + row0;
+  T* __restrict stx = o.stx.data() + row0;
+  T* __restrict sty = o.sty.data() + row0;
+  T* __restrict stz = o.stz.data() + row0;
+  T* __restrict srx = o.srx.data() + row0;
+  T* __restrict sry = o.sry.data() + row0;
+  T* __restrict srz = o.srz.data() + row0;
+  for (int64_t q = 0; q < end; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
     const Vec3 dx = pos[i] - pos[j], dv = vel[i] - vel[j], wi = omega[i], wj = omega[j];
@@ -534,35 +540,67 @@ void Simulation::PairForces() {
   // whole blocks: every contact is computed by the same code path (vector body
   // or remainder, same alignment) whatever the thread count, so the bits agree.
   auto& o = PairScratch<kMixed>();
+  if (team.size() == 1) {
+    // One thread: gather, law and scatter a chunk of kPairChunk contacts at a
+    // time, so that the scratch stays in L2 instead of streaming about 220
+    // bytes per contact through memory (it outgrows the caches at large N).
+    // The same blocks in the same order: the bits of the path below.
+    o.Resize(std::min(count, kPairChunk));
+    for (int64_t c0 = 0; c0 < count; c0 += kPairChunk) {
+      const int64_t c1 = std::min(count, c0 + kPairChunk);
+      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, c0);
+      for (int64_t b = 0; b < c1 - c0; b += kLawBlock) {
+        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1 - c0, b + kLawBlock));
+      }
+      ScatterPairs<kSliding, kRolling, kMixed>(c0, c1, c0);
+    }
+    return;
+  }
   o.Resize(count);
   const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
   team.For(blocks, [&](int64_t first_block, int64_t end_block, int) {
     const int64_t begin = first_block * kLawBlock;
     const int64_t end = std::min(count, end_block * kLawBlock);
-    GatherPairs<kSliding, kRolling, kMixed>(begin, end);
+    GatherPairs<kSliding, kRolling, kMixed>(begin, end, 0);
     for (int64_t b = begin; b < end; b += kLawBlock) {
       PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(end, b + kLawBlock));
     }
   });
-  // Pass 2c: scalar scatter of forces, torques and springs, on this thread in
-  // list order (the sums onto each particle in the same order for any team).
-  for (int64_t q = 0; q < count; ++q) {
+  // Pass 2c: scalar scatter, on this thread in list order (the sums onto each
+  // particle in the same order for any team).
+  ScatterPairs<kSliding, kRolling, kMixed>(0, count, 0);
+}
+
+// Pass 2c on contacts [begin, end) of contacts_ (scratch rows from begin -
+// base): forces, torques and springs onto the particles and the list, in
+// list order.
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base) {
+  auto& o = PairScratch<kMixed>();
+  const int32_t* owner = neighbors_.owner_.data();
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  uint8_t* touching = neighbors_.touching_.data();
+  Vec3* spring_t = neighbors_.sliding_spring_.data();
+  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  const int32_t* contact = contacts_.data();
+  for (int64_t q = begin; q < end; ++q) {
     const int k = contact[q];
     const int i = owner[k], j = nbr[k];
+    const size_t r = static_cast<size_t>(q - base);
     touching[k] = 1;
-    const Vec3 f{o.fx[q], o.fy[q], o.fz[q]};
+    const Vec3 f{o.fx[r], o.fy[r], o.fz[r]};
     force_[i] += f;
     force_[j] -= f;
     if constexpr (kSliding || kRolling) {
-      torque_[i] += Vec3{o.tix[q], o.tiy[q], o.tiz[q]};
-      torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
+      torque_[i] += Vec3{o.tix[r], o.tiy[r], o.tiz[r]};
+      torque_[j] += Vec3{o.tjx[r], o.tjy[r], o.tjz[r]};
     }
     if constexpr (kMixed) {  // the float law's increments, added in double
-      if constexpr (kSliding) spring_t[k] += Vec3{o.stx[q], o.sty[q], o.stz[q]};
-      if constexpr (kRolling) spring_r[k] += Vec3{o.srx[q], o.sry[q], o.srz[q]};
+      if constexpr (kSliding) spring_t[k] += Vec3{o.stx[r], o.sty[r], o.stz[r]};
+      if constexpr (kRolling) spring_r[k] += Vec3{o.srx[r], o.sry[r], o.srz[r]};
     } else {
-      if constexpr (kSliding) spring_t[k] = {o.stx[q], o.sty[q], o.stz[q]};
-      if constexpr (kRolling) spring_r[k] = {o.srx[q], o.sry[q], o.srz[q]};
+      if constexpr (kSliding) spring_t[k] = {o.stx[r], o.sty[r], o.stz[r]};
+      if constexpr (kRolling) spring_r[k] = {o.srx[r], o.sry[r], o.srz[r]};
     }
   }
 }

@@ -119,10 +119,14 @@ class Simulation {
   // state, the sums onto particles and the springs in double.
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
   void PairForces();
+  // Contacts [begin, end) of contacts_, at rows [begin - base, end - base) of
+  // the pair scratch.
   template <bool kSliding, bool kRolling, bool kMixed>
-  void GatherPairs(int64_t begin, int64_t end);
+  void GatherPairs(int64_t begin, int64_t end, int64_t base);
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
-  void PairLaw(int64_t begin, int64_t end);
+  void PairLaw(int64_t begin, int64_t end);  // scratch rows
+  template <bool kSliding, bool kRolling, bool kMixed>
+  void ScatterPairs(int64_t begin, int64_t end, int64_t base);
   template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
   void WallForces();
   void SelectKernels(const Scene& scene);
