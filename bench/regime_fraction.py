@@ -28,7 +28,8 @@ COLOURS = ["#000000", "#E69F00", "#56B4E9", "#009E73", "#D55E00", "#0072B2", "#C
            "#F0E442"]
 
 
-def main(paths, plot=None):
+def read_points(paths):
+    """{forcing: {omega: [rows]}} of the SUCCEEDED runs, and {forcing: (A um, f Hz)}."""
     by = collections.defaultdict(lambda: collections.defaultdict(list))
     meta = {}
     for path in paths:
@@ -37,6 +38,40 @@ def main(paths, plot=None):
                 continue
             by[r["forcing"]][float(r["omega_rpm"])].append(r)
             meta[r["forcing"]] = (r["amplitude_um"], r["frequency_hz"])
+    return by, meta
+
+
+def onset(speeds, frac):
+    """Omega_flow and its bracket from the strict fractions per speed: (w, w0, w1), with
+    w0 = None when every speed flows (always) and w1 = None when the last does not (never)."""
+    # lowest index k with frac[j] >= 1/2 for every j >= k
+    k = len(speeds)
+    while k > 0 and frac[k - 1] >= 0.5:
+        k -= 1
+    if k == len(speeds):
+        return None, speeds[-1], None
+    if k == 0:
+        return speeds[0], None, speeds[0]
+    w0, w1, f0, f1 = speeds[k - 1], speeds[k], frac[k - 1], frac[k]
+    w = w0 + (0.5 - f0) / (f1 - f0) * (w1 - w0) if f1 > f0 else w1
+    return w, w0, w1
+
+
+def onsets(paths):
+    """{forcing: (A um, f Hz, w, w0, w1)} over the points CSVs (see onset)."""
+    by, meta = read_points(paths)
+    out = {}
+    for forcing, per_speed in by.items():
+        speeds = sorted(per_speed)
+        frac = [sum(r["regime_strict"] == "continuous" for r in per_speed[w]) / len(per_speed[w])
+                for w in speeds]
+        a, f = meta[forcing]
+        out[forcing] = (float(a), float(f)) + onset(speeds, frac)
+    return out
+
+
+def main(paths, plot=None):
+    by, meta = read_points(paths)
     table = []
     print("forcing  A_um   f_Hz  | per speed: rpm continuous(strict)/seeds [operational]"
           " | Omega_flow rpm [bracket]")
@@ -51,20 +86,15 @@ def main(paths, plot=None):
             frac.append(strict / len(rs))
             table.append((forcing, w, len(rs), strict, oper, strict / len(rs)))
             cells.append(f"{w:g}:{strict}/{len(rs)}[{oper}]")
-        # lowest index k with frac[j] >= 1/2 for every j >= k
-        k = len(speeds)
-        while k > 0 and frac[k - 1] >= 0.5:
-            k -= 1
-        if k == len(speeds):
-            onset = f"> {speeds[-1]:g} (never)"
-        elif k == 0:
-            onset = f"<= {speeds[0]:g} (always)"
+        w, w0, w1 = onset(speeds, frac)
+        if w1 is None:
+            text = f"> {w0:g} (never)"
+        elif w0 is None:
+            text = f"<= {w1:g} (always)"
         else:
-            w0, w1, f0, f1 = speeds[k - 1], speeds[k], frac[k - 1], frac[k]
-            w = w0 + (0.5 - f0) / (f1 - f0) * (w1 - w0) if f1 > f0 else w1
-            onset = f"{w:.2f} [{w0:g}, {w1:g}]"
+            text = f"{w:.2f} [{w0:g}, {w1:g}]"
         a, f = meta[forcing]
-        print(f"{forcing:7s} {float(a):5.3f} {float(f):6g}  | {' '.join(cells)} | {onset}")
+        print(f"{forcing:7s} {float(a):5.3f} {float(f):6g}  | {' '.join(cells)} | {text}")
     if plot:
         write_plot(plot, table, meta)
 
