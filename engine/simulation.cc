@@ -561,9 +561,13 @@ void Simulation::PairForces() {
   team.For(blocks, [&](int64_t first_block, int64_t end_block, int) {
     const int64_t begin = first_block * kLawBlock;
     const int64_t end = std::min(count, end_block * kLawBlock);
-    GatherPairs<kSliding, kRolling, kMixed>(begin, end, 0);
-    for (int64_t b = begin; b < end; b += kLawBlock) {
-      PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(end, b + kLawBlock));
+    // Gather and law chunk by chunk: the inputs are read back from cache.
+    for (int64_t c0 = begin; c0 < end; c0 += kPairChunk) {
+      const int64_t c1 = std::min(end, c0 + kPairChunk);
+      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, 0);
+      for (int64_t b = c0; b < c1; b += kLawBlock) {
+        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1, b + kLawBlock));
+      }
     }
   });
   // Pass 2c: scalar scatter, on this thread in list order (the sums onto each
