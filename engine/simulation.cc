@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <numbers>
 #include <string>
 #include <type_traits>
@@ -552,7 +553,7 @@ void Simulation::PairForces() {
       for (int64_t b = 0; b < c1 - c0; b += kLawBlock) {
         PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1 - c0, b + kLawBlock));
       }
-      ScatterPairs<kSliding, kRolling, kMixed>(c0, c1, c0);
+      ScatterPairs<kSliding, kRolling, kMixed>(c0, c1, c0, std::numeric_limits<int32_t>::max());
     }
     return;
   }
@@ -570,16 +571,17 @@ void Simulation::PairForces() {
       }
     }
   });
-  // Pass 2c: scalar scatter, on this thread in list order (the sums onto each
-  // particle in the same order for any team).
-  ScatterPairs<kSliding, kRolling, kMixed>(0, count, 0);
+  // Pass 2c: the scatter, shares by particle (the sums onto each particle in
+  // list order, as on one thread).
+  ScatterPairsOwned<kSliding, kRolling, kMixed>(count);
 }
 
 // Pass 2c on contacts [begin, end) of contacts_ (scratch rows from begin -
-// base): forces, torques and springs onto the particles and the list, in
-// list order.
+// base), in list order: forces, torques and springs onto the particles and the
+// list, for the pairs' i (all in the caller's range) and for the j below `hi`
+// (j > i, so j is never below the range).
 template <bool kSliding, bool kRolling, bool kMixed>
-void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base) {
+void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi) {
   auto& o = PairScratch<kMixed>();
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
@@ -594,10 +596,10 @@ void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base) {
     touching[k] = 1;
     const Vec3 f{o.fx[r], o.fy[r], o.fz[r]};
     force_[i] += f;
-    force_[j] -= f;
-    if constexpr (kSliding || kRolling) {
-      torque_[i] += Vec3{o.tix[r], o.tiy[r], o.tiz[r]};
-      torque_[j] += Vec3{o.tjx[r], o.tjy[r], o.tjz[r]};
+    if constexpr (kSliding || kRolling) torque_[i] += Vec3{o.tix[r], o.tiy[r], o.tiz[r]};
+    if (j < hi) {
+      force_[j] -= f;
+      if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[r], o.tjy[r], o.tjz[r]};
     }
     if constexpr (kMixed) {  // the float law's increments, added in double
       if constexpr (kSliding) spring_t[k] += Vec3{o.stx[r], o.sty[r], o.stz[r]};
@@ -607,6 +609,57 @@ void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base) {
       if constexpr (kRolling) spring_r[k] = {o.srx[r], o.sry[r], o.srz[r]};
     }
   }
+}
+
+// Pass 2c on a team, shares by particle (`count` contacts, scratch rows = list
+// positions). Share s owns the particles [scatter_first_[s],
+// scatter_first_[s + 1]) and the contacts whose i it owns, which are
+// contiguous (the list runs by i). Each share adds, in list order, first the
+// terms of earlier shares' contacts whose j it owns (collected by those shares
+// in a first pass), then its own contacts: every particle receives its terms
+// in list order, as on one thread, so the sums have the same bits.
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::ScatterPairsOwned(int64_t count) {
+  StepThreads& team = *threads_;
+  const int shares = team.size();
+  const int32_t n = static_cast<int32_t>(pos_.size());
+  const int32_t* owner = neighbors_.owner_.data();
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  const int32_t* contact = contacts_.data();
+  scatter_first_.assign(shares + 1, n);
+  scatter_begin_.assign(shares + 1, count);
+  scatter_first_[0] = 0;
+  scatter_begin_[0] = 0;
+  for (int s = 1; s < shares; ++s) {  // equal contact shares, moved back to a row start
+    int64_t q = std::max(team.ShareBegin(count, s), scatter_begin_[s - 1]);
+    if (q >= count) break;
+    const int32_t p = owner[contact[q]];
+    while (q > scatter_begin_[s - 1] && owner[contact[q - 1]] == p) --q;
+    scatter_first_[s] = p;
+    scatter_begin_[s] = q;
+  }
+  foreign_.resize(shares);
+  team.For(shares, [&](int64_t, int64_t, int s) {
+    std::vector<int64_t>& out = foreign_[s];
+    out.clear();
+    const int32_t hi = scatter_first_[s + 1];
+    for (int64_t q = scatter_begin_[s]; q < scatter_begin_[s + 1]; ++q) {
+      if (nbr[contact[q]] >= hi) out.push_back(q);
+    }
+  });
+  auto& o = PairScratch<kMixed>();
+  team.For(shares, [&](int64_t, int64_t, int s) {
+    const int32_t lo = scatter_first_[s], hi = scatter_first_[s + 1];
+    for (int t = 0; t < s; ++t) {
+      for (int64_t q : foreign_[t]) {
+        const int j = nbr[contact[q]];
+        if (j < lo || j >= hi) continue;
+        force_[j] -= Vec3{o.fx[q], o.fy[q], o.fz[q]};
+        if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
+      }
+    }
+    ScatterPairs<kSliding, kRolling, kMixed>(scatter_begin_[s], scatter_begin_[s + 1], 0, hi);
+  });
 }
 
 template <class T>

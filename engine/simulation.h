@@ -126,7 +126,9 @@ class Simulation {
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
   void PairLaw(int64_t begin, int64_t end);  // scratch rows
   template <bool kSliding, bool kRolling, bool kMixed>
-  void ScatterPairs(int64_t begin, int64_t end, int64_t base);
+  void ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi);
+  template <bool kSliding, bool kRolling, bool kMixed>
+  void ScatterPairsOwned(int64_t count);
   template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
   void WallForces();
   void SelectKernels(const Scene& scene);
@@ -148,6 +150,11 @@ class Simulation {
   std::vector<int32_t> contacts_;         // scratch: list slots k of the pairs in contact
   std::unique_ptr<StepThreads> threads_;  // never null; size 1 by default
   std::vector<int64_t> share_count_;      // scratch: contacts found per share (pass 1)
+  // Scratch of the team's scatter (ScatterPairsOwned): per share its first
+  // particle and first contact, and its contacts whose j a later share owns.
+  std::vector<int32_t> scatter_first_;
+  std::vector<int64_t> scatter_begin_;
+  std::vector<std::vector<int64_t>> foreign_;
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
   // i, torques on i and j, updated sliding and rolling springs. For wall
   // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the
