@@ -83,9 +83,10 @@ class Simulation {
   // Advances one step. DIVERGED when a particle is non-finite or outside the drum.
   Status Step();
   // Threads that share the step's loops (engine/step_threads.h): the pair
-  // contacts' detection, gathering and contact law, and the particle kicks.
-  // Any count gives the same bits (the sums onto particles stay serial, in list
-  // order); 1 (the default) starts no thread. A run option, not a scene key.
+  // contacts' detection, gathering, contact law and scatter, and the particle
+  // kicks. Any count gives the same bits (each particle's sum over its contacts
+  // is taken in list order by the share that owns it); 1 (the default) starts
+  // no thread. A run option, not a scene key.
   void SetThreads(int threads);
   int threads() const;
 

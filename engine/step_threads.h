@@ -2,9 +2,9 @@
 // at a time (a fork-join per loop), each thread on a fixed contiguous share of
 // the index range; the calling thread takes share 0. Nothing is reduced across
 // shares: every loop the engine runs here writes only its own elements (the
-// contacts' forces, a particle's kick), and the sums over contacts (the scatter
-// onto particles) stay on the calling thread in list order, so a run's results
-// are bit-identical for any thread count (tests/engine/threads_test.cc).
+// contacts' forces, a particle's kick, the sums onto the particles a share
+// owns, each taken in list order), so a run's results are bit-identical for
+// any thread count (tests/engine/threads_test.cc).
 //
 // Waiting: helpers spin briefly, then sleep on the generation counter
 // (std::atomic::wait, a futex), so an idle team costs nothing. Thread-safety:
