@@ -65,13 +65,15 @@ RunOutcome RunWithThreads(const Scene& scene, int threads) {
   return RunScene(scene, options, {});
 }
 
-void ExpectTheSameBitsForOneTwoAndThreeThreads(Precision precision) {
+void ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision precision) {
   Scene scene = ThreadedScene();
   scene.precision = precision;
   const RunOutcome one = RunWithThreads(scene, 1);
   ASSERT_TRUE(one.status.ok()) << one.status.ToString();
   ASSERT_EQ(one.samples.size(), 10u);
-  for (int threads : {2, 3}) {
+  // 8: shares of about 75 grains, so many contacts cross a share boundary (the
+  // scatter's terms from earlier shares).
+  for (int threads : {2, 3, 8}) {
     const RunOutcome many = RunWithThreads(scene, threads);
     ASSERT_TRUE(many.status.ok()) << many.status.ToString();
     ASSERT_EQ(many.samples.size(), one.samples.size());
@@ -94,13 +96,13 @@ void ExpectTheSameBitsForOneTwoAndThreeThreads(Precision precision) {
   EXPECT_GT(one.samples.back().contacts_per_particle, 3.0);
 }
 
-TEST(ThreadsTest, OneTwoAndThreeThreadsGiveTheSameBits) {
-  ExpectTheSameBitsForOneTwoAndThreeThreads(Precision::kDouble);
+TEST(ThreadsTest, OneTwoThreeAndEightThreadsGiveTheSameBits) {
+  ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision::kDouble);
 }
 
 // The float law runs in the same fixed blocks, so mixed precision keeps the promise.
 TEST(ThreadsTest, MixedPrecisionGivesTheSameBitsForAnyThreadCount) {
-  ExpectTheSameBitsForOneTwoAndThreeThreads(Precision::kMixed);
+  ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision::kMixed);
 }
 
 }  // namespace
