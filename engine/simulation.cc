@@ -545,7 +545,9 @@ void Simulation::PairForces() {
     // One thread: gather, law and scatter a chunk of kPairChunk contacts at a
     // time, so that the scratch stays in L2 instead of streaming about 220
     // bytes per contact through memory (it outgrows the caches at large N).
-    // The same blocks in the same order: the bits of the path below.
+    // The same blocks in the same order: the bits of the path below. (The
+    // gather-then-law loop is written out in both paths: one shared helper for it
+    // measured 74-75 against 58-59 ns per particle-step at N = 4500.)
     o.Resize(std::min(count, kPairChunk));
     for (int64_t c0 = 0; c0 < count; c0 += kPairChunk) {
       const int64_t c1 = std::min(count, c0 + kPairChunk);
