@@ -16,9 +16,8 @@ option(DRUM_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
 # make them depend on the CPU of the machine that built it. The default is a
 # fixed, named level: x86-64-v4 (AVX-512 F/BW/CD/DQ/VL) when the build machine
 # has it, else x86-64-v3 (AVX2 + FMA). The pair kernel needs AVX-512's masked
-# gathers to vectorise well: on this project's machines v4 runs the paper's
-# scene at 117 ns per particle-step, v3 at 213, the x86-64 baseline at 255
-# (README, Performance). For a cluster of mixed nodes build with
+# gathers to vectorise well, so v3 and the baseline run it markedly slower
+# (docs/performance.md, "Instruction-set level"). For a cluster of mixed nodes build with
 # -DDRUM_ISA=x86-64-v3 once and run that binary everywhere. The level is part
 # of the build version that summaries record.
 set(DRUM_ISA_DEFAULT x86-64-v3)

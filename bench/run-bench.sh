@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # drumsim's benchmark: the paper's scene single-threaded on vCPU 0, the same
-# scene in LIGGGHTS (../shared/peers/liggghts, Debian package) in the same run,
+# scene in LIGGGHTS (bench/peers/liggghts, Debian package) in the same run,
 # the ratio, what the second vCPU adds (two engines at once, one per vCPU, as
 # the daemon's worker pool runs them), and the cost per step at N = 4500,
 # 20000 and 80000, one run on 1 and 2 threads in double and mixed precision against
@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
 STEPS=${STEPS:-20000}
 SIZES=${SIZES:-"4500 20000"}
-PEER=${PEER:-$(cd .. && pwd)/shared/peers/liggghts}
+PEER=${PEER:-$(pwd)/bench/peers/liggghts}
 ./deploy/install-deps.sh
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD_DIR" -j2 --target drumsim >/dev/null

@@ -22,7 +22,7 @@
 #              as `medium`, SEEDS seeds
 #   fh         the 1500-grain drum with forcings f and h (A = 0.555, 0.833 um at
 #              120 Hz), as `medium`, SEEDS seeds (the amplitudes between a and h+)
-#   paper      the paper's drum with the README's short protocol
+#   paper      the paper's drum with the short protocol of docs/reproduction.md
 #              (docs/examples/sweep_short_runs.json), the same forcings, SEEDS seeds
 #   paper-fh   the paper's drum, forcings f and h only (A = 0.555, 0.833 um at
 #              120 Hz), as `paper` (completes a paper sweep that ran a, h+ and e)

@@ -20,7 +20,7 @@
 namespace drum::client {
 
 inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-// m g d for the default grains (d = 1 mm, 2500 kg/m^3), J: SCIENCE.md section 4.
+// m g d for the default grains (d = 1 mm, 2500 kg/m^3), J: docs/science.md section 4.
 inline constexpr double kDefaultEnergyScale = 1.308997e-6 * 9.81 * 1e-3;
 
 // `v` as a JSON number, null if it is not finite.

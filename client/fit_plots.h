@@ -49,7 +49,7 @@ struct HingeSeries {
 };
 
 // Writes the Delta K_min(Omega) plot in units of m g d (`energy_scale`, J > 0,
-// as the README's tables): one colour and marker per series (kPlotColours,
+// as docs/reproduction.md's tables): one colour and marker per series (kPlotColours,
 // kPlotMarkers), its hinge (solid) and for a transition a dotted line at Omega_c
 // labelled with its value. CSVs: PREFIX.csv (forcing,omega,delta_k_min,fitted; J),
 // PREFIX_mgd.csv (forcing,omega,delta_k_min_mgd,fitted_mgd,mgd_j: what is drawn)

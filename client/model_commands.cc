@@ -1,4 +1,4 @@
-// drumsim's `model` commands: the self-oscillation (Sel'kov) model of SCIENCE.md
+// drumsim's `model` commands: the self-oscillation (Sel'kov) model of docs/science.md
 // s.6 -- `model simulate` (RK4 solution u(t), v(t)), `model critical` (its Hopf
 // curve Omega_c(A)) and `model fit` (r1, r2, k fitted to measured critical speeds).
 // Units: A in um, Omega in rpm, model time dimensionless. docs/analysis.md has

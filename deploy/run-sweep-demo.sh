@@ -11,11 +11,11 @@
 # steady window 1-3 s) under 3 of the study's forcings (sets a, h, j: A = 0,
 # 0.833, 1.416 um at 120 Hz) at Omega = 2..8 rpm: 21 runs sharing one settled bed,
 # about 4 minutes on 2 workers; it shows a transition for each forcing, so the
-# service fits Omega_c per forcing and the model (README, "A sweep in four
-# minutes"). Override the lists with SWEEP_FORCINGS ("A_um:f_Hz:label ...") and
+# service fits Omega_c per forcing and the model (docs/reproduction.md, "A sweep
+# in four minutes"). Override the lists with SWEEP_FORCINGS ("A_um:f_Hz:label ...") and
 # SWEEP_OMEGAS ("1 2 ..."), and the base scene with SWEEP_SCENE_ARGS, e.g.
-# "--scene docs/examples/sweep_short_runs.json" for the paper's drum with the README's
-# short-run protocol (about 40 minutes for 6 forcings x 9 speeds on 2 workers).
+# "--scene docs/examples/sweep_short_runs.json" for the paper's drum with the
+# short-run protocol of docs/reproduction.md ("The paper's drum, short protocol") (about 40 minutes for 6 forcings x 9 speeds on 2 workers).
 # EXECUTOR=slurm runs every point as a Slurm job instead (drumsimd --executor
 # slurm, docs/service.md "Running on a Slurm cluster"; the Slurm tools must be on
 # PATH, e.g. `bash ci/slurm-single-node.sh up`): the shared directory is

@@ -24,7 +24,7 @@ target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analy
 # Only run_driver.cc includes the version header, so a new commit recompiles one file.
 add_dependencies(drum_engine drum_version)
 target_include_directories(drum_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
-# -fno-math-errno lets GCC vectorise loops with sqrt (peers/README.md).
+# -fno-math-errno lets GCC vectorise loops with sqrt (bench/peers/README.md).
 target_compile_options(drum_engine PRIVATE -fno-math-errno)
 # The level is fixed at build time (no runtime dispatch in our code), so one
 # binary computes the same bits on every CPU that runs it; different levels

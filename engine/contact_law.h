@@ -1,5 +1,5 @@
 // The linear spring-dashpot contact law with Cundall-Strack sliding friction
-// and rolling friction (SCIENCE.md section 2), as one inlined evaluator used by
+// and rolling friction (docs/science.md section 2), as one inlined evaluator used by
 // both the particle-pair and the particle-wall loops (hoomd's evaluator
 // pattern: the template flags remove the terms a scene switches off, so a
 // frictionless or rolling-free scene pays nothing for them).

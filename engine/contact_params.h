@@ -1,5 +1,5 @@
 // ContactParams: the linear spring-dashpot coefficients derived from a Scene
-// (SCIENCE.md section 2) and the explicit integrator's stability limit (s.3).
+// (docs/science.md section 2) and the explicit integrator's stability limit (s.3).
 #ifndef DRUM_ENGINE_CONTACT_PARAMS_H_
 #define DRUM_ENGINE_CONTACT_PARAMS_H_
 
@@ -31,7 +31,7 @@ struct ContactParams {
   ContactCoefficients wall;
   // s: the smallest two-body stability limit over the active spring modes
   // (normal, sliding, rolling; pair and wall), each a damped one-degree-of-
-  // freedom oscillator: omega_0 dt < 2 (sqrt(1+zeta^2) - zeta) (SCIENCE.md s.3).
+  // freedom oscillator: omega_0 dt < 2 (sqrt(1+zeta^2) - zeta) (docs/science.md section 3).
   double dt_two_body = 0;
   // s: the limit time.dt is checked against: dt_two_body / sqrt(kMaxContacts).
   // A particle in a bed has up to 12 contacts (the kissing number); by

@@ -7,8 +7,8 @@
 // The contact phase matters at coarse dt: a contact that starts just before a
 // step boundary (phase -> 1) loses most to the dashpot's half-step lag
 // (-0.130 dt/t_c at e = 0.7); one that starts just after it gains from the
-// discrete start. Averaged over uniform phases the error is -0.041 dt/t_c
-// (README, Speed against error). Reentrant; no shared state.
+// discrete start. The phase-averaged error and how it scales with dt:
+// docs/validation.md sections 1 and 3. Reentrant; no shared state.
 #ifndef DRUM_ENGINE_CONTACT_PROBE_H_
 #define DRUM_ENGINE_CONTACT_PROBE_H_
 

@@ -551,7 +551,7 @@ Status ValidateScene(const Scene& s) {
         "analysis.steady_window_end", FormatNumber(s.steady_window_end),
         "(analysis.steady_window_start = " + FormatNumber(s.steady_window_start) + ", 1]");
   }
-  // Stability of the explicit integrator (SCIENCE.md s.3). The coefficients are
+  // Stability of the explicit integrator (docs/science.md section 3). The coefficients are
   // derived quantities: a tiny t_c overflows k_n = m_eff (pi^2 + ln^2 e)/t_c^2, and
   // an infinite k_n would make dt_critical NaN, which must not pass.
   ContactParams cp = DeriveContactParams(s);

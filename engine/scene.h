@@ -2,7 +2,7 @@
 //
 // The JSON form (docs/scene.md) is the contract shared by the CLI, the service
 // and users; its key paths ("drum.omega_rpm", "contact.restitution", ...) name
-// the fields below. A missing key takes the paper's default (SCIENCE.md s.1).
+// the fields below. A missing key takes the paper's default (docs/science.md section 1).
 // The only non-SI key is drum.omega_rpm; Scene stores rad/s.
 #ifndef DRUM_ENGINE_SCENE_H_
 #define DRUM_ENGINE_SCENE_H_
@@ -50,7 +50,7 @@ enum class Precision {
   kDouble,  // everything in double (default)
   kMixed,   // the pair law's arithmetic on relative quantities in float; positions,
             // velocities, spins, springs and the sums onto particles stay double;
-            // wall contacts stay double (README, "Mixed precision")
+            // wall contacts stay double (docs/validation.md, "Mixed precision")
 };
 
 // Explicit particles may overlap by at most this fraction of d at the start
@@ -156,9 +156,9 @@ struct Scene {
   // first neighbour rebuild of the rotating phase and then at the first rebuild
   // after that many steps, so that neighbours stay close in memory as the bed
   // flows and mixes; 0: never. Changes the order of the force sums, so the
-  // bits (README, "Cost at large N"). Default 10000 steps (0.1 s at the paper's
-  // dt): a shuffled 81000-grain bed steps 1.56-1.63x faster renumbered
-  // (`drumsim bench throughput --shape long --shuffle --reorder-interval 0 2000`).
+  // bits. Default 10000 steps (0.1 s at the paper's dt): often enough that a
+  // flowing bed's cost stays near the sorted bed's, rarely enough that the
+  // renumbering itself is negligible (docs/performance.md, "Cost at large N").
   double reorder_interval = 10000;
 
   // output.*
@@ -177,7 +177,7 @@ struct Scene {
   int64_t VibrationProbeSteps() const;
 };
 
-// The paper's scene (SCIENCE.md section 1).
+// The paper's scene (docs/science.md section 1).
 Scene PaperScene();
 
 // Parses a scene from JSON. Missing keys take defaults; unknown keys and bad
@@ -195,7 +195,7 @@ nlohmann::json SceneToJson(const Scene& scene);
 // taken as a string). INVALID_ARGUMENT for malformed assignments.
 Status ApplySceneOverride(const std::string& assignment, nlohmann::json* scene_json);
 
-// The study's protocol (SCIENCE.md; preset "study"): sets, on a JSON scene,
+// The study's protocol (docs/science.md; preset "study"): sets, on a JSON scene,
 // filling.pre_rotation_deg = 0 (the level settled bed), time.turns = 2 with
 // time.duration = 0 (two whole turns), time.dt = contact.collision_time / 50
 // (the scene's collision time, or the default), and the steady window [0.5, 1]

@@ -1,6 +1,6 @@
 // Simulation: the DEM state of one drum and its fixed, timed step pipeline.
 //
-// Step() is velocity Verlet as in MercuryDPM (SCIENCE.md s.3):
+// Step() is velocity Verlet as in MercuryDPM (docs/science.md section 3):
 //   1. integration:     v += F/m dt/2, w += T/I dt/2, x += v dt, t += dt
 //   2. neighbor search: rebuild the Verlet list when any particle moved more
 //                       than skin/2 since the last build (checks NaN/escape)

@@ -63,7 +63,7 @@ const std::vector<double>& PaperOmegasRpm() {
 
 const std::vector<SweepForcing>& PaperForcings() {
   static const std::vector<SweepForcing> forcings = [] {
-    // SCIENCE.md section 1, Table 2: set, f (Hz), A (um).
+    // docs/science.md section 1, Table 2: set, f (Hz), A (um).
     const struct {
       const char* label;
       double f_hz;

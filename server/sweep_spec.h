@@ -70,7 +70,7 @@ inline constexpr size_t kMaxSweepPoints = 5000;
 // study's range ("typically 1 to 10 rpm"), denser where Omega_c lies (2.6-4.2 rpm
 // in the model for A <= 1 um).
 const std::vector<double>& PaperOmegasRpm();
-// The study's Table 2 forcings, sets a-k (SCIENCE.md section 1), A in m.
+// The study's Table 2 forcings, sets a-k (docs/science.md section 1), A in m.
 const std::vector<SweepForcing>& PaperForcings();
 
 // "A=<amplitude m>,f=<frequency Hz>" with up to 9 significant digits, e.g.

@@ -1,4 +1,4 @@
-// The hinge fit of SCIENCE.md section 5: Delta K_min(Omega) = max(c, c + a (Omega -
+// The hinge fit of docs/science.md section 5: Delta K_min(Omega) = max(c, c + a (Omega -
 // Omega_c)), a >= 0, fitted by least squares to points (x = Omega [rpm], y = Delta
 // K_min [J]); the units pass through (Omega_c in x's unit, c in y's, a in y per x).
 //

@@ -1,5 +1,5 @@
 // Fitting the self-oscillation model's critical curve to measured critical speeds
-// (the last step of SCIENCE.md section 6): find (r1, r2, k), eps fixed, minimising
+// (the last step of docs/science.md section 6): find (r1, r2, k), eps fixed, minimising
 //
 //   chi^2 = sum_i ((Omega_c,model(A_i; r1, r2, k) - Omega_c,i) / sigma_i)^2
 //

@@ -1,4 +1,4 @@
-// Per-run analysis of a run's sampled time series (SCIENCE.md section 4): Delta K_min,
+// Per-run analysis of a run's sampled time series (docs/science.md section 4): Delta K_min,
 // the regime (discrete stick-slip or continuous flow), the avalanches and the surface
 // angles around them. This is the only place Delta K_min is computed; the engine's run
 // driver calls AnalyzeRun.

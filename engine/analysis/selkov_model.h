@@ -1,4 +1,4 @@
-// The self-oscillation (modified Sel'kov) model of the study (SCIENCE.md section 6):
+// The self-oscillation (modified Sel'kov) model of the study (docs/science.md section 6):
 //
 //   du/dt = eps (g(Omega) - (1 + v^2) u)
 //   dv/dt = f(A) - v + (1 + v^2) u

@@ -61,8 +61,8 @@ TEST(SelkovModelTest, StudyPointsDiscreteAndContinuous) {
 
 // A smooth case: the decay at A = 0.8, Omega = 10 from u0 = 1.2 u*, v0 = v*, over
 // t in [0, 20]. The sup-norm global error on a common grid (every 0.1) against a
-// dt = 0.1/256 reference must drop by 2^4 = 16 per halving of dt (measured 16.40,
-// 16.23, 16.12 for dt = 0.05, 0.025, 0.0125; accepted 15..17.5).
+// dt = 0.1/256 reference must drop by 2^4 = 16 per halving of dt (accepted
+// 15..17.5 for dt = 0.05, 0.025, 0.0125; the ratios: docs/validation.md section 5).
 Trajectory SmoothCase(double dt, bool estimate_error) {
   const SelkovParams p;
   const FixedPoint fp = ComputeFixedPoint(0.8, 10.0, p);
@@ -97,7 +97,7 @@ TEST(SelkovModelTest, Rk4IsFourthOrder) {
 }
 
 // The Richardson estimate |y_dt - y_dt/2| / 15 against the true error of the returned
-// (dt/2) solution: within 20% on the smooth case (measured ratio 1.02).
+// (dt/2) solution: within 20% on the smooth case (docs/validation.md section 5).
 TEST(SelkovModelTest, StepDoublingEstimateTracksTheTrueError) {
   const Trajectory ref = SmoothCase(0.1 / 256, false);
   for (double dt : {0.1, 0.05}) {

@@ -87,11 +87,11 @@ INSTANTIATE_TEST_SUITE_P(Precision, BedAtRestTest,
 // The dense-bed bound dt_two_body/sqrt(12) (0.089 t_c for the paper's law,
 // set by the wall rolling spring) is conservative, and the margin is measured
 // here on a settled 300-grain bed in a turning drum: at 0.95 of the bound K
-// stays within 2 x K_rigid for 0.5 s (measured 1.2 x); just over it the scene
-// is refused; and the refused region holds real instability: stepped without
-// validation at 4 x the bound (0.36 t_c), the same bed runs away (K above
-// 100 x K_rigid within 0.5 s; measured 300 x, and at 6 x a grain escapes in 7
-// steps), while 3 x the bound still stays within 2.5 x K_rigid.
+// stays within 2 x K_rigid for 0.5 s; just over it the scene is refused; and
+// the refused region holds real instability: stepped without validation at
+// 4 x the bound (0.36 t_c), the same bed runs away (K above 100 x K_rigid
+// within 0.5 s), while 3 x the bound still stays within 2.5 x K_rigid. The
+// margins the engine shows: docs/validation.md section 5.
 TEST(BedTest, DenseBedStabilityLimitIsRealAndRespected) {
   Scene s = SmallDrum();
   s.duration = 0.2;

@@ -52,8 +52,8 @@ testing::ReferenceContact WallReference(const Scene& s, double speed, double pha
 
 // Tolerances of the restitution checks (t_c/50, the paper's dt):
 //  - against the 1-D reference scheme, per contact phase: 1e-9 (round-off);
-//  - against the closed form: 1e-2, the scheme's per-phase scatter at t_c/50
-//    (measured -0.0029 .. +0.0076); the phase-averaged bias is tested below.
+//  - against the closed form: 1e-2, above the scheme's per-phase scatter at
+//    t_c/50 (docs/validation.md section 5); the phase-averaged bias is tested below.
 constexpr double kSchemeTolerance = 1e-9;
 constexpr double kClosedFormTolerance = 1e-2;
 
@@ -91,7 +91,7 @@ TEST(NormalContactTest, PairRestitutionClipped) {
   s.clip_normal_force = true;
   ContactParams p = DeriveContactParams(s);
   ClosedForm exact = SpringDashpot(p.pair.k_n, p.pair.eta_n, 0.5 * s.ParticleMass(), true);
-  EXPECT_NEAR(exact.restitution, 0.718, 1e-3);  // SCIENCE.md s.2
+  EXPECT_NEAR(exact.restitution, 0.718, 1e-3);  // docs/science.md section 2
   for (double speed : {0.05, 0.5}) {
     for (double phase : {0.23, 0.61}) {
       PairImpact c = PairCollision(s, speed, phase);
@@ -121,7 +121,7 @@ TEST(NormalContactTest, WallRestitutionSingleStiffness) {
   s.wall_calibration = WallCalibration::kSingleStiffness;
   ContactParams p = DeriveContactParams(s);
   ClosedForm exact = SpringDashpot(p.wall.k_n, p.wall.eta_n, s.ParticleMass(), false);
-  EXPECT_NEAR(exact.duration, 7.05e-4, 0.01e-4);  // SCIENCE.md s.2
+  EXPECT_NEAR(exact.duration, 7.05e-4, 0.01e-4);  // docs/science.md section 2
   EXPECT_NEAR(exact.restitution, 0.778, 1e-3);
   for (int k = 0; k < 8; ++k) {
     const double phase = (k + 0.5) / 8;
@@ -133,7 +133,7 @@ TEST(NormalContactTest, WallRestitutionSingleStiffness) {
   }
 }
 
-// The integrator's known behaviour (SCIENCE.md s.3): the restitution error
+// The integrator's known behaviour (docs/science.md section 3): the restitution error
 // averaged over 32 uniform contact phases is first order in dt (the
 // coefficient at t_c/50 and t_c/100 agree within 10%), negative, and matches
 // the reference scheme; it vanishes at fine dt (within 1e-4 of e at t_c/1000);

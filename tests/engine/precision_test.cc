@@ -29,8 +29,8 @@ Scene WithPrecision(Scene s, Precision p) {
 // Restitution of the head-on pair at t_c/50 by contact phase: the mixed kernel
 // within 2e-5 of double at every phase (float's 6e-8 relative rounding on
 // overlap and relative velocity, accumulated over the ~50 steps of a contact;
-// `drumsim bench accuracy --precision` measured at most 1.05e-8 at 0.1 m/s),
-// so within the closed-form tolerance of contact_test.cc;
+// the measured difference: docs/validation.md section 5), so within the
+// closed-form tolerance of contact_test.cc;
 // the duration the same to a step.
 TEST(MixedPrecisionTest, PairRestitutionAndDurationByPhaseMatchDouble) {
   const Scene dbl = testing::EmptyLab();
@@ -120,9 +120,9 @@ TEST(MixedPrecisionTest, SpringIncrementsKeepTheSpringInDouble) {
 
 // A rotating, vibrated 300-grain bed for 0.3 s from one settled bed: mixed and
 // double differ in their bits but not in their energies: each sample's K
-// within 0.1% of double's (measured: below 0.02%) and the potential within
+// within 0.1% of double's (docs/validation.md section 5) and the potential within
 // 1e-3 m g d per grain. (Over seconds a flowing bed's chaos takes over: the
-// seed-to-seed spread is the yardstick there, README "Mixed precision".)
+// seed-to-seed spread is the yardstick there, docs/validation.md section 4.)
 TEST(MixedPrecisionTest, RotatingBedEnergiesFollowDouble) {
   Scene s = testing::SmallDrum();
   s.omega = 2 * std::numbers::pi * 10.0 / 60.0;
