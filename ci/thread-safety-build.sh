@@ -4,11 +4,15 @@
 #
 #   ci/thread-safety-build.sh [BUILD_DIR]    (default: build)
 #
-# Cost: clang -fsyntax-only over the annotated libraries' sources only
-# (storage/ and the annotated server/ files), no code generation and no link,
-# about a minute on one core; it reuses BUILD_DIR's generated protobuf headers,
-# so it runs after the regular build (.ci/run calls it there). Needs clang
-# (Debian: apt-get install clang).
+# Covers every source file of server/, storage/ and engine/ (engine/analysis/
+# included), whether or not it includes base/mutex.h today, so a guarded member
+# added anywhere there is checked. A mutex there is a drum::Mutex (a std::mutex
+# carries no capability, so members it guards could not be annotated).
+#
+# Cost: clang -fsyntax-only over those sources, no code generation and no link,
+# a few minutes on one core; it reuses BUILD_DIR's generated headers (protobuf,
+# the build version) and its engine instruction-set level, so it runs after the
+# regular build (.ci/run calls it there). Needs clang (Debian: apt-get install clang).
 set -eu
 cd "$(dirname "$0")/.."
 BUILD=${1:-build}
@@ -17,16 +21,17 @@ if ! command -v "$CXX" >/dev/null 2>&1; then
   echo "thread-safety-build: $CXX not found (apt-get install clang)" >&2
   exit 1
 fi
-if [ ! -f "$BUILD/proto/gen/drum/v1/drum_service.pb.h" ]; then
-  echo "thread-safety-build: no generated protobuf headers in $BUILD (build first)" >&2
+if [ ! -f "$BUILD/proto/gen/drum/v1/drum_service.pb.h" ] || [ ! -f "$BUILD/generated/drum_build_version.h" ]; then
+  echo "thread-safety-build: no generated headers in $BUILD (build first)" >&2
   exit 1
 fi
-FILES=$(ls storage/*.cc)
-FILES="$FILES $(grep -l 'base/mutex.h' server/*.h server/*.cc | sed 's/\.h$/.cc/' | sort -u)"
+ISA=$(sed -n 's/^DRUM_ISA:STRING=//p' "$BUILD/CMakeCache.txt" 2>/dev/null || true)
+ISA=${ISA:-x86-64-v3}
+FILES=$(find server storage engine -name '*.cc' | sort)
 status=0
 for f in $FILES; do
-  [ -f "$f" ] || continue
-  if ! "$CXX" -std=c++20 -fsyntax-only -I. -I"$BUILD/proto/gen" -isystem /usr/include/eigen3 \
+  if ! "$CXX" -std=c++20 -fsyntax-only -I. -I"$BUILD/proto/gen" -I"$BUILD/generated" \
+      -isystem /usr/include/eigen3 -march="$ISA" -fno-math-errno \
       -DSPDLOG_COMPILED_LIB -DSPDLOG_FMT_EXTERNAL -DSPDLOG_SHARED_LIB -DFMT_SHARED \
       -Wthread-safety -Werror=thread-safety "$f"; then
     echo "thread-safety-build: $f" >&2

@@ -1,5 +1,5 @@
 // `drumsim bench accuracy --precision`: the mixed-precision kernel's rows of
-// the speed-against-error table (issue 14 s.2), each against the double,
+// the speed-against-error table (docs/validation.md), each against the double,
 // single-thread reference. Prints figures; never passes or fails on them.
 #ifndef DRUM_CLIENT_BENCH_PRECISION_H_
 #define DRUM_CLIENT_BENCH_PRECISION_H_

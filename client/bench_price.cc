@@ -1,6 +1,7 @@
 // `drumsim bench price`: what the study's full protocol costs on this machine
 // and on a cluster, from throughput measured here in the same invocation
-// (issue 14 s.4). The protocol: the 11 forcings of the study's Table 2 (the
+// (docs/performance.md, "What the study costs"). The protocol: the 11 forcings of the study's Table
+// 2 (the
 // `--preset paper` sweep's forcings a-k) at Omega = 1, 2, ..., 10 rpm, two whole
 // drum turns per run at dt = 1e-5 s (the study's t_c/50), SEEDS beds, 4500
 // grains; one shared settled bed per seed. Prints figures; never passes or fails.

@@ -63,8 +63,9 @@ inline std::string StateName(drum::v1::RunState state) {
   return name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
 }
 
-// --timeout: finite seconds in (0, 1e6] (nan, inf or 1e300 used to end every
-// call at once); a violation is a usage error (exit 2) naming the value and range.
+// --timeout: finite seconds in (0, 1e6] (nan, inf or a huge value would overflow
+// the deadline and end every call at once); a violation is a usage error (exit 2)
+// naming the value and range.
 inline CLI::Validator TimeoutSeconds() {
   return CLI::Validator(
       [](std::string& text) -> std::string {

@@ -6,12 +6,12 @@
 // runs.summary_json, that `drumsim run` writes as summary.json and that
 // `drumsim get -o json` shows is that message in protobuf's JSON mapping
 // (util::MessageToJsonString, proto field names, every field printed; fields
-// with presence only when set), with one deviation kept from the hand-written
-// JSON it replaces: 64-bit integers are JSON numbers, not the mapping's strings
-// (every count is far below 2^53; the seed is a uint64, read exactly by
-// nlohmann::json and Python). SummaryFromJson accepts both, so a summary
-// printed by the canonical mapping loads too, and so do the summaries stored
-// before this form (the same key names; null for an absent value).
+// with presence only when set), with one deviation from the mapping: 64-bit
+// integers are JSON numbers, not strings, so that every reader of the stored
+// summaries gets numbers (every count is far below 2^53; the seed is a uint64,
+// read exactly by nlohmann::json and Python). SummaryFromJson accepts both, so a
+// summary printed by the canonical mapping loads too, and so do the summaries
+// older builds stored (the same key names; null for an absent value).
 //
 // A new summary field: one field in the proto and one line in SummaryToProto.
 //

@@ -5,27 +5,14 @@
 // prints the effective config as such a file, every key with its description
 // as a comment (deploy/drumsimd.example.toml).
 //
-// Deprecated, read for one more release with a warning: a JSON config file
-// (first character '{'), keys = flag names with '_' for '-' (and reuse_results
-// for --no-reuse-results, inverted):
-//   {"listen": "127.0.0.1:50051", "store": "/var/lib/drumsim/drumsim.db",
-//    "workers": 4, "queue_limit": 1000, "bed_cache": "/var/lib/drumsim/beds",
-//    "snapshots": "/var/lib/drumsim/snapshots",
-//    "checkpoints": "/var/lib/drumsim/checkpoints", "checkpoint_interval": 60,
-//    "max_interruptions": 3, "reuse_results": true,
-//    "reflection": false, "log_level": "info", "drain_timeout": 5,
-//    "startup_delay_ms": 0, "drain_grace_ms": 0, "port_file": "",
-//    "max_particle_steps": 10000000000000, "max_samples": 1000000,
-//    "max_snapshots": 10000, "max_grid_bytes": 268435456,
-//    "max_explicit_particles": 1000000, "max_json_depth": 64,
-//    "max_request_bytes": 16777216,
-//    "tls_cert": "", "tls_key": "", "tls_client_ca": "", "tokens": "", "insecure": false}
+// A JSON config file (first character '{') is refused with a message that names
+// the TOML form. Every option is one row of the table in daemon_config.cc
+// (flag, TOML key, default, range, help).
 // (docs/security.md: TLS, the unix: listener, tokens and --insecure.)
 #ifndef DRUM_SERVER_DAEMON_CONFIG_H_
 #define DRUM_SERVER_DAEMON_CONFIG_H_
 
 #include <cstdint>
-#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -91,19 +78,17 @@ std::string DefaultStorePath();
 // Fills the "" / 0 defaults (store, workers, bed_cache, snapshots, checkpoints) in place.
 void ResolveDefaults(DaemonConfig* config);
 
-// Applies the keys present in `json` to *config. INVALID_ARGUMENT naming the key
-// for unknown keys and wrong types or values.
-Status ApplyConfigJson(const nlohmann::json& json, DaemonConfig* config);
+// The config as the TOML file --print-config prints and --config reads back:
+// every option of the table, its help (with its default) as a comment above it.
+std::string ConfigToToml(const DaemonConfig& config);
 
-// The config as JSON (the form --print-config prints and --config reads).
-nlohmann::json ConfigToJson(const DaemonConfig& config);
-
-// Checks ranges: workers >= 0, queue_limit >= 0, drain_timeout >= 0,
-// checkpoint_interval >= 0, max_interruptions >= 0, non-empty listen, a known log_level;
-// tls_cert and tls_key together, tls_client_ca only with them, no TLS on a unix:
-// listener, tokens only over TLS or unix:, and a non-loopback TCP listen only
-// with TLS and tokens or with insecure; a listen port in [0, 65535],
-// workers in [0, 256] and the limits (ValidateLimits).
+// Checks every number against its option's range (INVALID_ARGUMENT "NAME: value V
+// is out of range; allowed [MIN, MAX]"), then the rules across options: a
+// non-empty listen with a port in [0, 65535], a known log-level and executor,
+// workers x threads-per-run within the cores (local executor), shared-dir and
+// (off loopback) advertise with slurm; tls_cert and tls_key together,
+// tls_client_ca only with them, no TLS on a unix: listener, tokens only over TLS
+// or unix:, and a non-loopback TCP listen only with TLS and tokens or insecure.
 Status ValidateConfig(const DaemonConfig& config);
 
 // The outcome of parsing drumsimd's command line.
@@ -111,7 +96,7 @@ struct DaemonArgs {
   DaemonConfig config;        // resolved (defaults filled) when status is OK
   bool print_config = false;  // --print-config
   std::string config_toml;    // with print_config: the effective config as TOML
-  std::string warning;        // to log at start-up (a deprecated JSON config)
+  std::string warning;        // to log at start-up (none today)
   bool exit_now = false;      // --help (or a parse error): exit with exit_code
   int exit_code = 0;
   std::string message;  // text to print when exit_now (help or error)

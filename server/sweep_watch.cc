@@ -63,7 +63,7 @@ bool IsTerminal(drum::v1::RunState s) {
 
 void SweepWatchSession::OnWriteDone(bool ok) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     writing_ = false;
     if (!buffer_.empty()) buffer_.pop_front();
     if (!ok) cancelled_ = true;
@@ -73,7 +73,7 @@ void SweepWatchSession::OnWriteDone(bool ok) {
 
 void SweepWatchSession::OnCancelled() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     cancelled_ = true;
   }
   Pump();
@@ -81,7 +81,7 @@ void SweepWatchSession::OnCancelled() {
 
 void SweepWatchSession::Abort(const grpc::Status& status) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (!finish_called_) error_status_ = status;
   }
   Pump();
@@ -91,7 +91,7 @@ void SweepWatchSession::Pump() {
   const drum::v1::WatchSweepResponse* message = nullptr;
   std::optional<grpc::Status> finish;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (finish_called_ || writing_) return;
     if (cancelled_) {
       finish = grpc::Status(grpc::StatusCode::CANCELLED, "watch cancelled");
@@ -117,14 +117,14 @@ void SweepWatchSession::Pump() {
 
 bool SweepWatchSession::Poll(storage::RunStore* store) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (finish_called_) return false;
     // The previous batch is still being written, or the end is queued: coalesce.
     if (cancelled_ || error_status_ || final_status_ || !buffer_.empty()) return true;
   }
   StatusOr<drum::v1::Sweep> sweep = LoadSweep(store, sweep_id_);
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (!sweep.ok()) {
       // Unknown sweep (the first poll) or a store error: end the stream with it.
       error_status_ = ToGrpcStatus(sweep.status());
@@ -157,7 +157,7 @@ bool SweepWatchSession::Poll(storage::RunStore* store) {
     }
   }
   Pump();
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return !finish_called_;
 }
 
@@ -171,7 +171,7 @@ SweepWatchHub::SweepWatchHub(storage::RunStore* store, Options options)
 
 SweepWatchHub::~SweepWatchHub() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     stop_ = true;
   }
   cv_.notify_all();
@@ -188,7 +188,7 @@ grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SweepWatchHub::Watch(
 void SweepWatchHub::Add(const std::shared_ptr<SweepWatchSession>& session) {
   bool refused = false;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (shutdown_) {
       refused = true;
     } else {
@@ -206,7 +206,7 @@ void SweepWatchHub::Add(const std::shared_ptr<SweepWatchSession>& session) {
 void SweepWatchHub::Poke(const std::string& /*sweep_id*/) {
   // Polling every open stream is cheap (a few reads each); no per-sweep index.
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     poke_ = true;
   }
   cv_.notify_all();
@@ -215,7 +215,7 @@ void SweepWatchHub::Poke(const std::string& /*sweep_id*/) {
 void SweepWatchHub::Shutdown() {
   std::vector<std::shared_ptr<SweepWatchSession>> open;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     shutdown_ = true;
     for (auto& [ptr, s] : sessions_) open.push_back(s);
     sessions_.clear();
@@ -227,7 +227,7 @@ void SweepWatchHub::Shutdown() {
 }
 
 size_t SweepWatchHub::SessionCount() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return sessions_.size();
 }
 
@@ -237,15 +237,18 @@ void SweepWatchHub::Loop() {
   while (true) {
     std::vector<std::shared_ptr<SweepWatchSession>> open;
     {
-      std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait_for(lock, period, [this] { return stop_ || poke_; });
+      MutexLock lock(mu_);
+      const auto deadline = std::chrono::steady_clock::now() + period;
+      while (!stop_ && !poke_) {
+        if (cv_.wait_until(lock.native(), deadline) == std::cv_status::timeout) break;
+      }
       if (stop_) return;
       poke_ = false;
       for (auto& [ptr, s] : sessions_) open.push_back(s);
     }
     for (const auto& s : open) {
       if (s->Poll(store_)) continue;
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       sessions_.erase(s.get());
     }
   }

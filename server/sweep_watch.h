@@ -22,11 +22,11 @@
 #include <deque>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
 
+#include "base/mutex.h"
 #include "drum/v1/drum_service.pb.h"
 #include "server/stream_quota.h"
 #include "storage/run_store.h"
@@ -66,17 +66,18 @@ class SweepWatchSession : public std::enable_shared_from_this<SweepWatchSession>
   void Pump();
 
   const std::string sweep_id_;
-  std::mutex mu_;
-  std::deque<drum::v1::WatchSweepResponse> buffer_;  // front = the write in flight
-  bool writing_ = false;
-  bool cancelled_ = false;
-  bool finish_called_ = false;
-  std::optional<grpc::Status> final_status_;  // after the buffer drains
-  std::optional<grpc::Status> error_status_;  // at once
+  Mutex mu_;
+  // front = the write in flight
+  std::deque<drum::v1::WatchSweepResponse> buffer_ ABSL_GUARDED_BY(mu_);
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  bool finish_called_ ABSL_GUARDED_BY(mu_) = false;
+  std::optional<grpc::Status> final_status_ ABSL_GUARDED_BY(mu_);  // after the buffer drains
+  std::optional<grpc::Status> error_status_ ABSL_GUARDED_BY(mu_);  // at once
   // What was queued last, serialized, for the diff.
-  std::map<int32_t, std::string> points_sent_;
-  std::map<int32_t, std::string> fits_sent_;
-  std::string model_sent_;
+  std::map<int32_t, std::string> points_sent_ ABSL_GUARDED_BY(mu_);
+  std::map<int32_t, std::string> fits_sent_ ABSL_GUARDED_BY(mu_);
+  std::string model_sent_ ABSL_GUARDED_BY(mu_);
 };
 
 class SweepWatchHub {
@@ -112,12 +113,12 @@ class SweepWatchHub {
 
   storage::RunStore* const store_;
   const Options options_;
-  mutable std::mutex mu_;
+  mutable Mutex mu_;
   std::condition_variable cv_;
-  std::map<SweepWatchSession*, std::shared_ptr<SweepWatchSession>> sessions_;  // GUARDED_BY(mu_)
-  bool poke_ = false;      // GUARDED_BY(mu_): poll now
-  bool shutdown_ = false;  // GUARDED_BY(mu_)
-  bool stop_ = false;      // GUARDED_BY(mu_)
+  std::map<SweepWatchSession*, std::shared_ptr<SweepWatchSession>> sessions_ ABSL_GUARDED_BY(mu_);
+  bool poke_ ABSL_GUARDED_BY(mu_) = false;  // poll now
+  bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;
 };
 

@@ -80,7 +80,7 @@ bool WorkerSession::SecretMatches(const std::string& secret) const {
 }
 
 bool WorkerSession::Attach(Writer writer) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (attached_ever_ || closed_) return false;
   if (on_attach_ && !on_attach_().ok()) return false;
   attached_ever_ = true;
@@ -97,37 +97,37 @@ bool WorkerSession::Attach(Writer writer) {
 }
 
 bool WorkerSession::Send(const drum::v1::DaemonMessage& message) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return writer_ && writer_(message);
 }
 
 void WorkerSession::SetResult(const drum::v1::WorkerResult& result) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   if (!result_.has_value()) result_ = result;
 }
 
 bool WorkerSession::Feed(const std::function<void(RunAttempt*)>& fn) {
-  std::lock_guard<std::mutex> lock(feed_mu_);
+  MutexLock lock(feed_mu_);
   if (abandoned_) return false;
   fn(attempt_);
   return true;
 }
 
 void WorkerSession::Abandon() {
-  std::lock_guard<std::mutex> lock(feed_mu_);
+  MutexLock lock(feed_mu_);
   abandoned_ = true;
 }
 
 void WorkerSession::Detach() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     writer_ = nullptr;
   }
   cv_.notify_all();
 }
 
 void WorkerSession::RequestStop(bool checkpoint) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   // A cancel wins over a checkpoint request: once the user cancelled, the
   // run ends whatever a drain would have wanted.
   stop_ = stop_.has_value() ? (*stop_ && checkpoint) : checkpoint;
@@ -139,39 +139,44 @@ void WorkerSession::RequestStop(bool checkpoint) {
 }
 
 std::optional<drum::v1::WorkerResult> WorkerSession::Close(double timeout_seconds) {
-  std::unique_lock<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   closed_ = true;
-  cv_.wait_for(lock, std::chrono::duration<double>(timeout_seconds), [&] { return !writer_; });
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(timeout_seconds));
+  while (writer_) {
+    if (cv_.wait_until(lock.native(), deadline) == std::cv_status::timeout) break;
+  }
   return result_;
 }
 
 bool WorkerSession::ever_attached() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return attached_ever_;
 }
 
 bool WorkerSession::finished() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return attached_ever_ && !writer_;
 }
 
 bool WorkerSession::has_result() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return result_.has_value();
 }
 
 void WorkerSessions::Add(const std::shared_ptr<WorkerSession>& session) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   sessions_[session->run_id()] = session;
 }
 
 void WorkerSessions::Remove(const std::string& run_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   sessions_.erase(run_id);
 }
 
 std::shared_ptr<WorkerSession> WorkerSessions::Find(const std::string& run_id) const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   auto it = sessions_.find(run_id);
   return it == sessions_.end() ? nullptr : it->second;
 }

@@ -19,10 +19,10 @@
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 
+#include "base/mutex.h"
 #include "drum/v1/worker_service.pb.h"
 #include "engine/cost_limits.h"
 #include "server/run_attempt.h"
@@ -98,16 +98,16 @@ class WorkerSession {
   const drum::v1::WorkAssignment assignment_;
   std::function<Status()> on_attach_;
 
-  std::mutex feed_mu_;      // held while the handler feeds the attempt
-  bool abandoned_ = false;  // GUARDED_BY(feed_mu_)
+  Mutex feed_mu_;  // held while the handler feeds the attempt
+  bool abandoned_ ABSL_GUARDED_BY(feed_mu_) = false;
 
-  mutable std::mutex mu_;
+  mutable Mutex mu_;
   std::condition_variable cv_;
-  Writer writer_;                                 // GUARDED_BY(mu_), set while attached
-  bool attached_ever_ = false;                    // GUARDED_BY(mu_)
-  bool closed_ = false;                           // GUARDED_BY(mu_)
-  std::optional<bool> stop_;                      // GUARDED_BY(mu_): requested, with checkpoint?
-  std::optional<drum::v1::WorkerResult> result_;  // GUARDED_BY(mu_)
+  Writer writer_ ABSL_GUARDED_BY(mu_);  // set while attached
+  bool attached_ever_ ABSL_GUARDED_BY(mu_) = false;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  std::optional<bool> stop_ ABSL_GUARDED_BY(mu_);  // requested, with checkpoint?
+  std::optional<drum::v1::WorkerResult> result_ ABSL_GUARDED_BY(mu_);
 };
 
 class WorkerSessions {
@@ -117,11 +117,8 @@ class WorkerSessions {
   std::shared_ptr<WorkerSession> Find(const std::string& run_id) const;
 
  private:
-  std::mutex feed_mu_;      // held while the handler feeds the attempt
-  bool abandoned_ = false;  // GUARDED_BY(feed_mu_)
-
-  mutable std::mutex mu_;
-  std::map<std::string, std::shared_ptr<WorkerSession>> sessions_;  // GUARDED_BY(mu_)
+  mutable Mutex mu_;
+  std::map<std::string, std::shared_ptr<WorkerSession>> sessions_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace drum::server

@@ -8,7 +8,7 @@ drum_warnings(client_tests)
 gtest_discover_tests(client_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
 
 # cli_tests: the drumsim binary against a real drumsimd (DRUMSIMD_PATH): the
-# behaviours docs/cli.md promises (issue 13). Shares the daemon child process of
+# behaviours docs/cli.md promises. Shares the daemon child process of
 # tests/server/test_util.h.
 add_executable(cli_tests cli_test.cc ${CMAKE_SOURCE_DIR}/tests/server/test_util.cc)
 target_include_directories(cli_tests PRIVATE ${CMAKE_SOURCE_DIR})

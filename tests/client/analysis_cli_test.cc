@@ -75,7 +75,8 @@ TEST_F(AnalysisCliTest, ModelSimulatePrintsRk4CsvWithItsErrorEstimate) {
 
 TEST_F(AnalysisCliTest, ModelCriticalGivesTheStudysCurveAndSaysWhenNoDiscreteRegimeExists) {
   ASSERT_EQ(Drumsim("model critical --amplitude 0.8"), 0) << err_;
-  EXPECT_NE(out_.find("3.78315"), std::string::npos) << out_;  // docs/science.md section 6 parameters
+  EXPECT_NE(out_.find("3.78315"), std::string::npos)
+      << out_;  // docs/science.md section 6 parameters
   EXPECT_NE(out_.find("A_max = 1.10705 um"), std::string::npos) << out_;
   ASSERT_EQ(Drumsim("model critical --amplitude 1.2"), 0);
   EXPECT_NE(out_.find("no discrete regime for any Omega >= 0"), std::string::npos) << out_;

@@ -1,6 +1,6 @@
 // The drumsim binary against a real drumsimd, as a user would run it: one
 // fixture (a drumsimd child process on a temp store, tests/server/test_util.h)
-// and one case per promise of issue 13 that docs/cli.md documents.
+// and one case per promise that docs/cli.md documents.
 #include <gtest/gtest.h>
 
 #include <algorithm>

@@ -1,4 +1,5 @@
-// The options for issue 10's remaining suspects, each against its closed form:
+// The options that change how the vibration and the wall springs act, each
+// against its closed form (docs/reproduction_options.md says why they exist):
 //   contact.wall_sliding_spring  projected (default) | unprojected (MercuryDPM)
 //   vibration.mode               together (default)  | breathing
 //   contact.rolling_stiffness_ratio at 2/5 (MercuryDPM's rolling self-test) and 2/7

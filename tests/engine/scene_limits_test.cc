@@ -1,8 +1,8 @@
-// Validation and cost bounds for scenes that are valid-looking but poisonous
-// (issue 9): the neighbour grid of a huge drum, deeply nested JSON, extreme
-// doubles and the quantities derived from them, the CostLimits, and the O(N)
-// explicit-particle overlap check. Each test fails on the code before these
-// bounds existed (a crash, an accepted scene, or O(N^2) work).
+// Validation and cost bounds for scenes that are valid-looking but poisonous:
+// the neighbour grid of a huge drum, deeply nested JSON, extreme doubles and
+// the quantities derived from them, the CostLimits, and the O(N)
+// explicit-particle overlap check. Each test fails on code without these
+// bounds (a crash, an accepted scene, or O(N^2) work).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -24,7 +24,7 @@ constexpr double kDenormal = 5e-324;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// The reproduction of issue 9: one grain in a 29.43 m x 5 mm drum.
+// One grain in a 29.43 m x 5 mm drum: a neighbour grid of terabytes unless bounded.
 nlohmann::json HugeDrumOneGrain() {
   return nlohmann::json::parse(
       R"({"particles":{"explicit":[{"position":[0,0,0]}]},"drum":{"diameter":29.43,"length":0.005,)"

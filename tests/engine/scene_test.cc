@@ -33,7 +33,7 @@ TEST(SceneTest, JsonRoundTripAndOverrides) {
   EXPECT_EQ(ApplySceneOverride("novalue", &j).code(), StatusCode::kInvalidArgument);
 }
 
-// The suspects' options of issue 10: defaults are today's behaviour, both
+// The vibration and wall-spring options: the defaults keep the standard model, both
 // values parse, and the resolved scene (what `drumsim scene defaults` prints)
 // names them.
 TEST(SceneTest, WallSpringAndVibrationModeKeys) {

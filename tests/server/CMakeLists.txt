@@ -41,3 +41,7 @@ target_compile_definitions(slurm_tests PRIVATE
 add_dependencies(slurm_tests drumsimd drumsim)
 drum_warnings(slurm_tests)
 gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS slurm)
+
+# docs/service.md names every flag of drumsimd --help (ci/check-docs-cli.sh).
+add_test(NAME DocsListEveryDaemonFlag
+         COMMAND sh ${CMAKE_SOURCE_DIR}/ci/check-docs-cli.sh $<TARGET_FILE:drumsimd>)

@@ -158,16 +158,14 @@ TEST(AuthConfigTest, FlagsAndKeysAndTheirRules) {
   server::DaemonArgs ok = parse({"--listen", "0.0.0.0:50051", "--tls-cert", "c.pem", "--tls-key",
                                  "k.pem", "--tls-client-ca", "ca.pem", "--tokens", "t"});
   ASSERT_FALSE(ok.exit_now) << ok.message;
-  const nlohmann::json j = server::ConfigToJson(ok.config);
-  EXPECT_EQ(j["tls_cert"], "c.pem");
-  EXPECT_EQ(j["tls_key"], "k.pem");
-  EXPECT_EQ(j["tls_client_ca"], "ca.pem");
-  EXPECT_EQ(j["tokens"], "t");
-  EXPECT_EQ(j["insecure"], false);
-  server::DaemonConfig round;
-  ASSERT_TRUE(server::ApplyConfigJson(j, &round).ok());
-  EXPECT_EQ(round.tls_client_ca, "ca.pem");
-  EXPECT_EQ(round.tokens, "t");
+  EXPECT_EQ(ok.config.tls_cert, "c.pem");
+  EXPECT_EQ(ok.config.tls_key, "k.pem");
+  EXPECT_EQ(ok.config.tls_client_ca, "ca.pem");
+  EXPECT_EQ(ok.config.tokens, "t");
+  EXPECT_FALSE(ok.config.insecure);
+  const std::string toml = server::ConfigToToml(ok.config);
+  EXPECT_NE(toml.find("\ntls-client-ca = \"ca.pem\"\n"), std::string::npos) << toml;
+  EXPECT_NE(toml.find("\ntokens = \"t\"\n"), std::string::npos) << toml;
 
   auto refused = [&](std::vector<std::string> args) {
     server::DaemonArgs a = parse(std::move(args));
@@ -193,8 +191,7 @@ TEST(AuthConfigTest, FlagsAndKeysAndTheirRules) {
                 .find("unix socket"),
             std::string::npos);
   EXPECT_NE(refused({"--listen", "unix:"}).find("needs a socket path"), std::string::npos);
-  server::DaemonConfig c;
-  EXPECT_FALSE(server::ApplyConfigJson({{"insecure", "yes"}}, &c).ok());
+  EXPECT_EQ(parse({"--insecure=maybe"}).exit_code, 2);
 }
 
 // ---- The real daemon ----

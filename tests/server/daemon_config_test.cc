@@ -35,11 +35,11 @@ TEST(DaemonConfigTest, DefaultsFollowXdgDataHome) {
 
 TEST(DaemonConfigTest, FlagsWinOverTheConfigFile) {
   server_test::TempDir dir;
-  std::ofstream(dir.File("c.json"))
-      << R"({"listen": "0.0.0.0:6000", "workers": 3, "queue_limit": 5, "reflection": true,
-            "store": "/data/a.db", "log_level": "debug", "insecure": true})";
+  std::ofstream(dir.File("c.toml")) << "listen = \"0.0.0.0:6000\"\nworkers = 3\nqueue-limit = 5\n"
+                                       "reflection = true\nstore = \"/data/a.db\"\n"
+                                       "log-level = \"debug\"\ninsecure = true\n";
   DaemonArgs args = ParseDaemonArgs(
-      {"drumsimd", "--config", dir.File("c.json"), "--workers", "7", "--bed-cache", "/tmp/beds"});
+      {"drumsimd", "--config", dir.File("c.toml"), "--workers", "7", "--bed-cache", "/tmp/beds"});
   ASSERT_FALSE(args.exit_now) << args.message;
   EXPECT_EQ(args.config.listen, "0.0.0.0:6000");
   EXPECT_EQ(args.config.workers, 7);
@@ -49,10 +49,11 @@ TEST(DaemonConfigTest, FlagsWinOverTheConfigFile) {
   EXPECT_EQ(args.config.bed_cache, "/tmp/beds");
   EXPECT_EQ(args.config.log_level, "debug");
 
-  // --print-config's JSON reads back as the same config.
-  DaemonConfig round;
-  ASSERT_TRUE(ApplyConfigJson(ConfigToJson(args.config), &round).ok());
-  EXPECT_EQ(ConfigToJson(round), ConfigToJson(args.config));
+  // The printed config reads back as the same config.
+  std::ofstream(dir.File("p.toml")) << ConfigToToml(args.config);
+  DaemonArgs round = ParseDaemonArgs({"drumsimd", "--config", dir.File("p.toml")});
+  ASSERT_FALSE(round.exit_now) << round.message;
+  EXPECT_EQ(ConfigToToml(round.config), ConfigToToml(args.config));
 }
 
 TEST(DaemonConfigTest, TomlConfigIsReadAndFlagsWin) {
@@ -91,7 +92,9 @@ TEST(DaemonConfigTest, PrintedTomlReadsBackAsTheSameConfig) {
   std::ofstream(dir.File("p.toml")) << args.config_toml;
   DaemonArgs round = ParseDaemonArgs({"drumsimd", "--config", dir.File("p.toml")});
   ASSERT_FALSE(round.exit_now) << round.message;
-  EXPECT_EQ(ConfigToJson(round.config), ConfigToJson(args.config));
+  EXPECT_EQ(ConfigToToml(round.config), ConfigToToml(args.config));
+  EXPECT_EQ(round.config.slurm_extra_args, "--qos=high --nice=5");
+  EXPECT_FALSE(round.config.reuse_results);
 }
 
 TEST(DaemonConfigTest, TomlErrorsNameTheKey) {
@@ -119,14 +122,40 @@ TEST(DaemonConfigTest, TomlErrorsNameTheKey) {
   EXPECT_EQ(missing.exit_code, 2);
 }
 
-TEST(DaemonConfigTest, JsonConfigStillReadsWithADeprecationWarning) {
+// A JSON config file is refused (exit 2) with a message that names the TOML form.
+TEST(DaemonConfigTest, JsonConfigIsRefusedNamingTheTomlForm) {
   server_test::TempDir dir;
   std::ofstream(dir.File("c.json")) << R"(  {"workers": 3, "queue_limit": 9})";
   DaemonArgs args = ParseDaemonArgs({"drumsimd", "--config", dir.File("c.json")});
-  ASSERT_FALSE(args.exit_now) << args.message;
-  EXPECT_EQ(args.config.workers, 3);
-  EXPECT_EQ(args.config.queue_limit, 9);
-  EXPECT_NE(args.warning.find("deprecated"), std::string::npos) << args.warning;
+  EXPECT_TRUE(args.exit_now);
+  EXPECT_EQ(args.exit_code, 2);
+  EXPECT_NE(args.message.find("a JSON config file is not read; write it as TOML"),
+            std::string::npos)
+      << args.message;
+  EXPECT_NE(args.message.find("`queue-limit = 1000`"), std::string::npos) << args.message;
+}
+
+// Every number is checked against its row's range, with one message form.
+TEST(DaemonConfigTest, RangesComeFromTheOptionTable) {
+  DaemonArgs interval = ParseDaemonArgs({"drumsimd", "--checkpoint-interval", "-1"});
+  EXPECT_EQ(interval.exit_code, 2);
+  EXPECT_NE(interval.message.find("checkpoint-interval: value -1 is out of range; allowed >= 0"),
+            std::string::npos)
+      << interval.message;
+  DaemonArgs poll = ParseDaemonArgs({"drumsimd", "--slurm-poll-interval", "0.01"});
+  EXPECT_NE(poll.message.find("slurm-poll-interval: value 0.01 is out of range; allowed [0.1, "
+                              "3600]"),
+            std::string::npos)
+      << poll.message;
+  DaemonArgs fraction = ParseDaemonArgs({"drumsimd", "--queue-limit", "2.5"});
+  EXPECT_EQ(fraction.exit_code, 2);
+  EXPECT_NE(fraction.message.find("expected an integer, got 2.5"), std::string::npos)
+      << fraction.message;
+  DaemonArgs big = ParseDaemonArgs({"drumsimd", "--queue-limit", "1e6"});
+  ASSERT_FALSE(big.exit_now) << big.message;
+  EXPECT_EQ(big.config.queue_limit, 1'000'000);
+  DaemonArgs help = ParseDaemonArgs({"drumsimd", "--help"});
+  EXPECT_NE(help.message.find("only at a drain (default 60.0)"), std::string::npos) << help.message;
 }
 
 // deploy/drumsimd.example.toml lists every key --print-config writes, and reads.
@@ -179,8 +208,8 @@ TEST(DaemonConfigTest, ThreadsPerRunKeepWorkersTimesThreadsWithinTheCores) {
 
 TEST(DaemonConfigTest, BadInputExitsWithUsageCode) {
   server_test::TempDir dir;
-  std::ofstream(dir.File("bad.json")) << R"({"wrokers": 2})";
-  DaemonArgs unknown = ParseDaemonArgs({"drumsimd", "--config", dir.File("bad.json")});
+  std::ofstream(dir.File("bad.toml")) << "wrokers = 2\n";
+  DaemonArgs unknown = ParseDaemonArgs({"drumsimd", "--config", dir.File("bad.toml")});
   EXPECT_TRUE(unknown.exit_now);
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.message.find("wrokers"), std::string::npos);
@@ -222,7 +251,8 @@ TEST(DaemonConfigTest, SlurmExecutorNeedsASharedDirAndAnAdvertisedAddress) {
   DaemonArgs time = ParseDaemonArgs(
       {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--slurm-time", "-1"});
   EXPECT_EQ(time.exit_code, 2);
-  EXPECT_NE(time.message.find("slurm_time: -1 minutes is out of range"), std::string::npos)
+  EXPECT_NE(time.message.find("slurm-time: value -1 is out of range; allowed [0, 525600]"),
+            std::string::npos)
       << time.message;
 
   DaemonArgs ok =

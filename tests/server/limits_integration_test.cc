@@ -1,4 +1,4 @@
-// Issue 9, "one request must never take the daemon down": each poisonous scene
+// One request must never take the daemon down: each poisonous scene
 // is submitted over gRPC to the real drumsimd and refused (INVALID_ARGUMENT or
 // RESOURCE_EXHAUSTED, the limit and its setting named) before anything is
 // stored, while an innocent run beside them succeeds and the daemon stays up.
@@ -227,10 +227,8 @@ TEST(DaemonLimitsConfigTest, PortAboveSixtyFiveThousandAndTooManyWorkersAreRefus
   server::DaemonArgs workers = server::ParseDaemonArgs({"drumsimd", "--workers", "5000"});
   EXPECT_TRUE(workers.exit_now);
   EXPECT_EQ(workers.exit_code, 2);
-  EXPECT_NE(
-      workers.message.find(
-          "workers (--workers): value 5000 is out of range; allowed [0, 256] (0 = one per core)"),
-      std::string::npos)
+  EXPECT_NE(workers.message.find("workers: value 5000 is out of range; allowed [0, 256]"),
+            std::string::npos)
       << workers.message;
   EXPECT_FALSE(server::ParseDaemonArgs({"drumsimd", "--workers", "256"}).exit_now);
 }
@@ -247,10 +245,10 @@ TEST(DaemonLimitsConfigTest, LimitFlagsAndConfigKeysWithDefaultsAndRanges) {
   EXPECT_EQ(d.config.limits.max_request_bytes, int64_t{16} << 20);
 
   TempDir dir;
-  std::ofstream(dir.File("c.json"))
-      << R"({"max_samples": 5, "max_json_depth": 10, "max_particle_steps": 1e15})";
+  std::ofstream(dir.File("c.toml"))
+      << "max-samples = 5\nmax-json-depth = 10\nmax-particle-steps = 1e15\n";
   server::DaemonArgs a =
-      server::ParseDaemonArgs({"drumsimd", "--config", dir.File("c.json"), "--max-samples", "7",
+      server::ParseDaemonArgs({"drumsimd", "--config", dir.File("c.toml"), "--max-samples", "7",
                                "--max-grid-bytes", "1e9", "--max-snapshots", "0"});
   ASSERT_FALSE(a.exit_now) << a.message;
   EXPECT_EQ(a.config.limits.cost.max_samples, 7);  // the flag wins over the file
@@ -258,22 +256,20 @@ TEST(DaemonLimitsConfigTest, LimitFlagsAndConfigKeysWithDefaultsAndRanges) {
   EXPECT_EQ(a.config.limits.cost.max_particle_steps, 1'000'000'000'000'000);
   EXPECT_EQ(a.config.limits.cost.max_grid_bytes, 1'000'000'000);
   EXPECT_EQ(a.config.limits.cost.max_snapshots, 0);
-  const nlohmann::json printed = server::ConfigToJson(a.config);
-  EXPECT_EQ(printed["max_samples"], 7);
-  EXPECT_EQ(printed["max_request_bytes"], int64_t{16} << 20);
+  const std::string printed = server::ConfigToToml(a.config);
+  EXPECT_NE(printed.find("\nmax-samples = 7\n"), std::string::npos) << printed;
+  EXPECT_NE(printed.find("\nmax-request-bytes = 16777216\n"), std::string::npos) << printed;
 
   server::DaemonArgs depth = server::ParseDaemonArgs({"drumsimd", "--max-json-depth", "100000"});
   EXPECT_TRUE(depth.exit_now);
-  EXPECT_NE(
-      depth.message.find(
-          "max_json_depth (--max-json-depth): value 100000 is out of range; allowed [4, 1000]"),
-      std::string::npos)
+  EXPECT_NE(depth.message.find("max-json-depth: value 100000 is out of range; allowed [4, 1000]"),
+            std::string::npos)
       << depth.message;
   EXPECT_TRUE(server::ParseDaemonArgs({"drumsimd", "--max-samples", "0"}).exit_now);
   EXPECT_TRUE(server::ParseDaemonArgs({"drumsimd", "--max-request-bytes", "1e12"}).exit_now);
   EXPECT_TRUE(server::ParseDaemonArgs({"drumsimd", "--max-samples", "1.5"}).exit_now);
-  std::ofstream(dir.File("bad.json")) << R"({"max_samples": "many"})";
-  EXPECT_TRUE(server::ParseDaemonArgs({"drumsimd", "--config", dir.File("bad.json")}).exit_now);
+  std::ofstream(dir.File("bad.toml")) << "max-samples = \"many\"\n";
+  EXPECT_TRUE(server::ParseDaemonArgs({"drumsimd", "--config", dir.File("bad.toml")}).exit_now);
 }
 
 // --- the drumsim CLI's inputs ---------------------------------------------------------

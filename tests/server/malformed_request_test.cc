@@ -1,4 +1,4 @@
-// Requests a client written from the proto alone may send (issue 9): bytes
+// Requests a client written from the proto alone may send: bytes
 // that are not the request message, invalid UTF-8 in a string field, a run
 // whose resolved scene is megabytes (60,000 explicit grains) listed and
 // watched by default clients.

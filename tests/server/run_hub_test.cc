@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -68,6 +69,18 @@ class FakeSession final : public WatchSession {
     }
   }
   void Cancel() { OnCancelled(); }
+  // While held, the client completes no write: a watcher that stops reading.
+  void Hold() {
+    std::lock_guard<std::mutex> lock(m_);
+    held_ = true;
+  }
+  void Release() {
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      held_ = false;
+    }
+    cv_.notify_all();
+  }
 
   std::vector<drum::v1::Sample> samples() const {
     std::lock_guard<std::mutex> lock(m_);
@@ -114,7 +127,8 @@ class FakeSession final : public WatchSession {
   void ClientLoop() {
     std::unique_lock<std::mutex> lock(m_);
     while (true) {
-      cv_.wait(lock, [this] { return stop_ || pending_write_ || (finished_ && !done_); });
+      cv_.wait(lock,
+               [this] { return stop_ || (pending_write_ && !held_) || (finished_ && !done_); });
       if (stop_) return;
       if (pending_write_) {
         lock.unlock();
@@ -142,6 +156,7 @@ class FakeSession final : public WatchSession {
   grpc::Status status_;
   int progress_ = 0;
   bool pending_write_ = false;
+  bool held_ = false;
   bool finished_ = false;
   bool done_ = false;
   bool stop_ = false;
@@ -252,22 +267,28 @@ TEST_F(RunHubTest, JoinsMidRunWithoutGapsOrDuplicates) {
   EXPECT_TRUE(s->status().ok());
 }
 
+// A watcher that stops reading (held: it completes no write) while the worker
+// produces all 1000 samples: production finishes anyway (a producer waiting for
+// that watcher would never finish; the 60 s deadline only catches that hang),
+// and once the watcher reads again it catches up from the store.
 TEST_F(RunHubTest, SlowWatcherFallsBackToStoreAndNeverBlocksTheWorker) {
   const std::string id = NewRunningRun();
   hub_->Activate(id);
-  auto slow = FakeSession::Open(hub_.get(), id, 0, /*buffer=*/4, /*delay=*/1000us);
+  auto slow = FakeSession::Open(hub_.get(), id, 0, /*buffer=*/4);
+  slow->Hold();
   auto fast = FakeSession::Open(hub_.get(), id, 0, /*buffer=*/256);
-  const auto start = std::chrono::steady_clock::now();
-  Produce(id, 0, 1000, /*batch=*/16);
-  const auto produce_time = std::chrono::steady_clock::now() - start;
+  std::future<void> produced =
+      std::async(std::launch::async, [&] { Produce(id, 0, 1000, /*batch=*/16); });
+  const bool finished = produced.wait_for(60s) == std::future_status::ready;
+  EXPECT_TRUE(finished) << "the worker waited for a watcher that does not read";
+  EXPECT_LT(slow->samples().size(), 1000u) << "the held watcher read everything";
+  slow->Release();
+  produced.wait();
   FinishRun(id, storage::RunState::kSucceeded);
   ASSERT_TRUE(slow->WaitFinished(20s));
   ASSERT_TRUE(fast->WaitFinished(20s));
   ExpectConsecutive(slow->samples(), 0, 1000);
   ExpectConsecutive(fast->samples(), 0, 1000);
-  // The slow client needs >= 1 s for its 1000 writes; the producer must not wait.
-  EXPECT_LT(std::chrono::duration<double>(produce_time).count(), 0.6)
-      << "the worker was slowed down by a slow watcher";
 }
 
 TEST_F(RunHubTest, TenWatchersReceiveIdenticalSequences) {

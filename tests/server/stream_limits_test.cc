@@ -1,4 +1,4 @@
-// Open streams cost no thread and are capped per client (issue 9): health
+// Open streams cost no thread and are capped per client: health
 // watches are callback reactors, and the daemon refuses a client's stream
 // beyond --max-streams-per-client with RESOURCE_EXHAUSTED naming the setting.
 #include <grpcpp/grpcpp.h>

@@ -1,7 +1,7 @@
 // The run summary's one JSON form (proto/summary_conversion.h): the proto's
 // JSON mapping with 64-bit integers as numbers; absent values left out; the
-// canonical mapping's int64 strings and the hand-written JSON stored before
-// (runs.summary_json and summary.json of older builds, null for absent) load.
+// canonical mapping's int64 strings and the JSON older builds stored
+// (runs.summary_json and summary.json, null for absent) load.
 #include "proto/summary_conversion.h"
 
 #include <gtest/gtest.h>
@@ -138,7 +138,7 @@ TEST(SummaryConversionTest, SummaryOfARunHasTheScenesSeedAndProfile) {
 namespace drum {
 namespace {
 
-// Issue 10's fields: each Delta K_min definition, the strict regime and the
+// Each Delta K_min definition, the strict regime and the
 // vibration floor reach the JSON; an unmeasured floor stays absent.
 TEST(SummaryConversionTest, TheDeltaKMinDefinitionsAndTheFloorReachTheJson) {
   engine::Scene scene;

@@ -1,4 +1,4 @@
-// Engines run in worker processes, not in the daemon (issue 9): a worker that
+// Engines run in worker processes, not in the daemon: a worker that
 // crashes ends only its run, FAILED with the signal named; the daemon and the
 // run beside it go on; a daemon killed with SIGKILL leaves no engine behind.
 // Plus the WorkerSession rules (one worker per attempt, the secret) in-process.

@@ -86,17 +86,25 @@ TEST_F(WorkerPoolTest, RunsTheQueueOldestFirstAndStoresEverySample) {
   }
 }
 
-TEST_F(WorkerPoolTest, CancelStopsTheEngineQuickly) {
+// A cancel stops the engine within a bounded amount of work: at most 1000
+// samples (1% of the run's 100000) are stored after it, counted in samples so a
+// loaded machine slows the engine and the stop alike; the 60 s deadline only
+// catches a stop that never arrives.
+TEST_F(WorkerPoolTest, CancelStopsTheEngineWithinAThousandSamples) {
   StartPool(1);
   const std::string id = Queue(server_test::TinyScene(1000, 0.01));
   ASSERT_EQ(WaitState(id, storage::RunState::kRunning).state, storage::RunState::kRunning);
-  std::this_thread::sleep_for(100ms);
-  const auto start = std::chrono::steady_clock::now();
+  const auto persisted_by = std::chrono::steady_clock::now() + 20s;
+  while (store_->SampleCount(id) == 0 && std::chrono::steady_clock::now() < persisted_by) {
+    std::this_thread::sleep_for(10ms);
+  }
   ASSERT_TRUE(store_->RequestCancel(id).ok());
+  const int64_t at_cancel = store_->SampleCount(id);
+  EXPECT_GT(at_cancel, 0) << "the engine was running";
   EXPECT_TRUE(pool_->Cancel(id));
-  storage::RunRecord r = WaitState(id, storage::RunState::kCancelled, 5s);
+  storage::RunRecord r = WaitState(id, storage::RunState::kCancelled, 60s);
   EXPECT_EQ(r.state, storage::RunState::kCancelled);
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
+  EXPECT_LE(store_->SampleCount(id) - at_cancel, 1000);
   EXPECT_FALSE(pool_->Cancel(id)) << "no longer running";
 }
 

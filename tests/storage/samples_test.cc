@@ -201,7 +201,10 @@ TEST_F(SamplesTest, ReadsDoNotWaitForAnOpenWrite) {
   ASSERT_TRUE(run.ok());
   EXPECT_EQ(run->worker, "");  // uncommitted change invisible
   EXPECT_EQ(count, 5);
-  EXPECT_LT(seconds, 1.0);  // far below the 5 s busy timeout
+  // A read that waited for the writer's lock would fail with SQLITE_BUSY after the
+  // 5 s busy timeout (the write stays open until the rollback below); the read
+  // returned the last commit instead, well inside that timeout.
+  EXPECT_LT(seconds, 4.0);
   ASSERT_TRUE(txn.Rollback().ok());
 }
 
