@@ -326,17 +326,19 @@ CLI::Option* AddOption(CLI::App& app, const DaemonOption& o, DaemonConfig* confi
         if constexpr (std::is_same_v<T, bool>) {
           return o.inverted ? app.add_flag(flag, *inverted, help) : app.add_flag(flag, v, help);
         } else if constexpr (std::is_same_v<T, int> || std::is_same_v<T, int64_t>) {
-          return app.add_option_function<std::string>(
-              flag,
-              [&v, flag](const std::string& text) {
-                int64_t n = 0;
-                if (!ParseInteger(text, &n) ||
-                    (std::is_same_v<T, int> && (n < INT32_MIN || n > INT32_MAX))) {
-                  throw CLI::ValidationError(flag, "expected an integer, got " + text);
-                }
-                v = static_cast<T>(n);
-              },
-              help);
+          return app
+              .add_option_function<std::string>(
+                  flag,
+                  [&v, flag](const std::string& text) {
+                    int64_t n = 0;
+                    if (!ParseInteger(text, &n) ||
+                        (std::is_same_v<T, int> && (n < INT32_MIN || n > INT32_MAX))) {
+                      throw CLI::ValidationError(flag, "expected an integer, got " + text);
+                    }
+                    v = static_cast<T>(n);
+                  },
+                  help)
+              ->type_name("INT");
         } else {
           return app.add_option(flag, v, help);
         }
