@@ -28,7 +28,9 @@ target_compile_definitions(server_tests PRIVATE
   DRUMSIM_PATH="$<TARGET_FILE:drumsim>")
 add_dependencies(server_tests drumsimd drumsim)
 drum_warnings(server_tests)
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+# Generous per test: on a loaded 2-core machine a sweep test takes minutes; only
+# a hang should reach it.
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 600)
 
 # slurm_tests: drumsimd --executor slurm against a real Slurm (the tools on
 # PATH; ci/slurm-single-node.sh up). They skip without sbatch. Label: slurm.

@@ -119,7 +119,9 @@ TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTh
   EXPECT_EQ(Client().GetRun(created->points(0).run_id())->sweep_point(), 0);
 
   // WatchSweep: every point at the start, progress of running points, the fits,
-  // then the final sweep as the last message.
+  // then the final sweep as the last message. Six points in three waves on two
+  // workers take about a minute on a loaded machine; the 300 s deadline only
+  // catches a watch that never ends.
   std::vector<drum::v1::WatchSweepResponse> events;
   StatusOr<Sweep> final_sweep = Client().WatchSweep(
       created->id(),
@@ -127,7 +129,7 @@ TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTh
         events.push_back(e);
         return true;
       },
-      60);
+      300);
   ASSERT_TRUE(final_sweep.ok()) << final_sweep.status().ToString();
   ASSERT_FALSE(events.empty());
   ASSERT_TRUE(events.back().has_sweep());
