@@ -98,17 +98,17 @@ StatusOr<std::shared_ptr<grpc::ChannelCredentials>> Credentials(const DrumClient
   } else if (!o.ca_file.empty()) {
     grpc::SslCredentialsOptions ssl;
     if (!ReadWholeFile(o.ca_file, &ssl.pem_root_certs)) {
-      return Status::InvalidArgument("--ca " + o.ca_file + ": cannot read the file");
+      return Status::DataLoss("--ca " + o.ca_file + ": cannot read the file");
     }
     if (o.cert_file.empty() != o.key_file.empty()) {
       return Status::InvalidArgument("--cert and --key go together (mutual TLS)");
     }
     if (!o.cert_file.empty()) {
       if (!ReadWholeFile(o.cert_file, &ssl.pem_cert_chain)) {
-        return Status::InvalidArgument("--cert " + o.cert_file + ": cannot read the file");
+        return Status::DataLoss("--cert " + o.cert_file + ": cannot read the file");
       }
       if (!ReadWholeFile(o.key_file, &ssl.pem_private_key)) {
-        return Status::InvalidArgument("--key " + o.key_file + ": cannot read the file");
+        return Status::DataLoss("--key " + o.key_file + ": cannot read the file");
       }
     }
     channel = grpc::SslCredentials(ssl);

@@ -1,6 +1,7 @@
 #include "client/scene_input.h"
 
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <utility>
 
@@ -26,6 +27,10 @@ StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
   }
   nlohmann::json j = nlohmann::json::object();
   if (!scene_file.empty()) {
+    std::error_code ec;
+    if (std::filesystem::is_directory(scene_file, ec)) {
+      return FileError("--scene " + scene_file + ": cannot read the file: it is a directory");
+    }
     std::ifstream in(scene_file, std::ios::binary);
     if (!in) return FileError("--scene " + scene_file + ": cannot open the file");
     // Read at most the cap + 1 bytes: a larger file (or /dev/zero) is refused.
@@ -35,6 +40,7 @@ StatusOr<nlohmann::json> LoadSceneJson(const std::string& scene_file,
       in.read(buf, sizeof buf);
       text.append(buf, static_cast<size_t>(in.gcount()));
     }
+    if (in.bad()) return FileError("--scene " + scene_file + ": cannot read the file");
     if (text.size() > kMaxSceneFileBytes) {
       return Status::InvalidArgument("--scene " + scene_file + ": the file is larger than " +
                                      std::to_string(kMaxSceneFileBytes >> 20) +

@@ -152,10 +152,18 @@ StatusOr<drum::v1::Run> ReadStoredSamples(
 
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
                                               std::FILE* out) {
-  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+  // The header goes out with the first sample, or at the end of a run without
+  // samples: an unknown run (NOT_FOUND) leaves stdout empty.
+  bool header = false;
+  auto write_header = [&] {
+    if (!header) std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+    header = true;
+  };
   StatusOr<drum::v1::Run> run = ReadStoredSamples(client, id, [&](const drum::v1::Sample& s) {
+    write_header();
     std::fprintf(out, "%s\n", SampleRow(SampleFromProto(s)).c_str());
   });
+  if (run.ok()) write_header();
   std::fflush(out);
   return run;
 }

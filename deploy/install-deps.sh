@@ -5,7 +5,8 @@ set -euo pipefail
 PKGS=(build-essential cmake pkg-config
       libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
       libeigen3-dev libspdlog-dev libsqlite3-dev libgtest-dev
-      nlohmann-json3-dev libcli11-dev gnuplot-nox sqlite3 libssl-dev openssl)
+      nlohmann-json3-dev libcli11-dev gnuplot-nox sqlite3 libssl-dev openssl
+      systemd)  # systemd-analyze: tests/server/systemd_unit_test.sh
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

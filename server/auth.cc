@@ -1,13 +1,23 @@
 #include "server/auth.h"
 
+#include <fcntl.h>
+#include <grpcpp/server_posix.h>
 #include <openssl/crypto.h>
 #include <openssl/sha.h>
+#include <pwd.h>
 #include <spdlog/spdlog.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
 
 #include <cctype>
-#include <fstream>
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <map>
-#include <sstream>
 
 namespace drum::server {
 
@@ -171,11 +181,41 @@ StatusOr<TokenTable> TokenTable::Parse(std::string_view text, const std::string&
 }
 
 StatusOr<TokenTable> TokenTable::Load(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return Status::InvalidArgument("--tokens " + path + ": cannot read the file");
-  std::stringstream text;
-  text << in.rdbuf();
-  StatusOr<TokenTable> table = Parse(text.str(), path);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) return Status::InvalidArgument("--tokens " + path + ": cannot read the file");
+  struct stat st {};
+  std::string text;
+  Status read_status;
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    read_status = Status::InvalidArgument("--tokens " + path + ": not a regular file");
+  } else if ((st.st_mode & 022) != 0) {
+    // As ssh does for authorized_keys: whoever may write the file may make
+    // themselves an admin.
+    char mode[8];
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    read_status = Status::InvalidArgument(
+        "--tokens " + path + ": bad permissions: mode " + mode + " lets " +
+        ((st.st_mode & 020) != 0 && (st.st_mode & 002) != 0 ? "group and others"
+         : (st.st_mode & 020) != 0                          ? "its group"
+                                                            : "others") +
+        " write it, and whoever writes it can make themselves an admin; chmod go-w " + path +
+        " (0640 root:drumsim, docs/security.md)");
+  } else {
+    char buf[4096];
+    for (;;) {
+      const ssize_t n = ::read(fd, buf, sizeof(buf));
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) {
+        read_status = Status::InvalidArgument("--tokens " + path +
+                                              ": cannot read the file: " + std::strerror(errno));
+      }
+      if (n <= 0) break;
+      text.append(buf, static_cast<size_t>(n));
+    }
+  }
+  ::close(fd);
+  if (!read_status.ok()) return read_status;
+  StatusOr<TokenTable> table = Parse(text, path);
   if (!table.ok()) return Status::InvalidArgument("--tokens " + table.status().message());
   return table;
 }
@@ -191,7 +231,97 @@ const TokenEntry* TokenTable::Find(std::string_view token) const {
   return found;
 }
 
+void UnixPeers::Set(int fd, uid_t uid) {
+  MutexLock lock(mu_);
+  uids_[fd] = uid;
+}
+
+int64_t UnixPeers::UidOf(const std::string& peer) const {
+  if (peer.rfind("fd:", 0) != 0) return -1;
+  char* end = nullptr;
+  const long fd = std::strtol(peer.c_str() + 3, &end, 10);
+  if (end == peer.c_str() + 3 || *end != '\0') return -1;
+  MutexLock lock(mu_);
+  auto it = uids_.find(static_cast<int>(fd));
+  return it == uids_.end() ? -1 : static_cast<int64_t>(it->second);
+}
+
+Caller CallerForUid(uid_t uid, uid_t daemon_uid) {
+  Caller caller;
+  std::vector<char> buf(16384);
+  struct passwd pw {};
+  struct passwd* found = nullptr;
+  if (::getpwuid_r(uid, &pw, buf.data(), buf.size(), &found) == 0 && found != nullptr &&
+      ValidName(found->pw_name)) {
+    caller.name = found->pw_name;
+  } else {
+    caller.name = "uid-" + std::to_string(uid);
+  }
+  caller.role = uid == 0 || uid == daemon_uid ? Role::kAdmin : Role::kUser;
+  return caller;
+}
+
+Status UnixPeerListener::Bind(const std::string& path) {
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  if (path.size() >= sizeof(addr.sun_path)) {
+    return Status::Unavailable("unix socket path " + path + " is too long");
+  }
+  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode)) ::unlink(path.c_str());  // stale
+  fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd_ < 0 || ::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
+      ::listen(fd_, 128) != 0) {
+    const int err = errno;
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+    return Status::Unavailable("cannot listen on unix:" + path + ": " + std::strerror(err));
+  }
+  return Status::Ok();
+}
+
+void UnixPeerListener::Start(grpc::Server* server, UnixPeers* peers) {
+  thread_ = std::thread([this, server, peers] {
+    while (!stopping_.load()) {
+      const int fd = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+      if (fd < 0) {
+        if (stopping_.load()) break;
+        if (errno != EINTR && errno != ECONNABORTED) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));  // EMFILE and the like
+        }
+        continue;
+      }
+      struct ucred cred {};
+      socklen_t len = sizeof(cred);
+      if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) != 0) {
+        ::close(fd);
+        continue;
+      }
+      // Recorded before gRPC sees the descriptor, so every call on it finds its uid.
+      peers->Set(fd, cred.uid);
+      grpc::AddInsecureChannelFromFd(server, fd);
+    }
+  });
+}
+
+void UnixPeerListener::Stop() {
+  if (stopping_.exchange(true)) return;
+  if (fd_ >= 0) ::shutdown(fd_, SHUT_RDWR);  // wakes accept4
+  if (thread_.joinable()) thread_.join();
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+}
+
 StatusOr<Caller> Authorizer::Authenticate(const grpc::ServerContextBase& context) const {
+  if (peers_ != nullptr) {
+    const int64_t uid = peers_->UidOf(context.peer());
+    if (uid < 0) {
+      return Status::Unauthenticated("cannot tell who is calling (peer " + context.peer() +
+                                     "): this drumsimd names its callers by their unix uid");
+    }
+    return CallerForUid(static_cast<uid_t>(uid), daemon_uid_);
+  }
   const auto& metadata = context.client_metadata();
   auto it = metadata.find("authorization");
   if (it == metadata.end()) {
@@ -209,12 +339,31 @@ StatusOr<Caller> Authorizer::Authenticate(const grpc::ServerContextBase& context
       })) {
     return Status::Unauthenticated("the authorization metadata must be \"Bearer <token>\"");
   }
-  const TokenEntry* entry = tokens_.Find(value.substr(kBearer.size()));
+  const std::shared_ptr<const TokenTable> tokens = tokens_snapshot();
+  const TokenEntry* entry = tokens->Find(value.substr(kBearer.size()));
   if (entry == nullptr) {
     return Status::Unauthenticated(
         "the bearer token is not valid (unknown to this drumsimd's --tokens file)");
   }
   return Caller{entry->name, entry->role};
+}
+
+std::shared_ptr<const TokenTable> Authorizer::tokens_snapshot() const {
+  MutexLock lock(mu_);
+  return tokens_;
+}
+
+Status Authorizer::Reload(const std::string& path) {
+  StatusOr<TokenTable> table = TokenTable::Load(path);
+  if (!table.ok()) return table.status();
+  auto fresh = std::make_shared<const TokenTable>(std::move(*table));
+  MutexLock lock(mu_);
+  tokens_ = std::move(fresh);
+  return Status::Ok();
+}
+
+size_t Authorizer::users() const {
+  return peers_ != nullptr ? 0 : tokens_snapshot()->entries().size();
 }
 
 StatusOr<Caller> Authorizer::Authorize(const grpc::ServerContextBase& context, Permission needed,

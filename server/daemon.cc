@@ -11,8 +11,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -41,12 +43,28 @@ namespace drum::server {
 
 namespace {
 
+// SIGTERM and SIGINT drain; SIGHUP reloads the tokens file.
 sigset_t DrainSignals() {
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGHUP);
   return set;
+}
+
+// SIGHUP: the tokens file again; a bad file keeps the old table (and says why).
+void ReloadTokens(const DaemonConfig& config, Authorizer* auth) {
+  if (auth == nullptr || config.tokens.empty()) {
+    spdlog::info("SIGHUP received: no --tokens, nothing to reload");
+    return;
+  }
+  const Status s = auth->Reload(config.tokens);
+  if (s.ok()) {
+    spdlog::info("SIGHUP received: reloaded {}: {} users", config.tokens, auth->users());
+  } else {
+    spdlog::error("SIGHUP received: kept the previous tokens: {}", s.message());
+  }
 }
 
 // Linking grpc++_reflection registers its plugin with every ServerBuilder (a
@@ -112,6 +130,34 @@ bool ReadPem(const std::string& path, std::string* out) {
   text << in.rdbuf();
   *out = text.str();
   return !out->empty();
+}
+
+// OK if drumsimd may write the store `path` (and its -wal, -shm and lock files
+// beside it). A store whose owner-write bit is off, or on a read-only mount,
+// is FAILED_PRECONDITION "store is read-only" naming the mode or the error: the
+// daemon never changes a read-only store's mode and never writes to it.
+Status CheckStoreWritable(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    if ((st.st_mode & S_IWUSR) == 0) {
+      return Status::FailedPrecondition("store is read-only: " + path + " has mode " + mode +
+                                        "; drumsimd writes its store (chmod u+w to serve it)");
+    }
+    if (::access(path.c_str(), W_OK) != 0 && (errno == EROFS || errno == EACCES)) {
+      return Status::FailedPrecondition("store is read-only: " + path + ": " +
+                                        std::strerror(errno));
+    }
+  }
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  const std::string dir_name = dir.empty() ? "." : dir.string();
+  if (::access(dir_name.c_str(), W_OK) != 0 && (errno == EROFS || errno == EACCES)) {
+    return Status::FailedPrecondition("store is read-only: its directory " + dir_name +
+                                      " is not writable (" + std::strerror(errno) +
+                                      "); drumsimd needs it for the -wal, -shm and lock files");
+  }
+  return Status::Ok();
 }
 
 // Who may call (docs/security.md): the listener's credentials (TLS, local
@@ -182,6 +228,11 @@ int RunDaemon(const DaemonConfig& config) {
   // Everything the daemon creates (store, WAL, checkpoints, beds, snapshots,
   // the socket) is its user's only unless made otherwise explicitly.
   ::umask(077);
+  // A read-only store is refused before anything touches it (never chmodded).
+  if (const Status writable = CheckStoreWritable(config.store); !writable.ok()) {
+    spdlog::critical("cannot start: {}", writable.message());
+    return 1;
+  }
   // One daemon per store, before anything else touches it (storage/store_lock.h).
   StatusOr<std::unique_ptr<storage::StoreLock>> store_lock =
       storage::StoreLock::Acquire(config.store);
@@ -190,14 +241,22 @@ int RunDaemon(const DaemonConfig& config) {
     return 1;
   }
   for (const std::string& f : {config.store, config.store + "-wal", config.store + "-shm"}) {
+    // Only the group's and others' bits go; the owner's stay as they are.
     struct stat st {};
-    if (::stat(f.c_str(), &st) == 0 && (st.st_mode & 077) != 0 && ::chmod(f.c_str(), 0600) == 0) {
-      spdlog::warn("{} was readable by others (mode {:o}); now 0600", f, st.st_mode & 0777);
+    if (::stat(f.c_str(), &st) == 0 && (st.st_mode & 077) != 0 &&
+        ::chmod(f.c_str(), st.st_mode & 07700) == 0) {
+      spdlog::warn("{} was readable by others (mode {:o}); now {:o}", f, st.st_mode & 0777,
+                   st.st_mode & 0700);
     }
   }
   std::shared_ptr<grpc::ServerCredentials> credentials;
+  UnixPeers unix_peers;              // the uids of a unix socket's peers (no --tokens)
   std::unique_ptr<Authorizer> auth;  // null: no --tokens; outlives the server below
   if (const int code = SetUpCallers(config, &credentials, &auth); code != 0) return code;
+  // A unix socket without tokens: each caller is its peer's uid (SO_PEERCRED),
+  // so owners apply; the daemon accepts the connections itself to read it.
+  const bool callers_by_uid = IsUnixAddress(config.listen) && !auth;
+  if (callers_by_uid) auth = std::make_unique<Authorizer>(&unix_peers, ::geteuid());
 
   // Our grpc.health.v1.Health (server/health_service.h) instead of gRPC's
   // default, which would report SERVING before the store has recovered.
@@ -242,7 +301,7 @@ int RunDaemon(const DaemonConfig& config) {
   // --max-request-bytes: larger messages get RESOURCE_EXHAUSTED before any handler.
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.limits.max_request_bytes));
   int port = 0;
-  builder.AddListeningPort(config.listen, credentials, &port);
+  if (!callers_by_uid) builder.AddListeningPort(config.listen, credentials, &port);
   builder.AddListeningPort(worker_address, grpc::InsecureServerCredentials());
   builder.RegisterService(&service);
   builder.RegisterService(&health_service);
@@ -253,6 +312,15 @@ int RunDaemon(const DaemonConfig& config) {
        grpc::health::v1::Health::service_full_name()}));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   const bool unix_socket = IsUnixAddress(config.listen);
+  UnixPeerListener unix_listener;  // stopped before the server goes (drain, or scope exit)
+  if (server && callers_by_uid) {
+    if (const Status bound = unix_listener.Bind(config.listen.substr(5)); !bound.ok()) {
+      spdlog::critical("{}", bound.message());
+      server->Shutdown();
+      return 1;
+    }
+    unix_listener.Start(server.get(), &unix_peers);
+  }
   if (!server || (port == 0 && !unix_socket)) {
     spdlog::critical("cannot listen on {}", config.listen);
     return 1;
@@ -413,7 +481,9 @@ int RunDaemon(const DaemonConfig& config) {
 
   const sigset_t signals = DrainSignals();
   int sig = 0;
-  while (sigwait(&signals, &sig) != 0) {
+  while (sigwait(&signals, &sig) != 0 || sig == SIGHUP) {
+    if (sig == SIGHUP) ReloadTokens(config, auth.get());
+    sig = 0;
   }
   spdlog::info("{} received: draining (NOT_SERVING)", sig == SIGTERM ? "SIGTERM" : "SIGINT");
   set_health(false);
@@ -431,6 +501,7 @@ int RunDaemon(const DaemonConfig& config) {
   pool.Drain();
   sweeps.Stop();
   health_service.Shutdown();  // ends open health watches
+  unix_listener.Stop();
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(config.drain_timeout * 1000)));
   server->Wait();

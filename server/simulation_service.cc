@@ -39,6 +39,20 @@ grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, cons
   return reactor;
 }
 
+// Request ids are scoped per owner in the store ("<owner>\x1f<id>"), so a
+// control character, which no client's id needs, is refused.
+Status CheckRequestId(const std::string& request_id) {
+  if (request_id.size() > kMaxRequestIdBytes) {
+    return Status::InvalidArgument("request_id: longer than 200 bytes");
+  }
+  for (unsigned char c : request_id) {
+    if (c < 0x20 || c == 0x7f) {
+      return Status::InvalidArgument("request_id: control characters are not allowed");
+    }
+  }
+  return Status::Ok();
+}
+
 Status CheckRunId(const std::string& run_id) {
   if (run_id.empty()) return Status::InvalidArgument("run_id: required");
   return Status::Ok();
@@ -77,9 +91,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting runs");
   }
-  if (request.request_id().size() > kMaxRequestIdBytes) {
-    return Status::InvalidArgument("request_id: longer than 200 bytes");
-  }
+  DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
   // Validation, JSON depth and cost bounds (CheckSceneCost) before anything is stored.
   StatusOr<nlohmann::json> resolved = ResolveRequestScene(request, options_.cost_limits);
@@ -101,7 +113,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
     if (queued >= options_.queue_limit) {
       if (!request.request_id().empty()) {
         StatusOr<std::optional<storage::RunRecord>> existing =
-            store_->FindRunByRequestId(request.request_id());
+            store_->FindRunByRequestId(request.request_id(), caller != nullptr ? caller->name : "");
         if (!existing.ok()) return existing.status();
         if (existing->has_value()) {
           DRUM_RETURN_IF_ERROR(check_same_scene(**existing));
@@ -149,7 +161,7 @@ StatusOr<std::string> SimulationService::RunFolder(const std::string& run_id) {
   DRUM_RETURN_IF_ERROR(CheckRunId(run_id));
   StatusOr<storage::RunRecord> record = store_->GetRun(run_id);
   if (!record.ok()) return record.status();
-  return RunFolderPath(options_.run_files_root, record->id);
+  return record->id;
 }
 
 grpc::ServerUnaryReactor* SimulationService::ListRunFiles(
@@ -157,17 +169,28 @@ grpc::ServerUnaryReactor* SimulationService::ListRunFiles(
     drum::v1::ListRunFilesResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRunFiles");
   if (!caller.ok()) return FinishUnary(context, caller.status());
-  StatusOr<std::string> dir = RunFolder(request->run_id());
-  if (!dir.ok()) return FinishUnary(context, dir.status());
-  if (dir->empty()) return FinishUnary(context, Status::Ok());
-  StatusOr<std::vector<RunFileInfo>> files = server::ListRunFiles(*dir);
-  if (!files.ok()) return FinishUnary(context, files.status());
-  for (const RunFileInfo& f : *files) {
-    drum::v1::RunFile* out = response->add_files();
-    out->set_name(f.name);
-    out->set_size(f.size);
-  }
-  return FinishUnary(context, Status::Ok());
+  StatusOr<std::string> id = RunFolder(request->run_id());
+  if (!id.ok()) return FinishUnary(context, id.status());
+  if (options_.run_files_root.empty()) return FinishUnary(context, Status::Ok());
+  // The directory walk runs on the file reader's threads, answered by its deadline.
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  auto files = std::make_shared<StatusOr<std::vector<RunFileInfo>>>(std::vector<RunFileInfo>());
+  file_reader_.Submit(
+      [files, root = options_.run_files_root, id = *id] {
+        *files = server::ListRunFiles(root, id);
+        return files->status();
+      },
+      [files, reactor, response](const Status& status) {
+        if (status.ok()) {
+          for (const RunFileInfo& f : **files) {
+            drum::v1::RunFile* out = response->add_files();
+            out->set_name(f.name);
+            out->set_size(f.size);
+          }
+        }
+        reactor->Finish(ToGrpcStatus(status));
+      });
+  return reactor;
 }
 
 grpc::ServerUnaryReactor* SimulationService::ReadRunFile(
@@ -175,18 +198,28 @@ grpc::ServerUnaryReactor* SimulationService::ReadRunFile(
     drum::v1::ReadRunFileResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ReadRunFile");
   if (!caller.ok()) return FinishUnary(context, caller.status());
-  StatusOr<std::string> dir = RunFolder(request->run_id());
-  if (!dir.ok()) return FinishUnary(context, dir.status());
-  if (dir->empty()) {
+  StatusOr<std::string> id = RunFolder(request->run_id());
+  if (!id.ok()) return FinishUnary(context, id.status());
+  if (options_.run_files_root.empty()) {
     return FinishUnary(context, Status::NotFound("this daemon serves no run files"));
   }
-  StatusOr<RunFileChunk> chunk =
-      server::ReadRunFile(*dir, request->name(), request->offset(), request->max_bytes());
-  if (!chunk.ok()) return FinishUnary(context, chunk.status());
-  response->set_data(std::move(chunk->data));
-  response->set_size(chunk->size);
-  response->set_eof(chunk->eof);
-  return FinishUnary(context, Status::Ok());
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  auto chunk = std::make_shared<StatusOr<RunFileChunk>>(RunFileChunk());
+  file_reader_.Submit(
+      [chunk, root = options_.run_files_root, id = *id, name = request->name(),
+       offset = request->offset(), max_bytes = request->max_bytes()] {
+        *chunk = server::ReadRunFile(root, id, name, offset, max_bytes);
+        return chunk->status();
+      },
+      [chunk, reactor, response](const Status& status) {
+        if (status.ok()) {
+          response->set_data(std::move((*chunk)->data));
+          response->set_size((*chunk)->size);
+          response->set_eof((*chunk)->eof);
+        }
+        reactor->Finish(ToGrpcStatus(status));
+      });
+  return reactor;
 }
 
 Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
@@ -326,9 +359,7 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   if (!accepting_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is draining; not accepting sweeps");
   }
-  if (request.request_id().size() > kMaxRequestIdBytes) {
-    return Status::InvalidArgument("request_id: longer than 200 bytes");
-  }
+  DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   std::vector<std::string> point_scenes;
   // Every point passes CheckSceneCost before anything is stored.
   StatusOr<SweepSpec> spec = ResolveSweepRequest(request, &point_scenes, options_.cost_limits);
@@ -349,7 +380,7 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   MutexLock lock(create_mu_);
   if (!request.request_id().empty()) {
     StatusOr<std::optional<storage::SweepRecord>> existing =
-        store_->FindSweepByRequestId(request.request_id());
+        store_->FindSweepByRequestId(request.request_id(), caller != nullptr ? caller->name : "");
     if (!existing.ok()) return existing.status();
     if (existing->has_value()) return existing_sweep(**existing);
   }

@@ -29,6 +29,7 @@
 #include "engine/cost_limits.h"
 #include "server/auth.h"
 #include "server/run_executor.h"
+#include "server/run_files.h"
 #include "server/run_hub.h"
 #include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
@@ -50,9 +51,12 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
     // The runs' folders (<run_files_root>/<run id>/: particles.csv, snapshots),
     // served by ListRunFiles / ReadRunFile; "" = none served.
     std::string run_files_root;
+    // The threads, queue bound and deadline of ListRunFiles / ReadRunFile.
+    RunFileReader::Options file_reader;
   };
 
-  explicit SimulationService(Options options) : options_(options) {}
+  explicit SimulationService(Options options)
+      : options_(options), file_reader_(options.file_reader) {}
 
   // Makes the service usable. The pointers must outlive the service's calls
   // (the daemon shuts the gRPC server down before destroying them).
@@ -107,7 +111,8 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   Status DoCreateRun(const drum::v1::CreateRunRequest& request, drum::v1::Run* response,
                      const Caller* caller = nullptr);
   Status DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response);
-  // The folder of an existing run (NOT_FOUND for an unknown one).
+  // The id of an existing run, whose folder the run-file RPCs serve (NOT_FOUND
+  // for an unknown one).
   StatusOr<std::string> RunFolder(const std::string& run_id);
   Status DoListRuns(const drum::v1::ListRunsRequest& request, drum::v1::ListRunsResponse* response);
   Status DoCancelRun(const drum::v1::CancelRunRequest& request, drum::v1::Run* response,
@@ -143,6 +148,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   SweepWatchHub* sweep_watch_ = nullptr;
   Mutex create_mu_;                   // makes "count queued, then insert" atomic among creates
   const Authorizer* auth_ = nullptr;  // set before serving (SetAuthorizer); null = no tokens
+  RunFileReader file_reader_;         // ListRunFiles / ReadRunFile, off the gRPC threads
 };
 
 }  // namespace drum::server

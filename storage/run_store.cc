@@ -223,7 +223,7 @@ StatusOr<std::string> RunStore::InsertRunLocked(const std::string& scene_json,
       "(SELECT ifnull(max(queue_seq), 0) + 1 FROM runs), ?7, ?8)");
   if (!s.ok()) return s.status();
   (*s)->BindText(1, id);
-  (*s)->BindTextOrNull(2, request_id);
+  (*s)->BindTextOrNull(2, internal::StoredRequestKey(owner, request_id));
   (*s)->BindTextOrNull(3, sweep_id);
   if (sweep_point >= 0) {
     (*s)->BindInt64(4, sweep_point);
@@ -247,8 +247,7 @@ StatusOr<RunRecord> RunStore::CreateRun(const std::string& scene_json,
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   if (!request_id.empty()) {
-    StatusOr<std::string> existing =
-        FindByRequestId(*writer_, "SELECT id FROM runs WHERE request_id = ?1", request_id);
+    StatusOr<std::string> existing = FindByRequestId(*writer_, "runs", request_id, owner);
     if (!existing.ok()) return existing.status();
     if (!existing->empty()) return GetRunOn(*writer_, *existing);  // txn rolls back: no change
   }
@@ -324,12 +323,12 @@ StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> stat
   return runs;
 }
 
-StatusOr<std::optional<RunRecord>> RunStore::FindRunByRequestId(const std::string& request_id) {
+StatusOr<std::optional<RunRecord>> RunStore::FindRunByRequestId(const std::string& request_id,
+                                                                const std::string& owner) {
   if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
-  StatusOr<std::string> id =
-      FindByRequestId(reader->db(), "SELECT id FROM runs WHERE request_id = ?1", request_id);
+  StatusOr<std::string> id = FindByRequestId(reader->db(), "runs", request_id, owner);
   if (!id.ok()) return id.status();
   if (id->empty()) return std::optional<RunRecord>();
   StatusOr<RunRecord> run = GetRunOn(reader->db(), *id);

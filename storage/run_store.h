@@ -132,9 +132,10 @@ class RunStore {
   // ---- Runs ----
 
   // Creates a QUEUED run at the back of the queue. If `request_id` is non-empty and a
-  // run with it already exists, returns that run unchanged and sets *created=false
-  // (scene is not compared). `sweep_id` "" for none (else it must name an existing
-  // sweep: NOT_FOUND otherwise); `sweep_point` -1 for none. `created` may be null.
+  // run that the same `owner` created with it exists, returns that run unchanged and
+  // sets *created=false (scene is not compared); request ids are scoped per owner,
+  // so another owner's equal id is a different key. `sweep_id` "" for none (else it must name an
+  // existing sweep: NOT_FOUND otherwise); `sweep_point` -1 for none. `created` may be null.
   // `owner`: the creating user ("" = unknown); `name`: the run's label ("" = none).
   StatusOr<RunRecord> CreateRun(const std::string& scene_json, const std::string& request_id,
                                 const std::string& sweep_id, int64_t sweep_point, bool* created,
@@ -155,9 +156,10 @@ class RunStore {
                                             const std::string& sweep_id = "",
                                             const std::string& name = "");
 
-  // The run created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
-  // empty request_id). One indexed read (request_id is UNIQUE).
-  StatusOr<std::optional<RunRecord>> FindRunByRequestId(const std::string& request_id);
+  // The run `owner` created with `request_id`, or nullopt if none (INVALID_ARGUMENT
+  // for an empty request_id). One indexed read (request_id is UNIQUE).
+  StatusOr<std::optional<RunRecord>> FindRunByRequestId(const std::string& request_id,
+                                                        const std::string& owner = "");
 
   // All runs of a sweep, ordered by sweep_point (unpaged; sweeps are small).
   StatusOr<std::vector<RunRecord>> ListSweepRuns(const std::string& sweep_id);
@@ -261,8 +263,8 @@ class RunStore {
 
   // Creates a QUEUED sweep and, in the same transaction, one QUEUED run per entry of
   // `point_scene_jsons` (sweep_point = its index, no request_id), so a crash never
-  // leaves a sweep with half its runs. Idempotent on a non-empty `request_id` like
-  // CreateRun (*created=false, nothing added). `created` may be null. `owner`
+  // leaves a sweep with half its runs. Idempotent on a non-empty `request_id` of the
+  // same `owner` like CreateRun (*created=false, nothing added). `created` may be null. `owner`
   // is recorded on the sweep and on each of its point runs. Point i is named
   // "<name, or the sweep's id if empty>/<point_labels[i]>" (none without labels).
   StatusOr<SweepRecord> CreateSweep(const std::string& spec_json, const std::string& request_id,
@@ -274,9 +276,10 @@ class RunStore {
   // NOT_FOUND if unknown.
   StatusOr<SweepRecord> GetSweep(const std::string& id);
 
-  // The sweep created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
-  // empty request_id).
-  StatusOr<std::optional<SweepRecord>> FindSweepByRequestId(const std::string& request_id);
+  // The sweep `owner` created with `request_id`, or nullopt if none (INVALID_ARGUMENT
+  // for an empty request_id).
+  StatusOr<std::optional<SweepRecord>> FindSweepByRequestId(const std::string& request_id,
+                                                            const std::string& owner = "");
 
   // Every sweep not in a terminal state (QUEUED or RUNNING), oldest first; for the
   // daemon's start-up re-check (unpaged: unfinished sweeps are few).

@@ -26,7 +26,7 @@ StatusOr<RunState> ParseStoredState(const std::string& text) {
 StatusOr<RunRecord> ReadRun(const Statement& s) {
   RunRecord r;
   r.id = s.ColumnText(0);
-  r.request_id = s.ColumnText(1);
+  r.request_id = ClientRequestId(s.ColumnText(1));
   r.sweep_id = s.ColumnText(2);
   r.sweep_point = s.ColumnIsNull(3) ? -1 : s.ColumnInt64(3);
   StatusOr<RunState> state = ParseStoredState(s.ColumnText(4));
@@ -58,7 +58,7 @@ StatusOr<RunRecord> ReadRun(const Statement& s) {
 StatusOr<SweepRecord> ReadSweep(const Statement& s, int first) {
   SweepRecord r;
   r.id = s.ColumnText(first + 0);
-  r.request_id = s.ColumnText(first + 1);
+  r.request_id = ClientRequestId(s.ColumnText(first + 1));
   r.spec_json = s.ColumnText(first + 2);
   StatusOr<RunState> state = ParseStoredState(s.ColumnText(first + 3));
   if (!state.ok()) return state.status();
@@ -106,12 +106,25 @@ StatusOr<bool> Exists(Database& db, std::string_view sql, const std::string& key
   return (*s)->Step();
 }
 
-// The id found by `sql` (one parameter ?1 = request_id), or "" if none.
-StatusOr<std::string> FindByRequestId(Database& db, std::string_view sql,
-                                      const std::string& request_id) {
-  StatusOr<ScopedStatement> s = db.Prepare(sql);
+std::string StoredRequestKey(const std::string& owner, const std::string& request_id) {
+  return request_id.empty() ? std::string() : owner + '\x1f' + request_id;
+}
+
+std::string ClientRequestId(const std::string& stored) {
+  const size_t sep = stored.find('\x1f');
+  return sep == std::string::npos ? stored : stored.substr(sep + 1);
+}
+
+StatusOr<std::string> FindByRequestId(Database& db, std::string_view table,
+                                      const std::string& request_id, const std::string& owner) {
+  // Both terms use the UNIQUE index on request_id.
+  StatusOr<ScopedStatement> s =
+      db.Prepare(Sql("SELECT id FROM ", table,
+                     " WHERE request_id = ?1 OR (request_id = ?2 AND owner = ?3) LIMIT 1"));
   if (!s.ok()) return s.status();
-  (*s)->BindText(1, request_id);
+  (*s)->BindText(1, StoredRequestKey(owner, request_id));
+  (*s)->BindText(2, request_id);
+  (*s)->BindText(3, owner);
   StatusOr<bool> row = (*s)->Step();
   if (!row.ok()) return row.status();
   return *row ? (*s)->ColumnText(0) : std::string();

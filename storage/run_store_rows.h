@@ -49,9 +49,17 @@ StatusOr<std::optional<int64_t>> ParsePageToken(const std::string& token);
 
 // True if `sql` (one parameter ?1 = key) finds a row.
 StatusOr<bool> Exists(Database& db, std::string_view sql, const std::string& key);
-// The id found by `sql` (one parameter ?1 = request_id), or "" if none.
-StatusOr<std::string> FindByRequestId(Database& db, std::string_view sql,
-                                      const std::string& request_id);
+// Request ids are scoped per owner: the request_id column holds
+// "<owner>\x1f<request id>" (StoredRequestKey), so two callers' equal ids are
+// two keys. Rows written before the scoping hold the bare id; they match their
+// own owner only (FindByRequestId). StoredRequestKey("", "") is "" (no id).
+std::string StoredRequestKey(const std::string& owner, const std::string& request_id);
+// The client's request id of a stored key (the part after the owner).
+std::string ClientRequestId(const std::string& stored);
+// The id of the row of `table` ("runs" or "sweeps") that `owner` created with
+// `request_id`, or "" if none.
+StatusOr<std::string> FindByRequestId(Database& db, std::string_view table,
+                                      const std::string& request_id, const std::string& owner);
 // NOT_FOUND if `id` names no run, else FAILED_PRECONDITION naming its state; used
 // after a conditional UPDATE changed nothing.
 Status ExplainRunRefusal(Database& db, const std::string& id, std::string_view action);

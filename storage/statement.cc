@@ -26,6 +26,8 @@ Status SqliteStatus(int rc, sqlite3* db, std::string_view context) {
       return Status::DataLoss(std::move(message));
     case SQLITE_FULL:
       return Status::ResourceExhausted(std::move(message));
+    case SQLITE_READONLY:
+      return Status::FailedPrecondition("store is read-only: " + message);
     case SQLITE_CONSTRAINT:
       if (rc == SQLITE_CONSTRAINT_PRIMARYKEY || rc == SQLITE_CONSTRAINT_UNIQUE) {
         return Status::AlreadyExists(std::move(message));
@@ -115,11 +117,69 @@ int64_t Statement::ColumnInt64(int index) const { return sqlite3_column_int64(st
 
 double Statement::ColumnDouble(int index) const { return sqlite3_column_double(stmt_, index); }
 
+namespace {
+
+// The length of the valid UTF-8 sequence (RFC 3629: no overlong forms, no
+// surrogates, at most U+10FFFF) at the start of `s`, or 0 if it is not one.
+size_t Utf8SequenceLength(std::string_view s) {
+  const auto b = [&](size_t i) { return static_cast<unsigned char>(s[i]); };
+  const unsigned char c = b(0);
+  if (c < 0x80) return 1;
+  size_t n = 0;
+  unsigned char lo = 0x80, hi = 0xbf;  // the allowed range of the second byte
+  if (c >= 0xc2 && c <= 0xdf) {
+    n = 2;
+  } else if (c >= 0xe0 && c <= 0xef) {
+    n = 3;
+    if (c == 0xe0) lo = 0xa0;
+    if (c == 0xed) hi = 0x9f;
+  } else if (c >= 0xf0 && c <= 0xf4) {
+    n = 4;
+    if (c == 0xf0) lo = 0x90;
+    if (c == 0xf4) hi = 0x8f;
+  } else {
+    return 0;
+  }
+  if (s.size() < n || b(1) < lo || b(1) > hi) return 0;
+  for (size_t i = 2; i < n; ++i) {
+    if (b(i) < 0x80 || b(i) > 0xbf) return 0;
+  }
+  return n;
+}
+
+}  // namespace
+
+std::string RepairUtf8(std::string_view text, bool* repaired) {
+  if (repaired != nullptr) *repaired = false;
+  std::string out;
+  size_t i = 0;
+  while (i < text.size()) {
+    const size_t n = Utf8SequenceLength(text.substr(i));
+    if (n == 0) break;
+    i += n;
+  }
+  if (i == text.size()) return std::string(text);  // valid: the common case
+  if (repaired != nullptr) *repaired = true;
+  out.reserve(text.size() + 8);
+  out.append(text.substr(0, i));
+  while (i < text.size()) {
+    const size_t n = Utf8SequenceLength(text.substr(i));
+    if (n == 0) {
+      out += "\xef\xbf\xbd";  // U+FFFD REPLACEMENT CHARACTER for the byte
+      ++i;
+    } else {
+      out.append(text.substr(i, n));
+      i += n;
+    }
+  }
+  return out;
+}
+
 std::string Statement::ColumnText(int index) const {
   const unsigned char* text = sqlite3_column_text(stmt_, index);
   if (text == nullptr) return std::string();
-  return std::string(reinterpret_cast<const char*>(text),
-                     static_cast<size_t>(sqlite3_column_bytes(stmt_, index)));
+  return RepairUtf8(std::string_view(reinterpret_cast<const char*>(text),
+                                     static_cast<size_t>(sqlite3_column_bytes(stmt_, index))));
 }
 
 void Statement::Reset() {

@@ -24,8 +24,14 @@ namespace drum::storage {
 // sqlite3_errmsg(db) (db may be null) and `context` in the message:
 // BUSY/LOCKED -> UNAVAILABLE, CORRUPT/NOTADB -> DATA_LOSS,
 // CONSTRAINT_PRIMARYKEY/UNIQUE -> ALREADY_EXISTS, other CONSTRAINT ->
-// FAILED_PRECONDITION, FULL -> RESOURCE_EXHAUSTED, anything else -> INTERNAL.
+// FAILED_PRECONDITION, FULL -> RESOURCE_EXHAUSTED, READONLY -> FAILED_PRECONDITION
+// ("store is read-only: ..."), anything else -> INTERNAL.
 Status SqliteStatus(int rc, sqlite3* db, std::string_view context);
+
+// `text` with every byte that does not start a valid UTF-8 sequence (RFC 3629)
+// replaced by U+FFFD; `text` itself when it is valid. *repaired (may be null)
+// says whether anything was replaced.
+std::string RepairUtf8(std::string_view text, bool* repaired = nullptr);
 
 // A compiled statement. Non-copyable, non-movable (cached statements are handed out
 // by pointer). Placeholders are numbered ?1, ?2, ... and bound by that number.
@@ -53,9 +59,12 @@ class Statement {
 
   // Column accessors for the current row (0-based).
   bool ColumnIsNull(int index) const;
-  int64_t ColumnInt64(int index) const;     // NULL -> 0
-  double ColumnDouble(int index) const;     // NULL -> 0
-  std::string ColumnText(int index) const;  // NULL -> ""
+  int64_t ColumnInt64(int index) const;  // NULL -> 0
+  double ColumnDouble(int index) const;  // NULL -> 0
+  // NULL -> ""; text that is not valid UTF-8 (a store edited by hand, a disk
+  // error) comes back repaired by RepairUtf8, so every string the store returns
+  // can go into a protobuf message.
+  std::string ColumnText(int index) const;
 
   // Ends the current execution (releasing its read snapshot) and clears bindings.
   void Reset();

@@ -32,8 +32,7 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
   Transaction txn(*writer_);
   DRUM_RETURN_IF_ERROR(txn.Begin());
   if (!request_id.empty()) {
-    StatusOr<std::string> existing =
-        FindByRequestId(*writer_, "SELECT id FROM sweeps WHERE request_id = ?1", request_id);
+    StatusOr<std::string> existing = FindByRequestId(*writer_, "sweeps", request_id, owner);
     if (!existing.ok()) return existing.status();
     if (!existing->empty()) return GetSweepOn(*writer_, *existing);  // txn rolls back
   }
@@ -52,7 +51,7 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
         "VALUES (?1, ?2, (SELECT ifnull(max(seq), 0) + 1 FROM sweeps), ?3, 'QUEUED', ?4, ?5)");
     if (!s.ok()) return s.status();
     (*s)->BindText(1, id);
-    (*s)->BindTextOrNull(2, request_id);
+    (*s)->BindTextOrNull(2, internal::StoredRequestKey(owner, request_id));
     (*s)->BindText(3, spec_json);
     (*s)->BindDouble(4, now);
     (*s)->BindText(5, owner);
@@ -79,12 +78,12 @@ StatusOr<SweepRecord> RunStore::GetSweep(const std::string& id) {
   return GetSweepOn(reader->db(), id);
 }
 
-StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(const std::string& request_id) {
+StatusOr<std::optional<SweepRecord>> RunStore::FindSweepByRequestId(const std::string& request_id,
+                                                                    const std::string& owner) {
   if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();
-  StatusOr<std::string> id =
-      FindByRequestId(reader->db(), "SELECT id FROM sweeps WHERE request_id = ?1", request_id);
+  StatusOr<std::string> id = FindByRequestId(reader->db(), "sweeps", request_id, owner);
   if (!id.ok()) return id.status();
   if (id->empty()) return std::optional<SweepRecord>();
   StatusOr<SweepRecord> sweep = GetSweepOn(reader->db(), *id);

@@ -594,3 +594,30 @@ TEST_F(CliDaemonTest, HingePlotsAreInUnitsOfMgdWithDistinctSeriesAndNoNan) {
 
 }  // namespace
 }  // namespace drum::cli_test
+
+namespace drum::cli_test {
+namespace {
+
+// The exit map for an unknown run and an unreadable file (docs/cli.md): an
+// unknown run prints nothing on stdout and exits 5; a file that cannot be read
+// (a directory, a missing --ca) exits 1 with IO_ERROR.
+TEST_F(CliDaemonTest, UnknownRunsAndUnreadableFilesExitAsTheMapSays) {
+  StartDaemon();
+  for (const std::string args :
+       {"export run-000000000000", "get run-000000000000", "get run-000000000000 -o json",
+        "wait run-000000000000", "watch run-000000000000", "cancel run-000000000000"}) {
+    EXPECT_EQ(Drumsim(args), 5) << args << "\n" << err_;
+    EXPECT_EQ(out_, "") << args;
+    ExpectOneErrorFormat(args);
+  }
+  for (const std::string args :
+       {std::string("scene check --scene /"), "submit --scene " + dir_.path(),
+        "list --ca " + dir_.File("missing-ca.pem"), "list --ca " + dir_.path()}) {
+    EXPECT_EQ(Drumsim(args), 1) << args << "\n" << err_;
+    ExpectOneErrorFormat(args);
+    EXPECT_EQ(err_.rfind("drumsim: error: IO_ERROR: ", 0), 0u) << args << ": " << err_;
+  }
+}
+
+}  // namespace
+}  // namespace drum::cli_test

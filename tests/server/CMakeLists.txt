@@ -17,6 +17,7 @@ add_executable(server_tests
   sweep_integration_test.cc
   limits_integration_test.cc
   nearest_name_test.cc
+  security_test.cc
   test_util.cc
   worker_isolation_test.cc
 )
@@ -41,3 +42,10 @@ target_compile_definitions(slurm_tests PRIVATE
 add_dependencies(slurm_tests drumsimd drumsim)
 drum_warnings(slurm_tests)
 gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS slurm)
+
+# The systemd unit's confinement score (docs/security.md); skips (77) only
+# where systemd cannot exist.
+add_test(NAME systemd_unit_security
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh
+          ${CMAKE_SOURCE_DIR}/deploy/drumsimd.service 2.5)
+set_tests_properties(systemd_unit_security PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60)

@@ -564,7 +564,8 @@ TEST_F(AuthTest, UnixSocketWorksWithMode0660) {
   EXPECT_EQ(mode & 0777, 0660u) << std::oct << (mode & 0777);
   StatusOr<drum::v1::Run> run = DrumClient(As("")).CreateRun(RunRequest(0.01));
   ASSERT_TRUE(run.ok()) << run.status().ToString();
-  EXPECT_EQ(run->owner(), "");  // no tokens: no owner, every caller is an admin
+  // No tokens: the caller is the peer's uid (SO_PEERCRED), here the daemon's own: an admin.
+  EXPECT_EQ(run->owner(), server::CallerForUid(::geteuid(), ::geteuid()).name);
   EXPECT_TRUE(DrumClient(As("")).CancelRun(run->id()).ok() ||
               DrumClient(As("")).GetRun(run->id())->state() == drum::v1::RUN_STATE_SUCCEEDED);
 }

@@ -4,6 +4,7 @@ add_executable(storage_tests
   database_test.cc
   migrations_test.cc
   run_store_test.cc
+  hardening_test.cc
   samples_test.cc
 )
 target_link_libraries(storage_tests PRIVATE drum_storage GTest::gtest_main)
