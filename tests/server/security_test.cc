@@ -308,8 +308,10 @@ TEST(TokensFileTest, AFileOthersOrTheGroupMayWriteIsRefusedNamingTheMode) {
   }
   // The daemon refuses to start with such a file (exit 2, the mode named).
   ASSERT_EQ(::chmod(path.c_str(), 0666), 0);
-  CommandResult r = RunCommand(std::string(DRUMSIMD_PATH) + " --listen unix:" + dir.File("d.sock") +
-                               " --store " + dir.File("x.db") + " --tokens " + path);
+  // `timeout`: a daemon that accepted the file would serve on; it must exit at once.
+  CommandResult r = RunCommand("timeout 20 " + std::string(DRUMSIMD_PATH) +
+                               " --listen unix:" + dir.File("d.sock") + " --store " +
+                               dir.File("x.db") + " --tokens " + path);
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("mode 0666"), std::string::npos) << r.output;
 }
@@ -463,8 +465,9 @@ TEST(ReadOnlyStoreTest, TheDaemonRefusesAReadOnlyStoreAndNeverChmodsIt) {
   }
   ASSERT_EQ(::chmod(store.c_str(), 0444), 0);
   const std::string before = ReadAll(store);
-  CommandResult r = RunCommand(std::string(DRUMSIMD_PATH) + " --listen 127.0.0.1:0 --store " +
-                               store + " --workers 1");
+  // `timeout`: a daemon that took the store would serve on; it must exit at once.
+  CommandResult r = RunCommand("timeout 20 " + std::string(DRUMSIMD_PATH) +
+                               " --listen 127.0.0.1:0 --store " + store + " --workers 1");
   EXPECT_EQ(r.code, 1) << r.output;
   EXPECT_NE(r.output.find("store is read-only: " + store + " has mode 0444"), std::string::npos)
       << r.output;
