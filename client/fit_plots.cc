@@ -189,11 +189,22 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
                          const std::vector<ModelCurve>& models, const std::string& prefix,
                          bool points_csv) {
   double a_top = 0;
-  std::vector<std::vector<double>> rows, upper_rows, lower_rows;
+  std::vector<std::vector<double>> rows, upper_rows, lower_rows, onset_rows, band_rows;
   std::ostringstream pcsv;
-  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high,bound,low_open,high_open\n";
+  pcsv << "name,amplitude_um,omega_c,omega_c_low,omega_c_high,bound,low_open,high_open,series\n";
+  for (const CriticalPlotPoint& p : points) a_top = std::max(a_top, p.amplitude_um);
   for (const CriticalPlotPoint& p : points) {
-    a_top = std::max(a_top, p.amplitude_um);
+    if (p.series == "onset" || p.series == "band") {
+      // Beside the hinge's bar at the same amplitude.
+      const double x = p.amplitude_um + 0.015 * std::max(a_top, 0.1);
+      (p.series == "onset" ? onset_rows : band_rows)
+          .push_back({x, p.omega_c, p.omega_c_low, p.omega_c_high});
+      pcsv << p.name << "," << Num(p.amplitude_um, 10) << "," << Num(p.omega_c, 10) << ","
+           << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << ","
+           << (p.bound.empty() ? "measured" : p.bound) << "," << p.low_open << "," << p.high_open
+           << "," << p.series << "\n";
+      continue;
+    }
     auto& target = p.bound == "upper" ? upper_rows : p.bound == "lower" ? lower_rows : rows;
     // An open end has an arrow (below) instead of a bar end: the bar stops at Omega_c.
     target.push_back({p.amplitude_um, p.omega_c, p.low_open ? p.omega_c : p.omega_c_low,
@@ -201,13 +212,13 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
     pcsv << p.name << "," << Num(p.amplitude_um, 10) << "," << Num(p.omega_c, 10) << ","
          << Num(p.omega_c_low, 10) << "," << Num(p.omega_c_high, 10) << ","
          << (p.bound.empty() ? "measured" : p.bound) << "," << p.low_open << "," << p.high_open
-         << "\n";
+         << ",hinge\n";
   }
   GnuplotScript gp;
   // Open interval ends: an arrow from Omega_c past the end it could not bound.
   int open_arrows = 0;
   for (const CriticalPlotPoint& p : points) {
-    if (!p.bound.empty()) continue;
+    if (!p.bound.empty() || !p.series.empty()) continue;
     for (const auto& [open, end] :
          {std::pair{p.low_open, p.omega_c_low}, std::pair{p.high_open, p.omega_c_high}}) {
       if (!open || !std::isfinite(end)) continue;
@@ -237,6 +248,20 @@ Status WriteCriticalPlot(const std::vector<CriticalPlotPoint>& points,
     plot +=
         "$lower using 1:2 with points pt 9 ps 1.8 lc rgb 'black' title 'discrete everywhere: "
         "{/Symbol W}_c >= largest {/Symbol W}'";
+  }
+  if (!band_rows.empty()) {
+    gp.AddDataBlock("band", band_rows);
+    plot += plot.empty() ? "plot " : ", ";
+    plot +=
+        "$band using 1:2:3:4 with yerrorbars pt -1 lw 7 lc rgb '#8856B4E9' title 'onset over "
+        "strict thresholds 0.5-2 m g d'";
+  }
+  if (!onset_rows.empty()) {
+    gp.AddDataBlock("onset", onset_rows);
+    plot += plot.empty() ? "plot " : ", ";
+    plot +=
+        "$onset using 1:2:3:4 with yerrorbars pt 5 ps 1.2 lc rgb '#0072B2' title 'strict onset of "
+        "continuous flow (bracket)'";
   }
   std::ostringstream csv;
   csv << "model,eps,r1,r2,k,amplitude,omega_c_upper,omega_c_lower\n";

@@ -71,6 +71,10 @@ struct CriticalPlotPoint {
   // An interval end the fit could not bound (the profile did not rise enough
   // within the speeds tried): drawn as an arrow past the value, not a bar end.
   bool low_open = false, high_open = false;
+  // "" (the hinge Omega_c), "onset" (the strict onset of continuous flow and its
+  // bracket) or "band" (the onset's range over the strict thresholds): each
+  // series is drawn in its own style, the onset and band beside the hinge.
+  std::string series;
 };
 
 // A model curve to draw: legend prefix, CSV tag ("given", "fitted", "study"), params.

@@ -181,7 +181,95 @@ struct PlotCriticalArgs {
   SelkovParams params;
   std::string csv, out;
   bool fit = false;
+  std::vector<std::string> sweeps;
 };
+
+// The hinge Omega_c of each forcing of `s` with its interval (bounds as triangles).
+void AddHingePoints(const drum::v1::Sweep& s, std::vector<CriticalPlotPoint>* points) {
+  for (const auto& f : s.omega_c_fits()) {
+    CriticalPlotPoint p;
+    p.name = ForcingName(s, f.forcing_index());
+    p.amplitude_um = AmplitudeUm(s, f.forcing_index());
+    p.omega_c = f.omega_c();
+    if (f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ||
+        f.outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) {
+      p.bound = f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ? "upper" : "lower";
+      p.omega_c_low = p.omega_c_high = p.omega_c;
+      points->push_back(p);
+      continue;
+    }
+    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
+    const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
+    p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
+    p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
+    p.low_open = std::isfinite(f.interval_low()) && !f.interval_low_bounded();
+    p.high_open = std::isfinite(f.interval_high()) && !f.interval_high_bounded();
+    points->push_back(p);
+  }
+}
+
+// `plot critical --sweep ID...`: Fig. 3b from the store: per forcing of every
+// sweep the strict onset with its bracket and its band over the strict
+// thresholds (onset fits), the hinge Omega_c (hinge fits), and the model's
+// curve with the given (default: the study's) parameters.
+int PlotCriticalFromSweeps(DrumClient& client, const PlotCriticalArgs& a) {
+  if (a.out.empty()) return FailUsage("--out PREFIX is required");
+  if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return Fail(s);
+  std::vector<CriticalPlotPoint> points;
+  std::printf("%-20s %-8s %8s  %-28s %-20s %s\n", "SWEEP", "FORCING", "A_um", "ONSET (rpm)",
+              "BAND 0.5-2 m g d", "HINGE OMEGA_C (rpm)");
+  for (const std::string& id : a.sweeps) {
+    StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
+    if (!sweep.ok()) return Fail(sweep.status());
+    const drum::v1::Sweep& s = *sweep;
+    AddHingePoints(s, &points);
+    for (const auto& f : s.onset_fits()) {
+      const drum::v1::OnsetBracket& b = f.combined();
+      CriticalPlotPoint p;
+      p.name = ForcingName(s, f.forcing_index());
+      p.amplitude_um = AmplitudeUm(s, f.forcing_index());
+      p.omega_c = b.omega_rpm();
+      p.series = "onset";
+      if (b.outcome() == "between") {
+        p.omega_c_low = b.low_rpm();
+        p.omega_c_high = b.high_rpm();
+      } else if (b.outcome() == "always" || b.outcome() == "never") {
+        p.bound = b.outcome() == "always" ? "upper" : "lower";
+        p.omega_c_low = p.omega_c_high = p.omega_c;
+      } else {
+        continue;
+      }
+      points.push_back(p);
+      if (std::isfinite(f.band_low_rpm()) && std::isfinite(f.band_high_rpm())) {
+        CriticalPlotPoint band = p;
+        band.series = "band";
+        band.bound.clear();
+        band.omega_c = 0.5 * (f.band_low_rpm() + f.band_high_rpm());
+        band.omega_c_low = f.band_low_rpm();
+        band.omega_c_high = f.band_high_rpm();
+        points.push_back(band);
+      }
+      std::string hinge = "-";
+      for (const auto& h : s.omega_c_fits()) {
+        if (h.forcing_index() == f.forcing_index()) hinge = Num(h.omega_c(), 4);
+      }
+      const std::string band_text =
+          std::isfinite(f.band_low_rpm())
+              ? "[" + Num(f.band_low_rpm(), 4) + ", " + Num(f.band_high_rpm(), 4) + "]"
+              : "-";
+      std::printf("%-20s %-8s %8.4g  %-28s %-20s %s\n", id.c_str(), p.name.c_str(), p.amplitude_um,
+                  OnsetText(b).c_str(), band_text.c_str(), hinge.c_str());
+    }
+  }
+  if (points.empty()) {
+    return Fail(Status::FailedPrecondition("no onset or hinge fit in the sweeps yet"));
+  }
+  std::vector<ModelCurve> curves = {{"model (given parameters)", "given", a.params}};
+  if (Status st = WriteCriticalPlot(points, curves, a.out, /*points_csv=*/true); !st.ok())
+    return Fail(st);
+  std::cout << "wrote " << a.out << ".{svg,png,gp,csv}, " << a.out << "_points.csv\n";
+  return kExitOk;
+}
 
 int RunPlotCritical(const PlotCriticalArgs& a) {
   if (a.csv.empty()) {
@@ -373,26 +461,7 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   if (Status st = WriteHingePlot(series, hinge_prefix, std::cout, mgd); !st.ok()) return Fail(st);
 
   std::vector<CriticalPlotPoint> points;
-  for (const auto& f : s.omega_c_fits()) {
-    CriticalPlotPoint p;
-    p.name = ForcingName(s, f.forcing_index());
-    p.amplitude_um = AmplitudeUm(s, f.forcing_index());
-    p.omega_c = f.omega_c();
-    if (f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ||
-        f.outcome() == drum::v1::HINGE_OUTCOME_DISCRETE_EVERYWHERE) {
-      p.bound = f.outcome() == drum::v1::HINGE_OUTCOME_CONTINUOUS_EVERYWHERE ? "upper" : "lower";
-      p.omega_c_low = p.omega_c_high = p.omega_c;
-      points.push_back(p);
-      continue;
-    }
-    if (f.outcome() != drum::v1::HINGE_OUTCOME_TRANSITION) continue;
-    const double se = std::isfinite(f.omega_c_stderr()) ? 1.96 * f.omega_c_stderr() : 0.0;
-    p.omega_c_low = std::isfinite(f.interval_low()) ? f.interval_low() : f.omega_c() - se;
-    p.omega_c_high = std::isfinite(f.interval_high()) ? f.interval_high() : f.omega_c() + se;
-    p.low_open = std::isfinite(f.interval_low()) && !f.interval_low_bounded();
-    p.high_open = std::isfinite(f.interval_high()) && !f.interval_high_bounded();
-    points.push_back(p);
-  }
+  AddHingePoints(s, &points);
   std::vector<ModelCurve> curves;
   analysis::SelkovParams study;
   study.eps = s.model_eps() > 0 ? s.model_eps() : study.eps;
@@ -465,13 +534,31 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
       "critical",
       "DEM critical speeds with error bars and the model's Hopf curve (CSV columns "
       "amplitude (um), omega_c, omega_c_low, omega_c_high (rpm))");
+  auto pc_common = std::make_shared<Common>();
   plot_critical->add_option("--csv", pc->csv, "input CSV file");
+  plot_critical->add_option(
+      "--sweep", pc->sweeps,
+      "instead of --csv: draw Fig. 3b from these drumsimd sweeps' stored fits (the strict "
+      "onset with its bracket and its band over thresholds 0.5-2 m g d, the hinge Omega_c) "
+      "with the model's curve; repeatable");
+  AddCommon(plot_critical, pc_common);
   plot_critical->add_option("--out", pc->out, "output prefix");
   plot_critical->add_flag("--fit", pc->fit,
                           "also fit r1, r2, k to the points (weights from the intervals) and "
                           "draw the fitted curve");
   AddModelParamOptions(plot_critical, &pc->params);
-  plot_critical->callback([pc, exit_code] { *exit_code = RunPlotCritical(*pc); });
+  plot_critical->callback([pc, pc_common, exit_code] {
+    if (!pc->sweeps.empty()) {
+      if (!pc->csv.empty()) {
+        *exit_code = FailUsage("--sweep and --csv exclude each other");
+        return;
+      }
+      DrumClient client(pc_common->ClientOptions());
+      *exit_code = PlotCriticalFromSweeps(client, *pc);
+      return;
+    }
+    *exit_code = RunPlotCritical(*pc);
+  });
 
   auto pm = std::make_shared<PlotModelArgs>();
   CLI::App* plot_model = plot->add_subcommand(

@@ -22,6 +22,8 @@ nlohmann::json RunToJson(const drum::v1::Run& run) {
   j["state"] = StateName(run.state());
   // The summary in its one JSON form, as the store and summary.json have it.
   if (run.has_summary()) j["summary"] = SummaryToJson(run.summary());
+  // Which build made the result, beside the run's id (summary.build_version).
+  j["build_version"] = run.summary().build_version();
   j.erase("scene_json");
   nlohmann::json scene = nlohmann::json::parse(run.scene_json(), nullptr, false);
   j["scene"] = scene.is_discarded() ? nlohmann::json(nullptr) : scene;
@@ -220,7 +222,8 @@ Table RunTable(const std::vector<drum::v1::Run>& runs) {
            {"PARTICLES", "particles", true},
            {"WORKER", "worker", true},
            {"ELAPSED", "elapsed_s", true},
-           {"SWEEP", "sweep_id", true}});
+           {"SWEEP", "sweep_id", true},
+           {"BUILD", "build_version", true}});
   for (const auto& r : runs) {
     const RunFacts f = FactsOf(r);
     t.AddRow({r.id(), r.name(), StateName(r.state()), r.owner(), std::to_string(r.sample_count()),
@@ -229,7 +232,7 @@ Table RunTable(const std::vector<drum::v1::Run>& runs) {
               f.particles >= 0 ? std::to_string(f.particles) : "", r.worker(),
               Table::Cell(std::isnan(f.elapsed_s) ? "" : FormatDuration(f.elapsed_s),
                           CellNumber(f.elapsed_s, 6)),
-              r.sweep_id()});
+              r.sweep_id(), r.summary().build_version()});
   }
   return t;
 }

@@ -17,7 +17,8 @@ namespace drum::client {
 
 // The run as JSON: the proto's JSON mapping (proto field names, every field) with
 // the state by its short name, the summary in its one JSON form
-// (proto/summary_conversion.h) and the resolved scene as the object "scene".
+// (proto/summary_conversion.h), the resolved scene as the object "scene" and
+// "build_version", the engine build that made the result ("" until finished).
 nlohmann::json RunToJson(const drum::v1::Run& run);
 
 // "2h05m", "3m07s", "12s"; "?" if negative or not finite.
@@ -42,7 +43,8 @@ RunFacts FactsOf(const drum::v1::Run& run);
 void PrintRunText(const drum::v1::Run& run, bool wide);
 
 // The table of `list` and `get -o csv`: ID, NAME, STATE, OWNER, SAMPLES, CREATED,
-// DETAIL; wide and csv add A_UM, F_HZ, OMEGA_RPM, PARTICLES, WORKER, ELAPSED, SWEEP.
+// DETAIL; wide and csv add A_UM, F_HZ, OMEGA_RPM, PARTICLES, WORKER, ELAPSED, SWEEP,
+// BUILD (the engine build that made the result).
 Table RunTable(const std::vector<drum::v1::Run>& runs);
 
 }  // namespace drum::client

@@ -33,7 +33,8 @@ StatusOr<drum::v1::Run> ReadStoredSamples(
     const std::function<void(const drum::v1::Sample&)>& on_sample);
 
 // A run's stored samples as the CSV `drumsim export` prints (header row, every
-// sample in index order) to `out`; returns the run's final record.
+// sample in index order; the columns of samples.csv, then run_id and
+// build_version, the same on every row) to `out`; returns the run's final record.
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
                                               std::FILE* out);
 

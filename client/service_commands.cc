@@ -152,9 +152,14 @@ StatusOr<drum::v1::Run> ReadStoredSamples(
 
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
                                               std::FILE* out) {
-  std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+  // Each row names its run and the build that computed it (known once the run
+  // has its summary; "" before).
+  StatusOr<drum::v1::Run> before = client.GetRun(id);
+  if (!before.ok()) return before.status();
+  const std::string tail = "," + id + "," + before->summary().build_version();
+  std::fprintf(out, "%s,run_id,build_version\n", SampleCsvHeader().c_str());
   StatusOr<drum::v1::Run> run = ReadStoredSamples(client, id, [&](const drum::v1::Sample& s) {
-    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(s)).c_str());
+    std::fprintf(out, "%s%s\n", SampleRow(SampleFromProto(s)).c_str(), tail.c_str());
   });
   std::fflush(out);
   return run;

@@ -33,7 +33,12 @@
 #include "client/table_output.h"
 #include "engine/analysis/flow_onset.h"
 #include "engine/analysis/hinge_fit.h"
+#include "engine/analysis/onset_refinement.h"
+#include "engine/analysis/run_analysis.h"
 #include "engine/analysis/selkov_model.h"
+#include "engine/run_driver.h"
+#include "engine/scene.h"
+#include "proto/sample_conversion.h"
 
 namespace drum::client {
 
@@ -185,12 +190,58 @@ std::optional<double> PointValue(const drum::v1::SweepPoint& p, const std::strin
 // `sweep refit`: the Omega_c hinge fit of every forcing redone from the stored
 // points with each Delta K_min definition (all seeds together) and either
 // regime test for the veto; optionally the points and fits as CSV.
+// The strict regime of each SUCCEEDED point at `threshold_mgd` (m g d above the
+// vibration floor), by run id: the run's stored samples analysed again as the
+// run driver did (engine::AnalyzeSamples), with only the threshold changed.
+StatusOr<std::map<std::string, std::string>> StrictRegimesAt(DrumClient& client,
+                                                             const drum::v1::Sweep& s,
+                                                             double threshold_mgd) {
+  std::map<std::string, std::string> out;
+  for (const auto& p : s.points()) {
+    if (p.run_state() != drum::v1::RUN_STATE_SUCCEEDED) continue;
+    std::vector<engine::Sample> samples;
+    StatusOr<drum::v1::Run> run = ReadStoredSamples(
+        client, p.run_id(),
+        [&](const drum::v1::Sample& x) { samples.push_back(SampleFromProto(x)); });
+    if (!run.ok()) return run.status();
+    StatusOr<engine::Scene> scene =
+        engine::SceneFromJson(nlohmann::json::parse(run->scene_json(), nullptr, false));
+    if (!scene.ok()) return scene.status();
+    scene->strict_return_threshold = threshold_mgd;
+    engine::RunSummary summary;
+    if (run->summary().has_vibration_floor()) {
+      summary.vibration_floor = run->summary().vibration_floor();
+      summary.vibration_floor_measured = true;
+    }
+    StatusOr<analysis::RunAnalysis> a = engine::AnalyzeSamples(*scene, samples, summary);
+    if (!a.ok()) return a.status();
+    out[p.run_id()] = a->valid ? analysis::RegimeName(a->regime_strict) : "";
+  }
+  return out;
+}
+
 int RefitSweep(DrumClient& client, const std::string& id,
-               const std::vector<std::string>& definitions, const std::string& regime_test,
-               const std::string& points_csv, const std::string& fits_csv) {
+               const std::vector<std::string>& definitions, std::string regime_test,
+               double strict_threshold, const std::string& points_csv,
+               const std::string& fits_csv) {
   StatusOr<drum::v1::Sweep> sweep = client.GetSweep(id);
   if (!sweep.ok()) return Fail(sweep.status());
-  const drum::v1::Sweep& s = *sweep;
+  drum::v1::Sweep s = *sweep;
+  // --strict-threshold: the points' strict regimes at that threshold replace the stored ones.
+  if (std::isfinite(strict_threshold)) {
+    StatusOr<std::map<std::string, std::string>> at = StrictRegimesAt(client, s, strict_threshold);
+    if (!at.ok()) return Fail(at.status());
+    for (auto& p : *s.mutable_points()) {
+      auto it = at->find(p.run_id());
+      p.set_regime_strict(it != at->end() ? it->second : "");
+    }
+    regime_test = "strict";
+    std::fprintf(stderr, "strict regimes re-analysed from %zu runs' samples at %g m g d\n",
+                 at->size(), strict_threshold);
+  }
+  const std::string test_name = regime_test == "strict" && std::isfinite(strict_threshold)
+                                    ? "strict@" + Num(strict_threshold, 6)
+                                    : regime_test;
   constexpr double kMgdPaper = 1.2838e-8;  // J, m g d of the paper's grain (1 mm, 2500 kg/m^3)
   double mgd = kMgdPaper;
   if (nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false);
@@ -204,7 +255,9 @@ int RefitSweep(DrumClient& client, const std::string& id,
     if (!csv) return Fail(FileError("--points-csv: cannot write " + points_csv));
     csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_"
            "min_gap_mean_J,"
-           "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id\n";
+           "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id,strict_"
+           "threshold_mgd,"
+           "refinement,build_version\n";
     auto cell = [](std::optional<double> v) { return v ? Num(*v, 10) : std::string(); };
     for (const auto& p : s.points()) {
       csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6)
@@ -216,7 +269,9 @@ int RefitSweep(DrumClient& client, const std::string& id,
           << "," << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
           << cell(PointValue(p, "gap_median")) << ","
           << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << ","
-          << p.regime() << "," << p.regime_strict() << "," << p.run_id() << "\n";
+          << p.regime() << "," << p.regime_strict() << "," << p.run_id() << ","
+          << (std::isfinite(strict_threshold) ? Num(strict_threshold, 6) : std::string()) << ","
+          << (p.refinement() ? 1 : 0) << "," << p.build_version() << "\n";
     }
   }
   std::ofstream fits;
@@ -225,12 +280,12 @@ int RefitSweep(DrumClient& client, const std::string& id,
     if (!fits) return Fail(FileError("--fits-csv: cannot write " + fits_csv));
     fits << "definition,regime_test,forcing,amplitude_um,frequency_hz,n,outcome,omega_c_rpm,"
             "interval_low_rpm,"
-            "interval_high_rpm,low_bounded,high_bounded,plateau_mgd\n";
+            "interval_high_rpm,low_bounded,high_bounded,plateau_mgd,build_versions,run_ids\n";
   }
   std::printf(
       "sweep %s: Omega_c per forcing by Delta K_min definition (veto: %s regimes; values in m g d "
       "= %.4g J)\n",
-      id.c_str(), regime_test.c_str(), mgd);
+      id.c_str(), test_name.c_str(), mgd);
   for (const std::string& def : definitions) {
     std::printf("\n%s\n", def.c_str());
     std::printf("  %-8s %8s %6s %4s  %-22s %9s  %-22s %s\n", "FORCING", "A_um", "f_Hz", "N",
@@ -238,6 +293,8 @@ int RefitSweep(DrumClient& client, const std::string& id,
     for (int i = 0; i < s.forcings_size(); ++i) {
       std::vector<double> x, y;
       std::vector<std::string> regimes;
+      std::set<std::string> builds;
+      std::string run_ids;
       for (const auto& p : s.points()) {
         if (p.forcing_index() != i) continue;
         std::optional<double> v = PointValue(p, def);
@@ -245,7 +302,11 @@ int RefitSweep(DrumClient& client, const std::string& id,
         x.push_back(p.omega_rpm());
         y.push_back(*v);
         regimes.push_back(regime_test == "strict" ? p.regime_strict() : p.regime());
+        builds.insert(p.build_version());
+        run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
       }
+      std::string build_list;
+      for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
       StatusOr<analysis::HingeFit> fit =
           analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, regimes));
       if (!fit.ok()) return Fail(fit.status());
@@ -264,21 +325,76 @@ int RefitSweep(DrumClient& client, const std::string& id,
                       : Num(fit->omega_c, 4).c_str(),
                   interval.c_str(), Num(fit->c / mgd, 3).c_str());
       if (fits.is_open()) {
-        fits << def << "," << regime_test << "," << ForcingName(s, i) << ","
+        fits << def << "," << test_name << "," << ForcingName(s, i) << ","
              << Num(AmplitudeUm(s, i), 6) << "," << Num(s.forcings(i).frequency(), 6) << ","
              << fit->n << "," << analysis::HingeOutcomeName(fit->outcome) << ","
              << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << ","
              << Num(fit->interval_high, 6) << "," << fit->interval_low_bounded << ","
-             << fit->interval_high_bounded << "," << Num(fit->c / mgd, 6) << "\n";
+             << fit->interval_high_bounded << "," << Num(fit->c / mgd, 6) << "," << build_list
+             << "," << run_ids << "\n";
       }
     }
   }
-  // The onset of continuous flow by the regime test (docs/reproduction.md s.6):
+  // The onset per seed and combined (engine/analysis/onset_refinement.h) by the
+  // regime test, beside the hinge; a row per forcing in the fits CSV too.
+  std::printf(
+      "\nonset of continuous flow (%s regime test) per seed and combined (docs/analysis.md, "
+      "\"The refined onset\")\n",
+      test_name.c_str());
+  std::printf("  %-8s %8s %6s  %-26s %s\n", "FORCING", "A_um", "f_Hz", "ONSET (rpm)",
+              "PER SEED (i = intermittent speeds)");
+  for (int i = 0; i < s.forcings_size(); ++i) {
+    std::map<uint64_t, std::vector<analysis::ChainPoint>> chains;
+    std::map<uint64_t, std::set<std::string>> chain_builds;
+    std::set<std::string> builds;
+    std::string run_ids;
+    for (const auto& p : s.points()) {
+      if (p.forcing_index() != i) continue;
+      analysis::ChainPoint c;
+      c.omega_rpm = p.omega_rpm();
+      c.finished = IsTerminalState(p.run_state());
+      c.regime = p.run_state() == drum::v1::RUN_STATE_SUCCEEDED
+                     ? analysis::PointRegimeFromName(regime_test == "strict" ? p.regime_strict()
+                                                                             : p.regime())
+                     : analysis::PointRegime::kUnclassified;
+      chains[p.seed()].push_back(c);
+      if (p.run_state() == drum::v1::RUN_STATE_SUCCEEDED) {
+        builds.insert(p.build_version());
+        run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
+      }
+    }
+    std::vector<analysis::OnsetBracket> brackets;
+    std::string per_seed;
+    for (const auto& [seed, chain] : chains) {
+      const analysis::ChainOnset c = analysis::RefineChain(chain, 1e300);
+      brackets.push_back(c.onset);
+      per_seed += (per_seed.empty() ? "" : "; ") + std::to_string(seed) + ": " +
+                  analysis::FormatOnsetBracket(c.onset);
+      for (double w : c.intermittent_rpm) per_seed += " i" + Num(w, 4);
+    }
+    const analysis::CombinedOnset combined = analysis::CombineChains(brackets);
+    std::printf("  %-8s %8.4g %6.4g  %-26s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                s.forcings(i).frequency(), analysis::FormatOnsetBracket(combined.onset).c_str(),
+                per_seed.c_str());
+    if (fits.is_open()) {
+      std::string build_list;
+      for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
+      const analysis::OnsetBracket& b = combined.onset;
+      fits << "onset," << test_name << "," << ForcingName(s, i) << "," << Num(AmplitudeUm(s, i), 6)
+           << "," << Num(s.forcings(i).frequency(), 6) << "," << combined.seeds << ","
+           << analysis::OnsetOutcomeName(b.outcome) << "," << Num(b.omega_rpm, 6) << ","
+           << Num(b.low_rpm, 6) << "," << Num(b.high_rpm, 6) << "," << std::isfinite(b.low_rpm)
+           << "," << std::isfinite(b.high_rpm) << ",," << build_list << "," << run_ids << "\n";
+    }
+  }
+  // The daemon's stored onset fits: the band over the strict thresholds.
+  if (s.onset_fits_size() > 0) PrintOnsetTable(s);
+  // The fraction rule of docs/reproduction.md s.6 over the points as they are:
   // per forcing and speed, the seeds the test calls continuous.
   std::printf(
-      "\nonset of continuous flow (%s regime test): Omega_flow, the lowest speed from "
-      "which at least half of the seeds flow continuously at every higher speed\n",
-      regime_test.c_str());
+      "\nonset of continuous flow (%s regime test, fraction rule): Omega_flow, the lowest speed "
+      "from which at least half of the seeds flow continuously at every higher speed\n",
+      test_name.c_str());
   std::printf("  %-8s %8s %6s  %-24s %s\n", "FORCING", "A_um", "f_Hz", "OMEGA_FLOW",
               "CONTINUOUS/SEEDS PER SPEED (rpm:count)");
   for (int i = 0; i < s.forcings_size(); ++i) {
@@ -341,6 +457,8 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       bool paper = false, watch = false;
       double eps = 0;
       int seeds = 1;
+      std::string refine;
+      double refine_tolerance = kNaN;
     };
     auto args = std::make_shared<Args>();
     AddCommon(sub, common);
@@ -355,6 +473,15 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
                     "independently filled beds per (forcing, Omega): particles.seed = the base "
                     "scene's seed + 0..K-1; every seed enters the Omega_c fit (default 1)")
         ->check(CLI::Range(1, 64));
+    sub->add_option("--refine", args->refine,
+                    "onset: per forcing and seed, after the --omega speeds, bisect where the "
+                    "strict regime changes (the top-most change) until the bracket is within "
+                    "--refine-tolerance; the daemon adds the points and stores the onset "
+                    "(docs/analysis.md, 'The refined onset')")
+        ->check(CLI::IsMember({"onset"}));
+    sub->add_option("--refine-tolerance", args->refine_tolerance,
+                    "rpm: the onset bracket's width at which the refinement stops (default "
+                    "0.125; (0, 10])");
     sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
     sub->add_option("--set", args->sets, "override a base scene key: key.path=value (repeatable)");
     sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
@@ -390,6 +517,10 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
       request.set_preset(args->preset);
       if (args->seeds > 1) request.set_seeds(args->seeds);
       if (args->eps != 0) request.set_model_eps(args->eps);
+      request.set_refine(args->refine);
+      if (std::isfinite(args->refine_tolerance)) {
+        request.set_refine_tolerance_rpm(args->refine_tolerance);
+      }
       request.set_request_id(args->request_id);
       request.set_name(args->name);
       DrumClient client(common->ClientOptions());
@@ -492,6 +623,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
     struct RefitArgs {
       std::vector<std::string> definitions;
       std::string regime = "operational", points_csv, fits_csv;
+      double strict_threshold = kNaN;
     };
     auto args = std::make_shared<RefitArgs>();
     CLI::App* sub = AddSweepIdCommand(
@@ -503,7 +635,8 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
         exit_code, [args](DrumClient& client, const std::string& id) {
           std::vector<std::string> defs = args->definitions;
           if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};
-          return RefitSweep(client, id, defs, args->regime, args->points_csv, args->fits_csv);
+          return RefitSweep(client, id, defs, args->regime, args->strict_threshold,
+                            args->points_csv, args->fits_csv);
         });
     sub->add_option(
            "--definition", args->definitions,
@@ -514,6 +647,12 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
            "--regime", args->regime,
            "which regime vetoes a \"no transition\" answer: operational (default) or strict")
         ->check(CLI::IsMember({"operational", "strict"}));
+    sub->add_option("--strict-threshold", args->strict_threshold,
+                    "re-analyse every SUCCEEDED point's stored samples with the strict return "
+                    "test at this threshold (m g d above the vibration floor; the runs' own is "
+                    "analysis.strict_return_threshold, default 1) and use it as the regime "
+                    "(implies --regime strict)")
+        ->check(CLI::Range(0.0, 1000.0));
     sub->add_option("--points-csv", args->points_csv,
                     "write every point with each definition to this CSV");
     sub->add_option("--fits-csv", args->fits_csv, "write the fits to this CSV");

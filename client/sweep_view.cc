@@ -166,6 +166,56 @@ void PrintOmegaCTable(const drum::v1::Sweep& s) {
 
 }  // namespace
 
+std::string OnsetText(const drum::v1::OnsetBracket& b) {
+  if (b.outcome() == "between") {
+    return Num(b.omega_rpm(), 4) + " (" + Num(b.low_rpm(), 4) + ", " + Num(b.high_rpm(), 4) + "]";
+  }
+  if (b.outcome() == "always") return "<= " + Num(b.high_rpm(), 4) + " (always)";
+  if (b.outcome() == "never") return "> " + Num(b.low_rpm(), 4) + " (never)";
+  return "no data";
+}
+
+void PrintOnsetTable(const drum::v1::Sweep& s) {
+  std::printf(
+      "
+Onset of continuous flow per forcing (strict regime; per seed: the lowest speed from "
+      "which every higher speed flows, bracket (highest discrete, it]; combined: the "
+      "ceil(S/2)-th seed bracket end)%s:\n",
+      s.refine().empty()
+          ? ""
+          : (", refined to " + Num(s.refine_tolerance_rpm(), 4) + " rpm").c_str());
+  std::printf("%-8s %8s %6s  %-26s %-24s  %s\n", "FORCING", "A_um", "f_Hz", "ONSET (rpm)",
+              "BAND 0.5/1/2 m g d", "PER SEED (rpm; i = intermittent speeds, u = no regime)");
+  for (int i = 0; i < s.forcings_size(); ++i) {
+    const drum::v1::OnsetFit* fit = nullptr;
+    for (const auto& f : s.onset_fits()) {
+      if (f.forcing_index() == i) fit = &f;
+    }
+    if (fit == nullptr) {
+      std::printf("%-8s %8.4g %6.4g  %-26s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                  s.forcings(i).frequency(), "(not all points done)");
+      continue;
+    }
+    std::string band;
+    for (const auto& t : fit->band()) {
+      if (!band.empty()) band += " / ";
+      band += t.combined().outcome() == "no_data" ? "-" : Num(t.combined().omega_rpm(), 3);
+    }
+    std::string seeds;
+    for (const auto& o : fit->seeds()) {
+      if (!seeds.empty()) seeds += "; ";
+      seeds += std::to_string(o.seed()) + ": " + OnsetText(o.onset());
+      if (o.stalled()) seeds += " stalled";
+      if (o.refinement_points() > 0) seeds += " +" + std::to_string(o.refinement_points());
+      for (double w : o.intermittent_rpm()) seeds += " i" + Num(w, 4);
+      for (double w : o.unclassified_rpm()) seeds += " u" + Num(w, 4);
+    }
+    std::printf("%-8s %8.4g %6.4g  %-26s %-24s  %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
+                s.forcings(i).frequency(), OnsetText(fit->combined()).c_str(), band.c_str(),
+                seeds.c_str());
+  }
+}
+
 void PrintSweepText(const drum::v1::Sweep& s, bool wide) {
   int counts[6] = {0, 0, 0, 0, 0, 0};
   for (const auto& p : s.points()) {
@@ -178,10 +228,17 @@ void PrintSweepText(const drum::v1::Sweep& s, bool wide) {
   std::printf("owner:     %s\n", s.owner().empty() ? "-" : s.owner().c_str());
   if (!s.preset().empty()) std::printf("preset:    %s\n", s.preset().c_str());
   const int seeds = std::max(1, s.seeds());
+  int refined = 0;
+  for (const auto& p : s.points()) refined += p.refinement();
+  if (!s.refine().empty()) {
+    std::printf("refine:    %s to %s rpm (%d points added)\n", s.refine().c_str(),
+                Num(s.refine_tolerance_rpm(), 4).c_str(), refined);
+  }
   std::printf(
-      "points:    %d = %d forcings x %d speeds x %d seed%s (%d succeeded, %d failed, %d cancelled, "
-      "%d running, %d queued)\n\n",
+      "points:    %d = %d forcings x %d speeds x %d seed%s%s (%d succeeded, %d failed, %d "
+      "cancelled, %d running, %d queued)\n\n",
       s.points_size(), s.forcings_size(), s.omega_rpm_size(), seeds, seeds == 1 ? "" : "s",
+      refined > 0 ? (" + " + std::to_string(refined) + " refinement").c_str() : "",
       counts[drum::v1::RUN_STATE_SUCCEEDED], counts[drum::v1::RUN_STATE_FAILED],
       counts[drum::v1::RUN_STATE_CANCELLED], counts[drum::v1::RUN_STATE_RUNNING],
       counts[drum::v1::RUN_STATE_QUEUED]);
@@ -190,6 +247,7 @@ void PrintSweepText(const drum::v1::Sweep& s, bool wide) {
                  .c_str(),
              stdout);
   PrintOmegaCTable(s);
+  PrintOnsetTable(s);
 }
 
 Table PointTable(const drum::v1::Sweep& s) {
@@ -208,7 +266,8 @@ Table PointTable(const drum::v1::Sweep& s) {
            {"LOWEST_J", "delta_k_min_lowest_j", true},
            {"GAP_MEAN_J", "delta_k_min_gap_mean_j", true},
            {"GAP_MEDIAN_J", "delta_k_min_gap_median_j", true},
-           {"VIB_FLOOR_J", "vibration_floor_j", true}});
+           {"VIB_FLOOR_J", "vibration_floor_j", true},
+           {"BUILD", "build_version", true}});
   auto value = [](bool has, double v) {
     return has ? Table::Cell(CellNumber(v, 4), CellNumber(v, 17)) : Table::Cell("");
   };
@@ -227,7 +286,7 @@ Table PointTable(const drum::v1::Sweep& s) {
               value(p.has_delta_k_min_lowest(), p.delta_k_min_lowest()),
               value(p.has_delta_k_min_gap_mean(), p.delta_k_min_gap_mean()),
               value(p.has_delta_k_min_gap_median(), p.delta_k_min_gap_median()),
-              value(p.has_vibration_floor(), p.vibration_floor())});
+              value(p.has_vibration_floor(), p.vibration_floor()), p.build_version()});
   }
   return t;
 }

@@ -32,9 +32,16 @@ nlohmann::json SweepToJson(const drum::v1::Sweep& sweep);
 // the header lines, the points, Omega_c per forcing and the model fit.
 void PrintSweepText(const drum::v1::Sweep& s, bool wide);
 
+// An onset and its bracket: "3.81 (3.75, 3.875]", "<= 1 (always)", "> 10 (never)".
+std::string OnsetText(const drum::v1::OnsetBracket& b);
+// The stored onset fits, one line per forcing (combined, the band over the
+// thresholds, per seed with its refinement points and intermittent speeds).
+void PrintOnsetTable(const drum::v1::Sweep& s);
+
 // One row per point: POINT, FORCING, A_UM, F_HZ, OMEGA_RPM, SEED, STATE,
 // DELTA_K_MIN_J, REGIME, STRICT, RUN, REASON; wide and csv add each Delta K_min
-// definition (LOWEST_J, GAP_MEAN_J, GAP_MEDIAN_J) and VIB_FLOOR_J.
+// definition (LOWEST_J, GAP_MEAN_J, GAP_MEDIAN_J), VIB_FLOOR_J and BUILD (the
+// engine build that ran the point).
 Table PointTable(const drum::v1::Sweep& s);
 
 // `sweep list`: ID, NAME, STATE, FORCINGS, SPEEDS, DONE, FITS; wide and csv add OWNER,

@@ -37,16 +37,15 @@ drum::v1::HingeOutcome OutcomeToProto(const std::string& name) {
 
 drum::v1::SweepPoint SweepPointToProto(const SweepSpec& spec, const storage::RunRecord& run) {
   drum::v1::SweepPoint p;
-  const size_t index = run.sweep_point < 0 ? 0 : static_cast<size_t>(run.sweep_point);
-  p.set_index(static_cast<int32_t>(index));
-  if (index < spec.PointCount()) {
-    p.set_forcing_index(static_cast<int32_t>(spec.ForcingOf(index)));
-    p.set_omega_rpm(spec.OmegaOf(index));
-    p.set_seed(spec.seeds > 1 ? spec.SeedOf(index) : spec.base_seed);
-  }
+  const PointResult r = PointResultOf(spec, run);
+  p.set_index(static_cast<int32_t>(r.index));
+  p.set_forcing_index(static_cast<int32_t>(r.forcing));
+  p.set_omega_rpm(r.omega_rpm);
+  p.set_seed(spec.seeds > 1 ? spec.base_seed + r.seed_index : spec.base_seed);
+  p.set_refinement(r.refinement);
+  p.set_build_version(r.build_version);
   p.set_run_id(run.id);
   p.set_run_state(RunStateToProto(run.state));
-  const PointResult r = PointResultOf(run);
   if (r.delta_k_min) p.set_delta_k_min(*r.delta_k_min);
   p.set_regime(r.regime);
   if (r.delta_k_min_lowest) p.set_delta_k_min_lowest(*r.delta_k_min_lowest);
@@ -139,6 +138,61 @@ drum::v1::ModelFit ModelFitToProto(const nlohmann::json& j, double updated_at) {
   return m;
 }
 
+namespace {
+
+// An onset bracket; a null end is open (-inf low, +inf high).
+void BracketToProto(const nlohmann::json& j, drum::v1::OnsetBracket* out) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  out->set_outcome(j.value("outcome", "no_data"));
+  out->set_omega_rpm(NumOr0(j, "omega_rpm"));
+  const double lo = Num(j, "low_rpm"), hi = Num(j, "high_rpm");
+  out->set_low_rpm(std::isnan(lo) ? -kInf : lo);
+  out->set_high_rpm(std::isnan(hi) ? kInf : hi);
+}
+
+void SeedsToProto(const nlohmann::json& seeds,
+                  google::protobuf::RepeatedPtrField<drum::v1::SeedOnset>* out) {
+  if (!seeds.is_array()) return;
+  for (const auto& s : seeds) {
+    drum::v1::SeedOnset* o = out->Add();
+    o->set_seed(s.value("seed", uint64_t{0}));
+    BracketToProto(s.value("onset", nlohmann::json::object()), o->mutable_onset());
+    for (const auto& w : s.value("intermittent_rpm", nlohmann::json::array()))
+      if (w.is_number()) o->add_intermittent_rpm(w.get<double>());
+    for (const auto& w : s.value("unclassified_rpm", nlohmann::json::array()))
+      if (w.is_number()) o->add_unclassified_rpm(w.get<double>());
+    o->set_converged(s.value("converged", false));
+    o->set_stalled(s.value("stalled", false));
+    o->set_refinement_points(s.value("refinement_points", 0));
+  }
+}
+
+}  // namespace
+
+drum::v1::OnsetFit OnsetFitToProto(const nlohmann::json& j, double updated_at) {
+  drum::v1::OnsetFit f;
+  f.set_forcing_index(j.value("forcing_index", 0));
+  f.set_forcing_key(j.value("forcing_key", ""));
+  f.set_rule(j.value("rule", ""));
+  f.set_tolerance_rpm(NumOr0(j, "tolerance_rpm"));
+  f.set_threshold_mgd(NumOr0(j, "threshold_mgd"));
+  BracketToProto(j.value("combined", nlohmann::json::object()), f.mutable_combined());
+  SeedsToProto(j.value("seeds", nlohmann::json::array()), f.mutable_seeds());
+  const nlohmann::json spread = j.value("spread", nlohmann::json::object());
+  f.set_spread_low_rpm(Num(spread, "low_rpm"));
+  f.set_spread_high_rpm(Num(spread, "high_rpm"));
+  for (const auto& b : j.value("band", nlohmann::json::array())) {
+    drum::v1::ThresholdOnset* t = f.add_band();
+    t->set_threshold_mgd(NumOr0(b, "threshold_mgd"));
+    BracketToProto(b.value("combined", nlohmann::json::object()), t->mutable_combined());
+    SeedsToProto(b.value("seeds", nlohmann::json::array()), t->mutable_seeds());
+  }
+  f.set_band_low_rpm(Num(j, "band_low_rpm"));
+  f.set_band_high_rpm(Num(j, "band_high_rpm"));
+  if (updated_at > 0) UnixToTimestamp(updated_at, f.mutable_update_time());
+  return f;
+}
+
 drum::v1::Sweep SweepToProto(const storage::SweepRecord& record, const SweepSpec& spec,
                              const std::vector<storage::RunRecord>& runs,
                              const std::vector<storage::FitRecord>& fits) {
@@ -162,13 +216,18 @@ drum::v1::Sweep SweepToProto(const storage::SweepRecord& record, const SweepSpec
   s.set_preset(spec.preset);
   s.set_model_eps(spec.model_eps);
   s.set_seeds(spec.seeds);
+  s.set_refine(spec.refine);
+  s.set_refine_tolerance_rpm(spec.refine_tolerance_rpm);
   for (const storage::RunRecord& run : runs) *s.add_points() = SweepPointToProto(spec, run);
   std::vector<drum::v1::OmegaCFit> omega_c;
+  std::vector<drum::v1::OnsetFit> onset;
   for (const storage::FitRecord& fit : fits) {
     nlohmann::json j = nlohmann::json::parse(fit.result_json, nullptr, /*allow_exceptions=*/false);
     if (!j.is_object()) continue;
     if (fit.kind == kOmegaCFitKind) {
       omega_c.push_back(OmegaCFitToProto(j, fit.updated_at));
+    } else if (fit.kind == kOnsetFitKind) {
+      onset.push_back(OnsetFitToProto(j, fit.updated_at));
     } else if (fit.kind == kModelFitKind) {
       *s.mutable_model_fit() = ModelFitToProto(j, fit.updated_at);
     }
@@ -176,6 +235,9 @@ drum::v1::Sweep SweepToProto(const storage::SweepRecord& record, const SweepSpec
   std::sort(omega_c.begin(), omega_c.end(),
             [](const auto& a, const auto& b) { return a.forcing_index() < b.forcing_index(); });
   for (auto& f : omega_c) *s.add_omega_c_fits() = std::move(f);
+  std::sort(onset.begin(), onset.end(),
+            [](const auto& a, const auto& b) { return a.forcing_index() < b.forcing_index(); });
+  for (auto& f : onset) *s.add_onset_fits() = std::move(f);
   return s;
 }
 

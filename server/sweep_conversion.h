@@ -30,6 +30,7 @@ drum::v1::SweepPoint SweepPointToProto(const SweepSpec& spec, const storage::Run
 // From the fits' result_json (sweep_fits.h); `updated_at` unix s.
 drum::v1::OmegaCFit OmegaCFitToProto(const nlohmann::json& result, double updated_at);
 drum::v1::ModelFit ModelFitToProto(const nlohmann::json& result, double updated_at);
+drum::v1::OnsetFit OnsetFitToProto(const nlohmann::json& result, double updated_at);
 
 }  // namespace drum::server
 

@@ -2,15 +2,53 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <map>
 #include <utility>
 #include <vector>
 
+#include "engine/analysis/run_analysis.h"
+#include "engine/run_driver.h"
+#include "engine/scene.h"
 #include "server/sweep_fits.h"
 #include "server/sweep_spec.h"
 
 namespace drum::server {
+
+namespace {
+
+// The run's strict regime at each threshold of kOnsetBandThresholdsMgd: its
+// stored samples analysed again as the run driver did (engine::AnalyzeSamples
+// with the run's scene and vibration floor), with only the threshold changed.
+StatusOr<std::vector<std::string>> StrictRegimeBand(storage::RunStore* store,
+                                                    const storage::RunRecord& run) {
+  nlohmann::json scene_json =
+      nlohmann::json::parse(run.scene_json, nullptr, /*allow_exceptions=*/false);
+  if (!scene_json.is_object()) return Status::DataLoss("run " + run.id + ": scene is not JSON");
+  StatusOr<engine::Scene> scene = engine::SceneFromJson(scene_json);
+  if (!scene.ok()) return scene.status();
+  StatusOr<std::vector<engine::Sample>> samples = store->ReadSamples(run.id, 0, 0);
+  if (!samples.ok()) return samples.status();
+  engine::RunSummary summary;
+  nlohmann::json sj = nlohmann::json::parse(run.summary_json, nullptr, false);
+  if (sj.is_object()) {
+    if (auto it = sj.find("vibration_floor"); it != sj.end() && it->is_number()) {
+      summary.vibration_floor = it->get<double>();
+      summary.vibration_floor_measured = true;
+    }
+  }
+  std::vector<std::string> out;
+  for (double threshold : kOnsetBandThresholdsMgd) {
+    scene->strict_return_threshold = threshold;
+    StatusOr<analysis::RunAnalysis> a = engine::AnalyzeSamples(*scene, *samples, summary);
+    if (!a.ok()) return a.status();
+    out.push_back(a->valid ? analysis::RegimeName(a->regime_strict) : "");
+  }
+  return out;
+}
+
+}  // namespace
 
 SweepCoordinator::SweepCoordinator(storage::RunStore* store, Options options,
                                    std::function<void(const std::string&)> on_updated)
@@ -120,12 +158,51 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed, bool
   if (!spec.ok()) return spec.status();
   StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSweepRuns(sweep_id);
   if (!runs.ok()) return runs.status();
-  if (runs->size() != spec->PointCount()) {
-    return Status::DataLoss("sweep " + sweep_id + " has " + std::to_string(runs->size()) +
-                            " runs for " + std::to_string(spec->PointCount()) + " points");
-  }
   std::vector<PointResult> points;
-  for (const storage::RunRecord& r : *runs) points.push_back(PointResultOf(r));
+  size_t grid = 0;
+  for (const storage::RunRecord& r : *runs) {
+    points.push_back(PointResultOf(*spec, r));
+    grid += !points.back().refinement;
+  }
+  if (grid != spec->PointCount()) {
+    return Status::DataLoss("sweep " + sweep_id + " has " + std::to_string(grid) +
+                            " grid runs for " + std::to_string(spec->PointCount()) + " points");
+  }
+
+  // 0. The refinement's next speeds.
+  if (!finished && spec->refine == "onset") {
+    bool cancelled = false;
+    for (const PointResult& p : points) cancelled |= p.state == storage::RunState::kCancelled;
+    if (cancelled) {
+      for (const storage::RunRecord& r : *runs) {
+        if (storage::IsTerminal(r.state) || r.cancel_requested) continue;
+        StatusOr<storage::RunRecord> c = store_->RequestCancel(r.id);
+        if (!c.ok() && c.status().code() != StatusCode::kFailedPrecondition) return c.status();
+        if (changed != nullptr) *changed = true;
+      }
+    } else if (std::vector<RefinementPoint> next = RefinementPoints(*spec, points); !next.empty()) {
+      std::vector<storage::NewSweepPoint> add;
+      const std::string prefix = spec->name.empty() ? sweep_id : spec->name;
+      for (const RefinementPoint& r : next) {
+        StatusOr<std::string> scene = PointSceneJson(*spec, r.forcing, r.seed_index, r.omega_rpm);
+        if (!scene.ok()) return scene.status();
+        add.push_back({static_cast<int64_t>(r.index), *scene,
+                       prefix + "/" + spec->PointLabelAt(r.forcing, r.seed_index, r.omega_rpm)});
+      }
+      StatusOr<std::vector<storage::RunRecord>> added = store_->AddSweepPoints(sweep_id, add);
+      if (!added.ok()) return added.status();
+      for (const storage::RunRecord& r : *added) {
+        points.push_back(PointResultOf(*spec, r));
+        spdlog::info(
+            "sweep {}: onset refinement adds point {} (forcing {}, seed index {}) at {} rpm",
+            sweep_id, r.sweep_point, points.back().forcing, points.back().seed_index,
+            points.back().omega_rpm);
+      }
+      if (!added->empty() && changed != nullptr) *changed = true;
+      std::sort(points.begin(), points.end(),
+                [](const PointResult& a, const PointResult& b) { return a.index < b.index; });
+    }
+  }
 
   StatusOr<std::vector<storage::FitRecord>> stored = store_->ListFits(sweep_id);
   if (!stored.ok()) return stored.status();
@@ -152,6 +229,45 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed, bool
                        : "");
     }
     omega_c_fits.push_back(std::move(fit));
+
+    // The onset, with the band's regimes of the forcing's finished runs.
+    for (size_t i = 0; i < points.size(); ++i) {
+      PointResult& p = points[i];
+      if (p.forcing != f || p.state != storage::RunState::kSucceeded) continue;
+      const storage::RunRecord* run = nullptr;
+      for (const storage::RunRecord& r : *runs) {
+        if (r.sweep_point == static_cast<int64_t>(p.index)) run = &r;
+      }
+      if (run == nullptr) continue;  // added in step 0: not finished
+      {
+        MutexLock lock(band_mu_);
+        auto it = band_cache_.find(run->id);
+        if (it != band_cache_.end()) {
+          p.regime_strict_band = it->second;
+          continue;
+        }
+      }
+      StatusOr<std::vector<std::string>> band = StrictRegimeBand(store_, *run);
+      if (!band.ok()) {
+        spdlog::warn("sweep {}: run {}: no strict regimes for the onset band: {}", sweep_id,
+                     run->id, band.status().ToString());
+        continue;
+      }
+      p.regime_strict_band = *band;
+      MutexLock lock(band_mu_);
+      band_cache_[run->id] = *band;
+    }
+    nlohmann::json onset = OnsetFitJson(*spec, f, points);
+    const std::string onset_text = onset.dump();
+    auto ot = existing.find({kOnsetFitKind, key});
+    if (ot == existing.end() || ot->second != onset_text) {
+      StatusOr<storage::FitRecord> up = store_->UpsertFit(sweep_id, kOnsetFitKind, key, onset_text);
+      if (!up.ok()) return up.status();
+      if (changed != nullptr) *changed = true;
+      spdlog::info("sweep {}: onset fit for forcing {}: {} (band {} .. {} rpm)", sweep_id, f,
+                   onset["combined"].dump(), onset["band_low_rpm"].dump(),
+                   onset["band_high_rpm"].dump());
+    }
   }
 
   // 2. The model, once three forcings have a transition.

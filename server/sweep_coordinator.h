@@ -3,9 +3,18 @@
 // sweep changed (NotifyRunChanged, a non-blocking enqueue); its own thread then
 // re-reads that sweep from the store and, in this order:
 //
+//   0. with refine "onset" (an unfinished sweep only), adds the refinement's next
+//      speeds (RefinementPoints: a pure function of the finished results, one
+//      per (forcing, seed) chain whose points are all terminal) as queued point
+//      runs, each at the index its chain and step give (SweepSpec), so a repeat
+//      adds nothing; a sweep with a CANCELLED point is not refined further and
+//      its open points are cancelled (a CancelSweep that raced an addition);
 //   1. for every forcing whose points are all terminal, computes the Omega_c fit
 //      (server/sweep_fits.h) and upserts it (kind "omega_c", the forcing's key) if
 //      it differs from the stored one;
+//      and the onset fit (kind "onset", the forcing's key; the strict regimes at
+//      the band's thresholds re-analysed from each run's samples, kept in memory
+//      per run since a finished run's samples do not change);
 //   2. once at least three forcings have a transition, computes the model fit and
 //      upserts it (kind "model") if it differs (so a new transition refits it);
 //   3. moves the sweep QUEUED -> RUNNING once a point has started, and to its
@@ -29,6 +38,7 @@
 #include <condition_variable>
 #include <deque>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <set>
 #include <string>
@@ -92,6 +102,10 @@ class SweepCoordinator {
   std::set<std::string> queued_ ABSL_GUARDED_BY(mu_);  // the ids in queue_, once each
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;
+
+  // Run id -> its strict regimes at kOnsetBandThresholdsMgd (finished runs only).
+  Mutex band_mu_;
+  std::map<std::string, std::vector<std::string>> band_cache_ ABSL_GUARDED_BY(band_mu_);
 };
 
 }  // namespace drum::server

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <iterator>
 #include <utility>
 
 #include "engine/analysis/hinge_fit.h"
@@ -48,17 +50,168 @@ PointResult PointResultOf(const storage::RunRecord& run) {
   }
   if (auto it = j.find("regime_strict"); it != j.end() && it->is_string())
     p.regime_strict = it->get<std::string>();
+  if (auto it = j.find("build_version"); it != j.end() && it->is_string())
+    p.build_version = it->get<std::string>();
   return p;
+}
+
+PointResult PointResultOf(const SweepSpec& spec, const storage::RunRecord& run) {
+  PointResult p = PointResultOf(run);
+  p.index = run.sweep_point < 0 ? 0 : static_cast<size_t>(run.sweep_point);
+  p.refinement = spec.IsRefinement(p.index);
+  p.forcing = spec.ForcingOfAny(p.index);
+  p.seed_index = spec.SeedIndexOfAny(p.index);
+  if (!p.refinement) {
+    p.omega_rpm = spec.OmegaOf(p.index);
+  } else {
+    nlohmann::json scene =
+        nlohmann::json::parse(run.scene_json, nullptr, /*allow_exceptions=*/false);
+    p.omega_rpm = scene.is_object() ? scene.value("/drum/omega_rpm"_json_pointer, 0.0) : 0.0;
+  }
+  return p;
+}
+
+namespace {
+
+nlohmann::json BracketJson(const analysis::OnsetBracket& b) {
+  return {{"outcome", analysis::OnsetOutcomeName(b.outcome)},
+          {"omega_rpm", JsonNum(b.omega_rpm)},
+          {"low_rpm", JsonNum(b.low_rpm)},
+          {"high_rpm", JsonNum(b.high_rpm)}};
+}
+
+// The chain of forcing f, seed index k: its points with the regime `regime_of` gives.
+std::vector<analysis::ChainPoint> Chain(
+    const std::vector<PointResult>& points, size_t f, size_t k,
+    const std::function<std::string(const PointResult&)>& regime_of, size_t* refinement_points) {
+  std::vector<analysis::ChainPoint> chain;
+  if (refinement_points != nullptr) *refinement_points = 0;
+  for (const PointResult& p : points) {
+    if (p.forcing != f || p.seed_index != k) continue;
+    analysis::ChainPoint c;
+    c.omega_rpm = p.omega_rpm;
+    c.finished = storage::IsTerminal(p.state);
+    c.regime = p.state == storage::RunState::kSucceeded
+                   ? analysis::PointRegimeFromName(regime_of(p))
+                   : analysis::PointRegime::kUnclassified;
+    chain.push_back(c);
+    if (p.refinement && refinement_points != nullptr) ++*refinement_points;
+  }
+  return chain;
+}
+
+// Per seed and combined, by `regime_of`: {"combined", "spread", "seeds"} into *j.
+void OnsetsInto(const SweepSpec& spec, size_t f, const std::vector<PointResult>& points,
+                const std::function<std::string(const PointResult&)>& regime_of, double tolerance,
+                nlohmann::json* j) {
+  std::vector<analysis::OnsetBracket> brackets;
+  nlohmann::json seeds = nlohmann::json::array();
+  for (size_t k = 0; k < static_cast<size_t>(spec.seeds); ++k) {
+    size_t refined = 0;
+    const analysis::ChainOnset c =
+        analysis::RefineChain(Chain(points, f, k, regime_of, &refined), tolerance);
+    brackets.push_back(c.onset);
+    seeds.push_back({{"seed", spec.base_seed + k},
+                     {"seed_index", k},
+                     {"onset", BracketJson(c.onset)},
+                     {"intermittent_rpm", c.intermittent_rpm},
+                     {"unclassified_rpm", c.unclassified_rpm},
+                     {"converged", c.converged},
+                     {"stalled", c.stalled},
+                     {"refinement_points", refined}});
+  }
+  const analysis::CombinedOnset combined = analysis::CombineChains(brackets);
+  nlohmann::json cj = BracketJson(combined.onset);
+  cj["seeds"] = combined.seeds;
+  (*j)["combined"] = cj;
+  (*j)["spread"] = {{"low_rpm", JsonNum(combined.spread_low_rpm)},
+                    {"high_rpm", JsonNum(combined.spread_high_rpm)}};
+  (*j)["seeds"] = seeds;
+}
+
+}  // namespace
+
+nlohmann::json OnsetFitJson(const SweepSpec& spec, size_t forcing,
+                            const std::vector<PointResult>& points) {
+  const SweepForcing& f = spec.forcings[forcing];
+  const double threshold =
+      spec.base_scene.value("/analysis/strict_return_threshold"_json_pointer, 1.0);
+  const double tolerance = spec.refine.empty() ? 0.0 : spec.refine_tolerance_rpm;
+  nlohmann::json j;
+  j["forcing_index"] = forcing;
+  j["forcing_key"] = f.key;
+  j["label"] = f.label;
+  j["amplitude"] = f.amplitude;
+  j["frequency"] = f.frequency;
+  j["regime_test"] = "strict";
+  j["threshold_mgd"] = threshold;
+  j["tolerance_rpm"] = tolerance;
+  j["rule"] =
+      "strict regime (a gap returns within analysis.strict_return_threshold m g d of the "
+      "vibration floor); per seed: the lowest speed from which every higher speed is "
+      "continuous, bracket (the highest discrete speed, it]; seeds combined: the "
+      "ceil(S/2)-th smallest end of the seeds' brackets" +
+      std::string(tolerance > 0 ? "; refined by bisection of the top-most change" : "");
+  OnsetsInto(
+      spec, forcing, points, [](const PointResult& p) { return p.regime_strict; },
+      tolerance > 0 ? tolerance : 1e300, &j);
+  nlohmann::json band = nlohmann::json::array();
+  double lo = INFINITY, hi = -INFINITY;
+  for (size_t t = 0; t < std::size(kOnsetBandThresholdsMgd); ++t) {
+    nlohmann::json b;
+    b["threshold_mgd"] = kOnsetBandThresholdsMgd[t];
+    OnsetsInto(
+        spec, forcing, points,
+        [t](const PointResult& p) {
+          return t < p.regime_strict_band.size() ? p.regime_strict_band[t] : std::string();
+        },
+        1e300, &b);
+    const nlohmann::json& c = b["combined"];
+    if (c["omega_rpm"].is_number() && c["outcome"] != "no_data") {
+      lo = std::min(lo, c["omega_rpm"].get<double>());
+      hi = std::max(hi, c["omega_rpm"].get<double>());
+    }
+    band.push_back(std::move(b));
+  }
+  j["band"] = band;
+  j["band_low_rpm"] = JsonNum(lo);
+  j["band_high_rpm"] = JsonNum(hi);
+  return j;
+}
+
+std::vector<RefinementPoint> RefinementPoints(const SweepSpec& spec,
+                                              const std::vector<PointResult>& points) {
+  std::vector<RefinementPoint> out;
+  if (spec.refine != "onset") return out;
+  for (size_t f = 0; f < spec.forcings.size(); ++f) {
+    for (size_t k = 0; k < static_cast<size_t>(spec.seeds); ++k) {
+      size_t refined = 0;
+      const analysis::ChainOnset c = analysis::RefineChain(
+          Chain(
+              points, f, k, [](const PointResult& p) { return p.regime_strict; }, &refined),
+          spec.refine_tolerance_rpm);
+      if (!c.next_rpm) continue;
+      RefinementPoint r;
+      r.forcing = f;
+      r.seed_index = k;
+      r.round = refined;
+      r.index = spec.RefinementIndex(f, k, refined);
+      r.omega_rpm = *c.next_rpm;
+      out.push_back(r);
+    }
+  }
+  return out;
 }
 
 bool ForcingFinished(const SweepSpec& spec, size_t forcing,
                      const std::vector<PointResult>& points) {
-  const size_t n = spec.PointsPerForcing();
-  for (size_t k = 0; k < n; ++k) {
-    const size_t p = forcing * n + k;
-    if (p >= points.size() || !storage::IsTerminal(points[p].state)) return false;
+  size_t seen = 0;
+  for (const PointResult& p : points) {
+    if (p.forcing != forcing) continue;
+    if (!storage::IsTerminal(p.state)) return false;
+    seen += !p.refinement;
   }
-  return true;
+  return seen == spec.PointsPerForcing();
 }
 
 nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
@@ -66,14 +219,14 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
   const SweepForcing& f = spec.forcings[forcing];
   // Every seed's point enters the fit: the scatter between seeds is then the
   // residual the profile interval is made from.
-  const size_t n = spec.PointsPerForcing();
   std::vector<double> x, y;
+  std::vector<std::string> regimes;
   nlohmann::json used = nlohmann::json::array();
   nlohmann::json excluded = nlohmann::json::array();
-  for (size_t k = 0; k < n; ++k) {
-    const size_t p = forcing * n + k;
-    const double omega = spec.OmegaOf(p);
-    const PointResult& r = points[p];
+  for (const PointResult& r : points) {
+    if (r.forcing != forcing) continue;
+    const size_t p = r.index;
+    const double omega = r.omega_rpm;
     std::string reason;
     if (r.state != storage::RunState::kSucceeded) {
       reason = std::string(storage::RunStateName(r.state));
@@ -90,6 +243,7 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
     }
     x.push_back(omega);
     y.push_back(*r.delta_k_min);
+    regimes.push_back(r.regime);
     used.push_back(p);
   }
   nlohmann::json j;
@@ -102,8 +256,6 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
   j["excluded_points"] = excluded;
   // The runs' own regimes at the ends of the range rule out a contradicting
   // "no transition" answer (analysis::HingeOptions).
-  std::vector<std::string> regimes;
-  for (const nlohmann::json& u : used) regimes.push_back(points[u.get<size_t>()].regime);
   const analysis::HingeOptions hinge_options = analysis::HingeOptionsFromRegimes(x, regimes);
   j["continuous_everywhere_allowed"] = hinge_options.allow_continuous_everywhere;
   j["discrete_everywhere_allowed"] = hinge_options.allow_discrete_everywhere;

@@ -9,6 +9,13 @@
 //    ends are bounded, else the standard error; unweighted unless every point has
 //    a sigma > 0.
 //
+//  - per forcing, once all of its points are terminal: the onset of continuous
+//    flow (kind "onset", analysis::RefineChain / CombineChains) per seed and
+//    combined, by the strict regime of the runs, and the same at each strict
+//    threshold of kOnsetBandThresholdsMgd (the band);
+//  - with refine "onset", the next speeds of every (forcing, seed) chain
+//    (RefinementPoints), which the coordinator adds to the sweep.
+//
 // The results are JSON (the fits table's result_json; keys below). They are
 // deterministic functions of the points, so recomputing an unchanged forcing gives
 // the identical text and the coordinator can skip the write.
@@ -22,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/analysis/onset_refinement.h"
 #include "server/sweep_spec.h"
 #include "storage/run_store.h"
 
@@ -38,8 +46,25 @@ struct PointResult {
   std::optional<double> delta_k_min_lowest, delta_k_min_gap_mean, delta_k_min_gap_median,
       vibration_floor;
   std::string regime_strict;  // "" if not classified
+  std::string build_version;  // the summary's build_version; "" without a summary
+  // Where the point sits (PointResultOf(spec, run)): its sweep_point, forcing,
+  // seed index and Omega (a refinement point's from its scene).
+  size_t index = 0;
+  size_t forcing = 0;
+  size_t seed_index = 0;
+  double omega_rpm = 0;
+  bool refinement = false;
+  // The strict regime at each threshold of kOnsetBandThresholdsMgd, in order,
+  // re-analysed from the run's samples (the coordinator fills it); empty when
+  // not known (the point then counts as unclassified in the band).
+  std::vector<std::string> regime_strict_band;
 };
 PointResult PointResultOf(const storage::RunRecord& run);
+// The same, with the point's place in `spec`'s sweep.
+PointResult PointResultOf(const SweepSpec& spec, const storage::RunRecord& run);
+
+// m g d: the strict return thresholds every onset is also reported at.
+inline constexpr double kOnsetBandThresholdsMgd[] = {0.5, 1.0, 2.0};
 
 // The Omega_c fit of forcing `forcing` from `points` (all points of the sweep, in
 // point order, points.size() == spec.PointCount()). Keys: forcing_index,
@@ -52,6 +77,31 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
 
 // True when every point of `forcing` is terminal.
 bool ForcingFinished(const SweepSpec& spec, size_t forcing, const std::vector<PointResult>& points);
+
+// The onset fit of forcing `forcing` (`points`: PointResultOf(spec, run) of every
+// run of the sweep, in sweep_point order). Keys: forcing_index, forcing_key,
+// label, amplitude (m), frequency (Hz), rule, regime_test ("strict"),
+// threshold_mgd (the base scene's analysis.strict_return_threshold),
+// tolerance_rpm (0 without refinement), combined {outcome, omega_rpm, low_rpm,
+// high_rpm, seeds}, spread {low_rpm, high_rpm}, seeds [{seed, seed_index,
+// onset {...}, intermittent_rpm, unclassified_rpm, converged, stalled,
+// refinement_points}], band [{threshold_mgd, combined, seeds}], band_low_rpm,
+// band_high_rpm; an open end (+-inf) and NaN as null.
+nlohmann::json OnsetFitJson(const SweepSpec& spec, size_t forcing,
+                            const std::vector<PointResult>& points);
+
+// A point the refinement asks for.
+struct RefinementPoint {
+  size_t forcing = 0;
+  size_t seed_index = 0;
+  size_t round = 0;  // refinement points the chain already has
+  size_t index = 0;  // spec.RefinementIndex(forcing, seed_index, round)
+  double omega_rpm = 0;
+};
+// The next speeds of every chain of a sweep with refine "onset" (none
+// otherwise), forcing-major then seed: a pure function of the finished results.
+std::vector<RefinementPoint> RefinementPoints(const SweepSpec& spec,
+                                              const std::vector<PointResult>& points);
 
 // The model fit from the Omega_c fits made so far (`omega_c_fits`: the JSON above,
 // any order), or nullopt when fewer than three have outcome "transition" (the
@@ -68,6 +118,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
 // The fit kinds in the store.
 inline constexpr char kOmegaCFitKind[] = "omega_c";
 inline constexpr char kModelFitKind[] = "model";
+inline constexpr char kOnsetFitKind[] = "onset";
 
 }  // namespace drum::server
 

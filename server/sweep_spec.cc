@@ -178,6 +178,23 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
         std::to_string(kMaxSweepPoints));
   }
 
+  if (!request.refine().empty() && request.refine() != "onset") {
+    return Status::InvalidArgument("refine: unknown value \"" + engine::EchoText(request.refine()) +
+                                   "\"; allowed \"\" (none) or \"onset\"");
+  }
+  spec.refine = request.refine();
+  if (request.has_refine_tolerance_rpm()) {
+    const double tol = request.refine_tolerance_rpm();
+    if (spec.refine.empty()) {
+      return Status::InvalidArgument("refine_tolerance_rpm: given without refine \"onset\"");
+    }
+    if (!(tol > 0 && tol <= kMaxRefineToleranceRpm))
+      return OutOfRange("refine_tolerance_rpm", tol, "(0, 10] rpm");
+    spec.refine_tolerance_rpm = tol;
+  } else if (!spec.refine.empty()) {
+    spec.refine_tolerance_rpm = kDefaultRefineToleranceRpm;
+  }
+
   if (request.has_model_eps()) {
     const double eps = request.model_eps();
     if (!(eps > 0 && eps <= 10)) return OutOfRange("model_eps", eps, "(0, 10]");
@@ -240,7 +257,10 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
 }
 
 std::string SweepSpec::PointLabel(size_t point) const {
-  const size_t f = ForcingOf(point);
+  return PointLabelAt(ForcingOf(point), SeedIndexOf(point), OmegaOf(point));
+}
+
+std::string SweepSpec::PointLabelAt(size_t f, size_t seed_index, double omega_rpm) const {
   std::string label = "#";  // (appended, not "#" + ...: GCC 12 warns a false -Wrestrict)
   if (f < forcings.size() && !forcings[f].label.empty()) {
     label = forcings[f].label;
@@ -248,10 +268,27 @@ std::string SweepSpec::PointLabel(size_t point) const {
     label += std::to_string(f);
   }
   char omega[32];
-  std::snprintf(omega, sizeof omega, "/%g", OmegaOf(point));
+  std::snprintf(omega, sizeof omega, "/%g", omega_rpm);
   label += omega;
-  if (seeds > 1) label += "/seed" + std::to_string(SeedIndexOf(point));
+  if (seeds > 1) label += "/seed" + std::to_string(seed_index);
   return label;
+}
+
+StatusOr<std::string> PointSceneJson(const SweepSpec& spec, size_t forcing, size_t seed_index,
+                                     double omega_rpm) {
+  if (forcing >= spec.forcings.size() || seed_index >= static_cast<size_t>(spec.seeds)) {
+    return Status::InvalidArgument("no forcing " + std::to_string(forcing) + " / seed index " +
+                                   std::to_string(seed_index) + " in the sweep");
+  }
+  const SweepForcing& f = spec.forcings[forcing];
+  nlohmann::json scene = spec.base_scene;
+  scene["vibration"]["amplitude"] = f.amplitude;
+  scene["vibration"]["frequency"] = f.frequency;
+  scene["drum"]["omega_rpm"] = omega_rpm;
+  if (spec.seeds > 1) scene["particles"]["seed"] = spec.base_seed + seed_index;
+  StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
+  if (!resolved.ok()) return Status::InvalidArgument(resolved.status().message());
+  return engine::SceneToJson(*resolved).dump();
 }
 
 nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
@@ -270,6 +307,10 @@ nlohmann::json SweepSpecToJson(const SweepSpec& spec) {
     j["base_seed"] = spec.base_seed;
   }
   if (!spec.name.empty()) j["name"] = spec.name;  // absent: no name (every sweep before v7)
+  if (!spec.refine.empty()) {  // absent: no refinement (every sweep before it existed)
+    j["refine"] = spec.refine;
+    j["refine_tolerance_rpm"] = spec.refine_tolerance_rpm;
+  }
   return j;
 }
 
@@ -296,11 +337,14 @@ StatusOr<SweepSpec> SweepSpecFromJson(const std::string& text) {
     spec.seeds = j.value("seeds", 1);
     spec.base_seed = j.value("base_seed", uint64_t{1});
     spec.name = j.value("name", "");
+    spec.refine = j.value("refine", "");
+    spec.refine_tolerance_rpm = j.value("refine_tolerance_rpm", 0.0);
   } catch (const nlohmann::json::exception& e) {
     return bad(e.what());
   }
   if (spec.omega_rpm.empty() || spec.forcings.empty()) return bad("no forcings or no speeds");
   if (spec.seeds < 1 || spec.seeds > kMaxSweepSeeds) return bad("seeds out of range");
+  if (!spec.refine.empty() && !(spec.refine_tolerance_rpm > 0)) return bad("refine tolerance");
   return spec;
 }
 

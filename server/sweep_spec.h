@@ -9,6 +9,12 @@
 // forcing i / W at omega_rpm[i % W]. Seed index k runs particles.seed = the
 // base scene's particles.seed + k: an independently filled and settled bed.
 //
+// With refine = "onset" the coordinator adds points beyond the grid (the onset
+// bisection, engine/analysis/onset_refinement.h): refinement round r of forcing
+// f and seed index k is point PointCount() + (r F + f) S + k (F forcings), so a
+// point's index depends only on which chain and step it is, never on the order
+// in which results came in. Its Omega is its run's drum.omega_rpm.
+//
 // Units: amplitude in m and frequency in Hz (SI, as the scene), Omega in rpm.
 // Pure functions, thread-safe.
 #ifndef DRUM_SERVER_SWEEP_SPEC_H_
@@ -36,12 +42,28 @@ struct SweepForcing {
 struct SweepSpec {
   nlohmann::json base_scene;  // the resolved base scene (every key present)
   std::vector<SweepForcing> forcings;
-  std::vector<double> omega_rpm;  // rpm
-  std::string preset;             // "", "paper" or "study"
-  double model_eps = 0.01;        // eps held fixed in the model fit
-  int seeds = 1;                  // independently filled beds per (forcing, Omega)
-  uint64_t base_seed = 1;         // the base scene's particles.seed
-  std::string name;               // CreateSweepRequest.name; "" for none
+  std::vector<double> omega_rpm;    // rpm
+  std::string preset;               // "", "paper" or "study"
+  double model_eps = 0.01;          // eps held fixed in the model fit
+  int seeds = 1;                    // independently filled beds per (forcing, Omega)
+  uint64_t base_seed = 1;           // the base scene's particles.seed
+  std::string name;                 // CreateSweepRequest.name; "" for none
+  std::string refine;               // "" or "onset"
+  double refine_tolerance_rpm = 0;  // rpm; > 0 when refine is set
+
+  // A refinement point's place (point >= PointCount()).
+  size_t RefinementIndex(size_t forcing, size_t seed_index, size_t round) const {
+    return PointCount() + (round * forcings.size() + forcing) * static_cast<size_t>(seeds) +
+           seed_index;
+  }
+  bool IsRefinement(size_t point) const { return point >= PointCount(); }
+  // Forcing and seed index of any point, grid or refinement.
+  size_t ForcingOfAny(size_t point) const {
+    return IsRefinement(point)
+               ? ((point - PointCount()) / static_cast<size_t>(seeds)) % forcings.size()
+               : ForcingOf(point);
+  }
+  size_t SeedIndexOfAny(size_t point) const { return point % static_cast<size_t>(seeds); }
 
   size_t PointsPerForcing() const { return omega_rpm.size() * static_cast<size_t>(seeds); }
   size_t PointCount() const { return forcings.size() * PointsPerForcing(); }
@@ -56,6 +78,8 @@ struct SweepSpec {
   // "<forcing label, else #index>/<omega rpm, %g>", plus "/seed<k>" (k = the seed
   // index) when there are several seeds.
   std::string PointLabel(size_t point) const;
+  // The same for a point of forcing `forcing` and seed index `seed_index` at `omega_rpm`.
+  std::string PointLabelAt(size_t forcing, size_t seed_index, double omega_rpm) const;
 };
 
 // Seeds per point: 1 .. kMaxSweepSeeds.
@@ -90,6 +114,17 @@ std::string ForcingKey(double amplitude_m, double frequency_hz);
 StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
                                         std::vector<std::string>* point_scenes,
                                         const engine::CostLimits& limits = {});
+
+// The default refinement tolerance (rpm) and its upper limit.
+inline constexpr double kDefaultRefineToleranceRpm = 0.125;
+inline constexpr double kMaxRefineToleranceRpm = 10;
+
+// The resolved scene JSON text of a point of forcing `forcing`, seed index
+// `seed_index` at `omega_rpm` over the spec's base scene: the grid's points are
+// exactly this at their (forcing, Omega, seed). INVALID_ARGUMENT with the
+// engine's message if the scene is refused (e.g. Omega out of range).
+StatusOr<std::string> PointSceneJson(const SweepSpec& spec, size_t forcing, size_t seed_index,
+                                     double omega_rpm);
 
 // The stored form. SweepSpecFromJson: DATA_LOSS for a malformed stored spec.
 nlohmann::json SweepSpecToJson(const SweepSpec& spec);

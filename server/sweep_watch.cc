@@ -143,6 +143,13 @@ bool SweepWatchSession::Poll(storage::RunStore* store) {
         sent = std::move(text);
         *buffer_.emplace_back().mutable_omega_c_fit() = f;
       }
+      for (const drum::v1::OnsetFit& f : sweep->onset_fits()) {
+        std::string text = f.SerializeAsString();
+        std::string& sent = onset_sent_[f.forcing_index()];
+        if (sent == text) continue;
+        sent = std::move(text);
+        *buffer_.emplace_back().mutable_onset_fit() = f;
+      }
       if (sweep->has_model_fit()) {
         std::string text = sweep->model_fit().SerializeAsString();
         if (text != model_sent_) {

@@ -76,6 +76,7 @@ class SweepWatchSession : public std::enable_shared_from_this<SweepWatchSession>
   // What was queued last, serialized, for the diff.
   std::map<int32_t, std::string> points_sent_;
   std::map<int32_t, std::string> fits_sent_;
+  std::map<int32_t, std::string> onset_sent_;  // forcing index -> the onset fit last sent
   std::string model_sent_;
 };
 

@@ -20,8 +20,9 @@ using internal::Sql;
 StatusOr<FitRecord> RunStore::UpsertFit(const std::string& sweep_id, const std::string& kind,
                                         const std::string& forcing_key,
                                         const std::string& result_json) {
-  if (kind == "omega_c") {
-    if (forcing_key.empty()) return Status::InvalidArgument("an omega_c fit needs a forcing_key");
+  if (kind == "omega_c" || kind == "onset") {
+    if (forcing_key.empty())
+      return Status::InvalidArgument("an " + kind + " fit needs a forcing_key");
   } else if (kind == "model") {
     if (!forcing_key.empty()) return Status::InvalidArgument("the model fit has no forcing_key");
   } else {

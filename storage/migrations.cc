@@ -120,6 +120,27 @@ ALTER TABLE runs ADD COLUMN name TEXT NOT NULL DEFAULT '';
 CREATE INDEX runs_by_name ON runs (name, queue_seq) WHERE name <> '';
 )sql";
 
+// Version 8: a third fit kind, "onset" (the refined onset of continuous flow per
+// forcing, server/sweep_fits.h). SQLite cannot change a CHECK constraint in
+// place, so the fits table is rebuilt with the same columns, rows and index.
+constexpr const char kSchemaV8[] = R"sql(
+CREATE TABLE fits_v8 (
+  id INTEGER PRIMARY KEY,
+  sweep_id TEXT NOT NULL REFERENCES sweeps (id) ON DELETE CASCADE,
+  kind TEXT NOT NULL CHECK (kind IN ('omega_c', 'model', 'onset')),
+  forcing_key TEXT,
+  result_json TEXT NOT NULL,
+  created_at REAL NOT NULL,
+  updated_at REAL NOT NULL,
+  CHECK ((kind = 'model') = (forcing_key IS NULL))
+) STRICT;
+INSERT INTO fits_v8 (id, sweep_id, kind, forcing_key, result_json, created_at, updated_at)
+  SELECT id, sweep_id, kind, forcing_key, result_json, created_at, updated_at FROM fits;
+DROP TABLE fits;
+ALTER TABLE fits_v8 RENAME TO fits;
+CREATE UNIQUE INDEX fits_key ON fits (sweep_id, kind, ifnull(forcing_key, ''));
+)sql";
+
 // Applies the step that produces `version` from `version - 1`, in one transaction.
 // The version is re-read under the write lock: if another process has already done
 // this step, it is skipped.
@@ -194,6 +215,10 @@ Status MigrateTo(Database& db, int target_version) {
       [[fallthrough]];
     case 6:
       DRUM_RETURN_IF_ERROR(ApplyStep(db, 7, kSchemaV7));
+      if (target_version == 7) return Status::Ok();
+      [[fallthrough]];
+    case 7:
+      DRUM_RETURN_IF_ERROR(ApplyStep(db, 8, kSchemaV8));
       [[fallthrough]];
     case kSchemaVersion:
       break;

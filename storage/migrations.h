@@ -23,7 +23,7 @@
 namespace drum::storage {
 
 // The schema version this build writes and the newest it can read.
-inline constexpr int kSchemaVersion = 7;
+inline constexpr int kSchemaVersion = 8;
 
 // PRAGMA user_version of the open file.
 StatusOr<int> ReadSchemaVersion(Database& db);

@@ -95,10 +95,17 @@ struct SweepRecord {
   std::string owner;  // user who created it; "" if unknown / no tokens (its points share it)
 };
 
+// A point added to an existing sweep (RunStore::AddSweepPoints).
+struct NewSweepPoint {
+  int64_t index = 0;  // its sweep_point
+  std::string scene_json;
+  std::string name;  // the run's name ("" for none)
+};
+
 struct FitRecord {
   int64_t id = 0;
   std::string sweep_id;
-  std::string kind;         // "omega_c" or "model"
+  std::string kind;         // "omega_c", "onset" or "model"
   std::string forcing_key;  // e.g. "A=0.8e-6,f=120"; "" for the model fit
   std::string result_json;
   double created_at = 0;  // unix s of the first insert
@@ -274,6 +281,14 @@ class RunStore {
   // NOT_FOUND if unknown.
   StatusOr<SweepRecord> GetSweep(const std::string& id);
 
+  // Adds QUEUED point runs to a QUEUED or RUNNING sweep (an onset refinement's
+  // next speeds) in one transaction, at the back of the queue, each with the
+  // sweep's owner. A point whose index the sweep already has is skipped, so a
+  // repeated call adds nothing. Returns the runs created, in the order given.
+  // NOT_FOUND if the sweep is unknown, FAILED_PRECONDITION if it is terminal.
+  StatusOr<std::vector<RunRecord>> AddSweepPoints(const std::string& sweep_id,
+                                                  const std::vector<NewSweepPoint>& points);
+
   // The sweep created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
   // empty request_id).
   StatusOr<std::optional<SweepRecord>> FindSweepByRequestId(const std::string& request_id);
@@ -294,7 +309,8 @@ class RunStore {
   // ---- Fits ----
 
   // Inserts or replaces the fit keyed by (sweep_id, kind, forcing_key). `kind` must be
-  // "omega_c" (forcing_key non-empty) or "model" (forcing_key "") else INVALID_ARGUMENT;
+  // "omega_c" or "onset" (forcing_key non-empty) or "model" (forcing_key "") else
+  // INVALID_ARGUMENT;
   // NOT_FOUND if the sweep is unknown. Returns the stored record.
   StatusOr<FitRecord> UpsertFit(const std::string& sweep_id, const std::string& kind,
                                 const std::string& forcing_key, const std::string& result_json);

@@ -73,6 +73,43 @@ StatusOr<SweepRecord> RunStore::CreateSweep(const std::string& spec_json,
   return sweep;
 }
 
+StatusOr<std::vector<RunRecord>> RunStore::AddSweepPoints(
+    const std::string& sweep_id, const std::vector<NewSweepPoint>& points) {
+  MutexLock lock(writer_mu_);
+  Transaction txn(*writer_);
+  DRUM_RETURN_IF_ERROR(txn.Begin());
+  StatusOr<SweepRecord> sweep = GetSweepOn(*writer_, sweep_id);
+  if (!sweep.ok()) return sweep.status();
+  if (IsTerminal(sweep->state)) {
+    return Status::FailedPrecondition("sweep " + sweep_id + " is " + RunStateName(sweep->state) +
+                                      ": no points can be added");
+  }
+  const double now = Now();
+  std::vector<std::string> ids;
+  for (const NewSweepPoint& p : points) {
+    StatusOr<ScopedStatement> q =
+        writer_->Prepare("SELECT 1 FROM runs WHERE sweep_id = ?1 AND sweep_point = ?2");
+    if (!q.ok()) return q.status();
+    (*q)->BindText(1, sweep_id);
+    (*q)->BindInt64(2, p.index);
+    StatusOr<bool> taken = (*q)->Step();
+    if (!taken.ok()) return taken.status();
+    if (*taken) continue;
+    StatusOr<std::string> run =
+        InsertRunLocked(p.scene_json, "", sweep_id, p.index, now, sweep->owner, p.name);
+    if (!run.ok()) return run.status();
+    ids.push_back(*run);
+  }
+  std::vector<RunRecord> created;
+  for (const std::string& id : ids) {
+    StatusOr<RunRecord> r = GetRunOn(*writer_, id);
+    if (!r.ok()) return r.status();
+    created.push_back(std::move(*r));
+  }
+  DRUM_RETURN_IF_ERROR(txn.Commit());
+  return created;
+}
+
 StatusOr<SweepRecord> RunStore::GetSweep(const std::string& id) {
   StatusOr<ReaderLease> reader = AcquireReader();
   if (!reader.ok()) return reader.status();

@@ -928,8 +928,24 @@ TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
       0)
       << out;
   const std::string id = out.substr(0, out.find('\n'));
+  std::string with_build;
+  ASSERT_EQ(Drumsim("export " + id, &with_build), 0);
+  // Every exported row ends with the run's id and the build that ran it; without
+  // those two columns the export is samples.csv.
+  StatusOr<drum::v1::Run> stored = Client().GetRun(id);
+  ASSERT_TRUE(stored.ok());
+  const std::string build = stored->summary().build_version();
+  ASSERT_FALSE(build.empty());
   std::string exported;
-  ASSERT_EQ(Drumsim("export " + id, &exported), 0);
+  for (size_t at = 0; at < with_build.size();) {
+    const size_t nl = with_build.find('\n', at);
+    std::string line = with_build.substr(at, nl - at);
+    const std::string tail = at == 0 ? ",run_id,build_version" : "," + id + "," + build;
+    ASSERT_GE(line.size(), tail.size());
+    EXPECT_EQ(line.substr(line.size() - tail.size()), tail) << line;
+    exported += line.substr(0, line.size() - tail.size()) + "\n";
+    at = nl + 1;
+  }
   ASSERT_EQ(Drumsim("run --scene " + dir_.File("tiny.json") +
                         " --set drum.omega_rpm=20 --no-bed-cache --out " + dir_.File("local"),
                     &out),
@@ -1017,7 +1033,8 @@ TEST_F(CliTest, ThreadsPerRunGiveTheSameStoredSamples) {
   std::string one, two, out;
   StartDaemon({"--workers", "1", "--no-reuse-results"});
   ASSERT_EQ(Drumsim("submit --scene " + dir_.File("t.json") + " --wait", &out), 0) << out;
-  ASSERT_EQ(Drumsim("export " + out.substr(0, out.find('\n')), &one), 0);
+  const std::string first_id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(Drumsim("export " + first_id, &one), 0);
   daemon_->Signal(SIGTERM);
   ASSERT_EQ(daemon_->Wait(30), 0);
   TempDir other;
@@ -1026,8 +1043,14 @@ TEST_F(CliTest, ThreadsPerRunGiveTheSameStoredSamples) {
   daemon_->Start();
   ASSERT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
   ASSERT_EQ(Drumsim("submit --scene " + dir_.File("t.json") + " --wait", &out), 0) << out;
-  ASSERT_EQ(Drumsim("export " + out.substr(0, out.find('\n')), &two), 0);
+  const std::string second_id = out.substr(0, out.find('\n'));
+  ASSERT_EQ(Drumsim("export " + second_id, &two), 0);
   EXPECT_EQ(std::count(one.begin(), one.end(), '\n'), 11);
+  // The rows name their runs; everything else is the same bits.
+  for (auto [text, id] : {std::pair{&one, first_id}, std::pair{&two, second_id}}) {
+    for (size_t at = text->find(id); at != std::string::npos; at = text->find(id))
+      text->replace(at, id.size(), "RUN");
+  }
   EXPECT_EQ(one, two);
   daemon_->Signal(SIGTERM);  // before `other`, its store's folder, goes
   daemon_->Wait(30);

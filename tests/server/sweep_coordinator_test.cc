@@ -129,6 +129,10 @@ TEST(SweepSpecTest, EverySeedEntersTheFitAndItsScatterWidensTheInterval) {
     for (size_t p = 0; p < points.size(); ++p) {
       const double w = spec->OmegaOf(p);
       const double sign = spec->SeedIndexOf(p) == 0 ? 1.0 : -1.0;
+      points[p].index = p;
+      points[p].forcing = spec->ForcingOf(p);
+      points[p].seed_index = spec->SeedIndexOf(p);
+      points[p].omega_rpm = w;
       points[p].state = RunState::kSucceeded;
       points[p].delta_k_min =
           std::max(1e-9, 1e-9 + 5e-9 * (w - 4.5)) + 1e-11 * std::sin(3.1 * w) + sign * scatter;

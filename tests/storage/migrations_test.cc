@@ -239,6 +239,39 @@ TEST(MigrationsTest, FromV6OldRunsHaveNoName) {
   EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM sqlite_schema WHERE name = 'runs_by_name'"), 1);
 }
 
+// A v7 store (fit kinds omega_c and model only): v8 rebuilds the fits table,
+// keeping every row, its id and times and the unique key, and takes onset fits.
+TEST(MigrationsTest, FromV7FitsKeepTheirRowsAndTakeOnsetFits) {
+  TempDir dir;
+  const std::string path = CopyFixture(7, dir);
+  StatusOr<std::unique_ptr<RunStore>> store = RunStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  StatusOr<std::vector<FitRecord>> fits = (*store)->ListFits("sweep-00000000000a");
+  ASSERT_TRUE(fits.ok()) << fits.status().ToString();
+  ASSERT_EQ(fits->size(), 2u);
+  EXPECT_EQ((*fits)[0].kind, "model");
+  EXPECT_EQ((*fits)[0].result_json, "{\"r1\":1.4}");
+  EXPECT_EQ((*fits)[1].kind, "omega_c");
+  EXPECT_EQ((*fits)[1].forcing_key, "A=0,f=120");
+  EXPECT_EQ((*fits)[1].created_at, 2.0);
+  EXPECT_EQ((*fits)[1].updated_at, 3.0);
+  StatusOr<FitRecord> onset =
+      (*store)->UpsertFit("sweep-00000000000a", "onset", "A=0,f=120", "{\"rule\":\"x\"}");
+  ASSERT_TRUE(onset.ok()) << onset.status().ToString();
+  EXPECT_EQ((*store)->GetFit("sweep-00000000000a", "onset", "A=0,f=120")->result_json,
+            "{\"rule\":\"x\"}");
+  // The key is still unique: an upsert of the old omega_c fit replaces it.
+  ASSERT_TRUE((*store)->UpsertFit("sweep-00000000000a", "omega_c", "A=0,f=120", "{}").ok());
+  EXPECT_EQ((*store)->ListFits("sweep-00000000000a")->size(), 3u);
+  EXPECT_FALSE((*store)->UpsertFit("sweep-00000000000a", "onset", "", "{}").ok());
+  store->reset();
+  StatusOr<Database> db = Database::Open(path);
+  ASSERT_TRUE(db.ok());
+  ExpectCurrentSchema(*db);
+  EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM sqlite_schema WHERE name = 'fits_key'"), 1);
+  EXPECT_EQ(*db->QueryInt64("SELECT count(*) FROM sqlite_schema WHERE name = 'fits_v8'"), 0);
+}
+
 // A v4 store (before the contact observables) with a sample: v5 adds the
 // columns; the old sample reads them as absent (NaN), new samples keep them.
 TEST(MigrationsTest, FromV4OldSamplesHaveTheContactObservablesAbsent) {

@@ -741,6 +741,57 @@ TEST_F(RunStoreTest, FitsUpsert) {
   EXPECT_TRUE(store_->ListFits("sweep-000000000000")->empty());
 }
 
+// The onset fit (kind "onset", one per forcing) is stored beside the hinge fit of
+// the same forcing and read back as written.
+TEST_F(RunStoreTest, OnsetFitsBesideTheHingeFit) {
+  std::string sweep = store_->CreateSweep("{}", "", {}, nullptr)->id;
+  const std::string key = "A=1e-06,f=120";
+  const std::string text =
+      R"({"rule":"strict","combined":{"outcome":"between","low_rpm":3.25,"high_rpm":3.375}})";
+  ASSERT_TRUE(store_->UpsertFit(sweep, "omega_c", key, "{\"omega_c\":4}").ok());
+  StatusOr<FitRecord> onset = store_->UpsertFit(sweep, "onset", key, text);
+  ASSERT_TRUE(onset.ok()) << onset.status().ToString();
+  StatusOr<FitRecord> got = store_->GetFit(sweep, "onset", key);
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->result_json, text);
+  EXPECT_EQ(got->kind, "onset");
+  EXPECT_EQ(store_->GetFit(sweep, "omega_c", key)->result_json, "{\"omega_c\":4}");
+  StatusOr<std::vector<FitRecord>> fits = store_->ListFits(sweep);
+  ASSERT_EQ(fits->size(), 2u);
+  EXPECT_EQ((*fits)[0].kind, "omega_c");
+  EXPECT_EQ((*fits)[1].kind, "onset");
+  EXPECT_EQ(store_->UpsertFit(sweep, "onset", "", "{}").status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+// Points added to a running sweep are queued runs of the sweep with the given
+// indices and the sweep's owner; an index already taken is skipped; a finished
+// sweep takes none.
+TEST_F(RunStoreTest, AddSweepPointsQueuesNewPointsOnce) {
+  StatusOr<SweepRecord> sweep =
+      store_->CreateSweep("{}", "", {"{\"p\":0}", "{\"p\":1}"}, nullptr, "dana");
+  ASSERT_TRUE(sweep.ok());
+  StatusOr<std::vector<RunRecord>> added = store_->AddSweepPoints(
+      sweep->id, {{5, "{\"p\":5}", "s/a/3.5"}, {1, "{\"dup\":1}", ""}, {9, "{\"p\":9}", ""}});
+  ASSERT_TRUE(added.ok()) << added.status().ToString();
+  ASSERT_EQ(added->size(), 2u);
+  EXPECT_EQ((*added)[0].sweep_point, 5);
+  EXPECT_EQ((*added)[0].owner, "dana");
+  EXPECT_EQ((*added)[0].name, "s/a/3.5");
+  EXPECT_EQ((*added)[0].state, RunState::kQueued);
+  EXPECT_EQ((*added)[1].sweep_point, 9);
+  StatusOr<std::vector<RunRecord>> runs = store_->ListSweepRuns(sweep->id);
+  ASSERT_EQ(runs->size(), 4u);
+  EXPECT_EQ((*runs)[1].scene_json, "{\"p\":1}");  // not replaced
+  EXPECT_EQ((*runs)[2].sweep_point, 5);
+  EXPECT_TRUE(store_->AddSweepPoints(sweep->id, {{5, "{}", ""}})->empty());
+  ASSERT_TRUE(store_->UpdateSweepState(sweep->id, RunState::kCancelled, "").ok());
+  EXPECT_EQ(store_->AddSweepPoints(sweep->id, {{7, "{}", ""}}).status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->AddSweepPoints("sweep-000000000000", {}).status().code(),
+            StatusCode::kNotFound);
+}
+
 TEST(RunStoreOpenTest, MoreReadingThreadsThanReaderConnections) {
   TempDir dir;
   RunStore::Options options;
