@@ -96,7 +96,8 @@ int FollowSweep(DrumClient& client, const std::string& id) {
   // "[done/total done, ETA 2m10s]": the ETA from the rate at which points have
   // finished since the sweep was created (points run in parallel).
   auto tally = [&]() {
-    const int total = names.points_size();
+    // A refined sweep grows: its new points count once seen.
+    const int total = std::max(names.points_size(), static_cast<int>(seen.size()));
     std::string text = "[" + std::to_string(done.size()) + "/" + std::to_string(total) + " done";
     const double elapsed = static_cast<double>(std::time(nullptr)) -
                            static_cast<double>(names.create_time().seconds());
@@ -147,6 +148,15 @@ int FollowSweep(DrumClient& client, const std::string& id) {
             std::printf("  excluded point %d (%g rpm): %s\n", x.point_index(), x.omega_rpm(),
                         x.reason().c_str());
           }
+        } else if (e.has_onset_fit()) {
+          const auto& f = e.onset_fit();
+          std::string seeds;
+          for (const auto& o : f.seeds())
+            seeds += " " + std::to_string(o.seed()) + ": " + OnsetText(o.onset()) + ";";
+          std::printf("onset  forcing %s: %s (band %s .. %s rpm over 0.5-2 m g d) seeds:%s\n",
+                      ForcingName(names, f.forcing_index()).c_str(),
+                      OnsetText(f.combined()).c_str(), Num(f.band_low_rpm(), 4).c_str(),
+                      Num(f.band_high_rpm(), 4).c_str(), seeds.c_str());
         } else if (e.has_model_fit()) {
           const auto& m = e.model_fit();
           std::printf("model  fit over %d forcings: r1 = %s, r2 = %s, k = %s (rms %s rpm)%s\n",

@@ -177,13 +177,11 @@ std::string OnsetText(const drum::v1::OnsetBracket& b) {
 
 void PrintOnsetTable(const drum::v1::Sweep& s) {
   std::printf(
-      "
-Onset of continuous flow per forcing (strict regime; per seed: the lowest speed from "
+      "\nOnset of continuous flow per forcing (strict regime; per seed: the lowest speed from "
       "which every higher speed flows, bracket (highest discrete, it]; combined: the "
       "ceil(S/2)-th seed bracket end)%s:\n",
-      s.refine().empty()
-          ? ""
-          : (", refined to " + Num(s.refine_tolerance_rpm(), 4) + " rpm").c_str());
+      s.refine().empty() ? ""
+                         : (", refined to " + Num(s.refine_tolerance_rpm(), 4) + " rpm").c_str());
   std::printf("%-8s %8s %6s  %-26s %-24s  %s\n", "FORCING", "A_um", "f_Hz", "ONSET (rpm)",
               "BAND 0.5/1/2 m g d", "PER SEED (rpm; i = intermittent speeds, u = no regime)");
   for (int i = 0; i < s.forcings_size(); ++i) {

@@ -590,6 +590,104 @@ TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed)
       << s2.model_fit().excluded_forcings(0);
 }
 
+// The onset refinement through the coordinator and a real store, on a planted
+// regime map (seed 0 flows from 3.3 rpm, seed 1 from 5.6 rpm and also at 2 rpm):
+// each chain gets ceil(log2(1 / 0.125)) = 3 midpoints at the indices its chain and
+// step give, the onset fit brackets each planted onset within the tolerance and
+// reports the intermittent speed, and the sweep ends only when no chain asks for
+// more. Finishing the points in another order gives the same points.
+TEST_F(SweepCoordinatorTest, OnsetRefinementBisectsEachSeedToTheTolerance) {
+  auto regime = [](size_t seed_index, double w) {
+    const double onset = seed_index == 0 ? 3.3 : 5.6;
+    return w >= onset || (seed_index == 1 && w == 2) ? "continuous" : "discrete";
+  };
+  auto run_sweep = [&](bool one_at_a_time) {
+    drum::v1::CreateSweepRequest r;
+    r.set_scene_json(server_test::TinyScene(0.1, 0.01).dump());
+    drum::v1::Forcing* f = r.add_forcings();
+    f->set_amplitude(0.8e-6);
+    f->set_frequency(120);
+    for (double w : {1, 2, 3, 4, 5, 6, 8, 10}) r.add_omega_rpm(w);
+    r.set_seeds(2);
+    r.set_refine("onset");
+    std::vector<std::string> scenes;
+    StatusOr<SweepSpec> spec = ResolveSweepRequest(r, &scenes);
+    EXPECT_TRUE(spec.ok()) << spec.status().ToString();
+    EXPECT_DOUBLE_EQ(spec->refine_tolerance_rpm, 0.125);
+    StatusOr<storage::SweepRecord> sweep =
+        store_->CreateSweep(SweepSpecToJson(*spec).dump(), "", scenes, nullptr);
+    EXPECT_TRUE(sweep.ok());
+    for (int round = 0; round < 100; ++round) {
+      EXPECT_TRUE(coordinator_->Update(sweep->id).ok());
+      std::vector<storage::RunRecord> runs = *store_->ListSweepRuns(sweep->id);
+      if (one_at_a_time) std::reverse(runs.begin(), runs.end());
+      int finished = 0;
+      for (const storage::RunRecord& run : runs) {
+        if (run.state != RunState::kQueued) continue;
+        const double w = nlohmann::json::parse(run.scene_json)["drum"]["omega_rpm"].get<double>();
+        const size_t k = static_cast<size_t>(run.sweep_point) % 2;
+        nlohmann::json summary = {{"delta_k_min", 1e-9 * w}, {"regime_strict", regime(k, w)}};
+        EXPECT_TRUE(store_->FinishRun(run.id, RunState::kSucceeded, "", summary.dump()).ok());
+        ++finished;
+        if (one_at_a_time) break;
+      }
+      if (finished == 0) break;
+    }
+    return sweep->id;
+  };
+  const std::string id = run_sweep(false);
+  const drum::v1::Sweep s = Load(id);
+  EXPECT_EQ(s.state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(s.refine(), "onset");
+  ASSERT_EQ(s.points_size(), 16 + 6);
+  std::vector<std::pair<int, double>> added;
+  for (const auto& p : s.points()) {
+    EXPECT_EQ(p.refinement(), p.index() >= 16) << p.index();
+    if (p.refinement()) added.push_back({p.index(), p.omega_rpm()});
+  }
+  // Step r of seed index k (one forcing, two seeds) is point 16 + 2 r + k.
+  const std::vector<std::pair<int, double>> expected = {{16, 3.5},  {17, 5.5},   {18, 3.25},
+                                                        {19, 5.75}, {20, 3.375}, {21, 5.625}};
+  EXPECT_EQ(added, expected);
+  ASSERT_EQ(s.onset_fits_size(), 1);
+  const drum::v1::OnsetFit& fit = s.onset_fits(0);
+  ASSERT_EQ(fit.seeds_size(), 2);
+  EXPECT_EQ(fit.seeds(0).onset().outcome(), "between");
+  EXPECT_DOUBLE_EQ(fit.seeds(0).onset().low_rpm(), 3.25);
+  EXPECT_DOUBLE_EQ(fit.seeds(0).onset().high_rpm(), 3.375);
+  EXPECT_TRUE(fit.seeds(0).converged());
+  EXPECT_EQ(fit.seeds(0).refinement_points(), 3);
+  EXPECT_DOUBLE_EQ(fit.seeds(1).onset().low_rpm(), 5.5);
+  EXPECT_DOUBLE_EQ(fit.seeds(1).onset().high_rpm(), 5.625);
+  ASSERT_EQ(fit.seeds(1).intermittent_rpm_size(), 1);
+  EXPECT_DOUBLE_EQ(fit.seeds(1).intermittent_rpm(0), 2);
+  // Two seeds combined: the lower ends.
+  EXPECT_DOUBLE_EQ(fit.combined().low_rpm(), 3.25);
+  EXPECT_DOUBLE_EQ(fit.combined().high_rpm(), 3.375);
+  EXPECT_DOUBLE_EQ(fit.tolerance_rpm(), 0.125);
+  EXPECT_EQ(fit.band_size(), 3);  // no samples here: the band has no data
+  EXPECT_EQ(fit.band(0).combined().outcome(), "no_data");
+  // The hinge fit of the forcing uses the refinement points too.
+  ASSERT_EQ(s.omega_c_fits_size(), 1);
+  EXPECT_EQ(s.omega_c_fits(0).n_points(), 22);
+  // Stored as kind "onset" beside the hinge.
+  EXPECT_TRUE(store_->GetFit(id, "onset", fit.forcing_key()).ok());
+  // Another order of results: the same points at the same indices.
+  const drum::v1::Sweep other = Load(run_sweep(true));
+  ASSERT_EQ(other.points_size(), s.points_size());
+  for (int i = 0; i < s.points_size(); ++i) {
+    EXPECT_EQ(other.points(i).index(), s.points(i).index());
+    EXPECT_EQ(other.points(i).omega_rpm(), s.points(i).omega_rpm());
+    EXPECT_EQ(other.points(i).regime_strict(), s.points(i).regime_strict());
+  }
+  // A refinement point's scene is the grid's scene at its speed.
+  std::vector<std::string> scenes;
+  drum::v1::CreateSweepRequest r = TinyRequest();
+  StatusOr<SweepSpec> spec = ResolveSweepRequest(r, &scenes);
+  ASSERT_TRUE(spec.ok());
+  EXPECT_EQ(*PointSceneJson(*spec, 1, 0, 5.0), scenes[4]);
+}
+
 TEST_F(SweepCoordinatorTest, SweepStateFollowsItsPoints) {
   const std::string failed = CreateSweep({0.0}, {2, 4});
   Finish(0, RunState::kFailed, 0, "boom");

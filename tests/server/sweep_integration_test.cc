@@ -182,10 +182,86 @@ TEST_F(SweepDaemonTest, TinySweepRunsEveryPointFitsEachForcingAndWatchEndsWithTh
     return true;
   });
   ASSERT_TRUE(replay.ok());
-  EXPECT_EQ(again.size(), 6u + 2u + 1u);
+  EXPECT_EQ(again.size(), 6u + 2u + 2u + 1u);  // points, hinge fits, onset fits, the sweep
   EXPECT_EQ(
       Client().WatchSweep("sweep-000000000000", [](const auto&) { return true; }).status().code(),
       StatusCode::kNotFound);
+}
+
+// --refine onset through the daemon: the sweep ends with an onset fit per
+// forcing (per seed, combined, the band over three thresholds re-analysed from
+// the stored samples), every refinement point is a run of the sweep above the
+// grid, every chain's bracket is within the tolerance, and a daemon with one
+// worker gives the same points, regimes and Delta K_min bits as one with two.
+// The three tiny grains under a 0.2 mm vibration have a strict regime that
+// changes with Omega when the threshold is 0.078 m g d (about 1e-9 J): discrete
+// at 1, 10 and 15 rpm, continuous at 20 and 30 rpm, so the coarse bracket
+// (10, 30] is bisected at 20 and 15 to (15, 20], 5 rpm wide.
+TEST_F(SweepDaemonTest, OnsetRefinementIsStoredAndTheSameForAnyWorkerCount) {
+  auto run = [&](const std::vector<std::string>& args, const std::string& dir) {
+    daemon_ = std::make_unique<DaemonProcess>(dir, args);
+    daemon_->Start();
+    EXPECT_TRUE(daemon_->WaitServing(20)) << daemon_->Log();
+    drum::v1::CreateSweepRequest req = Request({200.0}, {1, 10, 30}, 0.3);
+    nlohmann::json scene = nlohmann::json::parse(req.scene_json());
+    scene["analysis"]["strict_return_threshold"] = 0.078;
+    req.set_scene_json(scene.dump());
+    req.set_seeds(2);
+    req.set_refine("onset");
+    req.set_refine_tolerance_rpm(5);
+    StatusOr<Sweep> s = Client().CreateSweep(req);
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    Sweep done = WaitSweep(s->id(), Terminal, 240);
+    daemon_->Signal(SIGTERM);
+    EXPECT_EQ(daemon_->Wait(30), 0);
+    return done;
+  };
+  const Sweep two = run({"--workers", "2", "--no-reuse-results"}, dir_.path());
+  ASSERT_EQ(two.state(), drum::v1::RUN_STATE_SUCCEEDED) << two.failure_reason();
+  EXPECT_EQ(two.refine(), "onset");
+  ASSERT_EQ(two.onset_fits_size(), 1);
+  const drum::v1::OnsetFit& fit = two.onset_fits(0);
+  ASSERT_EQ(fit.seeds_size(), 2);
+  EXPECT_EQ(fit.band_size(), 3);
+  EXPECT_DOUBLE_EQ(fit.threshold_mgd(), 0.078);
+  int refined = 0;
+  const int grid = two.omega_rpm_size() * 2;
+  for (const auto& p : two.points()) {
+    EXPECT_EQ(p.refinement(), p.index() >= grid);
+    refined += p.refinement();
+    EXPECT_EQ(p.run_state(), drum::v1::RUN_STATE_SUCCEEDED);
+    EXPECT_FALSE(p.build_version().empty());
+  }
+  int chain_points = 0;
+  for (const auto& seed : fit.seeds()) {
+    chain_points += seed.refinement_points();
+    if (seed.onset().outcome() == "between" && !seed.stalled()) {
+      EXPECT_LE(seed.onset().high_rpm() - seed.onset().low_rpm(), 5 * (1 + 1e-9));
+    }
+    EXPECT_EQ(seed.onset().outcome(), "between");
+    EXPECT_DOUBLE_EQ(seed.onset().low_rpm(), 15);
+    EXPECT_DOUBLE_EQ(seed.onset().high_rpm(), 20);
+    EXPECT_TRUE(seed.converged());
+    EXPECT_EQ(seed.refinement_points(), 2);
+  }
+  EXPECT_EQ(chain_points, refined);
+  EXPECT_EQ(refined, 4);
+  EXPECT_DOUBLE_EQ(fit.combined().omega_rpm(), 17.5);
+  // The band's regimes come from the stored samples: every threshold has an answer.
+  for (const auto& b : fit.band())
+    EXPECT_NE(b.combined().outcome(), "no_data") << b.threshold_mgd();
+
+  TempDir other;
+  const Sweep one = run({"--workers", "1", "--no-reuse-results"}, other.path());
+  ASSERT_EQ(one.points_size(), two.points_size());
+  for (int i = 0; i < one.points_size(); ++i) {
+    EXPECT_EQ(one.points(i).index(), two.points(i).index());
+    EXPECT_EQ(one.points(i).omega_rpm(), two.points(i).omega_rpm());
+    EXPECT_EQ(one.points(i).regime_strict(), two.points(i).regime_strict());
+    EXPECT_EQ(one.points(i).delta_k_min(), two.points(i).delta_k_min()) << i;
+  }
+  EXPECT_EQ(one.onset_fits(0).SerializeAsString().size(), fit.SerializeAsString().size());
+  EXPECT_EQ(one.onset_fits(0).combined().omega_rpm(), fit.combined().omega_rpm());
 }
 
 TEST_F(SweepDaemonTest, ValidationNamesTheFieldAndRequestIdIsIdempotent) {
