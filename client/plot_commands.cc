@@ -240,7 +240,10 @@ int PlotCriticalFromSweeps(DrumClient& client, const PlotCriticalArgs& a) {
         continue;
       }
       points.push_back(p);
-      if (std::isfinite(f.band_low_rpm()) && std::isfinite(f.band_high_rpm())) {
+      // The band as a bar only when every threshold has a bracketed onset.
+      bool band_measured = f.band_size() > 0;
+      for (const auto& t : f.band()) band_measured &= t.combined().outcome() == "between";
+      if (band_measured && std::isfinite(f.band_low_rpm()) && std::isfinite(f.band_high_rpm())) {
         CriticalPlotPoint band = p;
         band.series = "band";
         band.bound.clear();

@@ -214,6 +214,9 @@ StatusOr<std::map<std::string, std::string>> StrictRegimesAt(DrumClient& client,
         client, p.run_id(),
         [&](const drum::v1::Sample& x) { samples.push_back(SampleFromProto(x)); });
     if (!run.ok()) return run.status();
+    // The watch's final record need not carry the scene: the run's own record does.
+    run = client.GetRun(p.run_id());
+    if (!run.ok()) return run.status();
     StatusOr<engine::Scene> scene =
         engine::SceneFromJson(nlohmann::json::parse(run->scene_json(), nullptr, false));
     if (!scene.ok()) return scene.status();

@@ -197,7 +197,11 @@ void PrintOnsetTable(const drum::v1::Sweep& s) {
     std::string band;
     for (const auto& t : fit->band()) {
       if (!band.empty()) band += " / ";
-      band += t.combined().outcome() == "no_data" ? "-" : Num(t.combined().omega_rpm(), 3);
+      const std::string& o = t.combined().outcome();
+      band += o == "no_data"  ? "-"
+              : o == "never"  ? ">" + Num(t.combined().low_rpm(), 3)
+              : o == "always" ? "<=" + Num(t.combined().high_rpm(), 3)
+                              : Num(t.combined().omega_rpm(), 3);
     }
     std::string seeds;
     for (const auto& o : fit->seeds()) {

@@ -94,7 +94,10 @@ ChainOnset RefineChain(const std::vector<ChainPoint>& points, double tolerance_r
     if (!out.converged && !out.pending) {
       const double mid = 0.5 * (b.low_rpm + b.high_rpm);
       bool taken = false;
-      for (const ChainPoint& p : points) taken = taken || p.omega_rpm == mid;
+      // A point's speed comes back from its resolved scene (rpm -> rad/s -> rpm), so
+      // "already there" allows for the last bits.
+      for (const ChainPoint& p : points)
+        taken = taken || std::fabs(p.omega_rpm - mid) <= 1e-9 * std::max(1.0, std::fabs(mid));
       if (taken) {
         out.stalled = true;
       } else {

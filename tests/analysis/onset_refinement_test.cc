@@ -121,6 +121,12 @@ TEST(OnsetRefinementTest, AMidpointWithoutARegimeStallsTheChain) {
   EXPECT_EQ(c.unclassified_rpm, std::vector<double>({3.5}));
 }
 
+TEST(OnsetRefinementTest, AMidpointBackFromAResolvedSceneCountsAsTaken) {
+  std::vector<ChainPoint> pts = Classify(kCoarse, Planted(3.3));
+  pts.push_back({3.5 * (1 + 2e-16), true, PointRegime::kUnclassified});
+  EXPECT_TRUE(RefineChain(pts, 0.125).stalled);
+}
+
 TEST(OnsetRefinementTest, AlwaysNeverAndNoData) {
   ChainOnset always = RefineChain(Classify(kCoarse, Planted(0.5)), 0.125);
   EXPECT_EQ(always.onset.outcome, OnsetOutcome::kAlways);

@@ -599,7 +599,8 @@ TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed)
 TEST_F(SweepCoordinatorTest, OnsetRefinementBisectsEachSeedToTheTolerance) {
   auto regime = [](size_t seed_index, double w) {
     const double onset = seed_index == 0 ? 3.3 : 5.6;
-    return w >= onset || (seed_index == 1 && w == 2) ? "continuous" : "discrete";
+    // Speeds come back from the resolved scenes (rpm -> rad/s -> rpm): compare loosely.
+    return w >= onset || (seed_index == 1 && std::fabs(w - 2) < 1e-9) ? "continuous" : "discrete";
   };
   auto run_sweep = [&](bool one_at_a_time) {
     drum::v1::CreateSweepRequest r;
@@ -648,22 +649,26 @@ TEST_F(SweepCoordinatorTest, OnsetRefinementBisectsEachSeedToTheTolerance) {
   // Step r of seed index k (one forcing, two seeds) is point 16 + 2 r + k.
   const std::vector<std::pair<int, double>> expected = {{16, 3.5},  {17, 5.5},   {18, 3.25},
                                                         {19, 5.75}, {20, 3.375}, {21, 5.625}};
-  EXPECT_EQ(added, expected);
+  ASSERT_EQ(added.size(), expected.size());
+  for (size_t i = 0; i < added.size(); ++i) {
+    EXPECT_EQ(added[i].first, expected[i].first);
+    EXPECT_NEAR(added[i].second, expected[i].second, 1e-12) << i;
+  }
   ASSERT_EQ(s.onset_fits_size(), 1);
   const drum::v1::OnsetFit& fit = s.onset_fits(0);
   ASSERT_EQ(fit.seeds_size(), 2);
   EXPECT_EQ(fit.seeds(0).onset().outcome(), "between");
-  EXPECT_DOUBLE_EQ(fit.seeds(0).onset().low_rpm(), 3.25);
-  EXPECT_DOUBLE_EQ(fit.seeds(0).onset().high_rpm(), 3.375);
+  EXPECT_NEAR(fit.seeds(0).onset().low_rpm(), 3.25, 1e-12);
+  EXPECT_NEAR(fit.seeds(0).onset().high_rpm(), 3.375, 1e-12);
   EXPECT_TRUE(fit.seeds(0).converged());
   EXPECT_EQ(fit.seeds(0).refinement_points(), 3);
-  EXPECT_DOUBLE_EQ(fit.seeds(1).onset().low_rpm(), 5.5);
-  EXPECT_DOUBLE_EQ(fit.seeds(1).onset().high_rpm(), 5.625);
+  EXPECT_NEAR(fit.seeds(1).onset().low_rpm(), 5.5, 1e-12);
+  EXPECT_NEAR(fit.seeds(1).onset().high_rpm(), 5.625, 1e-12);
   ASSERT_EQ(fit.seeds(1).intermittent_rpm_size(), 1);
-  EXPECT_DOUBLE_EQ(fit.seeds(1).intermittent_rpm(0), 2);
+  EXPECT_NEAR(fit.seeds(1).intermittent_rpm(0), 2, 1e-12);
   // Two seeds combined: the lower ends.
-  EXPECT_DOUBLE_EQ(fit.combined().low_rpm(), 3.25);
-  EXPECT_DOUBLE_EQ(fit.combined().high_rpm(), 3.375);
+  EXPECT_NEAR(fit.combined().low_rpm(), 3.25, 1e-12);
+  EXPECT_NEAR(fit.combined().high_rpm(), 3.375, 1e-12);
   EXPECT_DOUBLE_EQ(fit.tolerance_rpm(), 0.125);
   EXPECT_EQ(fit.band_size(), 3);  // no samples here: the band has no data
   EXPECT_EQ(fit.band(0).combined().outcome(), "no_data");
@@ -790,14 +795,15 @@ TEST_F(SweepCoordinatorTest, WatchSendsEveryPointThenChangesAndFitsThenTheFinalS
   ASSERT_TRUE(wait([&] { return watch->finished.has_value(); }));
   EXPECT_TRUE(watch->finished->ok());
   std::lock_guard<std::mutex> lock(watch->mu);
-  ASSERT_EQ(watch->sent.size(), 3u + 3u + 1u + 1u);
+  ASSERT_EQ(watch->sent.size(), 3u + 3u + 1u + 1u + 1u);
   for (int p = 0; p < 3; ++p) {
     EXPECT_EQ(watch->sent[3 + p].point().run_state(), drum::v1::RUN_STATE_SUCCEEDED);
   }
   ASSERT_TRUE(watch->sent[6].has_omega_c_fit());
-  ASSERT_TRUE(watch->sent[7].has_sweep());
-  EXPECT_EQ(watch->sent[7].sweep().state(), drum::v1::RUN_STATE_SUCCEEDED);
-  EXPECT_EQ(watch->sent[7].sweep().omega_c_fits_size(), 1);
+  ASSERT_TRUE(watch->sent[7].has_onset_fit());
+  ASSERT_TRUE(watch->sent[8].has_sweep());
+  EXPECT_EQ(watch->sent[8].sweep().state(), drum::v1::RUN_STATE_SUCCEEDED);
+  EXPECT_EQ(watch->sent[8].sweep().omega_c_fits_size(), 1);
   hub.Shutdown();
 }
 

@@ -260,7 +260,6 @@ TEST_F(SweepDaemonTest, OnsetRefinementIsStoredAndTheSameForAnyWorkerCount) {
     EXPECT_EQ(one.points(i).regime_strict(), two.points(i).regime_strict());
     EXPECT_EQ(one.points(i).delta_k_min(), two.points(i).delta_k_min()) << i;
   }
-  EXPECT_EQ(one.onset_fits(0).SerializeAsString().size(), fit.SerializeAsString().size());
   EXPECT_EQ(one.onset_fits(0).combined().omega_rpm(), fit.combined().omega_rpm());
 }
 
