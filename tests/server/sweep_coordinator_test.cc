@@ -595,7 +595,8 @@ TEST_F(SweepCoordinatorTest, StaleModelFitIsRemovedAndUnusableForcingsAreListed)
 // each chain gets ceil(log2(1 / 0.125)) = 3 midpoints at the indices its chain and
 // step give, the onset fit brackets each planted onset within the tolerance and
 // reports the intermittent speed, and the sweep ends only when no chain asks for
-// more. Finishing the points in another order gives the same points.
+// more. Finishing the points in another order, one at a time with a new
+// coordinator each time (a restart), gives the same points.
 TEST_F(SweepCoordinatorTest, OnsetRefinementBisectsEachSeedToTheTolerance) {
   auto regime = [](size_t seed_index, double w) {
     const double onset = seed_index == 0 ? 3.3 : 5.6;
@@ -619,7 +620,14 @@ TEST_F(SweepCoordinatorTest, OnsetRefinementBisectsEachSeedToTheTolerance) {
         store_->CreateSweep(SweepSpecToJson(*spec).dump(), "", scenes, nullptr);
     EXPECT_TRUE(sweep.ok());
     for (int round = 0; round < 100; ++round) {
-      EXPECT_TRUE(coordinator_->Update(sweep->id).ok());
+      if (one_at_a_time) {
+        // A new coordinator each step, as after a daemon restart: the next speeds
+        // come from the store alone.
+        SweepCoordinator fresh(store_.get(), SweepCoordinator::Options(), nullptr);
+        EXPECT_TRUE(fresh.Update(sweep->id).ok());
+      } else {
+        EXPECT_TRUE(coordinator_->Update(sweep->id).ok());
+      }
       std::vector<storage::RunRecord> runs = *store_->ListSweepRuns(sweep->id);
       if (one_at_a_time) std::reverse(runs.begin(), runs.end());
       int finished = 0;
