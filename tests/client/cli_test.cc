@@ -168,7 +168,7 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
   ASSERT_EQ(lines.size(), 3u) << out_;
   EXPECT_EQ(lines[0],
             "id,name,state,owner,samples,created,detail,amplitude_um,frequency_hz,omega_rpm,"
-            "particles,worker,elapsed_s,sweep_id");
+            "particles,worker,elapsed_s,sweep_id,build_version");
   EXPECT_EQ(lines[2].rfind(id + ",,SUCCEEDED,,5,", 0), 0u) << "oldest last: " << lines[2];
   EXPECT_NE(lines[2].find(",0.8,120,20,3,"), std::string::npos) << lines[2];
   ASSERT_EQ(Drumsim("list -o csv --no-headers"), 0);
@@ -216,11 +216,15 @@ TEST_F(CliDaemonTest, ListingCommandsPrintTextWideCsvAndJson) {
       << lines[0];
   EXPECT_NE(lines[0].find(",delta_k_min_gap_mean_j,"), std::string::npos) << lines[0];
   EXPECT_EQ(lines[1].rfind("0,a,0.8,120,2,", 0), 0u) << lines[1];
+  // Each point names the build that ran it (the last column).
+  EXPECT_EQ(lines[0].substr(lines[0].rfind(',') + 1), "build_version") << lines[0];
+  EXPECT_NE(lines[1].substr(lines[1].rfind(',') + 1).find('+'), std::string::npos) << lines[1];
   ASSERT_EQ(Drumsim("sweep get " + sweep + " -o wide"), 0) << err_;
   EXPECT_NE(out_.find("GAP_MEAN_J"), std::string::npos) << out_;
   EXPECT_NE(out_.find("Omega_c per forcing"), std::string::npos) << out_;
   ASSERT_EQ(Drumsim("sweep get " + sweep), 0) << err_;
   EXPECT_EQ(out_.find("GAP_MEAN_J"), std::string::npos) << out_;
+  EXPECT_NE(out_.find("Onset of continuous flow per forcing"), std::string::npos) << out_;
   ASSERT_EQ(Drumsim("sweep list -o csv"), 0) << err_;
   lines = Lines(out_);
   ASSERT_EQ(lines.size(), 2u) << out_;
