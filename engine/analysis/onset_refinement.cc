@@ -73,6 +73,10 @@ ChainOnset RefineChain(const std::vector<ChainPoint>& points, double tolerance_r
       b.outcome = OnsetOutcome::kNever;
       b.low_rpm = b.omega_rpm = omega.back();
       b.high_rpm = kInf;
+      // Every continuous speed lies below the highest, discrete one.
+      for (size_t j = 0; j < omega.size(); ++j) {
+        if (flows[j]) out.intermittent_rpm.push_back(omega[j]);
+      }
     } else if (k == 0) {
       b.outcome = OnsetOutcome::kAlways;
       b.high_rpm = b.omega_rpm = omega.front();

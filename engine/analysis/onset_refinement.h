@@ -14,8 +14,9 @@
 //    midpoint. Every speed continuous: kAlways (onset <= the lowest speed). The
 //    highest speed discrete: kNever (onset > the highest speed).
 //  - Intermittency. A continuous speed below the bracket (the regime flips back
-//    to discrete at a higher speed) is listed in intermittent_rpm: the onset is
-//    the top-most change, and the flips below it are reported, not hidden.
+//    to discrete at a higher speed; with kNever, any continuous speed) is listed
+//    in intermittent_rpm: the onset is the top-most change, and the flips below
+//    it are reported, not hidden.
 //  - Next speed. While any point of the chain is unfinished, none. Otherwise,
 //    with a kBetween bracket wider than the tolerance, its midpoint, unless the
 //    chain already has a point there (a midpoint that failed or could not be

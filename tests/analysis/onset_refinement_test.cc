@@ -136,6 +136,13 @@ TEST(OnsetRefinementTest, AlwaysNeverAndNoData) {
   EXPECT_EQ(never.onset.outcome, OnsetOutcome::kNever);
   EXPECT_DOUBLE_EQ(never.onset.low_rpm, 10);
   EXPECT_FALSE(never.next_rpm.has_value());
+  // Continuous at 20 rpm only, discrete at 30: never, with 20 reported.
+  ChainOnset flip = RefineChain({{10, true, PointRegime::kDiscrete},
+                                 {20, true, PointRegime::kContinuous},
+                                 {30, true, PointRegime::kDiscrete}},
+                                5);
+  EXPECT_EQ(flip.onset.outcome, OnsetOutcome::kNever);
+  EXPECT_EQ(flip.intermittent_rpm, std::vector<double>({20}));
   ChainOnset none = RefineChain({{3, true, PointRegime::kUnclassified}}, 0.125);
   EXPECT_EQ(none.onset.outcome, OnsetOutcome::kNoData);
   EXPECT_EQ(FormatOnsetBracket(none.onset), "no data");
