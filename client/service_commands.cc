@@ -153,15 +153,20 @@ StatusOr<drum::v1::Run> ReadStoredSamples(
 StatusOr<drum::v1::Run> WriteStoredSamplesCsv(DrumClient& client, const std::string& id,
                                               std::FILE* out) {
   // The header goes out with the first sample, or at the end of a run without
-  // samples: an unknown run (NOT_FOUND) leaves stdout empty.
+  // samples: an unknown run (NOT_FOUND) leaves stdout empty. Each row names its
+  // run and the build that computed it (known once the run has its summary;
+  // "" before).
+  StatusOr<drum::v1::Run> before = client.GetRun(id);
+  if (!before.ok()) return before.status();
+  const std::string tail = "," + id + "," + before->summary().build_version();
   bool header = false;
   auto write_header = [&] {
-    if (!header) std::fprintf(out, "%s\n", SampleCsvHeader().c_str());
+    if (!header) std::fprintf(out, "%s,run_id,build_version\n", SampleCsvHeader().c_str());
     header = true;
   };
   StatusOr<drum::v1::Run> run = ReadStoredSamples(client, id, [&](const drum::v1::Sample& s) {
     write_header();
-    std::fprintf(out, "%s\n", SampleRow(SampleFromProto(s)).c_str());
+    std::fprintf(out, "%s%s\n", SampleRow(SampleFromProto(s)).c_str(), tail.c_str());
   });
   if (run.ok()) write_header();
   std::fflush(out);

@@ -77,6 +77,8 @@ class SweepWatchSession : public std::enable_shared_from_this<SweepWatchSession>
   // What was queued last, serialized, for the diff.
   std::map<int32_t, std::string> points_sent_ ABSL_GUARDED_BY(mu_);
   std::map<int32_t, std::string> fits_sent_ ABSL_GUARDED_BY(mu_);
+  // forcing index -> the onset fit last sent
+  std::map<int32_t, std::string> onset_sent_ ABSL_GUARDED_BY(mu_);
   std::string model_sent_ ABSL_GUARDED_BY(mu_);
 };
 
