@@ -31,3 +31,37 @@ add_library(drum_client STATIC drum_client.cc)
 target_include_directories(drum_client PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_client PUBLIC drum_proto gRPC::grpc++)
 drum_warnings(drum_client)
+
+# `drumsim monitor` (docs/monitor.md): cpp-httplib from Debian, and the page's
+# assets built in: client/monitor_web/ plus uPlot from <build>/web-deps (npm,
+# deploy/install-deps.sh). Without uPlot the page still loads and says so.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+set(DRUM_WEB_DEPS "${CMAKE_BINARY_DIR}/web-deps" CACHE PATH
+    "npm folder holding node_modules/uplot (deploy/install-deps.sh)")
+set(_uplot_js "${DRUM_WEB_DEPS}/node_modules/uplot/dist/uPlot.iife.min.js")
+set(_uplot_css "${DRUM_WEB_DEPS}/node_modules/uplot/dist/uPlot.min.css")
+if(NOT EXISTS "${_uplot_js}")
+  message(WARNING "uPlot not found in ${DRUM_WEB_DEPS} (run deploy/install-deps.sh): "
+                  "drumsim monitor's page will have no charts")
+  file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/uplot-missing.js"
+       "window.uPlotMissing = 'uPlot was not installed when drumsim was built (deploy/install-deps.sh)';\n")
+  file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/uplot-missing.css" "\n")
+  set(_uplot_js "${CMAKE_CURRENT_BINARY_DIR}/uplot-missing.js")
+  set(_uplot_css "${CMAKE_CURRENT_BINARY_DIR}/uplot-missing.css")
+endif()
+set(_web "${CMAKE_CURRENT_SOURCE_DIR}/monitor_web")
+set(_asset_files ${_web}/index.html ${_web}/app.js ${_web}/style.css ${_uplot_js} ${_uplot_css})
+set(_asset_names index.html app.js style.css uPlot.iife.min.js uPlot.min.css)
+string(REPLACE ";" "|" _asset_files_arg "${_asset_files}")
+string(REPLACE ";" "|" _asset_names_arg "${_asset_names}")
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/monitor_assets.cc
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/monitor_assets.cc
+          "-DFILES=${_asset_files_arg}" "-DNAMES=${_asset_names_arg}"
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${_asset_files} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the monitor web assets" VERBATIM)
+target_sources(drumsim PRIVATE monitor_commands.cc monitor_server.cc monitor_feed.cc
+               ${CMAKE_CURRENT_BINARY_DIR}/monitor_assets.cc)
+target_link_libraries(drumsim PRIVATE PkgConfig::HTTPLIB)

@@ -15,6 +15,7 @@ void AddAnalysisCommands(CLI::App& app, int* exit_code);     // model, fit, plot
 void AddServiceCommands(CLI::App& app, int* exit_code);      // submit, watch, get, ...
 void AddResponseCommands(CLI::App& app, int* exit_code);     // vibration-response
 void AddBenchPriceCommand(CLI::App* bench, int* exit_code);  // bench price (bench_price.cc)
+void AddMonitorCommands(CLI::App& app, int* exit_code);      // monitor (monitor_commands.cc)
 
 }  // namespace drum::client
 

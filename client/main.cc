@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   drum::client::AddAnalysisCommands(app, &exit_code);
   drum::client::AddServiceCommands(app, &exit_code);
   drum::client::AddResponseCommands(app, &exit_code);
+  drum::client::AddMonitorCommands(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
