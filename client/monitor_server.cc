@@ -176,8 +176,7 @@ class Monitor {
   FeedHub* hub_ = new FeedHub();
 };
 
-std::shared_ptr<Session> Monitor::SessionFor(const httplib::Request& req,
-                                             httplib::Response& res) {
+std::shared_ptr<Session> Monitor::SessionFor(const httplib::Request& req, httplib::Response& res) {
   if (local_) return local_;
   const std::string id = CookieValue(req, kCookieName);
   {
@@ -196,8 +195,8 @@ bool Monitor::CheckCsrf(const httplib::Request& req, const Session& session,
     const size_t scheme = origin.find("://");
     const std::string authority = scheme == std::string::npos ? "" : origin.substr(scheme + 3);
     if (authority != req.get_header_value("Host")) {
-      SendError(res, Status::PermissionDenied("cross-origin request refused (Origin " + origin +
-                                              ")"));
+      SendError(res,
+                Status::PermissionDenied("cross-origin request refused (Origin " + origin + ")"));
       return false;
     }
   }
@@ -338,8 +337,8 @@ void Monitor::Install(httplib::Server& svr) {
     const MonitorAsset* a = FindMonitorAsset("index.html");
     res.set_content(reinterpret_cast<const char*>(a->data), a->size, "text/html; charset=utf-8");
   };
-  for (const char* page : {"/", "/runs", R"(/runs/[^/]+)", "/sweeps", R"(/sweeps/[^/]+)",
-                           "/daemon", "/sign-in"}) {
+  for (const char* page :
+       {"/", "/runs", R"(/runs/[^/]+)", "/sweeps", R"(/sweeps/[^/]+)", "/daemon", "/sign-in"}) {
     svr.Get(page, index);
   }
   svr.Get(R"(/assets/([A-Za-z0-9._-]+))", [](const httplib::Request& req, httplib::Response& res) {
@@ -349,8 +348,7 @@ void Monitor::Install(httplib::Server& svr) {
       return;
     }
     res.set_header("Cache-Control", "no-cache");
-    res.set_content(reinterpret_cast<const char*>(a->data), a->size,
-                    ContentTypeOf(req.matches[1]));
+    res.set_content(reinterpret_cast<const char*>(a->data), a->size, ContentTypeOf(req.matches[1]));
   });
 
   // ---- session ----
@@ -374,10 +372,9 @@ void Monitor::Install(httplib::Server& svr) {
     // Signing in changes state too: same origin, and JSON (which a form of
     // another site cannot send without the browser asking first).
     const std::string origin = req.get_header_value("Origin");
-    if (!origin.empty() && origin.substr(origin.find("://") == std::string::npos
-                                             ? 0
-                                             : origin.find("://") + 3) !=
-                               req.get_header_value("Host")) {
+    if (!origin.empty() &&
+        origin.substr(origin.find("://") == std::string::npos ? 0 : origin.find("://") + 3) !=
+            req.get_header_value("Host")) {
       SendError(res, Status::PermissionDenied("cross-origin sign-in refused"));
       return;
     }
@@ -409,7 +406,8 @@ void Monitor::Install(httplib::Server& svr) {
       MutexLock lock(mu_);
       sessions_[id] = session;
     }
-    std::string cookie = std::string(kCookieName) + "=" + id + "; Path=/; HttpOnly; SameSite=Strict";
+    std::string cookie =
+        std::string(kCookieName) + "=" + id + "; Path=/; HttpOnly; SameSite=Strict";
     if (!options_.tls_cert.empty()) cookie += "; Secure";
     res.set_header("Set-Cookie", cookie);
     res.set_header("Cache-Control", "no-store");
@@ -475,18 +473,18 @@ void Monitor::Install(httplib::Server& svr) {
              if (!run.ok()) return SendError(res, run.status());
              SendJson(res, ProtoJson(*run));
            });
-  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/samples)",
-          [this](const httplib::Request& req, httplib::Response& res) {
-            std::shared_ptr<Session> s = SessionFor(req, res);
-            if (!s) return;
-            // Every reader is authorized with its own identity before it shares
-            // the one stream.
-            StatusOr<drum::v1::Run> run = s->client->GetRun(req.matches[1], drum::v1::RUN_VIEW_BASIC);
-            if (!run.ok()) return SendError(res, run.status());
-            const std::string from = req.get_param_value("from");
-            ServeFeed(req, res, hub_->RunFeed(req.matches[1], s->client),
-                      from.empty() ? 0 : std::atoll(from.c_str()));
-          });
+  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/samples)", [this](const httplib::Request& req,
+                                                            httplib::Response& res) {
+    std::shared_ptr<Session> s = SessionFor(req, res);
+    if (!s) return;
+    // Every reader is authorized with its own identity before it shares
+    // the one stream.
+    StatusOr<drum::v1::Run> run = s->client->GetRun(req.matches[1], drum::v1::RUN_VIEW_BASIC);
+    if (!run.ok()) return SendError(res, run.status());
+    const std::string from = req.get_param_value("from");
+    ServeFeed(req, res, hub_->RunFeed(req.matches[1], s->client),
+              from.empty() ? 0 : std::atoll(from.c_str()));
+  });
   svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/samples\.csv)",
           [this](const httplib::Request& req, httplib::Response& res) {
             std::shared_ptr<Session> s = SessionFor(req, res);
@@ -503,44 +501,42 @@ void Monitor::Install(httplib::Server& svr) {
                            "attachment; filename=\"" + std::string(req.matches[1]) + ".csv\"");
             res.set_content(csv, "text/csv");
           });
-  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/plot\.(svg|png))",
-          [this](const httplib::Request& req, httplib::Response& res) {
-            std::shared_ptr<Session> s = SessionFor(req, res);
-            if (!s) return;
-            const std::string id = req.matches[1];
-            KtPlotInput plot;
-            StatusOr<drum::v1::Run> run =
-                ReadStoredSamples(*s->client, id, [&](const drum::v1::Sample& sample) {
-                  plot.samples.push_back(SampleFromProto(sample));
-                });
-            if (!run.ok()) return SendError(res, run.status());
-            if (plot.samples.empty()) {
-              return SendError(res, Status::FailedPrecondition("run " + id + " has no samples yet"));
-            }
-            StatusOr<drum::v1::Run> full = s->client->GetRun(id);
-            if (full.ok()) {
-              StatusOr<engine::Scene> scene =
-                  engine::SceneFromJson(nlohmann::json::parse(full->scene_json(), nullptr, false));
-              if (scene.ok()) TakeWindowAndScaleFromScene(*scene, &plot);
-            }
-            plot.label = run->name().empty() ? id : run->name() + " (" + id + ")";
-            plot.linear_y = req.get_param_value("scale") == "linear";
-            char dir_template[] = "/tmp/drumsim-monitor-XXXXXX";
-            const char* dir = mkdtemp(dir_template);
-            if (dir == nullptr) return SendError(res, Status::Internal("cannot make a temp folder"));
-            std::ostringstream log;
-            const std::string prefix = std::string(dir) + "/kt";
-            Status st = WriteKtPlot(plot, prefix, log);
-            StatusOr<std::string> bytes = st.ok() ? ReadFile(prefix + "." + std::string(req.matches[2]))
-                                                  : StatusOr<std::string>(st);
-            std::error_code ec;
-            std::filesystem::remove_all(dir, ec);
-            if (!bytes.ok()) return SendError(res, bytes.status());
-            res.set_header("Content-Disposition",
-                           "attachment; filename=\"" + id + "_kt." + std::string(req.matches[2]) +
-                               "\"");
-            res.set_content(*bytes, ContentTypeOf("x." + std::string(req.matches[2])));
-          });
+  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/plot\.(svg|png))", [this](const httplib::Request& req,
+                                                                    httplib::Response& res) {
+    std::shared_ptr<Session> s = SessionFor(req, res);
+    if (!s) return;
+    const std::string id = req.matches[1];
+    KtPlotInput plot;
+    StatusOr<drum::v1::Run> run = ReadStoredSamples(
+        *s->client, id,
+        [&](const drum::v1::Sample& sample) { plot.samples.push_back(SampleFromProto(sample)); });
+    if (!run.ok()) return SendError(res, run.status());
+    if (plot.samples.empty()) {
+      return SendError(res, Status::FailedPrecondition("run " + id + " has no samples yet"));
+    }
+    StatusOr<drum::v1::Run> full = s->client->GetRun(id);
+    if (full.ok()) {
+      StatusOr<engine::Scene> scene =
+          engine::SceneFromJson(nlohmann::json::parse(full->scene_json(), nullptr, false));
+      if (scene.ok()) TakeWindowAndScaleFromScene(*scene, &plot);
+    }
+    plot.label = run->name().empty() ? id : run->name() + " (" + id + ")";
+    plot.linear_y = req.get_param_value("scale") == "linear";
+    char dir_template[] = "/tmp/drumsim-monitor-XXXXXX";
+    const char* dir = mkdtemp(dir_template);
+    if (dir == nullptr) return SendError(res, Status::Internal("cannot make a temp folder"));
+    std::ostringstream log;
+    const std::string prefix = std::string(dir) + "/kt";
+    Status st = WriteKtPlot(plot, prefix, log);
+    StatusOr<std::string> bytes =
+        st.ok() ? ReadFile(prefix + "." + std::string(req.matches[2])) : StatusOr<std::string>(st);
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+    if (!bytes.ok()) return SendError(res, bytes.status());
+    res.set_header("Content-Disposition",
+                   "attachment; filename=\"" + id + "_kt." + std::string(req.matches[2]) + "\"");
+    res.set_content(*bytes, ContentTypeOf("x." + std::string(req.matches[2])));
+  });
 
   // ---- sweeps ----
   svr.Get("/api/v1/sweeps", [this](const httplib::Request& req, httplib::Response& res) {
@@ -631,9 +627,8 @@ void Monitor::Install(httplib::Server& svr) {
     j["health"] = health.ok() ? grpc::health::v1::HealthCheckResponse::ServingStatus_Name(*health)
                               : "UNREACHABLE: " + health.status().message();
     // The queue and the workers, from the runs QUEUED and RUNNING (newest 5000 each).
-    for (const auto& [state, key] :
-         {std::pair{drum::v1::RUN_STATE_QUEUED, "queued"},
-          std::pair{drum::v1::RUN_STATE_RUNNING, "running"}}) {
+    for (const auto& [state, key] : {std::pair{drum::v1::RUN_STATE_QUEUED, "queued"},
+                                     std::pair{drum::v1::RUN_STATE_RUNNING, "running"}}) {
       drum::v1::ListRunsRequest r;
       r.set_state(state);
       r.set_page_size(1000);
@@ -697,7 +692,8 @@ Status CheckMonitorOptions(MonitorOptions* o) {
           "--listen " + o->listen +
           ": not a loopback address (127.0.0.0/8, ::1, localhost); anyone on the network "
           "could reach the page: serving beyond this host needs TLS (--tls-cert, --tls-key), "
-          "or --insecure to accept that risk (each browser signs in with its own token either way)");
+          "or --insecure to accept that risk (each browser signs in with its own token either "
+          "way)");
     }
   }
   return Status::Ok();
@@ -709,8 +705,8 @@ Status RunMonitor(const MonitorOptions& options) {
   SplitListen(options.listen, &host, &port);
   std::unique_ptr<httplib::Server> svr;
   if (!options.tls_cert.empty()) {
-    auto tls = std::make_unique<httplib::SSLServer>(options.tls_cert.c_str(),
-                                                    options.tls_key.c_str());
+    auto tls =
+        std::make_unique<httplib::SSLServer>(options.tls_cert.c_str(), options.tls_key.c_str());
     if (!tls->is_valid()) {
       return Status::InvalidArgument("--tls-cert/--tls-key: not a usable PEM certificate and key");
     }
@@ -723,7 +719,8 @@ Status RunMonitor(const MonitorOptions& options) {
   svr->set_keep_alive_timeout(30);
   Monitor monitor(options);
   monitor.Install(*svr);
-  const int bound = port == 0 ? svr->bind_to_any_port(host) : (svr->bind_to_port(host, port) ? port : -1);
+  const int bound =
+      port == 0 ? svr->bind_to_any_port(host) : (svr->bind_to_port(host, port) ? port : -1);
   if (bound <= 0) {
     return Status::Unavailable("--listen " + options.listen + ": cannot listen there (in use?)");
   }

@@ -28,8 +28,8 @@ namespace drum::client {
 struct MonitorOptions {
   std::string listen = "127.0.0.1:8080";  // HOST:PORT; port 0: any free port
   std::string tls_cert, tls_key;          // PEM files: serve HTTPS
-  bool insecure = false;  // allow a non-loopback listen without TLS
-  bool sign_in = false;   // every browser signs in with its token (implied off loopback)
+  bool insecure = false;                  // allow a non-loopback listen without TLS
+  bool sign_in = false;  // every browser signs in with its token (implied off loopback)
   // The daemon and the monitor's own identity (used without sign-in; with
   // sign-in only the transport options: each session has its own token).
   DrumClient::Options client;

@@ -37,6 +37,7 @@ function duration(s) {
   if (s < 5400) return Math.round(s / 60) + ' min';
   return (s / 3600).toFixed(1) + ' h';
 }
+function axisNumbers(u, vals) { return vals.map((v) => num(v, 3)); }
 function stateTag(s) { const n = stateName(s); return el('span', { class: 'state ' + n }, n); }
 
 function toast(msg) {
@@ -65,7 +66,11 @@ async function api(path, options = {}) {
   let body = null;
   try { body = text ? JSON.parse(text) : null; } catch (e) { body = { message: text }; }
   if (!res.ok) {
-    if (res.status === 401 && state.session && state.session.sign_in) { showSignIn(); }
+    // A signed-in session that ended (the monitor restarted): sign in again.
+    if (res.status === 401 && path !== '/api/v1/session' && state.session && state.session.sign_in) {
+      state.session.signed_in = false;
+      showSignIn();
+    }
     throw new ApiError(res.status, body);
   }
   return body;
@@ -256,13 +261,14 @@ function runsPage(main) {
 
 // The excursions of e = K - K_rigid in the steady window, as the run analysis
 // finds them with its default levels (peak 0.5, exit 0.2 of the window's
-// range): the gaps are the intervals between consecutive excursions.
-function findGaps(t, e, t0, t1) {
+// range, none below 5 m g d): the gaps are the intervals between consecutive
+// excursions.
+function findGaps(t, e, t0, t1, mgd) {
   let lo = Infinity, hi = -Infinity;
   for (let i = 0; i < t.length; ++i) {
     if (t[i] >= t0 && t[i] <= t1) { lo = Math.min(lo, e[i]); hi = Math.max(hi, e[i]); }
   }
-  if (!(hi > lo)) return [];
+  if (!(hi > lo) || hi - lo < 5 * mgd) return [];
   const P = hi - lo, peaks = [];
   let open = null;
   for (let i = 0; i < t.length; ++i) {
@@ -294,7 +300,7 @@ function runPage(main, id) {
     chartBox, angleBox, summary);
   if (!chartsAvailable(chartBox)) return;
   const data = { t: [], trans: [], rot: [], rigid: [], angle: [] };
-  let run = null, window = [0.5, 1.0], duration_s = null, kt = null, angle = null;
+  let run = null, window = [0.5, 1.0], duration_s = null, kt = null, angle = null, mgd = 0;
 
   const shade = (u) => {
     if (duration_s === null) return;
@@ -305,14 +311,14 @@ function runPage(main, id) {
     ctx.fillRect(x0, top, x1 - x0, h);
     ctx.fillStyle = 'rgba(255, 152, 0, 0.18)';
     const e = data.trans.map((k, i) => k - data.rigid[i]);
-    for (const [g0, g1] of findGaps(data.t, e, window[0] * duration_s, window[1] * duration_s)) {
+    for (const [g0, g1] of findGaps(data.t, e, window[0] * duration_s, window[1] * duration_s, mgd)) {
       const a = u.valToPos(g0, 'x', true), b = u.valToPos(g1, 'x', true);
       ctx.fillRect(a, top + h - 6 * devicePixelRatio, b - a, 6 * devicePixelRatio);
     }
     ctx.restore();
   };
   const makePlots = () => {
-    for (const p of [kt, angle]) if (p) { p.destroy(); state.plots.splice(state.plots.indexOf(p), 1); }
+    for (const p of [kt, angle]) if (p) { p.destroy(); state.plots = state.plots.filter((q) => q !== p); }
     const width = Math.max(600, Math.min(1100, main.clientWidth - 20));
     const log = logToggle.checked;
     kt = new uPlot({
@@ -320,7 +326,7 @@ function runPage(main, id) {
         ' — steady window shaded, gaps between avalanches marked',
       width, height: 340,
       scales: { x: { time: false }, y: log ? { distr: 3 } : {} },
-      axes: [{ label: 't (s)' }, { label: 'J', size: 70 }],
+      axes: [{ label: 't (s)' }, { label: 'J', size: 80, values: axisNumbers }],
       series: [{ label: 't (s)' },
         { label: 'K translational', stroke: '#1565c0', width: 1.5 },
         { label: 'K rotational', stroke: '#6a1b9a', width: 1.2 },
@@ -362,6 +368,8 @@ function runPage(main, id) {
       const a = scene.analysis || {};
       window = [a.steady_window_start !== undefined ? a.steady_window_start : 0.5,
         a.steady_window_end !== undefined ? a.steady_window_end : 1.0];
+      const pa = scene.particles || {}, d = pa.diameter || 1e-3, gv = scene.gravity || [0, 0, -9.81];
+      mgd = (pa.density || 2500) * Math.PI * d * d * d / 6 * Math.hypot(...gv) * d;
       const tm = scene.time || {};
       duration_s = tm.duration > 0 ? tm.duration : (f.omega > 0 ? (tm.turns || 2) * 60 / f.omega : null);
     }
@@ -506,7 +514,9 @@ function sweepPage(main, id) {
     const key = JSON.stringify([sweep.points.map((p) => [p.run_state, p.delta_k_min]), sweep.omega_c_fits, model]);
     if (key === drawn) return;
     drawn = key;
-    for (const p of [hinge, crit]) if (p) { p.destroy(); state.plots.splice(state.plots.indexOf(p), 1); }
+    for (const p of [hinge, crit]) if (p) { p.destroy(); state.plots = state.plots.filter((q) => q !== p); }
+    hinge = crit = null;
+    critBox.replaceChildren();
     const width = Math.max(600, Math.min(1100, main.clientWidth - 20));
     // Delta K_min(Omega): one point series and one hinge curve per forcing.
     const fits = {};
@@ -534,7 +544,7 @@ function sweepPage(main, id) {
       const fitsNow = fits;
       hinge = new uPlot({
         width, height: 320, scales: { x: { time: false } },
-        axes: [{ label: 'Omega (rpm)' }, { label: 'Delta K_min (J)', size: 80 }],
+        axes: [{ label: 'Omega (rpm)' }, { label: 'Delta K_min (J)', size: 80, values: axisNumbers }],
         series, spanGaps: true,
         hooks: { draw: [(u) => { // the onset: a vertical line at each forcing's Omega_c
           const ctx = u.ctx;
@@ -561,32 +571,50 @@ function sweepPage(main, id) {
       else if (o === 'HINGE_OUTCOME_CONTINUOUS_EVERYWHERE') upper.push([a, f.omega_c]);
       else if (o === 'HINGE_OUTCOME_DISCRETE_EVERYWHERE') lower.push([a, f.omega_c]);
     }
-    const sorted = (xs) => xs.sort((p, q) => p[0] - q[0]);
-    const ctables = [], cseries = [{ label: 'A (um)' }];
-    for (const [pts, label, fill] of [[measured, 'DEM Omega_c', '#000'], [upper, 'Omega_c <= smallest Omega', '#fff'],
-      [lower, 'Omega_c >= largest Omega', '#999']]) {
-      if (!pts.length) continue;
-      sorted(pts);
-      ctables.push([pts.map((p) => p[0]), pts.map((p) => p[1])]);
-      cseries.push({ label, stroke: '#000', width: 0, paths: () => null, points: { show: true, size: 9, fill } });
-    }
-    ((model && model.curves) || []).forEach((c, k) => {
-      if (!c.points.length) return;
-      ctables.push([c.points.map((p) => p[0]), c.points.map((p) => p[1])]);
-      cseries.push({ label: c.name + ' (r1=' + num(c.r1) + ', r2=' + num(c.r2) + ', k=' + num(c.k) + ')',
-        stroke: k === 0 ? '#c62828' : '#1565c0', width: 1.8, dash: k === 0 ? [] : [6, 4], points: { show: false } });
-    });
+    // The model curves share one amplitude grid (the series); the measured
+    // Omega_c and the bounds are markers drawn over them.
+    const curves = ((model && model.curves) || []).filter((c) => c.points.length);
+    const marks = [[measured, '#000', 'DEM Omega_c'], [upper, '#fff', 'Omega_c <= smallest Omega (continuous everywhere)'],
+      [lower, '#999', 'Omega_c >= largest Omega (discrete everywhere)']].filter(([p]) => p.length);
     critBox.dataset.measured = String(measured.length + upper.length + lower.length);
-    critBox.dataset.curves = String(((model && model.curves) || []).filter((c) => c.points.length).length);
-    if (ctables.length) {
+    critBox.dataset.curves = String(curves.length);
+    const grid = curves.length ? curves[0].points.map((p) => p[0])
+      : [...measured, ...upper, ...lower].map((p) => p[0]).sort((a, b) => a - b);
+    if (grid.length) {
+      const data = [grid];
+      const cseries = [{ label: 'A (um)' }];
+      curves.forEach((c, k) => {
+        const at = new Map(c.points.map((p) => [p[0], p[1]]));
+        data.push(grid.map((a) => (at.has(a) ? at.get(a) : null)));
+        cseries.push({ label: c.name + ' (r1=' + num(c.r1) + ', r2=' + num(c.r2) + ', k=' + num(c.k) + ')',
+          stroke: k === 0 ? '#c62828' : '#1565c0', width: 1.8, dash: k === 0 ? undefined : [6, 4], spanGaps: true });
+      });
+      const ys = [...measured, ...upper, ...lower].map((p) => p[1]);
+      const xs = [...measured, ...upper, ...lower].map((p) => p[0]);
       crit = new uPlot({
-        width, height: 340, scales: { x: { time: false } },
+        width, height: 340,
+        scales: {
+          x: { time: false, range: (u, lo, hi) => [Math.min(lo, ...xs, 0), Math.max(hi, ...xs) * 1.05 || 1] },
+          y: { range: (u, lo, hi) => { const a = Math.min(lo, ...ys), b = Math.max(hi, ...ys); const pad = 0.08 * (b - a || 1); return [Math.max(0, a - pad), b + pad]; } },
+        },
         axes: [{ label: 'A (um)' }, { label: 'Omega_c (rpm)', size: 60 }],
         series: cseries,
-      }, uPlot.join(ctables), critBox);
-      for (const s of crit.series) s.spanGaps = true;
-      crit.redraw();
+        hooks: { draw: [(u) => {
+          const ctx = u.ctx;
+          ctx.save();
+          for (const [pts, fill] of marks) {
+            for (const [a, w] of pts) {
+              const x = u.valToPos(a, 'x', true), y = u.valToPos(w, 'y', true);
+              ctx.beginPath(); ctx.arc(x, y, 5 * devicePixelRatio, 0, 2 * Math.PI);
+              ctx.fillStyle = fill; ctx.fill(); ctx.strokeStyle = '#000'; ctx.lineWidth = 1.5; ctx.stroke();
+            }
+          }
+          ctx.restore();
+        }] },
+      }, data, critBox);
       state.plots.push(crit);
+      critBox.appendChild(el('div', { class: 'legend' }, ...marks.map(([, fill, label]) =>
+        el('span', {}, el('span', { style: 'display:inline-block;width:10px;height:10px;border-radius:5px;border:1px solid #000;background:' + fill }), ' ', label))));
     }
   };
 
