@@ -35,8 +35,6 @@ drum_warnings(drum_client)
 # `drumsim monitor` (docs/monitor.md): cpp-httplib from Debian, and the page's
 # assets built in: client/monitor_web/ plus uPlot from <build>/web-deps (npm,
 # deploy/install-deps.sh). Without uPlot the page still loads and says so.
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 set(DRUM_WEB_DEPS "${CMAKE_BINARY_DIR}/web-deps" CACHE PATH
     "npm folder holding node_modules/uplot (deploy/install-deps.sh)")
 set(_uplot_js "${DRUM_WEB_DEPS}/node_modules/uplot/dist/uPlot.iife.min.js")

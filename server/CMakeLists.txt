@@ -29,11 +29,13 @@ add_library(drum_server STATIC
   worker_process.cc
   worker_service.cc
   worker_session.cc
+  metrics.cc
 )
 target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_server
   PUBLIC drum_proto drum_sample_conversion drum_summary_conversion drum_storage drum_engine drum_analysis gRPC::grpc++ nlohmann_json::nlohmann_json
-  PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads OpenSSL::Crypto)
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads OpenSSL::Crypto
+          PkgConfig::HTTPLIB)
 drum_warnings(drum_server)
 
 add_executable(drumsimd main.cc)

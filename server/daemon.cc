@@ -11,10 +11,12 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -24,6 +26,7 @@
 
 #include "server/auth.h"
 #include "server/health_service.h"
+#include "server/metrics.h"
 #include "server/request_status_interceptor.h"
 #include "server/run_hub.h"
 #include "server/simulation_service.h"
@@ -324,6 +327,41 @@ int RunDaemon(const DaemonConfig& config) {
                  id, config.max_interruptions);
   }
   RemoveStaleCheckpoints(store.get(), config.checkpoints);
+  // --metrics-listen: the Prometheus page, reading the store at each scrape.
+  MetricsServer metrics;
+  if (!config.metrics_listen.empty()) {
+    storage::RunStore* const metrics_store = store.get();
+    Status m = metrics.Start(
+        config.metrics_listen, config.tls_cert, config.tls_key,
+        [metrics_store, &config]() -> StatusOr<StoreGauges> {
+          StatusOr<std::map<storage::RunState, int64_t>> counts = metrics_store->CountRunsByState();
+          if (!counts.ok()) return counts.status();
+          StoreGauges g;
+          for (storage::RunState st : {storage::RunState::kQueued, storage::RunState::kRunning,
+                                       storage::RunState::kSucceeded, storage::RunState::kFailed,
+                                       storage::RunState::kCancelled}) {
+            std::string name = storage::RunStateName(st);
+            std::transform(name.begin(), name.end(), name.begin(), ::tolower);
+            g.runs_by_state[name] = counts->count(st) ? counts->at(st) : 0;
+          }
+          g.executor = config.executor;
+          for (const char* suffix : {"", "-wal", "-shm"}) {
+            std::error_code size_ec;
+            const auto size = std::filesystem::file_size(config.store + suffix, size_ec);
+            if (!size_ec) g.store_bytes += static_cast<int64_t>(size);
+          }
+          return g;
+        });
+    if (!m.ok()) {
+      spdlog::critical("--metrics-listen: {}", m.message());
+      health_service.Shutdown();
+      server->Shutdown();
+      return 1;
+    }
+    spdlog::info("metrics at {}://{}/metrics", config.tls_cert.empty() ? "http" : "https",
+                 config.metrics_listen.substr(0, config.metrics_listen.rfind(':')) + ":" +
+                     std::to_string(metrics.port()));
+  }
   std::error_code ec;
   std::filesystem::create_directories(config.bed_cache, ec);
   if (ec) spdlog::warn("cannot create the bed cache {}: {}", config.bed_cache, ec.message());

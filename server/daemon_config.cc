@@ -63,6 +63,15 @@ Status ValidateSecurity(const DaemonConfig& c) {
         "anyone on the network could call it: serving beyond this host needs both TLS "
         "(--tls-cert, --tls-key) and --tokens, or --insecure to accept that risk");
   }
+  if (!c.metrics_listen.empty() && !IsLoopbackAddress(c.metrics_listen) && !tls && !c.insecure) {
+    return Status::InvalidArgument(
+        "metrics_listen " + c.metrics_listen +
+        ": not a loopback address; the metrics page beyond this host needs TLS (--tls-cert, "
+        "--tls-key, which it shares with the gRPC listener), or --insecure");
+  }
+  if (IsUnixAddress(c.metrics_listen)) {
+    return Status::InvalidArgument("metrics_listen: needs HOST:PORT (HTTP), not a unix socket");
+  }
   return Status::Ok();
 }
 
@@ -184,6 +193,8 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
     } else if (k == "insecure") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->insecure = v.get<bool>();
+    } else if (k == "metrics_listen") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->metrics_listen));
     } else if (k == "reflection") {
       if (!v.is_boolean()) return KeyError(k, "true or false", v);
       c->reflection = v.get<bool>();
@@ -244,6 +255,7 @@ nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
           {"tls_client_ca", c.tls_client_ca},
           {"tokens", c.tokens},
           {"insecure", c.insecure},
+          {"metrics_listen", c.metrics_listen},
           {"executor", c.executor},
           {"advertise", c.advertise},
           {"shared_dir", c.shared_dir},
@@ -492,6 +504,9 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   auto* insecure = app.add_flag(
       "--insecure", flags.insecure,
       "allow listening on a non-loopback TCP address without TLS and tokens (logs a warning)");
+  auto* metrics_listen = app.add_option("--metrics-listen", flags.metrics_listen,
+                                        "serve Prometheus metrics at http(s)://HOST:PORT/metrics "
+                                        "(off by default; e.g. 127.0.0.1:9464)");
   auto* executor =
       app.add_option("--executor", flags.executor,
                      "where runs execute: local (worker processes here, default) or slurm "
@@ -610,6 +625,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (tls_client_ca->count() > 0) config.tls_client_ca = flags.tls_client_ca;
   if (tokens->count() > 0) config.tokens = flags.tokens;
   if (insecure->count() > 0) config.insecure = flags.insecure;
+  if (metrics_listen->count() > 0) config.metrics_listen = flags.metrics_listen;
   if (executor->count() > 0) config.executor = flags.executor;
   if (advertise->count() > 0) config.advertise = flags.advertise;
   if (shared_dir->count() > 0) config.shared_dir = flags.shared_dir;

@@ -7,6 +7,8 @@
 #include <random>
 #include <string_view>
 
+#include "server/metrics.h"
+
 namespace drum::server {
 
 namespace {
@@ -27,7 +29,17 @@ class RequestLogInterceptor final : public grpc::experimental::Interceptor {
  public:
   RequestLogInterceptor(grpc::experimental::ServerRpcInfo* info,
                         RequestLogInterceptorFactory* factory)
-      : info_(info), factory_(factory), start_(std::chrono::steady_clock::now()) {}
+      : info_(info),
+        factory_(factory),
+        start_(std::chrono::steady_clock::now()),
+        streaming_(info->type() == grpc::experimental::ServerRpcInfo::Type::SERVER_STREAMING ||
+                   info->type() == grpc::experimental::ServerRpcInfo::Type::BIDI_STREAMING) {
+    if (streaming_) DaemonMetrics::Get().StreamOpened(ShortMethod(info_->method()));
+  }
+  // A stream whose status was never sent (the server shut down) closes here.
+  ~RequestLogInterceptor() override {
+    if (streaming_ && !closed_) DaemonMetrics::Get().StreamClosed(ShortMethod(info_->method()));
+  }
 
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
     using grpc::experimental::InterceptionHookPoints;
@@ -49,7 +61,14 @@ class RequestLogInterceptor final : public grpc::experimental::Interceptor {
       if (md != nullptr && !id_.empty()) md->emplace(kRequestIdKey, id_);
     }
     if (methods->QueryInterceptionHookPoint(InterceptionHookPoints::PRE_SEND_STATUS)) {
-      Log(methods->GetSendStatus());
+      const grpc::Status status = methods->GetSendStatus();
+      Log(status);
+      const std::string_view method = ShortMethod(info_->method());
+      DaemonMetrics::Get().RpcFinished(
+          method, StatusCodeName(status.error_code()),
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
+      if (streaming_ && !closed_) DaemonMetrics::Get().StreamClosed(method);
+      closed_ = true;
     }
     methods->Proceed();
   }
@@ -101,6 +120,8 @@ class RequestLogInterceptor final : public grpc::experimental::Interceptor {
   grpc::experimental::ServerRpcInfo* const info_;
   RequestLogInterceptorFactory* const factory_;  // outlives the server
   const std::chrono::steady_clock::time_point start_;
+  const bool streaming_;  // counted in drumsim_open_streams while open
+  bool closed_ = false;
   std::string id_;  // the call's request id; owns the bytes the metadata refers to
 };
 

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "proto/summary_conversion.h"
+#include "server/metrics.h"
 
 namespace drum::server {
 
@@ -74,6 +75,7 @@ bool RunAttempt::Flush() {
     spdlog::error("run {}: cannot store samples: {}", run_.id, s.ToString());
   } else {
     hub_->SetPersisted(run_.id, batch_.back().index + 1);
+    DaemonMetrics::Get().SamplesStored(static_cast<int64_t>(batch_.size()));
   }
   batch_.clear();
   return storage_error_.ok();
@@ -90,6 +92,10 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
     if (SummaryFromJson(outcome.summary_json, &parsed).ok()) {
       if (!replay_warning_.empty()) parsed.add_warnings(replay_warning_);
       summary = SummaryToJsonText(parsed);
+      if (parsed.reused_from_run().empty()) {
+        DaemonMetrics::Get().ParticleSteps(parsed.particles() *
+                                           (parsed.steps() + parsed.settle_steps()));
+      }
     }
   }
 

@@ -21,6 +21,7 @@
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "proto/summary_conversion.h"
+#include "server/metrics.h"
 #include "server/run_conversion.h"
 #include "server/run_files.h"
 #include "server/worker_process.h"
@@ -320,7 +321,9 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   pid_t pid = -1;
   if (!started.ok()) {
     outcome.status = started;
+    DaemonMetrics::Get().WorkerFailed();
   } else {
+    DaemonMetrics::Get().WorkerStarted();
     pid = process.pid();
     spdlog::debug("run {}: worker process {} started", id, pid);
     // The child is reaped here; a worker asked to stop gets kill_grace_seconds
@@ -340,6 +343,7 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
       }
     }
   }
+  if (exit.has_value() && (exit->signalled || exit->code != 0)) DaemonMetrics::Get().WorkerFailed();
   // The worker's stream ends with the process; wait for its last messages.
   std::optional<drum::v1::WorkerResult> result = session->Close(10.0);
   session->Abandon();

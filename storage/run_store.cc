@@ -324,6 +324,24 @@ StatusOr<std::vector<RunRecord>> RunStore::ListRuns(std::optional<RunState> stat
   return runs;
 }
 
+StatusOr<std::map<RunState, int64_t>> RunStore::CountRunsByState() {
+  StatusOr<ReaderLease> reader = AcquireReader();
+  if (!reader.ok()) return reader.status();
+  StatusOr<ScopedStatement> s =
+      reader->db().Prepare("SELECT state, COUNT(*) FROM runs GROUP BY state");
+  if (!s.ok()) return s.status();
+  std::map<RunState, int64_t> counts;
+  while (true) {
+    StatusOr<bool> row = (*s)->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) break;
+    StatusOr<RunState> state = ParseRunState((*s)->ColumnText(0));
+    if (!state.ok()) return state.status();
+    counts[*state] = (*s)->ColumnInt64(1);
+  }
+  return counts;
+}
+
 StatusOr<std::optional<RunRecord>> RunStore::FindRunByRequestId(const std::string& request_id) {
   if (request_id.empty()) return Status::InvalidArgument("request_id: must not be empty");
   StatusOr<ReaderLease> reader = AcquireReader();

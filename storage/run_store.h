@@ -19,6 +19,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -154,6 +155,10 @@ class RunStore {
                                             std::string* next_page_token,
                                             const std::string& sweep_id = "",
                                             const std::string& name = "");
+
+  // How many runs are in each state (states without runs are absent); one
+  // GROUP BY over the runs table, for drumsimd --metrics-listen.
+  StatusOr<std::map<RunState, int64_t>> CountRunsByState();
 
   // The run created with `request_id`, or nullopt if none (INVALID_ARGUMENT for an
   // empty request_id). One indexed read (request_id is UNIQUE).

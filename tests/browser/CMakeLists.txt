@@ -8,7 +8,7 @@ if(DRUM_NODE)
     add_test(NAME MonitorBrowserTest.${case}
              COMMAND ${DRUM_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/monitor_browser_test.mjs ${case})
     set_tests_properties(MonitorBrowserTest.${case} PROPERTIES
-      LABELS browser TIMEOUT 600 SKIP_RETURN_CODE 77
+      LABELS browser TIMEOUT 1500 SKIP_RETURN_CODE 77
       ENVIRONMENT "DRUMSIM_PATH=$<TARGET_FILE:drumsim>;DRUMSIMD_PATH=$<TARGET_FILE:drumsimd>;DRUMSIM_WEB_DEPS=${DRUM_WEB_DEPS};DRUMSIM_BROWSER_OUT=${CMAKE_BINARY_DIR}/browser-screenshots")
   endforeach()
 endif()

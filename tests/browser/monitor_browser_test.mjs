@@ -157,7 +157,7 @@ async function caseRuns() {
     let reloads = 0;
     page.on('load', () => ++reloads);
 
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.002)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
     const longId = env.cliOk(['submit', '--scene', longScene, '--name', 'browser-long']).trim().split('\n')[0];
     await page.waitForSelector(`tr[data-run-id="${longId}"]`);
     assert.equal(reloads, 0, 'the runs page reloaded');
@@ -287,7 +287,7 @@ async function caseReader() {
     fs.chmodSync(tokenFile, 0o600);
     await env.startDaemon(['--workers', '1', '--tokens', tokenFile], 'unix:' + env.dir + '/d.sock');
     await env.waitServing({ DRUMSIM_TOKEN: alice });
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.002)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'alice-run'], { DRUMSIM_TOKEN: alice }).trim().split('\n')[0];
     const mon = await env.startMonitor([], { DRUMSIM_TOKEN: rita });
     await env.browser();
@@ -361,7 +361,7 @@ async function caseTabs() {
   try {
     await env.startDaemon(['--workers', '1']);
     await env.waitServing();
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.002)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'twenty-tabs']).trim().split('\n')[0];
     await waitFor('the run to start', async () => stateOf(runJson(env, id)) === 'RUNNING');
     const mon = await env.startMonitor();

@@ -41,3 +41,14 @@ target_compile_definitions(slurm_tests PRIVATE
 add_dependencies(slurm_tests drumsimd drumsim)
 drum_warnings(slurm_tests)
 gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS slurm)
+
+# metrics_tests: drumsimd --metrics-listen against the real binary, promtool and a
+# real Prometheus (Debian's prometheus package, deploy/install-deps.sh). Label: metrics.
+add_executable(metrics_tests metrics_test.cc test_util.cc)
+target_include_directories(metrics_tests PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(metrics_tests PRIVATE drum_server drum_client PkgConfig::HTTPLIB
+                      nlohmann_json::nlohmann_json GTest::gtest_main Threads::Threads)
+target_compile_definitions(metrics_tests PRIVATE DRUMSIMD_PATH="$<TARGET_FILE:drumsimd>")
+add_dependencies(metrics_tests drumsimd)
+drum_warnings(metrics_tests)
+gtest_discover_tests(metrics_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS metrics)
