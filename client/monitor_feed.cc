@@ -3,6 +3,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <chrono>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <thread>
 #include <utility>
@@ -49,9 +50,16 @@ GrpcCode CodeOf(StatusCode code) {
   return {2, "UNKNOWN", 500};
 }
 
-// A stream that ended UNAVAILABLE (the daemon drains or restarts) is opened
-// again after this pause, from where it stopped.
+// A stream that ended before its final record for a reason that is not the
+// caller's (UNAVAILABLE: the daemon drains or restarts; a stream that ended
+// without its final record) is opened again after this pause, from where it
+// stopped. NOT_FOUND, PERMISSION_DENIED and the like end the feed.
 constexpr auto kRetryPause = std::chrono::seconds(2);
+
+bool Retryable(const Status& s) {
+  return s.code() == StatusCode::kUnavailable || s.code() == StatusCode::kInternal ||
+         s.code() == StatusCode::kCancelled;
+}
 
 }  // namespace
 
@@ -228,10 +236,13 @@ void FeedHub::WatchRunLoop(std::string run_id, std::shared_ptr<DrumClient> clien
       feed->Finish("run", ProtoJson(*run));
       return;
     }
-    if (run.status().code() != StatusCode::kUnavailable) {
+    if (!Retryable(run.status())) {
       feed->Finish("error", ErrorJson(run.status()));
       return;
     }
+    std::fprintf(
+        stderr, "drumsim monitor: WatchRun %s ended early (%s); reopening from sample %lld\n",
+        run_id.c_str(), run.status().ToString().c_str(), static_cast<long long>(feed->size()));
     std::this_thread::sleep_for(kRetryPause);
   }
 }
@@ -260,7 +271,7 @@ void FeedHub::WatchSweepLoop(std::string sweep_id, std::shared_ptr<DrumClient> c
       feed->Finish("sweep", ProtoJson(*sweep));
       return;
     }
-    if (sweep.status().code() != StatusCode::kUnavailable) {
+    if (!Retryable(sweep.status())) {
       feed->Finish("error", ErrorJson(sweep.status()));
       return;
     }

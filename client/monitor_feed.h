@@ -102,7 +102,7 @@ class FeedHub {
   std::shared_ptr<Feed> SweepFeed(const std::string& sweep_id, std::shared_ptr<DrumClient> client);
 
   // Streams opened at the daemon so far (WatchRun and WatchSweep calls,
-  // retries after a drain included).
+  // reopened ones included).
   int64_t streams_opened();
 
  private:

@@ -12,6 +12,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { createRequire } from 'node:module';
+import net from 'node:net';
 import assert from 'node:assert/strict';
 
 const DRUMSIM = process.env.DRUMSIM_PATH;
@@ -136,6 +137,21 @@ async function waitFor(what, fn, ms = LONG) {
     if (Date.now() > end) throw new Error('timed out waiting for ' + what);
     await sleep(250);
   }
+}
+
+// A free loopback port (bound and released; a tiny race is accepted).
+function freePort() {
+  return new Promise((resolve) => {
+    const srv = net.createServer();
+    srv.listen(0, '127.0.0.1', () => { const p = srv.address().port; srv.close(() => resolve(p)); });
+  });
+}
+
+async function metric(port, series) {
+  const res = await fetch('http://127.0.0.1:' + port + '/metrics');
+  const text = await res.text();
+  const line = text.split('\n').find((l) => l.startsWith(series + ' '));
+  return line === undefined ? null : Number(line.slice(series.length + 1));
 }
 
 function runJson(env, id, extra = {}) { return JSON.parse(env.cliOk(['get', id, '-o', 'json'], extra)); }
@@ -354,12 +370,14 @@ async function caseReader() {
   }
 }
 
-// 20 tabs on one run: the daemon serves one WatchRun (its log has one line per
-// stream, written when the stream ends) and the monitor opened one stream.
+// 20 tabs on one run: the daemon serves one WatchRun (its metric
+// drumsim_open_streams while they are open; its log, one line per stream
+// written when the stream ends, afterwards) and the monitor opened one stream.
 async function caseTabs() {
   const env = new Env('tabs');
   try {
-    await env.startDaemon(['--workers', '1']);
+    const metricsPort = await freePort();
+    await env.startDaemon(['--workers', '1', '--metrics-listen', '127.0.0.1:' + metricsPort]);
     await env.waitServing();
     const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'twenty-tabs']).trim().split('\n')[0];
@@ -375,6 +393,9 @@ async function caseTabs() {
     }
     const daemon = await pages[0].evaluate(async () => (await fetch('/api/v1/daemon')).json());
     assert.equal(daemon.monitor.streams_opened, 1, 'streams the monitor opened');
+    const open = await metric(metricsPort, 'drumsim_open_streams{method="WatchRun"}');
+    console.log(`20 tabs open: drumsim_open_streams{method="WatchRun"} = ${open}`);
+    assert.equal(open, 1, 'WatchRun streams open at the daemon');
     await shot(pages[19], 'run-tab20');
     env.cliOk(['cancel', id]);
     await waitFor('the final record in every tab', async () => {

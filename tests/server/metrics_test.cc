@@ -25,6 +25,8 @@ namespace drum::server_test {
 namespace {
 
 using client::DrumClient;
+using server::DaemonArgs;
+using server::ParseDaemonArgs;
 
 std::string Scrape(int port, int* status) {
   httplib::Client c("127.0.0.1", port);
@@ -58,7 +60,7 @@ int64_t CountByListRuns(DrumClient& client, drum::v1::RunState state) {
   }
 }
 
-int Run(const std::string& command) {
+int Shell(const std::string& command) {
   const int status = std::system(command.c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
@@ -141,14 +143,14 @@ TEST_F(MetricsTest, PageAgreesWithListRunsPassesPromtoolAndPrometheusScrapesIt) 
   // promtool (Debian's prometheus package) validates the exposition.
   const std::string file = dir_.File("metrics.txt");
   std::ofstream(file) << text;
-  ASSERT_EQ(Run("command -v promtool >/dev/null"), 0)
+  ASSERT_EQ(Shell("command -v promtool >/dev/null"), 0)
       << "promtool is not installed (apt-get install prometheus; deploy/install-deps.sh)";
-  EXPECT_EQ(Run("promtool check metrics < " + file + " > " + dir_.File("promtool.out") + " 2>&1"),
+  EXPECT_EQ(Shell("promtool check metrics < " + file + " > " + dir_.File("promtool.out") + " 2>&1"),
             0)
       << std::ifstream(dir_.File("promtool.out")).rdbuf();
 
   // A real Prometheus scrapes the page and answers a query on drumsim_runs.
-  ASSERT_EQ(Run("command -v prometheus >/dev/null"), 0) << "prometheus is not installed";
+  ASSERT_EQ(Shell("command -v prometheus >/dev/null"), 0) << "prometheus is not installed";
   const int prom_port = FreePort();
   std::ofstream(dir_.File("prometheus.yml"))
       << "global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: drumsimd\n"
