@@ -28,7 +28,7 @@ for f in $FILES; do
   [ -f "$f" ] || continue
   if ! "$CXX" -std=c++20 -fsyntax-only -I. -I"$BUILD/proto/gen" -isystem /usr/include/eigen3 \
       -DSPDLOG_COMPILED_LIB -DSPDLOG_FMT_EXTERNAL -DSPDLOG_SHARED_LIB -DFMT_SHARED \
-      -Wthread-safety -Werror=thread-safety "$f"; then
+      $(pkg-config --cflags cpp-httplib 2>/dev/null) -Wthread-safety -Werror=thread-safety "$f"; then
     echo "thread-safety-build: $f" >&2
     status=1
   fi

@@ -37,6 +37,7 @@ fs.mkdirSync(OUT, { recursive: true });
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 const children = [];
+for (const sig of ['SIGTERM', 'SIGINT']) process.on(sig, () => process.exit(1));
 process.on('exit', () => { for (const c of children) { try { c.kill('SIGKILL'); } catch (e) { /* gone */ } } });
 
 function tiny(duration, sampleInterval) {
@@ -173,7 +174,7 @@ async function caseRuns() {
     let reloads = 0;
     page.on('load', () => ++reloads);
 
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
     const longId = env.cliOk(['submit', '--scene', longScene, '--name', 'browser-long']).trim().split('\n')[0];
     await page.waitForSelector(`tr[data-run-id="${longId}"]`);
     assert.equal(reloads, 0, 'the runs page reloaded');
@@ -303,7 +304,7 @@ async function caseReader() {
     fs.chmodSync(tokenFile, 0o600);
     await env.startDaemon(['--workers', '1', '--tokens', tokenFile], 'unix:' + env.dir + '/d.sock');
     await env.waitServing({ DRUMSIM_TOKEN: alice });
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'alice-run'], { DRUMSIM_TOKEN: alice }).trim().split('\n')[0];
     const mon = await env.startMonitor([], { DRUMSIM_TOKEN: rita });
     await env.browser();
@@ -379,7 +380,7 @@ async function caseTabs() {
     const metricsPort = await freePort();
     await env.startDaemon(['--workers', '1', '--metrics-listen', '127.0.0.1:' + metricsPort]);
     await env.waitServing();
-    const longScene = env.write('long.json', JSON.stringify(tiny(600, 0.01)));
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'twenty-tabs']).trim().split('\n')[0];
     await waitFor('the run to start', async () => stateOf(runJson(env, id)) === 'RUNNING');
     const mon = await env.startMonitor();
