@@ -385,19 +385,24 @@ async function caseTabs() {
     await waitFor('the run to start', async () => stateOf(runJson(env, id)) === 'RUNNING');
     const mon = await env.startMonitor();
     await env.browser();
+    // DRUMSIM_BROWSER_TABS: fewer tabs for a quick look on a loaded machine (CTest: 20).
+    const tabs = Number(process.env.DRUMSIM_BROWSER_TABS || 20);
     const pages = [];
-    for (let i = 0; i < 20; ++i) pages.push(await env.page(mon.url + '/runs/' + id));
+    for (let i = 0; i < tabs; ++i) {
+      pages.push(await env.page(mon.url + '/runs/' + id));
+      console.log(`tab ${i + 1} of ${tabs} open`);
+    }
     for (const p of pages) await waitFor('samples in every tab', async () => (await countOf(p)) > 0);
     const counts1 = await Promise.all(pages.map(countOf));
-    for (let i = 0; i < 20; ++i) {
+    for (let i = 0; i < tabs; ++i) {
       await waitFor('tab ' + i + ' to gain samples', async () => (await countOf(pages[i])) > counts1[i]);
     }
     const daemon = await pages[0].evaluate(async () => (await fetch('/api/v1/daemon')).json());
     assert.equal(daemon.monitor.streams_opened, 1, 'streams the monitor opened');
     const open = await metric(metricsPort, 'drumsim_open_streams{method="WatchRun"}');
-    console.log(`20 tabs open: drumsim_open_streams{method="WatchRun"} = ${open}`);
+    console.log(`${tabs} tabs open: drumsim_open_streams{method="WatchRun"} = ${open}`);
     assert.equal(open, 1, 'WatchRun streams open at the daemon');
-    await shot(pages[19], 'run-tab20');
+    await shot(pages[tabs - 1], 'run-tab' + tabs);
     env.cliOk(['cancel', id]);
     await waitFor('the final record in every tab', async () => {
       const s = await Promise.all(pages.map((p) => p.$('#run-info .state.CANCELLED')));
@@ -407,7 +412,7 @@ async function caseTabs() {
       async () => (env.daemonLog().match(/rpc WatchRun /g) || []).length);
     await sleep(500);
     const finalCount = (env.daemonLog().match(/rpc WatchRun /g) || []).length;
-    console.log(`20 tabs: ${finalCount} WatchRun at the daemon, ${daemon.monitor.streams_opened} opened by the monitor`);
+    console.log(`${tabs} tabs: ${finalCount} WatchRun at the daemon, ${daemon.monitor.streams_opened} opened by the monitor`);
     assert.equal(watches, 1);
     assert.equal(finalCount, 1, 'WatchRun calls at the daemon');
   } catch (e) {
