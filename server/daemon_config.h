@@ -63,12 +63,13 @@ struct DaemonConfig {
   // flags --max-particle-steps ... --max-request-bytes, keys max_particle_steps ...
   DaemonLimits limits;
   // Callers (docs/security.md, server/auth.h):
-  std::string tls_cert;        // PEM server certificate (chain); with tls_key: serve TLS
-  std::string tls_key;         // PEM private key of tls_cert
-  std::string tls_client_ca;   // PEM CA(s): clients must present a certificate it signed (mTLS)
-  std::string tokens;          // bearer-token file (`name role sha256hex` lines); "" = no tokens
-  bool insecure = false;       // allow a non-loopback TCP listener without TLS + tokens
-  std::string metrics_listen;  // HOST:PORT of the Prometheus /metrics page; "" = off
+  std::string tls_cert;       // PEM server certificate (chain); with tls_key: serve TLS
+  std::string tls_key;        // PEM private key of tls_cert
+  std::string tls_client_ca;  // PEM CA(s): clients must present a certificate it signed (mTLS)
+  std::string tokens;         // bearer-token file (`name role sha256hex` lines); "" = no tokens
+  bool insecure = false;      // allow a non-loopback TCP listener without TLS + tokens
+  // HOST:PORT of the Prometheus /metrics page (docs/monitor.md); "" = off.
+  std::string metrics_listen;
   // Executor (docs/service.md "Running on a Slurm cluster", server/slurm_executor.h):
   std::string executor = "local";  // "local" (the worker pool) or "slurm" (one batch job per run)
   std::string advertise;           // address jobs call back on; "" = listen (only if loopback)
