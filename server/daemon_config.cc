@@ -66,6 +66,15 @@ Status ValidateSecurity(const DaemonConfig& c) {
         "anyone on the network could call it: serving beyond this host needs both TLS "
         "(--tls-cert, --tls-key) and --tokens, or --insecure to accept that risk");
   }
+  if (!c.metrics_listen.empty() && !IsLoopbackAddress(c.metrics_listen) && !tls && !c.insecure) {
+    return Status::InvalidArgument(
+        "metrics_listen " + c.metrics_listen +
+        ": not a loopback address; the metrics page beyond this host needs TLS (--tls-cert, "
+        "--tls-key, which it shares with the gRPC listener), or --insecure");
+  }
+  if (IsUnixAddress(c.metrics_listen)) {
+    return Status::InvalidArgument("metrics_listen: needs HOST:PORT (HTTP), not a unix socket");
+  }
   return Status::Ok();
 }
 
@@ -204,6 +213,9 @@ const std::vector<DaemonOption>& DaemonOptions() {
        "needs a valid token (needs TLS or a unix: listener)"},
       {"insecure", DRUM_OPTION_FIELD(insecure), 0, 0, "",
        "allow listening on a non-loopback TCP address without TLS and tokens (logs a warning)"},
+      {"metrics-listen", DRUM_OPTION_FIELD(metrics_listen), 0, 0, "",
+       "serve Prometheus metrics at http(s)://HOST:PORT/metrics (off by default; e.g. "
+       "127.0.0.1:9464)"},
       {"executor", DRUM_OPTION_FIELD(executor), 0, 0, "",
        "where runs execute: local (worker processes here) or slurm (one sbatch job per run)"},
       {"advertise", DRUM_OPTION_FIELD(advertise), 0, 0, "--listen, only if loopback",

@@ -55,6 +55,8 @@ struct DaemonConfig {
   std::string tls_client_ca;  // PEM CA(s): clients must present a certificate it signed (mTLS)
   std::string tokens;         // bearer-token file (`name role sha256hex` lines); "" = no tokens
   bool insecure = false;      // allow a non-loopback TCP listener without TLS + tokens
+  // HOST:PORT of the Prometheus /metrics page (docs/monitor.md); "" = off.
+  std::string metrics_listen;
   // Executor (docs/service.md "Running on a Slurm cluster", server/slurm_executor.h):
   std::string executor = "local";  // "local" (the worker pool) or "slurm" (one batch job per run)
   std::string advertise;           // address jobs call back on; "" = listen (only if loopback)

@@ -54,3 +54,13 @@ add_test(NAME systemd_unit_security
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh
           ${CMAKE_SOURCE_DIR}/deploy/drumsimd.service 2.5)
 set_tests_properties(systemd_unit_security PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60)
+# metrics_tests: drumsimd --metrics-listen against the real binary, promtool and a
+# real Prometheus (Debian's prometheus package, deploy/install-deps.sh). Label: metrics.
+add_executable(metrics_tests metrics_test.cc test_util.cc)
+target_include_directories(metrics_tests PRIVATE ${CMAKE_SOURCE_DIR})
+target_link_libraries(metrics_tests PRIVATE drum_server drum_client PkgConfig::HTTPLIB
+                      nlohmann_json::nlohmann_json GTest::gtest_main Threads::Threads)
+target_compile_definitions(metrics_tests PRIVATE DRUMSIMD_PATH="$<TARGET_FILE:drumsimd>")
+add_dependencies(metrics_tests drumsimd)
+drum_warnings(metrics_tests)
+gtest_discover_tests(metrics_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LABELS metrics)
