@@ -1,5 +1,7 @@
 // drumsim run | scene defaults|check | bench: the local, daemon-less path through the
 // engine. Errors and exit codes: client/cli_errors.h.
+#include <sys/prctl.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -218,6 +220,42 @@ struct BenchArgs {
   int64_t steps = 20000;
   std::string bed_cache = DefaultBedCache();
   std::string json_out;
+  int load = 0;  // busy competing processes while the rows run
+};
+
+// K processes that each keep one core busy (a loop of arithmetic), as another
+// engineer's build or another run on the same machine would, until Stop()
+// kills them. Bounded twice: each dies with its parent (PR_SET_PDEATHSIG) and
+// after `max_seconds` (alarm) even if nobody stops it. Started before the
+// engine starts any thread (fork of a single-threaded process).
+class BusyLoad {
+ public:
+  BusyLoad(int processes, unsigned max_seconds) {
+    const pid_t parent = getpid();
+    for (int k = 0; k < processes; ++k) {
+      const pid_t pid = fork();
+      if (pid == 0) {
+        prctl(PR_SET_PDEATHSIG, SIGKILL);
+        if (getppid() != parent) _exit(0);  // the parent died before prctl
+        alarm(max_seconds);
+        volatile double x = 1.0;
+        while (true) x = x * 1.0000001 + 1e-9;
+      }
+      if (pid > 0) children_.push_back(pid);
+    }
+  }
+  ~BusyLoad() { Stop(); }
+  BusyLoad(const BusyLoad&) = delete;
+  BusyLoad& operator=(const BusyLoad&) = delete;
+  int size() const { return static_cast<int>(children_.size()); }
+  void Stop() {
+    for (pid_t pid : children_) kill(pid, SIGKILL);
+    for (pid_t pid : children_) waitpid(pid, nullptr, 0);
+    children_.clear();
+  }
+
+ private:
+  std::vector<pid_t> children_;
 };
 
 // Throughput of the rotating phase (settled bed, 10 rpm, A = 0.8 um, 120 Hz,
@@ -235,6 +273,11 @@ uint64_t StateHash(const std::vector<engine::ParticleState>& state) {
 
 int BenchThroughput(const BenchArgs& args) {
   nlohmann::json all = nlohmann::json::array();
+  BusyLoad load(args.load, /*max_seconds=*/3600);
+  if (args.load > 0) {
+    std::printf("load: %d busy competing process(es) on this process's CPUs while the rows run\n",
+                load.size());
+  }
   std::printf("%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %16s\n",
               "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step",
               "neighbor", "pairs", "walls", "integr.", "sampling", "final-state hash");
@@ -308,8 +351,26 @@ int BenchThroughput(const BenchArgs& args) {
                            {"sampling", ns(sm.profile.sampling)}}},
                          {"rebuilds", sm.profile.rebuilds},
                          {"final_state_fnv1a", hash},
-                         {"bed_from_cache", sm.bed_from_cache}});
+                         {"bed_from_cache", sm.bed_from_cache},
+                         {"load", load.size()}});
         }
+  }
+  load.Stop();
+  // Each thread count against one thread on the same rows (the point of --load).
+  for (const auto& row : all) {
+    if (row["threads"] == 1) continue;
+    for (const auto& one : all) {
+      if (one["threads"] == 1 && one["particles"] == row["particles"] &&
+          one["precision"] == row["precision"] &&
+          one["reorder_interval"] == row["reorder_interval"]) {
+        std::printf("%9lld %9s %d threads / 1 thread: %.2fx (load %d)\n",
+                    static_cast<long long>(row["particles"].get<int64_t>()),
+                    row["precision"].get<std::string>().c_str(), row["threads"].get<int>(),
+                    row["particle_steps_per_second"].get<double>() /
+                        one["particle_steps_per_second"].get<double>(),
+                    args.load);
+      }
+    }
   }
   if (!args.json_out.empty()) {
     std::ofstream f(args.json_out);
@@ -563,6 +624,11 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "numerics.precision values per size: double (default), mixed, or both")
       ->take_all()
       ->check(CLI::IsMember({"double", "mixed"}));
+  throughput
+      ->add_option("--load", bench_args->load,
+                   "Busy competing processes (one core each) while the rows run, ended by the "
+                   "bench (default 0)")
+      ->check(CLI::Range(0, 64));
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
   throughput->add_option("--json", bench_args->json_out,
                          "Also write the figures as JSON to this file");

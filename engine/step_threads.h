@@ -1,14 +1,26 @@
 // StepThreads: a fixed team of threads that runs one loop of the step pipeline
-// at a time (a fork-join per loop), each thread on a fixed contiguous share of
-// the index range; the calling thread takes share 0. Nothing is reduced across
-// shares: every loop the engine runs here writes only its own elements (the
-// contacts' forces, a particle's kick, the sums onto the particles a share
-// owns, each taken in list order), so a run's results are bit-identical for
-// any thread count (tests/engine/threads_test.cc).
+// at a time (a fork-join per loop) over a fixed set of contiguous shares of
+// the index range. Nothing is reduced across shares: every loop the engine
+// runs here writes only its own elements (the contacts' forces, a particle's
+// kick, the sums onto the particles a share owns, each taken in list order),
+// so a run's results are bit-identical for any thread count
+// (tests/engine/threads_test.cc).
 //
-// Waiting: helpers spin briefly, then sleep on the generation counter
-// (std::atomic::wait, a futex), so an idle team costs nothing. Thread-safety:
-// one caller at a time (the simulation's thread); the team is not shared.
+// Shares are claimed, not assigned: the calling thread and the helpers take
+// the next unclaimed share until none is left, so a share never waits for a
+// thread that is not running. When another process holds a core, the caller
+// runs the shares its descheduled helper has not started, and a loop costs at
+// most what it costs on one thread plus the share in progress.
+//
+// Waiting is passive after a short spin (OpenMP's passive wait policy): a
+// helper with no work, and the caller waiting for a share in progress, spin
+// for about kSpinNanos and then sleep on a futex. A sleeping thread leaves its
+// core to whoever needs it (the scheduler moves a preempted team member onto
+// the core a sleeping one freed), and an idle team costs nothing. Wake-ups
+// cost a system call only when a thread sleeps.
+//
+// Thread-safety: one caller at a time (the simulation's thread); the team is
+// not shared.
 #ifndef DRUM_ENGINE_STEP_THREADS_H_
 #define DRUM_ENGINE_STEP_THREADS_H_
 
@@ -27,14 +39,15 @@ class StepThreads {
   StepThreads(const StepThreads&) = delete;
   StepThreads& operator=(const StepThreads&) = delete;
 
+  // Threads, and shares of every loop (share s runs on whichever thread claims it).
   int size() const { return size_; }
   // Share `share` of [0, n): [n share / size, n (share + 1) / size).
   int64_t ShareBegin(int64_t n, int share) const { return n * share / size_; }
 
-  // Runs body(begin, end, share) for every share of [0, n) and returns when
-  // all have finished. Below `serial_below` elements the caller runs the whole
-  // range as one share (share 0 = [0, n), the others empty), which gives the
-  // same results: use it where the fork-join would cost more than the loop.
+  // Runs body(begin, end, share) once for every share of [0, n) and returns
+  // when all have finished. Below `serial_below` elements the caller runs the
+  // whole range as one share (share 0 = [0, n), the others empty), which gives
+  // the same results: use it where the fork-join would cost more than the loop.
   template <typename Body>
   void For(int64_t n, const Body& body, int64_t serial_below = 0) {
     if (size_ == 1 || n < serial_below) {
@@ -50,21 +63,37 @@ class StepThreads {
         &body);
   }
 
+  // Shares the caller ran that a helper could have taken: over the team's
+  // life, how often a helper was late (descheduled or asleep). For tests and
+  // benchmarks.
+  int64_t shares_taken_over() const { return taken_over_; }
+
  private:
   using Thunk = void (*)(const void* ctx, int64_t begin, int64_t end, int share);
   void Run(int64_t n, Thunk thunk, const void* ctx);
-  void HelperLoop(int share);
+  void HelperLoop();
+  // Claims and runs shares of job `generation` until none is left.
+  void RunShares(uint32_t generation, bool caller);
+  void FinishShare();
 
   const int size_;
   std::vector<std::thread> helpers_;
-  // The current job, published by `generation_` (release) and read by the
-  // helpers after they see it change (acquire).
+  // The current job, published by `work_` (release) and read by a thread
+  // after it has claimed a share of it (acquire).
   Thunk thunk_ = nullptr;
   const void* ctx_ = nullptr;
   int64_t n_ = 0;
-  std::atomic<uint64_t> generation_{0};
-  std::atomic<int> pending_{0};  // helpers still working on the current job
+  // (generation << 32) | next unclaimed share: one word, so that a claim is
+  // always for the job it saw.
+  alignas(64) std::atomic<uint64_t> work_{0};
+  alignas(64) std::atomic<int> remaining_{0};  // shares of the job not finished
+  // Futex words and who sleeps on them.
+  alignas(64) std::atomic<uint32_t> job_seq_{0};  // bumped when a job is posted to sleepers
+  std::atomic<int> sleeping_helpers_{0};
+  alignas(64) std::atomic<uint32_t> done_seq_{0};  // bumped when the last share ends
+  std::atomic<bool> caller_sleeping_{false};
   std::atomic<bool> stop_{false};
+  int64_t taken_over_ = 0;  // caller's thread only
 };
 
 }  // namespace drum::engine

@@ -1,11 +1,18 @@
-// One run on several threads (engine/step_threads.h): the same scene with 1, 2
-// and 3 threads gives the same samples and the same final state, bit for bit,
-// on a bed with thousands of contacts (a settled 600-grain bed in a rotating,
-// vibrating drum with sliding and rolling friction), and the team splits a
-// range into the documented contiguous shares.
+// One run on several threads (engine/step_threads.h): the same scene with 1, 2,
+// 3 and 8 threads gives the same samples and the same final state, bit for
+// bit, on a bed with thousands of contacts (a settled 600-grain bed in a
+// rotating, vibrating drum with sliding and rolling friction), also while busy
+// competing processes hold the cores (helpers descheduled mid-step, their
+// shares taken over by the caller); and the team splits a range into the
+// documented contiguous shares, each run exactly once.
 #include <gtest/gtest.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -65,6 +72,50 @@ RunOutcome RunWithThreads(const Scene& scene, int threads) {
   return RunScene(scene, options, {});
 }
 
+// `processes` children that each spin on a core until the object dies (killed
+// and reaped then; alarm() bounds them should the test binary be killed first).
+class BusyProcesses {
+ public:
+  explicit BusyProcesses(int processes) {
+    for (int k = 0; k < processes; ++k) {
+      const pid_t pid = fork();
+      if (pid == 0) {
+        alarm(600);
+        volatile double x = 1.0;
+        while (true) x = x * 1.0000001 + 1e-9;
+      }
+      if (pid > 0) pids_.push_back(pid);
+    }
+  }
+  ~BusyProcesses() {
+    for (pid_t pid : pids_) kill(pid, SIGKILL);
+    for (pid_t pid : pids_) waitpid(pid, nullptr, 0);
+  }
+  size_t size() const { return pids_.size(); }
+
+ private:
+  std::vector<pid_t> pids_;
+};
+
+void ExpectSameBits(const RunOutcome& one, const RunOutcome& many, const std::string& what) {
+  ASSERT_TRUE(many.status.ok()) << what << ": " << many.status.ToString();
+  ASSERT_EQ(many.samples.size(), one.samples.size()) << what;
+  for (size_t k = 0; k < one.samples.size(); ++k) {
+    const Sample &a = one.samples[k], &b = many.samples[k];
+    EXPECT_EQ(std::memcmp(&a.kinetic_translational, &b.kinetic_translational, sizeof(double)), 0)
+        << what << ", sample " << k;
+    EXPECT_EQ(a.kinetic_rotational, b.kinetic_rotational) << what;
+    EXPECT_EQ(a.potential, b.potential) << what;
+    EXPECT_EQ(a.elastic_energy, b.elastic_energy) << what;
+    EXPECT_EQ(a.contacts_per_particle, b.contacts_per_particle) << what;
+  }
+  ASSERT_EQ(many.final_state.size(), one.final_state.size()) << what;
+  EXPECT_EQ(std::memcmp(many.final_state.data(), one.final_state.data(),
+                        one.final_state.size() * sizeof(ParticleState)),
+            0)
+      << what << ": the final state differs";
+}
+
 void ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision precision) {
   Scene scene = ThreadedScene();
   scene.precision = precision;
@@ -74,23 +125,7 @@ void ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision precision) {
   // 8: shares of about 75 grains, so many contacts cross a share boundary (the
   // scatter's terms from earlier shares).
   for (int threads : {2, 3, 8}) {
-    const RunOutcome many = RunWithThreads(scene, threads);
-    ASSERT_TRUE(many.status.ok()) << many.status.ToString();
-    ASSERT_EQ(many.samples.size(), one.samples.size());
-    for (size_t k = 0; k < one.samples.size(); ++k) {
-      const Sample &a = one.samples[k], &b = many.samples[k];
-      EXPECT_EQ(std::memcmp(&a.kinetic_translational, &b.kinetic_translational, sizeof(double)), 0)
-          << threads << " threads, sample " << k;
-      EXPECT_EQ(a.kinetic_rotational, b.kinetic_rotational);
-      EXPECT_EQ(a.potential, b.potential);
-      EXPECT_EQ(a.elastic_energy, b.elastic_energy);
-      EXPECT_EQ(a.contacts_per_particle, b.contacts_per_particle);
-    }
-    ASSERT_EQ(many.final_state.size(), one.final_state.size());
-    EXPECT_EQ(std::memcmp(many.final_state.data(), one.final_state.data(),
-                          one.final_state.size() * sizeof(ParticleState)),
-              0)
-        << threads << " threads: the final state differs";
+    ExpectSameBits(one, RunWithThreads(scene, threads), std::to_string(threads) + " threads");
   }
   // The run had contacts to share out: a dense bed.
   EXPECT_GT(one.samples.back().contacts_per_particle, 3.0);
@@ -103,6 +138,68 @@ TEST(ThreadsTest, OneTwoThreeAndEightThreadsGiveTheSameBits) {
 // The float law runs in the same fixed blocks, so mixed precision keeps the promise.
 TEST(ThreadsTest, MixedPrecisionGivesTheSameBitsForAnyThreadCount) {
   ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision::kMixed);
+}
+
+// A team under contention: this process and a busy competing process on one
+// CPU, so the scheduler deschedules the caller and the helpers in the middle
+// of a step again and again (a helper late for its share, the caller taking it
+// over or waiting asleep for a share in progress). The bits are those of one
+// thread without contention; nothing here is timed.
+TEST(ThreadsTest, TwoAndThreeThreadsWithACompetingBusyProcessGiveTheBitsOfOne) {
+  Scene scene = ThreadedScene();
+  scene.duration = 0.01;  // 1000 steps: the contended runs are slow
+  const RunOutcome one = RunWithThreads(scene, 1);
+  ASSERT_TRUE(one.status.ok()) << one.status.ToString();
+  cpu_set_t saved;
+  ASSERT_EQ(sched_getaffinity(0, sizeof saved, &saved), 0);
+  int first = 0;
+  while (first < CPU_SETSIZE && !CPU_ISSET(first, &saved)) ++first;
+  ASSERT_LT(first, CPU_SETSIZE);
+  cpu_set_t one_cpu;
+  CPU_ZERO(&one_cpu);
+  CPU_SET(first, &one_cpu);
+  ASSERT_EQ(sched_setaffinity(0, sizeof one_cpu, &one_cpu), 0);  // the children inherit it
+  {
+    BusyProcesses busy(1);
+    ASSERT_EQ(busy.size(), 1u);
+    for (int threads : {2, 3}) {
+      ExpectSameBits(one, RunWithThreads(scene, threads),
+                     std::to_string(threads) + " threads beside a busy process on one CPU");
+    }
+  }
+  ASSERT_EQ(sched_setaffinity(0, sizeof saved, &saved), 0);
+}
+
+// Every share of every loop runs exactly once while helpers are descheduled
+// (a busy process on the same CPU), however the shares are claimed.
+TEST(StepThreadsTest, EveryShareRunsOnceUnderContention) {
+  cpu_set_t saved;
+  ASSERT_EQ(sched_getaffinity(0, sizeof saved, &saved), 0);
+  int first = 0;
+  while (first < CPU_SETSIZE && !CPU_ISSET(first, &saved)) ++first;
+  cpu_set_t one_cpu;
+  CPU_ZERO(&one_cpu);
+  CPU_SET(first, &one_cpu);
+  ASSERT_EQ(sched_setaffinity(0, sizeof one_cpu, &one_cpu), 0);
+  {
+    BusyProcesses busy(1);
+    for (int threads : {2, 4}) {
+      StepThreads team(threads);
+      std::vector<std::atomic<int>> runs(static_cast<size_t>(threads));
+      constexpr int kLoops = 3000;
+      for (int loop = 0; loop < kLoops; ++loop) {
+        team.For(threads * 100, [&](int64_t begin, int64_t end, int share) {
+          EXPECT_EQ(begin, team.ShareBegin(threads * 100, share));
+          EXPECT_EQ(end, team.ShareBegin(threads * 100, share + 1));
+          runs[share].fetch_add(1, std::memory_order_relaxed);
+        });
+      }
+      for (int s = 0; s < threads; ++s) EXPECT_EQ(runs[s].load(), kLoops) << threads << " " << s;
+      std::printf("%d threads: the caller took over %lld of %d shares\n", threads,
+                  static_cast<long long>(team.shares_taken_over()), kLoops * threads);
+    }
+  }
+  ASSERT_EQ(sched_setaffinity(0, sizeof saved, &saved), 0);
 }
 
 }  // namespace
