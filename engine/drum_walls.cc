@@ -21,13 +21,19 @@ DrumWalls DrumWalls::FromScene(const Scene& s) {
 void DrumWalls::ListCandidates(const std::vector<Vec3>& pos, double r, double margin, double t,
                                std::vector<int32_t> lists[kWallCount]) const {
   for (int w = 0; w < kWallCount; ++w) lists[w].clear();
+  AppendCandidates(pos, 0, static_cast<int64_t>(pos.size()), r, margin, t, lists);
+}
+
+void DrumWalls::AppendCandidates(const std::vector<Vec3>& pos, int64_t begin, int64_t end, double r,
+                                 double margin, double t,
+                                 std::vector<int32_t> lists[kWallCount]) const {
   const double xw = AxialOffset(t);
   // The caps move by at most 2A before the next rebuild; the cylinder's
   // geometry does not change under rotation or axial motion.
   const double cap_margin = margin + 2.0 * amplitude;
   const double shell = radius - r - margin;
   const double shell2 = shell > 0 ? shell * shell : 0;
-  for (size_t i = 0; i < pos.size(); ++i) {
+  for (int64_t i = begin; i < end; ++i) {
     const Vec3 p = pos[i];
     if (p.y * p.y + p.z * p.z >= shell2) lists[kCylinder].push_back(static_cast<int32_t>(i));
     if (p.x - LeftCapX(xw) - r < cap_margin) lists[kLeftCap].push_back(static_cast<int32_t>(i));

@@ -48,6 +48,9 @@ struct DrumWalls {
   // each wall: the only ones the wall loop visits until the next rebuild.
   void ListCandidates(const std::vector<Vec3>& positions, double r, double margin, double t,
                       std::vector<int32_t> lists[kWallCount]) const;
+  // The same test for particles [begin, end), appended to each list in order.
+  void AppendCandidates(const std::vector<Vec3>& positions, int64_t begin, int64_t end, double r,
+                        double margin, double t, std::vector<int32_t> lists[kWallCount]) const;
 
   // True when p's centre is beyond a wall surface (the particle escaped).
   bool Escaped(Vec3 p, double t) const;

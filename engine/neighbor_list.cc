@@ -119,16 +119,14 @@ void NeighborList::Permute(const std::vector<int32_t>& new_index) {
   for (int i = 0; i < n; ++i) row_start_[i + 1] += row_start_[i];
 }
 
-void NeighborList::Rebuild(const std::vector<Vec3>& pos) {
-  BinParticles(pos);
-  const int n = static_cast<int>(pos.size());
+void NeighborList::BuildRows(const std::vector<Vec3>& pos, int begin, int end,
+                             std::vector<int32_t>* out) {
   const double cut2 = cutoff_ * cutoff_;
-  new_row_start_.assign(n + 1, 0);
-  new_neighbors_.clear();
-  for (int i = 0; i < n; ++i) {
+  std::vector<int32_t>& row = *out;
+  for (int i = begin; i < end; ++i) {
     const int64_t c = cell_of_[i];
     const int64_t cx = c % nx_, cy = (c / nx_) % ny_, cz = c / (nx_ * ny_);
-    const size_t row_begin = new_neighbors_.size();
+    const size_t row_begin = row.size();
     for (int dz = -1; dz <= 1; ++dz) {
       const int64_t z = cz + dz;
       if (z < 0 || z >= nz_) continue;
@@ -142,25 +140,64 @@ void NeighborList::Rebuild(const std::vector<Vec3>& pos) {
           for (int k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
             const int j = cell_particles_[k];
             if (j <= i) continue;
-            if (Norm2(pos[i] - pos[j]) < cut2) new_neighbors_.push_back(j);
+            if (Norm2(pos[i] - pos[j]) < cut2) row.push_back(j);
           }
         }
       }
     }
-    std::sort(new_neighbors_.begin() + row_begin, new_neighbors_.end());
-    new_row_start_[i + 1] = static_cast<int32_t>(new_neighbors_.size());
+    std::sort(row.begin() + row_begin, row.end());
+    new_row_start_[i + 1] = static_cast<int32_t>(row.size());
   }
+}
 
-  // Migrate history: merge-walk old and new rows (both sorted by j).
-  const size_t m = new_neighbors_.size();
-  new_sliding_.assign(m, Vec3{});
-  new_rolling_.assign(m, Vec3{});
-  new_touching_.assign(m, 0);
+void NeighborList::Rebuild(const std::vector<Vec3>& pos, StepThreads* team) {
+  StepThreads solo(1);
+  StepThreads& t = team != nullptr ? *team : solo;
+  const int shares = t.size();
+  BinParticles(pos);
+  const int n = static_cast<int>(pos.size());
+  new_row_start_.resize(n + 1);
+  new_row_start_[0] = 0;
+  new_neighbors_.clear();
+  share_rows_.resize(shares);
+  // Rows, share by share: share 0 into new_neighbors_, the others into their
+  // own arrays, each row end counted from its share's start.
+  t.For(n, [&](int64_t begin, int64_t end, int share) {
+    std::vector<int32_t>* out = share == 0 ? &new_neighbors_ : &share_rows_[share];
+    out->clear();
+    BuildRows(pos, static_cast<int>(begin), static_cast<int>(end), out);
+  });
+  share_offset_.assign(shares + 1, 0);
+  share_offset_[1] = static_cast<int64_t>(new_neighbors_.size());
+  for (int share = 1; share < shares; ++share)
+    share_offset_[share + 1] =
+        share_offset_[share] + static_cast<int64_t>(share_rows_[share].size());
+  const size_t m = static_cast<size_t>(share_offset_[shares]);
+  new_neighbors_.resize(m);
+  new_sliding_.resize(m);
+  new_rolling_.resize(m);
+  new_touching_.resize(m);
+  owner_.resize(m);
   const bool have_old = static_cast<int>(row_start_.size()) == n + 1;
-  if (have_old) {
-    for (int i = 0; i < n; ++i) {
+  // Per share: its rows moved to their place, then the history migrated by a
+  // merge-walk of each old and new row (both sorted by j).
+  t.For(n, [&](int64_t begin, int64_t end, int share) {
+    const int32_t offset = static_cast<int32_t>(share_offset_[share]);
+    if (share > 0) {
+      std::copy(share_rows_[share].begin(), share_rows_[share].end(),
+                new_neighbors_.begin() + offset);
+      for (int64_t i = begin; i < end; ++i) new_row_start_[i + 1] += offset;
+    }
+    const int32_t k0 = offset, k1 = static_cast<int32_t>(share_offset_[share + 1]);
+    std::fill(new_sliding_.begin() + k0, new_sliding_.begin() + k1, Vec3{});
+    std::fill(new_rolling_.begin() + k0, new_rolling_.begin() + k1, Vec3{});
+    std::fill(new_touching_.begin() + k0, new_touching_.begin() + k1, uint8_t{0});
+    for (int64_t i = begin; i < end; ++i) {
+      const int32_t b0 = i == begin ? offset : new_row_start_[i];
+      for (int32_t k = b0; k < new_row_start_[i + 1]; ++k) owner_[k] = static_cast<int32_t>(i);
+      if (!have_old) continue;
       int a = row_start_[i], a_end = row_start_[i + 1];
-      int b = new_row_start_[i], b_end = new_row_start_[i + 1];
+      int b = b0, b_end = new_row_start_[i + 1];
       while (a < a_end && b < b_end) {
         if (neighbors_[a] < new_neighbors_[b]) {
           ++a;
@@ -177,11 +214,7 @@ void NeighborList::Rebuild(const std::vector<Vec3>& pos) {
         }
       }
     }
-  }
-  owner_.resize(m);
-  for (int i = 0; i < n; ++i) {
-    for (int k = new_row_start_[i]; k < new_row_start_[i + 1]; ++k) owner_[k] = i;
-  }
+  });
   row_start_.swap(new_row_start_);
   neighbors_.swap(new_neighbors_);
   sliding_spring_.swap(new_sliding_);

@@ -7,13 +7,16 @@
 //   ascending), sliding_spring_[k], rolling_spring_[k] and touching_[k].
 // Rebuild() merge-walks the old and new row of each i and copies the history
 // of every pair present in both, so a contact keeps its springs across
-// rebuilds. Not thread-safe; owned by one Simulation.
+// rebuilds. A rebuild may share its rows over a StepThreads team (each share
+// builds and migrates the rows of a range of particles; the list is the same
+// for any team). Not thread-safe; owned by one Simulation.
 #ifndef DRUM_ENGINE_NEIGHBOR_LIST_H_
 #define DRUM_ENGINE_NEIGHBOR_LIST_H_
 
 #include <cstdint>
 #include <vector>
 
+#include "engine/step_threads.h"
 #include "engine/vec3.h"
 
 namespace drum::engine {
@@ -43,8 +46,9 @@ class NeighborList {
   // Rebuild allocates it.
   void Configure(Vec3 box_lo, Vec3 box_hi, double cutoff);
 
-  // Rebuilds the list for `positions` and migrates the contact history.
-  void Rebuild(const std::vector<Vec3>& positions);
+  // Rebuilds the list for `positions` and migrates the contact history; with
+  // a team, the rows are built and migrated share by share (same list).
+  void Rebuild(const std::vector<Vec3>& positions, StepThreads* team = nullptr);
 
   // A permutation of particle indices in cell order (for memory locality).
   std::vector<int32_t> CellOrder(const std::vector<Vec3>& positions);
@@ -67,6 +71,9 @@ class NeighborList {
 
  private:
   void BinParticles(const std::vector<Vec3>& positions);
+  // Appends the sorted rows of particles [begin, end) to `out` and stores
+  // each row's end, counted from the start of `out`, in new_row_start_[i + 1].
+  void BuildRows(const std::vector<Vec3>& positions, int begin, int end, std::vector<int32_t>* out);
   int64_t CellCoord(double v, double lo, int64_t n) const;
 
   Vec3 box_lo_;
@@ -80,6 +87,8 @@ class NeighborList {
   std::vector<int32_t> new_row_start_, new_neighbors_;
   std::vector<Vec3> new_sliding_, new_rolling_;
   std::vector<uint8_t> new_touching_;
+  std::vector<std::vector<int32_t>> share_rows_;  // rows of shares 1.. (share 0: new_neighbors_)
+  std::vector<int64_t> share_offset_;
 };
 
 }  // namespace drum::engine

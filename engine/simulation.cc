@@ -23,15 +23,19 @@ namespace drum::engine {
 
 namespace {
 
-// Particle loops (kicks, drift) shorter than this run on one thread: below it
-// the fork-join of StepThreads costs more than the loop (~3 ns per particle).
-constexpr int64_t kParallelParticlesMin = 16384;
+// Particle loops (kicks, drift, the rebuild's checks) shorter than this run on
+// one thread: below it the fork-join of StepThreads costs more than the loop.
+constexpr int64_t kParallelParticlesMin = 2048;
 // Contacts per call of the vectorised contact law (a multiple of the vector
 // width; 256 x 8 bytes = 2 KiB per array, so every block starts equally aligned).
 constexpr int64_t kLawBlock = 256;
 // Contacts per gather-law-scatter chunk on one thread: 512 x 28 scratch
 // arrays x 8 bytes = 115 KB, inside L2.
 constexpr int64_t kPairChunk = 512;
+// The wall law's block (a multiple of every vector width) and the padding
+// rows before the remainder's contacts (so that their loop is never short).
+constexpr int64_t kWallBlock = 16;
+constexpr int64_t kTailLead = 3 * kWallBlock;
 
 using Clock = std::chrono::steady_clock;
 
@@ -80,12 +84,14 @@ Simulation::Simulation(const Scene& scene)
   ConfigureGrid();
   SelectKernels(scene);
   wall_offset_ = walls_.AxialOffset(0);
+  wall_shares_.resize(1);
 }
 
 Simulation::~Simulation() = default;
 
 void Simulation::SetThreads(int threads) {
   if (threads != threads_->size()) threads_ = std::make_unique<StepThreads>(threads);
+  wall_shares_.resize(threads_->size());
 }
 
 int Simulation::threads() const { return threads_->size(); }
@@ -300,41 +306,65 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
 }
 
 Status Simulation::Rebuild() {
-  for (size_t i = 0; i < pos_.size(); ++i) {
-    const Vec3 p = pos_[i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) ||
-        !std::isfinite(vel_[i].x) || !std::isfinite(vel_[i].y) || !std::isfinite(vel_[i].z)) {
-      return Status::Diverged("particle " + std::to_string(id_[i]) +
+  StepThreads& team = *threads_;
+  const int shares = team.size();
+  const int64_t n = static_cast<int64_t>(pos_.size());
+  // The state check, shared: each share finds its first bad particle, the
+  // first of all is the one one thread reports.
+  first_bad_.assign(shares, n);
+  auto bad = [&](int64_t i) {
+    const Vec3 p = pos_[i], v = vel_[i];
+    return !std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) ||
+           !std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z) ||
+           walls_.Escaped(p, time_);
+  };
+  team.For(
+      n,
+      [&](int64_t begin, int64_t end, int share) {
+        for (int64_t i = begin; i < end; ++i) {
+          if (bad(i)) {
+            first_bad_[share] = i;
+            return;
+          }
+        }
+      },
+      kParallelParticlesMin);
+  const int64_t first = *std::min_element(first_bad_.begin(), first_bad_.end());
+  if (first < n) {
+    const Vec3 p = pos_[first], v = vel_[first];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) || !std::isfinite(v.x) ||
+        !std::isfinite(v.y) || !std::isfinite(v.z)) {
+      return Status::Diverged("particle " + std::to_string(id_[first]) +
                               " has a non-finite state at t = " + std::to_string(time_) +
                               " s (position " + FormatVec(p) + ")");
     }
-    if (walls_.Escaped(p, time_)) {
-      return Status::Diverged("particle " + std::to_string(id_[i]) + " escaped the drum at t = " +
-                              std::to_string(time_) + " s (position " + FormatVec(p) + " m)");
-    }
+    return Status::Diverged("particle " + std::to_string(id_[first]) + " escaped the drum at t = " +
+                            std::to_string(time_) + " s (position " + FormatVec(p) + " m)");
   }
   if (reorder_interval_ > 0 && step_count_ - last_reorder_step_ >= reorder_interval_) Reorder();
-  neighbors_.Rebuild(pos_);
-  walls_.ListCandidates(pos_, radius_, skin_, time_, wall_candidates_);
-  pos_at_build_ = pos_;
+  neighbors_.Rebuild(pos_, &team);
+  // Wall candidates per share (each list in particle order), then joined in
+  // share order: the lists one thread builds.
+  share_candidates_.resize(static_cast<size_t>(shares) * kWallCount);
+  team.For(
+      n,
+      [&](int64_t begin, int64_t end, int share) {
+        std::vector<int32_t>* lists = &share_candidates_[static_cast<size_t>(share) * kWallCount];
+        for (int w = 0; w < kWallCount; ++w) lists[w].clear();
+        walls_.AppendCandidates(pos_, begin, end, radius_, skin_, time_, lists);
+        std::copy(pos_.begin() + begin, pos_.begin() + end, pos_at_build_.begin() + begin);
+      },
+      kParallelParticlesMin);
+  for (int w = 0; w < kWallCount; ++w) {
+    wall_candidates_[w].clear();
+    for (int share = 0; share < shares; ++share) {
+      const auto& part = share_candidates_[static_cast<size_t>(share) * kWallCount + w];
+      wall_candidates_[w].insert(wall_candidates_[w].end(), part.begin(), part.end());
+    }
+  }
   needs_build_ = false;
   ++profile_.rebuilds;
   return Status::Ok();
-}
-
-Status Simulation::RebuildIfNeeded() {
-  if (!needs_build_) {
-    const double limit2 = 0.25 * skin_ * skin_;
-    for (size_t i = 0; i < pos_.size(); ++i) {
-      // Negated so that a NaN displacement forces a rebuild (which reports it).
-      if (!(Norm2(pos_[i] - pos_at_build_[i]) <= limit2)) {
-        needs_build_ = true;
-        break;
-      }
-    }
-  }
-  if (!needs_build_) return Status::Ok();
-  return Rebuild();
 }
 
 // Two passes (peers/README.md: 24% faster than one): a branch-light sweep of
@@ -495,7 +525,8 @@ void Simulation::PairLaw(int64_t begin, int64_t end) {
 }
 
 template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
-void Simulation::PairForces() {
+void Simulation::PairForces(bool kick) {
+  const auto t_begin = Clock::now();
   const double d = 2 * radius_, d2 = d * d;
   const int64_t m = neighbors_.pair_count();
   const int32_t* owner = neighbors_.owner_.data();
@@ -541,6 +572,7 @@ void Simulation::PairForces() {
   // whole blocks: every contact is computed by the same code path (vector body
   // or remainder, same alignment) whatever the thread count, so the bits agree.
   auto& o = PairScratch<kMixed>();
+  const int64_t n = static_cast<int64_t>(pos_.size());
   if (team.size() == 1) {
     // One thread: gather, law and scatter a chunk of kPairChunk contacts at a
     // time, so that the scratch stays in L2 instead of streaming about 220
@@ -557,11 +589,24 @@ void Simulation::PairForces() {
       }
       ScatterPairs<kSliding, kRolling, kMixed>(c0, c1, c0, std::numeric_limits<int32_t>::max());
     }
+    const auto t_pairs = Clock::now();
+    (this->*wall_kernel_)(WallStage::kGather, 0, n, 0);
+    (this->*wall_kernel_)(WallStage::kTail, 0, 0, 0);
+    (this->*wall_kernel_)(WallStage::kScatter, 0, n, 0);
+    const auto t_walls = Clock::now();
+    if (kick) {
+      KickRange(0, n);
+      profile_.pair_forces += Seconds(t_begin, t_pairs);
+      profile_.wall_forces += Seconds(t_pairs, t_walls);
+      profile_.integration += Seconds(t_walls, Clock::now());
+    }
     return;
   }
   o.Resize(count);
+  SplitScatter(count);
+  foreign_.resize(team.size());
   const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
-  team.For(blocks, [&](int64_t first_block, int64_t end_block, int) {
+  team.For(blocks, [&](int64_t first_block, int64_t end_block, int share) {
     const int64_t begin = first_block * kLawBlock;
     const int64_t end = std::min(count, end_block * kLawBlock);
     // Gather and law chunk by chunk: the inputs are read back from cache.
@@ -572,10 +617,47 @@ void Simulation::PairForces() {
         PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1, b + kLawBlock));
       }
     }
+    CollectForeign(share);  // for the scatter below (its own shares)
+    (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
+                          share);
   });
-  // Pass 2c: the scatter, shares by particle (the sums onto each particle in
-  // list order, as on one thread).
-  ScatterPairsOwned<kSliding, kRolling, kMixed>(count);
+  (this->*wall_kernel_)(WallStage::kTail, 0, 0, 0);
+  // Pass 2c, shares by particle: the pair sums onto each particle in list
+  // order, as on one thread, then its wall terms, then (kick) its second half
+  // kick. Share 0 times its parts, which split the pass's time in the profile.
+  const auto t_law = Clock::now();
+  double part[3] = {0, 0, 0};
+  team.For(team.size(), [&](int64_t, int64_t, int share) {
+    const int64_t lo = scatter_first_[share], hi = scatter_first_[share + 1];
+    const auto a = share == 0 ? Clock::now() : Clock::time_point();
+    ScatterShare<kSliding, kRolling, kMixed>(share);
+    const auto b = share == 0 ? Clock::now() : Clock::time_point();
+    (this->*wall_kernel_)(WallStage::kScatter, lo, hi, share);
+    const auto c = share == 0 ? Clock::now() : Clock::time_point();
+    if (kick) KickRange(lo, hi);
+    if (share == 0) {
+      part[0] = Seconds(a, b);
+      part[1] = Seconds(b, c);
+      part[2] = Seconds(c, Clock::now());
+    }
+  });
+  if (kick) {
+    const double pass = Seconds(t_law, Clock::now());
+    const double parts = part[0] + part[1] + part[2];
+    const double scale = parts > 0 ? pass / parts : 0;
+    profile_.pair_forces += Seconds(t_begin, t_law) + scale * part[0];
+    profile_.wall_forces += scale * part[1];
+    profile_.integration += scale * part[2];
+  }
+}
+
+void Simulation::KickRange(int64_t lo, int64_t hi) {
+  const double half_dt = 0.5 * dt_;
+  const double kv = half_dt * inv_mass_, kw = half_dt * inv_inertia_;
+  for (int64_t i = lo; i < hi; ++i) {
+    vel_[i] += kv * force_[i];
+    omega_[i] += kw * torque_[i];
+  }
 }
 
 // Pass 2c on contacts [begin, end) of contacts_ (scratch rows from begin -
@@ -618,15 +700,14 @@ void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t 
 // scatter_first_[s + 1]) and the contacts whose i it owns, which are
 // contiguous (the list runs by i). Each share adds, in list order, first the
 // terms of earlier shares' contacts whose j it owns (collected by those shares
-// in a first pass), then its own contacts: every particle receives its terms
-// in list order, as on one thread, so the sums have the same bits.
-template <bool kSliding, bool kRolling, bool kMixed>
-void Simulation::ScatterPairsOwned(int64_t count) {
+// in a first pass, CollectForeign), then its own contacts: every particle
+// receives its terms in list order, as on one thread, so the sums have the
+// same bits.
+void Simulation::SplitScatter(int64_t count) {
   StepThreads& team = *threads_;
   const int shares = team.size();
   const int32_t n = static_cast<int32_t>(pos_.size());
   const int32_t* owner = neighbors_.owner_.data();
-  const int32_t* nbr = neighbors_.neighbors_.data();
   const int32_t* contact = contacts_.data();
   scatter_first_.assign(shares + 1, n);
   scatter_begin_.assign(shares + 1, count);
@@ -640,32 +721,38 @@ void Simulation::ScatterPairsOwned(int64_t count) {
     scatter_first_[s] = p;
     scatter_begin_[s] = q;
   }
-  foreign_.resize(shares);
-  team.For(shares, [&](int64_t, int64_t, int s) {
-    std::vector<int64_t>& out = foreign_[s];
-    out.clear();
-    const int32_t hi = scatter_first_[s + 1];
-    for (int64_t q = scatter_begin_[s]; q < scatter_begin_[s + 1]; ++q) {
-      if (nbr[contact[q]] >= hi) out.push_back(q);
-    }
-  });
-  auto& o = PairScratch<kMixed>();
-  team.For(shares, [&](int64_t, int64_t, int s) {
-    const int32_t lo = scatter_first_[s], hi = scatter_first_[s + 1];
-    for (int t = 0; t < s; ++t) {
-      for (int64_t q : foreign_[t]) {
-        const int j = nbr[contact[q]];
-        if (j < lo || j >= hi) continue;
-        force_[j] -= Vec3{o.fx[q], o.fy[q], o.fz[q]};
-        if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
-      }
-    }
-    ScatterPairs<kSliding, kRolling, kMixed>(scatter_begin_[s], scatter_begin_[s + 1], 0, hi);
-  });
 }
 
-template <class T>
-void Simulation::ContactScratch<T>::Resize(size_t n) {
+void Simulation::CollectForeign(int share) {
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  const int32_t* contact = contacts_.data();
+  std::vector<int64_t>& out = foreign_[share];
+  out.clear();
+  const int32_t hi = scatter_first_[share + 1];
+  for (int64_t q = scatter_begin_[share]; q < scatter_begin_[share + 1]; ++q) {
+    if (nbr[contact[q]] >= hi) out.push_back(q);
+  }
+}
+
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::ScatterShare(int s) {
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  const int32_t* contact = contacts_.data();
+  auto& o = PairScratch<kMixed>();
+  const int32_t lo = scatter_first_[s], hi = scatter_first_[s + 1];
+  for (int t = 0; t < s; ++t) {
+    for (int64_t q : foreign_[t]) {
+      const int j = nbr[contact[q]];
+      if (j < lo || j >= hi) continue;
+      force_[j] -= Vec3{o.fx[q], o.fy[q], o.fz[q]};
+      if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
+    }
+  }
+  ScatterPairs<kSliding, kRolling, kMixed>(scatter_begin_[s], scatter_begin_[s + 1], 0, hi);
+}
+
+template <class T, bool kAligned>
+void Simulation::ContactScratch<T, kAligned>::Resize(size_t n) {
   if (fx.size() >= n) return;
   n = n + n / 2 + 64;
   for (auto* v :
@@ -676,80 +763,197 @@ void Simulation::ContactScratch<T>::Resize(size_t n) {
 }
 
 // Same shape as the pair loop: a scalar pass over the wall candidates finds
-// the contacts and gathers their inputs (normal, overlap, relative velocity
-// at the contact point, relative spin, springs) into SoA scratch, the
-// contact law runs vectorised over it, and a scalar pass scatters.
+// the contacts and gathers their inputs (normal, overlap, relative velocity at
+// the contact point, relative spin, springs) into SoA scratch, the contact law
+// runs vectorised over it, and a scalar pass scatters. Shared by particle:
+// share s gathers the contacts of its particles [lo, hi) into its own scratch
+// (kGather), and after the team has finished with them adds them to its
+// particles (kScatter), after their pair terms, cylinder then left cap then
+// right cap, as on one thread.
+//
+// The bits: one thread's law is one vectorised loop over all the wall contacts
+// in wall order (cylinder, then caps), where contact q takes the vector body,
+// except the last ones, which the loop's remainder computes. So every contact
+// below T = count - count % kWallBlock is computed by the vector body of a loop
+// over whole blocks (each share's contacts, padded), and the ones from T on
+// (fewer than kWallBlock) are copied out (kTail, on the calling thread) and
+// computed by one loop that ends as the whole loop would: the same path for
+// every contact, whatever the thread count.
 template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
-void Simulation::WallForces() {
-  const double r = radius_;
-  const double R = walls_.radius;
-  const double inner2 = (R - r) * (R - r);
-  const double left = walls_.LeftCapX(wall_offset_);
-  const double right = walls_.RightCapX(wall_offset_);
-  // Axial velocity of each wall's material (vibration.mode).
-  const double axial[kWallCount] = {walls_.cylinder_axial_sign * wall_velocity_, wall_velocity_,
-                                    walls_.right_cap_axial_sign * wall_velocity_};
-  size_t candidates = 0;
-  for (const auto& list : wall_candidates_) candidates += list.size();
-  ContactScratch<double>& o = wall_scratch_;
-  o.Resize(candidates);
-  wall_contact_slot_.resize(candidates);
-  int64_t count = 0;
-  auto gather = [&](int i, int wall, Vec3 nrm, double delta) {
-    const int slot = i * kWallCount + wall;
-    if (delta <= 0) {
-      if (wall_touching_[slot]) {  // the contact opened: its springs die with it
-        wall_touching_[slot] = 0;
-        wall_sliding_[slot] = Vec3{};
-        wall_rolling_[slot] = Vec3{};
+void Simulation::WallForces(WallStage stage, int64_t lo, int64_t hi, int share) {
+  WallShare& ws = wall_shares_[share];
+  ContactScratch<double, true>& o = ws.o;
+  if (stage == WallStage::kGather) {
+    const double r = radius_;
+    const double R = walls_.radius;
+    const double inner2 = (R - r) * (R - r);
+    const double left = walls_.LeftCapX(wall_offset_);
+    const double right = walls_.RightCapX(wall_offset_);
+    // Axial velocity of each wall's material (vibration.mode).
+    const double axial[kWallCount] = {walls_.cylinder_axial_sign * wall_velocity_, wall_velocity_,
+                                      walls_.right_cap_axial_sign * wall_velocity_};
+    // This share's candidates: each list is in particle order.
+    const int32_t* first[kWallCount];
+    const int32_t* last[kWallCount];
+    size_t candidates = 0;
+    for (int w = 0; w < kWallCount; ++w) {
+      const std::vector<int32_t>& list = wall_candidates_[w];
+      first[w] = std::lower_bound(list.data(), list.data() + list.size(), static_cast<int32_t>(lo));
+      last[w] = std::lower_bound(first[w], list.data() + list.size(), static_cast<int32_t>(hi));
+      candidates += static_cast<size_t>(last[w] - first[w]);
+    }
+    o.Resize(candidates + 2 * kWallBlock);
+    ws.slot.resize(candidates);
+    int64_t count = 0;
+    auto gather = [&](int i, int wall, Vec3 nrm, double delta) {
+      const int slot = i * kWallCount + wall;
+      if (delta <= 0) {
+        if (wall_touching_[slot]) {  // the contact opened: its springs die with it
+          wall_touching_[slot] = 0;
+          wall_sliding_[slot] = Vec3{};
+          wall_rolling_[slot] = Vec3{};
+        }
+        return;
       }
-      return;
+      const double lever = r - 0.5 * delta;
+      const Vec3 cpt = pos_[i] - lever * nrm;
+      const Vec3 u_wall = walls_.VelocityAt(cpt, axial[wall]);
+      const Vec3 v_rel = vel_[i] - lever * Cross(omega_[i], nrm) - u_wall;
+      const Vec3 w_rel = omega_[i] - Vec3{walls_.omega, 0, 0};
+      const int64_t q = count++;
+      ws.slot[q] = slot;
+      o.dx[q] = nrm.x;
+      o.dy[q] = nrm.y;
+      o.dz[q] = nrm.z;
+      o.delta[q] = delta;
+      o.dvx[q] = v_rel.x;
+      o.dvy[q] = v_rel.y;
+      o.dvz[q] = v_rel.z;
+      o.wix[q] = w_rel.x;
+      o.wiy[q] = w_rel.y;
+      o.wiz[q] = w_rel.z;
+      if constexpr (kSliding) {
+        o.stx[q] = wall_sliding_[slot].x;
+        o.sty[q] = wall_sliding_[slot].y;
+        o.stz[q] = wall_sliding_[slot].z;
+      }
+      if constexpr (kRolling) {
+        o.srx[q] = wall_rolling_[slot].x;
+        o.sry[q] = wall_rolling_[slot].y;
+        o.srz[q] = wall_rolling_[slot].z;
+      }
+    };
+    for (const int32_t* it = first[kCylinder]; it != last[kCylinder]; ++it) {
+      const int32_t i = *it;
+      const Vec3 p = pos_[i];
+      const double rho2 = p.y * p.y + p.z * p.z;
+      if (rho2 <= inner2) {
+        gather(i, kCylinder, Vec3{}, 0.0);
+        continue;
+      }
+      const double rho = std::sqrt(rho2);
+      gather(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
     }
-    const double lever = r - 0.5 * delta;
-    const Vec3 cpt = pos_[i] - lever * nrm;
-    const Vec3 u_wall = walls_.VelocityAt(cpt, axial[wall]);
-    const Vec3 v_rel = vel_[i] - lever * Cross(omega_[i], nrm) - u_wall;
-    const Vec3 w_rel = omega_[i] - Vec3{walls_.omega, 0, 0};
-    const int64_t q = count++;
-    wall_contact_slot_[q] = slot;
-    o.dx[q] = nrm.x;
-    o.dy[q] = nrm.y;
-    o.dz[q] = nrm.z;
-    o.delta[q] = delta;
-    o.dvx[q] = v_rel.x;
-    o.dvy[q] = v_rel.y;
-    o.dvz[q] = v_rel.z;
-    o.wix[q] = w_rel.x;
-    o.wiy[q] = w_rel.y;
-    o.wiz[q] = w_rel.z;
-    if constexpr (kSliding) {
-      o.stx[q] = wall_sliding_[slot].x;
-      o.sty[q] = wall_sliding_[slot].y;
-      o.stz[q] = wall_sliding_[slot].z;
-    }
-    if constexpr (kRolling) {
-      o.srx[q] = wall_rolling_[slot].x;
-      o.sry[q] = wall_rolling_[slot].y;
-      o.srz[q] = wall_rolling_[slot].z;
-    }
-  };
-  for (int32_t i : wall_candidates_[kCylinder]) {
-    const Vec3 p = pos_[i];
-    const double rho2 = p.y * p.y + p.z * p.z;
-    if (rho2 <= inner2) {
-      gather(i, kCylinder, Vec3{}, 0.0);
-      continue;
-    }
-    const double rho = std::sqrt(rho2);
-    gather(i, kCylinder, Vec3{0, -p.y / rho, -p.z / rho}, r + rho - R);
+    ws.wall_count[kCylinder] = count;
+    for (const int32_t* it = first[kLeftCap]; it != last[kLeftCap]; ++it)
+      gather(*it, kLeftCap, Vec3{1, 0, 0}, r - (pos_[*it].x - left));
+    ws.wall_count[kLeftCap] = count - ws.wall_count[kCylinder];
+    for (const int32_t* it = first[kRightCap]; it != last[kRightCap]; ++it)
+      gather(*it, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[*it].x));
+    ws.wall_count[kRightCap] = count - ws.wall_count[kCylinder] - ws.wall_count[kLeftCap];
+    ws.count = count;
+    return;
   }
-  for (int32_t i : wall_candidates_[kLeftCap])
-    gather(i, kLeftCap, Vec3{1, 0, 0}, r - (pos_[i].x - left));
-  for (int32_t i : wall_candidates_[kRightCap])
-    gather(i, kRightCap, Vec3{-1, 0, 0}, r - (right - pos_[i].x));
+  ContactScratch<double, true>& tail = wall_tail_.o;
+  if (stage == WallStage::kTail) {
+    // Where each share's contacts of each wall start in the wall order of one
+    // thread, and the contacts from T on copied behind kTailLead padding rows.
+    const int shares = threads_->size();
+    int64_t q = 0;
+    for (int w = 0; w < kWallCount; ++w) {
+      for (int s = 0; s < shares; ++s) {
+        wall_shares_[s].global_start[w] = q;
+        q += wall_shares_[s].wall_count[w];
+      }
+    }
+    const int64_t count = q;
+    wall_tail_.begin = count - count % kWallBlock;
+    const int64_t rows = kTailLead + (count - wall_tail_.begin);
+    tail.Resize(rows);
+    PadWallRows(&tail, 0, kTailLead, radius_);
+    for (int s = 0; s < shares; ++s) {
+      const WallShare& from = wall_shares_[s];
+      int64_t local = 0;
+      for (int w = 0; w < kWallCount; ++w) {
+        for (int64_t k = 0; k < from.wall_count[w]; ++k, ++local) {
+          const int64_t g = from.global_start[w] + k;
+          if (g < wall_tail_.begin) continue;
+          CopyWallRow(from.o, local, &tail, kTailLead + g - wall_tail_.begin);
+        }
+      }
+    }
+    WallLaw<kSliding, kRolling, kClip, kProjectSliding>(&tail, rows);
+    return;
+  }
+  // kScatter: this share's law over whole blocks, then its sums.
+  const int64_t count = ws.count;
+  const int64_t padded = (count + kWallBlock - 1) / kWallBlock * kWallBlock;
+  PadWallRows(&o, count, padded, radius_);
+  if (padded > 0) WallLaw<kSliding, kRolling, kClip, kProjectSliding>(&o, padded);
+  int64_t local = 0;
+  for (int w = 0; w < kWallCount; ++w) {
+    for (int64_t k = 0; k < ws.wall_count[w]; ++k, ++local) {
+      const int64_t g = ws.global_start[w] + k;
+      const ContactScratch<double, true>& src = g < wall_tail_.begin ? o : tail;
+      const int64_t row = g < wall_tail_.begin ? local : kTailLead + g - wall_tail_.begin;
+      const int slot = ws.slot[local];
+      const int i = slot / kWallCount;
+      wall_touching_[slot] = 1;
+      force_[i] += Vec3{src.fx[row], src.fy[row], src.fz[row]};
+      if constexpr (kSliding || kRolling)
+        torque_[i] += Vec3{src.tix[row], src.tiy[row], src.tiz[row]};
+      if constexpr (kSliding) wall_sliding_[slot] = {src.stx[row], src.sty[row], src.stz[row]};
+      if constexpr (kRolling) wall_rolling_[slot] = {src.srx[row], src.sry[row], src.srz[row]};
+    }
+  }
+}
 
+void Simulation::PadWallRows(ContactScratch<double, true>* scratch, int64_t begin, int64_t end,
+                             double radius) {
+  ContactScratch<double, true>& o = *scratch;
+  for (int64_t q = begin; q < end; ++q) {  // a resting touch of a cap; the result is unused
+    o.dx[q] = 1;
+    o.dy[q] = o.dz[q] = 0;
+    o.delta[q] = 1e-3 * radius;
+    o.dvx[q] = o.dvy[q] = o.dvz[q] = 0;
+    o.wix[q] = o.wiy[q] = o.wiz[q] = 0;
+    o.stx[q] = o.sty[q] = o.stz[q] = 0;
+    o.srx[q] = o.sry[q] = o.srz[q] = 0;
+  }
+}
+
+void Simulation::CopyWallRow(const ContactScratch<double, true>& from, int64_t row,
+                             ContactScratch<double, true>* to, int64_t to_row) {
+  for (auto member : {&ContactScratch<double, true>::dx, &ContactScratch<double, true>::dy,
+                      &ContactScratch<double, true>::dz, &ContactScratch<double, true>::delta,
+                      &ContactScratch<double, true>::dvx, &ContactScratch<double, true>::dvy,
+                      &ContactScratch<double, true>::dvz, &ContactScratch<double, true>::wix,
+                      &ContactScratch<double, true>::wiy, &ContactScratch<double, true>::wiz,
+                      &ContactScratch<double, true>::stx, &ContactScratch<double, true>::sty,
+                      &ContactScratch<double, true>::stz, &ContactScratch<double, true>::srx,
+                      &ContactScratch<double, true>::sry, &ContactScratch<double, true>::srz}) {
+    (to->*member)[to_row] = (from.*member)[row];
+  }
+}
+
+// The wall contact law over rows [0, rows) of `o` (forces, torques and
+// updated springs written back): one loop, vectorised.
+template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
+void Simulation::WallLaw(ContactScratch<double, true>* scratch, int64_t rows) {
+  ContactScratch<double, true>& o = *scratch;
   const ContactCoefficients cc = params_.wall;
   const double dt = dt_;
+  const double r = radius_;
   double* __restrict nx = o.dx.data();
   double* __restrict ny = o.dy.data();
   double* __restrict nz = o.dz.data();
@@ -773,7 +977,7 @@ void Simulation::WallForces() {
   double* __restrict sry = o.sry.data();
   double* __restrict srz = o.srz.data();
 #pragma GCC ivdep
-  for (int64_t q = 0; q < count; ++q) {
+  for (int64_t q = 0; q < rows; ++q) {
     const Vec3 nrm{nx[q], ny[q], nz[q]};
     const double delta = dl[q];
     Vec3 st{stx[q], sty[q], stz[q]}, sr{srx[q], sry[q], srz[q]};
@@ -797,41 +1001,42 @@ void Simulation::WallForces() {
       srz[q] = sr.z;
     }
   }
-  for (int64_t q = 0; q < count; ++q) {
-    const int slot = wall_contact_slot_[q];
-    const int i = slot / kWallCount;
-    wall_touching_[slot] = 1;
-    force_[i] += Vec3{fx[q], fy[q], fz[q]};
-    if constexpr (kSliding || kRolling) torque_[i] += Vec3{tx[q], ty[q], tz[q]};
-    if constexpr (kSliding) wall_sliding_[slot] = {stx[q], sty[q], stz[q]};
-    if constexpr (kRolling) wall_rolling_[slot] = {srx[q], sry[q], srz[q]};
-  }
 }
 
 Status Simulation::Step() {
-  const size_t n = pos_.size();
+  const int64_t n = static_cast<int64_t>(pos_.size());
   const double half_dt = 0.5 * dt_;
   if (needs_build_) {
     // First step: forces at the initial positions for the opening half kick.
     DRUM_RETURN_IF_ERROR(Rebuild());
     wall_velocity_ = walls_.AxialVelocity(time_);
-    for (size_t i = 0; i < n; ++i) {
+    for (int64_t i = 0; i < n; ++i) {
       force_[i] = mass_ * gravity_;
       torque_[i] = Vec3{};
     }
-    (this->*pair_kernel_)();
-    (this->*wall_kernel_)();
+    (this->*pair_kernel_)(/*kick=*/false);
   }
   auto t0 = Clock::now();
-  // Kicks and drift per particle: shared out only where the fork-join pays.
+  // Per particle, shared: the first half kick and the drift, the forces reset
+  // to the weight (the old ones are used up), and the displacement check
+  // (negated, so that a NaN displacement forces a rebuild, which reports it).
+  const Vec3 weight = mass_ * gravity_;
+  const double kv = half_dt * inv_mass_, kw = half_dt * inv_inertia_;
+  const double limit2 = 0.25 * skin_ * skin_;
+  moved_.assign(threads_->size(), 0);
   threads_->For(
-      static_cast<int64_t>(n),
-      [&](int64_t begin, int64_t end, int) {
+      n,
+      [&](int64_t begin, int64_t end, int share) {
+        bool moved = false;
         for (int64_t i = begin; i < end; ++i) {
-          vel_[i] += (half_dt * inv_mass_) * force_[i];
-          omega_[i] += (half_dt * inv_inertia_) * torque_[i];
+          vel_[i] += kv * force_[i];
+          omega_[i] += kw * torque_[i];
           pos_[i] += dt_ * vel_[i];
+          force_[i] = weight;
+          torque_[i] = Vec3{};
+          moved |= !(Norm2(pos_[i] - pos_at_build_[i]) <= limit2);
         }
+        moved_[share] = moved;
       },
       kParallelParticlesMin);
   const double t_half = time_ + half_dt;
@@ -840,31 +1045,13 @@ Status Simulation::Step() {
   wall_offset_ = walls_.AxialOffset(time_);
   wall_velocity_ = walls_.AxialVelocity(t_half);
   auto t1 = Clock::now();
-  DRUM_RETURN_IF_ERROR(RebuildIfNeeded());
+  for (uint8_t moved : moved_) needs_build_ |= moved != 0;
+  if (needs_build_) DRUM_RETURN_IF_ERROR(Rebuild());
   auto t2 = Clock::now();
-  const Vec3 weight = mass_ * gravity_;
-  for (size_t i = 0; i < n; ++i) {
-    force_[i] = weight;
-    torque_[i] = Vec3{};
-  }
-  (this->*pair_kernel_)();
-  auto t3 = Clock::now();
-  (this->*wall_kernel_)();
-  auto t4 = Clock::now();
-  threads_->For(
-      static_cast<int64_t>(n),
-      [&](int64_t begin, int64_t end, int) {
-        for (int64_t i = begin; i < end; ++i) {
-          vel_[i] += (half_dt * inv_mass_) * force_[i];
-          omega_[i] += (half_dt * inv_inertia_) * torque_[i];
-        }
-      },
-      kParallelParticlesMin);
-  auto t5 = Clock::now();
-  profile_.integration += Seconds(t0, t1) + Seconds(t4, t5);
+  // Pair and wall forces and the second half kick (timed into the profile there).
+  (this->*pair_kernel_)(/*kick=*/true);
+  profile_.integration += Seconds(t0, t1);
   profile_.neighbor_search += Seconds(t1, t2);
-  profile_.pair_forces += Seconds(t2, t3);
-  profile_.wall_forces += Seconds(t3, t4);
   ++profile_.steps;
   return Status::Ok();
 }

@@ -19,8 +19,11 @@
 #ifndef DRUM_ENGINE_SIMULATION_H_
 #define DRUM_ENGINE_SIMULATION_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <new>
+#include <type_traits>
 #include <vector>
 
 #include "engine/contact_params.h"
@@ -82,11 +85,13 @@ class Simulation {
 
   // Advances one step. DIVERGED when a particle is non-finite or outside the drum.
   Status Step();
-  // Threads that share the step's loops (engine/step_threads.h): the pair
-  // contacts' detection, gathering, contact law and scatter, and the particle
-  // kicks. Any count gives the same bits (each particle's sum over its contacts
-  // is taken in list order by the share that owns it); 1 (the default) starts
-  // no thread. A run option, not a scene key.
+  // Threads that share the step's loops (engine/step_threads.h): the kicks
+  // and drift with the displacement check, the neighbour rebuild (state check,
+  // Verlet rows, history migration, wall candidates), the pair contacts'
+  // detection, gathering, contact law and scatter, and the wall forces. Any
+  // count gives the same bits (each particle's sum over its contacts is taken
+  // in list order, then its wall terms, by the share that owns it); 1 (the
+  // default) starts no thread. A run option, not a scene key.
   void SetThreads(int threads);
   int threads() const;
 
@@ -110,16 +115,19 @@ class Simulation {
   int64_t reorders() const { return reorders_; }
 
  private:
-  Status RebuildIfNeeded();
   Status Rebuild();
   // Renumbers the slots in the neighbour grid's cell order (x fastest, as the
   // filling leaves a bed; numerics.reorder_interval): every per-particle array,
   // the wall history and the Verlet list's history.
   void Reorder();
-  // kMixed: the contact law in float (numerics.precision = "mixed"), with the
-  // state, the sums onto particles and the springs in double.
+  // The forces at the current positions: pair contacts, then wall contacts
+  // (wall_kernel_); with `kick` also the second half kick, timed into the
+  // profile. kMixed: the contact law in float (numerics.precision = "mixed"),
+  // with the state, the sums onto particles and the springs in double.
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
-  void PairForces();
+  void PairForces(bool kick);
+  // v += F/m dt/2, w += T/I dt/2 for particles [lo, hi).
+  void KickRange(int64_t lo, int64_t hi);
   // Contacts [begin, end) of contacts_, at rows [begin - base, end - base) of
   // the pair scratch.
   template <bool kSliding, bool kRolling, bool kMixed>
@@ -128,10 +136,29 @@ class Simulation {
   void PairLaw(int64_t begin, int64_t end);  // scratch rows
   template <bool kSliding, bool kRolling, bool kMixed>
   void ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi);
+  // The team's scatter, shares by particle (ScatterShare's comment): the
+  // shares' particles and first contacts, then per share its contacts whose j a
+  // later share owns, then each share's sums.
+  void SplitScatter(int64_t count);
+  void CollectForeign(int share);
   template <bool kSliding, bool kRolling, bool kMixed>
-  void ScatterPairsOwned(int64_t count);
+  void ScatterShare(int share);
+  // Wall contacts of particles [lo, hi) (the candidates listed at rebuild),
+  // in three stages: each share gathers its contacts (kGather); the caller
+  // computes the last ones of the wall order (kTail); each share computes the
+  // rest of its own and adds them to its particles (kScatter), after their
+  // pair terms, cylinder then left cap then right cap, as on one thread.
+  enum class WallStage { kGather, kTail, kScatter };
   template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
-  void WallForces();
+  void WallForces(WallStage stage, int64_t lo, int64_t hi, int share);
+  template <class T, bool kAligned>
+  struct ContactScratch;
+  template <bool kSliding, bool kRolling, bool kClip, bool kProjectSliding>
+  void WallLaw(ContactScratch<double, true>* scratch, int64_t rows);
+  static void PadWallRows(ContactScratch<double, true>* scratch, int64_t begin, int64_t end,
+                          double radius);
+  static void CopyWallRow(const ContactScratch<double, true>& from, int64_t row,
+                          ContactScratch<double, true>* to, int64_t to_row);
   void SelectKernels(const Scene& scene);
   void ConfigureGrid();
 
@@ -151,7 +178,7 @@ class Simulation {
   std::vector<int32_t> contacts_;         // scratch: list slots k of the pairs in contact
   std::unique_ptr<StepThreads> threads_;  // never null; size 1 by default
   std::vector<int64_t> share_count_;      // scratch: contacts found per share (pass 1)
-  // Scratch of the team's scatter (ScatterPairsOwned): per share its first
+  // Scratch of the team's scatter (SplitScatter): per share its first
   // particle and first contact, and its contacts whose j a later share owns.
   std::vector<int32_t> scatter_first_;
   std::vector<int64_t> scatter_begin_;
@@ -163,17 +190,50 @@ class Simulation {
   // the law's arithmetic: double, or float for the mixed pair kernel, where the
   // springs out are the springs' increments and delta holds d^2 - |x_i - x_j|^2
   // (m^2, formed in double so that the overlap keeps its digits).
+  // Arrays of 64-byte aligned storage (the wall law's blocks start aligned).
   template <class T>
+  struct AlignedAllocator {
+    using value_type = T;
+    AlignedAllocator() = default;
+    template <class U>
+    AlignedAllocator(const AlignedAllocator<U>&) {}
+    T* allocate(size_t n) {
+      return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{64}));
+    }
+    void deallocate(T* p, size_t) { ::operator delete (p, std::align_val_t{64}); }
+    bool operator==(const AlignedAllocator&) const { return true; }
+  };
+  template <class T, bool kAligned>
   struct ContactScratch {
+    using Array = std::conditional_t<kAligned, std::vector<T, AlignedAllocator<T>>, std::vector<T>>;
     // gathered inputs: x_i - x_j, v_i - v_j, w_i, w_j
-    std::vector<T> dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
-    std::vector<T> fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
-    std::vector<T> stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
-    std::vector<T> delta;                         // m (wall contacts)
+    Array dx, dy, dz, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz;
+    Array fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz;
+    Array stx, sty, stz, srx, sry, srz;  // springs in, updated springs out
+    Array delta;                         // m (wall contacts)
     void Resize(size_t n);
   };
-  ContactScratch<double> scratch_, wall_scratch_;
-  ContactScratch<float> scratch_f_;  // the mixed pair kernel's
+  ContactScratch<double, false> scratch_;
+  // Per share: the wall contacts' scratch, the slot of each wall contact, the
+  // contacts per wall and where they start in the wall order of one thread.
+  struct WallShare {
+    ContactScratch<double, true> o;
+    std::vector<int32_t> slot;
+    int64_t count = 0;
+    int64_t wall_count[kWallCount] = {};
+    int64_t global_start[kWallCount] = {};
+  };
+  std::vector<WallShare> wall_shares_;
+  // The wall order's last contacts (from `begin`), behind padding rows.
+  struct WallTail {
+    ContactScratch<double, true> o;
+    int64_t begin = 0;
+  };
+  WallTail wall_tail_;
+  std::vector<uint8_t> moved_;      // per share: a particle moved more than skin/2
+  std::vector<int64_t> first_bad_;  // per share: first non-finite or escaped particle
+  std::vector<std::vector<int32_t>> share_candidates_;  // per share and wall (rebuild)
+  ContactScratch<float, false> scratch_f_;              // the mixed pair kernel's
   template <bool kMixed>
   auto& PairScratch() {
     if constexpr (kMixed)
@@ -181,7 +241,6 @@ class Simulation {
     else
       return scratch_;
   }
-  std::vector<int32_t> wall_contact_slot_;  // scratch: slot of each wall contact
   // Wall contact history: fixed slots [particle * kWallCount + wall].
   std::vector<Vec3> wall_sliding_, wall_rolling_;
   std::vector<uint8_t> wall_touching_;
@@ -196,8 +255,8 @@ class Simulation {
   bool needs_build_ = true;
   StepProfile profile_;
 
-  void (Simulation::*pair_kernel_)() = nullptr;
-  void (Simulation::*wall_kernel_)() = nullptr;
+  void (Simulation::*pair_kernel_)(bool) = nullptr;
+  void (Simulation::*wall_kernel_)(WallStage, int64_t, int64_t, int) = nullptr;
 };
 
 }  // namespace drum::engine

@@ -89,6 +89,14 @@ StepThreads::~StepThreads() {
 }
 
 void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
+  if (solo_left_ > 0) {
+    --solo_left_;
+    ++solo_loops_;
+    for (int s = 0; s < size_; ++s) thunk(ctx, ShareBegin(n, s), ShareBegin(n, s + 1), s);
+    return;
+  }
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
   thunk_ = thunk;
   ctx_ = ctx;
   n_ = n;
@@ -101,19 +109,32 @@ void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
     job_seq_.fetch_add(1, std::memory_order_seq_cst);
     FutexWake(&job_seq_, INT_MAX);
   }
-  RunShares(generation, /*caller=*/true);
+  const int ran = RunShares(generation, /*caller=*/true);
+  const auto busy_end = Clock::now();
   // Wait for the shares the helpers are still running.
   auto done = [this] { return remaining_.load(std::memory_order_acquire) == 0; };
-  if (SpinUntil(done)) return;
-  while (!done()) {
-    const uint32_t seq = done_seq_.load(std::memory_order_seq_cst);
-    caller_sleeping_.store(true, std::memory_order_seq_cst);
-    if (!done()) FutexWait(&done_seq_, seq);
-    caller_sleeping_.store(false, std::memory_order_relaxed);
+  if (!SpinUntil(done)) {
+    while (!done()) {
+      const uint32_t seq = done_seq_.load(std::memory_order_seq_cst);
+      caller_sleeping_.store(true, std::memory_order_seq_cst);
+      if (!done()) FutexWait(&done_seq_, seq);
+      caller_sleeping_.store(false, std::memory_order_relaxed);
+    }
+  }
+  // A stall: the loop took longer than the caller alone would have (its time
+  // per share times the shares, with a margin for the measurement).
+  const double busy = std::chrono::duration<double>(busy_end - start).count();
+  const double took = std::chrono::duration<double>(Clock::now() - start).count();
+  if (ran > 0 && took > 1.25 * busy * size_ / ran) {
+    ++stalls_;
+    solo_left_ = backoff_;
+    backoff_ = std::min(2 * backoff_, kMaxBackoff);
+  } else {
+    backoff_ = kMinBackoff;
   }
 }
 
-void StepThreads::RunShares(uint32_t generation, bool caller) {
+int StepThreads::RunShares(uint32_t generation, bool caller) {
   int claimed = 0;
   uint64_t w = work_.load(std::memory_order_acquire);
   while (Generation(w) == generation && NextShare(w) < static_cast<uint32_t>(size_)) {
@@ -128,6 +149,7 @@ void StepThreads::RunShares(uint32_t generation, bool caller) {
     FinishShare();
     w = work_.load(std::memory_order_acquire);
   }
+  return claimed;
 }
 
 void StepThreads::FinishShare() {

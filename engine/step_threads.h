@@ -12,6 +12,14 @@
 // runs the shares its descheduled helper has not started, and a loop costs at
 // most what it costs on one thread plus the share in progress.
 //
+// A team that stalls backs off: when a loop took longer than the caller alone
+// would have (a helper descheduled in the middle of its share, the caller
+// waiting for it), the caller runs the next loops alone, all shares in order
+// (the same results), for a number of loops that doubles at each stall in a
+// row (kMinBackoff .. kMaxBackoff), then tries the team again. On a machine
+// with more runnable threads than cores a run so costs about what one thread
+// costs, not a scheduler round trip per loop.
+//
 // Waiting is passive after a short spin (OpenMP's passive wait policy): a
 // helper with no work, and the caller waiting for a share in progress, spin
 // for about kSpinNanos and then sleep on a futex. A sleeping thread leaves its
@@ -67,13 +75,20 @@ class StepThreads {
   // life, how often a helper was late (descheduled or asleep). For tests and
   // benchmarks.
   int64_t shares_taken_over() const { return taken_over_; }
+  // Loops the team stalled on, and loops the caller then ran alone.
+  int64_t stalls() const { return stalls_; }
+  int64_t solo_loops() const { return solo_loops_; }
+
+  static constexpr int kMinBackoff = 16;    // loops
+  static constexpr int kMaxBackoff = 8192;  // loops (about 1000 steps)
 
  private:
   using Thunk = void (*)(const void* ctx, int64_t begin, int64_t end, int share);
   void Run(int64_t n, Thunk thunk, const void* ctx);
   void HelperLoop();
   // Claims and runs shares of job `generation` until none is left.
-  void RunShares(uint32_t generation, bool caller);
+  // Returns the shares it ran.
+  int RunShares(uint32_t generation, bool caller);
   void FinishShare();
 
   const int size_;
@@ -93,7 +108,12 @@ class StepThreads {
   alignas(64) std::atomic<uint32_t> done_seq_{0};  // bumped when the last share ends
   std::atomic<bool> caller_sleeping_{false};
   std::atomic<bool> stop_{false};
-  int64_t taken_over_ = 0;  // caller's thread only
+  // The caller's thread only.
+  int64_t taken_over_ = 0;
+  int64_t stalls_ = 0;
+  int64_t solo_loops_ = 0;
+  int solo_left_ = 0;  // loops still to run alone
+  int backoff_ = kMinBackoff;
 };
 
 }  // namespace drum::engine
