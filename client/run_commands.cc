@@ -176,12 +176,9 @@ engine::Scene BenchScene(int64_t particles) {
   return s;
 }
 
-// The copies' axial gap in a long bench drum, in particle diameters.
-constexpr double kLongBedGap = 0.05;
-
-// The paper's drum k = round(particles / 4500) times longer (plus the gaps),
-// with the paper's settled bed repeated k times along the axis, kLongBedGap
-// apart and then put in the filling's cell order, as a settled
+// The paper's drum k = round(particles / 4500) times longer, with the paper's
+// settled bed repeated k times along the axis (copies touch at most where their
+// grains touched a cap) and then put in the filling's cell order, as a settled
 // bed of that drum would be: large beds without settling them (a 320000-grain
 // bed would take hours to settle). k = 1 is the paper's scene.
 StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed_cache) {
@@ -193,16 +190,12 @@ StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed
   StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(paper, opts);
   if (!bed.ok()) return bed.status();
   engine::Scene s = paper;
-  // Copies a gap apart: grains that pressed on a cap would otherwise overlap
-  // the next copy's, and the seams stay agitated: their grains, not the bed's
-  // flow, would set off most of the drum's neighbour rebuilds.
-  const double gap = kLongBedGap * paper.particle_diameter;
-  s.drum_length = paper.drum_length * static_cast<double>(k) + gap * static_cast<double>(k - 1);
+  s.drum_length = paper.drum_length * static_cast<double>(k);
   std::vector<engine::ParticleState> tiled;
   tiled.reserve(bed->size() * k);
   for (int64_t c = 0; c < k; ++c) {
     const double shift =
-        (static_cast<double>(c) - 0.5 * static_cast<double>(k - 1)) * (paper.drum_length + gap);
+        (static_cast<double>(c) - 0.5 * static_cast<double>(k - 1)) * paper.drum_length;
     for (engine::ParticleState p : *bed) {
       p.position.x += shift;
       tiled.push_back(p);
