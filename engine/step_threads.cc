@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <climits>
-#include <cstdlib>
 
 #if defined(__linux__)
 #include <linux/futex.h>
@@ -25,13 +24,7 @@ inline void CpuRelax() {
 // loops of one step on an idle machine (so the team never sleeps inside a
 // step there), short against a scheduler time slice (so a thread whose
 // partner was descheduled gives its core back soon).
-int64_t SpinNanos() {
-  static const int64_t nanos = [] {
-    const char* env = std::getenv("DRUMSIM_SPIN_NS");
-    return env != nullptr ? std::atoll(env) : int64_t{50000};
-  }();
-  return nanos;
-}
+constexpr int64_t SpinNanos() { return 50000; }
 
 // Spins until done() or about SpinNanos(); true when done() became true.
 template <typename Done>
