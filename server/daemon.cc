@@ -415,9 +415,15 @@ int RunDaemon(const DaemonConfig& config) {
   int sig = 0;
   while (sigwait(&signals, &sig) != 0) {
   }
-  spdlog::info("{} received: draining (NOT_SERVING)", sig == SIGTERM ? "SIGTERM" : "SIGINT");
-  set_health(false);
+  // The door closes before the sign flips: once StopAccepting returns, the
+  // creates in flight have committed and every later one is refused, and no
+  // executor takes another run. The attempts running go on until the drain proper.
   service.StopAccepting();
+  pool.StopClaiming();
+  if (slurm_executor) slurm_executor->StopSubmitting();
+  spdlog::info("{} received: draining (NOT_SERVING): new runs refused, no run started from now",
+               sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  set_health(false);
   if (config.drain_grace_ms > 0) {
     // Load balancers and health watchers see NOT_SERVING (new runs are already
     // refused) while the engines still run; then they checkpoint and stop.

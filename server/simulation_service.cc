@@ -56,6 +56,11 @@ void SimulationService::Attach(storage::RunStore* store, RunHub* hub, RunExecuto
   attached_.store(true, std::memory_order_release);
 }
 
+void SimulationService::StopAccepting() {
+  MutexLock lock(create_mu_);
+  accepting_ = false;
+}
+
 Status SimulationService::CheckAttached() const {
   if (!attached_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is starting up; retry shortly");
@@ -74,9 +79,6 @@ Status SimulationService::CheckSweepsAttached() const {
 Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
                                       drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
-  if (!accepting_.load(std::memory_order_acquire)) {
-    return Status::Unavailable("drumsimd is draining; not accepting runs");
-  }
   if (request.request_id().size() > kMaxRequestIdBytes) {
     return Status::InvalidArgument("request_id: longer than 200 bytes");
   }
@@ -95,6 +97,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   };
 
   MutexLock lock(create_mu_);
+  if (!accepting_) return Status::Unavailable("drumsimd is draining; not accepting runs");
   if (options_.queue_limit > 0) {
     const int64_t queued = store_->CountRuns(storage::RunState::kQueued);
     if (queued < 0) return Status::Unavailable("cannot read the store");
@@ -323,9 +326,6 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
 Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
                                         drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
-  if (!accepting_.load(std::memory_order_acquire)) {
-    return Status::Unavailable("drumsimd is draining; not accepting sweeps");
-  }
   if (request.request_id().size() > kMaxRequestIdBytes) {
     return Status::InvalidArgument("request_id: longer than 200 bytes");
   }
@@ -347,6 +347,7 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   };
 
   MutexLock lock(create_mu_);
+  if (!accepting_) return Status::Unavailable("drumsimd is draining; not accepting sweeps");
   if (!request.request_id().empty()) {
     StatusOr<std::optional<storage::SweepRecord>> existing =
         store_->FindSweepByRequestId(request.request_id());

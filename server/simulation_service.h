@@ -6,7 +6,9 @@
 //
 // The service is registered before the store is open, so the daemon can answer
 // health checks during start-up; until Attach() every method answers UNAVAILABLE.
-// After StopAccepting() (draining) CreateRun answers UNAVAILABLE.
+// After StopAccepting() (draining) CreateRun and CreateSweep answer UNAVAILABLE.
+// The gate is read under the create lock, right before the store commits, so
+// nothing is stored once StopAccepting() has returned.
 //
 // Callers (server/auth.h): each RPC first asks the Authorizer set by
 // SetAuthorizer (none: every caller is an admin) for the caller and its
@@ -63,8 +65,10 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   // Authentication and roles (server/auth.h); null (the default) = no tokens,
   // every caller is an admin. Set before the server starts; must outlive it.
   void SetAuthorizer(const Authorizer* auth) { auth_ = auth; }
-  // Draining: CreateRun and CreateSweep answer UNAVAILABLE from now on.
-  void StopAccepting() { accepting_.store(false, std::memory_order_release); }
+  // Draining: CreateRun and CreateSweep answer UNAVAILABLE from now on. Waits for
+  // the creates that are committing (it takes their lock), so when it returns
+  // every run the store will hold from this daemon is stored already.
+  void StopAccepting();
 
   grpc::ServerUnaryReactor* CreateRun(grpc::CallbackServerContext* context,
                                       const drum::v1::CreateRunRequest* request,
@@ -135,13 +139,15 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
 
   const Options options_;
   std::atomic<bool> attached_{false};
-  std::atomic<bool> accepting_{true};
   storage::RunStore* store_ = nullptr;  // set once by Attach, before attached_
   RunHub* hub_ = nullptr;
   RunExecutor* pool_ = nullptr;
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
-  Mutex create_mu_;                   // makes "count queued, then insert" atomic among creates
+  // Makes "check the gate, count queued, then insert" atomic among creates and
+  // against StopAccepting.
+  Mutex create_mu_;
+  bool accepting_ ABSL_GUARDED_BY(create_mu_) = true;
   const Authorizer* auth_ = nullptr;  // set before serving (SetAuthorizer); null = no tokens
 };
 

@@ -93,7 +93,7 @@ SlurmExecutor::IndexFile::~IndexFile() {
 
 void SlurmExecutor::Start(const storage::RequeueReport& restart) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     if (started_) return;
     started_ = true;
   }
@@ -102,13 +102,13 @@ void SlurmExecutor::Start(const storage::RequeueReport& restart) {
 }
 
 bool SlurmExecutor::Reconciled() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return reconciled_;
 }
 
 void SlurmExecutor::Notify() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     ++wake_seq_;
   }
   cv_.notify_all();
@@ -117,7 +117,7 @@ void SlurmExecutor::Notify() {
 bool SlurmExecutor::Cancel(const std::string& run_id) {
   std::shared_ptr<WorkerSession> session;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     auto it = jobs_.find(run_id);
     if (it == jobs_.end()) return false;
     it->second->user_cancel = true;
@@ -132,10 +132,16 @@ bool SlurmExecutor::Cancel(const std::string& run_id) {
   return true;
 }
 
+void SlurmExecutor::StopSubmitting() {
+  MutexLock lock(submit_mu_);
+  submitting_ = false;
+}
+
 void SlurmExecutor::Drain() {
+  StopSubmitting();
   std::vector<std::pair<std::shared_ptr<WorkerSession>, bool>> stops;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     draining_ = true;
     for (auto& [id, job] : jobs_) {
       job->drain = true;
@@ -148,7 +154,7 @@ void SlurmExecutor::Drain() {
 }
 
 int SlurmExecutor::ActiveCount() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return static_cast<int>(jobs_.size());
 }
 
@@ -208,8 +214,11 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
     if (!j) return Status::FailedPrecondition("the attempt has ended");
     std::string job_id;
     {
-      std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait_for(lock, std::chrono::seconds(30), [&] { return !j->job_id.empty() || j->gone; });
+      const auto until = Clock::now() + std::chrono::seconds(30);
+      MutexLock lock(mu_);
+      while (j->job_id.empty() && !j->gone && Clock::now() < until) {
+        cv_.wait_until(lock.native(), until);
+      }
       job_id = j->job_id;
     }
     if (job_id.empty()) return Status::FailedPrecondition("the job was not recorded");
@@ -222,7 +231,7 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
     return s;
   });
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     jobs_[id] = job;
   }
   hub_->Activate(id);
@@ -233,7 +242,7 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
 void SlurmExecutor::DropJob(const std::shared_ptr<Job>& job) {
   const std::string& id = job->run.id;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     job->gone = true;
     jobs_.erase(id);
   }
@@ -351,7 +360,7 @@ bool SlurmExecutor::TryReconcile() {
       if (!secret.empty()) {
         std::shared_ptr<Job> job = NewJob(r, secret_file, secret, store_->SampleCount(r.id));
         {
-          std::lock_guard<std::mutex> lock(mu_);
+          MutexLock lock(mu_);
           job->job_id = r.slurm_job_id;
           if (r.slurm_job_id.find('_') != std::string::npos)
             job->array_id = SlurmBaseJobId(r.slurm_job_id);
@@ -404,7 +413,7 @@ void SlurmExecutor::Loop() {
     bool draining, reconciled;
     uint64_t seen;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       draining = draining_;
       reconciled = reconciled_;
       seen = wake_seq_;
@@ -415,15 +424,16 @@ void SlurmExecutor::Loop() {
       if (Clock::now() >= next_reconcile_) {
         const bool done = TryReconcile();
         if (done) {
-          std::lock_guard<std::mutex> lock(mu_);
+          MutexLock lock(mu_);
           reconciled_ = true;
         } else {
           next_reconcile_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                                std::chrono::duration<double>(backoff_));
         }
       }
-      std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return draining_; });
+      const auto until = Clock::now() + std::chrono::milliseconds(100);
+      MutexLock lock(mu_);
+      while (!draining_ && Clock::now() < until) cv_.wait_until(lock.native(), until);
       continue;
     }
     // The queue is looked at when woken (CreateRun), else once a second; while
@@ -433,9 +443,11 @@ void SlurmExecutor::Loop() {
     if (Clock::now() >= next_submit_ || (woken && !controller_down_)) SubmitQueued();
     if (Clock::now() >= next_poll_) Poll();
     Reap();
-    std::unique_lock<std::mutex> lock(mu_);
-    cv_.wait_for(lock, std::chrono::milliseconds(100),
-                 [&] { return draining_ || wake_seq_ != seen; });
+    const auto until = Clock::now() + std::chrono::milliseconds(100);
+    MutexLock lock(mu_);
+    while (!draining_ && wake_seq_ == seen && Clock::now() < until) {
+      cv_.wait_until(lock.native(), until);
+    }
   }
   // A run claimed but not submitted goes back to the queue.
   if (carry_) {
@@ -448,7 +460,7 @@ void SlurmExecutor::Loop() {
   while (true) {
     std::vector<std::shared_ptr<Job>> jobs;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       for (auto& [id, job] : jobs_) jobs.push_back(job);
     }
     if (jobs.empty()) break;
@@ -524,6 +536,8 @@ std::vector<std::string> SlurmExecutor::SbatchArgs(const std::vector<storage::Ru
 }
 
 void SlurmExecutor::SubmitQueued() {
+  MutexLock submit_lock(submit_mu_);
+  if (!submitting_) return;
   auto claim = [this]() -> StatusOr<std::optional<storage::RunRecord>> {
     if (carry_) {
       std::optional<storage::RunRecord> c = std::move(carry_);
@@ -534,7 +548,7 @@ void SlurmExecutor::SubmitQueued() {
   };
   while (true) {
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       if (draining_) return;
       if (options_.max_concurrent > 0 && !carry_) {
         int singles = 0;
@@ -633,7 +647,7 @@ Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
       continue;
     }
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       job->job_id = element;
       if (array) job->array_id = *job_id;
       job->index = index;
@@ -657,7 +671,7 @@ Status SlurmExecutor::Submit(const std::vector<storage::RunRecord>& runs) {
 Status SlurmExecutor::CancelJobs(const std::vector<std::shared_ptr<Job>>& jobs) {
   std::map<std::string, size_t> open_elements;  // array id -> its elements still here
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     for (const auto& [id, job] : jobs_) {
       if (!job->array_id.empty()) ++open_elements[job->array_id];
     }
@@ -688,7 +702,7 @@ Status SlurmExecutor::CancelJobs(const std::vector<std::shared_ptr<Job>>& jobs) 
 void SlurmExecutor::Poll() {
   std::vector<std::shared_ptr<Job>> jobs;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     for (auto& [id, job] : jobs_) {
       if (!job->job_id.empty() && !job->ended_at) jobs.push_back(job);
     }
@@ -748,7 +762,7 @@ void SlurmExecutor::Poll() {
 void SlurmExecutor::Reap() {
   std::vector<std::shared_ptr<Job>> jobs;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     for (auto& [id, job] : jobs_) jobs.push_back(job);
   }
   // Pending jobs to scancel, gathered so that a sweep's cancel is one call.
@@ -758,7 +772,7 @@ void SlurmExecutor::Reap() {
     bool user_cancel;
     std::optional<Clock::time_point> asked_at;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       user_cancel = job->user_cancel;
       asked_at = job->cancel_requested_at;
     }
@@ -779,7 +793,7 @@ void SlurmExecutor::Reap() {
     }
     std::map<std::string, size_t> open_elements;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       for (const auto& [id, job] : jobs_) {
         if (!job->array_id.empty()) ++open_elements[job->array_id];
       }
@@ -797,7 +811,7 @@ void SlurmExecutor::Reap() {
   for (const std::shared_ptr<Job>& job : jobs) {
     bool user_cancel, drain;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       user_cancel = job->user_cancel;
       drain = job->drain;
     }
@@ -844,7 +858,7 @@ void SlurmExecutor::Finish(const std::shared_ptr<Job>& job) {
   std::filesystem::remove(job->secret_file, ec);
   StopReasons stop;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     stop.user_cancel = job->user_cancel;
     stop.drain = job->drain;
     job->gone = true;  // an attach still waiting gives up

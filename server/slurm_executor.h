@@ -70,6 +70,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "engine/cost_limits.h"
 #include "server/run_attempt.h"
 #include "server/run_executor.h"
@@ -144,6 +145,9 @@ class SlurmExecutor : public RunExecutor {
   bool Reconciled() const;
   void Notify() override;
   bool Cancel(const std::string& run_id) override;
+  // No run is claimed or submitted once this returns (a submission in
+  // progress, one sbatch, finishes first); the jobs in Slurm go on. Idempotent.
+  void StopSubmitting();
   // Stops submitting, checkpoints and stops running workers (their runs go back
   // to QUEUED), scancels the rest, and joins the thread. Idempotent.
   void Drain();
@@ -159,16 +163,18 @@ class SlurmExecutor : public RunExecutor {
   };
   struct Job {
     storage::RunRecord run;  // as claimed
-    std::string job_id;      // GUARDED_BY(mu_) until set, then constant: "<id>" or "<array>_<task>"
-    std::string array_id;    // with job_id: the array job's id; "" for a single job
+    // The fields marked "mu_" are guarded by the executor's mu_ (the analysis
+    // cannot name it from here).
+    std::string job_id;                // mu_ until set, then constant: "<id>" or "<array>_<task>"
+    std::string array_id;              // with job_id: the array job's id; "" for a single job
     std::shared_ptr<IndexFile> index;  // the array's index file; null for a single job
     std::string secret_file;
     std::unique_ptr<RunAttempt> attempt;
     std::shared_ptr<WorkerSession> session;
-    bool user_cancel = false;  // GUARDED_BY(mu_)
-    bool drain = false;        // GUARDED_BY(mu_)
-    bool gone = false;         // GUARDED_BY(mu_): given up (an attach waiting for job_id stops)
-    std::optional<Clock::time_point> cancel_requested_at;  // GUARDED_BY(mu_)
+    bool user_cancel = false;  // mu_
+    bool drain = false;        // mu_
+    bool gone = false;         // mu_: given up (an attach waiting for job_id stops)
+    std::optional<Clock::time_point> cancel_requested_at;  // mu_
     std::optional<Clock::time_point> cancel_at;            // when the cancel was seen (thread only)
     bool scancelled = false;                               // thread only
     std::optional<Clock::time_point> ended_at;       // Slurm says the job has ended (thread only)
@@ -185,7 +191,7 @@ class SlurmExecutor : public RunExecutor {
                               const std::string& secret, int64_t stored_samples);
   // Undoes NewJob for a job that never reached Slurm (or whose record failed).
   void DropJob(const std::shared_ptr<Job>& job);
-  void SubmitQueued();
+  void SubmitQueued() ABSL_LOCKS_EXCLUDED(submit_mu_);
   // Submits `runs` (> 1: the points of one sweep) as one job or one array.
   Status Submit(const std::vector<storage::RunRecord>& runs);
   // scancel of these jobs in one call: an array whose open elements are all
@@ -207,16 +213,20 @@ class SlurmExecutor : public RunExecutor {
   const Options options_;
   const SlurmCli cli_;
 
-  mutable std::mutex mu_;
+  // Held across SubmitQueued, so StopSubmitting waits for the submission in progress.
+  Mutex submit_mu_;
+  bool submitting_ ABSL_GUARDED_BY(submit_mu_) = true;
+
+  mutable Mutex mu_;
   std::condition_variable cv_;
-  bool draining_ = false;                             // GUARDED_BY(mu_)
-  bool started_ = false;                              // GUARDED_BY(mu_)
-  uint64_t wake_seq_ = 0;                             // GUARDED_BY(mu_)
-  std::map<std::string, std::shared_ptr<Job>> jobs_;  // GUARDED_BY(mu_), by run id
+  bool draining_ ABSL_GUARDED_BY(mu_) = false;
+  bool started_ ABSL_GUARDED_BY(mu_) = false;
+  uint64_t wake_seq_ ABSL_GUARDED_BY(mu_) = 0;
+  std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);  // by run id
   std::thread thread_;
 
   storage::RequeueReport restart_;  // set by Start, then read by the thread
-  bool reconciled_ = false;         // GUARDED_BY(mu_)
+  bool reconciled_ ABSL_GUARDED_BY(mu_) = false;
 
   // The executor thread's own state.
   std::optional<storage::RunRecord> carry_;  // claimed, not yet submitted (ends a sweep's group)

@@ -73,7 +73,7 @@ void WorkerPool::Start() {
 
 void WorkerPool::Notify() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     ++wake_seq_;
   }
   cv_.notify_all();
@@ -127,16 +127,29 @@ std::string WorkerPool::CheckpointPath(const std::string& run_id) const {
 }
 
 bool WorkerPool::Cancel(const std::string& run_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   auto it = active_.find(run_id);
   if (it == active_.end()) return false;
   CancelLocked(it->second.get(), /*user=*/true);
   return true;
 }
 
-void WorkerPool::Drain() {
+void WorkerPool::StopClaiming() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock claim(claim_mu_);
+    claiming_ = false;
+  }
+  {
+    MutexLock lock(mu_);
+    claiming_stopped_ = true;
+  }
+  cv_.notify_all();
+}
+
+void WorkerPool::Drain() {
+  StopClaiming();
+  {
+    MutexLock lock(mu_);
     draining_ = true;
     for (auto& [id, run] : active_) CancelLocked(run.get(), /*user=*/false);
   }
@@ -148,7 +161,7 @@ void WorkerPool::Drain() {
 }
 
 int WorkerPool::ActiveCount() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(mu_);
   return static_cast<int>(active_.size());
 }
 
@@ -158,12 +171,23 @@ void WorkerPool::WorkerLoop(int index) {
       std::chrono::duration<double>(options_.idle_poll_seconds));
   while (true) {
     uint64_t seen;
+    bool idle_until_drain;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       if (draining_) return;
       seen = wake_seq_;
+      idle_until_drain = claiming_stopped_;
     }
-    StatusOr<std::optional<storage::RunRecord>> claim = store_->ClaimNextQueued(worker);
+    if (idle_until_drain) {
+      MutexLock lock(mu_);
+      while (!draining_) cv_.wait(lock.native());
+      return;
+    }
+    StatusOr<std::optional<storage::RunRecord>> claim = std::optional<storage::RunRecord>();
+    {
+      MutexLock claim_lock(claim_mu_);
+      if (claiming_) claim = store_->ClaimNextQueued(worker);
+    }
     if (claim.ok() && claim->has_value()) {
       Execute(worker, **claim);
       continue;
@@ -171,8 +195,12 @@ void WorkerPool::WorkerLoop(int index) {
     if (!claim.ok()) {
       spdlog::warn("{}: cannot claim a run: {}", worker, claim.status().ToString());
     }
-    std::unique_lock<std::mutex> lock(mu_);
-    cv_.wait_for(lock, idle, [&] { return draining_ || (claim.ok() && wake_seq_ != seen); });
+    const auto until = Clock::now() + idle;
+    MutexLock lock(mu_);
+    while (!draining_ && !claiming_stopped_ && !(claim.ok() && wake_seq_ != seen) &&
+           Clock::now() < until) {
+      cv_.wait_until(lock.native(), until);
+    }
   }
 }
 
@@ -180,7 +208,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   const std::string& id = run.id;
   auto active = std::make_shared<ActiveRun>();
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     active_[id] = active;
     if (draining_) CancelLocked(active.get(), /*user=*/false);
   }
@@ -196,7 +224,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
     cancel_requested = fresh.ok() && fresh->cancel_requested;
   }
   if (cancel_requested) {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     CancelLocked(active.get(), /*user=*/true);
   }
 
@@ -205,7 +233,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
       FinishFromTwin(worker, run)) {
     hub_->Deactivate(id);
     if (options_.on_run_changed) options_.on_run_changed(run);
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     active_.erase(id);
     return;
   }
@@ -232,7 +260,7 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   {
     // The engine has stopped: from here a cancel is too late (the run is no
     // longer running here when its final state becomes visible).
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     stop.user_cancel = active->user_cancel;
     stop.drain = active->drain;
     active_.erase(id);
@@ -265,7 +293,7 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   };
   callbacks.on_progress = [&](const engine::Progress& p) {
     if (attempt->OnProgress(p)) {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(mu_);
       CancelLocked(active.get(), /*user=*/true);
     }
     if (!attempt->storage_ok()) active->cancel.store(true, std::memory_order_relaxed);
@@ -305,7 +333,7 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     active->session = session;
     if (active->cancel.load(std::memory_order_relaxed)) session->RequestStop(!active->user_cancel);
   }
@@ -345,7 +373,7 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   session->Abandon();
   options_.sessions->Remove(id);
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     active->session.reset();
   }
   if (!started.ok()) return outcome;
@@ -362,7 +390,7 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   }
   bool drain, user_cancel;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(mu_);
     drain = active->drain;
     user_cancel = active->user_cancel;
   }

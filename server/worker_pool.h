@@ -10,15 +10,16 @@
 // live fan-out through the RunHub) and it ends in RunAttempt::Conclude.
 // Runs are independent: a slow, failing or crashing run occupies only its worker.
 //
-// Cancellation: Cancel() sets the flag the engine polls every step. Drain() stops
-// claiming and asks every running engine to checkpoint and stop: the engine
-// writes <checkpoint_dir>/<run id>.ckpt (after the worker has persisted every
-// sample so far) and the run goes back to QUEUED (RunStore::RequeueDrained), so
-// the next start continues it from there, bit-identically. A run still settling
-// has nothing to checkpoint and restarts from the beginning. Engines also write
-// a checkpoint every checkpoint_interval seconds, so a run interrupted by a crash
-// (requeued by RunStore::RequeueInterrupted) resumes from its last one. A run's
-// checkpoint is removed when the run ends (docs/service.md, "Restart policy").
+// Cancellation: Cancel() sets the flag the engine polls every step.
+// StopClaiming() (the first step of a drain) makes the threads take no more
+// runs; the runs executing keep running. Drain() stops claiming and asks every running engine to
+// checkpoint and stop: the engine writes <checkpoint_dir>/<run id>.ckpt (after the worker has
+// persisted every sample so far) and the run goes back to QUEUED (RunStore::RequeueDrained), so the
+// next start continues it from there, bit-identically. A run still settling has nothing to
+// checkpoint and restarts from the beginning. Engines also write a checkpoint every
+// checkpoint_interval seconds, so a run interrupted by a crash (requeued by
+// RunStore::RequeueInterrupted) resumes from its last one. A run's checkpoint is removed when the
+// run ends (docs/service.md, "Restart policy").
 //
 // Thread-safety: all public methods are safe to call from any thread.
 #ifndef DRUM_SERVER_WORKER_POOL_H_
@@ -36,6 +37,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "engine/cost_limits.h"
 #include "server/run_attempt.h"
 #include "server/run_executor.h"
@@ -98,6 +100,9 @@ class WorkerPool : public RunExecutor {
   // Stops the run's engine (within one step) if a worker here runs it; the worker
   // then records it CANCELLED. Returns whether the run was running here.
   bool Cancel(const std::string& run_id) override;
+  // No thread claims a run once this returns (a claim in progress finishes
+  // first); the runs executing go on. Idempotent.
+  void StopClaiming();
   // Stops claiming, stops running engines (checkpointed where they can be; their
   // runs go back to QUEUED) and joins the workers. Idempotent.
   void Drain();
@@ -108,9 +113,10 @@ class WorkerPool : public RunExecutor {
   struct ActiveRun {
     std::atomic<bool> cancel{false};
     std::atomic<bool> checkpoint_and_stop{false};  // set before cancel by a drain
-    bool user_cancel = false;                      // GUARDED_BY(mu_)
-    bool drain = false;                            // GUARDED_BY(mu_)
-    std::shared_ptr<WorkerSession> session;        // GUARDED_BY(mu_): its worker process's link
+    // Guarded by the pool's mu_ (the analysis cannot name it from here).
+    bool user_cancel = false;
+    bool drain = false;
+    std::shared_ptr<WorkerSession> session;  // its worker process's link
   };
 
   void WorkerLoop(int index);
@@ -123,18 +129,22 @@ class WorkerPool : public RunExecutor {
   AttemptOutcome RunInProcess(const std::string& worker, const std::string& snapshot_dir,
                               RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active);
   std::string CheckpointPath(const std::string& run_id) const;
-  // Requires mu_.
-  void CancelLocked(ActiveRun* run, bool user);
+  void CancelLocked(ActiveRun* run, bool user) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   storage::RunStore* const store_;
   RunHub* const hub_;
   const Options options_;
 
-  mutable std::mutex mu_;
+  // Held across a claim, so StopClaiming waits for the one in progress.
+  Mutex claim_mu_;
+  bool claiming_ ABSL_GUARDED_BY(claim_mu_) = true;
+
+  mutable Mutex mu_;
   std::condition_variable cv_;
-  bool draining_ = false;                                     // GUARDED_BY(mu_)
-  uint64_t wake_seq_ = 0;                                     // GUARDED_BY(mu_)
-  std::map<std::string, std::shared_ptr<ActiveRun>> active_;  // GUARDED_BY(mu_)
+  bool draining_ ABSL_GUARDED_BY(mu_) = false;
+  bool claiming_stopped_ ABSL_GUARDED_BY(mu_) = false;  // StopClaiming was called
+  uint64_t wake_seq_ ABSL_GUARDED_BY(mu_) = 0;
+  std::map<std::string, std::shared_ptr<ActiveRun>> active_ ABSL_GUARDED_BY(mu_);
   std::vector<std::thread> threads_;
 };
 

@@ -12,7 +12,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -691,43 +693,51 @@ TEST_F(DaemonTest, KillNineResumesFromThePeriodicCheckpointAndCrashLoopsEnd) {
       << "a failed run's checkpoint is removed at start-up";
 }
 
-TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
+// During the start-up delay health is NOT_SERVING and the API refuses work
+// with UNAVAILABLE (a create may land only once the store is recovered; no
+// create ever gets another code); then SERVING, under both names.
+TEST_F(DaemonTest, HealthIsNotServingDuringStartup) {
   daemon_ = std::make_unique<DaemonProcess>(
-      dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500",
-                                            "--drain-grace-ms", "1500"});
+      dir_.path(), std::vector<std::string>{"--workers", "1", "--startup-delay-ms", "1500"});
   daemon_->Start();
-  bool saw_not_serving = false, saw_serving = false;
+  int not_serving = 0, unavailable = 0;
+  std::vector<std::string> other_codes;
+  bool saw_serving = false;
   const auto start = std::chrono::steady_clock::now();
-  while (!saw_serving && SecondsSince(start) < 20) {
-    DrumClient client = Client(1);  // fresh channel: no reconnect backoff
+  while (!saw_serving && SecondsSince(start) < 60) {
+    DrumClient client = Client(5);  // fresh channel: no reconnect backoff
     auto s = client.CheckHealth();
+    if (s.ok() && *s == HealthStatus::SERVING) saw_serving = true;
     if (s.ok() && *s == HealthStatus::NOT_SERVING) {
-      saw_not_serving = true;
-      // The API refuses work until the store is recovered.
+      ++not_serving;
       drum::v1::CreateRunRequest r;
-      auto refused = client.CreateRun(r);
-      if (!refused.ok()) {
-        EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable);
+      r.set_scene_json(TinyScene(0.05, 0.01).dump());
+      StatusOr<RunMsg> created = client.CreateRun(r);
+      if (!created.ok() && created.status().code() == StatusCode::kUnavailable) ++unavailable;
+      if (!created.ok() && created.status().code() != StatusCode::kUnavailable) {
+        other_codes.push_back(created.status().ToString());
       }
     }
-    if (s.ok() && *s == HealthStatus::SERVING) saw_serving = true;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  EXPECT_TRUE(saw_not_serving) << "health must be NOT_SERVING before the store is open";
+  EXPECT_GT(not_serving, 0) << "health must be NOT_SERVING before the store is open";
+  EXPECT_GT(unavailable, 0) << "CreateRun must be refused before the store is open";
+  EXPECT_TRUE(other_codes.empty()) << other_codes.front();
   ASSERT_TRUE(saw_serving) << daemon_->Log();
   // The API answers by its own name too; an unknown name is NOT_FOUND.
   EXPECT_EQ(*Client().CheckHealth("drum.v1.DrumService"), HealthStatus::SERVING);
   EXPECT_EQ(Client().CheckHealth("no.such.Service").status().code(), StatusCode::kNotFound);
+}
 
-  RunMsg run = Create(TinyScene(1000, 0.01));
-  WaitFor(run.id(), [](const RunMsg& r) {
-    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
-  });
-  // Both streams must be open (each has delivered something) before the drain
-  // starts; a fixed sleep was not enough on a loaded machine.
+// A health watch opened before SIGTERM sees SERVING, then NOT_SERVING; once it
+// has, the process still runs through --drain-grace-ms, reports NOT_SERVING
+// under both names, and refuses every create with UNAVAILABLE.
+TEST_F(DaemonTest, HealthIsNotServingDuringTheDrainAndCreatesAreRefused) {
+  StartDaemon({"--workers", "1", "--drain-grace-ms", "4000"});
   std::mutex seen_mu;
   std::vector<HealthStatus::ServingStatus> seen;  // GUARDED_BY(seen_mu)
-  std::atomic<bool> health_open{false}, run_watch_open{false};
+  std::atomic<bool> health_open{false};
+  std::promise<void> not_serving;
   std::jthread health_watch([&] {
     Client().WatchHealth(
         [&](HealthStatus::ServingStatus s) {
@@ -736,10 +746,52 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
             seen.push_back(s);
           }
           health_open = true;
+          if (s == HealthStatus::NOT_SERVING) not_serving.set_value();
           return s != HealthStatus::NOT_SERVING;
         },
-        20);
+        60);
   });
+  const auto opened = std::chrono::steady_clock::now();
+  while (!health_open && SecondsSince(opened) < 30) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(health_open) << "the health watch did not open";
+  daemon_->Signal(SIGTERM);
+  ASSERT_EQ(not_serving.get_future().wait_for(std::chrono::seconds(30)), std::future_status::ready)
+      << daemon_->Log();
+  DrumClient client = Client(5);
+  StatusOr<HealthStatus::ServingStatus> whole = client.CheckHealth();
+  StatusOr<HealthStatus::ServingStatus> api = client.CheckHealth("drum.v1.DrumService");
+  ASSERT_TRUE(whole.ok() && api.ok()) << "the daemon must still answer during the grace";
+  EXPECT_EQ(*whole, HealthStatus::NOT_SERVING);
+  EXPECT_EQ(*api, HealthStatus::NOT_SERVING);
+  for (int i = 0; i < 5; ++i) {
+    drum::v1::CreateRunRequest r;
+    r.set_scene_json(TinyScene(0.05, 0.01).dump());
+    r.set_request_id("after-not-serving-" + std::to_string(i));
+    StatusOr<RunMsg> refused = client.CreateRun(r);
+    EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable) << refused.status().ToString();
+  }
+  EXPECT_EQ(daemon_->Wait(30), 0) << "drumsimd exits 0 after draining";
+  health_watch.join();
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front(), HealthStatus::SERVING);
+  EXPECT_EQ(seen.back(), HealthStatus::NOT_SERVING);
+  StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(daemon_->store());
+  ASSERT_TRUE(store.ok());
+  EXPECT_EQ((*store)->CountRuns(storage::RunState::kQueued), 0) << "nothing stored after the flip";
+}
+
+// The running run's watcher ends UNAVAILABLE after its samples; the run is
+// QUEUED again and runs at the next start (from its checkpoint;
+// DrainCheckpointsAndTheRestartContinuesBitIdentically checks that).
+TEST_F(DaemonTest, DrainRequeuesTheRunningRun) {
+  StartDaemon({"--workers", "1"});
+  RunMsg run = Create(TinyScene(1000, 0.01));
+  WaitFor(run.id(), [](const RunMsg& r) {
+    return r.state() == drum::v1::RUN_STATE_RUNNING && r.sample_count() > 0;
+  });
+  std::atomic<bool> run_watch_open{false};
   WatchResult w;
   std::jthread run_watch([&] {
     w = Watch(run.id(), 0, [&](const Sample&) {
@@ -748,43 +800,16 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
     });
   });
   const auto opened = std::chrono::steady_clock::now();
-  while (!(health_open && run_watch_open) && SecondsSince(opened) < 10) {
+  while (!run_watch_open && SecondsSince(opened) < 30) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  ASSERT_TRUE(health_open && run_watch_open) << "the watches did not open within 10 s";
-
+  ASSERT_TRUE(run_watch_open) << "the watch did not open";
   daemon_->Signal(SIGTERM);
-  // During the drain's grace period the process still runs, reports
-  // NOT_SERVING for the server and the API, and refuses new runs.
-  bool saw_draining = false;
-  const auto drain_start = std::chrono::steady_clock::now();
-  while (!saw_draining && SecondsSince(drain_start) < 1.2) {
-    DrumClient client = Client(1);
-    auto whole = client.CheckHealth(), api = client.CheckHealth("drum.v1.DrumService");
-    if (whole.ok() && *whole == HealthStatus::NOT_SERVING && api.ok() &&
-        *api == HealthStatus::NOT_SERVING) {
-      drum::v1::CreateRunRequest r;
-      r.set_scene_json(TinyScene(0.05, 0.01).dump());
-      auto refused = client.CreateRun(r);
-      EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable) << refused.status().ToString();
-      saw_draining = true;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  EXPECT_TRUE(saw_draining) << "NOT_SERVING and UNAVAILABLE while the drain waits";
-  EXPECT_EQ(daemon_->Wait(15), 0) << "drumsimd exits 0 after draining";
-  health_watch.join();
+  EXPECT_EQ(daemon_->Wait(30), 0) << "drumsimd exits 0 after draining";
   run_watch.join();
-  ASSERT_FALSE(seen.empty());
-  EXPECT_EQ(seen.front(), HealthStatus::SERVING);
-  EXPECT_EQ(seen.back(), HealthStatus::NOT_SERVING);
-  EXPECT_FALSE(w.final_run.ok());
   EXPECT_EQ(w.final_run.status().code(), StatusCode::kUnavailable)
       << w.final_run.status().ToString();
   EXPECT_FALSE(w.samples.empty());
-
-  // The drained run is QUEUED again and runs at the next start (from its
-  // checkpoint; DrainCheckpointsAndTheRestartContinuesBitIdentically checks that).
   {
     StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(daemon_->store());
     ASSERT_TRUE(store.ok());
@@ -792,11 +817,198 @@ TEST_F(DaemonTest, HealthIsNotServingDuringStartupAndDrainAndDrainRequeues) {
   }
   daemon_->Start();
   RunMsg again = WaitFor(
-      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 30);
+      run.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; }, 60);
   EXPECT_EQ(again.state(), drum::v1::RUN_STATE_RUNNING);
   EXPECT_EQ(again.attempts(), 2);
   ASSERT_TRUE(Client().CancelRun(run.id()).ok());
 }
+
+// During --drain-grace-ms no run starts: the one worker, freed by a cancel
+// once health says NOT_SERVING, leaves the queued run alone.
+TEST_F(DaemonTest, NoRunStartsDuringTheDrainGrace) {
+  StartDaemon({"--workers", "1", "--drain-grace-ms", "4000"});
+  RunMsg running = Create(TinyScene(1000, 0.01));
+  RunMsg queued = Create(TinyScene(0.05, 0.01));
+  WaitFor(running.id(), [](const RunMsg& r) { return r.state() == drum::v1::RUN_STATE_RUNNING; });
+  std::atomic<bool> health_open{false};
+  std::promise<void> not_serving;
+  std::jthread health_watch([&] {
+    Client().WatchHealth(
+        [&](HealthStatus::ServingStatus s) {
+          health_open = true;
+          if (s == HealthStatus::NOT_SERVING) not_serving.set_value();
+          return s != HealthStatus::NOT_SERVING;
+        },
+        60);
+  });
+  const auto opened = std::chrono::steady_clock::now();
+  while (!health_open && SecondsSince(opened) < 30) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(health_open);
+  daemon_->Signal(SIGTERM);
+  ASSERT_EQ(not_serving.get_future().wait_for(std::chrono::seconds(30)), std::future_status::ready);
+  ASSERT_TRUE(Client().CancelRun(running.id()).ok());
+  EXPECT_EQ(daemon_->Wait(30), 0) << daemon_->Log();
+  health_watch.join();
+  StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(daemon_->store());
+  ASSERT_TRUE(store.ok());
+  StatusOr<storage::RunRecord> left = (*store)->GetRun(queued.id());
+  ASSERT_TRUE(left.ok());
+  EXPECT_EQ(left->state, storage::RunState::kQueued);
+  EXPECT_EQ(left->attempts, 0) << "a run was claimed after NOT_SERVING\n" << daemon_->Log();
+}
+
+// The unix time of the daemon's drain line ("2026-12-18T13:05:09.123Z info
+// SIGTERM received: draining (NOT_SERVING)..."), truncated to the millisecond
+// as logged; -1 if the log has none.
+double DrainLineTime(const std::string& log) {
+  const size_t at = log.find("received: draining (NOT_SERVING)");
+  if (at == std::string::npos) return -1;
+  const size_t line = log.rfind('\n', at) == std::string::npos ? 0 : log.rfind('\n', at) + 1;
+  std::tm tm{};
+  int ms = 0;
+  if (std::sscanf(log.c_str() + line, "%d-%d-%dT%d:%d:%d.%dZ", &tm.tm_year, &tm.tm_mon, &tm.tm_mday,
+                  &tm.tm_hour, &tm.tm_min, &tm.tm_sec, &ms) != 7) {
+    return -1;
+  }
+  tm.tm_year -= 1900;
+  tm.tm_mon -= 1;
+  return static_cast<double>(timegm(&tm)) + ms / 1000.0;
+}
+
+// A scene of 2000 explicit particles on a grid in the paper's drum: about
+// 100 kB of JSON, so each create spends a while in validation, the window in
+// which a create is under way while the drain begins.
+nlohmann::json GridScene() {
+  nlohmann::json particles = nlohmann::json::array();
+  for (int i = -3; i <= 3 && particles.size() < 2000; ++i) {
+    for (int j = -19; j <= 19 && particles.size() < 2000; ++j) {
+      for (int k = -19; k <= 19 && particles.size() < 2000; ++k) {
+        const double y = j * 0.0012, z = k * 0.0012;
+        if (std::sqrt(y * y + z * z) > 0.023) continue;
+        particles.push_back({{"position", {i * 0.0012, y, z}}});
+      }
+    }
+  }
+  return {{"particles", {{"explicit", particles}}},
+          {"time", {{"duration", 0.002}, {"sample_interval", 0.001}}}};
+}
+
+// 30 drains (three tests of 10, so each stays within the CTest timeout), each
+// under 4 clients that submit GridScene runs as fast as they are answered and go
+// on through the drain until they have been refused three times. Per drain: no
+// run is stored after the NOT_SERVING line (its created_at is before the line's
+// millisecond ends), every acknowledged create is stored QUEUED (or ran), every
+// refusal is UNAVAILABLE, and no refused create is stored.
+class DrainUnderLoadTest : public DaemonTest, public ::testing::WithParamInterface<int> {};
+
+TEST_P(DrainUnderLoadTest, TenDrainsUnderFourSubmittingClientsStoreNothingAfterNotServing) {
+  constexpr int kDrains = 10, kClients = 4, kBeforeSignal = 3, kRefusalsEach = 3;
+  int late_runs = 0, lost = 0, wrong_code = 0, refused_but_stored = 0, acknowledged_total = 0;
+  std::vector<std::string> problems;
+  const std::string scene = GridScene().dump();
+  for (int drain = 0; drain < kDrains; ++drain) {
+    TempDir dir;
+    DaemonProcess daemon(dir.path(), {"--workers", "1", "--drain-grace-ms", "200"});
+    daemon.Start();
+    ASSERT_TRUE(daemon.WaitServing(30)) << daemon.Log();
+    std::mutex mu;
+    std::vector<std::string> acknowledged;      // run ids; GUARDED_BY(mu)
+    std::vector<std::string> refused_requests;  // GUARDED_BY(mu)
+    std::vector<std::string> refusal_statuses;  // non-UNAVAILABLE ones; GUARDED_BY(mu)
+    std::atomic<int> ready{0};
+    std::vector<std::jthread> clients;
+    for (int c = 0; c < kClients; ++c) {
+      clients.emplace_back([&, c] {
+        DrumClient::Options o;
+        o.server = daemon.address();
+        o.timeout_seconds = 60;
+        DrumClient client(o);
+        int refusals = 0;
+        for (int n = 0; refusals < kRefusalsEach; ++n) {
+          drum::v1::CreateRunRequest r;
+          r.set_scene_json(scene);
+          r.set_request_id("d" + std::to_string(GetParam() * kDrains + drain) + "-c" +
+                           std::to_string(c) + "-" + std::to_string(n));
+          StatusOr<RunMsg> run = client.CreateRun(r);
+          std::lock_guard<std::mutex> lock(mu);
+          if (run.ok()) {
+            acknowledged.push_back(run->id());
+          } else {
+            ++refusals;
+            refused_requests.push_back(r.request_id());
+            if (run.status().code() != StatusCode::kUnavailable) {
+              refusal_statuses.push_back(run.status().ToString());
+            }
+          }
+          if (n + 1 == kBeforeSignal) ++ready;
+        }
+      });
+    }
+    while (ready < kClients) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    daemon.Signal(SIGTERM);
+    for (auto& t : clients) t.join();
+    ASSERT_EQ(daemon.Wait(60), 0) << daemon.Log();
+    const double line_time = DrainLineTime(daemon.Log());
+    ASSERT_GT(line_time, 0) << daemon.Log();
+
+    StatusOr<std::unique_ptr<storage::RunStore>> store = storage::RunStore::Open(daemon.store());
+    ASSERT_TRUE(store.ok());
+    std::vector<storage::RunRecord> stored;
+    std::string token;
+    do {
+      StatusOr<std::vector<storage::RunRecord>> page =
+          (*store)->ListRuns(std::nullopt, 1000, token, &token);
+      ASSERT_TRUE(page.ok()) << page.status().ToString();
+      stored.insert(stored.end(), page->begin(), page->end());
+    } while (!token.empty());
+    std::set<std::string> stored_ids, stored_requests;
+    for (const storage::RunRecord& r : stored) {
+      stored_ids.insert(r.id);
+      stored_requests.insert(r.request_id);
+      // The line's clock is truncated to the millisecond.
+      if (r.created_at >= line_time + 0.001) {
+        ++late_runs;
+        problems.push_back(
+            "drain " + std::to_string(drain) + ": run " + r.id + " (" + r.request_id + ") stored " +
+            std::to_string((r.created_at - line_time) * 1000) + " ms after the NOT_SERVING line");
+      }
+    }
+    for (const std::string& id : acknowledged) {
+      ++acknowledged_total;
+      StatusOr<storage::RunRecord> r = (*store)->GetRun(id);
+      if (!r.ok() ||
+          (r->state != storage::RunState::kQueued && r->state != storage::RunState::kSucceeded)) {
+        ++lost;
+        problems.push_back("drain " + std::to_string(drain) + ": acknowledged run " + id + " is " +
+                           (r.ok() ? storage::RunStateName(r->state) : r.status().ToString()));
+      }
+    }
+    for (const std::string& request : refused_requests) {
+      if (stored_requests.count(request) != 0) {
+        ++refused_but_stored;
+        problems.push_back("drain " + std::to_string(drain) + ": refused " + request +
+                           " was stored");
+      }
+    }
+    wrong_code += static_cast<int>(refusal_statuses.size());
+    for (const std::string& s : refusal_statuses) {
+      problems.push_back("drain " + std::to_string(drain) + ": refused with " + s);
+    }
+  }
+  std::string all;
+  for (const std::string& p : problems) all += p + "\n";
+  EXPECT_EQ(late_runs, 0) << all;
+  EXPECT_EQ(lost, 0) << all;
+  EXPECT_EQ(refused_but_stored, 0) << all;
+  EXPECT_EQ(wrong_code, 0) << all;
+  EXPECT_GE(acknowledged_total, kDrains * kClients * kBeforeSignal);
+  std::printf("%d drains, %d acknowledged creates, %d stored after the NOT_SERVING line\n", kDrains,
+              acknowledged_total, late_runs);
+}
+
+INSTANTIATE_TEST_SUITE_P(ThirtyDrains, DrainUnderLoadTest, ::testing::Range(0, 3));
 
 // grpc.reflection.v1alpha list_services through a generic call (no reflection
 // client library is installed): the status and the raw response bytes.
