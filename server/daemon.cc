@@ -1,5 +1,6 @@
 #include "server/daemon.h"
 
+#include <fcntl.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/impl/server_builder_option.h>
@@ -172,6 +173,49 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
   return 0;
 }
 
+// Threads of the worker server: one per attached worker (the executor's
+// concurrency) plus the unauthenticated calls it admits.
+constexpr int kWorkerServerThreads = 512 + kMaxUnauthenticatedWorkStreams;
+
+// Copies `from` to `to`, mode 0600 (replacing it).
+Status CopyPrivateFile(const std::string& from, const std::string& to) {
+  std::ifstream in(from, std::ios::binary);
+  if (!in) return Status::NotFound("cannot read " + from);
+  std::stringstream text;
+  text << in.rdbuf();
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(to).parent_path(), ec);
+  const std::string tmp = to + ".tmp";
+  std::filesystem::remove(tmp, ec);
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0600);
+  if (fd < 0) return Status::Internal("cannot create " + tmp);
+  const std::string bytes = text.str();
+  const bool written =
+      ::write(fd, bytes.data(), bytes.size()) == static_cast<ssize_t>(bytes.size());
+  ::close(fd);
+  if (!written || std::rename(tmp.c_str(), to.c_str()) != 0) {
+    return Status::Internal("cannot write " + to);
+  }
+  return Status::Ok();
+}
+
+// One log line per run that RequeueInterrupted moved.
+void LogRequeueReport(const storage::RequeueReport& report, int max_interruptions) {
+  for (const std::string& id : report.requeued) {
+    spdlog::info(
+        "run {} QUEUED (requeued: the daemon stopped while it ran; it continues from its last "
+        "checkpoint, if any, else from the beginning)",
+        id);
+  }
+  for (const std::string& id : report.cancelled) {
+    spdlog::info("run {} CANCELLED (its cancel was requested before the daemon stopped)", id);
+  }
+  for (const std::string& id : report.failed) {
+    spdlog::warn("run {} FAILED: the daemon stopped {} times while it ran (--max-interruptions)",
+                 id, max_interruptions);
+  }
+}
+
 }  // namespace
 
 int RunDaemon(const DaemonConfig& config) {
@@ -243,15 +287,46 @@ int RunDaemon(const DaemonConfig& config) {
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.limits.max_request_bytes));
   int port = 0;
   builder.AddListeningPort(config.listen, credentials, &port);
-  builder.AddListeningPort(worker_address, grpc::InsecureServerCredentials());
   builder.RegisterService(&service);
   builder.RegisterService(&health_service);
-  builder.RegisterService(&worker_service);
   // Malformed requests: INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
   builder.experimental().SetInterceptorCreators(RequestInterceptors(
-      {drum::v1::DrumService::service_full_name(), drum::v1::WorkerService::service_full_name(),
-       grpc::health::v1::Health::service_full_name()}));
+      {drum::v1::DrumService::service_full_name(), grpc::health::v1::Health::service_full_name()}));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+
+  // The worker channel: a server of its own, never the public listener. Local
+  // workers reach it on the private unix socket; remote (Slurm) workers on
+  // --worker-listen (with the daemon's TLS). Its threads are capped, so calls
+  // that never authenticate cannot grow the daemon (server/worker_service.h).
+  std::string worker_listen = config.worker_listen;
+  if (worker_listen.empty() && config.executor == "slurm") {
+    worker_listen = config.listen.substr(0, config.listen.rfind(':')) + ":0";
+  }
+  grpc::ServerBuilder worker_builder;
+  worker_builder.SetOption(std::make_unique<WithoutReflection>());
+  worker_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  worker_builder.SetMaxReceiveMessageSize(static_cast<int>(config.limits.max_request_bytes));
+  grpc::ResourceQuota worker_quota("drumsimd-workers");
+  worker_quota.SetMaxThreads(kWorkerServerThreads);
+  worker_builder.SetResourceQuota(worker_quota);
+  worker_builder.AddListeningPort(worker_address, grpc::InsecureServerCredentials());
+  int worker_port = 0;
+  if (!worker_listen.empty())
+    worker_builder.AddListeningPort(worker_listen, credentials, &worker_port);
+  worker_builder.RegisterService(&worker_service);
+  worker_builder.experimental().SetInterceptorCreators(
+      RequestInterceptors({drum::v1::WorkerService::service_full_name()}));
+  std::unique_ptr<grpc::Server> worker_server = worker_builder.BuildAndStart();
+  if (!worker_server || (!worker_listen.empty() && worker_port == 0)) {
+    spdlog::critical("cannot listen for workers on {}",
+                     worker_listen.empty() ? worker_address : worker_listen);
+    if (server) server->Shutdown();
+    return 1;
+  }
+  if (!worker_listen.empty()) {
+    spdlog::info("workers call back on {}:{}{}", worker_listen.substr(0, worker_listen.rfind(':')),
+                 worker_port, config.tls_cert.empty() ? "" : " (TLS)");
+  }
   const bool unix_socket = IsUnixAddress(config.listen);
   if (!server || (port == 0 && !unix_socket)) {
     spdlog::critical("cannot listen on {}", config.listen);
@@ -302,26 +377,26 @@ int RunDaemon(const DaemonConfig& config) {
     return 1;
   }
   std::unique_ptr<storage::RunStore> store = std::move(*opened);
+  // A full disk does not stop the daemon: it serves reads, refuses writes
+  // (RESOURCE_EXHAUSTED naming the disk), and recovers and starts the executor
+  // once space returns (retried below, in the signal loop).
   StatusOr<storage::RequeueReport> requeued = store->RequeueInterrupted(config.max_interruptions);
-  if (!requeued.ok()) {
+  const bool disk_full =
+      !requeued.ok() && requeued.status().code() == StatusCode::kResourceExhausted;
+  if (!requeued.ok() && !disk_full) {
     spdlog::critical("cannot requeue interrupted runs in {}: {}", config.store,
                      requeued.status().ToString());
     health_service.Shutdown();
     server->Shutdown();
     return 1;
   }
-  for (const std::string& id : requeued->requeued) {
-    spdlog::info(
-        "run {} QUEUED (requeued: the daemon stopped while it ran; it continues from its last "
-        "checkpoint, if any, else from the beginning)",
-        id);
-  }
-  for (const std::string& id : requeued->cancelled) {
-    spdlog::info("run {} CANCELLED (its cancel was requested before the daemon stopped)", id);
-  }
-  for (const std::string& id : requeued->failed) {
-    spdlog::warn("run {} FAILED: the daemon stopped {} times while it ran (--max-interruptions)",
-                 id, config.max_interruptions);
+  if (disk_full) {
+    spdlog::error(
+        "cannot requeue interrupted runs in {}: {}; serving reads only (writes answer "
+        "RESOURCE_EXHAUSTED) until space returns, then the runs start",
+        config.store, requeued.status().ToString());
+  } else {
+    LogRequeueReport(*requeued, config.max_interruptions);
   }
   RemoveStaleCheckpoints(store.get(), config.checkpoints);
   std::error_code ec;
@@ -362,7 +437,20 @@ int RunDaemon(const DaemonConfig& config) {
     // worker calls back on the advertised address (the main listener).
     SlurmExecutor::Options so;
     so.worker_command = worker_binary;
-    so.advertise = config.advertise.empty() ? host + ":" + std::to_string(port) : config.advertise;
+    so.advertise = config.advertise.empty() ? worker_listen.substr(0, worker_listen.rfind(':')) +
+                                                  ":" + std::to_string(worker_port)
+                                            : config.advertise;
+    // With TLS the jobs verify the daemon with its certificate (as their CA),
+    // copied 0600 into the shared directory.
+    if (!config.tls_cert.empty()) {
+      so.worker_ca_file = config.shared_dir + "/daemon-ca.pem";
+      if (Status copied = CopyPrivateFile(config.tls_cert, so.worker_ca_file); !copied.ok()) {
+        spdlog::critical("cannot pass the daemon's certificate to the jobs: {}", copied.message());
+        worker_server->Shutdown();
+        server->Shutdown();
+        return 1;
+      }
+    }
     so.shared_dir = config.shared_dir;
     so.bed_cache_dir = pool_options.bed_cache_dir;
     so.snapshot_root = config.snapshots;
@@ -384,7 +472,7 @@ int RunDaemon(const DaemonConfig& config) {
     pool_for_workers = slurm_executor.get();
     service.Attach(store.get(), &hub, slurm_executor.get(), &sweeps, &sweep_watch);
     sweeps.Start();
-    slurm_executor->Start(*requeued);
+    if (!disk_full) slurm_executor->Start(*requeued);
     spdlog::info("executor slurm: jobs call back on {}, shared directory {}", so.advertise,
                  so.shared_dir);
   } else {
@@ -401,7 +489,7 @@ int RunDaemon(const DaemonConfig& config) {
     pool_for_workers = &pool;
     service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
     sweeps.Start();
-    pool.Start();
+    if (!disk_full) pool.Start();
   }
   set_health(true);
   spdlog::info(
@@ -413,7 +501,22 @@ int RunDaemon(const DaemonConfig& config) {
 
   const sigset_t signals = DrainSignals();
   int sig = 0;
-  while (sigwait(&signals, &sig) != 0) {
+  bool recovered = !disk_full;
+  while (true) {
+    const timespec one_second{1, 0};
+    sig = sigtimedwait(&signals, nullptr, &one_second);
+    if (sig > 0) break;
+    if (recovered) continue;
+    StatusOr<storage::RequeueReport> again = store->RequeueInterrupted(config.max_interruptions);
+    if (!again.ok()) continue;
+    recovered = true;
+    spdlog::info("the store's disk has space again: interrupted runs requeued, executor started");
+    LogRequeueReport(*again, config.max_interruptions);
+    if (slurm_executor) {
+      slurm_executor->Start(*again);
+    } else {
+      pool.Start();
+    }
   }
   // The door closes before the sign flips: once StopAccepting returns, the
   // creates in flight have committed and every later one is refused, and no
@@ -441,6 +544,9 @@ int RunDaemon(const DaemonConfig& config) {
                    std::chrono::milliseconds(static_cast<int64_t>(config.drain_timeout * 1000)));
   server->Wait();
   server.reset();
+  worker_server->Shutdown(std::chrono::system_clock::now());
+  worker_server->Wait();
+  worker_server.reset();
   spdlog::info("drained; exiting");
   return 0;
 }

@@ -191,6 +191,8 @@ Status ApplyConfigJson(const nlohmann::json& j, DaemonConfig* c) {
       DRUM_RETURN_IF_ERROR(string_key(&c->executor));
     } else if (k == "advertise") {
       DRUM_RETURN_IF_ERROR(string_key(&c->advertise));
+    } else if (k == "worker_listen") {
+      DRUM_RETURN_IF_ERROR(string_key(&c->worker_listen));
     } else if (k == "shared_dir") {
       DRUM_RETURN_IF_ERROR(string_key(&c->shared_dir));
     } else if (k == "slurm_partition") {
@@ -246,6 +248,7 @@ nlohmann::json ConfigToJsonWithoutLimits(const DaemonConfig& c) {
           {"insecure", c.insecure},
           {"executor", c.executor},
           {"advertise", c.advertise},
+          {"worker_listen", c.worker_listen},
           {"shared_dir", c.shared_dir},
           {"slurm_partition", c.slurm_partition},
           {"slurm_account", c.slurm_account},
@@ -319,6 +322,20 @@ Status ValidateConfig(const DaemonConfig& c) {
           ") is not a loopback address (--advertise HOST:PORT: the address "
           "the jobs call back on)");
     }
+    // The jobs' calls carry their secrets and samples: in the clear only on
+    // this host, or when asked for.
+    const std::string callback = !c.advertise.empty() ? c.advertise : c.worker_listen;
+    if (c.tls_cert.empty() && !c.insecure && !callback.empty() && !IsLoopbackAddress(callback)) {
+      return Status::InvalidArgument(
+          "advertise: " + callback.substr(0, 200) +
+          " is not a loopback address and the daemon has no TLS (--tls-cert, --tls-key): the "
+          "jobs would send their secrets and samples in the clear; add TLS or --insecure");
+    }
+  }
+  if (!c.worker_listen.empty() &&
+      (IsUnixAddress(c.worker_listen) || c.worker_listen.rfind(':') == std::string::npos)) {
+    return Status::InvalidArgument("worker_listen: \"" + c.worker_listen.substr(0, 200) +
+                                   "\" is not HOST:PORT");
   }
   if (c.slurm_max_concurrent < 0 || c.slurm_max_concurrent > 1000000) {
     return Status::InvalidArgument(
@@ -500,6 +517,10 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
       app.add_option("--advertise", flags.advertise,
                      "with --executor slurm: HOST:PORT the jobs call back on (default: --listen, "
                      "only if loopback)");
+  auto* worker_listen = app.add_option(
+      "--worker-listen", flags.worker_listen,
+      "HOST:PORT of the listener remote (Slurm) workers call back on, with the daemon's TLS "
+      "(default with --executor slurm: --listen's host, a free port)");
   auto* shared_dir =
       app.add_option("--shared-dir", flags.shared_dir,
                      "with --executor slurm: directory shared with the compute nodes (beds, "
@@ -612,6 +633,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
   if (insecure->count() > 0) config.insecure = flags.insecure;
   if (executor->count() > 0) config.executor = flags.executor;
   if (advertise->count() > 0) config.advertise = flags.advertise;
+  if (worker_listen->count() > 0) config.worker_listen = flags.worker_listen;
   if (shared_dir->count() > 0) config.shared_dir = flags.shared_dir;
   if (slurm_partition->count() > 0) config.slurm_partition = flags.slurm_partition;
   if (slurm_account->count() > 0) config.slurm_account = flags.slurm_account;

@@ -70,12 +70,13 @@ struct DaemonConfig {
   bool insecure = false;      // allow a non-loopback TCP listener without TLS + tokens
   // Executor (docs/service.md "Running on a Slurm cluster", server/slurm_executor.h):
   std::string executor = "local";  // "local" (the worker pool) or "slurm" (one batch job per run)
-  std::string advertise;           // address jobs call back on; "" = listen (only if loopback)
-  std::string shared_dir;          // with slurm: beds, checkpoints, snapshots, secrets, job logs
-  std::string slurm_partition;     // sbatch --partition ("" = the cluster's default)
-  std::string slurm_account;       // sbatch --account ("" = none)
-  int slurm_max_concurrent = 0;    // runs in Slurm (pending or running) at once; 0 = no limit
-  std::string slurm_extra_args;    // more sbatch arguments, split on whitespace
+  std::string advertise;         // address jobs call back on; "" = the worker listener's (loopback)
+  std::string worker_listen;     // HOST:PORT for remote workers' WorkerService; "" = see docs
+  std::string shared_dir;        // with slurm: beds, checkpoints, snapshots, secrets, job logs
+  std::string slurm_partition;   // sbatch --partition ("" = the cluster's default)
+  std::string slurm_account;     // sbatch --account ("" = none)
+  int slurm_max_concurrent = 0;  // runs in Slurm (pending or running) at once; 0 = no limit
+  std::string slurm_extra_args;  // more sbatch arguments, split on whitespace
   int64_t slurm_time_minutes = 0;  // sbatch --time; 0 = from the run's particle-steps
   double slurm_poll_interval = 5;  // s between squeue calls
 };

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <system_error>
+#include <thread>
 #include <utility>
 
 #include "proto/summary_conversion.h"
@@ -29,6 +30,7 @@ RunAttempt::RunAttempt(storage::RunStore* store, RunHub* hub, storage::RunRecord
 }
 
 void RunAttempt::OnSample(const engine::Sample& sample) {
+  if (!storage_error_.ok()) return;
   if (!replay_checked_) {
     const size_t k = static_cast<size_t>(sample.index);
     if (sample.index < 0 || k >= earlier_.size()) {
@@ -146,6 +148,15 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
   std::error_code ec;
   if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
   Status s = store_->FinishRun(id, final_state, reason, summary);
+  if (!s.ok() && s.code() == StatusCode::kResourceExhausted) {
+    spdlog::error("run {}: cannot record {} yet: {}; retrying every {} s until space returns", id,
+                  storage::RunStateName(final_state), s.ToString(), options_.retry_seconds);
+    while (!s.ok() && s.code() == StatusCode::kResourceExhausted &&
+           !(options_.give_up && options_.give_up())) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(options_.retry_seconds));
+      s = store_->FinishRun(id, final_state, reason, summary);
+    }
+  }
   if (!s.ok()) {
     spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),
                   s.ToString());

@@ -16,6 +16,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,12 @@ class RunAttempt {
   struct Options {
     size_t batch_samples = 64;   // persist after this many samples...
     double batch_seconds = 0.5;  // ...or this many wall seconds, whichever first
+    // While the store refuses the attempt's final state (its disk is full),
+    // Conclude retries every retry_seconds until it is recorded or give_up()
+    // (may be empty: never) returns true, e.g. because the daemon drains; a
+    // run left RUNNING then is requeued by the next start.
+    std::function<bool()> give_up;
+    double retry_seconds = 1;
   };
 
   // `store` and `hub` must outlive the attempt. `run` is the record as claimed.
@@ -56,7 +63,9 @@ class RunAttempt {
 
   const storage::RunRecord& run() const { return run_; }
 
-  // One finished sample, in index order.
+  // One finished sample, in index order. Once a batch could not be stored the
+  // samples are dropped (neither buffered nor published): the caller stops the
+  // engine and the run ends FAILED ("storage: ...").
   void OnSample(const engine::Sample& sample);
   // A progress report; returns true when the store says a cancel was requested
   // (the caller stops the engine).

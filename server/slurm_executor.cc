@@ -188,6 +188,10 @@ std::shared_ptr<SlurmExecutor::Job> SlurmExecutor::NewJob(const storage::RunReco
   job->run = run;
   job->secret_file = secret_file;
   RunAttempt::Options attempt_options;
+  attempt_options.give_up = [this] {
+    MutexLock lock(mu_);
+    return draining_;
+  };
   job->attempt = std::make_unique<RunAttempt>(store_, hub_, run, attempt_options);
   StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json);
   // The run's folder in the shared directory: particles.csv at the end, and the

@@ -240,6 +240,10 @@ void WorkerPool::Execute(const std::string& worker, const storage::RunRecord& ru
   RunAttempt::Options attempt_options;
   attempt_options.batch_samples = options_.batch_samples;
   attempt_options.batch_seconds = options_.batch_seconds;
+  attempt_options.give_up = [this] {
+    MutexLock lock(mu_);
+    return draining_;
+  };
   RunAttempt attempt(store_, hub_, run, attempt_options);
   // The run's folder (served by ReadRunFile): particles.csv at the end, and the
   // snapshots when the scene asks for them.

@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <cctype>
+#include <string>
 #include <utility>
 
 namespace drum::storage {
@@ -24,8 +25,14 @@ Status SqliteStatus(int rc, sqlite3* db, std::string_view context) {
     case SQLITE_CORRUPT:
     case SQLITE_NOTADB:
       return Status::DataLoss(std::move(message));
-    case SQLITE_FULL:
+    case SQLITE_FULL: {
+      // Names the disk, so a caller refused a write knows what to free.
+      const char* file = db != nullptr ? sqlite3_db_filename(db, "main") : nullptr;
+      if (file != nullptr && *file != '\0') {
+        message += " (the disk holding the store " + std::string(file) + " is full)";
+      }
       return Status::ResourceExhausted(std::move(message));
+    }
     case SQLITE_CONSTRAINT:
       if (rc == SQLITE_CONSTRAINT_PRIMARYKEY || rc == SQLITE_CONSTRAINT_UNIQUE) {
         return Status::AlreadyExists(std::move(message));

@@ -4,6 +4,7 @@ add_executable(server_tests
   auth_test.cc
   daemon_config_test.cc
   daemon_integration_test.cc
+  full_disk_test.cc
   grpc_status_test.cc
   malformed_request_test.cc
   run_hub_test.cc

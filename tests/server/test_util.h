@@ -53,6 +53,8 @@ class DaemonProcess {
   // Before Start(): listen on `listen` instead of 127.0.0.1:0 (e.g. "unix:PATH",
   // "0.0.0.0:0"); address() is then the unix address or 127.0.0.1:<bound port>.
   void set_listen(std::string listen) { listen_ = std::move(listen); }
+  // Before Start(): the store's path instead of <dir>/drumsim.db.
+  void set_store(std::string store) { store_ = std::move(store); }
   // The TLS / token options WaitServing's probes use (server and timeout are
   // set by WaitServing); needed when the daemon runs with TLS or --tokens.
   void set_client_options(client::DrumClient::Options options) {

@@ -2,20 +2,24 @@
 // crashes ends only its run, FAILED with the signal named; the daemon and the
 // run beside it go on; a daemon killed with SIGKILL leaves no engine behind.
 // Plus the WorkerSession rules (one worker per attempt, the secret) in-process.
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/types.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "client/drum_client.h"
+#include "drum/v1/worker_service.grpc.pb.h"
 #include "server/run_hub.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
@@ -258,6 +262,83 @@ TEST_F(WorkerSessionTest, AClosedSessionRefusesALateWorker) {
   EXPECT_FALSE(session.Close(0.01).has_value());
   EXPECT_FALSE(session.Attach([](const drum::v1::DaemonMessage&) { return true; }));
   EXPECT_FALSE(session.ever_attached());
+}
+
+}  // namespace
+}  // namespace drum::server_test
+
+namespace drum::server_test {
+namespace {
+
+int64_t ThreadsOf(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("Threads:", 0) == 0) return std::stoll(line.substr(8));
+  }
+  return -1;
+}
+
+// The worker channel is not on the public listener, and 2000 bare Work streams
+// on --worker-listen (no hello) leave the daemon's thread count bounded: the
+// unauthenticated calls are capped and each is closed within a second.
+TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
+  TempDir dir;
+  const int worker_port = FreePort();
+  const std::string worker_address = "127.0.0.1:" + std::to_string(worker_port);
+  DaemonProcess daemon(dir.path(), {"--workers", "1", "--worker-listen", worker_address});
+  daemon.Start();
+  ASSERT_TRUE(daemon.WaitServing(60)) << daemon.Log();
+
+  auto public_channel = grpc::CreateChannel(daemon.address(), grpc::InsecureChannelCredentials());
+  auto public_stub = drum::v1::WorkerService::NewStub(public_channel);
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto stream = public_stub->Work(&context);
+    drum::v1::WorkerMessage hello;
+    hello.mutable_hello()->set_run_id("run-000000000000");
+    stream->Write(hello);
+    stream->WritesDone();
+    drum::v1::DaemonMessage m;
+    while (stream->Read(&m)) {
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::UNIMPLEMENTED);
+  }
+
+  const int64_t before = ThreadsOf(daemon.pid());
+  auto channel = grpc::CreateChannel(worker_address, grpc::InsecureChannelCredentials());
+  auto stub = drum::v1::WorkerService::NewStub(channel);
+  constexpr int kStreams = 2000;
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<
+      std::unique_ptr<grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>>>
+      streams;
+  int64_t peak = before;
+  for (int i = 0; i < kStreams; ++i) {
+    contexts.push_back(std::make_unique<grpc::ClientContext>());
+    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    streams.push_back(stub->Work(contexts.back().get()));
+    if (i % 100 == 0) peak = std::max(peak, ThreadsOf(daemon.pid()));
+  }
+  peak = std::max(peak, ThreadsOf(daemon.pid()));
+  // Every stream ends (refused or cancelled) without this side doing anything.
+  int ended = 0;
+  for (auto& stream : streams) {
+    drum::v1::DaemonMessage m;
+    while (stream->Read(&m)) {
+    }
+    const grpc::Status s = stream->Finish();
+    ended += s.ok() ? 0 : 1;
+    peak = std::max(peak, ThreadsOf(daemon.pid()));
+  }
+  EXPECT_EQ(ended, kStreams);
+  // The bound: the unauthenticated cap plus gRPC's own pollers and slack.
+  EXPECT_LE(peak - before, 64 + 64) << "threads " << before << " -> " << peak;
+  std::printf("%d bare Work streams: daemon threads %lld -> peak %lld\n", kStreams,
+              static_cast<long long>(before), static_cast<long long>(peak));
+  daemon.Signal(SIGTERM);
+  EXPECT_EQ(daemon.Wait(60), 0);
 }
 
 }  // namespace
