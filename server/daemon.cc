@@ -298,9 +298,16 @@ int RunDaemon(const DaemonConfig& config) {
   // workers reach it on the private unix socket; remote (Slurm) workers on
   // --worker-listen (with the daemon's TLS). Its threads are capped, so calls
   // that never authenticate cannot grow the daemon (server/worker_service.h).
+  // Without --worker-listen a Slurm daemon takes a free port on --listen's host
+  // and keeps it in <shared>/worker.port, so a restart listens where the jobs
+  // still running call back.
   std::string worker_listen = config.worker_listen;
+  const std::string worker_port_file = config.shared_dir + "/worker.port";
   if (worker_listen.empty() && config.executor == "slurm") {
-    worker_listen = config.listen.substr(0, config.listen.rfind(':')) + ":0";
+    int kept = 0;
+    std::ifstream in(worker_port_file);
+    if (!(in >> kept) || kept <= 0 || kept > 65535) kept = 0;
+    worker_listen = config.listen.substr(0, config.listen.rfind(':')) + ":" + std::to_string(kept);
   }
   grpc::ServerBuilder worker_builder;
   worker_builder.SetOption(std::make_unique<WithoutReflection>());
@@ -322,6 +329,13 @@ int RunDaemon(const DaemonConfig& config) {
                      worker_listen.empty() ? worker_address : worker_listen);
     if (server) server->Shutdown();
     return 1;
+  }
+  if (config.worker_listen.empty() && config.executor == "slurm") {
+    std::error_code dir_ec;
+    std::filesystem::create_directories(config.shared_dir, dir_ec);
+    std::ofstream out(worker_port_file, std::ios::trunc);
+    out << worker_port << "\n";
+    if (!out) spdlog::warn("cannot write {}", worker_port_file);
   }
   if (!worker_listen.empty()) {
     spdlog::info("workers call back on {}:{}{}", worker_listen.substr(0, worker_listen.rfind(':')),

@@ -219,6 +219,19 @@ TEST(DaemonConfigTest, SlurmExecutorNeedsASharedDirAndAnAdvertisedAddress) {
   EXPECT_EQ(no_addr.exit_code, 2);
   EXPECT_NE(no_addr.message.find("--advertise"), std::string::npos) << no_addr.message;
 
+  // Jobs calling back in the clear over the network: only with --insecure.
+  DaemonArgs clear = ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir", "/shared",
+                                      "--advertise", "head.lab:50052"});
+  EXPECT_EQ(clear.exit_code, 2);
+  EXPECT_NE(clear.message.find("no TLS"), std::string::npos) << clear.message;
+  DaemonArgs clear_ok =
+      ParseDaemonArgs({"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--advertise",
+                       "head.lab:50052", "--insecure", "--print-config"});
+  EXPECT_FALSE(clear_ok.exit_now) << clear_ok.message;
+  DaemonArgs bad_worker = ParseDaemonArgs({"drumsimd", "--worker-listen", "unix:/tmp/w.sock"});
+  EXPECT_EQ(bad_worker.exit_code, 2);
+  EXPECT_NE(bad_worker.message.find("worker_listen"), std::string::npos) << bad_worker.message;
+
   DaemonArgs time = ParseDaemonArgs(
       {"drumsimd", "--executor", "slurm", "--shared-dir", "/shared", "--slurm-time", "-1"});
   EXPECT_EQ(time.exit_code, 2);
