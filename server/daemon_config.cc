@@ -218,8 +218,11 @@ const std::vector<DaemonOption>& DaemonOptions() {
        "127.0.0.1:9464)"},
       {"executor", DRUM_OPTION_FIELD(executor), 0, 0, "",
        "where runs execute: local (worker processes here) or slurm (one sbatch job per run)"},
-      {"advertise", DRUM_OPTION_FIELD(advertise), 0, 0, "--listen, only if loopback",
-       "with --executor slurm: HOST:PORT the jobs call back on"},
+      {"advertise", DRUM_OPTION_FIELD(advertise), 0, 0, "--worker-listen, only if loopback",
+       "with --executor slurm: HOST:PORT the jobs call back on (the worker listener's)"},
+      {"worker-listen", DRUM_OPTION_FIELD(worker_listen), 0, 0,
+       "with --executor slurm: --listen's host, a free port",
+       "HOST:PORT of the listener remote (Slurm) workers call back on, with the daemon's TLS"},
       {"shared-dir", DRUM_OPTION_FIELD(shared_dir), 0, 0, "",
        "with --executor slurm: directory shared with the compute nodes (beds, checkpoints, "
        "snapshots, secrets, job logs)"},
@@ -401,6 +404,20 @@ Status ValidateConfig(const DaemonConfig& config) {
           ") is not a loopback address (--advertise HOST:PORT: the address "
           "the jobs call back on)");
     }
+    // The jobs' calls carry their secrets and samples: in the clear only on
+    // this host, or when asked for.
+    const std::string callback = !c.advertise.empty() ? c.advertise : c.worker_listen;
+    if (c.tls_cert.empty() && !c.insecure && !callback.empty() && !IsLoopbackAddress(callback)) {
+      return Status::InvalidArgument(
+          "advertise: " + callback.substr(0, 200) +
+          " is not a loopback address and the daemon has no TLS (--tls-cert, --tls-key): the "
+          "jobs would send their secrets and samples in the clear; add TLS or --insecure");
+    }
+  }
+  if (!c.worker_listen.empty() &&
+      (IsUnixAddress(c.worker_listen) || c.worker_listen.rfind(':') == std::string::npos)) {
+    return Status::InvalidArgument("worker_listen: \"" + c.worker_listen.substr(0, 200) +
+                                   "\" is not HOST:PORT");
   }
   DRUM_RETURN_IF_ERROR(ValidateListen(c.listen));
   DRUM_RETURN_IF_ERROR(ValidateSecurity(c));

@@ -70,6 +70,11 @@ void SimulationService::Attach(storage::RunStore* store, RunHub* hub, RunExecuto
   attached_.store(true, std::memory_order_release);
 }
 
+void SimulationService::StopAccepting() {
+  MutexLock lock(create_mu_);
+  accepting_ = false;
+}
+
 Status SimulationService::CheckAttached() const {
   if (!attached_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is starting up; retry shortly");
@@ -88,9 +93,6 @@ Status SimulationService::CheckSweepsAttached() const {
 Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
                                       drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
-  if (!accepting_.load(std::memory_order_acquire)) {
-    return Status::Unavailable("drumsimd is draining; not accepting runs");
-  }
   DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
   // Validation, JSON depth and cost bounds (CheckSceneCost) before anything is stored.
@@ -107,6 +109,7 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   };
 
   MutexLock lock(create_mu_);
+  if (!accepting_) return Status::Unavailable("drumsimd is draining; not accepting runs");
   if (options_.queue_limit > 0) {
     const int64_t queued = store_->CountRuns(storage::RunState::kQueued);
     if (queued < 0) return Status::Unavailable("cannot read the store");
@@ -356,9 +359,6 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
 Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
                                         drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
-  if (!accepting_.load(std::memory_order_acquire)) {
-    return Status::Unavailable("drumsimd is draining; not accepting sweeps");
-  }
   DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   std::vector<std::string> point_scenes;
   // Every point passes CheckSceneCost before anything is stored.
@@ -378,6 +378,7 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
   };
 
   MutexLock lock(create_mu_);
+  if (!accepting_) return Status::Unavailable("drumsimd is draining; not accepting sweeps");
   if (!request.request_id().empty()) {
     StatusOr<std::optional<storage::SweepRecord>> existing =
         store_->FindSweepByRequestId(request.request_id(), caller != nullptr ? caller->name : "");
