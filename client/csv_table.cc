@@ -126,12 +126,12 @@ StatusOr<std::vector<std::string>> ReadRegimes(const CsvTable& t, const std::vec
   if (col < 0) return regimes;
   for (size_t r : rows) {
     const std::string& v = t.rows[r][col];
-    if (v != "" && v != "discrete" && v != "continuous") {
-      return Status::InvalidArgument(t.path + " line " + std::to_string(t.line_numbers[r]) +
-                                     ": regime = '" + v +
-                                     "' is invalid (allowed: discrete, continuous, or empty)");
+    if (v != "" && v != "discrete" && v != "continuous" && v != "slipping") {
+      return Status::InvalidArgument(
+          t.path + " line " + std::to_string(t.line_numbers[r]) + ": regime = '" + v +
+          "' is invalid (allowed: discrete, continuous, slipping, or empty)");
     }
-    regimes.push_back(v);
+    regimes.push_back(v == "slipping" ? "" : v);  // no Delta K_min: no veto either
   }
   return regimes;
 }

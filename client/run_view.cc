@@ -107,6 +107,10 @@ void PrintRunText(const drum::v1::Run& run, bool wide) {
     }
     std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
                 s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
+    if (!s.stop_reason().empty()) {
+      std::printf("stop:      %s at t = %.6g s%s%s\n", s.stop_reason().c_str(), s.stop_time(),
+                  s.stop_verdict().empty() ? "" : ", regime decided ", s.stop_verdict().c_str());
+    }
     if (!s.reused_from_run().empty()) {
       std::printf(
           "reused:    identical to run %s (same scene and build): its samples and summary, not "

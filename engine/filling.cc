@@ -19,7 +19,10 @@ namespace drum::engine {
 namespace {
 
 constexpr double kInsertionPacking = 0.2;
-constexpr uint64_t kBedMagic = 0x3142444d55524400ULL;  // "\0DRUMDB1"
+// Format 1 ("\0DRUMDB1") held no build; format 2 records the build that settled the bed.
+constexpr uint64_t kBedMagicV1 = 0x3142444d55524400ULL;  // "\0DRUMDB1"
+constexpr uint64_t kBedMagic = 0x3242444d55524400ULL;    // "\0DRUMDB2"
+constexpr uint32_t kMaxBuildLength = 256;
 
 // Area of the disk of radius rho below the chord at height h (|h| <= rho).
 double SegmentArea(double rho, double h) {
@@ -212,7 +215,8 @@ std::string BedCacheKey(const Scene& s) {
   return HashHex(key.dump());
 }
 
-Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {
+Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed,
+               const std::string& build) {
   std::error_code ec;
   std::filesystem::path p(path);
   if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path(), ec);
@@ -224,6 +228,10 @@ Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {
     const uint64_t n = bed.size();
     out.write(reinterpret_cast<const char*>(&kBedMagic), sizeof kBedMagic);
     out.write(reinterpret_cast<const char*>(&n), sizeof n);
+    const uint32_t build_length =
+        static_cast<uint32_t>(std::min<size_t>(build.size(), kMaxBuildLength));
+    out.write(reinterpret_cast<const char*>(&build_length), sizeof build_length);
+    out.write(build.data(), build_length);
     out.write(reinterpret_cast<const char*>(bed.data()),
               static_cast<std::streamsize>(n * sizeof(ParticleState)));
     if (!out) return Status::Unavailable("short write to bed cache file " + tmp);
@@ -234,15 +242,30 @@ Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed) {
   return Status::Ok();
 }
 
-StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count) {
+StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count,
+                                             const std::string& build) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return Status::NotFound("no bed cache file " + path);
   uint64_t magic = 0, n = 0;
   in.read(reinterpret_cast<char*>(&magic), sizeof magic);
+  if (in && magic == kBedMagicV1) {
+    return Status::FailedPrecondition("bed cache file " + path +
+                                      " records no build (format 1), not this build " + build);
+  }
   in.read(reinterpret_cast<char*>(&n), sizeof n);
-  if (!in || magic != kBedMagic || static_cast<int64_t>(n) != expected_count) {
+  uint32_t build_length = 0;
+  in.read(reinterpret_cast<char*>(&build_length), sizeof build_length);
+  if (!in || magic != kBedMagic || static_cast<int64_t>(n) != expected_count ||
+      build_length > kMaxBuildLength) {
     return Status::DataLoss("bed cache file " + path + " is not a bed of " +
                             std::to_string(expected_count) + " particles");
+  }
+  std::string settled_by(build_length, '\0');
+  in.read(settled_by.data(), build_length);
+  if (!in) return Status::DataLoss("bed cache file " + path + " is truncated");
+  if (settled_by != build.substr(0, kMaxBuildLength)) {
+    return Status::FailedPrecondition("bed cache file " + path + " was settled by build " +
+                                      settled_by + ", not this build " + build);
   }
   std::vector<ParticleState> bed(n);
   in.read(reinterpret_cast<char*>(bed.data()),

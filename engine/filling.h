@@ -40,14 +40,22 @@ StatusOr<SettleResult> Settle(const Scene& scene, const std::vector<ParticleStat
 // Distances to the axis are kept, so a bed inside the drum stays inside.
 void RotateBedAboutAxis(double angle_rad, std::vector<ParticleState>* bed);
 
-// A hex key of everything that determines the settled bed (particles, drum
+// A hex key of every scene key that determines the settled bed (particles, drum
 // size, contact law, gravity, dt, settling criteria; not Omega or vibration).
+// The build that settled a bed is recorded inside its file, not in the key, so
+// a bed of another build is found, refused by LoadBed and replaced in place.
 std::string BedCacheKey(const Scene& scene);
 
-// Binary bed files: written to a temporary name and renamed (atomic), so
-// concurrent workers never read a partial file.
-Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed);
-StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count);
+// Binary bed files, stamped with the build (BuildVersion(): version, commit and
+// instruction-set level) that settled them: written to a temporary name and
+// renamed (atomic), so concurrent workers never read a partial file.
+Status SaveBed(const std::string& path, const std::vector<ParticleState>& bed,
+               const std::string& build);
+// The bed in `path` if it holds expected_count particles and was settled by
+// `build`. NotFound: no file; FailedPrecondition: settled by another build (or
+// by a format without one), the message names both; DataLoss: not a bed.
+StatusOr<std::vector<ParticleState>> LoadBed(const std::string& path, int64_t expected_count,
+                                             const std::string& build);
 
 }  // namespace drum::engine
 

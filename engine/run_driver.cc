@@ -19,6 +19,7 @@
 
 #include "drum_build_version.h"  // generated: DRUM_BUILD_VERSION
 #include "engine/analysis/run_analysis.h"
+#include "engine/analysis/stop_rule.h"
 #include "engine/checkpoint.h"
 #include "engine/contact_params.h"
 #include "engine/filling.h"
@@ -40,6 +41,8 @@ double ThreadCpuSeconds() {
 
 // dt above this fraction of the dense-bed stability limit draws a warning.
 constexpr double kDtWarnFraction = 0.5;
+// time.stop = "decided" re-analyses the samples so far every this many samples.
+constexpr int64_t kDecideEverySamples = 10;
 
 // The bed's observables now, as a Sample: the kMean fields of kSampleFields
 // (the others are left as they are).
@@ -169,11 +172,16 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
       return Status::Cancelled("cancelled while waiting for the shared bed to settle");
     }
     if (scene.settle_reuse) {
-      StatusOr<std::vector<ParticleState>> cached = LoadBed(cache_file, scene.ParticleCount());
+      StatusOr<std::vector<ParticleState>> cached =
+          LoadBed(cache_file, scene.ParticleCount(), BuildVersion());
       if (cached.ok()) {
         *bed = std::move(*cached);
         summary->bed_from_cache = true;
         return Status::Ok();
+      }
+      if (cached.status().code() != StatusCode::kNotFound) {
+        summary->warnings.push_back(cached.status().message() +
+                                    "; the bed was settled afresh and the file replaced");
       }
     }
   }
@@ -190,7 +198,7 @@ Status PrepareBed(const Scene& scene, const RunOptions& options, const RunCallba
   }
   *bed = std::move(settled->bed);
   if (!cache_file.empty()) {
-    Status saved = SaveBed(cache_file, *bed);
+    Status saved = SaveBed(cache_file, *bed, BuildVersion());
     if (!saved.ok()) summary->warnings.push_back(saved.message());
   }
   return Status::Ok();
@@ -254,6 +262,8 @@ StatusOr<std::vector<ParticleState>> SettledBed(const Scene& scene, const RunOpt
 analysis::RegimeCriteria AnalysisCriteria(const Scene& scene) {
   analysis::RegimeCriteria c;
   c.strict_return = scene.strict_return_threshold;
+  c.omega = std::abs(scene.omega);
+  c.slipping_ratio = scene.slipping_ratio;
   // SceneFromJson admits only the names ParseDeltaKMinDefinition knows.
   analysis::ParseDeltaKMinDefinition(scene.delta_k_min_definition, &c.delta_k_min_definition);
   return c;
@@ -311,6 +321,10 @@ class SceneRun {
                                    FormatNumber(summary().dt_over_critical) +
                                    " of the dense-bed stability limit (" + params_.limiting_mode +
                                    " contact); results lose accuracy near the limit");
+    }
+    if (scene_.stop == StopRule::kDecided && !options_.keep_samples) {
+      return Status::InvalidArgument(
+          "time.stop: value \"decided\" needs the run's samples (RunOptions::keep_samples)");
     }
     total_steps_ = std::max<int64_t>(1, std::llround(scene_.RunDuration() / scene_.dt));
     sample_steps_ = std::max<int64_t>(1, std::llround(scene_.sample_interval / scene_.dt));
@@ -404,6 +418,10 @@ class SceneRun {
       if (step % sample_steps_ == 0) {
         outcome_.status = EmitSample(step);
         if (!outcome_.status.ok()) return;
+        if (step < total_steps_ && RegimeDecided()) {
+          summary().stop_reason = "decided";
+          return;
+        }
       }
       if (vtk_ && step % snapshot_steps_ == 0) {
         Warn(vtk_->Write(sim_->time(), scene_.ParticleRadius(), sim_->State()));
@@ -419,6 +437,24 @@ class SceneRun {
       }
       if ((step & 255) == 0) BetweenBlocks(step, s1, checkpointing);
     }
+  }
+
+  // Under time.stop = "decided", every kDecideEverySamples samples: whether the
+  // samples so far settle the regime (engine/analysis/stop_rule.h).
+  bool RegimeDecided() {
+    if (scene_.stop != StopRule::kDecided || sample_index_ % kDecideEverySamples != 0) return false;
+    StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene_, outcome_.samples, summary());
+    if (!a.ok()) return false;
+    const double window_turns = std::abs(scene_.omega) *
+                                (scene_.steady_window_end - scene_.steady_window_start) *
+                                sim_->time() / (2.0 * std::numbers::pi);
+    analysis::StopRuleParams params;
+    params.decided_gaps = scene_.decided_gaps;
+    params.flow_window_turns = scene_.decided_flow_turns;
+    const analysis::StopVerdict verdict = analysis::DecideRegime(*a, window_turns, params);
+    if (verdict == analysis::StopVerdict::kUndecided) return false;
+    summary().stop_verdict = analysis::StopVerdictName(verdict);
+    return true;
   }
 
   // The sample that ends at `step`; DIVERGED (and no sample) if the bed blew up.
@@ -507,6 +543,7 @@ class SceneRun {
     sum.wall_seconds = prior_wall_ + std::chrono::duration<double>(Clock::now() - start_).count();
     sum.cpu_seconds = prior_cpu_ + ThreadCpuSeconds() - cpu_start_;
     sum.steps = sim_->step_count();
+    sum.stop_time = sim_->time();
     sum.profile = sim_->profile();
     sum.profile.sampling = sampling_seconds_;
     sum.particle_steps_per_second =
@@ -523,7 +560,7 @@ class SceneRun {
     if (a.ok() && a->valid) {
       sum.analysis = *a;
       sum.delta_k_min = a->delta_k_min;
-      sum.delta_k_min_valid = true;
+      sum.delta_k_min_valid = std::isfinite(a->delta_k_min);
       sum.delta_k_min_definition =
           analysis::DeltaKMinDefinitionName(AnalysisCriteria(scene_).delta_k_min_definition);
     }

@@ -81,6 +81,13 @@ struct RunCallbacks {
 struct RunSummary {
   int64_t settle_steps = 0;
   int64_t steps = 0;  // rotating-phase steps
+  // Why the rotating phase ended: "length" (time.turns / time.duration reached)
+  // or "decided" (time.stop = "decided": the regime was settled first, as
+  // stop_verdict says); stop_time is the simulated time of the last step (s,
+  // from the end of settling).
+  std::string stop_reason = "length";
+  std::string stop_verdict;
+  double stop_time = 0;
   double settle_wall_seconds = 0;
   double wall_seconds = 0;               // rotating phase
   double cpu_seconds = 0;                // rotating phase, this thread's CPU time

@@ -67,6 +67,10 @@ const std::vector<NumberKey>& NumberKeys() {
       {"time.duration", "s", 0.0, 1e6, false, [](Scene& s) -> double& { return s.duration; }},
       {"time.sample_interval", "s", 0.0, 1e4, true,
        [](Scene& s) -> double& { return s.sample_interval; }},
+      {"time.decided_gaps", "1", 1.0, 1e4, false,
+       [](Scene& s) -> double& { return s.decided_gaps; }},
+      {"time.decided_flow_turns", "turns", 0.0, 1e4, true,
+       [](Scene& s) -> double& { return s.decided_flow_turns; }},
       {"filling.settle_max_time", "s", 0.0, 1e3, false,
        [](Scene& s) -> double& { return s.settle_max_time; }},
       {"filling.settle_kinetic_per_particle", "m g d", 0.0, 1.0, true,
@@ -79,6 +83,8 @@ const std::vector<NumberKey>& NumberKeys() {
        [](Scene& s) -> double& { return s.steady_window_end; }},
       {"analysis.strict_return_threshold", "m g d", 0.0, 1e3, false,
        [](Scene& s) -> double& { return s.strict_return_threshold; }},
+      {"analysis.slipping_ratio", "1", 0.0, 1.0, false,
+       [](Scene& s) -> double& { return s.slipping_ratio; }},
       {"analysis.vibration_floor_time", "s", 0.0, 100.0, false,
        [](Scene& s) -> double& { return s.vibration_floor_time; }},
       {"analysis.vibration_floor_transient", "s", 0.0, 100.0, false,
@@ -156,10 +162,11 @@ const std::set<std::string>& KnownLeafPaths() {
   static const std::set<std::string> paths = [] {
     std::set<std::string> p;
     for (const auto& k : NumberKeys()) p.insert(k.path);
-    for (const char* s : {"particles.count", "particles.seed", "particles.explicit",
-                          "drum.omega_rpm", "contact.wall_calibration", "contact.clip_normal_force",
-                          "gravity", "filling.reuse", "analysis.delta_k_min",
-                          "contact.wall_sliding_spring", "vibration.mode", "numerics.precision"}) {
+    for (const char* s :
+         {"particles.count", "particles.seed", "particles.explicit", "drum.omega_rpm",
+          "contact.wall_calibration", "contact.clip_normal_force", "gravity", "filling.reuse",
+          "analysis.delta_k_min", "contact.wall_sliding_spring", "vibration.mode",
+          "numerics.precision", "time.stop"}) {
       p.insert(s);
     }
     return p;
@@ -317,6 +324,15 @@ StatusOr<Scene> SceneFromJson(const nlohmann::json& j) {
           "contact.wall_calibration: value " + EchoJson(*v) +
           " is not allowed; allowed \"per_contact\" or \"single_stiffness\"");
   }
+  if (const auto* v = Find(j, "time.stop")) {
+    if (*v == "length")
+      s.stop = StopRule::kLength;
+    else if (*v == "decided")
+      s.stop = StopRule::kDecided;
+    else
+      return Status::InvalidArgument("time.stop: value " + EchoJson(*v) +
+                                     " is not allowed; allowed \"length\" or \"decided\"");
+  }
   if (const auto* v = Find(j, "analysis.delta_k_min")) {
     const bool known = v->is_string() && (*v == "lowest" || *v == "gap_mean" || *v == "gap_median");
     if (!known) {
@@ -433,6 +449,7 @@ nlohmann::json SceneToJson(const Scene& s) {
   j["vibration"]["mode"] = s.vibration_mode == VibrationMode::kTogether ? "together" : "breathing";
   j["numerics"]["precision"] = s.precision == Precision::kDouble ? "double" : "mixed";
   j["filling"]["reuse"] = s.settle_reuse;
+  j["time"]["stop"] = s.stop == StopRule::kLength ? "length" : "decided";
   j["analysis"]["delta_k_min"] = s.delta_k_min_definition;
   return j;
 }

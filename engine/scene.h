@@ -53,6 +53,13 @@ enum class Precision {
             // wall contacts stay double (README, "Mixed precision")
 };
 
+// When a run's rotating phase ends (time.stop).
+enum class StopRule {
+  kLength,   // at its length, time.turns or time.duration (default)
+  kDecided,  // as soon as its regime is decided (engine/analysis/stop_rule.h), at most
+             // at its length
+};
+
 // Explicit particles may overlap by at most this fraction of d at the start
 // (accepted as pre-loaded contacts, so a particles.csv restart works); more is
 // refused with the pair named.
@@ -116,6 +123,10 @@ struct Scene {
   double turns = 2;               // drum turns after settling
   double duration = 0;            // s; > 0 replaces turns
   double sample_interval = 0.01;  // s
+  StopRule stop = StopRule::kLength;
+  double decided_gaps = 6;           // time.decided_gaps: gaps that decide a stick-slip bed
+  double decided_flow_turns = 0.25;  // time.decided_flow_turns: turns of the steady window
+                                     // without a return that decide flow (or slipping)
 
   // filling.*
   double settle_max_time = 3.0;               // s of simulated settling before giving up
@@ -140,6 +151,9 @@ struct Scene {
   // The strict return test: a gap returns when K - K_rigid comes within this many
   // m g d of the vibration floor.
   double strict_return_threshold = 1.0;  // m g d
+  // Median K / K_rigid over the steady window below which the bed slips
+  // (regime "slipping"); 0: never.
+  double slipping_ratio = 0.5;
   // The vibration floor probe (engine/vibration_probe.h): the settled bed in a
   // resting drum under the run's forcing, for transient + time seconds, the mean
   // K - K_rigid over the last `time` seconds. time 0 (or no vibration): no probe,

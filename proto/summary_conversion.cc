@@ -51,6 +51,9 @@ drum::v1::RunSummary SummaryToProto(const engine::Scene& scene, const engine::Ru
   set_finite(s.delta_k_min_valid, s.delta_k_min, [&](double v) { out.set_delta_k_min(v); });
   out.set_particle_steps_per_second(s.particle_steps_per_second);
   out.set_steps(s.steps);
+  out.set_stop_reason(s.stop_reason);
+  out.set_stop_verdict(s.stop_verdict);
+  out.set_stop_time(s.stop_time);
   out.set_wall_seconds(s.wall_seconds);
   out.set_cpu_seconds(s.cpu_seconds);
   out.set_settle_steps(s.settle_steps);

@@ -7,6 +7,7 @@ add_library(drum_analysis STATIC
   selkov_model.cc
   model_fit.cc
   flow_onset.cc
+  stop_rule.cc
 )
 target_include_directories(drum_analysis PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_analysis PUBLIC Eigen3::Eigen)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <sstream>
 
 namespace drum::analysis {
@@ -10,7 +11,17 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 }  // namespace
 
-const char* RegimeName(Regime r) { return r == Regime::kDiscrete ? "discrete" : "continuous"; }
+const char* RegimeName(Regime r) {
+  switch (r) {
+    case Regime::kDiscrete:
+      return "discrete";
+    case Regime::kContinuous:
+      return "continuous";
+    case Regime::kSlipping:
+      return "slipping";
+  }
+  return "continuous";
+}
 
 const char* DeltaKMinDefinitionName(DeltaKMinDefinition d) {
   switch (d) {
@@ -35,9 +46,11 @@ bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out)
   return false;
 }
 
-StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples, double window_start,
-                                 double window_end, double energy_scale_j,
-                                 const RegimeCriteria& criteria, double vibration_floor_j) {
+namespace {
+
+StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, double window_start,
+                                    double window_end, double energy_scale_j,
+                                    const RegimeCriteria& criteria, double vibration_floor_j) {
   if (!std::isfinite(window_start) || !std::isfinite(window_end) || window_start < 0 ||
       window_end > 1 || window_start >= window_end) {
     std::ostringstream os;
@@ -221,6 +234,44 @@ StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples, dou
     out.angles_valid = true;
     out.surface_angle_before = sum_before / n_angles;
     out.surface_angle_after = sum_after / n_angles;
+  }
+  return out;
+}
+
+// The median of K / K_rigid over the window's samples with K_rigid > 0; NaN if none.
+double MedianRigidRatio(const std::vector<engine::Sample>& samples, const RunAnalysis& a) {
+  const double tol = 1e-12 * std::max(1.0, std::abs(a.window_end_s));
+  std::vector<double> ratios;
+  for (const engine::Sample& s : samples) {
+    if (s.time < a.window_start_s - tol || s.time > a.window_end_s + tol) continue;
+    if (s.kinetic_rigid > 0) ratios.push_back(s.kinetic_translational / s.kinetic_rigid);
+  }
+  if (ratios.empty()) return kNaN;
+  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+  return ratios[ratios.size() / 2];
+}
+
+}  // namespace
+
+StatusOr<RunAnalysis> AnalyzeRun(const std::vector<engine::Sample>& samples, double window_start,
+                                 double window_end, double energy_scale_j,
+                                 const RegimeCriteria& criteria, double vibration_floor_j) {
+  StatusOr<RunAnalysis> analyzed =
+      AnalyzeWindow(samples, window_start, window_end, energy_scale_j, criteria, vibration_floor_j);
+  if (!analyzed.ok() || !analyzed->valid) return analyzed;
+  RunAnalysis& out = *analyzed;
+  out.median_rigid_ratio = MedianRigidRatio(samples, out);
+  const double window_turns =
+      criteria.omega * (out.window_end_s - out.window_start_s) / (2 * std::numbers::pi);
+  const bool long_enough = !(criteria.omega > 0) || window_turns >= criteria.slipping_min_turns;
+  if (long_enough && out.median_rigid_ratio < criteria.slipping_ratio) {
+    // The bed does not co-rotate: the wall slides under it. No avalanche cycle,
+    // so no Delta K_min and no angles.
+    out.regime = out.regime_strict = Regime::kSlipping;
+    out.delta_k_min = out.delta_k_min_lowest = out.delta_k_min_time = kNaN;
+    out.delta_k_min_gap_mean = out.delta_k_min_gap_median = kNaN;
+    out.angles_valid = false;
+    out.surface_angle_before = out.surface_angle_after = kNaN;
   }
   return out;
 }

@@ -32,10 +32,10 @@
 //    them. delta_k_min_lowest = e_min (the operational definition above: the single
 //    lowest sample), delta_k_min_gap_mean / _gap_median = the mean / median of the gap
 //    minima. Without a gap (fewer than two excursions: a flat series, a build-up longer
-//    than the window, or flow that never stops) the window has one minimum and both
-//    equal e_min. delta_k_min is the one that RegimeCriteria::delta_k_min_definition
-//    names (scene key analysis.delta_k_min, docs/analysis.md "Delta K_min as the study defines
-//    it").
+//    than the window, a co-rotating bed, or flow that never stops) the window has one
+//    minimum and both equal e_min (a slipping bed has none: below). delta_k_min is the one that
+//    RegimeCriteria::delta_k_min_definition names (scene key analysis.delta_k_min, docs/analysis.md
+//    "Delta K_min as the study defines it").
 //  - Strict return test: a gap returns strictly if its minimum is at most
 //    vibration_floor + strict_return x energy_scale, where vibration_floor (J) is the
 //    mean K - K_rigid of the co-rotating bed under the same forcing (measured by the
@@ -43,6 +43,11 @@
 //    regime_strict is decided as regime is, with this test: with >= 2 excursions
 //    discrete iff at least min_return_fraction of the gaps return strictly; with
 //    fewer, discrete iff e_min <= that level.
+//  - Slipping: if the median over the window of K / K_rigid is below
+//    slipping_ratio, the bed does not co-rotate; regime and regime_strict are
+//    kSlipping and every Delta K_min statistic is NaN (absent). With the drum's
+//    speed known (criteria.omega > 0), only over a window of at least
+//    slipping_min_turns turns (a shorter one may be the bed's spin-up).
 //  - Onset and end of an excursion: the last sample before its peak, and the first
 //    after it, with e <= e_min + base_level P. surface_angle_before is the mean of
 //    Sample::surface_angle at the onsets, surface_angle_after at the ends, over
@@ -64,8 +69,11 @@ namespace drum::analysis {
 inline constexpr double kDefaultWindowStart = 0.5;
 inline constexpr double kDefaultWindowEnd = 1.0;
 
-enum class Regime { kDiscrete, kContinuous };
-const char* RegimeName(Regime r);  // "discrete" or "continuous"
+// kSlipping: the bed does not co-rotate (the median over the window of
+// K / K_rigid is below RegimeCriteria::slipping_ratio: the wall slides under a
+// tilted bed at rest); such a run has no Delta K_min.
+enum class Regime { kDiscrete, kContinuous, kSlipping };
+const char* RegimeName(Regime r);  // "discrete", "continuous" or "slipping"
 
 // The criterion's constants (see the header comment); defaults are the documented ones.
 // Which statistic of the window is "Delta K_min" (scene key analysis.delta_k_min).
@@ -83,6 +91,11 @@ struct RegimeCriteria {
   double return_rel = 0.1;                 // return level as a fraction of e_max
   double min_return_fraction = 2.0 / 3.0;  // share of gaps that must return
   double strict_return = 1.0;              // strict test: energy scales above the vibration floor
+  double slipping_ratio = 0.5;             // median K / K_rigid below it: the bed slips
+  // rad/s, the drum's speed; when > 0 a window shorter than slipping_min_turns
+  // (the bed's spin-up, a bed too short-lived to have co-rotated) is never slipping.
+  double omega = 0;
+  double slipping_min_turns = 0.05;
   // The library's default is the operational definition; the scene key
   // analysis.delta_k_min defaults to gap_mean (engine/scene.h, docs/analysis.md).
   DeltaKMinDefinition delta_k_min_definition = DeltaKMinDefinition::kLowest;
@@ -109,6 +122,7 @@ struct RunAnalysis {
   double vibration_floor = 0;             // J, as passed in (0 when unknown)
   bool vibration_floor_measured = false;  // false: no floor was passed in
   double excess_max = 0;                  // J, max over the window of K - K_rigid
+  double median_rigid_ratio = 0;          // median over the window of K / K_rigid (NaN: K_rigid 0)
   Regime regime = Regime::kContinuous;
   int avalanche_count = 0;
   double mean_avalanche_period = 0;  // s, NaN if avalanche_count < 2

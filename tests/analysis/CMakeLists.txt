@@ -5,6 +5,7 @@ add_executable(analysis_tests
   model_fit_test.cc
   gap_minima_test.cc
   flow_onset_test.cc
+  stop_rule_test.cc
 )
 target_link_libraries(analysis_tests PRIVATE drum_analysis GTest::gtest_main)
 drum_warnings(analysis_tests)

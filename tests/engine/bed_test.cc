@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <numbers>
 #include <thread>
@@ -243,6 +244,88 @@ TEST(BedTest, CachedBedGivesTheSameRun) {
   std::filesystem::remove_all(opts.bed_cache_dir);
 }
 
+void ExpectSameSamples(const RunOutcome& a, const RunOutcome& b) {
+  ASSERT_EQ(a.samples.size(), b.samples.size());
+  ASSERT_FALSE(a.samples.empty());
+  for (size_t i = 0; i < a.samples.size(); ++i) {
+    EXPECT_TRUE(SameSample(a.samples[i], b.samples[i])) << "sample " << i;
+  }
+}
+
+bool HasWarningContaining(const RunSummary& summary, const std::string& text) {
+  for (const std::string& w : summary.warnings) {
+    if (w.find(text) != std::string::npos) return true;
+  }
+  return false;
+}
+
+TEST(BedTest, CacheOnCacheOffAndCacheHitGiveTheSameSamples) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.vibration_amplitude = 0.8e-6;
+  s.duration = 0.05;
+  RunOutcome off = RunScene(s, {}, {});
+  RunOptions opts;
+  opts.bed_cache_dir = TempDir("cache-on-off");
+  RunOutcome fresh = RunScene(s, opts, {});
+  RunOutcome hit = RunScene(s, opts, {});
+  ASSERT_TRUE(off.status.ok() && fresh.status.ok() && hit.status.ok());
+  EXPECT_FALSE(fresh.summary.bed_from_cache);
+  EXPECT_TRUE(hit.summary.bed_from_cache);
+  ExpectSameSamples(off, fresh);
+  ExpectSameSamples(fresh, hit);
+  std::filesystem::remove_all(opts.bed_cache_dir);
+}
+
+// A bed stamped with another build's identity (or with none, format 1) is
+// settled afresh, the file is replaced by this build's bed, the summary says
+// so, and the run is the one a cold cache gives.
+TEST(BedTest, BedOfAnotherBuildIsNotTakenAndIsReplaced) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.duration = 0.05;
+  RunOptions opts;
+  opts.bed_cache_dir = TempDir("cache-other-build");
+  RunOutcome cold = RunScene(s, opts, {});
+  ASSERT_TRUE(cold.status.ok());
+  const std::string file = cold.summary.bed_cache_file;
+  StatusOr<std::vector<ParticleState>> bed = LoadBed(file, s.ParticleCount(), BuildVersion());
+  ASSERT_TRUE(bed.ok()) << bed.status().message();
+
+  // The same bed with a slightly moved particle, stamped by another build: were
+  // it taken, the samples would differ from the cold run's.
+  std::vector<ParticleState> other = *bed;
+  other[0].position.z += 1e-9;
+  const std::string other_build = "0.0.1+0000000.x86-64";
+  ASSERT_TRUE(SaveBed(file, other, other_build).ok());
+  EXPECT_EQ(LoadBed(file, s.ParticleCount(), BuildVersion()).status().code(),
+            StatusCode::kFailedPrecondition);
+  RunOutcome rerun = RunScene(s, opts, {});
+  ASSERT_TRUE(rerun.status.ok());
+  EXPECT_FALSE(rerun.summary.bed_from_cache);
+  EXPECT_GT(rerun.summary.settle_steps, 0);
+  EXPECT_TRUE(HasWarningContaining(rerun.summary, "settled by build " + other_build));
+  EXPECT_TRUE(HasWarningContaining(rerun.summary, "settled afresh"));
+  ExpectSameSamples(cold, rerun);
+  EXPECT_TRUE(LoadBed(file, s.ParticleCount(), BuildVersion()).ok());
+
+  // A format-1 file (magic "\0DRUMDB1", no build) is refused the same way.
+  {
+    std::ofstream out(file, std::ios::binary | std::ios::trunc);
+    const uint64_t magic_v1 = 0x3142444d55524400ULL, n = other.size();
+    out.write(reinterpret_cast<const char*>(&magic_v1), sizeof magic_v1);
+    out.write(reinterpret_cast<const char*>(&n), sizeof n);
+    out.write(reinterpret_cast<const char*>(other.data()),
+              static_cast<std::streamsize>(n * sizeof(ParticleState)));
+  }
+  RunOutcome from_v1 = RunScene(s, opts, {});
+  ASSERT_TRUE(from_v1.status.ok());
+  EXPECT_FALSE(from_v1.summary.bed_from_cache);
+  EXPECT_TRUE(HasWarningContaining(from_v1.summary, "records no build"));
+  ExpectSameSamples(cold, from_v1);
+  std::filesystem::remove_all(opts.bed_cache_dir);
+}
+
 TEST(BedTest, RotateBedAboutAxisTurnsLikeTheDrum) {
   std::vector<ParticleState> bed(1);
   bed[0].position = {0.3, 1.0, 0.0};
@@ -279,6 +362,33 @@ TEST(BedTest, PreRotationTiltsTheSurfaceAndSharesTheBed) {
   EXPECT_NEAR(tilted.samples.front().surface_angle - flat.samples.front().surface_angle, 30.0, 3.0);
   EXPECT_NEAR(tilted.samples.back().surface_angle - flat.samples.back().surface_angle, 30.0, 3.0);
   std::filesystem::remove_all(opts.bed_cache_dir);
+}
+
+// time.stop = "decided" ends the run at the first check whose analysis settles
+// the regime; its samples are the first samples of the same run at full
+// length, bit for bit, and its summary says why and when it stopped.
+TEST(BedTest, DecidedStopEndsEarlyOnAPrefixOfTheFullRun) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.omega = 30 * 2 * std::numbers::pi / 60;
+  s.duration = 1.0;
+  RunOutcome full = RunScene(s, {}, {});
+  ASSERT_TRUE(full.status.ok()) << full.status.message();
+  EXPECT_EQ(full.summary.stop_reason, "length");
+  s.stop = StopRule::kDecided;
+  s.decided_flow_turns = 0.05;
+  s.decided_gaps = 2;
+  RunOutcome decided = RunScene(s, {}, {});
+  ASSERT_TRUE(decided.status.ok()) << decided.status.message();
+  ASSERT_EQ(decided.summary.stop_reason, "decided");
+  EXPECT_FALSE(decided.summary.stop_verdict.empty());
+  EXPECT_LT(decided.summary.stop_time, 0.9 * s.duration);
+  EXPECT_NEAR(decided.summary.stop_time, decided.samples.back().time, 1e-12);
+  ASSERT_LT(decided.samples.size(), full.samples.size());
+  for (size_t i = 0; i < decided.samples.size(); ++i) {
+    EXPECT_TRUE(SameSample(decided.samples[i], full.samples[i])) << "sample " << i;
+  }
+  EXPECT_EQ(decided.summary.stop_verdict, analysis::RegimeName(decided.summary.analysis.regime));
 }
 
 TEST(BedTest, CancelStopsWithinAStep) {

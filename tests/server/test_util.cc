@@ -40,9 +40,12 @@ nlohmann::json TinyScene(double duration, double sample_interval) {
   for (double y : {-0.003, 0.0, 0.003}) {
     particles.push_back({{"position", {0.0, y, -0.02}}});
   }
+  // Three grains are no bed: they slide on the wall, and would be "slipping"
+  // (no Delta K_min); the service tests need a Delta K_min per run.
   return {{"particles", {{"explicit", particles}}},
           {"time", {{"duration", duration}, {"sample_interval", sample_interval}}},
-          {"filling", {{"settle_max_time", 0.05}}}};
+          {"filling", {{"settle_max_time", 0.05}}},
+          {"analysis", {{"slipping_ratio", 0.0}}}};
 }
 
 int FreePort() {
