@@ -8,6 +8,7 @@ add_library(drum_analysis STATIC
   model_fit.cc
   flow_onset.cc
   onset_refinement.cc
+  stop_rule.cc
 )
 target_include_directories(drum_analysis PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_analysis PUBLIC Eigen3::Eigen)

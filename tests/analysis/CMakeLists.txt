@@ -6,6 +6,7 @@ add_executable(analysis_tests
   gap_minima_test.cc
   flow_onset_test.cc
   onset_refinement_test.cc
+  stop_rule_test.cc
 )
 target_link_libraries(analysis_tests PRIVATE drum_analysis GTest::gtest_main)
 drum_warnings(analysis_tests)
