@@ -174,7 +174,9 @@ async function caseRuns() {
     let reloads = 0;
     page.on('load', () => ++reloads);
 
-    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
+    // A sample every 2 s of simulated time (a few a second): each new tab loads
+    // the history so far, which must stay small for 20 tabs to open quickly.
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 2)));
     const longId = env.cliOk(['submit', '--scene', longScene, '--name', 'browser-long']).trim().split('\n')[0];
     await page.waitForSelector(`tr[data-run-id="${longId}"]`);
     assert.equal(reloads, 0, 'the runs page reloaded');
@@ -304,7 +306,9 @@ async function caseReader() {
     fs.chmodSync(tokenFile, 0o600);
     await env.startDaemon(['--workers', '1', '--tokens', tokenFile], 'unix:' + env.dir + '/d.sock');
     await env.waitServing({ DRUMSIM_TOKEN: alice });
-    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
+    // A sample every 2 s of simulated time (a few a second): each new tab loads
+    // the history so far, which must stay small for 20 tabs to open quickly.
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 2)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'alice-run'], { DRUMSIM_TOKEN: alice }).trim().split('\n')[0];
     const mon = await env.startMonitor([], { DRUMSIM_TOKEN: rita });
     await env.browser();
@@ -380,7 +384,9 @@ async function caseTabs() {
     const metricsPort = await freePort();
     await env.startDaemon(['--workers', '1', '--metrics-listen', '127.0.0.1:' + metricsPort]);
     await env.waitServing();
-    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 0.05)));
+    // A sample every 2 s of simulated time (a few a second): each new tab loads
+    // the history so far, which must stay small for 20 tabs to open quickly.
+    const longScene = env.write('long.json', JSON.stringify(tiny(20000, 2)));
     const id = env.cliOk(['submit', '--scene', longScene, '--name', 'twenty-tabs']).trim().split('\n')[0];
     await waitFor('the run to start', async () => stateOf(runJson(env, id)) === 'RUNNING');
     const mon = await env.startMonitor();
