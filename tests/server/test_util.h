@@ -36,6 +36,13 @@ nlohmann::json TinyScene(double duration, double sample_interval);
 // A free TCP port on 127.0.0.1 (bound and released; a tiny race is accepted).
 int FreePort();
 
+// Output (stdout + stderr) and exit code of a shell command (-1 if it did not exit).
+struct CommandResult {
+  int code = -1;
+  std::string output;
+};
+CommandResult RunCommand(const std::string& cmd);
+
 // A drumsimd child process (the real binary, DRUMSIMD_PATH). Its stderr log is
 // appended to <dir>/drumsimd.log.
 class DaemonProcess {
