@@ -222,10 +222,6 @@ int SetUpCallers(const DaemonConfig& config, std::shared_ptr<grpc::ServerCredent
   return 0;
 }
 
-// Threads of the worker server: one per attached worker (the executor's
-// concurrency) plus the unauthenticated calls it admits.
-constexpr int kWorkerServerThreads = 512 + kMaxUnauthenticatedWorkStreams;
-
 // Copies `from` to `to`, mode 0600 (replacing it).
 Status CopyPrivateFile(const std::string& from, const std::string& to) {
   std::ifstream in(from, std::ios::binary);
@@ -358,8 +354,8 @@ int RunDaemon(const DaemonConfig& config) {
 
   // The worker channel: a server of its own, never the public listener. Local
   // workers reach it on the private unix socket; remote (Slurm) workers on
-  // --worker-listen (with the daemon's TLS). Its threads are capped, so calls
-  // that never authenticate cannot grow the daemon (server/worker_service.h).
+  // --worker-listen (with the daemon's TLS). A callback service: calls that
+  // never authenticate hold no thread and are capped (server/worker_service.h).
   // Without --worker-listen a Slurm daemon takes a free port on --listen's host
   // and keeps it in <shared>/worker.port, so a restart listens where the jobs
   // still running call back.
@@ -375,9 +371,6 @@ int RunDaemon(const DaemonConfig& config) {
   worker_builder.SetOption(std::make_unique<WithoutReflection>());
   worker_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   worker_builder.SetMaxReceiveMessageSize(static_cast<int>(config.limits.max_request_bytes));
-  grpc::ResourceQuota worker_quota("drumsimd-workers");
-  worker_quota.SetMaxThreads(kWorkerServerThreads);
-  worker_builder.SetResourceQuota(worker_quota);
   worker_builder.AddListeningPort(worker_address, grpc::InsecureServerCredentials());
   int worker_port = 0;
   if (!worker_listen.empty())

@@ -4,32 +4,34 @@
 // WorkerSession that the run's executor opened, checks the attempt's secret,
 // and feeds the session's RunAttempt (store, hub) with what the worker sends.
 //
-// A synchronous service: a Work call holds one of gRPC's sync threads for the
-// attempt's life (one per running engine, bounded by the executor's worker
-// count), and its store writes never block a callback reaction. It is served
-// on a server of its own (the daemon's private unix socket, and --worker-listen
-// for remote workers), never on the public listener. A caller that has not sent
-// a hello with a matching secret holds its thread for at most
-// kWorkerHelloSeconds (a watchdog cancels the call), and at most
+// A callback service, as DrumService is: a Work call is a reactor (a few
+// hundred bytes) that holds no thread between its reactions. It is served on a
+// server of its own (the daemon's private unix socket, and --worker-listen for
+// remote workers), never on the public listener. Until a call has presented a
+// hello with a matching secret it holds one read buffer and an alarm: at most
 // kMaxUnauthenticatedWorkStreams such calls are open at once (beyond:
-// RESOURCE_EXHAUSTED at once); the worker server also caps its threads
-// (grpc::ResourceQuota), so strangers cannot grow the daemon's thread count.
+// RESOURCE_EXHAUSTED at once, before any read), and the alarm ends a call that
+// has no valid hello kWorkerHelloSeconds after it arrived (DEADLINE_EXCEEDED).
+// So strangers who reach the worker listener hold neither threads nor more
+// than a bounded number of buffers.
 //
-// Thread-safety: gRPC calls Work concurrently; the sessions table is
-// thread-safe and each call feeds only its own attempt.
+// Once attached, each message is handled in its read reaction (store writes
+// like DrumService's unary RPCs; the next read starts when the message is
+// handled, so a fast worker is paced by the store); messages to the worker
+// (the assignment, flush acks, stops) go out one write at a time from a queue.
+//
+// Thread-safety: gRPC runs the reactions of many calls concurrently; the
+// sessions table is thread-safe and each call feeds only its own attempt. A
+// session may send (a stop, from an executor thread) while its call reads.
 #ifndef DRUM_SERVER_WORKER_SERVICE_H_
 #define DRUM_SERVER_WORKER_SERVICE_H_
 
 #include <grpcpp/grpcpp.h>
 
-#include <chrono>
-#include <condition_variable>
+#include <atomic>
 #include <functional>
-#include <map>
 #include <string>
-#include <thread>
 
-#include "base/mutex.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "server/worker_session.h"
 
@@ -39,38 +41,32 @@ namespace drum::server {
 inline constexpr double kWorkerHelloSeconds = 1.0;
 // Work calls open at once that have not yet presented a valid hello.
 inline constexpr int kMaxUnauthenticatedWorkStreams = 64;
+// Messages to one worker that may wait for its reads; a worker that lets more
+// pile up is cut off (RESOURCE_EXHAUSTED).
+inline constexpr int kMaxQueuedWorkerMessages = 1024;
 
-class WorkerService final : public drum::v1::WorkerService::Service {
+class WorkerService final : public drum::v1::WorkerService::CallbackService {
  public:
   // `sessions` must outlive the service. `on_cancel_requested(run_id)` is
   // called when the store says a run's cancel was asked (a CancelRun that
   // reached only the store), and when the run's samples cannot be stored
-  // (a full disk); the executor stops that worker.
+  // (a full disk); the executor stops that worker. The service must outlive
+  // the server it is registered with (Shutdown and Wait first).
   WorkerService(WorkerSessions* sessions,
                 std::function<void(const std::string&)> on_cancel_requested);
-  // Stops the watchdog.
-  ~WorkerService() override;
 
-  grpc::Status Work(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<drum::v1::DaemonMessage, drum::v1::WorkerMessage>* stream) override;
+  grpc::ServerBidiReactor<drum::v1::WorkerMessage, drum::v1::DaemonMessage>* Work(
+      grpc::CallbackServerContext* context) override;
+
+  // Work calls open now that have not presented a valid hello.
+  int unauthenticated_streams() const { return unauthenticated_.load(); }
 
  private:
-  // Cancels the calls whose hello is overdue, every 100 ms.
-  void Watchdog();
-  // `context` presented a valid hello, or its call ends: no longer watched.
-  void StopWatching(grpc::ServerContext* context);
+  class WorkReactor;
 
   WorkerSessions* const sessions_;
   const std::function<void(const std::string&)> on_cancel_requested_;
-
-  Mutex mu_;
-  std::condition_variable cv_;
-  bool stop_ ABSL_GUARDED_BY(mu_) = false;
-  // Calls awaiting a valid hello, with their deadlines.
-  std::map<grpc::ServerContext*, std::chrono::steady_clock::time_point> pending_
-      ABSL_GUARDED_BY(mu_);
-  std::thread watchdog_;
+  std::atomic<int> unauthenticated_{0};
 };
 
 }  // namespace drum::server

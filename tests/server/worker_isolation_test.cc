@@ -21,6 +21,7 @@
 #include "client/drum_client.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "server/run_hub.h"
+#include "server/worker_service.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
@@ -264,24 +265,190 @@ TEST_F(WorkerSessionTest, AClosedSessionRefusesALateWorker) {
   EXPECT_FALSE(session.ever_attached());
 }
 
+// ---- WorkerService (in-process, over a loopback TCP port) ----
+
+using WorkStream = grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>;
+
+class WorkerServiceTest : public WorkerSessionTest {
+ protected:
+  void SetUp() override {
+    WorkerSessionTest::SetUp();
+    service_ = std::make_unique<server::WorkerService>(&sessions_, nullptr);
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_TRUE(server_ != nullptr && port != 0);
+    stub_ = drum::v1::WorkerService::NewStub(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  }
+  void TearDown() override {
+    if (server_) {
+      server_->Shutdown(std::chrono::system_clock::now());
+      server_->Wait();
+    }
+  }
+  // A call whose own deadline is far beyond the service's hello deadline.
+  std::unique_ptr<grpc::ClientContext> Context() {
+    auto context = std::make_unique<grpc::ClientContext>();
+    context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
+    return context;
+  }
+  static grpc::Status Drain(WorkStream* stream) {
+    drum::v1::DaemonMessage m;
+    while (stream->Read(&m)) {
+    }
+    return stream->Finish();
+  }
+  // Polls `pred` until it holds or `seconds` pass (only a hang takes that long).
+  static bool Eventually(const std::function<bool()>& pred, double seconds = 60) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (!pred()) {
+      if (std::chrono::steady_clock::now() > end) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return true;
+  }
+
+  server::WorkerSessions sessions_;
+  std::unique_ptr<server::WorkerService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<drum::v1::WorkerService::Stub> stub_;
+};
+
+// Calls without a hello: at most kMaxUnauthenticatedWorkStreams are open at
+// once (the next is RESOURCE_EXHAUSTED before anything is read), and each is
+// ended by its hello alarm, not by this side's deadline.
+TEST_F(WorkerServiceTest, BareStreamsAreCappedAndEachEndsAtItsHelloDeadline) {
+  const int cap = server::kMaxUnauthenticatedWorkStreams;
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<WorkStream>> streams;
+  const auto opened = std::chrono::steady_clock::now();
+  for (int i = 0; i < cap; ++i) {
+    contexts.push_back(Context());
+    streams.push_back(stub_->Work(contexts.back().get()));
+  }
+  // Counted once the server has seen each call (before any alarm can fire,
+  // unless the machine stalls for a second: then the count never reaches the
+  // cap and the check below says so).
+  ASSERT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == cap; }))
+      << service_->unauthenticated_streams() << " of " << cap << " counted";
+  auto extra_context = Context();
+  std::unique_ptr<WorkStream> extra = stub_->Work(extra_context.get());
+  const grpc::Status refused = Drain(extra.get());
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  for (auto& stream : streams) {
+    const grpc::Status s = Drain(stream.get());
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+    EXPECT_NE(s.error_message().find("no valid hello"), std::string::npos) << s.error_message();
+  }
+  const double took = SecondsSince(opened);
+  std::printf("%d bare Work streams ended by their hello alarm after %.2f s\n", cap, took);
+  EXPECT_LT(took, 60.0) << "the calls waited for their own deadline";
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
+  // The cap is free again: a hello with no open attempt is refused on its merits.
+  auto context = Context();
+  std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+  drum::v1::WorkerMessage hello;
+  hello.mutable_hello()->set_run_id(attempt_->run().id);
+  hello.mutable_hello()->set_secret("nope");
+  ASSERT_TRUE(stream->Write(hello));
+  EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+}
+
+// A worker with its attempt's secret gets its assignment, a stop asked from
+// another thread, an ack per flush, and its call ends OK with its result in
+// the session; a second worker for the attempt and a wrong secret are refused.
+TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
+  const std::string secret = server::NewWorkerSecret();
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
+  sessions_.Add(session);
+  drum::v1::WorkerMessage hello;
+  hello.mutable_hello()->set_run_id(attempt_->run().id);
+  hello.mutable_hello()->set_secret(secret);
+  hello.mutable_hello()->set_worker_name("test");
+
+  {
+    auto context = Context();
+    drum::v1::WorkerMessage wrong = hello;
+    wrong.mutable_hello()->set_secret(server::NewWorkerSecret());
+    std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+    ASSERT_TRUE(stream->Write(wrong));
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  }
+  auto context = Context();
+  std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+  ASSERT_TRUE(stream->Write(hello));
+  drum::v1::DaemonMessage m;
+  ASSERT_TRUE(stream->Read(&m));
+  ASSERT_TRUE(m.has_assignment());
+  EXPECT_EQ(m.assignment().scene_json(), "{}");
+  EXPECT_EQ(service_->unauthenticated_streams(), 0);
+  {
+    auto second_context = Context();
+    std::unique_ptr<WorkStream> second = stub_->Work(second_context.get());
+    ASSERT_TRUE(second->Write(hello));
+    EXPECT_EQ(Drain(second.get()).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  // Far more than one write in flight: the queue keeps them in order.
+  std::thread stopper([&] {
+    for (int i = 0; i < 50; ++i) session->RequestStop(/*checkpoint=*/true);
+  });
+  for (int i = 0; i < 50; ++i) {
+    ASSERT_TRUE(stream->Read(&m));
+    EXPECT_TRUE(m.has_stop()) << i;
+  }
+  stopper.join();
+  for (int64_t seq = 1; seq <= 20; ++seq) {
+    drum::v1::WorkerMessage flush;
+    flush.mutable_flush()->set_sequence(seq);
+    ASSERT_TRUE(stream->Write(flush));
+  }
+  for (int64_t seq = 1; seq <= 20; ++seq) {
+    ASSERT_TRUE(stream->Read(&m));
+    ASSERT_TRUE(m.has_flush_ack());
+    EXPECT_EQ(m.flush_ack().sequence(), seq);
+    EXPECT_TRUE(m.flush_ack().ok());
+  }
+  drum::v1::WorkerMessage result;
+  result.mutable_result()->set_status_code(static_cast<int>(StatusCode::kCancelled));
+  ASSERT_TRUE(stream->Write(result));
+  stream->WritesDone();
+  const grpc::Status ended = Drain(stream.get());
+  EXPECT_TRUE(ended.ok()) << ended.error_message();
+  std::optional<drum::v1::WorkerResult> got = session->Close(30);
+  ASSERT_TRUE(got.has_value());
+  EXPECT_EQ(got->status_code(), static_cast<int>(StatusCode::kCancelled));
+  EXPECT_TRUE(session->finished());
+}
+
 }  // namespace
 }  // namespace drum::server_test
 
 namespace drum::server_test {
 namespace {
 
-int64_t ThreadsOf(pid_t pid) {
+// A field of /proc/<pid>/status ("Threads", "VmRSS" in kB); -1 if absent.
+int64_t StatusField(pid_t pid, const std::string& field) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
   std::string line;
   while (std::getline(in, line)) {
-    if (line.rfind("Threads:", 0) == 0) return std::stoll(line.substr(8));
+    if (line.rfind(field + ":", 0) == 0) return std::stoll(line.substr(field.size() + 1));
   }
   return -1;
 }
+int64_t ThreadsOf(pid_t pid) { return StatusField(pid, "Threads"); }
+int64_t RssKbOf(pid_t pid) { return StatusField(pid, "VmRSS"); }
 
 // The worker channel is not on the public listener, and 2000 bare Work streams
-// on --worker-listen (no hello) leave the daemon's thread count bounded: the
-// unauthenticated calls are capped and each is closed within a second.
+// on --worker-listen (no hello) leave the daemon's thread count and memory
+// bounded: the unauthenticated calls are capped and each is closed by its
+// hello alarm.
+// gRPC's executor starts at most 2 threads per core; 8 more for its timer and
+// resolver threads and the daemon's own that may wake meanwhile.
+const int64_t kThreadBound = 2 * static_cast<int64_t>(std::thread::hardware_concurrency()) + 8;
+constexpr int64_t kRssBoundKb = 16 * 1024;
 TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
   TempDir dir;
   const int worker_port = FreePort();
@@ -307,6 +474,7 @@ TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads)
   }
 
   const int64_t before = ThreadsOf(daemon.pid());
+  const int64_t rss_before = RssKbOf(daemon.pid());
   auto channel = grpc::CreateChannel(worker_address, grpc::InsecureChannelCredentials());
   auto stub = drum::v1::WorkerService::NewStub(channel);
   constexpr int kStreams = 2000;
@@ -315,31 +483,54 @@ TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads)
       std::unique_ptr<grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>>>
       streams;
   int64_t peak = before;
+  int64_t rss_peak = rss_before;
+  auto sample = [&] {
+    peak = std::max(peak, ThreadsOf(daemon.pid()));
+    rss_peak = std::max(rss_peak, RssKbOf(daemon.pid()));
+  };
   for (int i = 0; i < kStreams; ++i) {
     contexts.push_back(std::make_unique<grpc::ClientContext>());
-    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    // Far beyond the daemon's hello deadline: the daemon ends each call.
+    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
     streams.push_back(stub->Work(contexts.back().get()));
-    if (i % 100 == 0) peak = std::max(peak, ThreadsOf(daemon.pid()));
+    if (i % 100 == 0) sample();
   }
-  peak = std::max(peak, ThreadsOf(daemon.pid()));
-  // Every stream ends (refused or cancelled) without this side doing anything.
-  int ended = 0;
+  sample();
+  // Every stream ends without this side doing anything: refused at once
+  // beyond the cap, or ended by its hello alarm.
+  int refused = 0, timed_out = 0, other = 0;
   for (auto& stream : streams) {
     drum::v1::DaemonMessage m;
     while (stream->Read(&m)) {
     }
     const grpc::Status s = stream->Finish();
-    ended += s.ok() ? 0 : 1;
-    peak = std::max(peak, ThreadsOf(daemon.pid()));
+    if (s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+      ++refused;
+    } else if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
+               s.error_message().find("no valid hello") != std::string::npos) {
+      ++timed_out;
+    } else {
+      ++other;
+    }
+    sample();
   }
-  EXPECT_EQ(ended, kStreams);
-  // The bound: the synchronous worker server's threads are capped by its
-  // ResourceQuota, but gRPC's pollers and streams closing while others open
-  // add more (peaks of +88 to +289 seen here); without the separate, capped
-  // server the daemon grew by one thread per stream (+2000).
-  EXPECT_LE(peak - before, 400) << "threads " << before << " -> " << peak;
-  std::printf("%d bare Work streams: daemon threads %lld -> peak %lld\n", kStreams,
-              static_cast<long long>(before), static_cast<long long>(peak));
+  std::printf(
+      "%d bare Work streams: %d refused at the cap, %d ended by the hello alarm, %d other; "
+      "daemon threads %lld -> peak %lld, RSS %lld -> peak %lld kB\n",
+      kStreams, refused, timed_out, other, static_cast<long long>(before),
+      static_cast<long long>(peak), static_cast<long long>(rss_before),
+      static_cast<long long>(rss_peak));
+  EXPECT_EQ(other, 0);
+  EXPECT_EQ(refused + timed_out, kStreams);
+  EXPECT_GE(timed_out, 1);
+  // The bound: a Work call holds no thread (a callback reactor); what may
+  // start are gRPC's own threads (its executor, at most 2 per core, and a
+  // timer thread or two), so the count stays near gRPC's pool, whatever the
+  // number of streams. The synchronous server grew by one thread per open
+  // call up to its cap.
+  EXPECT_LE(peak - before, kThreadBound) << "threads " << before << " -> " << peak;
+  // Memory: at most 64 calls hold a read buffer (empty here) and a reactor.
+  EXPECT_LE(rss_peak - rss_before, kRssBoundKb) << "RSS " << rss_before << " -> " << rss_peak;
   daemon.Signal(SIGTERM);
   EXPECT_EQ(daemon.Wait(60), 0);
 }
