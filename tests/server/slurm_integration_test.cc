@@ -8,18 +8,24 @@
 // machine; on the one-node cluster the jobs run here too, as the same user, so
 // the worker binary (DRUMSIMD_PATH) and the shared directory are reachable at
 // the same paths, and 127.0.0.1 is the advertised address.
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <functional>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "client/drum_client.h"
+#include "drum/v1/worker_service.grpc.pb.h"
 #include "server/slurm_cli.h"
 #include "tests/server/test_util.h"
 
@@ -385,6 +391,196 @@ TEST_F(SlurmIntegrationTest, CancelOfASweepEndsEveryElementOfItsArray) {
     if (left) std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   EXPECT_FALSE(left) << "an element of array " << array << " is still in Slurm";
+}
+
+// ---- Jobs calling back over TLS ----
+
+// A CA, a server certificate for 127.0.0.1 signed by it, the server's chain
+// (certificate, then the CA: what --tls-cert takes, so that the daemon's
+// <shared>/daemon-ca.pem holds the CA), and an unrelated CA, made with the
+// openssl command line.
+struct TlsFiles {
+  std::string ca, chain, key, other_ca;
+};
+
+TlsFiles MakeTlsFiles(const TempDir& dir) {
+  const std::string d = dir.File("pki");
+  std::filesystem::create_directories(d);
+  const std::string ec = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
+  std::ofstream(d + "/server.ext") << "subjectAltName=IP:127.0.0.1,DNS:localhost\n"
+                                   << "extendedKeyUsage=serverAuth\n";
+  const std::vector<std::string> cmds = {
+      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d +
+          "/ca.crt -days 2 -subj /CN=slurm-test-ca",
+      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d +
+          "/other.crt -days 2 -subj /CN=other-ca",
+      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d +
+          "/server.csr -subj /CN=localhost",
+      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d +
+          "/ca.key -CAcreateserial -out " + d + "/server.crt -days 2 -extfile " + d + "/server.ext",
+      "cat " + d + "/server.crt " + d + "/ca.crt > " + d + "/chain.crt",
+  };
+  for (const std::string& c : cmds) {
+    CommandResult r = RunCommand(c);
+    EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
+  }
+  return {d + "/ca.crt", d + "/chain.crt", d + "/server.key", d + "/other.crt"};
+}
+
+class SlurmTlsTest : public SlurmIntegrationTest {
+ protected:
+  void StartTlsDaemon(std::vector<std::string> extra = {}) {
+    tls_ = MakeTlsFiles(slurm_dir_);
+    std::vector<std::string> args = {"--executor",
+                                     "slurm",
+                                     "--shared-dir",
+                                     slurm_dir_.File("shared"),
+                                     "--slurm-poll-interval",
+                                     "1",
+                                     "--no-reuse-results",
+                                     "--tls-cert",
+                                     tls_.chain,
+                                     "--tls-key",
+                                     tls_.key};
+    args.insert(args.end(), extra.begin(), extra.end());
+    slurm_ = std::make_unique<DaemonProcess>(slurm_dir_.path(), args);
+    slurm_->set_client_options(TlsOptions());
+    slurm_->Start();
+    ASSERT_TRUE(slurm_->WaitServing(30)) << slurm_->Log();
+  }
+  DrumClient::Options TlsOptions() const {
+    DrumClient::Options o;
+    o.server = slurm_ ? slurm_->address() : "";
+    o.timeout_seconds = 10;
+    o.ca_file = tls_.ca;
+    return o;
+  }
+  DrumClient TlsClient() const { return DrumClient(TlsOptions()); }
+  // The worker listener's port, from the daemon's log line "workers call back
+  // on HOST:PORT (TLS)" (0 if missing).
+  int WorkerPort() const {
+    const std::string log = slurm_->Log();
+    const std::string key = "workers call back on 127.0.0.1:";
+    const size_t at = log.find(key);
+    if (at == std::string::npos) return 0;
+    const size_t end = log.find(" (TLS)", at);
+    if (end == std::string::npos) return 0;
+    return std::stoi(log.substr(at + key.size(), end - at - key.size()));
+  }
+  std::string SharedCa() const { return slurm_dir_.File("shared") + "/daemon-ca.pem"; }
+
+  TlsFiles tls_;
+};
+
+// A sweep on a TLS daemon through Slurm: every job calls back on the worker
+// listener, which speaks only TLS, verifying the daemon with the CA the daemon
+// left in the shared directory (mode 0600); every point succeeds as a job of
+// one array.
+TEST_F(SlurmTlsTest, ASweepOnATlsDaemonRunsWithJobsVerifyingTheSharedCa) {
+  StartTlsDaemon();
+  const int port = WorkerPort();
+  ASSERT_GT(port, 0) << slurm_->Log();
+  struct stat st {};
+  ASSERT_EQ(::stat(SharedCa().c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  {
+    std::ifstream shared(SharedCa()), chain(tls_.chain);
+    std::stringstream a, b;
+    a << shared.rdbuf();
+    b << chain.rdbuf();
+    EXPECT_EQ(a.str(), b.str()) << "the shared CA is the daemon's certificate chain";
+  }
+  // Plaintext to the worker listener does not get a WorkerService.
+  {
+    auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                       grpc::InsecureChannelCredentials());
+    auto stub = drum::v1::WorkerService::NewStub(channel);
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    auto stream = stub->Work(&context);
+    drum::v1::WorkerMessage hello;
+    hello.mutable_hello()->set_run_id("run-000000000000");
+    stream->Write(hello);
+    drum::v1::DaemonMessage m;
+    while (stream->Read(&m)) {
+    }
+    const grpc::Status s = stream->Finish();
+    EXPECT_TRUE(s.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
+        << s.error_code() << " " << s.error_message();
+  }
+
+  drum::v1::CreateSweepRequest request;
+  request.set_scene_json(TinyScene(1.0, 0.01).dump());
+  drum::v1::Forcing* f = request.add_forcings();
+  f->set_amplitude(0);
+  f->set_frequency(120);
+  f->set_label("a");
+  for (double w : {2.0, 4.0, 6.0}) request.add_omega_rpm(w);
+  StatusOr<drum::v1::Sweep> created = TlsClient().CreateSweep(request);
+  ASSERT_TRUE(created.ok()) << created.status().ToString();
+  StatusOr<drum::v1::Sweep> done = TlsClient().WatchSweep(
+      created->id(), [](const drum::v1::WatchSweepResponse&) { return true; }, 240);
+  ASSERT_TRUE(done.ok()) << done.status().ToString();
+  ASSERT_EQ(done->points_size(), 3);
+  std::string array;
+  for (int p = 0; p < 3; ++p) {
+    EXPECT_EQ(done->points(p).run_state(), drum::v1::RUN_STATE_SUCCEEDED) << p;
+    StatusOr<RunMsg> r = TlsClient().GetRun(done->points(p).run_id());
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    EXPECT_GT(r->sample_count(), 0) << p;
+    EXPECT_FALSE(r->slurm_job_id().empty()) << "point " << p << " ran as a Slurm job";
+    if (p == 0) array = server::SlurmBaseJobId(r->slurm_job_id());
+    EXPECT_EQ(r->slurm_job_id(), array + "_" + std::to_string(p));
+  }
+}
+
+// A job whose CA does not verify the daemon (here: the shared file replaced
+// by an unrelated CA after the daemon wrote it) never reaches the daemon: its
+// run never runs in the job and ends FAILED (at --max-interruptions 1; more
+// allowed: QUEUED again, counted), the reason naming the job that ended before
+// its worker reached the daemon.
+TEST_F(SlurmTlsTest, AJobWithAWrongCaFailsItsRunWithAReasonAndNeverRuns) {
+  StartTlsDaemon({"--max-interruptions", "1"});
+  ASSERT_GT(WorkerPort(), 0) << slurm_->Log();
+  {
+    std::ifstream other(tls_.other_ca);
+    std::stringstream pem;
+    pem << other.rdbuf();
+    std::ofstream out(SharedCa(), std::ios::trunc);
+    out << pem.str();
+    ASSERT_TRUE(out.good());
+  }
+  drum::v1::CreateRunRequest create;
+  create.set_scene_json(TinyScene(0.2, 0.01).dump());
+  StatusOr<RunMsg> run = TlsClient().CreateRun(create);
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  bool ever_running = false;
+  bool had_job = false;
+  RunMsg last;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(240);
+  while (std::chrono::steady_clock::now() < end) {
+    StatusOr<RunMsg> r = TlsClient().GetRun(run->id());
+    if (r.ok()) {
+      last = *r;
+      // (The claim before sbatch shows RUNNING without a job for a moment;
+      // a job's run turns RUNNING only when its worker attaches.)
+      ever_running = ever_running ||
+                     (last.state() == drum::v1::RUN_STATE_RUNNING && !last.slurm_job_id().empty());
+      had_job = had_job || !last.slurm_job_id().empty();
+      if (last.state() >= drum::v1::RUN_STATE_SUCCEEDED) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  EXPECT_TRUE(had_job) << "the run was submitted to Slurm";
+  EXPECT_FALSE(ever_running) << "a worker that cannot verify the daemon never attaches";
+  EXPECT_EQ(slurm_->Log().find("RUNNING in Slurm job"), std::string::npos) << slurm_->Log();
+  EXPECT_EQ(last.state(), drum::v1::RUN_STATE_FAILED) << last.DebugString();
+  EXPECT_EQ(last.sample_count(), 0);
+  EXPECT_NE(last.failure_reason().find("before its worker reached the daemon"), std::string::npos)
+      << last.failure_reason();
+  std::printf("wrong CA: run %s %s: %s\n", last.id().c_str(),
+              drum::v1::RunState_Name(last.state()).c_str(), last.failure_reason().c_str());
 }
 
 }  // namespace
