@@ -92,6 +92,8 @@ bool IsFinalAnswer(const grpc::Status& s) {
 // re-opens the sessions of the Slurm jobs it finds still running.
 class WorkLink {
  public:
+  static constexpr int kOpenRetrySeconds = 30;
+
   WorkLink(drum::v1::WorkerService::Stub* stub, drum::v1::WorkerMessage hello,
            double reconnect_timeout, std::string tag)
       : stub_(stub),
@@ -102,10 +104,25 @@ class WorkLink {
 
   // The first call: hello, then the assignment. False if the daemon refused
   // the worker or went away; `status` says why.
+  // A refusal by the daemon's guard against strangers (its cap of calls
+  // without a hello is full, or the hello came after its deadline) is for now,
+  // not for good: the call is tried again for up to kOpenRetrySeconds.
   bool Open(drum::v1::WorkAssignment* out, grpc::Status* status) {
-    if (!Connect(out)) {
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::seconds(kOpenRetrySeconds);
+    double pause = 0.25;
+    while (!Connect(out)) {
       *status = CloseCall();
-      return false;
+      const bool busy = status->error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
+                        status->error_code() == grpc::StatusCode::DEADLINE_EXCEEDED;
+      if (!busy || g_signalled.load(std::memory_order_relaxed) ||
+          std::chrono::steady_clock::now() + std::chrono::duration<double>(pause) > deadline) {
+        return false;
+      }
+      std::fprintf(stderr, "%s: the daemon is busy (%s); trying again\n", tag_.c_str(),
+                   status->error_message().c_str());
+      std::this_thread::sleep_for(std::chrono::duration<double>(pause));
+      pause = std::min(2 * pause, 2.0);
     }
     return true;
   }

@@ -10,7 +10,10 @@
 // Signals: SIGTERM, SIGINT and SIGUSR1 ask the engine to checkpoint and stop
 // (the daemon then requeues the run; a job about to reach its time limit gets
 // one of them first). A lost connection to the daemon stops the engine,
-// unless --reconnect-timeout lets it wait for a restarted daemon.
+// unless --reconnect-timeout lets it wait for a restarted daemon. A first call
+// that the daemon turns away as busy (RESOURCE_EXHAUSTED: its cap of calls
+// without a hello is full; DEADLINE_EXCEEDED: the hello came late) is tried
+// again for up to 30 s (server/worker_service.h).
 //
 // Slurm job arrays: `--array-index FILE` instead of `--run`/`--secret-file`
 // takes both from the line of FILE for the element's $SLURM_ARRAY_TASK_ID

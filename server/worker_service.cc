@@ -39,11 +39,14 @@ class RefusedWork final : public WorkBidiReactor {
 // OnDone after every other reaction.
 class WorkerService::WorkReactor final : public WorkBidiReactor {
  public:
-  WorkReactor(WorkerService* service, grpc::CallbackServerContext* context)
-      : service_(service), peer_(context->peer()) {
+  // `waiting` is the counter of calls without a valid hello that counted this
+  // one (the service's, local or network).
+  WorkReactor(WorkerService* service, grpc::CallbackServerContext* context,
+              std::atomic<int>* waiting)
+      : service_(service), waiting_(waiting), peer_(context->peer()) {
     alarm_.Set(std::chrono::system_clock::now() +
                    std::chrono::duration_cast<std::chrono::system_clock::duration>(
-                       std::chrono::duration<double>(kWorkerHelloSeconds)),
+                       std::chrono::duration<double>(service->options_.hello_seconds)),
                [this](bool fired) { OnHelloDeadline(fired); });
     StartRead(&in_);
   }
@@ -175,7 +178,7 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
       if (end_) return;  // the hello alarm (or a cancel) came first
       counted_ = false;
     }
-    service_->unauthenticated_.fetch_sub(1);
+    waiting_->fetch_sub(1);
     alarm_.Cancel();
     session_ = std::move(session);
     const std::string& id = session_->run_id();
@@ -267,7 +270,7 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
       was = counted_;
       counted_ = false;
     }
-    if (was) service_->unauthenticated_.fetch_sub(1);
+    if (was) waiting_->fetch_sub(1);
   }
 
   void Unref() {
@@ -280,6 +283,7 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
   }
 
   WorkerService* const service_;
+  std::atomic<int>* const waiting_;
   const std::string peer_;
   grpc::Alarm alarm_;
 
@@ -294,8 +298,8 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
   std::atomic<bool> installed_{false};
 
   Mutex mu_;
-  // Counted in the service's unauthenticated_ (from Work until the hello
-  // matched or the call is done).
+  // Counted in *waiting_ (from Work until the hello matched or the call is
+  // done).
   bool counted_ ABSL_GUARDED_BY(mu_) = true;
   // Messages to the worker; the front one is being written while writing_.
   std::deque<drum::v1::DaemonMessage> outbox_ ABSL_GUARDED_BY(mu_);
@@ -307,17 +311,23 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
 };
 
 WorkerService::WorkerService(WorkerSessions* sessions,
-                             std::function<void(const std::string&)> on_cancel_requested)
-    : sessions_(sessions), on_cancel_requested_(std::move(on_cancel_requested)) {}
+                             std::function<void(const std::string&)> on_cancel_requested,
+                             WorkerServiceOptions options)
+    : sessions_(sessions),
+      on_cancel_requested_(std::move(on_cancel_requested)),
+      options_(options) {}
 
 grpc::ServerBidiReactor<drum::v1::WorkerMessage, drum::v1::DaemonMessage>* WorkerService::Work(
     grpc::CallbackServerContext* context) {
-  if (unauthenticated_.fetch_add(1) >= kMaxUnauthenticatedWorkStreams) {
-    unauthenticated_.fetch_sub(1);
+  std::atomic<int>* waiting =
+      context->peer().rfind("unix:", 0) == 0 ? &local_waiting_ : &network_waiting_;
+  if (waiting->fetch_add(1) >= options_.max_unauthenticated) {
+    waiting->fetch_sub(1);
+    refused_at_cap_.fetch_add(1);
     return new RefusedWork(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                                         "too many Work calls without a valid hello"));
   }
-  return new WorkReactor(this, context);
+  return new WorkReactor(this, context, waiting);
 }
 
 }  // namespace drum::server

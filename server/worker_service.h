@@ -13,7 +13,10 @@
 // RESOURCE_EXHAUSTED at once, before any read), and the alarm ends a call that
 // has no valid hello kWorkerHelloSeconds after it arrived (DEADLINE_EXCEEDED).
 // So strangers who reach the worker listener hold neither threads nor more
-// than a bounded number of buffers.
+// than a bounded number of buffers. Calls over unix sockets (the private one
+// of local workers) and over the network are capped apart, so strangers on
+// --worker-listen cannot crowd out local workers; a worker refused by a full
+// cap or a late hello tries again (server/worker_main.h).
 //
 // Once attached, each message is handled in its read reaction (store writes
 // like DrumService's unary RPCs; the next read starts when the message is
@@ -29,6 +32,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <string>
 
@@ -45,6 +49,13 @@ inline constexpr int kMaxUnauthenticatedWorkStreams = 64;
 // pile up is cut off (RESOURCE_EXHAUSTED).
 inline constexpr int kMaxQueuedWorkerMessages = 1024;
 
+// The guard against strangers; tests lengthen the hello deadline to hold the
+// cap full for as long as they need.
+struct WorkerServiceOptions {
+  double hello_seconds = kWorkerHelloSeconds;
+  int max_unauthenticated = kMaxUnauthenticatedWorkStreams;  // per kind: local, network
+};
+
 class WorkerService final : public drum::v1::WorkerService::CallbackService {
  public:
   // `sessions` must outlive the service. `on_cancel_requested(run_id)` is
@@ -53,20 +64,27 @@ class WorkerService final : public drum::v1::WorkerService::CallbackService {
   // (a full disk); the executor stops that worker. The service must outlive
   // the server it is registered with (Shutdown and Wait first).
   WorkerService(WorkerSessions* sessions,
-                std::function<void(const std::string&)> on_cancel_requested);
+                std::function<void(const std::string&)> on_cancel_requested,
+                WorkerServiceOptions options = WorkerServiceOptions());
 
   grpc::ServerBidiReactor<drum::v1::WorkerMessage, drum::v1::DaemonMessage>* Work(
       grpc::CallbackServerContext* context) override;
 
   // Work calls open now that have not presented a valid hello.
-  int unauthenticated_streams() const { return unauthenticated_.load(); }
+  int unauthenticated_streams() const { return local_waiting_.load() + network_waiting_.load(); }
+  // Work calls refused so far because their kind's cap was full.
+  int64_t refused_at_cap() const { return refused_at_cap_.load(); }
 
  private:
   class WorkReactor;
 
   WorkerSessions* const sessions_;
   const std::function<void(const std::string&)> on_cancel_requested_;
-  std::atomic<int> unauthenticated_{0};
+  const WorkerServiceOptions options_;
+  std::atomic<int64_t> refused_at_cap_{0};
+  // Calls without a valid hello yet: over unix sockets, over the network.
+  std::atomic<int> local_waiting_{0};
+  std::atomic<int> network_waiting_{0};
 };
 
 }  // namespace drum::server

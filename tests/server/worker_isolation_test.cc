@@ -271,26 +271,28 @@ using WorkStream = grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::D
 
 class WorkerServiceTest : public WorkerSessionTest {
  protected:
-  void SetUp() override {
-    WorkerSessionTest::SetUp();
-    service_ = std::make_unique<server::WorkerService>(&sessions_, nullptr);
-    grpc::ServerBuilder builder;
-    int port = 0;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-    builder.RegisterService(service_.get());
-    server_ = builder.BuildAndStart();
-    ASSERT_TRUE(server_ != nullptr && port != 0);
-    stub_ = drum::v1::WorkerService::NewStub(grpc::CreateChannel(
-        "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
-  }
   void TearDown() override {
     if (server_) {
       server_->Shutdown(std::chrono::system_clock::now());
       server_->Wait();
     }
   }
+  // Serves a WorkerService on a loopback TCP port and a unix socket.
+  void StartServer(server::WorkerServiceOptions options = server::WorkerServiceOptions()) {
+    service_ = std::make_unique<server::WorkerService>(&sessions_, nullptr, options);
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    builder.AddListeningPort("unix:" + dir_.File("w.sock"), grpc::InsecureServerCredentials());
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_TRUE(server_ != nullptr && port_ != 0);
+    stub_ = drum::v1::WorkerService::NewStub(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port_), grpc::InsecureChannelCredentials()));
+    unix_stub_ = drum::v1::WorkerService::NewStub(
+        grpc::CreateChannel("unix:" + dir_.File("w.sock"), grpc::InsecureChannelCredentials()));
+  }
   // A call whose own deadline is far beyond the service's hello deadline.
-  std::unique_ptr<grpc::ClientContext> Context() {
+  static std::unique_ptr<grpc::ClientContext> Context() {
     auto context = std::make_unique<grpc::ClientContext>();
     context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
     return context;
@@ -310,57 +312,134 @@ class WorkerServiceTest : public WorkerSessionTest {
     }
     return true;
   }
+  // Opens `n` bare calls (no hello) on `stub`; returns once the service
+  // counts them all.
+  void OpenBare(drum::v1::WorkerService::Stub* stub, int n) {
+    const int before = service_->unauthenticated_streams();
+    for (int i = 0; i < n; ++i) {
+      bare_contexts_.push_back(Context());
+      bare_.push_back(stub->Work(bare_contexts_.back().get()));
+    }
+    ASSERT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == before + n; }))
+        << service_->unauthenticated_streams() << " counted, " << before + n << " expected";
+  }
+  drum::v1::WorkerMessage Hello(const std::string& secret) const {
+    drum::v1::WorkerMessage hello;
+    hello.mutable_hello()->set_run_id(attempt_->run().id);
+    hello.mutable_hello()->set_secret(secret);
+    hello.mutable_hello()->set_worker_name("test");
+    return hello;
+  }
 
   server::WorkerSessions sessions_;
   std::unique_ptr<server::WorkerService> service_;
   std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<drum::v1::WorkerService::Stub> stub_;
+  int port_ = 0;
+  std::unique_ptr<drum::v1::WorkerService::Stub> stub_, unix_stub_;
+  std::vector<std::unique_ptr<grpc::ClientContext>> bare_contexts_;
+  std::vector<std::unique_ptr<WorkStream>> bare_;
 };
 
-// Calls without a hello: at most kMaxUnauthenticatedWorkStreams are open at
-// once (the next is RESOURCE_EXHAUSTED before anything is read), and each is
-// ended by its hello alarm, not by this side's deadline.
-TEST_F(WorkerServiceTest, BareStreamsAreCappedAndEachEndsAtItsHelloDeadline) {
-  const int cap = server::kMaxUnauthenticatedWorkStreams;
+// A call without a hello is ended by its hello alarm (1 s), not by this
+// side's deadline (300 s), and is no longer counted; then a wrong secret is
+// refused on its merits.
+TEST_F(WorkerServiceTest, BareStreamsEndAtTheirHelloDeadline) {
+  StartServer();
+  const auto opened = std::chrono::steady_clock::now();
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
   std::vector<std::unique_ptr<WorkStream>> streams;
-  const auto opened = std::chrono::steady_clock::now();
-  for (int i = 0; i < cap; ++i) {
+  for (int i = 0; i < 16; ++i) {
     contexts.push_back(Context());
     streams.push_back(stub_->Work(contexts.back().get()));
   }
-  // Counted once the server has seen each call (before any alarm can fire,
-  // unless the machine stalls for a second: then the count never reaches the
-  // cap and the check below says so).
-  ASSERT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == cap; }))
-      << service_->unauthenticated_streams() << " of " << cap << " counted";
-  auto extra_context = Context();
-  std::unique_ptr<WorkStream> extra = stub_->Work(extra_context.get());
-  const grpc::Status refused = Drain(extra.get());
-  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   for (auto& stream : streams) {
     const grpc::Status s = Drain(stream.get());
     EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
     EXPECT_NE(s.error_message().find("no valid hello"), std::string::npos) << s.error_message();
   }
   const double took = SecondsSince(opened);
-  std::printf("%d bare Work streams ended by their hello alarm after %.2f s\n", cap, took);
+  std::printf("16 bare Work streams ended by their hello alarm after %.2f s\n", took);
   EXPECT_LT(took, 60.0) << "the calls waited for their own deadline";
   EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
-  // The cap is free again: a hello with no open attempt is refused on its merits.
   auto context = Context();
   std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
-  drum::v1::WorkerMessage hello;
-  hello.mutable_hello()->set_run_id(attempt_->run().id);
-  hello.mutable_hello()->set_secret("nope");
-  ASSERT_TRUE(stream->Write(hello));
+  ASSERT_TRUE(stream->Write(Hello("nope")));
   EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+}
+
+// At most kMaxUnauthenticatedWorkStreams network calls without a hello are
+// open at once: the next is RESOURCE_EXHAUSTED before anything is read. Local
+// (unix socket) calls are capped apart: a local worker still attaches.
+TEST_F(WorkerServiceTest, BareStreamsAreCappedApartForNetworkAndLocalCalls) {
+  server::WorkerServiceOptions options;
+  options.hello_seconds = 600;  // the cap stays full until this test ends the calls
+  StartServer(options);
+  const int cap = server::kMaxUnauthenticatedWorkStreams;
+  OpenBare(stub_.get(), cap);
+  auto extra_context = Context();
+  std::unique_ptr<WorkStream> extra = stub_->Work(extra_context.get());
+  const grpc::Status refused = Drain(extra.get());
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_EQ(service_->refused_at_cap(), 1);
+
+  const std::string secret = server::NewWorkerSecret();
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
+  sessions_.Add(session);
+  auto context = Context();
+  std::unique_ptr<WorkStream> local = unix_stub_->Work(context.get());
+  ASSERT_TRUE(local->Write(Hello(secret)));
+  drum::v1::DaemonMessage m;
+  ASSERT_TRUE(local->Read(&m)) << "the local worker was turned away: "
+                               << local->Finish().error_message();
+  EXPECT_TRUE(m.has_assignment());
+  drum::v1::WorkerMessage result;
+  result.mutable_result()->set_status_code(0);
+  ASSERT_TRUE(local->Write(result));
+  EXPECT_TRUE(Drain(local.get()).ok());
+  EXPECT_EQ(service_->refused_at_cap(), 1);
+
+  for (auto& c : bare_contexts_) c->TryCancel();
+  for (auto& stream : bare_)
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
+}
+
+// A real worker process (DRUMSIMD_PATH worker) that the full cap turns away
+// tries again, and attaches once the cap has room: its result reaches the
+// session. (The scene is not JSON: the worker reports that at once.)
+TEST_F(WorkerServiceTest, AWorkerTurnedAwayByAFullCapTriesAgain) {
+  server::WorkerServiceOptions options;
+  options.hello_seconds = 600;
+  StartServer(options);
+  OpenBare(stub_.get(), server::kMaxUnauthenticatedWorkStreams);
+  const std::string secret = server::NewWorkerSecret();
+  drum::v1::WorkAssignment assignment;
+  assignment.set_scene_json("not json");
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment);
+  sessions_.Add(session);
+  CommandResult worker;
+  std::thread worker_thread([&] {
+    worker = RunCommand("DRUMSIM_WORKER_SECRET=" + secret + " " + std::string(DRUMSIMD_PATH) +
+                        " worker --server 127.0.0.1:" + std::to_string(port_) + " --run " +
+                        attempt_->run().id);
+  });
+  // The worker has been turned away at least once; now the strangers go.
+  const bool turned_away = Eventually([&] { return service_->refused_at_cap() >= 1; }, 120);
+  for (auto& c : bare_contexts_) c->TryCancel();
+  worker_thread.join();
+  ASSERT_TRUE(turned_away);
+  EXPECT_EQ(worker.code, 0) << worker.output;
+  EXPECT_NE(worker.output.find("the daemon is busy"), std::string::npos) << worker.output;
+  std::optional<drum::v1::WorkerResult> got = session->Close(60);
+  ASSERT_TRUE(got.has_value()) << worker.output;
+  EXPECT_NE(got->status_code(), 0) << "the scene is not JSON";
 }
 
 // A worker with its attempt's secret gets its assignment, a stop asked from
 // another thread, an ack per flush, and its call ends OK with its result in
 // the session; a second worker for the attempt and a wrong secret are refused.
 TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
+  StartServer();
   const std::string secret = server::NewWorkerSecret();
   auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
   sessions_.Add(session);
