@@ -21,6 +21,7 @@
 #include "client/drum_client.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "server/run_hub.h"
+#include "server/worker_service.h"
 #include "server/worker_session.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
@@ -264,24 +265,269 @@ TEST_F(WorkerSessionTest, AClosedSessionRefusesALateWorker) {
   EXPECT_FALSE(session.ever_attached());
 }
 
+// ---- WorkerService (in-process, over a loopback TCP port) ----
+
+using WorkStream = grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>;
+
+class WorkerServiceTest : public WorkerSessionTest {
+ protected:
+  void TearDown() override {
+    if (server_) {
+      server_->Shutdown(std::chrono::system_clock::now());
+      server_->Wait();
+    }
+  }
+  // Serves a WorkerService on a loopback TCP port and a unix socket.
+  void StartServer(server::WorkerServiceOptions options = server::WorkerServiceOptions()) {
+    service_ = std::make_unique<server::WorkerService>(&sessions_, nullptr, options);
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    builder.AddListeningPort("unix:" + dir_.File("w.sock"), grpc::InsecureServerCredentials());
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_TRUE(server_ != nullptr && port_ != 0);
+    stub_ = drum::v1::WorkerService::NewStub(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port_), grpc::InsecureChannelCredentials()));
+    unix_stub_ = drum::v1::WorkerService::NewStub(
+        grpc::CreateChannel("unix:" + dir_.File("w.sock"), grpc::InsecureChannelCredentials()));
+  }
+  // A call whose own deadline is far beyond the service's hello deadline.
+  static std::unique_ptr<grpc::ClientContext> Context() {
+    auto context = std::make_unique<grpc::ClientContext>();
+    context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
+    return context;
+  }
+  static grpc::Status Drain(WorkStream* stream) {
+    drum::v1::DaemonMessage m;
+    while (stream->Read(&m)) {
+    }
+    return stream->Finish();
+  }
+  // Polls `pred` until it holds or `seconds` pass (only a hang takes that long).
+  static bool Eventually(const std::function<bool()>& pred, double seconds = 60) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (!pred()) {
+      if (std::chrono::steady_clock::now() > end) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return true;
+  }
+  // Opens `n` bare calls (no hello) on `stub`; returns once the service
+  // counts them all.
+  void OpenBare(drum::v1::WorkerService::Stub* stub, int n) {
+    const int before = service_->unauthenticated_streams();
+    for (int i = 0; i < n; ++i) {
+      bare_contexts_.push_back(Context());
+      bare_.push_back(stub->Work(bare_contexts_.back().get()));
+    }
+    ASSERT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == before + n; }))
+        << service_->unauthenticated_streams() << " counted, " << before + n << " expected";
+  }
+  drum::v1::WorkerMessage Hello(const std::string& secret) const {
+    drum::v1::WorkerMessage hello;
+    hello.mutable_hello()->set_run_id(attempt_->run().id);
+    hello.mutable_hello()->set_secret(secret);
+    hello.mutable_hello()->set_worker_name("test");
+    return hello;
+  }
+
+  server::WorkerSessions sessions_;
+  std::unique_ptr<server::WorkerService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  std::unique_ptr<drum::v1::WorkerService::Stub> stub_, unix_stub_;
+  std::vector<std::unique_ptr<grpc::ClientContext>> bare_contexts_;
+  std::vector<std::unique_ptr<WorkStream>> bare_;
+};
+
+// A call without a hello is ended by its hello alarm (1 s), not by this
+// side's deadline (300 s), and is no longer counted; then a wrong secret is
+// refused on its merits.
+TEST_F(WorkerServiceTest, BareStreamsEndAtTheirHelloDeadline) {
+  StartServer();
+  const auto opened = std::chrono::steady_clock::now();
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<WorkStream>> streams;
+  for (int i = 0; i < 16; ++i) {
+    contexts.push_back(Context());
+    streams.push_back(stub_->Work(contexts.back().get()));
+  }
+  for (auto& stream : streams) {
+    const grpc::Status s = Drain(stream.get());
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+    EXPECT_NE(s.error_message().find("no valid hello"), std::string::npos) << s.error_message();
+  }
+  const double took = SecondsSince(opened);
+  std::printf("16 bare Work streams ended by their hello alarm after %.2f s\n", took);
+  EXPECT_LT(took, 60.0) << "the calls waited for their own deadline";
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
+  auto context = Context();
+  std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+  ASSERT_TRUE(stream->Write(Hello("nope")));
+  EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+}
+
+// At most kMaxUnauthenticatedWorkStreams network calls without a hello are
+// open at once: the next is RESOURCE_EXHAUSTED before anything is read. Local
+// (unix socket) calls are capped apart: a local worker still attaches.
+TEST_F(WorkerServiceTest, BareStreamsAreCappedApartForNetworkAndLocalCalls) {
+  server::WorkerServiceOptions options;
+  options.hello_seconds = 600;  // the cap stays full until this test ends the calls
+  StartServer(options);
+  const int cap = server::kMaxUnauthenticatedWorkStreams;
+  OpenBare(stub_.get(), cap);
+  auto extra_context = Context();
+  std::unique_ptr<WorkStream> extra = stub_->Work(extra_context.get());
+  const grpc::Status refused = Drain(extra.get());
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_EQ(service_->refused_at_cap(), 1);
+
+  const std::string secret = server::NewWorkerSecret();
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
+  sessions_.Add(session);
+  auto context = Context();
+  std::unique_ptr<WorkStream> local = unix_stub_->Work(context.get());
+  ASSERT_TRUE(local->Write(Hello(secret)));
+  drum::v1::DaemonMessage m;
+  ASSERT_TRUE(local->Read(&m)) << "the local worker was turned away: "
+                               << local->Finish().error_message();
+  EXPECT_TRUE(m.has_assignment());
+  drum::v1::WorkerMessage result;
+  result.mutable_result()->set_status_code(0);
+  ASSERT_TRUE(local->Write(result));
+  EXPECT_TRUE(Drain(local.get()).ok());
+  EXPECT_EQ(service_->refused_at_cap(), 1);
+
+  for (auto& c : bare_contexts_) c->TryCancel();
+  for (auto& stream : bare_)
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
+}
+
+// A real worker process (DRUMSIMD_PATH worker) that the full cap turns away
+// tries again, and attaches once the cap has room: its result reaches the
+// session. (The scene is not JSON: the worker reports that at once.)
+TEST_F(WorkerServiceTest, AWorkerTurnedAwayByAFullCapTriesAgain) {
+  server::WorkerServiceOptions options;
+  options.hello_seconds = 600;
+  StartServer(options);
+  OpenBare(stub_.get(), server::kMaxUnauthenticatedWorkStreams);
+  const std::string secret = server::NewWorkerSecret();
+  drum::v1::WorkAssignment assignment;
+  assignment.set_scene_json("not json");
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment);
+  sessions_.Add(session);
+  CommandResult worker;
+  std::thread worker_thread([&] {
+    worker = RunCommand("DRUMSIM_WORKER_SECRET=" + secret + " " + std::string(DRUMSIMD_PATH) +
+                        " worker --server 127.0.0.1:" + std::to_string(port_) + " --run " +
+                        attempt_->run().id);
+  });
+  // The worker has been turned away at least once; now the strangers go.
+  const bool turned_away = Eventually([&] { return service_->refused_at_cap() >= 1; }, 120);
+  for (auto& c : bare_contexts_) c->TryCancel();
+  worker_thread.join();
+  ASSERT_TRUE(turned_away);
+  EXPECT_EQ(worker.code, 0) << worker.output;
+  EXPECT_NE(worker.output.find("the daemon is busy"), std::string::npos) << worker.output;
+  std::optional<drum::v1::WorkerResult> got = session->Close(60);
+  ASSERT_TRUE(got.has_value()) << worker.output;
+  EXPECT_NE(got->status_code(), 0) << "the scene is not JSON";
+}
+
+// A worker with its attempt's secret gets its assignment, a stop asked from
+// another thread, an ack per flush, and its call ends OK with its result in
+// the session; a second worker for the attempt and a wrong secret are refused.
+TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
+  StartServer();
+  const std::string secret = server::NewWorkerSecret();
+  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
+  sessions_.Add(session);
+  drum::v1::WorkerMessage hello;
+  hello.mutable_hello()->set_run_id(attempt_->run().id);
+  hello.mutable_hello()->set_secret(secret);
+  hello.mutable_hello()->set_worker_name("test");
+
+  {
+    auto context = Context();
+    drum::v1::WorkerMessage wrong = hello;
+    wrong.mutable_hello()->set_secret(server::NewWorkerSecret());
+    std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+    ASSERT_TRUE(stream->Write(wrong));
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  }
+  auto context = Context();
+  std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+  ASSERT_TRUE(stream->Write(hello));
+  drum::v1::DaemonMessage m;
+  ASSERT_TRUE(stream->Read(&m));
+  ASSERT_TRUE(m.has_assignment());
+  EXPECT_EQ(m.assignment().scene_json(), "{}");
+  EXPECT_EQ(service_->unauthenticated_streams(), 0);
+  {
+    auto second_context = Context();
+    std::unique_ptr<WorkStream> second = stub_->Work(second_context.get());
+    ASSERT_TRUE(second->Write(hello));
+    EXPECT_EQ(Drain(second.get()).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  // Far more than one write in flight: the queue keeps them in order.
+  std::thread stopper([&] {
+    for (int i = 0; i < 50; ++i) session->RequestStop(/*checkpoint=*/true);
+  });
+  for (int i = 0; i < 50; ++i) {
+    ASSERT_TRUE(stream->Read(&m));
+    EXPECT_TRUE(m.has_stop()) << i;
+  }
+  stopper.join();
+  for (int64_t seq = 1; seq <= 20; ++seq) {
+    drum::v1::WorkerMessage flush;
+    flush.mutable_flush()->set_sequence(seq);
+    ASSERT_TRUE(stream->Write(flush));
+  }
+  for (int64_t seq = 1; seq <= 20; ++seq) {
+    ASSERT_TRUE(stream->Read(&m));
+    ASSERT_TRUE(m.has_flush_ack());
+    EXPECT_EQ(m.flush_ack().sequence(), seq);
+    EXPECT_TRUE(m.flush_ack().ok());
+  }
+  drum::v1::WorkerMessage result;
+  result.mutable_result()->set_status_code(static_cast<int>(StatusCode::kCancelled));
+  ASSERT_TRUE(stream->Write(result));
+  stream->WritesDone();
+  const grpc::Status ended = Drain(stream.get());
+  EXPECT_TRUE(ended.ok()) << ended.error_message();
+  std::optional<drum::v1::WorkerResult> got = session->Close(30);
+  ASSERT_TRUE(got.has_value());
+  EXPECT_EQ(got->status_code(), static_cast<int>(StatusCode::kCancelled));
+  EXPECT_TRUE(session->finished());
+}
+
 }  // namespace
 }  // namespace drum::server_test
 
 namespace drum::server_test {
 namespace {
 
-int64_t ThreadsOf(pid_t pid) {
+// A field of /proc/<pid>/status ("Threads", "VmRSS" in kB); -1 if absent.
+int64_t StatusField(pid_t pid, const std::string& field) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
   std::string line;
   while (std::getline(in, line)) {
-    if (line.rfind("Threads:", 0) == 0) return std::stoll(line.substr(8));
+    if (line.rfind(field + ":", 0) == 0) return std::stoll(line.substr(field.size() + 1));
   }
   return -1;
 }
+int64_t ThreadsOf(pid_t pid) { return StatusField(pid, "Threads"); }
+int64_t RssKbOf(pid_t pid) { return StatusField(pid, "VmRSS"); }
 
 // The worker channel is not on the public listener, and 2000 bare Work streams
-// on --worker-listen (no hello) leave the daemon's thread count bounded: the
-// unauthenticated calls are capped and each is closed within a second.
+// on --worker-listen (no hello) leave the daemon's thread count and memory
+// bounded: the unauthenticated calls are capped and each is closed by its
+// hello alarm.
+// gRPC's executor starts at most 2 threads per core; 8 more for its timer and
+// resolver threads and the daemon's own that may wake meanwhile.
+const int64_t kThreadBound = 2 * static_cast<int64_t>(std::thread::hardware_concurrency()) + 8;
+constexpr int64_t kRssBoundKb = 16 * 1024;
 TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
   TempDir dir;
   const int worker_port = FreePort();
@@ -307,6 +553,7 @@ TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads)
   }
 
   const int64_t before = ThreadsOf(daemon.pid());
+  const int64_t rss_before = RssKbOf(daemon.pid());
   auto channel = grpc::CreateChannel(worker_address, grpc::InsecureChannelCredentials());
   auto stub = drum::v1::WorkerService::NewStub(channel);
   constexpr int kStreams = 2000;
@@ -315,31 +562,54 @@ TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads)
       std::unique_ptr<grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>>>
       streams;
   int64_t peak = before;
+  int64_t rss_peak = rss_before;
+  auto sample = [&] {
+    peak = std::max(peak, ThreadsOf(daemon.pid()));
+    rss_peak = std::max(rss_peak, RssKbOf(daemon.pid()));
+  };
   for (int i = 0; i < kStreams; ++i) {
     contexts.push_back(std::make_unique<grpc::ClientContext>());
-    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    // Far beyond the daemon's hello deadline: the daemon ends each call.
+    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
     streams.push_back(stub->Work(contexts.back().get()));
-    if (i % 100 == 0) peak = std::max(peak, ThreadsOf(daemon.pid()));
+    if (i % 100 == 0) sample();
   }
-  peak = std::max(peak, ThreadsOf(daemon.pid()));
-  // Every stream ends (refused or cancelled) without this side doing anything.
-  int ended = 0;
+  sample();
+  // Every stream ends without this side doing anything: refused at once
+  // beyond the cap, or ended by its hello alarm.
+  int refused = 0, timed_out = 0, other = 0;
   for (auto& stream : streams) {
     drum::v1::DaemonMessage m;
     while (stream->Read(&m)) {
     }
     const grpc::Status s = stream->Finish();
-    ended += s.ok() ? 0 : 1;
-    peak = std::max(peak, ThreadsOf(daemon.pid()));
+    if (s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+      ++refused;
+    } else if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
+               s.error_message().find("no valid hello") != std::string::npos) {
+      ++timed_out;
+    } else {
+      ++other;
+    }
+    sample();
   }
-  EXPECT_EQ(ended, kStreams);
-  // The bound: the synchronous worker server's threads are capped by its
-  // ResourceQuota, but gRPC's pollers and streams closing while others open
-  // add more (peaks of +88 to +289 seen here); without the separate, capped
-  // server the daemon grew by one thread per stream (+2000).
-  EXPECT_LE(peak - before, 400) << "threads " << before << " -> " << peak;
-  std::printf("%d bare Work streams: daemon threads %lld -> peak %lld\n", kStreams,
-              static_cast<long long>(before), static_cast<long long>(peak));
+  std::printf(
+      "%d bare Work streams: %d refused at the cap, %d ended by the hello alarm, %d other; "
+      "daemon threads %lld -> peak %lld, RSS %lld -> peak %lld kB\n",
+      kStreams, refused, timed_out, other, static_cast<long long>(before),
+      static_cast<long long>(peak), static_cast<long long>(rss_before),
+      static_cast<long long>(rss_peak));
+  EXPECT_EQ(other, 0);
+  EXPECT_EQ(refused + timed_out, kStreams);
+  EXPECT_GE(timed_out, 1);
+  // The bound: a Work call holds no thread (a callback reactor); what may
+  // start are gRPC's own threads (its executor, at most 2 per core, and a
+  // timer thread or two), so the count stays near gRPC's pool, whatever the
+  // number of streams. The synchronous server grew by one thread per open
+  // call up to its cap.
+  EXPECT_LE(peak - before, kThreadBound) << "threads " << before << " -> " << peak;
+  // Memory: at most 64 calls hold a read buffer (empty here) and a reactor.
+  EXPECT_LE(rss_peak - rss_before, kRssBoundKb) << "RSS " << rss_before << " -> " << rss_peak;
   daemon.Signal(SIGTERM);
   EXPECT_EQ(daemon.Wait(60), 0);
 }
