@@ -105,7 +105,7 @@ class DaemonTest : public ::testing::Test {
                  double seconds = 30) {
     const auto start = std::chrono::steady_clock::now();
     RunMsg last;
-    while (SecondsSince(start) < seconds) {
+    while (SecondsSince(start) < Patience(seconds)) {
       StatusOr<RunMsg> r = Client().GetRun(id);
       if (r.ok()) {
         last = *r;

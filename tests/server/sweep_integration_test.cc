@@ -69,7 +69,7 @@ class SweepDaemonTest : public ::testing::Test {
                   double seconds = 40) {
     const auto start = std::chrono::steady_clock::now();
     Sweep last;
-    while (SecondsSince(start) < seconds) {
+    while (SecondsSince(start) < Patience(seconds)) {
       StatusOr<Sweep> s = Client().GetSweep(id);
       if (s.ok()) {
         last = *s;

@@ -48,6 +48,12 @@ nlohmann::json TinyScene(double duration, double sample_interval) {
           {"analysis", {{"slipping_ratio", 0.0}}}};
 }
 
+double Patience(double seconds) {
+  const char* env = std::getenv("DRUM_TEST_PATIENCE");
+  const double factor = env != nullptr && *env ? std::atof(env) : 4.0;
+  return seconds * (factor > 0 ? factor : 4.0);
+}
+
 int FreePort() {
   int fd = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in addr{};

@@ -33,6 +33,13 @@ class TempDir {
 // about a million steps per wall second.
 nlohmann::json TinyScene(double duration, double sample_interval);
 
+// How long a wait for an event may take before the test calls it a hang: the
+// deadlines in the server tests are written for an idle machine and scaled by
+// this factor (4, or $DRUM_TEST_PATIENCE), since a loaded 2-core machine runs
+// a tiny scene several times slower. A wait ends as soon as its event happens,
+// so the factor costs time only when a test fails.
+double Patience(double seconds);
+
 // A free TCP port on 127.0.0.1 (bound and released; a tiny race is accepted).
 int FreePort();
 

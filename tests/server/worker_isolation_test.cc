@@ -90,7 +90,7 @@ class WorkerIsolationTest : public ::testing::Test {
                  double seconds = 60) {
     const auto start = std::chrono::steady_clock::now();
     RunMsg last;
-    while (SecondsSince(start) < seconds) {
+    while (SecondsSince(start) < Patience(seconds)) {
       StatusOr<RunMsg> r = Client().GetRun(id);
       if (r.ok()) {
         last = *r;
