@@ -6,6 +6,7 @@
 #   plot_commands.cc      (plot kt|hinge|critical|model|run|sweep) -- analysis owners
 #   service_commands.cc   (submit, watch, get, list, cancel, wait, export) -- service owners
 #   sweep_commands.cc     (sweep submit|get|list|watch|cancel|refit) -- service owners
+#   analyze_commands.cc   (analyze: a run's samples again, decided stops replayed)
 #   token_commands.cc     (token create)                         -- service owners
 # and their shared pieces: cli_errors (the error format, exit codes), table_output
 # (-o formats), run_view and sweep_view (how runs and sweeps are shown),
@@ -17,7 +18,7 @@ add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc sce
                analysis_cli.cc csv_table.cc model_commands.cc fit_commands.cc plot_commands.cc
                kt_plot.cc fit_plots.cc gnuplot_plot.cc sample_csv.cc length_units.cc live_view.cc run_view.cc
                service_commands.cc sweep_commands.cc sweep_view.cc token_commands.cc
-               response_commands.cc bench_price.cc
+               response_commands.cc bench_price.cc analyze_commands.cc
                bench_precision.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11

@@ -16,6 +16,7 @@ void AddServiceCommands(CLI::App& app, int* exit_code);      // submit, watch, g
 void AddResponseCommands(CLI::App& app, int* exit_code);     // vibration-response
 void AddBenchPriceCommand(CLI::App* bench, int* exit_code);  // bench price (bench_price.cc)
 void AddMonitorCommands(CLI::App& app, int* exit_code);      // monitor (monitor_commands.cc)
+void AddAnalyzeCommand(CLI::App& app, int* exit_code);       // analyze (analyze_commands.cc)
 
 }  // namespace drum::client
 

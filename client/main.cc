@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   drum::client::AddServiceCommands(app, &exit_code);
   drum::client::AddResponseCommands(app, &exit_code);
   drum::client::AddMonitorCommands(app, &exit_code);
+  drum::client::AddAnalyzeCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -13,6 +13,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -29,6 +30,7 @@
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/model_fit.h"
 #include "engine/analysis/selkov_model.h"
+#include "engine/analysis/study_forcings.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
 #include "engine/status.h"
@@ -208,6 +210,97 @@ void AddHingePoints(const drum::v1::Sweep& s, std::vector<CriticalPlotPoint>* po
   }
 }
 
+// One stored onset (a sweep's combined strict onset of one forcing).
+struct OnsetForFit {
+  std::string sweep_id, forcing;
+  double amplitude_um = 0, frequency_hz = 0;
+  drum::v1::OnsetBracket bracket;
+};
+
+// `plot critical --sweep ... --fit`: (r1, r2, k) fitted to the onsets at the
+// study's forcings (engine/analysis/study_forcings.h; others, such as h+, are
+// listed but neither fitted nor in the rms), eps and the start from `given`.
+// A bracketed onset is a measured point at its midpoint with the standard
+// deviation of a uniform spread over the bracket (width / sqrt 12); "always" is
+// an upper bound, "never" a lower one. Prints the fit beside `given` and, per
+// onset, both models' Omega_c; the rms in rpm of onset - model over the
+// bracketed onsets at study forcings where the model has a critical speed.
+StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>& onsets,
+                                                  const SelkovParams& given) {
+  std::vector<analysis::CriticalPoint> pts;
+  std::vector<bool> in_fit;
+  for (const OnsetForFit& o : onsets) {
+    const bool study = analysis::FindStudyForcing(o.amplitude_um, o.frequency_hz) != nullptr;
+    const drum::v1::OnsetBracket& b = o.bracket;
+    in_fit.push_back(study);
+    if (!study) continue;
+    analysis::CriticalPoint p;
+    p.amplitude_um = o.amplitude_um;
+    p.omega_c_rpm = b.omega_rpm();
+    if (b.outcome() == "between") {
+      p.sigma_rpm = (b.high_rpm() - b.low_rpm()) / std::sqrt(12.0);
+    } else {
+      p.bound = b.outcome() == "always" ? analysis::CriticalBound::kUpper
+                                        : analysis::CriticalBound::kLower;
+    }
+    pts.push_back(p);
+  }
+  bool all_sigma = true;
+  for (const auto& p : pts) {
+    if (p.bound == analysis::CriticalBound::kMeasured) all_sigma = all_sigma && p.sigma_rpm > 0;
+  }
+  if (!all_sigma) {
+    for (auto& p : pts) p.sigma_rpm = 0;  // unweighted when a bracket is degenerate
+  }
+  analysis::ModelFitOptions opt;
+  opt.initial = given;
+  StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(pts, opt);
+  if (!fit.ok()) {
+    return Status(fit.status().code(),
+                  "model fit to the onsets at the study's forcings: " + fit.status().message());
+  }
+  const SelkovParams& q = fit->params;
+  std::printf("\nmodel fitted to %zu onsets at the study's forcings (%s):\n", pts.size(),
+              fit->weighted ? "weighted by the brackets" : "unweighted");
+  std::printf("  fitted: r1 = %s +- %s, r2 = %s +- %s, k = %s +- %s (eps = %g%s)\n",
+              Num(q.r1).c_str(), Num(fit->std_errors[0], 3).c_str(), Num(q.r2).c_str(),
+              Num(fit->std_errors[1], 3).c_str(), Num(q.k).c_str(),
+              Num(fit->std_errors[2], 3).c_str(), q.eps, fit->converged ? "" : ", NOT converged");
+  std::printf("  given:  r1 = %s, r2 = %s, k = %s\n", Num(given.r1).c_str(), Num(given.r2).c_str(),
+              Num(given.k).c_str());
+  std::printf("%-20s %-8s %8s %6s %-9s %12s %12s %12s\n", "SWEEP", "FORCING", "A_um", "STUDY",
+              "ONSET", "OMEGA_RPM", "GIVEN_MODEL", "FITTED_MODEL");
+  double sq_given = 0, sq_fitted = 0;
+  int n_given = 0, n_fitted = 0;
+  for (size_t i = 0; i < onsets.size(); ++i) {
+    const OnsetForFit& o = onsets[i];
+    StatusOr<std::optional<double>> mg = analysis::UpperCriticalOmegaIfAny(o.amplitude_um, given);
+    StatusOr<std::optional<double>> mf = analysis::UpperCriticalOmegaIfAny(o.amplitude_um, q);
+    if (!mg.ok()) return mg.status();
+    if (!mf.ok()) return mf.status();
+    const bool measured = o.bracket.outcome() == "between";
+    if (in_fit[i] && measured && mg->has_value()) {
+      sq_given += std::pow(o.bracket.omega_rpm() - **mg, 2);
+      ++n_given;
+    }
+    if (in_fit[i] && measured && mf->has_value()) {
+      sq_fitted += std::pow(o.bracket.omega_rpm() - **mf, 2);
+      ++n_fitted;
+    }
+    std::printf("%-20s %-8s %8.4g %6s %-9s %12s %12s %12s\n", o.sweep_id.c_str(), o.forcing.c_str(),
+                o.amplitude_um, in_fit[i] ? "yes" : "no", o.bracket.outcome().c_str(),
+                Num(o.bracket.omega_rpm(), 4).c_str(),
+                mg->has_value() ? Num(**mg, 4).c_str() : "none",
+                mf->has_value() ? Num(**mf, 4).c_str() : "none");
+  }
+  auto rms = [](double sq, int n) { return n > 0 ? Num(std::sqrt(sq / n), 4) : std::string("-"); };
+  std::printf("rms(onset - given model) at the study's forcings: %s rpm over %d onsets\n",
+              rms(sq_given, n_given).c_str(), n_given);
+  std::printf("rms(onset - fitted model) at the study's forcings: %s rpm over %d onsets\n",
+              rms(sq_fitted, n_fitted).c_str(), n_fitted);
+  return q;
+}
+
 // `plot critical --sweep ID...`: Fig. 3b from the store: per forcing of every
 // sweep the strict onset with its bracket and its band over the strict
 // thresholds (onset fits), the hinge Omega_c (hinge fits), and the model's
@@ -216,6 +309,7 @@ int PlotCriticalFromSweeps(DrumClient& client, const PlotCriticalArgs& a) {
   if (a.out.empty()) return FailUsage("--out PREFIX is required");
   if (Status s = analysis::ValidateSelkovParams(a.params); !s.ok()) return Fail(s);
   std::vector<CriticalPlotPoint> points;
+  std::vector<OnsetForFit> onsets;
   std::printf("%-20s %-8s %8s  %-28s %-20s %s\n", "SWEEP", "FORCING", "A_um", "ONSET (rpm)",
               "BAND 0.5-2 m g d", "HINGE OMEGA_C (rpm)");
   for (const std::string& id : a.sweeps) {
@@ -240,6 +334,10 @@ int PlotCriticalFromSweeps(DrumClient& client, const PlotCriticalArgs& a) {
         continue;
       }
       points.push_back(p);
+      const double f_hz = f.forcing_index() >= 0 && f.forcing_index() < s.forcings_size()
+                              ? s.forcings(f.forcing_index()).frequency()
+                              : 0.0;
+      onsets.push_back({id, p.name, p.amplitude_um, f_hz, b});
       // The band as a bar only when every threshold has a bracketed onset.
       bool band_measured = f.band_size() > 0;
       for (const auto& t : f.band()) band_measured &= t.combined().outcome() == "between";
@@ -268,6 +366,11 @@ int PlotCriticalFromSweeps(DrumClient& client, const PlotCriticalArgs& a) {
     return Fail(Status::FailedPrecondition("no onset or hinge fit in the sweeps yet"));
   }
   std::vector<ModelCurve> curves = {{"model (given parameters)", "given", a.params}};
+  if (a.fit) {
+    StatusOr<analysis::SelkovParams> fitted = FitModelToOnsets(onsets, a.params);
+    if (!fitted.ok()) return Fail(fitted.status());
+    curves.push_back({"model fitted to the onsets", "fitted", *fitted});
+  }
   if (Status st = WriteCriticalPlot(points, curves, a.out, /*points_csv=*/true); !st.ok())
     return Fail(st);
   std::cout << "wrote " << a.out << ".{svg,png,gp,csv}, " << a.out << "_points.csv\n";
@@ -548,7 +651,8 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
   plot_critical->add_option("--out", pc->out, "output prefix");
   plot_critical->add_flag("--fit", pc->fit,
                           "also fit r1, r2, k to the points (weights from the intervals) and "
-                          "draw the fitted curve");
+                          "draw the fitted curve; with --sweep: to the onsets at the study's "
+                          "forcings, printing the rms of onset - model there");
   AddModelParamOptions(plot_critical, &pc->params);
   plot_critical->callback([pc, pc_common, exit_code] {
     if (!pc->sweeps.empty()) {

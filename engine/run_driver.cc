@@ -41,9 +41,6 @@ double ThreadCpuSeconds() {
 
 // dt above this fraction of the dense-bed stability limit draws a warning.
 constexpr double kDtWarnFraction = 0.5;
-// time.stop = "decided" re-analyses the samples so far every this many samples.
-constexpr int64_t kDecideEverySamples = 10;
-
 // The bed's observables now, as a Sample: the kMean fields of kSampleFields
 // (the others are left as they are).
 Sample MeanFieldsNow(const Energies& e) {
@@ -281,6 +278,51 @@ StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
                                   : std::numeric_limits<double>::quiet_NaN());
 }
 
+analysis::StopVerdict StopVerdictAt(const Scene& scene, const std::vector<Sample>& samples,
+                                    const RunSummary& summary, analysis::RunAnalysis* analysis) {
+  if (samples.empty()) return analysis::StopVerdict::kUndecided;
+  StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene, samples, summary);
+  if (!a.ok()) return analysis::StopVerdict::kUndecided;
+  const double window_turns = std::abs(scene.omega) *
+                              (scene.steady_window_end - scene.steady_window_start) *
+                              samples.back().time / (2.0 * std::numbers::pi);
+  analysis::StopRuleParams params;
+  params.decided_gaps = scene.decided_gaps;
+  params.flow_window_turns = scene.decided_flow_turns;
+  if (analysis != nullptr) *analysis = *a;
+  return analysis::DecideRegime(*a, window_turns, params);
+}
+
+StatusOr<DecidedStop> ReplayDecidedStop(const Scene& scene, const std::vector<Sample>& samples,
+                                        const RunSummary& summary) {
+  if (samples.empty()) return Status::InvalidArgument("no samples to replay the stop rule over");
+  const int64_t total_steps = std::max<int64_t>(1, std::llround(scene.RunDuration() / scene.dt));
+  DecidedStop out;
+  std::vector<Sample> so_far;
+  so_far.reserve(samples.size());
+  for (const Sample& s : samples) {
+    so_far.push_back(s);
+    if (static_cast<int64_t>(so_far.size()) % kDecidedStopCheckSamples != 0) continue;
+    if (s.step >= total_steps) break;
+    out.verdict = StopVerdictAt(scene, so_far, summary, &out.analysis);
+    if (out.verdict != analysis::StopVerdict::kUndecided) {
+      out.decided = true;
+      out.samples = so_far.size();
+      out.step = s.step;
+      out.time = s.time;
+      return out;
+    }
+  }
+  StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene, samples, summary);
+  if (!a.ok()) return a.status();
+  out.verdict = analysis::StopVerdict::kUndecided;
+  out.analysis = *a;
+  out.samples = samples.size();
+  out.step = samples.back().step;
+  out.time = samples.back().time;
+  return out;
+}
+
 const char* BuildVersion() { return DRUM_BUILD_VERSION; }
 
 namespace {
@@ -439,19 +481,13 @@ class SceneRun {
     }
   }
 
-  // Under time.stop = "decided", every kDecideEverySamples samples: whether the
+  // Under time.stop = "decided", every kDecidedStopCheckSamples samples: whether the
   // samples so far settle the regime (engine/analysis/stop_rule.h).
   bool RegimeDecided() {
-    if (scene_.stop != StopRule::kDecided || sample_index_ % kDecideEverySamples != 0) return false;
-    StatusOr<analysis::RunAnalysis> a = AnalyzeSamples(scene_, outcome_.samples, summary());
-    if (!a.ok()) return false;
-    const double window_turns = std::abs(scene_.omega) *
-                                (scene_.steady_window_end - scene_.steady_window_start) *
-                                sim_->time() / (2.0 * std::numbers::pi);
-    analysis::StopRuleParams params;
-    params.decided_gaps = scene_.decided_gaps;
-    params.flow_window_turns = scene_.decided_flow_turns;
-    const analysis::StopVerdict verdict = analysis::DecideRegime(*a, window_turns, params);
+    if (scene_.stop != StopRule::kDecided || sample_index_ % kDecidedStopCheckSamples != 0) {
+      return false;
+    }
+    const analysis::StopVerdict verdict = StopVerdictAt(scene_, outcome_.samples, summary());
     if (verdict == analysis::StopVerdict::kUndecided) return false;
     summary().stop_verdict = analysis::StopVerdictName(verdict);
     return true;

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "engine/analysis/run_analysis.h"
+#include "engine/analysis/stop_rule.h"
 #include "engine/cost_limits.h"
 #include "engine/particle_state.h"
 #include "engine/sample.h"
@@ -140,6 +141,40 @@ analysis::RegimeCriteria AnalysisCriteria(const Scene& scene);
 StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
                                                const std::vector<Sample>& samples,
                                                const RunSummary& summary);
+
+// Decided stops (time.stop = "decided", engine/analysis/stop_rule.h). RunScene
+// asks StopVerdictAt after every kDecidedStopCheckSamples-th sample that ends
+// before the run's last step; ReplayDecidedStop asks it the same way of a
+// finished run's samples, so one full-length run also tells where, and with
+// what answer, the same run under time.stop = "decided" ends (its samples are
+// a prefix of the full run's).
+inline constexpr int64_t kDecidedStopCheckSamples = 10;
+
+// The stop rule's verdict on `samples` (the samples so far, the last one just
+// emitted), whatever scene.stop says: AnalyzeSamples of them, with the steady
+// window's span in drum turns as of the last sample's time. The analysis goes
+// into *analysis when it is not null; an analysis that fails is undecided.
+analysis::StopVerdict StopVerdictAt(const Scene& scene, const std::vector<Sample>& samples,
+                                    const RunSummary& summary,
+                                    analysis::RunAnalysis* analysis = nullptr);
+
+struct DecidedStop {
+  bool decided = false;  // false: no verdict before the run's last step
+  size_t samples = 0;    // the samples the decided run keeps (all of them when undecided)
+  int64_t step = 0;      // the step of the last of them
+  double time = 0;       // s, its time: the decided run's stop_time
+  analysis::StopVerdict verdict = analysis::StopVerdict::kUndecided;
+  // What the decided run reports: AnalyzeSamples of its samples.
+  analysis::RunAnalysis analysis;
+};
+
+// Where a run of `scene` under time.stop = "decided" stops, replayed over
+// `samples`: the samples of a run of the same scene (its vibration floor in
+// `summary`), at its full length or any prefix of it. Undecided when no check
+// before the scene's last step gives a verdict (then the analysis is that of
+// all the samples). INVALID_ARGUMENT for no samples or an analysis that fails.
+StatusOr<DecidedStop> ReplayDecidedStop(const Scene& scene, const std::vector<Sample>& samples,
+                                        const RunSummary& summary);
 
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
 // runs.summary_json, `drumsim get`) is drum.v1.RunSummary, converted outside

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <utility>
 
+#include "engine/analysis/study_forcings.h"
 #include "engine/bounded_json.h"
 #include "engine/scene.h"
 #include "server/run_name.h"
@@ -63,19 +64,11 @@ const std::vector<double>& PaperOmegasRpm() {
 
 const std::vector<SweepForcing>& PaperForcings() {
   static const std::vector<SweepForcing> forcings = [] {
-    // docs/science.md section 1, Table 2: set, f (Hz), A (um).
-    const struct {
-      const char* label;
-      double f_hz;
-      double a_um;
-    } table[] = {{"a", 120, 0},     {"b", 240, 0.208}, {"c", 120, 0.277}, {"d", 120, 0.333},
-                 {"e", 240, 0.416}, {"f", 120, 0.555}, {"g", 120, 0.714}, {"h", 120, 0.833},
-                 {"i", 120, 1.166}, {"j", 120, 1.416}, {"k", 120, 1.666}};
-    std::vector<SweepForcing> out;
-    for (const auto& row : table) {
+    std::vector<SweepForcing> out;  // the study's Table 2, in its order
+    for (const analysis::StudyForcing& row : analysis::kStudyForcings) {
       SweepForcing f;
-      f.amplitude = row.a_um * 1e-6;
-      f.frequency = row.f_hz;
+      f.amplitude = row.amplitude_um * 1e-6;
+      f.frequency = row.frequency_hz;
       f.label = row.label;
       f.key = ForcingKey(f.amplitude, f.frequency);
       out.push_back(std::move(f));

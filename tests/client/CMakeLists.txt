@@ -1,7 +1,7 @@
 # client_tests: the drumsim binary's analysis commands end to end (DRUMSIM_PATH).
 add_executable(client_tests analysis_cli_test.cc)
 target_include_directories(client_tests PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(client_tests PRIVATE GTest::gtest_main)
+target_link_libraries(client_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(client_tests PRIVATE DRUMSIM_PATH="$<TARGET_FILE:drumsim>")
 add_dependencies(client_tests drumsim)
 drum_warnings(client_tests)

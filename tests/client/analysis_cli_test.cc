@@ -1,7 +1,8 @@
 // The analysis commands of the `drumsim` binary, end to end (no daemon): the
 // model's RK4 solution and Hopf curve, the hinge fit of a CSV (with the
 // service's regime veto), the per-run K(t) plot with the run's own steady
-// window, and every plot's SVG/PNG/CSV/script outputs. Exit codes as
+// window, every plot's SVG/PNG/CSV/script outputs, and `analyze --stop decided`
+// against a real decided run. Exit codes as
 // documented (0 ok, 2 invalid input naming the field).
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -10,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 
@@ -165,6 +167,72 @@ TEST_F(AnalysisCliTest, PlotsWriteSvgPngScriptAndCsv) {
   ExpectPlotFiles(File("model"));
   // A prefix that would overwrite the input is refused.
   EXPECT_EQ(Drumsim("plot hinge --csv " + File("sweep.csv") + " --out " + File("sweep")), 2);
+}
+
+// `analyze DIR --stop decided` over a full-length local run says where the same
+// run under time.stop = decided stops, and with what answer: a real decided run
+// of the same scene stops there, with that verdict, regime and Delta K_min.
+TEST_F(AnalysisCliTest, AnalyzeStopDecidedOverAFullRunEqualsARealDecidedRun) {
+  Write("bed.json", R"({"particles": {"count": 150},
+                        "drum": {"diameter": 0.02, "length": 0.005, "omega_rpm": 30},
+                        "vibration": {"amplitude": 0},
+                        "filling": {"settle_kinetic_per_particle": 1e-5},
+                        "time": {"duration": 1.0, "sample_interval": 0.01,
+                                 "decided_flow_turns": 0.05, "decided_gaps": 2}})");
+  const std::string beds = " --bed-cache " + File("beds");
+  ASSERT_EQ(Drumsim("run --scene " + File("bed.json") + beds + " --out " + File("full")), 0)
+      << err_;
+  ASSERT_EQ(Drumsim("run --scene " + File("bed.json") + beds + " --set time.stop=decided --out " +
+                    File("decided")),
+            0)
+      << err_;
+  std::ifstream summary_file(File("decided/summary.json"));
+  const nlohmann::json real = nlohmann::json::parse(summary_file, nullptr, false);
+  ASSERT_TRUE(real.is_object());
+  ASSERT_EQ(real["stop_reason"], "decided") << real.dump();
+  std::ifstream samples_file(File("decided/samples.csv"));
+  std::string line;
+  size_t rows = 0;
+  while (std::getline(samples_file, line)) rows += line.empty() ? 0 : 1;
+  --rows;  // the header
+
+  ASSERT_EQ(Drumsim("analyze " + File("full") + " --stop decided -o json"), 0) << err_;
+  const nlohmann::json a = nlohmann::json::parse(out_, nullptr, false);
+  ASSERT_TRUE(a.is_object()) << out_;
+  const nlohmann::json& d = a["decided"];
+  EXPECT_EQ(d["stop"], "decided");
+  EXPECT_EQ(d["verdict"], real["stop_verdict"]);
+  EXPECT_EQ(d["samples"].get<size_t>(), rows);
+  EXPECT_DOUBLE_EQ(d["time_s"].get<double>(), real["stop_time"].get<double>());
+  EXPECT_EQ(d["steps"].get<int64_t>(), real["steps"].get<int64_t>());
+  EXPECT_EQ(d["regime"], real["regime"]);
+  EXPECT_EQ(d["regime_strict"], real["regime_strict"]);
+  EXPECT_EQ(d["gaps"].get<int64_t>(), real["gaps"].get<int64_t>());
+  if (real["delta_k_min"].is_number()) {
+    EXPECT_DOUBLE_EQ(d["delta_k_min_j"].get<double>(), real["delta_k_min"].get<double>());
+  } else {
+    EXPECT_TRUE(d["delta_k_min_j"].is_null());
+  }
+  EXPECT_EQ(a["full"]["stop"], "length");
+  EXPECT_EQ(a["full"]["samples"].get<size_t>(), 100u);
+  EXPECT_GT(a["particle_steps_saved_fraction"].get<double>(), 0.0);
+
+  // The same replay over the decided run's own samples stops at its last sample.
+  ASSERT_EQ(Drumsim("analyze " + File("decided/samples.csv") + " --stop decided -o json"), 0)
+      << err_;
+  const nlohmann::json again = nlohmann::json::parse(out_, nullptr, false);
+  EXPECT_EQ(again["decided"]["samples"].get<size_t>(), rows);
+  EXPECT_EQ(again["full"]["stop"], "decided");
+
+  // Text output: both rows; a folder without summary.json is refused.
+  ASSERT_EQ(Drumsim("analyze " + File("full") + " --stop decided"), 0) << err_;
+  EXPECT_NE(out_.find("\nfull "), std::string::npos) << out_;
+  EXPECT_NE(out_.find("\ndecided "), std::string::npos) << out_;
+  EXPECT_NE(out_.find("particle-steps saved"), std::string::npos) << out_;
+  fs::create_directories(File("bare"));
+  fs::copy_file(File("full/samples.csv"), File("bare/samples.csv"));
+  EXPECT_EQ(Drumsim("analyze " + File("bare") + " --stop decided"), 2) << err_;
+  EXPECT_NE(err_.find("summary.json"), std::string::npos) << err_;
 }
 
 }  // namespace

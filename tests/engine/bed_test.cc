@@ -391,6 +391,83 @@ TEST(BedTest, DecidedStopEndsEarlyOnAPrefixOfTheFullRun) {
   EXPECT_EQ(decided.summary.stop_verdict, analysis::RegimeName(decided.summary.analysis.regime));
 }
 
+// The stop rule replayed over the full run's samples (ReplayDecidedStop, what
+// `drumsim analyze --stop decided` prints) stops where the decided run stopped,
+// with its verdict and, bit for bit, its analysis.
+TEST(BedTest, DecidedStopReplayedOverTheFullRunEqualsTheDecidedRun) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.omega = 30 * 2 * std::numbers::pi / 60;
+  s.duration = 1.0;
+  s.decided_flow_turns = 0.05;
+  s.decided_gaps = 2;
+  RunOutcome full = RunScene(s, {}, {});
+  ASSERT_TRUE(full.status.ok()) << full.status.message();
+  Scene decided_scene = s;
+  decided_scene.stop = StopRule::kDecided;
+  RunOutcome decided = RunScene(decided_scene, {}, {});
+  ASSERT_TRUE(decided.status.ok()) << decided.status.message();
+  ASSERT_EQ(decided.summary.stop_reason, "decided");
+
+  StatusOr<DecidedStop> replay = ReplayDecidedStop(s, full.samples, full.summary);
+  ASSERT_TRUE(replay.ok()) << replay.status().message();
+  EXPECT_TRUE(replay->decided);
+  EXPECT_EQ(replay->samples, decided.samples.size());
+  EXPECT_EQ(replay->step, decided.summary.steps);
+  EXPECT_EQ(replay->time, decided.summary.stop_time);
+  EXPECT_EQ(analysis::StopVerdictName(replay->verdict), decided.summary.stop_verdict);
+  const analysis::RunAnalysis& want = decided.summary.analysis;
+  EXPECT_EQ(replay->analysis.regime, want.regime);
+  EXPECT_EQ(replay->analysis.regime_strict, want.regime_strict);
+  EXPECT_EQ(replay->analysis.gaps, want.gaps);
+  EXPECT_EQ(replay->analysis.delta_k_min, want.delta_k_min);
+  EXPECT_EQ(replay->analysis.window_samples, want.window_samples);
+
+  // A run too short for any verdict replays as undecided, over all its samples.
+  Scene brief = s;
+  brief.duration = 0.05;
+  RunOutcome short_run = RunScene(brief, {}, {});
+  ASSERT_TRUE(short_run.status.ok());
+  StatusOr<DecidedStop> none = ReplayDecidedStop(brief, short_run.samples, short_run.summary);
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->decided);
+  EXPECT_EQ(none->verdict, analysis::StopVerdict::kUndecided);
+  EXPECT_EQ(none->samples, short_run.samples.size());
+  EXPECT_EQ(ReplayDecidedStop(s, {}, full.summary).status().code(), StatusCode::kInvalidArgument);
+}
+
+// A real bed whose walls have almost no friction does not co-rotate: the
+// wall slides under the bed, which sits tilted with K far below K_rigid. The run
+// ends with regime slipping (by both tests), no gap and no Delta K_min.
+TEST(BedTest, ABedOnFrictionlessWallsSlipsAndHasNoDeltaKMin) {
+  Scene s = SmallDrum();
+  s.particle_count = 150;
+  s.sliding_friction_wall = 0.01;
+  s.rolling_friction_wall = 0;
+  s.omega = 20 * 2 * std::numbers::pi / 60;
+  s.duration = 0.6;  // 60000 steps; the window [0.3, 0.6] s spans 0.1 turn
+  RunOutcome out = RunScene(s, {}, {});
+  ASSERT_TRUE(out.status.ok()) << out.status.message();
+  const analysis::RunAnalysis& a = out.summary.analysis;
+  ASSERT_TRUE(a.valid);
+  EXPECT_LT(a.median_rigid_ratio, 0.5);
+  EXPECT_EQ(a.regime, analysis::Regime::kSlipping);
+  EXPECT_EQ(a.regime_strict, analysis::Regime::kSlipping);
+  EXPECT_EQ(a.gaps, 0);
+  EXPECT_FALSE(out.summary.delta_k_min_valid);
+  EXPECT_TRUE(std::isnan(a.delta_k_min));
+  nlohmann::json j = drum::SummaryToJson(drum::SummaryToProto(s, out.summary));
+  EXPECT_EQ(j["regime"], "slipping");
+  EXPECT_TRUE(j["delta_k_min"].is_null()) << j["delta_k_min"];
+  // Under time.stop = decided the same bed stops as slipping once the window is long enough.
+  s.stop = StopRule::kDecided;
+  s.decided_flow_turns = 0.05;
+  RunOutcome decided = RunScene(s, {}, {});
+  ASSERT_TRUE(decided.status.ok()) << decided.status.message();
+  EXPECT_EQ(decided.summary.stop_reason, "decided");
+  EXPECT_EQ(decided.summary.stop_verdict, "slipping");
+}
+
 TEST(BedTest, CancelStopsWithinAStep) {
   Scene s = SmallDrum();
   s.particle_count = 50;

@@ -19,6 +19,9 @@
 #include <vector>
 
 #include "client/drum_client.h"
+#include "engine/analysis/selkov_model.h"
+#include "server/sweep_spec.h"
+#include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {
@@ -479,6 +482,114 @@ TEST_F(SweepDaemonTest, CliSubmitWatchGetListAndPlot) {
   std::string header;
   std::getline(hinge, header);
   EXPECT_EQ(header, "forcing,omega,delta_k_min,fitted");
+}
+
+}  // namespace
+}  // namespace drum::server_test
+
+namespace drum::server_test {
+namespace {
+
+// A stored sweep over the study's forcings a-k and h+ whose onset fits are
+// synthetic: at a-h the study model's Omega_c plus `shift_rpm` in a 0.125 rpm
+// bracket, i-k continuous at every speed (no discrete regime, as the model
+// says), h+ (not a study forcing) far off at 6 rpm. Returns the sweep id.
+std::string StoreSyntheticOnsets(storage::RunStore* store, double shift_rpm) {
+  server::SweepSpec spec;
+  spec.base_scene = TinyScene(0.2, 0.01);
+  spec.forcings = server::PaperForcings();
+  server::SweepForcing hplus;
+  hplus.amplitude = 1.0e-6;
+  hplus.frequency = 120;
+  hplus.label = "h+";
+  hplus.key = server::ForcingKey(hplus.amplitude, hplus.frequency);
+  spec.forcings.push_back(hplus);
+  spec.omega_rpm = {1, 2, 3, 4, 5, 6, 8};
+  StatusOr<storage::SweepRecord> sweep =
+      store->CreateSweep(server::SweepSpecToJson(spec).dump(), "", {}, nullptr);
+  EXPECT_TRUE(sweep.ok()) << sweep.status().ToString();
+  const analysis::SelkovParams study;
+  for (size_t i = 0; i < spec.forcings.size(); ++i) {
+    const server::SweepForcing& f = spec.forcings[i];
+    nlohmann::json combined;
+    if (f.label == "h+") {
+      combined = {
+          {"outcome", "between"}, {"omega_rpm", 6.0}, {"low_rpm", 5.9375}, {"high_rpm", 6.0625}};
+    } else {
+      StatusOr<std::optional<double>> model =
+          analysis::UpperCriticalOmegaIfAny(f.amplitude * 1e6, study);
+      EXPECT_TRUE(model.ok());
+      if (model->has_value()) {
+        const double w = **model + shift_rpm;
+        combined = {{"outcome", "between"},
+                    {"omega_rpm", w},
+                    {"low_rpm", w - 0.0625},
+                    {"high_rpm", w + 0.0625}};
+      } else {
+        combined = {{"outcome", "always"}, {"omega_rpm", 1.0}, {"high_rpm", 1.0}};
+      }
+    }
+    const nlohmann::json fit = {
+        {"forcing_index", i}, {"forcing_key", f.key}, {"rule", "strict"}, {"combined", combined}};
+    EXPECT_TRUE(store->UpsertFit(sweep->id, "onset", f.key, fit.dump()).ok());
+  }
+  EXPECT_TRUE(store->UpdateSweepState(sweep->id, storage::RunState::kSucceeded, "").ok());
+  return sweep->id;
+}
+
+// `plot critical --sweep ID --fit` fits (r1, r2, k) to the stored onsets at the
+// study's forcings only and prints the rms of onset - model there: onsets made
+// from the study's model give back its parameters and an rms of 0; the same
+// onsets 0.5 rpm higher give an rms of 0.5 against the study's model. h+ is
+// listed, not fitted.
+TEST(OnsetModelFitTest, PlotCriticalFitsTheModelToStoredOnsetsAtTheStudysForcings) {
+  TempDir dir;
+  std::string exact, shifted;
+  {
+    StatusOr<std::unique_ptr<storage::RunStore>> store =
+        storage::RunStore::Open(dir.File("drumsim.db"));
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    exact = StoreSyntheticOnsets(store->get(), 0.0);
+    shifted = StoreSyntheticOnsets(store->get(), 0.5);
+  }
+  DaemonProcess daemon(dir.path(), {"--workers", "1"});
+  daemon.Start();
+  ASSERT_TRUE(daemon.WaitServing(20)) << daemon.Log();
+  auto plot = [&](const std::string& id) {
+    return RunCommand("DRUMSIM_SERVER=" + daemon.address() + " " + DRUMSIM_PATH +
+                      " plot critical --sweep " + id + " --fit --out " + dir.File(id));
+  };
+  CommandResult r = plot(exact);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("model fitted to 11 onsets at the study's forcings"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("rms(onset - given model) at the study's forcings: 0 rpm over 8 onsets"),
+            std::string::npos)
+      << r.output;
+  // The fitted parameters: "fitted: r1 = X +- ..., r2 = Y +- ..., k = Z +- ...".
+  const size_t at = r.output.find("fitted: r1 = ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  double r1 = 0, r2 = 0, k = 0;
+  ASSERT_EQ(std::sscanf(r.output.c_str() + at, "fitted: r1 = %lf +- %*s r2 = %lf +- %*s k = %lf",
+                        &r1, &r2, &k),
+            3)
+      << r.output.substr(at, 200);
+  EXPECT_NEAR(r1, 1.4109, 0.01 * 1.4109);
+  EXPECT_NEAR(r2, 2.7767, 0.01 * 2.7767);
+  EXPECT_NEAR(k, 5.6663, 0.01 * 5.6663);
+  const size_t hplus = r.output.find(" h+ ");
+  ASSERT_NE(hplus, std::string::npos) << r.output;
+  EXPECT_NE(r.output.substr(hplus, 40).find("no"), std::string::npos) << r.output;
+
+  r = plot(shifted);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(
+      r.output.find("rms(onset - given model) at the study's forcings: 0.5 rpm over 8 onsets"),
+      std::string::npos)
+      << r.output;
+  for (const char* ext : {".svg", ".png", "_points.csv"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir.File(shifted + ext))) << ext;
+  }
 }
 
 }  // namespace
