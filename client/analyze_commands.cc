@@ -84,7 +84,7 @@ Status ReadSamplesCsv(const std::string& path, std::vector<engine::Sample>* out)
   if (!t.ok()) return t.status();
   std::vector<std::pair<const engine::SampleField*, int>> columns;
   for (const engine::SampleField& f : engine::kSampleFields) {
-    const int c = ColumnIndex(*t, f.name);
+    const int c = ColumnIndex(*t, std::string(f.name));
     if (c >= 0) columns.push_back({&f, c});
   }
   for (const char* needed : {"time", "step", "kinetic_translational", "kinetic_rigid"}) {
@@ -100,8 +100,8 @@ Status ReadSamplesCsv(const std::string& path, std::vector<engine::Sample>* out)
         const long long v = std::strtoll(cell.c_str(), &end, 10);
         if (cell.empty() || *end != '\0') {
           return Status::InvalidArgument(path + " line " + std::to_string(t->line_numbers[r]) +
-                                         ": column '" + field->name + "' value '" + cell +
-                                         "' is not an integer");
+                                         ": column '" + std::string(field->name) + "' value '" +
+                                         cell + "' is not an integer");
         }
         s.*field->int_member = v;
       } else if (cell.empty()) {
@@ -110,8 +110,8 @@ Status ReadSamplesCsv(const std::string& path, std::vector<engine::Sample>* out)
         const double v = std::strtod(cell.c_str(), &end);
         if (*end != '\0') {
           return Status::InvalidArgument(path + " line " + std::to_string(t->line_numbers[r]) +
-                                         ": column '" + field->name + "' value '" + cell +
-                                         "' is not a number");
+                                         ": column '" + std::string(field->name) + "' value '" +
+                                         cell + "' is not a number");
         }
         s.*field->double_member = v;
       }
@@ -286,7 +286,8 @@ int RunAnalyze(const AnalyzeArgs& args, const Common& common) {
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
-  std::printf("%s: %d grains at %.6g rpm%s%s\n", in->label.c_str(), scene->ParticleCount(),
+  std::printf("%s: %lld grains at %.6g rpm%s%s\n", in->label.c_str(),
+              static_cast<long long>(scene->ParticleCount()),
               scene->omega * 60 / (2 * std::numbers::pi),
               in->build_version.empty() ? "" : ", build ", in->build_version.c_str());
   std::printf("%-9s %-8s %-11s %9s %6s %7s %10s %-11s %-11s %5s %11s\n", "RUN", "STOP", "VERDICT",
