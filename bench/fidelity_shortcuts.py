@@ -105,7 +105,7 @@ def main():
                 "forcing": labels[p["forcing_index"]],
                 "amplitude_um": s["forcings"][p["forcing_index"]]["amplitude"] * 1e6,
                 "omega_rpm": p["omega_rpm"],
-                "seed": int(p["seed"]),
+                "seed": int(scene["particles"]["seed"]),
                 "refinement": p.get("refinement", False),
                 "dt_s": scene["time"]["dt"],
                 "pre_rotation_deg": scene["filling"]["pre_rotation_deg"],
