@@ -9,10 +9,12 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <set>
 #include <string>
 #include <thread>
@@ -539,9 +541,9 @@ std::string StoreSyntheticOnsets(storage::RunStore* store, double shift_rpm) {
 
 // `plot critical --sweep ID --fit` fits (r1, r2, k) to the stored onsets at the
 // study's forcings only and prints the rms of onset - model there: onsets made
-// from the study's model give back its parameters and an rms of 0; the same
-// onsets 0.5 rpm higher give an rms of 0.5 against the study's model. h+ is
-// listed, not fitted.
+// from the study's model give back its parameters (from a start away from them)
+// and an rms near 0; the same onsets 0.5 rpm higher give an rms of 0.5 against
+// the study's model. h+ is listed, not fitted.
 TEST(OnsetModelFitTest, PlotCriticalFitsTheModelToStoredOnsetsAtTheStudysForcings) {
   TempDir dir;
   std::string exact, shifted;
@@ -555,17 +557,25 @@ TEST(OnsetModelFitTest, PlotCriticalFitsTheModelToStoredOnsetsAtTheStudysForcing
   DaemonProcess daemon(dir.path(), {"--workers", "1"});
   daemon.Start();
   ASSERT_TRUE(daemon.WaitServing(20)) << daemon.Log();
-  auto plot = [&](const std::string& id) {
+  auto plot = [&](const std::string& id, const std::string& model_flags) {
     return RunCommand("DRUMSIM_SERVER=" + daemon.address() + " " + DRUMSIM_PATH +
-                      " plot critical --sweep " + id + " --fit --out " + dir.File(id));
+                      " plot critical --sweep " + id + " --fit --out " + dir.File(id) + " " +
+                      model_flags);
   };
-  CommandResult r = plot(exact);
+  auto rms = [](const std::string& output, const std::string& which) {
+    const std::string key = "rms(onset - " + which + " model) at the study's forcings: ";
+    const size_t at = output.find(key);
+    return at == std::string::npos ? -1.0 : std::atof(output.c_str() + at + key.size());
+  };
+  // Started away from the study's parameters, the fit finds them.
+  CommandResult r = plot(exact, "--r1 1.0 --r2 1.5 --k 4");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("model fitted to 11 onsets at the study's forcings"), std::string::npos)
       << r.output;
-  EXPECT_NE(r.output.find("rms(onset - given model) at the study's forcings: 0 rpm over 8 onsets"),
-            std::string::npos)
-      << r.output;
+  EXPECT_NE(r.output.find("over 8 onsets"), std::string::npos) << r.output;
+  EXPECT_GT(rms(r.output, "given"), 0.05) << r.output;
+  EXPECT_GE(rms(r.output, "fitted"), 0.0) << r.output;
+  EXPECT_LT(rms(r.output, "fitted"), 0.01) << r.output;
   // The fitted parameters: "fitted: r1 = X +- ..., r2 = Y +- ..., k = Z +- ...".
   const size_t at = r.output.find("fitted: r1 = ");
   ASSERT_NE(at, std::string::npos) << r.output;
@@ -577,16 +587,15 @@ TEST(OnsetModelFitTest, PlotCriticalFitsTheModelToStoredOnsetsAtTheStudysForcing
   EXPECT_NEAR(r1, 1.4109, 0.01 * 1.4109);
   EXPECT_NEAR(r2, 2.7767, 0.01 * 2.7767);
   EXPECT_NEAR(k, 5.6663, 0.01 * 5.6663);
-  const size_t hplus = r.output.find(" h+ ");
+  const size_t hplus = r.output.find(" h+ ", r.output.find("FITTED_MODEL"));  // the fit's table
   ASSERT_NE(hplus, std::string::npos) << r.output;
   EXPECT_NE(r.output.substr(hplus, 40).find("no"), std::string::npos) << r.output;
 
-  r = plot(shifted);
+  // Against the study's own parameters (the default), onsets 0.5 rpm higher: rms 0.5.
+  r = plot(shifted, "");
   ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(
-      r.output.find("rms(onset - given model) at the study's forcings: 0.5 rpm over 8 onsets"),
-      std::string::npos)
-      << r.output;
+  EXPECT_NEAR(rms(r.output, "given"), 0.5, 1e-3) << r.output;
+  EXPECT_NE(r.output.find("over 8 onsets"), std::string::npos) << r.output;
   for (const char* ext : {".svg", ".png", "_points.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(dir.File(shifted + ext))) << ext;
   }
