@@ -41,6 +41,7 @@ double ThreadCpuSeconds() {
 
 // dt above this fraction of the dense-bed stability limit draws a warning.
 constexpr double kDtWarnFraction = 0.5;
+
 // The bed's observables now, as a Sample: the kMean fields of kSampleFields
 // (the others are left as they are).
 Sample MeanFieldsNow(const Energies& e) {
