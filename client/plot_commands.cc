@@ -222,9 +222,9 @@ struct OnsetForFit {
 // listed but neither fitted nor in the rms), eps and the start from `given`.
 // A bracketed onset is a measured point at its midpoint with the standard
 // deviation of a uniform spread over the bracket (width / sqrt 12); "always" is
-// an upper bound, "never" a lower one. Prints the fit beside `given` and, per
-// onset, both models' Omega_c; the rms in rpm of onset - model over the
-// bracketed onsets at study forcings where the model has a critical speed.
+// an upper bound, "never" a lower one, each with the brackets' mean sigma. Prints the fit beside
+// `given` and, per onset, both models' Omega_c; the rms in rpm of onset - model over the bracketed
+// onsets at study forcings where the model has a critical speed.
 StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>& onsets,
                                                   const SelkovParams& given) {
   std::vector<analysis::CriticalPoint> pts;
@@ -245,12 +245,23 @@ StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>
     }
     pts.push_back(p);
   }
+  // The fit takes sigmas for every point or none: a bound is weighted as a
+  // bracket of the mean width; unweighted when a bracket is degenerate.
   bool all_sigma = true;
+  double sigma_sum = 0;
+  int measured = 0;
   for (const auto& p : pts) {
-    if (p.bound == analysis::CriticalBound::kMeasured) all_sigma = all_sigma && p.sigma_rpm > 0;
+    if (p.bound != analysis::CriticalBound::kMeasured) continue;
+    all_sigma = all_sigma && p.sigma_rpm > 0;
+    sigma_sum += p.sigma_rpm;
+    ++measured;
   }
-  if (!all_sigma) {
-    for (auto& p : pts) p.sigma_rpm = 0;  // unweighted when a bracket is degenerate
+  for (auto& p : pts) {
+    if (!all_sigma || measured == 0) {
+      p.sigma_rpm = 0;
+    } else if (p.bound != analysis::CriticalBound::kMeasured) {
+      p.sigma_rpm = sigma_sum / measured;
+    }
   }
   analysis::ModelFitOptions opt;
   opt.initial = given;
