@@ -3,12 +3,13 @@
 # caches, and prints each row as identical or different with both values.
 # Not part of the test suite: each row is a whole run (a minute or more).
 #
-#   bench/replay-docs.sh [--rows N] [--scene FILE] CSV [CSV ...]
+#   bench/replay-docs.sh [--rows N] [--only I,J,...] [--scene FILE] CSV [CSV ...]
 #
 # CSV: a `sweep refit --points-csv` file (docs/img/repro_*_points.csv) with columns
 # amplitude_um, frequency_hz, omega_rpm, seed, delta_k_min_lowest_J,
 # vibration_floor_J, regime_strict. --rows N (default 6) takes N rows spread evenly
-# over all the files' SUCCEEDED rows (always the same rows for the same files).
+# over all the files' SUCCEEDED rows (always the same rows for the same files);
+# --only I,J,... replays only those of the N rows (1-based), e.g. to finish a replay.
 # --scene: the base scene the rows were made with (default
 # docs/examples/sweep_short_runs.json, the paper drum's short protocol). Each row
 # runs `drumsim run --no-bed-cache` (a fresh settle: no bed of any build is
@@ -18,24 +19,27 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
 DRUMSIM="$BUILD_DIR/client/drumsim"
 rows=6
+only=
 scene=docs/examples/sweep_short_runs.json
 csvs=()
 while [ $# -gt 0 ]; do
   case $1 in
     --rows) rows=$2; shift 2 ;;
+    --only) only=$2; shift 2 ;;
     --scene) scene=$2; shift 2 ;;
     *) csvs+=("$1"); shift ;;
   esac
 done
-[ ${#csvs[@]} -gt 0 ] || { sed -n 2,15p "$0"; exit 2; }
+[ ${#csvs[@]} -gt 0 ] || { sed -n 2,16p "$0"; exit 2; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-echo "build: $("$DRUMSIM" --version); scene $scene; rows $rows of ${csvs[*]}"
-python3 - "$rows" "${csvs[@]}" > "$work/rows.tsv" <<'PY'
+echo "build: $("$DRUMSIM" --version); scene $scene; rows $rows${only:+ (only $only)} of ${csvs[*]}"
+python3 - "$rows" "$only" "${csvs[@]}" > "$work/rows.tsv" <<'PY'
 import csv, sys
 n = int(sys.argv[1])
+only = {int(i) for i in sys.argv[2].split(",") if i}
 rows = []
-for path in sys.argv[2:]:
+for path in sys.argv[3:]:
     with open(path) as f:
         for r in csv.DictReader(f):
             if r.get("state") == "SUCCEEDED":
@@ -44,7 +48,9 @@ for path in sys.argv[2:]:
 if not rows:
     sys.exit("replay-docs: no SUCCEEDED rows")
 step = max(1, len(rows) // n)
-for r in rows[::step][:n]:
+for k, r in enumerate(rows[::step][:n], start=1):
+    if only and k not in only:
+        continue
     print("\t".join([r["_file"], r.get("forcing", ""), r["amplitude_um"], r["frequency_hz"],
                      r["omega_rpm"], r["seed"], r["delta_k_min_lowest_J"],
                      r.get("vibration_floor_J", ""), r.get("regime_strict", ""),
