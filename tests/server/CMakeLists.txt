@@ -2,6 +2,7 @@
 # tests against the real drumsimd binary (DRUMSIMD_PATH) and drumsim (DRUMSIM_PATH).
 add_executable(server_tests
   auth_test.cc
+  bed_cache_determinism_test.cc
   daemon_config_test.cc
   daemon_integration_test.cc
   full_disk_test.cc
