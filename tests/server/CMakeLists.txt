@@ -50,6 +50,11 @@ gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 LAB
 # docs/service.md names every flag of drumsimd --help (ci/check-docs-cli.sh).
 add_test(NAME DocsListEveryDaemonFlag
          COMMAND sh ${CMAKE_SOURCE_DIR}/ci/check-docs-cli.sh $<TARGET_FILE:drumsimd>)
+# The checker of the sweep demo's record in docs/reproduction.md, on outputs made
+# from that record (seconds; running the demo itself is ci/check-demo-docs.sh).
+add_test(NAME DemoDocsCheckerSelfTest
+         COMMAND bash ${CMAKE_SOURCE_DIR}/ci/check-demo-docs.sh --self-test
+                 ${CMAKE_SOURCE_DIR}/docs/reproduction.md)
 # The systemd unit's confinement score (docs/security.md); skips (77) only
 # where systemd cannot exist.
 add_test(NAME systemd_unit_security
