@@ -22,7 +22,7 @@
 # outputs made from the doc's own block: itself holds; a changed value under the
 # same build does not; a changed value under another build holds; an onset
 # outside the stated interval, or another protocol, under another build does not.
-# Exit 0: the doc holds; 1: it does not (the difference printed); 2: usage.
+# Exit 0: the doc holds; 1: it does not (the difference printed).
 set -euo pipefail
 self=$(realpath "$0")
 output=
@@ -32,7 +32,7 @@ while [ $# -gt 0 ]; do
   case $1 in
     --output) output=$(realpath "$2"); shift 2 ;;
     --self-test) self_test=1; shift ;;
-    -h|--help) sed -n 2,26p "$0"; exit 0 ;;
+    -h|--help) sed -n 2,25p "$0"; exit 0 ;;
     *) doc=$(realpath "$1"); shift ;;
   esac
 done
