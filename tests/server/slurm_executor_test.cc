@@ -125,7 +125,8 @@ void WriteScript(const std::string& path, const char* text) {
 }
 
 bool WaitFor(const std::function<bool()>& done, double seconds = 10) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  const auto end =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(Patience(seconds));
   while (std::chrono::steady_clock::now() < end) {
     if (done()) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));

@@ -109,7 +109,8 @@ class SlurmIntegrationTest : public ::testing::Test {
   }
   static RunMsg WaitFor(const DaemonProcess& d, const std::string& id,
                         const std::function<bool(const RunMsg&)>& pred, double seconds = 60) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    const auto end =
+        std::chrono::steady_clock::now() + std::chrono::duration<double>(Patience(seconds));
     RunMsg last;
     while (std::chrono::steady_clock::now() < end) {
       StatusOr<RunMsg> r = Client(d).GetRun(id);
