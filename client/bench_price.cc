@@ -4,8 +4,12 @@
 // 2 (the
 // `--preset paper` sweep's forcings a-k) at Omega = 1, 2, ..., 10 rpm, two whole
 // drum turns per run at dt = 1e-5 s (the study's t_c/50), SEEDS beds, 4500
-// grains; one shared settled bed per seed. Prints figures; never passes or fails.
+// grains; one shared settled bed per seed. With --decided-runs it also reads a
+// daemon's finished runs under `time.stop = "decided"` and its sweeps refined
+// with `--refine onset`, and prices the protocol with the savings they measured.
+// Prints figures; never passes or fails.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -15,6 +19,7 @@
 
 #include "client/commands.h"
 #include "client/scene_input.h"
+#include "client/service_cli.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 
@@ -31,7 +36,76 @@ struct PriceArgs {
   int seeds = 2;
   std::vector<int> cluster_cores{16, 64, 256};
   std::string bed_cache = DefaultBedCache();
+  // ListRuns name filter of the decided runs to measure the stop rule's saving
+  // on ("" = ask no daemon); the daemon: the service options.
+  std::string decided_runs;
+  std::shared_ptr<Common> service = std::make_shared<Common>();
 };
+
+// What a daemon's finished work measured: the decided stops' simulated time
+// against their runs' whole length, and the refined sweeps' points against a
+// uniform grid at the refinement's tolerance.
+struct MeasuredSavings {
+  int runs_seen = 0;          // matching the filter, any state
+  int runs_finished = 0;      // SUCCEEDED with a stop reason
+  int runs_decided = 0;       // of those, stopped by the rule
+  double simulated = 0;       // s, at the stops
+  double full_length = 0;     // s, the same runs' whole lengths
+  int refined_sweeps = 0;     // finished sweeps with --refine onset
+  int refined_points = 0;     // their points
+  double uniform_points = 0;  // a grid at their tolerance over their speed range
+  // The fraction of the rotating particle-steps the stop rule saved (0 if none measured).
+  double StopSaving() const { return full_length > 0 ? 1 - simulated / full_length : 0; }
+  double OnsetSaving() const {
+    return uniform_points > 0 ? 1 - refined_points / uniform_points : 0;
+  }
+};
+
+StatusOr<MeasuredSavings> ReadSavings(const PriceArgs& args) {
+  DrumClient client(args.service->ClientOptions());
+  MeasuredSavings m;
+  drum::v1::ListRunsRequest request;
+  request.set_name(args.decided_runs);
+  request.set_view(drum::v1::RUN_VIEW_FULL);  // the scene: the run's whole length
+  request.set_page_size(1000);
+  for (;;) {
+    StatusOr<drum::v1::ListRunsResponse> page = client.ListRuns(request);
+    if (!page.ok()) return page.status();
+    for (const drum::v1::Run& run : page->runs()) {
+      ++m.runs_seen;
+      if (run.state() != drum::v1::RUN_STATE_SUCCEEDED || run.summary().stop_reason().empty())
+        continue;
+      StatusOr<engine::Scene> scene = engine::SceneFromJsonText(run.scene_json());
+      if (!scene.ok()) continue;
+      const double length = scene->RunDuration();
+      const bool decided = run.summary().stop_reason() == "decided";
+      ++m.runs_finished;
+      m.runs_decided += decided ? 1 : 0;
+      m.full_length += length;
+      m.simulated += decided ? std::min(run.summary().stop_time(), length) : length;
+    }
+    if (page->next_page_token().empty()) break;
+    request.set_page_token(page->next_page_token());
+  }
+  drum::v1::ListSweepsRequest sweeps;
+  sweeps.set_page_size(1000);
+  for (;;) {
+    StatusOr<drum::v1::ListSweepsResponse> page = client.ListSweeps(sweeps);
+    if (!page.ok()) return page.status();
+    for (const drum::v1::Sweep& sweep : page->sweeps()) {
+      if (sweep.refine() != "onset" || sweep.refine_tolerance_rpm() <= 0) continue;
+      if (!IsTerminalState(sweep.state()) || sweep.omega_rpm_size() < 2) continue;
+      const auto [lo, hi] = std::minmax_element(sweep.omega_rpm().begin(), sweep.omega_rpm().end());
+      const double per_chain = std::floor((*hi - *lo) / sweep.refine_tolerance_rpm()) + 1;
+      ++m.refined_sweeps;
+      m.refined_points += sweep.points_size();
+      m.uniform_points += per_chain * sweep.forcings_size() * std::max(1, sweep.seeds());
+    }
+    if (page->next_page_token().empty()) break;
+    sweeps.set_page_token(page->next_page_token());
+  }
+  return m;
+}
 
 // Particle-steps per wall second of `engines` paper-scene engines running at
 // once (`threads_per_engine` threads each), summed; 0 on failure.
@@ -79,6 +153,44 @@ int RunPrice(const PriceArgs& args) {
       "+ at most %.3g settling (one shared bed per seed) = %.4g in all\n\n",
       kStudyForcings, kStudySpeeds, args.seeds, runs, kStudyDt,
       static_cast<long long>(paper.particle_count), rotating, settling, total);
+  MeasuredSavings savings;
+  if (!args.decided_runs.empty()) {
+    StatusOr<MeasuredSavings> read = ReadSavings(args);
+    if (!read.ok()) {
+      std::fprintf(stderr, "drumsim bench price: reading the decided runs: %s\n",
+                   read.status().ToString().c_str());
+      return 3;
+    }
+    savings = *read;
+    std::printf(
+        "Measured on the daemon (runs named '%s'): %d runs, %d finished with a stop reason "
+        "(%d decided, %d at their length)",
+        args.decided_runs.c_str(), savings.runs_seen, savings.runs_finished, savings.runs_decided,
+        savings.runs_finished - savings.runs_decided);
+    if (savings.runs_finished > 0) {
+      std::printf(
+          ":\n  the stop rule simulated %.4g s of their %.4g s (whole lengths): %.1f%% of the "
+          "rotating particle-steps saved\n",
+          savings.simulated, savings.full_length, 100 * savings.StopSaving());
+    } else {
+      std::printf(":\n  no finished run yet: the stop rule's saving is not measured\n");
+    }
+    if (savings.refined_sweeps > 0) {
+      std::printf(
+          "  onset refinement: %d finished refined sweeps ran %d points against %.0f for a "
+          "uniform grid at their tolerance: %.1f%% of the runs saved\n",
+          savings.refined_sweeps, savings.refined_points, savings.uniform_points,
+          100 * savings.OnsetSaving());
+    } else {
+      std::printf(
+          "  onset refinement: no finished sweep with --refine onset on that daemon: its saving "
+          "is not measured\n");
+    }
+    std::printf("\n");
+  }
+  // The measured fraction of the rotating phase that remains (1 without a measurement);
+  // the refinement's saving is not applied: the protocol above is a full grid.
+  const double kept = 1 - savings.StopSaving();
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   std::printf("measuring (paper scene, %lld steps per engine) ...\n",
               static_cast<long long>(args.steps));
@@ -115,6 +227,19 @@ int RunPrice(const PriceArgs& args) {
       std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
                   waves * per_run / 3600);
     }
+    if (savings.runs_finished > 0) {
+      const double decided_total = rotating * kept + settling;
+      std::snprintf(label, sizeof label, "%s: local pool, decided stops (measured, %d runs)", name,
+                    savings.runs_finished);
+      std::printf("%-60s %14.4g %10.1f\n", label, all, decided_total / all / 3600);
+      for (int c : args.cluster_cores) {
+        const double waves = std::ceil(runs / c);
+        std::snprintf(label, sizeof label, "%s: cluster of %d cores, decided stops (measured)",
+                      name, c);
+        std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
+                    waves * decided_total / runs / one / 3600);
+      }
+    }
     std::fflush(stdout);
   }
   std::printf(
@@ -141,6 +266,11 @@ void AddBenchPriceCommand(CLI::App* bench, int* exit_code) {
       ->take_all()
       ->check(CLI::Range(1, 1000000));
   price->add_option("--bed-cache", args->bed_cache, "Directory of cached settled beds");
+  price->add_option("--decided-runs", args->decided_runs,
+                    "Also read the daemon's finished runs of this name (a trailing * matches a "
+                    "prefix: 'fidelity-e1-*') under time.stop = decided, and its refined sweeps, "
+                    "and price the protocol with the savings they measured");
+  AddCommon(price, args->service);
   price->callback([args, exit_code] { *exit_code = RunPrice(*args); });
 }
 

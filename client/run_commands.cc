@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -177,11 +178,17 @@ engine::Scene BenchScene(int64_t particles) {
 }
 
 // The paper's drum k = round(particles / 4500) times longer, with the paper's
-// settled bed repeated k times along the axis (copies touch at most where their
-// grains touched a cap) and then put in the filling's cell order, as a settled
-// bed of that drum would be: large beds without settling them (a 320000-grain
-// bed would take hours to settle). k = 1 is the paper's scene.
-StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed_cache) {
+// settled bed repeated k times along the axis and then put in the filling's
+// cell order, as a settled bed of that drum would be: large beds without
+// settling them (a 320000-grain bed would take hours to settle). k = 1 is the
+// paper's scene. `mirrored`: every other copy is the bed's mirror image in the
+// plane of a cap (x -> -x; velocities and spins mirrored with it), so at each
+// seam two mirror images of the layer that rested on a cap face each other
+// and press on each other as the cap pressed on them; otherwise the copies
+// are translated, and at a seam one copy's cap layer faces the other's
+// opposite cap layer, two packings that do not fit.
+StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed_cache,
+                                       bool mirrored) {
   const engine::Scene paper = engine::PaperScene();
   const int64_t k = std::max<int64_t>(
       1, std::llround(static_cast<double>(particles) / static_cast<double>(paper.particle_count)));
@@ -196,7 +203,16 @@ StatusOr<engine::Scene> LongBenchScene(int64_t particles, const std::string& bed
   for (int64_t c = 0; c < k; ++c) {
     const double shift =
         (static_cast<double>(c) - 0.5 * static_cast<double>(k - 1)) * paper.drum_length;
+    const bool mirror = mirrored && c % 2 == 1;
     for (engine::ParticleState p : *bed) {
+      if (mirror) {
+        // A reflection x -> -x: positions and velocities flip x; an angular
+        // velocity (a pseudovector) keeps x and flips y and z.
+        p.position.x = -p.position.x;
+        p.velocity.x = -p.velocity.x;
+        p.angular_velocity.y = -p.angular_velocity.y;
+        p.angular_velocity.z = -p.angular_velocity.z;
+      }
       p.position.x += shift;
       tiled.push_back(p);
     }
@@ -215,6 +231,8 @@ struct BenchArgs {
   std::vector<int> threads{1};
   std::vector<std::string> precisions{"double"};
   std::vector<double> reorder_intervals{engine::Scene().reorder_interval};
+  std::vector<double> skin_fractions{engine::Scene().skin_fraction};
+  std::vector<std::string> tilings{"mirrored"};  // --shape long only
   std::string shape = "scaled";
   bool shuffle = false;
   int64_t steps = 20000;
@@ -278,21 +296,32 @@ int BenchThroughput(const BenchArgs& args) {
     std::printf("load: %d busy competing process(es) on this process's CPUs while the rows run\n",
                 load.size());
   }
-  std::printf("%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %16s\n",
-              "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step",
-              "neighbor", "pairs", "walls", "integr.", "sampling", "final-state hash");
-  for (int64_t requested : args.particles) {
-    engine::Scene base = BenchScene(requested);
-    if (args.shape == "long") {
-      StatusOr<engine::Scene> long_scene = LongBenchScene(requested, args.bed_cache);
-      if (!long_scene.ok()) return Fail(long_scene.status());
-      base = *long_scene;
-    }
-    if (args.shuffle) {
-      // The settled bed in a random order (seeded: the same for every row), as
-      // a bed is after it has flowed and mixed for long: the memory order
-      // numerics.reorder_interval restores.
-      if (base.explicit_particles.empty()) {
+  std::printf(
+      "%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %5s %9s "
+      "%8s %7s %6s %6s %16s\n",
+      "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step", "neighbor",
+      "pairs", "walls", "integr.", "sampling", "skin", "tiling", "rebuilds", "v_trig", "z_pair",
+      "z_wall", "final-state hash");
+  std::printf(
+      "(skin: Verlet skin / d; v_trig: mm/s, rebuilds x skin/2 over the simulated time; z_pair, "
+      "z_wall: pair and wall contacts per particle at the last sample)\n");
+  // Only the long drums are tiled; a scaled drum's row says "-".
+  const std::vector<std::string> no_tiling{"-"};
+  const std::vector<std::string>& tilings = args.shape == "long" ? args.tilings : no_tiling;
+  for (int64_t requested : args.particles)
+    for (const std::string& tiling : tilings) {
+      engine::Scene base = BenchScene(requested);
+      if (args.shape == "long") {
+        StatusOr<engine::Scene> long_scene =
+            LongBenchScene(requested, args.bed_cache, tiling == "mirrored");
+        if (!long_scene.ok()) return Fail(long_scene.status());
+        base = *long_scene;
+      }
+      // Another skin than the scene's would settle another bed (the skin is part
+      // of the bed's key): every skin starts from the default skin's settled bed.
+      const bool other_skin = std::any_of(args.skin_fractions.begin(), args.skin_fractions.end(),
+                                          [&](double f) { return f != base.skin_fraction; });
+      if ((args.shuffle || other_skin) && base.explicit_particles.empty()) {
         engine::RunOptions opts;
         opts.bed_cache_dir = args.bed_cache;
         StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(base, opts);
@@ -300,61 +329,83 @@ int BenchThroughput(const BenchArgs& args) {
         for (const engine::ParticleState& p : *bed)
           base.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
       }
-      std::mt19937_64 rng(20261218);
-      auto& list = base.explicit_particles;
-      for (size_t i = list.size(); i > 1; --i) std::swap(list[i - 1], list[rng() % i]);
+      if (args.shuffle) {
+        // The settled bed in a random order (seeded: the same for every row), as
+        // a bed is after it has flowed and mixed for long: the memory order
+        // numerics.reorder_interval restores.
+        std::mt19937_64 rng(20261218);
+        auto& list = base.explicit_particles;
+        for (size_t i = list.size(); i > 1; --i) std::swap(list[i - 1], list[rng() % i]);
+      }
+      const int64_t n = base.ParticleCount();
+      for (const std::string& precision : args.precisions)
+        for (double skin : args.skin_fractions)
+          for (double reorder : args.reorder_intervals)
+            for (int threads : args.threads) {
+              engine::Scene s = base;
+              s.skin_fraction = skin;
+              s.precision =
+                  precision == "mixed" ? engine::Precision::kMixed : engine::Precision::kDouble;
+              s.reorder_interval = reorder;
+              s.vibration_floor_time = 0;  // the floor probe is analysis, not the timed loop
+              s.duration = args.steps * s.dt;
+              s.sample_interval = 0.01;
+              engine::RunOptions opts;
+              opts.bed_cache_dir = args.bed_cache;
+              opts.threads = threads;
+              // The last sample's contacts per particle: the work per particle of the
+              // pair and wall stages, which differs between drums.
+              engine::Sample last;
+              engine::RunCallbacks cb;
+              cb.on_sample = [&last](const engine::Sample& sample) { last = sample; };
+              engine::RunOutcome out = engine::RunScene(s, opts, cb);
+              if (!out.status.ok()) {
+                return Fail(out.status);
+              }
+              const auto& sm = out.summary;
+              const double ps = static_cast<double>(n) * sm.steps;
+              auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+              const uint64_t hash = StateHash(out.final_state);
+              // A rebuild follows a displacement of skin/2, so rebuilds x skin/2 over the
+              // simulated time is the mean speed of the grain that set them off.
+              const double trigger_speed = sm.profile.rebuilds * 0.5 * skin * s.particle_diameter /
+                                           (static_cast<double>(sm.steps) * s.dt);
+              std::printf(
+                  "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %23s "
+                  "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx\n",
+                  static_cast<long long>(n), precision.c_str(), reorder, threads,
+                  static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
+                  ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces),
+                  ns(sm.profile.wall_forces), ns(sm.profile.integration), ns(sm.profile.sampling),
+                  "", skin, tiling.c_str(), static_cast<long long>(sm.profile.rebuilds),
+                  1e3 * trigger_speed, last.contacts_per_particle, last.wall_contacts_per_particle,
+                  static_cast<unsigned long long>(hash));
+              std::fflush(stdout);
+              all.push_back({{"particles", n},
+                             {"precision", precision},
+                             {"reorder_interval", reorder},
+                             {"shape", args.shape},
+                             {"tiling", tiling},
+                             {"skin_fraction", skin},
+                             {"threads", threads},
+                             {"steps", sm.steps},
+                             {"particle_steps_per_second", ps / sm.wall_seconds},
+                             {"ns_per_particle_step", ns(sm.wall_seconds)},
+                             {"stages_ns",
+                              {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                               {"pair_forces", ns(sm.profile.pair_forces)},
+                               {"wall_forces", ns(sm.profile.wall_forces)},
+                               {"integration", ns(sm.profile.integration)},
+                               {"sampling", ns(sm.profile.sampling)}}},
+                             {"rebuilds", sm.profile.rebuilds},
+                             {"rebuild_trigger_speed_m_s", trigger_speed},
+                             {"contacts_per_particle", last.contacts_per_particle},
+                             {"wall_contacts_per_particle", last.wall_contacts_per_particle},
+                             {"final_state_fnv1a", hash},
+                             {"bed_from_cache", sm.bed_from_cache},
+                             {"load", load.size()}});
+            }
     }
-    const int64_t n = base.ParticleCount();
-    for (const std::string& precision : args.precisions)
-      for (double reorder : args.reorder_intervals)
-        for (int threads : args.threads) {
-          engine::Scene s = base;
-          s.precision =
-              precision == "mixed" ? engine::Precision::kMixed : engine::Precision::kDouble;
-          s.reorder_interval = reorder;
-          s.vibration_floor_time = 0;  // the floor probe is analysis, not the timed loop
-          s.duration = args.steps * s.dt;
-          s.sample_interval = 0.01;
-          engine::RunOptions opts;
-          opts.bed_cache_dir = args.bed_cache;
-          opts.threads = threads;
-          engine::RunOutcome out = engine::RunScene(s, opts, {});
-          if (!out.status.ok()) {
-            return Fail(out.status);
-          }
-          const auto& sm = out.summary;
-          const double ps = static_cast<double>(n) * sm.steps;
-          auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
-          const uint64_t hash = StateHash(out.final_state);
-          std::printf(
-              "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %39s"
-              "%016llx\n",
-              static_cast<long long>(n), precision.c_str(), reorder, threads,
-              static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
-              ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces),
-              ns(sm.profile.wall_forces), ns(sm.profile.integration), ns(sm.profile.sampling), "",
-              static_cast<unsigned long long>(hash));
-          std::fflush(stdout);
-          all.push_back({{"particles", n},
-                         {"precision", precision},
-                         {"reorder_interval", reorder},
-                         {"shape", args.shape},
-                         {"threads", threads},
-                         {"steps", sm.steps},
-                         {"particle_steps_per_second", ps / sm.wall_seconds},
-                         {"ns_per_particle_step", ns(sm.wall_seconds)},
-                         {"stages_ns",
-                          {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                           {"pair_forces", ns(sm.profile.pair_forces)},
-                           {"wall_forces", ns(sm.profile.wall_forces)},
-                           {"integration", ns(sm.profile.integration)},
-                           {"sampling", ns(sm.profile.sampling)}}},
-                         {"rebuilds", sm.profile.rebuilds},
-                         {"final_state_fnv1a", hash},
-                         {"bed_from_cache", sm.bed_from_cache},
-                         {"load", load.size()}});
-        }
-  }
   load.Stop();
   // Each thread count against one thread on the same rows (the point of --load).
   for (const auto& row : all) {
@@ -362,7 +413,8 @@ int BenchThroughput(const BenchArgs& args) {
     for (const auto& one : all) {
       if (one["threads"] == 1 && one["particles"] == row["particles"] &&
           one["precision"] == row["precision"] &&
-          one["reorder_interval"] == row["reorder_interval"]) {
+          one["reorder_interval"] == row["reorder_interval"] &&
+          one["skin_fraction"] == row["skin_fraction"] && one["tiling"] == row["tiling"]) {
         std::printf("%9lld %9s %d threads / 1 thread: %.2fx (load %d)\n",
                     static_cast<long long>(row["particles"].get<int64_t>()),
                     row["precision"].get<std::string>().c_str(), row["threads"].get<int>(),
@@ -616,6 +668,19 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "long: the paper's drum round(N/4500) times longer with its settled bed "
                    "repeated along the axis (no settling; for N up to 320000)")
       ->check(CLI::IsMember({"scaled", "long"}));
+  throughput
+      ->add_option("--skin-fraction", bench_args->skin_fractions,
+                   "numerics.skin_fraction values (Verlet skin / d; default the scene's 0.1); "
+                   "every skin starts from the default skin's settled bed")
+      ->take_all()
+      ->check(CLI::Range(0.01, 1.0));
+  throughput
+      ->add_option("--tiling", bench_args->tilings,
+                   "--shape long: how the copies of the bed are laid along the axis: mirrored "
+                   "(default: every other copy mirrored, so the copies meet as mirror images), "
+                   "translated, or both")
+      ->take_all()
+      ->check(CLI::IsMember({"mirrored", "translated"}));
   throughput->add_flag("--shuffle", bench_args->shuffle,
                        "Start from the settled bed in a random memory order (as after long "
                        "flow), the order --reorder-interval restores");
