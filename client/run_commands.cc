@@ -23,6 +23,7 @@
 #include "client/scene_input.h"
 #include "engine/contact_probe.h"
 #include "engine/cost_limits.h"
+#include "engine/filling.h"
 #include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
@@ -318,7 +319,9 @@ int BenchThroughput(const BenchArgs& args) {
         base = *long_scene;
       }
       // Another skin than the scene's would settle another bed (the skin is part
-      // of the bed's key): every skin starts from the default skin's settled bed.
+      // of the bed's key): every skin starts from the default skin's settled bed,
+      // stored under the other skin's key in a bed cache of the bench's own.
+      std::vector<engine::ParticleState> default_bed;
       const bool other_skin = std::any_of(args.skin_fractions.begin(), args.skin_fractions.end(),
                                           [&](double f) { return f != base.skin_fraction; });
       if ((args.shuffle || other_skin) && base.explicit_particles.empty()) {
@@ -326,8 +329,11 @@ int BenchThroughput(const BenchArgs& args) {
         opts.bed_cache_dir = args.bed_cache;
         StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(base, opts);
         if (!bed.ok()) return Fail(bed.status());
-        for (const engine::ParticleState& p : *bed)
-          base.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+        default_bed = std::move(*bed);
+        if (args.shuffle) {
+          for (const engine::ParticleState& p : default_bed)
+            base.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+        }
       }
       if (args.shuffle) {
         // The settled bed in a random order (seeded: the same for every row), as
@@ -352,6 +358,17 @@ int BenchThroughput(const BenchArgs& args) {
               s.sample_interval = 0.01;
               engine::RunOptions opts;
               opts.bed_cache_dir = args.bed_cache;
+              std::string skin_cache;
+              if (s.explicit_particles.empty() && skin != base.skin_fraction) {
+                char dir[] = "/tmp/drumsim-bench-skin-XXXXXX";
+                if (mkdtemp(dir) == nullptr) return Fail(Status::Internal("mkdtemp failed"));
+                skin_cache = dir;
+                Status saved =
+                    engine::SaveBed(skin_cache + "/bed-" + engine::BedCacheKey(s) + ".bin",
+                                    default_bed, engine::BuildVersion());
+                if (!saved.ok()) return Fail(saved);
+                opts.bed_cache_dir = skin_cache;
+              }
               opts.threads = threads;
               // The last sample's contacts per particle: the work per particle of the
               // pair and wall stages, which differs between drums.
@@ -359,6 +376,10 @@ int BenchThroughput(const BenchArgs& args) {
               engine::RunCallbacks cb;
               cb.on_sample = [&last](const engine::Sample& sample) { last = sample; };
               engine::RunOutcome out = engine::RunScene(s, opts, cb);
+              if (!skin_cache.empty()) {
+                std::error_code ec;
+                std::filesystem::remove_all(skin_cache, ec);
+              }
               if (!out.status.ok()) {
                 return Fail(out.status);
               }
