@@ -93,7 +93,7 @@ if [ "${SKIP_LIGGGHTS:-0}" != 1 ] && [ -x "$PEER/run.sh" ]; then
   echo "   LIGGGHTS 3.8.0 (bench/peers/liggghts/run.sh, work folder $LIGGGHTS_WORK): 1 rank on vCPU 0, then 2 ranks $(machine)"
   PIN1=0 NSTEPS=$STEPS "$PEER/run.sh" >"$OUT/liggghts.txt" 2>&1 || echo "   LIGGGHTS failed: see $OUT/liggghts.txt"
   grep -E "bench_np[12]:" "$OUT/liggghts.txt" | sed 's/^/   /' || true
-  rate() { grep -E "$1:" "$OUT/liggghts.txt" | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1; }
+  rate() { { grep -E "$1:" "$OUT/liggghts.txt" || true; } | sed -E 's/.*-> ([0-9.e+]+) particle-steps.*/\1/' | tail -1; }
   l1=$(rate bench_np1)
   l2=$(rate bench_np2)
 else
