@@ -135,7 +135,9 @@ async function newPage(u) {
   await page.goto(u);
   return page;
 }
-const countOf = (page) => page.$eval('#sample-count', (e) => Number(e.dataset.count));
+// A tab's sample count, or -1 when its renderer does not answer within 30 s.
+const countOf = (page) => Promise.race([page.$eval('#sample-count', (e) => Number(e.dataset.count)),
+  sleep(30_000).then(() => -1)]);
 
 console.log(`drumsim monitor figures: ${spawnSync(DRUMSIM, ['--version'], { encoding: 'utf8' }).stdout.trim()}; ` +
   `${os.cpus()[0].model}, ${os.cpus().length} vCPU; load average ${os.loadavg().map((x) => x.toFixed(1)).join(' ')}`);
@@ -151,7 +153,10 @@ async function latency(tabs) {
     pages.push(await newPage(url + '/runs/' + id));
     if (tabs > 1) console.log(`  tab ${i + 1} of ${tabs} open`);
   }
-  for (const p of pages) await waitFor('samples in every tab', async () => (await countOf(p)) > 0);
+  for (let i = 0; i < pages.length; ++i) {
+    await waitFor('samples in tab ' + (i + 1), async () => (await countOf(pages[i])) > 0);
+    if (tabs > 1) console.log(`  tab ${i + 1} of ${tabs} has drawn the run's history`);
+  }
   // From here on: the direct watcher's arrival time of each sample.
   const from = Number(runJson(id).sample_count) + 2;
   const arrived = new Map();
@@ -163,6 +168,7 @@ async function latency(tabs) {
     if (line.trim() && !line.startsWith('#')) arrived.set(next++, Date.now());
   });
   await waitFor(SAMPLES + ' live samples', async () => arrived.size >= SAMPLES + 5);
+  console.log(`  ${arrived.size} live samples received by the direct watcher`);
   // Every tab has drawn the last sample counted.
   const last = from + SAMPLES - 1;
   for (const p of pages) await waitFor('every tab to draw', async () => (await countOf(p)) > last);
