@@ -26,10 +26,10 @@ drum_warnings(drumsim)
 
 # drum_client: the blocking gRPC client of drumsimd (service owners); used by the
 # service subcommands above and by tests/server. Needs only drum_proto (and the
-# header-only engine/status.h).
+# header-only base/status.h).
 add_library(drum_client STATIC drum_client.cc)
 target_include_directories(drum_client PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_client PUBLIC drum_proto gRPC::grpc++)
+target_link_libraries(drum_client PUBLIC drum_base drum_proto gRPC::grpc++)
 drum_warnings(drum_client)
 
 # `drumsim monitor` (docs/monitor.md): cpp-httplib from Debian, and the page's

@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/cli_errors.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -25,7 +25,7 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace drum::client {
 

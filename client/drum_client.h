@@ -25,8 +25,8 @@
 #include <ostream>
 #include <string>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.grpc.pb.h"
-#include "engine/status.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace drum::client {

@@ -9,11 +9,11 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/analysis_cli.h"
 #include "client/csv_table.h"
 #include "client/fit_plots.h"
 #include "engine/analysis/hinge_fit.h"
-#include "engine/status.h"
 
 namespace drum::client {
 namespace {

@@ -16,9 +16,9 @@
 #include <utility>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -12,11 +12,11 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/analysis_cli.h"
 #include "engine/analysis/run_analysis.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -16,7 +16,7 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace drum::client {
 

@@ -13,13 +13,13 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/analysis_cli.h"
 #include "client/csv_table.h"
 #include "client/fit_plots.h"
 #include "client/length_units.h"
 #include "engine/analysis/model_fit.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/status.h"
 
 namespace drum::client {
 namespace {

@@ -27,8 +27,8 @@
 #include <vector>
 
 #include "base/mutex.h"
+#include "base/status.h"
 #include "client/drum_client.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -20,8 +20,8 @@
 
 #include <string>
 
+#include "base/status.h"
 #include "client/drum_client.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/analysis_cli.h"
 #include "client/csv_table.h"
 #include "client/drum_client.h"
@@ -31,7 +32,6 @@
 #include "engine/analysis/selkov_model.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 #include "proto/sample_conversion.h"
 
 namespace drum::client {

@@ -13,10 +13,10 @@
 #include <stdexcept>
 #include <string>
 
+#include "base/status.h"
 #include "client/cli_errors.h"
 #include "client/drum_client.h"
 #include "drum/v1/drum_service.pb.h"
-#include "engine/status.h"
 
 namespace drum::client {
 

@@ -19,7 +19,7 @@ add_library(drum_engine STATIC
   particle_csv.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analysis
+target_link_libraries(drum_engine PUBLIC drum_base nlohmann_json::nlohmann_json drum_analysis
                       PRIVATE Threads::Threads)
 # Only run_driver.cc includes the version header, so a new commit recompiles one file.
 add_dependencies(drum_engine drum_version)

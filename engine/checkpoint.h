@@ -29,9 +29,9 @@
 #include <utility>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

@@ -15,9 +15,9 @@
 #include <cstdint>
 #include <string>
 
+#include "base/status.h"
 #include "engine/bounded_json.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

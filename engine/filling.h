@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/particle_state.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/particle_state.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

@@ -14,12 +14,12 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/analysis/run_analysis.h"
 #include "engine/cost_limits.h"
 #include "engine/particle_state.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 #include "engine/step_profile.h"
 #include "engine/vec3.h"
 #include "engine/vtk_writer.h"

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/bounded_json.h"
-#include "engine/status.h"
 #include "engine/vec3.h"
 
 namespace drum::engine {

@@ -26,12 +26,12 @@
 #include <type_traits>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/contact_params.h"
 #include "engine/drum_walls.h"
 #include "engine/neighbor_list.h"
 #include "engine/particle_state.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 #include "engine/step_profile.h"
 #include "engine/step_threads.h"
 

@@ -20,9 +20,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/particle_state.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

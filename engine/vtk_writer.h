@@ -21,9 +21,9 @@
 #include <utility>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/drum_walls.h"
 #include "engine/particle_state.h"
-#include "engine/status.h"
 
 namespace drum::engine {
 

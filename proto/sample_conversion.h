@@ -14,9 +14,9 @@
 
 #include <string>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/sample.h"
-#include "engine/status.h"
 
 namespace drum {
 

@@ -23,10 +23,10 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "engine/status.h"
 
 namespace drum {
 

@@ -41,7 +41,7 @@
 #include <vector>
 
 #include "base/mutex.h"
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace drum::server {
 

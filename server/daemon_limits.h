@@ -9,8 +9,8 @@
 #include <cstdint>
 #include <string>
 
+#include "base/status.h"
 #include "engine/cost_limits.h"
-#include "engine/status.h"
 
 namespace drum::server {
 

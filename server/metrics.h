@@ -27,7 +27,7 @@
 #include <vector>
 
 #include "base/mutex.h"
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace httplib {
 class Server;

@@ -20,9 +20,9 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/run_driver.h"
 #include "engine/sample.h"
-#include "engine/status.h"
 #include "server/run_hub.h"
 #include "storage/run_store.h"
 

@@ -8,7 +8,7 @@
 #include <cstddef>
 #include <string>
 
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace drum::server {
 

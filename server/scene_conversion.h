@@ -14,9 +14,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/cost_limits.h"
-#include "engine/status.h"
 
 namespace drum::server {
 

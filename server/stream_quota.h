@@ -19,7 +19,7 @@
 #include <string>
 
 #include "base/mutex.h"
-#include "engine/status.h"
+#include "base/status.h"
 
 namespace drum::server {
 

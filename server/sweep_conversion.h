@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
-#include "engine/status.h"
 #include "server/sweep_spec.h"
 #include "storage/run_store.h"
 

@@ -46,7 +46,7 @@
 #include <vector>
 
 #include "base/mutex.h"
-#include "engine/status.h"
+#include "base/status.h"
 #include "storage/run_store.h"
 
 namespace drum::server {

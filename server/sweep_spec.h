@@ -26,9 +26,9 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/cost_limits.h"
-#include "engine/status.h"
 
 namespace drum::server {
 

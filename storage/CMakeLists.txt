@@ -12,6 +12,6 @@ add_library(drum_storage STATIC
 )
 target_include_directories(drum_storage PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_storage
-  PUBLIC SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC drum_base SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads
 )
 drum_warnings(drum_storage)

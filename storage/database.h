@@ -21,7 +21,7 @@
 #include <string>
 #include <string_view>
 
-#include "engine/status.h"
+#include "base/status.h"
 #include "storage/statement.h"
 
 struct sqlite3;

@@ -17,7 +17,7 @@
 #ifndef DRUM_STORAGE_MIGRATIONS_H_
 #define DRUM_STORAGE_MIGRATIONS_H_
 
-#include "engine/status.h"
+#include "base/status.h"
 #include "storage/database.h"
 
 namespace drum::storage {

@@ -29,8 +29,8 @@
 #include <vector>
 
 #include "base/mutex.h"
+#include "base/status.h"
 #include "engine/sample.h"
-#include "engine/status.h"
 
 namespace drum::storage {
 

@@ -11,7 +11,7 @@
 #include <string>
 #include <string_view>
 
-#include "engine/status.h"
+#include "base/status.h"
 #include "storage/database.h"
 #include "storage/run_store.h"
 #include "storage/statement.h"

@@ -13,7 +13,7 @@
 #include <string_view>
 #include <unordered_map>
 
-#include "engine/status.h"
+#include "base/status.h"
 
 struct sqlite3;
 struct sqlite3_stmt;

@@ -11,7 +11,7 @@
 #ifndef DRUM_STORAGE_TRANSACTION_H_
 #define DRUM_STORAGE_TRANSACTION_H_
 
-#include "engine/status.h"
+#include "base/status.h"
 #include "storage/database.h"
 
 namespace drum::storage {

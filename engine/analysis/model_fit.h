@@ -34,8 +34,8 @@
 #include <array>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/status.h"
 
 namespace drum::analysis {
 

@@ -60,8 +60,8 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "engine/sample.h"
-#include "engine/status.h"
 
 namespace drum::analysis {
 

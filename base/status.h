@@ -3,8 +3,8 @@
 //
 // A Status is cheap to copy when OK (empty message). Thread-compatible: a given
 // Status object must not be mutated concurrently.
-#ifndef DRUM_ENGINE_STATUS_H_
-#define DRUM_ENGINE_STATUS_H_
+#ifndef DRUM_BASE_STATUS_H_
+#define DRUM_BASE_STATUS_H_
 
 #include <optional>
 #include <string>
@@ -135,4 +135,4 @@ class StatusOr {
     if (!_drum_status.ok()) return _drum_status; \
   } while (0)
 
-#endif  // DRUM_ENGINE_STATUS_H_
+#endif  // DRUM_BASE_STATUS_H_
