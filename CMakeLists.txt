@@ -71,7 +71,7 @@ add_custom_target(drum_version COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS}
                   COMMENT "build version" VERBATIM)
 
 # Dependencies point one way: engine <- storage <- server; client needs proto.
-foreach(module base engine proto storage server client bench)
+foreach(module base engine proto convert storage server client bench)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

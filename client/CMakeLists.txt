@@ -20,7 +20,7 @@ add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc sce
                response_commands.cc bench_price.cc
                bench_precision.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
+target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_convert CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)
 drum_warnings(drumsim)
 

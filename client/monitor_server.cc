@@ -26,10 +26,10 @@
 #include "client/monitor_assets.h"
 #include "client/monitor_feed.h"
 #include "client/service_cli.h"
+#include "convert/sample_conversion.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "proto/sample_conversion.h"
 
 namespace drum::client {
 

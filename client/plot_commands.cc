@@ -27,12 +27,12 @@
 #include "client/length_units.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
+#include "convert/sample_conversion.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/model_fit.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "proto/sample_conversion.h"
 
 namespace drum::client {
 namespace {

@@ -20,13 +20,13 @@
 #include "client/live_view.h"
 #include "client/sample_csv.h"
 #include "client/scene_input.h"
+#include "convert/summary_conversion.h"
 #include "engine/contact_probe.h"
 #include "engine/cost_limits.h"
 #include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
-#include "proto/summary_conversion.h"
 
 namespace drum::client {
 
@@ -73,7 +73,7 @@ Status WriteOutputs(const RunArgs& args, const engine::Scene& scene,
       !st.ok()) {
     return FileError(st.message());
   }
-  // drum.v1.RunSummary (proto/summary_conversion.h), plus the run's own fields
+  // drum.v1.RunSummary (convert/summary_conversion.h), plus the run's own fields
   // (Run.state, failure_reason and the resolved scene in the service).
   nlohmann::json j = SummaryToJson(SummaryToProto(scene, out.summary));
   j["status"] = out.status.ok() ? "SUCCEEDED" : StatusCodeName(out.status.code());

@@ -7,7 +7,7 @@
 #include <ctime>
 
 #include "client/service_cli.h"
-#include "proto/summary_conversion.h"
+#include "convert/summary_conversion.h"
 
 namespace drum::client {
 

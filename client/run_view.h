@@ -17,7 +17,7 @@ namespace drum::client {
 
 // The run as JSON: the proto's JSON mapping (proto field names, every field) with
 // the state by its short name, the summary in its one JSON form
-// (proto/summary_conversion.h), the resolved scene as the object "scene" and
+// (convert/summary_conversion.h), the resolved scene as the object "scene" and
 // "build_version", the engine build that made the result ("" until finished).
 nlohmann::json RunToJson(const drum::v1::Run& run);
 

@@ -25,8 +25,8 @@
 #include "client/scene_input.h"
 #include "client/service_cli.h"
 #include "client/table_output.h"
-#include "proto/progress_conversion.h"
-#include "proto/sample_conversion.h"
+#include "convert/progress_conversion.h"
+#include "convert/sample_conversion.h"
 
 namespace drum::client {
 

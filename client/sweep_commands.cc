@@ -31,6 +31,7 @@
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
 #include "client/table_output.h"
+#include "convert/sample_conversion.h"
 #include "engine/analysis/flow_onset.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/onset_refinement.h"
@@ -38,7 +39,6 @@
 #include "engine/analysis/selkov_model.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "proto/sample_conversion.h"
 
 namespace drum::client {
 

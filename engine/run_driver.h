@@ -143,7 +143,7 @@ StatusOr<analysis::RunAnalysis> AnalyzeSamples(const Scene& scene,
 
 // The summary as stored and shown (summary.json of `drumsim run`, the store's
 // runs.summary_json, `drumsim get`) is drum.v1.RunSummary, converted outside
-// the engine by proto/summary_conversion.h (SummaryToProto).
+// the engine by convert/summary_conversion.h (SummaryToProto).
 
 // The build version string stamped into summaries ("0.1.0+<git describe>").
 const char* BuildVersion();

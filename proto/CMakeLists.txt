@@ -1,6 +1,6 @@
 # drum_proto: the generated messages and gRPC stubs of drum.v1 (plus the standard
 # grpc.health.v1 messages for the client's health probe). Static, no warnings
-# (generated code); both drum_server and drum_client link it.
+# (generated code); the server, the client and convert/ link it.
 set(DRUM_PROTO_SRC_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(DRUM_PROTO_GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${DRUM_PROTO_GEN_DIR})
@@ -39,18 +39,3 @@ add_library(drum_proto STATIC ${DRUM_PROTO_GENERATED})
 target_include_directories(drum_proto PUBLIC ${DRUM_PROTO_GEN_DIR})
 target_link_libraries(drum_proto PUBLIC gRPC::grpc++ protobuf::libprotobuf)
 set_target_properties(drum_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
-
-# engine::Sample <-> drum.v1.Sample by field name (proto/sample_conversion.h) and
-# engine::Progress <-> drum.v1.RunProgress (proto/progress_conversion.h);
-# needs only the engine's headers.
-add_library(drum_sample_conversion STATIC sample_conversion.cc progress_conversion.cc)
-target_include_directories(drum_sample_conversion PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_sample_conversion PUBLIC drum_proto)
-drum_warnings(drum_sample_conversion)
-
-# engine::RunSummary -> drum.v1.RunSummary and the summary's JSON form
-# (proto/summary_conversion.h): for the worker, the daemon and the CLI.
-add_library(drum_summary_conversion STATIC summary_conversion.cc)
-target_include_directories(drum_summary_conversion PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_summary_conversion PUBLIC drum_proto drum_engine)
-drum_warnings(drum_summary_conversion)

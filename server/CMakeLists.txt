@@ -9,7 +9,6 @@ add_library(drum_server STATIC
   run_conversion.cc
   run_name.cc
   run_hub.cc
-  scene_conversion.cc
   simulation_service.cc
   stream_quota.cc
   sweep_conversion.cc
@@ -33,7 +32,7 @@ add_library(drum_server STATIC
 )
 target_include_directories(drum_server PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_server
-  PUBLIC drum_base drum_proto drum_sample_conversion drum_summary_conversion drum_storage drum_engine drum_analysis gRPC::grpc++ nlohmann_json::nlohmann_json
+  PUBLIC drum_base drum_proto drum_convert drum_storage drum_engine drum_analysis gRPC::grpc++ nlohmann_json::nlohmann_json
   PRIVATE gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads OpenSSL::Crypto
           PkgConfig::HTTPLIB)
 drum_warnings(drum_server)

@@ -9,7 +9,7 @@
 #include <thread>
 #include <utility>
 
-#include "proto/summary_conversion.h"
+#include "convert/summary_conversion.h"
 #include "server/metrics.h"
 
 namespace drum::server {

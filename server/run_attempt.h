@@ -33,7 +33,7 @@ struct AttemptOutcome {
   // The engine's status (OK, CANCELLED, DIVERGED, ...); INTERNAL when the
   // worker process died or never reported (the message says how).
   Status status;
-  std::string summary_json;           // proto/summary_conversion.h SummaryToJsonText; "" if none
+  std::string summary_json;           // convert/summary_conversion.h SummaryToJsonText; "" if none
   bool checkpointed_at_stop = false;  // the stop wrote a checkpoint to continue from
   int64_t resumed_from_step = 0;      // > 0: continued a checkpoint at that step
   bool stopped_by_signal = false;     // a signal to the worker, not the daemon, stopped it

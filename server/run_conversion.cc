@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "proto/summary_conversion.h"
+#include "convert/summary_conversion.h"
 
 namespace drum::server {
 

@@ -7,11 +7,11 @@
 #include <optional>
 #include <string>
 
+#include "convert/progress_conversion.h"
+#include "convert/sample_conversion.h"
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
 #include "engine/sample.h"
-#include "proto/progress_conversion.h"
-#include "proto/sample_conversion.h"
 #include "storage/run_store.h"
 
 namespace drum::server {
@@ -24,14 +24,14 @@ drum::v1::RunState RunStateToProto(storage::RunState state);
 std::optional<storage::RunState> RunStateFromProto(drum::v1::RunState state);
 
 // The proto Run for a stored record. `sample_count` fills Run.sample_count.
-// summary_json (proto/summary_conversion.h: any of its forms) fills Run.summary; progress is set
+// summary_json (convert/summary_conversion.h: any of its forms) fills Run.summary; progress is set
 // only while the run is RUNNING. `with_scene` false gives the basic view (RUN_VIEW_BASIC: no
 // scene_json).
 drum::v1::Run RunToProto(const storage::RunRecord& record, int64_t sample_count,
                          bool with_scene = true);
 
-// Samples: drum::SampleToProto / SampleFromProto (proto/sample_conversion.h);
-// progress: drum::ProgressToProto / ProgressFromProto (proto/progress_conversion.h).
+// Samples: drum::SampleToProto / SampleFromProto (convert/sample_conversion.h);
+// progress: drum::ProgressToProto / ProgressFromProto (convert/progress_conversion.h).
 
 // The JSON stored as RunRecord::summary_json: the engine summary plus, when the
 // analysis classified the run, "regime". Keys: delta_k_min (null when not valid),

@@ -4,12 +4,12 @@
 
 #include <utility>
 
+#include "convert/scene_conversion.h"
 #include "server/grpc_status.h"
 #include "server/request_log_interceptor.h"
 #include "server/run_conversion.h"
 #include "server/run_files.h"
 #include "server/run_name.h"
-#include "server/scene_conversion.h"
 #include "server/sweep_conversion.h"
 #include "server/sweep_spec.h"
 #include "server/watch_reactor.h"

@@ -6,10 +6,10 @@
 #include <sstream>
 #include <utility>
 
+#include "convert/scene_conversion.h"
 #include "engine/bounded_json.h"
 #include "engine/scene.h"
 #include "server/run_name.h"
-#include "server/scene_conversion.h"
 
 namespace drum::server {
 

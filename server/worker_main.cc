@@ -20,11 +20,11 @@
 #include <vector>
 
 #include "base/mutex.h"
+#include "convert/summary_conversion.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "proto/summary_conversion.h"
 #include "server/run_conversion.h"
 #include "server/worker_session.h"
 

@@ -15,12 +15,12 @@
 #include <thread>
 #include <utility>
 
+#include "convert/summary_conversion.h"
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
 #include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "proto/summary_conversion.h"
 #include "server/metrics.h"
 #include "server/run_conversion.h"
 #include "server/run_files.h"

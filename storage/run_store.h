@@ -70,7 +70,7 @@ struct RunRecord {
   double progress_eta_seconds = 0;       // s of wall time left (estimate)
   std::string progress_phase;            // e.g. "settling", "rotating"
   std::string
-      summary_json;  // drum.v1.RunSummary as JSON (proto/summary_conversion.h); "" until finished
+      summary_json;  // drum.v1.RunSummary as JSON (convert/summary_conversion.h); "" until finished
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
   std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens

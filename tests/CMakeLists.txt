@@ -1,7 +1,7 @@
 include(GoogleTest)
 find_package(GTest REQUIRED)
 # Each suite lives in its own folder and registers its own binary.
-foreach(suite engine analysis storage server client browser)
+foreach(suite engine analysis storage convert server client browser)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${suite}/CMakeLists.txt)
     add_subdirectory(${suite})
   endif()

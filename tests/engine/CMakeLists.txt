@@ -18,8 +18,8 @@ add_executable(engine_tests
   reorder_test.cc
 )
 target_include_directories(engine_tests PRIVATE ${CMAKE_SOURCE_DIR})
-# drum_summary_conversion: two tests read the summary in its stored JSON form.
-target_link_libraries(engine_tests PRIVATE drum_engine drum_summary_conversion GTest::gtest_main)
+# drum_convert: two tests read the summary in its stored JSON form.
+target_link_libraries(engine_tests PRIVATE drum_engine drum_convert GTest::gtest_main)
 # The determinism hash is recorded per instruction-set level.
 target_compile_definitions(engine_tests PRIVATE DRUM_ENGINE_ISA="${DRUM_ISA}")
 drum_warnings(engine_tests)

@@ -10,9 +10,9 @@
 #include <numbers>
 #include <thread>
 
+#include "convert/summary_conversion.h"
 #include "engine/contact_params.h"
 #include "engine/filling.h"
-#include "proto/summary_conversion.h"
 #include "tests/engine/test_scenes.h"
 
 namespace drum::engine {

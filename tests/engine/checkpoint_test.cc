@@ -14,8 +14,8 @@
 #include <fstream>
 #include <numbers>
 
+#include "convert/summary_conversion.h"
 #include "engine/run_driver.h"
-#include "proto/summary_conversion.h"
 
 namespace drum::engine {
 namespace {

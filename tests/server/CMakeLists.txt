@@ -9,9 +9,7 @@ add_executable(server_tests
   malformed_request_test.cc
   run_hub_test.cc
   worker_pool_test.cc
-  sample_conversion_test.cc
   summary_conversion_test.cc
-  scene_conversion_test.cc
   slurm_executor_test.cc
   sweep_coordinator_test.cc
   stream_limits_test.cc

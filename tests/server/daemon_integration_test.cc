@@ -1200,7 +1200,7 @@ TEST_F(CliTest, LocalSamplesCsvExportAndWatchLinesAgree) {
 
 // summary.json of a local `drumsim run` and the summary of `drumsim get -o
 // json` for the same scene run by the daemon are one form (drum.v1.RunSummary,
-// proto/summary_conversion.h): the same keys, the same values but for the
+// convert/summary_conversion.h): the same keys, the same values but for the
 // timings and the executable's hash; summary.json adds the run's own status
 // and scene.
 TEST_F(CliTest, LocalSummaryJsonEqualsTheDaemonsSummary) {

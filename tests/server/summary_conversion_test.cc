@@ -1,8 +1,8 @@
-// The run summary's one JSON form (proto/summary_conversion.h): the proto's
+// The run summary's one JSON form (convert/summary_conversion.h): the proto's
 // JSON mapping with 64-bit integers as numbers; absent values left out; the
 // canonical mapping's int64 strings and the JSON older builds stored
 // (runs.summary_json and summary.json, null for absent) load.
-#include "proto/summary_conversion.h"
+#include "convert/summary_conversion.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "server/scene_conversion.h"
+#include "convert/scene_conversion.h"
 
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>

@@ -1,7 +1,7 @@
 // engine::Sample <-> drum.v1.Sample, by field name: the engine's field table
 // (engine/sample.h, kSampleFields) is walked and each field is matched to the
 // drum.v1.Sample field of the same name through the descriptor (as
-// server/scene_conversion.cc does for the scene), so a new observable needs no
+// convert/scene_conversion.cc does for the scene), so a new observable needs no
 // code here. A proto field with presence (`optional`) is left unset for an
 // absent (NaN) value and reads back as NaN when unset; plain fields carry NaN
 // as it is.
@@ -9,8 +9,8 @@
 // Used by the daemon (run hub, worker streams) and the CLI (export and watch
 // lines read the proto back into engine::Sample to print it with the one CSV
 // writer). Thread safety: reentrant.
-#ifndef DRUM_PROTO_SAMPLE_CONVERSION_H_
-#define DRUM_PROTO_SAMPLE_CONVERSION_H_
+#ifndef DRUM_CONVERT_SAMPLE_CONVERSION_H_
+#define DRUM_CONVERT_SAMPLE_CONVERSION_H_
 
 #include <string>
 
@@ -30,4 +30,4 @@ Status CheckSampleProtoMatchesFieldTable();
 
 }  // namespace drum
 
-#endif  // DRUM_PROTO_SAMPLE_CONVERSION_H_
+#endif  // DRUM_CONVERT_SAMPLE_CONVERSION_H_

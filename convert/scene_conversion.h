@@ -6,10 +6,10 @@
 // messages are JSON objects, Vector3 is [x, y, z], enums are their value names
 // without the type prefix in lower case (WALL_CALIBRATION_PER_CONTACT ->
 // "per_contact"). The conversion walks the descriptors, so a key added to both the
-// JSON and the proto needs no code here; tests/server/scene_conversion_test.cc
+// JSON and the proto needs no code here; tests/convert/scene_conversion_test.cc
 // checks that every key of the resolved JSON has its proto field.
-#ifndef DRUM_SERVER_SCENE_CONVERSION_H_
-#define DRUM_SERVER_SCENE_CONVERSION_H_
+#ifndef DRUM_CONVERT_SCENE_CONVERSION_H_
+#define DRUM_CONVERT_SCENE_CONVERSION_H_
 
 #include <nlohmann/json.hpp>
 #include <string>
@@ -40,4 +40,4 @@ StatusOr<nlohmann::json> ResolveRequestScene(const drum::v1::CreateRunRequest& r
 
 }  // namespace drum::server
 
-#endif  // DRUM_SERVER_SCENE_CONVERSION_H_
+#endif  // DRUM_CONVERT_SCENE_CONVERSION_H_

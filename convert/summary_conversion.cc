@@ -1,4 +1,4 @@
-#include "proto/summary_conversion.h"
+#include "convert/summary_conversion.h"
 
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/util/json_util.h>

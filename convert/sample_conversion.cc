@@ -1,4 +1,4 @@
-#include "proto/sample_conversion.h"
+#include "convert/sample_conversion.h"
 
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>

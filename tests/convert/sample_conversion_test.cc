@@ -1,8 +1,8 @@
-// engine::Sample <-> drum.v1.Sample by field name (proto/sample_conversion.h):
+// engine::Sample <-> drum.v1.Sample by field name (convert/sample_conversion.h):
 // the proto has exactly the table's fields, every field survives the round
 // trip bit for bit, and an absent (NaN) observable stays absent: unset in the
 // proto (`optional`), NaN again after the round trip, never 0.
-#include "proto/sample_conversion.h"
+#include "convert/sample_conversion.h"
 
 #include <gtest/gtest.h>
 

@@ -17,8 +17,8 @@
 //
 // Thread safety: reentrant. Needs the engine's headers and drum_proto; the
 // engine itself knows nothing of protobuf.
-#ifndef DRUM_PROTO_SUMMARY_CONVERSION_H_
-#define DRUM_PROTO_SUMMARY_CONVERSION_H_
+#ifndef DRUM_CONVERT_SUMMARY_CONVERSION_H_
+#define DRUM_CONVERT_SUMMARY_CONVERSION_H_
 
 #include <nlohmann/json.hpp>
 #include <string>
@@ -45,4 +45,4 @@ Status SummaryFromJson(const std::string& text, drum::v1::RunSummary* out);
 
 }  // namespace drum
 
-#endif  // DRUM_PROTO_SUMMARY_CONVERSION_H_
+#endif  // DRUM_CONVERT_SUMMARY_CONVERSION_H_

@@ -2,8 +2,8 @@
 // engine makes it and as the service sends it (a worker process to the daemon,
 // the daemon to watchers, the CLI's live view back to the engine's struct).
 // Units: s of simulated time, steps/s, s of wall time. Reentrant.
-#ifndef DRUM_PROTO_PROGRESS_CONVERSION_H_
-#define DRUM_PROTO_PROGRESS_CONVERSION_H_
+#ifndef DRUM_CONVERT_PROGRESS_CONVERSION_H_
+#define DRUM_CONVERT_PROGRESS_CONVERSION_H_
 
 #include "drum/v1/drum_service.pb.h"
 #include "engine/run_driver.h"
@@ -17,4 +17,4 @@ engine::Progress ProgressFromProto(const drum::v1::RunProgress& progress);
 
 }  // namespace drum
 
-#endif  // DRUM_PROTO_PROGRESS_CONVERSION_H_
+#endif  // DRUM_CONVERT_PROGRESS_CONVERSION_H_

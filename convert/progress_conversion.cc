@@ -1,4 +1,4 @@
-#include "proto/progress_conversion.h"
+#include "convert/progress_conversion.h"
 
 namespace drum {
 
