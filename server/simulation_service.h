@@ -1,7 +1,7 @@
 // SimulationService: the drum.v1.DrumService implementation (callback API).
 //
 // Unary methods validate, make one or two short store calls, and finish at once;
-// they never wait for an engine (runs execute on WorkerPool threads). WatchRun
+// they never wait for an engine (runs execute in the RunExecutor). WatchRun
 // returns a WatchReactor fed by the RunHub.
 //
 // The service is registered before the store is open, so the daemon can answer
@@ -36,7 +36,6 @@
 #include "server/stream_quota.h"
 #include "server/sweep_coordinator.h"
 #include "server/sweep_watch.h"
-#include "server/worker_pool.h"
 #include "storage/run_store.h"
 
 namespace drum::server {

@@ -20,13 +20,14 @@
 #include <vector>
 
 #include "base/mutex.h"
+#include "convert/progress_conversion.h"
+#include "convert/sample_conversion.h"
 #include "convert/summary_conversion.h"
+#include "convert/work_assignment.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "engine/particle_csv.h"
 #include "engine/run_driver.h"
 #include "engine/scene.h"
-#include "server/run_conversion.h"
-#include "server/worker_session.h"
 
 namespace drum::server {
 

@@ -23,6 +23,7 @@
 #include <string>
 
 #include "base/mutex.h"
+#include "convert/work_assignment.h"
 #include "drum/v1/worker_service.pb.h"
 #include "engine/cost_limits.h"
 #include "server/run_attempt.h"
@@ -31,19 +32,6 @@ namespace drum::server {
 
 // A fresh random secret: 32 hex digits from /dev/urandom.
 std::string NewWorkerSecret();
-
-// What an executor hands a worker (both executors build it here): the
-// resolved scene, where its bed cache, snapshots and checkpoint go, the
-// intervals (wall s), samples sent one at a time (live), and the cost limits.
-drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
-                                            const std::string& bed_cache_dir,
-                                            const std::string& snapshot_dir,
-                                            const std::string& particles_path,
-                                            const std::string& checkpoint_path,
-                                            double checkpoint_interval, double progress_interval,
-                                            const std::optional<engine::CostLimits>& cost_limits);
-// The worker's side: the limits an assignment carries (nullopt: none).
-std::optional<engine::CostLimits> CostLimitsOf(const drum::v1::WorkAssignment& assignment);
 
 class WorkerSession {
  public:
