@@ -49,7 +49,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 # HTTP(S) for drumsim monitor and drumsimd --metrics-listen (Debian's libcpp-httplib-dev).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
-find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/auth.cc, drumsim token create)
+find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/guard/auth.cc, drumsim token create)
 
 # Warnings for our own targets (not for generated code).
 function(drum_warnings target)

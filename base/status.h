@@ -24,7 +24,7 @@ enum class StatusCode {
   kUnavailable,        // store busy, server draining
   kDataLoss,           // corrupt store
   kInternal,
-  kUnauthenticated,   // drumsimd --tokens: no valid token (server/auth.h)
+  kUnauthenticated,   // drumsimd --tokens: no valid token (server/guard/auth.h)
   kPermissionDenied,  // the caller's role or ownership does not allow the call
 };
 

@@ -1,6 +1,6 @@
 #!/bin/sh
 # Checks that the docs name every drumsimd flag: each option `drumsimd --help`
-# lists (the daemon's option table, server/daemon_config.cc) must appear as
+# lists (the daemon's option table, server/daemon/daemon_config.cc) must appear as
 # `--flag` in docs/service.md's "The daemon" section (its flag table, "Limits"
 # and "Running on a Slurm cluster"). --help and --version are documented in
 # docs/cli.md ("Conventions").

@@ -4,7 +4,7 @@
 // stdout, two lines: (1) the token, `dst_` + 43 base64url characters (32 bytes
 // from /dev/urandom), to hand to the user once; (2) the line for the daemon's
 // tokens file, `NAME ROLE sha256hex`, which holds only the token's SHA-256.
-// The server side (parsing, constant-time lookup) is server/auth.h.
+// The server side (parsing, constant-time lookup) is server/guard/auth.h.
 #include <openssl/sha.h>
 
 #include <cctype>
@@ -56,7 +56,7 @@ std::string Sha256Hex(const std::string& data) {
   return out;
 }
 
-// Same rule as the daemon's tokens file (server/auth.cc).
+// Same rule as the daemon's tokens file (server/guard/auth.cc).
 bool ValidName(const std::string& name) {
   if (name.empty() || name.size() > 64) return false;
   for (char c : name) {

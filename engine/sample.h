@@ -4,7 +4,7 @@
 // interval means and its checkpoint, the store's columns, binds and reads
 // (storage/run_store.cc), the proto conversion by field name
 // (convert/sample_conversion.cc), the daemon's replay check
-// (server/run_attempt.cc), the CSV writer and the piped watch printer
+// (server/exec/run_attempt.cc), the CSV writer and the piped watch printer
 // (client/sample_csv.cc). Adding an observable is one member and one row
 // here, one proto field of the same name in drum.v1.Sample and one storage
 // migration adding the column.

@@ -1,4 +1,4 @@
 // drumsimd: the drumsim simulation service (docs/service.md).
-#include "server/daemon.h"
+#include "server/daemon/daemon.h"
 
 int main(int argc, char** argv) { return drum::server::DaemonMain(argc, argv); }

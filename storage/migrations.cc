@@ -121,7 +121,7 @@ CREATE INDEX runs_by_name ON runs (name, queue_seq) WHERE name <> '';
 )sql";
 
 // Version 8: a third fit kind, "onset" (the refined onset of continuous flow per
-// forcing, server/sweep_fits.h). SQLite cannot change a CHECK constraint in
+// forcing, server/sweep/sweep_fits.h). SQLite cannot change a CHECK constraint in
 // place, so the fits table is rebuilt with the same columns, rows and index.
 constexpr const char kSchemaV8[] = R"sql(
 CREATE TABLE fits_v8 (

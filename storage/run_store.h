@@ -216,7 +216,7 @@ class RunStore {
   // is not RUNNING.
   Status RequeueDrained(const std::string& id);
 
-  // ---- Runs in Slurm (drumsimd --executor slurm, server/slurm_executor.h) ----
+  // ---- Runs in Slurm (drumsimd --executor slurm, server/exec/slurm/slurm_executor.h) ----
   // A run claimed with ClaimNextQueued and submitted as Slurm job `job_id`:
   // RUNNING -> QUEUED with the job id (the job is PENDING); such a run is not
   // claimed again until its job ends. FAILED_PRECONDITION if the run is not

@@ -462,7 +462,7 @@ TEST_F(CliDaemonTest, RunAndWatchPrintOneHeaderAndOneColumnOrderWhenPiped) {
 }
 
 // Item 9, logs: drumsimd logs in UTC with the zone, and one line per request
-// with its request id, method and peer (server/request_log_interceptor.h: debug
+// with its request id, method and peer (server/guard/request_log_interceptor.h: debug
 // for a read that succeeded, info for a refusal and for Create*/Cancel*).
 TEST_F(CliDaemonTest, DaemonLogsAreUtcWithARequestIdAndPeerPerRequest) {
   StartDaemon({"--workers", "1", "--log-level", "debug"});

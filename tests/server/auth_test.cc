@@ -6,7 +6,7 @@
 // certificates made by the openssl command line at test time, the socket's
 // mode, the store / WAL / checkpoint file modes, one daemon per store, and the
 // refusal of a non-loopback listener without TLS and tokens.
-#include "server/auth.h"
+#include "server/guard/auth.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -27,7 +27,7 @@
 #include <vector>
 
 #include "client/drum_client.h"
-#include "server/daemon_config.h"
+#include "server/daemon/daemon_config.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {
@@ -45,7 +45,7 @@ mode_t ModeOf(const std::string& path) {
 
 std::string Hex64(char c) { return std::string(64, c); }
 
-// ---- The tokens file (server/auth.h) ----
+// ---- The tokens file (server/guard/auth.h) ----
 
 TEST(AuthTokenTableTest, ParsesLinesCommentsAndFindsByHash) {
   const std::string text = "# lab tokens\n\nalice user " + server::Sha256Hex("dst_a") +
@@ -119,7 +119,7 @@ TEST(AuthTokenTableTest, OwnershipRules) {
   EXPECT_EQ(server::CheckOwner(rita, "rita", "run r").code(), StatusCode::kPermissionDenied);
 }
 
-// ---- Listen rules and config keys (server/daemon_config.h) ----
+// ---- Listen rules and config keys (server/daemon/daemon_config.h) ----
 
 TEST(AuthConfigTest, LoopbackAddresses) {
   for (const char* a :

@@ -1,4 +1,4 @@
-#include "server/daemon_config.h"
+#include "server/daemon/daemon_config.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "server/grpc_status.h"
+#include "server/records/grpc_status.h"
 
 #include <gtest/gtest.h>
 

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "client/drum_client.h"
-#include "server/daemon_config.h"
-#include "server/sweep_spec.h"
+#include "server/daemon/daemon_config.h"
+#include "server/sweep/sweep_spec.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {

@@ -18,7 +18,7 @@
 #include <thread>
 #include <vector>
 
-#include "server/daemon_config.h"
+#include "server/daemon/daemon_config.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {

@@ -1,6 +1,6 @@
 // In-process tests of the live fan-out (RunHub + WatchSession) against a real
 // RunStore in a temp file, with fake transports that play slow or fast clients.
-#include "server/run_hub.h"
+#include "server/exec/run_hub.h"
 
 #include <gtest/gtest.h>
 

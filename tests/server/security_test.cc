@@ -31,8 +31,8 @@
 #include <vector>
 
 #include "client/drum_client.h"
-#include "server/auth.h"
-#include "server/run_files.h"
+#include "server/guard/auth.h"
+#include "server/records/run_files.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
@@ -73,7 +73,7 @@ void BindSocket(const std::string& path) {
   ::close(fd);
 }
 
-// ---- Run files (server/run_files.h) ----
+// ---- Run files (server/records/run_files.h) ----
 
 class RunFilesTest : public ::testing::Test {
  protected:
@@ -256,7 +256,7 @@ TEST(RunFilesDaemonTest, APlantedFolderAndFifoReadsDoNotStallTheDaemon) {
   EXPECT_EQ(daemon.Wait(30), 0) << daemon.Log();
 }
 
-// ---- Tokens (server/auth.h) ----
+// ---- Tokens (server/guard/auth.h) ----
 
 std::string TokenLine(const std::string& user, const std::string& role, std::string* token) {
   CommandResult r =

@@ -6,7 +6,7 @@
 // Slurm's states (or deletes it: the job vanished), and plays the job's worker
 // itself through the WorkerSessions table (attach, samples, result), as the
 // WorkerService.Work handler does for a real worker.
-#include "server/slurm_executor.h"
+#include "server/exec/slurm/slurm_executor.h"
 
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -20,10 +20,10 @@
 #include <string>
 #include <thread>
 
-#include "server/run_hub.h"
-#include "server/slurm_cli.h"
-#include "server/worker_main.h"
-#include "server/worker_session.h"
+#include "server/exec/run_hub.h"
+#include "server/exec/slurm/slurm_cli.h"
+#include "server/exec/worker_session.h"
+#include "server/worker/worker_main.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 

@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "client/drum_client.h"
-#include "server/slurm_cli.h"
+#include "server/exec/slurm/slurm_cli.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {

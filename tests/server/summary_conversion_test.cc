@@ -8,7 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "server/run_conversion.h"
+#include "server/records/run_conversion.h"
 
 namespace drum {
 namespace {

@@ -4,7 +4,7 @@
 // and the coordinator's fits and states on a real RunStore with synthetic point
 // results (Delta K_min from a known hinge, so transitions and the model fit can be
 // checked without DEM runs that would have to show them).
-#include "server/sweep_coordinator.h"
+#include "server/sweep/sweep_coordinator.h"
 
 #include <gtest/gtest.h>
 
@@ -21,10 +21,10 @@
 
 #include "engine/analysis/selkov_model.h"
 #include "engine/scene.h"
-#include "server/sweep_conversion.h"
-#include "server/sweep_fits.h"
-#include "server/sweep_spec.h"
-#include "server/sweep_watch.h"
+#include "server/sweep/sweep_conversion.h"
+#include "server/sweep/sweep_fits.h"
+#include "server/sweep/sweep_spec.h"
+#include "server/sweep/sweep_watch.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 

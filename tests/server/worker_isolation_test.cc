@@ -20,8 +20,8 @@
 
 #include "client/drum_client.h"
 #include "drum/v1/worker_service.grpc.pb.h"
-#include "server/run_hub.h"
-#include "server/worker_session.h"
+#include "server/exec/run_hub.h"
+#include "server/exec/worker_session.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 

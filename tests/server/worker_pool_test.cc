@@ -1,6 +1,6 @@
 // In-process tests of the persistent queue's consumer: WorkerPool with the real
 // engine and a real RunStore in a temp file.
-#include "server/worker_pool.h"
+#include "server/exec/worker_pool.h"
 
 #include <gtest/gtest.h>
 
@@ -9,7 +9,7 @@
 #include <thread>
 
 #include "engine/scene.h"
-#include "server/run_hub.h"
+#include "server/exec/run_hub.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
