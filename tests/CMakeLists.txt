@@ -7,3 +7,7 @@ foreach(suite engine analysis storage convert server client browser)
   endif()
 endforeach()
 
+
+# Every include goes the way the rooms allow (ARCHITECTURE.md "Rooms", ci/check-rooms.sh).
+add_test(NAME RoomsIncludeOnlyWhatTheyMayUse
+         COMMAND sh ${CMAKE_SOURCE_DIR}/ci/check-rooms.sh ${CMAKE_SOURCE_DIR})
