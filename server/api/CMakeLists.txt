@@ -1,8 +1,8 @@
-# drum_server_api: the gRPC reactors of drum.v1.DrumService (simulation_service.h,
+# drum_server_api: the gRPC reactors of drum.v1.DrumService (drum_service_impl.h,
 # watch_reactor.h) and the health service (health_service.h). May use records,
 # guard, exec, sweep.
 add_library(drum_server_api STATIC
-  simulation_service.cc
+  drum_service_impl.cc
   watch_reactor.cc
   health_service.cc
 )

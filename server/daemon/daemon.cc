@@ -27,8 +27,8 @@
 #include <thread>
 #include <vector>
 
+#include "server/api/drum_service_impl.h"
 #include "server/api/health_service.h"
-#include "server/api/simulation_service.h"
 #include "server/exec/run_hub.h"
 #include "server/exec/slurm/slurm_executor.h"
 #include "server/exec/worker_pool.h"
@@ -38,7 +38,7 @@
 #include "server/guard/request_status_interceptor.h"
 #include "server/metrics/metrics.h"
 #include "server/sweep/sweep_coordinator.h"
-#include "server/sweep/sweep_watch.h"
+#include "server/sweep/sweep_watch_hub.h"
 #include "server/worker/worker_main.h"
 #include "storage/run_store.h"
 #include "storage/store_lock.h"

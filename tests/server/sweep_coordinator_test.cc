@@ -24,7 +24,7 @@
 #include "server/sweep/sweep_conversion.h"
 #include "server/sweep/sweep_fits.h"
 #include "server/sweep/sweep_spec.h"
-#include "server/sweep/sweep_watch.h"
+#include "server/sweep/sweep_watch_hub.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 

@@ -1,4 +1,4 @@
-#include "server/api/simulation_service.h"
+#include "server/api/drum_service_impl.h"
 
 #include <spdlog/spdlog.h>
 

@@ -1,4 +1,4 @@
-#include "server/sweep/sweep_watch.h"
+#include "server/sweep/sweep_watch_hub.h"
 
 #include <chrono>
 #include <utility>

@@ -13,8 +13,8 @@
 //
 // Thread-safety: all public methods are safe from any thread. Lock order: the
 // hub's mutex before a session's; transport calls are made with no lock held.
-#ifndef DRUM_SERVER_SWEEP_SWEEP_WATCH_H_
-#define DRUM_SERVER_SWEEP_SWEEP_WATCH_H_
+#ifndef DRUM_SERVER_SWEEP_SWEEP_WATCH_HUB_H_
+#define DRUM_SERVER_SWEEP_SWEEP_WATCH_HUB_H_
 
 #include <grpcpp/grpcpp.h>
 
@@ -126,4 +126,4 @@ class SweepWatchHub {
 
 }  // namespace drum::server
 
-#endif  // DRUM_SERVER_SWEEP_SWEEP_WATCH_H_
+#endif  // DRUM_SERVER_SWEEP_SWEEP_WATCH_HUB_H_

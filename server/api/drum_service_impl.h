@@ -16,8 +16,8 @@
 // check it.
 //
 // Thread-safety: all methods may be called concurrently (gRPC does).
-#ifndef DRUM_SERVER_API_SIMULATION_SERVICE_H_
-#define DRUM_SERVER_API_SIMULATION_SERVICE_H_
+#ifndef DRUM_SERVER_API_DRUM_SERVICE_IMPL_H_
+#define DRUM_SERVER_API_DRUM_SERVICE_IMPL_H_
 
 #include <grpcpp/grpcpp.h>
 
@@ -35,7 +35,7 @@
 #include "server/guard/stream_quota.h"
 #include "server/records/run_files.h"
 #include "server/sweep/sweep_coordinator.h"
-#include "server/sweep/sweep_watch.h"
+#include "server/sweep/sweep_watch_hub.h"
 #include "storage/run_store.h"
 
 namespace drum::server {
@@ -158,4 +158,4 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
 
 }  // namespace drum::server
 
-#endif  // DRUM_SERVER_API_SIMULATION_SERVICE_H_
+#endif  // DRUM_SERVER_API_DRUM_SERVICE_IMPL_H_
