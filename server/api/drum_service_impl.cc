@@ -60,29 +60,29 @@ Status CheckRunId(const std::string& run_id) {
 
 }  // namespace
 
-void SimulationService::Attach(storage::RunStore* store, RunHub* hub, RunExecutor* pool,
-                               SweepCoordinator* sweeps, SweepWatchHub* sweep_watch) {
+void DrumServiceImpl::Attach(storage::RunStore* store, RunHub* hub, RunExecutor* executor,
+                             SweepCoordinator* sweeps, SweepWatchHub* sweep_watch) {
   store_ = store;
   hub_ = hub;
-  pool_ = pool;
+  executor_ = executor;
   sweeps_ = sweeps;
   sweep_watch_ = sweep_watch;
   attached_.store(true, std::memory_order_release);
 }
 
-void SimulationService::StopAccepting() {
+void DrumServiceImpl::StopAccepting() {
   MutexLock lock(create_mu_);
   accepting_ = false;
 }
 
-Status SimulationService::CheckAttached() const {
+Status DrumServiceImpl::CheckAttached() const {
   if (!attached_.load(std::memory_order_acquire)) {
     return Status::Unavailable("drumsimd is starting up; retry shortly");
   }
   return Status::Ok();
 }
 
-Status SimulationService::CheckSweepsAttached() const {
+Status DrumServiceImpl::CheckSweepsAttached() const {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   if (sweeps_ == nullptr || sweep_watch_ == nullptr) {
     return Status::Unavailable("this server does not run sweeps");
@@ -90,8 +90,8 @@ Status SimulationService::CheckSweepsAttached() const {
   return Status::Ok();
 }
 
-Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
-                                      drum::v1::Run* response, const Caller* caller) {
+Status DrumServiceImpl::DoCreateRun(const drum::v1::CreateRunRequest& request,
+                                    drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   DRUM_RETURN_IF_ERROR(CheckRunName("name", request.name()));
@@ -143,13 +143,12 @@ Status SimulationService::DoCreateRun(const drum::v1::CreateRunRequest& request,
   }
   spdlog::info("run {} QUEUED{}{}", record->id, RequestTag(caller),
                request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
-  pool_->Notify();
+  executor_->Notify();
   *response = RunToProto(*record, 0, request.view() != drum::v1::RUN_VIEW_BASIC);
   return Status::Ok();
 }
 
-Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
-                                   drum::v1::Run* response) {
+Status DrumServiceImpl::DoGetRun(const drum::v1::GetRunRequest& request, drum::v1::Run* response) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   StatusOr<storage::RunRecord> record = store_->GetRun(request.run_id());
@@ -159,7 +158,7 @@ Status SimulationService::DoGetRun(const drum::v1::GetRunRequest& request,
   return Status::Ok();
 }
 
-StatusOr<std::string> SimulationService::RunFolder(const std::string& run_id) {
+StatusOr<std::string> DrumServiceImpl::RunFolder(const std::string& run_id) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRunId(run_id));
   StatusOr<storage::RunRecord> record = store_->GetRun(run_id);
@@ -167,7 +166,7 @@ StatusOr<std::string> SimulationService::RunFolder(const std::string& run_id) {
   return record->id;
 }
 
-grpc::ServerUnaryReactor* SimulationService::ListRunFiles(
+grpc::ServerUnaryReactor* DrumServiceImpl::ListRunFiles(
     grpc::CallbackServerContext* context, const drum::v1::ListRunFilesRequest* request,
     drum::v1::ListRunFilesResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRunFiles");
@@ -196,9 +195,9 @@ grpc::ServerUnaryReactor* SimulationService::ListRunFiles(
   return reactor;
 }
 
-grpc::ServerUnaryReactor* SimulationService::ReadRunFile(
-    grpc::CallbackServerContext* context, const drum::v1::ReadRunFileRequest* request,
-    drum::v1::ReadRunFileResponse* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::ReadRunFile(grpc::CallbackServerContext* context,
+                                                       const drum::v1::ReadRunFileRequest* request,
+                                                       drum::v1::ReadRunFileResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ReadRunFile");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   StatusOr<std::string> id = RunFolder(request->run_id());
@@ -225,8 +224,8 @@ grpc::ServerUnaryReactor* SimulationService::ReadRunFile(
   return reactor;
 }
 
-Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
-                                     drum::v1::ListRunsResponse* response) {
+Status DrumServiceImpl::DoListRuns(const drum::v1::ListRunsRequest& request,
+                                   drum::v1::ListRunsResponse* response) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   if (request.page_size() < 0) return Status::InvalidArgument("page_size: must be >= 0");
   std::optional<storage::RunState> state;
@@ -248,8 +247,8 @@ Status SimulationService::DoListRuns(const drum::v1::ListRunsRequest& request,
   return Status::Ok();
 }
 
-Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
-                                      drum::v1::Run* response, const Caller* caller) {
+Status DrumServiceImpl::DoCancelRun(const drum::v1::CancelRunRequest& request,
+                                    drum::v1::Run* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckAttached());
   DRUM_RETURN_IF_ERROR(CheckRunId(request.run_id()));
   const std::string& id = request.run_id();
@@ -274,12 +273,12 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
   }
   if (record->state == storage::RunState::kRunning) {
     // If the worker has not registered the run yet, it sees the store's flag.
-    pool_->Cancel(id);
+    executor_->Cancel(id);
     spdlog::info("run {} cancel requested (running){}", id, RequestTag(caller));
   } else if (record->state == storage::RunState::kCancelled) {
     spdlog::info("run {} CANCELLED (was queued){}", id, RequestTag(caller));
     // A run pending in Slurm is QUEUED in the store: its job is cancelled too.
-    if (!record->slurm_job_id.empty()) pool_->Cancel(id);
+    if (!record->slurm_job_id.empty()) executor_->Cancel(id);
     hub_->Poke(id);
     // A queued sweep point finished without a worker: the coordinator re-checks
     // the sweep (an enqueue; it never blocks here).
@@ -289,42 +288,42 @@ Status SimulationService::DoCancelRun(const drum::v1::CancelRunRequest& request,
   return Status::Ok();
 }
 
-grpc::ServerUnaryReactor* SimulationService::CreateRun(grpc::CallbackServerContext* context,
-                                                       const drum::v1::CreateRunRequest* request,
-                                                       drum::v1::Run* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::CreateRun(grpc::CallbackServerContext* context,
+                                                     const drum::v1::CreateRunRequest* request,
+                                                     drum::v1::Run* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCreateRun(*request, response, &*caller));
 }
 
-grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
-                                                    const drum::v1::GetRunRequest* request,
-                                                    drum::v1::Run* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::GetRun(grpc::CallbackServerContext* context,
+                                                  const drum::v1::GetRunRequest* request,
+                                                  drum::v1::Run* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetRun(*request, response));
 }
 
-grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
-                                                      const drum::v1::ListRunsRequest* request,
-                                                      drum::v1::ListRunsResponse* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::ListRuns(grpc::CallbackServerContext* context,
+                                                    const drum::v1::ListRunsRequest* request,
+                                                    drum::v1::ListRunsResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListRuns");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListRuns(*request, response));
 }
 
-grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
-                                                       const drum::v1::CancelRunRequest* request,
-                                                       drum::v1::Run* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::CancelRun(grpc::CallbackServerContext* context,
+                                                     const drum::v1::CancelRunRequest* request,
+                                                     drum::v1::Run* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelRun");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCancelRun(*request, response, &*caller));
 }
 
-Status SimulationService::AcquireStream(const grpc::CallbackServerContext& context,
-                                        const std::string& user, StreamQuota::Ticket* ticket) {
+Status DrumServiceImpl::AcquireStream(const grpc::CallbackServerContext& context,
+                                      const std::string& user, StreamQuota::Ticket* ticket) {
   if (options_.stream_quota == nullptr) return Status::Ok();
   StatusOr<StreamQuota::Ticket> got =
       options_.stream_quota->Acquire(StreamQuota::ClientOf(context, user));
@@ -333,7 +332,7 @@ Status SimulationService::AcquireStream(const grpc::CallbackServerContext& conte
   return Status::Ok();
 }
 
-grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRun(
+grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* DrumServiceImpl::WatchRun(
     grpc::CallbackServerContext* context, const drum::v1::WatchRunRequest* request) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchRun");
   if (!caller.ok())
@@ -356,8 +355,8 @@ grpc::ServerWriteReactor<drum::v1::WatchRunResponse>* SimulationService::WatchRu
   return WatchReactor::Create(hub_, std::move(options), std::move(ticket));
 }
 
-Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
-                                        drum::v1::Sweep* response, const Caller* caller) {
+Status DrumServiceImpl::DoCreateSweep(const drum::v1::CreateSweepRequest& request,
+                                      drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   DRUM_RETURN_IF_ERROR(CheckRequestId(request.request_id()));
   std::vector<std::string> point_scenes;
@@ -408,15 +407,15 @@ Status SimulationService::DoCreateSweep(const drum::v1::CreateSweepRequest& requ
                spec->forcings.size(), spec->omega_rpm.size(), point_scenes.size(),
                RequestTag(caller),
                request.request_id().empty() ? "" : " (request_id " + request.request_id() + ")");
-  pool_->Notify();
+  executor_->Notify();
   StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, record->id);
   if (!sweep.ok()) return sweep.status();
   *response = std::move(*sweep);
   return Status::Ok();
 }
 
-Status SimulationService::DoGetSweep(const drum::v1::GetSweepRequest& request,
-                                     drum::v1::Sweep* response) {
+Status DrumServiceImpl::DoGetSweep(const drum::v1::GetSweepRequest& request,
+                                   drum::v1::Sweep* response) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   if (request.sweep_id().empty()) return Status::InvalidArgument("sweep_id: required");
   StatusOr<drum::v1::Sweep> sweep = LoadSweep(store_, request.sweep_id());
@@ -425,8 +424,8 @@ Status SimulationService::DoGetSweep(const drum::v1::GetSweepRequest& request,
   return Status::Ok();
 }
 
-Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& request,
-                                       drum::v1::ListSweepsResponse* response) {
+Status DrumServiceImpl::DoListSweeps(const drum::v1::ListSweepsRequest& request,
+                                     drum::v1::ListSweepsResponse* response) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   if (request.page_size() < 0) return Status::InvalidArgument("page_size: must be >= 0");
   std::string next;
@@ -442,8 +441,8 @@ Status SimulationService::DoListSweeps(const drum::v1::ListSweepsRequest& reques
   return Status::Ok();
 }
 
-Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& request,
-                                        drum::v1::Sweep* response, const Caller* caller) {
+Status DrumServiceImpl::DoCancelSweep(const drum::v1::CancelSweepRequest& request,
+                                      drum::v1::Sweep* response, const Caller* caller) {
   DRUM_RETURN_IF_ERROR(CheckSweepsAttached());
   const std::string& id = request.sweep_id();
   if (id.empty()) return Status::InvalidArgument("sweep_id: required");
@@ -477,41 +476,41 @@ Status SimulationService::DoCancelSweep(const drum::v1::CancelSweepRequest& requ
   return Status::Ok();
 }
 
-grpc::ServerUnaryReactor* SimulationService::CancelSweep(
-    grpc::CallbackServerContext* context, const drum::v1::CancelSweepRequest* request,
-    drum::v1::Sweep* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::CancelSweep(grpc::CallbackServerContext* context,
+                                                       const drum::v1::CancelSweepRequest* request,
+                                                       drum::v1::Sweep* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kCancel, "CancelSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCancelSweep(*request, response, &*caller));
 }
 
-grpc::ServerUnaryReactor* SimulationService::CreateSweep(
-    grpc::CallbackServerContext* context, const drum::v1::CreateSweepRequest* request,
-    drum::v1::Sweep* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::CreateSweep(grpc::CallbackServerContext* context,
+                                                       const drum::v1::CreateSweepRequest* request,
+                                                       drum::v1::Sweep* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kSubmit, "CreateSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   caller->request_id = RequestIdOf(*context);
   return FinishUnary(context, DoCreateSweep(*request, response, &*caller));
 }
 
-grpc::ServerUnaryReactor* SimulationService::GetSweep(grpc::CallbackServerContext* context,
-                                                      const drum::v1::GetSweepRequest* request,
-                                                      drum::v1::Sweep* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::GetSweep(grpc::CallbackServerContext* context,
+                                                    const drum::v1::GetSweepRequest* request,
+                                                    drum::v1::Sweep* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "GetSweep");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoGetSweep(*request, response));
 }
 
-grpc::ServerUnaryReactor* SimulationService::ListSweeps(grpc::CallbackServerContext* context,
-                                                        const drum::v1::ListSweepsRequest* request,
-                                                        drum::v1::ListSweepsResponse* response) {
+grpc::ServerUnaryReactor* DrumServiceImpl::ListSweeps(grpc::CallbackServerContext* context,
+                                                      const drum::v1::ListSweepsRequest* request,
+                                                      drum::v1::ListSweepsResponse* response) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "ListSweeps");
   if (!caller.ok()) return FinishUnary(context, caller.status());
   return FinishUnary(context, DoListSweeps(*request, response));
 }
 
-grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* SimulationService::WatchSweep(
+grpc::ServerWriteReactor<drum::v1::WatchSweepResponse>* DrumServiceImpl::WatchSweep(
     grpc::CallbackServerContext* context, const drum::v1::WatchSweepRequest* request) {
   StatusOr<Caller> caller = AuthorizeCall(auth_, *context, Permission::kRead, "WatchSweep");
   if (!caller.ok())

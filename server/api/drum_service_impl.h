@@ -1,4 +1,4 @@
-// SimulationService: the drum.v1.DrumService implementation (callback API).
+// DrumServiceImpl: the drum.v1.DrumService implementation (callback API).
 //
 // Unary methods validate, make one or two short store calls, and finish at once;
 // they never wait for an engine (runs execute in the RunExecutor). WatchRun
@@ -40,7 +40,7 @@
 
 namespace drum::server {
 
-class SimulationService final : public drum::v1::DrumService::CallbackService {
+class DrumServiceImpl final : public drum::v1::DrumService::CallbackService {
  public:
   struct Options {
     int64_t queue_limit = 1000;           // queued runs at most; <= 0: unlimited
@@ -56,14 +56,14 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
     RunFileReader::Options file_reader;
   };
 
-  explicit SimulationService(Options options)
+  explicit DrumServiceImpl(Options options)
       : options_(options), file_reader_(options.file_reader) {}
 
   // Makes the service usable. The pointers must outlive the service's calls
   // (the daemon shuts the gRPC server down before destroying them).
   // `sweeps` and `sweep_watch` may be null (in-process tests without sweeps): the
   // sweep RPCs then answer UNAVAILABLE.
-  void Attach(storage::RunStore* store, RunHub* hub, RunExecutor* pool,
+  void Attach(storage::RunStore* store, RunHub* hub, RunExecutor* executor,
               SweepCoordinator* sweeps = nullptr, SweepWatchHub* sweep_watch = nullptr);
   // Authentication and roles (server/guard/auth.h); null (the default) = no tokens,
   // every caller is an admin. Set before the server starts; must outlive it.
@@ -145,7 +145,7 @@ class SimulationService final : public drum::v1::DrumService::CallbackService {
   std::atomic<bool> attached_{false};
   storage::RunStore* store_ = nullptr;  // set once by Attach, before attached_
   RunHub* hub_ = nullptr;
-  RunExecutor* pool_ = nullptr;
+  RunExecutor* executor_ = nullptr;
   SweepCoordinator* sweeps_ = nullptr;
   SweepWatchHub* sweep_watch_ = nullptr;
   // Makes "check the gate, count queued, then insert" atomic among creates and

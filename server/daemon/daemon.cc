@@ -314,22 +314,21 @@ int RunDaemon(const DaemonConfig& config) {
   HealthService health_service({drum::v1::DrumService::service_full_name()}, health_options);
   if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
-  SimulationService::Options service_options;
+  DrumServiceImpl::Options service_options;
   service_options.queue_limit = config.queue_limit;
   service_options.stream_quota = &stream_quota;
   service_options.cost_limits = config.limits.cost;   // engine::CheckSceneCost per request
   service_options.run_files_root = config.snapshots;  // as the executors write them
-  SimulationService service(service_options);
+  DrumServiceImpl service(service_options);
   service.SetAuthorizer(auth.get());
   health_service.SetAuthorizer(auth.get());
 
   // Engines run in worker processes that reach the daemon on a private unix
   // socket (server/worker/worker_main.h); a crash of one ends only its run.
   WorkerSessions worker_sessions;
-  RunExecutor* pool_for_workers =
-      nullptr;  // set once the executor exists, before any worker starts
-  WorkerService worker_service(&worker_sessions, [&pool_for_workers](const std::string& id) {
-    if (pool_for_workers != nullptr) pool_for_workers->Cancel(id);
+  RunExecutor* executor = nullptr;  // set once the executor exists, before any worker starts
+  WorkerService worker_service(&worker_sessions, [&executor](const std::string& id) {
+    if (executor != nullptr) executor->Cancel(id);
   });
   PrivateDir private_dir;
   const std::string worker_binary = SelfExecutable();
@@ -589,7 +588,7 @@ int RunDaemon(const DaemonConfig& config) {
     so.on_run_changed = pool_options.on_run_changed;
     so.sessions = &worker_sessions;
     slurm_executor = std::make_unique<SlurmExecutor>(store.get(), &hub, so);
-    pool_for_workers = slurm_executor.get();
+    executor = slurm_executor.get();
     service.Attach(store.get(), &hub, slurm_executor.get(), &sweeps, &sweep_watch);
     sweeps.Start();
     if (!disk_full) slurm_executor->Start(*requeued);
@@ -606,7 +605,7 @@ int RunDaemon(const DaemonConfig& config) {
             r.slurm_job_id);
       }
     }
-    pool_for_workers = &pool;
+    executor = &pool;
     service.Attach(store.get(), &hub, &pool, &sweeps, &sweep_watch);
     sweeps.Start();
     if (!disk_full) pool.Start();
