@@ -23,7 +23,7 @@
 
 #include "engine/contact_params.h"
 #include "engine/contact_probe.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/simulation.h"
 
 namespace drum::client {

@@ -15,7 +15,7 @@
 
 #include "client/commands.h"
 #include "client/scene_input.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::client {

@@ -23,7 +23,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 
 namespace drum::client {

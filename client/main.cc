@@ -3,7 +3,7 @@
 
 #include "client/cli_errors.h"
 #include "client/commands.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 int main(int argc, char** argv) {
   CLI::App app{

@@ -28,7 +28,7 @@
 #include "client/service_cli.h"
 #include "convert/sample_conversion.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::client {

@@ -20,7 +20,7 @@
 #include "client/length_units.h"
 #include "client/scene_input.h"
 #include "client/service_cli.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "engine/vibration_probe.h"
 

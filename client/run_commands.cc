@@ -24,7 +24,7 @@
 #include "engine/contact_probe.h"
 #include "engine/cost_limits.h"
 #include "engine/particle_csv.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
 

@@ -37,7 +37,7 @@
 #include "engine/analysis/onset_refinement.h"
 #include "engine/analysis/run_analysis.h"
 #include "engine/analysis/selkov_model.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::client {

@@ -1,6 +1,6 @@
 # Writes OUT with the build version ("<PROJECT_VERSION>+<git describe --always --dirty>")
 # as a #define, only when it changed, so each build stamps the current commit and
-# run_driver.cc recompiles only when the version moves. Run by the drum_version
+# run_scene.cc recompiles only when the version moves. Run by the drum_version
 # target on every build and once at configure time.
 execute_process(COMMAND git -C ${SRC} describe --always --dirty
                 OUTPUT_VARIABLE describe OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)

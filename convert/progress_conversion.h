@@ -6,7 +6,7 @@
 #define DRUM_CONVERT_PROGRESS_CONVERSION_H_
 
 #include "drum/v1/drum_service.pb.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 namespace drum {
 

@@ -25,7 +25,7 @@
 
 #include "base/status.h"
 #include "drum/v1/drum_service.pb.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum {

@@ -12,7 +12,7 @@ add_library(drum_engine STATIC
   drum_walls.cc
   simulation.cc
   filling.cc
-  run_driver.cc
+  run_scene.cc
   vibration_probe.cc
   vtk_writer.cc
   step_threads.cc
@@ -21,7 +21,7 @@ add_library(drum_engine STATIC
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(drum_engine PUBLIC drum_base nlohmann_json::nlohmann_json drum_analysis
                       PRIVATE Threads::Threads)
-# Only run_driver.cc includes the version header, so a new commit recompiles one file.
+# Only run_scene.cc includes the version header, so a new commit recompiles one file.
 add_dependencies(drum_engine drum_version)
 target_include_directories(drum_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 # -fno-math-errno lets GCC vectorise loops with sqrt (bench/peers/README.md).

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 namespace drum::engine {
 

@@ -103,7 +103,7 @@ struct RunCheckpoint {
   std::string build_version;  // set by WriteCheckpoint: BuildVersion() + a hash of the executable
   int64_t step = 0;           // rotating-phase steps done
   int64_t sample_index = 0;   // index of the next sample
-  // The open sample interval (SampleAccumulator in run_driver.cc): the sums of
+  // The open sample interval (SampleAccumulator in run_scene.cc): the sums of
   // the kMean fields of kSampleFields (its other fields unused) over acc_count steps.
   Sample acc_sum;
   int64_t acc_count = 0;

@@ -9,7 +9,7 @@ namespace drum::engine {
 
 namespace {
 
-// The engine's step count for an interval (engine/run_driver.cc):
+// The engine's step count for an interval (engine/run_scene.cc):
 // max(1, round(interval / dt)), in double (ValidateScene bounds it by 1e15).
 double StepsOf(double interval, double dt) { return std::max(1.0, std::round(interval / dt)); }
 

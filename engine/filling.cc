@@ -11,7 +11,7 @@
 #include <random>
 #include <unordered_map>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/simulation.h"
 
 namespace drum::engine {

@@ -13,8 +13,8 @@
 
 namespace drum::engine {
 
-struct RunOptions;    // engine/run_driver.h
-struct RunCallbacks;  // engine/run_driver.h
+struct RunOptions;    // engine/run_scene.h
+struct RunCallbacks;  // engine/run_scene.h
 
 // particles.count spheres placed uniformly at random (seed particles.seed) in
 // the lower part of the drum (packing about 0.2 there), none overlapping.

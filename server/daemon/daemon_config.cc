@@ -25,7 +25,7 @@
 #include <variant>
 
 #include "base/nearest_name.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 namespace drum::server {
 

@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "base/status.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 #include "server/exec/run_hub.h"
 #include "storage/run_store.h"

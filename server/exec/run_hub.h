@@ -50,7 +50,7 @@
 
 #include "base/mutex.h"
 #include "drum/v1/drum_service.pb.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 #include "storage/run_store.h"
 

@@ -19,7 +19,7 @@
 #include "engine/analysis/run_analysis.h"
 #include "engine/checkpoint.h"
 #include "engine/particle_csv.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "server/exec/worker_process.h"
 #include "server/metrics/metrics.h"

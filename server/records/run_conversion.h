@@ -10,7 +10,7 @@
 #include "convert/progress_conversion.h"
 #include "convert/sample_conversion.h"
 #include "drum/v1/drum_service.pb.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 #include "storage/run_store.h"
 

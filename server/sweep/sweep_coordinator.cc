@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "engine/analysis/run_analysis.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "server/sweep/sweep_fits.h"
 #include "server/sweep/sweep_spec.h"

@@ -26,7 +26,7 @@
 #include "convert/work_assignment.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "engine/particle_csv.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::server {

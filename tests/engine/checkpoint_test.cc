@@ -15,7 +15,7 @@
 #include <numbers>
 
 #include "convert/summary_conversion.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 namespace drum::engine {
 namespace {

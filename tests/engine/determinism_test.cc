@@ -20,7 +20,7 @@
 #include <cstring>
 #include <string>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::engine {

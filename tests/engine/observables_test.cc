@@ -14,7 +14,7 @@
 #include <string>
 
 #include "engine/contact_params.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 #include "engine/simulation.h"
 #include "tests/engine/test_scenes.h"

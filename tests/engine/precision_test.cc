@@ -15,7 +15,7 @@
 #include "engine/contact_law.h"
 #include "engine/contact_params.h"
 #include "engine/contact_probe.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "tests/engine/test_scenes.h"
 
 namespace drum::engine {

@@ -12,7 +12,7 @@
 #include <numbers>
 
 #include "engine/neighbor_list.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/simulation.h"
 
 namespace drum::engine {

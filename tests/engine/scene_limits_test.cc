@@ -13,7 +13,7 @@
 #include "engine/bounded_json.h"
 #include "engine/cost_limits.h"
 #include "engine/neighbor_list.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
 

@@ -5,7 +5,7 @@
 #include <functional>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 #include "engine/simulation.h"
 

@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/step_threads.h"
 
 namespace drum::engine {

@@ -1,4 +1,4 @@
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 
 #include <fcntl.h>
 #include <sys/file.h>

@@ -4,8 +4,8 @@
 // Thread safety: RunScene is reentrant; each call owns its Simulation. The
 // callbacks run on the calling thread, synchronously, between steps: keep them
 // short (the service copies the sample into a queue and returns).
-#ifndef DRUM_ENGINE_RUN_DRIVER_H_
-#define DRUM_ENGINE_RUN_DRIVER_H_
+#ifndef DRUM_ENGINE_RUN_SCENE_H_
+#define DRUM_ENGINE_RUN_SCENE_H_
 
 #include <atomic>
 #include <cstdint>
@@ -150,4 +150,4 @@ const char* BuildVersion();
 
 }  // namespace drum::engine
 
-#endif  // DRUM_ENGINE_RUN_DRIVER_H_
+#endif  // DRUM_ENGINE_RUN_SCENE_H_
