@@ -4,6 +4,7 @@
 add_library(drum_server_daemon STATIC
   daemon.cc
   daemon_config.cc
+  daemon_setup.cc
   daemon_limits.cc
 )
 target_link_libraries(drum_server_daemon
