@@ -259,59 +259,57 @@ void SlurmExecutor::DropJob(const std::shared_ptr<Job>& job) {
   std::filesystem::remove(job->secret_file, ec);
 }
 
-bool SlurmExecutor::TryReconcile() {
+bool SlurmExecutor::ListReconcileRuns(ReconcileRuns* out) {
   StatusOr<std::vector<storage::RunRecord>> listed = store_->ListSlurmRuns();
   if (!listed.ok()) {
     spdlog::error("slurm: cannot list the runs in Slurm: {}", listed.status().ToString());
-    return true;  // a store error: nothing to reconcile with (runs stay as they are)
+    return false;
   }
-  std::vector<storage::RunRecord> runs = std::move(*listed);
-  // Runs the restart ended (cancelled, or FAILED at the limit) whose job may
-  // still be alive.
-  std::vector<storage::RunRecord> ended;
+  out->in_slurm = std::move(*listed);
   for (const auto* ids : {&restart_.cancelled, &restart_.failed}) {
     for (const std::string& id : *ids) {
       StatusOr<storage::RunRecord> r = store_->GetRun(id);
-      if (r.ok() && !r->slurm_job_id.empty()) ended.push_back(*r);
+      if (r.ok() && !r->slurm_job_id.empty()) out->ended.push_back(*r);
     }
   }
-  const std::set<std::string> counted(restart_.requeued.begin(), restart_.requeued.end());
-  std::set<std::string> names, recorded;
-  for (const auto* list : {&runs, &ended}) {
+  out->counted.insert(restart_.requeued.begin(), restart_.requeued.end());
+  for (const auto* list : {&out->in_slurm, &out->ended}) {
     for (const storage::RunRecord& r : *list) {
-      names.insert("drumsim-" + r.id);
-      if (!r.sweep_id.empty()) names.insert("drumsim-" + r.sweep_id);
-      recorded.insert(r.slurm_job_id);
+      out->names.insert("drumsim-" + r.id);
+      if (!r.sweep_id.empty()) out->names.insert("drumsim-" + r.sweep_id);
+      out->recorded.insert(r.slurm_job_id);
     }
   }
-  // Phase 1, questions only (a controller that does not answer changes nothing).
-  std::map<std::string, SlurmJobInfo> ours;
-  if (!names.empty()) {
+  return true;
+}
+
+bool SlurmExecutor::AskSlurm(const ReconcileRuns& runs, std::map<std::string, SlurmJobInfo>* ours,
+                             std::map<std::string, SlurmJobInfo>* state) {
+  if (!runs.names.empty()) {
     StatusOr<std::map<std::string, SlurmJobInfo>> q =
-        cli_.QueueByName(std::vector<std::string>(names.begin(), names.end()));
+        cli_.QueueByName(std::vector<std::string>(runs.names.begin(), runs.names.end()));
     if (!q.ok()) {
       ControllerStatus(q.status());
       return false;
     }
-    ours = std::move(*q);
+    *ours = std::move(*q);
   }
-  std::map<std::string, SlurmJobInfo> state;  // by recorded job id
-  for (const auto* list : {&runs, &ended}) {
+  for (const auto* list : {&runs.in_slurm, &runs.ended}) {
     for (const storage::RunRecord& r : *list) {
-      auto it = ours.find(r.slurm_job_id);
-      if (it != ours.end()) {
-        state[r.slurm_job_id] = it->second;
+      auto it = ours->find(r.slurm_job_id);
+      if (it != ours->end()) {
+        (*state)[r.slurm_job_id] = it->second;
         continue;
       }
       StatusOr<SlurmJobInfo> shown = cli_.Show(r.slurm_job_id);
       if (shown.ok()) {
-        state[r.slurm_job_id] = *shown;
+        (*state)[r.slurm_job_id] = *shown;
       } else if (shown.status().code() == StatusCode::kNotFound) {
         SlurmJobInfo gone;
         gone.id = r.slurm_job_id;
         gone.state = "VANISHED";
         gone.reason = "the job left squeue and scontrol without a trace";
-        state[r.slurm_job_id] = gone;
+        (*state)[r.slurm_job_id] = gone;
       } else {
         ControllerStatus(shown.status());
         return false;
@@ -319,18 +317,19 @@ bool SlurmExecutor::TryReconcile() {
     }
   }
   ControllerStatus(Status::Ok());
+  return true;
+}
 
-  // Phase 2. The index files of the arrays (by run id), to keep those whose
-  // elements are reattached.
+std::map<std::string, std::shared_ptr<SlurmExecutor::IndexFile>> SlurmExecutor::ReadIndexFiles(
+    std::vector<std::shared_ptr<IndexFile>>* all) const {
   std::map<std::string, std::shared_ptr<IndexFile>> index_of_run;
-  std::vector<std::shared_ptr<IndexFile>> all_index_files;
   std::error_code ec;
   for (const auto& entry :
        std::filesystem::directory_iterator(options_.shared_dir + "/arrays", ec)) {
     if (entry.path().extension() != ".index") continue;
     auto file = std::make_shared<IndexFile>();
     file->path = entry.path().string();
-    all_index_files.push_back(file);
+    all->push_back(file);
     std::ifstream in(file->path);
     for (std::string line; std::getline(in, line);) {
       const size_t a = line.find('\t');
@@ -338,9 +337,79 @@ bool SlurmExecutor::TryReconcile() {
       if (b != std::string::npos) index_of_run[line.substr(a + 1, b - a - 1)] = file;
     }
   }
+  return index_of_run;
+}
+
+void SlurmExecutor::ReattachOrEnd(
+    const storage::RunRecord& r, const SlurmJobInfo& info, bool counted,
+    const std::map<std::string, std::shared_ptr<IndexFile>>& index_of_run,
+    std::vector<std::string>* cancel) {
+  std::error_code ec;
+  const std::string secret_file =
+      options_.shared_dir + "/secrets/" + r.id + "-" + std::to_string(r.attempts) + ".secret";
+  if (!IsFinishedSlurmState(info.state)) {
+    const std::string secret = ReadFirstLine(secret_file);
+    if (!secret.empty()) {
+      std::shared_ptr<Job> job = NewJob(r, secret_file, secret, store_->SampleCount(r.id));
+      {
+        MutexLock lock(mu_);
+        job->job_id = r.slurm_job_id;
+        if (r.slurm_job_id.find('_') != std::string::npos)
+          job->array_id = SlurmBaseJobId(r.slurm_job_id);
+        auto idx = index_of_run.find(r.id);
+        if (idx != index_of_run.end()) job->index = idx->second;
+      }
+      spdlog::info("run {}: reattached to its Slurm job {} ({}); {}", r.id, r.slurm_job_id,
+                   info.state,
+                   info.state == "PENDING" ? "its worker starts later" : "its worker reconnects");
+      return;
+    }
+    spdlog::warn("run {}: its Slurm job {} is {} but the attempt's secret {} is gone: scancel",
+                 r.id, r.slurm_job_id, info.state, secret_file);
+    cancel->push_back(r.slurm_job_id);
+  }
+  std::filesystem::remove(secret_file, ec);
+  std::string reason = "Slurm job " + r.slurm_job_id + " ended " + info.state;
+  if (!info.reason.empty() && info.reason != "None") reason += " (reason " + info.reason + ")";
+  if (!info.exit_code.empty()) reason += ", exit code " + info.exit_code;
+  reason += " while the daemon was down, before its worker reported a result";
+  if (!IsFinishedSlurmState(info.state))
+    reason = "Slurm job " + r.slurm_job_id + " could not be taken back";
+  // A job that ended without a report lost its run's progress (counted
+  // once: RequeueInterrupted may have counted the crash already); one taken
+  // away alive only lost its place in Slurm's queue.
+  const bool interruption = IsFinishedSlurmState(info.state) && !counted;
+  StatusOr<storage::RunState> next =
+      store_->EndSlurmJob(r.id, interruption, reason, options_.max_interruptions);
+  if (!next.ok()) {
+    spdlog::error("run {}: cannot requeue after the restart: {}", r.id, next.status().ToString());
+    return;
+  }
+  spdlog::info("run {} {} ({}{})", r.id, storage::RunStateName(*next), reason,
+               interruption ? ", counted as an interruption" : "");
+  if (storage::IsTerminal(*next)) {
+    if (!CheckpointPath(r.id).empty()) std::filesystem::remove(CheckpointPath(r.id), ec);
+    if (options_.on_run_changed) options_.on_run_changed(r);
+  }
+}
+
+bool SlurmExecutor::TryReconcile() {
+  ReconcileRuns runs;
+  // A store error: nothing to reconcile with (runs stay as they are).
+  if (!ListReconcileRuns(&runs)) return true;
+  // Questions only first: a controller that does not answer changes nothing.
+  std::map<std::string, SlurmJobInfo> ours;   // our jobs Slurm knows, by job id
+  std::map<std::string, SlurmJobInfo> state;  // by recorded job id
+  if (!AskSlurm(runs, &ours, &state)) return false;
+
+  // Then the changes. The arrays' index files are kept for the elements that
+  // are reattached; the others go when `all_index_files` does.
+  std::vector<std::shared_ptr<IndexFile>> all_index_files;
+  const std::map<std::string, std::shared_ptr<IndexFile>> index_of_run =
+      ReadIndexFiles(&all_index_files);
   std::vector<std::string> cancel;
   for (const auto& [id, info] : ours) {
-    if (recorded.count(id) == 0 && !IsFinishedSlurmState(info.state)) {
+    if (runs.recorded.count(id) == 0 && !IsFinishedSlurmState(info.state)) {
       spdlog::warn(
           "slurm: job {} ({}) is ours but no run records it (a submission cut off by the crash): "
           "scancel",
@@ -348,67 +417,20 @@ bool SlurmExecutor::TryReconcile() {
       cancel.push_back(id);
     }
   }
-  for (const storage::RunRecord& r : ended) {
+  for (const storage::RunRecord& r : runs.ended) {
     if (!IsFinishedSlurmState(state[r.slurm_job_id].state)) {
       spdlog::info("run {} is {}: scancel of its Slurm job {}", r.id,
                    storage::RunStateName(r.state), r.slurm_job_id);
       cancel.push_back(r.slurm_job_id);
     }
   }
-  for (const storage::RunRecord& r : runs) {
-    const SlurmJobInfo& info = state[r.slurm_job_id];
-    const std::string secret_file =
-        options_.shared_dir + "/secrets/" + r.id + "-" + std::to_string(r.attempts) + ".secret";
-    if (!IsFinishedSlurmState(info.state)) {
-      const std::string secret = ReadFirstLine(secret_file);
-      if (!secret.empty()) {
-        std::shared_ptr<Job> job = NewJob(r, secret_file, secret, store_->SampleCount(r.id));
-        {
-          MutexLock lock(mu_);
-          job->job_id = r.slurm_job_id;
-          if (r.slurm_job_id.find('_') != std::string::npos)
-            job->array_id = SlurmBaseJobId(r.slurm_job_id);
-          auto idx = index_of_run.find(r.id);
-          if (idx != index_of_run.end()) job->index = idx->second;
-        }
-        spdlog::info("run {}: reattached to its Slurm job {} ({}); {}", r.id, r.slurm_job_id,
-                     info.state,
-                     info.state == "PENDING" ? "its worker starts later" : "its worker reconnects");
-        continue;
-      }
-      spdlog::warn("run {}: its Slurm job {} is {} but the attempt's secret {} is gone: scancel",
-                   r.id, r.slurm_job_id, info.state, secret_file);
-      cancel.push_back(r.slurm_job_id);
-    }
-    std::filesystem::remove(secret_file, ec);
-    std::string reason = "Slurm job " + r.slurm_job_id + " ended " + info.state;
-    if (!info.reason.empty() && info.reason != "None") reason += " (reason " + info.reason + ")";
-    if (!info.exit_code.empty()) reason += ", exit code " + info.exit_code;
-    reason += " while the daemon was down, before its worker reported a result";
-    if (!IsFinishedSlurmState(info.state))
-      reason = "Slurm job " + r.slurm_job_id + " could not be taken back";
-    // A job that ended without a report lost its run's progress (counted
-    // once: RequeueInterrupted may have counted the crash already); one taken
-    // away alive only lost its place in Slurm's queue.
-    const bool interruption = IsFinishedSlurmState(info.state) && counted.count(r.id) == 0;
-    StatusOr<storage::RunState> next =
-        store_->EndSlurmJob(r.id, interruption, reason, options_.max_interruptions);
-    if (!next.ok()) {
-      spdlog::error("run {}: cannot requeue after the restart: {}", r.id, next.status().ToString());
-      continue;
-    }
-    spdlog::info("run {} {} ({}{})", r.id, storage::RunStateName(*next), reason,
-                 interruption ? ", counted as an interruption" : "");
-    if (storage::IsTerminal(*next)) {
-      if (!CheckpointPath(r.id).empty()) std::filesystem::remove(CheckpointPath(r.id), ec);
-      if (options_.on_run_changed) options_.on_run_changed(r);
-    }
+  for (const storage::RunRecord& r : runs.in_slurm) {
+    ReattachOrEnd(r, state[r.slurm_job_id], runs.counted.count(r.id) != 0, index_of_run, &cancel);
   }
   if (!cancel.empty()) {
     Status c = cli_.Cancel(cancel);
     if (!c.ok()) spdlog::warn("slurm: scancel after the restart: {}", c.message());
   }
-  // Index files no reattached element needs go when `all_index_files` does.
   return true;
 }
 

@@ -66,6 +66,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -186,6 +187,33 @@ class SlurmExecutor : public RunExecutor {
   // The restart's reconciliation; false while the controller does not answer
   // (nothing has changed then; it is tried again after the backoff).
   bool TryReconcile();
+  // TryReconcile's phases. What it works from: the runs in Slurm, those the
+  // restart ended (cancelled, or FAILED at the limit) whose job may still be
+  // alive, the runs whose interruption the restart counted, and the job names
+  // and ids to look for.
+  struct ReconcileRuns {
+    std::vector<storage::RunRecord> in_slurm;
+    std::vector<storage::RunRecord> ended;
+    std::set<std::string> counted;
+    std::set<std::string> names, recorded;
+  };
+  // False on a store error.
+  bool ListReconcileRuns(ReconcileRuns* out);
+  // Slurm's state of every recorded job (`state`, by job id; VANISHED if it
+  // knows none) and of every job named after ours (`ours`). Asks only; false if
+  // the controller does not answer.
+  bool AskSlurm(const ReconcileRuns& runs, std::map<std::string, SlurmJobInfo>* ours,
+                std::map<std::string, SlurmJobInfo>* state);
+  // The arrays' index files in the shared directory (all of them into `all`),
+  // by the run id of each element.
+  std::map<std::string, std::shared_ptr<IndexFile>> ReadIndexFiles(
+      std::vector<std::shared_ptr<IndexFile>>* all) const;
+  // A run recorded in Slurm: reattached if its job lives and its secret is
+  // there, else its job scancelled (into `cancel`) and the run requeued or
+  // ended; `counted`: the restart counted its interruption already.
+  void ReattachOrEnd(const storage::RunRecord& r, const SlurmJobInfo& info, bool counted,
+                     const std::map<std::string, std::shared_ptr<IndexFile>>& index_of_run,
+                     std::vector<std::string>* cancel);
   // A job for `run` with the attempt's secret, its session registered.
   std::shared_ptr<Job> NewJob(const storage::RunRecord& run, const std::string& secret_file,
                               const std::string& secret, int64_t stored_samples);
