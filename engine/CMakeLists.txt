@@ -3,6 +3,12 @@ add_subdirectory(analysis)
 
 add_library(drum_engine STATIC
   scene.cc
+  scene_keys.cc
+  scene_json.cc
+  scene_presets.cc
+  scene_override.cc
+  scene_validation.cc
+  scene_overlaps.cc
   bounded_json.cc
   cost_limits.cc
   contact_params.cc
