@@ -37,8 +37,8 @@ Status CheckExplicitOverlaps(const Scene& s, int64_t* comparisons) {
   // cells. Particles are inserted in index order and each new particle k is
   // tested against those already in its 27 cells; until the first overlap all
   // inserted particles are pairwise >= 0.95 d apart, so a cell holds at most a
-  // few of them and the work is O(N) expected for any placement (the former
-  // sort-and-sweep on x was O(N^2) for grains in one plane x = const).
+  // few of them and the work is O(N) expected for any placement, grains in one
+  // plane included.
   // Reports the overlapping pair with the smallest k, then the smallest i.
   const auto& ps = s.explicit_particles;
   const double d = s.particle_diameter;

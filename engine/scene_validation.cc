@@ -119,7 +119,7 @@ Status CheckStability(const Scene& s, const ContactParams& cp) {
 
 Status CheckStepCounts(const Scene& s, const ContactParams& cp) {
   // Step counts: each interval / dt must be a finite count the engine can hold
-  // (a denormal dt made duration/dt infinite and llround gave 1 step).
+  // (a denormal dt makes duration/dt infinite, and llround of that is 1 step).
   const double run_steps = s.RunDuration() / s.dt;
   if (!(run_steps <= kMaxStepCount)) {
     return RangeError("time.dt", FormatNumber(s.dt),

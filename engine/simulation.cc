@@ -367,7 +367,7 @@ Status Simulation::Rebuild() {
   return Status::Ok();
 }
 
-// Two passes (peers/README.md: 24% faster than one): a branch-light sweep of
+// Two passes (faster than one: docs/performance.md section 6): a branch-light sweep of
 // the Verlet list collects the pairs in contact and clears the history of pairs that just
 // separated; the force pass then runs only over contacts: gather (scalar), contact law over SoA
 // scratch (vectorised), scatter (scalar).
@@ -579,7 +579,7 @@ void Simulation::PairForces(bool kick) {
     // bytes per contact through memory (it outgrows the caches at large N).
     // The same blocks in the same order: the bits of the path below. (The
     // gather-then-law loop is written out in both paths: one shared helper for it
-    // measured 74-75 against 58-59 ns per particle-step at N = 4500.)
+    // is slower, docs/performance.md section 6.)
     o.Resize(std::min(count, kPairChunk));
     for (int64_t c0 = 0; c0 < count; c0 += kPairChunk) {
       const int64_t c1 = std::min(count, c0 + kPairChunk);

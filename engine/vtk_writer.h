@@ -11,8 +11,8 @@
 //    around the axis, -1 and -2 for the left and right caps) makes the
 //    rotation visible when coloured.
 // Format: ASCII (default) or binary appended data (raw, little-endian, UInt64
-// block headers), which ParaView reads about 10x faster and stores in about
-// half the space. Not thread-safe; one writer per run.
+// block headers), which ParaView reads faster and stores smaller
+// (docs/performance.md section 11). Not thread-safe; one writer per run.
 #ifndef DRUM_ENGINE_VTK_WRITER_H_
 #define DRUM_ENGINE_VTK_WRITER_H_
 
