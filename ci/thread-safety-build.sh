@@ -4,9 +4,9 @@
 #
 #   ci/thread-safety-build.sh [BUILD_DIR]    (default: build)
 #
-# Covers every source file of server/, storage/ and engine/ (engine/analysis/
-# included), whether or not it includes base/mutex.h today, so a guarded member
-# added anywhere there is checked. A mutex there is a drum::Mutex (a std::mutex
+# Covers every source file of server/ (every room), storage/, convert/ and
+# engine/ (engine/analysis/ included), whether or not it includes base/mutex.h
+# today, so a guarded member added anywhere there is checked. A mutex there is a drum::Mutex (a std::mutex
 # carries no capability, so members it guards could not be annotated).
 #
 # Cost: clang -fsyntax-only over those sources, no code generation and no link,
@@ -27,7 +27,7 @@ if [ ! -f "$BUILD/proto/gen/drum/v1/drum_service.pb.h" ] || [ ! -f "$BUILD/gener
 fi
 ISA=$(sed -n 's/^DRUM_ISA:STRING=//p' "$BUILD/CMakeCache.txt" 2>/dev/null || true)
 ISA=${ISA:-x86-64-v3}
-FILES=$(find server storage engine -name '*.cc' | sort)
+FILES=$(find server storage convert engine -name '*.cc' | sort)
 status=0
 for f in $FILES; do
   if ! "$CXX" -std=c++20 -fsyntax-only -I. -I"$BUILD/proto/gen" -I"$BUILD/generated" \
