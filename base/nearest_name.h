@@ -1,5 +1,5 @@
 // "Did you mean": the known name nearest to a mistyped one, for the messages
-// about unknown scene keys (engine/scene.cc), flags and subcommands
+// about unknown scene keys (engine/scene_keys.cc), flags and subcommands
 // (client/cli_errors.cc) and drumsimd's config keys and flags (server/daemon/daemon_config.cc).
 // Header-only, pure, thread-safe.
 //
