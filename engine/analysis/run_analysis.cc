@@ -48,9 +48,10 @@ bool ParseDeltaKMinDefinition(const std::string& name, DeltaKMinDefinition* out)
 
 namespace {
 
-StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, double window_start,
-                                    double window_end, double energy_scale_j,
-                                    const RegimeCriteria& criteria, double vibration_floor_j) {
+// The inputs AnalyzeRun accepts: a window inside [0, 1], a positive energy scale, a
+// finite or unknown (NaN) floor, samples finite and in time order.
+Status CheckAnalysisInputs(const std::vector<engine::Sample>& samples, double window_start,
+                           double window_end, double energy_scale_j, double vibration_floor_j) {
   if (!std::isfinite(window_start) || !std::isfinite(window_end) || window_start < 0 ||
       window_end > 1 || window_start >= window_end) {
     std::ostringstream os;
@@ -79,7 +80,126 @@ StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, 
                                      " has a time earlier than the previous sample");
     }
   }
+  return Status::Ok();
+}
 
+// Delta K_min by the scene's definition, from the statistics set so far.
+void ChooseDeltaKMin(DeltaKMinDefinition definition, RunAnalysis* out) {
+  switch (definition) {
+    case DeltaKMinDefinition::kLowest:
+      out->delta_k_min = out->delta_k_min_lowest;
+      break;
+    case DeltaKMinDefinition::kGapMean:
+      out->delta_k_min = out->delta_k_min_gap_mean;
+      break;
+    case DeltaKMinDefinition::kGapMedian:
+      out->delta_k_min = out->delta_k_min_gap_median;
+      break;
+  }
+}
+
+// The peak of each excursion of `e` above `enter` that ends below `leave`.
+std::vector<size_t> FindPeaks(const std::vector<double>& e, double enter, double leave) {
+  std::vector<size_t> peaks;
+  bool inside = false;
+  for (size_t j = 0; j < e.size(); ++j) {
+    if (!inside) {
+      if (e[j] > enter) {
+        inside = true;
+        peaks.push_back(j);
+      }
+    } else {
+      if (e[j] > e[peaks.back()]) peaks.back() = j;
+      if (e[j] < leave) inside = false;
+    }
+  }
+  return peaks;
+}
+
+// The return test on every gap between consecutive peaks, the regimes it decides,
+// and the gap statistics of Delta K_min.
+void TestGaps(const std::vector<double>& e, const std::vector<size_t>& peaks, double return_level,
+              double strict_level, const RegimeCriteria& criteria, RunAnalysis* out) {
+  for (size_t p = 0; p + 1 < peaks.size(); ++p) {
+    double gap_min = std::numeric_limits<double>::infinity();
+    for (size_t j = peaks[p] + 1; j < peaks[p + 1]; ++j) gap_min = std::min(gap_min, e[j]);
+    ++out->gaps;
+    out->gap_minima.push_back(gap_min);
+    if (gap_min <= return_level) ++out->gaps_returned;
+    if (gap_min <= strict_level) ++out->gaps_returned_strict;
+  }
+  if (peaks.size() >= 2) {
+    auto discrete = [&](int returned) {
+      return out->gaps > 0 && returned >= criteria.min_return_fraction * out->gaps - 1e-12;
+    };
+    out->regime = discrete(out->gaps_returned) ? Regime::kDiscrete : Regime::kContinuous;
+    out->regime_strict =
+        discrete(out->gaps_returned_strict) ? Regime::kDiscrete : Regime::kContinuous;
+  }
+  if (!out->gap_minima.empty()) {
+    double sum = 0;
+    for (double g : out->gap_minima) sum += g;
+    out->delta_k_min_gap_mean = sum / static_cast<double>(out->gap_minima.size());
+    std::vector<double> sorted = out->gap_minima;
+    std::sort(sorted.begin(), sorted.end());
+    const size_t n = sorted.size();
+    out->delta_k_min_gap_median =
+        n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
+    ChooseDeltaKMin(criteria.delta_k_min_definition, out);
+  }
+}
+
+// Onsets, ends and the surface angles around each avalanche (the angles only
+// for a discrete run).
+void FindAvalanches(const std::vector<engine::Sample>& samples, const std::vector<size_t>& idx,
+                    const std::vector<double>& e, const std::vector<size_t>& peaks, double base,
+                    RunAnalysis* out) {
+  const size_t m = e.size();
+  double sum_before = 0, sum_after = 0;
+  int n_angles = 0;
+  for (size_t peak : peaks) {
+    Avalanche av;
+    av.peak_time = samples[idx[peak]].time;
+    av.peak_excess = e[peak];
+    av.onset_time = av.end_time = kNaN;
+    long onset = -1, end = -1;
+    for (long j = static_cast<long>(peak) - 1; j >= 0; --j) {
+      if (e[j] <= base) {
+        onset = j;
+        break;
+      }
+    }
+    for (size_t j = peak + 1; j < m; ++j) {
+      if (e[j] <= base) {
+        end = static_cast<long>(j);
+        break;
+      }
+    }
+    if (onset >= 0) av.onset_time = samples[idx[onset]].time;
+    if (end >= 0) av.end_time = samples[idx[end]].time;
+    if (onset >= 0 && end >= 0) {
+      const double before = samples[idx[onset]].surface_angle;
+      const double after = samples[idx[end]].surface_angle;
+      if (std::isfinite(before) && std::isfinite(after)) {
+        sum_before += before;
+        sum_after += after;
+        ++n_angles;
+      }
+    }
+    out->avalanches.push_back(av);
+  }
+  if (out->regime == Regime::kDiscrete && n_angles > 0) {
+    out->angles_valid = true;
+    out->surface_angle_before = sum_before / n_angles;
+    out->surface_angle_after = sum_after / n_angles;
+  }
+}
+
+StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, double window_start,
+                                    double window_end, double energy_scale_j,
+                                    const RegimeCriteria& criteria, double vibration_floor_j) {
+  DRUM_RETURN_IF_ERROR(
+      CheckAnalysisInputs(samples, window_start, window_end, energy_scale_j, vibration_floor_j));
   RunAnalysis out;
   out.vibration_floor_measured = !std::isnan(vibration_floor_j);
   out.vibration_floor = out.vibration_floor_measured ? vibration_floor_j : 0.0;
@@ -117,20 +237,7 @@ StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, 
   // Without gaps the window has one minimum; the gap statistics are set below when
   // there are gaps.
   out.delta_k_min_gap_mean = out.delta_k_min_gap_median = e_min;
-  auto choose_delta_k_min = [&out, &criteria] {
-    switch (criteria.delta_k_min_definition) {
-      case DeltaKMinDefinition::kLowest:
-        out.delta_k_min = out.delta_k_min_lowest;
-        break;
-      case DeltaKMinDefinition::kGapMean:
-        out.delta_k_min = out.delta_k_min_gap_mean;
-        break;
-      case DeltaKMinDefinition::kGapMedian:
-        out.delta_k_min = out.delta_k_min_gap_median;
-        break;
-    }
-  };
-  choose_delta_k_min();
+  ChooseDeltaKMin(criteria.delta_k_min_definition, &out);
   const double range = e_max - e_min;
   // "Back to K_rigid": the level a gap between avalanches must reach. A window with
   // fewer than two excursions is judged by whether the bed co-rotates anywhere in it
@@ -147,19 +254,7 @@ StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, 
   const double enter = e_min + criteria.peak_level * range;
   const double leave = e_min + criteria.exit_level * range;
   const double base = e_min + criteria.base_level * range;
-  std::vector<size_t> peaks;
-  bool inside = false;
-  for (size_t j = 0; j < m; ++j) {
-    if (!inside) {
-      if (e[j] > enter) {
-        inside = true;
-        peaks.push_back(j);
-      }
-    } else {
-      if (e[j] > e[peaks.back()]) peaks.back() = j;
-      if (e[j] < leave) inside = false;
-    }
-  }
+  const std::vector<size_t> peaks = FindPeaks(e, enter, leave);
   out.avalanche_count = static_cast<int>(peaks.size());
   if (peaks.size() >= 2) {
     out.mean_avalanche_period =
@@ -167,74 +262,9 @@ StatusOr<RunAnalysis> AnalyzeWindow(const std::vector<engine::Sample>& samples, 
         static_cast<double>(peaks.size() - 1);
   }
 
-  // Return test on every gap between consecutive peaks.
-  for (size_t p = 0; p + 1 < peaks.size(); ++p) {
-    double gap_min = std::numeric_limits<double>::infinity();
-    for (size_t j = peaks[p] + 1; j < peaks[p + 1]; ++j) gap_min = std::min(gap_min, e[j]);
-    ++out.gaps;
-    out.gap_minima.push_back(gap_min);
-    if (gap_min <= return_level) ++out.gaps_returned;
-    if (gap_min <= strict_level) ++out.gaps_returned_strict;
-  }
-  if (peaks.size() >= 2) {
-    auto discrete = [&](int returned) {
-      return out.gaps > 0 && returned >= criteria.min_return_fraction * out.gaps - 1e-12;
-    };
-    out.regime = discrete(out.gaps_returned) ? Regime::kDiscrete : Regime::kContinuous;
-    out.regime_strict =
-        discrete(out.gaps_returned_strict) ? Regime::kDiscrete : Regime::kContinuous;
-  }
-  if (!out.gap_minima.empty()) {
-    double sum = 0;
-    for (double g : out.gap_minima) sum += g;
-    out.delta_k_min_gap_mean = sum / static_cast<double>(out.gap_minima.size());
-    std::vector<double> sorted = out.gap_minima;
-    std::sort(sorted.begin(), sorted.end());
-    const size_t n = sorted.size();
-    out.delta_k_min_gap_median =
-        n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
-    choose_delta_k_min();
-  }
+  TestGaps(e, peaks, return_level, strict_level, criteria, &out);
 
-  // Onsets, ends and the surface angles around each avalanche.
-  double sum_before = 0, sum_after = 0;
-  int n_angles = 0;
-  for (size_t peak : peaks) {
-    Avalanche av;
-    av.peak_time = samples[idx[peak]].time;
-    av.peak_excess = e[peak];
-    av.onset_time = av.end_time = kNaN;
-    long onset = -1, end = -1;
-    for (long j = static_cast<long>(peak) - 1; j >= 0; --j) {
-      if (e[j] <= base) {
-        onset = j;
-        break;
-      }
-    }
-    for (size_t j = peak + 1; j < m; ++j) {
-      if (e[j] <= base) {
-        end = static_cast<long>(j);
-        break;
-      }
-    }
-    if (onset >= 0) av.onset_time = samples[idx[onset]].time;
-    if (end >= 0) av.end_time = samples[idx[end]].time;
-    if (onset >= 0 && end >= 0) {
-      const double before = samples[idx[onset]].surface_angle;
-      const double after = samples[idx[end]].surface_angle;
-      if (std::isfinite(before) && std::isfinite(after)) {
-        sum_before += before;
-        sum_after += after;
-        ++n_angles;
-      }
-    }
-    out.avalanches.push_back(av);
-  }
-  if (out.regime == Regime::kDiscrete && n_angles > 0) {
-    out.angles_valid = true;
-    out.surface_angle_before = sum_before / n_angles;
-    out.surface_angle_after = sum_after / n_angles;
-  }
+  FindAvalanches(samples, idx, e, peaks, base, &out);
   return out;
 }
 
