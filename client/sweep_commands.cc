@@ -453,167 +453,212 @@ CLI::App* AddSweepIdCommand(CLI::App* sweep, const std::string& name, const std:
   return sub;
 }
 
+namespace {
+
+// `drumsim sweep submit`: a sweep from a base scene and its grid.
+void AddSweepSubmitCommand(CLI::App* sweep, int* exit_code) {
+  auto* sub = sweep->add_subcommand(
+      "submit",
+      "queue a sweep; prints its id on the first line. Units: A in um, f in Hz, Omega in rpm");
+  auto common = std::make_shared<Common>();
+  struct Args {
+    std::string scene_file, request_id, preset, name;
+    std::vector<std::string> sets, forcings;
+    std::vector<double> omegas;
+    bool paper = false, watch = false;
+    double eps = 0;
+    int seeds = 1;
+    std::string refine;
+    double refine_tolerance = kNaN;
+  };
+  auto args = std::make_shared<Args>();
+  AddCommon(sub, common);
+  sub->add_option("--preset", args->preset,
+                  "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
+                  "study: those and the study's protocol on the base scene (level settled bed, no "
+                  "pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]); "
+                  "--forcing/--omega replace the lists")
+      ->check(CLI::IsMember({"paper", "study"}));
+  sub->add_option("--seeds", args->seeds,
+                  "independently filled beds per (forcing, Omega): particles.seed = the base "
+                  "scene's seed + 0..K-1; every seed enters the Omega_c fit (default 1)")
+      ->check(CLI::Range(1, 64));
+  sub->add_option("--refine", args->refine,
+                  "onset: per forcing and seed, after the --omega speeds, bisect where the "
+                  "strict regime changes (the top-most change) until the bracket is within "
+                  "--refine-tolerance; the daemon adds the points and stores the onset "
+                  "(docs/analysis.md, 'The refined onset')")
+      ->check(CLI::IsMember({"onset"}));
+  sub->add_option("--refine-tolerance", args->refine_tolerance,
+                  "rpm: the onset bracket's width at which the refinement stops (default "
+                  "0.125; (0, 10])");
+  sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
+  sub->add_option("--set", args->sets, "override a base scene key: key.path=value (repeatable)");
+  sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
+  sub->add_option("--forcing", args->forcings,
+                  "a forcing A:f_Hz[:label]: amplitude in um (micrometres) or with a unit "
+                  "(0.833um, 833nm, 8.33e-7m), frequency in Hz, e.g. 0.833:120:h (repeatable)");
+  sub->add_option("--model-eps", args->eps, "eps held fixed in the model fit (default 0.01)");
+  sub->add_option("--request-id", args->request_id,
+                  "idempotency key: a retry returns the same sweep");
+  sub->add_option("--name", args->name,
+                  "a label for the sweep; its points are named NAME/FORCING/OMEGA (list --name "
+                  "'NAME/*' lists them); at most 128 bytes");
+  sub->add_flag("--watch", args->watch, "follow the sweep until it ends (like sweep watch)");
+  sub->callback([common, args, exit_code] {
+    drum::v1::CreateSweepRequest request;
+    if (!args->scene_file.empty() || !args->sets.empty()) {
+      StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
+      if (!scene.ok()) {
+        *exit_code = Fail(scene.status());
+        return;
+      }
+      request.set_scene_json(scene->dump());
+    }
+    for (const std::string& text : args->forcings) {
+      StatusOr<drum::v1::Forcing> f = ParseForcing(text);
+      if (!f.ok()) {
+        *exit_code = Fail(f.status());
+        return;
+      }
+      *request.add_forcings() = *f;
+    }
+    for (double w : args->omegas) request.add_omega_rpm(w);
+    request.set_preset(args->preset);
+    if (args->seeds > 1) request.set_seeds(args->seeds);
+    if (args->eps != 0) request.set_model_eps(args->eps);
+    request.set_refine(args->refine);
+    if (std::isfinite(args->refine_tolerance)) {
+      request.set_refine_tolerance_rpm(args->refine_tolerance);
+    }
+    request.set_request_id(args->request_id);
+    request.set_name(args->name);
+    DrumClient client(common->ClientOptions());
+    StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
+    if (!created.ok()) {
+      *exit_code = Fail(created.status());
+      return;
+    }
+    std::printf("%s\n", created->id().c_str());
+    std::fflush(stdout);
+    *exit_code = args->watch ? FollowSweep(client, created->id()) : kExitOk;
+  });
+}
+
+// `drumsim sweep get ID`.
+void AddSweepGetCommand(CLI::App* sweep, int* exit_code) {
+  auto output = std::make_shared<OutputOptions>();
+  CLI::App* sub = AddSweepIdCommand(
+      sweep, "get",
+      "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
+      "forcing and the model fit; -o csv: the points table",
+      exit_code, [output](DrumClient& client, const std::string& id) {
+        if (Status st = CheckNoHeaders(*output, /*text_is_table=*/false); !st.ok()) return Fail(st);
+        StatusOr<drum::v1::Sweep> s = client.GetSweep(id);
+        if (!s.ok()) return Fail(s.status());
+        switch (output->Format()) {
+          case OutputFormat::kJson:
+            std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
+            break;
+          case OutputFormat::kCsv:
+            std::fputs(PointTable(*s).Render(OutputFormat::kCsv, !output->no_headers).c_str(),
+                       stdout);
+            break;
+          default:
+            PrintSweepText(*s, output->Format() == OutputFormat::kWide);
+        }
+        return kExitOk;
+      });
+  AddOutputOptions(sub, output.get());
+}
+
+// `drumsim sweep list`.
+void AddSweepListCommand(CLI::App* sweep, int* exit_code) {
+  auto* sub = sweep->add_subcommand("list", "list sweeps, newest first");
+  auto common = std::make_shared<Common>();
+  auto limit = std::make_shared<int>(20);
+  auto output = std::make_shared<OutputOptions>();
+  AddCommon(sub, common);
+  sub->add_option("--limit", *limit, "at most this many sweeps (default 20)")
+      ->check(CLI::PositiveNumber);
+  AddOutputOptions(sub, output.get());
+  sub->callback([common, limit, output, exit_code] {
+    if (Status st = CheckNoHeaders(*output, /*text_is_table=*/true); !st.ok()) {
+      *exit_code = Fail(st);
+      return;
+    }
+    DrumClient client(common->ClientOptions());
+    drum::v1::ListSweepsRequest request;
+    std::vector<drum::v1::Sweep> sweeps;
+    while (static_cast<int>(sweeps.size()) < *limit) {
+      request.set_page_size(std::min(*limit - static_cast<int>(sweeps.size()), 1000));
+      StatusOr<drum::v1::ListSweepsResponse> page = client.ListSweeps(request);
+      if (!page.ok()) {
+        *exit_code = Fail(page.status());
+        return;
+      }
+      for (const auto& s : page->sweeps()) sweeps.push_back(s);
+      if (page->next_page_token().empty()) break;
+      request.set_page_token(page->next_page_token());
+    }
+    if (output->Format() == OutputFormat::kJson) {
+      nlohmann::json list = nlohmann::json::array();
+      for (const auto& s : sweeps) list.push_back(SweepToJson(s));
+      std::printf("%s\n", list.dump(2).c_str());
+    } else {
+      std::fputs(SweepTable(sweeps).Render(output->Format(), !output->no_headers).c_str(), stdout);
+    }
+    *exit_code = kExitOk;
+  });
+}
+
+// `drumsim sweep refit ID`: the fits again from the stored points, printed.
+void AddSweepRefitCommand(CLI::App* sweep, int* exit_code) {
+  struct RefitArgs {
+    std::vector<std::string> definitions;
+    std::string regime = "operational", points_csv, fits_csv;
+    double strict_threshold = kNaN;
+  };
+  auto args = std::make_shared<RefitArgs>();
+  CLI::App* sub = AddSweepIdCommand(
+      sweep, "refit",
+      "redo each forcing's Omega_c fit from the stored points with each Delta K_min definition "
+      "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), "
+      "all seeds together, and the onset of continuous flow by the regime test; prints the "
+      "tables, nothing is stored",
+      exit_code, [args](DrumClient& client, const std::string& id) {
+        std::vector<std::string> defs = args->definitions;
+        if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};
+        return RefitSweep(client, id, defs, args->regime, args->strict_threshold, args->points_csv,
+                          args->fits_csv);
+      });
+  sub->add_option("--definition", args->definitions,
+                  "lowest, gap_mean, gap_median or stored (the runs' own delta_k_min); repeatable "
+                  "(default: the first three)")
+      ->check(CLI::IsMember({"lowest", "gap_mean", "gap_median", "stored"}));
+  sub->add_option("--regime", args->regime,
+                  "which regime vetoes a \"no transition\" answer: operational (default) or strict")
+      ->check(CLI::IsMember({"operational", "strict"}));
+  sub->add_option("--strict-threshold", args->strict_threshold,
+                  "re-analyse every SUCCEEDED point's stored samples with the strict return "
+                  "test at this threshold (m g d above the vibration floor; the runs' own is "
+                  "analysis.strict_return_threshold, default 1) and use it as the regime "
+                  "(implies --regime strict)")
+      ->check(CLI::Range(0.0, 1000.0));
+  sub->add_option("--points-csv", args->points_csv,
+                  "write every point with each definition to this CSV");
+  sub->add_option("--fits-csv", args->fits_csv, "write the fits to this CSV");
+}
+
+}  // namespace
+
 void AddSweepCommands(CLI::App& app, int* exit_code) {
   CLI::App* sweep = app.add_subcommand(
       "sweep", "parameter sweeps on drumsimd: forcings (A, f) x drum speeds Omega over one scene");
   sweep->require_subcommand(1);
-  // submit
-  {
-    auto* sub = sweep->add_subcommand(
-        "submit",
-        "queue a sweep; prints its id on the first line. Units: A in um, f in Hz, Omega in rpm");
-    auto common = std::make_shared<Common>();
-    struct Args {
-      std::string scene_file, request_id, preset, name;
-      std::vector<std::string> sets, forcings;
-      std::vector<double> omegas;
-      bool paper = false, watch = false;
-      double eps = 0;
-      int seeds = 1;
-      std::string refine;
-      double refine_tolerance = kNaN;
-    };
-    auto args = std::make_shared<Args>();
-    AddCommon(sub, common);
-    sub->add_option(
-           "--preset", args->preset,
-           "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
-           "study: those and the study's protocol on the base scene (level settled bed, no "
-           "pre-rotation, two whole turns at dt = t_c/50, steady window [0.5, 1]); "
-           "--forcing/--omega replace the lists")
-        ->check(CLI::IsMember({"paper", "study"}));
-    sub->add_option("--seeds", args->seeds,
-                    "independently filled beds per (forcing, Omega): particles.seed = the base "
-                    "scene's seed + 0..K-1; every seed enters the Omega_c fit (default 1)")
-        ->check(CLI::Range(1, 64));
-    sub->add_option("--refine", args->refine,
-                    "onset: per forcing and seed, after the --omega speeds, bisect where the "
-                    "strict regime changes (the top-most change) until the bracket is within "
-                    "--refine-tolerance; the daemon adds the points and stores the onset "
-                    "(docs/analysis.md, 'The refined onset')")
-        ->check(CLI::IsMember({"onset"}));
-    sub->add_option("--refine-tolerance", args->refine_tolerance,
-                    "rpm: the onset bracket's width at which the refinement stops (default "
-                    "0.125; (0, 10])");
-    sub->add_option("--scene", args->scene_file, "base scene JSON file (docs/scene.md)");
-    sub->add_option("--set", args->sets, "override a base scene key: key.path=value (repeatable)");
-    sub->add_option("--omega", args->omegas, "drum speed Omega in rpm (repeatable)");
-    sub->add_option("--forcing", args->forcings,
-                    "a forcing A:f_Hz[:label]: amplitude in um (micrometres) or with a unit "
-                    "(0.833um, 833nm, 8.33e-7m), frequency in Hz, e.g. 0.833:120:h (repeatable)");
-    sub->add_option("--model-eps", args->eps, "eps held fixed in the model fit (default 0.01)");
-    sub->add_option("--request-id", args->request_id,
-                    "idempotency key: a retry returns the same sweep");
-    sub->add_option("--name", args->name,
-                    "a label for the sweep; its points are named NAME/FORCING/OMEGA (list --name "
-                    "'NAME/*' lists them); at most 128 bytes");
-    sub->add_flag("--watch", args->watch, "follow the sweep until it ends (like sweep watch)");
-    sub->callback([common, args, exit_code] {
-      drum::v1::CreateSweepRequest request;
-      if (!args->scene_file.empty() || !args->sets.empty()) {
-        StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
-        if (!scene.ok()) {
-          *exit_code = Fail(scene.status());
-          return;
-        }
-        request.set_scene_json(scene->dump());
-      }
-      for (const std::string& text : args->forcings) {
-        StatusOr<drum::v1::Forcing> f = ParseForcing(text);
-        if (!f.ok()) {
-          *exit_code = Fail(f.status());
-          return;
-        }
-        *request.add_forcings() = *f;
-      }
-      for (double w : args->omegas) request.add_omega_rpm(w);
-      request.set_preset(args->preset);
-      if (args->seeds > 1) request.set_seeds(args->seeds);
-      if (args->eps != 0) request.set_model_eps(args->eps);
-      request.set_refine(args->refine);
-      if (std::isfinite(args->refine_tolerance)) {
-        request.set_refine_tolerance_rpm(args->refine_tolerance);
-      }
-      request.set_request_id(args->request_id);
-      request.set_name(args->name);
-      DrumClient client(common->ClientOptions());
-      StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
-      if (!created.ok()) {
-        *exit_code = Fail(created.status());
-        return;
-      }
-      std::printf("%s\n", created->id().c_str());
-      std::fflush(stdout);
-      *exit_code = args->watch ? FollowSweep(client, created->id()) : kExitOk;
-    });
-  }
-  // get
-  {
-    auto output = std::make_shared<OutputOptions>();
-    CLI::App* sub = AddSweepIdCommand(
-        sweep, "get",
-        "show a sweep: its points (A in um, Omega in rpm, Delta K_min in J), Omega_c per "
-        "forcing and the model fit; -o csv: the points table",
-        exit_code, [output](DrumClient& client, const std::string& id) {
-          if (Status st = CheckNoHeaders(*output, /*text_is_table=*/false); !st.ok())
-            return Fail(st);
-          StatusOr<drum::v1::Sweep> s = client.GetSweep(id);
-          if (!s.ok()) return Fail(s.status());
-          switch (output->Format()) {
-            case OutputFormat::kJson:
-              std::printf("%s\n", SweepToJson(*s).dump(2).c_str());
-              break;
-            case OutputFormat::kCsv:
-              std::fputs(PointTable(*s).Render(OutputFormat::kCsv, !output->no_headers).c_str(),
-                         stdout);
-              break;
-            default:
-              PrintSweepText(*s, output->Format() == OutputFormat::kWide);
-          }
-          return kExitOk;
-        });
-    AddOutputOptions(sub, output.get());
-  }
-  // list
-  {
-    auto* sub = sweep->add_subcommand("list", "list sweeps, newest first");
-    auto common = std::make_shared<Common>();
-    auto limit = std::make_shared<int>(20);
-    auto output = std::make_shared<OutputOptions>();
-    AddCommon(sub, common);
-    sub->add_option("--limit", *limit, "at most this many sweeps (default 20)")
-        ->check(CLI::PositiveNumber);
-    AddOutputOptions(sub, output.get());
-    sub->callback([common, limit, output, exit_code] {
-      if (Status st = CheckNoHeaders(*output, /*text_is_table=*/true); !st.ok()) {
-        *exit_code = Fail(st);
-        return;
-      }
-      DrumClient client(common->ClientOptions());
-      drum::v1::ListSweepsRequest request;
-      std::vector<drum::v1::Sweep> sweeps;
-      while (static_cast<int>(sweeps.size()) < *limit) {
-        request.set_page_size(std::min(*limit - static_cast<int>(sweeps.size()), 1000));
-        StatusOr<drum::v1::ListSweepsResponse> page = client.ListSweeps(request);
-        if (!page.ok()) {
-          *exit_code = Fail(page.status());
-          return;
-        }
-        for (const auto& s : page->sweeps()) sweeps.push_back(s);
-        if (page->next_page_token().empty()) break;
-        request.set_page_token(page->next_page_token());
-      }
-      if (output->Format() == OutputFormat::kJson) {
-        nlohmann::json list = nlohmann::json::array();
-        for (const auto& s : sweeps) list.push_back(SweepToJson(s));
-        std::printf("%s\n", list.dump(2).c_str());
-      } else {
-        std::fputs(SweepTable(sweeps).Render(output->Format(), !output->no_headers).c_str(),
-                   stdout);
-      }
-      *exit_code = kExitOk;
-    });
-  }
+  AddSweepSubmitCommand(sweep, exit_code);
+  AddSweepGetCommand(sweep, exit_code);
+  AddSweepListCommand(sweep, exit_code);
   // cancel
   AddSweepIdCommand(
       sweep, "cancel",
@@ -631,45 +676,7 @@ void AddSweepCommands(CLI::App& app, int* exit_code) {
                 : ("CANCELLING (" + std::to_string(open_points) + " points stopping)").c_str());
         return kExitOk;
       });
-  // refit
-  {
-    struct RefitArgs {
-      std::vector<std::string> definitions;
-      std::string regime = "operational", points_csv, fits_csv;
-      double strict_threshold = kNaN;
-    };
-    auto args = std::make_shared<RefitArgs>();
-    CLI::App* sub = AddSweepIdCommand(
-        sweep, "refit",
-        "redo each forcing's Omega_c fit from the stored points with each Delta K_min definition "
-        "(lowest, gap_mean, gap_median; docs/analysis.md, 'Delta K_min as the study defines it'), "
-        "all seeds together, and the onset of continuous flow by the regime test; prints the "
-        "tables, nothing is stored",
-        exit_code, [args](DrumClient& client, const std::string& id) {
-          std::vector<std::string> defs = args->definitions;
-          if (defs.empty()) defs = {"lowest", "gap_mean", "gap_median"};
-          return RefitSweep(client, id, defs, args->regime, args->strict_threshold,
-                            args->points_csv, args->fits_csv);
-        });
-    sub->add_option(
-           "--definition", args->definitions,
-           "lowest, gap_mean, gap_median or stored (the runs' own delta_k_min); repeatable "
-           "(default: the first three)")
-        ->check(CLI::IsMember({"lowest", "gap_mean", "gap_median", "stored"}));
-    sub->add_option(
-           "--regime", args->regime,
-           "which regime vetoes a \"no transition\" answer: operational (default) or strict")
-        ->check(CLI::IsMember({"operational", "strict"}));
-    sub->add_option("--strict-threshold", args->strict_threshold,
-                    "re-analyse every SUCCEEDED point's stored samples with the strict return "
-                    "test at this threshold (m g d above the vibration floor; the runs' own is "
-                    "analysis.strict_return_threshold, default 1) and use it as the regime "
-                    "(implies --regime strict)")
-        ->check(CLI::Range(0.0, 1000.0));
-    sub->add_option("--points-csv", args->points_csv,
-                    "write every point with each definition to this CSV");
-    sub->add_option("--fits-csv", args->fits_csv, "write the fits to this CSV");
-  }
+  AddSweepRefitCommand(sweep, exit_code);
   // watch
   AddSweepIdCommand(
       sweep, "watch",
