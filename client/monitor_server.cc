@@ -157,6 +157,12 @@ class Monitor {
   void Install(httplib::Server& svr);
 
  private:
+  // Install's routes, by what they serve.
+  void InstallPages(httplib::Server& svr);
+  void InstallSession(httplib::Server& svr);
+  void InstallRuns(httplib::Server& svr);
+  void InstallSweeps(httplib::Server& svr);
+  void InstallDaemon(httplib::Server& svr);
   // The request's session, or null after answering 401.
   std::shared_ptr<Session> SessionFor(const httplib::Request& req, httplib::Response& res);
   // False after answering 403: a state-changing request without the session's
@@ -332,7 +338,20 @@ void Monitor::Install(httplib::Server& svr) {
     return httplib::Server::HandlerResponse::Unhandled;
   });
 
-  // ---- pages and assets ----
+  InstallPages(svr);
+  InstallSession(svr);
+  InstallRuns(svr);
+  InstallSweeps(svr);
+  InstallDaemon(svr);
+  svr.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (res.status == 404 && res.body.empty()) {
+      SendError(res, Status::NotFound("no such page or API: " + req.path));
+    }
+  });
+}
+
+// The page (one index.html for every client-side route) and its assets.
+void Monitor::InstallPages(httplib::Server& svr) {
   const auto index = [](const httplib::Request&, httplib::Response& res) {
     const MonitorAsset* a = FindMonitorAsset("index.html");
     res.set_content(reinterpret_cast<const char*>(a->data), a->size, "text/html; charset=utf-8");
@@ -350,8 +369,10 @@ void Monitor::Install(httplib::Server& svr) {
     res.set_header("Cache-Control", "no-cache");
     res.set_content(reinterpret_cast<const char*>(a->data), a->size, ContentTypeOf(req.matches[1]));
   });
+}
 
-  // ---- session ----
+// /api/v1/session: sign in, who is signed in, sign out.
+void Monitor::InstallSession(httplib::Server& svr) {
   svr.Get("/api/v1/session", [this](const httplib::Request& req, httplib::Response& res) {
     std::shared_ptr<Session> s = local_;
     if (!s) {
@@ -425,8 +446,10 @@ void Monitor::Install(httplib::Server& svr) {
                                      (options_.tls_cert.empty() ? "" : "; Secure"));
     SendJson(res, "{}");
   });
+}
 
-  // ---- runs ----
+// /api/v1/runs: the list, one run, cancel, its samples (JSON, CSV) and its plot.
+void Monitor::InstallRuns(httplib::Server& svr) {
   svr.Get("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
     std::shared_ptr<Session> s = SessionFor(req, res);
     if (!s) return;
@@ -537,8 +560,10 @@ void Monitor::Install(httplib::Server& svr) {
                    "attachment; filename=\"" + id + "_kt." + std::string(req.matches[2]) + "\"");
     res.set_content(*bytes, ContentTypeOf("x." + std::string(req.matches[2])));
   });
+}
 
-  // ---- sweeps ----
+// /api/v1/sweeps: the list, one sweep, cancel, its events and its model curves.
+void Monitor::InstallSweeps(httplib::Server& svr) {
   svr.Get("/api/v1/sweeps", [this](const httplib::Request& req, httplib::Response& res) {
     std::shared_ptr<Session> s = SessionFor(req, res);
     if (!s) return;
@@ -607,8 +632,10 @@ void Monitor::Install(httplib::Server& svr) {
             }
             SendJson(res, nlohmann::json{{"curves", curves}, {"amplitude_max_um", a_top}}.dump());
           });
+}
 
-  // ---- the daemon ----
+// /api/v1/health and /api/v1/daemon.
+void Monitor::InstallDaemon(httplib::Server& svr) {
   svr.Get("/api/v1/health", [this](const httplib::Request& req, httplib::Response& res) {
     std::shared_ptr<Session> s = SessionFor(req, res);
     if (!s) return;
@@ -653,11 +680,6 @@ void Monitor::Install(httplib::Server& svr) {
     j["executor"] = slurm ? "slurm" : "local";
     j["monitor"] = {{"streams_opened", hub_->streams_opened()}};
     SendJson(res, j.dump());
-  });
-  svr.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-    if (res.status == 404 && res.body.empty()) {
-      SendError(res, Status::NotFound("no such page or API: " + req.path));
-    }
   });
 }
 
