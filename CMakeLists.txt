@@ -49,7 +49,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 # HTTP(S) for drumsim monitor and drumsimd --metrics-listen (Debian's libcpp-httplib-dev).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
-find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/auth.cc, drumsim token create)
+find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/guard/auth.cc, drumsim token create)
 
 # Warnings for our own targets (not for generated code).
 function(drum_warnings target)
@@ -71,7 +71,7 @@ add_custom_target(drum_version COMMAND ${CMAKE_COMMAND} ${DRUM_VERSION_ARGS}
                   COMMENT "build version" VERBATIM)
 
 # Dependencies point one way: engine <- storage <- server; client needs proto.
-foreach(module engine proto storage server client bench)
+foreach(module base engine proto convert storage server client bench)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

@@ -21,16 +21,16 @@ add_executable(drumsim main.cc cli_errors.cc table_output.cc run_commands.cc sce
                response_commands.cc bench_price.cc analyze_commands.cc
                bench_precision.cc)
 target_include_directories(drumsim PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_sample_conversion drum_summary_conversion CLI11::CLI11
+target_link_libraries(drumsim PRIVATE drum_engine drum_analysis drum_client drum_convert CLI11::CLI11
                       nlohmann_json::nlohmann_json OpenSSL::Crypto)
 drum_warnings(drumsim)
 
 # drum_client: the blocking gRPC client of drumsimd (service owners); used by the
 # service subcommands above and by tests/server. Needs only drum_proto (and the
-# header-only engine/status.h).
+# header-only base/status.h).
 add_library(drum_client STATIC drum_client.cc)
 target_include_directories(drum_client PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_client PUBLIC drum_proto gRPC::grpc++)
+target_link_libraries(drum_client PUBLIC drum_base drum_proto gRPC::grpc++)
 drum_warnings(drum_client)
 
 # `drumsim monitor` (docs/monitor.md): cpp-httplib from Debian, and the page's

@@ -27,12 +27,12 @@
 #include "client/csv_table.h"
 #include "client/drum_client.h"
 #include "client/service_cli.h"
+#include "convert/sample_conversion.h"
 #include "engine/analysis/run_analysis.h"
 #include "engine/analysis/stop_rule.h"
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "proto/sample_conversion.h"
 
 namespace drum::client {
 

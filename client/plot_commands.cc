@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "base/status.h"
 #include "client/analysis_cli.h"
 #include "client/csv_table.h"
 #include "client/drum_client.h"
@@ -27,14 +28,13 @@
 #include "client/length_units.h"
 #include "client/service_cli.h"
 #include "client/sweep_view.h"
+#include "convert/sample_conversion.h"
 #include "engine/analysis/hinge_fit.h"
 #include "engine/analysis/model_fit.h"
 #include "engine/analysis/selkov_model.h"
 #include "engine/analysis/study_forcings.h"
 #include "engine/sample.h"
 #include "engine/scene.h"
-#include "engine/status.h"
-#include "proto/sample_conversion.h"
 
 namespace drum::client {
 namespace {

@@ -3,6 +3,12 @@ add_subdirectory(analysis)
 
 add_library(drum_engine STATIC
   scene.cc
+  scene_keys.cc
+  scene_json.cc
+  scene_presets.cc
+  scene_override.cc
+  scene_validation.cc
+  scene_overlaps.cc
   bounded_json.cc
   cost_limits.cc
   contact_params.cc
@@ -12,16 +18,16 @@ add_library(drum_engine STATIC
   drum_walls.cc
   simulation.cc
   filling.cc
-  run_driver.cc
+  run_scene.cc
   vibration_probe.cc
   vtk_writer.cc
   step_threads.cc
   particle_csv.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(drum_engine PUBLIC nlohmann_json::nlohmann_json drum_analysis
+target_link_libraries(drum_engine PUBLIC drum_base nlohmann_json::nlohmann_json drum_analysis
                       PRIVATE Threads::Threads)
-# Only run_driver.cc includes the version header, so a new commit recompiles one file.
+# Only run_scene.cc includes the version header, so a new commit recompiles one file.
 add_dependencies(drum_engine drum_version)
 target_include_directories(drum_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 # -fno-math-errno lets GCC vectorise loops with sqrt (bench/peers/README.md).

@@ -29,8 +29,8 @@
 #include <vector>
 
 #include "base/mutex.h"
+#include "base/status.h"
 #include "engine/sample.h"
-#include "engine/status.h"
 
 namespace drum::storage {
 
@@ -70,7 +70,7 @@ struct RunRecord {
   double progress_eta_seconds = 0;       // s of wall time left (estimate)
   std::string progress_phase;            // e.g. "settling", "rotating"
   std::string
-      summary_json;  // drum.v1.RunSummary as JSON (proto/summary_conversion.h); "" until finished
+      summary_json;  // drum.v1.RunSummary as JSON (convert/summary_conversion.h); "" until finished
   int64_t queue_seq = 0;     // FIFO position: unique, increasing with creation, kept on requeue
   int interruptions = 0;     // daemon stops without a drain while the run was RUNNING
   std::string owner;         // user who created it (drumsimd --tokens); "" if unknown / no tokens
@@ -216,7 +216,7 @@ class RunStore {
   // is not RUNNING.
   Status RequeueDrained(const std::string& id);
 
-  // ---- Runs in Slurm (drumsimd --executor slurm, server/slurm_executor.h) ----
+  // ---- Runs in Slurm (drumsimd --executor slurm, server/exec/slurm/slurm_executor.h) ----
   // A run claimed with ClaimNextQueued and submitted as Slurm job `job_id`:
   // RUNNING -> QUEUED with the job id (the job is PENDING); such a run is not
   // claimed again until its job ends. FAILED_PRECONDITION if the run is not

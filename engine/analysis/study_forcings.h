@@ -1,5 +1,5 @@
 // The study's forcings: docs/science.md section 1, Table 2 (set, f, A). The
-// paper preset's sweep (server/sweep_spec.cc) and the model fit to onsets
+// paper preset's sweep (server/sweep/sweep_spec.cc) and the model fit to onsets
 // (`drumsim plot critical --sweep ... --fit`, which reports its rms at these
 // forcings only) read this one table.
 #ifndef DRUM_ENGINE_ANALYSIS_STUDY_FORCINGS_H_

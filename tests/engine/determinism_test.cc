@@ -27,7 +27,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/run_driver.h"
+#include "engine/run_scene.h"
 #include "engine/scene.h"
 
 namespace drum::engine {

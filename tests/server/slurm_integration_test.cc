@@ -26,7 +26,7 @@
 
 #include "client/drum_client.h"
 #include "drum/v1/worker_service.grpc.pb.h"
-#include "server/slurm_cli.h"
+#include "server/exec/slurm/slurm_cli.h"
 #include "tests/server/test_util.h"
 
 namespace drum::server_test {

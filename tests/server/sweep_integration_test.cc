@@ -22,7 +22,7 @@
 
 #include "client/drum_client.h"
 #include "engine/analysis/selkov_model.h"
-#include "server/sweep_spec.h"
+#include "server/sweep/sweep_spec.h"
 #include "storage/run_store.h"
 #include "tests/server/test_util.h"
 
