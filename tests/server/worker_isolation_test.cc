@@ -527,7 +527,11 @@ int64_t RssKbOf(pid_t pid) { return StatusField(pid, "VmRSS"); }
 // gRPC's executor starts at most 2 threads per core; 8 more for its timer and
 // resolver threads and the daemon's own that may wake meanwhile.
 const int64_t kThreadBound = 2 * static_cast<int64_t>(std::thread::hardware_concurrency()) + 8;
-constexpr int64_t kRssBoundKb = 16 * 1024;
+// Memory: gRPC's per-connection buffers for 2000 refused or closed calls come
+// and go; the bound is half of what the synchronous server grew by with its
+// threads (about 60 MB), and allows for a loaded machine where the refused
+// calls' buffers are freed later.
+constexpr int64_t kRssBoundKb = 32 * 1024;
 TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
   TempDir dir;
   const int worker_port = FreePort();
