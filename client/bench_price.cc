@@ -138,21 +138,114 @@ double MeasureThroughput(const PriceArgs& args, engine::Precision precision, int
   return std::isfinite(sum) ? sum : 0;
 }
 
-int RunPrice(const PriceArgs& args) {
+// The study's protocol priced in particle-steps: two turns at each speed of each
+// forcing and seed, plus (at most) one settled bed per seed.
+struct ProtocolCost {
+  double runs = 0;
+  double rotating = 0;
+  double settling = 0;
+  double total() const { return rotating + settling; }
+};
+
+ProtocolCost PriceProtocol(const PriceArgs& args) {
   const engine::Scene paper = engine::PaperScene();
   const double n = static_cast<double>(paper.particle_count);
   double steps_per_forcing = 0;  // two turns at each speed
   for (int rpm = 1; rpm <= kStudySpeeds; ++rpm) steps_per_forcing += 2 * 60.0 / rpm / kStudyDt;
-  const double runs = static_cast<double>(kStudyForcings) * kStudySpeeds * args.seeds;
-  const double rotating = n * steps_per_forcing * kStudyForcings * args.seeds;
-  const double settling = n * (paper.settle_max_time / kStudyDt) * args.seeds;  // upper bound
-  const double total = rotating + settling;
+  ProtocolCost c;
+  c.runs = static_cast<double>(kStudyForcings) * kStudySpeeds * args.seeds;
+  c.rotating = n * steps_per_forcing * kStudyForcings * args.seeds;
+  c.settling = n * (paper.settle_max_time / kStudyDt) * args.seeds;  // upper bound
   std::printf(
       "The study's protocol: %d forcings x Omega = 1..%d rpm x %d seeds = %.0f runs,\n"
       "two turns each at dt = %g s, %lld grains: %.4g particle-steps rotating\n"
       "+ at most %.3g settling (one shared bed per seed) = %.4g in all\n\n",
-      kStudyForcings, kStudySpeeds, args.seeds, runs, kStudyDt,
-      static_cast<long long>(paper.particle_count), rotating, settling, total);
+      kStudyForcings, kStudySpeeds, args.seeds, c.runs, kStudyDt,
+      static_cast<long long>(paper.particle_count), c.rotating, c.settling, c.total());
+  return c;
+}
+
+void PrintSavings(const PriceArgs& args, const MeasuredSavings& savings) {
+  std::printf(
+      "Measured on the daemon (runs named '%s'): %d runs, %d finished with a stop reason "
+      "(%d decided, %d at their length)",
+      args.decided_runs.c_str(), savings.runs_seen, savings.runs_finished, savings.runs_decided,
+      savings.runs_finished - savings.runs_decided);
+  if (savings.runs_finished > 0) {
+    std::printf(
+        ":\n  the stop rule simulated %.4g s of their %.4g s (whole lengths): %.1f%% of the "
+        "rotating particle-steps saved\n",
+        savings.simulated, savings.full_length, 100 * savings.StopSaving());
+  } else {
+    std::printf(":\n  no finished run yet: the stop rule's saving is not measured\n");
+  }
+  if (savings.refined_sweeps > 0) {
+    std::printf(
+        "  onset refinement: %d finished refined sweeps ran %d points against %.0f for a "
+        "uniform grid at their tolerance: %.1f%% of the runs saved\n",
+        savings.refined_sweeps, savings.refined_points, savings.uniform_points,
+        100 * savings.OnsetSaving());
+  } else {
+    std::printf(
+        "  onset refinement: no finished sweep with --refine onset on that daemon: its saving "
+        "is not measured\n");
+  }
+  std::printf("\n");
+}
+
+// The rows of one precision: measured throughputs and the hours of the protocol
+// at each configuration. False if a measurement failed.
+bool PrintPriceRows(const PriceArgs& args, engine::Precision precision, const ProtocolCost& cost,
+                    const MeasuredSavings& savings, unsigned cores) {
+  const double runs = cost.runs, total = cost.total();
+  // The measured fraction of the rotating phase that remains (1 without a measurement);
+  // the refinement's saving is not applied: the protocol above is a full grid.
+  const double kept = 1 - savings.StopSaving();
+  const char* name = precision == engine::Precision::kDouble ? "double" : "mixed";
+  const double one = MeasureThroughput(args, precision, 1);
+  const double all = cores > 1 ? MeasureThroughput(args, precision, static_cast<int>(cores)) : one;
+  const double team =
+      cores > 1 ? MeasureThroughput(args, precision, 1, static_cast<int>(cores)) : one;
+  if (!(one > 0) || !(all > 0) || !(team > 0)) return false;
+  char label[128];
+  std::snprintf(label, sizeof label, "%s: one engine, one thread (a single worker)", name);
+  std::printf("%-60s %14.4g %10.1f\n", label, one, total / one / 3600);
+  std::snprintf(label, sizeof label, "%s: one engine, %u threads (--threads-per-run %u)", name,
+                cores, cores);
+  std::printf("%-60s %14.4g %10.1f\n", label, team, total / team / 3600);
+  std::snprintf(label, sizeof label, "%s: this machine, local pool: %u workers x 1 thread", name,
+                cores);
+  std::printf("%-60s %14.4g %10.1f\n", label, all, total / all / 3600);
+  for (int c : args.cluster_cores) {
+    // One run per core, each at the single-engine rate measured here; the
+    // runs are independent (no communication), so the pool scales until a
+    // core has no run left (the last wave is counted whole).
+    const double waves = std::ceil(runs / c);
+    const double per_run = total / runs / one;  // s, the mean run
+    std::snprintf(label, sizeof label, "%s: cluster of %d cores (1 run per core, %.0f waves)", name,
+                  c, waves);
+    std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
+                waves * per_run / 3600);
+  }
+  if (savings.runs_finished > 0) {
+    const double decided_total = cost.rotating * kept + cost.settling;
+    std::snprintf(label, sizeof label, "%s: local pool, decided stops (measured, %d runs)", name,
+                  savings.runs_finished);
+    std::printf("%-60s %14.4g %10.1f\n", label, all, decided_total / all / 3600);
+    for (int c : args.cluster_cores) {
+      const double waves = std::ceil(runs / c);
+      std::snprintf(label, sizeof label, "%s: cluster of %d cores, decided stops (measured)", name,
+                    c);
+      std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
+                  waves * decided_total / runs / one / 3600);
+    }
+  }
+  std::fflush(stdout);
+  return true;
+}
+
+int RunPrice(const PriceArgs& args) {
+  const ProtocolCost cost = PriceProtocol(args);
   MeasuredSavings savings;
   if (!args.decided_runs.empty()) {
     StatusOr<MeasuredSavings> read = ReadSavings(args);
@@ -162,85 +255,18 @@ int RunPrice(const PriceArgs& args) {
       return 3;
     }
     savings = *read;
-    std::printf(
-        "Measured on the daemon (runs named '%s'): %d runs, %d finished with a stop reason "
-        "(%d decided, %d at their length)",
-        args.decided_runs.c_str(), savings.runs_seen, savings.runs_finished, savings.runs_decided,
-        savings.runs_finished - savings.runs_decided);
-    if (savings.runs_finished > 0) {
-      std::printf(
-          ":\n  the stop rule simulated %.4g s of their %.4g s (whole lengths): %.1f%% of the "
-          "rotating particle-steps saved\n",
-          savings.simulated, savings.full_length, 100 * savings.StopSaving());
-    } else {
-      std::printf(":\n  no finished run yet: the stop rule's saving is not measured\n");
-    }
-    if (savings.refined_sweeps > 0) {
-      std::printf(
-          "  onset refinement: %d finished refined sweeps ran %d points against %.0f for a "
-          "uniform grid at their tolerance: %.1f%% of the runs saved\n",
-          savings.refined_sweeps, savings.refined_points, savings.uniform_points,
-          100 * savings.OnsetSaving());
-    } else {
-      std::printf(
-          "  onset refinement: no finished sweep with --refine onset on that daemon: its saving "
-          "is not measured\n");
-    }
-    std::printf("\n");
+    PrintSavings(args, savings);
   }
-  // The measured fraction of the rotating phase that remains (1 without a measurement);
-  // the refinement's saving is not applied: the protocol above is a full grid.
-  const double kept = 1 - savings.StopSaving();
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   std::printf("measuring (paper scene, %lld steps per engine) ...\n",
               static_cast<long long>(args.steps));
   std::fflush(stdout);
   std::printf("\n%-60s %14s %10s\n", "configuration", "p-steps/s", "hours");
   for (engine::Precision precision : {engine::Precision::kDouble, engine::Precision::kMixed}) {
-    const char* name = precision == engine::Precision::kDouble ? "double" : "mixed";
-    const double one = MeasureThroughput(args, precision, 1);
-    const double all =
-        cores > 1 ? MeasureThroughput(args, precision, static_cast<int>(cores)) : one;
-    const double team =
-        cores > 1 ? MeasureThroughput(args, precision, 1, static_cast<int>(cores)) : one;
-    if (!(one > 0) || !(all > 0) || !(team > 0)) {
+    if (!PrintPriceRows(args, precision, cost, savings, cores)) {
       std::fprintf(stderr, "drumsim bench price: the throughput measurement failed\n");
       return 3;
     }
-    char label[128];
-    std::snprintf(label, sizeof label, "%s: one engine, one thread (a single worker)", name);
-    std::printf("%-60s %14.4g %10.1f\n", label, one, total / one / 3600);
-    std::snprintf(label, sizeof label, "%s: one engine, %u threads (--threads-per-run %u)", name,
-                  cores, cores);
-    std::printf("%-60s %14.4g %10.1f\n", label, team, total / team / 3600);
-    std::snprintf(label, sizeof label, "%s: this machine, local pool: %u workers x 1 thread", name,
-                  cores);
-    std::printf("%-60s %14.4g %10.1f\n", label, all, total / all / 3600);
-    for (int c : args.cluster_cores) {
-      // One run per core, each at the single-engine rate measured here; the
-      // runs are independent (no communication), so the pool scales until a
-      // core has no run left (the last wave is counted whole).
-      const double waves = std::ceil(runs / c);
-      const double per_run = total / runs / one;  // s, the mean run
-      std::snprintf(label, sizeof label, "%s: cluster of %d cores (1 run per core, %.0f waves)",
-                    name, c, waves);
-      std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
-                  waves * per_run / 3600);
-    }
-    if (savings.runs_finished > 0) {
-      const double decided_total = rotating * kept + settling;
-      std::snprintf(label, sizeof label, "%s: local pool, decided stops (measured, %d runs)", name,
-                    savings.runs_finished);
-      std::printf("%-60s %14.4g %10.1f\n", label, all, decided_total / all / 3600);
-      for (int c : args.cluster_cores) {
-        const double waves = std::ceil(runs / c);
-        std::snprintf(label, sizeof label, "%s: cluster of %d cores, decided stops (measured)",
-                      name, c);
-        std::printf("%-60s %14.4g %10.2f\n", label, one * std::min<double>(c, runs),
-                    waves * decided_total / runs / one / 3600);
-      }
-    }
-    std::fflush(stdout);
   }
   std::printf(
       "\n(Measured in this invocation; any thread count gives the same results. Mixed:\n"

@@ -161,6 +161,8 @@ class Monitor {
   void InstallPages(httplib::Server& svr);
   void InstallSession(httplib::Server& svr);
   void InstallRuns(httplib::Server& svr);
+  void ServeRunList(const httplib::Request& req, httplib::Response& res);
+  void ServeRunPlot(const httplib::Request& req, httplib::Response& res);
   void InstallSweeps(httplib::Server& svr);
   void InstallDaemon(httplib::Server& svr);
   // The request's session, or null after answering 401.
@@ -450,36 +452,8 @@ void Monitor::InstallSession(httplib::Server& svr) {
 
 // /api/v1/runs: the list, one run, cancel, its samples (JSON, CSV) and its plot.
 void Monitor::InstallRuns(httplib::Server& svr) {
-  svr.Get("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-    std::shared_ptr<Session> s = SessionFor(req, res);
-    if (!s) return;
-    drum::v1::ListRunsRequest r;
-    r.set_state(ParseState(req.get_param_value("state")));
-    r.set_name(req.get_param_value("name"));
-    r.set_page_token(req.get_param_value("page_token"));
-    if (req.get_param_value("view") == "FULL") r.set_view(drum::v1::RUN_VIEW_FULL);
-    const std::string sweep = req.get_param_value("sweep");
-    const std::string size = req.get_param_value("page_size");
-    r.set_page_size(size.empty() ? 100 : std::atoi(size.c_str()));
-    if (sweep.empty()) {
-      StatusOr<drum::v1::ListRunsResponse> list = s->client->ListRuns(r);
-      if (!list.ok()) return SendError(res, list.status());
-      return SendJson(res, ProtoJson(*list));
-    }
-    // A sweep's points: its runs, whatever their names, from the newest 5000.
-    drum::v1::ListRunsResponse out;
-    r.set_page_size(1000);
-    for (int page = 0; page < 5; ++page) {
-      StatusOr<drum::v1::ListRunsResponse> list = s->client->ListRuns(r);
-      if (!list.ok()) return SendError(res, list.status());
-      for (const drum::v1::Run& run : list->runs()) {
-        if (run.sweep_id() == sweep) *out.add_runs() = run;
-      }
-      if (list->next_page_token().empty()) break;
-      r.set_page_token(list->next_page_token());
-    }
-    SendJson(res, ProtoJson(out));
-  });
+  svr.Get("/api/v1/runs",
+          [this](const httplib::Request& req, httplib::Response& res) { ServeRunList(req, res); });
   svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+))",
           [this](const httplib::Request& req, httplib::Response& res) {
             std::shared_ptr<Session> s = SessionFor(req, res);
@@ -524,42 +498,79 @@ void Monitor::InstallRuns(httplib::Server& svr) {
                            "attachment; filename=\"" + std::string(req.matches[1]) + ".csv\"");
             res.set_content(csv, "text/csv");
           });
-  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/plot\.(svg|png))", [this](const httplib::Request& req,
-                                                                    httplib::Response& res) {
-    std::shared_ptr<Session> s = SessionFor(req, res);
-    if (!s) return;
-    const std::string id = req.matches[1];
-    KtPlotInput plot;
-    StatusOr<drum::v1::Run> run = ReadStoredSamples(
-        *s->client, id,
-        [&](const drum::v1::Sample& sample) { plot.samples.push_back(SampleFromProto(sample)); });
-    if (!run.ok()) return SendError(res, run.status());
-    if (plot.samples.empty()) {
-      return SendError(res, Status::FailedPrecondition("run " + id + " has no samples yet"));
+  svr.Get(R"(/api/v1/runs/(run-[0-9a-f]+)/plot\.(svg|png))",
+          [this](const httplib::Request& req, httplib::Response& res) { ServeRunPlot(req, res); });
+}
+
+// GET /api/v1/runs: ListRuns with the query's filters; with ?sweep= the sweep's
+// points, whatever their names, from the newest 5000 runs.
+void Monitor::ServeRunList(const httplib::Request& req, httplib::Response& res) {
+  std::shared_ptr<Session> s = SessionFor(req, res);
+  if (!s) return;
+  drum::v1::ListRunsRequest r;
+  r.set_state(ParseState(req.get_param_value("state")));
+  r.set_name(req.get_param_value("name"));
+  r.set_page_token(req.get_param_value("page_token"));
+  if (req.get_param_value("view") == "FULL") r.set_view(drum::v1::RUN_VIEW_FULL);
+  const std::string sweep = req.get_param_value("sweep");
+  const std::string size = req.get_param_value("page_size");
+  r.set_page_size(size.empty() ? 100 : std::atoi(size.c_str()));
+  if (sweep.empty()) {
+    StatusOr<drum::v1::ListRunsResponse> list = s->client->ListRuns(r);
+    if (!list.ok()) return SendError(res, list.status());
+    return SendJson(res, ProtoJson(*list));
+  }
+  // A sweep's points: its runs, whatever their names, from the newest 5000.
+  drum::v1::ListRunsResponse out;
+  r.set_page_size(1000);
+  for (int page = 0; page < 5; ++page) {
+    StatusOr<drum::v1::ListRunsResponse> list = s->client->ListRuns(r);
+    if (!list.ok()) return SendError(res, list.status());
+    for (const drum::v1::Run& run : list->runs()) {
+      if (run.sweep_id() == sweep) *out.add_runs() = run;
     }
-    StatusOr<drum::v1::Run> full = s->client->GetRun(id);
-    if (full.ok()) {
-      StatusOr<engine::Scene> scene =
-          engine::SceneFromJson(nlohmann::json::parse(full->scene_json(), nullptr, false));
-      if (scene.ok()) TakeWindowAndScaleFromScene(*scene, &plot);
-    }
-    plot.label = run->name().empty() ? id : run->name() + " (" + id + ")";
-    plot.linear_y = req.get_param_value("scale") == "linear";
-    char dir_template[] = "/tmp/drumsim-monitor-XXXXXX";
-    const char* dir = mkdtemp(dir_template);
-    if (dir == nullptr) return SendError(res, Status::Internal("cannot make a temp folder"));
-    std::ostringstream log;
-    const std::string prefix = std::string(dir) + "/kt";
-    Status st = WriteKtPlot(plot, prefix, log);
-    StatusOr<std::string> bytes =
-        st.ok() ? ReadFile(prefix + "." + std::string(req.matches[2])) : StatusOr<std::string>(st);
-    std::error_code ec;
-    std::filesystem::remove_all(dir, ec);
-    if (!bytes.ok()) return SendError(res, bytes.status());
-    res.set_header("Content-Disposition",
-                   "attachment; filename=\"" + id + "_kt." + std::string(req.matches[2]) + "\"");
-    res.set_content(*bytes, ContentTypeOf("x." + std::string(req.matches[2])));
-  });
+    if (list->next_page_token().empty()) break;
+    r.set_page_token(list->next_page_token());
+  }
+  SendJson(res, ProtoJson(out));
+}
+
+// GET /api/v1/runs/ID/plot.svg|png: the run's K(t) plot (as plot run), made in a
+// temp folder.
+void Monitor::ServeRunPlot(const httplib::Request& req, httplib::Response& res) {
+  std::shared_ptr<Session> s = SessionFor(req, res);
+  if (!s) return;
+  const std::string id = req.matches[1];
+  KtPlotInput plot;
+  StatusOr<drum::v1::Run> run = ReadStoredSamples(
+      *s->client, id,
+      [&](const drum::v1::Sample& sample) { plot.samples.push_back(SampleFromProto(sample)); });
+  if (!run.ok()) return SendError(res, run.status());
+  if (plot.samples.empty()) {
+    return SendError(res, Status::FailedPrecondition("run " + id + " has no samples yet"));
+  }
+  StatusOr<drum::v1::Run> full = s->client->GetRun(id);
+  if (full.ok()) {
+    StatusOr<engine::Scene> scene =
+        engine::SceneFromJson(nlohmann::json::parse(full->scene_json(), nullptr, false));
+    if (scene.ok()) TakeWindowAndScaleFromScene(*scene, &plot);
+  }
+  plot.label = run->name().empty() ? id : run->name() + " (" + id + ")";
+  plot.linear_y = req.get_param_value("scale") == "linear";
+  char dir_template[] = "/tmp/drumsim-monitor-XXXXXX";
+  const char* dir = mkdtemp(dir_template);
+  if (dir == nullptr) return SendError(res, Status::Internal("cannot make a temp folder"));
+  std::ostringstream log;
+  const std::string prefix = std::string(dir) + "/kt";
+  Status st = WriteKtPlot(plot, prefix, log);
+  StatusOr<std::string> bytes =
+      st.ok() ? ReadFile(prefix + "." + std::string(req.matches[2])) : StatusOr<std::string>(st);
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+  if (!bytes.ok()) return SendError(res, bytes.status());
+  res.set_header("Content-Disposition",
+                 "attachment; filename=\"" + id + "_kt." + std::string(req.matches[2]) + "\"");
+  res.set_content(*bytes, ContentTypeOf("x." + std::string(req.matches[2])));
 }
 
 // /api/v1/sweeps: the list, one sweep, cancel, its events and its model curves.

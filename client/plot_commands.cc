@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -217,22 +218,15 @@ struct OnsetForFit {
   drum::v1::OnsetBracket bracket;
 };
 
-// `plot critical --sweep ... --fit`: (r1, r2, k) fitted to the onsets at the
-// study's forcings (engine/analysis/study_forcings.h; others, such as h+, are
-// listed but neither fitted nor in the rms), eps and the start from `given`.
-// A bracketed onset is a measured point at its midpoint with the standard
-// deviation of a uniform spread over the bracket (width / sqrt 12); "always" is
-// an upper bound, "never" a lower one, each with the brackets' mean sigma. Prints the fit beside
-// `given` and, per onset, both models' Omega_c; the rms in rpm of onset - model over the bracketed
-// onsets at study forcings where the model has a critical speed.
-StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>& onsets,
-                                                  const SelkovParams& given) {
+// The onsets at the study's forcings as the fit's points (*in_fit: which of
+// `onsets` are among them), each weighted as FitModelToOnsets says.
+std::vector<analysis::CriticalPoint> OnsetFitPoints(const std::vector<OnsetForFit>& onsets,
+                                                    std::vector<bool>* in_fit) {
   std::vector<analysis::CriticalPoint> pts;
-  std::vector<bool> in_fit;
   for (const OnsetForFit& o : onsets) {
     const bool study = analysis::FindStudyForcing(o.amplitude_um, o.frequency_hz) != nullptr;
     const drum::v1::OnsetBracket& b = o.bracket;
-    in_fit.push_back(study);
+    in_fit->push_back(study);
     if (!study) continue;
     analysis::CriticalPoint p;
     p.amplitude_um = o.amplitude_um;
@@ -263,22 +257,14 @@ StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>
       p.sigma_rpm = sigma_sum / measured;
     }
   }
-  analysis::ModelFitOptions opt;
-  opt.initial = given;
-  StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(pts, opt);
-  if (!fit.ok()) {
-    return Status(fit.status().code(),
-                  "model fit to the onsets at the study's forcings: " + fit.status().message());
-  }
-  const SelkovParams& q = fit->params;
-  std::printf("\nmodel fitted to %zu onsets at the study's forcings (%s):\n", pts.size(),
-              fit->weighted ? "weighted by the brackets" : "unweighted");
-  std::printf("  fitted: r1 = %s +- %s, r2 = %s +- %s, k = %s +- %s (eps = %g%s)\n",
-              Num(q.r1).c_str(), Num(fit->std_errors[0], 3).c_str(), Num(q.r2).c_str(),
-              Num(fit->std_errors[1], 3).c_str(), Num(q.k).c_str(),
-              Num(fit->std_errors[2], 3).c_str(), q.eps, fit->converged ? "" : ", NOT converged");
-  std::printf("  given:  r1 = %s, r2 = %s, k = %s\n", Num(given.r1).c_str(), Num(given.r2).c_str(),
-              Num(given.k).c_str());
+  return pts;
+}
+
+// Per onset, the given and the fitted model's Omega_c; then the rms of onset -
+// model of each over the bracketed onsets in the fit.
+Status PrintOnsetsAgainstModels(const std::vector<OnsetForFit>& onsets,
+                                const std::vector<bool>& in_fit, const SelkovParams& given,
+                                const SelkovParams& q) {
   std::printf("%-20s %-8s %8s %6s %-9s %12s %12s %12s\n", "SWEEP", "FORCING", "A_um", "STUDY",
               "ONSET", "OMEGA_RPM", "GIVEN_MODEL", "FITTED_MODEL");
   double sq_given = 0, sq_fitted = 0;
@@ -309,6 +295,38 @@ StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>
               rms(sq_given, n_given).c_str(), n_given);
   std::printf("rms(onset - fitted model) at the study's forcings: %s rpm over %d onsets\n",
               rms(sq_fitted, n_fitted).c_str(), n_fitted);
+  return Status::Ok();
+}
+
+// `plot critical --sweep ... --fit`: (r1, r2, k) fitted to the onsets at the
+// study's forcings (engine/analysis/study_forcings.h; others, such as h+, are
+// listed but neither fitted nor in the rms), eps and the start from `given`.
+// A bracketed onset is a measured point at its midpoint with the standard
+// deviation of a uniform spread over the bracket (width / sqrt 12); "always" is
+// an upper bound, "never" a lower one, each with the brackets' mean sigma. Prints the fit beside
+// `given` and, per onset, both models' Omega_c; the rms in rpm of onset - model over the bracketed
+// onsets at study forcings where the model has a critical speed.
+StatusOr<analysis::SelkovParams> FitModelToOnsets(const std::vector<OnsetForFit>& onsets,
+                                                  const SelkovParams& given) {
+  std::vector<bool> in_fit;
+  std::vector<analysis::CriticalPoint> pts = OnsetFitPoints(onsets, &in_fit);
+  analysis::ModelFitOptions opt;
+  opt.initial = given;
+  StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(pts, opt);
+  if (!fit.ok()) {
+    return Status(fit.status().code(),
+                  "model fit to the onsets at the study's forcings: " + fit.status().message());
+  }
+  const SelkovParams& q = fit->params;
+  std::printf("\nmodel fitted to %zu onsets at the study's forcings (%s):\n", pts.size(),
+              fit->weighted ? "weighted by the brackets" : "unweighted");
+  std::printf("  fitted: r1 = %s +- %s, r2 = %s +- %s, k = %s +- %s (eps = %g%s)\n",
+              Num(q.r1).c_str(), Num(fit->std_errors[0], 3).c_str(), Num(q.r2).c_str(),
+              Num(fit->std_errors[1], 3).c_str(), Num(q.k).c_str(),
+              Num(fit->std_errors[2], 3).c_str(), q.eps, fit->converged ? "" : ", NOT converged");
+  std::printf("  given:  r1 = %s, r2 = %s, k = %s\n", Num(given.r1).c_str(), Num(given.r2).c_str(),
+              Num(given.k).c_str());
+  DRUM_RETURN_IF_ERROR(PrintOnsetsAgainstModels(onsets, in_fit, given, q));
   return q;
 }
 
@@ -603,13 +621,7 @@ int PlotSweep(DrumClient& client, const std::string& id, const std::string& out)
   return kExitOk;
 }
 
-}  // namespace
-
-void AddPlotCommands(CLI::App& app, int* exit_code) {
-  CLI::App* plot = app.add_subcommand(
-      "plot", "plots as PREFIX.svg and PREFIX.png via gnuplot, plus PREFIX.csv (the data)");
-  plot->require_subcommand(1);
-
+void AddPlotKtCommand(CLI::App* plot, int* exit_code) {
   auto kt = std::make_shared<PlotKtArgs>();
   CLI::App* plot_kt = plot->add_subcommand(
       "kt",
@@ -633,7 +645,9 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
     kt->energy_scale_given = kt_scale->count() > 0;
     *exit_code = RunPlotKt(*kt);
   });
+}
 
+void AddPlotHingeCommand(CLI::App* plot, int* exit_code) {
   auto ph = std::make_shared<PlotHingeArgs>();
   CLI::App* plot_hinge =
       plot->add_subcommand("hinge",
@@ -645,7 +659,9 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
                          "m g d of the grains (J): Delta K_min is drawn in its units (default "
                          "the paper's grains, 1.284e-8)");
   plot_hinge->callback([ph, exit_code] { *exit_code = RunPlotHinge(*ph); });
+}
 
+void AddPlotCriticalCommand(CLI::App* plot, int* exit_code) {
   auto pc = std::make_shared<PlotCriticalArgs>();
   CLI::App* plot_critical = plot->add_subcommand(
       "critical",
@@ -677,7 +693,9 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
     }
     *exit_code = RunPlotCritical(*pc);
   });
+}
 
+void AddPlotModelCommand(CLI::App* plot, int* exit_code) {
   auto pm = std::make_shared<PlotModelArgs>();
   CLI::App* plot_model = plot->add_subcommand(
       "model", "u(t) of the model at one amplitude (um) and one or more drum speeds (rpm)");
@@ -693,40 +711,57 @@ void AddPlotCommands(CLI::App& app, int* exit_code) {
   plot_model->add_option("--out", pm->out, "output prefix");
   AddModelParamOptions(plot_model, &pm->params);
   plot_model->callback([pm, exit_code] { *exit_code = RunPlotModel(*pm); });
-  // plot sweep
-  {
-    auto* sub = plot->add_subcommand(
-        "sweep",
-        "a drumsimd sweep's plots: PREFIX_hinge (Delta K_min vs Omega with the hinge fits, "
-        "Omega_c marked) and PREFIX_critical (Omega_c vs A in um with the model's Hopf curve), "
-        "each .svg/.png/.gp/.csv");
-    auto common = std::make_shared<Common>();
-    auto id = std::make_shared<std::string>();
-    auto out = std::make_shared<std::string>();
-    AddCommon(sub, common);
-    sub->add_option("id", *id, "sweep id")->required();
-    sub->add_option("--out", *out, "output prefix")->required();
-    sub->callback([common, id, out, exit_code] {
-      DrumClient client(common->ClientOptions());
-      *exit_code = PlotSweep(client, *id, *out);
-    });
+}
 
-    // plot run: K(t) of a stored run with its own steady window.
-    auto* run_sub = plot->add_subcommand(
-        "run",
-        "K(t) and K_rigid(t) of a drumsimd run with the steady window of its scene shaded and its "
-        "Delta K_min and regime in the title: PREFIX.svg/.png/.gp/.csv (as plot kt)");
-    auto run_common = std::make_shared<Common>();
-    auto run_id = std::make_shared<std::string>();
-    auto run_out = std::make_shared<std::string>();
-    AddCommon(run_sub, run_common);
-    run_sub->add_option("id", *run_id, "run id")->required();
-    run_sub->add_option("--out", *run_out, "output prefix")->required();
-    run_sub->callback([run_common, run_id, run_out, exit_code] {
-      DrumClient client(run_common->ClientOptions());
-      *exit_code = PlotRun(client, *run_id, *run_out);
-    });
-  }
+// `plot NAME ID --out PREFIX` against the daemon: the common client flags, the
+// required id and prefix; `body` gets a client, the id and the prefix and
+// returns the exit code.
+void AddPlotFromDaemonCommand(
+    CLI::App* plot, const std::string& name, const std::string& help, const std::string& id_help,
+    int* exit_code, std::function<int(DrumClient&, const std::string&, const std::string&)> body) {
+  auto* sub = plot->add_subcommand(name, help);
+  auto common = std::make_shared<Common>();
+  auto id = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  AddCommon(sub, common);
+  sub->add_option("id", *id, id_help)->required();
+  sub->add_option("--out", *out, "output prefix")->required();
+  sub->callback([common, id, out, exit_code, body = std::move(body)] {
+    DrumClient client(common->ClientOptions());
+    *exit_code = body(client, *id, *out);
+  });
+}
+
+void AddPlotSweepCommand(CLI::App* plot, int* exit_code) {
+  AddPlotFromDaemonCommand(
+      plot, "sweep",
+      "a drumsimd sweep's plots: PREFIX_hinge (Delta K_min vs Omega with the hinge fits, "
+      "Omega_c marked) and PREFIX_critical (Omega_c vs A in um with the model's Hopf curve), "
+      "each .svg/.png/.gp/.csv",
+      "sweep id", exit_code, PlotSweep);
+}
+
+// plot run: K(t) of a stored run with its own steady window.
+void AddPlotRunCommand(CLI::App* plot, int* exit_code) {
+  AddPlotFromDaemonCommand(
+      plot, "run",
+      "K(t) and K_rigid(t) of a drumsimd run with the steady window of its scene shaded and its "
+      "Delta K_min and regime in the title: PREFIX.svg/.png/.gp/.csv (as plot kt)",
+      "run id", exit_code, PlotRun);
+}
+
+}  // namespace
+
+void AddPlotCommands(CLI::App& app, int* exit_code) {
+  CLI::App* plot = app.add_subcommand(
+      "plot", "plots as PREFIX.svg and PREFIX.png via gnuplot, plus PREFIX.csv (the data)");
+  plot->require_subcommand(1);
+  AddPlotKtCommand(plot, exit_code);
+  AddPlotHingeCommand(plot, exit_code);
+  AddPlotCriticalCommand(plot, exit_code);
+  AddPlotModelCommand(plot, exit_code);
+  AddPlotSweepCommand(plot, exit_code);
+  AddPlotRunCommand(plot, exit_code);
 }
 
 }  // namespace drum::client

@@ -42,6 +42,47 @@ std::string Fmt(double v, int digits = 4) {
   return buf;
 }
 
+// --out's plot: the ratio against f, with the rigid-following line at 1.
+Status WriteResponsePlot(const ResponseArgs& a, const engine::Scene& scene, double v,
+                         const std::vector<std::vector<double>>& rows) {
+  GnuplotScript g;
+  g.AddDataBlock("response", rows);
+  g.AddLine("set title " +
+            GnuplotQuote("Vibration response of the settled bed at constant wall speed " +
+                         Fmt(v * 1e6) + " " + kPlotMicrometre + "/s (" +
+                         std::to_string(scene.ParticleCount()) + " grains)"));
+  g.AddLine("set xlabel 'f (Hz)'");
+  g.AddLine("set ylabel 'mean K - K_{rigid} / (M v^2/4)'");
+  g.AddLine("set logscale y");
+  g.AddLine("set grid");
+  g.AddLine("set key off");
+  g.AddLine(
+      "plot $response using 1:2 with linespoints lw 2 pt 7 lc rgb '#0072B2', 1 with lines dt 2 "
+      "lc rgb '#555555'");
+  return RenderSvgAndPng(g, a.out);
+}
+
+// The peak wall speed (m/s): --wall-speed, else the scene's 2 pi f A; checked, as
+// is every frequency against the scene's time step.
+StatusOr<double> ResponseWallSpeed(const ResponseArgs& a, const engine::Scene& scene) {
+  const double v = a.wall_speed_um_s > 0 ? a.wall_speed_um_s * 1e-6
+                                         : 2 * std::numbers::pi * scene.vibration_frequency *
+                                               scene.vibration_amplitude;
+  if (!(v > 0)) {
+    return Status::InvalidArgument(
+        "--wall-speed: value 0; give a wall speed in um/s, or a scene with "
+        "vibration.amplitude > 0");
+  }
+  for (double f : a.frequencies) {
+    if (!(f > 0 && f * scene.dt <= 0.05)) {
+      return Status::InvalidArgument("--frequency: value " + Fmt(f) +
+                                     " is out of range; allowed (0, " + Fmt(0.05 / scene.dt) +
+                                     "] Hz (20 steps per period at time.dt)");
+    }
+  }
+  return v;
+}
+
 int RunResponse(const ResponseArgs& a) {
   StatusOr<nlohmann::json> sj = LoadSceneJson(a.scene_file, a.overrides, a.preset);
   if (!sj.ok()) return Fail(sj.status());
@@ -53,21 +94,9 @@ int RunResponse(const ResponseArgs& a) {
     return Fail(Status::InvalidArgument(
         "particles.explicit: the response scan needs a filled, settled bed"));
   }
-  const double v = a.wall_speed_um_s > 0 ? a.wall_speed_um_s * 1e-6
-                                         : 2 * std::numbers::pi * scene.vibration_frequency *
-                                               scene.vibration_amplitude;
-  if (!(v > 0)) {
-    return Fail(
-        Status::InvalidArgument("--wall-speed: value 0; give a wall speed in um/s, or a scene with "
-                                "vibration.amplitude > 0"));
-  }
-  for (double f : a.frequencies) {
-    if (!(f > 0 && f * scene.dt <= 0.05)) {
-      return Fail(Status::InvalidArgument("--frequency: value " + Fmt(f) +
-                                          " is out of range; allowed (0, " + Fmt(0.05 / scene.dt) +
-                                          "] Hz (20 steps per period at time.dt)"));
-    }
-  }
+  StatusOr<double> wall_speed = ResponseWallSpeed(a, scene);
+  if (!wall_speed.ok()) return Fail(wall_speed.status());
+  const double v = *wall_speed;
   engine::RunOptions options;
   options.bed_cache_dir = a.bed_cache;
   options.cost_limits = engine::CostLimits{};
@@ -108,21 +137,7 @@ int RunResponse(const ResponseArgs& a) {
     }
   }
   if (!a.out.empty()) {
-    GnuplotScript g;
-    g.AddDataBlock("response", rows);
-    g.AddLine("set title " +
-              GnuplotQuote("Vibration response of the settled bed at constant wall speed " +
-                           Fmt(v * 1e6) + " " + kPlotMicrometre + "/s (" +
-                           std::to_string(scene.ParticleCount()) + " grains)"));
-    g.AddLine("set xlabel 'f (Hz)'");
-    g.AddLine("set ylabel 'mean K - K_{rigid} / (M v^2/4)'");
-    g.AddLine("set logscale y");
-    g.AddLine("set grid");
-    g.AddLine("set key off");
-    g.AddLine(
-        "plot $response using 1:2 with linespoints lw 2 pt 7 lc rgb '#0072B2', 1 with lines dt 2 "
-        "lc rgb '#555555'");
-    if (Status st = RenderSvgAndPng(g, a.out); !st.ok()) return Fail(st);
+    if (Status st = WriteResponsePlot(a, scene, v, rows); !st.ok()) return Fail(st);
     std::printf("# wrote %s.{csv,svg,png,gp}\n", a.out.c_str());
   }
   return kExitOk;

@@ -290,13 +290,7 @@ uint64_t StateHash(const std::vector<engine::ParticleState>& state) {
   return h;
 }
 
-int BenchThroughput(const BenchArgs& args) {
-  nlohmann::json all = nlohmann::json::array();
-  BusyLoad load(args.load, /*max_seconds=*/3600);
-  if (args.load > 0) {
-    std::printf("load: %d busy competing process(es) on this process's CPUs while the rows run\n",
-                load.size());
-  }
+void PrintThroughputHeader() {
   std::printf(
       "%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %5s %9s "
       "%8s %7s %6s %6s %16s\n",
@@ -306,129 +300,136 @@ int BenchThroughput(const BenchArgs& args) {
   std::printf(
       "(skin: Verlet skin / d; v_trig: mm/s, rebuilds x skin/2 over the simulated time; z_pair, "
       "z_wall: pair and wall contacts per particle at the last sample)\n");
-  // Only the long drums are tiled; a scaled drum's row says "-".
-  const std::vector<std::string> no_tiling{"-"};
-  const std::vector<std::string>& tilings = args.shape == "long" ? args.tilings : no_tiling;
-  for (int64_t requested : args.particles)
-    for (const std::string& tiling : tilings) {
-      engine::Scene base = BenchScene(requested);
-      if (args.shape == "long") {
-        StatusOr<engine::Scene> long_scene =
-            LongBenchScene(requested, args.bed_cache, tiling == "mirrored");
-        if (!long_scene.ok()) return Fail(long_scene.status());
-        base = *long_scene;
-      }
-      // Another skin than the scene's would settle another bed (the skin is part
-      // of the bed's key): every skin starts from the default skin's settled bed,
-      // stored under the other skin's key in a bed cache of the bench's own.
-      std::vector<engine::ParticleState> default_bed;
-      const bool other_skin = std::any_of(args.skin_fractions.begin(), args.skin_fractions.end(),
-                                          [&](double f) { return f != base.skin_fraction; });
-      if ((args.shuffle || other_skin) && base.explicit_particles.empty()) {
-        engine::RunOptions opts;
-        opts.bed_cache_dir = args.bed_cache;
-        StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(base, opts);
-        if (!bed.ok()) return Fail(bed.status());
-        default_bed = std::move(*bed);
-        if (args.shuffle) {
-          for (const engine::ParticleState& p : default_bed)
-            base.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
-        }
-      }
-      if (args.shuffle) {
-        // The settled bed in a random order (seeded: the same for every row), as
-        // a bed is after it has flowed and mixed for long: the memory order
-        // numerics.reorder_interval restores.
-        std::mt19937_64 rng(20261218);
-        auto& list = base.explicit_particles;
-        for (size_t i = list.size(); i > 1; --i) std::swap(list[i - 1], list[rng() % i]);
-      }
-      const int64_t n = base.ParticleCount();
-      for (const std::string& precision : args.precisions)
-        for (double skin : args.skin_fractions)
-          for (double reorder : args.reorder_intervals)
-            for (int threads : args.threads) {
-              engine::Scene s = base;
-              s.skin_fraction = skin;
-              s.precision =
-                  precision == "mixed" ? engine::Precision::kMixed : engine::Precision::kDouble;
-              s.reorder_interval = reorder;
-              s.vibration_floor_time = 0;  // the floor probe is analysis, not the timed loop
-              s.duration = args.steps * s.dt;
-              s.sample_interval = 0.01;
-              engine::RunOptions opts;
-              opts.bed_cache_dir = args.bed_cache;
-              std::string skin_cache;
-              if (s.explicit_particles.empty() && skin != base.skin_fraction) {
-                char dir[] = "/tmp/drumsim-bench-skin-XXXXXX";
-                if (mkdtemp(dir) == nullptr) return Fail(Status::Internal("mkdtemp failed"));
-                skin_cache = dir;
-                Status saved =
-                    engine::SaveBed(skin_cache + "/bed-" + engine::BedCacheKey(s) + ".bin",
-                                    default_bed, engine::BuildVersion());
-                if (!saved.ok()) return Fail(saved);
-                opts.bed_cache_dir = skin_cache;
-              }
-              opts.threads = threads;
-              // The last sample's contacts per particle: the work per particle of the
-              // pair and wall stages, which differs between drums.
-              engine::Sample last;
-              engine::RunCallbacks cb;
-              cb.on_sample = [&last](const engine::Sample& sample) { last = sample; };
-              engine::RunOutcome out = engine::RunScene(s, opts, cb);
-              if (!skin_cache.empty()) {
-                std::error_code ec;
-                std::filesystem::remove_all(skin_cache, ec);
-              }
-              if (!out.status.ok()) {
-                return Fail(out.status);
-              }
-              const auto& sm = out.summary;
-              const double ps = static_cast<double>(n) * sm.steps;
-              auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
-              const uint64_t hash = StateHash(out.final_state);
-              // A rebuild follows a displacement of skin/2, so rebuilds x skin/2 over the
-              // simulated time is the mean speed of the grain that set them off.
-              const double trigger_speed = sm.profile.rebuilds * 0.5 * skin * s.particle_diameter /
-                                           (static_cast<double>(sm.steps) * s.dt);
-              std::printf(
-                  "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %23s "
-                  "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx\n",
-                  static_cast<long long>(n), precision.c_str(), reorder, threads,
-                  static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
-                  ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces),
-                  ns(sm.profile.wall_forces), ns(sm.profile.integration), ns(sm.profile.sampling),
-                  "", skin, tiling.c_str(), static_cast<long long>(sm.profile.rebuilds),
-                  1e3 * trigger_speed, last.contacts_per_particle, last.wall_contacts_per_particle,
-                  static_cast<unsigned long long>(hash));
-              std::fflush(stdout);
-              all.push_back({{"particles", n},
-                             {"precision", precision},
-                             {"reorder_interval", reorder},
-                             {"shape", args.shape},
-                             {"tiling", tiling},
-                             {"skin_fraction", skin},
-                             {"threads", threads},
-                             {"steps", sm.steps},
-                             {"particle_steps_per_second", ps / sm.wall_seconds},
-                             {"ns_per_particle_step", ns(sm.wall_seconds)},
-                             {"stages_ns",
-                              {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                               {"pair_forces", ns(sm.profile.pair_forces)},
-                               {"wall_forces", ns(sm.profile.wall_forces)},
-                               {"integration", ns(sm.profile.integration)},
-                               {"sampling", ns(sm.profile.sampling)}}},
-                             {"rebuilds", sm.profile.rebuilds},
-                             {"rebuild_trigger_speed_m_s", trigger_speed},
-                             {"contacts_per_particle", last.contacts_per_particle},
-                             {"wall_contacts_per_particle", last.wall_contacts_per_particle},
-                             {"final_state_fnv1a", hash},
-                             {"bed_from_cache", sm.bed_from_cache},
-                             {"load", load.size()}});
-            }
+}
+
+// The scene of one particle count and tiling, and (when a row needs it: another
+// skin or --shuffle) its settled bed at the scene's own skin in *default_bed.
+Status ThroughputBase(const BenchArgs& args, int64_t requested, const std::string& tiling,
+                      engine::Scene* base, std::vector<engine::ParticleState>* default_bed) {
+  *base = BenchScene(requested);
+  if (args.shape == "long") {
+    StatusOr<engine::Scene> long_scene =
+        LongBenchScene(requested, args.bed_cache, tiling == "mirrored");
+    if (!long_scene.ok()) return long_scene.status();
+    *base = *long_scene;
+  }
+  // Another skin than the scene's would settle another bed (the skin is part
+  // of the bed's key): every skin starts from the default skin's settled bed,
+  // stored under the other skin's key in a bed cache of the bench's own.
+  const bool other_skin = std::any_of(args.skin_fractions.begin(), args.skin_fractions.end(),
+                                      [&](double f) { return f != base->skin_fraction; });
+  if ((args.shuffle || other_skin) && base->explicit_particles.empty()) {
+    engine::RunOptions opts;
+    opts.bed_cache_dir = args.bed_cache;
+    StatusOr<std::vector<engine::ParticleState>> bed = engine::SettledBed(*base, opts);
+    if (!bed.ok()) return bed.status();
+    *default_bed = std::move(*bed);
+    if (args.shuffle) {
+      for (const engine::ParticleState& p : *default_bed)
+        base->explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
     }
-  load.Stop();
-  // Each thread count against one thread on the same rows (the point of --load).
+  }
+  if (args.shuffle) {
+    // The settled bed in a random order (seeded: the same for every row), as
+    // a bed is after it has flowed and mixed for long: the memory order
+    // numerics.reorder_interval restores.
+    std::mt19937_64 rng(20261218);
+    auto& list = base->explicit_particles;
+    for (size_t i = list.size(); i > 1; --i) std::swap(list[i - 1], list[rng() % i]);
+  }
+  return Status::Ok();
+}
+
+// One row's settings: the base scene with these numerics, run on `threads`.
+struct ThroughputRow {
+  std::string tiling;
+  std::string precision;
+  double skin = 0;
+  double reorder = 0;
+  int threads = 1;
+};
+
+// Runs one row, prints its line and returns its JSON figures.
+StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::Scene& base,
+                                          const std::vector<engine::ParticleState>& default_bed,
+                                          const ThroughputRow& row, int load) {
+  const int64_t n = base.ParticleCount();
+  engine::Scene s = base;
+  s.skin_fraction = row.skin;
+  s.precision = row.precision == "mixed" ? engine::Precision::kMixed : engine::Precision::kDouble;
+  s.reorder_interval = row.reorder;
+  s.vibration_floor_time = 0;  // the floor probe is analysis, not the timed loop
+  s.duration = args.steps * s.dt;
+  s.sample_interval = 0.01;
+  engine::RunOptions opts;
+  opts.bed_cache_dir = args.bed_cache;
+  std::string skin_cache;
+  if (s.explicit_particles.empty() && row.skin != base.skin_fraction) {
+    char dir[] = "/tmp/drumsim-bench-skin-XXXXXX";
+    if (mkdtemp(dir) == nullptr) return Status::Internal("mkdtemp failed");
+    skin_cache = dir;
+    Status saved = engine::SaveBed(skin_cache + "/bed-" + engine::BedCacheKey(s) + ".bin",
+                                   default_bed, engine::BuildVersion());
+    if (!saved.ok()) return saved;
+    opts.bed_cache_dir = skin_cache;
+  }
+  opts.threads = row.threads;
+  // The last sample's contacts per particle: the work per particle of the
+  // pair and wall stages, which differs between drums.
+  engine::Sample last;
+  engine::RunCallbacks cb;
+  cb.on_sample = [&last](const engine::Sample& sample) { last = sample; };
+  engine::RunOutcome out = engine::RunScene(s, opts, cb);
+  if (!skin_cache.empty()) {
+    std::error_code ec;
+    std::filesystem::remove_all(skin_cache, ec);
+  }
+  if (!out.status.ok()) return out.status;
+  const auto& sm = out.summary;
+  const double ps = static_cast<double>(n) * sm.steps;
+  auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+  const uint64_t hash = StateHash(out.final_state);
+  // A rebuild follows a displacement of skin/2, so rebuilds x skin/2 over the
+  // simulated time is the mean speed of the grain that set them off.
+  const double trigger_speed = sm.profile.rebuilds * 0.5 * row.skin * s.particle_diameter /
+                               (static_cast<double>(sm.steps) * s.dt);
+  std::printf(
+      "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %23s "
+      "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx\n",
+      static_cast<long long>(n), row.precision.c_str(), row.reorder, row.threads,
+      static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
+      ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces), ns(sm.profile.wall_forces),
+      ns(sm.profile.integration), ns(sm.profile.sampling), "", row.skin, row.tiling.c_str(),
+      static_cast<long long>(sm.profile.rebuilds), 1e3 * trigger_speed, last.contacts_per_particle,
+      last.wall_contacts_per_particle, static_cast<unsigned long long>(hash));
+  std::fflush(stdout);
+  return nlohmann::json{{"particles", n},
+                        {"precision", row.precision},
+                        {"reorder_interval", row.reorder},
+                        {"shape", args.shape},
+                        {"tiling", row.tiling},
+                        {"skin_fraction", row.skin},
+                        {"threads", row.threads},
+                        {"steps", sm.steps},
+                        {"particle_steps_per_second", ps / sm.wall_seconds},
+                        {"ns_per_particle_step", ns(sm.wall_seconds)},
+                        {"stages_ns",
+                         {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                          {"pair_forces", ns(sm.profile.pair_forces)},
+                          {"wall_forces", ns(sm.profile.wall_forces)},
+                          {"integration", ns(sm.profile.integration)},
+                          {"sampling", ns(sm.profile.sampling)}}},
+                        {"rebuilds", sm.profile.rebuilds},
+                        {"rebuild_trigger_speed_m_s", trigger_speed},
+                        {"contacts_per_particle", last.contacts_per_particle},
+                        {"wall_contacts_per_particle", last.wall_contacts_per_particle},
+                        {"final_state_fnv1a", hash},
+                        {"bed_from_cache", sm.bed_from_cache},
+                        {"load", load}};
+}
+
+// Each thread count against one thread on the same rows (the point of --load).
+void PrintThreadSpeedups(const nlohmann::json& all, int load) {
   for (const auto& row : all) {
     if (row["threads"] == 1) continue;
     for (const auto& one : all) {
@@ -441,10 +442,42 @@ int BenchThroughput(const BenchArgs& args) {
                     row["precision"].get<std::string>().c_str(), row["threads"].get<int>(),
                     row["particle_steps_per_second"].get<double>() /
                         one["particle_steps_per_second"].get<double>(),
-                    args.load);
+                    load);
       }
     }
   }
+}
+
+int BenchThroughput(const BenchArgs& args) {
+  nlohmann::json all = nlohmann::json::array();
+  BusyLoad load(args.load, /*max_seconds=*/3600);
+  if (args.load > 0) {
+    std::printf("load: %d busy competing process(es) on this process's CPUs while the rows run\n",
+                load.size());
+  }
+  PrintThroughputHeader();
+  // Only the long drums are tiled; a scaled drum's row says "-".
+  const std::vector<std::string> no_tiling{"-"};
+  const std::vector<std::string>& tilings = args.shape == "long" ? args.tilings : no_tiling;
+  for (int64_t requested : args.particles)
+    for (const std::string& tiling : tilings) {
+      engine::Scene base;
+      std::vector<engine::ParticleState> default_bed;
+      Status prepared = ThroughputBase(args, requested, tiling, &base, &default_bed);
+      if (!prepared.ok()) return Fail(prepared);
+      for (const std::string& precision : args.precisions)
+        for (double skin : args.skin_fractions)
+          for (double reorder : args.reorder_intervals)
+            for (int threads : args.threads) {
+              StatusOr<nlohmann::json> row =
+                  RunThroughputRow(args, base, default_bed,
+                                   {tiling, precision, skin, reorder, threads}, load.size());
+              if (!row.ok()) return Fail(row.status());
+              all.push_back(*std::move(row));
+            }
+    }
+  load.Stop();
+  PrintThreadSpeedups(all, args.load);
   if (!args.json_out.empty()) {
     std::ofstream f(args.json_out);
     f << all.dump(2) << '\n';
@@ -470,6 +503,92 @@ struct AccuracyArgs {
   PrecisionStudyArgs precision_args;
 };
 
+// One row of the dt study: the run at dt = t_c/ratio from the settled bed.
+struct DtStudyRow {
+  double ratio, dt, wall, e, dkm;
+  bool ok;
+  std::string error;
+};
+
+// The scene at dt = t_c/ratio, started from the settled bed's particles.
+engine::Scene DtStudyScene(const engine::Scene& scene,
+                           const std::vector<engine::ParticleState>& bed, double ratio) {
+  engine::Scene s = scene;
+  s.dt = s.collision_time / ratio;
+  s.explicit_particles.clear();
+  for (const auto& p : bed)
+    s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
+  s.duration = scene.RunDuration();
+  return s;
+}
+
+DtStudyRow RunDtStudyRow(const engine::Scene& scene, const std::vector<engine::ParticleState>& bed,
+                         double ratio) {
+  engine::Scene s = DtStudyScene(scene, bed, ratio);
+  DtStudyRow row{ratio, s.dt, 0, 0, 0, false, ""};
+  Status valid = engine::ValidateScene(s);
+  if (!valid.ok()) {
+    row.error = valid.message();
+    return row;
+  }
+  row.e = MeasuredRestitution(s, s.dt);
+  engine::RunOutcome out = engine::RunScene(s, {}, {});
+  row.wall = out.summary.cpu_seconds;
+  row.ok = out.status.ok() && out.summary.delta_k_min_valid;
+  row.dkm = out.summary.delta_k_min;
+  if (!out.status.ok()) row.error = out.status.ToString();
+  std::fprintf(stderr, "  dt = t_c/%g done in %.1f CPU s\n", ratio, row.wall);
+  return row;
+}
+
+// The chaotic noise floor: the paper's dt again with one grain moved by
+// 1e-9 d. A flowing bed amplifies that; Delta K_min differences below this
+// row's are not a time-step effect.
+DtStudyRow RunNoiseFloorRow(const engine::Scene& scene,
+                            const std::vector<engine::ParticleState>& bed) {
+  engine::Scene s = DtStudyScene(scene, bed, 50);
+  s.explicit_particles[0].position.x += 1e-9 * s.particle_diameter;
+  engine::RunOutcome out = engine::RunScene(s, {}, {});
+  DtStudyRow row{50,
+                 s.dt,
+                 out.summary.cpu_seconds,
+                 MeasuredRestitution(s, s.dt),
+                 out.summary.delta_k_min,
+                 out.status.ok() && out.summary.delta_k_min_valid,
+                 out.status.ok() ? "" : out.status.ToString()};
+  std::fprintf(stderr, "  noise floor (t_c/50, one grain moved by 1e-9 d) done in %.1f s\n",
+               row.wall);
+  return row;
+}
+
+// The table: every row against the last (the finest dt); the noise floor row
+// just before it.
+void PrintDtStudyTable(const engine::Scene& scene, const std::vector<DtStudyRow>& rows) {
+  const DtStudyRow& ref = rows.back();
+  const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
+  std::printf(
+      "| dt | dt (s) | CPU time (s) | speed vs finest | restitution (exact %.3f) | error vs finest "
+      "| Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
+      scene.restitution);
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  // (m g d = one grain falling one diameter: the natural scale of Delta K_min.)
+  for (const DtStudyRow& r : rows) {
+    if (!r.error.empty() && !r.ok) {
+      std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt,
+                  r.error.c_str());
+      continue;
+    }
+    const bool floor_row = &r == &rows[rows.size() - 2];
+    std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n",
+                r.ratio,
+                &r == &ref  ? " (finest)"
+                : floor_row ? ", one grain moved 1e-9 d (chaos floor)"
+                            : "",
+                r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e, r.dkm,
+                r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
+  }
+}
+
 // Speed against error: the same settled bed run at dt = t_c/ratio; wall time,
 // restitution error and Delta K_min error against the finest dt.
 int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
@@ -486,85 +605,14 @@ int DtStudy(const engine::Scene& scene, const AccuracyArgs& args) {
   }
   std::vector<double> ratios = args.ratios;
   ratios.push_back(args.finest_ratio);
-  struct Row {
-    double ratio, dt, wall, e, dkm;
-    bool ok;
-    std::string error;
-  };
-  std::vector<Row> rows;
+  std::vector<DtStudyRow> rows;
   std::fprintf(stderr,
                "dt study: %lld particles, Omega %.3g rpm, A %.3g um, %.3g s of rotation per dt\n",
                static_cast<long long>(scene.ParticleCount()), scene.OmegaRpm(),
                scene.vibration_amplitude * 1e6, scene.RunDuration());
-  for (double ratio : ratios) {
-    engine::Scene s = scene;
-    s.dt = s.collision_time / ratio;
-    s.explicit_particles.clear();
-    for (const auto& p : bed.final_state)
-      s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
-    s.duration = scene.RunDuration();
-    Row row{ratio, s.dt, 0, 0, 0, false, ""};
-    Status valid = engine::ValidateScene(s);
-    if (!valid.ok()) {
-      row.error = valid.message();
-      rows.push_back(row);
-      continue;
-    }
-    row.e = MeasuredRestitution(s, s.dt);
-    engine::RunOutcome out = engine::RunScene(s, {}, {});
-    row.wall = out.summary.cpu_seconds;
-    row.ok = out.status.ok() && out.summary.delta_k_min_valid;
-    row.dkm = out.summary.delta_k_min;
-    if (!out.status.ok()) row.error = out.status.ToString();
-    std::fprintf(stderr, "  dt = t_c/%g done in %.1f CPU s\n", ratio, row.wall);
-    rows.push_back(row);
-  }
-  // The chaotic noise floor: the paper's dt again with one grain moved by
-  // 1e-9 d. A flowing bed amplifies that; Delta K_min differences below this
-  // row's are not a time-step effect.
-  {
-    engine::Scene s = scene;
-    s.dt = s.collision_time / 50;
-    s.explicit_particles.clear();
-    for (const auto& p : bed.final_state)
-      s.explicit_particles.push_back({p.position, p.velocity, p.angular_velocity});
-    s.explicit_particles[0].position.x += 1e-9 * s.particle_diameter;
-    s.duration = scene.RunDuration();
-    engine::RunOutcome out = engine::RunScene(s, {}, {});
-    Row row{50,
-            s.dt,
-            out.summary.cpu_seconds,
-            MeasuredRestitution(s, s.dt),
-            out.summary.delta_k_min,
-            out.status.ok() && out.summary.delta_k_min_valid,
-            out.status.ok() ? "" : out.status.ToString()};
-    rows.insert(rows.end() - 1, row);
-    std::fprintf(stderr, "  noise floor (t_c/50, one grain moved by 1e-9 d) done in %.1f s\n",
-                 row.wall);
-  }
-  const Row& ref = rows.back();
-  const double mgd = scene.ParticleMass() * engine::Norm(scene.gravity) * scene.particle_diameter;
-  std::printf(
-      "| dt | dt (s) | CPU time (s) | speed vs finest | restitution (exact %.3f) | error vs finest "
-      "| Delta K_min (J) | error vs finest (J) | error / (m g d) |\n",
-      scene.restitution);
-  std::printf("|---|---|---|---|---|---|---|---|---|\n");
-  // (m g d = one grain falling one diameter: the natural scale of Delta K_min.)
-  for (const Row& r : rows) {
-    if (!r.error.empty() && !r.ok) {
-      std::printf("| t_c/%g | %.3g | - | - | - | - | - | - | %s |\n", r.ratio, r.dt,
-                  r.error.c_str());
-      continue;
-    }
-    const bool floor_row = &r == &rows[rows.size() - 2];
-    std::printf("| t_c/%g%s | %.3g | %.1f | %.1fx | %.5f | %+.5f | %.4g | %+.3g | %+.3g |\n",
-                r.ratio,
-                &r == &ref  ? " (finest)"
-                : floor_row ? ", one grain moved 1e-9 d (chaos floor)"
-                            : "",
-                r.dt, r.wall, ref.wall / std::max(r.wall, 1e-9), r.e, r.e - ref.e, r.dkm,
-                r.dkm - ref.dkm, mgd > 0 ? (r.dkm - ref.dkm) / mgd : 0.0);
-  }
+  for (double ratio : ratios) rows.push_back(RunDtStudyRow(scene, bed.final_state, ratio));
+  rows.insert(rows.end() - 1, RunNoiseFloorRow(scene, bed.final_state));
+  PrintDtStudyTable(scene, rows);
   return 0;
 }
 
@@ -595,9 +643,35 @@ int RunAccuracy(const AccuracyArgs& args) {
   return DtStudy(*scene, args);
 }
 
-}  // namespace
+// The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
+// Integers, also written as 1e13 (parsed as a double, which must be integral).
+void AddLimitFlags(CLI::App* run, engine::CostLimits* limits) {
+  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min,
+                         const std::string& help) {
+    run->add_option_function<double>(
+        flag,
+        [flag, target, min](const double& v) {
+          if (!(v >= static_cast<double>(min) && v <= 9.2e18) || v != std::floor(v)) {
+            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) +
+                                                 " is out of range; allowed integers in [" +
+                                                 std::to_string(min) + ", 9.2e18]");
+          }
+          *target = static_cast<int64_t>(v);
+        },
+        help);
+  };
+  add_limit("--max-particle-steps", &limits->max_particle_steps, 1,
+            "Refuse runs of more particles x steps, settling included (default 1e13)");
+  add_limit("--max-samples", &limits->max_samples, 1, "Refuse runs of more samples (default 1e6)");
+  add_limit("--max-snapshots", &limits->max_snapshots, 0,
+            "Refuse runs of more ParaView snapshots (default 10000)");
+  add_limit("--max-grid-bytes", &limits->max_grid_bytes, 1,
+            "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)");
+  add_limit("--max-explicit-particles", &limits->max_explicit_particles, 1,
+            "Refuse scenes with more particles.explicit entries (default 1e6)");
+}
 
-void AddRunCommands(CLI::App& app, int* exit_code) {
+void AddRunCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<RunArgs>();
   CLI::App* run = app.add_subcommand(
       "run", "Run a scene locally, without a daemon (no --scene: the paper's scene)");
@@ -633,38 +707,12 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   run->add_flag("--dt-study", args->dt_study,
                 "Instead of one run: the speed-against-error table of this scene at dt = t_c/20, "
                 "/50, /100 vs t_c/200");
-  // The same cost bounds as drumsimd (docs/service.md, "Limits"), here raisable.
-  // Integers, also written as 1e13 (parsed as a double, which must be integral).
-  auto add_limit = [run](const std::string& flag, int64_t* target, int64_t min,
-                         const std::string& help) {
-    run->add_option_function<double>(
-        flag,
-        [flag, target, min](const double& v) {
-          if (!(v >= static_cast<double>(min) && v <= 9.2e18) || v != std::floor(v)) {
-            throw CLI::ValidationError(flag, "value " + engine::FormatNumber(v) +
-                                                 " is out of range; allowed integers in [" +
-                                                 std::to_string(min) + ", 9.2e18]");
-          }
-          *target = static_cast<int64_t>(v);
-        },
-        help);
-  };
-  add_limit("--max-particle-steps", &args->limits.max_particle_steps, 1,
-            "Refuse runs of more particles x steps, settling included (default 1e13)");
-  add_limit("--max-samples", &args->limits.max_samples, 1,
-            "Refuse runs of more samples (default 1e6)");
-  add_limit("--max-snapshots", &args->limits.max_snapshots, 0,
-            "Refuse runs of more ParaView snapshots (default 10000)");
-  add_limit("--max-grid-bytes", &args->limits.max_grid_bytes, 1,
-            "Refuse scenes whose neighbour grid needs more bytes (default 268435456 = 256 MiB)");
-  add_limit("--max-explicit-particles", &args->limits.max_explicit_particles, 1,
-            "Refuse scenes with more particles.explicit entries (default 1e6)");
+  AddLimitFlags(run, &args->limits);
   run->callback([args, exit_code] { *exit_code = RunLocal(*args); });
+}
 
+void AddBenchThroughputCommand(CLI::App* bench, int* exit_code) {
   auto bench_args = std::make_shared<BenchArgs>();
-  CLI::App* bench =
-      app.add_subcommand("bench", "Engine benchmarks (print figures; never pass or fail)");
-  bench->require_subcommand(1);
   CLI::App* throughput = bench->add_subcommand(
       "throughput",
       "Paper scene (settled, 10 rpm, A = 0.8 um, 120 Hz, dt = 1e-5 s): particle-steps/s by stage");
@@ -719,7 +767,9 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
   throughput->add_option("--json", bench_args->json_out,
                          "Also write the figures as JSON to this file");
   throughput->callback([bench_args, exit_code] { *exit_code = BenchThroughput(*bench_args); });
+}
 
+void AddBenchAccuracyCommand(CLI::App* bench, int* exit_code) {
   auto acc_args = std::make_shared<AccuracyArgs>();
   CLI::App* accuracy = bench->add_subcommand("accuracy",
                                              "Speed against error: wall time, restitution and "
@@ -744,8 +794,9 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
                    "With --precision: seconds of the resting bed's run (default 10)")
       ->check(CLI::Range(1.0, 1000.0));
   accuracy->callback([acc_args, exit_code] { *exit_code = RunAccuracy(*acc_args); });
-  AddBenchPriceCommand(bench, exit_code);
+}
 
+void AddSceneCommands(CLI::App& app, int* exit_code) {
   CLI::App* scene = app.add_subcommand("scene", "Scene utilities");
   scene->require_subcommand(1);
   CLI::App* defaults = scene->add_subcommand("defaults", "Print the paper's scene as JSON");
@@ -771,6 +822,19 @@ void AddRunCommands(CLI::App& app, int* exit_code) {
     std::cout << engine::SceneToJson(*s).dump(2) << '\n';
     *exit_code = 0;
   });
+}
+
+}  // namespace
+
+void AddRunCommands(CLI::App& app, int* exit_code) {
+  AddRunCommand(app, exit_code);
+  CLI::App* bench =
+      app.add_subcommand("bench", "Engine benchmarks (print figures; never pass or fail)");
+  bench->require_subcommand(1);
+  AddBenchThroughputCommand(bench, exit_code);
+  AddBenchAccuracyCommand(bench, exit_code);
+  AddBenchPriceCommand(bench, exit_code);
+  AddSceneCommands(app, exit_code);
 }
 
 }  // namespace drum::client

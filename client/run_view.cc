@@ -44,6 +44,79 @@ std::string FormatDuration(double seconds) {
   return buf;
 }
 
+namespace {
+
+// PrintRunText's lines of the run's summary.
+void PrintSummaryText(const drum::v1::RunSummary& s) {
+  if (s.has_delta_k_min()) {
+    std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(),
+                s.delta_k_min_definition().empty() ? "" : " (", s.delta_k_min_definition().c_str(),
+                s.delta_k_min_definition().empty() ? "" : ")");
+  }
+  if (s.has_delta_k_min_lowest()) {
+    std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n",
+                s.delta_k_min_lowest(), s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(),
+                static_cast<long long>(s.gaps()));
+  }
+  if (s.has_vibration_floor()) {
+    std::printf("vibration floor: %.6g J", s.vibration_floor());
+    if (s.has_vibration_response_ratio()) {
+      std::printf(" (%.3g x a bed following the walls rigidly)", s.vibration_response_ratio());
+    }
+    std::printf("\n");
+  }
+  if (!s.regime().empty()) {
+    std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
+                static_cast<long long>(s.avalanche_count()));
+    if (s.has_mean_avalanche_period())
+      std::printf(", mean period %.3g s", s.mean_avalanche_period());
+    std::printf(")\n");
+    if (!s.regime_strict().empty()) {
+      std::printf(
+          "  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
+          s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
+          static_cast<long long>(s.gaps()));
+    }
+  }
+  if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
+    std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n", s.surface_angle_before(),
+                s.surface_angle_after());
+  }
+  std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
+              s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
+  if (!s.stop_reason().empty()) {
+    std::printf("stop:      %s at t = %.6g s%s%s\n", s.stop_reason().c_str(), s.stop_time(),
+                s.stop_verdict().empty() ? "" : ", regime decided ", s.stop_verdict().c_str());
+  }
+  if (!s.reused_from_run().empty()) {
+    std::printf(
+        "reused:    identical to run %s (same scene and build): its samples and summary, not "
+        "recomputed\n",
+        s.reused_from_run().c_str());
+  }
+  if (s.resumed_from_step() > 0) {
+    std::printf("resumed:   from its checkpoint at step %lld\n",
+                static_cast<long long>(s.resumed_from_step()));
+  }
+}
+
+// PrintRunText's wide lines: the forcing, speed, size, elapsed time and sweep.
+void PrintRunFactsText(const drum::v1::Run& run) {
+  const RunFacts f = FactsOf(run);
+  std::printf("forcing:   A = %s um, f = %s Hz\n", CellNumber(f.amplitude_um, 4, "?").c_str(),
+              CellNumber(f.frequency_hz, 4, "?").c_str());
+  std::printf("omega:     %s rpm\n", CellNumber(f.omega_rpm, 4, "?").c_str());
+  std::printf("particles: %s\n", f.particles >= 0 ? std::to_string(f.particles).c_str() : "?");
+  std::printf("elapsed:   %s\n",
+              std::isnan(f.elapsed_s) ? "-" : FormatDuration(f.elapsed_s).c_str());
+  std::printf("sweep:     %s\n",
+              run.sweep_id().empty()
+                  ? "-"
+                  : (run.sweep_id() + " point " + std::to_string(run.sweep_point())).c_str());
+}
+
+}  // namespace
+
 void PrintRunText(const drum::v1::Run& run, bool wide) {
   std::printf("id:        %s\n", run.id().c_str());
   std::printf("name:      %s\n", run.name().empty() ? "-" : run.name().c_str());
@@ -70,73 +143,8 @@ void PrintRunText(const drum::v1::Run& run, bool wide) {
                 p.sim_time(), p.end_time(), p.steps_per_second(),
                 p.phase() == "settling" ? "<= " : "", FormatDuration(p.eta_seconds()).c_str());
   }
-  if (run.has_summary()) {
-    const auto& s = run.summary();
-    if (s.has_delta_k_min()) {
-      std::printf("delta_k_min: %.6g J%s%s%s\n", s.delta_k_min(),
-                  s.delta_k_min_definition().empty() ? "" : " (",
-                  s.delta_k_min_definition().c_str(),
-                  s.delta_k_min_definition().empty() ? "" : ")");
-    }
-    if (s.has_delta_k_min_lowest()) {
-      std::printf("  lowest %.6g J, gap mean %.6g J, gap median %.6g J over %lld gaps\n",
-                  s.delta_k_min_lowest(), s.delta_k_min_gap_mean(), s.delta_k_min_gap_median(),
-                  static_cast<long long>(s.gaps()));
-    }
-    if (s.has_vibration_floor()) {
-      std::printf("vibration floor: %.6g J", s.vibration_floor());
-      if (s.has_vibration_response_ratio()) {
-        std::printf(" (%.3g x a bed following the walls rigidly)", s.vibration_response_ratio());
-      }
-      std::printf("\n");
-    }
-    if (!s.regime().empty()) {
-      std::printf("regime:    %s (%lld avalanches in the steady window", s.regime().c_str(),
-                  static_cast<long long>(s.avalanche_count()));
-      if (s.has_mean_avalanche_period())
-        std::printf(", mean period %.3g s", s.mean_avalanche_period());
-      std::printf(")\n");
-      if (!s.regime_strict().empty()) {
-        std::printf(
-            "  strict:  %s (%lld of %lld gaps back within the threshold of the vibration floor)\n",
-            s.regime_strict().c_str(), static_cast<long long>(s.gaps_returned_strict()),
-            static_cast<long long>(s.gaps()));
-      }
-    }
-    if (s.has_surface_angle_before() && s.has_surface_angle_after()) {
-      std::printf("surface:   %.1f deg before avalanches, %.1f deg after\n",
-                  s.surface_angle_before(), s.surface_angle_after());
-    }
-    std::printf("speed:     %.4g particle-steps/s (%lld steps in %.3g s)\n",
-                s.particle_steps_per_second(), static_cast<long long>(s.steps()), s.wall_seconds());
-    if (!s.stop_reason().empty()) {
-      std::printf("stop:      %s at t = %.6g s%s%s\n", s.stop_reason().c_str(), s.stop_time(),
-                  s.stop_verdict().empty() ? "" : ", regime decided ", s.stop_verdict().c_str());
-    }
-    if (!s.reused_from_run().empty()) {
-      std::printf(
-          "reused:    identical to run %s (same scene and build): its samples and summary, not "
-          "recomputed\n",
-          s.reused_from_run().c_str());
-    }
-    if (s.resumed_from_step() > 0) {
-      std::printf("resumed:   from its checkpoint at step %lld\n",
-                  static_cast<long long>(s.resumed_from_step()));
-    }
-  }
-  if (wide) {
-    const RunFacts f = FactsOf(run);
-    std::printf("forcing:   A = %s um, f = %s Hz\n", CellNumber(f.amplitude_um, 4, "?").c_str(),
-                CellNumber(f.frequency_hz, 4, "?").c_str());
-    std::printf("omega:     %s rpm\n", CellNumber(f.omega_rpm, 4, "?").c_str());
-    std::printf("particles: %s\n", f.particles >= 0 ? std::to_string(f.particles).c_str() : "?");
-    std::printf("elapsed:   %s\n",
-                std::isnan(f.elapsed_s) ? "-" : FormatDuration(f.elapsed_s).c_str());
-    std::printf("sweep:     %s\n",
-                run.sweep_id().empty()
-                    ? "-"
-                    : (run.sweep_id() + " point " + std::to_string(run.sweep_point())).c_str());
-  }
+  if (run.has_summary()) PrintSummaryText(run.summary());
+  if (wide) PrintRunFactsText(run);
 }
 
 double PlannedDuration(const std::string& scene_json) {

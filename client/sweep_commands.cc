@@ -83,88 +83,108 @@ StatusOr<drum::v1::Forcing> ParseForcing(const std::string& text) {
   return f;
 }
 
+// What FollowSweep keeps between events: each point's last state and progress
+// quarter, the points done, and the sweep's first record (for forcing names and
+// its creation time).
+class SweepFollower {
+ public:
+  explicit SweepFollower(drum::v1::Sweep names) : names_(std::move(names)) {
+    for (const auto& p : names_.points()) {
+      if (IsTerminalState(p.run_state())) done_.insert(p.index());
+    }
+  }
+
+  // Prints the line of one event (none for a point whose state and progress
+  // quarter did not change).
+  void OnEvent(const drum::v1::WatchSweepResponse& e) {
+    if (e.has_point()) {
+      OnPoint(e.point());
+    } else if (e.has_omega_c_fit()) {
+      const auto& f = e.omega_c_fit();
+      std::printf("fit    forcing %s: %s", ForcingName(names_, f.forcing_index()).c_str(),
+                  HingeText(ToHingeFit(f)).c_str());
+      for (const auto& x : f.excluded_points()) {
+        std::printf("  excluded point %d (%g rpm): %s\n", x.point_index(), x.omega_rpm(),
+                    x.reason().c_str());
+      }
+    } else if (e.has_onset_fit()) {
+      const auto& f = e.onset_fit();
+      std::string seeds;
+      for (const auto& o : f.seeds())
+        seeds += " " + std::to_string(o.seed()) + ": " + OnsetText(o.onset()) + ";";
+      std::printf("onset  forcing %s: %s (band %s .. %s rpm over 0.5-2 m g d) seeds:%s\n",
+                  ForcingName(names_, f.forcing_index()).c_str(), OnsetText(f.combined()).c_str(),
+                  Num(f.band_low_rpm(), 4).c_str(), Num(f.band_high_rpm(), 4).c_str(),
+                  seeds.c_str());
+    } else if (e.has_model_fit()) {
+      const auto& m = e.model_fit();
+      std::printf("model  fit over %d forcings: r1 = %s, r2 = %s, k = %s (rms %s rpm)%s\n",
+                  m.points_size(), Num(m.r1()).c_str(), Num(m.r2()).c_str(), Num(m.k()).c_str(),
+                  Num(m.rms_residual_rpm(), 3).c_str(),
+                  m.error().empty() ? "" : (" error: " + m.error()).c_str());
+    }
+    std::fflush(stdout);
+  }
+
+ private:
+  void OnPoint(const drum::v1::SweepPoint& p) {
+    int quarter = 0;
+    if (p.has_progress() && p.progress().end_time() > 0 && p.progress().phase() != "settling") {
+      quarter = static_cast<int>(4 * p.progress().sim_time() / p.progress().end_time());
+    }
+    auto it = seen_.find(p.index());
+    if (it != seen_.end() &&
+        it->second == std::make_pair(static_cast<int>(p.run_state()), quarter)) {
+      return;
+    }
+    seen_[p.index()] = {static_cast<int>(p.run_state()), quarter};
+    if (IsTerminalState(p.run_state())) done_.insert(p.index());
+    std::string detail;
+    if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress()) {
+      detail = p.progress().phase();
+      if (p.progress().end_time() > 0) {
+        detail += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
+      }
+    }
+    auto add = [&detail](const std::string& part) { detail += (detail.empty() ? "" : " ") + part; };
+    if (p.has_delta_k_min()) add("Delta K_min = " + Num(p.delta_k_min(), 4) + " J");
+    if (!p.regime().empty()) add("(" + p.regime() + ")");
+    if (!p.failure_reason().empty()) add(p.failure_reason());
+    std::printf("point %d  forcing %s  Omega %g rpm  %s  %s  %s\n", p.index(),
+                ForcingName(names_, p.forcing_index()).c_str(), p.omega_rpm(),
+                StateName(p.run_state()).c_str(), detail.c_str(), Tally().c_str());
+  }
+
+  // "[done/total done, ETA 2m10s]": the ETA from the rate at which points have
+  // finished since the sweep was created (points run in parallel).
+  std::string Tally() const {
+    // A refined sweep grows: its new points count once seen.
+    const int total = std::max(names_.points_size(), static_cast<int>(seen_.size()));
+    std::string text = "[" + std::to_string(done_.size()) + "/" + std::to_string(total) + " done";
+    const double elapsed = static_cast<double>(std::time(nullptr)) -
+                           static_cast<double>(names_.create_time().seconds());
+    if (!done_.empty() && static_cast<int>(done_.size()) < total && elapsed > 0 &&
+        names_.has_create_time()) {
+      text += ", ETA " + FormatDuration(elapsed * (total - static_cast<double>(done_.size())) /
+                                        static_cast<double>(done_.size()));
+    }
+    return text + "]";
+  }
+
+  const drum::v1::Sweep names_;
+  std::map<int, std::pair<int, int>> seen_;  // point -> (state, progress quarter)
+  std::set<int> done_;                       // points in a terminal state
+};
+
 // Follows a sweep, one line per point state change (and per 25% of a running
 // point), per fit, and the end. Returns the exit code.
 int FollowSweep(DrumClient& client, const std::string& id) {
-  std::map<int, std::pair<int, int>> seen;  // point -> (state, progress quarter)
-  drum::v1::Sweep names;                    // forcing names for the lines, from the first GetSweep
+  drum::v1::Sweep names;  // forcing names for the lines, from the first GetSweep
   if (StatusOr<drum::v1::Sweep> s = client.GetSweep(id); s.ok()) names = *s;
-  std::set<int> done;  // points in a terminal state
-  for (const auto& p : names.points()) {
-    if (IsTerminalState(p.run_state())) done.insert(p.index());
-  }
-  // "[done/total done, ETA 2m10s]": the ETA from the rate at which points have
-  // finished since the sweep was created (points run in parallel).
-  auto tally = [&]() {
-    // A refined sweep grows: its new points count once seen.
-    const int total = std::max(names.points_size(), static_cast<int>(seen.size()));
-    std::string text = "[" + std::to_string(done.size()) + "/" + std::to_string(total) + " done";
-    const double elapsed = static_cast<double>(std::time(nullptr)) -
-                           static_cast<double>(names.create_time().seconds());
-    if (!done.empty() && static_cast<int>(done.size()) < total && elapsed > 0 &&
-        names.has_create_time()) {
-      text += ", ETA " + FormatDuration(elapsed * (total - static_cast<double>(done.size())) /
-                                        static_cast<double>(done.size()));
-    }
-    return text + "]";
-  };
+  SweepFollower follower(std::move(names));
   StatusOr<drum::v1::Sweep> final_sweep =
       client.WatchSweep(id, [&](const drum::v1::WatchSweepResponse& e) {
-        if (e.has_point()) {
-          const auto& p = e.point();
-          int quarter = 0;
-          if (p.has_progress() && p.progress().end_time() > 0 &&
-              p.progress().phase() != "settling") {
-            quarter = static_cast<int>(4 * p.progress().sim_time() / p.progress().end_time());
-          }
-          auto it = seen.find(p.index());
-          if (it != seen.end() &&
-              it->second == std::make_pair(static_cast<int>(p.run_state()), quarter)) {
-            return true;
-          }
-          seen[p.index()] = {static_cast<int>(p.run_state()), quarter};
-          if (IsTerminalState(p.run_state())) done.insert(p.index());
-          std::string detail;
-          if (p.run_state() == drum::v1::RUN_STATE_RUNNING && p.has_progress()) {
-            detail = p.progress().phase();
-            if (p.progress().end_time() > 0) {
-              detail += " " + Num(100 * p.progress().sim_time() / p.progress().end_time(), 2) + "%";
-            }
-          }
-          auto add = [&detail](const std::string& part) {
-            detail += (detail.empty() ? "" : " ") + part;
-          };
-          if (p.has_delta_k_min()) add("Delta K_min = " + Num(p.delta_k_min(), 4) + " J");
-          if (!p.regime().empty()) add("(" + p.regime() + ")");
-          if (!p.failure_reason().empty()) add(p.failure_reason());
-          std::printf("point %d  forcing %s  Omega %g rpm  %s  %s  %s\n", p.index(),
-                      ForcingName(names, p.forcing_index()).c_str(), p.omega_rpm(),
-                      StateName(p.run_state()).c_str(), detail.c_str(), tally().c_str());
-        } else if (e.has_omega_c_fit()) {
-          const auto& f = e.omega_c_fit();
-          std::printf("fit    forcing %s: %s", ForcingName(names, f.forcing_index()).c_str(),
-                      HingeText(ToHingeFit(f)).c_str());
-          for (const auto& x : f.excluded_points()) {
-            std::printf("  excluded point %d (%g rpm): %s\n", x.point_index(), x.omega_rpm(),
-                        x.reason().c_str());
-          }
-        } else if (e.has_onset_fit()) {
-          const auto& f = e.onset_fit();
-          std::string seeds;
-          for (const auto& o : f.seeds())
-            seeds += " " + std::to_string(o.seed()) + ": " + OnsetText(o.onset()) + ";";
-          std::printf("onset  forcing %s: %s (band %s .. %s rpm over 0.5-2 m g d) seeds:%s\n",
-                      ForcingName(names, f.forcing_index()).c_str(),
-                      OnsetText(f.combined()).c_str(), Num(f.band_low_rpm(), 4).c_str(),
-                      Num(f.band_high_rpm(), 4).c_str(), seeds.c_str());
-        } else if (e.has_model_fit()) {
-          const auto& m = e.model_fit();
-          std::printf("model  fit over %d forcings: r1 = %s, r2 = %s, k = %s (rms %s rpm)%s\n",
-                      m.points_size(), Num(m.r1()).c_str(), Num(m.r2()).c_str(), Num(m.k()).c_str(),
-                      Num(m.rms_residual_rpm(), 3).c_str(),
-                      m.error().empty() ? "" : (" error: " + m.error()).c_str());
-        }
-        std::fflush(stdout);
+        follower.OnEvent(e);
         return true;
       });
   if (!final_sweep.ok()) {
@@ -197,9 +217,6 @@ std::optional<double> PointValue(const drum::v1::SweepPoint& p, const std::strin
   return p.has_delta_k_min() ? std::optional(p.delta_k_min()) : std::nullopt;
 }
 
-// `sweep refit`: the Omega_c hinge fit of every forcing redone from the stored
-// points with each Delta K_min definition (all seeds together) and either
-// regime test for the veto; optionally the points and fits as CSV.
 // The strict regime of each SUCCEEDED point at `threshold_mgd` (m g d above the
 // vibration floor), by run id: the run's stored samples analysed again as the
 // run driver did (engine::AnalyzeSamples), with only the threshold changed.
@@ -233,6 +250,175 @@ StatusOr<std::map<std::string, std::string>> StrictRegimesAt(DrumClient& client,
   return out;
 }
 
+// What the refit's tables share: the sweep (its strict regimes replaced under
+// --strict-threshold), the regime test and its name in the output, m g d of its
+// grains, and the fits CSV (open only with --fits-csv).
+struct Refit {
+  const drum::v1::Sweep& s;
+  std::string regime_test;
+  std::string test_name;
+  double mgd;
+  std::ofstream* fits;
+};
+
+// m g d of the sweep's grains (J), from its base scene (the paper's grain if unreadable).
+double SweepGrainMgd(const drum::v1::Sweep& s) {
+  constexpr double kMgdPaper = 1.2838e-8;  // J, m g d of the paper's grain (1 mm, 2500 kg/m^3)
+  nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false);
+  if (!scene.is_object()) return kMgdPaper;
+  const double d = scene.value("/particles/diameter"_json_pointer, 1e-3);
+  const double rho = scene.value("/particles/density"_json_pointer, 2500.0);
+  return rho * std::numbers::pi * d * d * d / 6.0 * 9.81 * d;
+}
+
+// --points-csv: one row per point with every Delta K_min definition.
+Status WriteRefitPointsCsv(const drum::v1::Sweep& s, double strict_threshold,
+                           const std::string& points_csv) {
+  std::ofstream csv(points_csv);
+  if (!csv) return FileError("--points-csv: cannot write " + points_csv);
+  csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_"
+         "min_gap_mean_J,"
+         "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id,strict_"
+         "threshold_mgd,"
+         "refinement,build_version\n";
+  auto cell = [](std::optional<double> v) { return v ? Num(*v, 10) : std::string(); };
+  for (const auto& p : s.points()) {
+    csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6)
+        << ","
+        << Num(p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
+                                                     : kNaN,
+               6)
+        << "," << Num(p.omega_rpm(), 6) << "," << p.seed() << "," << StateName(p.run_state()) << ","
+        << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
+        << cell(PointValue(p, "gap_median")) << ","
+        << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << ","
+        << p.regime() << "," << p.regime_strict() << "," << p.run_id() << ","
+        << (std::isfinite(strict_threshold) ? Num(strict_threshold, 6) : std::string()) << ","
+        << (p.refinement() ? 1 : 0) << "," << p.build_version() << "\n";
+  }
+  return Status::Ok();
+}
+
+// The hinge fit of forcing i by definition `def`: its table row and CSV row.
+Status PrintHingeRefit(const Refit& r, const std::string& def, int i) {
+  std::vector<double> x, y;
+  std::vector<std::string> regimes;
+  std::set<std::string> builds;
+  std::string run_ids;
+  for (const auto& p : r.s.points()) {
+    if (p.forcing_index() != i) continue;
+    std::optional<double> v = PointValue(p, def);
+    if (!v || !std::isfinite(*v)) continue;
+    x.push_back(p.omega_rpm());
+    y.push_back(*v);
+    regimes.push_back(r.regime_test == "strict" ? p.regime_strict() : p.regime());
+    builds.insert(p.build_version());
+    run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
+  }
+  std::string build_list;
+  for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
+  StatusOr<analysis::HingeFit> fit =
+      analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, regimes));
+  if (!fit.ok()) return fit.status();
+  const bool transition = fit->outcome == analysis::HingeOutcome::kTransition;
+  std::string interval = "-";
+  if (transition && std::isfinite(fit->interval_low)) {
+    interval = std::string(fit->interval_low_bounded ? "[" : "[<= ") + Num(fit->interval_low, 3) +
+               ", " + Num(fit->interval_high, 3) + (fit->interval_high_bounded ? "]" : ")");
+  }
+  std::printf("  %-8s %8.4g %6.4g %4d  %-22s %9s  %-22s %s\n", ForcingName(r.s, i).c_str(),
+              AmplitudeUm(r.s, i), r.s.forcings(i).frequency(), fit->n,
+              analysis::HingeOutcomeName(fit->outcome),
+              fit->outcome == analysis::HingeOutcome::kInsufficientData
+                  ? "-"
+                  : Num(fit->omega_c, 4).c_str(),
+              interval.c_str(), Num(fit->c / r.mgd, 3).c_str());
+  if (r.fits->is_open()) {
+    *r.fits << def << "," << r.test_name << "," << ForcingName(r.s, i) << ","
+            << Num(AmplitudeUm(r.s, i), 6) << "," << Num(r.s.forcings(i).frequency(), 6) << ","
+            << fit->n << "," << analysis::HingeOutcomeName(fit->outcome) << ","
+            << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << ","
+            << Num(fit->interval_high, 6) << "," << fit->interval_low_bounded << ","
+            << fit->interval_high_bounded << "," << Num(fit->c / r.mgd, 6) << "," << build_list
+            << "," << run_ids << "\n";
+  }
+  return Status::Ok();
+}
+
+// The onset per seed and combined of forcing i (engine/analysis/onset_refinement.h)
+// by the regime test: its table row and CSV row.
+void PrintOnsetRefit(const Refit& r, int i) {
+  std::map<uint64_t, std::vector<analysis::ChainPoint>> chains;
+  std::map<uint64_t, std::set<std::string>> chain_builds;
+  std::set<std::string> builds;
+  std::string run_ids;
+  for (const auto& p : r.s.points()) {
+    if (p.forcing_index() != i) continue;
+    analysis::ChainPoint c;
+    c.omega_rpm = p.omega_rpm();
+    c.finished = IsTerminalState(p.run_state());
+    c.regime = p.run_state() == drum::v1::RUN_STATE_SUCCEEDED
+                   ? analysis::PointRegimeFromName(r.regime_test == "strict" ? p.regime_strict()
+                                                                             : p.regime())
+                   : analysis::PointRegime::kUnclassified;
+    chains[p.seed()].push_back(c);
+    if (p.run_state() == drum::v1::RUN_STATE_SUCCEEDED) {
+      builds.insert(p.build_version());
+      run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
+    }
+  }
+  std::vector<analysis::OnsetBracket> brackets;
+  std::string per_seed;
+  for (const auto& [seed, chain] : chains) {
+    const analysis::ChainOnset c = analysis::RefineChain(chain, 1e300);
+    brackets.push_back(c.onset);
+    per_seed += (per_seed.empty() ? "" : "; ") + std::to_string(seed) + ": " +
+                analysis::FormatOnsetBracket(c.onset);
+    for (double w : c.intermittent_rpm) per_seed += " i" + Num(w, 4);
+  }
+  const analysis::CombinedOnset combined = analysis::CombineChains(brackets);
+  std::printf("  %-8s %8.4g %6.4g  %-26s %s\n", ForcingName(r.s, i).c_str(), AmplitudeUm(r.s, i),
+              r.s.forcings(i).frequency(), analysis::FormatOnsetBracket(combined.onset).c_str(),
+              per_seed.c_str());
+  if (r.fits->is_open()) {
+    std::string build_list;
+    for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
+    const analysis::OnsetBracket& b = combined.onset;
+    *r.fits << "onset," << r.test_name << "," << ForcingName(r.s, i) << ","
+            << Num(AmplitudeUm(r.s, i), 6) << "," << Num(r.s.forcings(i).frequency(), 6) << ","
+            << combined.seeds << "," << analysis::OnsetOutcomeName(b.outcome) << ","
+            << Num(b.omega_rpm, 6) << "," << Num(b.low_rpm, 6) << "," << Num(b.high_rpm, 6) << ","
+            << std::isfinite(b.low_rpm) << "," << std::isfinite(b.high_rpm) << ",," << build_list
+            << "," << run_ids << "\n";
+  }
+}
+
+// The fraction rule's Omega_flow of forcing i: its table row.
+void PrintFlowOnsetRefit(const Refit& r, int i) {
+  std::map<double, analysis::SpeedRegimes> by_speed;
+  for (const auto& p : r.s.points()) {
+    if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED) continue;
+    const std::string& regime = r.regime_test == "strict" ? p.regime_strict() : p.regime();
+    if (regime.empty()) continue;
+    analysis::SpeedRegimes& at = by_speed[p.omega_rpm()];
+    at.omega_rpm = p.omega_rpm();
+    ++at.seeds;
+    at.continuous += regime == "continuous";
+  }
+  std::vector<analysis::SpeedRegimes> counts;
+  std::string cells;
+  for (const auto& [w, at] : by_speed) {
+    counts.push_back(at);
+    cells += Num(w, 3) + ":" + std::to_string(at.continuous) + "/" + std::to_string(at.seeds) + " ";
+  }
+  std::printf("  %-8s %8.4g %6.4g  %-24s %s\n", ForcingName(r.s, i).c_str(), AmplitudeUm(r.s, i),
+              r.s.forcings(i).frequency(),
+              analysis::FormatFlowOnset(analysis::FindFlowOnset(counts)).c_str(), cells.c_str());
+}
+
+// `sweep refit`: the Omega_c hinge fit of every forcing redone from the stored
+// points with each Delta K_min definition (all seeds together) and either
+// regime test for the veto; optionally the points and fits as CSV.
 int RefitSweep(DrumClient& client, const std::string& id,
                const std::vector<std::string>& definitions, std::string regime_test,
                double strict_threshold, const std::string& points_csv,
@@ -255,37 +441,9 @@ int RefitSweep(DrumClient& client, const std::string& id,
   const std::string test_name = regime_test == "strict" && std::isfinite(strict_threshold)
                                     ? "strict@" + Num(strict_threshold, 6)
                                     : regime_test;
-  constexpr double kMgdPaper = 1.2838e-8;  // J, m g d of the paper's grain (1 mm, 2500 kg/m^3)
-  double mgd = kMgdPaper;
-  if (nlohmann::json scene = nlohmann::json::parse(s.base_scene_json(), nullptr, false);
-      scene.is_object()) {
-    const double d = scene.value("/particles/diameter"_json_pointer, 1e-3);
-    const double rho = scene.value("/particles/density"_json_pointer, 2500.0);
-    mgd = rho * std::numbers::pi * d * d * d / 6.0 * 9.81 * d;
-  }
+  const double mgd = SweepGrainMgd(s);
   if (!points_csv.empty()) {
-    std::ofstream csv(points_csv);
-    if (!csv) return Fail(FileError("--points-csv: cannot write " + points_csv));
-    csv << "forcing,amplitude_um,frequency_hz,omega_rpm,seed,state,delta_k_min_lowest_J,delta_k_"
-           "min_gap_mean_J,"
-           "delta_k_min_gap_median_J,vibration_floor_J,regime,regime_strict,run_id,strict_"
-           "threshold_mgd,"
-           "refinement,build_version\n";
-    auto cell = [](std::optional<double> v) { return v ? Num(*v, 10) : std::string(); };
-    for (const auto& p : s.points()) {
-      csv << ForcingName(s, p.forcing_index()) << "," << Num(AmplitudeUm(s, p.forcing_index()), 6)
-          << ","
-          << Num(p.forcing_index() < s.forcings_size() ? s.forcings(p.forcing_index()).frequency()
-                                                       : kNaN,
-                 6)
-          << "," << Num(p.omega_rpm(), 6) << "," << p.seed() << "," << StateName(p.run_state())
-          << "," << cell(PointValue(p, "lowest")) << "," << cell(PointValue(p, "gap_mean")) << ","
-          << cell(PointValue(p, "gap_median")) << ","
-          << (p.has_vibration_floor() ? Num(p.vibration_floor(), 10) : std::string()) << ","
-          << p.regime() << "," << p.regime_strict() << "," << p.run_id() << ","
-          << (std::isfinite(strict_threshold) ? Num(strict_threshold, 6) : std::string()) << ","
-          << (p.refinement() ? 1 : 0) << "," << p.build_version() << "\n";
-    }
+    if (Status st = WriteRefitPointsCsv(s, strict_threshold, points_csv); !st.ok()) return Fail(st);
   }
   std::ofstream fits;
   if (!fits_csv.empty()) {
@@ -299,53 +457,13 @@ int RefitSweep(DrumClient& client, const std::string& id,
       "sweep %s: Omega_c per forcing by Delta K_min definition (veto: %s regimes; values in m g d "
       "= %.4g J)\n",
       id.c_str(), test_name.c_str(), mgd);
+  const Refit r{s, regime_test, test_name, mgd, &fits};
   for (const std::string& def : definitions) {
     std::printf("\n%s\n", def.c_str());
     std::printf("  %-8s %8s %6s %4s  %-22s %9s  %-22s %s\n", "FORCING", "A_um", "f_Hz", "N",
                 "OUTCOME", "OMEGA_C", "95% INTERVAL", "PLATEAU");
     for (int i = 0; i < s.forcings_size(); ++i) {
-      std::vector<double> x, y;
-      std::vector<std::string> regimes;
-      std::set<std::string> builds;
-      std::string run_ids;
-      for (const auto& p : s.points()) {
-        if (p.forcing_index() != i) continue;
-        std::optional<double> v = PointValue(p, def);
-        if (!v || !std::isfinite(*v)) continue;
-        x.push_back(p.omega_rpm());
-        y.push_back(*v);
-        regimes.push_back(regime_test == "strict" ? p.regime_strict() : p.regime());
-        builds.insert(p.build_version());
-        run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
-      }
-      std::string build_list;
-      for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
-      StatusOr<analysis::HingeFit> fit =
-          analysis::FitHinge(x, y, analysis::HingeOptionsFromRegimes(x, regimes));
-      if (!fit.ok()) return Fail(fit.status());
-      const bool transition = fit->outcome == analysis::HingeOutcome::kTransition;
-      std::string interval = "-";
-      if (transition && std::isfinite(fit->interval_low)) {
-        interval = std::string(fit->interval_low_bounded ? "[" : "[<= ") +
-                   Num(fit->interval_low, 3) + ", " + Num(fit->interval_high, 3) +
-                   (fit->interval_high_bounded ? "]" : ")");
-      }
-      std::printf("  %-8s %8.4g %6.4g %4d  %-22s %9s  %-22s %s\n", ForcingName(s, i).c_str(),
-                  AmplitudeUm(s, i), s.forcings(i).frequency(), fit->n,
-                  analysis::HingeOutcomeName(fit->outcome),
-                  fit->outcome == analysis::HingeOutcome::kInsufficientData
-                      ? "-"
-                      : Num(fit->omega_c, 4).c_str(),
-                  interval.c_str(), Num(fit->c / mgd, 3).c_str());
-      if (fits.is_open()) {
-        fits << def << "," << test_name << "," << ForcingName(s, i) << ","
-             << Num(AmplitudeUm(s, i), 6) << "," << Num(s.forcings(i).frequency(), 6) << ","
-             << fit->n << "," << analysis::HingeOutcomeName(fit->outcome) << ","
-             << Num(fit->omega_c, 6) << "," << Num(fit->interval_low, 6) << ","
-             << Num(fit->interval_high, 6) << "," << fit->interval_low_bounded << ","
-             << fit->interval_high_bounded << "," << Num(fit->c / mgd, 6) << "," << build_list
-             << "," << run_ids << "\n";
-      }
+      if (Status st = PrintHingeRefit(r, def, i); !st.ok()) return Fail(st);
     }
   }
   // The onset per seed and combined (engine/analysis/onset_refinement.h) by the
@@ -356,50 +474,7 @@ int RefitSweep(DrumClient& client, const std::string& id,
       test_name.c_str());
   std::printf("  %-8s %8s %6s  %-26s %s\n", "FORCING", "A_um", "f_Hz", "ONSET (rpm)",
               "PER SEED (i = intermittent speeds)");
-  for (int i = 0; i < s.forcings_size(); ++i) {
-    std::map<uint64_t, std::vector<analysis::ChainPoint>> chains;
-    std::map<uint64_t, std::set<std::string>> chain_builds;
-    std::set<std::string> builds;
-    std::string run_ids;
-    for (const auto& p : s.points()) {
-      if (p.forcing_index() != i) continue;
-      analysis::ChainPoint c;
-      c.omega_rpm = p.omega_rpm();
-      c.finished = IsTerminalState(p.run_state());
-      c.regime = p.run_state() == drum::v1::RUN_STATE_SUCCEEDED
-                     ? analysis::PointRegimeFromName(regime_test == "strict" ? p.regime_strict()
-                                                                             : p.regime())
-                     : analysis::PointRegime::kUnclassified;
-      chains[p.seed()].push_back(c);
-      if (p.run_state() == drum::v1::RUN_STATE_SUCCEEDED) {
-        builds.insert(p.build_version());
-        run_ids += (run_ids.empty() ? "" : ";") + p.run_id();
-      }
-    }
-    std::vector<analysis::OnsetBracket> brackets;
-    std::string per_seed;
-    for (const auto& [seed, chain] : chains) {
-      const analysis::ChainOnset c = analysis::RefineChain(chain, 1e300);
-      brackets.push_back(c.onset);
-      per_seed += (per_seed.empty() ? "" : "; ") + std::to_string(seed) + ": " +
-                  analysis::FormatOnsetBracket(c.onset);
-      for (double w : c.intermittent_rpm) per_seed += " i" + Num(w, 4);
-    }
-    const analysis::CombinedOnset combined = analysis::CombineChains(brackets);
-    std::printf("  %-8s %8.4g %6.4g  %-26s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
-                s.forcings(i).frequency(), analysis::FormatOnsetBracket(combined.onset).c_str(),
-                per_seed.c_str());
-    if (fits.is_open()) {
-      std::string build_list;
-      for (const std::string& b : builds) build_list += (build_list.empty() ? "" : ";") + b;
-      const analysis::OnsetBracket& b = combined.onset;
-      fits << "onset," << test_name << "," << ForcingName(s, i) << "," << Num(AmplitudeUm(s, i), 6)
-           << "," << Num(s.forcings(i).frequency(), 6) << "," << combined.seeds << ","
-           << analysis::OnsetOutcomeName(b.outcome) << "," << Num(b.omega_rpm, 6) << ","
-           << Num(b.low_rpm, 6) << "," << Num(b.high_rpm, 6) << "," << std::isfinite(b.low_rpm)
-           << "," << std::isfinite(b.high_rpm) << ",," << build_list << "," << run_ids << "\n";
-    }
-  }
+  for (int i = 0; i < s.forcings_size(); ++i) PrintOnsetRefit(r, i);
   // The daemon's stored onset fits: the band over the strict thresholds.
   if (s.onset_fits_size() > 0) PrintOnsetTable(s);
   // The fraction rule of docs/reproduction.md s.6 over the points as they are:
@@ -410,27 +485,7 @@ int RefitSweep(DrumClient& client, const std::string& id,
       test_name.c_str());
   std::printf("  %-8s %8s %6s  %-24s %s\n", "FORCING", "A_um", "f_Hz", "OMEGA_FLOW",
               "CONTINUOUS/SEEDS PER SPEED (rpm:count)");
-  for (int i = 0; i < s.forcings_size(); ++i) {
-    std::map<double, analysis::SpeedRegimes> by_speed;
-    for (const auto& p : s.points()) {
-      if (p.forcing_index() != i || p.run_state() != drum::v1::RUN_STATE_SUCCEEDED) continue;
-      const std::string& regime = regime_test == "strict" ? p.regime_strict() : p.regime();
-      if (regime.empty()) continue;
-      analysis::SpeedRegimes& r = by_speed[p.omega_rpm()];
-      r.omega_rpm = p.omega_rpm();
-      ++r.seeds;
-      r.continuous += regime == "continuous";
-    }
-    std::vector<analysis::SpeedRegimes> counts;
-    std::string cells;
-    for (const auto& [w, r] : by_speed) {
-      counts.push_back(r);
-      cells += Num(w, 3) + ":" + std::to_string(r.continuous) + "/" + std::to_string(r.seeds) + " ";
-    }
-    std::printf("  %-8s %8.4g %6.4g  %-24s %s\n", ForcingName(s, i).c_str(), AmplitudeUm(s, i),
-                s.forcings(i).frequency(),
-                analysis::FormatFlowOnset(analysis::FindFlowOnset(counts)).c_str(), cells.c_str());
-  }
+  for (int i = 0; i < s.forcings_size(); ++i) PrintFlowOnsetRefit(r, i);
   return kExitOk;
 }
 
@@ -455,23 +510,57 @@ CLI::App* AddSweepIdCommand(CLI::App* sweep, const std::string& name, const std:
 
 namespace {
 
+// The flags of `drumsim sweep submit`.
+struct SweepSubmitArgs {
+  std::string scene_file, request_id, preset, name;
+  std::vector<std::string> sets, forcings;
+  std::vector<double> omegas;
+  bool paper = false, watch = false;
+  double eps = 0;
+  int seeds = 1;
+  std::string refine;
+  double refine_tolerance = kNaN;
+};
+
+// Builds the CreateSweepRequest from the flags, submits it, prints the sweep's id,
+// and with --watch follows it. Returns the exit code.
+int SubmitSweep(const Common& common, const SweepSubmitArgs& args) {
+  drum::v1::CreateSweepRequest request;
+  if (!args.scene_file.empty() || !args.sets.empty()) {
+    StatusOr<nlohmann::json> scene = LoadSceneJson(args.scene_file, args.sets);
+    if (!scene.ok()) return Fail(scene.status());
+    request.set_scene_json(scene->dump());
+  }
+  for (const std::string& text : args.forcings) {
+    StatusOr<drum::v1::Forcing> f = ParseForcing(text);
+    if (!f.ok()) return Fail(f.status());
+    *request.add_forcings() = *f;
+  }
+  for (double w : args.omegas) request.add_omega_rpm(w);
+  request.set_preset(args.preset);
+  if (args.seeds > 1) request.set_seeds(args.seeds);
+  if (args.eps != 0) request.set_model_eps(args.eps);
+  request.set_refine(args.refine);
+  if (std::isfinite(args.refine_tolerance)) {
+    request.set_refine_tolerance_rpm(args.refine_tolerance);
+  }
+  request.set_request_id(args.request_id);
+  request.set_name(args.name);
+  DrumClient client(common.ClientOptions());
+  StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
+  if (!created.ok()) return Fail(created.status());
+  std::printf("%s\n", created->id().c_str());
+  std::fflush(stdout);
+  return args.watch ? FollowSweep(client, created->id()) : kExitOk;
+}
+
 // `drumsim sweep submit`: a sweep from a base scene and its grid.
 void AddSweepSubmitCommand(CLI::App* sweep, int* exit_code) {
   auto* sub = sweep->add_subcommand(
       "submit",
       "queue a sweep; prints its id on the first line. Units: A in um, f in Hz, Omega in rpm");
   auto common = std::make_shared<Common>();
-  struct Args {
-    std::string scene_file, request_id, preset, name;
-    std::vector<std::string> sets, forcings;
-    std::vector<double> omegas;
-    bool paper = false, watch = false;
-    double eps = 0;
-    int seeds = 1;
-    std::string refine;
-    double refine_tolerance = kNaN;
-  };
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<SweepSubmitArgs>();
   AddCommon(sub, common);
   sub->add_option("--preset", args->preset,
                   "paper: the study's forcings a-k (Table 2) over Omega = 1,2,3,4,5,6,8,10 rpm; "
@@ -505,44 +594,7 @@ void AddSweepSubmitCommand(CLI::App* sweep, int* exit_code) {
                   "a label for the sweep; its points are named NAME/FORCING/OMEGA (list --name "
                   "'NAME/*' lists them); at most 128 bytes");
   sub->add_flag("--watch", args->watch, "follow the sweep until it ends (like sweep watch)");
-  sub->callback([common, args, exit_code] {
-    drum::v1::CreateSweepRequest request;
-    if (!args->scene_file.empty() || !args->sets.empty()) {
-      StatusOr<nlohmann::json> scene = LoadSceneJson(args->scene_file, args->sets);
-      if (!scene.ok()) {
-        *exit_code = Fail(scene.status());
-        return;
-      }
-      request.set_scene_json(scene->dump());
-    }
-    for (const std::string& text : args->forcings) {
-      StatusOr<drum::v1::Forcing> f = ParseForcing(text);
-      if (!f.ok()) {
-        *exit_code = Fail(f.status());
-        return;
-      }
-      *request.add_forcings() = *f;
-    }
-    for (double w : args->omegas) request.add_omega_rpm(w);
-    request.set_preset(args->preset);
-    if (args->seeds > 1) request.set_seeds(args->seeds);
-    if (args->eps != 0) request.set_model_eps(args->eps);
-    request.set_refine(args->refine);
-    if (std::isfinite(args->refine_tolerance)) {
-      request.set_refine_tolerance_rpm(args->refine_tolerance);
-    }
-    request.set_request_id(args->request_id);
-    request.set_name(args->name);
-    DrumClient client(common->ClientOptions());
-    StatusOr<drum::v1::Sweep> created = client.CreateSweep(request);
-    if (!created.ok()) {
-      *exit_code = Fail(created.status());
-      return;
-    }
-    std::printf("%s\n", created->id().c_str());
-    std::fflush(stdout);
-    *exit_code = args->watch ? FollowSweep(client, created->id()) : kExitOk;
-  });
+  sub->callback([common, args, exit_code] { *exit_code = SubmitSweep(*common, *args); });
 }
 
 // `drumsim sweep get ID`.

@@ -223,6 +223,29 @@ std::string Simulation::SaveState() const {
   return w.bytes();
 }
 
+namespace {
+
+// Every index in [0, n).
+bool IndicesBelow(const std::vector<int32_t>& indices, uint64_t n) {
+  for (int32_t i : indices) {
+    if (i < 0 || static_cast<uint64_t>(i) >= n) return false;
+  }
+  return true;
+}
+
+// `id` is a permutation of 0 .. n-1.
+bool IsPermutation(const std::vector<int32_t>& id, uint64_t n) {
+  if (id.size() != n) return false;
+  std::vector<uint8_t> seen(n, 0);
+  for (int32_t i : id) {
+    if (i < 0 || static_cast<uint64_t>(i) >= n || seen[i]) return false;
+    seen[i] = 1;
+  }
+  return true;
+}
+
+}  // namespace
+
 Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   ByteReader r(bytes);
   uint64_t n = 0;
@@ -271,18 +294,9 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
                 list.rolling_spring_.size() == pairs && list.touching_.size() == pairs;
   consistent &= wall_sliding.size() == n * kWallCount && wall_rolling.size() == n * kWallCount &&
                 wall_touching.size() == n * kWallCount;
-  for (int32_t j : list.neighbors_) consistent &= j >= 0 && static_cast<uint64_t>(j) < n;
-  for (const auto& c : candidates) {
-    for (int32_t i : c) consistent &= i >= 0 && static_cast<uint64_t>(i) < n;
-  }
-  consistent &= id.size() == n;
-  if (consistent) {  // a permutation of 0..n-1
-    std::vector<uint8_t> seen(n, 0);
-    for (int32_t i : id) {
-      consistent &= i >= 0 && static_cast<uint64_t>(i) < n && !seen[i];
-      if (consistent) seen[i] = 1;
-    }
-  }
+  consistent &= IndicesBelow(list.neighbors_, n);
+  for (const auto& c : candidates) consistent &= IndicesBelow(c, n);
+  consistent &= IsPermutation(id, n);
   if (!consistent) return Status::DataLoss("checkpoint simulation state is malformed");
   pos_ = std::move(pos);
   vel_ = std::move(vel);

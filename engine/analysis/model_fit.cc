@@ -182,9 +182,13 @@ const char* CriticalBoundName(CriticalBound b) {
   return "measured";
 }
 
-StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,
-                                        const ModelFitOptions& options) {
-  DRUM_RETURN_IF_ERROR(ValidateSelkovParams(options.initial));
+namespace {
+
+// The problem of fitting `points` (checked: at least 3, 3 of them measured, finite,
+// a sigma for every point or none; max_iterations >= 1) with options.initial's
+// eps; *weighted when sigmas are given.
+StatusOr<Problem> MakeProblem(const std::vector<CriticalPoint>& points,
+                              const ModelFitOptions& options, bool* weighted) {
   if (points.size() < 3) {
     return Status::InvalidArgument("model fit needs at least 3 (A, Omega_c) points, got " +
                                    std::to_string(points.size()));
@@ -218,14 +222,19 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
     return Status::InvalidArgument(
         "model fit: sigma must be given (> 0) for every point or for none");
   }
-  const bool weighted = with_sigma > 0;
+  *weighted = with_sigma > 0;
   for (const CriticalPoint& p : points) {
     pb.a.push_back(p.amplitude_um);
     pb.y.push_back(p.omega_c_rpm);
-    pb.w.push_back(weighted ? 1.0 / p.sigma_rpm : 1.0);
+    pb.w.push_back(*weighted ? 1.0 / p.sigma_rpm : 1.0);
     pb.bound.push_back(p.bound);
   }
+  return pb;
+}
 
+// The starts of the fit: options.initial, and with options.restarts the corners
+// of a box around it (r2 kept >= 0).
+std::vector<Eigen::Vector3d> FitStarts(const ModelFitOptions& options) {
   const SelkovParams& ini = options.initial;
   std::vector<Eigen::Vector3d> starts = {{ini.r1, ini.r2, ini.k}};
   if (options.restarts) {
@@ -236,42 +245,37 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
       }
     }
   }
-  LmRun best;
-  for (const Eigen::Vector3d& s : starts) {
-    LmRun run = RunLm(pb, s, options.max_iterations);
-    if (run.chi2 < best.chi2) best = run;
-  }
-  if (!std::isfinite(best.chi2)) {
-    return Status::Internal("model fit: no start gave a finite objective");
-  }
+  return starts;
+}
 
-  ModelFitResult out;
-  out.weighted = weighted;
-  out.params = ini;
-  out.params.r1 = best.theta(0);
-  out.params.r2 = best.theta(1);
-  out.params.k = best.theta(2);
-  out.chi2 = best.chi2;
-  out.converged = best.converged;
-  out.iterations = best.iterations;
-  out.r2_at_bound = best.theta(1) == 0.0;
+// The residuals at the fit (rpm), the violated bounds and the rms over the live
+// residuals (measured points and violated bounds); returns how many are live and
+// the Jacobian in *jac.
+int SetResiduals(const Problem& pb, const LmRun& best, const std::vector<CriticalPoint>& points,
+                 ModelFitResult* out, Eigen::MatrixXd* jac) {
   Eigen::VectorXd r;
-  Eigen::MatrixXd jac;
-  Evaluate(pb, best.theta, &r, &jac);
+  Evaluate(pb, best.theta, &r, jac);
   double sum_sq = 0;
   int live = 0;  // measured points and violated bounds
   for (size_t i = 0; i < points.size(); ++i) {
     const double res = r(static_cast<int>(i)) / pb.w[i];
-    out.residuals_rpm.push_back(res);
+    out->residuals_rpm.push_back(res);
     const bool is_bound = points[i].bound != CriticalBound::kMeasured;
-    if (is_bound && res != 0) ++out.bounds_violated;
+    if (is_bound && res != 0) ++out->bounds_violated;
     if (!is_bound || res != 0) {
       sum_sq += res * res;
       ++live;
     }
   }
-  out.rms_residual_rpm = std::sqrt(sum_sq / live);
-  out.std_errors = {kNaN, kNaN, kNaN};
+  out->rms_residual_rpm = std::sqrt(sum_sq / live);
+  return live;
+}
+
+// The standard errors of (r1, r2, k) from the Jacobian (unweighted: scaled by the
+// residual variance over dof); std_errors_valid when every variance is >= 0.
+void SetStdErrors(const Eigen::MatrixXd& jac, bool weighted, double chi2, int live,
+                  ModelFitResult* out) {
+  out->std_errors = {kNaN, kNaN, kNaN};
   const int dof = live - 3;
   // Columns scaled to unit norm before inverting (r1, r2, k differ in scale).
   const Eigen::Vector3d norms = jac.colwise().norm().transpose();
@@ -282,14 +286,46 @@ StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points
   Eigen::FullPivLU<Eigen::Matrix3d> lu(jtj);
   if ((norms.array() > 0).all() && lu.isInvertible() && (weighted || dof > 0)) {
     const Eigen::Matrix3d cov = inv_norms.asDiagonal() * lu.inverse() * inv_norms.asDiagonal() *
-                                (weighted ? 1.0 : best.chi2 / dof);
+                                (weighted ? 1.0 : chi2 / dof);
     bool ok = true;
     for (int d = 0; d < 3; ++d) {
       ok = ok && cov(d, d) >= 0;
-      out.std_errors[d] = cov(d, d) >= 0 ? std::sqrt(cov(d, d)) : kNaN;
+      out->std_errors[d] = cov(d, d) >= 0 ? std::sqrt(cov(d, d)) : kNaN;
     }
-    out.std_errors_valid = ok;
+    out->std_errors_valid = ok;
   }
+}
+
+}  // namespace
+
+StatusOr<ModelFitResult> FitSelkovModel(const std::vector<CriticalPoint>& points,
+                                        const ModelFitOptions& options) {
+  DRUM_RETURN_IF_ERROR(ValidateSelkovParams(options.initial));
+  bool weighted = false;
+  StatusOr<Problem> pb = MakeProblem(points, options, &weighted);
+  if (!pb.ok()) return pb.status();
+  LmRun best;
+  for (const Eigen::Vector3d& s : FitStarts(options)) {
+    LmRun run = RunLm(*pb, s, options.max_iterations);
+    if (run.chi2 < best.chi2) best = run;
+  }
+  if (!std::isfinite(best.chi2)) {
+    return Status::Internal("model fit: no start gave a finite objective");
+  }
+
+  ModelFitResult out;
+  out.weighted = weighted;
+  out.params = options.initial;
+  out.params.r1 = best.theta(0);
+  out.params.r2 = best.theta(1);
+  out.params.k = best.theta(2);
+  out.chi2 = best.chi2;
+  out.converged = best.converged;
+  out.iterations = best.iterations;
+  out.r2_at_bound = best.theta(1) == 0.0;
+  Eigen::MatrixXd jac;
+  const int live = SetResiduals(*pb, best, points, &out, &jac);
+  SetStdErrors(jac, weighted, best.chi2, live, &out);
   return out;
 }
 

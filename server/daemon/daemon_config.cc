@@ -155,7 +155,8 @@ struct DaemonOption {
   bool inverted = false;  // a flag that sets its bool member to false (--no-reuse-results)
 };
 
-// The one table of drumsimd's options: the parser, --help, --print-config, the
+// Over 80 lines: a table, one row per option. The one table of drumsimd's
+// options: the parser, --help, --print-config, the
 // range checks and ci/check-docs-cli.sh (against docs/service.md) all read it. A
 // new option: a DaemonConfig member and one row here.
 const std::vector<DaemonOption>& DaemonOptions() {
@@ -466,6 +467,29 @@ bool FileLooksLikeJson(const std::string& path) {
   return false;
 }
 
+// The refusal of an unknown flag, a stray argument or an unknown config key,
+// with the nearest known name.
+Status RefuseExtra(const CLI::App& app, const std::string& extra, const std::string& config_file) {
+  std::vector<std::string> keys;
+  for (const CLI::Option* opt : app.get_options()) {
+    if (!opt->get_lnames().empty()) keys.push_back(opt->get_lnames().front());
+  }
+  if (extra.rfind("--", 0) == 0) {  // from the command line
+    std::vector<std::string> flags;
+    for (const std::string& k : keys) flags.push_back("--" + k);
+    const std::string flag = extra.substr(0, extra.find('='));
+    return Status::InvalidArgument("unknown flag " + flag + DidYouMean(flag, flags) +
+                                   " (drumsimd --help lists them)");
+  }
+  if (extra.rfind("-", 0) == 0 || config_file.empty()) {
+    return Status::InvalidArgument("unexpected argument \"" + extra +
+                                   "\" (drumsimd --help lists the flags)");
+  }
+  return Status::InvalidArgument("--config " + config_file + ": unknown key \"" + extra + "\"" +
+                                 DidYouMean(extra, keys) +
+                                 "; the keys are drumsimd's flag names without '--'");
+}
+
 }  // namespace
 
 DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
@@ -519,25 +543,7 @@ DaemonArgs ParseDaemonArgs(const std::vector<std::string>& args) {
     return out;
   }
   if (const std::vector<std::string> extras = app.remaining(); !extras.empty()) {
-    std::vector<std::string> keys;
-    for (const CLI::Option* opt : app.get_options()) {
-      if (!opt->get_lnames().empty()) keys.push_back(opt->get_lnames().front());
-    }
-    const std::string& extra = extras.front();
-    if (extra.rfind("--", 0) == 0) {  // from the command line
-      std::vector<std::string> flags;
-      for (const std::string& k : keys) flags.push_back("--" + k);
-      const std::string flag = extra.substr(0, extra.find('='));
-      return fail(Status::InvalidArgument("unknown flag " + flag + DidYouMean(flag, flags) +
-                                          " (drumsimd --help lists them)"));
-    }
-    if (extra.rfind("-", 0) == 0 || config_file.empty()) {
-      return fail(Status::InvalidArgument("unexpected argument \"" + extra +
-                                          "\" (drumsimd --help lists the flags)"));
-    }
-    return fail(Status::InvalidArgument("--config " + config_file + ": unknown key \"" + extra +
-                                        "\"" + DidYouMean(extra, keys) +
-                                        "; the keys are drumsimd's flag names without '--'"));
+    return fail(RefuseExtra(app, extras.front(), config_file));
   }
   for (const auto& [o, opt, slot] : inverted) {
     if (opt->count() > 0) std::get<bool& (*)(DaemonConfig&)>(o->field)(config) = !*slot;

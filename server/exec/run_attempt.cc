@@ -83,76 +83,109 @@ bool RunAttempt::Flush() {
   return storage_error_.ok();
 }
 
-bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop,
-                          const std::string& checkpoint_path, const std::string& worker) {
-  Flush();
-  const std::string& id = run_.id;
-  const Status& status = outcome.status;
-  std::string summary;
-  drum::v1::RunSummary parsed;
-  if (!outcome.summary_json.empty() && (status.ok() || status.code() == StatusCode::kDiverged)) {
-    if (SummaryFromJson(outcome.summary_json, &parsed).ok()) {
-      if (!replay_warning_.empty()) parsed.add_warnings(replay_warning_);
-      summary = SummaryToJsonText(parsed);
-      if (parsed.reused_from_run().empty()) {
-        DaemonMetrics::Get().ParticleSteps(parsed.particles() *
-                                           (parsed.steps() + parsed.settle_steps()));
-      }
-    }
-  }
+namespace {
 
-  storage::RunState final_state = storage::RunState::kFailed;
+// The worker's summary as the store keeps it (with the replay warning, if any),
+// "" when there is none to keep; *parsed holds it as a message.
+std::string StoredSummary(const AttemptOutcome& outcome, const std::string& replay_warning,
+                          drum::v1::RunSummary* parsed) {
+  const Status& status = outcome.status;
+  if (outcome.summary_json.empty() || !(status.ok() || status.code() == StatusCode::kDiverged))
+    return "";
+  if (!SummaryFromJson(outcome.summary_json, parsed).ok()) return "";
+  if (!replay_warning.empty()) parsed->add_warnings(replay_warning);
+  if (parsed->reused_from_run().empty()) {
+    DaemonMetrics::Get().ParticleSteps(parsed->particles() *
+                                       (parsed->steps() + parsed->settle_steps()));
+  }
+  return SummaryToJsonText(*parsed);
+}
+
+// How an attempt ends: requeued to continue later, or a final state and its reason.
+struct Verdict {
+  storage::RunState state = storage::RunState::kFailed;
   std::string reason;
   bool requeue = false;
-  if (!storage_error_.ok()) {
-    reason = "storage: " + storage_error_.ToString();
+};
+
+Verdict JudgeAttempt(const AttemptOutcome& outcome, const StopReasons& stop,
+                     const Status& storage_error) {
+  const Status& status = outcome.status;
+  Verdict v;
+  if (!storage_error.ok()) {
+    v.reason = "storage: " + storage_error.ToString();
   } else if (status.ok()) {
-    final_state = storage::RunState::kSucceeded;
+    v.state = storage::RunState::kSucceeded;
   } else if (status.code() == StatusCode::kCancelled) {
     // A drain stops the engine to continue it later; so does a worker that
     // checkpointed on its own (a job about to reach its time limit). A user's
     // cancel always ends the run.
     if (!stop.user_cancel &&
         (stop.drain || outcome.checkpointed_at_stop || outcome.stopped_by_signal)) {
-      requeue = true;
+      v.requeue = true;
     } else {
-      final_state = storage::RunState::kCancelled;
-      reason = "cancelled by request";
+      v.state = storage::RunState::kCancelled;
+      v.reason = "cancelled by request";
     }
   } else {
-    reason = status.ToString();
+    v.reason = status.ToString();
   }
+  return v;
+}
 
+}  // namespace
+
+bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop,
+                          const std::string& checkpoint_path, const std::string& worker) {
+  Flush();
+  drum::v1::RunSummary parsed;
+  const std::string summary = StoredSummary(outcome, replay_warning_, &parsed);
+  const Verdict verdict = JudgeAttempt(outcome, stop, storage_error_);
   if (outcome.resumed_from_step > 0) {
-    spdlog::info("run {} continued from its checkpoint at step {} on {}", id,
+    spdlog::info("run {} continued from its checkpoint at step {} on {}", run_.id,
                  outcome.resumed_from_step, worker);
   }
-  if (requeue) {
-    Status s = store_->RequeueDrained(id);
-    if (!s.ok()) {
-      spdlog::error("run {}: cannot requeue after the stop: {} (the next start requeues it)", id,
-                    s.ToString());
-    } else if (outcome.checkpointed_at_stop && stop.drain) {
-      spdlog::info(
-          "run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)", id,
-          worker, status.message());
-    } else if (!stop.drain) {
-      spdlog::info("run {} QUEUED (a signal to its worker on {} stopped it: {}; it continues{})",
-                   id, worker, status.message(),
-                   outcome.checkpointed_at_stop ? " from its checkpoint" : " from the beginning");
-    } else if (checkpoint_path.empty()) {
-      spdlog::info(
-          "run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)", id,
-          worker);
-    } else {
-      spdlog::info(
-          "run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)", id,
-          worker);
-    }
+  if (verdict.requeue) {
+    Requeue(outcome, stop, checkpoint_path, worker);
     return false;
   }
   std::error_code ec;
   if (!checkpoint_path.empty()) std::filesystem::remove(checkpoint_path, ec);
+  RecordFinal(verdict.state, verdict.reason, summary, worker, parsed.steps(),
+              parsed.wall_seconds());
+  return true;
+}
+
+void RunAttempt::Requeue(const AttemptOutcome& outcome, const StopReasons& stop,
+                         const std::string& checkpoint_path, const std::string& worker) {
+  const std::string& id = run_.id;
+  const Status& status = outcome.status;
+  Status s = store_->RequeueDrained(id);
+  if (!s.ok()) {
+    spdlog::error("run {}: cannot requeue after the stop: {} (the next start requeues it)", id,
+                  s.ToString());
+  } else if (outcome.checkpointed_at_stop && stop.drain) {
+    spdlog::info(
+        "run {} QUEUED (drained on {}: {}; continues from its checkpoint at the next start)", id,
+        worker, status.message());
+  } else if (!stop.drain) {
+    spdlog::info("run {} QUEUED (a signal to its worker on {} stopped it: {}; it continues{})", id,
+                 worker, status.message(),
+                 outcome.checkpointed_at_stop ? " from its checkpoint" : " from the beginning");
+  } else if (checkpoint_path.empty()) {
+    spdlog::info("run {} QUEUED (drained on {}; checkpoints are off: restarts from the beginning)",
+                 id, worker);
+  } else {
+    spdlog::info(
+        "run {} QUEUED (drained on {} before its rotating phase: restarts at the next start)", id,
+        worker);
+  }
+}
+
+void RunAttempt::RecordFinal(storage::RunState final_state, const std::string& reason,
+                             const std::string& summary, const std::string& worker, int64_t steps,
+                             double wall_seconds) {
+  const std::string& id = run_.id;
   Status s = store_->FinishRun(id, final_state, reason, summary);
   if (!s.ok() && s.code() == StatusCode::kResourceExhausted) {
     spdlog::error("run {}: cannot record {} yet: {}; retrying every {} s until space returns", id,
@@ -167,12 +200,11 @@ bool RunAttempt::Conclude(const AttemptOutcome& outcome, const StopReasons& stop
     spdlog::error("run {}: cannot record {}: {}", id, storage::RunStateName(final_state),
                   s.ToString());
   } else if (final_state == storage::RunState::kSucceeded) {
-    spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker, parsed.steps(),
-                 parsed.wall_seconds());
+    spdlog::info("run {} SUCCEEDED on {} ({} steps, {:.3g} s wall)", id, worker, steps,
+                 wall_seconds);
   } else {
     spdlog::info("run {} {} on {}: {}", id, storage::RunStateName(final_state), worker, reason);
   }
-  return true;
 }
 
 }  // namespace drum::server

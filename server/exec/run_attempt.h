@@ -84,6 +84,14 @@ class RunAttempt {
                 const std::string& checkpoint_path, const std::string& worker);
 
  private:
+  // Conclude's two ends: back to QUEUED (logged with why), or the final state
+  // recorded (retried while the disk is full, until options_.give_up).
+  void Requeue(const AttemptOutcome& outcome, const StopReasons& stop,
+               const std::string& checkpoint_path, const std::string& worker);
+  void RecordFinal(storage::RunState final_state, const std::string& reason,
+                   const std::string& summary, const std::string& worker, int64_t steps,
+                   double wall_seconds);
+
   storage::RunStore* const store_;
   RunHub* const hub_;
   const storage::RunRecord run_;

@@ -192,126 +192,144 @@ void RunHub::CatchUpLoop() {
   }
 }
 
-void RunHub::Fill(const std::shared_ptr<WatchSession>& s) {
-  using Mode = WatchSession::Mode;
-  const std::string& run_id = s->run_id();
-  int64_t from = 0;
-  int64_t limit = 0;
-  bool active_path = false;
-  uint64_t seq = 0;
+// What Fill's first phase decided: whether the store must be read, and what.
+struct RunHub::FillPlan {
   bool need_store = false;
-  {
-    MutexLock hub_lock(mu_);
-    MutexLock lock(s->mu_);
-    const size_t cap = std::max<size_t>(2, s->options_.buffer_capacity);
-    const size_t room = s->buffer_.size() < cap ? cap - s->buffer_.size() : 0;
-    bool done = s->mode_ != Mode::kFilling || s->finish_called_ || room == 0;
-    auto it = runs_.find(run_id);
-    if (!done && !s->options_.stored_only && it != runs_.end() && it->second.active) {
-      Entry& e = it->second;
-      if (s->next_ >= e.ring_first) {
-        // Everything from the cursor on is in memory: copy it, and go live once
-        // the cursor reaches the newest sample.
-        size_t left = room;
-        while (s->next_ < e.next_index && left > 0) {
-          s->buffer_.emplace_back();
-          *s->buffer_.back().mutable_sample() =
-              e.ring[static_cast<size_t>(s->next_ - e.ring_first)];
-          ++s->next_;
-          --left;
-        }
-        if (s->next_ >= e.next_index) {
-          s->mode_ = Mode::kLive;
-          e.live.insert(s);
-        }
-        done = true;
-      } else {
-        // Behind the ring: those samples are persisted (the ring only drops
-        // persisted samples).
-        active_path = true;
-        limit = std::min<int64_t>(static_cast<int64_t>(room), e.ring_first - s->next_);
-      }
-    } else {
-      limit = static_cast<int64_t>(room);
-    }
-    from = s->next_;
-    seq = seq_;
-    if (done) s->fill_scheduled_ = false;
-    need_store = !done;
-  }
-  if (!need_store) {
-    s->Pump();
-    return;
-  }
+  bool active_path = false;  // the run is active here and the cursor is behind its ring
+  int64_t from = 0;          // the cursor
+  int64_t limit = 0;         // samples to read at most
+  uint64_t seq = 0;          // seq_ when planned: a change means the run started or stopped
+};
 
+// What the store answered (read without any lock held).
+struct RunHub::FillRead {
   Status error;
-  std::optional<storage::RunRecord> record;
-  int64_t sample_count = 0;
-  if (!active_path) {
+  std::optional<storage::RunRecord> record;  // unless active_path
+  std::vector<engine::Sample> samples;
+  bool exhausted = false;    // fewer samples than asked for: the store's end
+  int64_t sample_count = 0;  // for the final record, once exhausted
+};
+
+void RunHub::Fill(const std::shared_ptr<WatchSession>& s) {
+  const FillPlan plan = PlanFill(s);
+  if (plan.need_store) ApplyFill(s, plan, ReadForFill(*s, plan));
+  s->Pump();
+}
+
+RunHub::FillPlan RunHub::PlanFill(const std::shared_ptr<WatchSession>& s) {
+  using Mode = WatchSession::Mode;
+  FillPlan plan;
+  MutexLock hub_lock(mu_);
+  MutexLock lock(s->mu_);
+  const size_t cap = std::max<size_t>(2, s->options_.buffer_capacity);
+  const size_t room = s->buffer_.size() < cap ? cap - s->buffer_.size() : 0;
+  bool done = s->mode_ != Mode::kFilling || s->finish_called_ || room == 0;
+  auto it = runs_.find(s->run_id());
+  if (!done && !s->options_.stored_only && it != runs_.end() && it->second.active) {
+    Entry& e = it->second;
+    if (s->next_ >= e.ring_first) {
+      // Everything from the cursor on is in memory: copy it, and go live once
+      // the cursor reaches the newest sample.
+      size_t left = room;
+      while (s->next_ < e.next_index && left > 0) {
+        s->buffer_.emplace_back();
+        *s->buffer_.back().mutable_sample() = e.ring[static_cast<size_t>(s->next_ - e.ring_first)];
+        ++s->next_;
+        --left;
+      }
+      if (s->next_ >= e.next_index) {
+        s->mode_ = Mode::kLive;
+        e.live.insert(s);
+      }
+      done = true;
+    } else {
+      // Behind the ring: those samples are persisted (the ring only drops
+      // persisted samples).
+      plan.active_path = true;
+      plan.limit = std::min<int64_t>(static_cast<int64_t>(room), e.ring_first - s->next_);
+    }
+  } else {
+    plan.limit = static_cast<int64_t>(room);
+  }
+  plan.from = s->next_;
+  plan.seq = seq_;
+  if (done) s->fill_scheduled_ = false;
+  plan.need_store = !done;
+  return plan;
+}
+
+RunHub::FillRead RunHub::ReadForFill(const WatchSession& s, const FillPlan& plan) {
+  const std::string& run_id = s.run_id();
+  FillRead read;
+  if (!plan.active_path) {
     StatusOr<storage::RunRecord> r = store_->GetRun(run_id);
     if (r.ok()) {
-      record = std::move(*r);
+      read.record = std::move(*r);
     } else {
-      error = r.status();
+      read.error = r.status();
     }
   }
-  std::vector<engine::Sample> samples;
-  if (error.ok()) {
-    StatusOr<std::vector<engine::Sample>> read = store_->ReadSamples(run_id, from, limit);
-    if (read.ok()) {
-      samples = std::move(*read);
+  if (read.error.ok()) {
+    StatusOr<std::vector<engine::Sample>> samples =
+        store_->ReadSamples(run_id, plan.from, plan.limit);
+    if (samples.ok()) {
+      read.samples = std::move(*samples);
     } else {
-      error = read.status();
+      read.error = samples.status();
     }
   }
-  const bool exhausted = static_cast<int64_t>(samples.size()) < limit;
-  if (error.ok() && record && exhausted &&
-      (s->options_.stored_only || storage::IsTerminal(record->state))) {
-    sample_count = store_->SampleCount(run_id);
+  read.exhausted = static_cast<int64_t>(read.samples.size()) < plan.limit;
+  if (read.error.ok() && read.record && read.exhausted &&
+      (s.options_.stored_only || storage::IsTerminal(read.record->state))) {
+    read.sample_count = store_->SampleCount(run_id);
   }
-  {
-    MutexLock hub_lock(mu_);
-    MutexLock lock(s->mu_);
-    s->fill_scheduled_ = false;
-    if (s->mode_ != Mode::kFilling || s->finish_called_) {
-      // Cancelled or shut down meanwhile.
-    } else if (!error.ok()) {
-      s->error_status_ = ToGrpcStatus(error);
-      s->mode_ = Mode::kDone;
+  return read;
+}
+
+void RunHub::ApplyFill(const std::shared_ptr<WatchSession>& s, const FillPlan& plan,
+                       const FillRead& read) {
+  using Mode = WatchSession::Mode;
+  const std::string& run_id = s->run_id();
+  MutexLock hub_lock(mu_);
+  MutexLock lock(s->mu_);
+  s->fill_scheduled_ = false;
+  if (s->mode_ != Mode::kFilling || s->finish_called_) return;  // cancelled or shut down meanwhile
+  if (!read.error.ok()) {
+    s->error_status_ = ToGrpcStatus(read.error);
+    s->mode_ = Mode::kDone;
+    return;
+  }
+  bool gap = false;
+  for (const engine::Sample& sample : read.samples) {
+    if (sample.index < s->next_) continue;
+    if (sample.index != s->next_) {
+      gap = true;
+      break;
+    }
+    s->buffer_.emplace_back();
+    *s->buffer_.back().mutable_sample() = SampleToProto(sample);
+    ++s->next_;
+  }
+  if (gap || (plan.active_path && read.samples.empty())) {
+    s->error_status_ = ToGrpcStatus(Status::DataLoss("sample " + std::to_string(s->next_) + " of " +
+                                                     run_id + " is missing from the store"));
+    s->mode_ = Mode::kDone;
+  } else if (!plan.active_path && read.exhausted) {
+    const storage::RunRecord& record = *read.record;
+    if (seq_ != plan.seq) {
+      // The run started or stopped while we read: look again (Pump reschedules).
+    } else if (s->options_.stored_only) {
+      s->QueueFinalLocked(RunToProto(record, read.sample_count, s->options_.full_view),
+                          grpc::Status::OK);
+    } else if (storage::IsTerminal(record.state)) {
+      s->QueueFinalLocked(RunToProto(record, read.sample_count, s->options_.full_view),
+                          EndStatusFor(record));
     } else {
-      bool gap = false;
-      for (const engine::Sample& sample : samples) {
-        if (sample.index < s->next_) continue;
-        if (sample.index != s->next_) {
-          gap = true;
-          break;
-        }
-        s->buffer_.emplace_back();
-        *s->buffer_.back().mutable_sample() = SampleToProto(sample);
-        ++s->next_;
-      }
-      if (gap || (active_path && samples.empty())) {
-        s->error_status_ = ToGrpcStatus(Status::DataLoss(
-            "sample " + std::to_string(s->next_) + " of " + run_id + " is missing from the store"));
-        s->mode_ = Mode::kDone;
-      } else if (!active_path && exhausted) {
-        if (seq_ != seq) {
-          // The run started or stopped while we read: look again (Pump reschedules).
-        } else if (s->options_.stored_only) {
-          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view),
-                              grpc::Status::OK);
-        } else if (storage::IsTerminal(record->state)) {
-          s->QueueFinalLocked(RunToProto(*record, sample_count, s->options_.full_view),
-                              EndStatusFor(*record));
-        } else {
-          // Queued (or claimed, not yet activated): wait for the worker.
-          s->mode_ = Mode::kWaiting;
-          runs_[run_id].waiters.insert(s);
-        }
-      }
+      // Queued (or claimed, not yet activated): wait for the worker.
+      s->mode_ = Mode::kWaiting;
+      runs_[run_id].waiters.insert(s);
     }
   }
-  s->Pump();
 }
 
 void RunHub::TrimLocked(Entry* e) {

@@ -180,8 +180,20 @@ class RunHub {
   bool Register(const std::shared_ptr<WatchSession>& session);
   void Remove(WatchSession* session);
   void ScheduleFill(std::shared_ptr<WatchSession> session);
-  // One read step for a kFilling session (catch-up thread).
+  // One read step for a kFilling session (catch-up thread): PlanFill, then (if the
+  // samples are not all in memory) ReadForFill and ApplyFill.
   void Fill(const std::shared_ptr<WatchSession>& session);
+  struct FillPlan;
+  struct FillRead;
+  // Under mu_ and the session's lock: copies what the ring holds, goes live at its
+  // end, or plans a store read from the cursor.
+  FillPlan PlanFill(const std::shared_ptr<WatchSession>& session);
+  // Without a lock: the run's record (unless it runs here) and the planned samples.
+  FillRead ReadForFill(const WatchSession& session, const FillPlan& plan);
+  // Under mu_ and the session's lock: queues the samples read, or the final
+  // record, or an error; or parks the session as a waiter of a queued run.
+  void ApplyFill(const std::shared_ptr<WatchSession>& session, const FillPlan& plan,
+                 const FillRead& read);
   void CatchUpLoop();
   // Requires mu_. Moves the run's live and waiting sessions to kFilling; appends
   // them to *to_pump. Erases the entry when it is inactive and empty.

@@ -148,152 +148,196 @@ void SweepCoordinator::Loop() {
   }
 }
 
+// One sweep as Update() reads it from the store, and what its phases wrote.
+struct SweepCoordinator::SweepUpdate {
+  std::string sweep_id;
+  storage::SweepRecord sweep;
+  bool finished = false;  // the sweep is terminal: fits only, its state stays
+  SweepSpec spec;
+  std::vector<storage::RunRecord> runs;
+  std::vector<PointResult> points;  // one per run, in point order
+  // (kind, forcing key) -> the stored fit's result JSON.
+  std::map<std::pair<std::string, std::string>, std::string> existing;
+  bool changed = false;  // a phase wrote a fit, a point or the state
+};
+
 Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed, bool refit_finished) {
-  if (changed != nullptr) *changed = false;
+  SweepUpdate u;
+  Status s = UpdateSweep(sweep_id, refit_finished, &u);
+  if (changed != nullptr) *changed = u.changed;
+  return s;
+}
+
+Status SweepCoordinator::UpdateSweep(const std::string& sweep_id, bool refit_finished,
+                                     SweepUpdate* u) {
+  u->sweep_id = sweep_id;
   StatusOr<storage::SweepRecord> sweep = store_->GetSweep(sweep_id);
   if (!sweep.ok()) return sweep.status();
-  const bool finished = storage::IsTerminal(sweep->state);
-  if (finished && !refit_finished) return Status::Ok();
-  StatusOr<SweepSpec> spec = SweepSpecFromJson(sweep->spec_json);
-  if (!spec.ok()) return spec.status();
-  StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSweepRuns(sweep_id);
-  if (!runs.ok()) return runs.status();
-  std::vector<PointResult> points;
-  size_t grid = 0;
-  for (const storage::RunRecord& r : *runs) {
-    points.push_back(PointResultOf(*spec, r));
-    grid += !points.back().refinement;
-  }
-  if (grid != spec->PointCount()) {
-    return Status::DataLoss("sweep " + sweep_id + " has " + std::to_string(grid) +
-                            " grid runs for " + std::to_string(spec->PointCount()) + " points");
-  }
-
-  // 0. The refinement's next speeds.
-  if (!finished && spec->refine == "onset") {
-    bool cancelled = false;
-    for (const PointResult& p : points) cancelled |= p.state == storage::RunState::kCancelled;
-    if (cancelled) {
-      for (const storage::RunRecord& r : *runs) {
-        if (storage::IsTerminal(r.state) || r.cancel_requested) continue;
-        StatusOr<storage::RunRecord> c = store_->RequestCancel(r.id);
-        if (!c.ok() && c.status().code() != StatusCode::kFailedPrecondition) return c.status();
-        if (changed != nullptr) *changed = true;
-      }
-    } else if (std::vector<RefinementPoint> next = RefinementPoints(*spec, points); !next.empty()) {
-      std::vector<storage::NewSweepPoint> add;
-      const std::string prefix = spec->name.empty() ? sweep_id : spec->name;
-      for (const RefinementPoint& r : next) {
-        StatusOr<std::string> scene = PointSceneJson(*spec, r.forcing, r.seed_index, r.omega_rpm);
-        if (!scene.ok()) return scene.status();
-        add.push_back({static_cast<int64_t>(r.index), *scene,
-                       prefix + "/" + spec->PointLabelAt(r.forcing, r.seed_index, r.omega_rpm)});
-      }
-      StatusOr<std::vector<storage::RunRecord>> added = store_->AddSweepPoints(sweep_id, add);
-      if (!added.ok()) return added.status();
-      for (const storage::RunRecord& r : *added) {
-        points.push_back(PointResultOf(*spec, r));
-        spdlog::info(
-            "sweep {}: onset refinement adds point {} (forcing {}, seed index {}) at {} rpm",
-            sweep_id, r.sweep_point, points.back().forcing, points.back().seed_index,
-            points.back().omega_rpm);
-      }
-      if (!added->empty() && changed != nullptr) *changed = true;
-      std::sort(points.begin(), points.end(),
-                [](const PointResult& a, const PointResult& b) { return a.index < b.index; });
-    }
-  }
-
+  u->sweep = *std::move(sweep);
+  u->finished = storage::IsTerminal(u->sweep.state);
+  if (u->finished && !refit_finished) return Status::Ok();
+  DRUM_RETURN_IF_ERROR(ReadPoints(u));
+  if (!u->finished && u->spec.refine == "onset") DRUM_RETURN_IF_ERROR(Refine(u));
   StatusOr<std::vector<storage::FitRecord>> stored = store_->ListFits(sweep_id);
   if (!stored.ok()) return stored.status();
-  std::map<std::pair<std::string, std::string>, std::string> existing;
-  for (const storage::FitRecord& f : *stored) existing[{f.kind, f.forcing_key}] = f.result_json;
-
-  // 1. Omega_c per finished forcing.
+  for (const storage::FitRecord& f : *stored) u->existing[{f.kind, f.forcing_key}] = f.result_json;
   std::vector<nlohmann::json> omega_c_fits;
-  for (size_t f = 0; f < spec->forcings.size(); ++f) {
-    if (!ForcingFinished(*spec, f, points)) continue;
-    nlohmann::json fit = OmegaCFitJson(*spec, f, points);
-    const std::string text = fit.dump();
-    const std::string& key = spec->forcings[f].key;
-    auto it = existing.find({kOmegaCFitKind, key});
-    if (it == existing.end() || it->second != text) {
-      StatusOr<storage::FitRecord> up = store_->UpsertFit(sweep_id, kOmegaCFitKind, key, text);
-      if (!up.ok()) return up.status();
-      if (changed != nullptr) *changed = true;
-      spdlog::info("sweep {}: Omega_c fit for forcing {} ({}{}): {}{}", sweep_id, f, key,
-                   spec->forcings[f].label.empty() ? "" : ", set " + spec->forcings[f].label,
-                   fit.value("outcome", ""),
-                   fit["omega_c"].is_number()
-                       ? " at " + std::to_string(fit["omega_c"].get<double>()) + " rpm"
-                       : "");
-    }
-    omega_c_fits.push_back(std::move(fit));
+  for (size_t f = 0; f < u->spec.forcings.size(); ++f) {
+    if (!ForcingFinished(u->spec, f, u->points)) continue;
+    StatusOr<nlohmann::json> fit = FitForcing(u, f);
+    if (!fit.ok()) return fit.status();
+    omega_c_fits.push_back(*std::move(fit));
+  }
+  DRUM_RETURN_IF_ERROR(FitModel(u, omega_c_fits));
+  if (u->finished) return Status::Ok();
+  return AdvanceState(u);
+}
 
-    // The onset, with the band's regimes of the forcing's finished runs.
-    for (size_t i = 0; i < points.size(); ++i) {
-      PointResult& p = points[i];
-      if (p.forcing != f || p.state != storage::RunState::kSucceeded) continue;
-      const storage::RunRecord* run = nullptr;
-      for (const storage::RunRecord& r : *runs) {
-        if (r.sweep_point == static_cast<int64_t>(p.index)) run = &r;
-      }
-      if (run == nullptr) continue;  // added in step 0: not finished
-      {
-        MutexLock lock(band_mu_);
-        auto it = band_cache_.find(run->id);
-        if (it != band_cache_.end()) {
-          p.regime_strict_band = it->second;
-          continue;
-        }
-      }
-      StatusOr<std::vector<std::string>> band = StrictRegimeBand(store_, *run);
-      if (!band.ok()) {
-        spdlog::warn("sweep {}: run {}: no strict regimes for the onset band: {}", sweep_id,
-                     run->id, band.status().ToString());
+Status SweepCoordinator::ReadPoints(SweepUpdate* u) {
+  StatusOr<SweepSpec> spec = SweepSpecFromJson(u->sweep.spec_json);
+  if (!spec.ok()) return spec.status();
+  u->spec = *std::move(spec);
+  StatusOr<std::vector<storage::RunRecord>> runs = store_->ListSweepRuns(u->sweep_id);
+  if (!runs.ok()) return runs.status();
+  u->runs = *std::move(runs);
+  size_t grid = 0;
+  for (const storage::RunRecord& r : u->runs) {
+    u->points.push_back(PointResultOf(u->spec, r));
+    grid += !u->points.back().refinement;
+  }
+  if (grid != u->spec.PointCount()) {
+    return Status::DataLoss("sweep " + u->sweep_id + " has " + std::to_string(grid) +
+                            " grid runs for " + std::to_string(u->spec.PointCount()) + " points");
+  }
+  return Status::Ok();
+}
+
+Status SweepCoordinator::Refine(SweepUpdate* u) {
+  bool cancelled = false;
+  for (const PointResult& p : u->points) cancelled |= p.state == storage::RunState::kCancelled;
+  if (cancelled) {
+    for (const storage::RunRecord& r : u->runs) {
+      if (storage::IsTerminal(r.state) || r.cancel_requested) continue;
+      StatusOr<storage::RunRecord> c = store_->RequestCancel(r.id);
+      if (!c.ok() && c.status().code() != StatusCode::kFailedPrecondition) return c.status();
+      u->changed = true;
+    }
+    return Status::Ok();
+  }
+  const SweepSpec& spec = u->spec;
+  std::vector<RefinementPoint> next = RefinementPoints(spec, u->points);
+  if (next.empty()) return Status::Ok();
+  std::vector<storage::NewSweepPoint> add;
+  const std::string prefix = spec.name.empty() ? u->sweep_id : spec.name;
+  for (const RefinementPoint& r : next) {
+    StatusOr<std::string> scene = PointSceneJson(spec, r.forcing, r.seed_index, r.omega_rpm);
+    if (!scene.ok()) return scene.status();
+    add.push_back({static_cast<int64_t>(r.index), *scene,
+                   prefix + "/" + spec.PointLabelAt(r.forcing, r.seed_index, r.omega_rpm)});
+  }
+  StatusOr<std::vector<storage::RunRecord>> added = store_->AddSweepPoints(u->sweep_id, add);
+  if (!added.ok()) return added.status();
+  for (const storage::RunRecord& r : *added) {
+    u->points.push_back(PointResultOf(spec, r));
+    spdlog::info("sweep {}: onset refinement adds point {} (forcing {}, seed index {}) at {} rpm",
+                 u->sweep_id, r.sweep_point, u->points.back().forcing, u->points.back().seed_index,
+                 u->points.back().omega_rpm);
+  }
+  if (!added->empty()) u->changed = true;
+  std::sort(u->points.begin(), u->points.end(),
+            [](const PointResult& a, const PointResult& b) { return a.index < b.index; });
+  return Status::Ok();
+}
+
+StatusOr<bool> SweepCoordinator::StoreFitIfChanged(SweepUpdate* u, const std::string& kind,
+                                                   const std::string& forcing_key,
+                                                   const std::string& text) {
+  auto it = u->existing.find({kind, forcing_key});
+  if (it != u->existing.end() && it->second == text) return false;
+  StatusOr<storage::FitRecord> up = store_->UpsertFit(u->sweep_id, kind, forcing_key, text);
+  if (!up.ok()) return up.status();
+  u->changed = true;
+  return true;
+}
+
+StatusOr<nlohmann::json> SweepCoordinator::FitForcing(SweepUpdate* u, size_t f) {
+  const SweepSpec& spec = u->spec;
+  nlohmann::json fit = OmegaCFitJson(spec, f, u->points);
+  const std::string& key = spec.forcings[f].key;
+  StatusOr<bool> wrote = StoreFitIfChanged(u, kOmegaCFitKind, key, fit.dump());
+  if (!wrote.ok()) return wrote.status();
+  if (*wrote) {
+    spdlog::info("sweep {}: Omega_c fit for forcing {} ({}{}): {}{}", u->sweep_id, f, key,
+                 spec.forcings[f].label.empty() ? "" : ", set " + spec.forcings[f].label,
+                 fit.value("outcome", ""),
+                 fit["omega_c"].is_number()
+                     ? " at " + std::to_string(fit["omega_c"].get<double>()) + " rpm"
+                     : "");
+  }
+  FillStrictRegimeBands(u, f);
+  nlohmann::json onset = OnsetFitJson(spec, f, u->points);
+  StatusOr<bool> wrote_onset = StoreFitIfChanged(u, kOnsetFitKind, key, onset.dump());
+  if (!wrote_onset.ok()) return wrote_onset.status();
+  if (*wrote_onset) {
+    spdlog::info("sweep {}: onset fit for forcing {}: {} (band {} .. {} rpm)", u->sweep_id, f,
+                 onset["combined"].dump(), onset["band_low_rpm"].dump(),
+                 onset["band_high_rpm"].dump());
+  }
+  return fit;
+}
+
+void SweepCoordinator::FillStrictRegimeBands(SweepUpdate* u, size_t f) {
+  for (PointResult& p : u->points) {
+    if (p.forcing != f || p.state != storage::RunState::kSucceeded) continue;
+    const storage::RunRecord* run = nullptr;
+    for (const storage::RunRecord& r : u->runs) {
+      if (r.sweep_point == static_cast<int64_t>(p.index)) run = &r;
+    }
+    if (run == nullptr) continue;  // added by Refine: not finished
+    {
+      MutexLock lock(band_mu_);
+      auto it = band_cache_.find(run->id);
+      if (it != band_cache_.end()) {
+        p.regime_strict_band = it->second;
         continue;
       }
-      p.regime_strict_band = *band;
-      MutexLock lock(band_mu_);
-      band_cache_[run->id] = *band;
     }
-    nlohmann::json onset = OnsetFitJson(*spec, f, points);
-    const std::string onset_text = onset.dump();
-    auto ot = existing.find({kOnsetFitKind, key});
-    if (ot == existing.end() || ot->second != onset_text) {
-      StatusOr<storage::FitRecord> up = store_->UpsertFit(sweep_id, kOnsetFitKind, key, onset_text);
-      if (!up.ok()) return up.status();
-      if (changed != nullptr) *changed = true;
-      spdlog::info("sweep {}: onset fit for forcing {}: {} (band {} .. {} rpm)", sweep_id, f,
-                   onset["combined"].dump(), onset["band_low_rpm"].dump(),
-                   onset["band_high_rpm"].dump());
+    StatusOr<std::vector<std::string>> band = StrictRegimeBand(store_, *run);
+    if (!band.ok()) {
+      spdlog::warn("sweep {}: run {}: no strict regimes for the onset band: {}", u->sweep_id,
+                   run->id, band.status().ToString());
+      continue;
     }
+    p.regime_strict_band = *band;
+    MutexLock lock(band_mu_);
+    band_cache_[run->id] = *band;
   }
+}
 
-  // 2. The model, once three forcings have a transition.
-  std::optional<nlohmann::json> model = ModelFitJson(*spec, omega_c_fits);
+Status SweepCoordinator::FitModel(SweepUpdate* u, const std::vector<nlohmann::json>& omega_c_fits) {
+  std::optional<nlohmann::json> model = ModelFitJson(u->spec, omega_c_fits);
   if (model) {
-    const std::string text = model->dump();
-    auto it = existing.find({kModelFitKind, ""});
-    if (it == existing.end() || it->second != text) {
-      StatusOr<storage::FitRecord> up = store_->UpsertFit(sweep_id, kModelFitKind, "", text);
-      if (!up.ok()) return up.status();
-      if (changed != nullptr) *changed = true;
-      spdlog::info("sweep {}: model fit over {} forcings{}", sweep_id, (*model)["points"].size(),
+    StatusOr<bool> wrote = StoreFitIfChanged(u, kModelFitKind, "", model->dump());
+    if (!wrote.ok()) return wrote.status();
+    if (*wrote) {
+      spdlog::info("sweep {}: model fit over {} forcings{}", u->sweep_id, (*model)["points"].size(),
                    model->contains("error") ? ": " + (*model)["error"].get<std::string>() : "");
     }
-  } else if (existing.count({kModelFitKind, ""}) > 0) {
+  } else if (u->existing.count({kModelFitKind, ""}) > 0) {
     // A refit left fewer than three transitions: the stored model fit no longer
     // has the data it needs, so it goes rather than stay stale.
-    Status s = store_->DeleteFit(sweep_id, kModelFitKind, "");
+    Status s = store_->DeleteFit(u->sweep_id, kModelFitKind, "");
     if (!s.ok() && s.code() != StatusCode::kNotFound) return s;
-    if (changed != nullptr) *changed = true;
+    u->changed = true;
     spdlog::info("sweep {}: model fit removed (fewer than 3 forcings with a transition now)",
-                 sweep_id);
+                 u->sweep_id);
   }
+  return Status::Ok();
+}
 
-  // 3. The sweep's state (a finished sweep keeps its own).
-  if (finished) return Status::Ok();
+Status SweepCoordinator::AdvanceState(SweepUpdate* u) {
+  const std::string& sweep_id = u->sweep_id;
+  const std::vector<PointResult>& points = u->points;
   size_t terminal = 0, succeeded = 0, failed = 0, started = 0;
   for (const PointResult& p : points) {
     if (p.state != storage::RunState::kQueued) ++started;
@@ -315,12 +359,12 @@ Status SweepCoordinator::Update(const std::string& sweep_id, bool* changed, bool
       reason = "every point was cancelled";
     }
     DRUM_RETURN_IF_ERROR(store_->UpdateSweepState(sweep_id, final_state, reason));
-    if (changed != nullptr) *changed = true;
+    u->changed = true;
     spdlog::info("sweep {} {} ({} of {} points succeeded, {} failed)", sweep_id,
                  storage::RunStateName(final_state), succeeded, points.size(), failed);
-  } else if (started > 0 && sweep->state == storage::RunState::kQueued) {
+  } else if (started > 0 && u->sweep.state == storage::RunState::kQueued) {
     DRUM_RETURN_IF_ERROR(store_->UpdateSweepState(sweep_id, storage::RunState::kRunning, ""));
-    if (changed != nullptr) *changed = true;
+    u->changed = true;
     spdlog::info("sweep {} RUNNING", sweep_id);
   }
   return Status::Ok();

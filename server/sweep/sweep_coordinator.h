@@ -40,6 +40,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 #include <thread>
@@ -91,6 +92,29 @@ class SweepCoordinator {
   // Update() each sweep in turn, poking on_updated_ for those that changed; returns
   // the first error.
   Status UpdateEach(const std::vector<storage::SweepRecord>& sweeps, bool refit_finished);
+
+  // Update()'s phases, in the order the class comment gives, over one SweepUpdate.
+  struct SweepUpdate;
+  Status UpdateSweep(const std::string& sweep_id, bool refit_finished, SweepUpdate* u);
+  // The spec, the runs and their point results; DATA_LOSS if a grid run is missing.
+  Status ReadPoints(SweepUpdate* u);
+  // Step 0: the refinement's next speeds (or, once a point is cancelled, the open
+  // points cancelled).
+  Status Refine(SweepUpdate* u);
+  // Step 1 for forcing f (all its points terminal): the Omega_c fit and the onset
+  // fit stored where they differ; returns the Omega_c fit.
+  StatusOr<nlohmann::json> FitForcing(SweepUpdate* u, size_t f);
+  // The strict regimes at the onset band's thresholds of forcing f's succeeded
+  // runs, from band_cache_ or re-analysed from their samples.
+  void FillStrictRegimeBands(SweepUpdate* u, size_t f);
+  // Step 2: the model fit stored where it differs, or removed once it lacks its data.
+  Status FitModel(SweepUpdate* u, const std::vector<nlohmann::json>& omega_c_fits);
+  // Step 3: QUEUED -> RUNNING once a point started; the terminal state once all are.
+  Status AdvanceState(SweepUpdate* u);
+  // Upserts the fit (kind, forcing_key) unless the stored one has this text;
+  // returns whether it wrote.
+  StatusOr<bool> StoreFitIfChanged(SweepUpdate* u, const std::string& kind,
+                                   const std::string& forcing_key, const std::string& text);
 
   storage::RunStore* const store_;
   const Options options_;

@@ -286,75 +286,84 @@ nlohmann::json OmegaCFitJson(const SweepSpec& spec, size_t forcing,
   return j;
 }
 
-std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
-                                           const std::vector<nlohmann::json>& omega_c_fits) {
+namespace {
+
+// An Omega_c fit the model fit uses: a measured Omega_c, or a bound.
+struct ModelFitEntry {
+  nlohmann::json fit;
+  analysis::CriticalBound kind;
+};
+
+// Measured Omega_c from forcings with a transition; bounds from forcings with none
+// in range (continuous everywhere: Omega_c <= the smallest Omega; discrete
+// everywhere: Omega_c >= the largest); in forcing order. *measured counts the
+// transitions; *excluded lists the forcings the fit cannot use, and why.
+std::vector<ModelFitEntry> ModelFitEntries(const std::vector<nlohmann::json>& omega_c_fits,
+                                           size_t* measured, nlohmann::json* excluded) {
   const std::string transition = analysis::HingeOutcomeName(analysis::HingeOutcome::kTransition);
   const std::string continuous =
       analysis::HingeOutcomeName(analysis::HingeOutcome::kContinuousEverywhere);
   const std::string discrete =
       analysis::HingeOutcomeName(analysis::HingeOutcome::kDiscreteEverywhere);
-  // Measured Omega_c from forcings with a transition; bounds from forcings with none
-  // in range (continuous everywhere: Omega_c <= the smallest Omega; discrete
-  // everywhere: Omega_c >= the largest).
-  struct Entry {
-    nlohmann::json fit;
-    analysis::CriticalBound kind;
-  };
-  std::vector<Entry> entries;
-  size_t measured = 0;
-  nlohmann::json excluded = nlohmann::json::array();  // forcings the fit cannot use, and why
+  std::vector<ModelFitEntry> entries;
+  *measured = 0;
+  *excluded = nlohmann::json::array();
   for (const nlohmann::json& f : omega_c_fits) {
     const std::string outcome = f.value("outcome", "");
     if (!f.contains("omega_c") || !f["omega_c"].is_number()) {
-      excluded.push_back({{"forcing_index", f.value("forcing_index", 0)},
-                          {"forcing_key", f.value("forcing_key", "")},
-                          {"label", f.value("label", "")},
-                          {"outcome", outcome.empty() ? "no fit" : outcome}});
+      excluded->push_back({{"forcing_index", f.value("forcing_index", 0)},
+                           {"forcing_key", f.value("forcing_key", "")},
+                           {"label", f.value("label", "")},
+                           {"outcome", outcome.empty() ? "no fit" : outcome}});
       continue;
     }
     if (outcome == transition) {
       entries.push_back({f, analysis::CriticalBound::kMeasured});
-      ++measured;
+      ++*measured;
     } else if (outcome == continuous) {
       entries.push_back({f, analysis::CriticalBound::kUpper});
     } else if (outcome == discrete) {
       entries.push_back({f, analysis::CriticalBound::kLower});
     }
   }
-  if (measured < 3) return std::nullopt;
-  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
+  std::sort(entries.begin(), entries.end(), [](const ModelFitEntry& a, const ModelFitEntry& b) {
     return a.fit.value("forcing_index", 0) < b.fit.value("forcing_index", 0);
   });
-  std::vector<nlohmann::json> fits;
-  std::vector<analysis::CriticalPoint> points;
+  return entries;
+}
+
+// A measured Omega_c's sigma (rpm): its bounded interval's width / 3.92, else its
+// standard error; 0 when it has neither.
+double MeasuredSigma(const nlohmann::json& f) {
+  const nlohmann::json& in = f.contains("interval") ? f["interval"] : nlohmann::json::object();
+  const double lo = NumOr(in, "low", NAN), hi = NumOr(in, "high", NAN);
+  if (in.value("low_bounded", false) && in.value("high_bounded", false) && std::isfinite(lo) &&
+      std::isfinite(hi) && hi > lo) {
+    return (hi - lo) / 3.92;
+  }
+  const double se = NumOr(f, "omega_c_stderr", NAN);
+  return std::isfinite(se) && se > 0 ? se : 0;
+}
+
+// The fit's points, weighted: a bound carries the median uncertainty of the
+// measured points (the scale on which a violation is judged); all unweighted when
+// any measured point lacks a sigma. Returns whether they are weighted.
+bool ModelFitPoints(const std::vector<ModelFitEntry>& entries,
+                    std::vector<analysis::CriticalPoint>* points) {
   std::vector<double> measured_sigmas;
   bool all_sigma = true;
-  for (const Entry& e : entries) {
-    const nlohmann::json& f = e.fit;
+  for (const ModelFitEntry& e : entries) {
     analysis::CriticalPoint cp;
-    cp.amplitude_um = NumOr(f, "amplitude", 0) * 1e6;
-    cp.omega_c_rpm = f["omega_c"].get<double>();
+    cp.amplitude_um = NumOr(e.fit, "amplitude", 0) * 1e6;
+    cp.omega_c_rpm = e.fit["omega_c"].get<double>();
     cp.bound = e.kind;
     if (cp.bound == analysis::CriticalBound::kMeasured) {
-      double sigma = 0;
-      const nlohmann::json& in = f.contains("interval") ? f["interval"] : nlohmann::json::object();
-      const double lo = NumOr(in, "low", NAN), hi = NumOr(in, "high", NAN);
-      if (in.value("low_bounded", false) && in.value("high_bounded", false) && std::isfinite(lo) &&
-          std::isfinite(hi) && hi > lo) {
-        sigma = (hi - lo) / 3.92;
-      } else {
-        const double se = NumOr(f, "omega_c_stderr", NAN);
-        if (std::isfinite(se) && se > 0) sigma = se;
-      }
-      all_sigma = all_sigma && sigma > 0;
-      cp.sigma_rpm = sigma;
-      if (sigma > 0) measured_sigmas.push_back(sigma);
+      cp.sigma_rpm = MeasuredSigma(e.fit);
+      all_sigma = all_sigma && cp.sigma_rpm > 0;
+      if (cp.sigma_rpm > 0) measured_sigmas.push_back(cp.sigma_rpm);
     }
-    points.push_back(cp);
-    fits.push_back(f);
+    points->push_back(cp);
   }
-  // A bound carries the median uncertainty of the measured points (the scale on which
-  // a violation is judged); unweighted when any measured point lacks a sigma.
   double bound_sigma = 0;
   if (all_sigma && !measured_sigmas.empty()) {
     std::sort(measured_sigmas.begin(), measured_sigmas.end());
@@ -362,23 +371,53 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
     bound_sigma = m % 2 ? measured_sigmas[m / 2]
                         : 0.5 * (measured_sigmas[m / 2 - 1] + measured_sigmas[m / 2]);
   }
-  for (auto& p : points) {
+  for (auto& p : *points) {
     if (!all_sigma) {
       p.sigma_rpm = 0;
     } else if (p.bound != analysis::CriticalBound::kMeasured) {
       p.sigma_rpm = bound_sigma;
     }
   }
+  return all_sigma;
+}
+
+// The fit's parameters and diagnostics into j.
+void AddModelFitResult(const analysis::ModelFitResult& fit, nlohmann::json* j) {
+  (*j)["r1"] = JsonNum(fit.params.r1);
+  (*j)["r2"] = JsonNum(fit.params.r2);
+  (*j)["k"] = JsonNum(fit.params.k);
+  (*j)["std_errors"] = {JsonNum(fit.std_errors[0]), JsonNum(fit.std_errors[1]),
+                        JsonNum(fit.std_errors[2])};
+  (*j)["std_errors_valid"] = fit.std_errors_valid;
+  (*j)["chi2"] = JsonNum(fit.chi2);
+  (*j)["rms_residual_rpm"] = JsonNum(fit.rms_residual_rpm);
+  (*j)["converged"] = fit.converged;
+  (*j)["r2_at_bound"] = fit.r2_at_bound;
+  (*j)["iterations"] = fit.iterations;
+  (*j)["bounds_violated"] = fit.bounds_violated;
+}
+
+}  // namespace
+
+std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
+                                           const std::vector<nlohmann::json>& omega_c_fits) {
+  size_t measured = 0;
+  nlohmann::json excluded;
+  const std::vector<ModelFitEntry> entries = ModelFitEntries(omega_c_fits, &measured, &excluded);
+  if (measured < 3) return std::nullopt;
+  std::vector<analysis::CriticalPoint> points;
+  const bool weighted = ModelFitPoints(entries, &points);
   analysis::ModelFitOptions options;
   options.initial.eps = spec.model_eps;
   nlohmann::json j;
   j["eps"] = spec.model_eps;
-  j["weighted"] = all_sigma;
+  j["weighted"] = weighted;
   nlohmann::json pts = nlohmann::json::array();
   StatusOr<analysis::ModelFitResult> fit = analysis::FitSelkovModel(points, options);
-  for (size_t i = 0; i < fits.size(); ++i) {
-    nlohmann::json p = {{"forcing_index", fits[i].value("forcing_index", 0)},
-                        {"forcing_key", fits[i].value("forcing_key", "")},
+  for (size_t i = 0; i < entries.size(); ++i) {
+    const nlohmann::json& f = entries[i].fit;
+    nlohmann::json p = {{"forcing_index", f.value("forcing_index", 0)},
+                        {"forcing_key", f.value("forcing_key", "")},
                         {"amplitude_um", points[i].amplitude_um},
                         {"omega_c_rpm", points[i].omega_c_rpm},
                         {"sigma_rpm", points[i].sigma_rpm},
@@ -394,18 +433,7 @@ std::optional<nlohmann::json> ModelFitJson(const SweepSpec& spec,
     j["converged"] = false;
     return j;
   }
-  j["r1"] = JsonNum(fit->params.r1);
-  j["r2"] = JsonNum(fit->params.r2);
-  j["k"] = JsonNum(fit->params.k);
-  j["std_errors"] = {JsonNum(fit->std_errors[0]), JsonNum(fit->std_errors[1]),
-                     JsonNum(fit->std_errors[2])};
-  j["std_errors_valid"] = fit->std_errors_valid;
-  j["chi2"] = JsonNum(fit->chi2);
-  j["rms_residual_rpm"] = JsonNum(fit->rms_residual_rpm);
-  j["converged"] = fit->converged;
-  j["r2_at_bound"] = fit->r2_at_bound;
-  j["iterations"] = fit->iterations;
-  j["bounds_violated"] = fit->bounds_violated;
+  AddModelFitResult(*fit, &j);
   return j;
 }
 

@@ -84,6 +84,165 @@ std::string ForcingKey(double amplitude_m, double frequency_hz) {
   return buf;
 }
 
+namespace {
+
+Status ResolveForcings(const drum::v1::CreateSweepRequest& request, bool paper, SweepSpec* spec) {
+  if (request.forcings_size() > 0) {
+    if (static_cast<size_t>(request.forcings_size()) > kMaxSweepForcings) {
+      return Status::InvalidArgument("forcings: " + std::to_string(request.forcings_size()) +
+                                     " given; at most " + std::to_string(kMaxSweepForcings));
+    }
+    for (int i = 0; i < request.forcings_size(); ++i) {
+      const drum::v1::Forcing& in = request.forcings(i);
+      const std::string field = "forcings[" + std::to_string(i) + "]";
+      if (!(in.amplitude() >= 0 && in.amplitude() <= kMaxAmplitudeM)) {
+        return OutOfRange(field + ".amplitude", in.amplitude(), "[0, 0.001] m");
+      }
+      if (!(in.frequency() >= 0 && in.frequency() <= kMaxFrequencyHz)) {
+        return OutOfRange(field + ".frequency", in.frequency(), "[0, 10000] Hz");
+      }
+      if (in.label().size() > kMaxLabelBytes) {
+        return Status::InvalidArgument(field + ".label: longer than 64 bytes");
+      }
+      SweepForcing f;
+      f.amplitude = in.amplitude();
+      f.frequency = in.frequency();
+      f.label = in.label();
+      f.key = ForcingKey(f.amplitude, f.frequency);
+      for (size_t j = 0; j < spec->forcings.size(); ++j) {
+        if (spec->forcings[j].key == f.key) {
+          return Status::InvalidArgument(field + ": the same (amplitude, frequency) as forcings[" +
+                                         std::to_string(j) + "] (" + f.key + ")");
+        }
+      }
+      spec->forcings.push_back(std::move(f));
+    }
+  } else if (paper) {
+    spec->forcings = PaperForcings();
+  } else {
+    return Status::InvalidArgument(
+        "forcings: at least one forcing is required (or preset \"paper\")");
+  }
+  return Status::Ok();
+}
+
+Status ResolveOmegas(const drum::v1::CreateSweepRequest& request, bool paper, SweepSpec* spec) {
+  if (request.omega_rpm_size() > 0) {
+    if (static_cast<size_t>(request.omega_rpm_size()) > kMaxSweepOmegas) {
+      return Status::InvalidArgument("omega_rpm: " + std::to_string(request.omega_rpm_size()) +
+                                     " given; at most " + std::to_string(kMaxSweepOmegas));
+    }
+    std::set<double> seen;
+    for (int i = 0; i < request.omega_rpm_size(); ++i) {
+      const double w = request.omega_rpm(i);
+      const std::string field = "omega_rpm[" + std::to_string(i) + "]";
+      if (!(w >= 0 && w <= kMaxOmegaRpm)) return OutOfRange(field, w, "[0, 120] rpm");
+      if (!seen.insert(w).second) {
+        return Status::InvalidArgument(field + ": value " + Number(w) + " is given twice");
+      }
+      spec->omega_rpm.push_back(w);
+    }
+  } else if (paper) {
+    spec->omega_rpm = PaperOmegasRpm();
+  } else {
+    return Status::InvalidArgument(
+        "omega_rpm: at least one drum speed is required (or preset \"paper\")");
+  }
+  return Status::Ok();
+}
+
+// refine, refine_tolerance_rpm and model_eps.
+Status ResolveRefinement(const drum::v1::CreateSweepRequest& request, SweepSpec* spec) {
+  if (!request.refine().empty() && request.refine() != "onset") {
+    return Status::InvalidArgument("refine: unknown value \"" + engine::EchoText(request.refine()) +
+                                   "\"; allowed \"\" (none) or \"onset\"");
+  }
+  spec->refine = request.refine();
+  if (request.has_refine_tolerance_rpm()) {
+    const double tol = request.refine_tolerance_rpm();
+    if (spec->refine.empty()) {
+      return Status::InvalidArgument("refine_tolerance_rpm: given without refine \"onset\"");
+    }
+    if (!(tol > 0 && tol <= kMaxRefineToleranceRpm))
+      return OutOfRange("refine_tolerance_rpm", tol, "(0, 10] rpm");
+    spec->refine_tolerance_rpm = tol;
+  } else if (!spec->refine.empty()) {
+    spec->refine_tolerance_rpm = kDefaultRefineToleranceRpm;
+  }
+
+  if (request.has_model_eps()) {
+    const double eps = request.model_eps();
+    if (!(eps > 0 && eps <= 10)) return OutOfRange("model_eps", eps, "(0, 10]");
+    spec->model_eps = eps;
+  }
+  return Status::Ok();
+}
+
+// The base scene (with the study's protocol under preset "study"), checked as a
+// scene and against the sweep's total of explicit particles; the raw JSON the
+// points start from.
+StatusOr<nlohmann::json> ResolveBaseScene(const drum::v1::CreateSweepRequest& request,
+                                          const engine::CostLimits& limits, SweepSpec* spec) {
+  StatusOr<nlohmann::json> raw = RawBaseScene(request, limits);
+  if (!raw.ok()) return raw.status();
+  if (spec->preset == "study") {
+    if (Status st = engine::ApplyStudyProtocol(&*raw); !st.ok()) {
+      return Status::InvalidArgument("scene: " + st.message());
+    }
+  }
+  if (Status st = engine::CheckExplicitCountJson(*raw, limits); !st.ok()) {
+    return Status(st.code(), "scene: " + st.message());
+  }
+  StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
+  if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
+  spec->base_scene = engine::SceneToJson(*base);
+  spec->base_seed = base->seed;
+  if (spec->seeds > 1 && base->seed > UINT64_MAX - static_cast<uint64_t>(spec->seeds)) {
+    return Status::InvalidArgument("scene: particles.seed " + std::to_string(base->seed) +
+                                   " leaves no room for " + std::to_string(spec->seeds) + " seeds");
+  }
+  // Every point stores and validates its own copy of the explicit list: bound the
+  // sweep's total (points x explicit particles) by the same limit as one scene.
+  const double total = static_cast<double>(spec->PointCount()) *
+                       static_cast<double>(base->explicit_particles.size());
+  if (total > static_cast<double>(limits.max_explicit_particles)) {
+    return Status::ResourceExhausted(
+        "scene: explicit particles of the sweep " + engine::FormatNumber(total) + " (" +
+        std::to_string(spec->PointCount()) + " points x " +
+        std::to_string(base->explicit_particles.size()) + " particles.explicit) exceed the limit " +
+        std::to_string(limits.max_explicit_particles) + " (drumsimd --max-explicit-particles)");
+  }
+  return raw;
+}
+
+// Each point's scene, resolved and checked against the cost bounds.
+Status ResolvePointScenes(const SweepSpec& spec, const nlohmann::json& raw,
+                          const engine::CostLimits& limits,
+                          std::vector<std::string>* point_scenes) {
+  for (size_t p = 0; p < spec.PointCount(); ++p) {
+    const SweepForcing& f = spec.forcings[spec.ForcingOf(p)];
+    nlohmann::json scene = raw;
+    scene["vibration"]["amplitude"] = f.amplitude;
+    scene["vibration"]["frequency"] = f.frequency;
+    scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
+    if (spec.seeds > 1) scene["particles"]["seed"] = spec.SeedOf(p);
+    StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
+    const std::string point =
+        "point " + std::to_string(p) + " (forcings[" + std::to_string(spec.ForcingOf(p)) +
+        "] x omega_rpm[" + std::to_string(spec.OmegaIndexOf(p)) + "]" +
+        (spec.seeds > 1 ? " x seed " + std::to_string(spec.SeedOf(p)) : std::string()) + "): ";
+    if (!resolved.ok()) return Status::InvalidArgument(point + resolved.status().message());
+    // Cost bounds per point (Omega changes the run's length, the vibration its grid).
+    if (Status st = engine::CheckSceneCost(*resolved, limits); !st.ok()) {
+      return Status(st.code(), point + st.message());
+    }
+    point_scenes->push_back(engine::SceneToJson(*resolved).dump());
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& request,
                                         std::vector<std::string>* point_scenes,
                                         const engine::CostLimits& limits) {
@@ -107,145 +266,18 @@ StatusOr<SweepSpec> ResolveSweepRequest(const drum::v1::CreateSweepRequest& requ
     spec.seeds = request.seeds();
   }
 
-  if (request.forcings_size() > 0) {
-    if (static_cast<size_t>(request.forcings_size()) > kMaxSweepForcings) {
-      return Status::InvalidArgument("forcings: " + std::to_string(request.forcings_size()) +
-                                     " given; at most " + std::to_string(kMaxSweepForcings));
-    }
-    for (int i = 0; i < request.forcings_size(); ++i) {
-      const drum::v1::Forcing& in = request.forcings(i);
-      const std::string field = "forcings[" + std::to_string(i) + "]";
-      if (!(in.amplitude() >= 0 && in.amplitude() <= kMaxAmplitudeM)) {
-        return OutOfRange(field + ".amplitude", in.amplitude(), "[0, 0.001] m");
-      }
-      if (!(in.frequency() >= 0 && in.frequency() <= kMaxFrequencyHz)) {
-        return OutOfRange(field + ".frequency", in.frequency(), "[0, 10000] Hz");
-      }
-      if (in.label().size() > kMaxLabelBytes) {
-        return Status::InvalidArgument(field + ".label: longer than 64 bytes");
-      }
-      SweepForcing f;
-      f.amplitude = in.amplitude();
-      f.frequency = in.frequency();
-      f.label = in.label();
-      f.key = ForcingKey(f.amplitude, f.frequency);
-      for (size_t j = 0; j < spec.forcings.size(); ++j) {
-        if (spec.forcings[j].key == f.key) {
-          return Status::InvalidArgument(field + ": the same (amplitude, frequency) as forcings[" +
-                                         std::to_string(j) + "] (" + f.key + ")");
-        }
-      }
-      spec.forcings.push_back(std::move(f));
-    }
-  } else if (paper) {
-    spec.forcings = PaperForcings();
-  } else {
-    return Status::InvalidArgument(
-        "forcings: at least one forcing is required (or preset \"paper\")");
-  }
-
-  if (request.omega_rpm_size() > 0) {
-    if (static_cast<size_t>(request.omega_rpm_size()) > kMaxSweepOmegas) {
-      return Status::InvalidArgument("omega_rpm: " + std::to_string(request.omega_rpm_size()) +
-                                     " given; at most " + std::to_string(kMaxSweepOmegas));
-    }
-    std::set<double> seen;
-    for (int i = 0; i < request.omega_rpm_size(); ++i) {
-      const double w = request.omega_rpm(i);
-      const std::string field = "omega_rpm[" + std::to_string(i) + "]";
-      if (!(w >= 0 && w <= kMaxOmegaRpm)) return OutOfRange(field, w, "[0, 120] rpm");
-      if (!seen.insert(w).second) {
-        return Status::InvalidArgument(field + ": value " + Number(w) + " is given twice");
-      }
-      spec.omega_rpm.push_back(w);
-    }
-  } else if (paper) {
-    spec.omega_rpm = PaperOmegasRpm();
-  } else {
-    return Status::InvalidArgument(
-        "omega_rpm: at least one drum speed is required (or preset \"paper\")");
-  }
+  DRUM_RETURN_IF_ERROR(ResolveForcings(request, paper, &spec));
+  DRUM_RETURN_IF_ERROR(ResolveOmegas(request, paper, &spec));
   if (spec.PointCount() > kMaxSweepPoints) {
     return Status::InvalidArgument(
         "forcings x omega_rpm x seeds: " + std::to_string(spec.PointCount()) + " points; at most " +
         std::to_string(kMaxSweepPoints));
   }
 
-  if (!request.refine().empty() && request.refine() != "onset") {
-    return Status::InvalidArgument("refine: unknown value \"" + engine::EchoText(request.refine()) +
-                                   "\"; allowed \"\" (none) or \"onset\"");
-  }
-  spec.refine = request.refine();
-  if (request.has_refine_tolerance_rpm()) {
-    const double tol = request.refine_tolerance_rpm();
-    if (spec.refine.empty()) {
-      return Status::InvalidArgument("refine_tolerance_rpm: given without refine \"onset\"");
-    }
-    if (!(tol > 0 && tol <= kMaxRefineToleranceRpm))
-      return OutOfRange("refine_tolerance_rpm", tol, "(0, 10] rpm");
-    spec.refine_tolerance_rpm = tol;
-  } else if (!spec.refine.empty()) {
-    spec.refine_tolerance_rpm = kDefaultRefineToleranceRpm;
-  }
-
-  if (request.has_model_eps()) {
-    const double eps = request.model_eps();
-    if (!(eps > 0 && eps <= 10)) return OutOfRange("model_eps", eps, "(0, 10]");
-    spec.model_eps = eps;
-  }
-
-  StatusOr<nlohmann::json> raw = RawBaseScene(request, limits);
+  DRUM_RETURN_IF_ERROR(ResolveRefinement(request, &spec));
+  StatusOr<nlohmann::json> raw = ResolveBaseScene(request, limits, &spec);
   if (!raw.ok()) return raw.status();
-  if (spec.preset == "study") {
-    if (Status st = engine::ApplyStudyProtocol(&*raw); !st.ok()) {
-      return Status::InvalidArgument("scene: " + st.message());
-    }
-  }
-  {
-    if (Status st = engine::CheckExplicitCountJson(*raw, limits); !st.ok()) {
-      return Status(st.code(), "scene: " + st.message());
-    }
-    StatusOr<engine::Scene> base = engine::SceneFromJson(*raw);
-    if (!base.ok()) return Status::InvalidArgument("scene: " + base.status().message());
-    spec.base_scene = engine::SceneToJson(*base);
-    spec.base_seed = base->seed;
-    if (spec.seeds > 1 && base->seed > UINT64_MAX - static_cast<uint64_t>(spec.seeds)) {
-      return Status::InvalidArgument("scene: particles.seed " + std::to_string(base->seed) +
-                                     " leaves no room for " + std::to_string(spec.seeds) +
-                                     " seeds");
-    }
-    // Every point stores and validates its own copy of the explicit list: bound the
-    // sweep's total (points x explicit particles) by the same limit as one scene.
-    const double total = static_cast<double>(spec.PointCount()) *
-                         static_cast<double>(base->explicit_particles.size());
-    if (total > static_cast<double>(limits.max_explicit_particles)) {
-      return Status::ResourceExhausted(
-          "scene: explicit particles of the sweep " + engine::FormatNumber(total) + " (" +
-          std::to_string(spec.PointCount()) + " points x " +
-          std::to_string(base->explicit_particles.size()) +
-          " particles.explicit) exceed the limit " + std::to_string(limits.max_explicit_particles) +
-          " (drumsimd --max-explicit-particles)");
-    }
-  }
-  for (size_t p = 0; p < spec.PointCount(); ++p) {
-    const SweepForcing& f = spec.forcings[spec.ForcingOf(p)];
-    nlohmann::json scene = *raw;
-    scene["vibration"]["amplitude"] = f.amplitude;
-    scene["vibration"]["frequency"] = f.frequency;
-    scene["drum"]["omega_rpm"] = spec.OmegaOf(p);
-    if (spec.seeds > 1) scene["particles"]["seed"] = spec.SeedOf(p);
-    StatusOr<engine::Scene> resolved = engine::SceneFromJson(scene);
-    const std::string point =
-        "point " + std::to_string(p) + " (forcings[" + std::to_string(spec.ForcingOf(p)) +
-        "] x omega_rpm[" + std::to_string(spec.OmegaIndexOf(p)) + "]" +
-        (spec.seeds > 1 ? " x seed " + std::to_string(spec.SeedOf(p)) : std::string()) + "): ";
-    if (!resolved.ok()) return Status::InvalidArgument(point + resolved.status().message());
-    // Cost bounds per point (Omega changes the run's length, the vibration its grid).
-    if (Status st = engine::CheckSceneCost(*resolved, limits); !st.ok()) {
-      return Status(st.code(), point + st.message());
-    }
-    point_scenes->push_back(engine::SceneToJson(*resolved).dump());
-  }
+  DRUM_RETURN_IF_ERROR(ResolvePointScenes(spec, *raw, limits, point_scenes));
   return spec;
 }
 

@@ -329,9 +329,9 @@ class WorkLink {
   bool reader_done_ ABSL_GUARDED_BY(ack_mu_) = false;  // the current call's reader ended
 };
 
-}  // namespace
-
-int RunWorker(const WorkerArgs& args) {
+// SIGTERM, SIGINT and SIGUSR1 stop the engine with a checkpoint (OnStopSignal);
+// unblocked, since a parent may have blocked them.
+void InstallStopSignals() {
   struct sigaction sa = {};
   sa.sa_handler = OnStopSignal;
   sigemptyset(&sa.sa_mask);
@@ -340,7 +340,123 @@ int RunWorker(const WorkerArgs& args) {
   sigemptyset(&unblock);
   for (int sig : {SIGTERM, SIGINT, SIGUSR1}) sigaddset(&unblock, sig);
   pthread_sigmask(SIG_UNBLOCK, &unblock, nullptr);
+}
 
+// A stub on a channel to the daemon (TLS with --ca) that connected within 30 s;
+// null after printing why, with the exit code in *exit_code.
+std::unique_ptr<drum::v1::WorkerService::Stub> ConnectToDaemon(const WorkerArgs& args,
+                                                               const std::string& tag,
+                                                               int* exit_code) {
+  std::string error;
+  std::shared_ptr<grpc::ChannelCredentials> credentials = Credentials(args, &error);
+  if (!credentials) {
+    std::fprintf(stderr, "%s: %s\n", tag.c_str(), error.c_str());
+    *exit_code = 2;
+    return nullptr;
+  }
+  std::shared_ptr<grpc::Channel> channel = grpc::CreateChannel(args.server, credentials);
+  if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(30))) {
+    std::fprintf(stderr, "%s: cannot reach the daemon at %s within 30 s\n", tag.c_str(),
+                 args.server.c_str());
+    *exit_code = 1;
+    return nullptr;
+  }
+  return drum::v1::WorkerService::NewStub(channel);
+}
+
+// The worker's hello: its run, the attempt's secret and the worker's name.
+drum::v1::WorkerMessage WorkerHello(const WorkerArgs& args) {
+  drum::v1::WorkerMessage hello;
+  hello.mutable_hello()->set_run_id(args.run_id);
+  hello.mutable_hello()->set_secret(args.secret);
+  hello.mutable_hello()->set_worker_name(args.worker_name.empty()
+                                             ? HostName() + "/pid " + std::to_string(getpid())
+                                             : args.worker_name);
+  return hello;
+}
+
+// The engine's options as the assignment gives them.
+engine::RunOptions RunOptionsOf(const drum::v1::WorkAssignment& assignment) {
+  engine::RunOptions options;
+  options.bed_cache_dir = assignment.bed_cache_dir();
+  options.snapshot_dir = assignment.snapshot_dir();
+  options.progress_interval =
+      assignment.progress_interval() > 0 ? assignment.progress_interval() : 0.5;
+  options.keep_samples = true;  // the end-of-run analysis needs them
+  options.checkpoint_path = assignment.checkpoint_path();
+  options.checkpoint_interval = assignment.checkpoint_interval();
+  options.cost_limits = CostLimitsOf(assignment);
+  options.threads = std::max(1, assignment.engine_threads());
+  return options;
+}
+
+// Runs the assigned scene, streaming its samples (in batches) and progress to
+// the daemon and flushing them before each checkpoint; returns the result to
+// report (the particles file written when the run succeeds).
+drum::v1::WorkerResult RunAssignment(const drum::v1::WorkAssignment& assignment, WorkLink* stream,
+                                     const std::string& tag) {
+  drum::v1::WorkerResult result;
+  StatusOr<engine::Scene> scene = engine::SceneFromJsonText(assignment.scene_json());
+  if (!scene.ok()) {
+    result.set_status_code(static_cast<int32_t>(scene.status().code()));
+    result.set_status_message(scene.status().message());
+    return result;
+  }
+  const engine::RunOptions options = RunOptionsOf(assignment);
+  const size_t batch =
+      assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
+  drum::v1::WorkerMessage pending;  // samples not yet sent
+  auto send_samples = [&] {
+    if (pending.samples().samples_size() == 0) return;
+    stream->Write(pending);
+    pending.Clear();
+  };
+  engine::RunCallbacks callbacks;
+  callbacks.cancel = &g_stop;
+  callbacks.checkpoint_and_stop = &g_checkpoint_and_stop;
+  callbacks.before_checkpoint = [&] {
+    send_samples();
+    return stream->Flush();
+  };
+  callbacks.on_sample = [&](const engine::Sample& s) {
+    *pending.mutable_samples()->add_samples() = SampleToProto(s);
+    if (static_cast<size_t>(pending.samples().samples_size()) >= batch) send_samples();
+  };
+  callbacks.on_progress = [&](const engine::Progress& p) {
+    send_samples();
+    drum::v1::WorkerMessage m;
+    *m.mutable_progress() = ProgressToProto(p);
+    stream->Write(m);
+  };
+  engine::RunOutcome outcome;
+  try {
+    outcome = engine::RunScene(*scene, options, callbacks);
+  } catch (const std::exception& e) {
+    outcome.status = Status::Internal(std::string("engine exception: ") + e.what());
+  }
+  send_samples();
+  result.set_status_code(static_cast<int32_t>(outcome.status.code()));
+  result.set_status_message(outcome.status.message());
+  if (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged) {
+    result.set_summary_json(SummaryToJsonText(SummaryToProto(*scene, outcome.summary)));
+  }
+  if (outcome.status.ok() && !assignment.particles_path().empty()) {
+    // The daemon serves it (ReadRunFile); a failure to write it is not the run's.
+    if (Status st = engine::WriteParticlesCsv(assignment.particles_path(), outcome.final_state);
+        !st.ok()) {
+      std::fprintf(stderr, "%s: %s\n", tag.c_str(), st.message().c_str());
+    }
+  }
+  result.set_checkpointed_at_stop(outcome.summary.checkpointed_at_stop);
+  result.set_resumed_from_step(outcome.summary.resumed_from_step);
+  result.set_stopped_by_signal(g_signalled.load(std::memory_order_relaxed));
+  return result;
+}
+
+}  // namespace
+
+int RunWorker(const WorkerArgs& args) {
+  InstallStopSignals();
   const std::string tag = "drumsimd worker (run " + args.run_id + ")";
   // Started by the daemon's local executor: die with it (a daemon killed with
   // SIGKILL must not leave engines behind), unless it is already gone.
@@ -351,27 +467,10 @@ int RunWorker(const WorkerArgs& args) {
       return 1;
     }
   }
-  std::string error;
-  std::shared_ptr<grpc::ChannelCredentials> credentials = Credentials(args, &error);
-  if (!credentials) {
-    std::fprintf(stderr, "%s: %s\n", tag.c_str(), error.c_str());
-    return 2;
-  }
-  std::shared_ptr<grpc::Channel> channel = grpc::CreateChannel(args.server, credentials);
-  if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(30))) {
-    std::fprintf(stderr, "%s: cannot reach the daemon at %s within 30 s\n", tag.c_str(),
-                 args.server.c_str());
-    return 1;
-  }
-  auto stub = drum::v1::WorkerService::NewStub(channel);
-
-  drum::v1::WorkerMessage hello;
-  hello.mutable_hello()->set_run_id(args.run_id);
-  hello.mutable_hello()->set_secret(args.secret);
-  hello.mutable_hello()->set_worker_name(args.worker_name.empty()
-                                             ? HostName() + "/pid " + std::to_string(getpid())
-                                             : args.worker_name);
-  WorkLink stream(stub.get(), hello, args.reconnect_timeout, tag);
+  int exit_code = 1;
+  std::unique_ptr<drum::v1::WorkerService::Stub> stub = ConnectToDaemon(args, tag, &exit_code);
+  if (!stub) return exit_code;
+  WorkLink stream(stub.get(), WorkerHello(args), args.reconnect_timeout, tag);
   drum::v1::WorkAssignment assignment;
   grpc::Status refused;
   if (!stream.Open(&assignment, &refused)) {
@@ -379,75 +478,8 @@ int RunWorker(const WorkerArgs& args) {
                  args.server.c_str(), refused.error_message().c_str());
     return 1;
   }
-
-  drum::v1::WorkerResult result;
-  const std::optional<engine::CostLimits> limits = CostLimitsOf(assignment);
-  StatusOr<engine::Scene> scene = engine::SceneFromJsonText(assignment.scene_json());
-  if (!scene.ok()) {
-    result.set_status_code(static_cast<int32_t>(scene.status().code()));
-    result.set_status_message(scene.status().message());
-  } else {
-    engine::RunOptions options;
-    options.bed_cache_dir = assignment.bed_cache_dir();
-    options.snapshot_dir = assignment.snapshot_dir();
-    options.progress_interval =
-        assignment.progress_interval() > 0 ? assignment.progress_interval() : 0.5;
-    options.keep_samples = true;  // the end-of-run analysis needs them
-    options.checkpoint_path = assignment.checkpoint_path();
-    options.checkpoint_interval = assignment.checkpoint_interval();
-    options.cost_limits = limits;
-    options.threads = std::max(1, assignment.engine_threads());
-    const size_t batch =
-        assignment.batch_samples() > 1 ? static_cast<size_t>(assignment.batch_samples()) : 1;
-
-    drum::v1::WorkerMessage pending;  // samples not yet sent
-    auto send_samples = [&] {
-      if (pending.samples().samples_size() == 0) return;
-      stream.Write(pending);
-      pending.Clear();
-    };
-    engine::RunCallbacks callbacks;
-    callbacks.cancel = &g_stop;
-    callbacks.checkpoint_and_stop = &g_checkpoint_and_stop;
-    callbacks.before_checkpoint = [&] {
-      send_samples();
-      return stream.Flush();
-    };
-    callbacks.on_sample = [&](const engine::Sample& s) {
-      *pending.mutable_samples()->add_samples() = SampleToProto(s);
-      if (static_cast<size_t>(pending.samples().samples_size()) >= batch) send_samples();
-    };
-    callbacks.on_progress = [&](const engine::Progress& p) {
-      send_samples();
-      drum::v1::WorkerMessage m;
-      *m.mutable_progress() = ProgressToProto(p);
-      stream.Write(m);
-    };
-    engine::RunOutcome outcome;
-    try {
-      outcome = engine::RunScene(*scene, options, callbacks);
-    } catch (const std::exception& e) {
-      outcome.status = Status::Internal(std::string("engine exception: ") + e.what());
-    }
-    send_samples();
-    result.set_status_code(static_cast<int32_t>(outcome.status.code()));
-    result.set_status_message(outcome.status.message());
-    if (outcome.status.ok() || outcome.status.code() == StatusCode::kDiverged) {
-      result.set_summary_json(SummaryToJsonText(SummaryToProto(*scene, outcome.summary)));
-    }
-    if (outcome.status.ok() && !assignment.particles_path().empty()) {
-      // The daemon serves it (ReadRunFile); a failure to write it is not the run's.
-      if (Status st = engine::WriteParticlesCsv(assignment.particles_path(), outcome.final_state);
-          !st.ok()) {
-        std::fprintf(stderr, "%s: %s\n", tag.c_str(), st.message().c_str());
-      }
-    }
-    result.set_checkpointed_at_stop(outcome.summary.checkpointed_at_stop);
-    result.set_resumed_from_step(outcome.summary.resumed_from_step);
-    result.set_stopped_by_signal(g_signalled.load(std::memory_order_relaxed));
-  }
   drum::v1::WorkerMessage last;
-  *last.mutable_result() = result;
+  *last.mutable_result() = RunAssignment(assignment, &stream, tag);
   grpc::Status s = stream.SendResult(last);
   if (!s.ok()) {
     std::fprintf(stderr, "%s: could not report the outcome to the daemon: %s\n", tag.c_str(),

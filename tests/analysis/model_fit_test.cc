@@ -135,9 +135,7 @@ TEST(ModelFitTest, ViolatedBoundsPullTheCurve) {
   // Respected: no discrete regime left at 1.2 um, or the upper branch below the bound.
   StatusOr<std::optional<double>> at_bound = UpperCriticalOmegaIfAny(1.02, bounded->params);
   ASSERT_TRUE(at_bound.ok());
-  if (at_bound->has_value()) {
-    EXPECT_LT(**at_bound, 1.5 + 0.05);
-  }
+  EXPECT_TRUE(!at_bound->has_value() || **at_bound < 1.5 + 0.05) << at_bound->value_or(0);
   EXPECT_EQ(bounded->bounds_violated, at_bound->has_value() && **at_bound > 1.5 ? 1 : 0);
   // The measured points stay close; the one just below the cliff gives more
   // (0.75 rpm with r2 >= 0 enforced).

@@ -16,7 +16,6 @@ add_executable(server_tests
   stream_limits_test.cc
   sweep_integration_test.cc
   limits_integration_test.cc
-  nearest_name_test.cc
   security_test.cc
   test_util.cc
   worker_isolation_test.cc

@@ -178,43 +178,6 @@ TEST(AuthConfigTest, FlagsAndKeysAndTheirRules) {
 
 // ---- The real daemon ----
 
-// Certificates made with the openssl command line: a CA, a server certificate
-// for 127.0.0.1 / localhost, a client certificate, and an unrelated CA.
-struct Certs {
-  std::string ca, server_cert, server_key, client_cert, client_key, other_ca;
-};
-
-Certs MakeCerts(const TempDir& dir) {
-  const std::string d = dir.path() + "/pki";
-  std::filesystem::create_directories(d);
-  const std::string ec = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
-  {
-    std::ofstream(d + "/server.ext") << "subjectAltName=IP:127.0.0.1,DNS:localhost\n"
-                                     << "extendedKeyUsage=serverAuth\n";
-    std::ofstream(d + "/client.ext") << "extendedKeyUsage=clientAuth\n";
-  }
-  const std::vector<std::string> cmds = {
-      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d +
-          "/ca.crt -days 2 -subj /CN=test-ca",
-      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d +
-          "/other.crt -days 2 -subj /CN=other-ca",
-      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d +
-          "/server.csr -subj /CN=localhost",
-      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d +
-          "/ca.key -CAcreateserial -out " + d + "/server.crt -days 2 -extfile " + d + "/server.ext",
-      "openssl req " + ec + " -keyout " + d + "/client.key -out " + d +
-          "/client.csr -subj /CN=alice",
-      "openssl x509 -req -in " + d + "/client.csr -CA " + d + "/ca.crt -CAkey " + d +
-          "/ca.key -CAcreateserial -out " + d + "/client.crt -days 2 -extfile " + d + "/client.ext",
-  };
-  for (const std::string& c : cmds) {
-    CommandResult r = RunCommand(c);
-    EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
-  }
-  return {d + "/ca.crt",     d + "/server.crt", d + "/server.key",
-          d + "/client.crt", d + "/client.key", d + "/other.crt"};
-}
-
 class AuthTest : public ::testing::Test {
  protected:
   void TearDown() override {
@@ -484,7 +447,7 @@ TEST_F(AuthTest, TheClientRefusesATokenOverPlainTcp) {
 }
 
 TEST_F(AuthTest, TlsWithTokensAndAWrongCa) {
-  const Certs pki = MakeCerts(dir_);
+  const TestPki pki = MakeTestPki(dir_);
   const std::string tokens = MakeTokens({{"alice", "user"}});
   DrumClient::Options probe;
   probe.ca_file = pki.ca;
@@ -517,7 +480,7 @@ TEST_F(AuthTest, TlsWithTokensAndAWrongCa) {
 }
 
 TEST_F(AuthTest, MutualTlsNeedsAClientCertificate) {
-  const Certs pki = MakeCerts(dir_);
+  const TestPki pki = MakeTestPki(dir_);
   DrumClient::Options probe;
   probe.ca_file = pki.ca;
   probe.cert_file = pki.client_cert;

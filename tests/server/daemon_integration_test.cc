@@ -441,10 +441,8 @@ TEST_F(DaemonTest, EveryValidationErrorIsInvalidArgumentNamingTheKeyPath) {
         << c.path << ": " << run.status().ToString();
     EXPECT_NE(run.status().message().find(c.path), std::string::npos)
         << "expected \"" << c.path << "\" in: " << run.status().message();
-    if (c.range) {
-      EXPECT_NE(run.status().message().find("allowed"), std::string::npos)
-          << run.status().message();
-    }
+    EXPECT_EQ(run.status().message().find("allowed") != std::string::npos, c.range)
+        << c.path << ": " << run.status().message();
   }
   // Nothing was stored; other requests are checked too.
   StatusOr<drum::v1::ListRunsResponse> list = Client().ListRuns(drum::v1::ListRunsRequest());

@@ -90,8 +90,9 @@ class RunFilesTest : public ::testing::Test {
   StatusOr<server::RunFileChunk> ReadBounded(const std::string& run, const std::string& name) {
     auto f =
         std::async(std::launch::async, [&] { return server::ReadRunFile(root_, run, name, 0, 0); });
-    if (f.wait_for(std::chrono::seconds(20)) != std::future_status::ready) {
-      ADD_FAILURE() << name << ": ReadRunFile blocked";
+    const bool returned = f.wait_for(std::chrono::seconds(20)) == std::future_status::ready;
+    EXPECT_TRUE(returned) << name << ": ReadRunFile blocked";
+    if (!returned) {  // unblock it, so that f.get() returns
       const int fd = ::open((root_ + "/" + run + "/" + name).c_str(), O_RDWR | O_NONBLOCK);
       if (fd >= 0) ::close(fd);
     }

@@ -396,42 +396,10 @@ TEST_F(SlurmIntegrationTest, CancelOfASweepEndsEveryElementOfItsArray) {
 
 // ---- Jobs calling back over TLS ----
 
-// A CA, a server certificate for 127.0.0.1 signed by it, the server's chain
-// (certificate, then the CA: what --tls-cert takes, so that the daemon's
-// <shared>/daemon-ca.pem holds the CA), and an unrelated CA, made with the
-// openssl command line.
-struct TlsFiles {
-  std::string ca, chain, key, other_ca;
-};
-
-TlsFiles MakeTlsFiles(const TempDir& dir) {
-  const std::string d = dir.File("pki");
-  std::filesystem::create_directories(d);
-  const std::string ec = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
-  std::ofstream(d + "/server.ext") << "subjectAltName=IP:127.0.0.1,DNS:localhost\n"
-                                   << "extendedKeyUsage=serverAuth\n";
-  const std::vector<std::string> cmds = {
-      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d +
-          "/ca.crt -days 2 -subj /CN=slurm-test-ca",
-      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d +
-          "/other.crt -days 2 -subj /CN=other-ca",
-      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d +
-          "/server.csr -subj /CN=localhost",
-      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d +
-          "/ca.key -CAcreateserial -out " + d + "/server.crt -days 2 -extfile " + d + "/server.ext",
-      "cat " + d + "/server.crt " + d + "/ca.crt > " + d + "/chain.crt",
-  };
-  for (const std::string& c : cmds) {
-    CommandResult r = RunCommand(c);
-    EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
-  }
-  return {d + "/ca.crt", d + "/chain.crt", d + "/server.key", d + "/other.crt"};
-}
-
 class SlurmTlsTest : public SlurmIntegrationTest {
  protected:
   void StartTlsDaemon(std::vector<std::string> extra = {}) {
-    tls_ = MakeTlsFiles(slurm_dir_);
+    tls_ = MakeTestPki(slurm_dir_);
     std::vector<std::string> args = {"--executor",
                                      "slurm",
                                      "--shared-dir",
@@ -440,9 +408,9 @@ class SlurmTlsTest : public SlurmIntegrationTest {
                                      "1",
                                      "--no-reuse-results",
                                      "--tls-cert",
-                                     tls_.chain,
+                                     tls_.server_chain,
                                      "--tls-key",
-                                     tls_.key};
+                                     tls_.server_key};
     args.insert(args.end(), extra.begin(), extra.end());
     slurm_ = std::make_unique<DaemonProcess>(slurm_dir_.path(), args);
     slurm_->set_client_options(TlsOptions());
@@ -470,7 +438,7 @@ class SlurmTlsTest : public SlurmIntegrationTest {
   }
   std::string SharedCa() const { return slurm_dir_.File("shared") + "/daemon-ca.pem"; }
 
-  TlsFiles tls_;
+  TestPki tls_;
 };
 
 // A sweep on a TLS daemon through Slurm: every job calls back on the worker
@@ -485,7 +453,7 @@ TEST_F(SlurmTlsTest, ASweepOnATlsDaemonRunsWithJobsVerifyingTheSharedCa) {
   ASSERT_EQ(::stat(SharedCa().c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0600u);
   {
-    std::ifstream shared(SharedCa()), chain(tls_.chain);
+    std::ifstream shared(SharedCa()), chain(tls_.server_chain);
     std::stringstream a, b;
     a << shared.rdbuf();
     b << chain.rdbuf();

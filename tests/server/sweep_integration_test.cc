@@ -242,9 +242,9 @@ TEST_F(SweepDaemonTest, OnsetRefinementIsStoredAndTheSameForAnyWorkerCount) {
   int chain_points = 0;
   for (const auto& seed : fit.seeds()) {
     chain_points += seed.refinement_points();
-    if (seed.onset().outcome() == "between" && !seed.stalled()) {
-      EXPECT_LE(seed.onset().high_rpm() - seed.onset().low_rpm(), 5 * (1 + 1e-9));
-    }
+    EXPECT_TRUE(seed.stalled() ||
+                seed.onset().high_rpm() - seed.onset().low_rpm() <= 5 * (1 + 1e-9))
+        << seed.DebugString();
     EXPECT_EQ(seed.onset().outcome(), "between");
     EXPECT_DOUBLE_EQ(seed.onset().low_rpm(), 15);
     EXPECT_DOUBLE_EQ(seed.onset().high_rpm(), 20);

@@ -2,6 +2,7 @@
 
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
@@ -173,6 +174,43 @@ CommandResult RunCommand(const std::string& cmd) {
   const int status = pclose(p);
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+TestPki MakeTestPki(const TempDir& dir) {
+  const std::string d = dir.File("pki");
+  std::filesystem::create_directories(d);
+  const std::string ec = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
+  std::ofstream(d + "/server.ext") << "subjectAltName=IP:127.0.0.1,DNS:localhost\n"
+                                   << "extendedKeyUsage=serverAuth\n";
+  std::ofstream(d + "/client.ext") << "extendedKeyUsage=clientAuth\n";
+  const std::vector<std::string> cmds = {
+      "openssl req -x509 " + ec + " -keyout " + d + "/ca.key -out " + d +
+          "/ca.crt -days 2 -subj /CN=test-ca",
+      "openssl req -x509 " + ec + " -keyout " + d + "/other.key -out " + d +
+          "/other.crt -days 2 -subj /CN=other-ca",
+      "openssl req " + ec + " -keyout " + d + "/server.key -out " + d +
+          "/server.csr -subj /CN=localhost",
+      "openssl x509 -req -in " + d + "/server.csr -CA " + d + "/ca.crt -CAkey " + d +
+          "/ca.key -CAcreateserial -out " + d + "/server.crt -days 2 -extfile " + d + "/server.ext",
+      "cat " + d + "/server.crt " + d + "/ca.crt > " + d + "/chain.crt",
+      "openssl req " + ec + " -keyout " + d + "/client.key -out " + d +
+          "/client.csr -subj /CN=alice",
+      "openssl x509 -req -in " + d + "/client.csr -CA " + d + "/ca.crt -CAkey " + d +
+          "/ca.key -CAcreateserial -out " + d + "/client.crt -days 2 -extfile " + d + "/client.ext",
+  };
+  for (const std::string& c : cmds) {
+    CommandResult r = RunCommand(c);
+    EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
+  }
+  TestPki pki;
+  pki.ca = d + "/ca.crt";
+  pki.server_cert = d + "/server.crt";
+  pki.server_key = d + "/server.key";
+  pki.server_chain = d + "/chain.crt";
+  pki.client_cert = d + "/client.crt";
+  pki.client_key = d + "/client.key";
+  pki.other_ca = d + "/other.crt";
+  return pki;
 }
 
 }  // namespace drum::server_test

@@ -50,6 +50,16 @@ struct CommandResult {
 };
 CommandResult RunCommand(const std::string& cmd);
 
+// A test PKI made with the openssl command line under <dir>/pki: a CA, a server
+// certificate for 127.0.0.1 / localhost signed by it, the server's chain (its
+// certificate, then the CA: what --tls-cert takes when the daemon hands the CA on
+// to its jobs), a client certificate for user "alice" signed by the CA, and an
+// unrelated CA. An openssl command that fails is a test failure, with its output.
+struct TestPki {
+  std::string ca, server_cert, server_key, server_chain, client_cert, client_key, other_ca;
+};
+TestPki MakeTestPki(const TempDir& dir);
+
 // A drumsimd child process (the real binary, DRUMSIMD_PATH). Its stderr log is
 // appended to <dir>/drumsimd.log.
 class DaemonProcess {

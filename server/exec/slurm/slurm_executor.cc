@@ -791,6 +791,11 @@ void SlurmExecutor::Reap() {
     MutexLock lock(mu_);
     for (auto& [id, job] : jobs_) jobs.push_back(job);
   }
+  ScancelRequested(jobs);
+  for (const std::shared_ptr<Job>& job : jobs) ReapJob(job);
+}
+
+void SlurmExecutor::ScancelRequested(const std::vector<std::shared_ptr<Job>>& jobs) {
   // Pending jobs to scancel, gathered so that a sweep's cancel is one call.
   std::vector<std::shared_ptr<Job>> to_cancel;
   bool wait_for_more = false;
@@ -834,44 +839,45 @@ void SlurmExecutor::Reap() {
       if (!c.ok()) ControllerStatus(c);  // tried again at the next pass
     }
   }
-  for (const std::shared_ptr<Job>& job : jobs) {
-    bool user_cancel, drain;
-    {
-      MutexLock lock(mu_);
-      user_cancel = job->user_cancel;
-      drain = job->drain;
-    }
-    const bool attached = job->session->ever_attached();
-    if (job->session->finished()) {
-      // Without a result the worker died: wait a little for Slurm to say why
-      // (TIMEOUT, NODE_FAIL, ...), for the failure message.
-      if (!job->session->has_result() && !job->ended_at) {
-        if (!job->stream_end_at) {
-          job->stream_end_at = Clock::now();
-          next_poll_ = std::min(next_poll_, Clock::now() + std::chrono::seconds(1));
-        }
-        if (SecondsSince(*job->stream_end_at) < 2 * options_.poll_interval + 2) continue;
-      }
-      Finish(job);
-      continue;
-    }
-    if ((user_cancel || drain) && !attached) {
-      // Pending (or not yet started): nothing to checkpoint. Scancelled above
-      // (a user's cancel) or by the drain loop.
-      if (job->scancelled) Finish(job);
-      continue;
-    }
-    if (user_cancel && attached && !job->scancelled) {
-      if (!job->cancel_at) job->cancel_at = Clock::now();
-      if (SecondsSince(*job->cancel_at) > options_.cancel_grace) {
-        spdlog::warn("run {}: the worker of Slurm job {} did not stop within {} s; scancel",
-                     job->run.id, job->job_id, options_.cancel_grace);
-        if (cli_.Cancel(job->job_id).ok()) job->scancelled = true;
-      }
-    }
-    if (job->ended_at && (!attached || SecondsSince(*job->ended_at) > options_.result_grace))
-      Finish(job);
+}
+
+void SlurmExecutor::ReapJob(const std::shared_ptr<Job>& job) {
+  bool user_cancel, drain;
+  {
+    MutexLock lock(mu_);
+    user_cancel = job->user_cancel;
+    drain = job->drain;
   }
+  const bool attached = job->session->ever_attached();
+  if (job->session->finished()) {
+    // Without a result the worker died: wait a little for Slurm to say why
+    // (TIMEOUT, NODE_FAIL, ...), for the failure message.
+    if (!job->session->has_result() && !job->ended_at) {
+      if (!job->stream_end_at) {
+        job->stream_end_at = Clock::now();
+        next_poll_ = std::min(next_poll_, Clock::now() + std::chrono::seconds(1));
+      }
+      if (SecondsSince(*job->stream_end_at) < 2 * options_.poll_interval + 2) return;
+    }
+    Finish(job);
+    return;
+  }
+  if ((user_cancel || drain) && !attached) {
+    // Pending (or not yet started): nothing to checkpoint. Scancelled by
+    // ScancelRequested (a user's cancel) or by the drain loop.
+    if (job->scancelled) Finish(job);
+    return;
+  }
+  if (user_cancel && attached && !job->scancelled) {
+    if (!job->cancel_at) job->cancel_at = Clock::now();
+    if (SecondsSince(*job->cancel_at) > options_.cancel_grace) {
+      spdlog::warn("run {}: the worker of Slurm job {} did not stop within {} s; scancel",
+                   job->run.id, job->job_id, options_.cancel_grace);
+      if (cli_.Cancel(job->job_id).ok()) job->scancelled = true;
+    }
+  }
+  if (job->ended_at && (!attached || SecondsSince(*job->ended_at) > options_.result_grace))
+    Finish(job);
 }
 
 void SlurmExecutor::Finish(const std::shared_ptr<Job>& job) {

@@ -228,6 +228,13 @@ class SlurmExecutor : public RunExecutor {
   void Poll();
   // Ends jobs whose worker reported or whose Slurm job ended; cancels.
   void Reap();
+  // Reap's cancels: scancel of the jobs a user cancelled, once no cancel came for
+  // kSlurmCancelCoalesceSeconds (a sweep's cancel is then one call): pending jobs,
+  // and running elements only with their whole array.
+  void ScancelRequested(const std::vector<std::shared_ptr<Job>>& jobs);
+  // Reap of one job: Finish once its session or its Slurm job ended (after a grace
+  // for the other), or a running job scancelled after cancel_grace.
+  void ReapJob(const std::shared_ptr<Job>& job);
   void Finish(const std::shared_ptr<Job>& job);
   std::vector<std::string> SbatchArgs(const std::vector<storage::RunRecord>& runs,
                                       const std::string& secret_file,
