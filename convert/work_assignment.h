@@ -25,6 +25,12 @@ drum::v1::WorkAssignment MakeWorkAssignment(const std::string& scene_json,
 // The worker's side: the limits an assignment carries (nullopt: none).
 std::optional<engine::CostLimits> CostLimitsOf(const drum::v1::WorkAssignment& assignment);
 
+// The metadata keys of a Work call that name its run and carry the attempt's
+// secret (proto/drum/v1/worker_service.proto): the daemon checks them before
+// it reads any message of the call.
+inline constexpr char kWorkRunMetadataKey[] = "drum-run";
+inline constexpr char kWorkSecretMetadataKey[] = "drum-attempt-secret";
+
 }  // namespace drum::server
 
 #endif  // DRUM_CONVERT_WORK_ASSIGNMENT_H_

@@ -6,11 +6,14 @@
 #include <atomic>
 #include <chrono>
 #include <deque>
+#include <iterator>
 #include <memory>
 #include <optional>
+#include <string>
 #include <utility>
 
 #include "base/mutex.h"
+#include "convert/work_assignment.h"
 #include "server/records/run_conversion.h"
 
 namespace drum::server {
@@ -39,11 +42,15 @@ class RefusedWork final : public WorkBidiReactor {
 // OnDone after every other reaction.
 class WorkerService::WorkReactor final : public WorkBidiReactor {
  public:
-  // `waiting` is the counter of calls without a valid hello that counted this
-  // one (the service's, local or network).
+  // `admitted` is the session whose run and secret the call's metadata
+  // carry; `waiting` is the counter of calls without a valid hello that
+  // counted this one (the service's, local or network).
   WorkReactor(WorkerService* service, grpc::CallbackServerContext* context,
-              std::atomic<int>* waiting)
-      : service_(service), waiting_(waiting), peer_(context->peer()) {
+              std::shared_ptr<WorkerSession> admitted, std::atomic<int>* waiting)
+      : service_(service),
+        admitted_(std::move(admitted)),
+        waiting_(waiting),
+        peer_(context->peer()) {
     alarm_.Set(std::chrono::system_clock::now() +
                    std::chrono::duration_cast<std::chrono::system_clock::duration>(
                        std::chrono::duration<double>(service->options_.hello_seconds)),
@@ -149,7 +156,8 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
   }
 
  private:
-  // The first message: a hello with the attempt's secret, else the call ends.
+  // The first message: a hello that repeats the run and the secret of the
+  // call's metadata, else the call ends.
   void Hello(bool ok) {
     hello_done_ = true;
     if (!ok) {
@@ -162,8 +170,10 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
       return;
     }
     const drum::v1::WorkerHello& hello = in_.hello();
+    // The attempt must still be open (it may have ended since Work admitted
+    // the call) and be the one the metadata named.
     std::shared_ptr<WorkerSession> session = service_->sessions_->Find(hello.run_id());
-    if (!session || !session->SecretMatches(hello.secret())) {
+    if (!session || session != admitted_ || !session->SecretMatches(hello.secret())) {
       spdlog::warn("worker {} (peer {}) refused: no open attempt of run '{}' with that secret",
                    hello.worker_name().substr(0, 200), peer_, hello.run_id().substr(0, 80));
       End(grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
@@ -283,6 +293,7 @@ class WorkerService::WorkReactor final : public WorkBidiReactor {
   }
 
   WorkerService* const service_;
+  const std::shared_ptr<WorkerSession> admitted_;
   std::atomic<int>* const waiting_;
   const std::string peer_;
   grpc::Alarm alarm_;
@@ -317,8 +328,63 @@ WorkerService::WorkerService(WorkerSessions* sessions,
       on_cancel_requested_(std::move(on_cancel_requested)),
       options_(options) {}
 
+namespace {
+
+// The one value of `key` in the call's metadata; nullopt if it has none or
+// more than one.
+std::optional<std::string> OneMetadataValue(const grpc::CallbackServerContext& context,
+                                            const char* key) {
+  const auto& metadata = context.client_metadata();
+  auto [begin, end] = metadata.equal_range(key);
+  if (begin == end || std::next(begin) != end) return std::nullopt;
+  return std::string(begin->second.data(), begin->second.size());
+}
+
+}  // namespace
+
+std::shared_ptr<WorkerSession> WorkerService::Admit(
+    const grpc::CallbackServerContext& context) const {
+  const std::optional<std::string> run_id = OneMetadataValue(context, kWorkRunMetadataKey);
+  const std::optional<std::string> secret = OneMetadataValue(context, kWorkSecretMetadataKey);
+  if (!run_id || !secret) return nullptr;
+  std::shared_ptr<WorkerSession> session = sessions_->Find(*run_id);
+  if (!session || !session->SecretMatches(*secret)) return nullptr;
+  return session;
+}
+
+void WorkerService::NoteRefusal(const grpc::CallbackServerContext& context) {
+  refusals_unlogged_.fetch_add(1);
+  const int64_t now = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                          std::chrono::steady_clock::now().time_since_epoch())
+                          .count();
+  int64_t last = last_refusal_log_ns_.load();
+  const auto interval = std::chrono::duration_cast<std::chrono::nanoseconds>(
+      std::chrono::duration<double>(kRefusalLogSeconds));
+  if (last != 0 && now - last < interval.count()) return;
+  // One thread wins the right to log; the others' refusals go into the next line.
+  if (!last_refusal_log_ns_.compare_exchange_strong(last, now)) return;
+  const int64_t count = refusals_unlogged_.exchange(0);
+  spdlog::warn(
+      "worker channel: refused {} Work call(s) without an open attempt's run and secret in their "
+      "metadata (the last from peer {}, run '{}')",
+      count, context.peer(),
+      OneMetadataValue(context, kWorkRunMetadataKey).value_or("").substr(0, 80));
+}
+
 grpc::ServerBidiReactor<drum::v1::WorkerMessage, drum::v1::DaemonMessage>* WorkerService::Work(
     grpc::CallbackServerContext* context) {
+  // Before anything is read or counted: a call that does not carry an open
+  // attempt's run and secret is finished here.
+  std::shared_ptr<WorkerSession> admitted = Admit(*context);
+  if (!admitted) {
+    NoteRefusal(*context);
+    return new RefusedWork(
+        grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                     std::string("no open attempt with this run and secret in the call's "
+                                 "metadata (") +
+                         kWorkRunMetadataKey + ", " + kWorkSecretMetadataKey +
+                         "): the attempt ended, or the secret is wrong or missing"));
+  }
   std::atomic<int>* waiting =
       context->peer().rfind("unix:", 0) == 0 ? &local_waiting_ : &network_waiting_;
   if (waiting->fetch_add(1) >= options_.max_unauthenticated) {
@@ -327,7 +393,7 @@ grpc::ServerBidiReactor<drum::v1::WorkerMessage, drum::v1::DaemonMessage>* Worke
     return new RefusedWork(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                                         "too many Work calls without a valid hello"));
   }
-  return new WorkReactor(this, context, waiting);
+  return new WorkReactor(this, context, std::move(admitted), waiting);
 }
 
 }  // namespace drum::server

@@ -190,9 +190,13 @@ class WorkLink {
     MutexLock lock(ack_mu_);
     return reader_done_;
   }
-  // Starts a call: hello, the assignment, then the reader thread.
+  // Starts a call (the run and secret in its metadata, then the hello), reads
+  // the assignment, then starts the reader thread.
   bool Connect(drum::v1::WorkAssignment* out) {
     call_ = std::make_unique<Call>();
+    // The daemon admits the call on its metadata before it reads the hello.
+    call_->context.AddMetadata(kWorkRunMetadataKey, hello_.hello().run_id());
+    call_->context.AddMetadata(kWorkSecretMetadataKey, hello_.hello().secret());
     call_->stream = stub_->Work(&call_->context);
     {
       MutexLock lock(ack_mu_);
@@ -555,6 +559,17 @@ int WorkerMain(const std::vector<std::string>& words) {
   if (args.secret.empty()) {
     std::fprintf(stderr,
                  "drumsimd worker: no secret: set DRUMSIM_WORKER_SECRET or --secret-file\n");
+    return 2;
+  }
+  // Both go into the call's metadata, which takes only printable ASCII.
+  auto metadata_safe = [](const std::string& v) {
+    return !v.empty() &&
+           std::all_of(v.begin(), v.end(), [](char c) { return c > 0x20 && c < 0x7f; });
+  };
+  if (!metadata_safe(args.run_id) || !metadata_safe(args.secret)) {
+    std::fprintf(stderr,
+                 "drumsimd worker: the run id and the secret must be printable ASCII without "
+                 "spaces\n");
     return 2;
   }
   return RunWorker(args);

@@ -1,11 +1,12 @@
 // The worker mode of drumsimd: `drumsimd worker --server ADDR --run ID`.
 // One process runs one attempt of one run: it calls WorkerService.Work on the
-// daemon with the attempt's secret (DRUMSIM_WORKER_SECRET, or --secret-file),
-// receives the resolved scene, runs the engine (engine::RunScene), streams
-// every sample and progress report back, writes checkpoints where the daemon
-// says (after the daemon has made every earlier sample durable), and reports
-// its outcome. The daemon's local executor starts it as a child process; a
-// cluster executor can start the same command as a batch job.
+// daemon with its run id and the attempt's secret (DRUMSIM_WORKER_SECRET, or
+// --secret-file) in the call's metadata, which the daemon checks before it
+// reads anything, and again in the hello; receives the resolved scene, runs
+// the engine (engine::RunScene), streams every sample and progress report
+// back, writes checkpoints where the daemon says (after the daemon has made
+// every earlier sample durable), and reports its outcome. The daemon's local executor starts it as
+// a child process; a cluster executor can start the same command as a batch job.
 //
 // Signals: SIGTERM, SIGINT and SIGUSR1 ask the engine to checkpoint and stop
 // (the daemon then requeues the run; a job about to reach its time limit gets

@@ -16,9 +16,11 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "client/drum_client.h"
+#include "convert/work_assignment.h"
 #include "drum/v1/worker_service.grpc.pb.h"
 #include "server/exec/run_hub.h"
 #include "server/exec/worker_service.h"
@@ -268,6 +270,7 @@ TEST_F(WorkerSessionTest, AClosedSessionRefusesALateWorker) {
 // ---- WorkerService (in-process, over a loopback TCP port) ----
 
 using WorkStream = grpc::ClientReaderWriter<drum::v1::WorkerMessage, drum::v1::DaemonMessage>;
+using Metadata = std::vector<std::pair<std::string, std::string>>;
 
 class WorkerServiceTest : public WorkerSessionTest {
  protected:
@@ -291,11 +294,21 @@ class WorkerServiceTest : public WorkerSessionTest {
     unix_stub_ = drum::v1::WorkerService::NewStub(
         grpc::CreateChannel("unix:" + dir_.File("w.sock"), grpc::InsecureChannelCredentials()));
   }
-  // A call whose own deadline is far beyond the service's hello deadline.
-  static std::unique_ptr<grpc::ClientContext> Context() {
+  // A call with `metadata`; its own deadline (`seconds`) is by default far
+  // beyond the service's hello deadline.
+  static std::unique_ptr<grpc::ClientContext> Context(const Metadata& metadata = {},
+                                                      double seconds = 300) {
     auto context = std::make_unique<grpc::ClientContext>();
-    context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
+    context->set_deadline(std::chrono::system_clock::now() +
+                          std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                              std::chrono::duration<double>(seconds)));
+    for (const auto& [key, value] : metadata) context->AddMetadata(key, value);
     return context;
+  }
+  // The metadata of a worker of this attempt's run with `secret`.
+  Metadata WorkerMetadata(const std::string& secret) const {
+    return {{server::kWorkRunMetadataKey, attempt_->run().id},
+            {server::kWorkSecretMetadataKey, secret}};
   }
   static grpc::Status Drain(WorkStream* stream) {
     drum::v1::DaemonMessage m;
@@ -312,16 +325,29 @@ class WorkerServiceTest : public WorkerSessionTest {
     }
     return true;
   }
-  // Opens `n` bare calls (no hello) on `stub`; returns once the service
-  // counts them all.
-  void OpenBare(drum::v1::WorkerService::Stub* stub, int n) {
+  // Opens `n` calls on `stub` that carry this attempt's run and `secret` in
+  // their metadata but send no hello; returns once the service counts them all.
+  void OpenAdmitted(drum::v1::WorkerService::Stub* stub, int n, const std::string& secret) {
     const int before = service_->unauthenticated_streams();
     for (int i = 0; i < n; ++i) {
-      bare_contexts_.push_back(Context());
-      bare_.push_back(stub->Work(bare_contexts_.back().get()));
+      admitted_contexts_.push_back(Context(WorkerMetadata(secret)));
+      admitted_.push_back(stub->Work(admitted_contexts_.back().get()));
     }
     ASSERT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == before + n; }))
         << service_->unauthenticated_streams() << " counted, " << before + n << " expected";
+  }
+  // Cancels the calls OpenAdmitted opened; each ends CANCELLED.
+  void CancelAdmitted() {
+    for (auto& c : admitted_contexts_) c->TryCancel();
+    for (auto& stream : admitted_)
+      EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::CANCELLED);
+    admitted_.clear();
+    admitted_contexts_.clear();
+  }
+  std::shared_ptr<server::WorkerSession> OpenSession(const std::string& secret) {
+    auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
+    sessions_.Add(session);
+    return session;
   }
   drum::v1::WorkerMessage Hello(const std::string& secret) const {
     drum::v1::WorkerMessage hello;
@@ -330,26 +356,107 @@ class WorkerServiceTest : public WorkerSessionTest {
     hello.mutable_hello()->set_worker_name("test");
     return hello;
   }
+  // A worker of this attempt on `stub`: metadata, hello, the assignment, a
+  // result; the call ends OK.
+  void AttachAndFinish(drum::v1::WorkerService::Stub* stub, const std::string& secret) {
+    auto context = Context(WorkerMetadata(secret));
+    std::unique_ptr<WorkStream> stream = stub->Work(context.get());
+    ASSERT_TRUE(stream->Write(Hello(secret)));
+    drum::v1::DaemonMessage m;
+    ASSERT_TRUE(stream->Read(&m)) << "the worker was turned away: "
+                                  << stream->Finish().error_message();
+    EXPECT_TRUE(m.has_assignment());
+    drum::v1::WorkerMessage result;
+    result.mutable_result()->set_status_code(0);
+    ASSERT_TRUE(stream->Write(result));
+    const grpc::Status ended = Drain(stream.get());
+    EXPECT_TRUE(ended.ok()) << ended.error_message();
+  }
 
   server::WorkerSessions sessions_;
   std::unique_ptr<server::WorkerService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   std::unique_ptr<drum::v1::WorkerService::Stub> stub_, unix_stub_;
-  std::vector<std::unique_ptr<grpc::ClientContext>> bare_contexts_;
-  std::vector<std::unique_ptr<WorkStream>> bare_;
+  std::vector<std::unique_ptr<grpc::ClientContext>> admitted_contexts_;
+  std::vector<std::unique_ptr<WorkStream>> admitted_;
 };
 
-// A call without a hello is ended by its hello alarm (1 s), not by this
-// side's deadline (300 s), and is no longer counted; then a wrong secret is
-// refused on its merits.
-TEST_F(WorkerServiceTest, BareStreamsEndAtTheirHelloDeadline) {
+// A call that does not carry an open attempt's run and secret in its metadata
+// is finished at once with PERMISSION_DENIED, before the service reads a
+// message: these clients write nothing and still get that status, though the
+// hello alarm is 600 s here (so nothing but that refusal can end them before
+// their own deadline, which only a hang reaches). They take no place under the cap: with all but
+// one place held by admitted calls, twice the cap of strangers, network and
+// local, are all refused on their metadata (none RESOURCE_EXHAUSTED), and a
+// worker with its secret still attaches in the last place.
+TEST_F(WorkerServiceTest, CallsWithoutTheSecretInTheirMetadataAreRefusedBeforeAnyRead) {
+  server::WorkerServiceOptions options;
+  options.hello_seconds = 600;
+  StartServer(options);
+  const std::string secret = server::NewWorkerSecret();
+  std::shared_ptr<server::WorkerSession> session = OpenSession(secret);
+  const int cap = server::kMaxUnauthenticatedWorkStreams;
+  OpenAdmitted(stub_.get(), cap - 1, secret);
+
+  std::string wrong = secret;
+  wrong[0] = wrong[0] == '0' ? '1' : '0';
+  const std::string run = attempt_->run().id;
+  using server::kWorkRunMetadataKey;
+  using server::kWorkSecretMetadataKey;
+  const std::vector<Metadata> strangers = {
+      {},                                                             // bare
+      {{kWorkRunMetadataKey, run}},                                   // no secret
+      {{kWorkSecretMetadataKey, secret}},                             // no run
+      {{kWorkRunMetadataKey, run}, {kWorkSecretMetadataKey, wrong}},  // a wrong secret
+      {{kWorkRunMetadataKey, run}, {kWorkSecretMetadataKey, ""}},     // an empty secret
+      {{kWorkRunMetadataKey, "run-000000000000"}, {kWorkSecretMetadataKey, secret}},  // no such run
+      {{kWorkRunMetadataKey, run},
+       {kWorkSecretMetadataKey, wrong},
+       {kWorkSecretMetadataKey, secret}},  // two secrets
+  };
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<WorkStream>> streams;
+  const int n = 2 * cap + 8;
+  for (int i = 0; i < n; ++i) {
+    contexts.push_back(Context(strangers[i % strangers.size()], Patience(15)));
+    // One in eight over the unix socket (the local kind, capped apart).
+    streams.push_back((i % 8 == 0 ? unix_stub_ : stub_)->Work(contexts.back().get()));
+  }
+  int denied = 0;
+  for (size_t i = 0; i < streams.size(); ++i) {
+    const grpc::Status s = Drain(streams[i].get());
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED)
+        << "stranger " << i << " (kind " << i % strangers.size() << "): " << s.error_code() << " "
+        << s.error_message();
+    EXPECT_NE(s.error_message().find("metadata"), std::string::npos) << s.error_message();
+    denied += s.error_code() == grpc::StatusCode::PERMISSION_DENIED;
+  }
+  std::printf("%d strangers' Work calls, none writing: %d PERMISSION_DENIED\n", n, denied);
+  EXPECT_EQ(service_->refused_at_cap(), 0) << "a stranger was counted against the cap";
+  EXPECT_EQ(service_->unauthenticated_streams(), cap - 1);
+
+  // The right run and secret: admitted into the cap's last place, attached.
+  AttachAndFinish(stub_.get(), secret);
+  EXPECT_EQ(service_->refused_at_cap(), 0);
+  std::optional<drum::v1::WorkerResult> got = session->Close(30);
+  EXPECT_TRUE(got.has_value());
+  CancelAdmitted();
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
+}
+
+// An admitted call (its secret in the metadata) that sends no hello is ended
+// by its hello alarm (1 s), not by this side's deadline (300 s), and is no
+// longer counted.
+TEST_F(WorkerServiceTest, AdmittedCallsWithoutAHelloEndAtTheirHelloDeadline) {
   StartServer();
+  const std::string secret = server::NewWorkerSecret();
+  std::shared_ptr<server::WorkerSession> session = OpenSession(secret);
   const auto opened = std::chrono::steady_clock::now();
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
   std::vector<std::unique_ptr<WorkStream>> streams;
   for (int i = 0; i < 16; ++i) {
-    contexts.push_back(Context());
+    contexts.push_back(Context(WorkerMetadata(secret)));
     streams.push_back(stub_->Work(contexts.back().get()));
   }
   for (auto& stream : streams) {
@@ -358,74 +465,59 @@ TEST_F(WorkerServiceTest, BareStreamsEndAtTheirHelloDeadline) {
     EXPECT_NE(s.error_message().find("no valid hello"), std::string::npos) << s.error_message();
   }
   const double took = SecondsSince(opened);
-  std::printf("16 bare Work streams ended by their hello alarm after %.2f s\n", took);
+  std::printf("16 admitted Work calls without a hello ended by their hello alarm after %.2f s\n",
+              took);
   EXPECT_LT(took, 60.0) << "the calls waited for their own deadline";
   EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
-  auto context = Context();
-  std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
-  ASSERT_TRUE(stream->Write(Hello("nope")));
-  EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_FALSE(session->ever_attached());
 }
 
-// At most kMaxUnauthenticatedWorkStreams network calls without a hello are
-// open at once: the next is RESOURCE_EXHAUSTED before anything is read. Local
-// (unix socket) calls are capped apart: a local worker still attaches.
-TEST_F(WorkerServiceTest, BareStreamsAreCappedApartForNetworkAndLocalCalls) {
+// At most kMaxUnauthenticatedWorkStreams admitted network calls without a
+// hello are open at once: the next is RESOURCE_EXHAUSTED before anything is
+// read. Local (unix socket) calls are capped apart: a local worker still
+// attaches.
+TEST_F(WorkerServiceTest, AdmittedCallsAreCappedApartForNetworkAndLocalCalls) {
   server::WorkerServiceOptions options;
   options.hello_seconds = 600;  // the cap stays full until this test ends the calls
   StartServer(options);
-  const int cap = server::kMaxUnauthenticatedWorkStreams;
-  OpenBare(stub_.get(), cap);
-  auto extra_context = Context();
+  const std::string secret = server::NewWorkerSecret();
+  std::shared_ptr<server::WorkerSession> session = OpenSession(secret);
+  OpenAdmitted(stub_.get(), server::kMaxUnauthenticatedWorkStreams, secret);
+  auto extra_context = Context(WorkerMetadata(secret));
   std::unique_ptr<WorkStream> extra = stub_->Work(extra_context.get());
   const grpc::Status refused = Drain(extra.get());
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_EQ(service_->refused_at_cap(), 1);
 
-  const std::string secret = server::NewWorkerSecret();
-  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
-  sessions_.Add(session);
-  auto context = Context();
-  std::unique_ptr<WorkStream> local = unix_stub_->Work(context.get());
-  ASSERT_TRUE(local->Write(Hello(secret)));
-  drum::v1::DaemonMessage m;
-  ASSERT_TRUE(local->Read(&m)) << "the local worker was turned away: "
-                               << local->Finish().error_message();
-  EXPECT_TRUE(m.has_assignment());
-  drum::v1::WorkerMessage result;
-  result.mutable_result()->set_status_code(0);
-  ASSERT_TRUE(local->Write(result));
-  EXPECT_TRUE(Drain(local.get()).ok());
+  AttachAndFinish(unix_stub_.get(), secret);
   EXPECT_EQ(service_->refused_at_cap(), 1);
-
-  for (auto& c : bare_contexts_) c->TryCancel();
-  for (auto& stream : bare_)
-    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::CANCELLED);
+  CancelAdmitted();
   EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }));
 }
 
 // A real worker process (DRUMSIMD_PATH worker) that the full cap turns away
 // tries again, and attaches once the cap has room: its result reaches the
-// session. (The scene is not JSON: the worker reports that at once.)
+// session, so the worker sends its run and secret in the call's metadata.
+// (The scene is not JSON: the worker reports that at once.)
 TEST_F(WorkerServiceTest, AWorkerTurnedAwayByAFullCapTriesAgain) {
   server::WorkerServiceOptions options;
   options.hello_seconds = 600;
   StartServer(options);
-  OpenBare(stub_.get(), server::kMaxUnauthenticatedWorkStreams);
   const std::string secret = server::NewWorkerSecret();
   drum::v1::WorkAssignment assignment;
   assignment.set_scene_json("not json");
   auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment);
   sessions_.Add(session);
+  OpenAdmitted(stub_.get(), server::kMaxUnauthenticatedWorkStreams, secret);
   CommandResult worker;
   std::thread worker_thread([&] {
     worker = RunCommand("DRUMSIM_WORKER_SECRET=" + secret + " " + std::string(DRUMSIMD_PATH) +
                         " worker --server 127.0.0.1:" + std::to_string(port_) + " --run " +
                         attempt_->run().id);
   });
-  // The worker has been turned away at least once; now the strangers go.
+  // The worker has been turned away at least once; now the admitted calls go.
   const bool turned_away = Eventually([&] { return service_->refused_at_cap() >= 1; }, 120);
-  for (auto& c : bare_contexts_) c->TryCancel();
+  for (auto& c : admitted_contexts_) c->TryCancel();
   worker_thread.join();
   ASSERT_TRUE(turned_away);
   EXPECT_EQ(worker.code, 0) << worker.output;
@@ -435,28 +527,61 @@ TEST_F(WorkerServiceTest, AWorkerTurnedAwayByAFullCapTriesAgain) {
   EXPECT_NE(got->status_code(), 0) << "the scene is not JSON";
 }
 
+// A worker that names a run id or secret gRPC metadata cannot carry is a
+// usage error (exit 2), not a crash of the worker.
+TEST(WorkerMainTest, ARunIdOrSecretMetadataCannotCarryIsAUsageError) {
+  for (const std::string& env : {std::string("DRUMSIM_WORKER_SECRET='a b'"),
+                                 std::string("DRUMSIM_WORKER_SECRET=\"$(printf 'a\\001')\"")}) {
+    CommandResult worker = RunCommand(env + " " + std::string(DRUMSIMD_PATH) +
+                                      " worker --server 127.0.0.1:1 --run run-000000000001");
+    EXPECT_EQ(worker.code, 2) << env << ": " << worker.output;
+    EXPECT_NE(worker.output.find("printable ASCII"), std::string::npos) << worker.output;
+  }
+  CommandResult worker = RunCommand("DRUMSIM_WORKER_SECRET=abc " + std::string(DRUMSIMD_PATH) +
+                                    " worker --server 127.0.0.1:1 --run 'run 1'");
+  EXPECT_EQ(worker.code, 2) << worker.output;
+}
+
 // A worker with its attempt's secret gets its assignment, a stop asked from
 // another thread, an ack per flush, and its call ends OK with its result in
-// the session; a second worker for the attempt and a wrong secret are refused.
+// the session. Admitted on its metadata, a call whose hello does not repeat
+// the run and secret is refused; so are a second worker for the attempt and,
+// once the attempt has ended, a replay of its secret (then before any read).
 TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
   StartServer();
   const std::string secret = server::NewWorkerSecret();
-  auto session = std::make_shared<server::WorkerSession>(secret, attempt_.get(), assignment_);
-  sessions_.Add(session);
-  drum::v1::WorkerMessage hello;
-  hello.mutable_hello()->set_run_id(attempt_->run().id);
-  hello.mutable_hello()->set_secret(secret);
-  hello.mutable_hello()->set_worker_name("test");
+  std::shared_ptr<server::WorkerSession> session = OpenSession(secret);
+  const drum::v1::WorkerMessage hello = Hello(secret);
 
   {
-    auto context = Context();
+    // Admitted, but the hello has another secret.
+    auto context = Context(WorkerMetadata(secret));
     drum::v1::WorkerMessage wrong = hello;
     wrong.mutable_hello()->set_secret(server::NewWorkerSecret());
     std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
     ASSERT_TRUE(stream->Write(wrong));
     EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
   }
-  auto context = Context();
+  {
+    // Admitted, but the hello names another run.
+    auto context = Context(WorkerMetadata(secret));
+    drum::v1::WorkerMessage other = hello;
+    other.mutable_hello()->set_run_id("run-000000000000");
+    std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+    ASSERT_TRUE(stream->Write(other));
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  }
+  {
+    // Admitted, but the first message is not a hello.
+    auto context = Context(WorkerMetadata(secret));
+    drum::v1::WorkerMessage progress;
+    progress.mutable_progress();
+    std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
+    ASSERT_TRUE(stream->Write(progress));
+    EXPECT_EQ(Drain(stream.get()).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  EXPECT_FALSE(session->ever_attached());
+  auto context = Context(WorkerMetadata(secret));
   std::unique_ptr<WorkStream> stream = stub_->Work(context.get());
   ASSERT_TRUE(stream->Write(hello));
   drum::v1::DaemonMessage m;
@@ -465,7 +590,7 @@ TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
   EXPECT_EQ(m.assignment().scene_json(), "{}");
   EXPECT_EQ(service_->unauthenticated_streams(), 0);
   {
-    auto second_context = Context();
+    auto second_context = Context(WorkerMetadata(secret));
     std::unique_ptr<WorkStream> second = stub_->Work(second_context.get());
     ASSERT_TRUE(second->Write(hello));
     EXPECT_EQ(Drain(second.get()).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
@@ -500,6 +625,22 @@ TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
   ASSERT_TRUE(got.has_value());
   EXPECT_EQ(got->status_code(), static_cast<int>(StatusCode::kCancelled));
   EXPECT_TRUE(session->finished());
+
+  {
+    // The attempt is closed but still registered: the replay is admitted on
+    // its metadata and refused at its hello.
+    auto replay_context = Context(WorkerMetadata(secret));
+    std::unique_ptr<WorkStream> replay = stub_->Work(replay_context.get());
+    ASSERT_TRUE(replay->Write(hello));
+    EXPECT_EQ(Drain(replay.get()).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  // The executor has removed the attempt: the replay is refused on its
+  // metadata, before anything is read (it writes nothing).
+  sessions_.Remove(attempt_->run().id);
+  auto replay_context = Context(WorkerMetadata(secret));
+  std::unique_ptr<WorkStream> replay = stub_->Work(replay_context.get());
+  EXPECT_EQ(Drain(replay.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(service_->unauthenticated_streams(), 0);
 }
 
 }  // namespace
@@ -521,16 +662,16 @@ int64_t ThreadsOf(pid_t pid) { return StatusField(pid, "Threads"); }
 int64_t RssKbOf(pid_t pid) { return StatusField(pid, "VmRSS"); }
 
 // The worker channel is not on the public listener, and 2000 bare Work streams
-// on --worker-listen (no hello) leave the daemon's thread count and memory
-// bounded: the unauthenticated calls are capped and each is closed by its
-// hello alarm.
+// on --worker-listen (no run and secret in their metadata, no hello) leave the
+// daemon's thread count and memory bounded: each is refused on its metadata,
+// PERMISSION_DENIED before anything is read.
 // gRPC's executor starts at most 2 threads per core; 8 more for its timer and
 // resolver threads and the daemon's own that may wake meanwhile.
 const int64_t kThreadBound = 2 * static_cast<int64_t>(std::thread::hardware_concurrency()) + 8;
-// Memory: gRPC's per-connection buffers for 2000 refused or closed calls come
-// and go; the bound is half of what the synchronous server grew by with its
-// threads (about 60 MB), and allows for a loaded machine where the refused
-// calls' buffers are freed later.
+// Memory: gRPC's per-call buffers for 2000 refused calls come and go; the
+// bound is half of what the synchronous server grew by with its threads (about
+// 60 MB), and allows for a loaded machine where the refused calls' buffers are
+// freed later.
 constexpr int64_t kRssBoundKb = 32 * 1024;
 TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
   TempDir dir;
@@ -573,46 +714,42 @@ TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads)
   };
   for (int i = 0; i < kStreams; ++i) {
     contexts.push_back(std::make_unique<grpc::ClientContext>());
-    // Far beyond the daemon's hello deadline: the daemon ends each call.
+    // Far beyond the daemon's hello deadline: only the daemon ends these calls.
     contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
     streams.push_back(stub->Work(contexts.back().get()));
     if (i % 100 == 0) sample();
   }
   sample();
-  // Every stream ends without this side doing anything: refused at once
-  // beyond the cap, or ended by its hello alarm.
-  int refused = 0, timed_out = 0, other = 0;
+  // Every stream ends without this side writing anything: refused on its
+  // metadata (neither the cap nor the hello alarm comes into it).
+  int denied = 0, other = 0;
   for (auto& stream : streams) {
     drum::v1::DaemonMessage m;
     while (stream->Read(&m)) {
     }
     const grpc::Status s = stream->Finish();
-    if (s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
-      ++refused;
-    } else if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
-               s.error_message().find("no valid hello") != std::string::npos) {
-      ++timed_out;
+    if (s.error_code() == grpc::StatusCode::PERMISSION_DENIED &&
+        s.error_message().find("metadata") != std::string::npos) {
+      ++denied;
     } else {
       ++other;
     }
     sample();
   }
   std::printf(
-      "%d bare Work streams: %d refused at the cap, %d ended by the hello alarm, %d other; "
+      "%d bare Work streams: %d refused on their metadata, %d other; "
       "daemon threads %lld -> peak %lld, RSS %lld -> peak %lld kB\n",
-      kStreams, refused, timed_out, other, static_cast<long long>(before),
-      static_cast<long long>(peak), static_cast<long long>(rss_before),
-      static_cast<long long>(rss_peak));
+      kStreams, denied, other, static_cast<long long>(before), static_cast<long long>(peak),
+      static_cast<long long>(rss_before), static_cast<long long>(rss_peak));
   EXPECT_EQ(other, 0);
-  EXPECT_EQ(refused + timed_out, kStreams);
-  EXPECT_GE(timed_out, 1);
+  EXPECT_EQ(denied, kStreams);
   // The bound: a Work call holds no thread (a callback reactor); what may
   // start are gRPC's own threads (its executor, at most 2 per core, and a
   // timer thread or two), so the count stays near gRPC's pool, whatever the
   // number of streams. The synchronous server grew by one thread per open
   // call up to its cap.
   EXPECT_LE(peak - before, kThreadBound) << "threads " << before << " -> " << peak;
-  // Memory: at most 64 calls hold a read buffer (empty here) and a reactor.
+  // Memory: no refused call holds a read buffer or a reactor past its refusal.
   EXPECT_LE(rss_peak - rss_before, kRssBoundKb) << "RSS " << rss_before << " -> " << rss_peak;
   daemon.Signal(SIGTERM);
   EXPECT_EQ(daemon.Wait(60), 0);
