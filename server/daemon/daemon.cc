@@ -267,6 +267,10 @@ int Daemon::ListenWorkers() {
   grpc::ServerBuilder worker_builder;
   worker_builder.SetOption(std::make_unique<WithoutReflection>());
   worker_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // A worker process makes one Work call at a time on its own connection; the
+  // limit bounds the streams gRPC's transport takes in on one connection ahead
+  // of the service, which refuses strangers only once it sees their calls.
+  worker_builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, 8);
   worker_builder.SetMaxReceiveMessageSize(static_cast<int>(config_.limits.max_request_bytes));
   worker_builder.AddListeningPort(worker_address_, grpc::InsecureServerCredentials());
   if (!worker_listen_.empty())

@@ -668,11 +668,12 @@ int64_t RssKbOf(pid_t pid) { return StatusField(pid, "VmRSS"); }
 // gRPC's executor starts at most 2 threads per core; 8 more for its timer and
 // resolver threads and the daemon's own that may wake meanwhile.
 const int64_t kThreadBound = 2 * static_cast<int64_t>(std::thread::hardware_concurrency()) + 8;
-// Memory: gRPC's per-call buffers for 2000 refused calls come and go; the
-// bound is half of what the synchronous server grew by with its threads (about
-// 60 MB), and allows for a loaded machine where the refused calls' buffers are
-// freed later.
-constexpr int64_t kRssBoundKb = 32 * 1024;
+// Memory: the worker listener takes in at most 8 streams per connection ahead
+// of the service (GRPC_ARG_MAX_CONCURRENT_STREAMS), and the service refuses each
+// before any read, so gRPC's per-call memory for the 2000 calls comes and goes a
+// few at a time. The bound is several times the rise seen on a loaded machine
+// with other tests beside it (docs/service.md, "The worker channel").
+constexpr int64_t kRssBoundKb = 8 * 1024;
 TEST(WorkerChannelTest, NotOnThePublicListenerAndBareStreamsDoNotGrowTheThreads) {
   TempDir dir;
   const int worker_port = FreePort();
