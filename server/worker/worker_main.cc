@@ -485,6 +485,44 @@ StatusOr<ArrayIndexEntry> ReadArrayIndex(const std::string& path, int64_t task) 
                           std::to_string(task));
 }
 
+namespace {
+
+// The attempt's secret into `args`: the first line of `secret_file`, else
+// $DRUMSIM_WORKER_SECRET. The run id and the secret go into the call's
+// metadata, which takes only printable ASCII. Returns 0, or the exit code of a
+// usage error (reported on stderr).
+int ReadCredentials(const std::string& secret_file, WorkerArgs* args) {
+  if (!secret_file.empty()) {
+    std::ifstream in(secret_file);
+    std::getline(in, args->secret);
+    if (!in && args->secret.empty()) {
+      std::fprintf(stderr, "drumsimd worker: --secret-file %s: cannot read it\n",
+                   secret_file.c_str());
+      return 2;
+    }
+  } else if (const char* env = std::getenv("DRUMSIM_WORKER_SECRET")) {
+    args->secret = env;
+  }
+  if (args->secret.empty()) {
+    std::fprintf(stderr,
+                 "drumsimd worker: no secret: set DRUMSIM_WORKER_SECRET or --secret-file\n");
+    return 2;
+  }
+  auto metadata_safe = [](const std::string& v) {
+    return !v.empty() &&
+           std::all_of(v.begin(), v.end(), [](char c) { return c > 0x20 && c < 0x7f; });
+  };
+  if (!metadata_safe(args->run_id) || !metadata_safe(args->secret)) {
+    std::fprintf(stderr,
+                 "drumsimd worker: the run id and the secret must be printable ASCII without "
+                 "spaces\n");
+    return 2;
+  }
+  return 0;
+}
+
+}  // namespace
+
 int WorkerMain(const std::vector<std::string>& words) {
   CLI::App app{
       "drumsimd worker: run one attempt of one run for drumsimd (started by the daemon's "
@@ -545,33 +583,7 @@ int WorkerMain(const std::vector<std::string>& words) {
     std::fprintf(stderr, "drumsimd worker: --run ID (or --array-index FILE) is required\n");
     return 2;
   }
-  if (!secret_file.empty()) {
-    std::ifstream in(secret_file);
-    std::getline(in, args.secret);
-    if (!in && args.secret.empty()) {
-      std::fprintf(stderr, "drumsimd worker: --secret-file %s: cannot read it\n",
-                   secret_file.c_str());
-      return 2;
-    }
-  } else if (const char* env = std::getenv("DRUMSIM_WORKER_SECRET")) {
-    args.secret = env;
-  }
-  if (args.secret.empty()) {
-    std::fprintf(stderr,
-                 "drumsimd worker: no secret: set DRUMSIM_WORKER_SECRET or --secret-file\n");
-    return 2;
-  }
-  // Both go into the call's metadata, which takes only printable ASCII.
-  auto metadata_safe = [](const std::string& v) {
-    return !v.empty() &&
-           std::all_of(v.begin(), v.end(), [](char c) { return c > 0x20 && c < 0x7f; });
-  };
-  if (!metadata_safe(args.run_id) || !metadata_safe(args.secret)) {
-    std::fprintf(stderr,
-                 "drumsimd worker: the run id and the secret must be printable ASCII without "
-                 "spaces\n");
-    return 2;
-  }
+  if (const int code = ReadCredentials(secret_file, &args); code != 0) return code;
   return RunWorker(args);
 }
 
