@@ -38,9 +38,6 @@ MARKER = "Over 80 lines:"
 # same file to land: (file, function) -> why. Listed by --list; a new entry
 # needs a reason, and the entry goes once the function is split.
 PENDING = {
-    ("server/exec/worker_pool.cc", "WorkerPool::RunInProcess"):
-        "server/exec/worker_* is another engineer's area this round (worker metadata); "
-        "split it once that change is merged",
 }
 
 # Kernels: (file, function) -> why it stays one body.

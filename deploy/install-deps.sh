@@ -7,7 +7,7 @@ PKGS=(build-essential cmake pkg-config
       libeigen3-dev libspdlog-dev libsqlite3-dev libgtest-dev
       nlohmann-json3-dev libcli11-dev gnuplot-nox sqlite3 libssl-dev openssl
       libcpp-httplib-dev chromium chromium-driver prometheus
-      systemd)  # systemd-analyze: tests/server/systemd_unit_test.sh
+      systemd)  # systemd-analyze: tests/server/daemon/systemd_unit_test.sh
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

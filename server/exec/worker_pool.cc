@@ -325,66 +325,50 @@ AttemptOutcome WorkerPool::RunInThread(const engine::Scene& scene, const std::st
   return outcome;
 }
 
-AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::string& snapshot_dir,
-                                        RunAttempt* attempt,
-                                        const std::shared_ptr<ActiveRun>& active) {
+std::shared_ptr<WorkerSession> WorkerPool::OpenSession(const std::string& secret,
+                                                       const std::string& snapshot_dir,
+                                                       RunAttempt* attempt,
+                                                       const std::shared_ptr<ActiveRun>& active) {
   const std::string& id = attempt->run().id;
   drum::v1::WorkAssignment assignment = MakeWorkAssignment(
       attempt->run().scene_json, options_.bed_cache_dir, snapshot_dir,
       ParticlesPath(RunFolderPath(options_.snapshot_root, id)), CheckpointPath(id),
       options_.checkpoint_interval, options_.progress_interval, options_.cost_limits);
   assignment.set_engine_threads(options_.threads_per_run);
-  const std::string secret = NewWorkerSecret();
   auto session = std::make_shared<WorkerSession>(secret, attempt, assignment);
   options_.sessions->Add(session);
-  {
-    MutexLock lock(mu_);
-    active->session = session;
-    if (active->cancel.load(std::memory_order_relaxed)) session->RequestStop(!active->user_cancel);
-  }
+  MutexLock lock(mu_);
+  active->session = session;
+  if (active->cancel.load(std::memory_order_relaxed)) session->RequestStop(!active->user_cancel);
+  return session;
+}
 
-  AttemptOutcome outcome;
-  WorkerProcess process;
-  Status started = process.Start(
-      {options_.worker_command, "worker", "--server", options_.worker_address, "--run", id,
-       "--name", worker},
-      {"DRUMSIM_WORKER_SECRET=" + secret, "DRUMSIM_WORKER_PARENT_PID=" + std::to_string(getpid())});
+// The child is reaped here; a worker asked to stop gets kill_grace_seconds
+// before it is killed (it polls its stop flag every step).
+ChildExit WorkerPool::ReapWorker(const std::string& id, WorkerProcess* process,
+                                 const ActiveRun& active) {
+  std::optional<Clock::time_point> stop_seen;
+  bool killed = false;
   std::optional<ChildExit> exit;
-  pid_t pid = -1;
-  if (!started.ok()) {
-    outcome.status = started;
-    DaemonMetrics::Get().WorkerFailed();
-  } else {
-    DaemonMetrics::Get().WorkerStarted();
-    pid = process.pid();
-    spdlog::debug("run {}: worker process {} started", id, pid);
-    // The child is reaped here; a worker asked to stop gets kill_grace_seconds
-    // before it is killed (it polls its stop flag every step).
-    std::optional<Clock::time_point> stop_seen;
-    bool killed = false;
-    while (!(exit = process.Poll()).has_value()) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      if (!active->cancel.load(std::memory_order_relaxed) || killed) continue;
-      if (!stop_seen) stop_seen = Clock::now();
-      if (SecondsSince(*stop_seen) > options_.kill_grace_seconds) {
-        spdlog::warn(
-            "run {}: the worker (pid {}) did not stop within {} s of the request; killing it", id,
-            process.pid(), options_.kill_grace_seconds);
-        process.Kill(SIGKILL);
-        killed = true;
-      }
+  while (!(exit = process->Poll()).has_value()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (!active.cancel.load(std::memory_order_relaxed) || killed) continue;
+    if (!stop_seen) stop_seen = Clock::now();
+    if (SecondsSince(*stop_seen) > options_.kill_grace_seconds) {
+      spdlog::warn(
+          "run {}: the worker (pid {}) did not stop within {} s of the request; killing it", id,
+          process->pid(), options_.kill_grace_seconds);
+      process->Kill(SIGKILL);
+      killed = true;
     }
   }
-  if (exit.has_value() && (exit->signalled || exit->code != 0)) DaemonMetrics::Get().WorkerFailed();
-  // The worker's stream ends with the process; wait for its last messages.
-  std::optional<drum::v1::WorkerResult> result = session->Close(10.0);
-  session->Abandon();
-  options_.sessions->Remove(id);
-  {
-    MutexLock lock(mu_);
-    active->session.reset();
-  }
-  if (!started.ok()) return outcome;
+  return *exit;
+}
+
+AttemptOutcome WorkerPool::OutcomeOfWorker(const std::string& id, pid_t pid, const ChildExit& exit,
+                                           const std::optional<drum::v1::WorkerResult>& result,
+                                           const ActiveRun& active) {
+  AttemptOutcome outcome;
   if (result.has_value()) {
     outcome.status =
         Status(static_cast<StatusCode>(result->status_code()), result->status_message());
@@ -392,18 +376,19 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
     outcome.checkpointed_at_stop = result->checkpointed_at_stop();
     outcome.resumed_from_step = result->resumed_from_step();
     outcome.stopped_by_signal = result->stopped_by_signal();
-    if (!exit->signalled && exit->code == 0) return outcome;
-    spdlog::warn("run {}: the worker reported, then {}", id, DescribeExit(*exit));
+    if (exit.signalled || exit.code != 0) {
+      spdlog::warn("run {}: the worker reported, then {}", id, DescribeExit(exit));
+    }
     return outcome;
   }
   bool drain, user_cancel;
   {
     MutexLock lock(mu_);
-    drain = active->drain;
-    user_cancel = active->user_cancel;
+    drain = active.drain;
+    user_cancel = active.user_cancel;
   }
   const std::string death = "the worker process (pid " + std::to_string(pid) + ") " +
-                            DescribeExit(*exit) + " before it reported an outcome";
+                            DescribeExit(exit) + " before it reported an outcome";
   if (user_cancel) {
     outcome.status = Status::Cancelled(death);
   } else if (drain) {
@@ -414,6 +399,42 @@ AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::st
   }
   spdlog::warn("run {}: {}", id, death);
   return outcome;
+}
+
+AttemptOutcome WorkerPool::RunInProcess(const std::string& worker, const std::string& snapshot_dir,
+                                        RunAttempt* attempt,
+                                        const std::shared_ptr<ActiveRun>& active) {
+  const std::string& id = attempt->run().id;
+  const std::string secret = NewWorkerSecret();
+  std::shared_ptr<WorkerSession> session = OpenSession(secret, snapshot_dir, attempt, active);
+  WorkerProcess process;
+  const Status started = process.Start(
+      {options_.worker_command, "worker", "--server", options_.worker_address, "--run", id,
+       "--name", worker},
+      {"DRUMSIM_WORKER_SECRET=" + secret, "DRUMSIM_WORKER_PARENT_PID=" + std::to_string(getpid())});
+  std::optional<ChildExit> exit;
+  pid_t pid = -1;
+  if (started.ok()) {
+    DaemonMetrics::Get().WorkerStarted();
+    pid = process.pid();
+    spdlog::debug("run {}: worker process {} started", id, pid);
+    exit = ReapWorker(id, &process, *active);
+  }
+  if (!started.ok() || exit->signalled || exit->code != 0) DaemonMetrics::Get().WorkerFailed();
+  // The worker's stream ends with the process; wait for its last messages.
+  std::optional<drum::v1::WorkerResult> result = session->Close(10.0);
+  session->Abandon();
+  options_.sessions->Remove(id);
+  {
+    MutexLock lock(mu_);
+    active->session.reset();
+  }
+  if (!started.ok()) {
+    AttemptOutcome outcome;
+    outcome.status = started;
+    return outcome;
+  }
+  return OutcomeOfWorker(id, pid, *exit, result, *active);
 }
 
 }  // namespace drum::server

@@ -25,6 +25,8 @@
 #ifndef DRUM_SERVER_EXEC_WORKER_POOL_H_
 #define DRUM_SERVER_EXEC_WORKER_POOL_H_
 
+#include <sys/types.h>
+
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
@@ -42,6 +44,7 @@
 #include "server/exec/run_attempt.h"
 #include "server/exec/run_executor.h"
 #include "server/exec/run_hub.h"
+#include "server/exec/worker_process.h"
 #include "server/exec/worker_session.h"
 #include "storage/run_store.h"
 
@@ -128,6 +131,17 @@ class WorkerPool : public RunExecutor {
                              RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active);
   AttemptOutcome RunInProcess(const std::string& worker, const std::string& snapshot_dir,
                               RunAttempt* attempt, const std::shared_ptr<ActiveRun>& active);
+  // RunInProcess's phases: the attempt's session registered (and stopped at
+  // once if the run was cancelled meanwhile); the child reaped, killed after
+  // kill_grace_seconds of a stop request; the outcome from the worker's result,
+  // or from how the process ended when it sent none.
+  std::shared_ptr<WorkerSession> OpenSession(const std::string& secret,
+                                             const std::string& snapshot_dir, RunAttempt* attempt,
+                                             const std::shared_ptr<ActiveRun>& active);
+  ChildExit ReapWorker(const std::string& id, WorkerProcess* process, const ActiveRun& active);
+  AttemptOutcome OutcomeOfWorker(const std::string& id, pid_t pid, const ChildExit& exit,
+                                 const std::optional<drum::v1::WorkerResult>& result,
+                                 const ActiveRun& active);
   std::string CheckpointPath(const std::string& run_id) const;
   void CancelLocked(ActiveRun* run, bool user) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 

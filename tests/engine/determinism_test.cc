@@ -10,7 +10,7 @@
 // and the two levels differ in their last bits, the settled bed already).
 // Other levels (native, the baseline) have no recorded value and skip. The
 // same run through the daemon with its bed cache, fresh and on a cache hit,
-// is tests/server/bed_cache_determinism_test.cc.
+// is tests/server/daemon/bed_cache_determinism_test.cc.
 //
 // A change that fails this test moves every trajectory, and with it every
 // stored result and every reused run: make it on purpose. To update: run

@@ -588,7 +588,9 @@ TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
   ASSERT_TRUE(stream->Read(&m));
   ASSERT_TRUE(m.has_assignment());
   EXPECT_EQ(m.assignment().scene_json(), "{}");
-  EXPECT_EQ(service_->unauthenticated_streams(), 0);
+  // The refused calls above leave the count when their reactors are done.
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }))
+      << service_->unauthenticated_streams();
   {
     auto second_context = Context(WorkerMetadata(secret));
     std::unique_ptr<WorkStream> second = stub_->Work(second_context.get());
@@ -640,7 +642,8 @@ TEST_F(WorkerServiceTest, AWorkerWithItsSecretIsFedAndEndsOkWithItsResult) {
   auto replay_context = Context(WorkerMetadata(secret));
   std::unique_ptr<WorkStream> replay = stub_->Work(replay_context.get());
   EXPECT_EQ(Drain(replay.get()).error_code(), grpc::StatusCode::PERMISSION_DENIED);
-  EXPECT_EQ(service_->unauthenticated_streams(), 0);
+  EXPECT_TRUE(Eventually([&] { return service_->unauthenticated_streams() == 0; }))
+      << service_->unauthenticated_streams();
 }
 
 }  // namespace
