@@ -290,16 +290,22 @@ uint64_t StateHash(const std::vector<engine::ParticleState>& state) {
   return h;
 }
 
+double Percent(long long part, long long whole) {
+  return whole > 0 ? 100.0 * static_cast<double>(part) / static_cast<double>(whole) : 0.0;
+}
+
 void PrintThroughputHeader() {
   std::printf(
       "%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %5s %9s "
-      "%8s %7s %6s %6s %16s\n",
+      "%8s %7s %6s %6s %16s %6s %6s %6s\n",
       "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step", "neighbor",
       "pairs", "walls", "integr.", "sampling", "skin", "tiling", "rebuilds", "v_trig", "z_pair",
-      "z_wall", "final-state hash");
+      "z_wall", "final-state hash", "solo%", "late%", "stalls");
   std::printf(
       "(skin: Verlet skin / d; v_trig: mm/s, rebuilds x skin/2 over the simulated time; z_pair, "
-      "z_wall: pair and wall contacts per particle at the last sample)\n");
+      "z_wall: pair and wall contacts per particle at the last sample; solo%%: the team's loops "
+      "the "
+      "caller ran alone after a stall; late%%: shares it ran for a late helper, per team loop)\n");
 }
 
 // The scene of one particle count and tiling, and (when a row needs it: another
@@ -349,6 +355,42 @@ struct ThroughputRow {
   int threads = 1;
 };
 
+// One row's figures as JSON (bench throughput --json).
+nlohmann::json ThroughputJson(const BenchArgs& args, const ThroughputRow& row, int64_t n,
+                              const engine::RunSummary& sm, double trigger_speed,
+                              const engine::Sample& last, uint64_t hash, int load) {
+  const double ps = static_cast<double>(n) * sm.steps;
+  auto ns = [&](double seconds) { return 1e9 * seconds / ps; };
+  return nlohmann::json{{"particles", n},
+                        {"precision", row.precision},
+                        {"reorder_interval", row.reorder},
+                        {"shape", args.shape},
+                        {"tiling", row.tiling},
+                        {"skin_fraction", row.skin},
+                        {"threads", row.threads},
+                        {"steps", sm.steps},
+                        {"particle_steps_per_second", ps / sm.wall_seconds},
+                        {"ns_per_particle_step", ns(sm.wall_seconds)},
+                        {"stages_ns",
+                         {{"neighbor_search", ns(sm.profile.neighbor_search)},
+                          {"pair_forces", ns(sm.profile.pair_forces)},
+                          {"wall_forces", ns(sm.profile.wall_forces)},
+                          {"integration", ns(sm.profile.integration)},
+                          {"sampling", ns(sm.profile.sampling)}}},
+                        {"rebuilds", sm.profile.rebuilds},
+                        {"rebuild_trigger_speed_m_s", trigger_speed},
+                        {"contacts_per_particle", last.contacts_per_particle},
+                        {"wall_contacts_per_particle", last.wall_contacts_per_particle},
+                        {"final_state_fnv1a", hash},
+                        {"bed_from_cache", sm.bed_from_cache},
+                        {"team",
+                         {{"loops", sm.profile.team_loops},
+                          {"shares_taken_over", sm.profile.team_taken_over},
+                          {"stalls", sm.profile.team_stalls},
+                          {"solo_loops", sm.profile.team_solo_loops}}},
+                        {"load", load}};
+}
+
 // Runs one row, prints its line and returns its JSON figures.
 StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::Scene& base,
                                           const std::vector<engine::ParticleState>& default_bed,
@@ -395,37 +437,17 @@ StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::S
                                (static_cast<double>(sm.steps) * s.dt);
   std::printf(
       "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %23s "
-      "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx\n",
+      "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx %6.1f %6.1f %6lld\n",
       static_cast<long long>(n), row.precision.c_str(), row.reorder, row.threads,
       static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
       ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces), ns(sm.profile.wall_forces),
       ns(sm.profile.integration), ns(sm.profile.sampling), "", row.skin, row.tiling.c_str(),
       static_cast<long long>(sm.profile.rebuilds), 1e3 * trigger_speed, last.contacts_per_particle,
-      last.wall_contacts_per_particle, static_cast<unsigned long long>(hash));
+      last.wall_contacts_per_particle, static_cast<unsigned long long>(hash),
+      Percent(sm.profile.team_solo_loops, sm.profile.team_loops),
+      Percent(sm.profile.team_taken_over, sm.profile.team_loops), sm.profile.team_stalls);
   std::fflush(stdout);
-  return nlohmann::json{{"particles", n},
-                        {"precision", row.precision},
-                        {"reorder_interval", row.reorder},
-                        {"shape", args.shape},
-                        {"tiling", row.tiling},
-                        {"skin_fraction", row.skin},
-                        {"threads", row.threads},
-                        {"steps", sm.steps},
-                        {"particle_steps_per_second", ps / sm.wall_seconds},
-                        {"ns_per_particle_step", ns(sm.wall_seconds)},
-                        {"stages_ns",
-                         {{"neighbor_search", ns(sm.profile.neighbor_search)},
-                          {"pair_forces", ns(sm.profile.pair_forces)},
-                          {"wall_forces", ns(sm.profile.wall_forces)},
-                          {"integration", ns(sm.profile.integration)},
-                          {"sampling", ns(sm.profile.sampling)}}},
-                        {"rebuilds", sm.profile.rebuilds},
-                        {"rebuild_trigger_speed_m_s", trigger_speed},
-                        {"contacts_per_particle", last.contacts_per_particle},
-                        {"wall_contacts_per_particle", last.wall_contacts_per_particle},
-                        {"final_state_fnv1a", hash},
-                        {"bed_from_cache", sm.bed_from_cache},
-                        {"load", load}};
+  return ThroughputJson(args, row, n, sm, trigger_speed, last, hash, load);
 }
 
 // Each thread count against one thread on the same rows (the point of --load).

@@ -343,6 +343,7 @@ class SceneRun {
     if (!outcome_.status.ok()) return std::move(outcome_);
     sim_.emplace(scene_);
     sim_->SetThreads(options_.threads);
+    sim_->SetTeamBackOffPeriod(options_.team_backoff_period);
     outcome_.status = Begin();
     if (!outcome_.status.ok()) return std::move(outcome_);
     OpenSnapshots();

@@ -47,6 +47,9 @@ struct RunOptions {
   // Threads sharing each step of the rotating phase (Simulation::SetThreads);
   // any count gives the same samples, bit for bit. Settling runs on one.
   int threads = 1;
+  // For tests: the team runs alone for 16 loops every this many (0: only
+  // after a stall), which any thread count must survive with the same bits.
+  int team_backoff_period = 0;
   double progress_interval = 0.5;  // wall seconds between on_progress calls
   bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the

@@ -90,8 +90,29 @@ Simulation::Simulation(const Scene& scene)
 Simulation::~Simulation() = default;
 
 void Simulation::SetThreads(int threads) {
-  if (threads != threads_->size()) threads_ = std::make_unique<StepThreads>(threads);
+  if (threads != threads_->size()) {
+    profile_ = profile();  // the old team's counters, kept
+    threads_ = std::make_unique<StepThreads>(threads);
+    team_base_ = StepProfile();
+  }
   wall_shares_.resize(threads_->size());
+}
+
+StepProfile Simulation::profile() const {
+  StepProfile p = profile_;
+  p.team_loops += threads_->loops() - team_base_.team_loops;
+  p.team_taken_over += threads_->shares_taken_over() - team_base_.team_taken_over;
+  p.team_stalls += threads_->stalls() - team_base_.team_stalls;
+  p.team_solo_loops += threads_->solo_loops() - team_base_.team_solo_loops;
+  return p;
+}
+
+void Simulation::ResetProfile() {
+  profile_ = StepProfile();
+  team_base_.team_loops = threads_->loops();
+  team_base_.team_taken_over = threads_->shares_taken_over();
+  team_base_.team_stalls = threads_->stalls();
+  team_base_.team_solo_loops = threads_->solo_loops();
 }
 
 int Simulation::threads() const { return threads_->size(); }
@@ -319,6 +340,20 @@ Status Simulation::LoadState(const std::string& bytes, int64_t particle_count) {
   return Status::Ok();
 }
 
+template <typename Body>
+void Simulation::ForParticleShares(int64_t n, const Body& body) {
+  StepThreads& team = *threads_;
+  const int shares = team.size();
+  if (shares == 1 || n < kParallelParticlesMin ||
+      scatter_first_.size() != static_cast<size_t>(shares) + 1 || scatter_first_.back() != n) {
+    team.For(n, body, kParallelParticlesMin);
+    return;
+  }
+  team.For(shares, [&](int64_t, int64_t, int share) {
+    body(int64_t{scatter_first_[share]}, int64_t{scatter_first_[share + 1]}, share);
+  });
+}
+
 Status Simulation::Rebuild() {
   StepThreads& team = *threads_;
   const int shares = team.size();
@@ -332,17 +367,14 @@ Status Simulation::Rebuild() {
            !std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z) ||
            walls_.Escaped(p, time_);
   };
-  team.For(
-      n,
-      [&](int64_t begin, int64_t end, int share) {
-        for (int64_t i = begin; i < end; ++i) {
-          if (bad(i)) {
-            first_bad_[share] = i;
-            return;
-          }
-        }
-      },
-      kParallelParticlesMin);
+  ForParticleShares(n, [&](int64_t begin, int64_t end, int share) {
+    for (int64_t i = begin; i < end; ++i) {
+      if (bad(i)) {
+        first_bad_[share] = i;
+        return;
+      }
+    }
+  });
   const int64_t first = *std::min_element(first_bad_.begin(), first_bad_.end());
   if (first < n) {
     const Vec3 p = pos_[first], v = vel_[first];
@@ -360,15 +392,12 @@ Status Simulation::Rebuild() {
   // Wall candidates per share (each list in particle order), then joined in
   // share order: the lists one thread builds.
   share_candidates_.resize(static_cast<size_t>(shares) * kWallCount);
-  team.For(
-      n,
-      [&](int64_t begin, int64_t end, int share) {
-        std::vector<int32_t>* lists = &share_candidates_[static_cast<size_t>(share) * kWallCount];
-        for (int w = 0; w < kWallCount; ++w) lists[w].clear();
-        walls_.AppendCandidates(pos_, begin, end, radius_, skin_, time_, lists);
-        std::copy(pos_.begin() + begin, pos_.begin() + end, pos_at_build_.begin() + begin);
-      },
-      kParallelParticlesMin);
+  ForParticleShares(n, [&](int64_t begin, int64_t end, int share) {
+    std::vector<int32_t>* lists = &share_candidates_[static_cast<size_t>(share) * kWallCount];
+    for (int w = 0; w < kWallCount; ++w) lists[w].clear();
+    walls_.AppendCandidates(pos_, begin, end, radius_, skin_, time_, lists);
+    std::copy(pos_.begin() + begin, pos_.begin() + end, pos_at_build_.begin() + begin);
+  });
   for (int w = 0; w < kWallCount; ++w) {
     wall_candidates_[w].clear();
     for (int share = 0; share < shares; ++share) {
@@ -587,8 +616,9 @@ void Simulation::PairForces(bool kick) {
   // or remainder, same alignment) whatever the thread count, so the bits agree.
   auto& o = PairScratch<kMixed>();
   const int64_t n = static_cast<int64_t>(pos_.size());
-  if (team.size() == 1) {
-    // One thread: gather, law and scatter a chunk of kPairChunk contacts at a
+  if (team.RunsAlone(2)) {
+    // One thread (or a team backing off after a stall: its two loops below
+    // run alone then): gather, law and scatter a chunk of kPairChunk contacts at a
     // time, so that the scratch stays in L2 instead of streaming about 220
     // bytes per contact through memory (it outgrows the caches at large N).
     // The same blocks in the same order: the bits of the path below. (The
@@ -605,7 +635,7 @@ void Simulation::PairForces(bool kick) {
     }
     const auto t_pairs = Clock::now();
     (this->*wall_kernel_)(WallStage::kGather, 0, n, 0);
-    (this->*wall_kernel_)(WallStage::kTail, 0, 0, 0);
+    (this->*wall_kernel_)(WallStage::kTail, 0, /*shares=*/1, 0);
     (this->*wall_kernel_)(WallStage::kScatter, 0, n, 0);
     const auto t_walls = Clock::now();
     if (kick) {
@@ -635,7 +665,7 @@ void Simulation::PairForces(bool kick) {
     (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
                           share);
   });
-  (this->*wall_kernel_)(WallStage::kTail, 0, 0, 0);
+  (this->*wall_kernel_)(WallStage::kTail, 0, /*shares=*/team.size(), 0);
   // Pass 2c, shares by particle: the pair sums onto each particle in list
   // order, as on one thread, then its wall terms, then (kick) its second half
   // kick. Share 0 times its parts, which split the pass's time in the profile.
@@ -663,6 +693,23 @@ void Simulation::PairForces(bool kick) {
     profile_.wall_forces += scale * part[1];
     profile_.integration += scale * part[2];
   }
+}
+
+bool Simulation::DriftRange(int64_t lo, int64_t hi) {
+  const double half_dt = 0.5 * dt_;
+  const Vec3 weight = mass_ * gravity_;
+  const double kv = half_dt * inv_mass_, kw = half_dt * inv_inertia_;
+  const double limit2 = 0.25 * skin_ * skin_;
+  bool moved = false;
+  for (int64_t i = lo; i < hi; ++i) {
+    vel_[i] += kv * force_[i];
+    omega_[i] += kw * torque_[i];
+    pos_[i] += dt_ * vel_[i];
+    force_[i] = weight;
+    torque_[i] = Vec3{};
+    moved |= !(Norm2(pos_[i] - pos_at_build_[i]) <= limit2);
+  }
+  return moved;
 }
 
 void Simulation::KickRange(int64_t lo, int64_t hi) {
@@ -882,7 +929,8 @@ void Simulation::WallForces(WallStage stage, int64_t lo, int64_t hi, int share) 
   if (stage == WallStage::kTail) {
     // Where each share's contacts of each wall start in the wall order of one
     // thread, and the contacts from T on copied behind kTailLead padding rows.
-    const int shares = threads_->size();
+    // `hi` is the number of shares that gathered (1 when the team ran alone).
+    const int shares = static_cast<int>(hi);
     int64_t q = 0;
     for (int w = 0; w < kWallCount; ++w) {
       for (int s = 0; s < shares; ++s) {
@@ -1031,28 +1079,10 @@ Status Simulation::Step() {
     (this->*pair_kernel_)(/*kick=*/false);
   }
   auto t0 = Clock::now();
-  // Per particle, shared: the first half kick and the drift, the forces reset
-  // to the weight (the old ones are used up), and the displacement check
-  // (negated, so that a NaN displacement forces a rebuild, which reports it).
-  const Vec3 weight = mass_ * gravity_;
-  const double kv = half_dt * inv_mass_, kw = half_dt * inv_inertia_;
-  const double limit2 = 0.25 * skin_ * skin_;
+  // Per particle, shared: the first half kick and the drift (DriftRange).
   moved_.assign(threads_->size(), 0);
-  threads_->For(
-      n,
-      [&](int64_t begin, int64_t end, int share) {
-        bool moved = false;
-        for (int64_t i = begin; i < end; ++i) {
-          vel_[i] += kv * force_[i];
-          omega_[i] += kw * torque_[i];
-          pos_[i] += dt_ * vel_[i];
-          force_[i] = weight;
-          torque_[i] = Vec3{};
-          moved |= !(Norm2(pos_[i] - pos_at_build_[i]) <= limit2);
-        }
-        moved_[share] = moved;
-      },
-      kParallelParticlesMin);
+  ForParticleShares(
+      n, [&](int64_t begin, int64_t end, int share) { moved_[share] = DriftRange(begin, end); });
   const double t_half = time_ + half_dt;
   ++step_count_;
   time_ = step_count_ * dt_;  // no accumulated round-off in the wall phase

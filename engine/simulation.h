@@ -93,6 +93,8 @@ class Simulation {
   // in list order, then its wall terms, by the share that owns it); 1 (the
   // default) starts no thread. A run option, not a scene key.
   void SetThreads(int threads);
+  // For tests: the team backs off every `period` loops (StepThreads::BackOffEvery).
+  void SetTeamBackOffPeriod(int period) { threads_->BackOffEvery(period); }
   int threads() const;
 
   Energies ComputeEnergies() const;
@@ -104,8 +106,9 @@ class Simulation {
   double time() const { return time_; }
   int64_t step_count() const { return step_count_; }
   int64_t particle_count() const { return static_cast<int64_t>(pos_.size()); }
-  const StepProfile& profile() const { return profile_; }
-  void ResetProfile() { profile_ = StepProfile(); }
+  // The stage times since ResetProfile, with the team's counters over them.
+  StepProfile profile() const;
+  void ResetProfile();
   const ContactParams& contact_params() const { return params_; }
   const DrumWalls& walls() const { return walls_; }
   // Positions in slot order: the SetState order until a reordering
@@ -127,7 +130,15 @@ class Simulation {
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
   void PairForces(bool kick);
   // v += F/m dt/2, w += T/I dt/2 for particles [lo, hi).
-  void KickRange(int64_t lo, int64_t hi);
+  // Per-particle stages over [lo, hi). Each is compiled once (noinline) and
+  // called by every path and share: a copy inlined into another caller could
+  // contract its multiply-adds differently (FMA) and change the bits.
+  [[gnu::noinline]] void KickRange(int64_t lo, int64_t hi);
+  // The first half kick and the drift, the forces reset to the weight (the
+  // old ones are used up), and the displacement check (negated, so that a
+  // NaN displacement forces a rebuild, which reports it): true when a
+  // particle moved more than skin/2 since the last rebuild.
+  [[gnu::noinline]] bool DriftRange(int64_t lo, int64_t hi);
   // Contacts [begin, end) of contacts_, at rows [begin - base, end - base) of
   // the pair scratch.
   template <bool kSliding, bool kRolling, bool kMixed>
@@ -145,7 +156,8 @@ class Simulation {
   void ScatterShare(int share);
   // Wall contacts of particles [lo, hi) (the candidates listed at rebuild),
   // in three stages: each share gathers its contacts (kGather); the caller
-  // computes the last ones of the wall order (kTail); each share computes the
+  // computes the last ones of the wall order (kTail; `hi` = the shares that
+  // gathered, 1 when the team runs alone); each share computes the
   // rest of its own and adds them to its particles (kScatter), after their
   // pair terms, cylinder then left cap then right cap, as on one thread.
   enum class WallStage { kGather, kTail, kScatter };
@@ -180,6 +192,12 @@ class Simulation {
   std::vector<int64_t> share_count_;      // scratch: contacts found per share (pass 1)
   // Scratch of the team's scatter (SplitScatter): per share its first
   // particle and first contact, and its contacts whose j a later share owns.
+  // body(begin, end, share) over the particles [0, n) by the last force
+  // pass's particle shares (scatter_first_), so that a share's particles stay
+  // on the thread whose scatter wrote their forces; by equal shares before
+  // the first team pass.
+  template <typename Body>
+  void ForParticleShares(int64_t n, const Body& body);
   std::vector<int32_t> scatter_first_;
   std::vector<int64_t> scatter_begin_;
   std::vector<std::vector<int64_t>> foreign_;
@@ -254,6 +272,7 @@ class Simulation {
   int64_t reorders_ = 0;
   bool needs_build_ = true;
   StepProfile profile_;
+  StepProfile team_base_;  // the team's counters at ResetProfile (or SetThreads)
 
   void (Simulation::*pair_kernel_)(bool) = nullptr;
   void (Simulation::*wall_kernel_)(WallStage, int64_t, int64_t, int) = nullptr;

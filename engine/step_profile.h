@@ -13,6 +13,12 @@ struct StepProfile {
   double sampling = 0;         // observables and safety checks
   long long steps = 0;
   long long rebuilds = 0;
+  // The thread team (StepThreads) over the same steps: loops forked, shares
+  // the caller ran for a late helper, stalls, and loops then run alone.
+  long long team_loops = 0;
+  long long team_taken_over = 0;
+  long long team_stalls = 0;
+  long long team_solo_loops = 0;
 
   double Total() const {
     return neighbor_search + pair_forces + wall_forces + integration + sampling;
@@ -25,6 +31,10 @@ struct StepProfile {
     sampling += o.sampling;
     steps += o.steps;
     rebuilds += o.rebuilds;
+    team_loops += o.team_loops;
+    team_taken_over += o.team_taken_over;
+    team_stalls += o.team_stalls;
+    team_solo_loops += o.team_solo_loops;
   }
 };
 

@@ -62,26 +62,24 @@ void FutexWake(std::atomic<uint32_t>* word, int count) {
 #endif
 }
 
-constexpr uint32_t Generation(uint64_t work) { return static_cast<uint32_t>(work >> 32); }
-constexpr uint32_t NextShare(uint64_t work) { return static_cast<uint32_t>(work); }
-
 }  // namespace
 
-StepThreads::StepThreads(int threads) : size_(std::max(1, threads)) {
-  for (int s = 1; s < size_; ++s) helpers_.emplace_back([this] { HelperLoop(); });
+StepThreads::StepThreads(int threads) : size_(std::max(1, threads)), claims_(size_) {
+  for (int s = 1; s < size_; ++s) helpers_.emplace_back([this, s] { HelperLoop(s); });
 }
 
 StepThreads::~StepThreads() {
   stop_.store(true, std::memory_order_seq_cst);
-  // A new generation with no shares left: every helper wakes, sees stop_ and returns.
-  work_.store((static_cast<uint64_t>(Generation(work_.load()) + 1) << 32) | uint64_t(size_),
-              std::memory_order_seq_cst);
+  // A new generation: every helper wakes, sees stop_ and returns.
+  generation_.fetch_add(1, std::memory_order_seq_cst);
   job_seq_.fetch_add(1, std::memory_order_seq_cst);
   FutexWake(&job_seq_, INT_MAX);
   for (auto& t : helpers_) t.join();
 }
 
 void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
+  ++loops_;
+  ForcedBackOff();
   if (solo_left_ > 0) {
     --solo_left_;
     ++solo_loops_;
@@ -94,15 +92,16 @@ void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
   ctx_ = ctx;
   n_ = n;
   remaining_.store(size_, std::memory_order_relaxed);
-  const uint32_t generation = Generation(work_.load(std::memory_order_relaxed)) + 1;
+  helper_share_nanos_.store(0, std::memory_order_relaxed);
+  const uint32_t generation = generation_.load(std::memory_order_relaxed) + 1;
   // seq_cst store and load: either a helper about to sleep sees the new job,
   // or this thread sees it sleeping and wakes it.
-  work_.store(static_cast<uint64_t>(generation) << 32, std::memory_order_seq_cst);
+  generation_.store(generation, std::memory_order_seq_cst);
   if (sleeping_helpers_.load(std::memory_order_seq_cst) > 0) {
     job_seq_.fetch_add(1, std::memory_order_seq_cst);
     FutexWake(&job_seq_, INT_MAX);
   }
-  const int ran = RunShares(generation, /*caller=*/true);
+  const int ran = RunShares(generation, /*self=*/0);
   const auto busy_end = Clock::now();
   // Wait for the shares the helpers are still running.
   auto done = [this] { return remaining_.load(std::memory_order_acquire) == 0; };
@@ -114,11 +113,12 @@ void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
       caller_sleeping_.store(false, std::memory_order_relaxed);
     }
   }
-  // A stall: the loop took longer than the caller alone would have (its time
-  // per share times the shares, with a margin for the measurement).
-  const double busy = std::chrono::duration<double>(busy_end - start).count();
-  const double took = std::chrono::duration<double>(Clock::now() - start).count();
-  if (ran > 0 && took > 1.25 * busy * size_ / ran) {
+  // A stall: a helper's share took more than twice the caller's mean share
+  // plus a scheduler wake-up's worth (the helper was descheduled inside it).
+  // Shares differ in cost, and a helper that claimed late is no stall.
+  const double busy_ns = std::chrono::duration<double, std::nano>(busy_end - start).count();
+  const double helper_ns = static_cast<double>(helper_share_nanos_.load(std::memory_order_relaxed));
+  if (ran > 0 && ran < size_ && helper_ns > 2.0 * busy_ns / ran + kStallSlackNanos) {
     ++stalls_;
     solo_left_ = backoff_;
     backoff_ = std::min(2 * backoff_, kMaxBackoff);
@@ -127,22 +127,57 @@ void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
   }
 }
 
-int StepThreads::RunShares(uint32_t generation, bool caller) {
-  int claimed = 0;
-  uint64_t w = work_.load(std::memory_order_acquire);
-  while (Generation(w) == generation && NextShare(w) < static_cast<uint32_t>(size_)) {
-    if (!work_.compare_exchange_weak(w, w + 1, std::memory_order_acq_rel,
-                                     std::memory_order_acquire)) {
-      continue;  // w reloaded
-    }
-    const int share = static_cast<int>(NextShare(w));
-    if (caller && claimed > 0) ++taken_over_;
-    ++claimed;
-    thunk_(ctx_, ShareBegin(n_, share), ShareBegin(n_, share + 1), share);
-    FinishShare();
-    w = work_.load(std::memory_order_acquire);
+void StepThreads::ForcedBackOff() {
+  if (backoff_period_ > 0 && ++loops_to_forced_backoff_ >= backoff_period_) {
+    loops_to_forced_backoff_ = 0;
+    solo_left_ = std::max(solo_left_, kMinBackoff);
   }
-  return claimed;
+}
+
+bool StepThreads::RunsAlone(int loops) {
+  if (size_ == 1) return true;
+  ForcedBackOff();
+  if (solo_left_ <= 0) return false;
+  const int run = std::min(solo_left_, loops);
+  solo_left_ -= run;
+  solo_loops_ += run;
+  loops_ += run;
+  return true;
+}
+
+int StepThreads::RunShares(uint32_t generation, int self) {
+  const bool caller = self == 0;
+  int ran = TryShare(generation, self, !caller) ? 1 : 0;
+  for (int share = 0; share < size_; ++share) {
+    if (share == self || !TryShare(generation, share, !caller)) continue;
+    if (caller) ++taken_over_;
+    ++ran;
+  }
+  return ran;
+}
+
+bool StepThreads::TryShare(uint32_t generation, int share, bool timed) {
+  std::atomic<uint32_t>& claim = claims_[share].generation;
+  uint32_t before = generation - 1;
+  if (claim.load(std::memory_order_relaxed) != before ||
+      !claim.compare_exchange_strong(before, generation, std::memory_order_acq_rel,
+                                     std::memory_order_relaxed)) {
+    return false;
+  }
+  const auto t0 =
+      timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
+  thunk_(ctx_, ShareBegin(n_, share), ShareBegin(n_, share + 1), share);
+  if (timed) {
+    const int64_t ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+            .count();
+    int64_t longest = helper_share_nanos_.load(std::memory_order_relaxed);
+    while (ns > longest &&
+           !helper_share_nanos_.compare_exchange_weak(longest, ns, std::memory_order_relaxed)) {
+    }
+  }
+  FinishShare();
+  return true;
 }
 
 void StepThreads::FinishShare() {
@@ -153,10 +188,10 @@ void StepThreads::FinishShare() {
   }
 }
 
-void StepThreads::HelperLoop() {
+void StepThreads::HelperLoop(int self) {
   uint32_t seen = 0;
   while (true) {
-    auto posted = [&] { return Generation(work_.load(std::memory_order_acquire)) != seen; };
+    auto posted = [&] { return generation_.load(std::memory_order_acquire) != seen; };
     if (!SpinUntil(posted)) {
       while (!posted()) {
         const uint32_t seq = job_seq_.load(std::memory_order_seq_cst);
@@ -165,9 +200,9 @@ void StepThreads::HelperLoop() {
         sleeping_helpers_.fetch_sub(1, std::memory_order_seq_cst);
       }
     }
-    seen = Generation(work_.load(std::memory_order_acquire));
+    seen = generation_.load(std::memory_order_acquire);
     if (stop_.load(std::memory_order_seq_cst)) return;
-    RunShares(seen, /*caller=*/false);
+    RunShares(seen, self);
   }
 }
 

@@ -6,19 +6,25 @@
 // so a run's results are bit-identical for any thread count
 // (tests/engine/threads_test.cc).
 //
-// Shares are claimed, not assigned: the calling thread and the helpers take
-// the next unclaimed share until none is left, so a share never waits for a
-// thread that is not running. When another process holds a core, the caller
-// runs the shares its descheduled helper has not started, and a loop costs at
-// most what it costs on one thread plus the share in progress.
+// Shares are claimed, not assigned: thread t (the caller is 0) claims share t
+// first, then any share still unclaimed, so a share never waits for a thread
+// that is not running. When another process holds a core, the caller runs the
+// shares its descheduled helper has not started, and a loop costs at most
+// what it costs on one thread plus the share in progress. On a running team
+// share t stays on thread t from loop to loop: the particles and contacts a
+// share touches stay in that core's caches (on a VM whose vCPUs sit on
+// different L3 slices a cache line moved between them costs about 100 ns).
 //
-// A team that stalls backs off: when a loop took longer than the caller alone
-// would have (a helper descheduled in the middle of its share, the caller
-// waiting for it), the caller runs the next loops alone, all shares in order
-// (the same results), for a number of loops that doubles at each stall in a
-// row (kMinBackoff .. kMaxBackoff), then tries the team again. On a machine
-// with more runnable threads than cores a run so costs about what one thread
-// costs, not a scheduler round trip per loop.
+// A team that stalls backs off: when a helper's share took much longer than
+// the caller's shares of the same loop (the helper descheduled in the middle
+// of it, the caller waiting), the caller runs the next loops alone, all shares
+// in order (the same results), for a number of loops that doubles at each
+// stall in a row (kMinBackoff .. kMaxBackoff), then tries the team again. A
+// helper that claims its share late (it was asleep and is waking) is no
+// stall: the caller has taken what it had not claimed. On a machine with more
+// runnable threads than cores a run so costs about what one thread costs, not
+// a scheduler round trip per loop. A stage with a faster one-thread path asks
+// RunsAlone() and takes it while the team backs off.
 //
 // Waiting is passive after a short spin (OpenMP's passive wait policy): a
 // helper with no work, and the caller waiting for a share in progress, spin
@@ -71,6 +77,17 @@ class StepThreads {
         &body);
   }
 
+  // True when the next `loops` loops run alone (the team backs off after a
+  // stall, or has one thread); those loops are then counted as run, and the
+  // caller runs the stage's work itself, in share order or by a one-thread
+  // path with the same results.
+  bool RunsAlone(int loops);
+
+  // For tests: every `period` loops (0: never) the team backs off for
+  // kMinBackoff loops as after a stall (not counted as one), so that the
+  // stages' paths for a team running alone run on every machine.
+  void BackOffEvery(int period) { backoff_period_ = period; }
+
   // Shares the caller ran that a helper could have taken: over the team's
   // life, how often a helper was late (descheduled or asleep). For tests and
   // benchmarks.
@@ -78,30 +95,47 @@ class StepThreads {
   // Loops the team stalled on, and loops the caller then ran alone.
   int64_t stalls() const { return stalls_; }
   int64_t solo_loops() const { return solo_loops_; }
+  // Loops run through the team (solo ones included), below serial_below not.
+  int64_t loops() const { return loops_; }
 
   static constexpr int kMinBackoff = 16;    // loops
   static constexpr int kMaxBackoff = 8192;  // loops (about 1000 steps)
+  // Beyond twice the caller's share time, a helper's share counts as a stall
+  // past this: a descheduled thread is out for a time slice (milliseconds),
+  // a hypervisor's or interrupt's hiccup for microseconds.
+  static constexpr int64_t kStallSlackNanos = 50000;
 
  private:
   using Thunk = void (*)(const void* ctx, int64_t begin, int64_t end, int share);
   void Run(int64_t n, Thunk thunk, const void* ctx);
-  void HelperLoop();
-  // Claims and runs shares of job `generation` until none is left.
-  // Returns the shares it ran.
-  int RunShares(uint32_t generation, bool caller);
+  void HelperLoop(int self);  // helper `self` (1 .. size - 1)
+  // Claims and runs shares of job `generation` until none is left, share
+  // `self` first. Returns the shares it ran.
+  int RunShares(uint32_t generation, int self);
+  // Runs share `share` of the current job if this thread claims it.
+  bool TryShare(uint32_t generation, int share, bool timed);
   void FinishShare();
+  void ForcedBackOff();  // BackOffEvery's clock, one tick per loop
 
   const int size_;
   std::vector<std::thread> helpers_;
-  // The current job, published by `work_` (release) and read by a thread
-  // after it has claimed a share of it (acquire).
+  // The current job, published by `generation_` (seq_cst) and read by a
+  // thread after it has seen that generation (acquire).
   Thunk thunk_ = nullptr;
   const void* ctx_ = nullptr;
   int64_t n_ = 0;
-  // (generation << 32) | next unclaimed share: one word, so that a claim is
-  // always for the job it saw.
-  alignas(64) std::atomic<uint64_t> work_{0};
+  alignas(64) std::atomic<uint32_t> generation_{0};  // of the job posted last
+  // Per share, the last generation it was claimed for: a claim moves it from
+  // generation - 1 to generation (a compare-and-swap), so a thread still on
+  // an older job never claims a share of a newer one.
+  struct alignas(64) Claim {
+    std::atomic<uint32_t> generation{0};
+  };
+  std::vector<Claim> claims_;
   alignas(64) std::atomic<int> remaining_{0};  // shares of the job not finished
+  // The helpers' longest share of the job (ns, from claim to end), written
+  // before their FinishShare and read by the caller after the last one.
+  std::atomic<int64_t> helper_share_nanos_{0};
   // Futex words and who sleeps on them.
   alignas(64) std::atomic<uint32_t> job_seq_{0};  // bumped when a job is posted to sleepers
   std::atomic<int> sleeping_helpers_{0};
@@ -112,8 +146,11 @@ class StepThreads {
   int64_t taken_over_ = 0;
   int64_t stalls_ = 0;
   int64_t solo_loops_ = 0;
+  int64_t loops_ = 0;
   int solo_left_ = 0;  // loops still to run alone
   int backoff_ = kMinBackoff;
+  int backoff_period_ = 0;
+  int loops_to_forced_backoff_ = 0;
 };
 
 }  // namespace drum::engine

@@ -61,9 +61,10 @@ Scene ThreadedScene() {
   return s;
 }
 
-RunOutcome RunWithThreads(const Scene& scene, int threads) {
+RunOutcome RunWithThreads(const Scene& scene, int threads, int backoff_period = 0) {
   RunOptions options;
   options.threads = threads;
+  options.team_backoff_period = backoff_period;
   // One settled bed for all three runs (settling runs on one thread anyway).
   options.bed_cache_dir = (std::filesystem::temp_directory_path() /
                            ("drumsim-threads-test-" +
@@ -138,6 +139,40 @@ TEST(ThreadsTest, OneTwoThreeAndEightThreadsGiveTheSameBits) {
 // The float law runs in the same fixed blocks, so mixed precision keeps the promise.
 TEST(ThreadsTest, MixedPrecisionGivesTheSameBitsForAnyThreadCount) {
   ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision::kMixed);
+}
+
+// Above kParallelParticlesMin (2048) the per-particle stages (the drift, the
+// rebuild's checks and wall lists) run in the pair stage's particle shares
+// too: a bed large enough for that, on 1, 2 and 3 threads, also backing off.
+TEST(ThreadsTest, ABedAboveTheParallelThresholdGivesTheSameBits) {
+  Scene scene = ThreadedScene();
+  scene.particle_count = 2200;
+  scene.drum_diameter = PaperScene().drum_diameter * 0.8;
+  scene.duration = 0.004;  // 400 steps
+  scene.sample_interval = 0.001;
+  const RunOutcome one = RunWithThreads(scene, 1);
+  ASSERT_TRUE(one.status.ok()) << one.status.ToString();
+  for (int threads : {2, 3}) {
+    ExpectSameBits(one, RunWithThreads(scene, threads), std::to_string(threads) + " threads");
+  }
+  ExpectSameBits(one, RunWithThreads(scene, 2, /*backoff_period=*/11), "2 threads backing off");
+}
+
+// A team that backs off (as after a stall) runs its loops alone, some stages
+// by their one-thread paths, while the other shares' buffers hold the last
+// team loop's data: every few loops here, so that the switch falls on every
+// stage of the step (periods prime to the loops per step).
+TEST(ThreadsTest, ATeamThatBacksOffAgainAndAgainGivesTheBitsOfOne) {
+  Scene scene = ThreadedScene();
+  const RunOutcome one = RunWithThreads(scene, 1);
+  ASSERT_TRUE(one.status.ok()) << one.status.ToString();
+  for (int period : {7, 23}) {
+    for (int threads : {2, 3}) {
+      ExpectSameBits(one, RunWithThreads(scene, threads, period),
+                     std::to_string(threads) + " threads backing off every " +
+                         std::to_string(period) + " loops");
+    }
+  }
 }
 
 // A team under contention: this process and a busy competing process on one
