@@ -239,7 +239,9 @@ struct BenchArgs {
   int64_t steps = 20000;
   std::string bed_cache = DefaultBedCache();
   std::string json_out;
-  int load = 0;  // busy competing processes while the rows run
+  int load = 0;                   // busy competing processes while the rows run
+  int team_backoff_period = 0;    // RunOptions::team_backoff_period (a measurement aid)
+  bool no_team_governor = false;  // RunOptions::team_governed = false
 };
 
 // K processes that each keep one core busy (a loop of arithmetic), as another
@@ -297,15 +299,16 @@ double Percent(long long part, long long whole) {
 void PrintThroughputHeader() {
   std::printf(
       "%9s %9s %7s %7s %8s %14s %9s | %8s %8s %8s %8s %8s  (ns per particle-step) %5s %9s "
-      "%8s %7s %6s %6s %16s %6s %6s %6s\n",
+      "%8s %7s %6s %6s %16s %6s %6s %6s %6s\n",
       "particles", "precision", "reorder", "threads", "steps", "p-steps/s", "ns/p-step", "neighbor",
       "pairs", "walls", "integr.", "sampling", "skin", "tiling", "rebuilds", "v_trig", "z_pair",
-      "z_wall", "final-state hash", "solo%", "late%", "stalls");
+      "z_wall", "final-state hash", "solo%", "late%", "stalls", "alone%");
   std::printf(
       "(skin: Verlet skin / d; v_trig: mm/s, rebuilds x skin/2 over the simulated time; z_pair, "
       "z_wall: pair and wall contacts per particle at the last sample; solo%%: the team's loops "
       "the "
-      "caller ran alone after a stall; late%%: shares it ran for a late helper, per team loop)\n");
+      "caller ran alone after a stall; late%%: shares it ran for a late helper, per team loop; "
+      "alone%%: loops run alone because the team governor measured that faster)\n");
 }
 
 // The scene of one particle count and tiling, and (when a row needs it: another
@@ -387,7 +390,9 @@ nlohmann::json ThroughputJson(const BenchArgs& args, const ThroughputRow& row, i
                          {{"loops", sm.profile.team_loops},
                           {"shares_taken_over", sm.profile.team_taken_over},
                           {"stalls", sm.profile.team_stalls},
-                          {"solo_loops", sm.profile.team_solo_loops}}},
+                          {"solo_loops", sm.profile.team_solo_loops},
+                          {"alone_loops", sm.profile.team_alone_loops},
+                          {"governed", !args.no_team_governor}}},
                         {"load", load}};
 }
 
@@ -416,6 +421,8 @@ StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::S
     opts.bed_cache_dir = skin_cache;
   }
   opts.threads = row.threads;
+  opts.team_backoff_period = args.team_backoff_period;
+  opts.team_governed = !args.no_team_governor;
   // The last sample's contacts per particle: the work per particle of the
   // pair and wall stages, which differs between drums.
   engine::Sample last;
@@ -437,7 +444,7 @@ StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::S
                                (static_cast<double>(sm.steps) * s.dt);
   std::printf(
       "%9lld %9s %7.0f %7d %8lld %14.4g %9.1f | %8.1f %8.1f %8.1f %8.1f %8.1f %23s "
-      "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx %6.1f %6.1f %6lld\n",
+      "%5.3g %9s %8lld %7.1f %6.2f %6.2f %016llx %6.1f %6.1f %6lld %6.1f\n",
       static_cast<long long>(n), row.precision.c_str(), row.reorder, row.threads,
       static_cast<long long>(sm.steps), ps / sm.wall_seconds, ns(sm.wall_seconds),
       ns(sm.profile.neighbor_search), ns(sm.profile.pair_forces), ns(sm.profile.wall_forces),
@@ -445,7 +452,8 @@ StatusOr<nlohmann::json> RunThroughputRow(const BenchArgs& args, const engine::S
       static_cast<long long>(sm.profile.rebuilds), 1e3 * trigger_speed, last.contacts_per_particle,
       last.wall_contacts_per_particle, static_cast<unsigned long long>(hash),
       Percent(sm.profile.team_solo_loops, sm.profile.team_loops),
-      Percent(sm.profile.team_taken_over, sm.profile.team_loops), sm.profile.team_stalls);
+      Percent(sm.profile.team_taken_over, sm.profile.team_loops), sm.profile.team_stalls,
+      Percent(sm.profile.team_alone_loops, sm.profile.team_loops));
   std::fflush(stdout);
   return ThroughputJson(args, row, n, sm, trigger_speed, last, hash, load);
 }
@@ -785,6 +793,15 @@ void AddBenchThroughputCommand(CLI::App* bench, int* exit_code) {
                    "Busy competing processes (one core each) while the rows run, ended by the "
                    "bench (default 0)")
       ->check(CLI::Range(0, 64));
+  throughput
+      ->add_option("--team-backoff-period", bench_args->team_backoff_period,
+                   "The thread team backs off (runs alone, as after a stall) every this many "
+                   "loops: 1 = the caller always runs alone beside sleeping helpers, which "
+                   "measures what the team's one-thread mode costs (default 0: only after stalls)")
+      ->check(CLI::Range(0, 1000000));
+  throughput->add_flag("--no-team-governor", bench_args->no_team_governor,
+                       "Always run the steps on the whole team: the governor that runs them on "
+                       "one thread when that measures faster is off (engine/team_governor.h)");
   throughput->add_option("--bed-cache", bench_args->bed_cache, "Directory of cached settled beds");
   throughput->add_option("--json", bench_args->json_out,
                          "Also write the figures as JSON to this file");

@@ -22,6 +22,7 @@ add_library(drum_engine STATIC
   vibration_probe.cc
   vtk_writer.cc
   step_threads.cc
+  team_governor.cc
   particle_csv.cc
 )
 target_include_directories(drum_engine PUBLIC ${CMAKE_SOURCE_DIR})

@@ -344,6 +344,7 @@ class SceneRun {
     sim_.emplace(scene_);
     sim_->SetThreads(options_.threads);
     sim_->SetTeamBackOffPeriod(options_.team_backoff_period);
+    sim_->SetTeamGoverned(options_.team_governed);
     outcome_.status = Begin();
     if (!outcome_.status.ok()) return std::move(outcome_);
     OpenSnapshots();

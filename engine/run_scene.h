@@ -50,6 +50,9 @@ struct RunOptions {
   // For tests: the team runs alone for 16 loops every this many (0: only
   // after a stall), which any thread count must survive with the same bits.
   int team_backoff_period = 0;
+  // Whether the team's TeamGovernor may run steps on the caller alone when
+  // that measures faster (engine/team_governor.h); off: always the team.
+  bool team_governed = true;
   double progress_interval = 0.5;  // wall seconds between on_progress calls
   bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the

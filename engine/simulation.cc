@@ -94,6 +94,7 @@ void Simulation::SetThreads(int threads) {
     profile_ = profile();  // the old team's counters, kept
     threads_ = std::make_unique<StepThreads>(threads);
     team_base_ = StepProfile();
+    governor_ = TeamGovernor();
   }
   wall_shares_.resize(threads_->size());
 }
@@ -104,6 +105,7 @@ StepProfile Simulation::profile() const {
   p.team_taken_over += threads_->shares_taken_over() - team_base_.team_taken_over;
   p.team_stalls += threads_->stalls() - team_base_.team_stalls;
   p.team_solo_loops += threads_->solo_loops() - team_base_.team_solo_loops;
+  p.team_alone_loops += threads_->alone_loops() - team_base_.team_alone_loops;
   return p;
 }
 
@@ -113,6 +115,7 @@ void Simulation::ResetProfile() {
   team_base_.team_taken_over = threads_->shares_taken_over();
   team_base_.team_stalls = threads_->stalls();
   team_base_.team_solo_loops = threads_->solo_loops();
+  team_base_.team_alone_loops = threads_->alone_loops();
 }
 
 int Simulation::threads() const { return threads_->size(); }
@@ -1097,6 +1100,10 @@ Status Simulation::Step() {
   profile_.integration += Seconds(t0, t1);
   profile_.neighbor_search += Seconds(t1, t2);
   ++profile_.steps;
+  if (threads_->size() > 1 && govern_team_) {
+    governor_.StepTook(Seconds(t0, Clock::now()));
+    threads_->SetAlone(governor_.alone());
+  }
   return Status::Ok();
 }
 

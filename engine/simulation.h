@@ -34,6 +34,7 @@
 #include "engine/scene.h"
 #include "engine/step_profile.h"
 #include "engine/step_threads.h"
+#include "engine/team_governor.h"
 
 namespace drum::engine {
 
@@ -95,6 +96,13 @@ class Simulation {
   void SetThreads(int threads);
   // For tests: the team backs off every `period` loops (StepThreads::BackOffEvery).
   void SetTeamBackOffPeriod(int period) { threads_->BackOffEvery(period); }
+  // Whether a TeamGovernor chooses, from the measured time per step, between
+  // the team and the caller alone (default on; either way gives the same bits).
+  void SetTeamGoverned(bool governed) {
+    govern_team_ = governed;
+    if (!governed) threads_->SetAlone(false);
+  }
+  const TeamGovernor& team_governor() const { return governor_; }
   int threads() const;
 
   Energies ComputeEnergies() const;
@@ -189,7 +197,9 @@ class Simulation {
   std::vector<int32_t> wall_candidates_[kWallCount];
   std::vector<int32_t> contacts_;         // scratch: list slots k of the pairs in contact
   std::unique_ptr<StepThreads> threads_;  // never null; size 1 by default
-  std::vector<int64_t> share_count_;      // scratch: contacts found per share (pass 1)
+  TeamGovernor governor_;
+  bool govern_team_ = true;
+  std::vector<int64_t> share_count_;  // scratch: contacts found per share (pass 1)
   // Scratch of the team's scatter (SplitScatter): per share its first
   // particle and first contact, and its contacts whose j a later share owns.
   // body(begin, end, share) over the particles [0, n) by the last force

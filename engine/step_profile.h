@@ -14,11 +14,13 @@ struct StepProfile {
   long long steps = 0;
   long long rebuilds = 0;
   // The thread team (StepThreads) over the same steps: loops forked, shares
-  // the caller ran for a late helper, stalls, and loops then run alone.
+  // the caller ran for a late helper, stalls, loops then run alone, and loops
+  // run alone by the TeamGovernor's choice.
   long long team_loops = 0;
   long long team_taken_over = 0;
   long long team_stalls = 0;
   long long team_solo_loops = 0;
+  long long team_alone_loops = 0;
 
   double Total() const {
     return neighbor_search + pair_forces + wall_forces + integration + sampling;
@@ -35,6 +37,7 @@ struct StepProfile {
     team_taken_over += o.team_taken_over;
     team_stalls += o.team_stalls;
     team_solo_loops += o.team_solo_loops;
+    team_alone_loops += o.team_alone_loops;
   }
 };
 

@@ -79,6 +79,11 @@ StepThreads::~StepThreads() {
 
 void StepThreads::Run(int64_t n, Thunk thunk, const void* ctx) {
   ++loops_;
+  if (alone_) {
+    ++alone_loops_;
+    for (int s = 0; s < size_; ++s) thunk(ctx, ShareBegin(n, s), ShareBegin(n, s + 1), s);
+    return;
+  }
   ForcedBackOff();
   if (solo_left_ > 0) {
     --solo_left_;
@@ -136,6 +141,11 @@ void StepThreads::ForcedBackOff() {
 
 bool StepThreads::RunsAlone(int loops) {
   if (size_ == 1) return true;
+  if (alone_) {
+    alone_loops_ += loops;
+    loops_ += loops;
+    return true;
+  }
   ForcedBackOff();
   if (solo_left_ <= 0) return false;
   const int run = std::min(solo_left_, loops);

@@ -83,6 +83,11 @@ class StepThreads {
   // path with the same results.
   bool RunsAlone(int loops);
 
+  // While set, every loop runs alone (the caller runs all shares in order,
+  // helpers sleep) and RunsAlone() says so: a TeamGovernor's choice.
+  void SetAlone(bool alone) { alone_ = alone; }
+  bool alone() const { return alone_; }
+
   // For tests: every `period` loops (0: never) the team backs off for
   // kMinBackoff loops as after a stall (not counted as one), so that the
   // stages' paths for a team running alone run on every machine.
@@ -95,6 +100,8 @@ class StepThreads {
   // Loops the team stalled on, and loops the caller then ran alone.
   int64_t stalls() const { return stalls_; }
   int64_t solo_loops() const { return solo_loops_; }
+  // Loops run alone while SetAlone(true).
+  int64_t alone_loops() const { return alone_loops_; }
   // Loops run through the team (solo ones included), below serial_below not.
   int64_t loops() const { return loops_; }
 
@@ -146,6 +153,8 @@ class StepThreads {
   int64_t taken_over_ = 0;
   int64_t stalls_ = 0;
   int64_t solo_loops_ = 0;
+  int64_t alone_loops_ = 0;
+  bool alone_ = false;
   int64_t loops_ = 0;
   int solo_left_ = 0;  // loops still to run alone
   int backoff_ = kMinBackoff;

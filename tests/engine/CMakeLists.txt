@@ -13,6 +13,7 @@ add_executable(engine_tests
   vibration_probe_test.cc
   options_test.cc
   vtk_writer_test.cc
+  team_governor_test.cc
   threads_test.cc
   precision_test.cc
   reorder_test.cc
