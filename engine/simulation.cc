@@ -85,6 +85,7 @@ Simulation::Simulation(const Scene& scene)
   SelectKernels(scene);
   wall_offset_ = walls_.AxialOffset(0);
   wall_shares_.resize(1);
+  ResizeShares(1);
 }
 
 Simulation::~Simulation() = default;
@@ -97,6 +98,13 @@ void Simulation::SetThreads(int threads) {
     governor_ = TeamGovernor();
   }
   wall_shares_.resize(threads_->size());
+  ResizeShares(threads_->size());
+}
+
+void Simulation::ResizeShares(int shares) {
+  scratch_.resize(shares);
+  scratch_f_.resize(shares);
+  pair_shares_.resize(shares);
 }
 
 StepProfile Simulation::profile() const {
@@ -419,9 +427,9 @@ Status Simulation::Rebuild() {
 // scratch (vectorised), scatter (scalar).
 // Pass 2a on contacts [begin, end): their inputs gathered into the SoA scratch.
 template <bool kSliding, bool kRolling, bool kMixed>
-void Simulation::GatherPairs(int64_t begin, int64_t end, int64_t base) {
+void Simulation::GatherPairs(int64_t begin, int64_t end, int64_t base, int share) {
   using T = std::conditional_t<kMixed, float, double>;
-  auto& o = PairScratch<kMixed>();
+  auto& o = PairScratch<kMixed>(share);
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
   const Vec3* spring_t = neighbors_.sliding_spring_.data();
@@ -491,10 +499,10 @@ void Simulation::GatherPairs(int64_t begin, int64_t end, int64_t base) {
 // double-formed d^2 - |dx|^2 as (d^2 - |dx|^2) / (d + |dx|), and the springs'
 // increments out, not the springs.
 template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
-void Simulation::PairLaw(int64_t begin, int64_t end) {
+void Simulation::PairLaw(int64_t begin, int64_t end, int share) {
   using T = std::conditional_t<kMixed, float, double>;
   using V = BasicVec3<T>;
-  auto& o = PairScratch<kMixed>();
+  auto& o = PairScratch<kMixed>(share);
   const T d = static_cast<T>(2 * radius_);
   const T radius = static_cast<T>(radius_), dt = static_cast<T>(dt_);
   // A local copy: no aliasing with the outputs.
@@ -611,15 +619,15 @@ void Simulation::PairForces(bool kick) {
     }
     count += share_count_[share];
   }
-  // Pass 2a: gather the contacts' inputs into SoA scratch (scalar), and
-  // pass 2b: the contact law over it (vectorised); one share of the contacts
-  // per thread, each writing only its own rows of the scratch.
-  // The law runs in fixed blocks of kLawBlock contacts, and the shares are
-  // whole blocks: every contact is computed by the same code path (vector body
-  // or remainder, same alignment) whatever the thread count, so the bits agree.
-  auto& o = PairScratch<kMixed>();
+  // Pass 2a: gather the contacts' inputs into SoA scratch (scalar), pass 2b:
+  // the contact law over it (vectorised), pass 2c: the scatter (scalar), a
+  // chunk of kPairChunk contacts at a time. The law runs in fixed blocks of
+  // kLawBlock contacts of the whole list: every contact is computed by the same
+  // code path (vector body or remainder) whatever the thread count, so the bits
+  // agree.
+  auto& o = PairScratch<kMixed>(0);
   const int64_t n = static_cast<int64_t>(pos_.size());
-  if (team.RunsAlone(2)) {
+  if (team.RunsAlone(3)) {
     // One thread (or a team backing off after a stall: its two loops below
     // run alone then): gather, law and scatter a chunk of kPairChunk contacts at a
     // time, so that the scratch stays in L2 instead of streaming about 220
@@ -630,9 +638,9 @@ void Simulation::PairForces(bool kick) {
     o.Resize(std::min(count, kPairChunk));
     for (int64_t c0 = 0; c0 < count; c0 += kPairChunk) {
       const int64_t c1 = std::min(count, c0 + kPairChunk);
-      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, c0);
+      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, c0, 0);
       for (int64_t b = 0; b < c1 - c0; b += kLawBlock) {
-        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1 - c0, b + kLawBlock));
+        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1 - c0, b + kLawBlock), 0);
       }
       ScatterPairs<kSliding, kRolling, kMixed>(c0, c1, c0, std::numeric_limits<int32_t>::max());
     }
@@ -649,22 +657,17 @@ void Simulation::PairForces(bool kick) {
     }
     return;
   }
-  o.Resize(count);
+  // The team: shares by particle (SplitScatter), each gathering, computing
+  // and scattering its contacts a chunk at a time (PairShareChunks), the
+  // terms that must wait for another share's kept aside and added after the
+  // join (ApplyHeldTerms): every particle receives its terms in list order.
   SplitScatter(count);
-  foreign_.resize(team.size());
-  const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
-  team.For(blocks, [&](int64_t first_block, int64_t end_block, int share) {
-    const int64_t begin = first_block * kLawBlock;
-    const int64_t end = std::min(count, end_block * kLawBlock);
-    // Gather and law chunk by chunk: the inputs are read back from cache.
-    for (int64_t c0 = begin; c0 < end; c0 += kPairChunk) {
-      const int64_t c1 = std::min(end, c0 + kPairChunk);
-      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, 0);
-      for (int64_t b = c0; b < c1; b += kLawBlock) {
-        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1, b + kLawBlock));
-      }
-    }
-    CollectForeign(share);  // for the scatter below (its own shares)
+  team.For(team.size(), [&](int64_t, int64_t, int share) { CollectForeign(share); });
+  for (const PairShare& ps : pair_shares_) {
+    for (int32_t j : ps.foreign_j) receives_foreign_[j] = 1;
+  }
+  team.For(team.size(), [&](int64_t, int64_t, int share) {
+    PairShareChunks<kSliding, kRolling, kClip, kMixed>(share, count);
     (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
                           share);
   });
@@ -677,7 +680,7 @@ void Simulation::PairForces(bool kick) {
   team.For(team.size(), [&](int64_t, int64_t, int share) {
     const int64_t lo = scatter_first_[share], hi = scatter_first_[share + 1];
     const auto a = share == 0 ? Clock::now() : Clock::time_point();
-    ScatterShare<kSliding, kRolling, kMixed>(share);
+    ApplyHeldTerms<kSliding, kRolling, kMixed>(share);
     const auto b = share == 0 ? Clock::now() : Clock::time_point();
     (this->*wall_kernel_)(WallStage::kScatter, lo, hi, share);
     const auto c = share == 0 ? Clock::now() : Clock::time_point();
@@ -688,6 +691,9 @@ void Simulation::PairForces(bool kick) {
       part[2] = Seconds(c, Clock::now());
     }
   });
+  for (const PairShare& ps : pair_shares_) {
+    for (int32_t j : ps.foreign_j) receives_foreign_[j] = 0;
+  }
   if (kick) {
     const double pass = Seconds(t_law, Clock::now());
     const double parts = part[0] + part[1] + part[2];
@@ -730,7 +736,7 @@ void Simulation::KickRange(int64_t lo, int64_t hi) {
 // (j > i, so j is never below the range).
 template <bool kSliding, bool kRolling, bool kMixed>
 void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi) {
-  auto& o = PairScratch<kMixed>();
+  auto& o = PairScratch<kMixed>(0);
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
   uint8_t* touching = neighbors_.touching_.data();
@@ -759,14 +765,20 @@ void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t 
   }
 }
 
-// Pass 2c on a team, shares by particle (`count` contacts, scratch rows = list
-// positions). Share s owns the particles [scatter_first_[s],
-// scatter_first_[s + 1]) and the contacts whose i it owns, which are
-// contiguous (the list runs by i). Each share adds, in list order, first the
-// terms of earlier shares' contacts whose j it owns (collected by those shares
-// in a first pass, CollectForeign), then its own contacts: every particle
-// receives its terms in list order, as on one thread, so the sums have the
-// same bits.
+// The team's pass 2, shares by particle. Share s owns the particles
+// [scatter_first_[s], scatter_first_[s + 1]) and the contacts whose i it owns,
+// [scatter_begin_[s], scatter_begin_[s + 1]), contiguous since the list runs by
+// i. One thread adds each particle's terms in list order; so does the team:
+// - a particle no earlier share's contact reaches gets all its terms from its
+//   own share's contacts, added as the share scatters them, in list order;
+// - a particle an earlier share's contact reaches (flagged from CollectForeign)
+//   gets those terms first: its own share holds its terms back, and after the
+//   join adds the earlier shares' terms, then its held ones (ApplyHeldTerms).
+// The law runs in the fixed blocks of kLawBlock contacts of one thread (a
+// share computes the whole blocks that cover its contacts, so a block astride
+// two shares is computed by both, with the same bits); a block's springs are
+// inputs to both, so a share holds back the spring writes of its contacts in
+// a block another share computes too.
 void Simulation::SplitScatter(int64_t count) {
   StepThreads& team = *threads_;
   const int shares = team.size();
@@ -785,34 +797,134 @@ void Simulation::SplitScatter(int64_t count) {
     scatter_first_[s] = p;
     scatter_begin_[s] = q;
   }
+  receives_foreign_.resize(n, 0);
 }
 
 void Simulation::CollectForeign(int share) {
   const int32_t* nbr = neighbors_.neighbors_.data();
   const int32_t* contact = contacts_.data();
-  std::vector<int64_t>& out = foreign_[share];
+  std::vector<int32_t>& out = pair_shares_[share].foreign_j;
   out.clear();
   const int32_t hi = scatter_first_[share + 1];
   for (int64_t q = scatter_begin_[share]; q < scatter_begin_[share + 1]; ++q) {
-    if (nbr[contact[q]] >= hi) out.push_back(q);
+    const int32_t j = nbr[contact[q]];
+    if (j >= hi) out.push_back(j);
+  }
+}
+
+template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+void Simulation::PairShareChunks(int share, int64_t count) {
+  PairShare& ps = pair_shares_[share];
+  ps.held.clear();
+  ps.foreign.clear();
+  ps.springs.clear();
+  const int shares = threads_->size();
+  const int64_t lo_q = scatter_begin_[share], hi_q = scatter_begin_[share + 1];
+  if (lo_q >= hi_q) return;
+  auto block_floor = [](int64_t q) { return q / kLawBlock * kLawBlock; };
+  auto block_ceil = [](int64_t q) { return (q + kLawBlock - 1) / kLawBlock * kLawBlock; };
+  const int64_t first = block_floor(lo_q), last = std::min(count, block_ceil(hi_q));
+  // Rows whose springs this share writes at once: not in a block the previous
+  // or the next share computes too.
+  const int64_t springs_lo = share > 0 ? std::min(hi_q, std::min(count, block_ceil(lo_q))) : lo_q;
+  const int64_t springs_hi = share + 1 < shares ? std::max(springs_lo, block_floor(hi_q)) : hi_q;
+  PairScratch<kMixed>(share).Resize(kPairChunk);
+  for (int64_t c0 = first; c0 < last; c0 += kPairChunk) {
+    const int64_t c1 = std::min(last, c0 + kPairChunk);
+    GatherPairs<kSliding, kRolling, kMixed>(c0, c1, c0, share);
+    for (int64_t b = 0; b < c1 - c0; b += kLawBlock) {
+      PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1 - c0, b + kLawBlock), share);
+    }
+    ScatterShareRows<kSliding, kRolling, kMixed>(std::max(c0, lo_q), std::min(c1, hi_q), c0, share,
+                                                 springs_lo, springs_hi);
+  }
+}
+
+// Contacts [begin, end) of share `share` at its scratch rows from `base`: the
+// terms onto its particles (held back for flagged ones), onto later shares'
+// (kept for them), and the springs (held back outside [springs_lo, springs_hi)).
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::ScatterShareRows(int64_t begin, int64_t end, int64_t base, int share,
+                                  int64_t springs_lo, int64_t springs_hi) {
+  auto& o = PairScratch<kMixed>(share);
+  PairShare& ps = pair_shares_[share];
+  const int32_t hi = scatter_first_[share + 1];
+  const int32_t* owner = neighbors_.owner_.data();
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  uint8_t* touching = neighbors_.touching_.data();
+  Vec3* spring_t = neighbors_.sliding_spring_.data();
+  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  const int32_t* contact = contacts_.data();
+  const uint8_t* flagged = receives_foreign_.data();
+  for (int64_t q = begin; q < end; ++q) {
+    const int k = contact[q];
+    const int i = owner[k], j = nbr[k];
+    const size_t r = static_cast<size_t>(q - base);
+    touching[k] = 1;
+    const Vec3 f{o.fx[r], o.fy[r], o.fz[r]};
+    Vec3 ti{}, tj{};
+    if constexpr (kSliding || kRolling) {
+      ti = Vec3{o.tix[r], o.tiy[r], o.tiz[r]};
+      tj = Vec3{o.tjx[r], o.tjy[r], o.tjz[r]};
+    }
+    if (flagged[i]) {
+      ps.held.push_back({i, 0, f, ti});
+    } else {
+      force_[i] += f;
+      if constexpr (kSliding || kRolling) torque_[i] += ti;
+    }
+    if (j >= hi) {
+      ps.foreign.push_back({j, 1, f, tj});
+    } else if (flagged[j]) {
+      ps.held.push_back({j, 1, f, tj});
+    } else {
+      force_[j] -= f;
+      if constexpr (kSliding || kRolling) torque_[j] += tj;
+    }
+    Vec3 st{}, sr{};
+    if constexpr (kSliding) st = Vec3{o.stx[r], o.sty[r], o.stz[r]};
+    if constexpr (kRolling) sr = Vec3{o.srx[r], o.sry[r], o.srz[r]};
+    if (q < springs_lo || q >= springs_hi) {
+      ps.springs.push_back({k, st, sr});
+      continue;
+    }
+    if constexpr (kMixed) {  // the float law's increments, added in double
+      if constexpr (kSliding) spring_t[k] += st;
+      if constexpr (kRolling) spring_r[k] += sr;
+    } else {
+      if constexpr (kSliding) spring_t[k] = st;
+      if constexpr (kRolling) spring_r[k] = sr;
+    }
   }
 }
 
 template <bool kSliding, bool kRolling, bool kMixed>
-void Simulation::ScatterShare(int s) {
-  const int32_t* nbr = neighbors_.neighbors_.data();
-  const int32_t* contact = contacts_.data();
-  auto& o = PairScratch<kMixed>();
+void Simulation::ApplyHeldTerms(int s) {
   const int32_t lo = scatter_first_[s], hi = scatter_first_[s + 1];
+  auto apply = [this](const PairShare::Term& e) {
+    if (e.minus)
+      force_[e.particle] -= e.force;
+    else
+      force_[e.particle] += e.force;
+    if constexpr (kSliding || kRolling) torque_[e.particle] += e.torque;
+  };
   for (int t = 0; t < s; ++t) {
-    for (int64_t q : foreign_[t]) {
-      const int j = nbr[contact[q]];
-      if (j < lo || j >= hi) continue;
-      force_[j] -= Vec3{o.fx[q], o.fy[q], o.fz[q]};
-      if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
+    for (const PairShare::Term& e : pair_shares_[t].foreign) {
+      if (e.particle >= lo && e.particle < hi) apply(e);
     }
   }
-  ScatterPairs<kSliding, kRolling, kMixed>(scatter_begin_[s], scatter_begin_[s + 1], 0, hi);
+  for (const PairShare::Term& e : pair_shares_[s].held) apply(e);
+  Vec3* spring_t = neighbors_.sliding_spring_.data();
+  Vec3* spring_r = neighbors_.rolling_spring_.data();
+  for (const PairShare::Spring& e : pair_shares_[s].springs) {
+    if constexpr (kMixed) {
+      if constexpr (kSliding) spring_t[e.contact] += e.sliding;
+      if constexpr (kRolling) spring_r[e.contact] += e.rolling;
+    } else {
+      if constexpr (kSliding) spring_t[e.contact] = e.sliding;
+      if constexpr (kRolling) spring_r[e.contact] = e.rolling;
+    }
+  }
 }
 
 template <class T, bool kAligned>

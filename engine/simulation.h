@@ -150,9 +150,9 @@ class Simulation {
   // Contacts [begin, end) of contacts_, at rows [begin - base, end - base) of
   // the pair scratch.
   template <bool kSliding, bool kRolling, bool kMixed>
-  void GatherPairs(int64_t begin, int64_t end, int64_t base);
+  void GatherPairs(int64_t begin, int64_t end, int64_t base, int share);
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
-  void PairLaw(int64_t begin, int64_t end);  // scratch rows
+  void PairLaw(int64_t begin, int64_t end, int share);  // rows of share `share`'s scratch
   template <bool kSliding, bool kRolling, bool kMixed>
   void ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi);
   // The team's scatter, shares by particle (ScatterShare's comment): the
@@ -160,8 +160,14 @@ class Simulation {
   // later share owns, then each share's sums.
   void SplitScatter(int64_t count);
   void CollectForeign(int share);
+  template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+  void PairShareChunks(int share, int64_t count);
   template <bool kSliding, bool kRolling, bool kMixed>
-  void ScatterShare(int share);
+  void ScatterShareRows(int64_t begin, int64_t end, int64_t base, int share, int64_t springs_lo,
+                        int64_t springs_hi);
+  template <bool kSliding, bool kRolling, bool kMixed>
+  void ApplyHeldTerms(int share);
+  void ResizeShares(int shares);
   // Wall contacts of particles [lo, hi) (the candidates listed at rebuild),
   // in three stages: each share gathers its contacts (kGather); the caller
   // computes the last ones of the wall order (kTail; `hi` = the shares that
@@ -210,7 +216,25 @@ class Simulation {
   void ForParticleShares(int64_t n, const Body& body);
   std::vector<int32_t> scatter_first_;
   std::vector<int64_t> scatter_begin_;
-  std::vector<std::vector<int64_t>> foreign_;
+  // Per share of the team's pair pass (SplitScatter's comment): the particles
+  // of later shares its contacts reach, the terms it keeps for them and holds
+  // back for its own flagged particles (list order), and its held spring writes.
+  struct PairShare {
+    struct Term {
+      int32_t particle;
+      uint8_t minus;  // force -= (a pair's j) rather than += (its i)
+      Vec3 force, torque;
+    };
+    struct Spring {
+      int32_t contact;
+      Vec3 sliding, rolling;
+    };
+    std::vector<int32_t> foreign_j;
+    std::vector<Term> foreign, held;
+    std::vector<Spring> springs;
+  };
+  std::vector<PairShare> pair_shares_;
+  std::vector<uint8_t> receives_foreign_;  // per particle: flagged for this pass
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
   // i, torques on i and j, updated sliding and rolling springs. For wall
   // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the
@@ -241,7 +265,8 @@ class Simulation {
     Array delta;                         // m (wall contacts)
     void Resize(size_t n);
   };
-  ContactScratch<double, false> scratch_;
+  // The pair scratch of each share (one thread uses share 0's).
+  std::vector<ContactScratch<double, false>> scratch_;
   // Per share: the wall contacts' scratch, the slot of each wall contact, the
   // contacts per wall and where they start in the wall order of one thread.
   struct WallShare {
@@ -260,14 +285,14 @@ class Simulation {
   WallTail wall_tail_;
   std::vector<uint8_t> moved_;      // per share: a particle moved more than skin/2
   std::vector<int64_t> first_bad_;  // per share: first non-finite or escaped particle
-  std::vector<std::vector<int32_t>> share_candidates_;  // per share and wall (rebuild)
-  ContactScratch<float, false> scratch_f_;              // the mixed pair kernel's
+  std::vector<std::vector<int32_t>> share_candidates_;   // per share and wall (rebuild)
+  std::vector<ContactScratch<float, false>> scratch_f_;  // the mixed pair kernel's
   template <bool kMixed>
-  auto& PairScratch() {
+  auto& PairScratch(int share) {
     if constexpr (kMixed)
-      return scratch_f_;
+      return scratch_f_[share];
     else
-      return scratch_;
+      return scratch_[share];
   }
   // Wall contact history: fixed slots [particle * kWallCount + wall].
   std::vector<Vec3> wall_sliding_, wall_rolling_;

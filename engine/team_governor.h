@@ -48,12 +48,12 @@ class TeamGovernor {
  private:
   void EndEpoch(double mean);
 
-  bool alone_ = false;           // this epoch's way
-  bool prefer_alone_ = false;    // the way that won the last comparison
-  bool exploring_ = false;       // this epoch runs the other way
-  int steps_ = 0;                // of this epoch
-  double sum_ = 0;               // its wall seconds
-  double last_[2] = {0, 0};      // mean per step: team, alone
+  bool alone_ = false;         // this epoch's way
+  bool prefer_alone_ = false;  // the way that won the last comparison
+  bool exploring_ = false;     // this epoch runs the other way
+  int steps_ = 0;              // of this epoch
+  double sum_ = 0;             // its wall seconds
+  double last_[2] = {0, 0};    // mean per step: team, alone
   int explore_every_ = kMinExploreEvery;
   // Two team epochs (the first holds the run's warm-up), then one alone.
   int epochs_to_explore_ = 2;
