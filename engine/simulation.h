@@ -155,9 +155,11 @@ class Simulation {
   void PairLaw(int64_t begin, int64_t end, int share);  // rows of share `share`'s scratch
   template <bool kSliding, bool kRolling, bool kMixed>
   void ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t hi);
-  // The team's scatter, shares by particle (ScatterShare's comment): the
-  // shares' particles and first contacts, then per share its contacts whose j a
-  // later share owns, then each share's sums.
+  // The team's pair pass, shares by particle (SplitScatter's comment): the
+  // shares' particles and first contacts; per share the later shares'
+  // particles its contacts reach; its chunks (gather, law, scatter, with the
+  // terms and springs that must wait held back); and after the join the held
+  // terms, in list order.
   void SplitScatter(int64_t count);
   void CollectForeign(int share);
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
