@@ -345,6 +345,7 @@ class SceneRun {
     sim_->SetThreads(options_.threads);
     sim_->SetTeamBackOffPeriod(options_.team_backoff_period);
     sim_->SetTeamGoverned(options_.team_governed);
+    sim_->SetChunkedTeamContacts(options_.team_chunked_contacts);
     outcome_.status = Begin();
     if (!outcome_.status.ok()) return std::move(outcome_);
     OpenSnapshots();

@@ -53,6 +53,8 @@ struct RunOptions {
   // Whether the team's TeamGovernor may run steps on the caller alone when
   // that measures faster (engine/team_governor.h); off: always the team.
   bool team_governed = true;
+  // For tests: Simulation::SetChunkedTeamContacts (0: the default).
+  int64_t team_chunked_contacts = 0;
   double progress_interval = 0.5;  // wall seconds between on_progress calls
   bool keep_samples = true;        // collect samples into RunOutcome::samples
   // Checkpoints (engine/checkpoint.h). With a path, RunScene resumes from the

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <limits>
 #include <numbers>
+#include <numeric>
 #include <string>
 #include <type_traits>
 
@@ -662,15 +663,12 @@ void Simulation::PairForces(bool kick) {
   // terms that must wait for another share's kept aside and added after the
   // join (ApplyHeldTerms): every particle receives its terms in list order.
   SplitScatter(count);
-  team.For(team.size(), [&](int64_t, int64_t, int share) { CollectForeign(share); });
-  for (const PairShare& ps : pair_shares_) {
-    for (int32_t j : ps.foreign_j) receives_foreign_[j] = 1;
+  const bool chunked = count >= chunked_team_contacts_;
+  if (chunked) {
+    PairPassChunked<kSliding, kRolling, kClip, kMixed>(count);
+  } else {
+    PairPassWhole<kSliding, kRolling, kClip, kMixed>(count);
   }
-  team.For(team.size(), [&](int64_t, int64_t, int share) {
-    PairShareChunks<kSliding, kRolling, kClip, kMixed>(share, count);
-    (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
-                          share);
-  });
   (this->*wall_kernel_)(WallStage::kTail, 0, /*shares=*/team.size(), 0);
   // Pass 2c, shares by particle: the pair sums onto each particle in list
   // order, as on one thread, then its wall terms, then (kick) its second half
@@ -680,7 +678,11 @@ void Simulation::PairForces(bool kick) {
   team.For(team.size(), [&](int64_t, int64_t, int share) {
     const int64_t lo = scatter_first_[share], hi = scatter_first_[share + 1];
     const auto a = share == 0 ? Clock::now() : Clock::time_point();
-    ApplyHeldTerms<kSliding, kRolling, kMixed>(share);
+    if (chunked) {
+      ApplyHeldTerms<kSliding, kRolling, kMixed>(share);
+    } else {
+      ScatterWholeShare<kSliding, kRolling, kMixed>(share);
+    }
     const auto b = share == 0 ? Clock::now() : Clock::time_point();
     (this->*wall_kernel_)(WallStage::kScatter, lo, hi, share);
     const auto c = share == 0 ? Clock::now() : Clock::time_point();
@@ -691,8 +693,11 @@ void Simulation::PairForces(bool kick) {
       part[2] = Seconds(c, Clock::now());
     }
   });
-  for (const PairShare& ps : pair_shares_) {
-    for (int32_t j : ps.foreign_j) receives_foreign_[j] = 0;
+  if (chunked) {
+    for (const PairShare& ps : pair_shares_) {
+      for (int32_t j : ps.foreign_j) receives_foreign_[j] = 0;
+    }
+    WeighShares();
   }
   if (kick) {
     const double pass = Seconds(t_law, Clock::now());
@@ -765,6 +770,76 @@ void Simulation::ScatterPairs(int64_t begin, int64_t end, int64_t base, int32_t 
   }
 }
 
+// The team's pass 2 with one scratch for all contacts (below
+// chunked_team_contacts_, where it fits the caches): shares of whole law blocks
+// gather and compute into it; the scatter by particle shares then reads it
+// (ScatterWholeShare), earlier shares' terms onto a share's particles first.
+template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+void Simulation::PairPassWhole(int64_t count) {
+  StepThreads& team = *threads_;
+  PairScratch<kMixed>(0).Resize(count);
+  whole_foreign_.resize(team.size());
+  const int64_t blocks = (count + kLawBlock - 1) / kLawBlock;
+  team.For(blocks, [&](int64_t first_block, int64_t end_block, int share) {
+    const int64_t begin = first_block * kLawBlock;
+    const int64_t end = std::min(count, end_block * kLawBlock);
+    for (int64_t c0 = begin; c0 < end; c0 += kPairChunk) {  // inputs read back from cache
+      const int64_t c1 = std::min(end, c0 + kPairChunk);
+      GatherPairs<kSliding, kRolling, kMixed>(c0, c1, 0, 0);
+      for (int64_t b = c0; b < c1; b += kLawBlock) {
+        PairLaw<kSliding, kRolling, kClip, kMixed>(b, std::min(c1, b + kLawBlock), 0);
+      }
+    }
+    // For the scatter share `share`: its contacts whose j a later share owns.
+    const int32_t* nbr = neighbors_.neighbors_.data();
+    const int32_t* contact = contacts_.data();
+    std::vector<int64_t>& out = whole_foreign_[share];
+    out.clear();
+    const int32_t hi = scatter_first_[share + 1];
+    for (int64_t q = scatter_begin_[share]; q < scatter_begin_[share + 1]; ++q) {
+      if (nbr[contact[q]] >= hi) out.push_back(q);
+    }
+    (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
+                          share);
+  });
+}
+
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::ScatterWholeShare(int s) {
+  const int32_t* nbr = neighbors_.neighbors_.data();
+  const int32_t* contact = contacts_.data();
+  auto& o = PairScratch<kMixed>(0);
+  const int32_t lo = scatter_first_[s], hi = scatter_first_[s + 1];
+  for (int t = 0; t < s; ++t) {
+    for (int64_t q : whole_foreign_[t]) {
+      const int j = nbr[contact[q]];
+      if (j < lo || j >= hi) continue;
+      force_[j] -= Vec3{o.fx[q], o.fy[q], o.fz[q]};
+      if constexpr (kSliding || kRolling) torque_[j] += Vec3{o.tjx[q], o.tjy[q], o.tjz[q]};
+    }
+  }
+  ScatterPairs<kSliding, kRolling, kMixed>(scatter_begin_[s], scatter_begin_[s + 1], 0, hi);
+}
+
+// The team's pass 2 chunked (from chunked_team_contacts_ on, where one scratch
+// for all contacts outgrows the caches): SplitScatter's comment.
+template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+void Simulation::PairPassChunked(int64_t count) {
+  StepThreads& team = *threads_;
+  share_seconds_.assign(team.size(), 0.0);
+  team.For(team.size(), [&](int64_t, int64_t, int share) { CollectForeign(share); });
+  for (const PairShare& ps : pair_shares_) {
+    for (int32_t j : ps.foreign_j) receives_foreign_[j] = 1;
+  }
+  team.For(team.size(), [&](int64_t, int64_t, int share) {
+    const auto started = Clock::now();
+    PairShareChunks<kSliding, kRolling, kClip, kMixed>(share, count);
+    share_seconds_[share] = Seconds(started, Clock::now());
+    (this->*wall_kernel_)(WallStage::kGather, scatter_first_[share], scatter_first_[share + 1],
+                          share);
+  });
+}
+
 // The team's pass 2, shares by particle. Share s owns the particles
 // [scatter_first_[s], scatter_first_[s + 1]) and the contacts whose i it owns,
 // [scatter_begin_[s], scatter_begin_[s + 1]), contiguous since the list runs by
@@ -790,7 +865,12 @@ void Simulation::SplitScatter(int64_t count) {
   scatter_first_[0] = 0;
   scatter_begin_[0] = 0;
   for (int s = 1; s < shares; ++s) {  // equal contact shares, moved back to a row start
-    int64_t q = std::max(team.ShareBegin(count, s), scatter_begin_[s - 1]);
+    const double before =
+        share_weight_.size() == static_cast<size_t>(shares)
+            ? std::accumulate(share_weight_.begin(), share_weight_.begin() + s, 0.0)
+            : static_cast<double>(s) / shares;
+    int64_t q =
+        std::max(static_cast<int64_t>(before * static_cast<double>(count)), scatter_begin_[s - 1]);
     if (q >= count) break;
     const int32_t p = owner[contact[q]];
     while (q > scatter_begin_[s - 1] && owner[contact[q - 1]] == p) --q;
@@ -798,6 +878,31 @@ void Simulation::SplitScatter(int64_t count) {
     scatter_begin_[s] = q;
   }
   receives_foreign_.resize(n, 0);
+}
+
+// The shares' weights for the next pass: each share's contacts per second in
+// this one, smoothed over passes and bounded, so that a thread the machine
+// runs slower (a vCPU the host shares) gets fewer contacts. Any split gives the
+// same bits; only the time changes.
+void Simulation::WeighShares() {
+  const int shares = threads_->size();
+  if (share_weight_.size() != static_cast<size_t>(shares))
+    share_weight_.assign(shares, 1.0 / shares);
+  std::vector<double> speed(shares, 0.0);
+  double total = 0;
+  for (int s = 0; s < shares; ++s) {
+    const double contacts = static_cast<double>(scatter_begin_[s + 1] - scatter_begin_[s]);
+    if (contacts < 1 || share_seconds_[s] <= 0) return;  // nothing measured: keep the weights
+    speed[s] = contacts / share_seconds_[s];
+    total += speed[s];
+  }
+  double sum = 0;
+  for (int s = 0; s < shares; ++s) {
+    const double target = std::clamp(speed[s] / total, 0.25 / shares, 4.0 / shares);
+    share_weight_[s] = 0.9 * share_weight_[s] + 0.1 * target;
+    sum += share_weight_[s];
+  }
+  for (double& w : share_weight_) w /= sum;
 }
 
 void Simulation::CollectForeign(int share) {

@@ -103,6 +103,11 @@ class Simulation {
     if (!governed) threads_->SetAlone(false);
   }
   const TeamGovernor& team_governor() const { return governor_; }
+  // For tests: the contacts from which the team's pair pass is chunked
+  // (default 32768; 0 keeps it), so that small beds run the chunked pass too.
+  void SetChunkedTeamContacts(int64_t contacts) {
+    if (contacts > 0) chunked_team_contacts_ = contacts;
+  }
   int threads() const;
 
   Energies ComputeEnergies() const;
@@ -170,6 +175,13 @@ class Simulation {
   template <bool kSliding, bool kRolling, bool kMixed>
   void ApplyHeldTerms(int share);
   void ResizeShares(int shares);
+  void WeighShares();
+  template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+  void PairPassWhole(int64_t count);
+  template <bool kSliding, bool kRolling, bool kMixed>
+  void ScatterWholeShare(int share);
+  template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
+  void PairPassChunked(int64_t count);
   // Wall contacts of particles [lo, hi) (the candidates listed at rebuild),
   // in three stages: each share gathers its contacts (kGather); the caller
   // computes the last ones of the wall order (kTail; `hi` = the shares that
@@ -206,6 +218,11 @@ class Simulation {
   std::vector<int32_t> contacts_;         // scratch: list slots k of the pairs in contact
   std::unique_ptr<StepThreads> threads_;  // never null; size 1 by default
   TeamGovernor governor_;
+  // From this many contacts the team's pair pass is chunked (PairPassChunked);
+  // below, one scratch for all contacts fits the caches and the pass is faster
+  // whole (PairPassWhole): at N = 4500 (about 9400 contacts) whole was 5-10%
+  // faster, at N = 81000 (about 170000) chunked 22% (docs/performance.md).
+  int64_t chunked_team_contacts_ = 32768;
   bool govern_team_ = true;
   std::vector<int64_t> share_count_;  // scratch: contacts found per share (pass 1)
   // Scratch of the team's scatter (SplitScatter): per share its first
@@ -237,6 +254,10 @@ class Simulation {
   };
   std::vector<PairShare> pair_shares_;
   std::vector<uint8_t> receives_foreign_;  // per particle: flagged for this pass
+  std::vector<double> share_seconds_;      // per share: its chunks' wall time this pass
+  std::vector<double> share_weight_;       // per share: its fraction of the contacts
+  std::vector<std::vector<int64_t>>
+      whole_foreign_;  // PairPassWhole: per share, rows whose j is later
   // Scratch, one entry per contact (SoA so the force pass vectorises): force on
   // i, torques on i and j, updated sliding and rolling springs. For wall
   // contacts dx/dy/dz hold the unit normal, dv the relative velocity at the

@@ -61,10 +61,12 @@ Scene ThreadedScene() {
   return s;
 }
 
-RunOutcome RunWithThreads(const Scene& scene, int threads, int backoff_period = 0) {
+RunOutcome RunWithThreads(const Scene& scene, int threads, int backoff_period = 0,
+                          int64_t chunked_contacts = 0) {
   RunOptions options;
   options.threads = threads;
   options.team_backoff_period = backoff_period;
+  options.team_chunked_contacts = chunked_contacts;
   // One settled bed for all three runs (settling runs on one thread anyway).
   options.bed_cache_dir = (std::filesystem::temp_directory_path() /
                            ("drumsim-threads-test-" +
@@ -127,6 +129,9 @@ void ExpectTheSameBitsForOneTwoThreeAndEightThreads(Precision precision) {
   // scatter's terms from earlier shares).
   for (int threads : {2, 3, 8}) {
     ExpectSameBits(one, RunWithThreads(scene, threads), std::to_string(threads) + " threads");
+    // The chunked pair pass (from 32768 contacts by default) on this bed too.
+    ExpectSameBits(one, RunWithThreads(scene, threads, 0, /*chunked_contacts=*/1),
+                   std::to_string(threads) + " threads, the chunked pair pass");
   }
   // The run had contacts to share out: a dense bed.
   EXPECT_GT(one.samples.back().contacts_per_particle, 3.0);
@@ -156,6 +161,8 @@ TEST(ThreadsTest, ABedAboveTheParallelThresholdGivesTheSameBits) {
     ExpectSameBits(one, RunWithThreads(scene, threads), std::to_string(threads) + " threads");
   }
   ExpectSameBits(one, RunWithThreads(scene, 2, /*backoff_period=*/11), "2 threads backing off");
+  ExpectSameBits(one, RunWithThreads(scene, 2, 0, /*chunked_contacts=*/1),
+                 "2 threads, the chunked pair pass");
 }
 
 // A team that backs off (as after a stall) runs its loops alone, some stages
