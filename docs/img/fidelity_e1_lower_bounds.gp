@@ -4,7 +4,7 @@ set terminal svg size 1000,650 dynamic enhanced font 'Sans,13' background 'white
 set output 'fidelity_e1_lower_bounds.svg'
 $pts << EOD
 1 2 2 2
-1.166 2 2 2
+1.166 2.5 2.5 2.5
 1.416 1 1 1
 1.666 1 1 1
 EOD
@@ -492,7 +492,7 @@ $m0 << EOD
 1.749300001 NaN NaN
 EOD
 set arrow 100 from 1, 2 to 1, 2.5 head filled size screen 0.012,20 lw 1.5 lc rgb 'black'
-set arrow 101 from 1.166, 2 to 1.166, 2.5 head filled size screen 0.012,20 lw 1.5 lc rgb 'black'
+set arrow 101 from 1.166, 2.5 to 1.166, 3 head filled size screen 0.012,20 lw 1.5 lc rgb 'black'
 set arrow 102 from 1.416, 1 to 1.416, 1.5 head filled size screen 0.012,20 lw 1.5 lc rgb 'black'
 set arrow 103 from 1.666, 1 to 1.666, 1.5 head filled size screen 0.012,20 lw 1.5 lc rgb 'black'
 set title 'Critical drum speed {/Symbol W}_c(A): discrete avalanches below, continuous flow above'
