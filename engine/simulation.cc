@@ -957,8 +957,6 @@ void Simulation::ScatterShareRows(int64_t begin, int64_t end, int64_t base, int 
   const int32_t* owner = neighbors_.owner_.data();
   const int32_t* nbr = neighbors_.neighbors_.data();
   uint8_t* touching = neighbors_.touching_.data();
-  Vec3* spring_t = neighbors_.sliding_spring_.data();
-  Vec3* spring_r = neighbors_.rolling_spring_.data();
   const int32_t* contact = contacts_.data();
   const uint8_t* flagged = receives_foreign_.data();
   for (int64_t q = begin; q < end; ++q) {
@@ -991,15 +989,20 @@ void Simulation::ScatterShareRows(int64_t begin, int64_t end, int64_t base, int 
     if constexpr (kRolling) sr = Vec3{o.srx[r], o.sry[r], o.srz[r]};
     if (q < springs_lo || q >= springs_hi) {
       ps.springs.push_back({k, st, sr});
-      continue;
-    }
-    if constexpr (kMixed) {  // the float law's increments, added in double
-      if constexpr (kSliding) spring_t[k] += st;
-      if constexpr (kRolling) spring_r[k] += sr;
     } else {
-      if constexpr (kSliding) spring_t[k] = st;
-      if constexpr (kRolling) spring_r[k] = sr;
+      StoreSprings<kSliding, kRolling, kMixed>(k, st, sr);
     }
+  }
+}
+
+template <bool kSliding, bool kRolling, bool kMixed>
+void Simulation::StoreSprings(int32_t k, const Vec3& sliding, const Vec3& rolling) {
+  if constexpr (kMixed) {  // the float law's increments, added in double
+    if constexpr (kSliding) neighbors_.sliding_spring_[k] += sliding;
+    if constexpr (kRolling) neighbors_.rolling_spring_[k] += rolling;
+  } else {
+    if constexpr (kSliding) neighbors_.sliding_spring_[k] = sliding;
+    if constexpr (kRolling) neighbors_.rolling_spring_[k] = rolling;
   }
 }
 
@@ -1019,16 +1022,8 @@ void Simulation::ApplyHeldTerms(int s) {
     }
   }
   for (const PairShare::Term& e : pair_shares_[s].held) apply(e);
-  Vec3* spring_t = neighbors_.sliding_spring_.data();
-  Vec3* spring_r = neighbors_.rolling_spring_.data();
   for (const PairShare::Spring& e : pair_shares_[s].springs) {
-    if constexpr (kMixed) {
-      if constexpr (kSliding) spring_t[e.contact] += e.sliding;
-      if constexpr (kRolling) spring_r[e.contact] += e.rolling;
-    } else {
-      if constexpr (kSliding) spring_t[e.contact] = e.sliding;
-      if constexpr (kRolling) spring_r[e.contact] = e.rolling;
-    }
+    StoreSprings<kSliding, kRolling, kMixed>(e.contact, e.sliding, e.rolling);
   }
 }
 

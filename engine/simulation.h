@@ -174,6 +174,10 @@ class Simulation {
                         int64_t springs_hi);
   template <bool kSliding, bool kRolling, bool kMixed>
   void ApplyHeldTerms(int share);
+  // A contact's springs from the law: assigned (double) or added (mixed: the
+  // float law's increments).
+  template <bool kSliding, bool kRolling, bool kMixed>
+  void StoreSprings(int32_t k, const Vec3& sliding, const Vec3& rolling);
   void ResizeShares(int shares);
   void WeighShares();
   template <bool kSliding, bool kRolling, bool kClip, bool kMixed>
